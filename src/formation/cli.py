@@ -1,0 +1,198 @@
+"""The ``formation`` command line: a thin layer over the library.
+
+Each command is one library call (shown in its help). Exit codes: 0 success,
+2 bad input (one line naming the file, the key and what was expected), 1 an
+internal error. Set ``FORMATION_DEBUG=1`` to see tracebacks.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+import typer.main
+
+from formation.io import OutputError, write_run
+from formation.scenario import ScenarioError, builtin_scenarios, load_scenario
+from formation.sim import SimulationError, simulate
+from formation.supervisor import supervisor_names
+
+# The click that this typer runs on (vendored as typer._click since typer 0.22).
+_click = getattr(typer.main, "_click", None) or __import__("click")
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    help="Collision-free leader-follower formation control of unicycle robots.",
+)
+
+
+class BadInput(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def _supervisor(name: str | None) -> str | None:
+    if name is not None and name not in supervisor_names():
+        raise BadInput(f"--supervisor: unknown supervisor {name!r}; expected one of {', '.join(supervisor_names())}")
+    return name
+
+
+def _positive(opt: str, x: float | None) -> float | None:
+    if x is not None and not (x > 0 and x < float("inf")):
+        raise BadInput(f"{opt}: expected a finite number > 0, got {x}")
+    return x
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="Scenario file (.toml) or built-in name (paper).")],
+    supervisor: Annotated[
+        str | None, typer.Option(help=f"One of: {', '.join(supervisor_names())} (default: the scenario's).")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Output folder (default out/<scenario name>).")] = None,
+    dt: Annotated[float | None, typer.Option(help="Integration step [s].")] = None,
+    duration: Annotated[float | None, typer.Option(help="Simulated time [s].")] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed, recorded in summary.json.")] = None,
+    figures: Annotated[bool, typer.Option(help="Draw trajectories.png and distances.png.")] = True,
+) -> None:
+    """Simulate a scenario and write the output folder.
+
+    Python: ``write_run(simulate(load_scenario(S), supervisor), out)``.
+    """
+    sc = load_scenario(scenario)
+    sup = _supervisor(supervisor)
+    sc = sc.with_options(dt=_positive("--dt", dt), duration=_positive("--duration", duration), supervisor=sup)
+    res = simulate(sc)
+    target = out if out is not None else Path("out") / sc.name
+    write_run(res, target, figures=figures, extra={"seed": seed} if seed is not None else None)
+    s = res.summary
+    worst = min(v for v in s["min_distance"].values() if v is not None)
+    typer.echo(
+        f"{sc.name} [{res.supervisor}]: contact={str(s['contact']).lower()} "
+        f"min distance {worst:.3f} m, switches {s['switches']}, "
+        f"reached={str(s['reached']).lower()} -> {target}"
+    )
+
+
+@app.command()
+def check(
+    scenario: Annotated[str, typer.Argument(help="Scenario file (.toml) or built-in name.")],
+) -> None:
+    """Validate a scenario and print a one-screen summary.
+
+    Python: ``load_scenario(S)`` (raises ScenarioError) and ``Scenario.warnings()``.
+    """
+    sc = load_scenario(scenario)
+    rp, sp = sc.robot, sc.sim
+    typer.echo(f"{sc.source}: ok — scenario {sc.name!r}, supervisor {sc.supervisor}")
+    typer.echo(
+        f"  robot: D={rp.D:g} d={rp.d:g} delta={rp.delta:g}  collision at rho <= {rp.safety:g} m, "
+        f"contact at < {2 * rp.D:g} m"
+    )
+    typer.echo(f"  sim: duration={sp.duration:g} s dt={sp.dt:g} s ({sp.steps} steps), save_every={sp.save_every}")
+    typer.echo(f"  gains: vr={list(sc.gains.vr)} ll={list(sc.gains.ll)}")
+    ref = sc.reference
+    typer.echo(f"  {ref.name} (reference): pose={list(ref.pose)} velocity={list(ref.velocity)}")
+    for k, f in enumerate(sc.followers, start=1):
+        typer.echo(f"  {f.name} (priority {k}): pose={list(f.pose)} offset (r, l)={list(f.offset)}")
+    for w in sc.warnings():
+        typer.echo(f"  warning: {w}")
+
+
+@app.command()
+def scenarios() -> None:
+    """List the built-in scenarios.
+
+    Python: ``builtin_scenarios()``.
+    """
+    for name, desc in builtin_scenarios().items():
+        typer.echo(f"{name:12s} {desc}")
+
+
+def _run_dir(path: Path) -> Path:
+    if not path.is_dir():
+        raise BadInput(f"{path}: not a folder of a saved run")
+    for f in ("trajectory.csv", "events.csv", "summary.json"):
+        if not (path / f).is_file():
+            raise BadInput(f"{path}: missing {f}; expected the output folder of 'formation run'")
+    return path
+
+
+@app.command()
+def plot(
+    run_dir: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of a run.")],
+) -> None:
+    """Re-draw trajectories.png and distances.png from a saved run.
+
+    Python: ``plot.save_figures(plot.load_run(DIR), DIR)``.
+    """
+    from formation import plot as plotting
+
+    run_data = plotting.load_run(_run_dir(run_dir))
+    for p in plotting.save_figures(run_data, run_dir):
+        typer.echo(str(p))
+
+
+@app.command()
+def animate(
+    run_dir: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of a run.")],
+    out: Annotated[Path | None, typer.Option(help="GIF or MP4 file (default DIR/animation.gif).")] = None,
+    fps: Annotated[int, typer.Option(help="Frames per second.")] = 20,
+    max_frames: Annotated[int, typer.Option(help="Most frames to render.")] = 800,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Render a saved run to an animated GIF (or MP4 with imageio-ffmpeg).
+
+    Python: ``animate.animate(plot.load_run(DIR), path)``.
+    """
+    from formation import plot as plotting
+    from formation.animate import animate as render
+
+    if fps < 1 or max_frames < 2:
+        raise BadInput("--fps must be >= 1 and --max-frames >= 2")
+    run_data = plotting.load_run(_run_dir(run_dir))
+    target = out if out is not None else run_dir / "animation.gif"
+    if target.suffix.lower() not in (".gif", ".mp4"):
+        raise BadInput(f"--out: {target}: expected a .gif or .mp4 file")
+    try:
+        render(run_data, target, fps=fps, max_frames=max_frames, progress=progress)
+    except ValueError as err:
+        raise BadInput(str(err)) from None
+    typer.echo(str(target))
+
+
+def _fail(code: int, msg: str) -> None:
+    typer.echo(f"formation: {msg}", err=True)
+    sys.exit(code)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the console script."""
+    debug = os.environ.get("FORMATION_DEBUG") == "1"
+    try:
+        app(args=argv, standalone_mode=False)
+    except (ScenarioError, BadInput, OutputError) as err:
+        _fail(2, str(err))
+    except _click.exceptions.UsageError as err:
+        _fail(2, f"{err.format_message()} (see 'formation --help')")
+    except _click.exceptions.Abort:
+        _fail(130, "interrupted")
+    except _click.exceptions.Exit as err:
+        sys.exit(err.exit_code)
+    except KeyboardInterrupt:
+        _fail(130, "interrupted")
+    except SimulationError as err:
+        _fail(1, f"simulation failed: {err}")
+    except Exception as err:  # an internal error: one line unless debugging
+        if debug:
+            raise
+        _fail(1, f"internal error: {type(err).__name__}: {err} (FORMATION_DEBUG=1 shows the traceback)")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

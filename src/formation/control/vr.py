@@ -1,0 +1,48 @@
+"""Virtual Robot (VR) tracking (Jongusuk and Mita 2001, as the paper uses it).
+
+The 2001 paper is not available; the paper's remark that ``B_v`` must be
+non-singular points to input-output linearisation of the VR point (eq. 4-5)::
+
+    u = B_v^-1 (pdot_r + K (p_r - p_v)),   K = diag(kx, ky) > 0,
+
+so that the VR error ``e = p_r - p_v`` obeys ``edot = -K e`` and decays as
+``exp(-K t)``. Once tracking is exact, the heading obeys
+``thetadot = (v_r / l) sin(theta_r - theta)``: stable only for ``l > 0`` with
+``v_r > 0`` (docs/control.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from formation.kinematics import Array, vr_inverse, vr_point
+
+__all__ = ["vr_tracking"]
+
+
+def vr_tracking(
+    q: ArrayLike, offset: ArrayLike, p_ref: ArrayLike, pdot_ref: ArrayLike, gain: ArrayLike
+) -> Array:
+    """Input that drives the VR point of ``q`` onto the moving point ``p_ref``.
+
+    Parameters
+    ----------
+    q : array, shape (..., 3)
+        Follower poses.
+    offset : array, shape (..., 2)
+        ``(r, l)`` clearances of each follower's VR; ``l`` must be non-zero.
+    p_ref, pdot_ref : array, shape (..., 2)
+        Position and velocity of the point to track (the reference robot).
+    gain : array, shape (..., 2)
+        ``(kx, ky)``.
+
+    Returns
+    -------
+    u : array, shape (..., 2)
+        ``(v, omega)``.
+    """
+    q = np.asarray(q, dtype=float)
+    e = np.asarray(p_ref, dtype=float) - vr_point(q, offset)
+    w = np.asarray(pdot_ref, dtype=float) + np.asarray(gain, dtype=float) * e
+    return vr_inverse(q, offset, w)

@@ -1,0 +1,153 @@
+"""Run metrics, accumulated at every step (not only at saved samples).
+
+:class:`Tally` is updated by the simulator after each step for the whole
+batch at once; :func:`summary` turns one scenario's tally into the
+``summary.json`` dictionary of the contract.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from formation.collision import pairwise_distances
+from formation.kinematics import Array, vrr_point
+
+__all__ = ["FORMATION_TOL", "Tally", "formation_error", "summary"]
+
+#: A follower is "in formation" when it is within this distance of its place [m].
+FORMATION_TOL = 0.5
+
+
+def formation_error(q: Array, offset: Array) -> Array:
+    """Distance from each robot to its desired place (its VRR), shape (..., N).
+
+    ``q`` is (..., N, 3) with the reference in row 0 (its error is 0).
+    """
+    place = vrr_point(q[..., 0:1, :], offset)
+    diff = q[..., :2] - place
+    err = np.hypot(diff[..., 0], diff[..., 1])
+    err[..., 0] = 0.0
+    return err
+
+
+@dataclass(eq=False)
+class Tally:
+    """Running aggregates over a batch (B scenarios, N robots).
+
+    Attributes
+    ----------
+    min_distance : (B, N, N) smallest control-point distance of each pair
+    t_min_distance : (B, N, N) when it happened
+    max_ref_distance : (B, N) largest distance of each robot to the reference
+    last_out : (B, N) last time the formation error was >= FORMATION_TOL
+    final_error : (B, N) formation error at the last step
+    switches : (B, N) number of control switches
+    path_length : (B, N) distance travelled
+    effort : (B, N) integral of v^2 + omega^2
+    """
+
+    min_distance: Array
+    t_min_distance: Array
+    max_ref_distance: Array
+    last_out: Array
+    final_error: Array
+    switches: Array
+    path_length: Array
+    effort: Array
+
+    @staticmethod
+    def new(B: int, N: int) -> Tally:
+        """An empty tally."""
+        return Tally(
+            min_distance=np.full((B, N, N), np.inf),
+            t_min_distance=np.zeros((B, N, N)),
+            max_ref_distance=np.zeros((B, N)),
+            last_out=np.full((B, N), -np.inf),
+            final_error=np.zeros((B, N)),
+            switches=np.zeros((B, N), dtype=np.int64),
+            path_length=np.zeros((B, N)),
+            effort=np.zeros((B, N)),
+        )
+
+    def observe(self, t: float, q: Array, offset: Array) -> Array:
+        """Fold in the poses ``q`` (B, N, 3) at time ``t``; returns the distances."""
+        rho = pairwise_distances(q)
+        closer = rho < self.min_distance
+        np.minimum(self.min_distance, rho, out=self.min_distance)
+        self.t_min_distance[closer] = t
+        np.maximum(self.max_ref_distance, rho[:, :, 0], out=self.max_ref_distance)
+        err = formation_error(q, offset)
+        self.last_out[err >= FORMATION_TOL] = t
+        self.final_error = err
+        return rho
+
+    def add_motion(self, u: Array, dt: float, switched: Array) -> None:
+        """Fold in inputs ``u`` (B, N, 2) held for ``dt`` and the switch mask (B, N)."""
+        self.path_length += np.abs(u[..., 0]) * dt
+        self.effort += (u[..., 0] ** 2 + u[..., 1] ** 2) * dt
+        self.switches += switched
+
+    def time_to_formation(self, dt: float) -> Array:
+        """First time after which each robot's error stays below the tolerance (nan if never)."""
+        ok = self.final_error < FORMATION_TOL
+        ttf = np.where(np.isneginf(self.last_out), 0.0, self.last_out + dt)
+        return np.where(ok, ttf, np.nan)
+
+
+def _num(x: float) -> float | None:
+    x = float(x)
+    return None if math.isnan(x) else round(x, 9)
+
+
+def summary(
+    tally: Tally,
+    b: int,
+    names: tuple[str, ...],
+    *,
+    scenario: str,
+    supervisor: str,
+    duration: float,
+    dt: float,
+    D: float,
+    comm_range: float,
+    events: int,
+) -> dict[str, Any]:
+    """The ``summary.json`` dictionary of scenario ``b`` of the batch (see the contract)."""
+    N = len(names)
+    min_d: dict[str, float | None] = {}
+    t_min: dict[str, float | None] = {}
+    for i in range(N):
+        for j in range(i + 1, N):
+            key = f"{names[i]}-{names[j]}"
+            min_d[key] = _num(tally.min_distance[b, i, j])
+            t_min[key] = _num(tally.t_min_distance[b, i, j])
+    md = tally.min_distance[b][np.triu_indices(N, 1)]
+    ttf = tally.time_to_formation(dt)[b]
+    fol = names[1:]
+    max_ref = tally.max_ref_distance[b]
+    return {
+        "scenario": scenario,
+        "supervisor": supervisor,
+        "duration": duration,
+        "dt": dt,
+        "robots": list(names),
+        "min_distance": min_d,
+        "min_distance_time": t_min,
+        "min_distance_overall": _num(md.min()),
+        "contact": bool(md.min() < 2.0 * D),
+        "switches": int(tally.switches[b].sum()),
+        "switches_per_robot": {n: int(tally.switches[b, i + 1]) for i, n in enumerate(fol)},
+        "formation_error_final": {n: _num(tally.final_error[b, i + 1]) for i, n in enumerate(fol)},
+        "time_to_formation": {n: _num(ttf[i + 1]) for i, n in enumerate(fol)},
+        "reached": bool(np.all(tally.final_error[b, 1:] < FORMATION_TOL)),
+        "max_distance_to_reference": {n: _num(max_ref[i + 1]) for i, n in enumerate(fol)},
+        "comm_range": None if math.isinf(comm_range) else comm_range,
+        "comm_range_kept": bool(np.all(max_ref[1:] <= comm_range)),
+        "path_length": {n: _num(tally.path_length[b, i + 1]) for i, n in enumerate(fol)},
+        "control_effort": {n: _num(tally.effort[b, i + 1]) for i, n in enumerate(fol)},
+        "events": int(events),
+    }

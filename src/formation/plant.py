@@ -1,0 +1,131 @@
+"""A batch of scenarios as arrays: what the simulator and supervisors compute on.
+
+A :class:`Plant` holds ``B`` scenarios of ``N`` robots each. Robot 0 is the
+reference; robots ``1..N-1`` are followers in priority order (1 = highest).
+Everything is an array with a leading batch axis, so one step of the
+simulator advances all ``B x N`` robots with array operations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation.kinematics import Array, heading, step
+from formation.params import LLParams, SwitchParams
+
+__all__ = ["Plant"]
+
+_ARRAY_FIELDS = (
+    "q0", "offset", "u_ref", "D", "d", "delta", "v_max", "omega_max", "comm_range", "k_vr", "k_ll",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """Arrays of a batch of scenarios (shapes use ``B`` trials, ``N`` robots).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Robot names, reference first.
+    q0 : array (B, N, 3)
+        Initial poses.
+    offset : array (B, N, 2)
+        ``(r, l)`` of each follower's VR; row 0 (the reference) is unused.
+    u_ref : array (B, 2)
+        The reference robot's constant input ``(v, omega)``.
+    D, d, delta, v_max, omega_max, comm_range : array (B,)
+        Robot geometry and limits (:class:`formation.params.RobotParams`).
+    k_vr, k_ll : array (B, 2)
+        Gains (:class:`formation.params.Gains`).
+    dt : float
+    steps : int
+    save_every : int
+    ll : LLParams
+    switch : SwitchParams
+    """
+
+    names: tuple[str, ...]
+    q0: Array
+    offset: Array
+    u_ref: Array
+    D: Array
+    d: Array
+    delta: Array
+    v_max: Array
+    omega_max: Array
+    comm_range: Array
+    k_vr: Array
+    k_ll: Array
+    dt: float
+    steps: int
+    save_every: int
+    ll: LLParams
+    switch: SwitchParams
+
+    @property
+    def B(self) -> int:
+        """Number of scenarios in the batch."""
+        return int(self.q0.shape[0])
+
+    @property
+    def N(self) -> int:
+        """Robots per scenario (reference included)."""
+        return int(self.q0.shape[1])
+
+    @property
+    def safety(self) -> Array:
+        """Collision threshold ``2(D + d)``, shape (B,)."""
+        return 2.0 * (self.D + self.d)
+
+    @property
+    def ll_clearance(self) -> Array:
+        """``2(D + d) + D + delta``, the l-l safety length of eq. 10-13, shape (B,)."""
+        return 2.0 * (self.D + self.d) + self.D + self.delta
+
+    def reference_pose(self, t: float | Array) -> Array:
+        """Closed-form pose of the reference robot at time ``t``, shape (B, 3).
+
+        Uses the exact arc solution of eq. 1 for the constant input ``u_ref``.
+        """
+        return step(self.q0[:, 0], self.u_ref, np.asarray(t, dtype=float))
+
+    def reference_velocity(self, q_ref: Array) -> Array:
+        """Velocity of the reference's control point, shape (B, 2)."""
+        return self.u_ref[:, 0:1] * heading(q_ref[..., 2])
+
+    @staticmethod
+    def stack(plants: Sequence[Plant]) -> Plant:
+        """Concatenate plants with the same robot names and time grid along the batch axis."""
+        first = plants[0]
+        for p in plants[1:]:
+            if p.names != first.names or p.N != first.N:
+                raise ValueError("plants to stack must have the same robots")
+            if (p.dt, p.steps, p.save_every) != (first.dt, first.steps, first.save_every):
+                raise ValueError("plants to stack must share dt, steps and save_every")
+            if p.ll != first.ll or p.switch != first.switch:
+                raise ValueError("plants to stack must share l-l and switching parameters")
+        arrays = {
+            k: np.concatenate([getattr(p, k) for p in plants], axis=0)
+            for k in _ARRAY_FIELDS
+        }
+        return Plant(
+            names=first.names, dt=first.dt, steps=first.steps, save_every=first.save_every,
+            ll=first.ll, switch=first.switch, **arrays,
+        )
+
+    def take(self, index: Array | slice | int) -> Plant:
+        """The sub-batch ``index`` (keeps the batch axis)."""
+        if isinstance(index, int):
+            index = slice(index, index + 1)
+        kw = {
+            k: getattr(self, k)[index]
+            for k in _ARRAY_FIELDS
+        }
+        return Plant(
+            names=self.names, dt=self.dt, steps=self.steps, save_every=self.save_every,
+            ll=self.ll, switch=self.switch, **kw,
+        )

@@ -1,0 +1,325 @@
+"""The supervisor interface: explicit mode state in, inputs and new state out.
+
+A supervisor decides, for every follower of every scenario in a batch, which
+control law runs (VR tracking or l-l control with some leaders and target
+lengths) and computes the inputs. It keeps no state of its own: everything it
+remembers between steps is in :class:`SupervisorState`, which goes in and
+comes out of :meth:`Supervisor.step`::
+
+    state = sup.init(plant)
+    for k in range(plant.steps):
+        u, state = sup.step(k * plant.dt, q, state, plant)
+
+Supervisors are registered by name (:func:`register`) and looked up with
+:func:`get_supervisor`; scenario files and the CLI use only the names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import ClassVar, Protocol, TypeVar
+
+import numpy as np
+
+from formation.collision import pairwise_distances
+from formation.control.ll import ll_control
+from formation.control.vr import vr_tracking
+from formation.kinematics import Array, heading, vrr_point, vrr_velocity
+from formation.plant import Plant
+
+__all__ = [
+    "MODE_NAMES",
+    "REF",
+    "VR",
+    "CASE1",
+    "CASE2",
+    "CASE3",
+    "CASE4",
+    "BASELINE",
+    "NO_LEADER",
+    "VRR_LEADER",
+    "PX_LEADER",
+    "SupervisorState",
+    "Supervisor",
+    "Geometry",
+    "register",
+    "get_supervisor",
+    "supervisor_names",
+    "leader_label",
+]
+
+# Mode codes; MODE_NAMES[code] is what trajectory.csv shows.
+REF, VR, CASE1, CASE2, CASE3, CASE4, BASELINE = range(7)
+MODE_NAMES = ("REF", "VR", "LL-case1", "LL-case2", "LL-case3", "LL-case4", "LL-baseline")
+
+# Leader codes: a robot index (>= 0) or one of these virtual leaders.
+NO_LEADER = -1
+VRR_LEADER = -2  # the follower's own VRR (its desired place)
+PX_LEADER = -3  # the virtual point P_x of case 3
+
+
+def leader_label(code: int, robot: str, names: tuple[str, ...]) -> str:
+    """Human-readable name of a leader code for follower ``robot``."""
+    if code >= 0:
+        return names[code]
+    if code == VRR_LEADER:
+        return f"VRR-{robot}"
+    if code == PX_LEADER:
+        return f"Px-{robot}"
+    return ""
+
+
+@dataclass(frozen=True, eq=False)
+class SupervisorState:
+    """Everything a supervisor remembers between steps; arrays of shape (B, N).
+
+    Attributes
+    ----------
+    mode : int array
+        Mode code per robot (``REF``, ``VR``, ``CASE1`` ... ``CASE4``, ``BASELINE``).
+    leader1, leader2 : int array
+        Leaders of the l-l law (robot index or ``VRR_LEADER`` / ``PX_LEADER``).
+    other : int array
+        The higher-priority follower a case is about (``-1`` if none).
+    side : float array
+        Case 3: ``+1`` to revolve counter-clockwise, ``-1`` clockwise.
+    t_switch : float array
+        Time of the robot's last switch (``-inf`` before the first).
+    l1d, l2d : float array
+        Target lengths of the l-l law in force (``nan`` under VR tracking).
+    u_prev : float array (B, N, 2)
+        Inputs of the previous step: how robots learn their leaders' velocities.
+    """
+
+    mode: Array
+    leader1: Array
+    leader2: Array
+    other: Array
+    side: Array
+    t_switch: Array
+    l1d: Array
+    l2d: Array
+    u_prev: Array
+
+    @staticmethod
+    def initial(plant: Plant) -> SupervisorState:
+        """All followers under VR tracking, the reference under ``REF``."""
+        B, N = plant.B, plant.N
+        mode = np.full((B, N), VR, dtype=np.int64)
+        mode[:, 0] = REF
+        u_prev = np.zeros((B, N, 2))
+        u_prev[:, 0] = plant.u_ref
+        return SupervisorState(
+            mode=mode,
+            leader1=np.full((B, N), NO_LEADER, dtype=np.int64),
+            leader2=np.full((B, N), NO_LEADER, dtype=np.int64),
+            other=np.full((B, N), -1, dtype=np.int64),
+            side=np.zeros((B, N)),
+            t_switch=np.full((B, N), -np.inf),
+            l1d=np.full((B, N), np.nan),
+            l2d=np.full((B, N), np.nan),
+            u_prev=u_prev,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """Quantities every supervisor needs at one step, computed once (shapes (B, N, ...)).
+
+    Attributes
+    ----------
+    q : (B, N, 3) poses
+    p : (B, N, 2) control points
+    vel : (B, N, 2) control-point velocities (reference exact, others from
+        the previous step's inputs)
+    rho : (B, N, N) distances (eq. 7)
+    thr : (B, 1) collision threshold ``2(D + d)``
+    vrr, vrr_vel : (B, N, 2) each follower's VRR and its velocity
+    """
+
+    q: Array
+    p: Array
+    vel: Array
+    rho: Array
+    thr: Array
+    vrr: Array
+    vrr_vel: Array
+
+    @staticmethod
+    def of(q: Array, state: SupervisorState, plant: Plant) -> Geometry:
+        """Compute the geometry of poses ``q`` (B, N, 3)."""
+        q_ref = q[:, 0]
+        vel = state.u_prev[..., 0:1] * heading(q[..., 2])
+        vel[:, 0] = plant.reference_velocity(q_ref)
+        vrr = vrr_point(q_ref[:, None, :], plant.offset)
+        vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset)
+        return Geometry(
+            q=q,
+            p=q[..., :2],
+            vel=vel,
+            rho=pairwise_distances(q),
+            thr=plant.safety[:, None],
+            vrr=vrr,
+            vrr_vel=vrr_vel,
+        )
+
+    def conflicts(self) -> tuple[Array, Array, Array]:
+        """Collisions each follower must react to (eq. 9).
+
+        Returns
+        -------
+        with_ref : bool (B, N)
+            Follower ``i`` is in collision with the reference.
+        any_follower : bool (B, N)
+            Follower ``i`` is in collision with a higher-priority follower.
+        nearest : int (B, N)
+            The nearest such follower (``-1`` if none).
+        """
+        B, N = self.p.shape[:2]
+        idx = np.arange(N)
+        higher = (idx[None, :] < idx[:, None]) & (idx[None, :] >= 1)  # j < i, j a follower
+        hit = (self.rho <= self.thr[..., None]) & higher[None]
+        with_ref = self.rho[:, :, 0] <= self.thr
+        with_ref[:, 0] = False
+        masked = np.where(hit, self.rho, np.inf)
+        nearest = np.argmin(masked, axis=-1)
+        any_follower = hit.any(axis=-1)
+        return with_ref, any_follower, np.where(any_follower, nearest, -1)
+
+
+def gather(x: Array, index: Array) -> Array:
+    """``x[b, index[b, i]]`` for ``x`` of shape (B, N, ...) and ``index`` (B, N)."""
+    idx = np.clip(index, 0, x.shape[1] - 1)
+    extra = x.ndim - 2
+    idx = idx.reshape(idx.shape + (1,) * extra)
+    return np.take_along_axis(x, idx, axis=1)
+
+
+def feasible_lengths(s: Array, l1: Array, l2: Array, margin: float) -> Array:
+    """Second target length adjusted so both target circles cross at two points.
+
+    Circles of radii ``l1`` and ``l2`` around points ``s`` apart cross at two
+    points iff ``|s - l1| < l2 < s + l1``. ``l2`` is moved into
+    ``[|s - l1| + margin, s + l1 - margin]`` (``l1``, the safety length, is
+    kept). Where the leaders coincide (``s`` tiny) ``l2`` is left alone.
+    """
+    lo = np.abs(s - l1) + margin
+    hi = np.maximum(s + l1 - margin, lo)
+    return np.where(s > margin, np.clip(l2, lo, hi), l2)
+
+
+class Supervisor(Protocol):
+    """What the simulator needs of a supervisor."""
+
+    name: ClassVar[str]
+
+    def init(self, plant: Plant) -> SupervisorState:
+        """Initial state for a batch."""
+        ...
+
+    def step(
+        self, t: float, q: Array, state: SupervisorState, plant: Plant
+    ) -> tuple[Array, SupervisorState]:
+        """Inputs ``u`` (B, N, 2) for poses ``q`` at time ``t`` and the new state."""
+        ...
+
+
+def commands(
+    g: Geometry,
+    state: SupervisorState,
+    plant: Plant,
+    p1: Array,
+    v1: Array,
+    p2: Array,
+    v2: Array,
+) -> Array:
+    """Inputs of all robots: reference input, VR tracking or l-l by ``state.mode``.
+
+    ``p1``, ``v1``, ``p2``, ``v2`` (B, N, 2) are the leader points and
+    velocities of robots under l-l control (ignored elsewhere).
+    """
+    q = g.q
+    qf = q[:, 1:]
+    u_vr = vr_tracking(
+        qf,
+        plant.offset[:, 1:],
+        g.p[:, 0:1],
+        g.vel[:, 0:1],
+        plant.k_vr[:, None, :],
+    )
+    ll_rows = state.mode[:, 1:] >= CASE1
+    u = np.empty(q.shape[:2] + (2,))
+    u[:, 0] = plant.u_ref
+    u[:, 1:] = u_vr
+    if ll_rows.any():
+        u_ll = ll_control(
+            qf,
+            plant.D[:, None],
+            p1[:, 1:],
+            v1[:, 1:],
+            p2[:, 1:],
+            v2[:, 1:],
+            np.nan_to_num(state.l1d[:, 1:]),
+            np.nan_to_num(state.l2d[:, 1:]),
+            plant.k_ll[:, None, :],
+            plant.ll,
+        )
+        u[:, 1:] = np.where(ll_rows[..., None], u_ll, u_vr)
+    # Actuator limits (followers only; the reference's motion is given).
+    u[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
+    u[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
+    return u
+
+
+def leader_points(g: Geometry, state: SupervisorState, px: Array, px_vel: Array):
+    """Positions and velocities of each robot's two leaders from the leader codes."""
+
+    def resolve(code: Array) -> tuple[Array, Array]:
+        p = gather(g.p, code)
+        v = gather(g.vel, code)
+        is_vrr = (code == VRR_LEADER)[..., None]
+        is_px = (code == PX_LEADER)[..., None]
+        p = np.where(is_vrr, g.vrr, np.where(is_px, px, p))
+        v = np.where(is_vrr, g.vrr_vel, np.where(is_px, px_vel, v))
+        return p, v
+
+    p1, v1 = resolve(state.leader1)
+    p2, v2 = resolve(state.leader2)
+    return p1, v1, p2, v2
+
+
+def with_inputs(state: SupervisorState, u: Array) -> SupervisorState:
+    """``state`` with ``u_prev`` set to ``u``."""
+    return replace(state, u_prev=u)
+
+
+_REGISTRY: dict[str, Callable[[], Supervisor]] = {}
+S = TypeVar("S")
+
+
+def register(name: str) -> Callable[[type[S]], type[S]]:
+    """Class decorator: make a supervisor available under ``name``."""
+
+    def deco(cls: type[S]) -> type[S]:
+        if name in _REGISTRY:
+            raise ValueError(f"supervisor {name!r} is already registered")
+        cls.name = name  # type: ignore[attr-defined]
+        _REGISTRY[name] = cls  # type: ignore[assignment]
+        return cls
+
+    return deco
+
+
+def supervisor_names() -> tuple[str, ...]:
+    """Names of all registered supervisors."""
+    return tuple(_REGISTRY)
+
+
+def get_supervisor(name: str) -> Supervisor:
+    """A new instance of the supervisor registered as ``name``."""
+    try:
+        return _REGISTRY[name]()
+    except KeyError:
+        known = ", ".join(sorted(_REGISTRY))
+        raise KeyError(f"unknown supervisor {name!r}; known: {known}") from None

@@ -1,0 +1,165 @@
+"""``baseline``: the Jongusuk-Mita (2001) scheme as the paper describes it (Sec. 2.4-2.5).
+
+Every follower VR-tracks the reference. When a follower is in collision
+(``rho <= 2(D + d)``) with a higher-priority follower ``j``, it switches to
+l-l control with leaders (reference, ``j``) and target lengths that put its
+front point at a point P_x of its *accessible area*: the half-plane on its own
+side of the line through its two leaders (shrunk by ``line_margin``), outside
+both safety discs of radius ``Lc = 2(D + d) + D + delta``. When its target
+(its VRR) is inside that area, P_x is the target; otherwise P_x is the
+admissible point nearest to it (paper Figure 5). The lengths are fixed when
+the switch happens. It returns to VR tracking when the collision is cleared.
+
+There is deliberately no handling of a follower meeting the reference: that
+is the first weakness the paper points out (Figure 6). The second: when the
+target lies near the line from the reference to the other follower's target,
+P_x cannot be on the far side, so the follower meets the other one again and
+again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from formation.kinematics import Array, front_point, rot90
+from formation.plant import Plant
+from formation.supervisor.base import (
+    BASELINE,
+    NO_LEADER,
+    VR,
+    Geometry,
+    SupervisorState,
+    commands,
+    feasible_lengths,
+    gather,
+    leader_points,
+    register,
+)
+
+__all__ = ["Baseline", "accessible_point"]
+
+
+def _norm(x: Array) -> Array:
+    return np.hypot(x[..., 0], x[..., 1])
+
+
+def accessible_point(
+    p_a: Array, p_b: Array, own: Array, target: Array, radius: Array, margin: float
+) -> Array:
+    """Nearest point to ``target`` in the accessible area of Figure 5.
+
+    The area is ``{x : x on the side of line (p_a, p_b) where ``own`` is, at
+    least margin from the line, |x - p_a| >= radius, |x - p_b| >= radius}``.
+    The nearest point of this closed set is the target itself or lies on one
+    of the three boundary pieces or their corners; all those candidates are
+    computed and the nearest admissible one is kept.
+
+    Parameters
+    ----------
+    p_a, p_b : array (..., 2)
+        The two leaders (they must not coincide).
+    own : array (..., 2)
+        A point on the follower's side (its front point).
+    target : array (..., 2)
+        The follower's target.
+    radius : array (...)
+        Radius of both safety discs.
+    margin : float
+        Distance kept from the line.
+    """
+    ab = p_b - p_a
+    s = _norm(ab)
+    t_hat = ab / np.where(s > 1e-12, s, 1.0)[..., None]
+    n_hat = rot90(t_hat)
+    sign = np.where(np.sum((own - p_a) * n_hat, axis=-1) >= 0, 1.0, -1.0)
+    n_hat = n_hat * sign[..., None]
+    R = np.asarray(radius, dtype=float)[..., None]
+    m = float(margin)
+    chord = np.sqrt(np.maximum(R**2 - m * m, 0.0))
+    half = np.sqrt(np.maximum(R[..., 0] ** 2 - (s / 2) ** 2, 0.0))[..., None]
+
+    def radial(c: Array) -> Array:
+        d = target - c
+        n = _norm(d)[..., None]
+        return c + R * np.where(n > 1e-12, d / np.where(n > 1e-12, n, 1.0), n_hat)
+
+    candidates = np.stack(
+        [
+            target,
+            p_a + m * n_hat + np.sum((target - p_a) * t_hat, axis=-1)[..., None] * t_hat,
+            radial(p_a),
+            radial(p_b),
+            p_a + m * n_hat + chord * t_hat,
+            p_a + m * n_hat - chord * t_hat,
+            p_b + m * n_hat + chord * t_hat,
+            p_b + m * n_hat - chord * t_hat,
+            0.5 * (p_a + p_b) + half * n_hat,
+        ],
+        axis=-2,
+    )
+    tol = 1e-9
+    ok = (
+        (np.sum((candidates - p_a[..., None, :]) * n_hat[..., None, :], axis=-1) >= m - tol)
+        & (_norm(candidates - p_a[..., None, :]) >= R - tol)
+        & (_norm(candidates - p_b[..., None, :]) >= R - tol)
+    )
+    dist = np.where(ok, _norm(candidates - target[..., None, :]), np.inf)
+    best = np.argmin(dist, axis=-1)
+    return np.take_along_axis(candidates, best[..., None, None], axis=-2)[..., 0, :]
+
+
+@register("baseline")
+class Baseline:
+    """Jongusuk and Mita's VR tracking with l-l avoidance between followers only."""
+
+    def init(self, plant: Plant) -> SupervisorState:
+        """All followers start under VR tracking."""
+        return SupervisorState.initial(plant)
+
+    def step(
+        self, t: float, q: Array, state: SupervisorState, plant: Plant
+    ) -> tuple[Array, SupervisorState]:
+        """One supervisory decision and the inputs for all robots."""
+        sw = plant.switch
+        g = Geometry.of(q, state, plant)
+        _, any_f, j = g.conflicts()  # the reference is not looked at
+        mode, other = state.mode, state.other
+        dwell_ok = t - state.t_switch >= sw.min_dwell
+        go_ll = any_f & dwell_ok & ((mode == VR) | ((mode == BASELINE) & (j != other)))
+        rho_io = np.take_along_axis(g.rho, np.clip(other, 0, None)[..., None], axis=2)[..., 0]
+        go_vr = (mode == BASELINE) & ~go_ll & dwell_ok & (rho_io > g.thr + sw.hysteresis)
+
+        new_mode = np.where(go_ll, BASELINE, np.where(go_vr, VR, mode))
+        new_other = np.where(go_ll, j, np.where(go_vr, -1, other))
+        in_ll = new_mode == BASELINE
+
+        # Target lengths are designed at the switch (P_x in the accessible area).
+        p_r = np.broadcast_to(g.p[:, 0:1], g.p.shape)
+        p_j = gather(g.p, j)
+        Lc = np.broadcast_to(plant.ll_clearance[:, None], mode.shape)
+        px = accessible_point(
+            p_r, p_j, front_point(q, plant.D[:, None]), g.vrr, Lc, sw.line_margin
+        )
+        l1_new = _norm(px - p_r)
+        l2_new = _norm(px - p_j)
+        l1d = np.where(go_ll, l1_new, np.where(in_ll, state.l1d, np.nan))
+        l2d = np.where(go_ll, l2_new, np.where(in_ll, state.l2d, np.nan))
+
+        new_state = replace(
+            state,
+            mode=new_mode,
+            leader1=np.where(in_ll, 0, NO_LEADER),
+            leader2=np.where(in_ll, new_other, NO_LEADER),
+            other=new_other,
+            t_switch=np.where(go_ll | go_vr, t, state.t_switch),
+            l1d=l1d,
+            l2d=l2d,
+        )
+        p1, v1, p2, v2 = leader_points(g, new_state, g.p, g.vel)
+        # Leaders move after the design; keep the two circles crossing.
+        l2d = np.where(in_ll, feasible_lengths(_norm(p1 - p2), l1d, l2d, sw.circle_margin), np.nan)
+        new_state = replace(new_state, l2d=l2d)
+        u = commands(g, new_state, plant, p1, v1, p2, v2)
+        return u, replace(new_state, u_prev=u)

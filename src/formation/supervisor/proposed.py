@@ -1,0 +1,205 @@
+"""``proposed``: the paper's four-case reactive switching scheme (Section 3).
+
+Every follower VR-tracks the reference until it is in collision
+(``rho <= 2(D + d)``, eq. 9) with the reference or with a *higher-priority*
+follower; then it switches to l-l control with leaders and target lengths
+chosen by case. ``Lc = 2(D + d) + D + delta`` is the l-l safety length.
+
+====  ===========================================  ===================  ==========================
+case  when                                         leaders (1, 2)       target lengths
+====  ===========================================  ===================  ==========================
+1     collision with the reference only            reference, own VRR   Lc, |sqrt(r^2+l^2) - Lc + delta| + delta (eq. 10)
+2     collision with follower j, rho_rj > 4(D+d),  j, own VRR           Lc, |rho_vrr,j - Lc + delta| + delta (eq. 11)
+      or target on the same side of line (j, R)
+3     collision with follower j, rho_rj <= 4(D+d)  j, P_x               Lc, delta (eq. 12)
+      and target on the far side of line (j, R)
+4     collision with the reference and follower j  reference, j         Lc, Lc (eq. 13)
+====  ===========================================  ===================  ==========================
+
+P_x (case 3) lies on the circle of radius ``Lc`` around follower j, with
+``P_x - p_j`` perpendicular to ``p_i - p_j``, on the side away from the
+reference; chasing it makes follower i revolve behind j. The direction
+(clockwise or not) is fixed when case 3 starts.
+
+Rules the paper leaves open (all in :class:`formation.params.SwitchParams`,
+explained in ``docs/supervisors.md``):
+
+* several conflicts: case 4 > case 1 > case 3 > case 2; among followers the
+  nearest one; a case keeps running while the conflicts it handles are the
+  only ones, and is pre-empted when a conflict it does not handle appears
+  (case 2 also yields to case 3 about the same follower);
+* cases 1, 2 and 4 end when their robots are clear (``rho > 2(D + d) +
+  hysteresis``) and both lengths are within ``exit_tol`` of their targets (or
+  after ``max_dwell``); case 3 ends, as the paper says, when follower j is
+  clear and the follower is on its target's side of line (j, R);
+* no switch within ``min_dwell`` of the last one;
+* target circles that do not cross at two points are made to
+  (:func:`formation.supervisor.base.feasible_lengths`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from formation.control.ll import ll_lengths
+from formation.kinematics import Array, rot90, side_of_line
+from formation.plant import Plant
+from formation.supervisor.base import (
+    CASE1,
+    CASE2,
+    CASE3,
+    CASE4,
+    NO_LEADER,
+    PX_LEADER,
+    VR,
+    VRR_LEADER,
+    Geometry,
+    SupervisorState,
+    commands,
+    feasible_lengths,
+    gather,
+    leader_points,
+    register,
+)
+
+__all__ = ["Proposed", "rear_point"]
+
+
+def _unit(x: Array) -> Array:
+    n = np.hypot(x[..., 0], x[..., 1])[..., None]
+    return np.where(n > 1e-12, x / np.where(n > 1e-12, n, 1.0), np.array([1.0, 0.0]))
+
+
+def rear_point(p_i: Array, p_j: Array, radius: Array, side: Array) -> Array:
+    """P_x of case 3: on the circle ``radius`` around ``p_j``, perpendicular to ``p_i - p_j``.
+
+    ``side = +1`` puts it 90 degrees counter-clockwise of ``p_i`` (the follower
+    then revolves counter-clockwise), ``-1`` clockwise.
+    """
+    return p_j + (radius * side)[..., None] * rot90(_unit(p_i - p_j))
+
+
+def _dist(a: Array, b: Array) -> Array:
+    d = a - b
+    return np.hypot(d[..., 0], d[..., 1])
+
+
+@register("proposed")
+class Proposed:
+    """The paper's reactive four-case scheme, for any number of followers."""
+
+    def init(self, plant: Plant) -> SupervisorState:
+        """All followers start under VR tracking."""
+        return SupervisorState.initial(plant)
+
+    def _px(self, g: Geometry, other: Array, side: Array, plant: Plant) -> tuple[Array, Array]:
+        p_o = gather(g.p, other)
+        px = rear_point(g.p, p_o, np.broadcast_to(plant.ll_clearance[:, None], side.shape), side)
+        if plant.switch.px_velocity == "leader":
+            return px, gather(g.vel, other)
+        return px, np.zeros_like(px)
+
+    def step(
+        self, t: float, q: Array, state: SupervisorState, plant: Plant
+    ) -> tuple[Array, SupervisorState]:
+        """One supervisory decision and the inputs for all robots."""
+        sw = plant.switch
+        g = Geometry.of(q, state, plant)
+        thr = g.thr
+        Lc = plant.ll_clearance[:, None]
+        delta = plant.delta[:, None]
+        p_r = g.p[:, 0:1]
+        mode, other = state.mode, state.other
+
+        # --- what the follower is in collision with now (guards of eq. 9) ---
+        with_ref, any_f, j = g.conflicts()
+        p_j = gather(g.p, j)
+        rho_rj = np.take_along_axis(g.rho[:, :, 0], np.clip(j, 0, None), axis=1)
+        far_side = side_of_line(p_j, p_r, g.vrr) * side_of_line(p_j, p_r, g.p) < 0
+        rear = any_f & (rho_rj <= 2.0 * thr) & far_side
+        desired = np.select(
+            [with_ref & any_f, with_ref, rear, any_f], [CASE4, CASE1, CASE3, CASE2], 0
+        )
+
+        # --- does the case in force handle every current conflict? ---
+        new_f = any_f & (j != other)
+        uncovered = np.select(
+            [mode == VR, mode == CASE1, mode == CASE2, mode == CASE3, mode == CASE4],
+            [desired != 0, any_f, with_ref | new_f | (desired == CASE3), with_ref | new_f, new_f],
+            False,
+        )
+
+        # --- may the case in force end? ---
+        p1, _, p2, _ = leader_points(g, state, *self._px(g, other, state.side, plant))
+        l1, l2 = ll_lengths(q, plant.D[:, None], p1, p2)
+        reached = (np.abs(l1 - state.l1d) < sw.exit_tol) & (np.abs(l2 - state.l2d) < sw.exit_tol)
+        reached |= t - state.t_switch >= sw.max_dwell
+        rho_io = np.take_along_axis(g.rho, np.clip(other, 0, None)[..., None], axis=2)[..., 0]
+        clear_r = g.rho[:, :, 0] > thr + sw.hysteresis
+        clear_o = rho_io > thr + sw.hysteresis
+        p_o = gather(g.p, other)
+        same_side = side_of_line(p_o, p_r, g.vrr) * side_of_line(p_o, p_r, g.p) > 0
+        can_end = np.select(
+            [mode == CASE1, mode == CASE2, mode == CASE3, mode == CASE4],
+            [clear_r & reached, clear_o & reached, clear_o & same_side, clear_r & clear_o & reached],
+            False,
+        )
+
+        # --- transitions ---
+        dwell_ok = t - state.t_switch >= sw.min_dwell
+        go_case = uncovered & dwell_ok
+        go_vr = ~uncovered & can_end & dwell_ok
+        new_mode = np.where(go_case, desired, np.where(go_vr, VR, mode))
+        new_other = np.where(go_case, np.where(desired == CASE1, -1, j), np.where(go_vr, -1, other))
+        away = gather(g.p, new_other) - p_r  # from the reference through follower j
+        ccw = np.sum(rot90(g.p - gather(g.p, new_other)) * away, axis=-1) >= 0
+        entry_side = np.where(ccw, 1.0, -1.0)
+        new_side = np.where(
+            go_case & (desired == CASE3), entry_side, np.where(new_mode == CASE3, state.side, 0.0)
+        )
+        switched = go_case | go_vr
+
+        # --- leaders and target lengths of the new mode ---
+        leader1 = np.select(
+            [(new_mode == CASE1) | (new_mode == CASE4), (new_mode == CASE2) | (new_mode == CASE3)],
+            [0, new_other],
+            NO_LEADER,
+        )
+        leader2 = np.select(
+            [(new_mode == CASE1) | (new_mode == CASE2), new_mode == CASE3, new_mode == CASE4],
+            [VRR_LEADER, PX_LEADER, new_other],
+            NO_LEADER,
+        )
+        p_no = gather(g.p, new_other)
+        base = Lc - delta  # 2(D + d) + D
+        l2_case = np.select(
+            [new_mode == CASE1, new_mode == CASE2, new_mode == CASE3, new_mode == CASE4],
+            [
+                np.abs(_dist(g.vrr, p_r) - base) + delta,  # eq. 10
+                np.abs(_dist(g.vrr, p_no) - base) + delta,  # eq. 11
+                np.broadcast_to(delta, new_mode.shape),  # eq. 12
+                np.broadcast_to(Lc, new_mode.shape),  # eq. 13
+            ],
+            np.nan,
+        )
+        in_ll = new_mode >= CASE1
+        l1d = np.where(in_ll, np.broadcast_to(Lc, new_mode.shape), np.nan)
+        new_state = SupervisorState(
+            mode=new_mode,
+            leader1=leader1,
+            leader2=leader2,
+            other=new_other,
+            side=new_side,
+            t_switch=np.where(switched, t, state.t_switch),
+            l1d=l1d,
+            l2d=l2_case,
+            u_prev=state.u_prev,
+        )
+        px, px_vel = self._px(g, new_other, new_side, plant)
+        p1, v1, p2, v2 = leader_points(g, new_state, px, px_vel)
+        l2d = np.where(in_ll, feasible_lengths(_dist(p1, p2), l1d, l2_case, sw.circle_margin), np.nan)
+        new_state = replace(new_state, l2d=l2d)
+        u = commands(g, new_state, plant, p1, v1, p2, v2)
+        return u, replace(new_state, u_prev=u)
