@@ -135,7 +135,9 @@ class SwitchParams:
         (no chattering) [s].
     hysteresis : float
         A case (or the baseline's l-l phase) may end only once its robots are
-        farther apart than ``2(D + d) + hysteresis`` [m].
+        farther apart than ``2(D + d) + hysteresis`` [m]. Without it a
+        follower that leaves l-l control right at ``2(D + d)`` is pulled back
+        in by VR tracking at once.
     exit_tol : float
         Cases 1, 2 and 4 end once both l-l lengths are within this of their
         targets (the follower reached P_x) and the collision is cleared [m].
@@ -157,7 +159,7 @@ class SwitchParams:
     """
 
     min_dwell: float = 0.25
-    hysteresis: float = 0.0
+    hysteresis: float = 1.0
     exit_tol: float = 1.0
     max_dwell: float = 20.0
     circle_margin: float = 0.1

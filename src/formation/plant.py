@@ -9,7 +9,7 @@ simulator advances all ``B x N`` robots with array operations.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -116,6 +116,11 @@ class Plant:
             names=first.names, dt=first.dt, steps=first.steps, save_every=first.save_every,
             ll=first.ll, switch=first.switch, **arrays,
         )
+
+    def repeat(self, n: int) -> Plant:
+        """Each scenario of the batch repeated ``n`` times (``B * n`` scenarios)."""
+        kw = {k: np.repeat(getattr(self, k), n, axis=0) for k in _ARRAY_FIELDS}
+        return replace(self, **kw)
 
     def take(self, index: Array | slice | int) -> Plant:
         """The sub-batch ``index`` (keeps the batch axis)."""

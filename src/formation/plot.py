@@ -41,13 +41,15 @@ if TYPE_CHECKING:
 __all__ = [
     "RunData",
     "as_run",
-    "load_run",
-    "robot_colors",
-    "mode_colors",
-    "ll_intervals",
-    "trajectories",
+    "case_label",
     "distances",
+    "is_ll",
+    "ll_intervals",
+    "load_run",
+    "mode_colors",
+    "robot_colors",
     "save_figures",
+    "trajectories",
 ]
 
 #: Colour of each robot by position (reference first), cycled for large teams.
@@ -174,7 +176,7 @@ def as_run(run: Any) -> RunData:
     q = np.asarray(run.q, dtype=float)
     t = np.asarray(run.t, dtype=float)
     u = getattr(run, "u", None)
-    u = np.full(q.shape[:2] + (2,), np.nan) if u is None else np.asarray(u, dtype=float)
+    u = np.full((*q.shape[:2], 2), np.nan) if u is None else np.asarray(u, dtype=float)
     if hasattr(run, "mode_names"):
         modes = np.asarray(run.mode_names(), dtype=object)
     else:
@@ -185,7 +187,8 @@ def as_run(run: Any) -> RunData:
     d = getattr(run, "d", getattr(robot, "d", None))
     offset = getattr(run, "offset", None)
     summary = dict(getattr(run, "summary", {}) or {})
-    name = getattr(sc, "name", None) or getattr(run, "scenario_name", "") or summary.get("scenario", "")
+    name = getattr(sc, "name", None) or getattr(run, "scenario_name", "")
+    name = name or summary.get("scenario", "")
     sup = getattr(run, "supervisor", "") or summary.get("supervisor", "")
     return RunData(
         names=names,
@@ -283,7 +286,9 @@ def load_run(folder: str | Path) -> RunData:
     need = ["t", "robot", "x", "y", "theta", "v", "omega", "mode"]
     missing = [c for c in need if c not in df.columns]
     if missing:
-        raise ValueError(f"{traj}: missing column(s) {', '.join(missing)}; expected {','.join(need)}")
+        raise ValueError(
+            f"{traj}: missing column(s) {', '.join(missing)}; expected header {','.join(need)}"
+        )
     summary: dict[str, Any] = {}
     if (folder / SUMMARY_FILE).exists():
         summary = json.loads((folder / SUMMARY_FILE).read_text(encoding="utf-8"))
@@ -520,7 +525,10 @@ def trajectories(
         if len(mine) > MAX_LABELS:
             continue
         for e in mine:
-            text = "VR" if e["event"] == "switch-to-vr" else case_label(e.get("mode"), e.get("case"))
+            if e["event"] == "switch-to-vr":
+                text = "VR"
+            else:
+                text = case_label(e.get("mode"), e.get("case"))
             ax.annotate(text, (e["x"], e["y"]), xytext=(4, 4), textcoords="offset points",
                         fontsize=8, fontweight="bold", color="0.15", zorder=10)
     if ll[:, 1:].any():
@@ -599,7 +607,7 @@ def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple
     # l-l intervals per follower.
     for i in range(1, N):
         spans = ll_intervals(r, i)
-        for n, (t0, t1, mode) in enumerate(spans):
+        for n, (t0, t1, _mode) in enumerate(spans):
             ax.axvspan(t0, t1, color=colors[i], alpha=0.12, lw=0, zorder=0,
                        label=f"{r.names[i]} under l-l" if n == 0 else None)
         if 0 < len(spans) <= MAX_LABELS:

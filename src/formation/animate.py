@@ -1,0 +1,439 @@
+"""Render a run as an animation (GIF with Pillow, MP4 with ffmpeg).
+
+::
+
+    import formation as fm
+    from formation.animate import animate
+
+    res = fm.simulate(fm.load_scenario("paper"))
+    animate(res, "paper.gif")                 # or a saved run folder: animate("out/paper", ...)
+    animate(res, "paper.mp4", fps=30)         # needs `pip install formation[video]`
+
+Each frame shows the robots as discs of radius ``D`` coloured by their mode
+(reference, VR tracking, each l-l case, the baseline's l-l), their heading
+(the tick ends at the front castor used by l-l control), their dashed safety
+circles of radius ``D + d``, the paths so far, the followers' desired places,
+the collision detections and switches so far, a clock, and per follower the
+active mode with its leaders (from the latest ``switch-to-ll`` event).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formation.plot import RunData, as_run, mode_colors, robot_colors
+from formation.supervisor import MODE_NAMES
+
+__all__ = ["MAX_FRAMES", "MODE_LABELS", "animate", "frame_indices", "status_lines"]
+
+#: Default cap on the number of frames (a 40 s run at 20 fps in real time).
+MAX_FRAMES = 800
+
+#: Legend text of each mode.
+MODE_LABELS = {
+    "REF": "reference",
+    "VR": "VR tracking",
+    "LL-case1": "l-l case 1",
+    "LL-case2": "l-l case 2",
+    "LL-case3": "l-l case 3",
+    "LL-case4": "l-l case 4",
+    "LL-baseline": "l-l (baseline)",
+}
+
+_UNKNOWN_MODE_COLOR = "#dddddd"
+
+
+def frame_indices(
+    t: np.ndarray, fps: float, duration: float | None = None, max_frames: int = MAX_FRAMES
+) -> np.ndarray:
+    """Indices of the saved samples shown in each frame.
+
+    Frames are evenly spaced in simulated time. With ``duration=None`` the
+    animation plays in real time (``fps`` frames per simulated second);
+    otherwise it lasts ``duration`` seconds of video. At most ``max_frames``
+    frames, and never more than there are samples.
+
+    Parameters
+    ----------
+    t : (S,) saved times
+    fps : float
+    duration : float, optional
+        Length of the video [s].
+    max_frames : int
+
+    Returns
+    -------
+    (F,) int array, non-decreasing
+    """
+    t = np.asarray(t, dtype=float)
+    if len(t) == 0:
+        raise ValueError("the run has no samples to animate")
+    if fps <= 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    if max_frames < 1:
+        raise ValueError(f"max_frames must be at least 1, got {max_frames}")
+    span = float(t[-1] - t[0])
+    length = span if duration is None else float(duration)
+    if length < 0 or not math.isfinite(length):
+        raise ValueError(f"duration must be a non-negative number, got {duration}")
+    n = round(fps * length) + 1
+    n = max(1, min(n, int(max_frames), len(t)))
+    times = np.linspace(t[0], t[-1], n)
+    idx = np.clip(np.searchsorted(t, times), 0, len(t) - 1)
+    prev = np.clip(idx - 1, 0, len(t) - 1)
+    return np.where(np.abs(t[prev] - times) < np.abs(t[idx] - times), prev, idx)
+
+
+def status_lines(run: Any, k: int) -> list[str]:
+    """Per follower, its mode at sample ``k`` and, under l-l, a second line with its leaders.
+
+    The case and leaders come from the robot's latest ``switch-to-ll`` event
+    at or before ``t[k]``.
+    """
+    r = as_run(run)
+    tk = float(r.t[k])
+    modes = r.mode_names()
+    out = []
+    width = max(len(n) for n in r.names)
+    for i, name in enumerate(r.names[1:], start=1):
+        mode = str(modes[k, i])
+        text = MODE_LABELS.get(mode, mode)
+        out.append(f"{name:<{width}}  {text}")
+        if not mode.startswith("LL"):
+            continue
+        last = None
+        for e in r.events:
+            if e.get("robot") == name and e.get("event") == "switch-to-ll" and e["t"] <= tk + 1e-9:
+                last = e
+        if last is not None:
+            leaders = ", ".join(x for x in (last.get("leader1"), last.get("leader2")) if x)
+            if leaders:
+                out.append(f"{'':<{width}}  leaders {leaders}")
+    return out
+
+
+class _GifSink:
+    """Collects frames, quantised to one palette (fast, small files), and saves a GIF."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        self.path, self.fps = path, fps
+        self.frames: list[Any] = []
+        self.palette: Any = None
+
+    def add(self, rgba: np.ndarray) -> None:
+        from PIL import Image
+
+        im = Image.fromarray(rgba).convert("RGB")
+        if self.palette is None:
+            # The first frame holds every colour in use (the legend shows all modes).
+            self.palette = im.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+        self.frames.append(im.quantize(palette=self.palette, dither=Image.Dither.NONE))
+
+    def close(self) -> None:
+        if not self.frames:
+            return
+        self.frames[0].save(
+            self.path, save_all=True, append_images=self.frames[1:],
+            duration=max(round(1000.0 / self.fps), 10), loop=0, optimize=False,
+        )
+
+
+class _Mp4Sink:
+    """Pipes raw RGBA frames to ffmpeg (from ``imageio-ffmpeg``), H.264 / yuv420p."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]) -> None:
+        import imageio_ffmpeg
+
+        self.gen = imageio_ffmpeg.write_frames(
+            str(path), size, pix_fmt_in="rgba", fps=fps, codec="libx264", quality=7,
+            macro_block_size=2, ffmpeg_log_level="error",
+        )
+        self.gen.send(None)
+
+    def add(self, rgba: np.ndarray) -> None:
+        self.gen.send(np.ascontiguousarray(rgba).tobytes())
+
+    def close(self) -> None:
+        self.gen.close()
+
+
+def _check_format(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix == ".gif":
+        return "gif"
+    if suffix == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise ValueError(
+                f"{path}: writing MP4 needs ffmpeg; install it with `pip install formation[video]` "
+                "(or write a .gif)"
+            ) from None
+        return "mp4"
+    raise ValueError(f"{path}: unsupported animation format {path.suffix!r}; use .gif or .mp4")
+
+
+class _Scene:
+    """The figure of an animation: static parts drawn once, robots updated per frame."""
+
+    RIGHT = 2.5  # width of the legend / status column [in]
+
+    def __init__(self, r: RunData, dpi: int, width: float) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Circle, Patch
+
+        self.r = r
+        N = len(r.names)
+        colors = robot_colors(N)
+        self.mcolors = mode_colors()
+        self.modes = np.asarray(r.mode_names(), dtype=str)
+        q = r.q
+        self.D = D = r.D if r.D is not None else 0.0
+        d = r.d if r.d is not None else 0.0
+        self.d = d
+        self.place = place = r.desired_places()
+
+        # Extent of everything that moves.
+        pts = [q[..., :2].reshape(-1, 2)]
+        if place is not None and N > 1:
+            pts.append(place[:, 1:].reshape(-1, 2))
+        allp = np.concatenate(pts)
+        pad = D + d + 1.5
+        xmin, ymin = np.nanmin(allp, axis=0) - pad
+        xmax, ymax = np.nanmax(allp, axis=0) + pad
+        ymax += 1.0  # room for the robot names
+
+        # Layout in inches: [left | axes | right column]; even pixel sizes.
+        left, bottom, top, gap = 0.75, 0.55, 0.4, 0.25
+        aw = max(width - left - gap - self.RIGHT, 2.0)
+        ah = float(np.clip(aw * (ymax - ymin) / max(xmax - xmin, 1e-9), 2.2, 8.0))
+        height = max(ah + bottom + top, 3.6)
+        wpx, hpx = 2 * round(width * dpi / 2), 2 * round(height * dpi / 2)
+        fig = Figure(figsize=(wpx / dpi, hpx / dpi), dpi=dpi)
+        self.canvas = FigureCanvasAgg(fig)
+        self.fig = fig
+        W, H = wpx / dpi, hpx / dpi
+        ax = fig.add_axes((left / W, (H - top - ah) / H, aw / W, ah / H))
+        self.ax = ax
+        ax.set_xlim(xmin, xmax)
+        ax.set_ylim(ymin, ymax)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.grid(True, lw=0.4, alpha=0.4)
+        title = " — ".join(
+            p for p in (r.scenario_name, r.supervisor and f"{r.supervisor} supervisor") if p
+        )
+        ax.set_title(title, fontsize=11)
+
+        dyn: list[Any] = []
+        self.paths, self.bodies, self.rings, self.ticks, self.labels, self.places = (
+            [], [], [], [], [], []
+        )
+        for i, name in enumerate(r.names):
+            (ln,) = ax.plot([], [], color=colors[i], lw=1.2, zorder=3)
+            self.paths.append(ln)
+            if r.D is not None:
+                body = Circle((0, 0), D, facecolor=_UNKNOWN_MODE_COLOR, edgecolor=colors[i],
+                              lw=1.6, zorder=5)
+                ax.add_patch(body)
+                self.bodies.append(body)
+                if r.d is not None:
+                    ring = Circle((0, 0), D + d, facecolor="none", edgecolor=colors[i], lw=0.8,
+                                  ls=(0, (4, 3)), zorder=4)
+                    ax.add_patch(ring)
+                    self.rings.append(ring)
+            (tk,) = ax.plot([], [], color="k", lw=1.2, zorder=6)
+            self.ticks.append(tk)
+            self.labels.append(ax.text(0, 0, name, ha="center", va="bottom", fontsize=8,
+                                       color=colors[i], fontweight="bold", zorder=7))
+            if place is not None and i > 0:
+                (pm,) = ax.plot([], [], ls="none", marker="x", ms=7, mew=1.6, color=colors[i],
+                                zorder=6)
+                self.places.append(pm)
+        ev = r.events
+        self.ev_t = np.array([e["t"] for e in ev], dtype=float)
+        self.ev_xy = np.array([[e["x"], e["y"]] for e in ev], dtype=float).reshape(-1, 2)
+        kind = np.array([e.get("event", "") for e in ev], dtype=object)
+        self.is_col = kind == "collision"
+        self.is_sw = kind == "switch-to-ll"
+        self.col_sc = ax.scatter(np.empty(0), np.empty(0), s=60, facecolors="none",
+                                 edgecolors="#d62728", linewidths=1.3, zorder=8)
+        self.sw_sc = ax.scatter(np.empty(0), np.empty(0), marker="^", s=26, c="0.3",
+                                edgecolors="k", linewidths=0.6, zorder=8)
+        self.clock = ax.text(
+            0.01, 0.98, "", transform=ax.transAxes, ha="left", va="top", fontsize=10,
+            family="monospace", zorder=10,
+            bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "0.7", "alpha": 0.9},
+        )
+        x_right = (left + aw + gap) / W
+        self.status = fig.text(x_right, bottom / H, "", ha="left", va="bottom", fontsize=8,
+                               family="monospace", linespacing=1.4)
+
+        present = [m for m in MODE_NAMES if m in set(self.modes.ravel())]
+        present += [m for m in dict.fromkeys(self.modes.ravel()) if m not in present]
+        handles: list[Any] = [
+            Patch(facecolor=self.mcolors.get(m, _UNKNOWN_MODE_COLOR), edgecolor="0.3",
+                  label=MODE_LABELS.get(m, m))
+            for m in present
+        ]
+        if place is not None:
+            handles.append(Line2D([], [], ls="none", marker="x", color="0.3", mew=1.6,
+                                  label="desired place"))
+        if self.is_col.any():
+            handles.append(Line2D([], [], ls="none", marker="o", mfc="none", mec="#d62728",
+                                  mew=1.3, ms=8, label="collision detected"))
+        if self.is_sw.any():
+            handles.append(Line2D([], [], ls="none", marker="^", mfc="0.3", mec="k", ms=6,
+                                  label="switch to l-l"))
+        if r.D is not None and r.d is not None:
+            handles.append(Line2D([], [], ls=(0, (4, 3)), color="0.3", lw=0.8,
+                                  label="safety circle D + d"))
+        fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(x_right, (H - top) / H),
+                   fontsize=8, frameon=False, borderaxespad=0.0)
+
+        dyn = [*self.paths, *self.bodies, *self.rings, *self.ticks, *self.labels, *self.places,
+               self.col_sc, self.sw_sc, self.clock]
+        self.ax_dyn = sorted(dyn, key=lambda a: a.get_zorder())
+        for a in [*dyn, self.status]:
+            a.set_animated(True)
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(fig.bbox)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """Frame size in pixels ``(width, height)``."""
+        w, h = self.canvas.get_width_height(physical=True)
+        return int(w), int(h)
+
+    def frame(self, k: int) -> np.ndarray:
+        """Draw sample ``k``; returns the RGBA pixels (H, W, 4), a copy."""
+        r, q, D, d = self.r, self.r.q, self.D, self.d
+        tk = float(r.t[k])
+        for i in range(len(r.names)):
+            x, y, th = q[k, i]
+            self.paths[i].set_data(q[: k + 1, i, 0], q[: k + 1, i, 1])
+            if self.bodies:
+                self.bodies[i].center = (x, y)
+                face = self.mcolors.get(self.modes[k, i], _UNKNOWN_MODE_COLOR)
+                self.bodies[i].set_facecolor(face)
+            if self.rings:
+                self.rings[i].center = (x, y)
+            self.ticks[i].set_data([x, x + D * math.cos(th)], [y, y + D * math.sin(th)])
+            self.labels[i].set_position((x, y + D + d + 0.3))
+        for i, pm in enumerate(self.places, start=1):
+            pm.set_data([self.place[k, i, 0]], [self.place[k, i, 1]])
+        seen = self.ev_t <= tk + 1e-9
+        self.col_sc.set_offsets(self.ev_xy[seen & self.is_col])
+        self.sw_sc.set_offsets(self.ev_xy[seen & self.is_sw])
+        self.clock.set_text(f"t = {tk:6.2f} s")
+        self.status.set_text("\n".join(status_lines(r, k)))
+
+        self.canvas.restore_region(self.background)
+        for a in self.ax_dyn:
+            self.ax.draw_artist(a)
+        self.fig.draw_artist(self.status)
+        return np.array(self.canvas.buffer_rgba(), copy=True)
+
+
+def animate(
+    run: Any,
+    path: str | Path,
+    fps: float = 20,
+    duration: float | None = None,
+    progress: bool = True,
+    *,
+    max_frames: int = MAX_FRAMES,
+    dpi: int = 100,
+    width: float = 9.0,
+    progress_callback: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Render a run to ``path`` (``.gif`` or ``.mp4``).
+
+    Parameters
+    ----------
+    run : Result, RunData or path of a saved run folder
+    path : str or Path
+        Output file; ``.gif`` is written with Pillow, ``.mp4`` (H.264) with
+        the ffmpeg of ``imageio-ffmpeg`` (the ``video`` extra).
+    fps : float
+        Frames per second of the video.
+    duration : float, optional
+        Length of the video [s]; default real time (one simulated second per
+        second), capped by ``max_frames``.
+    progress : bool
+        Show a progress bar (rich) on the terminal.
+    max_frames : int
+        Largest number of frames.
+    dpi : int
+        Pixels per inch; frames are ``width * dpi`` pixels wide.
+    width : float
+        Frame width [in].
+    progress_callback : callable, optional
+        Called as ``progress_callback(frame, total)`` after each frame
+        (as matplotlib's ``Animation.save``).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        For an unsupported suffix, an MP4 without ``imageio-ffmpeg``
+        (``pip install formation[video]``), or bad ``fps``/``duration``/``max_frames``.
+
+    Notes
+    -----
+    The static parts of the figure (axes, grid, legend) are drawn once; each
+    frame restores them and redraws only the moving artists, whose data are
+    updated in place.
+    """
+    r = as_run(run)
+    path = Path(path)
+    kind = _check_format(path)
+    frames = frame_indices(r.t, fps, duration, max_frames)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scene = _Scene(r, dpi, width)
+    total = len(frames)
+    sink: _GifSink | _Mp4Sink = (
+        _GifSink(path, fps) if kind == "gif" else _Mp4Sink(path, fps, scene.size)
+    )
+
+    def render(tick: Callable[[int], None] | None) -> None:
+        for n, k in enumerate(frames):
+            sink.add(scene.frame(int(k)))
+            if tick is not None:
+                tick(n)
+            if progress_callback is not None:
+                progress_callback(n, total)
+
+    try:
+        if progress:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+            )
+
+            with Progress(
+                TextColumn(f"rendering {path.name}"), BarColumn(), MofNCompleteColumn(),
+                TimeElapsedColumn(), transient=False,
+            ) as bar:
+                task = bar.add_task("frames", total=total)
+                render(lambda n: bar.update(task, completed=n + 1))
+        else:
+            render(None)
+    finally:
+        sink.close()
+    return path
