@@ -298,7 +298,9 @@ def test_wrap_angle_range_and_congruence(a: float) -> None:
 
 def test_wrap_angle_boundaries() -> None:
     """pi and -pi both map to -pi (half-open interval)."""
-    np.testing.assert_allclose(wrap_angle([np.pi, -np.pi, 0.0, 3 * np.pi]), [-np.pi, -np.pi, 0, -np.pi])
+    np.testing.assert_allclose(
+        wrap_angle([np.pi, -np.pi, 0.0, 3 * np.pi]), [-np.pi, -np.pi, 0.0, -np.pi]
+    )
 
 
 def test_side_of_line_sign() -> None:

@@ -208,7 +208,7 @@ def _simulate_vr_error(
         [rng.uniform(-10, 10, n), rng.uniform(-10, 10, n), rng.uniform(-np.pi, np.pi, n)]
     )
     q_ref = np.array([0.0, 0.0, 0.3])
-    steps = int(round(T / dt))
+    steps = round(T / dt)
     errs = np.empty((steps + 1, n, 2))
     for k in range(steps + 1):
         p_ref = q_ref[:2]
@@ -282,7 +282,7 @@ def _simulate_heading(
     q = np.column_stack([p_r - l * heading(th) - r * normal(th), th])  # VR on the reference
     q_ref = np.array([p_r[0], p_r[1], theta_r])
     u_ref = np.array([v_r, 0.0])
-    steps = int(round(T / dt))
+    steps = round(T / dt)
     phi = np.empty((steps + 1, phi0.size))
     e_max = np.empty(steps + 1)
     gain = np.array([2.0, 3.0])

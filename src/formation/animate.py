@@ -117,22 +117,52 @@ def status_lines(run: Any, k: int) -> list[str]:
     return out
 
 
-class _GifSink:
-    """Collects frames, quantised to one palette (fast, small files), and saves a GIF."""
+def _pack(rgba: np.ndarray) -> np.ndarray:
+    """RGBA uint8 pixels (..., 4) -> 24-bit colour codes ``R + G << 8 + B << 16``."""
+    return np.ascontiguousarray(rgba, dtype=np.uint8).view(np.uint32)[..., 0] & 0xFFFFFF
 
-    def __init__(self, path: Path, fps: float) -> None:
+
+class _GifSink:
+    """Collects frames mapped to one fixed palette (fast, small, exact colours); saves a GIF.
+
+    The palette holds the most frequent colours of a few sample frames, so
+    flat colours (white background, fills, text) stay exact; other pixels
+    (anti-aliased edges) take their nearest palette colour, found once per
+    colour and kept in a lookup table.
+    """
+
+    _UNSET = 0xFFFF
+
+    def __init__(self, path: Path, fps: float, samples: list[np.ndarray]) -> None:
         self.path, self.fps = path, fps
         self.frames: list[Any] = []
-        self.palette: Any = None
+        packed = np.concatenate([_pack(s).ravel() for s in samples])
+        colours, counts = np.unique(packed, return_counts=True)
+        top = colours[np.argsort(counts, kind="stable")[::-1][:256]]
+        self.pal = np.stack([top & 255, (top >> 8) & 255, (top >> 16) & 255], axis=-1).astype(
+            np.int32
+        )
+        self.lut = np.full(1 << 24, self._UNSET, dtype=np.uint16)
+        self.lut[top] = np.arange(len(top), dtype=np.uint16)
+        flat = np.concatenate([self.pal, np.zeros((256 - len(self.pal), 3), dtype=np.int32)])
+        self.palette_bytes = flat.astype(np.uint8).ravel().tolist()
 
     def add(self, rgba: np.ndarray) -> None:
         from PIL import Image
 
-        im = Image.fromarray(rgba).convert("RGB")
-        if self.palette is None:
-            # The first frame holds every colour in use (the legend shows all modes).
-            self.palette = im.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
-        self.frames.append(im.quantize(palette=self.palette, dither=Image.Dither.NONE))
+        h, w = rgba.shape[:2]
+        packed = _pack(rgba).ravel()
+        out = self.lut[packed]
+        miss = out == self._UNSET
+        if miss.any():
+            u = np.unique(packed[miss])
+            uc = np.stack([u & 255, (u >> 8) & 255, (u >> 16) & 255], axis=-1).astype(np.int32)
+            d2 = ((uc[:, None, :] - self.pal[None, :, :]) ** 2).sum(axis=-1)
+            self.lut[u] = np.argmin(d2, axis=1).astype(np.uint16)
+            out = self.lut[packed]
+        im = Image.frombytes("P", (w, h), out.astype(np.uint8).tobytes())
+        im.putpalette(self.palette_bytes)
+        self.frames.append(im)
 
     def close(self) -> None:
         if not self.frames:
@@ -333,7 +363,7 @@ class _Scene:
         seen = self.ev_t <= tk + 1e-9
         self.col_sc.set_offsets(self.ev_xy[seen & self.is_col])
         self.sw_sc.set_offsets(self.ev_xy[seen & self.is_sw])
-        self.clock.set_text(f"t = {tk:6.2f} s")
+        self.clock.set_text(f"t = {tk:.2f} s")
         self.status.set_text("\n".join(status_lines(r, k)))
 
         self.canvas.restore_region(self.background)
@@ -404,9 +434,12 @@ def animate(
     path.parent.mkdir(parents=True, exist_ok=True)
     scene = _Scene(r, dpi, width)
     total = len(frames)
-    sink: _GifSink | _Mp4Sink = (
-        _GifSink(path, fps) if kind == "gif" else _Mp4Sink(path, fps, scene.size)
-    )
+    sink: _GifSink | _Mp4Sink
+    if kind == "gif":
+        picks = sorted({int(frames[0]), int(frames[len(frames) // 2]), int(frames[-1])})
+        sink = _GifSink(path, fps, [scene.frame(k) for k in picks])
+    else:
+        sink = _Mp4Sink(path, fps, scene.size)
 
     def render(tick: Callable[[int], None] | None) -> None:
         for n, k in enumerate(frames):

@@ -134,10 +134,11 @@ class SwitchParams:
         A robot stays at least this long in a mode before it may switch again
         (no chattering) [s].
     hysteresis : float
-        A case (or the baseline's l-l phase) may end only once its robots are
-        farther apart than ``2(D + d) + hysteresis`` [m]. Without it a
-        follower that leaves l-l control right at ``2(D + d)`` is pulled back
-        in by VR tracking at once.
+        ``proposed`` only: a case may end while VR tracking would bring the
+        robots closer only if they are farther apart than
+        ``2(D + d) + hysteresis``; otherwise the VR command must open the
+        distance. Without this a follower that leaves l-l control right at
+        ``2(D + d)`` is pulled straight back in [m].
     exit_tol : float
         Cases 1, 2 and 4 end once both l-l lengths are within this of their
         targets (the follower reached P_x) and the collision is cleared [m].

@@ -57,7 +57,7 @@ ROBOT_COLORS = ("#222222", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b"
 
 #: Colour of each mode (used for robot discs in animations and l-l shading).
 MODE_COLORS = {
-    "REF": "#7f7f7f",
+    "REF": "#c7c7c7",
     "VR": "#9ecae1",
     "LL-case1": "#fdae6b",
     "LL-case2": "#a1d99b",
@@ -541,6 +541,14 @@ def trajectories(
             handles.append(Line2D([], [], ls=(0, (4, 3)), color="0.3", lw=0.8,
                                   label="safety circle (D + d)"))
 
+    # Limits: paths and circles, plus room above for the time labels.
+    reach = (D or 0.0) + (d or 0.0) + 1.0
+    pts = xy.reshape(-1, 2)
+    if place is not None and N > 1:
+        pts = np.concatenate([pts, place[-1, 1:]])
+    lo, hi = np.nanmin(pts, axis=0) - reach, np.nanmax(pts, axis=0) + reach
+    hi[1] += 3.0 if idx else 0.0
+    ax.update_datalim([lo, hi])
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.set_xlabel("x [m]")

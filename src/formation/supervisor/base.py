@@ -136,6 +136,8 @@ class Geometry:
     rho : (B, N, N) distances (eq. 7)
     thr : (B, 1) collision threshold ``2(D + d)``
     vrr, vrr_vel : (B, N, 2) each follower's VRR and its velocity
+    u_vr : (B, N, 2) the VR-tracking input of every follower (row 0: the
+        reference's own input)
     """
 
     q: Array
@@ -145,6 +147,7 @@ class Geometry:
     thr: Array
     vrr: Array
     vrr_vel: Array
+    u_vr: Array
 
     @staticmethod
     def of(q: Array, state: SupervisorState, plant: Plant) -> Geometry:
@@ -154,6 +157,11 @@ class Geometry:
         vel[:, 0] = plant.reference_velocity(q_ref)
         vrr = vrr_point(q_ref[:, None, :], plant.offset)
         vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset)
+        u_vr = np.empty(q.shape[:2] + (2,))
+        u_vr[:, 0] = plant.u_ref
+        u_vr[:, 1:] = vr_tracking(
+            q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :]
+        )
         return Geometry(
             q=q,
             p=q[..., :2],
@@ -162,6 +170,7 @@ class Geometry:
             thr=plant.safety[:, None],
             vrr=vrr,
             vrr_vel=vrr_vel,
+            u_vr=u_vr,
         )
 
     def conflicts(self) -> tuple[Array, Array, Array]:
@@ -186,6 +195,18 @@ class Geometry:
         nearest = np.argmin(masked, axis=-1)
         any_follower = hit.any(axis=-1)
         return with_ref, any_follower, np.where(any_follower, nearest, -1)
+
+
+    def opening_speed(self, u: Array, other: Array) -> Array:
+        """``d rho_i,other / dt`` if each robot ``i`` applied input ``u[:, i]``, shape (B, N).
+
+        The other robot moves with its current velocity. Positive: moving apart.
+        """
+        p_o = gather(self.p, other)
+        d = self.p - p_o
+        n = d / np.maximum(np.hypot(d[..., 0], d[..., 1]), 1e-12)[..., None]
+        vel_i = u[..., 0:1] * heading(self.q[..., 2])
+        return np.sum(n * (vel_i - gather(self.vel, other)), axis=-1)
 
 
 def gather(x: Array, index: Array) -> Array:
@@ -237,21 +258,13 @@ def commands(
     """Inputs of all robots: reference input, VR tracking or l-l by ``state.mode``.
 
     ``p1``, ``v1``, ``p2``, ``v2`` (B, N, 2) are the leader points and
-    velocities of robots under l-l control (ignored elsewhere).
+    velocities of robots under l-l control (ignored elsewhere). Actuator
+    limits are applied to the followers.
     """
     q = g.q
     qf = q[:, 1:]
-    u_vr = vr_tracking(
-        qf,
-        plant.offset[:, 1:],
-        g.p[:, 0:1],
-        g.vel[:, 0:1],
-        plant.k_vr[:, None, :],
-    )
     ll_rows = state.mode[:, 1:] >= CASE1
-    u = np.empty(q.shape[:2] + (2,))
-    u[:, 0] = plant.u_ref
-    u[:, 1:] = u_vr
+    u = g.u_vr.copy()
     if ll_rows.any():
         u_ll = ll_control(
             qf,
@@ -265,7 +278,7 @@ def commands(
             plant.k_ll[:, None, :],
             plant.ll,
         )
-        u[:, 1:] = np.where(ll_rows[..., None], u_ll, u_vr)
+        u[:, 1:] = np.where(ll_rows[..., None], u_ll, u[:, 1:])
     # Actuator limits (followers only; the reference's motion is given).
     u[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
     u[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])

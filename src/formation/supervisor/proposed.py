@@ -28,10 +28,13 @@ explained in ``docs/supervisors.md``):
   nearest one; a case keeps running while the conflicts it handles are the
   only ones, and is pre-empted when a conflict it does not handle appears
   (case 2 also yields to case 3 about the same follower);
-* cases 1, 2 and 4 end when their robots are clear (``rho > 2(D + d) +
-  hysteresis``) and both lengths are within ``exit_tol`` of their targets (or
-  after ``max_dwell``); case 3 ends, as the paper says, when follower j is
-  clear and the follower is on its target's side of line (j, R);
+* cases 1, 2 and 4 end when their robots are clear (``rho > 2(D + d)``,
+  eq. 8), both lengths are within ``exit_tol`` of their targets (the
+  follower reached P_x) and VR tracking would not bring it straight back
+  (it opens the distance, or the robots are ``hysteresis`` farther apart
+  than ``2(D + d)``); after ``max_dwell`` being clear is enough. Case 3 ends,
+  as the paper says, when follower j is clear and the follower is on its
+  target's side of line (j, R), with the same VR-tracking check;
 * no switch within ``min_dwell`` of the last one;
 * target circles that do not cross at two points are made to
   (:func:`formation.supervisor.base.feasible_lengths`).
@@ -135,15 +138,26 @@ class Proposed:
         p1, _, p2, _ = leader_points(g, state, *self._px(g, other, state.side, plant))
         l1, l2 = ll_lengths(q, plant.D[:, None], p1, p2)
         reached = (np.abs(l1 - state.l1d) < sw.exit_tol) & (np.abs(l2 - state.l2d) < sw.exit_tol)
-        reached |= t - state.t_switch >= sw.max_dwell
+        timed_out = t - state.t_switch >= sw.max_dwell
+        rho_ir = g.rho[:, :, 0]
         rho_io = np.take_along_axis(g.rho, np.clip(other, 0, None)[..., None], axis=2)[..., 0]
-        clear_r = g.rho[:, :, 0] > thr + sw.hysteresis
-        clear_o = rho_io > thr + sw.hysteresis
+        # Clear (eq. 8), and VR tracking would not bring the robots straight back
+        # together: it opens the distance, or they are hysteresis farther apart.
+        far = thr + sw.hysteresis
+        ok_r = (rho_ir > thr) & ((rho_ir > far) | (g.opening_speed(g.u_vr, np.zeros_like(other)) >= 0))
+        ok_o = (rho_io > thr) & ((rho_io > far) | (g.opening_speed(g.u_vr, other) >= 0))
+        clear_r = rho_ir > thr
+        clear_o = rho_io > thr
         p_o = gather(g.p, other)
         same_side = side_of_line(p_o, p_r, g.vrr) * side_of_line(p_o, p_r, g.p) > 0
         can_end = np.select(
             [mode == CASE1, mode == CASE2, mode == CASE3, mode == CASE4],
-            [clear_r & reached, clear_o & reached, clear_o & same_side, clear_r & clear_o & reached],
+            [
+                clear_r & ((ok_r & reached) | timed_out),
+                clear_o & ((ok_o & reached) | timed_out),
+                clear_o & same_side & (ok_o | timed_out),
+                clear_r & clear_o & ((ok_r & ok_o & reached) | timed_out),
+            ],
             False,
         )
 

@@ -1,0 +1,148 @@
+"""Simulator, supervisors and the paper's Section 5 run."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import formation as fm
+from formation.kinematics import step, vrr_point
+from formation.sampling import random_starts
+from formation.sim import simulate_batch
+from formation.supervisor import MODE_NAMES
+
+
+def switch_events(res: fm.Result, robot: str | None = None) -> list[dict]:
+    return [
+        e for e in res.events
+        if e["event"] != "collision" and (robot is None or e["robot"] == robot)
+    ]
+
+
+# -- the paper ---------------------------------------------------------------
+
+
+def test_vr_only_runs_f2_into_f1(paper_runs):
+    """The problem the paper starts from: VR tracking alone lets F2 hit F1."""
+    s = paper_runs["vr-only"].summary
+    assert s["contact"] is True
+    assert s["min_distance"]["F1-F2"] < 2 * 3.0
+    assert s["switches"] == 0
+
+
+def test_proposed_reproduces_section5(paper_runs):
+    """No contact, both followers in place, F2's first switch is the rear route."""
+    res = paper_runs["proposed"]
+    s = res.summary
+    assert s["contact"] is False
+    assert all(err < 0.5 for err in s["formation_error_final"].values())
+    sw = switch_events(res, "F2")
+    assert sw[0]["event"] == "switch-to-ll" and sw[0]["case"] == 3
+    assert sw[0]["leader1"] == "F1" and sw[0]["leader2"] == "Px-F2"
+    # The narrative: case 3, back to VR, case 2, back to VR, case 1, back to VR.
+    cases = [e["case"] for e in sw if e["event"] == "switch-to-ll"]
+    assert cases == [3, 2, 1]
+    case1 = next(e for e in sw if e["case"] == 1)
+    assert 12.0 < case1["t"] < 16.0 and abs(case1["x"] - 130) < 5
+    # F1 (highest priority) never changes its law because of F2.
+    assert not switch_events(res, "F1")
+
+
+def test_baseline_repeats_collisions_on_paper(paper_runs):
+    """The J-M scheme meets F1 again and again (the paper's second weakness)."""
+    s = paper_runs["baseline"].summary
+    assert s["switches"] > 3 * paper_runs["proposed"].summary["switches"]
+    assert s["formation_error_final"]["F2"] > 0.5
+
+
+# -- conformance: every supervisor on every built-in scenario ----------------
+
+
+@pytest.mark.parametrize("name", fm.supervisor_names())
+def test_supervisor_conformance(paper_runs, name):
+    res = paper_runs[name]
+    S, N = res.mode.shape
+    assert res.q.shape == (S, N, 3) and res.u.shape == (S, N, 2) and res.t.shape == (S,)
+    assert np.isfinite(res.q).all() and np.isfinite(res.u).all()
+    # The reference is never steered by a supervisor: it follows the closed form.
+    q_ref = step(res.q[0, 0], np.array([2.5, 0.0]), res.t)
+    np.testing.assert_allclose(res.q[:, 0], q_ref, atol=1e-8)
+    assert (res.mode[:, 0] == MODE_NAMES.index("REF")).all()
+    # Every event row is well formed and every mode change is logged.
+    kinds = {"collision", "switch-to-ll", "switch-to-vr"}
+    for e in res.events:
+        assert e["event"] in kinds and e["robot"] in res.names
+        if e["event"] == "switch-to-ll":
+            assert e["leader1"] and e["leader2"] and e["l13d"] > 0 and e["l23d"] > 0
+    changes = int((np.diff(res.mode, axis=0) != 0).sum())
+    assert changes == len(switch_events(res)) == res.summary["switches"]
+    # No robot switches twice within 0.2 s.
+    for robot in res.names:
+        t = [e["t"] for e in switch_events(res, robot)]
+        assert all(b - a >= 0.2 - 1e-9 for a, b in zip(t, t[1:], strict=False))
+
+
+def test_result_frame_and_errors(paper_runs):
+    res = paper_runs["proposed"]
+    df = res.to_frame()
+    assert list(df.columns) == ["t", "robot", "x", "y", "theta", "v", "omega", "mode"]
+    assert len(df) == res.q.shape[0] * 3
+    assert set(df["mode"]) <= set(MODE_NAMES)
+    err = res.formation_error()
+    place = vrr_point(res.q[-1, 0], res.offset[2])
+    assert err[-1, 2] == pytest.approx(np.hypot(*(res.q[-1, 2, :2] - place)))
+    assert res.summary["formation_error_final"]["F2"] == pytest.approx(err[-1, 2], abs=1e-9)
+
+
+def test_time_to_formation_is_consistent(paper_runs):
+    res = paper_runs["proposed"]
+    err = res.formation_error()[:, 2]
+    ttf = res.summary["time_to_formation"]["F2"]
+    after = res.t >= ttf
+    assert (err[after] < 0.5).all()
+    assert err[res.t < ttf].max() >= 0.5
+
+
+# -- determinism and batching ------------------------------------------------
+
+
+def test_same_inputs_same_run(paper):
+    a = fm.simulate(paper, "proposed", duration=8.0)
+    b = fm.simulate(paper, "proposed", duration=8.0)
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.u, b.u)
+    assert a.events == b.events and a.summary == b.summary
+
+
+@pytest.mark.parametrize("name", fm.supervisor_names())
+def test_batched_equals_one_by_one(paper, name):
+    base = dataclasses.replace(paper, sim=fm.SimParams(duration=10.0, dt=0.01))
+    plant = random_starts(base, 5, np.random.default_rng(7))
+    # vary gains per scenario too
+    plant = dataclasses.replace(plant, k_vr=plant.k_vr * np.linspace(1, 3, 5)[:, None])
+    batch = simulate_batch(plant, name, record=True)
+    for b in range(plant.B):
+        one = simulate_batch(plant.take(b), name, record=True)
+        np.testing.assert_allclose(batch.q[:, b], one.q[:, 0], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(batch.mode[:, b], one.mode[:, 0])
+        assert batch.events.rows(b, plant.names) == one.events.rows(0, plant.names)
+
+
+# -- robustness of the proposed supervisor ------------------------------------
+
+
+def test_proposed_random_starts_finite_and_no_stall(paper):
+    """Random three-robot starts: states stay finite and no follower stalls in l-l."""
+    base = dataclasses.replace(
+        paper, gains=fm.Gains(), sim=fm.SimParams(duration=40.0, dt=0.02)
+    )
+    plant = random_starts(base, 64, np.random.default_rng(2026))
+    br = simulate_batch(plant, "proposed", record=True)
+    assert np.isfinite(br.q).all() and np.isfinite(br.u).all()
+    in_ll = br.mode[:, :, 1:] >= MODE_NAMES.index("LL-case1")
+    # Never stuck under l-l control: every follower is under VR tracking at the end ...
+    assert not in_ll[-1].any()
+    # ... and the great majority reach their places.
+    reached = (br.tally.final_error[:, 1:] < 0.5).all(axis=1)
+    assert reached.mean() > 0.9
