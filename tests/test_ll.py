@@ -468,7 +468,7 @@ def test_ll_sweep_through_singular_line_is_bounded(
     lo, hi = tau[0], tau[int(np.argmin(np.abs(s12)))]
     assert abs(_sin_gamma12(pose_at(lo), D, SING_P1, SING_P2)) > params.sing_threshold
     assert abs(_sin_gamma12(pose_at(hi), D, SING_P1, SING_P2)) < params.sing_threshold
-    for _ in range(60):
+    while hi - lo > 1e-9:  # stop 3e-9 m apart: distinct points, branch not decided by rounding
         mid = 0.5 * (lo + hi)
         if abs(_sin_gamma12(pose_at(mid), D, SING_P1, SING_P2)) > params.sing_threshold:
             lo = mid

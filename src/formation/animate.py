@@ -252,9 +252,11 @@ class _Scene:
         W, H = wpx / dpi, hpx / dpi
         ax = fig.add_axes((left / W, (H - top - ah) / H, aw / W, ah / H))
         self.ax = ax
-        ax.set_xlim(xmin, xmax)
-        ax.set_ylim(ymin, ymax)
-        ax.set_aspect("equal", adjustable="datalim")
+        # Equal scales: widen the tighter range so that metres per inch agree.
+        scale = max((xmax - xmin) / aw, (ymax - ymin) / ah)
+        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+        ax.set_xlim(cx - 0.5 * scale * aw, cx + 0.5 * scale * aw)
+        ax.set_ylim(cy - 0.5 * scale * ah, cy + 0.5 * scale * ah)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.grid(True, lw=0.4, alpha=0.4)

@@ -207,7 +207,7 @@ def as_run(run: Any) -> RunData:
 
 
 def _clean(value: Any) -> Any:
-    """CSV cell -> Python value: NaN -> None, integral floats of ``case`` kept as float."""
+    """CSV cell -> plain Python value (NaN -> None, NumPy scalars -> Python scalars)."""
     if value is None:
         return None
     if isinstance(value, float) and math.isnan(value):
@@ -246,11 +246,15 @@ def _robot_params(summary: dict[str, Any], folder: Path) -> tuple[Any, Any, Any]
     if (D is None or d is None or offsets is None) and (folder / "scenario.toml").exists():
         from formation.scenario import load_scenario
 
-        sc = load_scenario(folder / "scenario.toml")
-        D = sc.robot.D if D is None else D
-        d = sc.robot.d if d is None else d
-        if offsets is None:
-            offsets = {f.name: list(f.offset) for f in sc.followers}
+        try:
+            sc = load_scenario(folder / "scenario.toml")
+        except Exception as err:  # a broken copy must not stop the figures
+            warnings.warn(f"{folder / 'scenario.toml'}: not used ({err})", stacklevel=3)
+        else:
+            D = sc.robot.D if D is None else D
+            d = sc.robot.d if d is None else d
+            if offsets is None:
+                offsets = {f.name: list(f.offset) for f in sc.followers}
     return D, d, offsets
 
 
@@ -274,7 +278,8 @@ def load_run(folder: str | Path) -> RunData:
     FileNotFoundError
         If the folder or its ``trajectory.csv`` is missing.
     ValueError
-        If ``trajectory.csv`` lacks columns or robots have different time grids.
+        If ``trajectory.csv`` lacks columns, has no rows, or robots have
+        different time grids.
     """
     import pandas as pd
 
@@ -289,6 +294,8 @@ def load_run(folder: str | Path) -> RunData:
         raise ValueError(
             f"{traj}: missing column(s) {', '.join(missing)}; expected header {','.join(need)}"
         )
+    if df.empty:
+        raise ValueError(f"{traj}: no samples (only a header)")
     summary: dict[str, Any] = {}
     if (folder / SUMMARY_FILE).exists():
         summary = json.loads((folder / SUMMARY_FILE).read_text(encoding="utf-8"))
