@@ -58,8 +58,8 @@ def main() -> None:
         f"{args.trials} random starts, seed {args.seed}, gains {args.gains} "
         f"(vr={list(base.gains.vr)}, ll={list(base.gains.ll)}), {duration:g} s at dt={args.dt:g}"
     )
-    print(f"| supervisor | contact rate [95% CI] | reach formation | median time to formation [s] "
-          f"| mean switches | wall [s] |")
+    print("| supervisor | contact rate [95% CI] | reach formation | median time to formation [s] "
+          "| mean switches | wall [s] |")
     print("|---|---|---|---|---|---|")
     iu = np.triu_indices(plant.N, 1)
     for sup in ("vr-only", "baseline", "proposed"):

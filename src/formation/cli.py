@@ -32,19 +32,20 @@ app = typer.Typer(
 )
 
 
-class BadInput(Exception):
+class BadInputError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
 def _supervisor(name: str | None) -> str | None:
     if name is not None and name not in supervisor_names():
-        raise BadInput(f"--supervisor: unknown supervisor {name!r}; expected one of {', '.join(supervisor_names())}")
+        known = ", ".join(supervisor_names())
+        raise BadInputError(f"--supervisor: unknown supervisor {name!r}; expected one of {known}")
     return name
 
 
 def _positive(opt: str, x: float | None) -> float | None:
     if x is not None and not (x > 0 and x < float("inf")):
-        raise BadInput(f"{opt}: expected a finite number > 0, got {x}")
+        raise BadInputError(f"{opt}: expected a finite number > 0, got {x}")
     return x
 
 
@@ -116,10 +117,10 @@ def scenarios() -> None:
 
 def _run_dir(path: Path) -> Path:
     if not path.is_dir():
-        raise BadInput(f"{path}: not a folder of a saved run")
+        raise BadInputError(f"{path}: not a folder of a saved run")
     for f in ("trajectory.csv", "events.csv", "summary.json"):
         if not (path / f).is_file():
-            raise BadInput(f"{path}: missing {f}; expected the output folder of 'formation run'")
+            raise BadInputError(f"{path}: missing {f}; expected the output folder of 'formation run'")
     return path
 
 
@@ -154,15 +155,15 @@ def animate(
     from formation.animate import animate as render
 
     if fps < 1 or max_frames < 2:
-        raise BadInput("--fps must be >= 1 and --max-frames >= 2")
+        raise BadInputError("--fps must be >= 1 and --max-frames >= 2")
     run_data = plotting.load_run(_run_dir(run_dir))
     target = out if out is not None else run_dir / "animation.gif"
     if target.suffix.lower() not in (".gif", ".mp4"):
-        raise BadInput(f"--out: {target}: expected a .gif or .mp4 file")
+        raise BadInputError(f"--out: {target}: expected a .gif or .mp4 file")
     try:
         render(run_data, target, fps=fps, max_frames=max_frames, progress=progress)
     except ValueError as err:
-        raise BadInput(str(err)) from None
+        raise BadInputError(str(err)) from None
     typer.echo(str(target))
 
 
@@ -176,7 +177,7 @@ def main(argv: list[str] | None = None) -> None:
     debug = os.environ.get("FORMATION_DEBUG") == "1"
     try:
         app(args=argv, standalone_mode=False)
-    except (ScenarioError, BadInput, OutputError) as err:
+    except (ScenarioError, BadInputError, OutputError) as err:
         _fail(2, str(err))
     except _click.exceptions.UsageError as err:
         _fail(2, f"{err.format_message()} (see 'formation --help')")

@@ -18,7 +18,7 @@ from formation.kinematics import Array
 NDArrayBool = NDArray[np.bool_]
 NDArrayInt = NDArray[np.intp]
 
-__all__ = ["pairwise_distances", "collision_matrix", "crossings", "pair_indices"]
+__all__ = ["collision_matrix", "crossings", "pair_indices", "pairwise_distances"]
 
 
 def pairwise_distances(p: ArrayLike) -> Array:

@@ -29,12 +29,12 @@ import numpy as np
 from formation.scenario import Scenario
 
 __all__ = [
-    "TRAJECTORY_COLUMNS",
     "EVENT_COLUMNS",
+    "TRAJECTORY_COLUMNS",
     "OutputError",
-    "write_run",
     "atomic_folder",
     "scenario_to_toml",
+    "write_run",
 ]
 
 TRAJECTORY_COLUMNS = ("t", "robot", "x", "y", "theta", "v", "omega", "mode")

@@ -23,21 +23,21 @@ from numpy.typing import ArrayLike, NDArray
 Array = NDArray[np.float64]
 
 __all__ = [
+    "front_point",
+    "front_velocity",
     "heading",
     "normal",
     "rot90",
-    "unicycle_rhs",
+    "side_of_line",
     "step",
-    "vr_point",
-    "vr_velocity",
+    "unicycle_rhs",
     "vr_input_matrix",
     "vr_inverse",
+    "vr_point",
+    "vr_velocity",
     "vrr_point",
     "vrr_velocity",
-    "front_point",
-    "front_velocity",
     "wrap_angle",
-    "side_of_line",
 ]
 
 

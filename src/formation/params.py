@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["RobotParams", "SimParams", "Gains", "LLParams", "SwitchParams"]
+__all__ = ["Gains", "LLParams", "RobotParams", "SimParams", "SwitchParams"]
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ class SimParams:
     @property
     def steps(self) -> int:
         """Number of integration steps, ``round(duration / dt)``."""
-        return int(round(self.duration / self.dt))
+        return round(self.duration / self.dt)
 
 
 @dataclass(frozen=True)

@@ -23,14 +23,14 @@ from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchPara
 from formation.plant import Plant
 
 __all__ = [
-    "ScenarioError",
-    "ReferenceSpec",
+    "MAX_SAMPLES",
     "FollowerSpec",
+    "ReferenceSpec",
     "Scenario",
+    "ScenarioError",
+    "builtin_scenarios",
     "load_scenario",
     "parse_scenario",
-    "builtin_scenarios",
-    "MAX_SAMPLES",
 ]
 
 #: Largest number of saved robot samples (saved steps x robots) a run may hold.

@@ -26,10 +26,10 @@ from formation.supervisor import MODE_NAMES, SupervisorState, get_supervisor
 from formation.supervisor.base import CASE1, CASE4, Supervisor, leader_label
 
 __all__ = [
-    "SimulationError",
+    "BatchResult",
     "EventLog",
     "Result",
-    "BatchResult",
+    "SimulationError",
     "detect_events",
     "simulate",
     "simulate_batch",
@@ -128,8 +128,10 @@ def detect_events(
     """
     guard = rho - thr[..., None]
     hit = crossings(guard_prev, guard)
-    hit &= np.triu(np.ones(hit.shape[-2:], dtype=bool), k=1)[None]  # i < j, once per pair
     switched = new.mode != old.mode
+    if not (hit.any() or switched.any()):
+        return {}, guard, switched
+    hit &= np.triu(np.ones(hit.shape[-2:], dtype=bool), k=1)[None]  # i < j, once per pair
     cb, ci, cj = np.nonzero(hit)
     sb, sr = np.nonzero(switched)
     to_ll = new.mode[sb, sr] >= CASE1
@@ -223,7 +225,7 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
         u, new_state = sup.step(t, q, state, plant)
         _check_finite(t, q, u, new_state, plant)
         rows, guard, switched = detect_events(t, q, rho, thr, guard, state, new_state)
-        if len(rows["t"]):
+        if rows:
             log.extend(rows)
         state = new_state
         if record and (k % plant.save_every == 0 or k == plant.steps):
@@ -315,7 +317,7 @@ class Result:
 
         from formation.io import EVENT_COLUMNS
 
-        return pd.DataFrame(self.events, columns=list(EVENT_COLUMNS) + ["mode"])
+        return pd.DataFrame(self.events, columns=[*list(EVENT_COLUMNS), "mode"])
 
     def plot(self, kind: str = "trajectories", ax=None):
         """Draw ``"trajectories"`` (Figure 10) or ``"distances"`` (Figure 11).

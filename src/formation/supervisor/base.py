@@ -29,24 +29,24 @@ from formation.kinematics import Array, heading, vrr_point, vrr_velocity
 from formation.plant import Plant
 
 __all__ = [
-    "MODE_NAMES",
-    "REF",
-    "VR",
+    "BASELINE",
     "CASE1",
     "CASE2",
     "CASE3",
     "CASE4",
-    "BASELINE",
+    "MODE_NAMES",
     "NO_LEADER",
-    "VRR_LEADER",
     "PX_LEADER",
-    "SupervisorState",
-    "Supervisor",
+    "REF",
+    "VR",
+    "VRR_LEADER",
     "Geometry",
-    "register",
+    "Supervisor",
+    "SupervisorState",
     "get_supervisor",
-    "supervisor_names",
     "leader_label",
+    "register",
+    "supervisor_names",
 ]
 
 # Mode codes; MODE_NAMES[code] is what trajectory.csv shows.
@@ -157,7 +157,7 @@ class Geometry:
         vel[:, 0] = plant.reference_velocity(q_ref)
         vrr = vrr_point(q_ref[:, None, :], plant.offset)
         vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset)
-        u_vr = np.empty(q.shape[:2] + (2,))
+        u_vr = np.empty((*q.shape[:2], 2))
         u_vr[:, 0] = plant.u_ref
         u_vr[:, 1:] = vr_tracking(
             q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :]
@@ -185,7 +185,7 @@ class Geometry:
         nearest : int (B, N)
             The nearest such follower (``-1`` if none).
         """
-        B, N = self.p.shape[:2]
+        _B, N = self.p.shape[:2]
         idx = np.arange(N)
         higher = (idx[None, :] < idx[:, None]) & (idx[None, :] >= 1)  # j < i, j a follower
         hit = (self.rho <= self.thr[..., None]) & higher[None]
@@ -210,11 +210,18 @@ class Geometry:
 
 
 def gather(x: Array, index: Array) -> Array:
-    """``x[b, index[b, i]]`` for ``x`` of shape (B, N, ...) and ``index`` (B, N)."""
-    idx = np.clip(index, 0, x.shape[1] - 1)
-    extra = x.ndim - 2
-    idx = idx.reshape(idx.shape + (1,) * extra)
-    return np.take_along_axis(x, idx, axis=1)
+    """``x[b, index[b, i]]`` for ``x`` of shape (B, N, ...) and ``index`` (B, N).
+
+    Negative indices (no robot) read row 0; callers mask those entries.
+    """
+    rows = np.arange(x.shape[0])[:, None]
+    return x[rows, np.maximum(index, 0)]
+
+
+def pair_values(m: Array, index: Array) -> Array:
+    """``m[b, i, index[b, i]]`` for a pair matrix ``m`` (B, N, N), e.g. distances."""
+    B, N = index.shape
+    return m[np.arange(B)[:, None], np.arange(N)[None, :], np.maximum(index, 0)]
 
 
 def feasible_lengths(s: Array, l1: Array, l2: Array, margin: float) -> Array:

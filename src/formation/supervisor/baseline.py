@@ -35,6 +35,7 @@ from formation.supervisor.base import (
     feasible_lengths,
     gather,
     leader_points,
+    pair_values,
     register,
 )
 
@@ -128,7 +129,7 @@ class Baseline:
         mode, other = state.mode, state.other
         dwell_ok = t - state.t_switch >= sw.min_dwell
         go_ll = any_f & dwell_ok & ((mode == VR) | ((mode == BASELINE) & (j != other)))
-        rho_io = np.take_along_axis(g.rho, np.clip(other, 0, None)[..., None], axis=2)[..., 0]
+        rho_io = pair_values(g.rho, other)
         go_vr = (mode == BASELINE) & ~go_ll & dwell_ok & (rho_io > g.thr)  # cleared, eq. 8
 
         new_mode = np.where(go_ll, BASELINE, np.where(go_vr, VR, mode))

@@ -8,12 +8,12 @@ chosen by case. ``Lc = 2(D + d) + D + delta`` is the l-l safety length.
 ====  ===========================================  ===================  ==========================
 case  when                                         leaders (1, 2)       target lengths
 ====  ===========================================  ===================  ==========================
-1     collision with the reference only            reference, own VRR   Lc, |sqrt(r^2+l^2) - Lc + delta| + delta (eq. 10)
-2     collision with follower j, rho_rj > 4(D+d),  j, own VRR           Lc, |rho_vrr,j - Lc + delta| + delta (eq. 11)
+1     collision with the reference only            reference, own VRR   Lc, |sqrt(r^2+l^2) - Lc + delta| + delta (10)
+2     collision with follower j, rho_rj > 4(D+d),  j, own VRR           Lc, |rho_vrr,j - Lc + delta| + delta (11)
       or target on the same side of line (j, R)
-3     collision with follower j, rho_rj <= 4(D+d)  j, P_x               Lc, delta (eq. 12)
+3     collision with follower j, rho_rj <= 4(D+d)  j, P_x               Lc, delta (12)
       and target on the far side of line (j, R)
-4     collision with the reference and follower j  reference, j         Lc, Lc (eq. 13)
+4     collision with the reference and follower j  reference, j         Lc, Lc (13)
 ====  ===========================================  ===================  ==========================
 
 P_x (case 3) lies on the circle of radius ``Lc`` around follower j, with
@@ -64,6 +64,7 @@ from formation.supervisor.base import (
     feasible_lengths,
     gather,
     leader_points,
+    pair_values,
     register,
 )
 
@@ -119,7 +120,7 @@ class Proposed:
         # --- what the follower is in collision with now (guards of eq. 9) ---
         with_ref, any_f, j = g.conflicts()
         p_j = gather(g.p, j)
-        rho_rj = np.take_along_axis(g.rho[:, :, 0], np.clip(j, 0, None), axis=1)
+        rho_rj = gather(g.rho[:, :, 0], j)
         far_side = side_of_line(p_j, p_r, g.vrr) * side_of_line(p_j, p_r, g.p) < 0
         rear = any_f & (rho_rj <= 2.0 * thr) & far_side
         desired = np.select(
@@ -140,7 +141,7 @@ class Proposed:
         reached = (np.abs(l1 - state.l1d) < sw.exit_tol) & (np.abs(l2 - state.l2d) < sw.exit_tol)
         timed_out = t - state.t_switch >= sw.max_dwell
         rho_ir = g.rho[:, :, 0]
-        rho_io = np.take_along_axis(g.rho, np.clip(other, 0, None)[..., None], axis=2)[..., 0]
+        rho_io = pair_values(g.rho, other)
         # Clear (eq. 8), and VR tracking would not bring the robots straight back
         # together: it opens the distance, or they are hysteresis farther apart.
         far = thr + sw.hysteresis
