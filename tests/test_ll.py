@@ -216,7 +216,7 @@ def ll_configs(draw: st.DrawFn) -> dict:
     theta = draw(_floats(-np.pi, np.pi))
     if draw(st.booleans()):
         tau = draw(st.one_of(_floats(-1.0, -0.1), _floats(0.1, 0.9), _floats(1.1, 2.0)))
-        off = draw(st.one_of(st.just(0.0), _floats(-1.5, 1.5)))
+        off = draw(st.one_of(st.just(0.0), _floats(-0.3, 0.3), _floats(-1.5, 1.5)))
         unit_n = np.array([-sep[1], sep[0]]) / np.hypot(*sep)
         pf = p1 + tau * sep + off * unit_n
     else:
@@ -468,7 +468,7 @@ def test_ll_sweep_through_singular_line_is_bounded(
     lo, hi = tau[0], tau[int(np.argmin(np.abs(s12)))]
     assert abs(_sin_gamma12(pose_at(lo), D, SING_P1, SING_P2)) > params.sing_threshold
     assert abs(_sin_gamma12(pose_at(hi), D, SING_P1, SING_P2)) < params.sing_threshold
-    while hi - lo > 1e-9:  # stop 3e-9 m apart: distinct points, branch not decided by rounding
+    while hi - lo > 1e-12:  # stop 3e-12 m apart: distinct points, branch not set by rounding
         mid = 0.5 * (lo + hi)
         if abs(_sin_gamma12(pose_at(mid), D, SING_P1, SING_P2)) > params.sing_threshold:
             lo = mid
@@ -476,7 +476,7 @@ def test_ll_sweep_through_singular_line_is_bounded(
             hi = mid
     u_out = ll_control(pose_at(lo), D, *args, params=params)  # exact branch
     u_in = ll_control(pose_at(hi), D, *args, params=params)  # damped branch
-    np.testing.assert_allclose(u_out, u_in, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(u_out, u_in, rtol=1e-6, atol=1e-9)
 
 
 @pytest.mark.parametrize("params", PARAM_SETS, ids=["default", "wide", "light-damping"])

@@ -503,15 +503,20 @@ def trajectories(
         handles.append(Line2D([], [], ls="none", marker="x", color="0.3", mew=1.6,
                               label="desired place (end)"))
 
-    # Events.
+    # Events. A robot that switches more than MAX_LABELS times (chattering)
+    # gets small markers and no labels, so the paths stay readable.
     index = {n: i for i, n in enumerate(r.names)}
     col = [e for e in r.events if e.get("event") == "collision"]
     to_ll = [e for e in r.events if e.get("event") == "switch-to-ll"]
     to_vr = [e for e in r.events if e.get("event") == "switch-to-vr"]
+    n_switch = {n: sum(e["robot"] == n for e in to_ll + to_vr) for n in r.names}
+
+    def sizes(evs: list[dict[str, Any]], big: float, small: float) -> list[float]:
+        return [big if n_switch.get(e["robot"], 0) <= MAX_LABELS else small for e in evs]
+
     if col:
-        ax.scatter([e["x"] for e in col], [e["y"] for e in col],
-                   s=70 if len(col) <= MAX_LABELS else 30, facecolors="none",
-                   edgecolors="#d62728", linewidths=1.4, zorder=8)
+        ax.scatter([e["x"] for e in col], [e["y"] for e in col], s=sizes(col, 70, 12),
+                   facecolors="none", edgecolors="#d62728", linewidths=1.2, zorder=8)
         handles.append(Line2D([], [], ls="none", marker="o", mfc="none", mec="#d62728",
                               mew=1.4, ms=8, label="collision detected"))
     for evs, marker, label, tag in (
@@ -521,16 +526,16 @@ def trajectories(
         if not evs:
             continue
         ec = [colors[index.get(e["robot"], 0)] for e in evs]
-        size = 30 if len(evs) <= MAX_LABELS else 12
         face = ec if tag is None else ["white"] * len(evs)
-        ax.scatter([e["x"] for e in evs], [e["y"] for e in evs], marker=marker, s=size,
-                   c=face, edgecolors="k" if tag is None else ec, linewidths=0.9, zorder=9)
+        ax.scatter([e["x"] for e in evs], [e["y"] for e in evs], marker=marker,
+                   s=sizes(evs, 30, 5), c=face, edgecolors="k" if tag is None else ec,
+                   linewidths=0.9 if tag is None else 0.7, zorder=9)
         handles.append(Line2D([], [], ls="none", marker=marker, mfc="0.5" if tag is None
                               else "white", mec="k" if tag is None else "0.3", ms=6, label=label))
     for name in r.names:
-        mine = [e for e in to_ll + to_vr if e["robot"] == name]
-        if len(mine) > MAX_LABELS:
+        if n_switch[name] > MAX_LABELS:
             continue
+        mine = [e for e in to_ll + to_vr if e["robot"] == name]
         for e in mine:
             if e["event"] == "switch-to-vr":
                 text = "VR"

@@ -81,7 +81,8 @@ class SupervisorState:
     leader1, leader2 : int array
         Leaders of the l-l law (robot index or ``VRR_LEADER`` / ``PX_LEADER``).
     other : int array
-        The higher-priority follower a case is about (``-1`` if none).
+        The robot a case is about: the higher-priority follower (cases 2-4,
+        baseline) or the reference (``0``, case 1); ``-1`` under VR tracking.
     side : float array
         Case 3: ``+1`` to revolve counter-clockwise, ``-1`` clockwise.
     t_switch : float array

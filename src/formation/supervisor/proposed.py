@@ -167,7 +167,7 @@ class Proposed:
         go_case = uncovered & dwell_ok
         go_vr = ~uncovered & can_end & dwell_ok
         new_mode = np.where(go_case, desired, np.where(go_vr, VR, mode))
-        new_other = np.where(go_case, np.where(desired == CASE1, -1, j), np.where(go_vr, -1, other))
+        new_other = np.where(go_case, np.where(desired == CASE1, 0, j), np.where(go_vr, -1, other))
         away = gather(g.p, new_other) - p_r  # from the reference through follower j
         ccw = np.sum(rot90(g.p - gather(g.p, new_other)) * away, axis=-1) >= 0
         entry_side = np.where(ccw, 1.0, -1.0)
