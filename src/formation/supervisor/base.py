@@ -219,6 +219,14 @@ def gather(x: Array, index: Array) -> Array:
     return x[rows, np.maximum(index, 0)]
 
 
+def select(conditions: list[Array], choices: list, default) -> Array:
+    """``np.select`` for a few conditions, without its broadcasting overhead (first match wins)."""
+    out = np.where(conditions[-1], choices[-1], default)
+    for cond, choice in zip(conditions[-2::-1], choices[-2::-1], strict=True):
+        out = np.where(cond, choice, out)
+    return out
+
+
 def pair_values(m: Array, index: Array) -> Array:
     """``m[b, i, index[b, i]]`` for a pair matrix ``m`` (B, N, N), e.g. distances."""
     B, N = index.shape

@@ -66,6 +66,7 @@ from formation.supervisor.base import (
     leader_points,
     pair_values,
     register,
+    select,
 )
 
 __all__ = ["Proposed", "rear_point"]
@@ -99,6 +100,10 @@ class Proposed:
         return SupervisorState.initial(plant)
 
     def _px(self, g: Geometry, other: Array, side: Array, plant: Plant) -> tuple[Array, Array]:
+        """P_x of case 3 and its velocity (zeros where no robot is in case 3)."""
+        if not side.any():
+            zero = np.zeros_like(g.p)
+            return zero, zero
         p_o = gather(g.p, other)
         px = rear_point(g.p, p_o, np.broadcast_to(plant.ll_clearance[:, None], side.shape), side)
         if plant.switch.px_velocity == "leader":
@@ -123,13 +128,13 @@ class Proposed:
         rho_rj = gather(g.rho[:, :, 0], j)
         far_side = side_of_line(p_j, p_r, g.vrr) * side_of_line(p_j, p_r, g.p) < 0
         rear = any_f & (rho_rj <= 2.0 * thr) & far_side
-        desired = np.select(
+        desired = select(
             [with_ref & any_f, with_ref, rear, any_f], [CASE4, CASE1, CASE3, CASE2], 0
         )
 
         # --- does the case in force handle every current conflict? ---
         new_f = any_f & (j != other)
-        uncovered = np.select(
+        uncovered = select(
             [mode == VR, mode == CASE1, mode == CASE2, mode == CASE3, mode == CASE4],
             [desired != 0, any_f, with_ref | new_f | (desired == CASE3), with_ref | new_f, new_f],
             False,
@@ -151,7 +156,7 @@ class Proposed:
         clear_o = rho_io > thr
         p_o = gather(g.p, other)
         same_side = side_of_line(p_o, p_r, g.vrr) * side_of_line(p_o, p_r, g.p) > 0
-        can_end = np.select(
+        can_end = select(
             [mode == CASE1, mode == CASE2, mode == CASE3, mode == CASE4],
             [
                 clear_r & ((ok_r & reached) | timed_out),
@@ -177,30 +182,30 @@ class Proposed:
         switched = go_case | go_vr
 
         # --- leaders and target lengths of the new mode ---
-        leader1 = np.select(
+        leader1 = select(
             [(new_mode == CASE1) | (new_mode == CASE4), (new_mode == CASE2) | (new_mode == CASE3)],
             [0, new_other],
             NO_LEADER,
         )
-        leader2 = np.select(
+        leader2 = select(
             [(new_mode == CASE1) | (new_mode == CASE2), new_mode == CASE3, new_mode == CASE4],
             [VRR_LEADER, PX_LEADER, new_other],
             NO_LEADER,
         )
         p_no = gather(g.p, new_other)
         base = Lc - delta  # 2(D + d) + D
-        l2_case = np.select(
+        l2_case = select(
             [new_mode == CASE1, new_mode == CASE2, new_mode == CASE3, new_mode == CASE4],
             [
                 np.abs(_dist(g.vrr, p_r) - base) + delta,  # eq. 10
                 np.abs(_dist(g.vrr, p_no) - base) + delta,  # eq. 11
-                np.broadcast_to(delta, new_mode.shape),  # eq. 12
-                np.broadcast_to(Lc, new_mode.shape),  # eq. 13
+                delta,  # eq. 12
+                Lc,  # eq. 13
             ],
             np.nan,
         )
         in_ll = new_mode >= CASE1
-        l1d = np.where(in_ll, np.broadcast_to(Lc, new_mode.shape), np.nan)
+        l1d = np.where(in_ll, Lc, np.nan)
         new_state = SupervisorState(
             mode=new_mode,
             leader1=leader1,
