@@ -215,8 +215,9 @@ def gather(x: Array, index: Array) -> Array:
 
     Negative indices (no robot) read row 0; callers mask those entries.
     """
-    rows = np.arange(x.shape[0])[:, None]
-    return x[rows, np.maximum(index, 0)]
+    B, N = index.shape
+    flat = (np.arange(0, B * x.shape[1], x.shape[1])[:, None] + np.maximum(index, 0)).ravel()
+    return np.take(x.reshape(B * x.shape[1], *x.shape[2:]), flat, axis=0).reshape(B, N, *x.shape[2:])
 
 
 def select(conditions: list[Array], choices: list, default) -> Array:
