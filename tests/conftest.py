@@ -4,9 +4,9 @@ import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-import pytest  # noqa: E402
+import pytest
 
-import formation as fm  # noqa: E402
+import formation as fm
 
 
 @pytest.fixture(scope="session")

@@ -129,6 +129,6 @@ def test_load_errors(tmp_path):
 
 
 def test_with_options_revalidates(paper):
-    with pytest.raises(fm.ScenarioError, match="sim.dt"):
+    with pytest.raises(fm.ScenarioError, match=r"sim\.dt"):
         paper.with_options(dt=-1.0)
     assert paper.with_options(duration=5.0).sim.steps == 500

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -81,7 +82,7 @@ def test_supervisor_conformance(paper_runs, name):
     # No robot switches twice within 0.2 s.
     for robot in res.names:
         t = [e["t"] for e in switch_events(res, robot)]
-        assert all(b - a >= 0.2 - 1e-9 for a, b in zip(t, t[1:], strict=False))
+        assert all(b - a >= 0.2 - 1e-9 for a, b in itertools.pairwise(t))
 
 
 def test_result_frame_and_errors(paper_runs):

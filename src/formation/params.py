@@ -121,6 +121,12 @@ class LLParams:
     damping: float = 0.1
     min_length: float = 1e-6
 
+    def __post_init__(self) -> None:
+        for name in ("sing_threshold", "damping", "min_length"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"{name}: expected a value > 0, got {value}")
+
 
 @dataclass(frozen=True)
 class SwitchParams:
