@@ -97,32 +97,36 @@ class Gains:
 class LLParams:
     """Handling of the l-l singularity ``sin(gamma_1 - gamma_2) = 0``.
 
-    The l-l law solves ``M x = b`` with ``x = (v, D omega)`` and
-    ``M = [[cos g1, sin g1], [cos g2, sin g2]]``. Away from the singular line
-    (``|sin(g1 - g2)| >= sing_threshold``) the exact solution is used. Closer
-    to it the solution is damped least squares,
-    ``x = (M^T M + lam^2 I)^-1 M^T b`` with
-    ``lam^2 = damping^2 (1 - (s / sing_threshold)^2)``, which is continuous at
-    the threshold, finite on the singular line and bounded by
-    ``|b| / (2 damping)`` there.
+    The l-l law solves two rows ``(cos g_k, sin g_k) . x = b_k`` for
+    ``x = (v, D omega)`` with leader 1 (the safety length) first:
+    ``x = b_1 m_1 + alpha t``. Away from the singular line
+    (``|sin(g1 - g2)| >= sing_threshold``) ``alpha`` is exact. Closer to it
+    ``alpha`` is damped with ``lam^2 = damping^2 (1 - (s / sing_threshold)^2)``
+    and a push of up to ``escape_speed`` moves the front point around leader 1
+    off the line. Continuous at the threshold, finite and bounded everywhere,
+    row 1 always exact (docs/control.md).
 
     Attributes
     ----------
     sing_threshold : float
         ``|sin(gamma_1 - gamma_2)|`` below which damping starts.
     damping : float
-        Largest damping ``lam`` (dimensionless, as ``M``).
+        Largest damping ``lam`` (dimensionless).
     min_length : float
         A leader closer than this to the front point is treated as lying
         straight ahead (its direction is undefined) [m].
+    escape_speed : float
+        Tangential speed of the front point around leader 1 that pushes it
+        off the singular line, full on the line [m/s].
     """
 
     sing_threshold: float = 0.1
     damping: float = 0.1
     min_length: float = 1e-6
+    escape_speed: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("sing_threshold", "damping", "min_length"):
+        for name in ("sing_threshold", "damping", "min_length", "escape_speed"):
             value = getattr(self, name)
             if not value > 0:
                 raise ValueError(f"{name}: expected a value > 0, got {value}")

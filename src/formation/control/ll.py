@@ -17,9 +17,11 @@ whose solution is eq. 6 inverted:
     omega = (b_1 cos g_2 - b_2 cos g_1) / (D sin(g_1 - g_2))
     v     = (b_2 sin g_1 - b_1 sin g_2) / sin(g_1 - g_2).
 
-The law is singular where ``p'`` and the two leaders are collinear. Near that
-line the 2x2 system is solved by damped least squares
-(:class:`formation.params.LLParams`): never NaN or Inf, never unbounded.
+The law is singular where ``p'`` and the two leaders are collinear. The
+system is solved with leader 1 (the safety length) first, and near that line
+the second row is damped and the front point is pushed off the line
+(:class:`formation.params.LLParams`): never NaN or Inf, never unbounded, and
+the safety length keeps its rate even on the line.
 """
 
 from __future__ import annotations
@@ -57,23 +59,35 @@ def ll_lengths(q: ArrayLike, D: ArrayLike, p1: ArrayLike, p2: ArrayLike) -> tupl
     return np.hypot(d1[..., 0], d1[..., 1]), np.hypot(d2[..., 0], d2[..., 1])
 
 
-def _solve2(m11, m12, m21, m22, b1, b2, params: LLParams) -> tuple[Array, Array]:
-    """Solve ``[[m11, m12], [m21, m22]] x = b`` for rows of unit norm, damped near singularity."""
-    det = m11 * m22 - m12 * m21  # = sin(g2 - g1) for unit rows
-    s = np.abs(det)
-    s0 = params.sing_threshold
-    lam2 = np.where(s < s0, params.damping**2 * (1.0 - (s / s0) ** 2), 0.0)
-    # Normal equations (M^T M + lam^2 I) x = M^T b, solved in closed form.
-    a11 = m11 * m11 + m21 * m21 + lam2
-    a12 = m11 * m12 + m21 * m22
-    a22 = m12 * m12 + m22 * m22 + lam2
-    r1 = m11 * b1 + m21 * b2
-    r2 = m12 * b1 + m22 * b2
-    den = a11 * a22 - a12 * a12  # = det^2 + lam2 (2 + lam2) > 0 whenever det != 0 or lam2 > 0
-    den = np.where(den > 1e-300, den, 1.0)
-    x1 = (a22 * r1 - a12 * r2) / den
-    x2 = (a11 * r2 - a12 * r1) / den
-    return x1, x2
+def _solve_prioritised(
+    c1: Array, s1: Array, c2: Array, s2: Array, b1: Array, b2: Array, l1: Array, l2: Array, params: LLParams
+) -> tuple[Array, Array]:
+    """Solve the l-l rows ``(c_k, s_k) . x = b_k`` for ``x = (v, D omega)``, leader 1 first.
+
+    Write ``x = b1 m1 + alpha t`` with ``m1 = (c1, s1)`` and ``t = (-s1, c1)``:
+    the first row (the safety length to leader 1) holds exactly for every
+    ``alpha``, and ``t`` moves the front point tangentially around leader 1.
+    The second row fixes ``alpha = (b1 c - b2) / sd`` with
+    ``sd = sin(g1 - g2)``, ``c = cos(g1 - g2)``: the exact inverse of eq. 6.
+
+    Near the singular line (``|sd| < sing_threshold``) ``alpha`` is damped,
+    ``alpha = (b1 c - b2) sd / (sd^2 + lam^2)``, and a push of up to
+    ``escape_speed`` along ``t`` in the direction that moves the front point
+    off the line is added, weighted by ``lam^2 / damping^2`` (1 on the line, 0
+    at the threshold), so the law never sits on the line.
+    """
+    sd = s1 * c2 - c1 * s2
+    c = c1 * c2 + s1 * s2
+    s0, lam_max = params.sing_threshold, params.damping
+    w = np.clip(1.0 - (sd / s0) ** 2, 0.0, None)  # lam^2 / damping^2
+    lam2 = lam_max**2 * w
+    den = sd * sd + lam2
+    alpha = (b1 * c - b2) * sd / np.where(den > 0, den, 1.0)
+    # d sd / d alpha = c / l1 - 1 / l2 on the line: push so that |sd| grows.
+    grows = np.where(c / np.maximum(l1, params.min_length) - 1.0 / np.maximum(l2, params.min_length) >= 0, 1.0, -1.0)
+    away = np.where(sd >= 0, 1.0, -1.0) * grows
+    alpha = alpha + params.escape_speed * w * away
+    return b1 * c1 - alpha * s1, b1 * s1 + alpha * c1
 
 
 def ll_control(
@@ -123,7 +137,7 @@ def ll_control(
     # Row k of M is (cos g_k, sin g_k) = (n_k . e, n_k . e_perp).
     c1, s1 = np.sum(n1 * e, axis=-1), np.sum(n1 * en, axis=-1)
     c2, s2 = np.sum(n2 * e, axis=-1), np.sum(n2 * en, axis=-1)
-    v, dw = _solve2(c1, s1, c2, s2, b1, b2, params)
+    v, dw = _solve_prioritised(c1, s1, c2, s2, b1, b2, l1, l2, params)
     return np.stack([v, dw / D], axis=-1)
 
 
