@@ -156,3 +156,24 @@ def test_many_followers_respect_priorities():
     reached = (br.tally.final_error[:, 1:] < 0.5).mean()
     assert reached > 0.85
     assert not (br.mode[-1, :, 1:] >= MODE_NAMES.index("LL-case1")).any()
+
+
+def test_follower_straight_ahead_goes_around_the_reference():
+    """Follower, reference and its place collinear (l-l exactly on its singular line).
+
+    Case 1 must take it around the reference, not through it, and not leave it
+    stuck on the line.
+    """
+    sc = fm.parse_scenario(
+        {
+            "sim": {"duration": 30.0, "dt": 0.01},
+            "reference": {"pose": [0.0, 0.0, 0.0], "velocity": [2.0, 0.0]},
+            "follower": [{"name": "F1", "pose": [20.0, 0.0, 0.0], "offset": [0.0, 10.0]}],
+        }
+    )
+    res = fm.simulate(sc, "proposed")
+    cases = [e["case"] for e in res.events if e["event"] == "switch-to-ll"]
+    assert cases == [1]
+    assert res.summary["contact"] is False
+    assert res.summary["min_distance"]["R-F1"] > 2 * (sc.robot.D + sc.robot.d) - 0.5
+    assert res.summary["reached"] is True
