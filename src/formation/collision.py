@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation.kinematics import Array
+from formation.kinematics import Array, norm
 
 NDArrayBool = NDArray[np.bool_]
 NDArrayInt = NDArray[np.intp]
@@ -36,7 +36,7 @@ def pairwise_distances(p: ArrayLike) -> Array:
     """
     p = np.asarray(p, dtype=float)[..., :2]
     diff = p[..., :, None, :] - p[..., None, :, :]
-    return np.hypot(diff[..., 0], diff[..., 1])
+    return norm(diff)
 
 
 def collision_matrix(p: ArrayLike, D: ArrayLike, d: ArrayLike) -> NDArrayBool:

@@ -26,6 +26,7 @@ __all__ = [
     "front_point",
     "front_velocity",
     "heading",
+    "norm",
     "normal",
     "rot90",
     "side_of_line",
@@ -45,6 +46,12 @@ def wrap_angle(a: ArrayLike) -> Array:
     """Wrap angles to ``[-pi, pi)``."""
     a = np.asarray(a, dtype=float)
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def norm(p: ArrayLike) -> Array:
+    """Euclidean length of planar vectors, shape ``(...)`` for ``p`` of shape ``(..., 2)``."""
+    p = np.asarray(p, dtype=float)
+    return np.hypot(p[..., 0], p[..., 1])
 
 
 def heading(theta: ArrayLike) -> Array:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from formation.collision import pairwise_distances
-from formation.kinematics import Array, vrr_point
+from formation.kinematics import Array, norm, vrr_point
 
 __all__ = ["FORMATION_TOL", "Tally", "formation_error", "summary"]
 
@@ -28,8 +28,7 @@ def formation_error(q: Array, offset: Array) -> Array:
     ``q`` is (..., N, 3) with the reference in row 0 (its error is 0).
     """
     place = vrr_point(q[..., 0:1, :], offset)
-    diff = q[..., :2] - place
-    err = np.hypot(diff[..., 0], diff[..., 1])
+    err = norm(q[..., :2] - place)
     err[..., 0] = 0.0
     return err
 

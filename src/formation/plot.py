@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from formation.kinematics import Array, vrr_point
+from formation.kinematics import Array, norm, vrr_point
 from formation.supervisor import MODE_NAMES
 
 if TYPE_CHECKING:
@@ -144,7 +144,7 @@ class RunData:
         place = self.desired_places()
         if place is None:
             raise ValueError("the offsets of the followers are unknown for this run")
-        err = np.hypot(*(self.q[..., :2] - place).transpose(2, 0, 1))
+        err = norm(self.q[..., :2] - place)
         err[:, 0] = 0.0
         return err
 
@@ -613,7 +613,7 @@ def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple
     pairs = [(i, j) for i in range(N) for j in range(i + 1, N)]
     rho = {}
     for k, (i, j) in enumerate(pairs):
-        rho[i, j] = np.hypot(*(xy[:, i] - xy[:, j]).T)
+        rho[i, j] = norm(xy[:, i] - xy[:, j])
         ax.plot(r.t, rho[i, j], color=pair_colors[k % len(pair_colors)], lw=1.4,
                 label=f"{r.names[i]}-{r.names[j]}", zorder=3)
     if r.D is not None and r.d is not None:

@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from formation.collision import pairwise_distances
 from formation.plant import Plant
 from formation.scenario import Scenario
 
@@ -62,7 +63,7 @@ def random_starts(
         q0[todo, 1:, 1] = ref[todo, None, 1] + rr * np.sin(phi)
         q0[todo, 1:, 2] = rng.uniform(-np.pi, np.pi, size=(m, N - 1))
         p = q0[todo, :, :2]
-        dist = np.hypot(*np.moveaxis(p[:, :, None] - p[:, None], -1, 0))
+        dist = pairwise_distances(p)
         dist[:, np.arange(N), np.arange(N)] = np.inf
         todo = todo[dist.min(axis=(1, 2)) < gap]
     return replace(plant.repeat(n), q0=q0)

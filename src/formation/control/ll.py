@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from formation.kinematics import Array, front_point, heading, normal
+from formation.kinematics import Array, front_point, heading, norm, normal
 from formation.params import LLParams
 
 __all__ = ["ll_control", "ll_lengths", "lpsi_control"]
@@ -44,7 +44,7 @@ def _unit_towards(p: Array, leader: Array, theta: Array, min_length: float) -> t
     (``n = -e(theta)``), so the direction is always defined.
     """
     d = p - leader
-    length = np.hypot(d[..., 0], d[..., 1])
+    length = norm(d)
     ok = length > min_length
     n = np.where(ok[..., None], d / np.where(ok, length, 1.0)[..., None], -heading(theta))
     return length, n
@@ -54,9 +54,7 @@ def ll_lengths(q: ArrayLike, D: ArrayLike, p1: ArrayLike, p2: ArrayLike) -> tupl
     """Lengths ``l_1, l_2`` from the front point of ``q`` to two leader points."""
     q = np.asarray(q, dtype=float)
     pf = front_point(q, np.asarray(D, dtype=float))
-    d1 = pf - np.asarray(p1, dtype=float)
-    d2 = pf - np.asarray(p2, dtype=float)
-    return np.hypot(d1[..., 0], d1[..., 1]), np.hypot(d2[..., 0], d2[..., 1])
+    return norm(pf - np.asarray(p1, dtype=float)), norm(pf - np.asarray(p2, dtype=float))
 
 
 def _solve_prioritised(

@@ -25,7 +25,7 @@ import numpy as np
 from formation.collision import pairwise_distances
 from formation.control.ll import ll_control
 from formation.control.vr import vr_tracking
-from formation.kinematics import Array, heading, vrr_point, vrr_velocity
+from formation.kinematics import Array, heading, norm, vrr_point, vrr_velocity
 from formation.plant import Plant
 
 __all__ = [
@@ -205,7 +205,7 @@ class Geometry:
         """
         p_o = gather(self.p, other)
         d = self.p - p_o
-        n = d / np.maximum(np.hypot(d[..., 0], d[..., 1]), 1e-12)[..., None]
+        n = d / np.maximum(norm(d), 1e-12)[..., None]
         vel_i = u[..., 0:1] * heading(self.q[..., 2])
         return np.sum(n * (vel_i - gather(self.vel, other)), axis=-1)
 

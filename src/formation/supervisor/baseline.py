@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from formation.kinematics import Array, front_point, rot90
+from formation.kinematics import Array, front_point, norm, rot90
 from formation.plant import Plant
 from formation.supervisor.base import (
     BASELINE,
@@ -40,10 +40,6 @@ from formation.supervisor.base import (
 )
 
 __all__ = ["Baseline", "accessible_point"]
-
-
-def _norm(x: Array) -> Array:
-    return np.hypot(x[..., 0], x[..., 1])
 
 
 def accessible_point(
@@ -71,7 +67,7 @@ def accessible_point(
         Distance kept from the line.
     """
     ab = p_b - p_a
-    s = _norm(ab)
+    s = norm(ab)
     t_hat = ab / np.where(s > 1e-12, s, 1.0)[..., None]
     n_hat = rot90(t_hat)
     sign = np.where(np.sum((own - p_a) * n_hat, axis=-1) >= 0, 1.0, -1.0)
@@ -83,7 +79,7 @@ def accessible_point(
 
     def radial(c: Array) -> Array:
         d = target - c
-        n = _norm(d)[..., None]
+        n = norm(d)[..., None]
         return c + R * np.where(n > 1e-12, d / np.where(n > 1e-12, n, 1.0), n_hat)
 
     candidates = np.stack(
@@ -103,10 +99,10 @@ def accessible_point(
     tol = 1e-9
     ok = (
         (np.sum((candidates - p_a[..., None, :]) * n_hat[..., None, :], axis=-1) >= m - tol)
-        & (_norm(candidates - p_a[..., None, :]) >= R - tol)
-        & (_norm(candidates - p_b[..., None, :]) >= R - tol)
+        & (norm(candidates - p_a[..., None, :]) >= R - tol)
+        & (norm(candidates - p_b[..., None, :]) >= R - tol)
     )
-    dist = np.where(ok, _norm(candidates - target[..., None, :]), np.inf)
+    dist = np.where(ok, norm(candidates - target[..., None, :]), np.inf)
     best = np.argmin(dist, axis=-1)
     return np.take_along_axis(candidates, best[..., None, None], axis=-2)[..., 0, :]
 
@@ -143,8 +139,8 @@ class Baseline:
         px = accessible_point(
             p_r, p_j, front_point(q, plant.D[:, None]), g.vrr, Lc, sw.line_margin
         )
-        l1_new = _norm(px - p_r)
-        l2_new = _norm(px - p_j)
+        l1_new = norm(px - p_r)
+        l2_new = norm(px - p_j)
         l1d = np.where(go_ll, l1_new, np.where(in_ll, state.l1d, np.nan))
         l2d = np.where(go_ll, l2_new, np.where(in_ll, state.l2d, np.nan))
 
@@ -160,7 +156,7 @@ class Baseline:
         )
         p1, v1, p2, v2 = leader_points(g, new_state, g.p, g.vel)
         # Leaders move after the design; keep the two circles crossing.
-        l2d = np.where(in_ll, feasible_lengths(_norm(p1 - p2), l1d, l2d, sw.circle_margin), np.nan)
+        l2d = np.where(in_ll, feasible_lengths(norm(p1 - p2), l1d, l2d, sw.circle_margin), np.nan)
         new_state = replace(new_state, l2d=l2d)
         u = commands(g, new_state, plant, p1, v1, p2, v2)
         return u, replace(new_state, u_prev=u)

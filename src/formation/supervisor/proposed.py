@@ -47,7 +47,7 @@ from dataclasses import replace
 import numpy as np
 
 from formation.control.ll import ll_lengths
-from formation.kinematics import Array, rot90, side_of_line
+from formation.kinematics import Array, norm, rot90, side_of_line
 from formation.plant import Plant
 from formation.supervisor.base import (
     CASE1,
@@ -73,7 +73,7 @@ __all__ = ["Proposed", "rear_point"]
 
 
 def _unit(x: Array) -> Array:
-    n = np.hypot(x[..., 0], x[..., 1])[..., None]
+    n = norm(x)[..., None]
     return np.where(n > 1e-12, x / np.where(n > 1e-12, n, 1.0), np.array([1.0, 0.0]))
 
 
@@ -84,11 +84,6 @@ def rear_point(p_i: Array, p_j: Array, radius: Array, side: Array) -> Array:
     then revolves counter-clockwise), ``-1`` clockwise.
     """
     return p_j + (radius * side)[..., None] * rot90(_unit(p_i - p_j))
-
-
-def _dist(a: Array, b: Array) -> Array:
-    d = a - b
-    return np.hypot(d[..., 0], d[..., 1])
 
 
 @register("proposed")
@@ -197,8 +192,8 @@ class Proposed:
         l2_case = select(
             [new_mode == CASE1, new_mode == CASE2, new_mode == CASE3, new_mode == CASE4],
             [
-                np.abs(_dist(g.vrr, p_r) - base) + delta,  # eq. 10
-                np.abs(_dist(g.vrr, p_no) - base) + delta,  # eq. 11
+                np.abs(norm(g.vrr - p_r) - base) + delta,  # eq. 10
+                np.abs(norm(g.vrr - p_no) - base) + delta,  # eq. 11
                 delta,  # eq. 12
                 Lc,  # eq. 13
             ],
@@ -219,7 +214,7 @@ class Proposed:
         )
         px, px_vel = self._px(g, new_other, new_side, plant)
         p1, v1, p2, v2 = leader_points(g, new_state, px, px_vel)
-        l2d = np.where(in_ll, feasible_lengths(_dist(p1, p2), l1d, l2_case, sw.circle_margin), np.nan)
+        l2d = np.where(in_ll, feasible_lengths(norm(p1 - p2), l1d, l2_case, sw.circle_margin), np.nan)
         new_state = replace(new_state, l2d=l2d)
         u = commands(g, new_state, plant, p1, v1, p2, v2)
         return u, replace(new_state, u_prev=u)
