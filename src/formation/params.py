@@ -116,8 +116,8 @@ class LLParams:
         A leader closer than this to the front point is treated as lying
         straight ahead (its direction is undefined) [m].
     escape_speed : float
-        Tangential speed of the front point around leader 1 that pushes it
-        off the singular line, full on the line [m/s].
+        Largest tangential speed of the front point around leader 1 that
+        pushes it off the singular line while the second length is unmet [m/s].
     """
 
     sing_threshold: float = 0.1
@@ -128,8 +128,8 @@ class LLParams:
     def __post_init__(self) -> None:
         for name in ("sing_threshold", "damping", "min_length", "escape_speed"):
             value = getattr(self, name)
-            if not value > 0:
-                raise ValueError(f"{name}: expected a value > 0, got {value}")
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{name}: expected a finite value > 0, got {value}")
 
 
 @dataclass(frozen=True)

@@ -69,10 +69,11 @@ def _solve_prioritised(
     ``sd = sin(g1 - g2)``, ``c = cos(g1 - g2)``: the exact inverse of eq. 6.
 
     Near the singular line (``|sd| < sing_threshold``) ``alpha`` is damped,
-    ``alpha = (b1 c - b2) sd / (sd^2 + lam^2)``, and a push of up to
-    ``escape_speed`` along ``t`` in the direction that moves the front point
-    off the line is added, weighted by ``lam^2 / damping^2`` (1 on the line, 0
-    at the threshold), so the law never sits on the line.
+    ``alpha = (b1 c - b2) sd / (sd^2 + lam^2)``, and a push along ``t`` in the
+    direction that moves the front point off the line is added, of size
+    ``min(|b1 c - b2|, escape_speed)`` weighted by ``lam^2 / damping^2`` (1 on
+    the line, 0 at the threshold): the law never rests on the line while row 2
+    is unmet, and adds nothing once both rows are met.
     """
     sd = s1 * c2 - c1 * s2
     c = c1 * c2 + s1 * s2
@@ -81,10 +82,11 @@ def _solve_prioritised(
     lam2 = lam_max**2 * w
     den = sd * sd + lam2
     alpha = (b1 * c - b2) * sd / np.where(den > 0, den, 1.0)
-    # d sd / d alpha = c / l1 - 1 / l2 on the line: push so that |sd| grows.
-    grows = np.where(c / np.maximum(l1, params.min_length) - 1.0 / np.maximum(l2, params.min_length) >= 0, 1.0, -1.0)
-    away = np.where(sd >= 0, 1.0, -1.0) * grows
-    alpha = alpha + params.escape_speed * w * away
+    # d sd / d alpha = c / l1 - c^2 / l2 near the line: push so that |sd| grows.
+    rate = c / np.maximum(l1, params.min_length) - c * c / np.maximum(l2, params.min_length)
+    away = np.where(sd >= 0, 1.0, -1.0) * np.where(rate >= 0, 1.0, -1.0)
+    push = np.minimum(np.abs(b1 * c - b2), params.escape_speed)
+    alpha = alpha + push * w * away
     return b1 * c1 - alpha * s1, b1 * s1 + alpha * c1
 
 
