@@ -23,3 +23,5 @@ __all__ = [
     "register",
     "supervisor_names",
 ]
+
+import formation.baselines  # noqa: F401  (registers today's methods: cbf, orca)

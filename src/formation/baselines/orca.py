@@ -1,0 +1,448 @@
+"""``orca``: VR tracking's preferred velocities through ORCA (RVO2).
+
+Every follower drives the point ``L`` ahead of its control point as a single
+integrator (:mod:`formation.baselines.projection`):
+
+* preferred velocity: the velocity of that point under VR tracking's
+  ``(v, omega)`` (:attr:`formation.supervisor.base.Geometry.u_vr`, clipped to
+  the actuator limits);
+* current velocity (ORCA's ``velocity_``): the point's velocity under the
+  inputs applied at the previous step;
+* ORCA (van den Berg et al. 2011, the RVO2 library) turns both into a new
+  velocity: one half-plane per neighbour, then RVO2's incremental 2-D linear
+  programs (``linearProgram2``, and ``linearProgram3`` when infeasible);
+* back to ``(v, omega)``: ``v = e . w``, ``omega = (e_perp . w) / L``, then the
+  actuator limits.
+
+Agents are discs of radius ``radius`` (default ``D + d + L``) around the
+points ahead, so the ORCA distance ``2 radius = 2(D + d + L)`` between points
+ahead keeps the control points at ``rho >= 2(D + d)`` (they are at most ``2L``
+closer than the points ahead).
+
+**The reference does not cooperate.** It is an agent with ``max_neighbors = 0``
+(it computes no ORCA lines), preferred velocity = its true velocity; its ORCA
+output is discarded (it follows its closed form). RVO2 has no per-pair
+responsibility: each follower takes ORCA's half (``line.point = v + u/2``)
+against the reference as against everyone. As the follower re-plans every
+step from its *actual* velocity while the reference keeps its own, the half it
+takes each step halves what is left: after ``k`` steps ``2^-k`` of the
+required change is missing (10 steps, 0.1 s at ``dt = 0.01``, leave 0.1 %),
+so in effect the follower takes it all, with a lag of a few steps. The numpy
+solver can instead give the follower the full responsibility in one step
+(``ref_responsibility = 1.0``); RVO2 (``solver = "pyrvo"``) cannot.
+
+Two solvers (``ORCAParams.solver``): ``"numpy"`` (default) re-implements
+RVO2's ``Agent::computeNewVelocity`` and linear programs for all followers of
+all scenarios at once (loops over neighbours only); ``"pyrvo"`` builds one
+:class:`pyrvo.RVOSimulator` per scenario and step (the reference: single
+precision, a Python loop over the batch; faster than numpy on one scenario,
+slower on large batches).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation.baselines.projection import point_ahead, si_to_uni, uni_to_si
+from formation.kinematics import Array
+from formation.plant import Plant
+from formation.supervisor.base import Geometry, SupervisorState, register, with_inputs
+
+__all__ = [
+    "DEFAULT_ORCA",
+    "ORCA",
+    "RVO_EPSILON",
+    "ORCAParams",
+    "orca_lines",
+    "orca_velocities",
+    "orca_velocities_pyrvo",
+]
+
+#: RVO2's tolerance for parallel lines.
+RVO_EPSILON = 1e-5
+
+
+@dataclass(frozen=True)
+class ORCAParams:
+    """Parameters of the ``orca`` supervisor (defaults in :data:`DEFAULT_ORCA`).
+
+    Attributes
+    ----------
+    L : float
+        Projection distance of the point ahead [m] (as ``cbf``).
+    radius : float or None
+        Agent radius [m]; ``None``: ``D + d + L`` (see the module docstring).
+    time_horizon : float
+        ORCA's ``tau``: velocities are safe for at least this long [s].
+    neighbor_dist : float
+        Only robots whose points ahead are closer than this are neighbours
+        [m] (``inf``: all).
+    max_neighbors : int or None
+        At most this many (nearest) neighbours; ``None``: all.
+    max_speed : float
+        Radius of ORCA's speed circle when the plant has no ``v_max`` [m/s];
+        a follower's circle is never smaller than its preferred speed, so ORCA
+        never slows VR tracking down for want of neighbours. With a finite
+        ``v_max`` the circle is ``v_max`` (then ``|v| <= v_max``).
+    ref_responsibility : float
+        Share of a follower-reference conflict the follower resolves in one
+        step: ``0.5`` is RVO2 (the only value ``pyrvo`` supports), ``1.0``
+        the full burden. Follower-follower pairs always share it (0.5).
+    solver : str
+        ``"numpy"`` (batched) or ``"pyrvo"`` (RVO2, one simulator per scenario).
+    """
+
+    L: float = 0.5
+    radius: float | None = None
+    time_horizon: float = 2.0
+    neighbor_dist: float = math.inf
+    max_neighbors: int | None = None
+    max_speed: float = 5.0
+    ref_responsibility: float = 0.5
+    solver: str = "numpy"
+
+    def __post_init__(self) -> None:
+        if not self.L > 0:
+            raise ValueError(f"L: expected a value > 0, got {self.L}")
+        if self.radius is not None and not self.radius > 0:
+            raise ValueError(f"radius: expected a value > 0 or None, got {self.radius}")
+        for name in ("time_horizon", "neighbor_dist", "max_speed"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected a value > 0, got {getattr(self, name)}")
+        if self.max_neighbors is not None and self.max_neighbors < 1:
+            raise ValueError(f"max_neighbors: expected >= 1 or None, got {self.max_neighbors}")
+        if not 0 < self.ref_responsibility <= 1:
+            raise ValueError(f"ref_responsibility: expected a value in (0, 1], got {self.ref_responsibility}")
+        if self.solver not in ("numpy", "pyrvo"):
+            raise ValueError(f"solver must be 'numpy' or 'pyrvo', got {self.solver!r}")
+        if self.solver == "pyrvo" and self.ref_responsibility != 0.5:
+            raise ValueError("solver 'pyrvo' (RVO2) supports only ref_responsibility = 0.5")
+
+    def agent_radius(self, D: Array, d: Array) -> Array:
+        """Radius of every agent [m]: ``radius`` or ``D + d + L``."""
+        D = np.asarray(D, dtype=float)
+        if self.radius is not None:
+            return np.full(D.shape, float(self.radius))
+        return D + np.asarray(d, dtype=float) + self.L
+
+
+#: The documented defaults; ``get_supervisor("orca")`` uses them.
+DEFAULT_ORCA = ORCAParams()
+
+
+# -- 2-D helpers (arrays of shape (..., 2)) --------------------------------------
+
+
+def _det(a: Array, b: Array) -> Array:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _dot(a: Array, b: Array) -> Array:
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+
+
+def _safe(x: Array) -> Array:
+    return np.where(x != 0.0, x, 1.0)
+
+
+def _normalize(a: Array) -> Array:
+    n = np.hypot(a[..., 0], a[..., 1])
+    return a / _safe(n)[..., None]
+
+
+# -- ORCA half-planes (RVO2 Agent::computeNewVelocity) ------------------------------
+
+
+def orca_lines(
+    rel_pos: Array, rel_vel: Array, vel: Array, R: Array, tau: float, dt: float, resp: Array
+) -> tuple[Array, Array]:
+    """ORCA lines of agents against neighbours, RVO2's construction.
+
+    Parameters (all broadcast together; ``(..., 2)`` for vectors)
+    ----------
+    rel_pos : other position - own position
+    rel_vel : own velocity - other velocity
+    vel : own current velocity
+    R : combined radius
+    tau, dt : time horizon and time step [s]
+    resp : share of the avoidance taken by the agent (RVO2: 0.5)
+
+    Returns
+    -------
+    point, direction : (..., 2)
+        The admissible half-plane is left of ``direction`` through ``point``.
+    """
+    R = np.asarray(R, dtype=float)
+    distSq = _dot(rel_pos, rel_pos)
+    RSq = R * R
+    inv_tau = 1.0 / tau
+    # no collision
+    w = rel_vel - inv_tau * rel_pos
+    wLenSq = _dot(w, w)
+    dotp = _dot(w, rel_pos)
+    cutoff = (dotp < 0.0) & (dotp * dotp > RSq * wLenSq)
+    wLen = np.sqrt(wLenSq)
+    unitW = w / _safe(wLen)[..., None]
+    dir_c = np.stack([unitW[..., 1], -unitW[..., 0]], axis=-1)
+    u_c = (R * inv_tau - wLen)[..., None] * unitW
+    leg = np.sqrt(np.maximum(distSq - RSq, 0.0))
+    rx, ry = rel_pos[..., 0], rel_pos[..., 1]
+    left = _det(rel_pos, w) > 0.0
+    dsq = _safe(distSq)
+    dir_left = np.stack([rx * leg - ry * R, rx * R + ry * leg], axis=-1) / dsq[..., None]
+    dir_right = -np.stack([rx * leg + ry * R, -rx * R + ry * leg], axis=-1) / dsq[..., None]
+    dir_l = np.where(left[..., None], dir_left, dir_right)
+    u_l = _dot(rel_vel, dir_l)[..., None] * dir_l - rel_vel
+    # collision: project on the cut-off circle of time dt
+    inv_dt = 1.0 / dt
+    w2 = rel_vel - inv_dt * rel_pos
+    w2Len = np.hypot(w2[..., 0], w2[..., 1])
+    unitW2 = w2 / _safe(w2Len)[..., None]
+    dir_x = np.stack([unitW2[..., 1], -unitW2[..., 0]], axis=-1)
+    u_x = (R * inv_dt - w2Len)[..., None] * unitW2
+    collide = (distSq <= RSq)[..., None]
+    cut = cutoff[..., None]
+    direction = np.where(collide, dir_x, np.where(cut, dir_c, dir_l))
+    u = np.where(collide, u_x, np.where(cut, u_c, u_l))
+    return vel + np.asarray(resp)[..., None] * u, direction
+
+
+# -- RVO2's incremental linear programs, batched over problems -------------------
+
+
+def _lp1(pt: Array, dr: Array, valid: Array, i: int, radius: Array, opt: Array, direction_opt: bool):
+    """``linearProgram1`` on line ``i`` of every problem: (ok, result)."""
+    pi, di = pt[:, i], dr[:, i]
+    dotp = _dot(pi, di)
+    disc = dotp * dotp + radius * radius - _dot(pi, pi)
+    ok = disc >= 0.0
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    tL, tR = -dotp - sq, -dotp + sq
+    if i > 0:
+        pj, dj, vj = pt[:, :i], dr[:, :i], valid[:, :i]
+        den = _det(di[:, None], dj)
+        num = _det(dj, pi[:, None] - pj)
+        par = np.abs(den) <= RVO_EPSILON
+        ok &= ~np.any(vj & par & (num < 0.0), axis=1)
+        t = num / np.where(par, 1.0, den)
+        right = vj & ~par & (den >= 0.0)
+        leftb = vj & ~par & (den < 0.0)
+        tR = np.minimum(tR, np.min(np.where(right, t, np.inf), axis=1))
+        tL = np.maximum(tL, np.max(np.where(leftb, t, -np.inf), axis=1))
+        ok &= ~(tL > tR)
+    if direction_opt:
+        t = np.where(_dot(opt, di) > 0.0, tR, tL)
+    else:
+        t = _dot(di, opt - pi)
+        t = np.where(t < tL, tL, np.where(t > tR, tR, t))
+    return ok, pi + np.nan_to_num(t)[:, None] * di
+
+
+def _lp2(pt: Array, dr: Array, valid: Array, radius: Array, opt: Array, direction_opt: bool):
+    """``linearProgram2``: (result, index of the first failing line or -1)."""
+    P, K = valid.shape
+    if direction_opt:
+        result = opt * radius[:, None]
+    else:
+        n2 = _dot(opt, opt)
+        out = n2 > radius * radius
+        result = np.where(out[:, None], _normalize(opt) * radius[:, None], opt)
+    fail = np.full(P, -1)
+    alive = np.ones(P, dtype=bool)
+    for i in range(K):
+        viol = alive & valid[:, i] & (_det(dr[:, i], pt[:, i] - result) > 0.0)
+        if not viol.any():
+            continue
+        ok, new = _lp1(pt, dr, valid, i, radius, opt, direction_opt)
+        result = np.where((viol & ok)[:, None], new, result)
+        failed = viol & ~ok
+        fail = np.where(failed, i, fail)
+        alive &= ~failed
+    return result, fail
+
+
+def _lp3(pt: Array, dr: Array, valid: Array, begin: Array, radius: Array, result: Array) -> Array:
+    """``linearProgram3`` (no obstacle lines): least-penetrating velocity."""
+    P, K = valid.shape
+    distance = np.zeros(P)
+    for i in range(K):
+        act = (begin >= 0) & (i >= begin) & valid[:, i] & (_det(dr[:, i], pt[:, i] - result) > distance)
+        if not act.any():
+            continue
+        pi, di = pt[:, i], dr[:, i]
+        if i > 0:
+            pj, dj = pt[:, :i], dr[:, :i]
+            detm = _det(di[:, None], dj)
+            par = np.abs(detm) <= RVO_EPSILON
+            same = par & (_dot(di[:, None], dj) > 0.0)
+            coef = _det(dj, pi[:, None] - pj) / np.where(par, 1.0, detm)
+            p_proj = np.where(par[..., None], 0.5 * (pi[:, None] + pj), pi[:, None] + coef[..., None] * di[:, None])
+            d_proj = _normalize(dj - di[:, None])
+            v_proj = valid[:, :i] & ~same
+        else:
+            p_proj = np.zeros((P, 0, 2))
+            d_proj = np.zeros((P, 0, 2))
+            v_proj = np.zeros((P, 0), dtype=bool)
+        opt = np.stack([-di[:, 1], di[:, 0]], axis=-1)
+        new, fail = _lp2(p_proj, d_proj, v_proj, radius, opt, True)
+        result = np.where((act & (fail < 0))[:, None], new, result)
+        distance = np.where(act, _det(di, pi - result), distance)
+    return result
+
+
+def orca_velocities(
+    pos: Array,
+    vel: Array,
+    pref: Array,
+    radius: Array,
+    max_speed: Array,
+    *,
+    tau: float,
+    dt: float,
+    neighbor_dist: float = math.inf,
+    max_neighbors: int | None = None,
+    ref_responsibility: float = 0.5,
+    return_infeasible: bool = False,
+) -> Array | tuple[Array, Array]:
+    """New velocities of the followers, RVO2's ``computeNewVelocity`` batched.
+
+    Parameters
+    ----------
+    pos, vel, pref : (B, N, 2)
+        Positions, current and preferred velocities of all agents (row 0 the
+        reference, which computes nothing).
+    radius : (B,)
+        Radius of every agent.
+    max_speed : (B, N)
+        Speed-circle radius of each agent.
+
+    Returns
+    -------
+    (B, N - 1, 2) new velocities of the followers; with ``return_infeasible``
+    also (B, N - 1) bool: the 2-D linear program was infeasible and
+    ``linearProgram3`` chose the least-penetrating velocity.
+    """
+    B, N = pos.shape[:2]
+    F, K = N - 1, N - 1
+    # neighbours of follower i (1..N-1): every other agent, nearest first
+    others = np.array([[j for j in range(N) if j != i] for i in range(1, N)], dtype=np.int64)  # (F, K)
+    own = np.arange(1, N)
+    p_o = pos[:, others]  # (B, F, K, 2)
+    rel_pos = p_o - pos[:, own, None]
+    rel_vel = vel[:, own, None] - vel[:, others]
+    distSq = _dot(rel_pos, rel_pos)
+    valid = distSq < neighbor_dist * neighbor_dist
+    key = np.where(valid, distSq, np.inf)
+    order = np.argsort(key, axis=-1, kind="stable")
+    take = lambda x: np.take_along_axis(x, order[..., None] if x.ndim == 4 else order, axis=2)  # noqa: E731
+    rel_pos, rel_vel, valid = take(rel_pos), take(rel_vel), take(valid)
+    is_ref = np.take_along_axis(np.broadcast_to(others == 0, (B, F, K)), order, axis=2)
+    if max_neighbors is not None and max_neighbors < K:
+        valid &= np.arange(K) < max_neighbors
+    resp = np.where(is_ref, ref_responsibility, 0.5)
+    R = 2.0 * radius[:, None, None]
+    point, direction = orca_lines(rel_pos, rel_vel, vel[:, own, None], R, tau, dt, resp)
+    # flatten problems: (B * F, K, ...)
+    Pn = B * F
+    pt = point.reshape(Pn, K, 2)
+    dr = direction.reshape(Pn, K, 2)
+    vd = valid.reshape(Pn, K)
+    rad = max_speed[:, 1:].reshape(Pn)
+    opt = pref[:, 1:].reshape(Pn, 2)
+    result, fail = _lp2(pt, dr, vd, rad, opt, False)
+    if (fail >= 0).any():
+        result = _lp3(pt, dr, vd, fail, rad, result)
+    if return_infeasible:
+        return result.reshape(B, F, 2), (fail >= 0).reshape(B, F)
+    return result.reshape(B, F, 2)
+
+
+def orca_velocities_pyrvo(
+    pos: Array,
+    vel: Array,
+    pref: Array,
+    radius: Array,
+    max_speed: Array,
+    *,
+    tau: float,
+    dt: float,
+    neighbor_dist: float = math.inf,
+    max_neighbors: int | None = None,
+) -> Array:
+    """The same with RVO2 (pyrvo): one simulator per scenario, one ``do_step``.
+
+    The simulator is built afresh from the arguments, so nothing is carried
+    between calls. Agent 0 is the reference with ``max_neighbors = 0``.
+    """
+    import pyrvo  # lazy: an optional dependency (``formation[safety]``)
+
+    B, N = pos.shape[:2]
+    nd = float(min(neighbor_dist, 1e9))
+    mn = N - 1 if max_neighbors is None else int(max_neighbors)
+    out = np.empty((B, N - 1, 2))
+    for b in range(B):
+        sim = pyrvo.RVOSimulator()
+        sim.set_time_step(float(dt))
+        r = float(radius[b])
+        for i in range(N):
+            sim.add_agent(
+                (float(pos[b, i, 0]), float(pos[b, i, 1])),
+                nd, 0 if i == 0 else mn, float(tau), 1.0, r, float(max_speed[b, i]),
+                (float(vel[b, i, 0]), float(vel[b, i, 1])),
+            )
+            sim.set_agent_pref_velocity(i, (float(pref[b, i, 0]), float(pref[b, i, 1])))
+        sim.do_step()
+        for i in range(1, N):
+            v = sim.get_agent_velocity(i)
+            out[b, i - 1] = (v.x, v.y)
+    return out
+
+
+@register("orca")
+class ORCA:
+    """VR tracking's preferred velocities through ORCA (see the module docstring)."""
+
+    def __init__(self, params: ORCAParams = DEFAULT_ORCA) -> None:
+        self.params = params
+
+    def init(self, plant: Plant) -> SupervisorState:
+        """All followers under VR tracking (the mode never changes)."""
+        return SupervisorState.initial(plant)
+
+    def velocities(self, q: Array, u_nom: Array, u_prev: Array, plant: Plant) -> Array:
+        """ORCA's new velocities of the points ahead of the followers, (B, N - 1, 2)."""
+        prm = self.params
+        L = prm.L
+        pos = point_ahead(q, L)
+        pref = uni_to_si(q, u_nom, L)
+        vel = uni_to_si(q, u_prev, L)
+        vel[:, 0] = pref[:, 0]  # the reference: its exact velocity
+        speed = np.hypot(pref[..., 0], pref[..., 1])
+        vmax = plant.v_max[:, None]
+        max_speed = np.where(np.isfinite(vmax), vmax, np.maximum(prm.max_speed, speed))
+        max_speed[:, 0] = np.maximum(speed[:, 0], 1e-9)  # the reference keeps its velocity
+        radius = prm.agent_radius(plant.D, plant.d)
+        kw = {"tau": prm.time_horizon, "dt": plant.dt, "neighbor_dist": prm.neighbor_dist,
+              "max_neighbors": prm.max_neighbors}
+        if prm.solver == "numpy":
+            return orca_velocities(pos, vel, pref, radius, max_speed, ref_responsibility=prm.ref_responsibility, **kw)
+        return orca_velocities_pyrvo(pos, vel, pref, radius, max_speed, **kw)
+
+    def step(
+        self, t: float, q: Array, state: SupervisorState, plant: Plant
+    ) -> tuple[Array, SupervisorState]:
+        """ORCA inputs; the state only carries the inputs forward."""
+        g = Geometry.of(q, state, plant)
+        u = g.u_vr.copy()
+        vmax, wmax = plant.v_max[:, None], plant.omega_max[:, None]
+        u[:, 1:, 0] = np.clip(u[:, 1:, 0], -vmax, vmax)
+        u[:, 1:, 1] = np.clip(u[:, 1:, 1], -wmax, wmax)
+        w = self.velocities(q, u, state.u_prev, plant)
+        u[:, 1:] = si_to_uni(q[:, 1:], w, self.params.L)
+        # Actuator limits (followers only), as every supervisor applies them.
+        u[:, 1:, 0] = np.clip(u[:, 1:, 0], -vmax, vmax)
+        u[:, 1:, 1] = np.clip(u[:, 1:, 1], -wmax, wmax)
+        return u, with_inputs(state, u)

@@ -1,0 +1,188 @@
+"""``orca``: the batched numpy ORCA against RVO2 (pyrvo), and the closed loop."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import formation as fm
+from formation.baselines import DEFAULT_ORCA, ORCA, ORCAParams
+from formation.baselines.orca import orca_velocities, orca_velocities_pyrvo
+from formation.baselines.projection import point_ahead, uni_to_si
+from formation.sampling import random_starts
+from formation.sim import simulate_batch
+from formation.supervisor import MODE_NAMES
+from formation.supervisor.base import Geometry, SupervisorState
+
+#: numpy (float64) vs RVO2 (float32): new velocities agree to this [m/s]
+VELOCITY_TOL = 5e-4
+
+F, R = fm.FollowerSpec, fm.ReferenceSpec
+
+
+def scenario(followers, gains=(0.5, 0.5), duration=20.0) -> fm.Scenario:
+    return fm.Scenario(
+        reference=R(pose=(0.0, 0.0, 0.0), velocity=(2.5, 0.0)), followers=tuple(followers),
+        sim=fm.SimParams(duration=duration, dt=0.01), gains=fm.Gains(vr=gains),
+    )
+
+
+#: The head-on encounters of test_cbf.py (VR tracking alone: contact in each).
+HEAD_ON = {
+    "followers-swap": [F("F1", (-10.0, 25.0, -math.pi / 2), (10.0, 10.0)),
+                       F("F2", (-10.0, -25.0, math.pi / 2), (-10.0, 10.0))],
+    "followers-swap-abreast": [F("F1", (-10.0, 25.0, 0.0), (10.0, 10.0)),
+                               F("F2", (-10.0, -25.0, 0.0), (-10.0, 10.0))],
+    "through-the-reference": [F("F1", (30.0, 0.5, 0.0), (0.0, 10.0))],
+    "three-followers": [F("F1", (-10.0, 25.0, 0.0), (10.0, 10.0)), F("F2", (-10.0, -25.0, 0.0), (-10.0, 10.0)),
+                        F("F3", (30.0, 0.0, 0.0), (0.0, 15.0))],
+}
+
+
+def random_agents(rng: np.random.Generator, B: int, N: int):
+    pos = rng.uniform(-15, 15, (B, N, 2))
+    vel = rng.normal(0, 3, (B, N, 2))
+    pref = rng.normal(0, 3, (B, N, 2))
+    radius = rng.uniform(1.0, 4.5, B)
+    speed = np.hypot(pref[..., 0], pref[..., 1])
+    max_speed = np.maximum(rng.uniform(2, 8, (B, N)), speed * rng.choice([0.5, 1.0], (B, N)))
+    max_speed[:, 0] = speed[:, 0] + 1e-3
+    return pos, vel, pref, radius, max_speed
+
+
+@pytest.mark.parametrize("N", [2, 3, 4, 5])
+def test_numpy_orca_matches_pyrvo(N):
+    """600 random instances: collisions, infeasible programs (linearProgram3), speed limits."""
+    pytest.importorskip("pyrvo")
+    rng = np.random.default_rng(N)
+    args = random_agents(rng, 150, N)
+    a, infeasible = orca_velocities(*args, tau=2.0, dt=0.01, return_infeasible=True)
+    b = orca_velocities_pyrvo(*args, tau=2.0, dt=0.01)
+    np.testing.assert_allclose(a, b, rtol=0, atol=VELOCITY_TOL)
+    if N >= 3:
+        assert infeasible.sum() >= 5  # the least-penetration branch is exercised
+
+
+def test_numpy_orca_matches_pyrvo_with_neighbour_limits():
+    pytest.importorskip("pyrvo")
+    args = random_agents(np.random.default_rng(9), 150, 5)
+    kw = {"tau": 1.0, "dt": 0.02, "neighbor_dist": 12.0, "max_neighbors": 2}
+    np.testing.assert_allclose(
+        orca_velocities(*args, **kw), orca_velocities_pyrvo(*args, **kw), rtol=0, atol=VELOCITY_TOL
+    )
+
+
+def test_numpy_orca_matches_pyrvo_along_the_paper_run(paper_runs):
+    """The situations the paper run meets (every 20th step): the same new velocities.
+
+    The closed loop rides the ORCA boundary (points ahead exactly ``2 radius``
+    apart, to 1e-6 m); there RVO2's single precision puts a pair on the other
+    side of its ``distSq > combinedRadiusSq`` test, i.e. in its "collision"
+    branch, and the velocities differ by up to 0.1 m/s. Every disagreement
+    must be such a state, and most states agree.
+    """
+    pytest.importorskip("pyrvo")
+    res = paper_runs["orca"]
+    plant = res.scenario.to_plant()
+    k = np.arange(1, len(res.t), 20)
+    q, u_prev = res.q[k], res.u[k - 1]
+    plants = plant.repeat(len(k))
+    u_nom = Geometry.of(q, SupervisorState.initial(plants), plants).u_vr
+    a = ORCA().velocities(q, u_nom, u_prev, plants)
+    b = ORCA(ORCAParams(solver="pyrvo")).velocities(q, u_nom, u_prev, plants)
+    pref = uni_to_si(q, u_nom, DEFAULT_ORCA.L)[:, 1:]
+    assert (np.abs(a - pref).max(axis=(1, 2)) > 1e-3).sum() >= 10  # ORCA acts on this run
+    p = point_ahead(q, DEFAULT_ORCA.L)
+    iu = np.triu_indices(p.shape[1], 1)
+    dist = np.hypot(*(p[:, iu[0]] - p[:, iu[1]]).transpose(2, 0, 1))
+    radius = DEFAULT_ORCA.agent_radius(plants.D, plants.d)
+    on_boundary = np.abs(dist - 2 * radius[:, None]).min(axis=1) < 1e-5
+    agree = np.abs(a - b).max(axis=(1, 2)) <= VELOCITY_TOL
+    assert (agree | on_boundary).all()
+    assert agree.mean() > 0.75 and (~on_boundary).sum() >= 20
+
+
+def test_far_apart_orca_keeps_the_preferred_velocity():
+    sc = scenario([F("F1", (-12.0, -9.0, 0.3), (10.0, 10.0)), F("F2", (0.0, 12.0, -0.2), (-10.0, 1.0))],
+                  duration=10.0)
+    a = fm.simulate(sc, "vr-only")
+    b = fm.simulate(sc, ORCA(ORCAParams(time_horizon=0.5)))
+    np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", HEAD_ON)
+def test_head_on_no_contact(name):
+    """ORCA keeps the points ahead 2 radius apart (to 1e-2 m) where VR tracking alone collides."""
+    sc = scenario(HEAD_ON[name])
+    res = fm.simulate(sc, "orca")
+    p = point_ahead(res.q, DEFAULT_ORCA.L)
+    iu = np.triu_indices(p.shape[1], 1)
+    dist = np.hypot(*(p[:, iu[0]] - p[:, iu[1]]).transpose(2, 0, 1))
+    radius = float(DEFAULT_ORCA.agent_radius(sc.robot.D, sc.robot.d))
+    assert dist.min() >= 2 * radius - 1e-2
+    assert res.summary["contact"] is False
+    assert res.summary["min_distance_overall"] >= 2 * (sc.robot.D + sc.robot.d) - 1e-2
+
+
+def test_full_responsibility_option():
+    """``ref_responsibility = 1`` takes the whole change against the reference in one step."""
+    rng = np.random.default_rng(3)
+    args = random_agents(rng, 200, 2)
+    half = orca_velocities(*args, tau=2.0, dt=0.01)
+    full = orca_velocities(*args, tau=2.0, dt=0.01, ref_responsibility=1.0)
+    assert (np.abs(full - half).max(axis=(1, 2)) > 1e-6).mean() > 0.2
+    with pytest.raises(ValueError, match="pyrvo"):
+        ORCAParams(solver="pyrvo", ref_responsibility=1.0)
+
+
+# -- conformance on the paper scenario ----------------------------------------------
+
+
+def test_paper_scenario_no_contact(paper_runs):
+    res = paper_runs["orca"]
+    assert np.isfinite(res.q).all() and np.isfinite(res.u).all()
+    assert res.summary["contact"] is False
+    assert (res.mode[:, 1:] == MODE_NAMES.index("VR")).all()
+    assert res.summary["switches"] == 0
+
+
+def test_pyrvo_closed_loop_on_the_paper_scenario(paper):
+    pytest.importorskip("pyrvo")
+    res = fm.simulate(paper, ORCA(ORCAParams(solver="pyrvo")), duration=20.0)
+    assert res.summary["contact"] is False
+
+
+def test_batched_equals_one_by_one(paper):
+    base = dataclasses.replace(paper, sim=fm.SimParams(duration=10.0, dt=0.01))
+    starts = random_starts(base, 2, np.random.default_rng(11))
+    plant = fm.Plant.stack([base.to_plant(), starts])
+    batch = simulate_batch(plant, "orca", record=True)
+    for b in range(plant.B):
+        one = simulate_batch(plant.take(b), "orca", record=True)
+        np.testing.assert_allclose(batch.q[:, b], one.q[:, 0], rtol=0, atol=1e-9)
+
+
+def test_parameters():
+    assert fm.get_supervisor("orca").params == DEFAULT_ORCA == ORCAParams()
+    for bad in ({"L": -1.0}, {"radius": 0.0}, {"time_horizon": 0.0}, {"max_neighbors": 0},
+                {"ref_responsibility": 0.0}, {"solver": "rvo3"}):
+        with pytest.raises(ValueError):
+            ORCAParams(**bad)
+
+
+def test_core_install_does_not_import_the_optional_solvers():
+    """``formation`` registers cbf and orca without importing qpsolvers or pyrvo."""
+    code = (
+        "import sys, formation as fm\n"
+        "sc = fm.load_scenario('paper')\n"
+        "for name in ('cbf', 'orca'):\n"
+        "    fm.simulate(sc, name, duration=1.0)\n"
+        "assert {'cbf', 'orca'} <= set(fm.supervisor_names())\n"
+        "assert 'qpsolvers' not in sys.modules and 'pyrvo' not in sys.modules, sorted(sys.modules)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
