@@ -85,6 +85,17 @@ def test_check_warns_about_start_inside_safety(tmp_path):
         (("run",), "Missing argument"),
         (("frobnicate",), "No such command"),
         (("plot", "nowhere"), "nowhere: not a folder of a saved run"),
+        # issue 4
+        (("check", "papr"), "papr: no such file and no built-in scenario of that name; built-ins: paper"),
+        (("check", ""), "'': expected a scenario file (.toml) or a built-in name"),
+        (("check", "sub/none.toml"), "sub/none.toml: file not found"),
+        (("run", "paper", "--duration", "1e308"), "paper: sim: run too large: more than 1e308 steps"),
+        (("run", "paper", "--duration", "1e6"), "paper: sim: run too large: 300,000,003 saved samples"),
+        (("run", "paper", "--duration", "nan"), "--duration: expected a finite number > 0, got nan"),
+        (("run", "paper", "--dt", "inf"), "--dt: expected a finite number > 0, got inf"),
+        (("run", "paper", "--dt", "5"), "paper: gains.ll: expected gain x dt < 2"),
+        (("run", "paper", "--out", "."), ".: is the current folder or one of its parents"),
+        (("run", "paper", "--out", ""), ": is the current folder or one of its parents"),
     ],
 )
 def test_bad_input_is_one_line_exit_2(tmp_path, args, fragment):
@@ -102,3 +113,38 @@ def test_unwritable_output_is_exit_2(tmp_path):
     r = cli("run", "paper", "--duration", "1", "--out", str(blocker / "sub"))
     assert r.returncode == 2 and "cannot create output folder" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_directory_and_unreadable_files_are_exit_2(tmp_path):
+    (tmp_path / "d.toml").mkdir()
+    r = cli("check", "d.toml", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr == "formation: d.toml: is a directory, expected a scenario file (.toml)\n"
+    (tmp_path / "bin.toml").write_bytes(b"\xff\xfe\x00")
+    r = cli("run", "bin.toml", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr == "formation: bin.toml: not a text file (expected UTF-8 TOML)\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bin.toml", "d.toml"]
+
+
+def test_output_exists_as_file_or_unrelated_folder_is_exit_2(tmp_path):
+    (tmp_path / "f").write_text("x")
+    r = cli("run", "paper", "--out", "f", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr == "formation: f: exists and is not a folder\n"
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "a.txt").write_text("keep")
+    r = cli("run", "paper", "--out", "notes", cwd=tmp_path)
+    assert r.returncode == 2 and "notes: exists and is not the output folder of a run" in r.stderr
+    assert (tmp_path / "notes" / "a.txt").read_text() == "keep"
+
+
+def test_rerun_replaces_a_previous_output(tmp_path):
+    out = tmp_path / "o"
+    for duration in ("1", "2"):
+        r = cli("run", "paper", "--duration", duration, "--no-figures", "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        assert json.loads((out / "summary.json").read_text())["duration"] == float(duration)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+
+
+def test_no_arguments_shows_the_help():
+    r = cli()
+    assert r.returncode == 2 and r.stdout.startswith("Usage: ") and "run" in r.stdout and r.stderr == ""

@@ -5,10 +5,12 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+from pathlib import Path
 
 import pytest
 
 import formation as fm
+import formation.scenario
 from formation.io import scenario_to_toml
 
 PAPER = {
@@ -94,6 +96,51 @@ def test_inf_limits_allowed():
         (mutate("supervisor", "fancy"), "supervisor: unknown supervisor 'fancy'"),
         (mutate("switching", {"px_velocity": "fast"}), "switching: px_velocity must be"),
         (mutate("sim.duration", 1e9), "sim: run too large"),
+        # -- issue 4: shapes, types, nesting
+        (mutate("robot.D", {"a": {"b": {"c": 1.0}}}), "robot.D: expected a number, got a table"),
+        (mutate("robot", [1.0, 2.0]), "robot: expected a table, got a list of 2"),
+        (mutate("reference", [{"pose": [0.0, 0.0, 0.0]}]), "reference: expected a table, got a list of 1"),
+        (mutate("follower", {"name": "F1"}), "follower: expected an array of tables [[follower]], got a table"),
+        (mutate("follower", [1.0]), "follower[0]: expected a table, got a number (1.0)"),
+        (mutate("follower.0.pose", [1.0, [2.0], 0.0]), "follower[0].pose[1]: expected a number, got a list of 1"),
+        (mutate("robot.x\ny", 1.0), "robot.x\\ny: unknown key; allowed: D, d, delta"),
+        (mutate("supervisor", 3), "supervisor: expected a string, got a number (3)"),
+        # -- names
+        (mutate("name", 5), "name: expected a string, got a number (5)"),
+        (mutate("follower.0.name", 5), "follower[0].name: expected a string, got a number (5)"),
+        (mutate("follower.0.name", ""), "follower[0].name: expected a non-empty name"),
+        (mutate("follower.0.name", "F,1"), "follower[0].name: expected a name without commas, double quotes"),
+        (mutate("follower.0.name", 'F"1'), "follower[0].name: expected a name without commas"),
+        (mutate("follower.0.name", "F\n1"), "got 'F\\n1'"),
+        (mutate("follower.0.name", " F1"), "follower[0].name: expected a name without"),
+        (mutate("reference.name", "R\x00"), "reference.name: expected a name without"),
+        (mutate("name", "../x"), "name: expected a name usable as a folder name"),
+        (mutate("name", "."), "name: expected a name usable as a folder name"),
+        (mutate("name", "/etc"), "name: expected a name usable as a folder name"),
+        # -- integers and floats
+        (mutate("sim.save_every", 2.0), "sim.save_every: expected an integer, got a number (2.0)"),
+        (mutate("sim.save_every", True), "sim.save_every: expected an integer, got a boolean"),
+        (mutate("robot.D", 10**400), "robot.D: expected a number, got an integer too large for a float"),
+        (mutate("robot.comm_range", math.nan), "robot.comm_range: expected a finite number, got nan"),
+        (mutate("robot.v_max", -math.inf), "robot.v_max: expected a limit > 0, got -inf"),
+        # -- extreme values
+        (mutate("reference.pose", [1e300, 0.0, 0.0]), "reference.pose[0]: expected a number between -1e+09 and 1e+09"),
+        (mutate("follower.0.pose", [90.0, -10.0, -1e10]), "follower[0].pose[2]: expected a number between"),
+        (mutate("gains", {"vr": 1e300}), "gains.vr: expected a number between"),
+        (mutate("gains", {"vr": 300.0}), "gains.vr: expected gain x dt < 2"),
+        (mutate("gains", {"ll": [1.0, 250.0]}), "gains.ll: expected gain x dt < 2"),
+        (mutate("robot.D", 1e-9), "robot.D: expected a body radius >= 1e-06 m"),
+        (mutate("follower.1.offset", [1.0, 1e-300]), "follower[1].offset: expected l >= 1e-06 m"),
+        (mutate("ll", {"damping": 1e-9}), "ll.damping: expected a value >= 1e-06"),
+        (mutate("sim.duration", 1e308), "sim: run too large: more than 1e308 steps (sim.duration / sim.dt)"),
+        (mutate("sim.dt", 5e-324), "sim: run too large: more than 1e308 steps"),
+        (mutate("sim", {"duration": 1e7, "dt": 0.01, "save_every": 10**12}), "sim: run too large: 1e+09 steps"),
+        (
+            mutate("sim.duration", 1e5),
+            "sim: run too large: 30,000,003 saved samples ((steps / save_every + 1) x robots = "
+            "(10,000,000 / 1 + 1) x 3; about 9 GB of memory and 1.35 GB of trajectory.csv) exceeds the limit of "
+            "20,000,000 (formation.scenario.MAX_SAMPLES); raise sim.save_every or sim.dt, or lower sim.duration",
+        ),
     ],
 )
 def test_bad_scenarios_name_the_key(doc, fragment):
@@ -132,3 +179,97 @@ def test_with_options_revalidates(paper):
     with pytest.raises(fm.ScenarioError, match=r"sim\.dt"):
         paper.with_options(dt=-1.0)
     assert paper.with_options(duration=5.0).sim.steps == 500
+
+
+# -- issue 4: more of the same, from files and from Python -------------------------------
+
+PAPER_TOML = scenario_to_toml(fm.parse_scenario(PAPER, "t.toml"))
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("a = " + "[" * 5000 + "]" * 5000 + "\n", "TOML syntax error: arrays or tables nested too deep"),
+        ("a = " + "{b = " * 3000 + "1" + "}" * 3000 + "\n", "TOML syntax error: arrays or tables nested too deep"),
+        ("a = 1" + "0" * 5000 + "\n", "TOML syntax error: an integer has too many digits"),
+        ("[robot]\nD = 3.0\nD = 4.0\n", "TOML syntax error: Cannot overwrite a value (at line 3, column 8)"),
+        ("[robot]\nD = 3.0\nd = 1.0\n[robot]\n", "TOML syntax error:"),
+        (PAPER_TOML.replace("[[follower]]", "[follower]", 1).split("[[follower]]")[0], "follower: expected an array "
+         "of tables [[follower]], got a table"),
+        (PAPER_TOML.replace("[robot]", "[[robot]]"), "robot: expected a table, got a list of 1"),
+        (PAPER_TOML.replace("[sim]", "[sim.extra]\nx = 1\n[sim]"), "sim.extra: unknown key; allowed:"),
+        (PAPER_TOML.replace('name = "F1"', "name = 1.5"), "follower[0].name: expected a string, got a number (1.5)"),
+        (PAPER_TOML.replace("duration = 10.0", "duration = 1e308"), "sim: run too large: more than 1e308 steps"),
+        (PAPER_TOML.replace("duration = 10.0", "duration = inf"), "sim.duration: expected a finite number, got inf"),
+        (PAPER_TOML.replace("D = 3.0", "D = nan"), "robot.D: expected a finite number, got nan"),
+        (PAPER_TOML.replace("D = 3.0", "D = 3"), None),  # an integer where a float belongs is fine
+        (PAPER_TOML.replace('name = "F1"', 'name = "Робот-1 🤖"'), None),  # unicode names are fine
+        ("\ufeff" + PAPER_TOML, None),  # a byte-order mark is fine
+    ],
+    ids=lambda x: x[:30] if isinstance(x, str) else x,
+)
+def test_bad_files_name_the_key(tmp_path, text, fragment):
+    f = tmp_path / "bad.toml"
+    f.write_text(text, encoding="utf-8")
+    if fragment is None:
+        assert fm.load_scenario(f).names[0] == "R"
+        return
+    with pytest.raises(fm.ScenarioError) as err:
+        fm.load_scenario(f)
+    msg = str(err.value)
+    assert msg.startswith(f"{f}: ") and fragment in msg and "\n" not in msg, msg
+
+
+def test_file_level_errors(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_bytes(b"#" * (fm.scenario.MAX_FILE_BYTES + 1))
+    with pytest.raises(fm.ScenarioError, match="file too large for a scenario"):
+        fm.load_scenario(big)
+    with pytest.raises(fm.ScenarioError, match="expected a scenario file"):
+        fm.load_scenario("")
+    with pytest.raises(fm.ScenarioError, match=r"cannot read file \(File name too long\)"):
+        fm.load_scenario("x" * 5000 + ".toml")
+    with pytest.raises(fm.ScenarioError, match=r"^a\\x00b\.toml: file not found$"):  # NUL shown escaped
+        fm.load_scenario("a\x00b.toml")
+    with pytest.raises(fm.ScenarioError, match="no such file and no built-in scenario of that name; built-ins: "):
+        fm.load_scenario("papr")
+
+
+def test_unicode_names_run_and_read_back(tmp_path):
+    from formation.io import write_run
+    from formation.plot import load_run
+
+    doc = mutate("follower.0.name", "Робот 🤖")
+    doc["reference"]["name"] = "Ω"
+    doc["name"] = "сценарий"
+    res = fm.simulate(fm.parse_scenario(doc, "u.toml"), "vr-only", duration=1.0)
+    write_run(res, tmp_path / res.scenario.name, figures=False)
+    assert load_run(tmp_path / "сценарий").names == ("Ω", "Робот 🤖", "F2")
+
+
+@pytest.mark.parametrize(
+    ("change", "fragment"),
+    [
+        (lambda sc: {"followers": (fm.FollowerSpec("F", (math.nan, 0.0, 0.0), (1.0, 1.0)),)},
+         "follower[0].pose[0]: expected a finite number, got nan"),
+        (lambda sc: {"gains": fm.Gains(vr=0.5)}, "gains.vr: expected gains [kx, ky] (2 numbers), got a number (0.5)"),
+        (lambda sc: {"supervisor": "nope"}, "supervisor: unknown supervisor 'nope'"),
+        (lambda sc: {"sim": fm.SimParams(save_every=True)}, "sim.save_every: expected an integer, got a boolean"),
+        (lambda sc: {"robot": fm.RobotParams(D="3")}, "robot.D: expected a number, got a string ('3')"),
+        (lambda sc: {"reference": fm.ReferenceSpec(pose=(0.0, 0.0))}, "reference.pose: expected a pose"),
+        (lambda sc: {"name": "a/b"}, "name: expected a name usable as a folder name"),
+    ],
+)
+def test_python_construction_is_validated_too(paper, change, fragment):
+    from dataclasses import replace
+
+    with pytest.raises(fm.ScenarioError) as err:
+        replace(paper, **change(paper))
+    assert fragment in str(err.value)
+
+
+def test_limits_are_documented():
+    text = (Path(__file__).parents[1] / "docs" / "scenarios.md").read_text()
+    for name in ("MAX_SAMPLES", "MAX_STEPS", "MAX_MAGNITUDE", "MIN_LENGTH"):
+        assert name in text, name
+    assert f"{fm.scenario.MAX_SAMPLES:,}" in text and f"{fm.scenario.MAX_STEPS:,}" in text

@@ -1,27 +1,39 @@
 """The ``formation`` command line: a thin layer over the library.
 
 Each command is one library call (shown in its help). Exit codes: 0 success,
-2 bad input (one line naming the file, the key and what was expected), 1 an
-internal error. Set ``FORMATION_DEBUG=1`` to see tracebacks.
+2 bad input (one line naming the file, the key and what was expected), 1 a
+simulation that went non-finite or an internal error, 130 interrupted (SIGINT),
+143 terminated (SIGTERM). Every error is one line on stderr starting with
+``formation: `` (``docs/errors.md`` lists them). Set ``FORMATION_DEBUG=1`` to
+see tracebacks.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 import typer.main
 
-from formation.io import OutputError, write_run
-from formation.scenario import ScenarioError, builtin_scenarios, load_scenario
+from formation.io import OutputError, check_output, write_run
+from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import SimulationError, simulate
 from formation.supervisor import supervisor_names
 
-# The click that this typer runs on (vendored as typer._click since typer 0.22).
+# The click that this typer runs on (vendored as typer._click since typer 0.22,
+# which moved Abort and Exit to typer itself).
 _click = getattr(typer.main, "_click", None) or __import__("click")
+_Abort = getattr(typer, "Abort", None) or _click.exceptions.Abort
+_Exit = getattr(typer, "Exit", None) or _click.exceptions.Exit
 
 app = typer.Typer(
     add_completion=False,
@@ -68,8 +80,12 @@ def run(
     sc = load_scenario(scenario)
     sup = _supervisor(supervisor)
     sc = sc.with_options(dt=_positive("--dt", dt), duration=_positive("--duration", duration), supervisor=sup)
-    res = simulate(sc)
     target = out if out is not None else Path("out") / sc.name
+    check_output(target)
+    try:
+        res = simulate(sc)
+    except SimulationError as err:
+        raise SimulationError(f"{sc.source} [supervisor {sc.supervisor}]: {err}; nothing was written") from None
     write_run(res, target, figures=figures, extra={"seed": seed} if seed is not None else None)
     s = res.summary
     worst = min(v for v in s["min_distance"].values() if v is not None)
@@ -124,6 +140,16 @@ def _run_dir(path: Path) -> Path:
     return path
 
 
+def _load_run(path: Path):
+    from formation import plot as plotting
+
+    folder = _run_dir(path)
+    try:
+        return plotting.load_run(folder)
+    except (OSError, ValueError, KeyError) as err:  # a damaged or hand-edited folder
+        raise BadInputError(f"{path}: cannot read the saved run ({err})") from None
+
+
 @app.command()
 def plot(
     run_dir: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of a run.")],
@@ -134,7 +160,7 @@ def plot(
     """
     from formation import plot as plotting
 
-    run_data = plotting.load_run(_run_dir(run_dir))
+    run_data = _load_run(run_dir)
     for p in plotting.save_figures(run_data, run_dir):
         typer.echo(str(p))
 
@@ -151,12 +177,11 @@ def animate(
 
     Python: ``animate.animate(plot.load_run(DIR), path)``.
     """
-    from formation import plot as plotting
     from formation.animate import animate as render
 
     if fps < 1 or max_frames < 2:
         raise BadInputError("--fps must be >= 1 and --max-frames >= 2")
-    run_data = plotting.load_run(_run_dir(run_dir))
+    run_data = _load_run(run_dir)
     target = out if out is not None else run_dir / "animation.gif"
     if target.suffix.lower() not in (".gif", ".mp4"):
         raise BadInputError(f"--out: {target}: expected a .gif or .mp4 file")
@@ -168,22 +193,68 @@ def animate(
 
 
 def _fail(code: int, msg: str) -> None:
-    typer.echo(f"formation: {msg}", err=True)
+    typer.echo(f"formation: {one_line(msg)}", err=True)
     sys.exit(code)
+
+
+class _Interrupted(BaseException):
+    """SIGINT or SIGTERM, raised where the program is (typer would swallow KeyboardInterrupt)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_interrupted(signum: int, frame: object) -> None:
+    raise _Interrupted(signum)
+
+
+@contextlib.contextmanager
+def _signals() -> Iterator[None]:
+    """Turn SIGINT and SIGTERM into :class:`_Interrupted` (unless they are ignored, as under nohup)."""
+    installed: dict[int, object] = {}
+    if threading.current_thread() is threading.main_thread():
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            installed[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupted)
+        if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+            installed[signal.SIGTERM] = signal.signal(signal.SIGTERM, _raise_interrupted)
+    try:
+        yield
+    finally:
+        for sig, handler in installed.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    typer.echo(f"formation: warning: {one_line(str(message))}", err=True)
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Library warnings as one line each; no floating-point warnings (non-finite values are errors)."""
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.showwarning = _show_warning
+        yield
 
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the console script."""
     debug = os.environ.get("FORMATION_DEBUG") == "1"
     try:
-        app(args=argv, standalone_mode=False)
+        with _signals(), _quiet():
+            rv = app(args=argv, standalone_mode=False)
+    except _Interrupted as err:
+        _fail(128 + err.signum, "interrupted" if err.signum == signal.SIGINT else "terminated")
     except (ScenarioError, BadInputError, OutputError) as err:
         _fail(2, str(err))
     except _click.exceptions.UsageError as err:
+        if type(err).__name__ == "NoArgsIsHelpError":  # plain `formation`: the help, as click shows it
+            typer.echo(err.format_message())
+            sys.exit(2)
         _fail(2, f"{err.format_message()} (see 'formation --help')")
-    except _click.exceptions.Abort:
+    except _Abort:
         _fail(130, "interrupted")
-    except _click.exceptions.Exit as err:
+    except _Exit as err:
         sys.exit(err.exit_code)
     except KeyboardInterrupt:
         _fail(130, "interrupted")
@@ -193,6 +264,13 @@ def main(argv: list[str] | None = None) -> None:
         if debug:
             raise
         _fail(1, f"internal error: {type(err).__name__}: {err} (FORMATION_DEBUG=1 shows the traceback)")
+    else:
+        # Without standalone mode typer returns, rather than raises, an exit code
+        # (130 when it caught a KeyboardInterrupt itself).
+        if rv == 130:
+            _fail(130, "interrupted")
+        if isinstance(rv, int) and not isinstance(rv, bool) and rv != 0:
+            sys.exit(rv)
 
 
 if __name__ == "__main__":  # pragma: no cover

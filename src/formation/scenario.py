@@ -14,6 +14,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
+from numbers import Integral, Real
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,10 @@ from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchPara
 from formation.plant import Plant
 
 __all__ = [
+    "MAX_MAGNITUDE",
     "MAX_SAMPLES",
+    "MAX_STEPS",
+    "MIN_LENGTH",
     "FollowerSpec",
     "ReferenceSpec",
     "Scenario",
@@ -33,21 +37,57 @@ __all__ = [
     "parse_scenario",
 ]
 
-#: Largest number of saved robot samples (saved steps x robots) a run may hold.
-#: About 100 bytes each in memory and in trajectory.csv; change with
-#: ``save_every``, ``duration`` or ``dt``.
+#: Largest number of saved robot samples ((steps / save_every + 1) x robots) a
+#: run may hold. A saved sample takes about ``BYTES_PER_SAMPLE`` bytes of memory
+#: while the run is simulated and about ``CSV_BYTES_PER_SAMPLE`` bytes of
+#: ``trajectory.csv``. A run past it is refused; shrink it with ``sim.save_every``,
+#: ``sim.dt`` or ``sim.duration``, or change this number from Python.
 MAX_SAMPLES = 20_000_000
+#: Largest number of integration steps (``duration / dt``) of a run, saved or not
+#: (about a day of computing at 1 ms a step).
+MAX_STEPS = 100_000_000
+#: Largest magnitude of any finite number in a scenario except ``sim.duration``
+#: and ``sim.dt`` (those are bounded through ``MAX_STEPS``). Positions of 1e9 m
+#: still resolve 1e-7 m in double precision; beyond, squares of distances and
+#: gains times errors head for overflow.
+MAX_MAGNITUDE = 1e9
+#: Smallest body radius ``D`` and VR clearance ``l`` [m], and smallest l-l
+#: ``damping``: inputs scale as ``1 / l``, ``1 / D`` and ``1 / damping``.
+MIN_LENGTH = 1e-6
+#: Rough memory per saved sample while simulating [bytes] (measured: 265).
+BYTES_PER_SAMPLE = 300
+#: Rough size of one row of ``trajectory.csv`` [bytes] (measured: 44).
+CSV_BYTES_PER_SAMPLE = 45
+#: Largest scenario file read [bytes].
+MAX_FILE_BYTES = 10_000_000
+
+
+def one_line(text: str) -> str:
+    """``text`` with every non-printable character (newline, tab, NUL ...) escaped."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class ScenarioError(ValueError):
-    """A scenario that cannot be used; ``str(err)`` is one line for the user."""
+    """A scenario that cannot be used; ``str(err)`` is one line for the user.
+
+    Attributes
+    ----------
+    source : str
+        The file (or built-in name) the scenario came from.
+    key : str
+        The key path, e.g. ``follower[1].offset`` (empty for file-level problems).
+    message : str
+        What was expected.
+    """
 
     def __init__(self, source: str, key: str, message: str) -> None:
         self.source = source
         self.key = key
         self.message = message
         where = f"{source}: {key}: " if key else f"{source}: "
-        super().__init__(where + message)
+        super().__init__(one_line(where + message))
 
 
 @dataclass(frozen=True)
@@ -166,7 +206,10 @@ class Scenario:
             if not ok:
                 raise ScenarioError(src, key, msg)
 
+        self._check_numbers(need)
         need(rp.D > 0, "robot.D", f"expected a body radius > 0, got {rp.D:g}")
+        need(rp.D >= MIN_LENGTH, "robot.D", f"expected a body radius >= {MIN_LENGTH:g} m (l-l inputs scale as 1/D), "
+             f"got {rp.D:g}")
         need(rp.d >= 0, "robot.d", f"expected a clearance >= 0, got {rp.d:g}")
         need(rp.delta > 0, "robot.delta", f"expected a margin > 0, got {rp.delta:g}")
         for k in ("v_max", "omega_max", "comm_range"):
@@ -178,22 +221,39 @@ class Scenario:
         for k in ("vr", "ll"):
             g = getattr(self.gains, k)
             need(all(x > 0 for x in g), f"gains.{k}", f"expected gains > 0, got {list(g)}")
+            need(
+                max(g) * sp.dt < 2,
+                f"gains.{k}",
+                f"expected gain x dt < 2 (with a larger step each correction overshoots and the loop diverges), "
+                f"got {max(g):g} x {sp.dt:g} = {max(g) * sp.dt:g}; lower gains.{k} or sim.dt",
+            )
         need(self.ll.sing_threshold > 0, "ll.sing_threshold", "expected a value > 0")
         need(self.ll.damping > 0, "ll.damping", "expected a value > 0")
+        need(self.ll.damping >= MIN_LENGTH, "ll.damping", f"expected a value >= {MIN_LENGTH:g} "
+             f"(l-l inputs near the singular line scale as 1/damping), got {self.ll.damping:g}")
         need(self.ll.min_length > 0, "ll.min_length", "expected a value > 0")
         swp = self.switching
         for k in ("min_dwell", "hysteresis", "circle_margin", "line_margin"):
             need(getattr(swp, k) >= 0, f"switching.{k}", f"expected a value >= 0, got {getattr(swp, k):g}")
         for k in ("exit_tol", "max_dwell"):
             need(getattr(swp, k) > 0, f"switching.{k}", f"expected a value > 0, got {getattr(swp, k):g}")
+        from formation.supervisor import supervisor_names
+
+        need(
+            self.supervisor in supervisor_names(),
+            "supervisor",
+            f"unknown supervisor {self.supervisor!r}; expected one of {', '.join(supervisor_names())}",
+        )
+        need(_folder_name_ok(self.name), "name", f"expected a name usable as a folder name {_NAME_RULE}, "
+             f"got {self.name!r}")
         need(len(self.followers) >= 1, "follower", "expected at least one [[follower]] table")
         v_ref = self.reference.velocity[0]
         need(v_ref > 0, "reference.velocity", f"expected v > 0 (paper assumption iii), got {v_ref:g}")
+        _check_robot_name(need, self.reference.name, "reference.name")
         seen: dict[str, str] = {self.reference.name: "reference.name"}
-        need(self.reference.name != "", "reference.name", "expected a non-empty name")
         for i, f in enumerate(self.followers):
             key = f"follower[{i}]"
-            need(f.name != "", f"{key}.name", "expected a non-empty name")
+            _check_robot_name(need, f.name, f"{key}.name")
             if f.name in seen:
                 need(False, f"{key}.name", f"name {f.name!r} is already used by {seen[f.name]}")
             seen[f.name] = f"{key}.name"
@@ -202,6 +262,11 @@ class Scenario:
                 f"{key}.offset",
                 f"expected l > 0 in (r, l) (VR tracking is unstable for l <= 0: a follower "
                 f"cannot trail abreast or ahead; see docs/control.md), got l = {f.offset[1]:g}",
+            )
+            need(
+                f.offset[1] >= MIN_LENGTH,
+                f"{key}.offset",
+                f"expected l >= {MIN_LENGTH:g} m in (r, l) (VR tracking inputs scale as 1/l), got l = {f.offset[1]:g}",
             )
         poses = [self.reference.pose, *(f.pose for f in self.followers)]
         names = self.names
@@ -215,13 +280,108 @@ class Scenario:
                     f"{names[j]} overlaps {names[i]} at the start ({rho:.3g} m apart, "
                     f"bodies need 2D = {2 * rp.D:g} m)",
                 )
-        samples = (sp.steps // sp.save_every + 1) * len(poses)
+        ratio = sp.duration / sp.dt  # inf when it overflows
+        need(
+            ratio <= MAX_STEPS,
+            "sim",
+            f"run too large: {f'{ratio:.3g}' if math.isfinite(ratio) else 'more than 1e308'} steps "
+            f"(sim.duration / sim.dt) exceeds the limit of {MAX_STEPS:,} "
+            f"(formation.scenario.MAX_STEPS); raise sim.dt or lower sim.duration",
+        )
+        steps = sp.steps
+        samples = (steps // sp.save_every + 1) * len(poses)
         need(
             samples <= MAX_SAMPLES,
             "sim",
-            f"run too large: {samples:,} saved samples (steps/save_every x robots) exceeds "
-            f"{MAX_SAMPLES:,}; raise sim.save_every or lower sim.duration",
+            f"run too large: {samples:,} saved samples ((steps / save_every + 1) x robots = "
+            f"({steps:,} / {sp.save_every} + 1) x {len(poses)}; about {_size(samples * BYTES_PER_SAMPLE)} "
+            f"of memory and {_size(samples * CSV_BYTES_PER_SAMPLE)} of trajectory.csv) exceeds the limit of "
+            f"{MAX_SAMPLES:,} (formation.scenario.MAX_SAMPLES); raise sim.save_every or sim.dt, "
+            f"or lower sim.duration",
         )
+
+    def _check_numbers(self, need: Any) -> None:
+        """Types, shapes, finiteness and magnitude of every number (files and Python alike)."""
+        rp, sp = self.robot, self.sim
+
+        def num(key: str, x: Any, inf_ok: bool = False, bounded: bool = True) -> None:
+            need(isinstance(x, Real) and not isinstance(x, bool), key, f"expected a number, got {_kind(x)}")
+            try:
+                xf = float(x)
+            except OverflowError:
+                need(False, key, "expected a number, got an integer too large for a float")
+            need(not math.isnan(xf), key, "expected a finite number, got nan")
+            need(inf_ok or not math.isinf(xf), key, f"expected a finite number, got {xf}")
+            need(not bounded or not math.isfinite(xf) or abs(xf) <= MAX_MAGNITUDE, key, _too_big(xf))
+
+        def vec(key: str, v: Any, n: int, what: str) -> None:
+            need(isinstance(v, tuple | list) and len(v) == n, key, f"expected {what} ({n} numbers), got {_kind(v)}")
+            for i, x in enumerate(v):
+                num(f"{key}[{i}]", x)
+
+        for k in ("D", "d", "delta"):
+            num(f"robot.{k}", getattr(rp, k))
+        for k in ("v_max", "omega_max", "comm_range"):
+            num(f"robot.{k}", getattr(rp, k), inf_ok=True)
+        num("sim.duration", sp.duration, bounded=False)
+        num("sim.dt", sp.dt, bounded=False)
+        need(
+            isinstance(sp.save_every, Integral) and not isinstance(sp.save_every, bool),
+            "sim.save_every",
+            f"expected an integer, got {_kind(sp.save_every)}",
+        )
+        vec("gains.vr", self.gains.vr, 2, "gains [kx, ky]")
+        vec("gains.ll", self.gains.ll, 2, "gains [a1, a2]")
+        for k in ("sing_threshold", "damping", "min_length"):
+            num(f"ll.{k}", getattr(self.ll, k))
+        for k in ("min_dwell", "hysteresis", "exit_tol", "circle_margin", "line_margin"):
+            num(f"switching.{k}", getattr(self.switching, k))
+        num("switching.max_dwell", self.switching.max_dwell, inf_ok=True)
+        vec("reference.pose", self.reference.pose, 3, "a pose [x, y, theta]")
+        vec("reference.velocity", self.reference.velocity, 2, "an input [v, omega]")
+        for i, f in enumerate(self.followers):
+            vec(f"follower[{i}].pose", f.pose, 3, "a pose [x, y, theta]")
+            vec(f"follower[{i}].offset", f.offset, 2, "clearances [r, l]")
+
+
+_NAME_RULE = "(not empty, not '.' or '..', no '/' or '\\', no control characters or edge spaces)"
+
+
+def _folder_name_ok(name: Any) -> bool:
+    """A scenario name that ``out/<name>`` can use without leaving ``out/``."""
+    return (
+        isinstance(name, str)
+        and name not in ("", ".", "..")
+        and name.isprintable()
+        and name == name.strip()
+        and "/" not in name
+        and "\\" not in name
+    )
+
+
+def _check_robot_name(need: Any, name: Any, key: str) -> None:
+    """Robot names go unquoted into CSV rows: no commas, quotes or control characters."""
+    need(isinstance(name, str), key, f"expected a string, got {_kind(name)}")
+    need(name != "", key, "expected a non-empty name")
+    need(
+        name.isprintable() and name == name.strip() and "," not in name and '"' not in name,
+        key,
+        f"expected a name without commas, double quotes, control characters or edge spaces, got {name!r}",
+    )
+
+
+def _too_big(x: float) -> str:
+    return (
+        f"expected a number between {-MAX_MAGNITUDE:g} and {MAX_MAGNITUDE:g} "
+        f"(formation.scenario.MAX_MAGNITUDE), got {x:g}"
+    )
+
+
+def _size(n: float) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n:.0f} B"
 
 
 # ---------------------------------------------------------------------------
@@ -247,17 +407,23 @@ class _Reader:
             raise self.fail(key, f"expected a table, got {_kind(data)}")
         for k in data:
             if k not in allowed:
-                hint = difflib.get_close_matches(str(k), allowed, n=1)
+                hint = difflib.get_close_matches(str(k)[:100], allowed, n=1)
                 more = f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(allowed)}"
-                raise self.fail(f"{key}.{k}" if key else str(k), f"unknown key{more}")
+                shown = str(k) if len(str(k)) <= 60 else str(k)[:60] + "..."
+                raise self.fail(f"{key}.{shown}" if key else shown, f"unknown key{more}")
         return data
 
-    def number(self, value: Any, key: str, *, finite: bool = True) -> float:
+    def number(self, value: Any, key: str, *, finite: bool = True, bounded: bool = True) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(key, f"expected a number, got {_kind(value)}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:
+            raise self.fail(key, "expected a number, got an integer too large for a float") from None
         if math.isnan(x) or (finite and math.isinf(x)):
             raise self.fail(key, f"expected a finite number, got {value}")
+        if bounded and math.isfinite(x) and abs(x) > MAX_MAGNITUDE:
+            raise self.fail(key, _too_big(x))
         return x
 
     def integer(self, value: Any, key: str) -> int:
@@ -296,11 +462,15 @@ class _Reader:
             elif "tuple" in str(t):
                 kw[k] = self.pair_or_scalar(v, kk)
             else:
-                kw[k] = self.number(v, kk, finite=k not in infinite_ok)
+                kw[k] = self.number(v, kk, finite=k not in infinite_ok, bounded=cls is not SimParams)
         try:
             return cls(**kw)
-        except ValueError as err:  # a dataclass's own check
-            raise self.fail(key, str(err)) from None
+        except ValueError as err:  # a dataclass's own check, e.g. "damping: expected a value > 0, got -1"
+            msg = str(err)
+            field_name, sep, rest = msg.partition(": ")
+            if sep and field_name in names:
+                raise self.fail(f"{key}.{field_name}", rest) from None
+            raise self.fail(key, msg) from None
 
 
 def _kind(value: Any) -> str:
@@ -309,7 +479,10 @@ def _kind(value: Any) -> str:
     if isinstance(value, str):
         return f"a string ({value!r})" if len(value) < 40 else "a string"
     if isinstance(value, int | float):
-        return f"a number ({value})"
+        text = str(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
+        return f"a number ({text})"
+    if isinstance(value, tuple):
+        return f"a tuple of {len(value)}"
     if isinstance(value, list):
         return f"a list of {len(value)}"
     if isinstance(value, Mapping):
@@ -358,7 +531,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         raise rd.fail("follower", "missing required [[follower]] tables (at least one)")
     fols = top["follower"]
     if not isinstance(fols, list):
-        raise rd.fail("follower", "expected an array of tables [[follower]]")
+        raise rd.fail("follower", f"expected an array of tables [[follower]], got {_kind(fols)}")
     followers = []
     for i, f in enumerate(fols):
         key = f"follower[{i}]"
@@ -398,8 +571,14 @@ def load_scenario(spec: str | Path) -> Scenario:
         file, TOML syntax (with line and column), schema and values.
     """
     spec_s = str(spec)
+    if not spec_s.strip():
+        raise ScenarioError("''", "", "expected a scenario file (.toml) or a built-in name")
     path = Path(spec_s)
-    if not spec_s.endswith(".toml") and not path.exists() and "/" not in spec_s:
+    try:
+        exists = path.exists()
+    except (OSError, ValueError) as err:  # a name too long, a NUL byte
+        raise ScenarioError(spec_s, "", f"cannot read file ({getattr(err, 'strerror', None) or err})") from None
+    if not spec_s.endswith(".toml") and not exists and "/" not in spec_s and "\\" not in spec_s:
         known = builtin_scenarios()
         if spec_s not in known:
             raise ScenarioError(
@@ -409,18 +588,30 @@ def load_scenario(spec: str | Path) -> Scenario:
         source = spec_s
     else:
         source = spec_s
-        if not path.exists():
+        if not exists:
             raise ScenarioError(source, "", "file not found")
         if path.is_dir():
             raise ScenarioError(source, "", "is a directory, expected a scenario file (.toml)")
         try:
-            text = path.read_text(encoding="utf-8")
+            with path.open("rb") as fh:
+                raw = fh.read(MAX_FILE_BYTES + 1)
+        except OSError as err:
+            raise ScenarioError(source, "", f"cannot read file ({err.strerror or err})") from None
+        if len(raw) > MAX_FILE_BYTES:
+            raise ScenarioError(
+                source, "", f"file too large for a scenario (more than {MAX_FILE_BYTES:,} bytes); expected a TOML file"
+            )
+        try:
+            text = raw.decode("utf-8-sig")
         except UnicodeDecodeError:
             raise ScenarioError(source, "", "not a text file (expected UTF-8 TOML)") from None
-        except OSError as err:
-            raise ScenarioError(source, "", f"cannot read file ({err.strerror})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
+    except RecursionError:
+        raise ScenarioError(source, "", "TOML syntax error: arrays or tables nested too deep") from None
+    except ValueError as err:  # an integer of more than 4300 digits
+        what = "an integer has too many digits" if "digits" in str(err) else str(err)
+        raise ScenarioError(source, "", f"TOML syntax error: {what}") from None
     return parse_scenario(data, source)

@@ -39,7 +39,31 @@ EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr")
 
 
 class SimulationError(RuntimeError):
-    """The simulation produced a non-finite state or input (one line for the user)."""
+    """The simulation produced a non-finite state or input (one line for the user).
+
+    Attributes
+    ----------
+    robot : str or None
+        The robot whose state or input went non-finite.
+    t : float or None
+        The simulated time [s].
+    mode : str or None
+        The mode (controller) in force for that robot (``VR``, ``LL-case3`` ...).
+    batch : int or None
+        The scenario of the batch.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        robot: str | None = None,
+        t: float | None = None,
+        mode: str | None = None,
+        batch: int | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.robot, self.t, self.mode, self.batch = robot, t, mode, batch
 
 
 @dataclass(eq=False)
@@ -182,13 +206,32 @@ class BatchResult:
 
 
 def _check_finite(t: float, q: Array, u: Array, state: SupervisorState, plant: Plant) -> None:
-    bad = ~(np.isfinite(q).all(axis=-1) & np.isfinite(u).all(axis=-1))
+    """Raise :class:`SimulationError` naming the first robot whose pose or input is not finite."""
+    ok_q = np.isfinite(q).all(axis=-1)
+    ok_u = np.isfinite(u).all(axis=-1)
+    bad = ~(ok_q & ok_u)
     if bad.any():
+        controllers = {
+            "REF": "the reference's given input",
+            "VR": "VR tracking",
+            "LL-case1": "l-l control, case 1",
+            "LL-case2": "l-l control, case 2",
+            "LL-case3": "l-l control, case 3",
+            "LL-case4": "l-l control, case 4",
+            "LL-baseline": "the baseline's l-l control",
+        }
         b, i = (int(x[0]) for x in np.nonzero(bad))
+        if not ok_q[b, i]:
+            what, values = "state (x, y, theta)", q[b, i]
+        else:
+            what, values = "input (v, omega)", u[b, i]
+        shown = ", ".join(f"{float(x):.6g}" for x in values)
+        mode = MODE_NAMES[int(state.mode[b, i])]
         where = f" (scenario {b} of the batch)" if plant.B > 1 else ""
         raise SimulationError(
-            f"non-finite state or input for robot {plant.names[i]} at t = {t:.6g} s "
-            f"under {MODE_NAMES[int(state.mode[b, i])]}{where}"
+            f"robot {plant.names[i]}: non-finite {what} = ({shown}) at t = {t:.6g} s "
+            f"under {controllers.get(mode, mode)} (mode {mode}){where}",
+            robot=plant.names[i], t=float(t), mode=mode, batch=b,
         )
 
 
