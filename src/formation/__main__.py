@@ -1,5 +1,11 @@
 """``python -m formation`` runs the command line."""
 
-from formation.cli import main
+import sys
+
+try:
+    from formation.cli import main
+except KeyboardInterrupt:  # Ctrl-C while the package is still importing
+    sys.stderr.write("formation: interrupted\n")
+    sys.exit(130)
 
 main()

@@ -45,7 +45,8 @@ __all__ = [
 def wrap_angle(a: ArrayLike) -> Array:
     """Wrap angles to ``[-pi, pi)``."""
     a = np.asarray(a, dtype=float)
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+    w = (a + np.pi) % (2.0 * np.pi) - np.pi
+    return np.where(w >= np.pi, w - 2.0 * np.pi, w)  # rounding can give +pi just below -pi
 
 
 def norm(p: ArrayLike) -> Array:

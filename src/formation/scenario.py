@@ -54,8 +54,9 @@ MAX_MAGNITUDE = 1e9
 #: Smallest body radius ``D`` and VR clearance ``l`` [m], and smallest l-l
 #: ``damping``: inputs scale as ``1 / l``, ``1 / D`` and ``1 / damping``.
 MIN_LENGTH = 1e-6
-#: Rough memory per saved sample while simulating [bytes] (measured: 265).
-BYTES_PER_SAMPLE = 300
+#: Rough memory per saved sample while simulating [bytes] (measured: 45; the
+#: trajectory is preallocated, positions, inputs and a one-byte mode).
+BYTES_PER_SAMPLE = 60
 #: Rough size of one row of ``trajectory.csv`` [bytes] (measured: 44).
 CSV_BYTES_PER_SAMPLE = 45
 #: Largest scenario file read [bytes].

@@ -261,8 +261,15 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
     log = EventLog()
     guard = np.full((B, N, N), np.inf)
     thr = plant.safety[:, None]
-    saved_t, saved_q, saved_u, saved_m = [], [], [], []
-    for k in range(plant.steps + 1):
+    every, steps = plant.save_every, plant.steps
+    S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
+    if record:
+        saved_t = np.empty(S)
+        saved_q = np.empty((S, B, N, 3))
+        saved_u = np.empty((S, B, N, 2))
+        saved_m = np.empty((S, B, N), dtype=np.int8)
+    s = 0
+    for k in range(steps + 1):
         t = k * dt
         rho = tally.observe(t, q, plant.offset)
         u, new_state = sup.step(t, q, state, plant)
@@ -271,12 +278,10 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
         if rows:
             log.extend(rows)
         state = new_state
-        if record and (k % plant.save_every == 0 or k == plant.steps):
-            saved_t.append(t)
-            saved_q.append(q)
-            saved_u.append(u)
-            saved_m.append(state.mode)
-        if k < plant.steps:
+        if record and (k % every == 0 or k == steps):
+            saved_t[s], saved_q[s], saved_u[s], saved_m[s] = t, q, u, state.mode
+            s += 1
+        if k < steps:
             tally.add_motion(u, dt, switched)
             q = step(q, u, dt)
         else:
@@ -286,7 +291,7 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
         return BatchResult(plant, name, tally, log)
     return BatchResult(
         plant, name, tally, log,
-        t=np.array(saved_t), q=np.stack(saved_q), u=np.stack(saved_u), mode=np.stack(saved_m),
+        t=saved_t, q=saved_q, u=saved_u, mode=saved_m,
     )
 
 
