@@ -1,4 +1,4 @@
-"""Monte Carlo over random three-robot starts: vr-only vs baseline vs proposed.
+"""Monte Carlo over random three-robot starts: every supervisor on the same starts.
 
     python benchmarks/random_starts.py [--trials 1000] [--seed 1] [--gains default|paper]
 
@@ -45,6 +45,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--gains", choices=("default", "paper"), default="default")
     ap.add_argument("--dt", type=float, default=0.01)
+    ap.add_argument("--supervisors", nargs="*", default=["vr-only", "baseline", "proposed", "cbf", "orca"])
     args = ap.parse_args()
     base = fm.load_scenario("paper")
     if args.gains == "default":
@@ -62,7 +63,7 @@ def main() -> None:
           "| mean switches | wall [s] |")
     print("|---|---|---|---|---|---|")
     iu = np.triu_indices(plant.N, 1)
-    for sup in ("vr-only", "baseline", "proposed"):
+    for sup in args.supervisors:
         t0 = time.perf_counter()
         br = simulate_batch(plant, sup)
         wall = time.perf_counter() - t0
