@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
 
 import formation as fm
+from _safety_cases import HEAD_ON, F, scenario
 from formation.baselines import CBF, DEFAULT_CBF, CBFParams
 from formation.baselines.cbf import barrier_constraints, solve_box_qp, solve_box_qp_qpsolvers
 from formation.baselines.projection import point_ahead, si_to_uni, uni_to_si
@@ -22,26 +22,6 @@ SOLUTION_TOL = 1e-6
 #: constraints hold to this in both solutions, where the QP is feasible [m/s]
 CONSTRAINT_TOL = 1e-7
 
-F, R = fm.FollowerSpec, fm.ReferenceSpec
-
-
-def scenario(followers, gains=(0.5, 0.5), duration=20.0) -> fm.Scenario:
-    return fm.Scenario(
-        reference=R(pose=(0.0, 0.0, 0.0), velocity=(2.5, 0.0)), followers=tuple(followers),
-        sim=fm.SimParams(duration=duration, dt=0.01), gains=fm.Gains(vr=gains),
-    )
-
-
-#: Crafted head-on encounters: under VR tracking alone every one ends in contact.
-HEAD_ON = {
-    "followers-swap": [F("F1", (-10.0, 25.0, -math.pi / 2), (10.0, 10.0)),
-                       F("F2", (-10.0, -25.0, math.pi / 2), (-10.0, 10.0))],
-    "followers-swap-abreast": [F("F1", (-10.0, 25.0, 0.0), (10.0, 10.0)),
-                               F("F2", (-10.0, -25.0, 0.0), (-10.0, 10.0))],
-    "through-the-reference": [F("F1", (30.0, 0.5, 0.0), (0.0, 10.0))],
-    "three-followers": [F("F1", (-10.0, 25.0, 0.0), (10.0, 10.0)), F("F2", (-10.0, -25.0, 0.0), (-10.0, 10.0)),
-                        F("F3", (30.0, 0.0, 0.0), (0.0, 15.0))],
-}
 
 
 def random_qps(rng: np.random.Generator, B: int, N: int, boxed: bool):

@@ -13,8 +13,6 @@ The exact step :func:`formation.kinematics.step` is checked three ways:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -23,6 +21,7 @@ from hypothesis.extra import numpy as hnp
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
+from _numdiff import ddt
 from formation.kinematics import (
     front_point,
     front_velocity,
@@ -68,24 +67,6 @@ inputs = st.tuples(_floats(-5, 5), turn_rates).map(np.array)
 durations = _floats(0, 10)
 
 
-def ddt(f: Callable[[float], Array], t: float, h: float) -> Array:
-    """Fourth-order central difference ``f'(t)``.
-
-    Parameters
-    ----------
-    f : callable
-        Function of one scalar returning an array.
-    t : float
-        Where to differentiate.
-    h : float
-        Step; the truncation error is ``h**4 f^(5) / 30``.
-
-    Returns
-    -------
-    ndarray
-        Approximation of the derivative, same shape as ``f(t)``.
-    """
-    return (-f(t + 2 * h) + 8 * f(t + h) - 8 * f(t - h) + f(t - 2 * h)) / (12 * h)
 
 
 def _fd_step(omega: float) -> float:

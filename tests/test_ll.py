@@ -30,8 +30,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -39,6 +37,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.typing import NDArray
 
+from _numdiff import ddt
 from formation.control.ll import ll_control, ll_lengths, lpsi_control
 from formation.kinematics import front_point, front_velocity, heading, normal, step, wrap_angle
 from formation.params import LLParams
@@ -65,24 +64,6 @@ def _vec(lo: float, hi: float) -> st.SearchStrategy[Array]:
     return st.tuples(_floats(lo, hi), _floats(lo, hi)).map(np.array)
 
 
-def ddt(f: Callable[[float], Array], t: float, h: float) -> Array:
-    """Fourth-order central difference ``f'(t)`` (truncation ``h**4 f^(5) / 30``).
-
-    Parameters
-    ----------
-    f : callable
-        Function of one scalar returning an array.
-    t : float
-        Where to differentiate.
-    h : float
-        Difference step.
-
-    Returns
-    -------
-    ndarray
-        Approximate derivative, same shape as ``f(t)``.
-    """
-    return (-f(t + 2 * h) + 8 * f(t + h) - 8 * f(t - h) + f(t - 2 * h)) / (12 * h)
 
 
 # ---------------------------------------------------------------------------

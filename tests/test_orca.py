@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import subprocess
 import sys
 
@@ -11,6 +10,7 @@ import numpy as np
 import pytest
 
 import formation as fm
+from _safety_cases import HEAD_ON, F, scenario
 from formation.baselines import DEFAULT_ORCA, ORCA, ORCAParams
 from formation.baselines.orca import orca_velocities, orca_velocities_pyrvo
 from formation.baselines.projection import point_ahead, uni_to_si
@@ -22,26 +22,6 @@ from formation.supervisor.base import Geometry, SupervisorState
 #: numpy (float64) vs RVO2 (float32): new velocities agree to this [m/s]
 VELOCITY_TOL = 5e-4
 
-F, R = fm.FollowerSpec, fm.ReferenceSpec
-
-
-def scenario(followers, gains=(0.5, 0.5), duration=20.0) -> fm.Scenario:
-    return fm.Scenario(
-        reference=R(pose=(0.0, 0.0, 0.0), velocity=(2.5, 0.0)), followers=tuple(followers),
-        sim=fm.SimParams(duration=duration, dt=0.01), gains=fm.Gains(vr=gains),
-    )
-
-
-#: The head-on encounters of test_cbf.py (VR tracking alone: contact in each).
-HEAD_ON = {
-    "followers-swap": [F("F1", (-10.0, 25.0, -math.pi / 2), (10.0, 10.0)),
-                       F("F2", (-10.0, -25.0, math.pi / 2), (-10.0, 10.0))],
-    "followers-swap-abreast": [F("F1", (-10.0, 25.0, 0.0), (10.0, 10.0)),
-                               F("F2", (-10.0, -25.0, 0.0), (-10.0, 10.0))],
-    "through-the-reference": [F("F1", (30.0, 0.5, 0.0), (0.0, 10.0))],
-    "three-followers": [F("F1", (-10.0, 25.0, 0.0), (10.0, 10.0)), F("F2", (-10.0, -25.0, 0.0), (-10.0, 10.0)),
-                        F("F3", (30.0, 0.0, 0.0), (0.0, 15.0))],
-}
 
 
 def random_agents(rng: np.random.Generator, B: int, N: int):

@@ -13,8 +13,6 @@ which converges to ``theta_r`` for ``l > 0`` and runs away from it for ``l < 0``
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -22,6 +20,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.typing import NDArray
 
+from _numdiff import ddt
 from formation.control.vr import vr_tracking
 from formation.kinematics import (
     heading,
@@ -44,24 +43,6 @@ def _floats(lo: float, hi: float) -> st.SearchStrategy[float]:
     return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
 
 
-def ddt(f: Callable[[float], Array], t: float, h: float) -> Array:
-    """Fourth-order central difference ``f'(t)`` (truncation ``h**4 f^(5) / 30``).
-
-    Parameters
-    ----------
-    f : callable
-        Function of one scalar returning an array.
-    t : float
-        Where to differentiate.
-    h : float
-        Difference step.
-
-    Returns
-    -------
-    ndarray
-        Approximate derivative, same shape as ``f(t)``.
-    """
-    return (-f(t + 2 * h) + 8 * f(t + h) - 8 * f(t - h) + f(t - 2 * h)) / (12 * h)
 
 
 poses = st.tuples(_floats(-50, 50), _floats(-50, 50), _floats(-10, 10)).map(np.array)
