@@ -13,7 +13,7 @@ from formation.collision import pairwise_distances
 from formation.plant import Plant
 from formation.scenario import Scenario
 
-__all__ = ["random_starts"]
+__all__ = ["random_starts", "trial_starts"]
 
 
 def random_starts(
@@ -67,3 +67,64 @@ def random_starts(
         dist[:, np.arange(N), np.arange(N)] = np.inf
         todo = todo[dist.min(axis=(1, 2)) < gap]
     return replace(plant.repeat(n), q0=q0)
+
+
+def trial_starts(
+    base: Scenario,
+    rng: np.random.Generator,
+    *,
+    radius: tuple[float, float] = (10.0, 40.0),
+    min_gap: float | None = None,
+    max_draws: int = 10_000,
+) -> np.ndarray:
+    """One trial's follower start poses, drawn from that trial's own generator.
+
+    The same distribution as :func:`random_starts` (position uniform by area
+    in the annulus ``radius`` around the reference's start, heading uniform
+    in ``[-pi, pi)``, the whole draw repeated while two robots start closer
+    than ``min_gap``), but for a single trial: every number comes from
+    ``rng``, so a trial's poses depend only on its generator, never on which
+    other trials are drawn with it (see :mod:`formation.sweep`).
+
+    Parameters
+    ----------
+    base : Scenario
+        Gives the reference's start, the number of followers and ``D``.
+    rng : numpy.random.Generator
+        The trial's generator.
+    radius : (float, float)
+        Inner and outer radius of the annulus [m].
+    min_gap : float, optional
+        Smallest allowed start distance between any two robots [m]
+        (default ``2D``).
+    max_draws : int
+        Give up after this many draws.
+
+    Returns
+    -------
+    numpy.ndarray
+        Follower poses ``(x, y, theta)``, shape (N - 1, 3), in priority order.
+
+    Raises
+    ------
+    ValueError
+        When no draw without overlap was found in ``max_draws`` attempts
+        (the annulus is too small for the followers).
+    """
+    n = len(base.followers)
+    gap = 2.0 * base.robot.D if min_gap is None else float(min_gap)
+    r_in, r_out = (float(r) for r in radius)
+    ref = np.asarray(base.reference.pose[:2], dtype=float)
+    for _ in range(max_draws):
+        rr = np.sqrt(rng.uniform(r_in**2, r_out**2, size=n))
+        phi = rng.uniform(-np.pi, np.pi, size=n)
+        theta = rng.uniform(-np.pi, np.pi, size=n)
+        pts = np.vstack([ref, ref + rr[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])])
+        dist = pairwise_distances(pts[None])[0]
+        dist[np.arange(n + 1), np.arange(n + 1)] = np.inf
+        if dist.min() >= gap:
+            return np.column_stack([pts[1:], theta])
+    raise ValueError(
+        f"no follower starts at least {gap:g} m apart found in {max_draws} draws "
+        f"in the annulus {r_in:g}-{r_out:g} m; widen the annulus"
+    )
