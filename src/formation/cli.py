@@ -192,6 +192,48 @@ def animate(
     typer.echo(str(target))
 
 
+@app.command()
+def sweep(
+    spec: Annotated[Path, typer.Argument(metavar="SPEC", help="Sweep spec file (.toml, docs/sweeps.md).")],
+    out: Annotated[Path | None, typer.Option(help="Output folder (default out/sweep-<spec name>).")] = None,
+    executor: Annotated[str, typer.Option(help="inprocess or processes.")] = "inprocess",
+    workers: Annotated[int | None, typer.Option(help="Worker processes for --executor processes.")] = None,
+    resume: Annotated[bool, typer.Option(help="Skip chunks already written by an interrupted run.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run a Monte Carlo sweep: random starts of a scenario under several supervisors.
+
+    Python: ``run_sweep(load_sweep_spec(SPEC), out)``.
+    """
+    from formation.sweep import EXECUTORS, load_sweep_spec, run_sweep, summarize
+
+    if executor not in EXECUTORS:
+        raise BadInputError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if workers is not None and workers < 1:
+        raise BadInputError(f"--workers: expected an integer >= 1, got {workers}")
+    sp = load_sweep_spec(spec)
+    target = out if out is not None else Path("out") / f"sweep-{spec.stem}"
+    bar = contextlib.nullcontext(None)
+    if progress:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+        bar = Progress("sweep", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=True)
+    with bar as pb:
+        task = pb.add_task("runs", total=sp.trials * len(sp.supervisors)) if pb is not None else None
+
+        def report(done: int, total: int) -> None:
+            if pb is not None:
+                pb.update(task, completed=done)
+
+        try:
+            df = run_sweep(sp, target, executor=executor, workers=workers, resume=resume, progress=report)
+        except ValueError as err:
+            raise BadInputError(f"{target}: {err}") from None
+    for line in summarize(df):
+        typer.echo(line)
+    typer.echo(f"{len(df)} rows -> {target / 'results.parquet'}")
+
+
 def _fail(code: int, msg: str) -> None:
     typer.echo(f"formation: {one_line(msg)}", err=True)
     sys.exit(code)

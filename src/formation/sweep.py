@@ -57,7 +57,9 @@ __all__ = [
     "batch_rows",
     "chunk_path",
     "draw_starts",
+    "load_sweep_spec",
     "run_sweep",
+    "summarize",
     "trial_seeds",
 ]
 
@@ -397,3 +399,72 @@ def run_sweep(
     df = df.sort_values(["supervisor", "trial"], kind="stable").reset_index(drop=True)
     _write_parquet(df, out / "results.parquet")
     return df
+
+
+_SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "radius", "chunk", "duration", "dt")
+
+
+def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
+    """Read a sweep spec file (TOML; format in ``docs/sweeps.md``).
+
+    ``scenario`` is a built-in name or a scenario file, relative to the spec's
+    folder; ``duration`` and ``dt`` optionally override the scenario's.
+
+    Raises
+    ------
+    formation.ScenarioError
+        One line naming the file, the key and what was expected.
+    """
+    import tomllib
+
+    from formation.scenario import ScenarioError, _Reader, load_scenario
+
+    source = str(path)
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(source, "", "is a directory, expected a sweep spec (.toml)" if p.is_dir() else "file not found")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ScenarioError(source, "", "not a text file (expected UTF-8 TOML)") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
+    rd = _Reader(source)
+    top = rd.table(data, "", _SPEC_KEYS)
+    for key in ("scenario", "trials", "seed"):
+        if key not in top:
+            raise rd.fail(key, "missing required key")
+    name = rd.string(top["scenario"], "scenario")
+    local = p.parent / name
+    base = load_scenario(local if local.is_file() else name)
+    overrides = {k: rd.number(top[k], k) for k in ("duration", "dt") if k in top}
+    if overrides:
+        base = base.with_options(**overrides)
+    kw: dict[str, Any] = {"trials": rd.integer(top["trials"], "trials"), "seed": rd.integer(top["seed"], "seed")}
+    if "chunk" in top:
+        kw["chunk"] = rd.integer(top["chunk"], "chunk")
+    if "radius" in top:
+        kw["radius"] = rd.vector(top["radius"], "radius", 2, "an annulus [min, max]")
+    if "supervisors" in top:
+        sups = top["supervisors"]
+        if not isinstance(sups, list):
+            raise rd.fail("supervisors", "expected a list of supervisor names")
+        kw["supervisors"] = tuple(rd.string(s, f"supervisors[{i}]") for i, s in enumerate(sups))
+    try:
+        return SweepSpec(base, **kw)
+    except ValueError as err:
+        key, _, msg = str(err).partition(": ")
+        raise ScenarioError(source, key, msg) from None
+
+
+def summarize(df) -> list[str]:
+    """One line per supervisor: contact rate, reach rate, median time to formation, mean switches."""
+    lines = []
+    for sup, g in df.groupby("supervisor", sort=False):
+        ttf = g.loc[g["reached"], "time_to_formation"]
+        med = f"{ttf.median():.2f} s" if len(ttf) else "-"
+        lines.append(
+            f"{sup:10s} contact {g['contact'].mean():.3f}  reached {g['reached'].mean():.3f}  "
+            f"median time to formation {med}  mean switches {g['switches'].mean():.2f}  ({len(g)} trials)"
+        )
+    return lines
