@@ -422,7 +422,8 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
     source = str(path)
     p = Path(path)
     if not p.is_file():
-        raise ScenarioError(source, "", "is a directory, expected a sweep spec (.toml)" if p.is_dir() else "file not found")
+        what = "is a directory, expected a sweep spec (.toml)" if p.is_dir() else "file not found"
+        raise ScenarioError(source, "", what)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
