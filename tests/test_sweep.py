@@ -176,7 +176,7 @@ def test_bad_spec(base, kw, match):
 
 def test_bad_executor(spec, tmp_path):
     with pytest.raises(ValueError, match="executor"):
-        run_sweep(spec, tmp_path, executor="dask")
+        run_sweep(spec, tmp_path, executor="mpi")
     with pytest.raises(ValueError, match="workers"):
         run_sweep(spec, tmp_path, executor="processes", workers=0)
 

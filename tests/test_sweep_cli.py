@@ -67,7 +67,7 @@ def test_bad_spec_is_one_line_exit_2(tmp_path, capsys, text, fragment):
 def test_bad_options(tmp_path, capsys):
     spec = tmp_path / "s.toml"
     spec.write_text(SPEC)
-    code, _, err = run(["sweep", str(spec), "--executor", "dask"], capsys)
-    assert code == 2 and "--executor: expected one of inprocess, processes" in err
+    code, _, err = run(["sweep", str(spec), "--executor", "mpi"], capsys)
+    assert code == 2 and "--executor: expected one of inprocess, processes, dask" in err
     code, _, err = run(["sweep", str(tmp_path / "missing.toml")], capsys)
     assert code == 2 and "file not found" in err

@@ -8,4 +8,5 @@ except KeyboardInterrupt:  # Ctrl-C while the package is still importing
     sys.stderr.write("formation: interrupted\n")
     sys.exit(130)
 
-main()
+if __name__ == "__main__":  # not when a spawned worker re-imports this module
+    main()

@@ -196,10 +196,13 @@ def animate(
 def sweep(
     spec: Annotated[Path, typer.Argument(metavar="SPEC", help="Sweep spec file (.toml, docs/sweeps.md).")],
     out: Annotated[Path | None, typer.Option(help="Output folder (default out/sweep-<spec name>).")] = None,
-    executor: Annotated[str, typer.Option(help="inprocess or processes.")] = "inprocess",
+    executor: Annotated[str, typer.Option(help="inprocess, processes or dask.")] = "inprocess",
     workers: Annotated[int | None, typer.Option(help="Worker processes for --executor processes.")] = None,
     resume: Annotated[bool, typer.Option(help="Skip chunks already written by an interrupted run.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    scheduler: Annotated[
+        str | None, typer.Option(help="--executor dask: address of an existing cluster (default: a local one).")
+    ] = None,
 ) -> None:
     """Run a Monte Carlo sweep: random starts of a scenario under several supervisors.
 
@@ -209,6 +212,8 @@ def sweep(
 
     if executor not in EXECUTORS:
         raise BadInputError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if scheduler is not None and executor != "dask":
+        raise BadInputError("--scheduler: only with --executor dask")
     if workers is not None and workers < 1:
         raise BadInputError(f"--workers: expected an integer >= 1, got {workers}")
     sp = load_sweep_spec(spec)
@@ -226,7 +231,9 @@ def sweep(
                 pb.update(task, completed=done)
 
         try:
-            df = run_sweep(sp, target, executor=executor, workers=workers, resume=resume, progress=report)
+            df = run_sweep(
+                sp, target, executor=executor, workers=workers, resume=resume, progress=report, scheduler=scheduler
+            )
         except ValueError as err:
             raise BadInputError(f"{target}: {err}") from None
     for line in summarize(df):

@@ -64,7 +64,7 @@ __all__ = [
 ]
 
 #: Executors of :func:`run_sweep`.
-EXECUTORS = ("inprocess", "processes")
+EXECUTORS = ("inprocess", "processes", "dask")
 
 #: The columns every results table has, in order; the start poses
 #: ``x1, y1, theta1, x2, ...`` (followers in priority order) follow them.
@@ -283,6 +283,33 @@ def _run_chunk(
     return path, len(trials)
 
 
+def _run_on_dask(todo: list[tuple], workers: int | None, scheduler: str | None):
+    """Run chunk tasks on a Dask cluster; yield each finished chunk's trial count."""
+    try:
+        from distributed import Client, LocalCluster
+        from distributed import as_completed as dask_completed
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("executor 'dask' needs dask.distributed: pip install 'formation[sweep]'") from exc
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+            host="127.0.0.1", dashboard_address=None,
+        )
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = [client.submit(_run_chunk, *task, retries=3, pure=False) for task in todo]
+        for fut in dask_completed(futures):
+            _, n = fut.result()
+            yield n
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def _check_manifest(spec: SweepSpec, out: Path, resume: bool) -> None:
     """Write ``OUT/sweep.json``; on resume, refuse a folder made by a different spec."""
     manifest = out / "sweep.json"
@@ -316,6 +343,7 @@ def run_sweep(
     workers: int | None = None,
     resume: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    scheduler: str | None = None,
 ):
     """Run a sweep; write its chunks and ``results.parquet`` into ``out``; return the rows.
 
@@ -328,12 +356,20 @@ def run_sweep(
         Run the chunks one after the other here, or in a
         :class:`concurrent.futures.ProcessPoolExecutor`.
     workers : int, optional
-        Worker processes for ``"processes"`` (default: the number of CPUs).
+        Worker processes for ``"processes"``, or of the local Dask cluster
+        (default: the number of CPUs).
     resume : bool
         Skip the chunks whose file exists (from an interrupted run of the same spec).
     progress : callable, optional
         Called as ``progress(done, total)`` (trial x supervisor runs) after
         each finished chunk, and once at the start.
+    scheduler : str, optional
+        ``executor="dask"`` only: the address of an existing Dask cluster
+        (``tcp://HOST:PORT``); without it a ``LocalCluster`` is started on
+        loopback for the sweep. Workers write the chunk files themselves, so
+        ``out`` must be on a file system they share. A chunk whose worker dies
+        is run again elsewhere (Dask's retries); its file is written
+        atomically, so no chunk is lost or doubled.
 
     Returns
     -------
@@ -386,7 +422,7 @@ def run_sweep(
             done += n
             if progress is not None:
                 progress(done, total)
-    else:
+    elif executor == "processes":
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(_run_chunk, *task) for task in todo]
             for fut in as_completed(futures):
@@ -394,6 +430,11 @@ def run_sweep(
                 done += n
                 if progress is not None:
                     progress(done, total)
+    else:
+        for n in _run_on_dask(todo, workers, scheduler):
+            done += n
+            if progress is not None:
+                progress(done, total)
     df = pd.concat([pd.read_parquet(p, engine="pyarrow") for p in paths], ignore_index=True)
     df = df.drop_duplicates(subset=["supervisor", "trial"], keep="last")
     df = df.sort_values(["supervisor", "trial"], kind="stable").reset_index(drop=True)
