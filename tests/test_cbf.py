@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -12,8 +10,6 @@ from _safety_cases import HEAD_ON, F, scenario
 from formation.baselines import CBF, DEFAULT_CBF, CBFParams
 from formation.baselines.cbf import barrier_constraints, solve_box_qp, solve_box_qp_qpsolvers
 from formation.baselines.projection import point_ahead, si_to_uni, uni_to_si
-from formation.sampling import random_starts
-from formation.sim import simulate_batch
 from formation.supervisor import MODE_NAMES
 from formation.supervisor.base import Geometry, SupervisorState
 
@@ -159,14 +155,7 @@ def test_paper_scenario_no_contact(paper_runs):
     assert res.summary["switches"] == 0
 
 
-def test_batched_equals_one_by_one(paper):
-    base = dataclasses.replace(paper, sim=fm.SimParams(duration=10.0, dt=0.01))
-    starts = random_starts(base, 2, np.random.default_rng(11))
-    plant = fm.Plant.stack([base.to_plant(), starts])
-    batch = simulate_batch(plant, "cbf", record=True)
-    for b in range(plant.B):
-        one = simulate_batch(plant.take(b), "cbf", record=True)
-        np.testing.assert_allclose(batch.q[:, b], one.q[:, 0], rtol=0, atol=1e-9)
+# Batched equals one-by-one: tests/test_sim.py::test_batched_equals_one_by_one runs every supervisor.
 
 
 def test_parameters():

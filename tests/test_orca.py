@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 
@@ -14,8 +13,6 @@ from _safety_cases import HEAD_ON, F, scenario
 from formation.baselines import DEFAULT_ORCA, ORCA, ORCAParams
 from formation.baselines.orca import orca_velocities, orca_velocities_pyrvo
 from formation.baselines.projection import point_ahead, uni_to_si
-from formation.sampling import random_starts
-from formation.sim import simulate_batch
 from formation.supervisor import MODE_NAMES
 from formation.supervisor.base import Geometry, SupervisorState
 
@@ -137,14 +134,7 @@ def test_pyrvo_closed_loop_on_the_paper_scenario(paper):
     assert res.summary["contact"] is False
 
 
-def test_batched_equals_one_by_one(paper):
-    base = dataclasses.replace(paper, sim=fm.SimParams(duration=10.0, dt=0.01))
-    starts = random_starts(base, 2, np.random.default_rng(11))
-    plant = fm.Plant.stack([base.to_plant(), starts])
-    batch = simulate_batch(plant, "orca", record=True)
-    for b in range(plant.B):
-        one = simulate_batch(plant.take(b), "orca", record=True)
-        np.testing.assert_allclose(batch.q[:, b], one.q[:, 0], rtol=0, atol=1e-9)
+# Batched equals one-by-one: tests/test_sim.py::test_batched_equals_one_by_one runs every supervisor.
 
 
 def test_parameters():

@@ -119,9 +119,9 @@ def test_same_inputs_same_run(paper):
 @pytest.mark.parametrize("name", fm.supervisor_names())
 def test_batched_equals_one_by_one(paper, name):
     base = dataclasses.replace(paper, sim=fm.SimParams(duration=10.0, dt=0.01))
-    plant = random_starts(base, 5, np.random.default_rng(7))
-    # vary gains per scenario too
-    plant = dataclasses.replace(plant, k_vr=plant.k_vr * np.linspace(1, 3, 5)[:, None])
+    # the paper's own start and five random ones, with gains varied per scenario too
+    plant = fm.Plant.stack([base.to_plant(), random_starts(base, 5, np.random.default_rng(7))])
+    plant = dataclasses.replace(plant, k_vr=plant.k_vr * np.linspace(1, 3, plant.B)[:, None])
     batch = simulate_batch(plant, name, record=True)
     for b in range(plant.B):
         one = simulate_batch(plant.take(b), name, record=True)
