@@ -19,24 +19,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import time
 
 import numpy as np
 
 import formation as fm
-from formation.metrics import FORMATION_TOL
+from formation.metrics import FORMATION_TOL, wilson
 from formation.sampling import random_starts
 from formation.sim import simulate_batch
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a proportion ``k / n``."""
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, mid - half), min(1.0, mid + half)
 
 
 def main() -> None:

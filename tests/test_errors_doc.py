@@ -14,14 +14,16 @@ DOC = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split()
 # call name -> index of the message argument
 CALLS = {"need": 2, "fail": 1, "ScenarioError": 2, "BadInputError": 0, "OutputError": 0, "SimulationError": 0,
          "_fail": 1}
-FILES = ("scenario.py", "cli.py", "io.py", "sim.py")
+# file -> more calls whose message is user-facing there (sweep specs raise ValueError, read as KEY: MESSAGE)
+FILES = {"scenario.py": (), "cli.py": (), "io.py": (), "sim.py": (), "sweep.py": ("ValueError",),
+         "report.py": ("ReportError",)}
 
 
 def _name(func: ast.expr) -> str:
     return func.attr if isinstance(func, ast.Attribute) else func.id if isinstance(func, ast.Name) else ""
 
 
-def message_pieces(path: Path) -> list[tuple[int, str]]:
+def message_pieces(path: Path, extra: tuple[str, ...] = ()) -> list[tuple[int, str]]:
     """``(line, text)`` of the literal parts of every message built in ``path``."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     helpers = {  # functions that return a message (e.g. _too_big)
@@ -31,7 +33,7 @@ def message_pieces(path: Path) -> list[tuple[int, str]]:
     for node in ast.walk(tree):
         if not isinstance(node, ast.Call):
             continue
-        idx = CALLS.get(_name(node.func))
+        idx = CALLS.get(_name(node.func), 0 if _name(node.func) in extra else None)
         if idx is None or len(node.args) <= idx:
             continue
         arg = node.args[idx]
@@ -60,7 +62,10 @@ def literals(node: ast.expr) -> list[str]:
     return []
 
 
-PIECES = [(f, line, piece) for f in FILES for line, piece in message_pieces(ROOT / "src" / "formation" / f)]
+PIECES = [
+    (f, line, piece) for f, extra in FILES.items()
+    for line, piece in message_pieces(ROOT / "src" / "formation" / f, extra)
+]
 
 
 def test_found_the_messages():

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -12,7 +14,17 @@ import pytest
 
 import formation as fm
 from formation.sampling import trial_starts
-from formation.sweep import RESULT_COLUMNS, SweepSpec, chunk_path, draw_starts, run_sweep, trial_seeds
+from formation.sweep import (
+    RESULT_COLUMNS,
+    Draw,
+    SweepSpec,
+    chunk_path,
+    draw_starts,
+    draw_trials,
+    run_scenarios,
+    run_sweep,
+    trial_seeds,
+)
 
 SUPS = ("vr-only", "baseline", "proposed")
 TRIALS = 20
@@ -40,7 +52,12 @@ def test_rows_and_columns(reference, spec):
     assert len(reference) == TRIALS * len(SUPS)
     n = len(spec.base.followers)
     starts = [f"{a}{k}" for k in range(1, n + 1) for a in ("x", "y", "theta")]
-    assert list(reference.columns) == [*RESULT_COLUMNS, *starts]
+    offsets = [f"{a}{k}" for k in range(1, n + 1) for a in ("r", "l")]
+    assert list(reference.columns) == [*RESULT_COLUMNS, "x0", "y0", "theta0", *starts, *offsets, "kx", "ky", "a1", "a2"]
+    # nothing but the starts drawn: the base's reference start, offsets and gains in every row
+    assert (reference[["x0", "y0", "theta0"]].to_numpy() == spec.base.reference.pose).all()
+    assert (reference[offsets].to_numpy() == np.ravel([f.offset for f in spec.base.followers])).all()
+    assert (reference[["kx", "ky", "a1", "a2"]].to_numpy() == [*spec.base.gains.vr, *spec.base.gains.ll]).all()
     assert not reference.duplicated(["supervisor", "trial"]).any()
     expected = pd.DataFrame(
         [(s, t) for s in sorted(SUPS) for t in range(TRIALS)], columns=["supervisor", "trial"]
@@ -81,11 +98,11 @@ def test_trial_draw_is_its_own(spec):
     assert np.array_equal(trial_seeds(spec.seed, 5), seeds[:5])  # prefix of a longer spawn
     all_starts = draw_starts(spec)
     np.testing.assert_array_equal(draw_starts(spec, [13]), all_starts[13:14])
-    one = trial_starts(spec.base, np.random.default_rng(int(seeds[13])), radius=spec.radius)
+    one = trial_starts(spec.base, np.random.default_rng(int(seeds[13])), radius=spec.draw.radius)
     np.testing.assert_array_equal(one, all_starts[13])
     ref = np.asarray(spec.base.reference.pose[:2])
     r = np.linalg.norm(all_starts[..., :2] - ref, axis=-1)
-    assert ((r >= spec.radius[0]) & (r <= spec.radius[1])).all()
+    assert ((r >= spec.draw.radius[0]) & (r <= spec.draw.radius[1])).all()
     assert (np.abs(all_starts[..., 2]) <= np.pi).all()
     p = np.concatenate([np.broadcast_to(ref, (spec.trials, 1, 2)), all_starts[..., :2]], axis=1)
     d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) + np.eye(p.shape[1]) * 1e9
@@ -166,12 +183,35 @@ def test_rows_agree_with_single_runs(reference, spec):
         ({"supervisors": ("nope",)}, "unknown supervisor"),
         ({"supervisors": ("proposed", "proposed")}, "repeat"),
         ({"supervisors": ()}, "at least one"),
-        ({"radius": (40.0, 10.0)}, "radius"),
+        ({"draw": {"offsets": (((10.0, 10.0),),)}}, r"draw.offsets\[0\]: expected 2 \[r, l\] pairs"),
+        ({"draw": {"offsets": (((10.0, 10.0), (-10.0, 0.0)),)}}, r"draw.offsets\[0\]: expected l > 0"),
+        ({"draw": {"vr": (0.5, 50.0)}}, r"draw.vr: expected max gain x dt < 2"),
     ],
 )
 def test_bad_spec(base, kw, match):
+    if "draw" in kw:
+        kw = {"draw": Draw(**kw["draw"])}
     with pytest.raises(ValueError, match=match):
         SweepSpec(base, **{"trials": 3, "seed": 0, **kw})
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"radius": (40.0, 10.0)}, "radius"),
+        ({"radius": (-1.0, 10.0)}, "radius"),
+        ({"radius": (1.0, float("inf"))}, "radius"),
+        ({"heading": (1.0, -1.0)}, "heading: expected finite min <= max"),
+        ({"vr": (0.0, 1.0)}, "vr: expected gains > 0"),
+        ({"ll": (2.0, 1.0)}, "ll: expected finite min <= max"),
+        ({"ll": 3.0}, "ll: expected a range"),
+        ({"offsets": ((),)}, r"offsets\[0\]: expected a list of \[r, l\] pairs, got an empty list"),
+        ({"offsets": ((1.0, 2.0),)}, r"offsets\[0\]: expected a list of \[r, l\] pairs"),
+    ],
+)
+def test_bad_draw(kw, match):
+    with pytest.raises(ValueError, match=match):
+        Draw(**kw)
 
 
 def test_bad_executor(spec, tmp_path):
@@ -184,3 +224,125 @@ def test_bad_executor(spec, tmp_path):
 def test_annulus_too_small(base):
     with pytest.raises(ValueError, match="widen the annulus"):
         trial_starts(base, np.random.default_rng(0), radius=(0.0, 1.0), max_draws=50)
+
+
+OFFSET_SETS = (((10.0, 10.0), (-10.0, 1.0)), ((-10.0, 10.0), (10.0, 2.0)), ((0.0, 12.0), (0.0, 24.0)))
+
+
+@pytest.fixture(scope="module")
+def drawn(base, tmp_path_factory) -> tuple[SweepSpec, pd.DataFrame]:
+    """A sweep that draws headings, offsets and both gains."""
+    draw = Draw(radius=(12.0, 30.0), heading=(-0.5, 0.5), offsets=OFFSET_SETS, vr=(0.5, 2.0), ll=(0.5, 1.5))
+    sp = SweepSpec(base, trials=12, seed=11, supervisors=("proposed", "baseline"), draw=draw, chunk=5)
+    return sp, run_sweep(sp, tmp_path_factory.mktemp("drawn"))
+
+
+def test_drawn_values_are_in_their_ranges(drawn):
+    sp, df = drawn
+    sets = {tuple(np.ravel(o)) for o in OFFSET_SETS}
+    got = {tuple(r) for r in df[["r1", "l1", "r2", "l2"]].to_numpy()}
+    assert got <= sets and len(got) > 1  # every row one of the sets, and more than one set used
+    gains = df[["kx", "ky", "a1", "a2"]].to_numpy()
+    assert ((gains[:, :2] >= 0.5) & (gains[:, :2] <= 2.0)).all()
+    assert ((gains[:, 2:] >= 0.5) & (gains[:, 2:] <= 1.5)).all()
+    assert len(np.unique(gains[:, 0])) == sp.trials  # drawn per trial
+    rel = df[["theta1", "theta2"]].to_numpy() - df[["theta0"]].to_numpy()
+    assert (np.abs(rel) <= 0.5).all()
+    r = np.hypot(df["x1"] - df["x0"], df["y1"] - df["y0"])
+    assert ((r >= 12.0) & (r <= 30.0)).all()
+    # the same draw under every supervisor
+    cols = ["trial", "seed", "x1", "y1", "theta1", "r1", "l1", "r2", "l2", "kx", "ky", "a1", "a2"]
+    by = [g[cols].reset_index(drop=True) for _, g in df.groupby("supervisor")]
+    pd.testing.assert_frame_equal(by[0], by[1])
+
+
+def test_more_draws_keep_the_same_starts(drawn, base):
+    """Starts come first from a trial's generator: drawing offsets and gains too leaves them unchanged."""
+    sp, _ = drawn
+    starts_only = dataclasses.replace(sp, draw=Draw(radius=sp.draw.radius, heading=sp.draw.heading))
+    np.testing.assert_array_equal(draw_starts(sp), draw_starts(starts_only))
+    again = draw_trials(sp, [3, 4])
+    first = draw_trials(sp)
+    for a, b in zip(again, first[3:5], strict=True):
+        np.testing.assert_array_equal(a.offsets, b.offsets)
+        np.testing.assert_array_equal(a.k_vr, b.k_vr)
+
+
+def test_drawn_rows_are_single_runs_with_those_values(drawn):
+    """A row is what one run of the base with that row's starts, offsets and gains gives."""
+    sp, df = drawn
+    for _, row in df.iloc[[0, 5, 13, 20]].iterrows():
+        followers = tuple(
+            dataclasses.replace(
+                f, pose=(row[f"x{k}"], row[f"y{k}"], row[f"theta{k}"]), offset=(row[f"r{k}"], row[f"l{k}"])
+            )
+            for k, f in enumerate(sp.base.followers, start=1)
+        )
+        gains = fm.Gains(vr=(row["kx"], row["ky"]), ll=(row["a1"], row["a2"]))
+        sc = dataclasses.replace(sp.base, followers=followers, gains=gains)
+        s = fm.simulate(sc, row["supervisor"]).summary
+        assert row["min_distance"] == pytest.approx(s["min_distance_overall"], abs=1e-8)
+        assert int(row["switches"]) == s["switches"] and bool(row["reached"]) == s["reached"]
+        assert row["control_effort"] == pytest.approx(sum(s["control_effort"].values()), abs=1e-6)
+
+
+def test_sweep_json_records_spec_and_chunk_times(drawn, tmp_path):
+    sp, _ = drawn
+    run_sweep(sp, tmp_path)
+    rec = json.loads((tmp_path / "sweep.json").read_text())
+    assert rec["kind"] == "random" and rec["trials"] == 12 and rec["seed"] == 11
+    assert rec["draw"]["offsets"] == [[list(o) for o in g] for g in OFFSET_SETS]
+    assert rec["draw"]["vr"] == [0.5, 2.0] and rec["D"] == sp.base.robot.D
+    assert sorted(rec["chunk_seconds"]) == [f"{s}-{c:05d}" for s in ("baseline", "proposed") for c in range(3)]
+    assert all(v > 0 for v in rec["chunk_seconds"].values()) and rec["wall_seconds"] > 0
+
+
+def test_files_get_the_usual_permissions(spec, tmp_path):
+    old = os.umask(0o022)
+    try:
+        run_sweep(dataclasses.replace(spec, trials=2), tmp_path)
+    finally:
+        os.umask(old)
+    for p in [tmp_path / "results.parquet", tmp_path / "sweep.json", chunk_path(tmp_path, "proposed", 0)]:
+        assert p.stat().st_mode & 0o777 == 0o644, p
+
+
+def test_run_scenarios_rows_are_single_runs(tmp_path):
+    scenarios = [fm.load_scenario(f"examples/scenarios/{n}.toml").with_options(duration=12.0)
+                 for n in ("case1", "figure6")]
+    df = run_scenarios(scenarios, ("baseline", "proposed"), tmp_path)
+    assert len(df) == 4 and list(df["scenario"]) == ["case1", "figure6"] * 2
+    assert list(df["trial"]) == [0, 1, 0, 1]
+    for _, row in df.iterrows():
+        sc = scenarios[int(row["trial"])]
+        s = fm.simulate(sc, row["supervisor"]).summary
+        assert row["min_distance"] == pytest.approx(s["min_distance_overall"], abs=1e-9)
+        assert int(row["switches"]) == s["switches"] and bool(row["contact"]) == s["contact"]
+        assert row["x1"] == sc.followers[0].pose[0]
+    rec = json.loads((tmp_path / "sweep.json").read_text())
+    assert rec["kind"] == "scenarios" and rec["scenarios"] == ["case1", "figure6"]
+    again = run_scenarios(scenarios, ("baseline", "proposed"), tmp_path, resume=True)
+    pd.testing.assert_frame_equal(again, df)
+    with pytest.raises(ValueError, match="different sweep"):
+        run_scenarios(scenarios[:1], ("baseline",), tmp_path, resume=True)
+
+
+SWEEP_EXAMPLES = sorted(Path("examples/sweeps").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SWEEP_EXAMPLES, ids=[p.stem for p in SWEEP_EXAMPLES])
+def test_example_sweep_specs_load_and_run(path, tmp_path):
+    """Every shipped spec reads, and a few of its trials run under every supervisor it names."""
+    from formation.sweep import is_sweep_spec, load_sweep_spec
+
+    assert is_sweep_spec(path)
+    sp = load_sweep_spec(path)
+    assert sp.trials >= 1000
+    small = dataclasses.replace(sp, trials=3, chunk=3, base=sp.base.with_options(duration=1.0))
+    df = run_sweep(small, tmp_path)
+    assert len(df) == 3 * len(sp.supervisors) and df["min_distance"].notna().all()
+    if sp.draw.offsets:
+        sets = {tuple(np.ravel(o)) for o in sp.draw.offsets}
+        n = len(sp.base.followers)
+        cols = [f"{a}{k}" for k in range(1, n + 1) for a in ("r", "l")]
+        assert {tuple(r) for r in df[cols].to_numpy()} <= sets

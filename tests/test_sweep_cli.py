@@ -51,7 +51,19 @@ def test_sweep_writes_results_and_summary(tmp_path, capsys):
         (SPEC.replace("trials = 6\n", ""), "trials: missing required key"),
         (SPEC.replace('"proposed"]', '"magic"]'), "supervisors: unknown supervisor 'magic'"),
         (SPEC.replace('scenario = "paper"', 'scenario = "nope"'), "nope: no such file and no built-in scenario"),
-        (SPEC + "radius = [5.0]\n", "radius: expected an annulus [min, max]"),
+        (SPEC + "radius = [5.0, 9.0]\n", "radius: unknown key at the top level; it belongs in the [draw] table"),
+        (SPEC + "[draw]\nradius = [5.0]\n", "draw.radius: expected an annulus [min, max]"),
+        (SPEC + "[draw]\nradius = [9.0, 5.0]\n", "draw.radius: expected finite min <= max, got (9.0, 5.0)"),
+        (SPEC + "[draw]\nradus = [5.0, 9.0]\n", "draw.radus: unknown key; did you mean 'radius'?"),
+        (SPEC + "[draw]\nheading = [1.0, -1.0]\n", "draw.heading: expected finite min <= max"),
+        (SPEC + "[draw]\nvr = [0.5, 60.0]\n", "draw.vr: expected max gain x dt < 2"),
+        (SPEC + "[draw]\nll = [0.0, 1.0]\n", "draw.ll: expected gains > 0"),
+        (SPEC + "[draw]\noffsets = []\n", "draw.offsets: expected a non-empty list of offset sets"),
+        (SPEC + "[draw]\noffsets = [[[10.0, 10.0]]]\n", "draw.offsets[0]: expected 2 [r, l] pairs"),
+        (SPEC + "[draw]\noffsets = [[[10.0, 10.0], [1.0]]]\n", "draw.offsets[0][1]: expected clearances [r, l]"),
+        (SPEC + "[draw]\noffsets = [[[10.0, 10.0], [-10.0, -1.0]]]\n", "draw.offsets[0]: expected l > 0"),
+        (SPEC + "[gains]\nvr = 50.0\n", "gains.vr: expected gain x dt < 2"),
+        (SPEC + "[gains]\nvv = 1.0\n", "gains.vv: unknown key; allowed: vr, ll"),
         ("trials = = 1", "TOML syntax error"),
     ],
 )
@@ -71,3 +83,62 @@ def test_bad_options(tmp_path, capsys):
     assert code == 2 and "--executor: expected one of inprocess, processes, dask" in err
     code, _, err = run(["sweep", str(tmp_path / "missing.toml")], capsys)
     assert code == 2 and "file not found" in err
+    code, _, err = run(["sweep", str(spec), "--supervisors", "proposed,magic"], capsys)
+    assert code == 2 and "--supervisors: unknown supervisor 'magic'" in err
+    code, _, err = run(["sweep", str(spec), "--supervisors", "proposed,proposed"], capsys)
+    assert code == 2 and "--supervisors: names repeat" in err
+    (tmp_path / "empty").mkdir()
+    code, _, err = run(["sweep", str(tmp_path / "empty")], capsys)
+    assert code == 2 and "folder holds no scenario files (*.toml)" in err
+    assert not (tmp_path / "out").exists()
+
+
+DRAW = SPEC + """[gains]
+vr = 1.0
+ll = [1.0, 0.8]
+[draw]
+radius = [12.0, 30.0]
+heading = [-0.5, 0.5]
+offsets = [[[10.0, 10.0], [-10.0, 1.0]], [[-10.0, 10.0], [10.0, 2.0]]]
+vr = [0.5, 2.0]
+"""
+
+
+def test_spec_draws_offsets_and_gains(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text(DRAW)
+    code, _, err = run(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-progress",
+                          "--supervisors", "proposed"], capsys)
+    assert code == 0, err
+    df = pd.read_parquet(tmp_path / "o" / "results.parquet")
+    assert set(df["supervisor"]) == {"proposed"} and len(df) == 6  # --supervisors overrides the spec's
+    assert set(map(tuple, df[["r1", "l1", "r2", "l2"]].to_numpy())) <= {(10, 10, -10, 1), (-10, 10, 10, 2)}
+    assert df["kx"].between(0.5, 2.0).all() and df["kx"].nunique() == 6
+    assert (df["a1"] == 1.0).all() and (df["a2"] == 0.8).all()  # [gains] fixes what is not drawn
+    assert (df["theta1"] - df["theta0"]).abs().max() <= 0.5
+
+
+def test_sweep_of_scenario_files_and_folders(tmp_path, capsys):
+    folder = tmp_path / "sc"
+    folder.mkdir()
+    for name in ("case1", "case2"):
+        text = open(f"examples/scenarios/{name}.toml").read()
+        (folder / f"{name}.toml").write_text(text)
+    code, out, err = run(["sweep", str(folder), "examples/scenarios/figure6.toml", "--out", str(tmp_path / "o"),
+                          "--supervisors", "baseline,proposed", "--no-progress"], capsys)
+    assert code == 0, err
+    df = pd.read_parquet(tmp_path / "o" / "results.parquet")
+    assert len(df) == 6 and set(df["supervisor"]) == {"baseline", "proposed"}
+    assert list(df.loc[df["supervisor"] == "proposed", "scenario"]) == ["case1", "case2", "figure6"]
+    assert "6 rows" in out
+    # default supervisors: vr-only, baseline, proposed
+    code, out, err = run(["sweep", "examples/scenarios/figure6.toml", "--out", str(tmp_path / "p"),
+                          "--no-progress"], capsys)
+    assert code == 0, err
+    assert set(pd.read_parquet(tmp_path / "p" / "results.parquet")["supervisor"]) == {
+        "vr-only", "baseline", "proposed"}
+    # a bad scenario among the paths: one line, nothing written
+    (folder / "bad.toml").write_text("[robot]\nD = -1\n")
+    code, _, err = run(["sweep", str(folder), "--out", str(tmp_path / "q"), "--no-progress"], capsys)
+    assert code == 2 and "bad.toml" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "q").exists()

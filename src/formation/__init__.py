@@ -14,6 +14,7 @@ Quick use::
 
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
+from formation.report import write_report
 from formation.scenario import (
     FollowerSpec,
     ReferenceSpec,
@@ -25,11 +26,13 @@ from formation.scenario import (
 )
 from formation.sim import BatchResult, Result, SimulationError, simulate, simulate_batch
 from formation.supervisor import get_supervisor, register, supervisor_names
+from formation.sweep import Draw, SweepSpec, load_sweep_spec, run_scenarios, run_sweep
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BatchResult",
+    "Draw",
     "FollowerSpec",
     "Gains",
     "LLParams",
@@ -41,13 +44,18 @@ __all__ = [
     "ScenarioError",
     "SimParams",
     "SimulationError",
+    "SweepSpec",
     "SwitchParams",
     "builtin_scenarios",
     "get_supervisor",
     "load_scenario",
+    "load_sweep_spec",
     "parse_scenario",
     "register",
+    "run_scenarios",
+    "run_sweep",
     "simulate",
     "simulate_batch",
     "supervisor_names",
+    "write_report",
 ]

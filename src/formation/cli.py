@@ -48,11 +48,15 @@ class BadInputError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
-def _supervisor(name: str | None) -> str | None:
+def _supervisor_option(opt: str, name: str | None) -> str | None:
     if name is not None and name not in supervisor_names():
         known = ", ".join(supervisor_names())
-        raise BadInputError(f"--supervisor: unknown supervisor {name!r}; expected one of {known}")
+        raise BadInputError(f"{opt}: unknown supervisor {name!r}; expected one of {known}")
     return name
+
+
+def _supervisor(name: str | None) -> str | None:
+    return _supervisor_option("--supervisor", name)
 
 
 def _positive(opt: str, x: float | None) -> float | None:
@@ -194,8 +198,18 @@ def animate(
 
 @app.command()
 def sweep(
-    spec: Annotated[Path, typer.Argument(metavar="SPEC", help="Sweep spec file (.toml, docs/sweeps.md).")],
-    out: Annotated[Path | None, typer.Option(help="Output folder (default out/sweep-<spec name>).")] = None,
+    paths: Annotated[
+        list[Path],
+        typer.Argument(
+            metavar="SPEC | PATH...",
+            help="A sweep spec (.toml with 'trials', docs/sweeps.md), or scenario files and folders of them.",
+        ),
+    ],
+    out: Annotated[Path | None, typer.Option(help="Output folder (default out/sweep-<first path name>).")] = None,
+    supervisors: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated supervisor names (default: the spec's, or vr-only,baseline,proposed)."),
+    ] = None,
     executor: Annotated[str, typer.Option(help="inprocess, processes or dask.")] = "inprocess",
     workers: Annotated[int | None, typer.Option(help="Worker processes for --executor processes.")] = None,
     resume: Annotated[bool, typer.Option(help="Skip chunks already written by an interrupted run.")] = False,
@@ -204,11 +218,22 @@ def sweep(
         str | None, typer.Option(help="--executor dask: address of an existing cluster (default: a local one).")
     ] = None,
 ) -> None:
-    """Run a Monte Carlo sweep: random starts of a scenario under several supervisors.
+    """Run a Monte Carlo sweep (random starts of a scenario) or a set of scenarios under several supervisors.
 
-    Python: ``run_sweep(load_sweep_spec(SPEC), out)``.
+    Python: ``run_sweep(load_sweep_spec(SPEC), out)`` or
+    ``run_scenarios([load_scenario(p) for p in scenario_paths(PATHS)], supervisors, out)``.
     """
-    from formation.sweep import EXECUTORS, load_sweep_spec, run_sweep, summarize
+    from dataclasses import replace
+
+    from formation.sweep import (
+        EXECUTORS,
+        is_sweep_spec,
+        load_sweep_spec,
+        run_scenarios,
+        run_sweep,
+        scenario_paths,
+        summarize,
+    )
 
     if executor not in EXECUTORS:
         raise BadInputError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
@@ -216,29 +241,84 @@ def sweep(
         raise BadInputError("--scheduler: only with --executor dask")
     if workers is not None and workers < 1:
         raise BadInputError(f"--workers: expected an integer >= 1, got {workers}")
-    sp = load_sweep_spec(spec)
-    target = out if out is not None else Path("out") / f"sweep-{spec.stem}"
+    sups = None
+    if supervisors is not None:
+        sups = tuple(s.strip() for s in supervisors.split(",") if s.strip())
+        for s in sups or ("",):
+            _supervisor_option("--supervisors", s)
+        if len(set(sups)) != len(sups):
+            raise BadInputError(f"--supervisors: names repeat in {supervisors!r}")
+    spec_mode = len(paths) == 1 and is_sweep_spec(paths[0])
+    if spec_mode:
+        sp = load_sweep_spec(paths[0])
+        if sups is not None:
+            sp = replace(sp, supervisors=sups)
+        total = sp.trials * len(sp.supervisors)
+    else:
+        files = scenario_paths(paths)
+        scenarios = [load_scenario(str(f)) for f in files]
+        sups = sups or ("vr-only", "baseline", "proposed")
+        total = len(scenarios) * len(sups)
+    target = out if out is not None else Path("out") / f"sweep-{paths[0].stem or 'scenarios'}"
     bar = contextlib.nullcontext(None)
     if progress:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TaskProgressColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
-        bar = Progress("sweep", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=True)
+        bar = Progress(
+            "sweep", BarColumn(), MofNCompleteColumn(), TaskProgressColumn(), "runs,",
+            TimeElapsedColumn(), "elapsed, ETA", TimeRemainingColumn(), transient=True,
+        )
     with bar as pb:
-        task = pb.add_task("runs", total=sp.trials * len(sp.supervisors)) if pb is not None else None
+        task = pb.add_task("runs", total=total) if pb is not None else None
 
         def report(done: int, total: int) -> None:
             if pb is not None:
                 pb.update(task, completed=done)
 
+        opts = {"executor": executor, "workers": workers, "resume": resume, "progress": report,
+                "scheduler": scheduler}
         try:
-            df = run_sweep(
-                sp, target, executor=executor, workers=workers, resume=resume, progress=report, scheduler=scheduler
-            )
+            if spec_mode:
+                df = run_sweep(sp, target, **opts)
+            else:
+                df = run_scenarios(scenarios, sups, target, **opts)
         except ValueError as err:
             raise BadInputError(f"{target}: {err}") from None
     for line in summarize(df):
         typer.echo(line)
     typer.echo(f"{len(df)} rows -> {target / 'results.parquet'}")
+
+
+@app.command()
+def report(
+    sweep_dir: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of 'formation sweep'.")],
+    out: Annotated[Path | None, typer.Option(help="Where to write the report (default DIR).")] = None,
+) -> None:
+    """Write report.md and a self-contained report.html (table, CDF of min distance, start map) for a sweep.
+
+    Python: ``report.write_report(DIR)``.
+    """
+    from formation.report import ReportError, load_results, report_table, write_report
+
+    try:
+        paths = write_report(sweep_dir, out)
+    except ReportError as err:
+        raise BadInputError(str(err)) from None
+    table = report_table(*load_results(sweep_dir))
+    for sup, r in table.iterrows():
+        typer.echo(
+            f"{sup:10s} contact {r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]  "
+            f"reached {r['reach_rate']:.3f}  min distance p5 {r['min_distance_p5']:.2f} m  ({int(r['runs'])} runs)"
+        )
+    for p in paths:
+        typer.echo(str(p))
 
 
 def _fail(code: int, msg: str) -> None:

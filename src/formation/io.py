@@ -429,3 +429,29 @@ def _version() -> str:
     from formation import __version__
 
     return __version__
+
+
+def file_mode() -> int:
+    """Permissions of a new file under the current umask (``0o666 & ~umask``)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def write_file_atomic(path: str | os.PathLike, write: Callable[[str], None]) -> None:
+    """Make ``path`` by ``write(tmp)`` into a temporary file next to it, then ``os.replace``.
+
+    The file gets the usual permissions (:func:`file_mode`, not the 0600 of a
+    temporary file); on any error the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, file_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -150,3 +150,21 @@ def summary(
         "control_effort": {n: _num(tally.effort[b, i + 1]) for i, n in enumerate(fol)},
         "events": int(events),
     }
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a proportion ``k / n`` (95% for ``z = 1.96``).
+
+    Unlike the normal approximation it stays inside ``[0, 1]`` and is
+    sensible for rates near 0 or 1 (e.g. 0 contacts in 1,000 runs gives
+    ``(0, 0.0038)``).
+    """
+    if n <= 0:
+        raise ValueError(f"n: expected a positive count, got {n}")
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    low = 0.0 if k == 0 else max(0.0, mid - half)  # exact ends: rounding must not exclude p = 0 or 1
+    high = 1.0 if k == n else min(1.0, mid + half)
+    return low, high

@@ -74,6 +74,7 @@ def trial_starts(
     rng: np.random.Generator,
     *,
     radius: tuple[float, float] = (10.0, 40.0),
+    heading: tuple[float, float] = (-np.pi, np.pi),
     min_gap: float | None = None,
     max_draws: int = 10_000,
 ) -> np.ndarray:
@@ -81,8 +82,9 @@ def trial_starts(
 
     The same distribution as :func:`random_starts` (position uniform by area
     in the annulus ``radius`` around the reference's start, heading uniform
-    in ``[-pi, pi)``, the whole draw repeated while two robots start closer
-    than ``min_gap``), but for a single trial: every number comes from
+    in ``heading`` (default ``[-pi, pi)``) relative to the reference's, the
+    whole draw repeated while two robots start closer than ``min_gap``), but
+    for a single trial: every number comes from
     ``rng``, so a trial's poses depend only on its generator, never on which
     other trials are drawn with it (see :mod:`formation.sweep`).
 
@@ -94,6 +96,9 @@ def trial_starts(
         The trial's generator.
     radius : (float, float)
         Inner and outer radius of the annulus [m].
+    heading : (float, float)
+        Range of the followers' start headings relative to the reference's
+        start heading [rad].
     min_gap : float, optional
         Smallest allowed start distance between any two robots [m]
         (default ``2D``).
@@ -115,10 +120,12 @@ def trial_starts(
     gap = 2.0 * base.robot.D if min_gap is None else float(min_gap)
     r_in, r_out = (float(r) for r in radius)
     ref = np.asarray(base.reference.pose[:2], dtype=float)
+    theta0 = float(base.reference.pose[2])
+    h_lo, h_hi = (float(h) for h in heading)
     for _ in range(max_draws):
         rr = np.sqrt(rng.uniform(r_in**2, r_out**2, size=n))
         phi = rng.uniform(-np.pi, np.pi, size=n)
-        theta = rng.uniform(-np.pi, np.pi, size=n)
+        theta = theta0 + rng.uniform(h_lo, h_hi, size=n)
         pts = np.vstack([ref, ref + rr[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])])
         dist = pairwise_distances(pts[None])[0]
         dist[np.arange(n + 1), np.arange(n + 1)] = np.inf

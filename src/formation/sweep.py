@@ -1,31 +1,34 @@
-"""Monte Carlo sweeps: many random starts of one scenario under several supervisors.
+"""Monte Carlo sweeps: many random trials of one scenario, or many scenarios, under several supervisors.
 
 A :class:`SweepSpec` names a base scenario, the number of trials, a seed, the
-supervisors and the annulus in which followers start. :func:`run_sweep` runs
-it and returns one row per trial x supervisor::
+supervisors and a :class:`Draw`: what is drawn per trial (follower starts in
+an annulus around the reference, headings, offsets from a list, gains).
+:func:`run_sweep` runs it and returns one row per trial x supervisor;
+:func:`run_scenarios` runs given scenarios as they are::
 
     import formation as fm
-    from formation.sweep import SweepSpec, run_sweep
+    from formation.sweep import Draw, SweepSpec, run_sweep
 
     spec = SweepSpec(fm.load_scenario("paper"), trials=1000, seed=1,
-                     supervisors=("vr-only", "baseline", "proposed"))
+                     supervisors=("vr-only", "baseline", "proposed"), draw=Draw(radius=(10.0, 40.0)))
     df = run_sweep(spec, "out/sweep", executor="processes", workers=2)
 
 Randomness: ``numpy.random.SeedSequence(seed).spawn(trials)`` gives each trial
 its own child; the child's state gives the trial's integer ``seed`` (the
 column of the same name) and the trial's generator is
-``numpy.random.default_rng(seed)``, from which
-:func:`formation.sampling.trial_starts` draws its follower starts. A trial's
-draw therefore depends only on ``(spec.seed, trial)``, never on the chunk
-size or the executor, and ``trial_starts(base, default_rng(row.seed))``
-repeats it.
+``numpy.random.default_rng(seed)``, from which :func:`draw_trial` draws, in
+order, the follower starts (:func:`formation.sampling.trial_starts`), the
+offset set and the gains. A trial's draw therefore depends only on
+``(spec.seed, trial)``, never on the chunk size or the executor, and
+``draw_trial(base, spec.draw, default_rng(row.seed))`` repeats it.
 
 Trials run in chunks of ``spec.chunk`` (one :func:`formation.sim.simulate_batch`
 call per chunk x supervisor). Each finished chunk is written at once, atomically,
 to ``OUT/chunks/<supervisor>-<chunk>.parquet``; at the end all chunks are merged
 into ``OUT/results.parquet`` (sorted by supervisor, trial). ``resume=True``
-skips chunks whose file exists; ``OUT/sweep.json`` records the spec so that a
-resume with a different spec is refused.
+skips chunks whose file exists; ``OUT/sweep.json`` records the spec (so that a
+resume with a different spec is refused) and how long each chunk took.
+:mod:`formation.report` turns the folder into a report.
 """
 
 from __future__ import annotations
@@ -35,30 +38,41 @@ import json
 import math
 import numbers
 import os
-import tempfile
+import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from formation.io import write_file_atomic
 from formation.metrics import FORMATION_TOL
+from formation.params import Gains
+from formation.plant import Plant
 from formation.sampling import trial_starts
-from formation.scenario import Scenario
+from formation.scenario import Scenario, ScenarioError
 from formation.sim import simulate_batch
 from formation.supervisor import supervisor_names
 
 __all__ = [
     "EXECUTORS",
     "RESULT_COLUMNS",
+    "Draw",
     "SweepSpec",
+    "TrialDraw",
+    "apply_draws",
     "batch_rows",
     "chunk_path",
     "draw_starts",
+    "draw_trial",
+    "draw_trials",
+    "is_sweep_spec",
     "load_sweep_spec",
+    "run_scenarios",
     "run_sweep",
+    "scenario_paths",
     "summarize",
     "trial_seeds",
 ]
@@ -90,24 +104,132 @@ _SEED_MASK = (1 << 63) - 1  # trial seeds fit a signed 64-bit Parquet column
 
 
 @dataclass(frozen=True)
+class Draw:
+    """What is drawn per trial of a sweep (``[draw]`` of a sweep spec).
+
+    Parameters
+    ----------
+    radius : (float, float)
+        Inner and outer radius [m] of the annulus around the reference's start
+        in which each follower starts (uniform by area; no two robots closer
+        than ``2D``, else the whole draw is repeated).
+    heading : (float, float)
+        Range [rad] of the followers' start headings, relative to the
+        reference's start heading (uniform). Default: all headings.
+    offsets : tuple of offset sets
+        Each set holds one ``(r, l)`` per follower (priority order); each
+        trial takes one set, uniformly at random. Empty (default): the base
+        scenario's offsets.
+    vr, ll : (float, float), optional
+        Ranges of the gains: each component of ``gains.vr`` (``kx, ky``),
+        respectively ``gains.ll`` (``a1, a2``), is drawn uniformly in
+        ``[min, max]``, independently. ``None`` (default): the base's gains.
+
+    Raises
+    ------
+    ValueError
+        On a bad range (``min > max``, not finite, a negative radius or a
+        non-positive gain), or an offset set that is not a list of pairs.
+    """
+
+    radius: tuple[float, float] = (10.0, 40.0)
+    heading: tuple[float, float] = (-math.pi, math.pi)
+    offsets: tuple[tuple[tuple[float, float], ...], ...] = ()
+    vr: tuple[float, float] | None = None
+    ll: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        def pair(key: str, x: Any) -> tuple[float, float]:
+            try:
+                lo, hi = (float(v) for v in x)
+            except (TypeError, ValueError):
+                raise ValueError(f"{key}: expected a range (min, max), got {x!r}") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ValueError(f"{key}: expected finite min <= max, got {x!r}")
+            return lo, hi
+
+        r_in, r_out = pair("radius", self.radius)
+        if not (0.0 <= r_in < r_out):
+            raise ValueError(f"radius: expected 0 <= min < max (finite), got {self.radius!r}")
+        object.__setattr__(self, "radius", (r_in, r_out))
+        object.__setattr__(self, "heading", pair("heading", self.heading))
+        for key in ("vr", "ll"):
+            x = getattr(self, key)
+            if x is not None:
+                lo, hi = pair(key, x)
+                if lo <= 0:
+                    raise ValueError(f"{key}: expected gains > 0, got {x!r}")
+                object.__setattr__(self, key, (lo, hi))
+        sets = []
+        for k, group in enumerate(self.offsets):
+            try:
+                sets.append(tuple((float(r), float(l)) for r, l in group))
+            except (TypeError, ValueError):
+                raise ValueError(f"offsets[{k}]: expected a list of [r, l] pairs, got {group!r}") from None
+            if not sets[-1]:
+                raise ValueError(f"offsets[{k}]: expected a list of [r, l] pairs, got an empty list")
+        object.__setattr__(self, "offsets", tuple(sets))
+
+
+@dataclass(frozen=True)
+class TrialDraw:
+    """One trial's draw: follower start poses, offsets and gains.
+
+    Attributes
+    ----------
+    starts : array (N - 1, 3)
+        Follower start poses, priority order.
+    offsets : array (N - 1, 2)
+        Follower ``(r, l)``.
+    k_vr, k_ll : array (2,)
+        Gains.
+    """
+
+    starts: np.ndarray
+    offsets: np.ndarray
+    k_vr: np.ndarray
+    k_ll: np.ndarray
+
+
+def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDraw:
+    """Draw one trial from its own generator.
+
+    In this order: the starts (:func:`formation.sampling.trial_starts`), then,
+    only if they are drawn, the offset set (``rng.integers``), the VR gains
+    and the l-l gains (``rng.uniform``, two each). A spec that draws only
+    starts therefore gives the same starts as one that draws more.
+    """
+    starts = trial_starts(base, rng, radius=draw.radius, heading=draw.heading)
+    offsets = np.array([f.offset for f in base.followers], dtype=float)
+    if draw.offsets:
+        offsets = np.array(draw.offsets[int(rng.integers(len(draw.offsets)))], dtype=float)
+    k_vr = np.array(base.gains.vr, dtype=float)
+    if draw.vr is not None:
+        k_vr = rng.uniform(draw.vr[0], draw.vr[1], size=2)
+    k_ll = np.array(base.gains.ll, dtype=float)
+    if draw.ll is not None:
+        k_ll = rng.uniform(draw.ll[0], draw.ll[1], size=2)
+    return TrialDraw(starts, offsets, k_vr, k_ll)
+
+
+@dataclass(frozen=True)
 class SweepSpec:
     """What a sweep runs.
 
     Parameters
     ----------
     base : Scenario
-        Robots, offsets, gains, reference motion and time grid of every trial;
-        only the followers' start poses are drawn.
+        Robots, reference motion, time grid and everything :class:`Draw` does
+        not draw.
     trials : int
-        Number of random starts.
+        Number of random trials.
     seed : int
         Root of ``numpy.random.SeedSequence(seed).spawn(trials)``.
     supervisors : tuple of str
         Registered supervisor names; every trial runs under each.
-    radius : (float, float)
-        Inner and outer radius [m] of the annulus around the reference's start
-        in which followers start (uniform by area, uniform heading, no two
-        robots closer than ``2D``).
+    draw : Draw
+        What is drawn per trial (default: follower starts in the annulus
+        10-40 m, any heading).
     chunk : int
         Trials per batched call (and per chunk file).
 
@@ -115,38 +237,46 @@ class SweepSpec:
     ------
     ValueError
         On a non-positive ``trials`` or ``chunk``, a negative ``seed``, an
-        unknown or repeated supervisor, or a bad annulus.
+        unknown or repeated supervisor, offset sets that do not fit the base
+        scenario's followers or break its rules (``l > 0``), or gain ranges
+        too large for its ``dt``.
     """
 
     base: Scenario
     trials: int
     seed: int
     supervisors: tuple[str, ...] = ("vr-only", "baseline", "proposed")
-    radius: tuple[float, float] = (10.0, 40.0)
+    draw: Draw = Draw()
     chunk: int = 250
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "supervisors", tuple(self.supervisors))
-        object.__setattr__(self, "radius", tuple(float(r) for r in self.radius))
         for key, low in (("trials", 1), ("chunk", 1), ("seed", 0)):
             x = getattr(self, key)
             if isinstance(x, bool) or not isinstance(x, numbers.Integral) or x < low:
                 what = "a positive" if low else "a non-negative"
                 raise ValueError(f"{key}: expected {what} integer, got {x!r}")
             object.__setattr__(self, key, int(x))
-        if not self.supervisors:
-            raise ValueError("supervisors: expected at least one supervisor name")
-        known = supervisor_names()
-        for s in self.supervisors:
-            if s not in known:
-                raise ValueError(f"supervisors: unknown supervisor {s!r}; expected one of {', '.join(known)}")
-        if len(set(self.supervisors)) != len(self.supervisors):
-            raise ValueError(f"supervisors: names repeat in {list(self.supervisors)}")
-        if len(self.radius) != 2:
-            raise ValueError(f"radius: expected (min, max), got {self.radius!r}")
-        r_in, r_out = self.radius
-        if not (math.isfinite(r_in) and math.isfinite(r_out) and 0.0 <= r_in < r_out):
-            raise ValueError(f"radius: expected 0 <= min < max (finite), got {self.radius!r}")
+        _check_supervisors(self.supervisors)
+        n = len(self.base.followers)
+        for k, group in enumerate(self.draw.offsets):
+            if len(group) != n:
+                raise ValueError(
+                    f"draw.offsets[{k}]: expected {n} [r, l] pairs (one per follower of {self.base.name!r}), "
+                    f"got {len(group)}"
+                )
+            followers = tuple(replace(f, offset=o) for f, o in zip(self.base.followers, group, strict=True))
+            try:
+                replace(self.base, followers=followers)
+            except ScenarioError as err:
+                raise ValueError(f"draw.offsets[{k}]: {err.message}") from None
+        for key in ("vr", "ll"):
+            rng_ = getattr(self.draw, key)
+            if rng_ is not None and rng_[1] * self.base.sim.dt >= 2:
+                raise ValueError(
+                    f"draw.{key}: expected max gain x dt < 2 (the loop diverges otherwise), "
+                    f"got {rng_[1]:g} x {self.base.sim.dt:g}"
+                )
 
     @property
     def chunks(self) -> int:
@@ -159,8 +289,19 @@ class SweepSpec:
 
     def fingerprint(self) -> str:
         """A hash of everything that determines the rows (not of how they are computed)."""
-        text = repr((self.base, self.trials, self.seed, self.radius, self.chunk))
+        text = repr((self.base, self.trials, self.seed, self.draw, self.chunk))
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _check_supervisors(names: tuple[str, ...]) -> None:
+    if not names:
+        raise ValueError("supervisors: expected at least one supervisor name")
+    known = supervisor_names()
+    for s in names:
+        if s not in known:
+            raise ValueError(f"supervisors: unknown supervisor {s!r}; expected one of {', '.join(known)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"supervisors: names repeat in {list(names)}")
 
 
 def trial_seeds(seed: int, trials: int) -> np.ndarray:
@@ -175,41 +316,58 @@ def trial_seeds(seed: int, trials: int) -> np.ndarray:
     )
 
 
-def draw_starts(spec: SweepSpec, trials: Iterable[int] | None = None) -> np.ndarray:
-    """Follower start poses of the given trials (all by default), shape (T, N - 1, 3).
+def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[TrialDraw]:
+    """The draws of the given trials (all by default), each from its own generator.
 
-    Trial ``k`` uses only its own generator, so any subset gives the same
-    poses for the same trial.
+    Trial ``k`` uses only ``numpy.random.default_rng(trial_seeds(...)[k])``,
+    so any subset gives the same draw for the same trial.
     """
     seeds = trial_seeds(spec.seed, spec.trials)
     idx = range(spec.trials) if trials is None else trials
-    n = len(spec.base.followers)
-    out = [trial_starts(spec.base, np.random.default_rng(int(seeds[k])), radius=spec.radius) for k in idx]
-    return np.stack(out) if out else np.empty((0, n, 3))
+    return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(seeds[k]))) for k in idx]
 
 
-def batch_rows(br, *, scenario: str, trials: Iterable[int], seeds: Iterable[int]):
+def draw_starts(spec: SweepSpec, trials: Iterable[int] | None = None) -> np.ndarray:
+    """Follower start poses of the given trials (all by default), shape (T, N - 1, 3)."""
+    out = [d.starts for d in draw_trials(spec, trials)]
+    return np.stack(out) if out else np.empty((0, len(spec.base.followers), 3))
+
+
+def apply_draws(plant: Plant, draws: list[TrialDraw]) -> Plant:
+    """A batch of ``len(draws)`` copies of a one-scenario ``plant`` with the draws put in."""
+    batch = plant.repeat(len(draws))
+    q0, offset = batch.q0.copy(), batch.offset.copy()
+    q0[:, 1:] = np.stack([d.starts for d in draws])
+    offset[:, 1:] = np.stack([d.offsets for d in draws])
+    k_vr = np.stack([d.k_vr for d in draws])
+    k_ll = np.stack([d.k_ll for d in draws])
+    return replace(batch, q0=q0, offset=offset, k_vr=k_vr, k_ll=k_ll)
+
+
+def batch_rows(br, *, scenario: str | Iterable[str], trials: Iterable[int], seeds: Iterable[int]):
     """The rows of a :class:`formation.sim.BatchResult`: one per scenario of the batch.
 
     Parameters
     ----------
     br : BatchResult
-    scenario : str
-        Value of the ``scenario`` column.
+    scenario : str or iterable of str
+        Value of the ``scenario`` column (one for all, or one per scenario).
     trials, seeds : iterable of int
         Trial number and seed of each scenario of the batch.
 
     Returns
     -------
     pandas.DataFrame
-        Columns :data:`RESULT_COLUMNS`, then ``x1, y1, theta1, ...`` (the
-        followers' start poses). ``min_distance`` is the smallest
-        control-point distance over all pairs and steps, ``min_distance_pair``
-        its pair (``"F1-F2"``); ``contact`` means it fell below ``2D``;
-        ``reached`` that every follower ends within 0.5 m of its place;
-        ``time_to_formation`` is the latest follower's (NaN if not reached);
-        ``switches`` the switches of all robots; ``path_length`` and
-        ``control_effort`` are sums over the followers.
+        Columns :data:`RESULT_COLUMNS`, then the start poses ``x0, y0,
+        theta0`` (the reference), ``x1, y1, theta1, ...`` (the followers), the
+        offsets ``r1, l1, ...`` and the gains ``kx, ky, a1, a2``.
+        ``min_distance`` is the smallest control-point distance over all
+        pairs and steps, ``min_distance_pair`` its pair (``"F1-F2"``);
+        ``contact`` means it fell below ``2D``; ``reached`` that every
+        follower ends within 0.5 m of its place; ``time_to_formation`` is the
+        latest follower's (NaN if not reached); ``switches`` the switches of
+        all robots; ``path_length`` and ``control_effort`` are sums over the
+        followers.
     """
     import pandas as pd
 
@@ -226,8 +384,12 @@ def batch_rows(br, *, scenario: str, trials: Iterable[int], seeds: Iterable[int]
     if N > 1:
         latest[reached] = np.max(ttf[reached], axis=1)
     events = np.bincount(np.asarray(br.events.batch, dtype=np.int64), minlength=B)[:B]
+    if isinstance(scenario, str):
+        scen = np.full(B, scenario, dtype=object)
+    else:
+        scen = np.array(list(scenario), dtype=object)
     cols: dict[str, Any] = {
-        "scenario": np.full(B, scenario, dtype=object),
+        "scenario": scen,
         "trial": np.fromiter(trials, dtype=np.int64, count=B),
         "seed": np.fromiter(seeds, dtype=np.int64, count=B),
         "supervisor": np.full(B, br.supervisor, dtype=object),
@@ -243,10 +405,15 @@ def batch_rows(br, *, scenario: str, trials: Iterable[int], seeds: Iterable[int]
         "events": events.astype(np.int64),
         "steps": np.full(B, plant.steps, dtype=np.int64),
     }
-    for k in range(1, N):
+    for k in range(N):
         cols[f"x{k}"] = plant.q0[:, k, 0]
         cols[f"y{k}"] = plant.q0[:, k, 1]
         cols[f"theta{k}"] = plant.q0[:, k, 2]
+    for k in range(1, N):
+        cols[f"r{k}"] = plant.offset[:, k, 0]
+        cols[f"l{k}"] = plant.offset[:, k, 1]
+    cols["kx"], cols["ky"] = plant.k_vr[:, 0], plant.k_vr[:, 1]
+    cols["a1"], cols["a2"] = plant.k_ll[:, 0], plant.k_ll[:, 1]
     return pd.DataFrame(cols)
 
 
@@ -256,35 +423,31 @@ def chunk_path(out: str | os.PathLike, supervisor: str, index: int) -> Path:
 
 
 def _write_parquet(df, path: Path) -> None:
-    """Write ``df`` to ``path`` atomically: a temporary file in the same folder, then ``os.replace``."""
+    """Write ``df`` to ``path`` atomically (a temporary file in the same folder, then ``os.replace``)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".parquet.tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        df.to_parquet(tmp, engine="pyarrow", index=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_file_atomic(path, lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False))
 
 
 def _run_chunk(
-    base: Scenario, supervisor: str, trials: list[int], seeds: list[int], starts: np.ndarray, path: str
-) -> tuple[str, int]:
-    """Simulate one chunk under one supervisor and write its rows (runs in a worker)."""
-    from dataclasses import replace
+    base: Scenario, supervisor: str, trials: list[int], seeds: list[int], draws: list[TrialDraw] | None, path: str
+) -> tuple[str, int, float]:
+    """Simulate one chunk under one supervisor and write its rows (runs in a worker).
 
-    plant = base.to_plant().repeat(len(trials))
-    q0 = plant.q0.copy()
-    q0[:, 1:] = starts
-    br = simulate_batch(replace(plant, q0=q0), supervisor)
+    ``draws=None`` runs ``base`` itself (one row). Returns the chunk file,
+    its number of rows and the seconds it took.
+    """
+    t0 = time.perf_counter()
+    plant = base.to_plant()
+    if draws is not None:
+        plant = apply_draws(plant, draws)
+    br = simulate_batch(plant, supervisor)
     df = batch_rows(br, scenario=base.name, trials=trials, seeds=seeds)
     _write_parquet(df, Path(path))
-    return path, len(trials)
+    return path, len(trials), time.perf_counter() - t0
 
 
 def _run_on_dask(todo: list[tuple], workers: int | None, scheduler: str | None):
-    """Run chunk tasks on a Dask cluster; yield each finished chunk's trial count."""
+    """Run chunk tasks on a Dask cluster; yield each finished chunk's result."""
     try:
         from distributed import Client, LocalCluster
         from distributed import as_completed as dask_completed
@@ -302,37 +465,109 @@ def _run_on_dask(todo: list[tuple], workers: int | None, scheduler: str | None):
     try:
         futures = [client.submit(_run_chunk, *task, retries=3, pure=False) for task in todo]
         for fut in dask_completed(futures):
-            _, n = fut.result()
-            yield n
+            yield fut.result()
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
-def _check_manifest(spec: SweepSpec, out: Path, resume: bool) -> None:
-    """Write ``OUT/sweep.json``; on resume, refuse a folder made by a different spec."""
+def _write_json(path: Path, record: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_file_atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(record, indent=2) + "\n"))
+
+
+def _open_manifest(record: dict, out: Path, resume: bool) -> dict[str, float]:
+    """Write ``OUT/sweep.json``; on resume, refuse a folder made by a different sweep.
+
+    Returns the chunk timings kept from the earlier run when resuming.
+    """
     manifest = out / "sweep.json"
-    record = {
-        "scenario": spec.base.name,
-        "trials": spec.trials,
-        "seed": spec.seed,
-        "supervisors": list(spec.supervisors),
-        "radius": list(spec.radius),
-        "chunk": spec.chunk,
-        "fingerprint": spec.fingerprint(),
-    }
+    kept: dict[str, float] = {}
     if resume and manifest.exists():
         old = json.loads(manifest.read_text())
         if old.get("fingerprint") != record["fingerprint"]:
+            what = "scenario, trials, seed, draw or chunk" if record["kind"] == "random" else "scenarios"
             raise ValueError(
-                f"{manifest}: made by a different sweep (scenario, trials, seed, radius or chunk differ); "
-                "use another folder or resume=False"
+                f"{manifest}: made by a different sweep ({what} differ); use another folder or resume=False"
             )
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = manifest.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=2) + "\n")
-    os.replace(tmp, manifest)
+        kept = {k: float(v) for k, v in old.get("chunk_seconds", {}).items()}
+    _write_json(manifest, {**record, "chunk_seconds": kept})
+    return kept
+
+
+def _execute(
+    todo: list[tuple],
+    paths: list[Path],
+    out: Path,
+    record: dict,
+    timings: dict[str, float],
+    *,
+    executor: str,
+    workers: int | None,
+    scheduler: str | None,
+    progress: Callable[[int, int], None] | None,
+    done: int,
+    total: int,
+):
+    """Run the chunk tasks, merge every chunk into ``results.parquet``, record timings; return the rows."""
+    import pandas as pd
+
+    if progress is not None:
+        progress(done, total)
+
+    def finished(result: tuple[str, int, float]) -> None:
+        nonlocal done
+        path, n, seconds = result
+        timings[Path(path).stem] = round(seconds, 4)
+        done += n
+        if progress is not None:
+            progress(done, total)
+
+    t0 = time.perf_counter()
+    if executor == "inprocess" or not todo:
+        for task in todo:
+            finished(_run_chunk(*task))
+    elif executor == "processes":
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_run_chunk, *task) for task in todo]
+            for fut in as_completed(futures):
+                finished(fut.result())
+    else:
+        for result in _run_on_dask(todo, workers, scheduler):
+            finished(result)
+    wall = time.perf_counter() - t0
+    df = pd.concat([pd.read_parquet(p, engine="pyarrow") for p in paths], ignore_index=True)
+    df = df.drop_duplicates(subset=["supervisor", "trial"], keep="last")
+    df = df.sort_values(["supervisor", "trial"], kind="stable").reset_index(drop=True)
+    _write_parquet(df, out / "results.parquet")
+    _write_json(
+        out / "sweep.json",
+        {**record, "chunk_seconds": dict(sorted(timings.items())), "executor": executor,
+         "workers": workers, "wall_seconds": round(wall, 3)},
+    )
+    return df
+
+
+def _check_run_options(executor: str, workers: int | None) -> None:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("formation.sweep writes Parquet and needs pyarrow: pip install 'formation[sweep]'") from exc
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers: expected a positive integer, got {workers!r}")
+
+
+def _draw_record(draw: Draw) -> dict[str, Any]:
+    return {
+        "radius": list(draw.radius),
+        "heading": list(draw.heading),
+        "offsets": [[list(o) for o in group] for group in draw.offsets],
+        "vr": None if draw.vr is None else list(draw.vr),
+        "ll": None if draw.ll is None else list(draw.ll),
+    }
 
 
 def run_sweep(
@@ -352,9 +587,9 @@ def run_sweep(
     spec : SweepSpec
     out : path
         Output folder: ``chunks/``, ``results.parquet``, ``sweep.json``.
-    executor : {"inprocess", "processes"}
-        Run the chunks one after the other here, or in a
-        :class:`concurrent.futures.ProcessPoolExecutor`.
+    executor : {"inprocess", "processes", "dask"}
+        Run the chunks one after the other here, in a
+        :class:`concurrent.futures.ProcessPoolExecutor`, or on Dask distributed.
     workers : int, optional
         Worker processes for ``"processes"``, or of the local Dask cluster
         (default: the number of CPUs).
@@ -375,7 +610,9 @@ def run_sweep(
     -------
     pandas.DataFrame
         The rows of ``results.parquet`` (see :func:`batch_rows`), sorted by
-        supervisor and trial.
+        supervisor and trial. ``sweep.json`` records the spec, the seconds
+        each chunk took (``chunk_seconds``, keyed ``<supervisor>-<chunk>``)
+        and the wall time of the run.
 
     Raises
     ------
@@ -385,24 +622,27 @@ def run_sweep(
     ImportError
         When pyarrow is not installed (the ``sweep`` extra).
     """
-    import pandas as pd
-
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ImportError("formation.sweep writes Parquet and needs pyarrow: pip install 'formation[sweep]'") from exc
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers: expected a positive integer, got {workers!r}")
+    _check_run_options(executor, workers)
     out = Path(out)
-    _check_manifest(spec, out, resume)
+    record = {
+        "kind": "random",
+        "scenario": spec.base.name,
+        "trials": spec.trials,
+        "seed": spec.seed,
+        "supervisors": list(spec.supervisors),
+        "draw": _draw_record(spec.draw),
+        "chunk": spec.chunk,
+        "duration": spec.base.sim.duration,
+        "dt": spec.base.sim.dt,
+        "D": spec.base.robot.D,
+        "d": spec.base.robot.d,
+        "fingerprint": spec.fingerprint(),
+    }
+    timings = _open_manifest(record, out, resume)
     seeds = trial_seeds(spec.seed, spec.trials)
     total = spec.trials * len(spec.supervisors)
-    paths = []
-    todo = []
-    done = 0
-    starts: dict[int, np.ndarray] = {}
+    paths, todo, done = [], [], 0
+    draws: dict[int, list[TrialDraw]] = {}
     for sup in spec.supervisors:
         for c in range(spec.chunks):
             path = chunk_path(out, sup, c)
@@ -411,54 +651,72 @@ def run_sweep(
             if resume and path.exists():
                 done += len(idx)
                 continue
-            if c not in starts:
-                starts[c] = draw_starts(spec, idx)
-            todo.append((spec.base, sup, list(idx), seeds[idx.start:idx.stop].tolist(), starts[c], str(path)))
-    if progress is not None:
-        progress(done, total)
-    if executor == "inprocess" or not todo:
-        for task in todo:
-            _, n = _run_chunk(*task)
-            done += n
-            if progress is not None:
-                progress(done, total)
-    elif executor == "processes":
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_run_chunk, *task) for task in todo]
-            for fut in as_completed(futures):
-                _, n = fut.result()
-                done += n
-                if progress is not None:
-                    progress(done, total)
-    else:
-        for n in _run_on_dask(todo, workers, scheduler):
-            done += n
-            if progress is not None:
-                progress(done, total)
-    df = pd.concat([pd.read_parquet(p, engine="pyarrow") for p in paths], ignore_index=True)
-    df = df.drop_duplicates(subset=["supervisor", "trial"], keep="last")
-    df = df.sort_values(["supervisor", "trial"], kind="stable").reset_index(drop=True)
-    _write_parquet(df, out / "results.parquet")
-    return df
+            if c not in draws:
+                draws[c] = draw_trials(spec, idx)
+            todo.append((spec.base, sup, list(idx), seeds[idx.start:idx.stop].tolist(), draws[c], str(path)))
+    return _execute(
+        todo, paths, out, record, timings, executor=executor, workers=workers, scheduler=scheduler,
+        progress=progress, done=done, total=total,
+    )
 
 
-_SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "radius", "chunk", "duration", "dt")
+def run_scenarios(
+    scenarios: Iterable[Scenario],
+    supervisors: Iterable[str],
+    out: str | os.PathLike,
+    *,
+    executor: str = "inprocess",
+    workers: int | None = None,
+    resume: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    scheduler: str | None = None,
+):
+    """Run each scenario as it is under every supervisor; rows as :func:`run_sweep`'s.
 
-
-def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
-    """Read a sweep spec file (TOML; format in ``docs/sweeps.md``).
-
-    ``scenario`` is a built-in name or a scenario file, relative to the spec's
-    folder; ``duration`` and ``dt`` optionally override the scenario's.
-
-    Raises
-    ------
-    formation.ScenarioError
-        One line naming the file, the key and what was expected.
+    ``trial`` is the scenario's place in ``scenarios`` and ``seed`` is 0; the
+    chunk of scenario ``k`` under ``s`` is ``OUT/chunks/<s>-<k>.parquet``.
+    Options and files as :func:`run_sweep`.
     """
-    import tomllib
+    _check_run_options(executor, workers)
+    scenarios = tuple(scenarios)
+    supervisors = tuple(supervisors)
+    if not scenarios:
+        raise ValueError("scenarios: expected at least one scenario")
+    _check_supervisors(supervisors)
+    out = Path(out)
+    record = {
+        "kind": "scenarios",
+        "scenarios": [sc.name for sc in scenarios],
+        "sources": [sc.source for sc in scenarios],
+        "supervisors": list(supervisors),
+        "fingerprint": hashlib.sha256(repr(scenarios).encode()).hexdigest(),
+    }
+    robots = {(sc.robot.D, sc.robot.d) for sc in scenarios}
+    if len(robots) == 1:
+        record["D"], record["d"] = robots.pop()
+    timings = _open_manifest(record, out, resume)
+    paths, todo, done = [], [], 0
+    for sup in supervisors:
+        for k, sc in enumerate(scenarios):
+            path = chunk_path(out, sup, k)
+            paths.append(path)
+            if resume and path.exists():
+                done += 1
+                continue
+            todo.append((sc.with_options(supervisor=sup), sup, [k], [0], None, str(path)))
+    return _execute(
+        todo, paths, out, record, timings, executor=executor, workers=workers, scheduler=scheduler,
+        progress=progress, done=done, total=len(scenarios) * len(supervisors),
+    )
 
-    from formation.scenario import ScenarioError, _Reader, load_scenario
+
+_SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "draw")
+_DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll")
+
+
+def _read_toml(path: str | os.PathLike) -> dict[str, Any]:
+    """The TOML document of ``path``, or one-line :class:`ScenarioError`."""
+    import tomllib
 
     source = str(path)
     p = Path(path)
@@ -466,12 +724,72 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
         what = "is a directory, expected a sweep spec (.toml)" if p.is_dir() else "file not found"
         raise ScenarioError(source, "", what)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
         raise ScenarioError(source, "", "not a text file (expected UTF-8 TOML)") from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
+
+
+def is_sweep_spec(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a TOML file with a top-level key only sweep specs have (``trials``, ``scenario``, ...).
+
+    Scenario files have none of them (their name key is ``name``), so a
+    spec with a typo or a missing key is still read, and reported, as a spec.
+    """
+    try:
+        data = _read_toml(path)
+    except (ScenarioError, OSError):
+        return False
+    return any(k in data for k in _SPEC_KEYS if k != "gains")
+
+
+def _read_draw(rd, data: Any) -> Draw:
+    tbl = rd.table(data, "draw", _DRAW_KEYS)
+    kw: dict[str, Any] = {}
+    for key, what in (("radius", "an annulus [min, max]"), ("heading", "a range [min, max]"),
+                      ("vr", "a gain range [min, max]"), ("ll", "a gain range [min, max]")):
+        if key in tbl:
+            kw[key] = rd.vector(tbl[key], f"draw.{key}", 2, what)
+    if "offsets" in tbl:
+        sets = tbl["offsets"]
+        if not isinstance(sets, list) or not sets:
+            raise rd.fail("draw.offsets", "expected a non-empty list of offset sets [[r1, l1], [r2, l2], ...]")
+        groups = []
+        for k, group in enumerate(sets):
+            if not isinstance(group, list) or not group:
+                raise rd.fail(f"draw.offsets[{k}]", "expected a list of [r, l] pairs, one per follower")
+            groups.append(tuple(rd.vector(o, f"draw.offsets[{k}][{i}]", 2, "clearances [r, l]")
+                                for i, o in enumerate(group)))
+        kw["offsets"] = tuple(groups)
+    try:
+        return Draw(**kw)
+    except ValueError as err:
+        key, _, msg = str(err).partition(": ")
+        raise rd.fail(f"draw.{key}", msg) from None
+
+
+def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
+    """Read a sweep spec file (TOML; format in ``docs/sweeps.md``).
+
+    ``scenario`` is a built-in name or a scenario file, relative to the spec's
+    folder; ``duration`` and ``dt`` optionally override the scenario's; the
+    optional ``[draw]`` table is a :class:`Draw`.
+
+    Raises
+    ------
+    formation.ScenarioError
+        One line naming the file, the key and what was expected.
+    """
+    from formation.scenario import _Reader, load_scenario
+
+    source = str(path)
+    p = Path(path)
+    data = _read_toml(p)
     rd = _Reader(source)
+    for key in _DRAW_KEYS:
+        if key in data and key not in _SPEC_KEYS:
+            raise rd.fail(key, f"unknown key at the top level; it belongs in the [draw] table (draw.{key})")
     top = rd.table(data, "", _SPEC_KEYS)
     for key in ("scenario", "trials", "seed"):
         if key not in top:
@@ -480,13 +798,18 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
     local = p.parent / name
     base = load_scenario(local if local.is_file() else name)
     overrides = {k: rd.number(top[k], k) for k in ("duration", "dt") if k in top}
-    if overrides:
-        base = base.with_options(**overrides)
+    try:
+        if overrides:
+            base = base.with_options(**overrides)
+        if "gains" in top:
+            base = replace(base, gains=rd.params(top["gains"], "gains", Gains))
+    except ScenarioError as err:  # the scenario's own rules (e.g. gain x dt < 2), named as spec keys
+        raise ScenarioError(source, err.key.removeprefix("sim."), err.message) from None
     kw: dict[str, Any] = {"trials": rd.integer(top["trials"], "trials"), "seed": rd.integer(top["seed"], "seed")}
     if "chunk" in top:
         kw["chunk"] = rd.integer(top["chunk"], "chunk")
-    if "radius" in top:
-        kw["radius"] = rd.vector(top["radius"], "radius", 2, "an annulus [min, max]")
+    if "draw" in top:
+        kw["draw"] = _read_draw(rd, top["draw"])
     if "supervisors" in top:
         sups = top["supervisors"]
         if not isinstance(sups, list):
@@ -497,6 +820,27 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
     except ValueError as err:
         key, _, msg = str(err).partition(": ")
         raise ScenarioError(source, key, msg) from None
+
+
+def scenario_paths(paths: Iterable[str | os.PathLike]) -> list[Path]:
+    """Scenario files of ``paths``: files as given, folders as their ``*.toml`` (sorted).
+
+    Raises
+    ------
+    formation.ScenarioError
+        On a path that does not exist or a folder without ``.toml`` files.
+    """
+    out: list[Path] = []
+    for raw in paths:
+        p = Path(raw)
+        if p.is_dir():
+            found = sorted(q for q in p.glob("*.toml") if q.is_file())
+            if not found:
+                raise ScenarioError(str(p), "", "folder holds no scenario files (*.toml)")
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
 
 
 def summarize(df) -> list[str]:
