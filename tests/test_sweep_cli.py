@@ -142,3 +142,69 @@ def test_sweep_of_scenario_files_and_folders(tmp_path, capsys):
     code, _, err = run(["sweep", str(folder), "--out", str(tmp_path / "q"), "--no-progress"], capsys)
     assert code == 2 and "bad.toml" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "q").exists()
+
+
+def test_interrupted_sweep_resumes_without_duplicates(tmp_path):
+    """SIGINT mid-sweep (worker processes): exit 130, finished chunks kept, --resume completes the same rows."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC.replace("trials = 6", "trials = 24").replace("duration = 4.0", "duration = 20.0")
+                    .replace("chunk = 4", "chunk = 2"))
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "formation", "sweep", str(spec), "--out", str(out), "--no-progress",
+           "--executor", "processes", "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list((out / "chunks").glob("*.parquet"))) < 3:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 10  # the queued chunks are cancelled, the running ones stopped
+    assert proc.returncode == 130, err
+    assert err.strip() == "formation: interrupted"
+    kept = sorted(p.name for p in (out / "chunks").glob("*.parquet"))
+    assert 3 <= len(kept) < 24 and not (out / "results.parquet").exists()
+    # resume: only the missing chunks run, and the rows are those of an uninterrupted sweep
+    mtimes = {n: os.stat(out / "chunks" / n).st_mtime_ns for n in kept}
+    done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert all(os.stat(out / "chunks" / n).st_mtime_ns == t for n, t in mtimes.items())
+    assert not [p for p in (out / "chunks").iterdir() if not p.name.endswith(".parquet")]
+    resumed = pd.read_parquet(out / "results.parquet")
+    assert len(resumed) == 48 and not resumed.duplicated(["supervisor", "trial"]).any()
+    whole = subprocess.run([*cmd[:6], str(tmp_path / "w"), "--no-progress"], capture_output=True, text=True,
+                           timeout=300)
+    assert whole.returncode == 0, whole.stderr
+    pd.testing.assert_frame_equal(resumed, pd.read_parquet(tmp_path / "w" / "results.parquet"))
+
+
+def test_progress_bar_shows_runs_rate_and_eta(tmp_path, monkeypatch):
+    """The bar (on a terminal) counts runs and shows the rate and the ETA; the summary follows."""
+    import io
+
+    from rich.console import Console
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC)
+    screen = io.StringIO()
+    console = Console(file=screen, force_terminal=True, width=120)
+    import rich.progress
+
+    real = rich.progress.Progress
+
+    def on_screen(*args, **kw):
+        return real(*args, **{**kw, "console": console, "transient": False})
+
+    monkeypatch.setattr(rich.progress, "Progress", on_screen)
+    with pytest.raises(SystemExit) as ex:
+        main(["sweep", str(spec), "--out", str(tmp_path / "o")])
+        raise SystemExit(0)
+    assert (ex.value.code or 0) == 0
+    text = screen.getvalue()
+    assert "12/12" in text and "runs/s" in text and "ETA" in text

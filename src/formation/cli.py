@@ -196,6 +196,19 @@ def animate(
     typer.echo(str(target))
 
 
+def _rate_column():
+    """A rich progress column: runs per second (trial x supervisor runs)."""
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        def render(self, task) -> Text:
+            speed = task.finished_speed or task.speed
+            return Text("-- runs/s" if speed is None else f"{speed:,.1f} runs/s")
+
+    return RateColumn()
+
+
 @app.command()
 def sweep(
     paths: Annotated[
@@ -262,18 +275,11 @@ def sweep(
     target = out if out is not None else Path("out") / f"sweep-{paths[0].stem or 'scenarios'}"
     bar = contextlib.nullcontext(None)
     if progress:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TaskProgressColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
         bar = Progress(
-            "sweep", BarColumn(), MofNCompleteColumn(), TaskProgressColumn(), "runs,",
-            TimeElapsedColumn(), "elapsed, ETA", TimeRemainingColumn(), transient=True,
+            "sweep", BarColumn(), MofNCompleteColumn(), "runs", _rate_column(), TimeElapsedColumn(), "ETA",
+            TimeRemainingColumn(), transient=True,
         )
     with bar as pb:
         task = pb.add_task("runs", total=total) if pb is not None else None

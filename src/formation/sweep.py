@@ -483,6 +483,7 @@ def _open_manifest(record: dict, out: Path, resume: bool) -> dict[str, float]:
     Returns the chunk timings kept from the earlier run when resuming.
     """
     manifest = out / "sweep.json"
+    _remove_partial_files(out)
     kept: dict[str, float] = {}
     if resume and manifest.exists():
         old = json.loads(manifest.read_text())
@@ -529,10 +530,15 @@ def _execute(
         for task in todo:
             finished(_run_chunk(*task))
     elif executor == "processes":
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers)
+        try:
             futures = [pool.submit(_run_chunk, *task) for task in todo]
             for fut in as_completed(futures):
                 finished(fut.result())
+        except BaseException:  # interrupted, or a chunk failed: stop at once, keep the finished chunks
+            _stop_pool(pool)
+            raise
+        pool.shutdown()
     else:
         for result in _run_on_dask(todo, workers, scheduler):
             finished(result)
@@ -547,6 +553,24 @@ def _execute(
          "workers": workers, "wall_seconds": round(wall, 3)},
     )
     return df
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued chunks and end the running ones (their files are never half-written)."""
+    procs = list(getattr(pool, "_processes", {}).values())  # no public way before Python 3.14
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)
+
+
+def _remove_partial_files(out: Path) -> None:
+    """Temporary files of chunks whose worker was killed while writing."""
+    chunks = out / "chunks"
+    if chunks.is_dir():
+        for tmp in chunks.glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
 
 
 def _check_run_options(executor: str, workers: int | None) -> None:
