@@ -17,7 +17,7 @@ Supervisors are registered by name (:func:`register`) and looked up with
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import ClassVar, Protocol, TypeVar
 
 import numpy as np
@@ -45,8 +45,10 @@ __all__ = [
     "SupervisorState",
     "get_supervisor",
     "leader_label",
+    "limit_inputs",
     "register",
     "supervisor_names",
+    "vr_inputs",
 ]
 
 # Mode codes; MODE_NAMES[code] is what trajectory.csv shows.
@@ -123,6 +125,19 @@ class SupervisorState:
             u_prev=u_prev,
         )
 
+    def take(self, index: Array) -> SupervisorState:
+        """The state of the scenarios ``index`` (an integer array over the batch axis)."""
+        return SupervisorState(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+    def merge(self, index: Array, sub: SupervisorState) -> SupervisorState:
+        """A copy of this state with the scenarios ``index`` replaced by ``sub`` (as from :meth:`take`)."""
+        out = {}
+        for f in fields(self):
+            x = getattr(self, f.name).copy()
+            x[index] = getattr(sub, f.name)
+            out[f.name] = x
+        return SupervisorState(**out)
+
 
 @dataclass(frozen=True, eq=False)
 class Geometry:
@@ -174,6 +189,10 @@ class Geometry:
             u_vr=u_vr,
         )
 
+    def take(self, index: Array) -> Geometry:
+        """The geometry of the scenarios ``index`` (an integer array over the batch axis)."""
+        return Geometry(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
     def conflicts(self) -> tuple[Array, Array, Array]:
         """Collisions each follower must react to (eq. 9).
 
@@ -196,7 +215,6 @@ class Geometry:
         nearest = np.argmin(masked, axis=-1)
         any_follower = hit.any(axis=-1)
         return with_ref, any_follower, np.where(any_follower, nearest, -1)
-
 
     def opening_speed(self, u: Array, other: Array) -> Array:
         """``d rho_i,other / dt`` if each robot ``i`` applied input ``u[:, i]``, shape (B, N).
@@ -278,28 +296,40 @@ def commands(
     velocities of robots under l-l control (ignored elsewhere). Actuator
     limits are applied to the followers.
     """
-    q = g.q
-    qf = q[:, 1:]
-    ll_rows = state.mode[:, 1:] >= CASE1
+    ll_rows = state.mode >= CASE1
+    if not ll_rows.any():
+        return vr_inputs(g, plant)
     u = g.u_vr.copy()
-    if ll_rows.any():
-        u_ll = ll_control(
-            qf,
-            plant.D[:, None],
-            p1[:, 1:],
-            v1[:, 1:],
-            p2[:, 1:],
-            v2[:, 1:],
-            np.nan_to_num(state.l1d[:, 1:]),
-            np.nan_to_num(state.l2d[:, 1:]),
-            plant.k_ll[:, None, :],
-            plant.ll,
-        )
-        u[:, 1:] = np.where(ll_rows[..., None], u_ll, u[:, 1:])
-    # Actuator limits (followers only; the reference's motion is given).
+    # l-l control only where it runs (the reference is never in an l-l mode).
+    b, i = np.nonzero(ll_rows)
+    u[b, i] = ll_control(
+        g.q[b, i],
+        plant.D[b],
+        p1[b, i],
+        v1[b, i],
+        p2[b, i],
+        v2[b, i],
+        np.nan_to_num(state.l1d[b, i]),
+        np.nan_to_num(state.l2d[b, i]),
+        plant.k_ll[b],
+        plant.ll,
+    )
+    return limit_inputs(u, plant)
+
+
+def limit_inputs(u: Array, plant: Plant) -> Array:
+    """Apply the actuator limits to the followers' inputs of ``u`` (B, N, 2) in place; returns ``u``.
+
+    The reference's motion is given, so row 0 is left alone.
+    """
     u[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
     u[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
     return u
+
+
+def vr_inputs(g: Geometry, plant: Plant) -> Array:
+    """Inputs of all robots when every follower VR-tracks: ``g.u_vr`` within the actuator limits."""
+    return limit_inputs(g.u_vr.copy(), plant)
 
 
 def leader_points(g: Geometry, state: SupervisorState, px: Array, px_vel: Array):

@@ -33,10 +33,11 @@ from formation.supervisor.base import (
     SupervisorState,
     commands,
     feasible_lengths,
-    gather,
     leader_points,
     pair_values,
     register,
+    vr_inputs,
+    with_inputs,
 )
 
 __all__ = ["Baseline", "accessible_point"]
@@ -118,10 +119,33 @@ class Baseline:
     def step(
         self, t: float, q: Array, state: SupervisorState, plant: Plant
     ) -> tuple[Array, SupervisorState]:
-        """One supervisory decision and the inputs for all robots."""
-        sw = plant.switch
+        """One supervisory decision and the inputs for all robots.
+
+        Only a scenario with a follower in l-l control or in collision with a
+        follower can switch or needs more than VR tracking; the decision
+        (:meth:`decide`) runs on those scenarios only, the others keep their
+        state and VR-track (the same numbers, without the work).
+        """
         g = Geometry.of(q, state, plant)
         _, any_f, j = g.conflicts()  # the reference is not looked at
+        busy = ((state.mode == BASELINE) | any_f).any(axis=1)
+        if not busy.any():
+            u = vr_inputs(g, plant)
+            return u, with_inputs(state, u)
+        if busy.all():
+            return self.decide(t, g, any_f, j, state, plant)
+        idx = np.flatnonzero(busy)
+        u_busy, busy_state = self.decide(t, g.take(idx), any_f[idx], j[idx], state.take(idx), plant.take(idx))
+        u = vr_inputs(g, plant)
+        u[idx] = u_busy
+        return u, replace(state.merge(idx, busy_state), u_prev=u)
+
+    def decide(
+        self, t: float, g: Geometry, any_f: Array, j: Array, state: SupervisorState, plant: Plant
+    ) -> tuple[Array, SupervisorState]:
+        """The decision and inputs of :meth:`step`; ``any_f``, ``j`` from ``g.conflicts()``."""
+        sw = plant.switch
+        q = g.q
         mode, other = state.mode, state.other
         dwell_ok = t - state.t_switch >= sw.min_dwell
         go_ll = any_f & dwell_ok & ((mode == VR) | ((mode == BASELINE) & (j != other)))
@@ -132,17 +156,19 @@ class Baseline:
         new_other = np.where(go_ll, j, np.where(go_vr, -1, other))
         in_ll = new_mode == BASELINE
 
-        # Target lengths are designed at the switch (P_x in the accessible area).
-        p_r = np.broadcast_to(g.p[:, 0:1], g.p.shape)
-        p_j = gather(g.p, j)
-        Lc = np.broadcast_to(plant.ll_clearance[:, None], mode.shape)
-        px = accessible_point(
-            p_r, p_j, front_point(q, plant.D[:, None]), g.vrr, Lc, sw.line_margin
-        )
-        l1_new = norm(px - p_r)
-        l2_new = norm(px - p_j)
-        l1d = np.where(go_ll, l1_new, np.where(in_ll, state.l1d, np.nan))
-        l2d = np.where(go_ll, l2_new, np.where(in_ll, state.l2d, np.nan))
+        # Target lengths are designed at the switch (P_x in the accessible area),
+        # so only for the followers that switch now.
+        l1d = np.where(in_ll, state.l1d, np.nan)
+        l2d = np.where(in_ll, state.l2d, np.nan)
+        if go_ll.any():
+            b, i = np.nonzero(go_ll)
+            p_r = g.p[b, 0]
+            p_j = g.p[b, j[b, i]]
+            px = accessible_point(
+                p_r, p_j, front_point(q[b, i], plant.D[b]), g.vrr[b, i], plant.ll_clearance[b], sw.line_margin
+            )
+            l1d[b, i] = norm(px - p_r)
+            l2d[b, i] = norm(px - p_j)
 
         new_state = replace(
             state,

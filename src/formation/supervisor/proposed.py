@@ -67,6 +67,8 @@ from formation.supervisor.base import (
     pair_values,
     register,
     select,
+    vr_inputs,
+    with_inputs,
 )
 
 __all__ = ["Proposed", "rear_point"]
@@ -108,9 +110,41 @@ class Proposed:
     def step(
         self, t: float, q: Array, state: SupervisorState, plant: Plant
     ) -> tuple[Array, SupervisorState]:
-        """One supervisory decision and the inputs for all robots."""
-        sw = plant.switch
+        """One supervisory decision and the inputs for all robots.
+
+        Only a scenario with a follower in l-l control or in collision can
+        switch or needs more than VR tracking; the decision
+        (:meth:`decide`) runs on those scenarios only, the others keep their
+        state and VR-track (the same numbers, without the work).
+        """
         g = Geometry.of(q, state, plant)
+        conflicts = g.conflicts()
+        with_ref, any_f, _ = conflicts
+        busy = ((state.mode >= CASE1) | with_ref | any_f).any(axis=1)
+        if not busy.any():
+            u = vr_inputs(g, plant)
+            return u, with_inputs(state, u)
+        if busy.all():
+            return self.decide(t, g, conflicts, state, plant)
+        idx = np.flatnonzero(busy)
+        u_busy, busy_state = self.decide(
+            t, g.take(idx), tuple(c[idx] for c in conflicts), state.take(idx), plant.take(idx)
+        )
+        u = vr_inputs(g, plant)
+        u[idx] = u_busy
+        return u, replace(state.merge(idx, busy_state), u_prev=u)
+
+    def decide(
+        self,
+        t: float,
+        g: Geometry,
+        conflicts: tuple[Array, Array, Array],
+        state: SupervisorState,
+        plant: Plant,
+    ) -> tuple[Array, SupervisorState]:
+        """The decision and inputs of :meth:`step` for geometry ``g`` and its ``g.conflicts()``."""
+        sw = plant.switch
+        q = g.q
         thr = g.thr
         Lc = plant.ll_clearance[:, None]
         delta = plant.delta[:, None]
@@ -118,7 +152,7 @@ class Proposed:
         mode, other = state.mode, state.other
 
         # --- what the follower is in collision with now (guards of eq. 9) ---
-        with_ref, any_f, j = g.conflicts()
+        with_ref, any_f, j = conflicts
         p_j = gather(g.p, j)
         rho_rj = gather(g.rho[:, :, 0], j)
         far_side = side_of_line(p_j, p_r, g.vrr) * side_of_line(p_j, p_r, g.p) < 0
