@@ -114,11 +114,14 @@ def step(q: ArrayLike, u: ArrayLike, dt: ArrayLike) -> Array:
     )
 
 
-def front_point(q: ArrayLike, D: ArrayLike) -> Array:
-    """Front castor point ``p' = p + D e(theta)`` used by l-l control."""
+def front_point(q: ArrayLike, D: ArrayLike, *, e: Array | None = None) -> Array:
+    """Front castor point ``p' = p + D e(theta)`` used by l-l control.
+
+    ``e``, if given, is ``heading(q[..., 2])`` already computed.
+    """
     q = np.asarray(q, dtype=float)
     D = np.asarray(D, dtype=float)
-    return q[..., :2] + D[..., None] * heading(q[..., 2])
+    return q[..., :2] + D[..., None] * (heading(q[..., 2]) if e is None else e)
 
 
 def front_velocity(q: ArrayLike, u: ArrayLike, D: ArrayLike) -> Array:
@@ -130,13 +133,18 @@ def front_velocity(q: ArrayLike, u: ArrayLike, D: ArrayLike) -> Array:
     return u[..., 0:1] * heading(th) + (D * u[..., 1])[..., None] * normal(th)
 
 
-def vr_point(q: ArrayLike, offset: ArrayLike) -> Array:
-    """VR point of eq. 4: ``p + l e(theta) + r e_perp(theta)``; ``offset = (r, l)``."""
+def vr_point(q: ArrayLike, offset: ArrayLike, *, e: Array | None = None, en: Array | None = None) -> Array:
+    """VR point of eq. 4: ``p + l e(theta) + r e_perp(theta)``; ``offset = (r, l)``.
+
+    ``e``, ``en``, if given, are ``heading`` and ``normal`` of ``q[..., 2]`` already computed.
+    """
     q = np.asarray(q, dtype=float)
     off = np.asarray(offset, dtype=float)
     r, l = off[..., 0:1], off[..., 1:2]
     th = q[..., 2]
-    return q[..., :2] + l * heading(th) + r * normal(th)
+    e = heading(th) if e is None else e
+    en = normal(th) if en is None else en
+    return q[..., :2] + l * e + r * en
 
 
 def vr_input_matrix(q: ArrayLike, offset: ArrayLike) -> Array:
@@ -156,43 +164,57 @@ def vr_velocity(q: ArrayLike, u: ArrayLike, offset: ArrayLike) -> Array:
     return np.einsum("...ij,...j->...i", B, np.asarray(u, dtype=float))
 
 
-def vr_inverse(q: ArrayLike, offset: ArrayLike, w: ArrayLike) -> Array:
+def vr_inverse(
+    q: ArrayLike, offset: ArrayLike, w: ArrayLike, *, e: Array | None = None, en: Array | None = None
+) -> Array:
     """Solve ``B_v u = w`` in closed form (needs ``l != 0``).
 
-    ``omega = (e_perp . w) / l`` and ``v = e . w + r omega``.
+    ``omega = (e_perp . w) / l`` and ``v = e . w + r omega``. ``e``, ``en``, if
+    given, are ``heading`` and ``normal`` of ``q[..., 2]`` already computed.
     """
     q = np.asarray(q, dtype=float)
     off = np.asarray(offset, dtype=float)
     w = np.asarray(w, dtype=float)
     r, l = off[..., 0], off[..., 1]
     th = q[..., 2]
-    e, n = heading(th), normal(th)
+    e = heading(th) if e is None else e
+    n = normal(th) if en is None else en
     omega = np.sum(n * w, axis=-1) / l
     v = np.sum(e * w, axis=-1) + r * omega
     return np.stack([v, omega], axis=-1)
 
 
-def vrr_point(q_ref: ArrayLike, offset: ArrayLike) -> Array:
+def vrr_point(q_ref: ArrayLike, offset: ArrayLike, *, e: Array | None = None, en: Array | None = None) -> Array:
     """VR of the reference (VRR): ``p_r - l e(theta_r) - r e_perp(theta_r)``.
 
     This is where a follower with clearances ``(r, l)`` belongs in the formation.
+    ``e``, ``en``, if given, are ``heading`` and ``normal`` of ``theta_r`` already computed.
     """
     q_ref = np.asarray(q_ref, dtype=float)
     off = np.asarray(offset, dtype=float)
     r, l = off[..., 0:1], off[..., 1:2]
     th = q_ref[..., 2]
-    return q_ref[..., :2] - l * heading(th) - r * normal(th)
+    e = heading(th) if e is None else e
+    en = normal(th) if en is None else en
+    return q_ref[..., :2] - l * e - r * en
 
 
-def vrr_velocity(q_ref: ArrayLike, u_ref: ArrayLike, offset: ArrayLike) -> Array:
-    """Velocity of the VRR: ``(v_r + r omega_r) e(theta_r) - l omega_r e_perp(theta_r)``."""
+def vrr_velocity(
+    q_ref: ArrayLike, u_ref: ArrayLike, offset: ArrayLike, *, e: Array | None = None, en: Array | None = None
+) -> Array:
+    """Velocity of the VRR: ``(v_r + r omega_r) e(theta_r) - l omega_r e_perp(theta_r)``.
+
+    ``e``, ``en``, if given, are ``heading`` and ``normal`` of ``theta_r`` already computed.
+    """
     q_ref = np.asarray(q_ref, dtype=float)
     u_ref = np.asarray(u_ref, dtype=float)
     off = np.asarray(offset, dtype=float)
     r, l = off[..., 0], off[..., 1]
     th = q_ref[..., 2]
     v, w = u_ref[..., 0], u_ref[..., 1]
-    return (v + r * w)[..., None] * heading(th) - (l * w)[..., None] * normal(th)
+    e = heading(th) if e is None else e
+    en = normal(th) if en is None else en
+    return (v + r * w)[..., None] * e - (l * w)[..., None] * en
 
 
 def side_of_line(a: ArrayLike, b: ArrayLike, p: ArrayLike) -> Array:

@@ -37,23 +37,28 @@ __all__ = ["ll_control", "ll_lengths", "lpsi_control"]
 _DEFAULT = LLParams()
 
 
-def _unit_towards(p: Array, leader: Array, theta: Array, min_length: float) -> tuple[Array, Array]:
+def _unit_towards(p: Array, leader: Array, e: Array, min_length: float) -> tuple[Array, Array]:
     """Length ``|p - leader|`` and unit vector ``(p - leader) / length``.
 
     A leader closer than ``min_length`` is taken as straight ahead of the robot
-    (``n = -e(theta)``), so the direction is always defined.
+    (``n = -e``, ``e`` its heading), so the direction is always defined.
     """
     d = p - leader
     length = norm(d)
     ok = length > min_length
-    n = np.where(ok[..., None], d / np.where(ok, length, 1.0)[..., None], -heading(theta))
+    n = np.where(ok[..., None], d / np.where(ok, length, 1.0)[..., None], -e)
     return length, n
 
 
-def ll_lengths(q: ArrayLike, D: ArrayLike, p1: ArrayLike, p2: ArrayLike) -> tuple[Array, Array]:
-    """Lengths ``l_1, l_2`` from the front point of ``q`` to two leader points."""
+def ll_lengths(
+    q: ArrayLike, D: ArrayLike, p1: ArrayLike, p2: ArrayLike, *, e: Array | None = None
+) -> tuple[Array, Array]:
+    """Lengths ``l_1, l_2`` from the front point of ``q`` to two leader points.
+
+    ``e``, if given, is ``heading(q[..., 2])`` already computed.
+    """
     q = np.asarray(q, dtype=float)
-    pf = front_point(q, np.asarray(D, dtype=float))
+    pf = front_point(q, np.asarray(D, dtype=float), e=e)
     return norm(pf - np.asarray(p1, dtype=float)), norm(pf - np.asarray(p2, dtype=float))
 
 
@@ -101,6 +106,9 @@ def ll_control(
     l2d: ArrayLike,
     gain: ArrayLike,
     params: LLParams = _DEFAULT,
+    *,
+    e: Array | None = None,
+    en: Array | None = None,
 ) -> Array:
     """l-l control: keep lengths ``l1d``, ``l2d`` from the front point to two leaders.
 
@@ -118,6 +126,8 @@ def ll_control(
         ``(a1, a2)``.
     params : LLParams
         Singularity handling.
+    e, en : array, shape (..., 2), optional
+        ``heading`` and ``normal`` of ``q[..., 2]``, if already computed.
 
     Returns
     -------
@@ -128,12 +138,13 @@ def ll_control(
     D = np.asarray(D, dtype=float)
     gain = np.asarray(gain, dtype=float)
     th = q[..., 2]
-    pf = front_point(q, D)
-    l1, n1 = _unit_towards(pf, np.asarray(p1, dtype=float), th, params.min_length)
-    l2, n2 = _unit_towards(pf, np.asarray(p2, dtype=float), th, params.min_length)
+    e = heading(th) if e is None else e
+    en = normal(th) if en is None else en
+    pf = front_point(q, D, e=e)
+    l1, n1 = _unit_towards(pf, np.asarray(p1, dtype=float), e, params.min_length)
+    l2, n2 = _unit_towards(pf, np.asarray(p2, dtype=float), e, params.min_length)
     b1 = gain[..., 0] * (np.asarray(l1d, dtype=float) - l1) + np.sum(n1 * pdot1, axis=-1)
     b2 = gain[..., 1] * (np.asarray(l2d, dtype=float) - l2) + np.sum(n2 * pdot2, axis=-1)
-    e, en = heading(th), normal(th)
     # Row k of M is (cos g_k, sin g_k) = (n_k . e, n_k . e_perp).
     c1, s1 = np.sum(n1 * e, axis=-1), np.sum(n1 * en, axis=-1)
     c2, s2 = np.sum(n2 * e, axis=-1), np.sum(n2 * en, axis=-1)

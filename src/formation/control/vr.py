@@ -22,7 +22,14 @@ __all__ = ["vr_tracking"]
 
 
 def vr_tracking(
-    q: ArrayLike, offset: ArrayLike, p_ref: ArrayLike, pdot_ref: ArrayLike, gain: ArrayLike
+    q: ArrayLike,
+    offset: ArrayLike,
+    p_ref: ArrayLike,
+    pdot_ref: ArrayLike,
+    gain: ArrayLike,
+    *,
+    e: Array | None = None,
+    en: Array | None = None,
 ) -> Array:
     """Input that drives the VR point of ``q`` onto the moving point ``p_ref``.
 
@@ -36,6 +43,8 @@ def vr_tracking(
         Position and velocity of the point to track (the reference robot).
     gain : array, shape (..., 2)
         ``(kx, ky)``.
+    e, en : array, shape (..., 2), optional
+        ``heading`` and ``normal`` of ``q[..., 2]``, if already computed.
 
     Returns
     -------
@@ -43,6 +52,6 @@ def vr_tracking(
         ``(v, omega)``.
     """
     q = np.asarray(q, dtype=float)
-    e = np.asarray(p_ref, dtype=float) - vr_point(q, offset)
-    w = np.asarray(pdot_ref, dtype=float) + np.asarray(gain, dtype=float) * e
-    return vr_inverse(q, offset, w)
+    err = np.asarray(p_ref, dtype=float) - vr_point(q, offset, e=e, en=en)
+    w = np.asarray(pdot_ref, dtype=float) + np.asarray(gain, dtype=float) * err
+    return vr_inverse(q, offset, w, e=e, en=en)

@@ -25,7 +25,7 @@ import numpy as np
 from formation.collision import pairwise_distances
 from formation.control.ll import ll_control
 from formation.control.vr import vr_tracking
-from formation.kinematics import Array, heading, norm, vrr_point, vrr_velocity
+from formation.kinematics import Array, norm, vrr_point, vrr_velocity
 from formation.plant import Plant
 
 __all__ = [
@@ -154,6 +154,8 @@ class Geometry:
     vrr, vrr_vel : (B, N, 2) each follower's VRR and its velocity
     u_vr : (B, N, 2) the VR-tracking input of every follower (row 0: the
         reference's own input)
+    e, en : (B, N, 2) heading ``e(theta)`` and normal ``e_perp(theta)`` of
+        every robot (the step's only evaluation of ``cos theta``, ``sin theta``)
     """
 
     q: Array
@@ -164,19 +166,26 @@ class Geometry:
     vrr: Array
     vrr_vel: Array
     u_vr: Array
+    e: Array
+    en: Array
 
     @staticmethod
     def of(q: Array, state: SupervisorState, plant: Plant) -> Geometry:
         """Compute the geometry of poses ``q`` (B, N, 3)."""
         q_ref = q[:, 0]
-        vel = state.u_prev[..., 0:1] * heading(q[..., 2])
-        vel[:, 0] = plant.reference_velocity(q_ref)
-        vrr = vrr_point(q_ref[:, None, :], plant.offset)
-        vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset)
+        cos, sin = np.cos(q[..., 2]), np.sin(q[..., 2])
+        e = np.stack([cos, sin], axis=-1)  # heading(theta)
+        en = np.stack([-sin, cos], axis=-1)  # normal(theta)
+        e_ref, en_ref = e[:, 0:1], en[:, 0:1]
+        vel = state.u_prev[..., 0:1] * e
+        vel[:, 0] = plant.u_ref[:, 0:1] * e[:, 0]  # plant.reference_velocity(q_ref)
+        vrr = vrr_point(q_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
+        vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
         u_vr = np.empty((*q.shape[:2], 2))
         u_vr[:, 0] = plant.u_ref
         u_vr[:, 1:] = vr_tracking(
-            q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :]
+            q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :],
+            e=e[:, 1:], en=en[:, 1:],
         )
         return Geometry(
             q=q,
@@ -187,6 +196,8 @@ class Geometry:
             vrr=vrr,
             vrr_vel=vrr_vel,
             u_vr=u_vr,
+            e=e,
+            en=en,
         )
 
     def take(self, index: Array) -> Geometry:
@@ -224,7 +235,7 @@ class Geometry:
         p_o = gather(self.p, other)
         d = self.p - p_o
         n = d / np.maximum(norm(d), 1e-12)[..., None]
-        vel_i = u[..., 0:1] * heading(self.q[..., 2])
+        vel_i = u[..., 0:1] * self.e
         return np.sum(n * (vel_i - gather(self.vel, other)), axis=-1)
 
 
@@ -313,6 +324,8 @@ def commands(
         np.nan_to_num(state.l2d[b, i]),
         plant.k_ll[b],
         plant.ll,
+        e=g.e[b, i],
+        en=g.en[b, i],
     )
     return limit_inputs(u, plant)
 

@@ -164,9 +164,8 @@ class Baseline:
             b, i = np.nonzero(go_ll)
             p_r = g.p[b, 0]
             p_j = g.p[b, j[b, i]]
-            px = accessible_point(
-                p_r, p_j, front_point(q[b, i], plant.D[b]), g.vrr[b, i], plant.ll_clearance[b], sw.line_margin
-            )
+            front = front_point(q[b, i], plant.D[b], e=g.e[b, i])
+            px = accessible_point(p_r, p_j, front, g.vrr[b, i], plant.ll_clearance[b], sw.line_margin)
             l1d[b, i] = norm(px - p_r)
             l2d[b, i] = norm(px - p_j)
 

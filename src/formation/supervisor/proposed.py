@@ -171,7 +171,7 @@ class Proposed:
 
         # --- may the case in force end? ---
         p1, _, p2, _ = leader_points(g, state, *self._px(g, other, state.side, plant))
-        l1, l2 = ll_lengths(q, plant.D[:, None], p1, p2)
+        l1, l2 = ll_lengths(q, plant.D[:, None], p1, p2, e=g.e)
         reached = (np.abs(l1 - state.l1d) < sw.exit_tol) & (np.abs(l2 - state.l2d) < sw.exit_tol)
         timed_out = t - state.t_switch >= sw.max_dwell
         rho_ir = g.rho[:, :, 0]
