@@ -22,12 +22,14 @@ __all__ = ["FORMATION_TOL", "Tally", "formation_error", "summary"]
 FORMATION_TOL = 0.5
 
 
-def formation_error(q: Array, offset: Array) -> Array:
+def formation_error(q: Array, offset: Array, place: Array | None = None) -> Array:
     """Distance from each robot to its desired place (its VRR), shape (..., N).
 
-    ``q`` is (..., N, 3) with the reference in row 0 (its error is 0).
+    ``q`` is (..., N, 3) with the reference in row 0 (its error is 0);
+    ``place``, if given, is the VRR of every robot already computed (..., N, 2).
     """
-    place = vrr_point(q[..., 0:1, :], offset)
+    if place is None:
+        place = vrr_point(q[..., 0:1, :], offset)
     err = norm(q[..., :2] - place)
     err[..., 0] = 0.0
     return err
@@ -72,14 +74,21 @@ class Tally:
             effort=np.zeros((B, N)),
         )
 
-    def observe(self, t: float, q: Array, offset: Array) -> Array:
-        """Fold in the poses ``q`` (B, N, 3) at time ``t``; returns the distances."""
-        rho = pairwise_distances(q)
+    def observe(
+        self, t: float, q: Array, offset: Array, *, rho: Array | None = None, place: Array | None = None
+    ) -> Array:
+        """Fold in the poses ``q`` (B, N, 3) at time ``t``; returns the distances.
+
+        ``rho`` (B, N, N) and ``place`` (B, N, 2), if given, are the distances
+        and the VRRs of ``q`` already computed (:class:`formation.supervisor.base.Geometry`).
+        """
+        if rho is None:
+            rho = pairwise_distances(q)
         closer = rho < self.min_distance
         np.minimum(self.min_distance, rho, out=self.min_distance)
         self.t_min_distance[closer] = t
         np.maximum(self.max_ref_distance, rho[:, :, 0], out=self.max_ref_distance)
-        err = formation_error(q, offset)
+        err = formation_error(q, offset, place)
         self.last_out[err >= FORMATION_TOL] = t
         self.final_error = err
         return rho

@@ -23,7 +23,7 @@ from formation.metrics import Tally, formation_error, summary
 from formation.plant import Plant
 from formation.scenario import Scenario
 from formation.supervisor import MODE_NAMES, SupervisorState, get_supervisor
-from formation.supervisor.base import CASE1, CASE4, Supervisor, leader_label
+from formation.supervisor.base import CASE1, CASE4, Geometry, Supervisor, leader_label
 
 __all__ = [
     "BatchResult",
@@ -262,6 +262,7 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
     guard = np.full((B, N, N), np.inf)
     thr = plant.safety[:, None]
     every, steps = plant.save_every, plant.steps
+    shared = bool(getattr(sup, "takes_geometry", False))
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:
         saved_t = np.empty(S)
@@ -271,8 +272,13 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
     s = 0
     for k in range(steps + 1):
         t = k * dt
-        rho = tally.observe(t, q, plant.offset)
-        u, new_state = sup.step(t, q, state, plant)
+        if shared:  # one Geometry for the supervisor and the metrics
+            g = Geometry.of(q, state, plant)
+            rho = tally.observe(t, q, plant.offset, rho=g.rho, place=g.vrr)
+            u, new_state = sup.step(t, q, state, plant, geometry=g)
+        else:
+            rho = tally.observe(t, q, plant.offset)
+            u, new_state = sup.step(t, q, state, plant)
         _check_finite(t, q, u, new_state, plant)
         rows, guard, switched = detect_events(t, q, rho, thr, guard, state, new_state)
         if rows:

@@ -43,6 +43,7 @@ scenarios of the batch at once, and ``"qpsolvers"``, one
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -402,11 +403,13 @@ class CBF:
         u[:, 1:] = si_to_uni(q[:, 1:], ws.reshape(plant.B, plant.N - 1, 2), prm.L)
         return u, info
 
+    takes_geometry: ClassVar[bool] = True
+
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """Certified inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         u_nom = g.u_vr.copy()
         u_nom[:, 1:, 0] = np.clip(u_nom[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
         u_nom[:, 1:, 1] = np.clip(u_nom[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])

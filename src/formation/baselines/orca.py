@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -431,11 +432,13 @@ class ORCA:
             return orca_velocities(pos, vel, pref, radius, max_speed, ref_responsibility=prm.ref_responsibility, **kw)
         return orca_velocities_pyrvo(pos, vel, pref, radius, max_speed, **kw)
 
+    takes_geometry: ClassVar[bool] = True
+
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """ORCA inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         u = g.u_vr.copy()
         vmax, wmax = plant.v_max[:, None], plant.omega_max[:, None]
         u[:, 1:, 0] = np.clip(u[:, 1:, 0], -vmax, vmax)

@@ -277,7 +277,13 @@ def feasible_lengths(s: Array, l1: Array, l2: Array, margin: float) -> Array:
 
 
 class Supervisor(Protocol):
-    """What the simulator needs of a supervisor."""
+    """What the simulator needs of a supervisor.
+
+    A supervisor class that sets ``takes_geometry = True`` (all built-in
+    ones do) also accepts ``step(..., geometry=g)`` with
+    ``g = Geometry.of(q, state, plant)``: the simulator then computes the
+    step's geometry once and uses its distances and VRRs for the metrics too.
+    """
 
     name: ClassVar[str]
 

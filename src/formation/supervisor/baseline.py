@@ -20,6 +20,7 @@ again.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -116,8 +117,10 @@ class Baseline:
         """All followers start under VR tracking."""
         return SupervisorState.initial(plant)
 
+    takes_geometry: ClassVar[bool] = True
+
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """One supervisory decision and the inputs for all robots.
 
@@ -126,7 +129,7 @@ class Baseline:
         (:meth:`decide`) runs on those scenarios only, the others keep their
         state and VR-track (the same numbers, without the work).
         """
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         _, any_f, j = g.conflicts()  # the reference is not looked at
         busy = ((state.mode == BASELINE) | any_f).any(axis=1)
         if not busy.any():

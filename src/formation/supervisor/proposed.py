@@ -43,6 +43,7 @@ explained in ``docs/supervisors.md``):
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -107,8 +108,10 @@ class Proposed:
             return px, gather(g.vel, other)
         return px, np.zeros_like(px)
 
+    takes_geometry: ClassVar[bool] = True
+
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """One supervisory decision and the inputs for all robots.
 
@@ -117,7 +120,7 @@ class Proposed:
         (:meth:`decide`) runs on those scenarios only, the others keep their
         state and VR-track (the same numbers, without the work).
         """
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         conflicts = g.conflicts()
         with_ref, any_f, _ = conflicts
         busy = ((state.mode >= CASE1) | with_ref | any_f).any(axis=1)

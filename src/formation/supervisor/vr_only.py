@@ -6,6 +6,8 @@ scenario follower F2 runs into follower F1.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from formation.kinematics import Array
@@ -29,11 +31,13 @@ class VROnly:
         """All followers in VR mode."""
         return SupervisorState.initial(plant)
 
+    takes_geometry: ClassVar[bool] = True
+
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """VR-tracking inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         nowhere = np.zeros_like(g.p)
         u = commands(g, state, plant, nowhere, nowhere, nowhere, nowhere)
         return u, with_inputs(state, u)
