@@ -86,10 +86,10 @@ class Tally:
             rho = pairwise_distances(q)
         closer = rho < self.min_distance
         np.minimum(self.min_distance, rho, out=self.min_distance)
-        self.t_min_distance[closer] = t
+        np.copyto(self.t_min_distance, t, where=closer)
         np.maximum(self.max_ref_distance, rho[:, :, 0], out=self.max_ref_distance)
         err = formation_error(q, offset, place)
-        self.last_out[err >= FORMATION_TOL] = t
+        np.copyto(self.last_out, t, where=err >= FORMATION_TOL)
         self.final_error = err
         return rho
 

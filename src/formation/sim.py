@@ -207,6 +207,8 @@ class BatchResult:
 
 def _check_finite(t: float, q: Array, u: Array, state: SupervisorState, plant: Plant) -> None:
     """Raise :class:`SimulationError` naming the first robot whose pose or input is not finite."""
+    if np.isfinite(q).all() and np.isfinite(u).all():  # the usual case: one pass over each array
+        return
     ok_q = np.isfinite(q).all(axis=-1)
     ok_u = np.isfinite(u).all(axis=-1)
     bad = ~(ok_q & ok_u)
