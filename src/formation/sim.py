@@ -23,7 +23,7 @@ from formation.metrics import Tally, formation_error, summary
 from formation.plant import Plant
 from formation.scenario import Scenario
 from formation.supervisor import MODE_NAMES, SupervisorState, get_supervisor
-from formation.supervisor.base import CASE1, CASE4, Geometry, Supervisor, leader_label
+from formation.supervisor.base import CASE1, CASE4, Geometry, Supervisor, leader_label, takes_geometry
 
 __all__ = [
     "BatchResult",
@@ -264,7 +264,7 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
     guard = np.full((B, N, N), np.inf)
     thr = plant.safety[:, None]
     every, steps = plant.save_every, plant.steps
-    shared = bool(getattr(sup, "takes_geometry", False))
+    shared = takes_geometry(sup)
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:
         saved_t = np.empty(S)

@@ -43,7 +43,6 @@ scenarios of the batch at once, and ``"qpsolvers"``, one
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 import numpy as np
 
@@ -402,8 +401,6 @@ class CBF:
         u = u_nom.copy()
         u[:, 1:] = si_to_uni(q[:, 1:], ws.reshape(plant.B, plant.N - 1, 2), prm.L)
         return u, info
-
-    takes_geometry: ClassVar[bool] = True
 
     def step(
         self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None

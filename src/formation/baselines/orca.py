@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -431,8 +430,6 @@ class ORCA:
         if prm.solver == "numpy":
             return orca_velocities(pos, vel, pref, radius, max_speed, ref_responsibility=prm.ref_responsibility, **kw)
         return orca_velocities_pyrvo(pos, vel, pref, radius, max_speed, **kw)
-
-    takes_geometry: ClassVar[bool] = True
 
     def step(
         self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None

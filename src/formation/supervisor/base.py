@@ -16,6 +16,7 @@ Supervisors are registered by name (:func:`register`) and looked up with
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from typing import ClassVar, Protocol, TypeVar
@@ -48,6 +49,7 @@ __all__ = [
     "limit_inputs",
     "register",
     "supervisor_names",
+    "takes_geometry",
     "vr_inputs",
 ]
 
@@ -279,10 +281,11 @@ def feasible_lengths(s: Array, l1: Array, l2: Array, margin: float) -> Array:
 class Supervisor(Protocol):
     """What the simulator needs of a supervisor.
 
-    A supervisor class that sets ``takes_geometry = True`` (all built-in
-    ones do) also accepts ``step(..., geometry=g)`` with
+    A supervisor whose ``step`` has a ``geometry`` keyword (all built-in
+    ones do) is given ``step(..., geometry=g)`` with
     ``g = Geometry.of(q, state, plant)``: the simulator then computes the
-    step's geometry once and uses its distances and VRRs for the metrics too.
+    step's geometry once and uses its distances and VRRs for the metrics too
+    (:func:`takes_geometry`).
     """
 
     name: ClassVar[str]
@@ -296,6 +299,14 @@ class Supervisor(Protocol):
     ) -> tuple[Array, SupervisorState]:
         """Inputs ``u`` (B, N, 2) for poses ``q`` at time ``t`` and the new state."""
         ...
+
+
+def takes_geometry(sup: Supervisor) -> bool:
+    """Whether ``sup.step`` accepts the step's :class:`Geometry` as ``geometry=``."""
+    try:
+        return "geometry" in inspect.signature(sup.step).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def commands(

@@ -20,7 +20,6 @@ again.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import ClassVar
 
 import numpy as np
 
@@ -116,8 +115,6 @@ class Baseline:
     def init(self, plant: Plant) -> SupervisorState:
         """All followers start under VR tracking."""
         return SupervisorState.initial(plant)
-
-    takes_geometry: ClassVar[bool] = True
 
     def step(
         self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None

@@ -43,7 +43,6 @@ explained in ``docs/supervisors.md``):
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import ClassVar
 
 import numpy as np
 
@@ -107,8 +106,6 @@ class Proposed:
         if plant.switch.px_velocity == "leader":
             return px, gather(g.vel, other)
         return px, np.zeros_like(px)
-
-    takes_geometry: ClassVar[bool] = True
 
     def step(
         self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None

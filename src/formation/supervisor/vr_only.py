@@ -6,8 +6,6 @@ scenario follower F2 runs into follower F1.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 import numpy as np
 
 from formation.kinematics import Array
@@ -30,8 +28,6 @@ class VROnly:
     def init(self, plant: Plant) -> SupervisorState:
         """All followers in VR mode."""
         return SupervisorState.initial(plant)
-
-    takes_geometry: ClassVar[bool] = True
 
     def step(
         self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
