@@ -403,10 +403,10 @@ class CBF:
         return u, info
 
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """Certified inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         u_nom = g.u_vr.copy()
         u_nom[:, 1:, 0] = np.clip(u_nom[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
         u_nom[:, 1:, 1] = np.clip(u_nom[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])

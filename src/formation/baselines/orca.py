@@ -432,10 +432,10 @@ class ORCA:
         return orca_velocities_pyrvo(pos, vel, pref, radius, max_speed, **kw)
 
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """ORCA inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         u = g.u_vr.copy()
         vmax, wmax = plant.v_max[:, None], plant.omega_max[:, None]
         u[:, 1:, 0] = np.clip(u[:, 1:, 0], -vmax, vmax)

@@ -16,8 +16,9 @@ Supervisors are registered by name (:func:`register`) and looked up with
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import ClassVar, Protocol, TypeVar
 
 import numpy as np
@@ -25,7 +26,7 @@ import numpy as np
 from formation.collision import pairwise_distances
 from formation.control.ll import ll_control
 from formation.control.vr import vr_tracking
-from formation.kinematics import Array, heading, norm, vrr_point, vrr_velocity
+from formation.kinematics import Array, norm, vrr_point, vrr_velocity
 from formation.plant import Plant
 
 __all__ = [
@@ -45,8 +46,11 @@ __all__ = [
     "SupervisorState",
     "get_supervisor",
     "leader_label",
+    "limit_inputs",
     "register",
     "supervisor_names",
+    "takes_geometry",
+    "vr_inputs",
 ]
 
 # Mode codes; MODE_NAMES[code] is what trajectory.csv shows.
@@ -123,6 +127,19 @@ class SupervisorState:
             u_prev=u_prev,
         )
 
+    def take(self, index: Array) -> SupervisorState:
+        """The state of the scenarios ``index`` (an integer array over the batch axis)."""
+        return SupervisorState(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+    def merge(self, index: Array, sub: SupervisorState) -> SupervisorState:
+        """A copy of this state with the scenarios ``index`` replaced by ``sub`` (as from :meth:`take`)."""
+        out = {}
+        for f in fields(self):
+            x = getattr(self, f.name).copy()
+            x[index] = getattr(sub, f.name)
+            out[f.name] = x
+        return SupervisorState(**out)
+
 
 @dataclass(frozen=True, eq=False)
 class Geometry:
@@ -139,6 +156,8 @@ class Geometry:
     vrr, vrr_vel : (B, N, 2) each follower's VRR and its velocity
     u_vr : (B, N, 2) the VR-tracking input of every follower (row 0: the
         reference's own input)
+    e, en : (B, N, 2) heading ``e(theta)`` and normal ``e_perp(theta)`` of
+        every robot (the step's only evaluation of ``cos theta``, ``sin theta``)
     """
 
     q: Array
@@ -149,19 +168,26 @@ class Geometry:
     vrr: Array
     vrr_vel: Array
     u_vr: Array
+    e: Array
+    en: Array
 
     @staticmethod
     def of(q: Array, state: SupervisorState, plant: Plant) -> Geometry:
         """Compute the geometry of poses ``q`` (B, N, 3)."""
         q_ref = q[:, 0]
-        vel = state.u_prev[..., 0:1] * heading(q[..., 2])
-        vel[:, 0] = plant.reference_velocity(q_ref)
-        vrr = vrr_point(q_ref[:, None, :], plant.offset)
-        vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset)
+        cos, sin = np.cos(q[..., 2]), np.sin(q[..., 2])
+        e = np.stack([cos, sin], axis=-1)  # heading(theta)
+        en = np.stack([-sin, cos], axis=-1)  # normal(theta)
+        e_ref, en_ref = e[:, 0:1], en[:, 0:1]
+        vel = state.u_prev[..., 0:1] * e
+        vel[:, 0] = plant.u_ref[:, 0:1] * e[:, 0]  # plant.reference_velocity(q_ref)
+        vrr = vrr_point(q_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
+        vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
         u_vr = np.empty((*q.shape[:2], 2))
         u_vr[:, 0] = plant.u_ref
         u_vr[:, 1:] = vr_tracking(
-            q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :]
+            q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :],
+            e=e[:, 1:], en=en[:, 1:],
         )
         return Geometry(
             q=q,
@@ -172,7 +198,13 @@ class Geometry:
             vrr=vrr,
             vrr_vel=vrr_vel,
             u_vr=u_vr,
+            e=e,
+            en=en,
         )
+
+    def take(self, index: Array) -> Geometry:
+        """The geometry of the scenarios ``index`` (an integer array over the batch axis)."""
+        return Geometry(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
     def conflicts(self) -> tuple[Array, Array, Array]:
         """Collisions each follower must react to (eq. 9).
@@ -197,7 +229,6 @@ class Geometry:
         any_follower = hit.any(axis=-1)
         return with_ref, any_follower, np.where(any_follower, nearest, -1)
 
-
     def opening_speed(self, u: Array, other: Array) -> Array:
         """``d rho_i,other / dt`` if each robot ``i`` applied input ``u[:, i]``, shape (B, N).
 
@@ -206,7 +237,7 @@ class Geometry:
         p_o = gather(self.p, other)
         d = self.p - p_o
         n = d / np.maximum(norm(d), 1e-12)[..., None]
-        vel_i = u[..., 0:1] * heading(self.q[..., 2])
+        vel_i = u[..., 0:1] * self.e
         return np.sum(n * (vel_i - gather(self.vel, other)), axis=-1)
 
 
@@ -248,7 +279,14 @@ def feasible_lengths(s: Array, l1: Array, l2: Array, margin: float) -> Array:
 
 
 class Supervisor(Protocol):
-    """What the simulator needs of a supervisor."""
+    """What the simulator needs of a supervisor.
+
+    A supervisor whose ``step`` has a ``geometry`` keyword (all built-in
+    ones do) is given ``step(..., geometry=g)`` with
+    ``g = Geometry.of(q, state, plant)``: the simulator then computes the
+    step's geometry once and uses its distances and VRRs for the metrics too
+    (:func:`takes_geometry`).
+    """
 
     name: ClassVar[str]
 
@@ -261,6 +299,14 @@ class Supervisor(Protocol):
     ) -> tuple[Array, SupervisorState]:
         """Inputs ``u`` (B, N, 2) for poses ``q`` at time ``t`` and the new state."""
         ...
+
+
+def takes_geometry(sup: Supervisor) -> bool:
+    """Whether ``sup.step`` accepts the step's :class:`Geometry` as ``geometry=``."""
+    try:
+        return "geometry" in inspect.signature(sup.step).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def commands(
@@ -278,28 +324,42 @@ def commands(
     velocities of robots under l-l control (ignored elsewhere). Actuator
     limits are applied to the followers.
     """
-    q = g.q
-    qf = q[:, 1:]
-    ll_rows = state.mode[:, 1:] >= CASE1
+    ll_rows = state.mode >= CASE1
+    if not ll_rows.any():
+        return vr_inputs(g, plant)
     u = g.u_vr.copy()
-    if ll_rows.any():
-        u_ll = ll_control(
-            qf,
-            plant.D[:, None],
-            p1[:, 1:],
-            v1[:, 1:],
-            p2[:, 1:],
-            v2[:, 1:],
-            np.nan_to_num(state.l1d[:, 1:]),
-            np.nan_to_num(state.l2d[:, 1:]),
-            plant.k_ll[:, None, :],
-            plant.ll,
-        )
-        u[:, 1:] = np.where(ll_rows[..., None], u_ll, u[:, 1:])
-    # Actuator limits (followers only; the reference's motion is given).
+    # l-l control only where it runs (the reference is never in an l-l mode).
+    b, i = np.nonzero(ll_rows)
+    u[b, i] = ll_control(
+        g.q[b, i],
+        plant.D[b],
+        p1[b, i],
+        v1[b, i],
+        p2[b, i],
+        v2[b, i],
+        np.nan_to_num(state.l1d[b, i]),
+        np.nan_to_num(state.l2d[b, i]),
+        plant.k_ll[b],
+        plant.ll,
+        e=g.e[b, i],
+        en=g.en[b, i],
+    )
+    return limit_inputs(u, plant)
+
+
+def limit_inputs(u: Array, plant: Plant) -> Array:
+    """Apply the actuator limits to the followers' inputs of ``u`` (B, N, 2) in place; returns ``u``.
+
+    The reference's motion is given, so row 0 is left alone.
+    """
     u[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
     u[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
     return u
+
+
+def vr_inputs(g: Geometry, plant: Plant) -> Array:
+    """Inputs of all robots when every follower VR-tracks: ``g.u_vr`` within the actuator limits."""
+    return limit_inputs(g.u_vr.copy(), plant)
 
 
 def leader_points(g: Geometry, state: SupervisorState, px: Array, px_vel: Array):

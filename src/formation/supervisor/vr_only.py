@@ -30,10 +30,10 @@ class VROnly:
         return SupervisorState.initial(plant)
 
     def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
+        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
     ) -> tuple[Array, SupervisorState]:
         """VR-tracking inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant)
+        g = Geometry.of(q, state, plant) if geometry is None else geometry
         nowhere = np.zeros_like(g.p)
         u = commands(g, state, plant, nowhere, nowhere, nowhere, nowhere)
         return u, with_inputs(state, u)
