@@ -205,7 +205,7 @@ def figure_min_distance_cdf(df, meta: dict[str, Any] | None = None, ax=None):
         ax.step(x, y, where="post", label=sup, lw=1.6)
     contact, safety = _thresholds(meta)
     if contact is not None:
-        ax.axvline(contact, color="#d62828", ls="--", lw=1.0, label=f"contact 2D = {contact:g} m")
+        ax.axvline(contact, color="k", ls="--", lw=1.0, label=f"contact 2D = {contact:g} m")
         ax.axvline(safety, color="0.4", ls=":", lw=1.0, label=f"safety 2(D+d) = {safety:g} m")
     hi = float(np.percentile(df["min_distance"].to_numpy(float), 99))
     ax.set_xlim(0.0, max(hi, safety or 0.0) * 1.1 or 1.0)
@@ -319,8 +319,12 @@ def _describe(meta: dict[str, Any], df) -> list[str]:
             f"{meta.get('trials')} random trials of scenario `{meta.get('scenario')}`, seed {meta.get('seed')}, "
             f"{meta.get('duration')} s at dt = {meta.get('dt')} s."
         )
-        drawn = [f"follower starts in the annulus {dr.get('radius')} m around the reference, "
-                 f"headings in {dr.get('heading')} rad relative to it"]
+        heading = dr.get("heading") or [-math.pi, math.pi]
+        if heading[1] - heading[0] >= 2 * math.pi - 1e-9:
+            headings = "any heading"
+        else:
+            headings = f"headings in [{heading[0]:.3g}, {heading[1]:.3g}] rad relative to the reference's"
+        drawn = [f"follower starts in the annulus {dr.get('radius')} m around the reference, {headings}"]
         if dr.get("offsets"):
             drawn.append(f"offsets from {len(dr['offsets'])} sets")
         if dr.get("vr"):
