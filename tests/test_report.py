@@ -163,7 +163,10 @@ def test_report_of_a_scenario_sweep(tmp_path, capsys):
     assert code == 0, err
     code, _out, err = run(["report", str(tmp_path)], capsys)
     assert code == 0, err
-    assert "2 scenarios: `figure6`, `case3`." in (tmp_path / "report.md").read_text()
+    md = (tmp_path / "report.md").read_text()
+    assert "2 scenarios: `figure6`, `case3`." in md and "## Per scenario" in md
+    # figure6: the baseline runs into contact, the proposed scheme does not (tests/test_examples.py)
+    assert "| figure6 | baseline | 1 | yes |" in md and "| figure6 | proposed | 1 | no |" in md
 
 
 def _bad_folders(root, sweep_dir):
@@ -210,3 +213,32 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(sweep_dir, tmp_path, ca
         assert after == before  # nothing half-written
         with pytest.raises(ReportError):
             write_report(folder)
+
+
+def test_breakdown_by_formation_and_by_scenario():
+    from formation.report import breakdown_table
+
+    df = _frame().assign(r1=[10.0, 10, 0, 0, 10, 0, 0], l1=12.0, r2=-10.0, l2=1.0, scenario="paper")
+    parts = breakdown_table(df, {"kind": "random", "supervisors": ["A", "B"]})
+    assert list(parts["group"].unique()) == ["F1 (10, 12), F2 (-10, 1)", "F1 (0, 12), F2 (-10, 1)"]
+    a10 = parts[(parts["supervisor"] == "A") & (parts["group"] == "F1 (10, 12), F2 (-10, 1)")].iloc[0]
+    assert (a10["runs"], a10["contact_rate"], a10["min_distance_min"], a10["reach_rate"]) == (2, 0.5, 1.0, 0.5)
+    assert parts["runs"].sum() == len(df)
+    assert breakdown_table(df.assign(r1=10.0), {"kind": "random"}) is None  # one formation: nothing to break down
+    by_scenario = breakdown_table(df.assign(scenario=["s0", "s1", "s2", "s3", "s0", "s1", "s2"]), {"kind": "scenarios"})
+    assert list(by_scenario["group"].unique()) == ["s0", "s1", "s2", "s3"]
+    assert (by_scenario["runs"] == 1).all() and len(by_scenario) == 7
+
+
+def test_report_breaks_down_drawn_formations(tmp_path):
+    from formation.sweep import Draw
+
+    base = dataclasses.replace(fm.load_scenario("paper"), gains=fm.Gains()).with_options(dt=0.05, duration=5.0)
+    sets = (((10.0, 10.0), (-10.0, 1.0)), ((0.0, 12.0), (0.0, 24.0)))
+    spec = SweepSpec(base, trials=10, seed=2, supervisors=("proposed",), draw=Draw(offsets=sets))
+    run_sweep(spec, tmp_path)
+    write_report(tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    assert "## Per formation" in md
+    assert "| F1 (10, 10), F2 (-10, 1) | proposed |" in md and "| F1 (0, 12), F2 (0, 24) | proposed |" in md
+    assert "Per formation" in (tmp_path / "report.html").read_text()

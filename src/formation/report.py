@@ -43,6 +43,7 @@ __all__ = [
     "OUTCOMES",
     "PERCENTILES",
     "ReportError",
+    "breakdown_table",
     "figure_min_distance_cdf",
     "figure_start_map",
     "load_results",
@@ -172,6 +173,91 @@ def report_table(df, meta: dict[str, Any] | None = None):
         }
         rows.append(row)
     return pd.DataFrame(rows).set_index("supervisor")
+
+
+def _offset_labels(df) -> np.ndarray | None:
+    """A label per row naming its formation (the followers' offsets), or None without offset columns."""
+    ks = [k for k in _followers(df) if f"r{k}" in df.columns and f"l{k}" in df.columns]
+    if not ks:
+        return None
+    parts = [
+        df[f"r{k}"].map("{:g}".format).radd(f"F{k} (") + ", " + df[f"l{k}"].map("{:g}".format) + ")"
+        for k in ks
+    ]
+    label = parts[0]
+    for extra in parts[1:]:
+        label = label + ", " + extra
+    return label.to_numpy()
+
+
+def breakdown_table(df, meta: dict[str, Any] | None = None):
+    """Contact and reach rates per group of runs and supervisor.
+
+    The groups are the scenarios of a sweep of scenario files (``sweep.json``
+    ``kind`` ``scenarios``), else the formations (offset sets) when a random
+    sweep drew more than one; ``None`` when there is nothing to break down.
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        Columns ``group, supervisor, runs, contact_rate, contact_low,
+        contact_high, min_distance_min, reach_rate, mean_switches``.
+    """
+    import pandas as pd
+
+    meta = meta or {}
+    if _kind(df, meta) == "scenarios":
+        groups = df["scenario"].astype(str).to_numpy()
+        names = dict(zip(df["trial"], groups, strict=True))
+        if len(set(names.values())) < len(names):  # two scenarios of the same name: number them
+            groups = np.array([f"{g} (#{t})" for g, t in zip(groups, df["trial"], strict=True)], dtype=object)
+    else:
+        groups = _offset_labels(df)
+        if groups is None or len(set(groups)) < 2:
+            return None
+    rows = []
+    work = df.assign(_group=groups)
+    for group in dict.fromkeys(groups):
+        for sup in _order(df, meta):
+            g = work[(work["_group"] == group) & (work["supervisor"] == sup)]
+            if g.empty:
+                continue
+            k, n = int(g["contact"].sum()), len(g)
+            low, high = wilson(k, n)
+            rows.append({
+                "group": group, "supervisor": sup, "runs": n, "contact_rate": k / n, "contact_low": low,
+                "contact_high": high, "min_distance_min": float(g["min_distance"].min()),
+                "reach_rate": float(g["reached"].mean()), "mean_switches": float(g["switches"].mean()),
+            })
+    return pd.DataFrame(rows)
+
+
+_BREAKDOWN_HEADER = ("group", "supervisor", "runs", "contact (rate [95% CI])", "smallest min distance [m]",
+                     "reached (rate)", "mean switches")
+
+
+def _breakdown_cells(table) -> list[list[str]]:
+    """Rows of the breakdown; a group of one run shows yes / no instead of rates."""
+    out = []
+    for _, r in table.iterrows():
+        one = int(r["runs"]) == 1
+        contact = ("yes" if r["contact_rate"] else "no") if one else (
+            f"{r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]")
+        reached = ("yes" if r["reach_rate"] else "no") if one else f"{r['reach_rate']:.3f}"
+        out.append([str(r["group"]), str(r["supervisor"]), str(int(r["runs"])), contact,
+                    f"{r['min_distance_min']:.2f}", reached, f"{r['mean_switches']:.2f}"])
+    return out
+
+
+def _kind(df, meta: dict[str, Any]) -> str:
+    """``scenarios`` for a sweep of scenario files, else ``random`` (from sweep.json, or guessed from the rows)."""
+    if meta.get("kind") in ("random", "scenarios"):
+        return meta["kind"]
+    return "scenarios" if "scenario" in df and df["scenario"].nunique() > 1 else "random"
+
+
+def _breakdown_title(df, meta: dict[str, Any]) -> str:
+    return "Per scenario" if _kind(df, meta) == "scenarios" else "Per formation"
 
 
 def _thresholds(meta: dict[str, Any]) -> tuple[float | None, float | None]:
@@ -349,35 +435,46 @@ def _describe(meta: dict[str, Any], df) -> list[str]:
     return lines
 
 
-def _markdown(table, meta, df, figures: dict[str, str]) -> str:
-    cells = _cells(table)
+def _md_table(header: tuple[str, ...], cells: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in cells)]
+
+
+def _markdown(table, meta, df, figures: dict[str, str], parts=None) -> str:
     out = ["# Sweep report", ""]
     out += _describe(meta, df)
-    out += ["", "| " + " | ".join(_HEADER) + " |", "|" + "---|" * len(_HEADER)]
-    out += ["| " + " | ".join(row) + " |" for row in cells]
+    out += ["", *_md_table(_HEADER, _cells(table))]
+    if parts is not None:
+        out += ["", f"## {_breakdown_title(df, meta)}", "", *_md_table(_BREAKDOWN_HEADER, _breakdown_cells(parts))]
     out += ["", "## Min distance", "", f"![CDF of min distance]({figures['cdf']})", "",
             "## Start positions by outcome", "", f"![start positions]({figures['starts']})", ""]
     return "\n".join(out)
 
 
-def _html(table, meta, df, images: dict[str, bytes]) -> str:
+def _html_table(header: tuple[str, ...], cells: list[list[str]]) -> str:
     esc = html.escape
-    cells = _cells(table)
+    head = "".join(f"<th>{esc(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in cells)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _html(table, meta, df, images: dict[str, bytes], parts=None) -> str:
+    esc = html.escape
 
     def img(key: str, alt: str) -> str:
         data = base64.b64encode(images[key]).decode("ascii")
         return f'<img alt="{esc(alt)}" src="data:image/png;base64,{data}">'
 
     desc = "".join(f"<p>{esc(line).replace('`', '')}</p>" for line in _describe(meta, df))
-    head = "".join(f"<th>{esc(h)}</th>" for h in _HEADER)
-    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in cells)
+    extra = ""
+    if parts is not None:
+        extra = f"<h2>{esc(_breakdown_title(df, meta))}</h2>" + _html_table(_BREAKDOWN_HEADER, _breakdown_cells(parts))
     return (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Sweep report</title>"
         "<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
         "table{border-collapse:collapse;font-size:.9em}th,td{border:1px solid #ccc;padding:.3em .6em;"
         "text-align:right}th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%}</style>"
-        f"</head><body><h1>Sweep report</h1>{desc}<table><thead><tr>{head}</tr></thead><tbody>{body}"
-        f"</tbody></table><h2>Min distance</h2>{img('cdf', 'CDF of min distance')}"
+        f"</head><body><h1>Sweep report</h1>{desc}{_html_table(_HEADER, _cells(table))}{extra}"
+        f"<h2>Min distance</h2>{img('cdf', 'CDF of min distance')}"
         f"<h2>Start positions by outcome</h2>{img('starts', 'start positions')}</body></html>\n"
     )
 
@@ -411,8 +508,9 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
         "starts": _png(figure_start_map(df, meta)[0]),
     }
     names = {"cdf": "report-min-distance.png", "starts": "report-starts.png"}
-    md = _markdown(table, meta, df, names)
-    page = _html(table, meta, df, images)
+    parts = breakdown_table(df, meta)
+    md = _markdown(table, meta, df, names, parts)
+    page = _html(table, meta, df, images, parts)
     target = Path(out) if out is not None else folder
     target.mkdir(parents=True, exist_ok=True)
     files = {
