@@ -214,8 +214,8 @@ def sweep(
     paths: Annotated[
         list[Path],
         typer.Argument(
-            metavar="SPEC | PATH...",
-            help="A sweep spec (.toml with 'trials', docs/sweeps.md), or scenario files and folders of them.",
+            metavar="PATH",
+            help="One sweep spec (.toml with trials, seed, ...; docs/sweeps.md), or scenario files and folders.",
         ),
     ],
     out: Annotated[Path | None, typer.Option(help="Output folder (default out/sweep-<first path name>).")] = None,
