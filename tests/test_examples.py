@@ -19,7 +19,8 @@ from formation.metrics import summary
 from formation.sim import simulate_batch
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
-FILES = ("case1", "case2", "case3", "case4", "figure6", "target-near-line")
+FILES = ("case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")
+MANY = {"wedge5": 4}  # files with more followers than the paper's two
 CASE_FILES = {"case1": 1, "case2": 2, "case3": 3, "case4": 4}
 MIN_GAP = 0.2  # no robot may switch twice within this many seconds
 
@@ -70,7 +71,7 @@ def ll_switches(run: Run) -> list[dict[str, Any]]:
 def test_example_loads_and_is_small(stem: str) -> None:
     sc = fm.load_scenario(path(stem))
     assert sc.name == stem
-    assert 1 <= len(sc.followers) <= 2
+    assert 1 <= len(sc.followers) <= MANY.get(stem, 2)
     assert sc.sim.dt == 0.01 and sc.sim.duration <= 60.0
     lines = path(stem).read_text(encoding="utf-8").splitlines()
     # A one-line description (shown in listings), then a comment block on the geometry.
@@ -131,6 +132,16 @@ def test_target_near_line_baseline_switches_again_and_again(runs) -> None:
     prop = runs["target-near-line", "proposed"]["summary"]["switches"]
     assert prop < base
     assert base >= 10 and base >= 3 * prop
+
+
+def test_wedge5_vr_only_and_baseline_collide_proposed_does_not(runs) -> None:
+    """Five robots: without avoidance and under the baseline robots touch; the proposed scheme keeps them apart."""
+    vr, base, prop = (runs["wedge5", s]["summary"] for s in ("vr-only", "baseline", "proposed"))
+    assert vr["contact"] and base["contact"] and not prop["contact"]
+    assert base["switches"] >= 10 * prop["switches"] > 0  # the baseline chatters
+    assert not base["reached"] and prop["reached"]
+    # every follower pair is watched: four followers give ten pairs in the summary
+    assert len(prop["min_distance"]) == 10
 
 
 @pytest.mark.parametrize("stem", FILES)
