@@ -104,7 +104,9 @@ def test_table_statistics():
 def test_outcome_codes():
     df = _frame()
     assert outcome(df).tolist() == [2, 0, 0, 1, 0, 0, 0]
-    assert [name for name, _ in OUTCOMES] == ["reached, no contact", "not reached, no contact", "contact"]
+    assert [name for name, _ in OUTCOMES] == ["reached, no contact", "not reached, no contact", "contact",
+                                             "failed (non-finite)"]
+    assert outcome(df.assign(error=["", "", "x", "", "", "", ""])).tolist() == [2, 0, 3, 1, 0, 0, 0]
 
 
 def test_figures_show_every_run():

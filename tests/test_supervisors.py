@@ -55,12 +55,14 @@ def test_accessible_point_is_admissible_and_nearest(a, b, own, target):
         )
 
     assert admissible(p[None])[0]
-    # No admissible point of a fine grid around the target is nearer.
-    g = np.linspace(-60, 60, 241)
+    # No admissible point of a fine grid around the target, reaching just past p, is nearer.
+    dist = np.hypot(*(p - target))
+    g = np.linspace(-1.0, 1.0, 241) * (dist + 1.0)
     grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + target
     ok = grid[admissible(grid)]
+    assert len(ok) > 0  # the window reaches past p, which is admissible, so the grid finds admissible points
     best = np.hypot(*(ok - target).T).min()
-    assert np.hypot(*(p - target)) <= best + 1e-9
+    assert dist <= best + 1e-9
 
 
 @settings(max_examples=100, deadline=None)

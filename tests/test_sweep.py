@@ -346,3 +346,60 @@ def test_example_sweep_specs_load_and_run(path, tmp_path):
         n = len(sp.base.followers)
         cols = [f"{a}{k}" for k in range(1, n + 1) for a in ("r", "l")]
         assert {tuple(r) for r in df[cols].to_numpy()} <= sets
+
+
+@pytest.fixture
+def failing_supervisor():
+    """A test-only supervisor: ``proposed``, except that F1's input turns NaN at t >= 1 s in trials where F1
+    starts left of x = 95 (x0 - 5)."""
+    from formation.supervisor import base as sbase
+    from formation.supervisor.proposed import Proposed
+
+    class SometimesNaN(Proposed):
+        def step(self, t, q, state, plant):  # no geometry keyword: the simulator calls it plainly
+            u, st = super().step(t, q, state, plant)
+            bad = plant.q0[:, 1, 0] < plant.q0[:, 0, 0] - 5.0
+            if t >= 1.0 and bad.any():
+                u = u.copy()
+                u[bad, 1, 0] = np.nan
+            return u, st
+
+    sbase.register("test-sometimes-nan")(SometimesNaN)
+    try:
+        yield "test-sometimes-nan"
+    finally:
+        sbase._REGISTRY.pop("test-sometimes-nan", None)
+
+
+def test_a_failing_trial_costs_only_its_own_row(spec, reference, failing_supervisor, tmp_path):
+    """One non-finite trial does not stop the sweep: its row has the message and no metrics; the rest are intact."""
+    from formation.report import report_table
+    from formation.sweep import summarize
+
+    sp = dataclasses.replace(spec, supervisors=("proposed", failing_supervisor))
+    df = run_sweep(sp, tmp_path)
+    bad = df[df["supervisor"] == failing_supervisor].reset_index(drop=True)
+    good = reference[reference["supervisor"] == "proposed"].reset_index(drop=True)
+    fails = bad["error"] != ""
+    expected = good["x1"] < good["x0"] - 5.0
+    assert fails.tolist() == expected.tolist() and 0 < fails.sum() < TRIALS
+    assert bad.loc[fails, "error"].str.startswith("robot F1: non-finite input (v, omega) = (nan, ").all()
+    assert "of the batch" not in " ".join(bad["error"])
+    assert bad.loc[fails, "min_distance"].isna().all() and not bad.loc[fails, "contact"].any()
+    # the failed rows keep their draw; the others are exactly the proposed rows
+    pd.testing.assert_frame_equal(bad[["trial", "seed", "x1", "y1", "theta1"]], good[["trial", "seed", "x1", "y1",
+                                                                                       "theta1"]])
+    cols = [c for c in good.columns if c != "supervisor"]
+    pd.testing.assert_frame_equal(bad.loc[~fails, cols].reset_index(drop=True),
+                                  good.loc[~expected, cols].reset_index(drop=True), check_exact=True)
+    # statistics leave them out and count them
+    t = report_table(df).loc[failing_supervisor]
+    assert t["failed"] == fails.sum() and t["runs"] == TRIALS - fails.sum()
+    assert t["contact_rate"] == pytest.approx(good.loc[~expected, "contact"].mean())
+    line = next(x for x in summarize(df) if x.startswith(failing_supervisor))
+    assert line.endswith(f"({TRIALS} trials, {int(fails.sum())} failed)")
+    from formation.report import write_report
+
+    write_report(tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    assert f"| {failing_supervisor} | {TRIALS - int(fails.sum())} ({int(fails.sum())} failed) |" in md

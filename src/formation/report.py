@@ -38,6 +38,7 @@ import numpy as np
 
 from formation.io import write_file_atomic
 from formation.metrics import wilson
+from formation.sweep import completed
 
 __all__ = [
     "OUTCOMES",
@@ -60,6 +61,7 @@ OUTCOMES = (
     ("reached, no contact", "#2a9d8f"),
     ("not reached, no contact", "#e9a23b"),
     ("contact", "#d62828"),
+    ("failed (non-finite)", "#555555"),
 )
 
 _NEEDED = ("supervisor", "trial", "contact", "min_distance", "reached", "time_to_formation", "switches",
@@ -108,10 +110,11 @@ def load_results(folder: str | os.PathLike) -> tuple[Any, dict[str, Any]]:
 
 
 def outcome(df) -> np.ndarray:
-    """Index into :data:`OUTCOMES` of each row: 0 reached without contact, 1 not reached, 2 contact."""
+    """Index into :data:`OUTCOMES` of each row: 0 reached without contact, 1 not reached, 2 contact, 3 failed."""
     contact = df["contact"].to_numpy(bool)
     reached = df["reached"].to_numpy(bool)
-    return np.where(contact, 2, np.where(reached, 0, 1))
+    failed = df["error"].fillna("").to_numpy(str) != "" if "error" in df else np.zeros(len(df), bool)
+    return np.where(failed, 3, np.where(contact, 2, np.where(reached, 0, 1)))
 
 
 def _order(df, meta: dict[str, Any]) -> list[str]:
@@ -135,8 +138,9 @@ def report_table(df, meta: dict[str, Any] | None = None):
     Returns
     -------
     pandas.DataFrame
-        Indexed by supervisor: ``runs, contacts, contact_rate, contact_low,
-        contact_high`` (95% Wilson interval), ``min_distance_p1 ... _p95``
+        Indexed by supervisor: ``runs`` (completed), ``failed`` (runs whose
+        simulation went non-finite: no metrics, left out of every statistic),
+        ``contacts, contact_rate, contact_low, contact_high`` (95% Wilson interval), ``min_distance_p1 ... _p95``
         [m], ``reach_rate``, ``median_time_to_formation`` [s] (of the runs
         that reach formation; NaN if none), ``mean_switches``,
         ``mean_path_length`` [m], ``mean_control_effort`` (integral of
@@ -149,22 +153,24 @@ def report_table(df, meta: dict[str, Any] | None = None):
     seconds = meta.get("chunk_seconds", {}) or {}
     rows = []
     for sup in _order(df, meta):
-        g = df[df["supervisor"] == sup]
+        every = df[df["supervisor"] == sup]
+        g = completed(every)
         n = len(g)
         k = int(g["contact"].sum())
-        low, high = wilson(k, n)
+        low, high = wilson(k, n) if n else (math.nan, math.nan)
         md = g["min_distance"].to_numpy(float)
         ttf = g.loc[g["reached"].astype(bool), "time_to_formation"]
         secs = [float(v) for key, v in seconds.items() if key.rsplit("-", 1)[0] == sup]
         row = {
             "supervisor": sup,
             "runs": n,
+            "failed": len(every) - n,
             "contacts": k,
-            "contact_rate": k / n,
+            "contact_rate": k / n if n else math.nan,
             "contact_low": low,
             "contact_high": high,
-            **{f"min_distance_p{p}": float(np.percentile(md, p)) for p in PERCENTILES},
-            "reach_rate": float(g["reached"].mean()),
+            **{f"min_distance_p{p}": float(np.percentile(md, p)) if n else math.nan for p in PERCENTILES},
+            "reach_rate": float(g["reached"].mean()) if n else math.nan,
             "median_time_to_formation": float(ttf.median()) if len(ttf) else math.nan,
             "mean_switches": float(g["switches"].mean()),
             "mean_path_length": float(g["path_length"].mean()),
@@ -217,13 +223,14 @@ def breakdown_table(df, meta: dict[str, Any] | None = None):
             return None
     rows = []
     work = df.assign(_group=groups)
+    work = completed(work)
     for group in dict.fromkeys(groups):
         for sup in _order(df, meta):
             g = work[(work["_group"] == group) & (work["supervisor"] == sup)]
             if g.empty:
                 continue
             k, n = int(g["contact"].sum()), len(g)
-            low, high = wilson(k, n)
+            low, high = wilson(k, n) if n else (math.nan, math.nan)
             rows.append({
                 "group": group, "supervisor": sup, "runs": n, "contact_rate": k / n, "contact_low": low,
                 "contact_high": high, "min_distance_min": float(g["min_distance"].min()),
@@ -285,15 +292,16 @@ def figure_min_distance_cdf(df, meta: dict[str, Any] | None = None, ax=None):
         ax = fig.add_subplot()
     else:
         fig = ax.figure
+    done = completed(df)
     for sup in _order(df, meta):
-        x = np.sort(df.loc[df["supervisor"] == sup, "min_distance"].to_numpy(float))
-        y = np.arange(1, x.size + 1) / x.size
+        x = np.sort(done.loc[done["supervisor"] == sup, "min_distance"].to_numpy(float))
+        y = np.arange(1, x.size + 1) / max(x.size, 1)
         ax.step(x, y, where="post", label=sup, lw=1.6)
     contact, safety = _thresholds(meta)
     if contact is not None:
         ax.axvline(contact, color="k", ls="--", lw=1.0, label=f"contact 2D = {contact:g} m")
         ax.axvline(safety, color="0.4", ls=":", lw=1.0, label=f"safety 2(D+d) = {safety:g} m")
-    hi = float(np.percentile(df["min_distance"].to_numpy(float), 99))
+    hi = float(np.percentile(done["min_distance"].to_numpy(float), 99)) if len(done) else 1.0
     ax.set_xlim(0.0, max(hi, safety or 0.0) * 1.1 or 1.0)
     ax.set_ylim(0.0, 1.0)
     ax.set_xlabel("min distance between any two robots over the run [m]")
@@ -346,6 +354,8 @@ def figure_start_map(df, meta: dict[str, Any] | None = None):
             y = g[f"y{k}"].to_numpy(float) - (g["y0"].to_numpy(float) if rel else 0.0)
             for code, (_, colour) in enumerate(OUTCOMES):
                 m = out == code
+                if not m.any():
+                    continue
                 ax.scatter(x[m], y[m], s=3 if len(g) > 2000 else 8, c=colour, lw=0, rasterized=True)
             if rel:
                 ax.plot([0.0], [0.0], marker=(3, 0, -90), ms=9, color="k")
@@ -357,7 +367,9 @@ def figure_start_map(df, meta: dict[str, Any] | None = None):
                 ax.set_ylabel(f"F{k} start, y [m]" if rel else f"F{k} y [m]")
             if r == len(ks) - 1:
                 ax.set_xlabel("x [m]")
-    handles = [Line2D([], [], ls="", marker="o", color=colour, label=name) for name, colour in OUTCOMES]
+    shown = set(outcome(df).tolist()) | {0, 1, 2}  # "failed" only when some run failed
+    handles = [Line2D([], [], ls="", marker="o", color=colour, label=name)
+               for code, (name, colour) in enumerate(OUTCOMES) if code in shown]
     if rel:
         handles.append(Line2D([], [], ls="", marker=(3, 0, -90), color="k", label="reference start"))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
@@ -369,6 +381,10 @@ def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     return buf.getvalue()
+
+
+def _rate(p: float, low: float, high: float) -> str:
+    return "-" if math.isnan(p) else f"{p:.3f} [{low:.3f}, {high:.3f}]"
 
 
 def _fmt(x: float, spec: str = ".3f") -> str:
@@ -386,10 +402,11 @@ def _cells(table) -> list[list[str]]:
     rows = []
     for sup, r in table.iterrows():
         pct = " / ".join(_fmt(r[f"min_distance_p{p}"], ".2f") for p in PERCENTILES)
+        runs = str(int(r["runs"])) + (f" ({int(r['failed'])} failed)" if r["failed"] else "")
         rows.append([
-            str(sup), str(int(r["runs"])),
-            f"{r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]",
-            pct, f"{r['reach_rate']:.3f}", _fmt(r["median_time_to_formation"], ".2f"),
+            str(sup), runs,
+            _rate(r["contact_rate"], r["contact_low"], r["contact_high"]),
+            pct, _fmt(r["reach_rate"], ".3f"), _fmt(r["median_time_to_formation"], ".2f"),
             _fmt(r["mean_switches"], ".2f"), _fmt(r["mean_path_length"], ".1f"),
             _fmt(r["mean_control_effort"], ".1f"), _fmt(r["compute_seconds"], ".1f"),
         ])

@@ -51,6 +51,8 @@ class SimulationError(RuntimeError):
         The mode (controller) in force for that robot (``VR``, ``LL-case3`` ...).
     batch : int or None
         The scenario of the batch.
+    detail : str
+        The message without the batch index (what it says of that scenario alone).
     """
 
     def __init__(
@@ -61,9 +63,11 @@ class SimulationError(RuntimeError):
         t: float | None = None,
         mode: str | None = None,
         batch: int | None = None,
+        detail: str | None = None,
     ) -> None:
         super().__init__(message)
         self.robot, self.t, self.mode, self.batch = robot, t, mode, batch
+        self.detail = message if detail is None else detail
 
 
 @dataclass(eq=False)
@@ -230,11 +234,11 @@ def _check_finite(t: float, q: Array, u: Array, state: SupervisorState, plant: P
         shown = ", ".join(f"{float(x):.6g}" for x in values)
         mode = MODE_NAMES[int(state.mode[b, i])]
         where = f" (scenario {b} of the batch)" if plant.B > 1 else ""
-        raise SimulationError(
+        detail = (
             f"robot {plant.names[i]}: non-finite {what} = ({shown}) at t = {t:.6g} s "
-            f"under {controllers.get(mode, mode)} (mode {mode}){where}",
-            robot=plant.names[i], t=float(t), mode=mode, batch=b,
+            f"under {controllers.get(mode, mode)} (mode {mode})"
         )
+        raise SimulationError(detail + where, robot=plant.names[i], t=float(t), mode=mode, batch=b, detail=detail)
 
 
 def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool = False) -> BatchResult:

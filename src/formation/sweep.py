@@ -53,7 +53,7 @@ from formation.params import Gains
 from formation.plant import Plant
 from formation.sampling import trial_starts
 from formation.scenario import Scenario, ScenarioError
-from formation.sim import simulate_batch
+from formation.sim import SimulationError, simulate_batch
 from formation.supervisor import supervisor_names
 
 __all__ = [
@@ -65,6 +65,7 @@ __all__ = [
     "apply_draws",
     "batch_rows",
     "chunk_path",
+    "completed",
     "draw_starts",
     "draw_trial",
     "draw_trials",
@@ -73,6 +74,7 @@ __all__ = [
     "run_scenarios",
     "run_sweep",
     "scenario_paths",
+    "simulate_rows",
     "summarize",
     "trial_seeds",
 ]
@@ -98,6 +100,7 @@ RESULT_COLUMNS = (
     "control_effort",
     "events",
     "steps",
+    "error",
 )
 
 _SEED_MASK = (1 << 63) - 1  # trial seeds fit a signed 64-bit Parquet column
@@ -404,17 +407,25 @@ def batch_rows(br, *, scenario: str | Iterable[str], trials: Iterable[int], seed
         "control_effort": tally.effort[:, 1:].sum(axis=1),
         "events": events.astype(np.int64),
         "steps": np.full(B, plant.steps, dtype=np.int64),
+        "error": np.full(B, "", dtype=object),
     }
-    for k in range(N):
+    cols.update(_draw_columns(plant))
+    return pd.DataFrame(cols)
+
+
+def _draw_columns(plant: Plant) -> dict[str, np.ndarray]:
+    """Start poses ``x0, y0, theta0, x1, ...``, offsets ``r1, l1, ...`` and gains ``kx, ky, a1, a2`` of a batch."""
+    cols: dict[str, np.ndarray] = {}
+    for k in range(plant.N):
         cols[f"x{k}"] = plant.q0[:, k, 0]
         cols[f"y{k}"] = plant.q0[:, k, 1]
         cols[f"theta{k}"] = plant.q0[:, k, 2]
-    for k in range(1, N):
+    for k in range(1, plant.N):
         cols[f"r{k}"] = plant.offset[:, k, 0]
         cols[f"l{k}"] = plant.offset[:, k, 1]
     cols["kx"], cols["ky"] = plant.k_vr[:, 0], plant.k_vr[:, 1]
     cols["a1"], cols["a2"] = plant.k_ll[:, 0], plant.k_ll[:, 1]
-    return pd.DataFrame(cols)
+    return cols
 
 
 def chunk_path(out: str | os.PathLike, supervisor: str, index: int) -> Path:
@@ -426,6 +437,68 @@ def _write_parquet(df, path: Path) -> None:
     """Write ``df`` to ``path`` atomically (a temporary file in the same folder, then ``os.replace``)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     write_file_atomic(path, lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False))
+
+
+def _failed_rows(plant: Plant, supervisor: str, scenario: str, trials: list[int], seeds: list[int],
+                 errors: list[str]):
+    """Rows of trials whose simulation failed: the draw, the message in ``error``, no metrics (NaN, 0, False)."""
+    import pandas as pd
+
+    B = plant.B
+    cols: dict[str, Any] = {
+        "scenario": np.full(B, scenario, dtype=object),
+        "trial": np.asarray(trials, dtype=np.int64),
+        "seed": np.asarray(seeds, dtype=np.int64),
+        "supervisor": np.full(B, supervisor, dtype=object),
+        "contact": np.zeros(B, dtype=bool),
+        "min_distance": np.full(B, np.nan),
+        "min_distance_pair": np.full(B, "", dtype=object),
+        "reached": np.zeros(B, dtype=bool),
+        "time_to_formation": np.full(B, np.nan),
+        "switches": np.zeros(B, dtype=np.int64),
+        "formation_error_final_max": np.full(B, np.nan),
+        "path_length": np.full(B, np.nan),
+        "control_effort": np.full(B, np.nan),
+        "events": np.zeros(B, dtype=np.int64),
+        "steps": np.full(B, plant.steps, dtype=np.int64),
+        "error": np.asarray(errors, dtype=object),
+    }
+    cols.update(_draw_columns(plant))
+    return pd.DataFrame(cols)
+
+
+def simulate_rows(plant: Plant, supervisor: str, *, scenario: str, trials: list[int], seeds: list[int]):
+    """Rows of a batch (see :func:`batch_rows`); a trial whose simulation fails gets a row with its ``error``.
+
+    :func:`formation.sim.simulate_batch` stops the whole batch at the first
+    non-finite state or input; here that trial is set aside (its row keeps
+    the draw and the message, with no metrics) and the rest of the batch is
+    simulated again, so one bad trial never costs a sweep its other rows.
+    """
+    import pandas as pd
+
+    keep = list(range(plant.B))
+    failed: list[tuple[int, str]] = []
+    while keep:
+        sub = plant.take(np.asarray(keep))
+        try:
+            br = simulate_batch(sub, supervisor)
+        except SimulationError as err:
+            if err.batch is None:  # pragma: no cover - every SimulationError of simulate_batch names its scenario
+                raise
+            failed.append((keep.pop(err.batch), err.detail))
+            continue
+        rows = batch_rows(br, scenario=scenario, trials=[trials[k] for k in keep], seeds=[seeds[k] for k in keep])
+        break
+    else:
+        rows = None
+    parts = [] if rows is None else [rows]
+    if failed:
+        idx = [k for k, _ in failed]
+        parts.append(_failed_rows(plant.take(np.asarray(idx)), supervisor, scenario, [trials[k] for k in idx],
+                                  [seeds[k] for k in idx], [m for _, m in failed]))
+    df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
+    return df.sort_values("trial", kind="stable").reset_index(drop=True)
 
 
 def _run_chunk(
@@ -440,8 +513,7 @@ def _run_chunk(
     plant = base.to_plant()
     if draws is not None:
         plant = apply_draws(plant, draws)
-    br = simulate_batch(plant, supervisor)
-    df = batch_rows(br, scenario=base.name, trials=trials, seeds=seeds)
+    df = simulate_rows(plant, supervisor, scenario=base.name, trials=trials, seeds=seeds)
     _write_parquet(df, Path(path))
     return path, len(trials), time.perf_counter() - t0
 
@@ -867,14 +939,27 @@ def scenario_paths(paths: Iterable[str | os.PathLike]) -> list[Path]:
     return out
 
 
+def completed(df):
+    """The rows whose simulation finished (``error`` empty); failed trials have no metrics."""
+    if "error" not in df:
+        return df
+    return df[df["error"].fillna("") == ""]
+
+
 def summarize(df) -> list[str]:
-    """One line per supervisor: contact rate, reach rate, median time to formation, mean switches."""
+    """One line per supervisor: contact rate, reach rate, median time to formation, mean switches.
+
+    Rates are over the completed runs; failed runs (non-finite, see
+    :func:`simulate_rows`) are counted apart.
+    """
     lines = []
     for sup, g in df.groupby("supervisor", sort=False):
-        ttf = g.loc[g["reached"], "time_to_formation"]
+        ok = completed(g)
+        failed = len(g) - len(ok)
+        ttf = ok.loc[ok["reached"], "time_to_formation"]
         med = f"{ttf.median():.2f} s" if len(ttf) else "-"
-        lines.append(
-            f"{sup:10s} contact {g['contact'].mean():.3f}  reached {g['reached'].mean():.3f}  "
-            f"median time to formation {med}  mean switches {g['switches'].mean():.2f}  ({len(g)} trials)"
-        )
+        rates = (f"contact {ok['contact'].mean():.3f}  reached {ok['reached'].mean():.3f}  "
+                 f"median time to formation {med}  mean switches {ok['switches'].mean():.2f}") if len(ok) else "-"
+        more = f", {failed} failed" if failed else ""
+        lines.append(f"{sup:10s} {rates}  ({len(g)} trials{more})")
     return lines
