@@ -87,6 +87,12 @@ def test_bad_options(tmp_path, capsys):
     assert code == 2 and "--supervisors: unknown supervisor 'magic'" in err
     code, _, err = run(["sweep", str(spec), "--supervisors", "proposed,proposed"], capsys)
     assert code == 2 and "--supervisors: names repeat" in err
+    code, _, err = run(["sweep", str(spec), "--trials", "0"], capsys)
+    assert code == 2 and "--trials: expected a positive integer, got 0" in err
+    code, _, err = run(["sweep", str(spec), "--seed", "-1"], capsys)
+    assert code == 2 and "--seed: expected a non-negative integer, got -1" in err
+    code, _, err = run(["sweep", "examples/scenarios/case1.toml", "--trials", "3"], capsys)
+    assert code == 2 and "--trials: only with a sweep spec" in err
     (tmp_path / "empty").mkdir()
     code, _, err = run(["sweep", str(tmp_path / "empty")], capsys)
     assert code == 2 and "folder holds no scenario files (*.toml)" in err
@@ -102,6 +108,19 @@ heading = [-0.5, 0.5]
 offsets = [[[10.0, 10.0], [-10.0, 1.0]], [[-10.0, 10.0], [10.0, 2.0]]]
 vr = [0.5, 2.0]
 """
+
+
+def test_trials_and_seed_override_the_spec(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC)
+    code, _, err = run(["sweep", str(spec), "--out", str(tmp_path / "a"), "--no-progress", "--trials", "3",
+                        "--seed", "9"], capsys)
+    assert code == 0, err
+    df = pd.read_parquet(tmp_path / "a" / "results.parquet")
+    assert sorted(set(df["trial"])) == [0, 1, 2]
+    from formation.sweep import trial_seeds
+
+    assert df.loc[df["supervisor"] == "proposed", "seed"].tolist() == trial_seeds(9, 3).tolist()
 
 
 def test_spec_draws_offsets_and_gains(tmp_path, capsys):

@@ -223,6 +223,8 @@ def sweep(
         str | None,
         typer.Option(help="Comma-separated supervisor names (default: the spec's, or vr-only,baseline,proposed)."),
     ] = None,
+    trials: Annotated[int | None, typer.Option(help="Sweep spec only: run this many trials instead.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Sweep spec only: use this seed instead.")] = None,
     executor: Annotated[str, typer.Option(help="inprocess, processes or dask.")] = "inprocess",
     workers: Annotated[int | None, typer.Option(help="Worker processes for --executor processes.")] = None,
     resume: Annotated[bool, typer.Option(help="Skip chunks already written by an interrupted run.")] = False,
@@ -262,10 +264,15 @@ def sweep(
         if len(set(sups)) != len(sups):
             raise BadInputError(f"--supervisors: names repeat in {supervisors!r}")
     spec_mode = len(paths) == 1 and is_sweep_spec(paths[0])
+    if not spec_mode and (trials is not None or seed is not None):
+        raise BadInputError(f"--{'trials' if trials is not None else 'seed'}: only with a sweep spec")
     if spec_mode:
         sp = load_sweep_spec(paths[0])
-        if sups is not None:
-            sp = replace(sp, supervisors=sups)
+        changes = {k: v for k, v in (("supervisors", sups), ("trials", trials), ("seed", seed)) if v is not None}
+        try:
+            sp = replace(sp, **changes)
+        except ValueError as err:
+            raise BadInputError(f"--{err}") from None
         total = sp.trials * len(sp.supervisors)
     else:
         files = scenario_paths(paths)
