@@ -15,7 +15,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import formation as fm
-from formation.cli import main
+from _main import run_main as run
 from formation.metrics import wilson
 from formation.report import (
     OUTCOMES,
@@ -40,14 +40,6 @@ def sweep_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep")
     run_sweep(spec, out)
     return out
-
-
-def run(argv, capsys) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as ex:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return ex.value.code or 0, out.out, out.err
 
 
 def test_wilson_known_values():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from formation.cli import main
+from _main import run_main as run
 
 SPEC = """scenario = "paper"
 trials = 6
@@ -15,14 +15,6 @@ chunk = 4
 duration = 4.0
 dt = 0.05
 """
-
-
-def run(argv, capsys) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as ex:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return ex.value.code or 0, out.out, out.err
 
 
 def test_sweep_writes_results_and_summary(tmp_path, capsys):
@@ -203,7 +195,7 @@ def test_interrupted_sweep_resumes_without_duplicates(tmp_path):
     pd.testing.assert_frame_equal(resumed, pd.read_parquet(tmp_path / "w" / "results.parquet"))
 
 
-def test_progress_bar_shows_runs_rate_and_eta(tmp_path, monkeypatch):
+def test_progress_bar_shows_runs_rate_and_eta(tmp_path, monkeypatch, capsys):
     """The bar (on a terminal) counts runs and shows the rate and the ETA; the summary follows."""
     import io
 
@@ -221,9 +213,7 @@ def test_progress_bar_shows_runs_rate_and_eta(tmp_path, monkeypatch):
         return real(*args, **{**kw, "console": console, "transient": False})
 
     monkeypatch.setattr(rich.progress, "Progress", on_screen)
-    with pytest.raises(SystemExit) as ex:
-        main(["sweep", str(spec), "--out", str(tmp_path / "o")])
-        raise SystemExit(0)
-    assert (ex.value.code or 0) == 0
+    code, _, err = run(["sweep", str(spec), "--out", str(tmp_path / "o")], capsys)
+    assert code == 0, err
     text = screen.getvalue()
     assert "12/12" in text and "runs/s" in text and "ETA" in text

@@ -479,20 +479,18 @@ def simulate_rows(plant: Plant, supervisor: str, *, scenario: str, trials: list[
 
     keep = list(range(plant.B))
     failed: list[tuple[int, str]] = []
+    parts = []
     while keep:
-        sub = plant.take(np.asarray(keep))
         try:
-            br = simulate_batch(sub, supervisor)
+            br = simulate_batch(plant.take(np.asarray(keep)), supervisor)
         except SimulationError as err:
             if err.batch is None:  # pragma: no cover - every SimulationError of simulate_batch names its scenario
                 raise
             failed.append((keep.pop(err.batch), err.detail))
             continue
-        rows = batch_rows(br, scenario=scenario, trials=[trials[k] for k in keep], seeds=[seeds[k] for k in keep])
+        parts.append(batch_rows(br, scenario=scenario, trials=[trials[k] for k in keep],
+                                seeds=[seeds[k] for k in keep]))
         break
-    else:
-        rows = None
-    parts = [] if rows is None else [rows]
     if failed:
         idx = [k for k, _ in failed]
         parts.append(_failed_rows(plant.take(np.asarray(idx)), supervisor, scenario, [trials[k] for k in idx],
