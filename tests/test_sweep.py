@@ -382,6 +382,8 @@ def test_a_failing_trial_costs_only_its_own_row(spec, reference, failing_supervi
     good = reference[reference["supervisor"] == "proposed"].reset_index(drop=True)
     fails = bad["error"] != ""
     expected = good["x1"] < good["x0"] - 5.0
+    # a failed trial's row has the columns and types of every other row
+    pd.testing.assert_series_equal(bad.dtypes, good.dtypes)
     assert fails.tolist() == expected.tolist() and 0 < fails.sum() < TRIALS
     assert bad.loc[fails, "error"].str.startswith("robot F1: non-finite input (v, omega) = (nan, ").all()
     assert "of the batch" not in " ".join(bad["error"])

@@ -439,29 +439,27 @@ def _write_parquet(df, path: Path) -> None:
     write_file_atomic(path, lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False))
 
 
+#: What a failed trial's row holds in place of each metric (every other metric column is NaN).
+_NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0}
+
+
 def _failed_rows(plant: Plant, supervisor: str, scenario: str, trials: list[int], seeds: list[int],
                  errors: list[str]):
     """Rows of trials whose simulation failed: the draw, the message in ``error``, no metrics (NaN, 0, False)."""
     import pandas as pd
 
     B = plant.B
-    cols: dict[str, Any] = {
+    given: dict[str, Any] = {
         "scenario": np.full(B, scenario, dtype=object),
         "trial": np.asarray(trials, dtype=np.int64),
         "seed": np.asarray(seeds, dtype=np.int64),
         "supervisor": np.full(B, supervisor, dtype=object),
-        "contact": np.zeros(B, dtype=bool),
-        "min_distance": np.full(B, np.nan),
-        "min_distance_pair": np.full(B, "", dtype=object),
-        "reached": np.zeros(B, dtype=bool),
-        "time_to_formation": np.full(B, np.nan),
-        "switches": np.zeros(B, dtype=np.int64),
-        "formation_error_final_max": np.full(B, np.nan),
-        "path_length": np.full(B, np.nan),
-        "control_effort": np.full(B, np.nan),
-        "events": np.zeros(B, dtype=np.int64),
         "steps": np.full(B, plant.steps, dtype=np.int64),
         "error": np.asarray(errors, dtype=object),
+    }
+    cols = {
+        c: given.get(c, np.full(B, _NO_METRIC.get(c, np.nan), dtype=object if c == "min_distance_pair" else None))
+        for c in RESULT_COLUMNS
     }
     cols.update(_draw_columns(plant))
     return pd.DataFrame(cols)
