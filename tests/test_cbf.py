@@ -7,11 +7,11 @@ import pytest
 
 import formation as fm
 from _safety_cases import HEAD_ON, F, scenario
-from formation.baselines import CBF, DEFAULT_CBF, CBFParams
-from formation.baselines.cbf import barrier_constraints, solve_box_qp, solve_box_qp_qpsolvers
-from formation.baselines.projection import point_ahead, si_to_uni, uni_to_si
-from formation.supervisor import MODE_NAMES
-from formation.supervisor.base import Geometry, SupervisorState
+from formation.comparators import CBF, DEFAULT_CBF, CBFParams
+from formation.comparators.cbf import barrier_constraints, solve_box_qp, solve_box_qp_qpsolvers
+from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
+from formation.supervisor.base import VR
+from formation.supervisor.geometry import Geometry
 
 #: batched vs qpsolvers (OSQP at eps 1e-10): solutions agree to this [m/s]
 SOLUTION_TOL = 1e-6
@@ -84,7 +84,7 @@ def test_batched_solver_matches_qpsolvers_along_the_paper_run(paper_runs):
     sup = CBF()
     q = res.q[::20]
     plants = plant.repeat(q.shape[0])
-    u_nom = Geometry.of(q, SupervisorState.initial(plants), plants).u_vr
+    u_nom = Geometry.of(q, plants.initial_velocity(), plants).u_vr
     w0, A, b, bound = sup.qp(q, u_nom, plants)
     x, info = solve_box_qp(w0, A, b, bound)
     y = solve_box_qp_qpsolvers(w0, A, b, bound, "osqp")
@@ -106,7 +106,7 @@ def test_filter_leaves_the_nominal_alone_when_no_constraint_is_active():
     sc = scenario([F("F1", (-10.0, -10.0, 0.0), (10.0, 10.0)), F("F2", (-1.0, 10.0, 0.0), (-10.0, 1.0))])
     plant = sc.to_plant()
     q = plant.q0
-    u_nom = Geometry.of(q, SupervisorState.initial(plant), plant).u_vr
+    u_nom = Geometry.of(q, plant.initial_velocity(), plant).u_vr
     u, info = CBF().filter(q, u_nom, plant)
     assert not info.active.any()
     np.testing.assert_allclose(u, u_nom, rtol=0, atol=1e-12)
@@ -151,7 +151,7 @@ def test_paper_scenario_no_contact(paper_runs):
     res = paper_runs["cbf"]
     assert np.isfinite(res.q).all() and np.isfinite(res.u).all()
     assert res.summary["contact"] is False
-    assert (res.mode[:, 1:] == MODE_NAMES.index("VR")).all()
+    assert (res.mode[:, 1:] == VR).all()
     assert res.summary["switches"] == 0
 
 

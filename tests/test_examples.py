@@ -56,7 +56,7 @@ def runs(scenarios: dict[str, fm.Scenario]) -> dict[tuple[str, str], Run]:
                     dt=sc.sim.dt, D=sc.robot.D, comm_range=sc.robot.comm_range,
                     events=br.events.count(b),
                 )
-                out[stem, sup] = {"summary": summ, "events": br.events.rows(b, plant.names)}
+                out[stem, sup] = {"summary": summ, "events": br.events.rows(b, plant.names, br.modes)}
     return out
 
 

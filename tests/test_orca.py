@@ -10,11 +10,11 @@ import pytest
 
 import formation as fm
 from _safety_cases import HEAD_ON, F, scenario
-from formation.baselines import DEFAULT_ORCA, ORCA, ORCAParams
-from formation.baselines.orca import orca_velocities, orca_velocities_pyrvo
-from formation.baselines.projection import point_ahead, uni_to_si
-from formation.supervisor import MODE_NAMES
-from formation.supervisor.base import Geometry, SupervisorState
+from formation.comparators import DEFAULT_ORCA, ORCA, ORCAParams
+from formation.comparators.orca import orca_velocities, orca_velocities_pyrvo
+from formation.comparators.projection import point_ahead, uni_to_si
+from formation.supervisor.base import VR
+from formation.supervisor.geometry import Geometry
 
 #: numpy (float64) vs RVO2 (float32): new velocities agree to this [m/s]
 VELOCITY_TOL = 5e-4
@@ -69,7 +69,7 @@ def test_numpy_orca_matches_pyrvo_along_the_paper_run(paper_runs):
     k = np.arange(1, len(res.t), 20)
     q, u_prev = res.q[k], res.u[k - 1]
     plants = plant.repeat(len(k))
-    u_nom = Geometry.of(q, SupervisorState.initial(plants), plants).u_vr
+    u_nom = Geometry.of(q, plants.initial_velocity(), plants).u_vr
     a = ORCA().velocities(q, u_nom, u_prev, plants)
     b = ORCA(ORCAParams(solver="pyrvo")).velocities(q, u_nom, u_prev, plants)
     pref = uni_to_si(q, u_nom, DEFAULT_ORCA.L)[:, 1:]
@@ -124,7 +124,7 @@ def test_paper_scenario_no_contact(paper_runs):
     res = paper_runs["orca"]
     assert np.isfinite(res.q).all() and np.isfinite(res.u).all()
     assert res.summary["contact"] is False
-    assert (res.mode[:, 1:] == MODE_NAMES.index("VR")).all()
+    assert (res.mode[:, 1:] == VR).all()
     assert res.summary["switches"] == 0
 
 

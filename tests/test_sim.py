@@ -12,7 +12,9 @@ import formation as fm
 from formation.kinematics import step, vrr_point
 from formation.sampling import random_starts
 from formation.sim import simulate_batch
-from formation.supervisor import MODE_NAMES
+from formation.supervisor import known_modes
+from formation.supervisor.base import REF
+from formation.supervisor.proposed import CASE1
 
 
 def switch_events(res: fm.Result, robot: str | None = None) -> list[dict]:
@@ -70,7 +72,7 @@ def test_supervisor_conformance(paper_runs, name):
     # The reference is never steered by a supervisor: it follows the closed form.
     q_ref = step(res.q[0, 0], np.array([2.5, 0.0]), res.t)
     np.testing.assert_allclose(res.q[:, 0], q_ref, atol=1e-8)
-    assert (res.mode[:, 0] == MODE_NAMES.index("REF")).all()
+    assert (res.mode[:, 0] == REF).all()
     # Every event row is well formed and every mode change is logged.
     kinds = {"collision", "switch-to-ll", "switch-to-vr"}
     for e in res.events:
@@ -90,7 +92,7 @@ def test_result_frame_and_errors(paper_runs):
     df = res.to_frame()
     assert list(df.columns) == ["t", "robot", "x", "y", "theta", "v", "omega", "mode"]
     assert len(df) == res.q.shape[0] * 3
-    assert set(df["mode"]) <= set(MODE_NAMES)
+    assert set(df["mode"]) <= {m.name for m in res.modes} <= set(known_modes())
     err = res.formation_error()
     place = vrr_point(res.q[-1, 0], res.offset[2])
     assert err[-1, 2] == pytest.approx(np.hypot(*(res.q[-1, 2, :2] - place)))
@@ -127,7 +129,7 @@ def test_batched_equals_one_by_one(paper, name):
         one = simulate_batch(plant.take(b), name, record=True)
         np.testing.assert_allclose(batch.q[:, b], one.q[:, 0], rtol=0, atol=1e-9)
         np.testing.assert_array_equal(batch.mode[:, b], one.mode[:, 0])
-        assert batch.events.rows(b, plant.names) == one.events.rows(0, plant.names)
+        assert batch.events.rows(b, plant.names, batch.modes) == one.events.rows(0, plant.names, one.modes)
 
 
 # -- robustness of the proposed supervisor ------------------------------------
@@ -141,7 +143,7 @@ def test_proposed_random_starts_finite_and_no_stall(paper):
     plant = random_starts(base, 64, np.random.default_rng(2026))
     br = simulate_batch(plant, "proposed", record=True)
     assert np.isfinite(br.q).all() and np.isfinite(br.u).all()
-    in_ll = br.mode[:, :, 1:] >= MODE_NAMES.index("LL-case1")
+    in_ll = br.mode[:, :, 1:] >= CASE1
     # Never stuck under l-l control: every follower is under VR tracking at the end ...
     assert not in_ll[-1].any()
     # ... and the great majority reach their places.

@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 import formation as fm
 from formation.sampling import random_starts
 from formation.sim import simulate_batch
-from formation.supervisor import MODE_NAMES
-from formation.supervisor.base import feasible_lengths, gather, pair_values, select
 from formation.supervisor.baseline import accessible_point
-from formation.supervisor.proposed import rear_point
+from formation.supervisor.geometry import gather, pair_values, select
+from formation.supervisor.proposed import CASE1, rear_point
+from formation.supervisor.switching import feasible_lengths
 
 coord = st.floats(-50, 50, allow_nan=False)
 point = st.tuples(coord, coord).map(np.array)
@@ -117,7 +117,7 @@ def test_proposed_never_nonfinite_never_stalls(f1, f2):
     res = fm.simulate(sc, "proposed")
     assert np.isfinite(res.q).all() and np.isfinite(res.u).all()
     sw = sc.switching
-    ll = res.mode[:, 1:] >= MODE_NAMES.index("LL-case1")
+    ll = res.mode[:, 1:] >= CASE1
     # No follower is stuck in one case past max_dwell (+ the time to get clear).
     for i in range(ll.shape[1]):
         run = 0.0
@@ -148,7 +148,7 @@ def test_many_followers_respect_priorities():
     assert np.isfinite(br.q).all()
     names = plant.names
     for b in range(plant.B):
-        for e in br.events.rows(b, names):
+        for e in br.events.rows(b, names, br.modes):
             if e["event"] == "switch-to-ll":
                 i = names.index(e["robot"])
                 for leader in (e["leader1"], e["leader2"]):
@@ -157,7 +157,7 @@ def test_many_followers_respect_priorities():
                 assert names.index(e["other"]) < i
     reached = (br.tally.final_error[:, 1:] < 0.5).mean()
     assert reached > 0.85
-    assert not (br.mode[-1, :, 1:] >= MODE_NAMES.index("LL-case1")).any()
+    assert not (br.mode[-1, :, 1:] >= CASE1).any()
 
 
 def test_follower_straight_ahead_goes_around_the_reference():

@@ -12,9 +12,12 @@ Quick use::
     fig, ax = res.plot()
 """
 
+from formation import comparators  # noqa: F401  (registers today's methods: cbf, orca)
+from formation.dynamics import Dynamics, dynamics_names, get_dynamics, register_dynamics
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.report import write_report
+from formation.run import Run
 from formation.scenario import (
     FollowerSpec,
     ReferenceSpec,
@@ -24,34 +27,44 @@ from formation.scenario import (
     load_scenario,
     parse_scenario,
 )
-from formation.sim import BatchResult, Result, SimulationError, simulate, simulate_batch
-from formation.supervisor import get_supervisor, register, supervisor_names
+from formation.sim import BatchResult, SimulationError, simulate, simulate_batch
+from formation.supervisor import Mode, Supervisor, get_supervisor, register, supervisor_names
 from formation.sweep import Draw, SweepSpec, load_sweep_spec, run_scenarios, run_sweep
 
 __version__ = "0.1.0"
 
+#: The former name of :class:`Run` (what :func:`simulate` returns).
+Result = Run
+
 __all__ = [
     "BatchResult",
     "Draw",
+    "Dynamics",
     "FollowerSpec",
     "Gains",
     "LLParams",
+    "Mode",
     "Plant",
     "ReferenceSpec",
     "Result",
     "RobotParams",
+    "Run",
     "Scenario",
     "ScenarioError",
     "SimParams",
     "SimulationError",
+    "Supervisor",
     "SweepSpec",
     "SwitchParams",
     "builtin_scenarios",
+    "dynamics_names",
+    "get_dynamics",
     "get_supervisor",
     "load_scenario",
     "load_sweep_spec",
     "parse_scenario",
     "register",
+    "register_dynamics",
     "run_scenarios",
     "run_sweep",
     "simulate",

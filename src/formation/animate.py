@@ -27,23 +27,17 @@ from typing import Any
 import numpy as np
 
 from formation.plot import RunData, as_run, mode_colors, robot_colors
-from formation.supervisor import MODE_NAMES
+from formation.supervisor import known_modes
 
-__all__ = ["MAX_FRAMES", "MODE_LABELS", "animate", "frame_indices", "status_lines"]
+__all__ = ["MAX_FRAMES", "animate", "frame_indices", "mode_labels", "status_lines"]
 
 #: Default cap on the number of frames (a 40 s run at 20 fps in real time).
 MAX_FRAMES = 800
 
-#: Legend text of each mode.
-MODE_LABELS = {
-    "REF": "reference",
-    "VR": "VR tracking",
-    "LL-case1": "l-l case 1",
-    "LL-case2": "l-l case 2",
-    "LL-case3": "l-l case 3",
-    "LL-case4": "l-l case 4",
-    "LL-baseline": "l-l (baseline)",
-}
+def mode_labels() -> dict[str, str]:
+    """Legend text of each mode name of every registered supervisor (:attr:`formation.supervisor.Mode.label`)."""
+    return {name: m.label for name, m in known_modes().items()}
+
 
 _UNKNOWN_MODE_COLOR = "#dddddd"
 
@@ -102,7 +96,7 @@ def status_lines(run: Any, k: int) -> list[str]:
     width = max(len(n) for n in r.names)
     for i, name in enumerate(r.names[1:], start=1):
         mode = str(modes[k, i])
-        text = MODE_LABELS.get(mode, mode)
+        text = mode_labels().get(mode, mode)
         out.append(f"{name:<{width}}  {text}")
         if not mode.startswith("LL"):
             continue
@@ -309,11 +303,11 @@ class _Scene:
         self.status = fig.text(x_right, bottom / H, "", ha="left", va="bottom", fontsize=8,
                                family="monospace", linespacing=1.4)
 
-        present = [m for m in MODE_NAMES if m in set(self.modes.ravel())]
+        present = [m for m in known_modes() if m in set(self.modes.ravel())]
         present += [m for m in dict.fromkeys(self.modes.ravel()) if m not in present]
         handles: list[Any] = [
             Patch(facecolor=self.mcolors.get(m, _UNKNOWN_MODE_COLOR), edgecolor="0.3",
-                  label=MODE_LABELS.get(m, m))
+                  label=mode_labels().get(m, m))
             for m in present
         ]
         if place is not None:

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from formation.events import EVENT_COLUMNS
 from formation.scenario import Scenario
 
 __all__ = [
@@ -46,8 +47,8 @@ __all__ = [
     "write_run",
 ]
 
+#: Header of ``trajectory.csv`` for the unicycle (other models: :func:`trajectory_columns`).
 TRAJECTORY_COLUMNS = ("t", "robot", "x", "y", "theta", "v", "omega", "mode")
-EVENT_COLUMNS = ("t", "robot", "event", "case", "leader1", "leader2", "l13d", "l23d", "x", "y", "other")
 
 
 class OutputError(OSError):
@@ -64,25 +65,26 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
+def trajectory_columns(result: Any) -> tuple[str, ...]:
+    """Header of ``trajectory.csv``: ``t, robot``, the model's states and inputs, ``mode``."""
+    return ("t", "robot", *result.columns, "mode")
+
+
 def _write_trajectory(result: Any, path: Path, chunk: int = 20_000) -> None:
     """Rows of ``trajectory.csv``, formatted ``chunk`` saved steps at a time (bounded memory)."""
     S, N = result.mode.shape
     names = result.names
     modes = result.mode_names()
     with path.open("w", encoding="utf-8", newline="\n") as f:
-        f.write(",".join(TRAJECTORY_COLUMNS) + "\n")
+        f.write(",".join(trajectory_columns(result)) + "\n")
         for lo in range(0, S, chunk):
             hi = min(lo + chunk, S)
             t_s = np.char.mod("%.10g", np.round(result.t[lo:hi], 10))
-            q, u = result.q[lo:hi], result.u[lo:hi]
-            x = np.char.mod("%.10g", q[..., 0])
-            y = np.char.mod("%.10g", q[..., 1])
-            th = np.char.mod("%.10g", q[..., 2])
-            v = np.char.mod("%.10g", u[..., 0])
-            w = np.char.mod("%.10g", u[..., 1])
+            values = np.concatenate([result.q[lo:hi], result.u[lo:hi]], axis=-1)
+            cells = np.char.mod("%.10g", values)
             m = modes[lo:hi]
             f.writelines(
-                f"{t_s[s]},{names[i]},{x[s, i]},{y[s, i]},{th[s, i]},{v[s, i]},{w[s, i]},{m[s, i]}\n"
+                f"{t_s[s]},{names[i]},{','.join(cells[s, i])},{m[s, i]}\n"
                 for s in range(hi - lo)
                 for i in range(N)
             )

@@ -9,10 +9,11 @@ simulator advances all ``B x N`` robots with array operations.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from formation.dynamics import Dynamics, Unicycle
 from formation.kinematics import Array, heading, step
 from formation.params import LLParams, SwitchParams
 
@@ -46,6 +47,10 @@ class Plant:
     save_every : int
     ll : LLParams
     switch : SwitchParams
+    dynamics : Dynamics
+        The robot model (:mod:`formation.dynamics`), shared by all robots;
+        ``q0`` holds the poses, the model's :meth:`~formation.dynamics.Dynamics.initial`
+        the full initial states.
     """
 
     names: tuple[str, ...]
@@ -65,6 +70,7 @@ class Plant:
     save_every: int
     ll: LLParams
     switch: SwitchParams
+    dynamics: Dynamics = field(default_factory=Unicycle)
 
     @property
     def B(self) -> int:
@@ -85,6 +91,12 @@ class Plant:
     def ll_clearance(self) -> Array:
         """``2(D + d) + D + delta``, the l-l safety length of eq. 10-13, shape (B,)."""
         return 2.0 * (self.D + self.d) + self.D + self.delta
+
+    def initial_velocity(self) -> Array:
+        """Body velocities ``(v, omega)`` before the first step, (B, N, 2): the reference's input, followers at rest."""
+        vel = np.zeros((self.B, self.N, 2))
+        vel[:, 0] = self.u_ref
+        return vel
 
     def reference_pose(self, t: float | Array) -> Array:
         """Closed-form pose of the reference robot at time ``t``, shape (B, 3).
@@ -108,13 +120,15 @@ class Plant:
                 raise ValueError("plants to stack must share dt, steps and save_every")
             if p.ll != first.ll or p.switch != first.switch:
                 raise ValueError("plants to stack must share l-l and switching parameters")
+            if p.dynamics != first.dynamics:
+                raise ValueError("plants to stack must share the robot model")
         arrays = {
             k: np.concatenate([getattr(p, k) for p in plants], axis=0)
             for k in _ARRAY_FIELDS
         }
         return Plant(
             names=first.names, dt=first.dt, steps=first.steps, save_every=first.save_every,
-            ll=first.ll, switch=first.switch, **arrays,
+            ll=first.ll, switch=first.switch, dynamics=first.dynamics, **arrays,
         )
 
     def repeat(self, n: int) -> Plant:
@@ -132,5 +146,5 @@ class Plant:
         }
         return Plant(
             names=self.names, dt=self.dt, steps=self.steps, save_every=self.save_every,
-            ll=self.ll, switch=self.switch, **kw,
+            ll=self.ll, switch=self.switch, dynamics=self.dynamics, **kw,
         )

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from formation.kinematics import Array, norm, vrr_point
-from formation.supervisor import MODE_NAMES
+from formation.supervisor import known_modes
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -54,17 +54,6 @@ __all__ = [
 
 #: Colour of each robot by position (reference first), cycled for large teams.
 ROBOT_COLORS = ("#222222", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
-
-#: Colour of each mode (used for robot discs in animations and l-l shading).
-MODE_COLORS = {
-    "REF": "#c7c7c7",
-    "VR": "#9ecae1",
-    "LL-case1": "#fdae6b",
-    "LL-case2": "#a1d99b",
-    "LL-case3": "#fc9272",
-    "LL-case4": "#bcbddc",
-    "LL-baseline": "#fdd0a2",
-}
 
 #: Above this many switches of one robot, switch points are marked but not labelled.
 MAX_LABELS = 12
@@ -119,8 +108,8 @@ class RunData:
 
     @property
     def mode(self) -> np.ndarray:
-        """Mode codes (S, N) as in :data:`formation.supervisor.MODE_NAMES` (-1 if unknown)."""
-        lut = {n: i for i, n in enumerate(MODE_NAMES)}
+        """Mode codes (S, N) in the order of :func:`formation.supervisor.known_modes` (-1 if unknown)."""
+        lut = {n: i for i, n in enumerate(known_modes())}
         return np.vectorize(lambda m: lut.get(m, -1), otypes=[np.int64])(self.modes)
 
     def mode_names(self) -> np.ndarray:
@@ -342,8 +331,8 @@ def robot_colors(n: int) -> list[str]:
 
 
 def mode_colors() -> dict[str, str]:
-    """Colour of each mode name (a copy of :data:`MODE_COLORS`)."""
-    return dict(MODE_COLORS)
+    """Colour of each mode name of every registered supervisor (:attr:`formation.supervisor.Mode.color`)."""
+    return {name: m.color for name, m in known_modes().items()}
 
 
 def is_ll(modes: np.ndarray) -> np.ndarray:

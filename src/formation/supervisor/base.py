@@ -1,14 +1,20 @@
-"""The supervisor interface: explicit mode state in, inputs and new state out.
+"""The supervisor interface: explicit state in, commands and new state out.
 
 A supervisor decides, for every follower of every scenario in a batch, which
-control law runs (VR tracking or l-l control with some leaders and target
-lengths) and computes the inputs. It keeps no state of its own: everything it
-remembers between steps is in :class:`SupervisorState`, which goes in and
-comes out of :meth:`Supervisor.step`::
+control law runs and computes its commands. It keeps nothing between steps
+itself: what it remembers is its own state type (a frozen dataclass of
+``(B, N)`` arrays with at least ``mode``), which goes in and comes out of
+:meth:`Supervisor.step`. The simulator builds the step's
+:class:`~formation.supervisor.geometry.Geometry` once and passes it::
 
     state = sup.init(plant)
     for k in range(plant.steps):
-        u, state = sup.step(k * plant.dt, q, state, plant)
+        g = Geometry.of(pose_k, velocity_{k-1}, plant)
+        u, state = sup.step(k * plant.dt, g, state, plant)
+
+Each supervisor lists its modes (:class:`Mode`: name, legend label, colour,
+what the error messages call its controller); ``state.mode`` holds indices
+into that tuple, and figures, animations, event logs and messages read it.
 
 Supervisors are registered by name (:func:`register`) and looked up with
 :func:`get_supervisor`; scenario files and the CLI use only the names.
@@ -16,48 +22,77 @@ Supervisors are registered by name (:func:`register`) and looked up with
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
-from typing import ClassVar, Protocol, TypeVar
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 
-from formation.collision import pairwise_distances
-from formation.control.ll import ll_control
-from formation.control.vr import vr_tracking
-from formation.kinematics import Array, norm, vrr_point, vrr_velocity
+from formation.dynamics import UNICYCLE_INPUTS
+from formation.kinematics import Array
 from formation.plant import Plant
+from formation.supervisor.geometry import Geometry
 
 __all__ = [
-    "BASELINE",
-    "CASE1",
-    "CASE2",
-    "CASE3",
-    "CASE4",
-    "MODE_NAMES",
+    "MODE_REF",
+    "MODE_VR",
     "NO_LEADER",
     "PX_LEADER",
     "REF",
     "VR",
     "VRR_LEADER",
-    "Geometry",
+    "Mode",
+    "ModeState",
     "Supervisor",
-    "SupervisorState",
+    "UnknownSupervisorError",
+    "decide_where_busy",
     "get_supervisor",
+    "known_modes",
     "leader_label",
-    "limit_inputs",
+    "merge_state",
     "register",
+    "supervisor_class",
     "supervisor_names",
-    "takes_geometry",
-    "vr_inputs",
+    "take_state",
+    "unknown_supervisor",
 ]
 
-# Mode codes; MODE_NAMES[code] is what trajectory.csv shows.
-REF, VR, CASE1, CASE2, CASE3, CASE4, BASELINE = range(7)
-MODE_NAMES = ("REF", "VR", "LL-case1", "LL-case2", "LL-case3", "LL-case4", "LL-baseline")
 
-# Leader codes: a robot index (>= 0) or one of these virtual leaders.
+@dataclass(frozen=True)
+class Mode:
+    """One mode of a supervisor.
+
+    Attributes
+    ----------
+    name : str
+        What ``trajectory.csv`` shows (``VR``, ``LL-case3``).
+    label : str
+        Legend text of figures and animations.
+    color : str
+        Colour of robots in this mode (animations, l-l shading).
+    controller : str
+        What runs in this mode, for messages ("l-l control, case 3").
+    case : int
+        The paper's case number (1-4) of an l-l mode, 0 otherwise.
+    ll : bool
+        An l-l mode: entering it is a ``switch-to-ll`` event, leaving it for
+        a non-l-l mode a ``switch-to-vr`` event.
+    """
+
+    name: str
+    label: str
+    color: str
+    controller: str
+    case: int = 0
+    ll: bool = False
+
+
+#: The first two modes of every supervisor: codes 0 and 1.
+MODE_REF = Mode("REF", "reference", "#c7c7c7", "the reference's given input")
+MODE_VR = Mode("VR", "VR tracking", "#9ecae1", "VR tracking")
+REF, VR = 0, 1
+
+# Leader codes of an l-l law: a robot index (>= 0) or one of these virtual leaders.
 NO_LEADER = -1
 VRR_LEADER = -2  # the follower's own VRR (its desired place)
 PX_LEADER = -3  # the virtual point P_x of case 3
@@ -75,327 +110,142 @@ def leader_label(code: int, robot: str, names: tuple[str, ...]) -> str:
 
 
 @dataclass(frozen=True, eq=False)
-class SupervisorState:
-    """Everything a supervisor remembers between steps; arrays of shape (B, N).
+class ModeState:
+    """The state of a supervisor that only has modes: ``mode`` (B, N), codes into its ``modes``.
 
-    Attributes
-    ----------
-    mode : int array
-        Mode code per robot (``REF``, ``VR``, ``CASE1`` ... ``CASE4``, ``BASELINE``).
-    leader1, leader2 : int array
-        Leaders of the l-l law (robot index or ``VRR_LEADER`` / ``PX_LEADER``).
-    other : int array
-        The robot a case is about: the higher-priority follower (cases 2-4,
-        baseline) or the reference (``0``, case 1); ``-1`` under VR tracking.
-    side : float array
-        Case 3: ``+1`` to revolve counter-clockwise, ``-1`` clockwise.
-    t_switch : float array
-        Time of the robot's last switch (``-inf`` before the first).
-    l1d, l2d : float array
-        Target lengths of the l-l law in force (``nan`` under VR tracking).
-    u_prev : float array (B, N, 2)
-        Inputs of the previous step: how robots learn their leaders' velocities.
+    Subclasses add their own fields (all arrays with the batch axis first)
+    and override :meth:`details` when their switches have leaders.
     """
 
     mode: Array
-    leader1: Array
-    leader2: Array
-    other: Array
-    side: Array
-    t_switch: Array
-    l1d: Array
-    l2d: Array
-    u_prev: Array
 
-    @staticmethod
-    def initial(plant: Plant) -> SupervisorState:
-        """All followers under VR tracking, the reference under ``REF``."""
-        B, N = plant.B, plant.N
-        mode = np.full((B, N), VR, dtype=np.int64)
+    @classmethod
+    def initial_modes(cls, plant: Plant) -> Array:
+        """Mode codes at the start: ``VR`` for the followers, ``REF`` for the reference."""
+        mode = np.full((plant.B, plant.N), VR, dtype=np.int64)
         mode[:, 0] = REF
-        u_prev = np.zeros((B, N, 2))
-        u_prev[:, 0] = plant.u_ref
-        return SupervisorState(
-            mode=mode,
-            leader1=np.full((B, N), NO_LEADER, dtype=np.int64),
-            leader2=np.full((B, N), NO_LEADER, dtype=np.int64),
-            other=np.full((B, N), -1, dtype=np.int64),
-            side=np.zeros((B, N)),
-            t_switch=np.full((B, N), -np.inf),
-            l1d=np.full((B, N), np.nan),
-            l2d=np.full((B, N), np.nan),
-            u_prev=u_prev,
-        )
+        return mode
 
-    def take(self, index: Array) -> SupervisorState:
-        """The state of the scenarios ``index`` (an integer array over the batch axis)."""
-        return SupervisorState(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+    @classmethod
+    def initial(cls, plant: Plant) -> ModeState:
+        """Every follower in mode ``VR``."""
+        return cls(mode=cls.initial_modes(plant))
 
-    def merge(self, index: Array, sub: SupervisorState) -> SupervisorState:
-        """A copy of this state with the scenarios ``index`` replaced by ``sub`` (as from :meth:`take`)."""
-        out = {}
-        for f in fields(self):
-            x = getattr(self, f.name).copy()
-            x[index] = getattr(sub, f.name)
-            out[f.name] = x
-        return SupervisorState(**out)
+    def details(self, b: Array, i: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """``(leader1, leader2, l1d, l2d, other)`` of robots ``(b, i)`` for the event log.
 
-
-@dataclass(frozen=True, eq=False)
-class Geometry:
-    """Quantities every supervisor needs at one step, computed once (shapes (B, N, ...)).
-
-    Attributes
-    ----------
-    q : (B, N, 3) poses
-    p : (B, N, 2) control points
-    vel : (B, N, 2) control-point velocities (reference exact, others from
-        the previous step's inputs)
-    rho : (B, N, N) distances (eq. 7)
-    thr : (B, 1) collision threshold ``2(D + d)``
-    vrr, vrr_vel : (B, N, 2) each follower's VRR and its velocity
-    u_vr : (B, N, 2) the VR-tracking input of every follower (row 0: the
-        reference's own input)
-    e, en : (B, N, 2) heading ``e(theta)`` and normal ``e_perp(theta)`` of
-        every robot (the step's only evaluation of ``cos theta``, ``sin theta``)
-    """
-
-    q: Array
-    p: Array
-    vel: Array
-    rho: Array
-    thr: Array
-    vrr: Array
-    vrr_vel: Array
-    u_vr: Array
-    e: Array
-    en: Array
-
-    @staticmethod
-    def of(q: Array, state: SupervisorState, plant: Plant) -> Geometry:
-        """Compute the geometry of poses ``q`` (B, N, 3)."""
-        q_ref = q[:, 0]
-        cos, sin = np.cos(q[..., 2]), np.sin(q[..., 2])
-        e = np.stack([cos, sin], axis=-1)  # heading(theta)
-        en = np.stack([-sin, cos], axis=-1)  # normal(theta)
-        e_ref, en_ref = e[:, 0:1], en[:, 0:1]
-        vel = state.u_prev[..., 0:1] * e
-        vel[:, 0] = plant.u_ref[:, 0:1] * e[:, 0]  # plant.reference_velocity(q_ref)
-        vrr = vrr_point(q_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
-        vrr_vel = vrr_velocity(q_ref[:, None, :], plant.u_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
-        u_vr = np.empty((*q.shape[:2], 2))
-        u_vr[:, 0] = plant.u_ref
-        u_vr[:, 1:] = vr_tracking(
-            q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :],
-            e=e[:, 1:], en=en[:, 1:],
-        )
-        return Geometry(
-            q=q,
-            p=q[..., :2],
-            vel=vel,
-            rho=pairwise_distances(q),
-            thr=plant.safety[:, None],
-            vrr=vrr,
-            vrr_vel=vrr_vel,
-            u_vr=u_vr,
-            e=e,
-            en=en,
-        )
-
-    def take(self, index: Array) -> Geometry:
-        """The geometry of the scenarios ``index`` (an integer array over the batch axis)."""
-        return Geometry(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
-
-    def conflicts(self) -> tuple[Array, Array, Array]:
-        """Collisions each follower must react to (eq. 9).
-
-        Returns
-        -------
-        with_ref : bool (B, N)
-            Follower ``i`` is in collision with the reference.
-        any_follower : bool (B, N)
-            Follower ``i`` is in collision with a higher-priority follower.
-        nearest : int (B, N)
-            The nearest such follower (``-1`` if none).
+        Leaders are codes (:func:`leader_label`), ``l1d``/``l2d`` target lengths,
+        ``other`` the robot a mode is about (``-1``: none).
         """
-        _B, N = self.p.shape[:2]
-        idx = np.arange(N)
-        higher = (idx[None, :] < idx[:, None]) & (idx[None, :] >= 1)  # j < i, j a follower
-        hit = (self.rho <= self.thr[..., None]) & higher[None]
-        with_ref = self.rho[:, :, 0] <= self.thr
-        with_ref[:, 0] = False
-        masked = np.where(hit, self.rho, np.inf)
-        nearest = np.argmin(masked, axis=-1)
-        any_follower = hit.any(axis=-1)
-        return with_ref, any_follower, np.where(any_follower, nearest, -1)
-
-    def opening_speed(self, u: Array, other: Array) -> Array:
-        """``d rho_i,other / dt`` if each robot ``i`` applied input ``u[:, i]``, shape (B, N).
-
-        The other robot moves with its current velocity. Positive: moving apart.
-        """
-        p_o = gather(self.p, other)
-        d = self.p - p_o
-        n = d / np.maximum(norm(d), 1e-12)[..., None]
-        vel_i = u[..., 0:1] * self.e
-        return np.sum(n * (vel_i - gather(self.vel, other)), axis=-1)
+        n = len(b)
+        none = np.full(n, NO_LEADER, dtype=np.int64)
+        return none, none, np.full(n, np.nan), np.full(n, np.nan), none
 
 
-def gather(x: Array, index: Array) -> Array:
-    """``x[b, index[b, i]]`` for ``x`` of shape (B, N, ...) and ``index`` (B, N).
-
-    Negative indices (no robot) read row 0; callers mask those entries.
-    """
-    B, N = index.shape
-    flat = (np.arange(0, B * x.shape[1], x.shape[1])[:, None] + np.maximum(index, 0)).ravel()
-    return np.take(x.reshape(B * x.shape[1], *x.shape[2:]), flat, axis=0).reshape(B, N, *x.shape[2:])
+St = TypeVar("St", bound=ModeState)
 
 
-def select(conditions: list[Array], choices: list, default) -> Array:
-    """``np.select`` for a few conditions, without its broadcasting overhead (first match wins)."""
-    out = np.where(conditions[-1], choices[-1], default)
-    for cond, choice in zip(conditions[-2::-1], choices[-2::-1], strict=True):
-        out = np.where(cond, choice, out)
-    return out
+def take_state(state: St, index: Array) -> St:
+    """The state of the scenarios ``index`` (an integer array over the batch axis)."""
+    return type(state)(**{f.name: getattr(state, f.name)[index] for f in fields(state)})
 
 
-def pair_values(m: Array, index: Array) -> Array:
-    """``m[b, i, index[b, i]]`` for a pair matrix ``m`` (B, N, N), e.g. distances."""
-    B, N = index.shape
-    return m[np.arange(B)[:, None], np.arange(N)[None, :], np.maximum(index, 0)]
-
-
-def feasible_lengths(s: Array, l1: Array, l2: Array, margin: float) -> Array:
-    """Second target length adjusted so both target circles cross at two points.
-
-    Circles of radii ``l1`` and ``l2`` around points ``s`` apart cross at two
-    points iff ``|s - l1| < l2 < s + l1``. ``l2`` is moved into
-    ``[|s - l1| + margin, s + l1 - margin]`` (``l1``, the safety length, is
-    kept). Where the leaders coincide (``s`` tiny) ``l2`` is left alone.
-    """
-    lo = np.abs(s - l1) + margin
-    hi = np.maximum(s + l1 - margin, lo)
-    return np.where(s > margin, np.clip(l2, lo, hi), l2)
+def merge_state(state: St, index: Array, sub: St) -> St:
+    """A copy of ``state`` with the scenarios ``index`` replaced by ``sub`` (as from :func:`take_state`)."""
+    out = {}
+    for f in fields(state):
+        x = getattr(state, f.name).copy()
+        x[index] = getattr(sub, f.name)
+        out[f.name] = x
+    return type(state)(**out)
 
 
 class Supervisor(Protocol):
     """What the simulator needs of a supervisor.
 
-    A supervisor whose ``step`` has a ``geometry`` keyword (all built-in
-    ones do) is given ``step(..., geometry=g)`` with
-    ``g = Geometry.of(q, state, plant)``: the simulator then computes the
-    step's geometry once and uses its distances and VRRs for the metrics too
-    (:func:`takes_geometry`).
+    Attributes
+    ----------
+    name : str
+        The registered name.
+    modes : tuple of Mode
+        ``state.mode`` indexes this; ``modes[0]`` is ``REF``, ``modes[1]`` ``VR``.
+    inputs : tuple of str
+        The commands it produces; the plant's robot model must take them
+        (:attr:`formation.dynamics.Dynamics.inputs`).
     """
 
     name: ClassVar[str]
+    modes: ClassVar[tuple[Mode, ...]]
+    inputs: ClassVar[tuple[str, ...]]
 
-    def init(self, plant: Plant) -> SupervisorState:
-        """Initial state for a batch."""
+    def init(self, plant: Plant) -> Any:
+        """Initial state for a batch (a :class:`ModeState` or a subclass)."""
         ...
 
-    def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant
-    ) -> tuple[Array, SupervisorState]:
-        """Inputs ``u`` (B, N, 2) for poses ``q`` at time ``t`` and the new state."""
+    def step(self, t: float, g: Geometry, state: Any, plant: Plant) -> tuple[Array, Any]:
+        """Commands ``u`` (B, N, 2) at time ``t`` for the step's geometry ``g`` and the new state.
+
+        The simulator applies the robot model's actuator limits to ``u``.
+        """
         ...
 
 
-def takes_geometry(sup: Supervisor) -> bool:
-    """Whether ``sup.step`` accepts the step's :class:`Geometry` as ``geometry=``."""
-    try:
-        return "geometry" in inspect.signature(sup.step).parameters
-    except (TypeError, ValueError):
-        return False
-
-
-def commands(
+def decide_where_busy(
+    busy: Array,
+    decide: Callable[..., tuple[Array, St]],
+    t: float,
     g: Geometry,
-    state: SupervisorState,
+    state: St,
     plant: Plant,
-    p1: Array,
-    v1: Array,
-    p2: Array,
-    v2: Array,
-) -> Array:
-    """Inputs of all robots: reference input, VR tracking or l-l by ``state.mode``.
+    *extra: Array,
+) -> tuple[Array, St]:
+    """Run ``decide(t, g, state, plant, *extra)`` only for the scenarios where ``busy`` (B,).
 
-    ``p1``, ``v1``, ``p2``, ``v2`` (B, N, 2) are the leader points and
-    velocities of robots under l-l control (ignored elsewhere). Actuator
-    limits are applied to the followers.
+    The other scenarios keep their state and VR-track (``g.u_vr``): the same
+    numbers as deciding for them, without the work, for a supervisor whose
+    decision cannot change anything in a scenario with no follower in
+    conflict or in a special mode. ``extra`` arrays are indexed like ``g``.
     """
-    ll_rows = state.mode >= CASE1
-    if not ll_rows.any():
-        return vr_inputs(g, plant)
-    u = g.u_vr.copy()
-    # l-l control only where it runs (the reference is never in an l-l mode).
-    b, i = np.nonzero(ll_rows)
-    u[b, i] = ll_control(
-        g.q[b, i],
-        plant.D[b],
-        p1[b, i],
-        v1[b, i],
-        p2[b, i],
-        v2[b, i],
-        np.nan_to_num(state.l1d[b, i]),
-        np.nan_to_num(state.l2d[b, i]),
-        plant.k_ll[b],
-        plant.ll,
-        e=g.e[b, i],
-        en=g.en[b, i],
+    if not busy.any():
+        return g.u_vr.copy(), state
+    if busy.all():
+        return decide(t, g, state, plant, *extra)
+    idx = np.flatnonzero(busy)
+    u_busy, busy_state = decide(
+        t, g.take(idx), take_state(state, idx), plant.take(idx), *(x[idx] for x in extra)
     )
-    return limit_inputs(u, plant)
+    u = g.u_vr.copy()
+    u[idx] = u_busy
+    return u, merge_state(state, idx, busy_state)
 
 
-def limit_inputs(u: Array, plant: Plant) -> Array:
-    """Apply the actuator limits to the followers' inputs of ``u`` (B, N, 2) in place; returns ``u``.
+class UnknownSupervisorError(KeyError):
+    """A supervisor name that is not registered; ``str(err)`` is one line."""
 
-    The reference's motion is given, so row 0 is left alone.
-    """
-    u[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
-    u[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
-    return u
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
-def vr_inputs(g: Geometry, plant: Plant) -> Array:
-    """Inputs of all robots when every follower VR-tracks: ``g.u_vr`` within the actuator limits."""
-    return limit_inputs(g.u_vr.copy(), plant)
-
-
-def leader_points(g: Geometry, state: SupervisorState, px: Array, px_vel: Array):
-    """Positions and velocities of each robot's two leaders from the leader codes."""
-
-    def resolve(code: Array) -> tuple[Array, Array]:
-        p = gather(g.p, code)
-        v = gather(g.vel, code)
-        is_vrr = (code == VRR_LEADER)[..., None]
-        is_px = (code == PX_LEADER)[..., None]
-        p = np.where(is_vrr, g.vrr, np.where(is_px, px, p))
-        v = np.where(is_vrr, g.vrr_vel, np.where(is_px, px_vel, v))
-        return p, v
-
-    p1, v1 = resolve(state.leader1)
-    p2, v2 = resolve(state.leader2)
-    return p1, v1, p2, v2
-
-
-def with_inputs(state: SupervisorState, u: Array) -> SupervisorState:
-    """``state`` with ``u_prev`` set to ``u``."""
-    return replace(state, u_prev=u)
-
-
-_REGISTRY: dict[str, Callable[[], Supervisor]] = {}
+_REGISTRY: dict[str, type] = {}
 S = TypeVar("S")
 
 
 def register(name: str) -> Callable[[type[S]], type[S]]:
-    """Class decorator: make a supervisor available under ``name``."""
+    """Class decorator: make a supervisor available under ``name``.
+
+    The class gets ``name``; ``inputs`` defaults to ``(v, omega)``.
+    """
 
     def deco(cls: type[S]) -> type[S]:
         if name in _REGISTRY:
             raise ValueError(f"supervisor {name!r} is already registered")
         cls.name = name  # type: ignore[attr-defined]
-        _REGISTRY[name] = cls  # type: ignore[assignment]
+        if not hasattr(cls, "inputs"):
+            cls.inputs = UNICYCLE_INPUTS  # type: ignore[attr-defined]
+        modes = getattr(cls, "modes", None)
+        if not modes or modes[REF] != MODE_REF or modes[VR] != MODE_VR:
+            raise ValueError(f"supervisor {name!r}: modes must start with MODE_REF, MODE_VR")
+        _REGISTRY[name] = cls
         return cls
 
     return deco
@@ -406,10 +256,36 @@ def supervisor_names() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def get_supervisor(name: str) -> Supervisor:
-    """A new instance of the supervisor registered as ``name``."""
+def known_modes() -> dict[str, Mode]:
+    """Every mode of every registered supervisor, by name: ``REF``, ``VR``, the paper's cases, then the rest.
+
+    The rest are in registration order.
+    """
+    out: dict[str, Mode] = {}
+    for cls in _REGISTRY.values():
+        for m in cls.modes:  # type: ignore[attr-defined]
+            out.setdefault(m.name, m)
+    order = sorted(out.values(), key=lambda m: (m.name != "REF", m.name != "VR", m.case == 0, m.case))
+    return {m.name: m for m in order}
+
+
+def unknown_supervisor(name: object) -> UnknownSupervisorError:
+    """The one error for a supervisor name that is not registered."""
+    return UnknownSupervisorError(
+        f"unknown supervisor {name!r}; expected one of {', '.join(supervisor_names())}"
+    )
+
+
+def supervisor_class(name: str) -> type:
+    """The class registered as ``name`` (:class:`UnknownSupervisorError` if none)."""
     try:
-        return _REGISTRY[name]()
-    except KeyError:
-        known = ", ".join(sorted(_REGISTRY))
-        raise KeyError(f"unknown supervisor {name!r}; known: {known}") from None
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise unknown_supervisor(name) from None
+
+
+def get_supervisor(name: str, params: Any = None) -> Supervisor:
+    """A new instance of the supervisor registered as ``name``, with ``params`` if given."""
+    cls = supervisor_class(name)
+    sup: Supervisor = cls() if params is None else cls(params)
+    return sup

@@ -20,27 +20,20 @@ again.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import ClassVar
 
 import numpy as np
 
 from formation.kinematics import Array, front_point, norm, rot90
 from formation.plant import Plant
-from formation.supervisor.base import (
-    BASELINE,
-    NO_LEADER,
-    VR,
-    Geometry,
-    SupervisorState,
-    commands,
-    feasible_lengths,
-    leader_points,
-    pair_values,
-    register,
-    vr_inputs,
-    with_inputs,
-)
+from formation.supervisor.base import MODE_REF, MODE_VR, NO_LEADER, VR, Mode, decide_where_busy, register
+from formation.supervisor.geometry import Geometry, pair_values
+from formation.supervisor.switching import LLState, commands, feasible_lengths, leader_points
 
-__all__ = ["Baseline", "accessible_point"]
+__all__ = ["BASELINE", "Baseline", "accessible_point"]
+
+#: Mode code of the baseline's l-l control (``Baseline.modes[BASELINE]`` is ``LL-baseline``).
+BASELINE = 2
 
 
 def accessible_point(
@@ -112,37 +105,31 @@ def accessible_point(
 class Baseline:
     """Jongusuk and Mita's VR tracking with l-l avoidance between followers only."""
 
-    def init(self, plant: Plant) -> SupervisorState:
-        """All followers start under VR tracking."""
-        return SupervisorState.initial(plant)
+    modes: ClassVar[tuple[Mode, ...]] = (
+        MODE_REF,
+        MODE_VR,
+        Mode("LL-baseline", "l-l (baseline)", "#fdd0a2", "the baseline's l-l control", ll=True),
+    )
 
-    def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
-    ) -> tuple[Array, SupervisorState]:
-        """One supervisory decision and the inputs for all robots.
+    def init(self, plant: Plant) -> LLState:
+        """All followers start under VR tracking."""
+        return LLState.initial(plant)
+
+    def step(self, t: float, g: Geometry, state: LLState, plant: Plant) -> tuple[Array, LLState]:
+        """One supervisory decision and the commands for all robots.
 
         Only a scenario with a follower in l-l control or in collision with a
         follower can switch or needs more than VR tracking; the decision
-        (:meth:`decide`) runs on those scenarios only, the others keep their
-        state and VR-track (the same numbers, without the work).
+        (:meth:`decide`) runs on those scenarios only
+        (:func:`~formation.supervisor.base.decide_where_busy`).
         """
-        g = Geometry.of(q, state, plant) if geometry is None else geometry
         _, any_f, j = g.conflicts()  # the reference is not looked at
         busy = ((state.mode == BASELINE) | any_f).any(axis=1)
-        if not busy.any():
-            u = vr_inputs(g, plant)
-            return u, with_inputs(state, u)
-        if busy.all():
-            return self.decide(t, g, any_f, j, state, plant)
-        idx = np.flatnonzero(busy)
-        u_busy, busy_state = self.decide(t, g.take(idx), any_f[idx], j[idx], state.take(idx), plant.take(idx))
-        u = vr_inputs(g, plant)
-        u[idx] = u_busy
-        return u, replace(state.merge(idx, busy_state), u_prev=u)
+        return decide_where_busy(busy, self.decide, t, g, state, plant, any_f, j)
 
     def decide(
-        self, t: float, g: Geometry, any_f: Array, j: Array, state: SupervisorState, plant: Plant
-    ) -> tuple[Array, SupervisorState]:
+        self, t: float, g: Geometry, state: LLState, plant: Plant, any_f: Array, j: Array
+    ) -> tuple[Array, LLState]:
         """The decision and inputs of :meth:`step`; ``any_f``, ``j`` from ``g.conflicts()``."""
         sw = plant.switch
         q = g.q
@@ -183,5 +170,4 @@ class Baseline:
         # Leaders move after the design; keep the two circles crossing.
         l2d = np.where(in_ll, feasible_lengths(norm(p1 - p2), l1d, l2d, sw.circle_margin), np.nan)
         new_state = replace(new_state, l2d=l2d)
-        u = commands(g, new_state, plant, p1, v1, p2, v2)
-        return u, replace(new_state, u_prev=u)
+        return commands(g, new_state, plant, in_ll, p1, v1, p2, v2), new_state

@@ -37,12 +37,13 @@ explained in ``docs/supervisors.md``):
   target's side of line (j, R), with the same VR-tracking check;
 * no switch within ``min_dwell`` of the last one;
 * target circles that do not cross at two points are made to
-  (:func:`formation.supervisor.base.feasible_lengths`).
+  (:func:`formation.supervisor.switching.feasible_lengths`).
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -50,28 +51,24 @@ from formation.control.ll import ll_lengths
 from formation.kinematics import Array, norm, rot90, side_of_line
 from formation.plant import Plant
 from formation.supervisor.base import (
-    CASE1,
-    CASE2,
-    CASE3,
-    CASE4,
+    MODE_REF,
+    MODE_VR,
     NO_LEADER,
     PX_LEADER,
     VR,
     VRR_LEADER,
-    Geometry,
-    SupervisorState,
-    commands,
-    feasible_lengths,
-    gather,
-    leader_points,
-    pair_values,
+    Mode,
+    decide_where_busy,
     register,
-    select,
-    vr_inputs,
-    with_inputs,
 )
+from formation.supervisor.geometry import Geometry, gather, pair_values, select
+from formation.supervisor.switching import LLState, commands, feasible_lengths, leader_points
 
-__all__ = ["Proposed", "rear_point"]
+__all__ = ["CASE1", "CASE2", "CASE3", "CASE4", "Proposed", "rear_point"]
+
+#: Mode codes of the four cases (``Proposed.modes[CASE1]`` is ``LL-case1``).
+CASE1, CASE2, CASE3, CASE4 = 2, 3, 4, 5
+_CASE_COLORS = ("#fdae6b", "#a1d99b", "#fc9272", "#bcbddc")
 
 
 def _unit(x: Array) -> Array:
@@ -92,9 +89,18 @@ def rear_point(p_i: Array, p_j: Array, radius: Array, side: Array) -> Array:
 class Proposed:
     """The paper's reactive four-case scheme, for any number of followers."""
 
-    def init(self, plant: Plant) -> SupervisorState:
+    modes: ClassVar[tuple[Mode, ...]] = (
+        MODE_REF,
+        MODE_VR,
+        *(
+            Mode(f"LL-case{k}", f"l-l case {k}", color, f"l-l control, case {k}", case=k, ll=True)
+            for k, color in enumerate(_CASE_COLORS, start=1)
+        ),
+    )
+
+    def init(self, plant: Plant) -> LLState:
         """All followers start under VR tracking."""
-        return SupervisorState.initial(plant)
+        return LLState.initial(plant)
 
     def _px(self, g: Geometry, other: Array, side: Array, plant: Plant) -> tuple[Array, Array]:
         """P_x of case 3 and its velocity (zeros where no robot is in case 3)."""
@@ -107,42 +113,29 @@ class Proposed:
             return px, gather(g.vel, other)
         return px, np.zeros_like(px)
 
-    def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
-    ) -> tuple[Array, SupervisorState]:
-        """One supervisory decision and the inputs for all robots.
+    def step(self, t: float, g: Geometry, state: LLState, plant: Plant) -> tuple[Array, LLState]:
+        """One supervisory decision and the commands for all robots.
 
         Only a scenario with a follower in l-l control or in collision can
         switch or needs more than VR tracking; the decision
-        (:meth:`decide`) runs on those scenarios only, the others keep their
-        state and VR-track (the same numbers, without the work).
+        (:meth:`decide`) runs on those scenarios only
+        (:func:`~formation.supervisor.base.decide_where_busy`).
         """
-        g = Geometry.of(q, state, plant) if geometry is None else geometry
-        conflicts = g.conflicts()
-        with_ref, any_f, _ = conflicts
+        with_ref, any_f, j = g.conflicts()
         busy = ((state.mode >= CASE1) | with_ref | any_f).any(axis=1)
-        if not busy.any():
-            u = vr_inputs(g, plant)
-            return u, with_inputs(state, u)
-        if busy.all():
-            return self.decide(t, g, conflicts, state, plant)
-        idx = np.flatnonzero(busy)
-        u_busy, busy_state = self.decide(
-            t, g.take(idx), tuple(c[idx] for c in conflicts), state.take(idx), plant.take(idx)
-        )
-        u = vr_inputs(g, plant)
-        u[idx] = u_busy
-        return u, replace(state.merge(idx, busy_state), u_prev=u)
+        return decide_where_busy(busy, self.decide, t, g, state, plant, with_ref, any_f, j)
 
     def decide(
         self,
         t: float,
         g: Geometry,
-        conflicts: tuple[Array, Array, Array],
-        state: SupervisorState,
+        state: LLState,
         plant: Plant,
-    ) -> tuple[Array, SupervisorState]:
-        """The decision and inputs of :meth:`step` for geometry ``g`` and its ``g.conflicts()``."""
+        with_ref: Array,
+        any_f: Array,
+        j: Array,
+    ) -> tuple[Array, LLState]:
+        """The decision and commands of :meth:`step`; ``with_ref, any_f, j`` are ``g.conflicts()``."""
         sw = plant.switch
         q = g.q
         thr = g.thr
@@ -152,7 +145,6 @@ class Proposed:
         mode, other = state.mode, state.other
 
         # --- what the follower is in collision with now (guards of eq. 9) ---
-        with_ref, any_f, j = conflicts
         p_j = gather(g.p, j)
         rho_rj = gather(g.rho[:, :, 0], j)
         far_side = side_of_line(p_j, p_r, g.vrr) * side_of_line(p_j, p_r, g.p) < 0
@@ -235,7 +227,7 @@ class Proposed:
         )
         in_ll = new_mode >= CASE1
         l1d = np.where(in_ll, Lc, np.nan)
-        new_state = SupervisorState(
+        new_state = LLState(
             mode=new_mode,
             leader1=leader1,
             leader2=leader2,
@@ -244,11 +236,9 @@ class Proposed:
             t_switch=np.where(switched, t, state.t_switch),
             l1d=l1d,
             l2d=l2_case,
-            u_prev=state.u_prev,
         )
         px, px_vel = self._px(g, new_other, new_side, plant)
         p1, v1, p2, v2 = leader_points(g, new_state, px, px_vel)
         l2d = np.where(in_ll, feasible_lengths(norm(p1 - p2), l1d, l2_case, sw.circle_margin), np.nan)
         new_state = replace(new_state, l2d=l2d)
-        u = commands(g, new_state, plant, p1, v1, p2, v2)
-        return u, replace(new_state, u_prev=u)
+        return commands(g, new_state, plant, in_ll, p1, v1, p2, v2), new_state

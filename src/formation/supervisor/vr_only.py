@@ -6,17 +6,12 @@ scenario follower F2 runs into follower F1.
 
 from __future__ import annotations
 
-import numpy as np
+from typing import ClassVar
 
 from formation.kinematics import Array
 from formation.plant import Plant
-from formation.supervisor.base import (
-    Geometry,
-    SupervisorState,
-    commands,
-    register,
-    with_inputs,
-)
+from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
+from formation.supervisor.geometry import Geometry
 
 __all__ = ["VROnly"]
 
@@ -25,15 +20,12 @@ __all__ = ["VROnly"]
 class VROnly:
     """VR tracking for every follower, no switching."""
 
-    def init(self, plant: Plant) -> SupervisorState:
-        """All followers in VR mode."""
-        return SupervisorState.initial(plant)
+    modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
 
-    def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
-    ) -> tuple[Array, SupervisorState]:
-        """VR-tracking inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant) if geometry is None else geometry
-        nowhere = np.zeros_like(g.p)
-        u = commands(g, state, plant, nowhere, nowhere, nowhere, nowhere)
-        return u, with_inputs(state, u)
+    def init(self, plant: Plant) -> ModeState:
+        """All followers in VR mode."""
+        return ModeState.initial(plant)
+
+    def step(self, t: float, g: Geometry, state: ModeState, plant: Plant) -> tuple[Array, ModeState]:
+        """VR-tracking inputs; the state never changes."""
+        return g.u_vr.copy(), state

@@ -1,7 +1,7 @@
 """``orca``: VR tracking's preferred velocities through ORCA (RVO2).
 
 Every follower drives the point ``L`` ahead of its control point as a single
-integrator (:mod:`formation.baselines.projection`):
+integrator (:mod:`formation.comparators.projection`):
 
 * preferred velocity: the velocity of that point under VR tracking's
   ``(v, omega)`` (:attr:`formation.supervisor.base.Geometry.u_vr`, clipped to
@@ -43,13 +43,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from formation.baselines.projection import point_ahead, si_to_uni, uni_to_si
+from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.kinematics import Array
 from formation.plant import Plant
-from formation.supervisor.base import Geometry, SupervisorState, register, with_inputs
+from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
+from formation.supervisor.geometry import Geometry
 
 __all__ = [
     "DEFAULT_ORCA",
@@ -408,9 +410,11 @@ class ORCA:
     def __init__(self, params: ORCAParams = DEFAULT_ORCA) -> None:
         self.params = params
 
-    def init(self, plant: Plant) -> SupervisorState:
+    modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
+
+    def init(self, plant: Plant) -> ModeState:
         """All followers under VR tracking (the mode never changes)."""
-        return SupervisorState.initial(plant)
+        return ModeState.initial(plant)
 
     def velocities(self, q: Array, u_nom: Array, u_prev: Array, plant: Plant) -> Array:
         """ORCA's new velocities of the points ahead of the followers, (B, N - 1, 2)."""
@@ -431,18 +435,12 @@ class ORCA:
             return orca_velocities(pos, vel, pref, radius, max_speed, ref_responsibility=prm.ref_responsibility, **kw)
         return orca_velocities_pyrvo(pos, vel, pref, radius, max_speed, **kw)
 
-    def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
-    ) -> tuple[Array, SupervisorState]:
-        """ORCA inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant) if geometry is None else geometry
+    def step(self, t: float, g: Geometry, state: ModeState, plant: Plant) -> tuple[Array, ModeState]:
+        """ORCA inputs (the simulator applies the actuator limits); the state never changes."""
         u = g.u_vr.copy()
         vmax, wmax = plant.v_max[:, None], plant.omega_max[:, None]
         u[:, 1:, 0] = np.clip(u[:, 1:, 0], -vmax, vmax)
         u[:, 1:, 1] = np.clip(u[:, 1:, 1], -wmax, wmax)
-        w = self.velocities(q, u, state.u_prev, plant)
-        u[:, 1:] = si_to_uni(q[:, 1:], w, self.params.L)
-        # Actuator limits (followers only), as every supervisor applies them.
-        u[:, 1:, 0] = np.clip(u[:, 1:, 0], -vmax, vmax)
-        u[:, 1:, 1] = np.clip(u[:, 1:, 1], -wmax, wmax)
-        return u, with_inputs(state, u)
+        w = self.velocities(g.q, u, g.u_prev, plant)
+        u[:, 1:] = si_to_uni(g.q[:, 1:], w, self.params.L)
+        return u, state

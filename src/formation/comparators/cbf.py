@@ -6,7 +6,7 @@ limits). It is filtered as the Robotarium's
 ``create_unicycle_barrier_certificate`` does:
 
 1. each robot's nominal ``(v, omega)`` is mapped to the velocity ``w`` of its
-   point ahead ``p~ = p + L e(theta)`` (:mod:`formation.baselines.projection`);
+   point ahead ``p~ = p + L e(theta)`` (:mod:`formation.comparators.projection`);
 2. for every pair of robots, ``h_ij = |p~_i - p~_j|^2 - s^2`` with
    ``s = 2(D + d) + margin`` must stay ``>= 0``; the certificate is
    ``dh_ij/dt = 2 (p~_i - p~_j) . (w_i - w_j) >= -alpha(h_ij)`` with
@@ -43,13 +43,15 @@ scenarios of the batch at once, and ``"qpsolvers"``, one
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
-from formation.baselines.projection import point_ahead, si_to_uni, uni_to_si
+from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.kinematics import Array
 from formation.plant import Plant
-from formation.supervisor.base import Geometry, SupervisorState, register, with_inputs
+from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
+from formation.supervisor.geometry import Geometry
 
 __all__ = [
     "CBF",
@@ -368,9 +370,11 @@ class CBF:
     def __init__(self, params: CBFParams = DEFAULT_CBF) -> None:
         self.params = params
 
-    def init(self, plant: Plant) -> SupervisorState:
+    modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
+
+    def init(self, plant: Plant) -> ModeState:
         """All followers under VR tracking (the mode never changes)."""
-        return SupervisorState.initial(plant)
+        return ModeState.initial(plant)
 
     def qp(self, q: Array, u_nom: Array, plant: Plant) -> tuple[Array, Array, Array, Array]:
         """The QP of every scenario: nominal ``w0`` (B, V), ``A`` (B, M, V), ``b`` (B, M), ``bound`` (B,).
@@ -402,17 +406,10 @@ class CBF:
         u[:, 1:] = si_to_uni(q[:, 1:], ws.reshape(plant.B, plant.N - 1, 2), prm.L)
         return u, info
 
-    def step(
-        self, t: float, q: Array, state: SupervisorState, plant: Plant, *, geometry: Geometry | None = None
-    ) -> tuple[Array, SupervisorState]:
-        """Certified inputs; the state only carries the inputs forward."""
-        g = Geometry.of(q, state, plant) if geometry is None else geometry
+    def step(self, t: float, g: Geometry, state: ModeState, plant: Plant) -> tuple[Array, ModeState]:
+        """Certified inputs (the simulator applies the actuator limits); the state never changes."""
         u_nom = g.u_vr.copy()
         u_nom[:, 1:, 0] = np.clip(u_nom[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
         u_nom[:, 1:, 1] = np.clip(u_nom[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
-        u, _ = self.filter(q, u_nom, plant)
-        # Actuator limits (followers only), as every supervisor applies them.
-        u[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
-        u[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
-        return u, with_inputs(state, u)
-
+        u, _ = self.filter(g.q, u_nom, plant)
+        return u, state

@@ -1,0 +1,30 @@
+"""Robot models, one module each, registered by name (see :mod:`formation.dynamics.base`).
+
+``unicycle``: the paper's kinematic unicycle (eq. 1);
+``unicycle-accel``: speed and turn rate as states with bounded rates of change.
+"""
+
+from formation.dynamics import unicycle, unicycle_accel  # noqa: F401  (registration)
+from formation.dynamics.base import (
+    POSE_STATES,
+    UNICYCLE_INPUTS,
+    Dynamics,
+    clip_velocity,
+    dynamics_names,
+    get_dynamics,
+    register_dynamics,
+)
+from formation.dynamics.unicycle import Unicycle
+from formation.dynamics.unicycle_accel import UnicycleAccel
+
+__all__ = [
+    "POSE_STATES",
+    "UNICYCLE_INPUTS",
+    "Dynamics",
+    "Unicycle",
+    "UnicycleAccel",
+    "clip_velocity",
+    "dynamics_names",
+    "get_dynamics",
+    "register_dynamics",
+]

@@ -1,0 +1,44 @@
+"""``unicycle``: the paper's kinematic unicycle (eq. 1), advanced exactly.
+
+States ``(x, y, theta)``, inputs ``(v, omega)`` applied at once within
+``|v| <= v_max``, ``|omega| <= omega_max``; a held input moves the robot
+along an arc (:func:`formation.kinematics.step`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from formation.dynamics.base import POSE_STATES, UNICYCLE_INPUTS, clip_velocity, register_dynamics
+from formation.kinematics import Array, step
+
+__all__ = ["Unicycle"]
+
+
+@register_dynamics("unicycle")
+@dataclass(frozen=True)
+class Unicycle:
+    """The kinematic unicycle; it has no parameters of its own."""
+
+    name: ClassVar[str]
+    states: ClassVar[tuple[str, ...]] = POSE_STATES
+    inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
+
+    def initial(self, pose: Array, u_ref: Array) -> Array:
+        """The poses themselves (a copy)."""
+        return np.array(pose, dtype=float)
+
+    def clip(self, u: Array, v_max: Array, omega_max: Array) -> Array:
+        """Speeds and turn rates within the limits (:func:`clip_velocity`)."""
+        return clip_velocity(u, v_max, omega_max)
+
+    def velocity(self, x: Array, u: Array, dt: float) -> Array:
+        """The input itself: a kinematic robot moves at its command."""
+        return u
+
+    def step(self, x: Array, u: Array, dt: float) -> Array:
+        """The exact arc step of eq. 1."""
+        return step(x, u, dt)

@@ -1,0 +1,149 @@
+"""The event log: guard crossings and mode switches, with time and place.
+
+One schema, :data:`EVENT_COLUMNS` (the columns of ``events.csv``); one
+function, :func:`detect_events`, turns a step's guard sign changes and mode
+changes into rows; :class:`EventLog` keeps them for a batch and gives one
+scenario's rows as dictionaries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from formation.collision import crossings
+from formation.kinematics import Array
+from formation.supervisor.base import Mode, ModeState, leader_label
+
+__all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "EventLog", "detect_events"]
+
+#: What an event is: a collision detected (eq. 9), a switch into an l-l mode, a switch out of one.
+EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr")
+#: Columns of ``events.csv`` (the dictionaries of :meth:`EventLog.rows` also have ``mode``).
+EVENT_COLUMNS = ("t", "robot", "event", "case", "leader1", "leader2", "l13d", "l23d", "x", "y", "other")
+
+
+@dataclass(eq=False)
+class EventLog:
+    """Columnar event log of a batch; one entry per event.
+
+    ``kind`` indexes :data:`EVENT_KINDS`; ``case`` is the new mode's case
+    (1-4), 0 otherwise; ``mode`` is the mode code after the event; leaders
+    use the codes of :mod:`formation.supervisor.base`.
+    """
+
+    t: list[float] = field(default_factory=list)
+    batch: list[int] = field(default_factory=list)
+    robot: list[int] = field(default_factory=list)
+    kind: list[int] = field(default_factory=list)
+    case: list[int] = field(default_factory=list)
+    mode: list[int] = field(default_factory=list)
+    leader1: list[int] = field(default_factory=list)
+    leader2: list[int] = field(default_factory=list)
+    l1d: list[float] = field(default_factory=list)
+    l2d: list[float] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    y: list[float] = field(default_factory=list)
+    other: list[int] = field(default_factory=list)
+
+    def extend(self, rows: dict[str, Array]) -> None:
+        """Append the rows of a column dictionary (as made by :func:`detect_events`)."""
+        for k, v in rows.items():
+            getattr(self, k).extend(np.asarray(v).tolist())
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def counts(self, B: int) -> Array:
+        """Number of events of each scenario of a batch of ``B``, shape (B,)."""
+        return np.bincount(np.asarray(self.batch, dtype=np.int64), minlength=B)[:B].astype(np.int64)
+
+    def count(self, b: int) -> int:
+        """Number of events of scenario ``b``."""
+        return int(np.sum(np.asarray(self.batch, dtype=np.int64) == b))
+
+    def rows(self, b: int, names: tuple[str, ...], modes: tuple[Mode, ...]) -> list[dict[str, Any]]:
+        """Events of scenario ``b`` as dictionaries with :data:`EVENT_COLUMNS` and ``mode``."""
+        out = []
+        for k in range(len(self.t)):
+            if self.batch[k] != b:
+                continue
+            robot = names[self.robot[k]]
+            ll = self.kind[k] == 1
+            out.append(
+                {
+                    "t": self.t[k],
+                    "robot": robot,
+                    "event": EVENT_KINDS[self.kind[k]],
+                    "case": self.case[k] if self.case[k] else None,
+                    "leader1": leader_label(self.leader1[k], robot, names) if ll else "",
+                    "leader2": leader_label(self.leader2[k], robot, names) if ll else "",
+                    "l13d": self.l1d[k] if ll else None,
+                    "l23d": self.l2d[k] if ll else None,
+                    "x": self.x[k],
+                    "y": self.y[k],
+                    "other": names[self.other[k]] if self.other[k] >= 0 else "",
+                    "mode": modes[self.mode[k]].name,
+                }
+            )
+        return out
+
+
+def detect_events(
+    t: float,
+    q: Array,
+    rho: Array,
+    thr: Array,
+    guard_prev: Array,
+    old: ModeState,
+    new: ModeState,
+    modes: tuple[Mode, ...],
+) -> tuple[dict[str, Array], Array, Array]:
+    """Events of one step, the new guard values and the switch mask.
+
+    Collision guards are ``g_ij = rho_ij - 2(D + d)`` (eq. 8-9); an event is a
+    sign change from safe to collision (:func:`formation.collision.crossings`),
+    logged for the lower-priority robot ``j`` with the other robot ``i``.
+    A switch is a change of mode; it is logged with the new mode's case and
+    the leaders and target lengths of the new state (``switch-to-ll``) or the
+    robot the old mode was about (``switch-to-vr``).
+
+    Returns
+    -------
+    rows : dict of column arrays (see :class:`EventLog`)
+    guard : (B, N, N) guard values now
+    switched : bool (B, N)
+    """
+    guard = rho - thr[..., None]
+    hit = crossings(guard_prev, guard)
+    switched = new.mode != old.mode
+    if not (hit.any() or switched.any()):
+        return {}, guard, switched
+    hit &= np.triu(np.ones(hit.shape[-2:], dtype=bool), k=1)[None]  # i < j, once per pair
+    cb, ci, cj = np.nonzero(hit)
+    sb, sr = np.nonzero(switched)
+    m = new.mode[sb, sr]
+    is_ll = np.array([md.ll for md in modes], dtype=bool)
+    cases = np.array([md.case for md in modes], dtype=np.int64)
+    to_ll = is_ll[m]
+    leader1, leader2, l1d, l2d, other_new = new.details(sb, sr)
+    other_old = old.details(sb, sr)[4]
+    nc = len(cb)
+    rows = {
+        "t": np.full(nc + len(sb), t),
+        "batch": np.concatenate([cb, sb]),
+        "robot": np.concatenate([cj, sr]),
+        "kind": np.concatenate([np.zeros(nc, dtype=np.int64), np.where(to_ll, 1, 2)]),
+        "case": np.concatenate([np.zeros(nc, dtype=np.int64), cases[m]]),
+        "mode": np.concatenate([new.mode[cb, cj], m]),
+        "leader1": np.concatenate([np.full(nc, -1), leader1]),
+        "leader2": np.concatenate([np.full(nc, -1), leader2]),
+        "l1d": np.concatenate([np.full(nc, np.nan), l1d]),
+        "l2d": np.concatenate([np.full(nc, np.nan), l2d]),
+        "x": np.concatenate([q[cb, cj, 0], q[sb, sr, 0]]),
+        "y": np.concatenate([q[cb, cj, 1], q[sb, sr, 1]]),
+        "other": np.concatenate([ci, np.where(to_ll, other_new, other_old)]),
+    }
+    return rows, guard, switched
