@@ -1,0 +1,131 @@
+"""Robot models: one conformance test for every registered model, then each model's own law."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import formation as fm
+from formation.dynamics import POSE_STATES, UNICYCLE_INPUTS, UnicycleAccel, dynamics_names, get_dynamics
+from formation.kinematics import step as arc_step
+from formation.sim import simulate_batch
+
+MODELS = dynamics_names()
+
+
+def _batch(rng: np.random.Generator, B: int = 6, N: int = 4):
+    pose = np.concatenate([rng.uniform(-20, 20, (B, N, 2)), rng.uniform(-np.pi, np.pi, (B, N, 1))], axis=-1)
+    u_ref = np.column_stack([rng.uniform(0.5, 3, B), rng.uniform(-0.2, 0.2, B)])
+    u = rng.normal(0, 4, (B, N, 2))
+    u[:, 0] = u_ref
+    return pose, u_ref, u
+
+
+def test_the_paper_models_are_registered():
+    assert {"unicycle", "unicycle-accel"} <= set(MODELS)
+    with pytest.raises(KeyError, match="unknown dynamics model 'car'; known: "):
+        get_dynamics("car")
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_every_model_conforms(name):
+    dyn = get_dynamics(name)
+    assert dyn.name == name and dyn.states[:3] == POSE_STATES and dyn.inputs == UNICYCLE_INPUTS
+    assert len(set(dyn.states)) == len(dyn.states)
+    rng = np.random.default_rng(7)
+    pose, u_ref, u = _batch(rng)
+    B, N = pose.shape[:2]
+    x = dyn.initial(pose, u_ref)
+    assert x.shape == (B, N, len(dyn.states))
+    np.testing.assert_array_equal(x[..., :3], pose)
+    v_max, w_max = rng.uniform(0.5, 2, B), rng.uniform(0.2, 1, B)
+    uc = dyn.clip(u, v_max, w_max)
+    assert uc is not u and uc.shape == u.shape
+    np.testing.assert_array_equal(uc[:, 0], u[:, 0])  # the reference is given
+    assert (np.abs(uc[:, 1:, 0]) <= v_max[:, None]).all() and (np.abs(uc[:, 1:, 1]) <= w_max[:, None]).all()
+    np.testing.assert_array_equal(dyn.clip(uc, v_max, w_max), uc)  # idempotent
+    dt = 0.05
+    vel = dyn.velocity(x, uc, dt)
+    assert (np.abs(vel[:, 1:, 0]) <= v_max[:, None] + 1e-12).all()
+    assert (np.abs(vel[:, 1:, 1]) <= w_max[:, None] + 1e-12).all()
+    np.testing.assert_array_equal(vel[:, 0], u_ref)  # the reference moves at its input
+    # Every model moves along the arc of the velocity it applies over the step.
+    x1 = dyn.step(x, uc, dt)
+    assert x1.shape == x.shape
+    np.testing.assert_allclose(x1[..., :3], arc_step(pose, vel, dt), rtol=0, atol=1e-12)
+    # Pure and batched: one scenario at a time gives the same numbers.
+    for b in range(B):
+        np.testing.assert_array_equal(dyn.step(x[b : b + 1], uc[b : b + 1], dt), x1[b : b + 1])
+    np.testing.assert_array_equal(x, dyn.initial(pose, u_ref))  # the input was not modified
+
+
+@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("supervisor", ["vr-only", "proposed", "baseline"])
+def test_every_model_runs_the_paper_scenario(name, supervisor, paper):
+    sc = paper.with_options(duration=6.0)
+    plant = dataclasses.replace(sc.to_plant(), dynamics=get_dynamics(name))
+    br = simulate_batch(plant, supervisor, record=True)
+    assert br.q is not None and br.q.shape[-1] == len(plant.dynamics.states)
+    assert np.isfinite(br.q).all() and np.isfinite(br.u).all()
+    # The reference's motion is given: whatever the model, it follows the closed form.
+    np.testing.assert_allclose(br.q[:, 0, 0, :3], plant.reference_pose(br.t), rtol=0, atol=1e-8)
+
+
+def test_unicycle_is_the_exact_arc():
+    rng = np.random.default_rng(3)
+    pose, _, u = _batch(rng)
+    dyn = get_dynamics("unicycle")
+    np.testing.assert_array_equal(dyn.step(pose, u, 0.1), arc_step(pose, u, 0.1))
+    np.testing.assert_array_equal(dyn.velocity(pose, u, 0.1), u)
+
+
+def test_unicycle_accel_bounds_the_change_of_velocity():
+    rng = np.random.default_rng(4)
+    pose, u_ref, u = _batch(rng)
+    dyn = UnicycleAccel(accel=1.5, alpha=3.0)
+    dt = 0.1
+    x = dyn.initial(pose, u_ref)
+    np.testing.assert_array_equal(x[:, 1:, 3:], 0.0)  # followers start at rest
+    np.testing.assert_array_equal(x[:, 0, 3:], u_ref)
+    for _ in range(120):
+        x1 = dyn.step(x, u, dt)
+        dv = x1[:, 1:, 3:] - x[:, 1:, 3:]
+        assert (np.abs(dv[..., 0]) <= 1.5 * dt + 1e-12).all() and (np.abs(dv[..., 1]) <= 3.0 * dt + 1e-12).all()
+        x = x1
+    # Held long enough, the commands are reached exactly.
+    np.testing.assert_allclose(x[:, 1:, 3:], u[:, 1:], rtol=0, atol=1e-12)
+
+
+def test_unicycle_accel_without_limits_is_the_unicycle(paper):
+    plant = paper.with_options(duration=5.0).to_plant()
+    a = simulate_batch(plant, "proposed", record=True)
+    fast = dataclasses.replace(plant, dynamics=UnicycleAccel(accel=np.inf, alpha=np.inf))
+    b = simulate_batch(fast, "proposed", record=True)
+    np.testing.assert_allclose(b.q[..., :3], a.q, rtol=0, atol=1e-9)
+
+
+def test_unicycle_accel_parameters_are_checked():
+    for bad in (0.0, -1.0, float("nan"), True, "2"):
+        with pytest.raises(ValueError, match="accel: expected a number > 0"):
+            UnicycleAccel(accel=bad)  # type: ignore[arg-type]
+
+
+def test_a_supervisor_must_command_what_the_model_takes(paper):
+    @dataclasses.dataclass(frozen=True)
+    class Wheels(UnicycleAccel):
+        inputs = ("left", "right")  # type: ignore[assignment]
+
+    plant = dataclasses.replace(paper.to_plant(), dynamics=Wheels())
+    with pytest.raises(ValueError, match=r"commands \(v, omega\) but the robot model .* takes \(left, right\)"):
+        simulate_batch(plant, "proposed")
+
+
+def test_run_columns_follow_the_model(paper):
+    plant = dataclasses.replace(paper.with_options(duration=1.0).to_plant(), dynamics=UnicycleAccel())
+    br = simulate_batch(plant, "vr-only", record=True)
+    assert br.q.shape[-1] == 5 and br.u.shape[-1] == 2
+    run = fm.Run(names=plant.names, t=br.t, q=br.q[:, 0], u=br.u[:, 0], mode=br.mode[:, 0], modes=br.modes,
+                 states=plant.dynamics.states, inputs=plant.dynamics.inputs)
+    assert list(run.to_frame().columns) == ["t", "robot", "x", "y", "theta", "v", "omega", "v_cmd", "omega_cmd", "mode"]
