@@ -129,3 +129,23 @@ def test_run_columns_follow_the_model(paper):
     run = fm.Run(names=plant.names, t=br.t, q=br.q[:, 0], u=br.u[:, 0], mode=br.mode[:, 0], modes=br.modes,
                  states=plant.dynamics.states, inputs=plant.dynamics.inputs)
     assert list(run.to_frame().columns) == ["t", "robot", "x", "y", "theta", "v", "omega", "v_cmd", "omega_cmd", "mode"]
+
+
+def test_bicycle_turns_no_tighter_than_its_steering_allows(paper):
+    from formation.dynamics import Bicycle
+
+    car = Bicycle(wheelbase=2.0, steer_max=0.5)
+    u = np.array([[[2.5, 0.0], [0.0, 1.0], [2.0, 5.0], [-3.0, -5.0]]])
+    c = car.clip(u, np.array([np.inf]), np.array([np.inf]))
+    k = np.tan(0.5) / 2.0
+    np.testing.assert_allclose(c[0, 1:, 1], [0.0, 2.0 * k, -3.0 * k])  # no turning on the spot
+    # Under proposed, the followers' paths never bend tighter than the minimum radius.
+    plant = dataclasses.replace(paper.with_options(duration=20.0).to_plant(), dynamics=car)
+    br = simulate_batch(plant, "proposed", record=True)
+    v, w = br.u[:, 0, 1:, 0], br.u[:, 0, 1:, 1]
+    assert (np.abs(w) <= np.abs(v) * car.curvature_max + 1e-12).all()
+    active = (np.abs(w) > 0) & np.isclose(np.abs(w), np.abs(v) * car.curvature_max, rtol=1e-12, atol=0)
+    assert active.sum() > 10  # the bound is reached, not idle
+    for bad in ({"wheelbase": 0.0}, {"steer_max": 2.0}, {"steer_max": True}):
+        with pytest.raises(ValueError, match="expected"):
+            Bicycle(**bad)
