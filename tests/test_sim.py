@@ -12,8 +12,9 @@ import formation as fm
 from formation.kinematics import step, vrr_point
 from formation.sampling import random_starts
 from formation.sim import simulate_batch
-from formation.supervisor import known_modes
-from formation.supervisor.base import REF
+from formation.supervisor import known_modes, supervisor_class
+from formation.supervisor.base import MODE_REF, MODE_VR, REF, ModeState
+from formation.supervisor.geometry import Geometry
 from formation.supervisor.proposed import CASE1
 
 
@@ -73,6 +74,22 @@ def test_supervisor_conformance(paper_runs, name):
     q_ref = step(res.q[0, 0], np.array([2.5, 0.0]), res.t)
     np.testing.assert_allclose(res.q[:, 0], q_ref, atol=1e-8)
     assert (res.mode[:, 0] == REF).all()
+    # The supervisor's own mode table: REF and VR first, unique names, every code in range.
+    cls = supervisor_class(name)
+    assert res.modes == cls.modes and res.modes[:2] == (MODE_REF, MODE_VR)
+    assert len({m.name for m in res.modes}) == len(res.modes)
+    assert res.mode.min() >= 0 and res.mode.max() < len(res.modes)
+    assert all(m.ll == (m.case > 0 or m.name == "LL-baseline") for m in res.modes)
+    # Its state is its own frozen type, with ``mode`` and nothing but batched arrays.
+    sup = fm.get_supervisor(name)
+    plant = res.scenario.to_plant().repeat(3)
+    state = sup.init(plant)
+    assert isinstance(state, ModeState) and dataclasses.is_dataclass(state)
+    for f in dataclasses.fields(state):
+        assert getattr(state, f.name).shape[:2] == (3, N), f.name
+    u, new = sup.step(0.0, Geometry.of(plant.q0, plant.initial_velocity(), plant), state, plant)
+    assert u.shape == (3, N, 2) and type(new) is type(state)
+    np.testing.assert_array_equal(u[:, 0], plant.u_ref)
     # Every event row is well formed and every mode change is logged.
     kinds = {"collision", "switch-to-ll", "switch-to-vr"}
     for e in res.events:
