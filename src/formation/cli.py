@@ -20,20 +20,26 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
+import click
 import numpy as np
 import typer
-import typer.main
 
 from formation.io import OutputError, check_output, write_run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import SimulationError, simulate
 from formation.supervisor import supervisor_names
 
-# The click that this typer runs on (vendored as typer._click since typer 0.22,
-# which moved Abort and Exit to typer itself).
-_click = getattr(typer.main, "_click", None) or __import__("click")
-_Abort = getattr(typer, "Abort", None) or _click.exceptions.Abort
-_Exit = getattr(typer, "Exit", None) or _click.exceptions.Exit
+# Usage errors (exit 2) are click's while typer runs on the click package (before typer 0.22); since
+# 0.22 typer carries its own copy of click, whose exceptions derive from the public typer.TyperException
+# (a usage error has exit_code 2). typer.Abort and typer.Exit are public in every version.
+_TyperException: type[Exception] | None = getattr(typer, "TyperException", None)
+
+
+def _usage_error(err: Exception) -> bool:
+    """Whether ``err`` is a command-line usage error (unknown option, missing argument ...)."""
+    if isinstance(err, click.UsageError):
+        return True
+    return _TyperException is not None and isinstance(err, _TyperException) and getattr(err, "exit_code", 0) == 2
 
 app = typer.Typer(
     add_completion=False,
@@ -389,20 +395,21 @@ def main(argv: list[str] | None = None) -> None:
         _fail(128 + err.signum, "interrupted" if err.signum == signal.SIGINT else "terminated")
     except (ScenarioError, BadInputError, OutputError) as err:
         _fail(2, str(err))
-    except _click.exceptions.UsageError as err:
-        if type(err).__name__ == "NoArgsIsHelpError":  # plain `formation`: the help, as click shows it
-            typer.echo(err.format_message())
-            sys.exit(2)
-        _fail(2, f"{err.format_message()} (see 'formation --help')")
-    except _Abort:
+    except typer.Abort:
         _fail(130, "interrupted")
-    except _Exit as err:
+    except typer.Exit as err:
         sys.exit(err.exit_code)
     except KeyboardInterrupt:
         _fail(130, "interrupted")
     except SimulationError as err:
         _fail(1, f"simulation failed: {err}")
-    except Exception as err:  # an internal error: one line unless debugging
+    except Exception as err:  # a usage error, else an internal error: one line unless debugging
+        if _usage_error(err):
+            message = err.format_message()  # type: ignore[attr-defined]  # click's and typer's usage errors have it
+            if type(err).__name__ == "NoArgsIsHelpError":  # plain `formation`: the help, as click shows it
+                typer.echo(message)
+                sys.exit(2)
+            _fail(2, f"{message} (see 'formation --help')")
         if debug:
             raise
         _fail(1, f"internal error: {type(err).__name__}: {err} (FORMATION_DEBUG=1 shows the traceback)")
