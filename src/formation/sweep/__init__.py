@@ -1,0 +1,82 @@
+"""Monte Carlo sweeps: many random trials of one scenario, or many scenarios, under several supervisors.
+
+A :class:`SweepSpec` names a base scenario, the number of trials, a seed, the
+supervisors and a :class:`Draw`: what is drawn per trial (follower starts in
+an annulus around the reference, headings, offsets from a list, gains).
+:func:`run_sweep` runs it and returns one row per trial x supervisor;
+:func:`run_scenarios` runs given scenarios as they are::
+
+    import formation as fm
+    from formation.sweep import Draw, SweepSpec, run_sweep
+
+    spec = SweepSpec(fm.load_scenario("paper"), trials=1000, seed=1,
+                     supervisors=("vr-only", "baseline", "proposed"), draw=Draw(radius=(10.0, 40.0)))
+    df = run_sweep(spec, "out/sweep", executor="processes", workers=2)   # or executor=Processes(workers=2)
+
+Randomness: ``numpy.random.SeedSequence(seed).spawn(trials)`` gives each trial
+its own child; the child's state gives the trial's integer ``seed`` (the
+column of the same name) and the trial's generator is
+``numpy.random.default_rng(seed)``, from which :func:`draw_trial` draws, in
+order, the follower starts (:func:`formation.sampling.trial_starts`), the
+offset set and the gains. A trial's draw therefore depends only on
+``(spec.seed, trial)``, never on the chunk size or the executor, and
+``draw_trial(base, spec.draw, default_rng(row.seed))`` repeats it.
+
+Trials run in chunks of ``spec.chunk`` (one :func:`formation.sim.simulate_batch`
+call per chunk x supervisor). Each finished chunk is written at once, atomically,
+to ``OUT/chunks/<supervisor>-<chunk>.parquet``; at the end all chunks are merged
+into ``OUT/results.parquet`` (sorted by supervisor, trial). ``resume=True``
+skips chunks whose file exists; ``OUT/sweep.json`` records the spec (so that a
+resume with a different spec is refused) and how long each chunk took.
+:mod:`formation.report` turns the folder into a report.
+
+The modules: :mod:`~formation.sweep.spec` (:class:`Draw`, :class:`SweepSpec`),
+:mod:`~formation.sweep.draws` (seeds and per-trial draws),
+:mod:`~formation.sweep.rows` (result rows), :mod:`~formation.sweep.chunks`
+(the unit of work), :mod:`~formation.sweep.executors` (:class:`InProcess`,
+:class:`Processes`, :class:`Dask`), :mod:`~formation.sweep.manifest`
+(``sweep.json``, ``results.parquet``), :mod:`~formation.sweep.load` (spec
+files) and :mod:`~formation.sweep.run` (:func:`run_sweep`,
+:func:`run_scenarios`). Everything public is importable from
+``formation.sweep``.
+"""
+
+
+from formation.sweep.chunks import ChunkResult, ChunkTask, chunk_path, run_chunk
+from formation.sweep.draws import TrialDraw, apply_draws, draw_starts, draw_trial, draw_trials, trial_seeds
+from formation.sweep.executors import EXECUTORS, Dask, Executor, InProcess, Processes, get_executor
+from formation.sweep.load import is_sweep_spec, load_sweep_spec, scenario_paths
+from formation.sweep.rows import RESULT_COLUMNS, batch_rows, completed, simulate_rows, summarize
+from formation.sweep.run import run_scenarios, run_sweep
+from formation.sweep.spec import Draw, SweepSpec
+
+__all__ = [
+    "EXECUTORS",
+    "RESULT_COLUMNS",
+    "ChunkResult",
+    "ChunkTask",
+    "Dask",
+    "Draw",
+    "Executor",
+    "InProcess",
+    "Processes",
+    "SweepSpec",
+    "TrialDraw",
+    "apply_draws",
+    "batch_rows",
+    "chunk_path",
+    "completed",
+    "draw_starts",
+    "draw_trial",
+    "draw_trials",
+    "get_executor",
+    "is_sweep_spec",
+    "load_sweep_spec",
+    "run_chunk",
+    "run_scenarios",
+    "run_sweep",
+    "scenario_paths",
+    "simulate_rows",
+    "summarize",
+    "trial_seeds",
+]

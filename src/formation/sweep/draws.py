@@ -1,0 +1,137 @@
+"""Per-trial draws: seeds, starts, offsets and gains of each trial, and the columns that record them.
+
+``numpy.random.SeedSequence(seed).spawn(trials)`` gives each trial its own
+child; the child's state gives the trial's integer seed (:func:`trial_seeds`)
+and the trial's generator is ``numpy.random.default_rng(seed)``, from which
+:func:`draw_trial` draws. A trial's draw therefore depends only on
+``(spec.seed, trial)``, never on the chunk size or the executor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from formation.plant import Plant
+from formation.sampling import trial_starts
+from formation.scenario import Scenario
+from formation.sweep.spec import Draw, SweepSpec
+
+__all__ = ["TrialDraw", "apply_draws", "draw_columns", "draw_starts", "draw_trial", "draw_trials", "trial_seeds"]
+
+_SEED_MASK = (1 << 63) - 1  # trial seeds fit a signed 64-bit Parquet column
+
+
+@dataclass(frozen=True)
+class TrialDraw:
+    """One trial's draw: follower start poses, offsets and gains.
+
+    Attributes
+    ----------
+    starts : array (N - 1, 3)
+        Follower start poses, priority order.
+    offsets : array (N - 1, 2)
+        Follower ``(r, l)``.
+    k_vr, k_ll : array (2,)
+        Gains.
+    """
+
+    starts: np.ndarray
+    offsets: np.ndarray
+    k_vr: np.ndarray
+    k_ll: np.ndarray
+
+
+def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDraw:
+    """Draw one trial from its own generator.
+
+    In this order: the starts (:func:`formation.sampling.trial_starts`), then,
+    only if they are drawn, the offset set (``rng.integers``), the VR gains
+    and the l-l gains (``rng.uniform``, two each). A spec that draws only
+    starts therefore gives the same starts as one that draws more.
+
+    Parameters
+    ----------
+    base : Scenario
+        Gives what is not drawn.
+    draw : Draw
+        What is drawn.
+    rng : numpy.random.Generator
+        The trial's generator, ``numpy.random.default_rng(seed)``.
+
+    Returns
+    -------
+    TrialDraw
+    """
+    starts = trial_starts(base, rng, radius=draw.radius, heading=draw.heading)
+    offsets = np.array([f.offset for f in base.followers], dtype=float)
+    if draw.offsets:
+        offsets = np.array(draw.offsets[int(rng.integers(len(draw.offsets)))], dtype=float)
+    k_vr = np.array(base.gains.vr, dtype=float)
+    if draw.vr is not None:
+        k_vr = rng.uniform(draw.vr[0], draw.vr[1], size=2)
+    k_ll = np.array(base.gains.ll, dtype=float)
+    if draw.ll is not None:
+        k_ll = rng.uniform(draw.ll[0], draw.ll[1], size=2)
+    return TrialDraw(starts, offsets, k_vr, k_ll)
+
+
+def trial_seeds(seed: int, trials: int) -> np.ndarray:
+    """Integer seed of each trial, from ``SeedSequence(seed).spawn(trials)``, shape (trials,).
+
+    Each is 63 bits of the trial's child sequence's state; the trial's
+    generator is ``numpy.random.default_rng(seed)``.
+    """
+    children = np.random.SeedSequence(seed).spawn(trials)
+    return np.array(
+        [int(c.generate_state(1, np.uint64)[0]) & _SEED_MASK for c in children], dtype=np.int64
+    )
+
+
+def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[TrialDraw]:
+    """The draws of the given trials (all by default), each from its own generator.
+
+    Trial ``k`` uses only ``numpy.random.default_rng(trial_seeds(...)[k])``,
+    so any subset gives the same draw for the same trial.
+    """
+    seeds = trial_seeds(spec.seed, spec.trials)
+    idx = range(spec.trials) if trials is None else trials
+    return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(seeds[k]))) for k in idx]
+
+
+def draw_starts(spec: SweepSpec, trials: Iterable[int] | None = None) -> np.ndarray:
+    """Follower start poses of the given trials (all by default), shape (T, N - 1, 3)."""
+    out = [d.starts for d in draw_trials(spec, trials)]
+    return np.stack(out) if out else np.empty((0, len(spec.base.followers), 3))
+
+
+def apply_draws(plant: Plant, draws: list[TrialDraw]) -> Plant:
+    """A batch of ``len(draws)`` copies of a one-scenario ``plant`` with the draws put in."""
+    batch = plant.repeat(len(draws))
+    q0, offset = batch.q0.copy(), batch.offset.copy()
+    q0[:, 1:] = np.stack([d.starts for d in draws])
+    offset[:, 1:] = np.stack([d.offsets for d in draws])
+    k_vr = np.stack([d.k_vr for d in draws])
+    k_ll = np.stack([d.k_ll for d in draws])
+    return replace(batch, q0=q0, offset=offset, k_vr=k_vr, k_ll=k_ll)
+
+
+def draw_columns(plant: Plant) -> dict[str, np.ndarray]:
+    """The draw of each scenario of a batch, as result columns.
+
+    Start poses ``x0, y0, theta0`` (the reference), ``x1, y1, theta1, ...``
+    (the followers), offsets ``r1, l1, ...`` and gains ``kx, ky, a1, a2``.
+    """
+    cols: dict[str, np.ndarray] = {}
+    for k in range(plant.N):
+        cols[f"x{k}"] = plant.q0[:, k, 0]
+        cols[f"y{k}"] = plant.q0[:, k, 1]
+        cols[f"theta{k}"] = plant.q0[:, k, 2]
+    for k in range(1, plant.N):
+        cols[f"r{k}"] = plant.offset[:, k, 0]
+        cols[f"l{k}"] = plant.offset[:, k, 1]
+    cols["kx"], cols["ky"] = plant.k_vr[:, 0], plant.k_vr[:, 1]
+    cols["a1"], cols["a2"] = plant.k_ll[:, 0], plant.k_ll[:, 1]
+    return cols

@@ -1,0 +1,168 @@
+"""Sweep spec files (TOML; format in ``docs/sweeps.md``) and the scenario files of ``formation sweep PATH...``.
+
+:func:`load_sweep_spec` reads a spec into a :class:`~formation.sweep.spec.SweepSpec`;
+every problem is one :class:`formation.ScenarioError` line naming the file
+and the key. :func:`is_sweep_spec` tells a spec from a scenario file and
+:func:`scenario_paths` expands folders of scenario files.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from formation.params import Gains
+from formation.scenario import ScenarioError, _Reader, load_scenario
+from formation.sweep.spec import Draw, SweepSpec
+
+__all__ = ["is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
+
+_SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "draw")
+_DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll")
+
+
+def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The TOML document of ``path``.
+
+    Raises
+    ------
+    formation.ScenarioError
+        One line: the file is missing, a folder, not UTF-8 or not TOML.
+    """
+    import tomllib
+
+    source = str(path)
+    p = Path(path)
+    if not p.is_file():
+        what = "is a directory, expected a sweep spec (.toml)" if p.is_dir() else "file not found"
+        raise ScenarioError(source, "", what)
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ScenarioError(source, "", "not a text file (expected UTF-8 TOML)") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
+
+
+def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a TOML file with a top-level key only sweep specs have (``trials``, ``scenario``, ...).
+
+    Scenario files have none of them (their name key is ``name``), so a
+    spec with a typo or a missing key is still read, and reported, as a spec.
+    """
+    try:
+        data = read_toml(path)
+    except (ScenarioError, OSError):
+        return False
+    return any(k in data for k in _SPEC_KEYS if k != "gains")
+
+
+def _read_draw(rd: _Reader, data: Any) -> Draw:
+    """The ``[draw]`` table; its errors are named ``draw.KEY``."""
+    tbl = rd.table(data, "draw", _DRAW_KEYS)
+    kw: dict[str, Any] = {}
+    for key, what in (("radius", "an annulus [min, max]"), ("heading", "a range [min, max]"),
+                      ("vr", "a gain range [min, max]"), ("ll", "a gain range [min, max]")):
+        if key in tbl:
+            kw[key] = rd.vector(tbl[key], f"draw.{key}", 2, what)
+    if "offsets" in tbl:
+        sets = tbl["offsets"]
+        if not isinstance(sets, list) or not sets:
+            raise rd.fail("draw.offsets", "expected a non-empty list of offset sets [[r1, l1], [r2, l2], ...]")
+        groups = []
+        for k, group in enumerate(sets):
+            if not isinstance(group, list) or not group:
+                raise rd.fail(f"draw.offsets[{k}]", "expected a list of [r, l] pairs, one per follower")
+            groups.append(tuple(rd.vector(o, f"draw.offsets[{k}][{i}]", 2, "clearances [r, l]")
+                                for i, o in enumerate(group)))
+        kw["offsets"] = tuple(groups)
+    try:
+        return Draw(**kw)
+    except ValueError as err:
+        key, _, msg = str(err).partition(": ")
+        raise rd.fail(f"draw.{key}", msg) from None
+
+
+def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
+    """Read a sweep spec file (TOML; format in ``docs/sweeps.md``).
+
+    ``scenario`` is a built-in name or a scenario file, relative to the spec's
+    folder; ``duration`` and ``dt`` optionally override the scenario's; the
+    optional ``[gains]`` table overrides its gains; the optional ``[draw]``
+    table is a :class:`~formation.sweep.spec.Draw`.
+
+    Parameters
+    ----------
+    path : path
+        The spec file.
+
+    Returns
+    -------
+    SweepSpec
+
+    Raises
+    ------
+    formation.ScenarioError
+        One line naming the file, the key and what was expected.
+    """
+    source = str(path)
+    p = Path(path)
+    data = read_toml(p)
+    rd = _Reader(source)
+    for key in _DRAW_KEYS:
+        if key in data and key not in _SPEC_KEYS:
+            raise rd.fail(key, f"unknown key at the top level; it belongs in the [draw] table (draw.{key})")
+    top = rd.table(data, "", _SPEC_KEYS)
+    for key in ("scenario", "trials", "seed"):
+        if key not in top:
+            raise rd.fail(key, "missing required key")
+    name = rd.string(top["scenario"], "scenario")
+    local = p.parent / name
+    base = load_scenario(local if local.is_file() else name)
+    overrides = {k: rd.number(top[k], k) for k in ("duration", "dt") if k in top}
+    try:
+        if overrides:
+            base = base.with_options(dt=overrides.get("dt"), duration=overrides.get("duration"))
+        if "gains" in top:
+            base = replace(base, gains=rd.params(top["gains"], "gains", Gains))
+    except ScenarioError as err:  # the scenario's own rules (e.g. gain x dt < 2), named as spec keys
+        raise ScenarioError(source, err.key.removeprefix("sim."), err.message) from None
+    kw: dict[str, Any] = {"trials": rd.integer(top["trials"], "trials"), "seed": rd.integer(top["seed"], "seed")}
+    if "chunk" in top:
+        kw["chunk"] = rd.integer(top["chunk"], "chunk")
+    if "draw" in top:
+        kw["draw"] = _read_draw(rd, top["draw"])
+    if "supervisors" in top:
+        sups = top["supervisors"]
+        if not isinstance(sups, list):
+            raise rd.fail("supervisors", "expected a list of supervisor names")
+        kw["supervisors"] = tuple(rd.string(s, f"supervisors[{i}]") for i, s in enumerate(sups))
+    try:
+        return SweepSpec(base, **kw)
+    except ValueError as err:
+        key, _, msg = str(err).partition(": ")
+        raise ScenarioError(source, key, msg) from None
+
+
+def scenario_paths(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
+    """Scenario files of ``paths``: files as given, folders as their ``*.toml`` (sorted).
+
+    Raises
+    ------
+    formation.ScenarioError
+        On a path that does not exist or a folder without ``.toml`` files.
+    """
+    out: list[Path] = []
+    for raw in paths:
+        p = Path(raw)
+        if p.is_dir():
+            found = sorted(q for q in p.glob("*.toml") if q.is_file())
+            if not found:
+                raise ScenarioError(str(p), "", "folder holds no scenario files (*.toml)")
+            out.extend(found)
+        else:
+            out.append(p)
+    return out

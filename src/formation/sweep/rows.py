@@ -1,0 +1,233 @@
+"""Result rows: one per trial x supervisor, from a batch run or for a trial whose run failed.
+
+:func:`simulate_rows` runs a batch under one supervisor and returns its rows
+(:func:`batch_rows`); a trial that goes non-finite is set aside with a row of
+its own (:func:`failed_rows`) and the rest is run again. :func:`completed`
+and :func:`summarize` read the rows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from formation.metrics import FORMATION_TOL
+from formation.plant import Plant
+from formation.sim import BatchResult, SimulationError, simulate_batch
+from formation.sweep.draws import draw_columns
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["RESULT_COLUMNS", "batch_rows", "completed", "failed_rows", "simulate_rows", "summarize"]
+
+#: The columns every results table has, in order; the start poses
+#: ``x1, y1, theta1, x2, ...`` (followers in priority order) follow them.
+RESULT_COLUMNS = (
+    "scenario",
+    "trial",
+    "seed",
+    "supervisor",
+    "contact",
+    "min_distance",
+    "min_distance_pair",
+    "reached",
+    "time_to_formation",
+    "switches",
+    "formation_error_final_max",
+    "path_length",
+    "control_effort",
+    "events",
+    "steps",
+    "error",
+)
+
+
+def batch_rows(
+    br: BatchResult, *, scenario: str | Iterable[str], trials: Iterable[int], seeds: Iterable[int]
+) -> pd.DataFrame:
+    """The rows of a :class:`formation.sim.BatchResult`: one per scenario of the batch.
+
+    Parameters
+    ----------
+    br : BatchResult
+    scenario : str or iterable of str
+        Value of the ``scenario`` column (one for all, or one per scenario).
+    trials, seeds : iterable of int
+        Trial number and seed of each scenario of the batch.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`RESULT_COLUMNS`, then the start poses ``x0, y0,
+        theta0`` (the reference), ``x1, y1, theta1, ...`` (the followers), the
+        offsets ``r1, l1, ...`` and the gains ``kx, ky, a1, a2``.
+        ``min_distance`` is the smallest control-point distance over all
+        pairs and steps, ``min_distance_pair`` its pair (``"F1-F2"``);
+        ``contact`` means it fell below ``2D``; ``reached`` that every
+        follower ends within 0.5 m of its place; ``time_to_formation`` is the
+        latest follower's (NaN if not reached); ``switches`` the switches of
+        all robots; ``path_length`` and ``control_effort`` are sums over the
+        followers.
+    """
+    import pandas as pd
+
+    plant, tally = br.plant, br.tally
+    B, N, names = plant.B, plant.N, plant.names
+    iu, ju = np.triu_indices(N, 1)
+    pair_d = tally.min_distance[:, iu, ju]  # (B, P)
+    best = np.argmin(pair_d, axis=1)
+    min_d = pair_d[np.arange(B), best]
+    pair_names = np.array([f"{names[i]}-{names[j]}" for i, j in zip(iu, ju, strict=True)], dtype=object)
+    reached = np.all(tally.final_error[:, 1:] < FORMATION_TOL, axis=1)
+    ttf = tally.time_to_formation(plant.dt)[:, 1:]
+    latest = np.full(B, np.nan)
+    if N > 1:
+        latest[reached] = np.max(ttf[reached], axis=1)
+    events = np.bincount(np.asarray(br.events.batch, dtype=np.int64), minlength=B)[:B]
+    if isinstance(scenario, str):
+        scen = np.full(B, scenario, dtype=object)
+    else:
+        scen = np.array(list(scenario), dtype=object)
+    cols: dict[str, Any] = {
+        "scenario": scen,
+        "trial": np.fromiter(trials, dtype=np.int64, count=B),
+        "seed": np.fromiter(seeds, dtype=np.int64, count=B),
+        "supervisor": np.full(B, br.supervisor, dtype=object),
+        "contact": min_d < 2.0 * plant.D,
+        "min_distance": min_d,
+        "min_distance_pair": pair_names[best],
+        "reached": reached,
+        "time_to_formation": latest,
+        "switches": tally.switches.sum(axis=1).astype(np.int64),
+        "formation_error_final_max": tally.final_error[:, 1:].max(axis=1, initial=0.0),
+        "path_length": tally.path_length[:, 1:].sum(axis=1),
+        "control_effort": tally.effort[:, 1:].sum(axis=1),
+        "events": events.astype(np.int64),
+        "steps": np.full(B, plant.steps, dtype=np.int64),
+        "error": np.full(B, "", dtype=object),
+    }
+    cols.update(draw_columns(plant))
+    return pd.DataFrame(cols)
+
+
+#: What a failed trial's row holds in place of each metric (every other metric column is NaN).
+_NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0}
+
+
+def failed_rows(
+    plant: Plant, supervisor: str, scenario: str, trials: list[int], seeds: list[int], errors: list[str]
+) -> pd.DataFrame:
+    """Rows of trials whose simulation failed: the draw, the message in ``error``, no metrics (NaN, 0, False).
+
+    Parameters
+    ----------
+    plant : Plant
+        The failed trials, one scenario each.
+    supervisor, scenario : str
+        Values of the ``supervisor`` and ``scenario`` columns.
+    trials, seeds : list of int
+        Trial number and seed of each scenario of ``plant``.
+    errors : list of str
+        Each trial's message (the ``error`` column).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The columns of :func:`batch_rows`, with the same dtypes.
+    """
+    import pandas as pd
+
+    B = plant.B
+    given: dict[str, Any] = {
+        "scenario": np.full(B, scenario, dtype=object),
+        "trial": np.asarray(trials, dtype=np.int64),
+        "seed": np.asarray(seeds, dtype=np.int64),
+        "supervisor": np.full(B, supervisor, dtype=object),
+        "steps": np.full(B, plant.steps, dtype=np.int64),
+        "error": np.asarray(errors, dtype=object),
+    }
+    cols = {
+        c: given.get(c, np.full(B, _NO_METRIC.get(c, np.nan), dtype=object if c == "min_distance_pair" else None))
+        for c in RESULT_COLUMNS
+    }
+    cols.update(draw_columns(plant))
+    return pd.DataFrame(cols)
+
+
+def simulate_rows(
+    plant: Plant, supervisor: str, *, scenario: str, trials: list[int], seeds: list[int]
+) -> pd.DataFrame:
+    """Rows of a batch (see :func:`batch_rows`); a trial whose simulation fails gets a row with its ``error``.
+
+    :func:`formation.sim.simulate_batch` stops the whole batch at the first
+    non-finite state or input; here that trial is set aside (its row keeps
+    the draw and the message, with no metrics) and the rest of the batch is
+    simulated again, so one bad trial never costs a sweep its other rows.
+
+    Parameters
+    ----------
+    plant : Plant
+        The batch.
+    supervisor : str
+        A registered supervisor name.
+    scenario : str
+        Value of the ``scenario`` column.
+    trials, seeds : list of int
+        Trial number and seed of each scenario of the batch.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per scenario of the batch, sorted by trial.
+    """
+    import pandas as pd
+
+    keep = list(range(plant.B))
+    failed: list[tuple[int, str]] = []
+    parts = []
+    while keep:
+        try:
+            br = simulate_batch(plant.take(np.asarray(keep)), supervisor)
+        except SimulationError as err:
+            if err.batch is None:  # pragma: no cover - every SimulationError of simulate_batch names its scenario
+                raise
+            failed.append((keep.pop(err.batch), err.detail))
+            continue
+        parts.append(batch_rows(br, scenario=scenario, trials=[trials[k] for k in keep],
+                                seeds=[seeds[k] for k in keep]))
+        break
+    if failed:
+        idx = [k for k, _ in failed]
+        parts.append(failed_rows(plant.take(np.asarray(idx)), supervisor, scenario, [trials[k] for k in idx],
+                                 [seeds[k] for k in idx], [m for _, m in failed]))
+    df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
+    return df.sort_values("trial", kind="stable").reset_index(drop=True)
+
+
+def completed(df: pd.DataFrame) -> pd.DataFrame:
+    """The rows whose simulation finished (``error`` empty); failed trials have no metrics."""
+    if "error" not in df:
+        return df
+    return df[df["error"].fillna("") == ""]
+
+
+def summarize(df: pd.DataFrame) -> list[str]:
+    """One line per supervisor: contact rate, reach rate, median time to formation, mean switches.
+
+    Rates are over the completed runs; failed runs (non-finite, see
+    :func:`simulate_rows`) are counted apart.
+    """
+    lines = []
+    for sup, g in df.groupby("supervisor", sort=False):
+        ok = completed(g)
+        failed = len(g) - len(ok)
+        ttf = ok.loc[ok["reached"], "time_to_formation"]
+        med = f"{ttf.median():.2f} s" if len(ttf) else "-"
+        rates = (f"contact {ok['contact'].mean():.3f}  reached {ok['reached'].mean():.3f}  "
+                 f"median time to formation {med}  mean switches {ok['switches'].mean():.2f}") if len(ok) else "-"
+        more = f", {failed} failed" if failed else ""
+        lines.append(f"{sup:10s} {rates}  ({len(g)} trials{more})")
+    return lines

@@ -1,0 +1,219 @@
+"""Running a sweep: :func:`run_sweep` (random trials of a spec) and :func:`run_scenarios` (scenarios as they are).
+
+Both plan the chunk tasks (skipping finished chunks on resume), hand them to
+an executor (:mod:`formation.sweep.executors`), count the finished runs, and
+merge the chunk files into ``results.parquet`` (:mod:`formation.sweep.manifest`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from formation.scenario import Scenario
+from formation.sweep.chunks import ChunkTask, chunk_path
+from formation.sweep.draws import TrialDraw, draw_trials, trial_seeds
+from formation.sweep.executors import Executor, bad_executor, get_executor
+from formation.sweep.manifest import open_manifest, scenarios_record, spec_record, write_results
+from formation.sweep.spec import SweepSpec, check_supervisors
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["run_scenarios", "run_sweep"]
+
+#: ``progress(done, total)``: trial x supervisor runs finished, of all.
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class _Options:
+    """How a run goes: the executor, the ``workers`` recorded in ``sweep.json``, resume, progress."""
+
+    executor: Executor
+    workers: int | None
+    resume: bool
+    progress: Progress | None
+
+
+@dataclass
+class _Plan:
+    """What a run does: every chunk file, the tasks of those still to make, and the record of ``sweep.json``.
+
+    ``timings`` are the chunk seconds kept from an earlier run (resume);
+    ``done`` counts the runs of the chunks already there, of ``total``.
+    """
+
+    out: Path
+    record: dict[str, Any]
+    total: int
+    timings: dict[str, float] = field(default_factory=dict)
+    paths: list[Path] = field(default_factory=list)
+    todo: list[ChunkTask] = field(default_factory=list)
+    done: int = 0
+
+
+def _options(
+    executor: str | Executor, workers: int | None, scheduler: str | None, resume: bool, progress: Progress | None
+) -> _Options:
+    """Check the run options; an executor name becomes its :class:`Executor` (:func:`get_executor`)."""
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("formation.sweep writes Parquet and needs pyarrow: pip install 'formation[sweep]'") from exc
+    if isinstance(executor, str):
+        return _Options(get_executor(executor, workers, scheduler), workers, resume, progress)
+    if not isinstance(executor, Executor):
+        raise bad_executor(executor)
+    for key, value in (("workers", workers), ("scheduler", scheduler)):
+        if value is not None:
+            raise ValueError(f"{key}: only with an executor name; give it to the executor object ({executor!r})")
+    return _Options(executor, executor.workers, resume, progress)
+
+
+def _execute(plan: _Plan, opts: _Options) -> pd.DataFrame:
+    """Run the plan's tasks, merge every chunk into ``results.parquet``, record timings; return the rows."""
+    timings = plan.timings
+    done, total = plan.done, plan.total
+    if opts.progress is not None:
+        opts.progress(done, total)
+    t0 = time.perf_counter()
+    try:
+        for result in opts.executor.run(plan.todo):
+            path, n, seconds = result
+            timings[Path(path).stem] = round(seconds, 4)
+            done += n
+            if opts.progress is not None:
+                opts.progress(done, total)
+    except BaseException:  # interrupted, or a chunk failed: stop at once, keep the finished chunks
+        opts.executor.stop()
+        raise
+    wall = time.perf_counter() - t0
+    run = {"chunk_seconds": dict(sorted(timings.items())), "executor": opts.executor.name,
+           "workers": opts.workers, "wall_seconds": round(wall, 3)}
+    return write_results(plan.out, plan.paths, plan.record, run)
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: str | os.PathLike[str],
+    *,
+    executor: str | Executor = "inprocess",
+    workers: int | None = None,
+    resume: bool = False,
+    progress: Progress | None = None,
+    scheduler: str | None = None,
+) -> pd.DataFrame:
+    """Run a sweep; write its chunks and ``results.parquet`` into ``out``; return the rows.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    out : path
+        Output folder: ``chunks/``, ``results.parquet``, ``sweep.json``.
+    executor : {"inprocess", "processes", "dask"} or Executor
+        Where the chunks run: one after the other here
+        (:class:`~formation.sweep.executors.InProcess`), in worker processes
+        (:class:`~formation.sweep.executors.Processes`) or on Dask distributed
+        (:class:`~formation.sweep.executors.Dask`); a name is turned into its
+        executor by :func:`~formation.sweep.executors.get_executor` with
+        ``workers`` and ``scheduler``. An executor object carries its own
+        (``executor=Processes(workers=2)``).
+    workers : int, optional
+        With an executor name: worker processes for ``"processes"``, or of
+        the local Dask cluster (default: the number of CPUs).
+    resume : bool
+        Skip the chunks whose file exists (from an interrupted run of the same spec).
+    progress : callable, optional
+        Called as ``progress(done, total)`` (trial x supervisor runs) after
+        each finished chunk, and once at the start.
+    scheduler : str, optional
+        With ``executor="dask"``: the address of an existing Dask cluster
+        (``tcp://HOST:PORT``); without it a ``LocalCluster`` is started on
+        loopback for the sweep. Workers write the chunk files themselves, so
+        ``out`` must be on a file system they share. A chunk whose worker dies
+        is run again elsewhere (Dask's retries); its file is written
+        atomically, so no chunk is lost or doubled.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The rows of ``results.parquet`` (see :func:`~formation.sweep.rows.batch_rows`),
+        sorted by supervisor and trial. ``sweep.json`` records the spec, the
+        seconds each chunk took (``chunk_seconds``, keyed
+        ``<supervisor>-<chunk>``) and the wall time of the run.
+
+    Raises
+    ------
+    ValueError
+        On an unknown executor, a bad ``workers``, ``workers`` or
+        ``scheduler`` given with an executor object, or resuming into a
+        folder of a different spec.
+    ImportError
+        When pyarrow is not installed (the ``sweep`` extra).
+    """
+    opts = _options(executor, workers, scheduler, resume, progress)
+    plan = _Plan(Path(out), spec_record(spec), total=spec.trials * len(spec.supervisors))
+    plan.timings = open_manifest(plan.record, plan.out, resume)
+    seeds = trial_seeds(spec.seed, spec.trials)
+    draws: dict[int, list[TrialDraw]] = {}
+    for sup in spec.supervisors:
+        for c in range(spec.chunks):
+            path = chunk_path(plan.out, sup, c)
+            plan.paths.append(path)
+            idx = spec.chunk_trials(c)
+            if resume and path.exists():
+                plan.done += len(idx)
+                continue
+            if c not in draws:
+                draws[c] = draw_trials(spec, idx)
+            plan.todo.append(ChunkTask(spec.base, sup, list(idx), seeds[idx.start:idx.stop].tolist(), draws[c],
+                                       str(path)))
+    return _execute(plan, opts)
+
+
+def run_scenarios(
+    scenarios: Iterable[Scenario],
+    supervisors: Iterable[str],
+    out: str | os.PathLike[str],
+    *,
+    executor: str | Executor = "inprocess",
+    workers: int | None = None,
+    resume: bool = False,
+    progress: Progress | None = None,
+    scheduler: str | None = None,
+) -> pd.DataFrame:
+    """Run each scenario as it is under every supervisor; rows as :func:`run_sweep`'s.
+
+    ``trial`` is the scenario's place in ``scenarios`` and ``seed`` is 0; the
+    chunk of scenario ``k`` under ``s`` is ``OUT/chunks/<s>-<k>.parquet``.
+    Options and files as :func:`run_sweep`.
+
+    Raises
+    ------
+    ValueError
+        As :func:`run_sweep`; also on no scenarios, or an unknown or repeated
+        supervisor.
+    """
+    opts = _options(executor, workers, scheduler, resume, progress)
+    scenarios = tuple(scenarios)
+    supervisors = tuple(supervisors)
+    if not scenarios:
+        raise ValueError("scenarios: expected at least one scenario")
+    check_supervisors(supervisors)
+    plan = _Plan(Path(out), scenarios_record(scenarios, supervisors), total=len(scenarios) * len(supervisors))
+    plan.timings = open_manifest(plan.record, plan.out, resume)
+    for sup in supervisors:
+        for k, sc in enumerate(scenarios):
+            path = chunk_path(plan.out, sup, k)
+            plan.paths.append(path)
+            if resume and path.exists():
+                plan.done += 1
+                continue
+            plan.todo.append(ChunkTask(sc.with_options(supervisor=sup), sup, [k], [0], None, str(path)))
+    return _execute(plan, opts)
+

@@ -1,0 +1,198 @@
+"""What a sweep runs: :class:`Draw` (what is drawn per trial) and :class:`SweepSpec`.
+
+A spec is checked when it is made: each offset set by building the base
+scenario with it (the scenario's message, under ``draw.offsets[K]``), each
+gain range against ``max gain x dt < 2``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import numbers
+from dataclasses import dataclass, replace
+from typing import Any
+
+from formation.scenario import Scenario, ScenarioError
+from formation.supervisor import supervisor_names
+
+__all__ = ["Draw", "SweepSpec", "check_supervisors"]
+
+
+@dataclass(frozen=True)
+class Draw:
+    """What is drawn per trial of a sweep (``[draw]`` of a sweep spec).
+
+    Parameters
+    ----------
+    radius : (float, float)
+        Inner and outer radius [m] of the annulus around the reference's start
+        in which each follower starts (uniform by area; no two robots closer
+        than ``2D``, else the whole draw is repeated).
+    heading : (float, float)
+        Range [rad] of the followers' start headings, relative to the
+        reference's start heading (uniform). Default: all headings.
+    offsets : tuple of offset sets
+        Each set holds one ``(r, l)`` per follower (priority order); each
+        trial takes one set, uniformly at random. Empty (default): the base
+        scenario's offsets.
+    vr, ll : (float, float), optional
+        Ranges of the gains: each component of ``gains.vr`` (``kx, ky``),
+        respectively ``gains.ll`` (``a1, a2``), is drawn uniformly in
+        ``[min, max]``, independently. ``None`` (default): the base's gains.
+
+    Raises
+    ------
+    ValueError
+        On a bad range (``min > max``, not finite, a negative radius or a
+        non-positive gain), or an offset set that is not a list of pairs.
+    """
+
+    radius: tuple[float, float] = (10.0, 40.0)
+    heading: tuple[float, float] = (-math.pi, math.pi)
+    offsets: tuple[tuple[tuple[float, float], ...], ...] = ()
+    vr: tuple[float, float] | None = None
+    ll: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        def pair(key: str, x: Any) -> tuple[float, float]:
+            try:
+                lo, hi = (float(v) for v in x)
+            except (TypeError, ValueError):
+                raise ValueError(f"{key}: expected a range (min, max), got {x!r}") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ValueError(f"{key}: expected finite min <= max, got {x!r}")
+            return lo, hi
+
+        r_in, r_out = pair("radius", self.radius)
+        if not (0.0 <= r_in < r_out):
+            raise ValueError(f"radius: expected 0 <= min < max (finite), got {self.radius!r}")
+        object.__setattr__(self, "radius", (r_in, r_out))
+        object.__setattr__(self, "heading", pair("heading", self.heading))
+        for key in ("vr", "ll"):
+            x = getattr(self, key)
+            if x is not None:
+                lo, hi = pair(key, x)
+                if lo <= 0:
+                    raise ValueError(f"{key}: expected gains > 0, got {x!r}")
+                object.__setattr__(self, key, (lo, hi))
+        sets = []
+        for k, group in enumerate(self.offsets):
+            try:
+                sets.append(tuple((float(r), float(l)) for r, l in group))
+            except (TypeError, ValueError):
+                raise ValueError(f"offsets[{k}]: expected a list of [r, l] pairs, got {group!r}") from None
+            if not sets[-1]:
+                raise ValueError(f"offsets[{k}]: expected a list of [r, l] pairs, got an empty list")
+        object.__setattr__(self, "offsets", tuple(sets))
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep runs.
+
+    Parameters
+    ----------
+    base : Scenario
+        Robots, reference motion, time grid and everything :class:`Draw` does
+        not draw.
+    trials : int
+        Number of random trials.
+    seed : int
+        Root of ``numpy.random.SeedSequence(seed).spawn(trials)``.
+    supervisors : tuple of str
+        Registered supervisor names; every trial runs under each.
+    draw : Draw
+        What is drawn per trial (default: follower starts in the annulus
+        10-40 m, any heading).
+    chunk : int
+        Trials per batched call (and per chunk file).
+
+    Raises
+    ------
+    ValueError
+        On a non-positive ``trials`` or ``chunk``, a negative ``seed``, an
+        unknown or repeated supervisor, or drawn values the base scenario
+        refuses: offset sets that do not fit its followers or break its rules
+        (``l > 0``), or gain ranges too large for its ``dt``.
+    """
+
+    base: Scenario
+    trials: int
+    seed: int
+    supervisors: tuple[str, ...] = ("vr-only", "baseline", "proposed")
+    draw: Draw = Draw()
+    chunk: int = 250
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "supervisors", tuple(self.supervisors))
+        for key, low in (("trials", 1), ("chunk", 1), ("seed", 0)):
+            x = getattr(self, key)
+            if isinstance(x, bool) or not isinstance(x, numbers.Integral) or x < low:
+                what = "a positive" if low else "a non-negative"
+                raise ValueError(f"{key}: expected {what} integer, got {x!r}")
+            object.__setattr__(self, key, int(x))
+        check_supervisors(self.supervisors)
+        _check_drawn_offsets(self.base, self.draw)
+        _check_drawn_gains(self.base, self.draw)
+
+    @property
+    def chunks(self) -> int:
+        """Number of chunks, ``ceil(trials / chunk)``."""
+        return -(-self.trials // self.chunk)
+
+    def chunk_trials(self, index: int) -> range:
+        """Trial numbers of chunk ``index``."""
+        return range(index * self.chunk, min((index + 1) * self.chunk, self.trials))
+
+    def fingerprint(self) -> str:
+        """A hash of everything that determines the rows (not of how they are computed)."""
+        text = repr((self.base, self.trials, self.seed, self.draw, self.chunk))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_supervisors(names: tuple[str, ...]) -> None:
+    """Refuse an empty list, an unregistered name or a repeated one (key ``supervisors``).
+
+    The one place sweep code says ``unknown supervisor``.
+
+    Raises
+    ------
+    ValueError
+        ``supervisors: MESSAGE``.
+    """
+    if not names:
+        raise ValueError("supervisors: expected at least one supervisor name")
+    known = supervisor_names()
+    for s in names:
+        if s not in known:
+            raise ValueError(f"supervisors: unknown supervisor {s!r}; expected one of {', '.join(known)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"supervisors: names repeat in {list(names)}")
+
+
+def _check_drawn_offsets(base: Scenario, draw: Draw) -> None:
+    """Each offset set must fit the base's followers and pass its rules (``draw.offsets[K]``)."""
+    n = len(base.followers)
+    for k, group in enumerate(draw.offsets):
+        if len(group) != n:
+            raise ValueError(
+                f"draw.offsets[{k}]: expected {n} [r, l] pairs (one per follower of {base.name!r}), "
+                f"got {len(group)}"
+            )
+        followers = tuple(replace(f, offset=o) for f, o in zip(base.followers, group, strict=True))
+        try:
+            replace(base, followers=followers)
+        except ScenarioError as err:
+            raise ValueError(f"draw.offsets[{k}]: {err.message}") from None
+
+
+def _check_drawn_gains(base: Scenario, draw: Draw) -> None:
+    """Each gain range must keep ``max gain x dt < 2`` (``draw.vr``, ``draw.ll``)."""
+    for key in ("vr", "ll"):
+        rng_ = getattr(draw, key)
+        if rng_ is not None and rng_[1] * base.sim.dt >= 2:
+            raise ValueError(
+                f"draw.{key}: expected max gain x dt < 2 (the loop diverges otherwise), "
+                f"got {rng_[1]:g} x {base.sim.dt:g}"
+            )
