@@ -1,8 +1,10 @@
 """What a sweep runs: :class:`Draw` (what is drawn per trial) and :class:`SweepSpec`.
 
-A spec is checked when it is made: each offset set by building the base
-scenario with it (the scenario's message, under ``draw.offsets[K]``), each
-gain range against ``max gain x dt < 2``.
+Every rule a drawn value must obey is the base scenario's own
+(:meth:`formation.scenario.Scenario.validate`): a spec is checked by building
+the base scenario with each offset set and with the extremes of each gain
+range, and the scenario's message is reported under the spec's key
+(``draw.offsets[K]``, ``draw.vr``, ``draw.ll``).
 """
 
 from __future__ import annotations
@@ -114,7 +116,8 @@ class SweepSpec:
         On a non-positive ``trials`` or ``chunk``, a negative ``seed``, an
         unknown or repeated supervisor, or drawn values the base scenario
         refuses: offset sets that do not fit its followers or break its rules
-        (``l > 0``), or gain ranges too large for its ``dt``.
+        (``l > 0``), gain ranges whose largest value breaks its rules
+        (``gain x dt < 2``).
     """
 
     base: Scenario
@@ -188,11 +191,29 @@ def _check_drawn_offsets(base: Scenario, draw: Draw) -> None:
 
 
 def _check_drawn_gains(base: Scenario, draw: Draw) -> None:
-    """Each gain range must keep ``max gain x dt < 2`` (``draw.vr``, ``draw.ll``)."""
+    """Each gain range must pass the base's rules at its extremes (``draw.vr``, ``draw.ll``).
+
+    The base scenario is built with the range's ``(min, max)`` as its gains;
+    the rules (gains > 0, ``gain x dt < 2``) are the scenario's alone, whose
+    message is said of the range (:func:`_range_message`).
+    """
     for key in ("vr", "ll"):
-        rng_ = getattr(draw, key)
-        if rng_ is not None and rng_[1] * base.sim.dt >= 2:
-            raise ValueError(
-                f"draw.{key}: expected max gain x dt < 2 (the loop diverges otherwise), "
-                f"got {rng_[1]:g} x {base.sim.dt:g}"
-            )
+        extremes = getattr(draw, key)
+        if extremes is None:
+            continue
+        try:
+            replace(base, gains=replace(base.gains, **{key: extremes}))
+        except ScenarioError as err:
+            raise ValueError(f"draw.{key}: {_range_message(key, err.message)}") from None
+
+
+def _range_message(key: str, message: str) -> str:
+    """The scenario's message on ``gains.KEY`` said of the drawn range ``draw.KEY``.
+
+    ``expected gain x dt < 2 (...), got K x DT = V; lower gains.vr or sim.dt``
+    becomes ``expected max gain x dt < 2 (...), got K x DT = V; lower the max
+    of draw.vr or dt`` (``K``: the range's max, the gain that breaks the rule).
+    """
+    return message.replace("expected gain x dt", "expected max gain x dt", 1).replace(
+        f"lower gains.{key} or sim.dt", f"lower the max of draw.{key} or dt"
+    )
