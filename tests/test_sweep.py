@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -15,12 +16,18 @@ import pytest
 import formation as fm
 from formation.sampling import trial_starts
 from formation.sweep import (
+    EXECUTORS,
     RESULT_COLUMNS,
+    Dask,
     Draw,
+    Executor,
+    InProcess,
+    Processes,
     SweepSpec,
     chunk_path,
     draw_starts,
     draw_trials,
+    get_executor,
     run_scenarios,
     run_sweep,
     trial_seeds,
@@ -112,6 +119,63 @@ def test_trial_draw_is_its_own(spec):
 def test_processes_equal_inprocess(reference, spec, tmp_path):
     df = run_sweep(spec, tmp_path, executor="processes", workers=2)
     pd.testing.assert_frame_equal(df, reference)
+
+
+def test_executor_objects_equal_inprocess(reference, spec, tmp_path):
+    """An Executor object gives the rows of its name; sweep.json records its name and workers."""
+    df = run_sweep(spec, tmp_path / "p", executor=Processes(workers=2))
+    pd.testing.assert_frame_equal(df, reference)
+    rec = json.loads((tmp_path / "p" / "sweep.json").read_text())
+    assert rec["executor"] == "processes" and rec["workers"] == 2
+    pd.testing.assert_frame_equal(run_sweep(spec, tmp_path / "i", executor=InProcess()), reference)
+
+
+def test_get_executor_maps_the_names():
+    assert isinstance(get_executor("inprocess"), InProcess)
+    ex = get_executor("processes", workers=3)
+    assert isinstance(ex, Processes) and ex.workers == 3
+    ex = get_executor("dask", workers=2, scheduler="tcp://127.0.0.1:1")
+    assert isinstance(ex, Dask) and (ex.workers, ex.scheduler) == (2, "tcp://127.0.0.1:1")
+    assert all(isinstance(get_executor(n), Executor) for n in EXECUTORS)
+    with pytest.raises(ValueError, match="executor: expected one of inprocess, processes, dask, got 'mpi'"):
+        get_executor("mpi")
+    with pytest.raises(ValueError, match="workers: expected a positive integer, got 0"):
+        Processes(workers=0)
+
+
+def test_executor_object_takes_no_workers(spec, tmp_path):
+    with pytest.raises(ValueError, match="workers: only with an executor name"):
+        run_sweep(spec, tmp_path, executor=Processes(workers=2), workers=2)
+    with pytest.raises(ValueError, match="scheduler: only with an executor name"):
+        run_sweep(spec, tmp_path, executor=Dask(), scheduler="tcp://127.0.0.1:1")
+    with pytest.raises(ValueError, match="executor: expected one of"):
+        run_sweep(spec, tmp_path, executor=3)
+    assert not tmp_path.joinpath("sweep.json").exists()
+
+
+@pytest.mark.skipif(multiprocessing.get_start_method() != "fork", reason="a patch reaches forked workers only")
+@pytest.mark.parametrize("how", ["raises", "dies"])
+def test_failed_chunk_in_a_worker_ends_the_run(spec, tmp_path, monkeypatch, how):
+    """A chunk that raises re-raises its error here; a worker that dies is BrokenProcessPool; no worker is left."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    import formation.sweep.executors as executors
+
+    real = executors.run_chunk
+
+    def bad(task):
+        if task.trials[0] == 5:
+            if how == "dies":
+                os._exit(7)
+            raise ZeroDivisionError("boom")
+        return real(task)
+
+    monkeypatch.setattr(executors, "run_chunk", bad)
+    before = set(multiprocessing.active_children())
+    with pytest.raises(ZeroDivisionError if how == "raises" else BrokenProcessPool):
+        run_sweep(spec, tmp_path, executor="processes", workers=2)
+    assert set(multiprocessing.active_children()) <= before  # the workers are ended, none left behind
+    assert not (tmp_path / "results.parquet").exists()
 
 
 def test_resume_recomputes_only_missing_chunk(reference, spec, tmp_path):
