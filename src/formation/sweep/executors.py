@@ -147,15 +147,13 @@ class Processes:
                 for w in busy:
                     if w.conn in ready or w.process.sentinel in ready:
                         result = w.receive()
-                        w.give(queue.popleft() if queue else None)
+                        w.give(queue.popleft() if queue else None)  # None: nothing left, the worker exits
                         yield result
-            for w in self._pool:  # all done: let the idle workers exit
-                w.give(None)
         finally:
             self.stop()
 
     def stop(self) -> None:
-        """End every worker (idle ones exit at once; busy ones are terminated) and drop the queue."""
+        """Drop the queued tasks and end every worker: busy ones are terminated, idle ones have exited."""
         pool, self._pool = self._pool, []
         for w in pool:
             if w.task is not None and w.process.is_alive():
