@@ -11,12 +11,9 @@ is the one function that detects them.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from formation.kinematics import Array, norm
-
-NDArrayBool = NDArray[np.bool_]
-NDArrayInt = NDArray[np.intp]
+from formation.kinematics import Array, BoolArray, IntArray, norm
 
 __all__ = ["collision_matrix", "crossings", "pair_indices", "pairwise_distances"]
 
@@ -39,7 +36,7 @@ def pairwise_distances(p: ArrayLike) -> Array:
     return norm(diff)
 
 
-def collision_matrix(p: ArrayLike, D: ArrayLike, d: ArrayLike) -> NDArrayBool:
+def collision_matrix(p: ArrayLike, D: ArrayLike, d: ArrayLike) -> BoolArray:
     """``rho_ij <= 2(D + d)`` for ``i != j`` (eq. 9); ``D``, ``d`` broadcast over ``...``."""
     rho = pairwise_distances(p)
     thr = 2.0 * (np.asarray(D, dtype=float) + np.asarray(d, dtype=float))
@@ -48,12 +45,12 @@ def collision_matrix(p: ArrayLike, D: ArrayLike, d: ArrayLike) -> NDArrayBool:
     return hit & ~np.eye(n, dtype=bool)
 
 
-def crossings(g_prev: ArrayLike, g_now: ArrayLike) -> NDArrayBool:
+def crossings(g_prev: ArrayLike, g_now: ArrayLike) -> BoolArray:
     """Where a guard went from positive (safe) to non-positive (triggered)."""
     return (np.asarray(g_prev) > 0) & (np.asarray(g_now) <= 0)
 
 
-def pair_indices(n: int) -> tuple[NDArrayInt, NDArrayInt]:
+def pair_indices(n: int) -> tuple[IntArray, IntArray]:
     """Index arrays ``(i, j)`` of all pairs ``i < j`` of ``n`` robots."""
     i, j = np.triu_indices(n, k=1)
     return i, j

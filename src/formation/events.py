@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from formation.collision import crossings
-from formation.kinematics import Array
+from formation.kinematics import Array, BoolArray, IntArray
 from formation.supervisor.base import Mode, ModeState, leader_label
 
 __all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "EventLog", "detect_events"]
@@ -48,7 +48,7 @@ class EventLog:
     y: list[float] = field(default_factory=list)
     other: list[int] = field(default_factory=list)
 
-    def extend(self, rows: dict[str, Array]) -> None:
+    def extend(self, rows: dict[str, Array | IntArray]) -> None:
         """Append the rows of a column dictionary (as made by :func:`detect_events`)."""
         for k, v in rows.items():
             getattr(self, k).extend(np.asarray(v).tolist())
@@ -56,7 +56,7 @@ class EventLog:
     def __len__(self) -> int:
         return len(self.t)
 
-    def counts(self, B: int) -> Array:
+    def counts(self, B: int) -> IntArray:
         """Number of events of each scenario of a batch of ``B``, shape (B,)."""
         return np.bincount(np.asarray(self.batch, dtype=np.int64), minlength=B)[:B].astype(np.int64)
 
@@ -100,7 +100,7 @@ def detect_events(
     old: ModeState,
     new: ModeState,
     modes: tuple[Mode, ...],
-) -> tuple[dict[str, Array], Array, Array]:
+) -> tuple[dict[str, Array | IntArray], Array, BoolArray]:
     """Events of one step, the new guard values and the switch mask.
 
     Collision guards are ``g_ij = rho_ij - 2(D + d)`` (eq. 8-9); an event is a

@@ -17,12 +17,22 @@ Equations refer to the paper (``docs/paper.md``):
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+#: A float array (poses, inputs, points, lengths, times): what most functions take and return.
 Array = NDArray[np.float64]
+#: A boolean array (masks, guards that fired).
+BoolArray = NDArray[np.bool_]
+#: An integer array of any width (mode codes, leader codes, robot and batch indices).
+IntArray = NDArray[np.integer[Any]]
 
 __all__ = [
+    "Array",
+    "BoolArray",
+    "IntArray",
     "front_point",
     "front_velocity",
     "heading",

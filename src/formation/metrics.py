@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from formation.collision import pairwise_distances
-from formation.kinematics import Array, norm, vrr_point
+from formation.kinematics import Array, BoolArray, IntArray, norm, vrr_point
 
 __all__ = ["FORMATION_TOL", "Tally", "formation_error", "summary"]
 
@@ -56,7 +56,7 @@ class Tally:
     max_ref_distance: Array
     last_out: Array
     final_error: Array
-    switches: Array
+    switches: IntArray
     path_length: Array
     effort: Array
 
@@ -93,7 +93,7 @@ class Tally:
         self.final_error = err
         return rho
 
-    def add_motion(self, u: Array, dt: float, switched: Array) -> None:
+    def add_motion(self, u: Array, dt: float, switched: BoolArray) -> None:
         """Fold in inputs ``u`` (B, N, 2) held for ``dt`` and the switch mask (B, N)."""
         self.path_length += np.abs(u[..., 0]) * dt
         self.effort += (u[..., 0] ** 2 + u[..., 1] ** 2) * dt

@@ -8,20 +8,16 @@ simulator advances all ``B x N`` robots with array operations.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from formation.dynamics import Dynamics, Unicycle
-from formation.kinematics import Array, heading, step
+from formation.kinematics import Array, IntArray, heading, step
 from formation.params import LLParams, SwitchParams
 
 __all__ = ["Plant"]
-
-_ARRAY_FIELDS = (
-    "q0", "offset", "u_ref", "D", "d", "delta", "v_max", "omega_max", "comm_range", "k_vr", "k_ll",
-)
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,29 +118,59 @@ class Plant:
                 raise ValueError("plants to stack must share l-l and switching parameters")
             if p.dynamics != first.dynamics:
                 raise ValueError("plants to stack must share the robot model")
-        arrays = {
-            k: np.concatenate([getattr(p, k) for p in plants], axis=0)
-            for k in _ARRAY_FIELDS
-        }
+
+        def cat(get: Callable[[Plant], Array]) -> Array:
+            return np.concatenate([get(p) for p in plants], axis=0)
+
         return Plant(
-            names=first.names, dt=first.dt, steps=first.steps, save_every=first.save_every,
-            ll=first.ll, switch=first.switch, dynamics=first.dynamics, **arrays,
+            names=first.names,
+            q0=cat(lambda p: p.q0),
+            offset=cat(lambda p: p.offset),
+            u_ref=cat(lambda p: p.u_ref),
+            D=cat(lambda p: p.D),
+            d=cat(lambda p: p.d),
+            delta=cat(lambda p: p.delta),
+            v_max=cat(lambda p: p.v_max),
+            omega_max=cat(lambda p: p.omega_max),
+            comm_range=cat(lambda p: p.comm_range),
+            k_vr=cat(lambda p: p.k_vr),
+            k_ll=cat(lambda p: p.k_ll),
+            dt=first.dt,
+            steps=first.steps,
+            save_every=first.save_every,
+            ll=first.ll,
+            switch=first.switch,
+            dynamics=first.dynamics,
+        )
+
+    def _map_arrays(self, f: Callable[[Array], Array]) -> Plant:
+        """A plant with ``f`` applied to every per-scenario array (batch axis first), the rest shared."""
+        return Plant(
+            names=self.names,
+            q0=f(self.q0),
+            offset=f(self.offset),
+            u_ref=f(self.u_ref),
+            D=f(self.D),
+            d=f(self.d),
+            delta=f(self.delta),
+            v_max=f(self.v_max),
+            omega_max=f(self.omega_max),
+            comm_range=f(self.comm_range),
+            k_vr=f(self.k_vr),
+            k_ll=f(self.k_ll),
+            dt=self.dt,
+            steps=self.steps,
+            save_every=self.save_every,
+            ll=self.ll,
+            switch=self.switch,
+            dynamics=self.dynamics,
         )
 
     def repeat(self, n: int) -> Plant:
         """Each scenario of the batch repeated ``n`` times (``B * n`` scenarios)."""
-        kw = {k: np.repeat(getattr(self, k), n, axis=0) for k in _ARRAY_FIELDS}
-        return replace(self, **kw)
+        return self._map_arrays(lambda x: np.repeat(x, n, axis=0))
 
-    def take(self, index: Array | slice | int) -> Plant:
-        """The sub-batch ``index`` (keeps the batch axis)."""
-        if isinstance(index, int):
-            index = slice(index, index + 1)
-        kw = {
-            k: getattr(self, k)[index]
-            for k in _ARRAY_FIELDS
-        }
-        return Plant(
-            names=self.names, dt=self.dt, steps=self.steps, save_every=self.save_every,
-            ll=self.ll, switch=self.switch, dynamics=self.dynamics, **kw,
-        )
+    def take(self, index: IntArray | slice | int) -> Plant:
+        """The sub-batch ``index``: integer indices, a slice or one index (keeps the batch axis)."""
+        sub = slice(index, index + 1) if isinstance(index, int) else index
+        return self._map_arrays(lambda x: x[sub])

@@ -15,7 +15,7 @@ import numpy as np
 
 from formation.dynamics import POSE_STATES, UNICYCLE_INPUTS
 from formation.events import EVENT_COLUMNS
-from formation.kinematics import Array, vrr_point
+from formation.kinematics import Array, IntArray, vrr_point
 from formation.metrics import formation_error
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode
 
@@ -82,7 +82,7 @@ class Run:
     t: Array
     q: Array
     u: Array
-    mode: Array
+    mode: IntArray
     modes: tuple[Mode, ...]
     events: list[dict[str, Any]] = field(default_factory=list)
     summary: dict[str, Any] = field(default_factory=dict)

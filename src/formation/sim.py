@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation.events import EventLog, detect_events
-from formation.kinematics import Array
+from formation.kinematics import Array, IntArray
 from formation.metrics import Tally, summary
 from formation.plant import Plant
 from formation.run import Run
@@ -94,15 +94,15 @@ class BatchResult:
     t: Array | None = None
     q: Array | None = None
     u: Array | None = None
-    mode: Array | None = None
+    mode: IntArray | None = None
 
 
 def _check_finite(t: float, x: Array, u: Array, state: ModeState, plant: Plant, modes: tuple[Mode, ...]) -> None:
     """Raise :class:`SimulationError` naming the first robot whose state or input is not finite."""
     if np.isfinite(x).all() and np.isfinite(u).all():  # the usual case: one pass over each array
         return
-    ok_q = np.isfinite(x).all(axis=-1)
-    ok_u = np.isfinite(u).all(axis=-1)
+    ok_q = np.asarray(np.isfinite(x).all(axis=-1))  # (B, N): an array, not the scalar of a 1-D ``all``
+    ok_u = np.asarray(np.isfinite(u).all(axis=-1))
     bad = ~(ok_q & ok_u)
     dyn = plant.dynamics
     b, i = (int(k[0]) for k in np.nonzero(bad))

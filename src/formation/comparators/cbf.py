@@ -48,7 +48,7 @@ from typing import ClassVar
 import numpy as np
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
-from formation.kinematics import Array
+from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
 from formation.supervisor.geometry import Geometry
@@ -138,7 +138,7 @@ class CBFParams:
 DEFAULT_CBF = CBFParams()
 
 
-def _pairs(N: int) -> tuple[Array, Array]:
+def _pairs(N: int) -> tuple[IntArray, IntArray]:
     i, j = np.triu_indices(N, k=1)
     return i, j
 
@@ -197,12 +197,12 @@ class QPInfo:
     ``converged``: per scenario, the KKT conditions hold to ``tol``.
     """
 
-    active: Array
+    active: BoolArray
     iterations: int
-    converged: Array = field(repr=False)
+    converged: BoolArray = field(repr=False)
 
 
-def _nnqp(G: Array, c: Array, max_iter: int, tol: float) -> tuple[Array, Array, int]:
+def _nnqp(G: Array, c: Array, max_iter: int, tol: float) -> tuple[Array, BoolArray, int]:
     """``min 1/2 lam' G lam - c' lam`` over ``lam >= 0``, batched (Lawson-Hanson).
 
     ``G`` (n, M, M) is positive semidefinite (``A A'``), ``c`` (n, M). The
@@ -253,7 +253,7 @@ def _nnqp(G: Array, c: Array, max_iter: int, tol: float) -> tuple[Array, Array, 
     return lam, done, it
 
 
-def _feasible(w: Array, A: Array, b: Array, bound: Array, tol: float) -> Array:
+def _feasible(w: Array, A: Array, b: Array, bound: Array, tol: float) -> BoolArray:
     """``A w >= b`` and ``|w| <= bound`` to ``tol`` (relative to the data), per scenario."""
     scale = 1.0 + np.maximum(np.max(np.abs(b), axis=1), bound)
     gap = np.max(b - np.einsum("bmv,bv->bm", A, w), axis=1)
@@ -261,7 +261,7 @@ def _feasible(w: Array, A: Array, b: Array, bound: Array, tol: float) -> Array:
     return np.isfinite(w).all(axis=1) & (gap <= tol * scale) & (over <= tol * scale)
 
 
-def _active_set(w0: Array, A: Array, b: Array, max_iter: int, tol: float):
+def _active_set(w0: Array, A: Array, b: Array, max_iter: int, tol: float) -> tuple[Array, BoolArray, int]:
     """Batched active-set solve of ``min |w - w0|^2`` s.t. ``A w >= b``: (w, converged, iterations)."""
     c = b - np.einsum("bmv,bv->bm", A, w0)
     G = np.einsum("nmv,nkv->nmk", A, A)

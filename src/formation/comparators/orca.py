@@ -43,12 +43,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Literal, overload
 
 import numpy as np
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
-from formation.kinematics import Array
+from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
 from formation.supervisor.geometry import Geometry
@@ -215,7 +215,9 @@ def orca_lines(
 # -- RVO2's incremental linear programs, batched over problems -------------------
 
 
-def _lp1(pt: Array, dr: Array, valid: Array, i: int, radius: Array, opt: Array, direction_opt: bool):
+def _lp1(
+    pt: Array, dr: Array, valid: BoolArray, i: int, radius: Array, opt: Array, direction_opt: bool
+) -> tuple[BoolArray, Array]:
     """``linearProgram1`` on line ``i`` of every problem: (ok, result)."""
     pi, di = pt[:, i], dr[:, i]
     dotp = _dot(pi, di)
@@ -243,7 +245,9 @@ def _lp1(pt: Array, dr: Array, valid: Array, i: int, radius: Array, opt: Array, 
     return ok, pi + np.nan_to_num(t)[:, None] * di
 
 
-def _lp2(pt: Array, dr: Array, valid: Array, radius: Array, opt: Array, direction_opt: bool):
+def _lp2(
+    pt: Array, dr: Array, valid: BoolArray, radius: Array, opt: Array, direction_opt: bool
+) -> tuple[Array, IntArray]:
     """``linearProgram2``: (result, index of the first failing line or -1)."""
     P, K = valid.shape
     if direction_opt:
@@ -266,7 +270,7 @@ def _lp2(pt: Array, dr: Array, valid: Array, radius: Array, opt: Array, directio
     return result, fail
 
 
-def _lp3(pt: Array, dr: Array, valid: Array, begin: Array, radius: Array, result: Array) -> Array:
+def _lp3(pt: Array, dr: Array, valid: BoolArray, begin: IntArray, radius: Array, result: Array) -> Array:
     """``linearProgram3`` (no obstacle lines): least-penetrating velocity."""
     P, K = valid.shape
     distance = np.zeros(P)
@@ -295,6 +299,40 @@ def _lp3(pt: Array, dr: Array, valid: Array, begin: Array, radius: Array, result
     return result
 
 
+@overload
+def orca_velocities(
+    pos: Array,
+    vel: Array,
+    pref: Array,
+    radius: Array,
+    max_speed: Array,
+    *,
+    tau: float,
+    dt: float,
+    neighbor_dist: float = ...,
+    max_neighbors: int | None = ...,
+    ref_responsibility: float = ...,
+    return_infeasible: Literal[False] = ...,
+) -> Array: ...
+
+
+@overload
+def orca_velocities(
+    pos: Array,
+    vel: Array,
+    pref: Array,
+    radius: Array,
+    max_speed: Array,
+    *,
+    tau: float,
+    dt: float,
+    neighbor_dist: float = ...,
+    max_neighbors: int | None = ...,
+    ref_responsibility: float = ...,
+    return_infeasible: Literal[True],
+) -> tuple[Array, BoolArray]: ...
+
+
 def orca_velocities(
     pos: Array,
     vel: Array,
@@ -308,7 +346,7 @@ def orca_velocities(
     max_neighbors: int | None = None,
     ref_responsibility: float = 0.5,
     return_infeasible: bool = False,
-) -> Array | tuple[Array, Array]:
+) -> Array | tuple[Array, BoolArray]:
     """New velocities of the followers, RVO2's ``computeNewVelocity`` batched.
 
     Parameters
@@ -429,11 +467,16 @@ class ORCA:
         max_speed = np.where(np.isfinite(vmax), vmax, np.maximum(prm.max_speed, speed))
         max_speed[:, 0] = np.maximum(speed[:, 0], 1e-9)  # the reference keeps its velocity
         radius = prm.agent_radius(plant.D, plant.d)
-        kw = {"tau": prm.time_horizon, "dt": plant.dt, "neighbor_dist": prm.neighbor_dist,
-              "max_neighbors": prm.max_neighbors}
         if prm.solver == "numpy":
-            return orca_velocities(pos, vel, pref, radius, max_speed, ref_responsibility=prm.ref_responsibility, **kw)
-        return orca_velocities_pyrvo(pos, vel, pref, radius, max_speed, **kw)
+            return orca_velocities(
+                pos, vel, pref, radius, max_speed, tau=prm.time_horizon, dt=plant.dt,
+                neighbor_dist=prm.neighbor_dist, max_neighbors=prm.max_neighbors,
+                ref_responsibility=prm.ref_responsibility,
+            )
+        return orca_velocities_pyrvo(
+            pos, vel, pref, radius, max_speed, tau=prm.time_horizon, dt=plant.dt,
+            neighbor_dist=prm.neighbor_dist, max_neighbors=prm.max_neighbors,
+        )
 
     def step(self, t: float, g: Geometry, state: ModeState, plant: Plant) -> tuple[Array, ModeState]:
         """ORCA inputs (the simulator applies the actuator limits); the state never changes."""

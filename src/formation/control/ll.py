@@ -143,8 +143,8 @@ def ll_control(
     pf = front_point(q, D, e=e)
     l1, n1 = _unit_towards(pf, np.asarray(p1, dtype=float), e, params.min_length)
     l2, n2 = _unit_towards(pf, np.asarray(p2, dtype=float), e, params.min_length)
-    b1 = gain[..., 0] * (np.asarray(l1d, dtype=float) - l1) + np.sum(n1 * pdot1, axis=-1)
-    b2 = gain[..., 1] * (np.asarray(l2d, dtype=float) - l2) + np.sum(n2 * pdot2, axis=-1)
+    b1 = gain[..., 0] * (np.asarray(l1d, dtype=float) - l1) + np.sum(n1 * np.asarray(pdot1, dtype=float), axis=-1)
+    b2 = gain[..., 1] * (np.asarray(l2d, dtype=float) - l2) + np.sum(n2 * np.asarray(pdot2, dtype=float), axis=-1)
     # Row k of M is (cos g_k, sin g_k) = (n_k . e, n_k . e_perp).
     c1, s1 = np.sum(n1 * e, axis=-1), np.sum(n1 * en, axis=-1)
     c2, s2 = np.sum(n2 * e, axis=-1), np.sum(n2 * en, axis=-1)

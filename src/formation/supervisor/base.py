@@ -29,7 +29,7 @@ from typing import Any, ClassVar, Protocol, TypeVar
 import numpy as np
 
 from formation.dynamics import UNICYCLE_INPUTS
-from formation.kinematics import Array
+from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.supervisor.geometry import Geometry
 
@@ -117,10 +117,10 @@ class ModeState:
     and override :meth:`details` when their switches have leaders.
     """
 
-    mode: Array
+    mode: IntArray
 
     @classmethod
-    def initial_modes(cls, plant: Plant) -> Array:
+    def initial_modes(cls, plant: Plant) -> IntArray:
         """Mode codes at the start: ``VR`` for the followers, ``REF`` for the reference."""
         mode = np.full((plant.B, plant.N), VR, dtype=np.int64)
         mode[:, 0] = REF
@@ -131,7 +131,7 @@ class ModeState:
         """Every follower in mode ``VR``."""
         return cls(mode=cls.initial_modes(plant))
 
-    def details(self, b: Array, i: Array) -> tuple[Array, Array, Array, Array, Array]:
+    def details(self, b: IntArray, i: IntArray) -> tuple[IntArray, IntArray, Array, Array, IntArray]:
         """``(leader1, leader2, l1d, l2d, other)`` of robots ``(b, i)`` for the event log.
 
         Leaders are codes (:func:`leader_label`), ``l1d``/``l2d`` target lengths,
@@ -145,14 +145,14 @@ class ModeState:
 St = TypeVar("St", bound=ModeState)
 
 
-def take_state(state: St, index: Array) -> St:
+def take_state(state: St, index: IntArray) -> St:
     """The state of the scenarios ``index`` (an integer array over the batch axis)."""
     return type(state)(**{f.name: getattr(state, f.name)[index] for f in fields(state)})
 
 
-def merge_state(state: St, index: Array, sub: St) -> St:
+def merge_state(state: St, index: IntArray, sub: St) -> St:
     """A copy of ``state`` with the scenarios ``index`` replaced by ``sub`` (as from :func:`take_state`)."""
-    out = {}
+    out: dict[str, Any] = {}
     for f in fields(state):
         x = getattr(state, f.name).copy()
         x[index] = getattr(sub, f.name)
@@ -191,13 +191,13 @@ class Supervisor(Protocol):
 
 
 def decide_where_busy(
-    busy: Array,
+    busy: BoolArray,
     decide: Callable[..., tuple[Array, St]],
     t: float,
     g: Geometry,
     state: St,
     plant: Plant,
-    *extra: Array,
+    *extra: Array | BoolArray | IntArray,
 ) -> tuple[Array, St]:
     """Run ``decide(t, g, state, plant, *extra)`` only for the scenarios where ``busy`` (B,).
 

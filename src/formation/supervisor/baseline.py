@@ -24,7 +24,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from formation.kinematics import Array, front_point, norm, rot90
+from formation.kinematics import Array, BoolArray, IntArray, front_point, norm, rot90
 from formation.plant import Plant
 from formation.supervisor.base import MODE_REF, MODE_VR, NO_LEADER, VR, Mode, decide_where_busy, register
 from formation.supervisor.geometry import Geometry, pair_values
@@ -128,7 +128,7 @@ class Baseline:
         return decide_where_busy(busy, self.decide, t, g, state, plant, any_f, j)
 
     def decide(
-        self, t: float, g: Geometry, state: LLState, plant: Plant, any_f: Array, j: Array
+        self, t: float, g: Geometry, state: LLState, plant: Plant, any_f: BoolArray, j: IntArray
     ) -> tuple[Array, LLState]:
         """The decision and inputs of :meth:`step`; ``any_f``, ``j`` from ``g.conflicts()``."""
         sw = plant.switch

@@ -8,13 +8,16 @@ metrics. The helpers below index batched arrays by per-robot codes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from formation.collision import pairwise_distances
 from formation.control.vr import vr_tracking
-from formation.kinematics import Array, norm, vrr_point, vrr_velocity
+from formation.kinematics import Array, BoolArray, IntArray, norm, vrr_point, vrr_velocity
 from formation.plant import Plant
 
 __all__ = ["Geometry", "gather", "pair_values", "select"]
@@ -87,11 +90,11 @@ class Geometry:
             en=en,
         )
 
-    def take(self, index: Array) -> Geometry:
+    def take(self, index: IntArray) -> Geometry:
         """The geometry of the scenarios ``index`` (an integer array over the batch axis)."""
         return Geometry(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
-    def conflicts(self) -> tuple[Array, Array, Array]:
+    def conflicts(self) -> tuple[BoolArray, BoolArray, IntArray]:
         """Collisions each follower must react to (eq. 9).
 
         Returns
@@ -111,10 +114,10 @@ class Geometry:
         with_ref[:, 0] = False
         masked = np.where(hit, self.rho, np.inf)
         nearest = np.argmin(masked, axis=-1)
-        any_follower = hit.any(axis=-1)
+        any_follower = np.asarray(hit.any(axis=-1))  # (B, N): an array, not the scalar of a 1-D ``any``
         return with_ref, any_follower, np.where(any_follower, nearest, -1)
 
-    def opening_speed(self, u: Array, other: Array) -> Array:
+    def opening_speed(self, u: Array, other: IntArray) -> Array:
         """``d rho_i,other / dt`` if each robot ``i`` applied input ``u[:, i]``, shape (B, N).
 
         The other robot moves with its current velocity. Positive: moving apart.
@@ -126,7 +129,7 @@ class Geometry:
         return np.asarray(np.sum(n * (vel_i - gather(self.vel, other)), axis=-1))
 
 
-def gather(x: Array, index: Array) -> Array:
+def gather(x: Array, index: IntArray) -> Array:
     """``x[b, index[b, i]]`` for ``x`` of shape (B, N, ...) and ``index`` (B, N).
 
     Negative indices (no robot) read row 0; callers mask those entries.
@@ -136,15 +139,19 @@ def gather(x: Array, index: Array) -> Array:
     return np.take(x.reshape(B * x.shape[1], *x.shape[2:]), flat, axis=0).reshape(B, N, *x.shape[2:])
 
 
-def select(conditions: list[Array], choices: list, default) -> Array:  # type: ignore[type-arg]
-    """``np.select`` for a few conditions, without its broadcasting overhead (first match wins)."""
+def select(conditions: Sequence[BoolArray], choices: Sequence[ArrayLike], default: ArrayLike) -> NDArray[Any]:
+    """``np.select`` for a few conditions, without its broadcasting overhead (first match wins).
+
+    The result has the dtype ``np.where`` gives the choices and the default
+    (mode codes, masks or lengths).
+    """
     out = np.where(conditions[-1], choices[-1], default)
     for cond, choice in zip(conditions[-2::-1], choices[-2::-1], strict=True):
         out = np.where(cond, choice, out)
     return out
 
 
-def pair_values(m: Array, index: Array) -> Array:
+def pair_values(m: Array, index: IntArray) -> Array:
     """``m[b, i, index[b, i]]`` for a pair matrix ``m`` (B, N, N), e.g. distances."""
     B, N = index.shape
     return m[np.arange(B)[:, None], np.arange(N)[None, :], np.maximum(index, 0)]

@@ -48,7 +48,7 @@ from typing import ClassVar
 import numpy as np
 
 from formation.control.ll import ll_lengths
-from formation.kinematics import Array, norm, rot90, side_of_line
+from formation.kinematics import Array, BoolArray, IntArray, norm, rot90, side_of_line
 from formation.plant import Plant
 from formation.supervisor.base import (
     MODE_REF,
@@ -102,7 +102,7 @@ class Proposed:
         """All followers start under VR tracking."""
         return LLState.initial(plant)
 
-    def _px(self, g: Geometry, other: Array, side: Array, plant: Plant) -> tuple[Array, Array]:
+    def _px(self, g: Geometry, other: IntArray, side: Array, plant: Plant) -> tuple[Array, Array]:
         """P_x of case 3 and its velocity (zeros where no robot is in case 3)."""
         if not side.any():
             zero = np.zeros_like(g.p)
@@ -122,7 +122,7 @@ class Proposed:
         (:func:`~formation.supervisor.base.decide_where_busy`).
         """
         with_ref, any_f, j = g.conflicts()
-        busy = ((state.mode >= CASE1) | with_ref | any_f).any(axis=1)
+        busy = np.asarray(((state.mode >= CASE1) | with_ref | any_f).any(axis=1))  # (B,)
         return decide_where_busy(busy, self.decide, t, g, state, plant, with_ref, any_f, j)
 
     def decide(
@@ -131,9 +131,9 @@ class Proposed:
         g: Geometry,
         state: LLState,
         plant: Plant,
-        with_ref: Array,
-        any_f: Array,
-        j: Array,
+        with_ref: BoolArray,
+        any_f: BoolArray,
+        j: IntArray,
     ) -> tuple[Array, LLState]:
         """The decision and commands of :meth:`step`; ``with_ref, any_f, j`` are ``g.conflicts()``."""
         sw = plant.switch

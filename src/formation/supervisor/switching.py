@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation.control.ll import ll_control
-from formation.kinematics import Array
+from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.supervisor.base import NO_LEADER, PX_LEADER, VRR_LEADER, ModeState
 from formation.supervisor.geometry import Geometry, gather
@@ -41,9 +41,9 @@ class LLState(ModeState):
         Target lengths of the l-l law in force (``nan`` under VR tracking).
     """
 
-    leader1: Array
-    leader2: Array
-    other: Array
+    leader1: IntArray
+    leader2: IntArray
+    other: IntArray
     side: Array
     t_switch: Array
     l1d: Array
@@ -64,7 +64,7 @@ class LLState(ModeState):
             l2d=np.full((B, N), np.nan),
         )
 
-    def details(self, b: Array, i: Array) -> tuple[Array, Array, Array, Array, Array]:
+    def details(self, b: IntArray, i: IntArray) -> tuple[IntArray, IntArray, Array, Array, IntArray]:
         """Leaders, target lengths and the other robot of robots ``(b, i)``."""
         return self.leader1[b, i], self.leader2[b, i], self.l1d[b, i], self.l2d[b, i], self.other[b, i]
 
@@ -86,7 +86,7 @@ def commands(
     g: Geometry,
     state: LLState,
     plant: Plant,
-    ll_rows: Array,
+    ll_rows: BoolArray,
     p1: Array,
     v1: Array,
     p2: Array,
@@ -124,7 +124,7 @@ def leader_points(
 ) -> tuple[Array, Array, Array, Array]:
     """Positions and velocities of each robot's two leaders from the leader codes."""
 
-    def resolve(code: Array) -> tuple[Array, Array]:
+    def resolve(code: IntArray) -> tuple[Array, Array]:
         p = gather(g.p, code)
         v = gather(g.vel, code)
         is_vrr = (code == VRR_LEADER)[..., None]
