@@ -18,7 +18,7 @@ import threading
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import click
 import numpy as np
@@ -274,19 +274,23 @@ def sweep(
         raise BadInputError(f"--{'trials' if trials is not None else 'seed'}: only with a sweep spec")
     if spec_mode:
         sp = load_sweep_spec(paths[0])
-        changes = {k: v for k, v in (("supervisors", sups), ("trials", trials), ("seed", seed)) if v is not None}
         try:
-            sp = replace(sp, **changes)
+            sp = replace(
+                sp,
+                supervisors=sp.supervisors if sups is None else sups,
+                trials=sp.trials if trials is None else trials,
+                seed=sp.seed if seed is None else seed,
+            )
         except ValueError as err:
             raise BadInputError(f"--{err}") from None
         total = sp.trials * len(sp.supervisors)
     else:
         files = scenario_paths(paths)
         scenarios = [load_scenario(str(f)) for f in files]
-        sups = sups or ("vr-only", "baseline", "proposed")
-        total = len(scenarios) * len(sups)
+        run_sups = sups or ("vr-only", "baseline", "proposed")
+        total = len(scenarios) * len(run_sups)
     target = out if out is not None else Path("out") / f"sweep-{paths[0].stem or 'scenarios'}"
-    bar = contextlib.nullcontext(None)
+    bar: contextlib.AbstractContextManager[Any] = contextlib.nullcontext(None)
     if progress:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
@@ -301,13 +305,13 @@ def sweep(
             if pb is not None:
                 pb.update(task, completed=done)
 
-        opts = {"executor": executor, "workers": workers, "resume": resume, "progress": report,
-                "scheduler": scheduler}
         try:
             if spec_mode:
-                df = run_sweep(sp, target, **opts)
+                df = run_sweep(sp, target, executor=executor, workers=workers, resume=resume, progress=report,
+                               scheduler=scheduler)
             else:
-                df = run_scenarios(scenarios, sups, target, **opts)
+                df = run_scenarios(scenarios, run_sups, target, executor=executor, workers=workers, resume=resume,
+                                   progress=report, scheduler=scheduler)
         except ValueError as err:
             raise BadInputError(f"{target}: {err}") from None
     for line in summarize(df):

@@ -538,6 +538,10 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
     }
     paths = []
     for name, data in files.items():
-        write_file_atomic(target / name, lambda tmp, data=data: Path(tmp).write_bytes(data))
+
+        def write(tmp: str, data: bytes = data) -> None:
+            Path(tmp).write_bytes(data)
+
+        write_file_atomic(target / name, write)
         paths.append(target / name)
     return paths
