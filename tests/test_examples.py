@@ -15,7 +15,6 @@ from typing import Any
 import pytest
 
 import formation as fm
-from formation.metrics import summary
 from formation.sim import simulate_batch
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
@@ -50,11 +49,8 @@ def runs(scenarios: dict[str, fm.Scenario]) -> dict[tuple[str, str], Run]:
             br = simulate_batch(plant, sup)
             for b, stem in enumerate(stems):
                 sc = scenarios[stem]
-                summ = summary(
-                    br.tally, b, plant.names,
-                    scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration,
-                    dt=sc.sim.dt, D=sc.robot.D, comm_range=sc.robot.comm_range,
-                    events=br.events.count(b),
+                summ = br.metrics.summary(
+                    b, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=sc.sim.dt
                 )
                 out[stem, sup] = {"summary": summ, "events": br.events.rows(b, plant.names, br.modes)}
     return out

@@ -1,8 +1,9 @@
 """Run metrics, accumulated at every step (not only at saved samples).
 
 :class:`Tally` is updated by the simulator after each step for the whole
-batch at once; :func:`summary` turns one scenario's tally into the
-``summary.json`` dictionary of the contract.
+batch at once; :class:`Metrics` derives every metric of the batch from it
+once, and both ``summary.json`` (:meth:`Metrics.summary`) and a sweep's rows
+(:meth:`Metrics.columns`) read them.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from formation.collision import pairwise_distances
 from formation.kinematics import Array, BoolArray, IntArray, norm, vrr_point
 
-__all__ = ["FORMATION_TOL", "Tally", "formation_error", "summary"]
+__all__ = ["FORMATION_TOL", "Metrics", "Tally", "formation_error", "wilson"]
 
 #: A follower is "in formation" when it is within this distance of its place [m].
 FORMATION_TOL = 0.5
@@ -111,54 +112,123 @@ def _num(x: float) -> float | None:
     return None if math.isnan(x) else round(x, 9)
 
 
-def summary(
-    tally: Tally,
-    b: int,
-    names: tuple[str, ...],
-    *,
-    scenario: str,
-    supervisor: str,
-    duration: float,
-    dt: float,
-    D: float,
-    comm_range: float,
-    events: int,
-) -> dict[str, Any]:
-    """The ``summary.json`` dictionary of scenario ``b`` of the batch (see the contract)."""
-    N = len(names)
-    min_d: dict[str, float | None] = {}
-    t_min: dict[str, float | None] = {}
-    for i in range(N):
-        for j in range(i + 1, N):
+@dataclass(frozen=True, eq=False)
+class Metrics:
+    """The metrics of every scenario of a batch, computed once from its :class:`Tally`.
+
+    ``summary.json`` (:meth:`summary`) and the rows of a sweep
+    (:meth:`columns`) are both read from here.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Robot names, reference first.
+    tally : Tally
+        The running aggregates (pairwise minima, errors, switches, path, effort).
+    pair_min : (B,) smallest control-point distance over all pairs and steps
+    pair_best : (B,) int, index of that pair in ``pairs``
+    pairs : list of (i, j)
+        The pairs ``i < j`` in order.
+    contact : (B,) bool, ``pair_min < 2D``
+    reached : (B,) bool, every follower ends within :data:`FORMATION_TOL` of its place
+    time_to_formation : (B, N) first time after which each robot stays in place (NaN if never)
+    latest_time_to_formation : (B,) the latest follower's (NaN if not reached)
+    events : (B,) int, events of each scenario
+    comm_range : (B,) the scenario's ``comm_range``
+    """
+
+    names: tuple[str, ...]
+    tally: Tally
+    pair_min: Array
+    pair_best: IntArray
+    pairs: list[tuple[int, int]]
+    contact: BoolArray
+    reached: BoolArray
+    time_to_formation: Array
+    latest_time_to_formation: Array
+    events: IntArray
+    comm_range: Array
+
+    @staticmethod
+    def of(
+        tally: Tally, names: tuple[str, ...], *, D: Array, dt: float, events: IntArray, comm_range: Array
+    ) -> Metrics:
+        """Metrics of a batch from its tally; ``D``, ``comm_range`` (B,) and ``events`` (B,) per scenario."""
+        B, N = tally.final_error.shape
+        iu, ju = np.triu_indices(N, 1)
+        pair_d = tally.min_distance[:, iu, ju]  # (B, P)
+        best = np.argmin(pair_d, axis=1) if N > 1 else np.zeros(B, dtype=np.int64)
+        pair_min = pair_d[np.arange(B), best] if N > 1 else np.full(B, np.inf)
+        reached = np.all(tally.final_error[:, 1:] < FORMATION_TOL, axis=1)
+        ttf = tally.time_to_formation(dt)
+        latest = np.full(B, np.nan)
+        if N > 1:
+            latest[reached] = np.max(ttf[reached, 1:], axis=1)
+        return Metrics(
+            names=tuple(names), tally=tally, pair_min=pair_min, pair_best=best,
+            pairs=[(int(i), int(j)) for i, j in zip(iu, ju, strict=True)],
+            contact=np.asarray(pair_min < 2.0 * np.asarray(D)), reached=reached, time_to_formation=ttf,
+            latest_time_to_formation=latest, events=np.asarray(events, dtype=np.int64),
+            comm_range=np.asarray(comm_range, dtype=float),
+        )
+
+    def pair_name(self, k: int) -> str:
+        """``"A-B"`` for pair ``k``."""
+        i, j = self.pairs[k]
+        return f"{self.names[i]}-{self.names[j]}"
+
+    def columns(self) -> dict[str, Any]:
+        """Per-scenario columns of a sweep's rows (see :data:`formation.sweep.RESULT_COLUMNS`)."""
+        t = self.tally
+        pair_names = np.array([self.pair_name(k) for k in range(len(self.pairs))], dtype=object)
+        return {
+            "contact": self.contact,
+            "min_distance": self.pair_min,
+            "min_distance_pair": pair_names[self.pair_best] if len(self.pairs) else np.full(len(self.contact), ""),
+            "reached": self.reached,
+            "time_to_formation": self.latest_time_to_formation,
+            "switches": t.switches.sum(axis=1).astype(np.int64),
+            "formation_error_final_max": t.final_error[:, 1:].max(axis=1, initial=0.0),
+            "path_length": t.path_length[:, 1:].sum(axis=1),
+            "control_effort": t.effort[:, 1:].sum(axis=1),
+            "events": self.events,
+        }
+
+    def summary(self, b: int, *, scenario: str, supervisor: str, duration: float, dt: float) -> dict[str, Any]:
+        """The ``summary.json`` dictionary of scenario ``b`` (see the contract and ``docs/outputs.md``)."""
+        t, names = self.tally, self.names
+        min_d: dict[str, float | None] = {}
+        t_min: dict[str, float | None] = {}
+        for i, j in self.pairs:
             key = f"{names[i]}-{names[j]}"
-            min_d[key] = _num(tally.min_distance[b, i, j])
-            t_min[key] = _num(tally.t_min_distance[b, i, j])
-    md = tally.min_distance[b][np.triu_indices(N, 1)]
-    ttf = tally.time_to_formation(dt)[b]
-    fol = names[1:]
-    max_ref = tally.max_ref_distance[b]
-    return {
-        "scenario": scenario,
-        "supervisor": supervisor,
-        "duration": duration,
-        "dt": dt,
-        "robots": list(names),
-        "min_distance": min_d,
-        "min_distance_time": t_min,
-        "min_distance_overall": _num(md.min()),
-        "contact": bool(md.min() < 2.0 * D),
-        "switches": int(tally.switches[b].sum()),
-        "switches_per_robot": {n: int(tally.switches[b, i + 1]) for i, n in enumerate(fol)},
-        "formation_error_final": {n: _num(tally.final_error[b, i + 1]) for i, n in enumerate(fol)},
-        "time_to_formation": {n: _num(ttf[i + 1]) for i, n in enumerate(fol)},
-        "reached": bool(np.all(tally.final_error[b, 1:] < FORMATION_TOL)),
-        "max_distance_to_reference": {n: _num(max_ref[i + 1]) for i, n in enumerate(fol)},
-        "comm_range": None if math.isinf(comm_range) else comm_range,
-        "comm_range_kept": bool(np.all(max_ref[1:] <= comm_range)),
-        "path_length": {n: _num(tally.path_length[b, i + 1]) for i, n in enumerate(fol)},
-        "control_effort": {n: _num(tally.effort[b, i + 1]) for i, n in enumerate(fol)},
-        "events": int(events),
-    }
+            min_d[key] = _num(t.min_distance[b, i, j])
+            t_min[key] = _num(t.t_min_distance[b, i, j])
+        ttf = self.time_to_formation[b]
+        fol = names[1:]
+        max_ref = t.max_ref_distance[b]
+        comm_range = float(self.comm_range[b])
+        return {
+            "scenario": scenario,
+            "supervisor": supervisor,
+            "duration": duration,
+            "dt": dt,
+            "robots": list(names),
+            "min_distance": min_d,
+            "min_distance_time": t_min,
+            "min_distance_overall": _num(self.pair_min[b]),
+            "contact": bool(self.contact[b]),
+            "switches": int(t.switches[b].sum()),
+            "switches_per_robot": {n: int(t.switches[b, i + 1]) for i, n in enumerate(fol)},
+            "formation_error_final": {n: _num(t.final_error[b, i + 1]) for i, n in enumerate(fol)},
+            "time_to_formation": {n: _num(ttf[i + 1]) for i, n in enumerate(fol)},
+            "reached": bool(self.reached[b]),
+            "max_distance_to_reference": {n: _num(max_ref[i + 1]) for i, n in enumerate(fol)},
+            "comm_range": None if math.isinf(comm_range) else comm_range,
+            "comm_range_kept": bool(np.all(max_ref[1:] <= comm_range)),
+            "path_length": {n: _num(t.path_length[b, i + 1]) for i, n in enumerate(fol)},
+            "control_effort": {n: _num(t.effort[b, i + 1]) for i, n in enumerate(fol)},
+            "events": int(self.events[b]),
+        }
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -15,13 +15,14 @@ Events (collision detections and switches) come from
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from formation.events import EventLog, detect_events
 from formation.kinematics import Array, IntArray
-from formation.metrics import Tally, summary
+from formation.metrics import Metrics, Tally
 from formation.plant import Plant
 from formation.run import Run
 from formation.scenario import Scenario
@@ -95,6 +96,14 @@ class BatchResult:
     q: Array | None = None
     u: Array | None = None
     mode: IntArray | None = None
+
+    @functools.cached_property
+    def metrics(self) -> Metrics:
+        """Every metric of every scenario of the batch (:class:`formation.metrics.Metrics`), computed once."""
+        p = self.plant
+        return Metrics.of(
+            self.tally, p.names, D=p.D, dt=p.dt, events=self.events.counts(p.B), comm_range=p.comm_range
+        )
 
 
 def _check_finite(t: float, x: Array, u: Array, state: ModeState, plant: Plant, modes: tuple[Mode, ...]) -> None:
@@ -224,11 +233,7 @@ def simulate(
     br = simulate_batch(plant, sup, record=True)
     names = sc.names
     assert br.t is not None and br.q is not None and br.u is not None and br.mode is not None
-    summ = summary(
-        br.tally, 0, names,
-        scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=sc.sim.dt,
-        D=sc.robot.D, comm_range=sc.robot.comm_range, events=len(br.events),
-    )
+    summ = br.metrics.summary(0, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=sc.sim.dt)
     return Run(
         names=names, t=br.t, q=br.q[:, 0], u=br.u[:, 0], mode=br.mode[:, 0], modes=br.modes,
         events=br.events.rows(0, names, br.modes), summary=summ, supervisor=br.supervisor, scenario=sc,

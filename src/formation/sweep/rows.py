@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from formation.metrics import FORMATION_TOL
 from formation.plant import Plant
 from formation.sim import BatchResult, SimulationError, simulate_batch
 from formation.sweep.draws import draw_columns
@@ -74,19 +73,8 @@ def batch_rows(
     """
     import pandas as pd
 
-    plant, tally = br.plant, br.tally
-    B, N, names = plant.B, plant.N, plant.names
-    iu, ju = np.triu_indices(N, 1)
-    pair_d = tally.min_distance[:, iu, ju]  # (B, P)
-    best = np.argmin(pair_d, axis=1)
-    min_d = pair_d[np.arange(B), best]
-    pair_names = np.array([f"{names[i]}-{names[j]}" for i, j in zip(iu, ju, strict=True)], dtype=object)
-    reached = np.all(tally.final_error[:, 1:] < FORMATION_TOL, axis=1)
-    ttf = tally.time_to_formation(plant.dt)[:, 1:]
-    latest = np.full(B, np.nan)
-    if N > 1:
-        latest[reached] = np.max(ttf[reached], axis=1)
-    events = np.bincount(np.asarray(br.events.batch, dtype=np.int64), minlength=B)[:B]
+    plant = br.plant
+    B = plant.B
     if isinstance(scenario, str):
         scen = np.full(B, scenario, dtype=object)
     else:
@@ -96,16 +84,7 @@ def batch_rows(
         "trial": np.fromiter(trials, dtype=np.int64, count=B),
         "seed": np.fromiter(seeds, dtype=np.int64, count=B),
         "supervisor": np.full(B, br.supervisor, dtype=object),
-        "contact": min_d < 2.0 * plant.D,
-        "min_distance": min_d,
-        "min_distance_pair": pair_names[best],
-        "reached": reached,
-        "time_to_formation": latest,
-        "switches": tally.switches.sum(axis=1).astype(np.int64),
-        "formation_error_final_max": tally.final_error[:, 1:].max(axis=1, initial=0.0),
-        "path_length": tally.path_length[:, 1:].sum(axis=1),
-        "control_effort": tally.effort[:, 1:].sum(axis=1),
-        "events": events.astype(np.int64),
+        **br.metrics.columns(),
         "steps": np.full(B, plant.steps, dtype=np.int64),
         "error": np.full(B, "", dtype=object),
     }
