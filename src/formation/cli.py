@@ -27,7 +27,8 @@ import typer
 from formation.io import OutputError, check_output, write_run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import SimulationError, simulate
-from formation.supervisor import supervisor_names
+from formation.supervisor import supervisor_class, supervisor_names
+from formation.supervisor.base import UnknownSupervisorError
 
 # Usage errors (exit 2) are click's while typer runs on the click package (before typer 0.22); since
 # 0.22 typer carries its own copy of click, whose exceptions derive from the public typer.TyperException
@@ -55,9 +56,11 @@ class BadInputError(Exception):
 
 
 def _supervisor_option(opt: str, name: str | None) -> str | None:
-    if name is not None and name not in supervisor_names():
-        known = ", ".join(supervisor_names())
-        raise BadInputError(f"{opt}: unknown supervisor {name!r}; expected one of {known}")
+    if name is not None:
+        try:
+            supervisor_class(name)
+        except UnknownSupervisorError as err:
+            raise BadInputError(f"{opt}: {err}") from None
     return name
 
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from formation.scenario import Scenario, ScenarioError
-from formation.supervisor import supervisor_names
+from formation.supervisor import supervisor_class
+from formation.supervisor.base import UnknownSupervisorError
 
 __all__ = ["Draw", "SweepSpec", "check_supervisors"]
 
@@ -166,10 +167,11 @@ def check_supervisors(names: tuple[str, ...]) -> None:
     """
     if not names:
         raise ValueError("supervisors: expected at least one supervisor name")
-    known = supervisor_names()
     for s in names:
-        if s not in known:
-            raise ValueError(f"supervisors: unknown supervisor {s!r}; expected one of {', '.join(known)}")
+        try:
+            supervisor_class(s)
+        except UnknownSupervisorError as err:
+            raise ValueError(f"supervisors: {err}") from None
     if len(set(names)) != len(names):
         raise ValueError(f"supervisors: names repeat in {list(names)}")
 
