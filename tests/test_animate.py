@@ -9,8 +9,8 @@ import pytest
 from PIL import Image
 
 import formation as fm
-from formation import plot
 from formation.animate import MAX_FRAMES, animate, frame_indices, status_lines
+from formation.io import as_run
 from test_plot import synthetic_run
 
 
@@ -107,4 +107,4 @@ def test_accepts_folder_path(tmp_path):
     folder = write_folder(res, tmp_path / "run")
     out = animate(folder, tmp_path / "f.gif", max_frames=3, progress=False)
     assert gif_frames(out) == 3
-    assert isinstance(plot.as_run(folder), plot.RunData)
+    assert isinstance(as_run(folder), fm.Run)

@@ -15,8 +15,8 @@ DOC = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split()
 CALLS = {"need": 2, "fail": 1, "ScenarioError": 2, "BadInputError": 0, "OutputError": 0, "SimulationError": 0,
          "_fail": 1}
 # file -> more calls whose message is user-facing there (sweep specs raise ValueError, read as KEY: MESSAGE)
-FILES = {"scenario.py": (), "cli.py": (), "io.py": (), "sim.py": (), "sweep.py": ("ValueError",),
-         "report.py": ("ReportError",)}
+FILES = {"scenario.py": (), "cli.py": (), "sim.py": (), "sweep.py": ("ValueError",), "report.py": ("ReportError",),
+         **{f"io/{p.name}": () for p in sorted((ROOT / "src" / "formation" / "io").glob("*.py"))}}
 
 
 def _name(func: ast.expr) -> str:

@@ -20,6 +20,8 @@ from hypothesis import strategies as st
 
 import formation as fm
 import formation.io as fio
+import formation.io.atomic as fio_atomic
+import formation.io.events_csv as fio_events_csv
 from formation.cli import main
 from formation.kinematics import side_of_line, wrap_angle
 from formation.sim import simulate_batch
@@ -106,7 +108,7 @@ def test_atomic_folder_replaces_only_when_fill_succeeds(tmp_path):
 def test_atomic_folder_without_exchange_falls_back_and_rolls_back(tmp_path, monkeypatch):
     out = tmp_path / "run"
     fio.atomic_folder(out, fill_with("one"))
-    monkeypatch.setattr(fio, "_exchange", lambda a, b: False)
+    monkeypatch.setattr(fio_atomic, "_exchange", lambda a, b: False)
     fio.atomic_folder(out, fill_with("two"))
     assert (out / "a.txt").read_text() == "two" and hidden(tmp_path) == []
 
@@ -117,7 +119,7 @@ def test_atomic_folder_without_exchange_falls_back_and_rolls_back(tmp_path, monk
             raise OSError(28, "No space left on device")
         real_rename(src, dst)
 
-    monkeypatch.setattr(fio.os, "rename", failing_rename)
+    monkeypatch.setattr(fio_atomic.os, "rename", failing_rename)
     with pytest.raises(fio.OutputError, match="cannot write output folder"):
         fio.atomic_folder(out, fill_with("three"))
     assert (out / "a.txt").read_text() == "two"  # the previous folder was put back
@@ -127,7 +129,7 @@ def test_atomic_folder_without_exchange_falls_back_and_rolls_back(tmp_path, monk
 def test_signals_are_held_during_the_swap(tmp_path, monkeypatch):
     steps = []
     with pytest.raises(KeyboardInterrupt):
-        with fio._signals_deferred():
+        with fio_atomic._signals_deferred():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
             steps.append("swap finished")
@@ -135,14 +137,14 @@ def test_signals_are_held_during_the_swap(tmp_path, monkeypatch):
 
     out = tmp_path / "run"
     fio.atomic_folder(out, fill_with("one"))
-    real = fio._exchange
+    real = fio_atomic._exchange
 
     def ctrl_c_mid_swap(a, b):
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(0.05)
         return real(a, b)
 
-    monkeypatch.setattr(fio, "_exchange", ctrl_c_mid_swap)
+    monkeypatch.setattr(fio_atomic, "_exchange", ctrl_c_mid_swap)
     with pytest.raises(KeyboardInterrupt):
         fio.atomic_folder(out, fill_with("two"))
     assert snapshot(out) == {"a.txt": b"two"}  # the swap completed; the old copy is gone
@@ -316,7 +318,7 @@ def test_bad_output_folder_is_exit_2_before_simulating(tmp_path, capsys, make, f
 
 def test_output_parent_without_write_permission_is_exit_2(tmp_path, capsys, monkeypatch):
     """chmod cannot stop root, so the permission check itself is stubbed."""
-    monkeypatch.setattr(fio.os, "access", lambda path, mode: False)
+    monkeypatch.setattr(fio_atomic.os, "access", lambda path, mode: False)
     out = tmp_path / "o"
     code, _, err = run_main(capsys, "run", "paper", "--no-figures", "--out", str(out))
     assert (code, err) == (2, f"formation: {out}: cannot create output folder (Permission denied: {tmp_path})\n")
@@ -327,7 +329,7 @@ def test_output_not_writable_while_writing_is_exit_2(tmp_path, capsys, monkeypat
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(fio, "_write_events", full)
+    monkeypatch.setattr(fio_events_csv, "write_events", full)
     out = tmp_path / "o"
     code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out", str(out))
     assert (code, err) == (2, f"formation: {out}: cannot write output folder (No space left on device)\n")

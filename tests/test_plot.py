@@ -1,4 +1,4 @@
-"""Figures (Figure 10 / Figure 11 kinds) and reading a saved run back."""
+"""Figures (Figure 10 / Figure 11 kinds) and reading a saved run back (formation.io.read_run)."""
 
 from __future__ import annotations
 
@@ -15,12 +15,15 @@ from PIL import Image
 
 import formation as fm
 from formation import plot
+from formation.io import as_run, read_run, scenario_to_toml
+from formation.run import Run
+from formation.supervisor import supervisor_class
 
 EVENT_COLUMNS = ["t", "robot", "event", "case", "leader1", "leader2", "l13d", "l23d", "x", "y",
                  "other"]
 
 
-def synthetic_run(with_params: bool = True) -> plot.RunData:
+def synthetic_run(with_params: bool = True) -> Run:
     """Three robots on straight lines; F2 is under l-l case 3 on [2, 4) and case 2 on [6, 8)."""
     t = np.linspace(0.0, 10.0, 101)
     S = len(t)
@@ -30,10 +33,12 @@ def synthetic_run(with_params: bool = True) -> plot.RunData:
     q[:, 2, 0], q[:, 2, 1] = 90 + 2.0 * t, -30 + 4.0 * t
     q[:, 2, 2] = 0.3
     u = np.zeros((S, 3, 2))
-    modes = np.empty((S, 3), dtype=object)
-    modes[:, 0], modes[:, 1], modes[:, 2] = "REF", "VR", "VR"
-    modes[(t >= 2) & (t < 4), 2] = "LL-case3"
-    modes[(t >= 6) & (t < 8), 2] = "LL-case2"
+    table = supervisor_class("proposed").modes
+    code = {m.name: k for k, m in enumerate(table)}
+    mode = np.full((S, 3), code["VR"])
+    mode[:, 0] = code["REF"]
+    mode[(t >= 2) & (t < 4), 2] = code["LL-case3"]
+    mode[(t >= 6) & (t < 8), 2] = code["LL-case2"]
 
     def ev(tt: float, event: str, case=None, l1="", l2="", other="") -> dict:
         k = round(tt * 10)
@@ -48,12 +53,12 @@ def synthetic_run(with_params: bool = True) -> plot.RunData:
         ev(6.0, "switch-to-ll", 2, "F1", "VRR-F2", "F1"),
         ev(8.0, "switch-to-vr", other="F1"),
     ]
-    return plot.RunData(
-        names=("R", "F1", "F2"), t=t, q=q, u=u, modes=modes, events=events,
+    return Run(
+        names=("R", "F1", "F2"), t=t, q=q, u=u, mode=mode, modes=table, events=events,
         summary={"scenario": "synthetic", "supervisor": "proposed"},
         D=3.0 if with_params else None, d=1.0 if with_params else None,
         offset=np.array([[0, 0], [10, 10], [-10, 1]], dtype=float) if with_params else None,
-        scenario_name="synthetic", supervisor="proposed",
+        supervisor="proposed",
     )
 
 
@@ -190,9 +195,10 @@ def test_save_figures_warns_without_params(tmp_path):
 # --- loading a saved run ----------------------------------------------------
 
 
-def test_load_run_round_trip(short_result, tmp_path):
+def test_read_run_round_trip(short_result, tmp_path):
     folder = write_folder(short_result, tmp_path / "run")
-    run = plot.load_run(folder)
+    run = read_run(folder)
+    assert isinstance(run, Run) and run.modes == short_result.modes
     assert run.names == short_result.names
     assert np.allclose(run.t, short_result.t)
     assert np.allclose(run.q, short_result.q)
@@ -212,14 +218,16 @@ def test_load_run_round_trip(short_result, tmp_path):
     _, ax1 = plot.trajectories(run)
     _, ax2 = plot.trajectories(short_result)
     assert len(ax1.lines) == len(ax2.lines) and len(ax1.texts) == len(ax2.texts)
-    _, ax3 = plot.distances(folder)  # a folder path is accepted too
+    _, ax3 = plot.distances(as_run(folder))  # as_run: a Run, or a folder path
     assert len(ax3.lines) == 5
+    with pytest.raises(TypeError, match=r"formation\.io\.read_run"):  # plot itself never reads files
+        plot.distances(folder)
 
 
-def test_load_run_without_params_or_events(short_result, tmp_path):
+def test_read_run_without_params_or_events(short_result, tmp_path):
     folder = write_folder(short_result, tmp_path / "bare", params=False)
     (folder / "events.csv").write_text(",".join(EVENT_COLUMNS) + "\n", encoding="utf-8")
-    run = plot.load_run(folder)
+    run = read_run(folder)
     assert run.D is None and run.offset is None and run.events == []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -227,17 +235,16 @@ def test_load_run_without_params_or_events(short_result, tmp_path):
     assert all(p.stat().st_size > 0 for p in paths)
 
 
-def test_load_run_uses_scenario_toml(short_result, tmp_path):
-    io = pytest.importorskip("formation.io")
+def test_read_run_uses_scenario_toml(short_result, tmp_path):
     folder = write_folder(short_result, tmp_path / "toml", params=False)
-    (folder / "scenario.toml").write_text(io.scenario_to_toml(short_result.scenario), "utf-8")
-    run = plot.load_run(folder)
+    (folder / "scenario.toml").write_text(scenario_to_toml(short_result.scenario), "utf-8")
+    run = read_run(folder)
     assert run.D == 3.0 and run.d == 1.0 and run.offset is not None
 
 
-def test_load_run_errors(tmp_path):
+def test_read_run_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"trajectory\.csv"):
-        plot.load_run(tmp_path)
+        read_run(tmp_path)
     (tmp_path / "trajectory.csv").write_text("t,robot,x\n0,R,1\n", encoding="utf-8")
     with pytest.raises(ValueError, match="missing column"):
-        plot.load_run(tmp_path)
+        read_run(tmp_path)

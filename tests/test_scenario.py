@@ -236,15 +236,14 @@ def test_file_level_errors(tmp_path):
 
 
 def test_unicode_names_run_and_read_back(tmp_path):
-    from formation.io import write_run
-    from formation.plot import load_run
+    from formation.io import read_run, write_run
 
     doc = mutate("follower.0.name", "Робот 🤖")
     doc["reference"]["name"] = "Ω"
     doc["name"] = "сценарий"
     res = fm.simulate(fm.parse_scenario(doc, "u.toml"), "vr-only", duration=1.0)
     write_run(res, tmp_path / res.scenario.name, figures=False)
-    assert load_run(tmp_path / "сценарий").names == ("Ω", "Робот 🤖", "F2")
+    assert read_run(tmp_path / "сценарий").names == ("Ω", "Робот 🤖", "F2")
 
 
 @pytest.mark.parametrize(

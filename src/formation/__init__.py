@@ -13,6 +13,7 @@ Quick use::
 """
 
 from formation import comparators  # noqa: F401  (registers today's methods: cbf, orca)
+from formation._version import __version__ as __version__
 from formation.dynamics import Dynamics, dynamics_names, get_dynamics, register_dynamics
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
@@ -30,8 +31,6 @@ from formation.scenario import (
 from formation.sim import BatchResult, SimulationError, simulate, simulate_batch
 from formation.supervisor import Mode, Supervisor, get_supervisor, register, supervisor_names
 from formation.sweep import Draw, SweepSpec, load_sweep_spec, run_scenarios, run_sweep
-
-__version__ = "0.1.0"
 
 #: The former name of :class:`Run` (what :func:`simulate` returns).
 Result = Run

@@ -10,7 +10,8 @@
     animate(res, "paper.mp4", fps=30)         # needs `pip install formation[video]`
 
 Each frame shows the robots as discs of radius ``D`` coloured by their mode
-(reference, VR tracking, each l-l case, the baseline's l-l), their heading
+(the colours and legend labels of the run's own modes, ``run.modes``:
+reference, VR tracking, each l-l case, the baseline's l-l), their heading
 (the tick ends at the front castor used by l-l control), their dashed safety
 circles of radius ``D + d``, the paths so far, the followers' desired places,
 the collision detections and switches so far, a clock, and per follower the
@@ -22,24 +23,29 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from formation.plot import RunData, as_run, mode_colors, robot_colors
-from formation.supervisor import known_modes
+from formation.io import as_run
+from formation.plot import robot_colors
+
+if TYPE_CHECKING:
+    from formation.run import Run
 
 __all__ = ["MAX_FRAMES", "animate", "frame_indices", "mode_labels", "status_lines"]
 
 #: Default cap on the number of frames (a 40 s run at 20 fps in real time).
 MAX_FRAMES = 800
 
-def mode_labels() -> dict[str, str]:
-    """Legend text of each mode name of every registered supervisor (:attr:`formation.supervisor.Mode.label`)."""
-    return {name: m.label for name, m in known_modes().items()}
+
+def mode_labels(run: Run) -> dict[str, str]:
+    """Legend text of each mode of the run, by name (:attr:`formation.supervisor.Mode.label`)."""
+    return {m.name: m.label for m in run.modes}
 
 
-_UNKNOWN_MODE_COLOR = "#dddddd"
+#: Face colour of the robot discs before the first frame is drawn.
+_UNDRAWN_COLOR = "#dddddd"
 
 
 def frame_indices(
@@ -91,14 +97,12 @@ def status_lines(run: Any, k: int) -> list[str]:
     """
     r = as_run(run)
     tk = float(r.t[k])
-    modes = r.mode_names()
     out = []
     width = max(len(n) for n in r.names)
     for i, name in enumerate(r.names[1:], start=1):
-        mode = str(modes[k, i])
-        text = mode_labels().get(mode, mode)
-        out.append(f"{name:<{width}}  {text}")
-        if not mode.startswith("LL"):
+        mode = r.modes[int(r.mode[k, i])]
+        out.append(f"{name:<{width}}  {mode.label}")
+        if not mode.ll:
             continue
         last = None
         for e in r.events:
@@ -207,7 +211,7 @@ class _Scene:
 
     RIGHT = 2.5  # width of the legend / status column [in]
 
-    def __init__(self, r: RunData, dpi: int, width: float) -> None:
+    def __init__(self, r: Run, dpi: int, width: float) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
         from matplotlib.lines import Line2D
@@ -216,9 +220,8 @@ class _Scene:
         self.r = r
         N = len(r.names)
         colors = robot_colors(N)
-        self.mcolors = mode_colors()
-        self.modes = np.asarray(r.mode_names(), dtype=str)
-        q = r.q
+        self.face = [m.color for m in r.modes]  # by mode code
+        self.pose = q = r.pose
         self.D = D = r.D if r.D is not None else 0.0
         d = r.d if r.d is not None else 0.0
         self.d = d
@@ -267,7 +270,7 @@ class _Scene:
             (ln,) = ax.plot([], [], color=colors[i], lw=1.2, zorder=3)
             self.paths.append(ln)
             if r.D is not None:
-                body = Circle((0, 0), D, facecolor=_UNKNOWN_MODE_COLOR, edgecolor=colors[i],
+                body = Circle((0, 0), D, facecolor=_UNDRAWN_COLOR, edgecolor=colors[i],
                               lw=1.6, zorder=5)
                 ax.add_patch(body)
                 self.bodies.append(body)
@@ -303,12 +306,10 @@ class _Scene:
         self.status = fig.text(x_right, bottom / H, "", ha="left", va="bottom", fontsize=8,
                                family="monospace", linespacing=1.4)
 
-        present = [m for m in known_modes() if m in set(self.modes.ravel())]
-        present += [m for m in dict.fromkeys(self.modes.ravel()) if m not in present]
+        used = set(np.unique(r.mode).tolist())
         handles: list[Any] = [
-            Patch(facecolor=self.mcolors.get(m, _UNKNOWN_MODE_COLOR), edgecolor="0.3",
-                  label=mode_labels().get(m, m))
-            for m in present
+            Patch(facecolor=m.color, edgecolor="0.3", label=m.label)
+            for code, m in enumerate(r.modes) if code in used
         ]
         if place is not None:
             handles.append(Line2D([], [], ls="none", marker="x", color="0.3", mew=1.6,
@@ -341,21 +342,21 @@ class _Scene:
 
     def frame(self, k: int) -> np.ndarray:
         """Draw sample ``k``; returns the RGBA pixels (H, W, 4), a copy."""
-        r, q, D, d = self.r, self.r.q, self.D, self.d
+        r, q, D, d = self.r, self.pose, self.D, self.d
         tk = float(r.t[k])
         for i in range(len(r.names)):
             x, y, th = q[k, i]
             self.paths[i].set_data(q[: k + 1, i, 0], q[: k + 1, i, 1])
             if self.bodies:
                 self.bodies[i].center = (x, y)
-                face = self.mcolors.get(self.modes[k, i], _UNKNOWN_MODE_COLOR)
-                self.bodies[i].set_facecolor(face)
+                self.bodies[i].set_facecolor(self.face[int(r.mode[k, i])])
             if self.rings:
                 self.rings[i].center = (x, y)
             self.ticks[i].set_data([x, x + D * math.cos(th)], [y, y + D * math.sin(th)])
             self.labels[i].set_position((x, y + D + d + 0.3))
-        for i, pm in enumerate(self.places, start=1):
-            pm.set_data([self.place[k, i, 0]], [self.place[k, i, 1]])
+        if self.place is not None:
+            for i, pm in enumerate(self.places, start=1):
+                pm.set_data([self.place[k, i, 0]], [self.place[k, i, 1]])
         seen = self.ev_t <= tk + 1e-9
         self.col_sc.set_offsets(self.ev_xy[seen & self.is_col])
         self.sw_sc.set_offsets(self.ev_xy[seen & self.is_sw])
@@ -385,7 +386,7 @@ def animate(
 
     Parameters
     ----------
-    run : Result, RunData or path of a saved run folder
+    run : formation.run.Run, or the path of a saved run folder (read with :func:`formation.io.read_run`)
     path : str or Path
         Output file; ``.gif`` is written with Pillow, ``.mp4`` (H.264) with
         the ffmpeg of ``imageio-ffmpeg`` (the ``video`` extra).

@@ -24,7 +24,8 @@ import numpy as np
 import typer
 import typer.main
 
-from formation.io import OutputError, check_output, write_run
+from formation.io import OutputError, check_output, read_run, write_run
+from formation.run import Run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import SimulationError, simulate
 from formation.supervisor import supervisor_names
@@ -144,12 +145,10 @@ def _run_dir(path: Path) -> Path:
     return path
 
 
-def _load_run(path: Path):
-    from formation import plot as plotting
-
+def _load_run(path: Path) -> Run:
     folder = _run_dir(path)
     try:
-        return plotting.load_run(folder)
+        return read_run(folder)
     except (OSError, ValueError, KeyError) as err:  # a damaged or hand-edited folder
         raise BadInputError(f"{path}: cannot read the saved run ({err})") from None
 
@@ -160,12 +159,12 @@ def plot(
 ) -> None:
     """Re-draw trajectories.png and distances.png from a saved run.
 
-    Python: ``plot.save_figures(plot.load_run(DIR), DIR)``.
+    Python: ``plot.save_figures(read_run(DIR), DIR)`` (``read_run`` from ``formation.io``).
     """
     from formation import plot as plotting
 
-    run_data = _load_run(run_dir)
-    for p in plotting.save_figures(run_data, run_dir):
+    saved = _load_run(run_dir)
+    for p in plotting.save_figures(saved, run_dir):
         typer.echo(str(p))
 
 
@@ -179,18 +178,18 @@ def animate(
 ) -> None:
     """Render a saved run to an animated GIF (or MP4 with imageio-ffmpeg).
 
-    Python: ``animate.animate(plot.load_run(DIR), path)``.
+    Python: ``animate.animate(read_run(DIR), path)`` (or ``animate.animate(DIR, path)``).
     """
     from formation.animate import animate as render
 
     if fps < 1 or max_frames < 2:
         raise BadInputError("--fps must be >= 1 and --max-frames >= 2")
-    run_data = _load_run(run_dir)
+    saved = _load_run(run_dir)
     target = out if out is not None else run_dir / "animation.gif"
     if target.suffix.lower() not in (".gif", ".mp4"):
         raise BadInputError(f"--out: {target}: expected a .gif or .mp4 file")
     try:
-        render(run_data, target, fps=fps, max_frames=max_frames, progress=progress)
+        render(saved, target, fps=fps, max_frames=max_frames, progress=progress)
     except ValueError as err:
         raise BadInputError(str(err)) from None
     typer.echo(str(target))

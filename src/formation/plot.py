@@ -1,51 +1,55 @@
 """Figures of a run: paths with robot snapshots (Figure 10) and distances (Figure 11).
 
-Every function takes a *run*: a :class:`formation.Result`, a :class:`RunData`
-(what :func:`load_run` reads back from a saved run folder) or the path of such
-a folder. Functions return the matplotlib ``(figure, axes)`` and never call
+Every function takes a :class:`formation.run.Run`: what :func:`formation.simulate`
+returns, or what :func:`formation.io.read_run` reads back from a saved run
+folder. Functions return the matplotlib ``(figure, axes)`` and never call
 ``plt.show()``::
 
     import formation as fm
     from formation import plot
+    from formation.io import read_run
 
-    res = fm.simulate(fm.load_scenario("paper"))
-    fig, ax = plot.trajectories(res)
-    plot.save_figures(plot.load_run("out/paper"), "out/paper")
+    run = fm.simulate(fm.load_scenario("paper"))
+    fig, ax = plot.trajectories(run)                 # or run.plot("trajectories")
+    plot.save_figures(read_run("out/paper"), "out/paper")
+
+Mode colours, legend labels, which modes are l-l modes and their case numbers
+come from the run's own mode table (``run.modes``, :class:`formation.supervisor.Mode`).
 
 Geometry follows the paper (Sec. 2.4): a robot is a disc of radius ``D``
 around its control point, and its safety circle has radius ``D + d``, so two
 safety circles touch exactly at the collision threshold ``rho = 2(D + d)``.
+
+This module imports neither :mod:`formation.run` nor :mod:`formation.io` nor
+:mod:`formation.sim` (but for type hints): :meth:`formation.run.Run.plot` and
+:func:`formation.io.write_run` load it when they draw.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import os
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from formation.kinematics import Array, norm, vrr_point
-from formation.supervisor import known_modes
+from formation.kinematics import Array, norm
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from formation.sim import Result
+    from formation.run import Run
+    from formation.supervisor import Mode
 
 __all__ = [
-    "RunData",
-    "as_run",
     "case_label",
     "distances",
     "is_ll",
     "ll_intervals",
-    "load_run",
     "mode_colors",
     "robot_colors",
     "save_figures",
@@ -58,271 +62,22 @@ ROBOT_COLORS = ("#222222", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b"
 #: Above this many switches of one robot, switch points are marked but not labelled.
 MAX_LABELS = 12
 
-TRAJECTORY_FILE = "trajectory.csv"
-EVENTS_FILE = "events.csv"
-SUMMARY_FILE = "summary.json"
-
-
-# ---------------------------------------------------------------------------
-# Run data: what the figures need, from a Result or from a saved folder
-# ---------------------------------------------------------------------------
-
-
-@dataclass(eq=False)
-class RunData:
-    """The parts of a run that figures and animations need.
-
-    Attributes
-    ----------
-    names : tuple of str
-        Robot names, reference first.
-    t : (S,) saved times [s]
-    q : (S, N, 3) poses ``x, y, theta`` of the control points
-    u : (S, N, 2) inputs ``v, omega``
-    modes : (S, N) object array of mode names (``VR``, ``LL-case3``, ...)
-    events : list of dict
-        Rows of ``events.csv`` (keys ``t, robot, event, case, leader1,
-        leader2, l13d, l23d, x, y, other``); ``case`` is an int or None.
-    summary : dict
-        The contents of ``summary.json`` (may be empty).
-    D, d : float or None
-        Body radius and clearance; None when the saved run does not say.
-    offset : (N, 2) array or None
-        ``(r, l)`` clearances of each robot (zeros for the reference); None
-        when unknown (desired places are then not drawn).
-    scenario_name, supervisor : str
-    """
-
-    names: tuple[str, ...]
-    t: Array
-    q: Array
-    u: Array
-    modes: np.ndarray
-    events: list[dict[str, Any]] = field(default_factory=list)
-    summary: dict[str, Any] = field(default_factory=dict)
-    D: float | None = None
-    d: float | None = None
-    offset: Array | None = None
-    scenario_name: str = ""
-    supervisor: str = ""
-
-    @property
-    def mode(self) -> np.ndarray:
-        """Mode codes (S, N) in the order of :func:`formation.supervisor.known_modes` (-1 if unknown)."""
-        lut = {n: i for i, n in enumerate(known_modes())}
-        return np.vectorize(lambda m: lut.get(m, -1), otypes=[np.int64])(self.modes)
-
-    def mode_names(self) -> np.ndarray:
-        """Mode names, shape (S, N) (same as :meth:`formation.Result.mode_names`)."""
-        return self.modes
-
-    def desired_places(self) -> Array | None:
-        """Each robot's desired place (its VRR) at each saved time, (S, N, 2), or None."""
-        if self.offset is None:
-            return None
-        return vrr_point(self.q[:, 0:1, :], self.offset)
-
-    def formation_error(self) -> Array:
-        """Distance of each robot to its desired place, (S, N) (0 for the reference).
-
-        Raises
-        ------
-        ValueError
-            If the offsets are unknown.
-        """
-        place = self.desired_places()
-        if place is None:
-            raise ValueError("the offsets of the followers are unknown for this run")
-        err = norm(self.q[..., :2] - place)
-        err[:, 0] = 0.0
-        return err
-
-    @property
-    def safety(self) -> float | None:
-        """Collision threshold ``2(D + d)`` [m], or None if unknown."""
-        if self.D is None or self.d is None:
-            return None
-        return 2.0 * (self.D + self.d)
-
-    @staticmethod
-    def from_result(result: Result) -> RunData:
-        """The run data of a :class:`formation.Result`."""
-        return as_run(result)
-
-
-def as_run(run: Any) -> RunData:
-    """Turn a :class:`formation.Result`, a :class:`RunData` or a run folder into a RunData.
-
-    Anything with the attributes ``names``, ``t``, ``q``, ``events`` and a
-    ``mode_names()`` method (or a ``modes`` array) is accepted (duck typing);
-    ``D``/``d`` and ``offset`` are taken from the object or its ``scenario``.
-    """
-    if isinstance(run, RunData):
-        return run
-    if isinstance(run, (str, Path)):
-        return load_run(run)
-    names = tuple(run.names)
-    q = np.asarray(run.q, dtype=float)
-    t = np.asarray(run.t, dtype=float)
-    u = getattr(run, "u", None)
-    u = np.full((*q.shape[:2], 2), np.nan) if u is None else np.asarray(u, dtype=float)
-    if hasattr(run, "mode_names"):
-        modes = np.asarray(run.mode_names(), dtype=object)
-    else:
-        modes = np.asarray(run.modes, dtype=object)
-    sc = getattr(run, "scenario", None)
-    robot = getattr(sc, "robot", None)
-    D = getattr(run, "D", getattr(robot, "D", None))
-    d = getattr(run, "d", getattr(robot, "d", None))
-    offset = getattr(run, "offset", None)
-    summary = dict(getattr(run, "summary", {}) or {})
-    name = getattr(sc, "name", None) or getattr(run, "scenario_name", "")
-    name = name or summary.get("scenario", "")
-    sup = getattr(run, "supervisor", "") or summary.get("supervisor", "")
-    return RunData(
-        names=names,
-        t=t,
-        q=q,
-        u=u,
-        modes=modes,
-        events=list(getattr(run, "events", []) or []),
-        summary=summary,
-        D=None if D is None else float(D),
-        d=None if d is None else float(d),
-        offset=None if offset is None else np.asarray(offset, dtype=float),
-        scenario_name=str(name),
-        supervisor=str(sup),
-    )
-
-
-def _clean(value: Any) -> Any:
-    """CSV cell -> plain Python value (NaN -> None, NumPy scalars -> Python scalars)."""
-    if value is None:
-        return None
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def _read_events(path: Path) -> list[dict[str, Any]]:
-    import pandas as pd
-
-    if not path.exists() or path.stat().st_size == 0:
-        return []
-    df = pd.read_csv(path, dtype={"robot": str, "event": str, "leader1": str,
-                                  "leader2": str, "other": str},
-                     keep_default_na=False, na_values={"case": [""], "l13d": [""],
-                                                       "l23d": [""], "x": [""], "y": [""]})
-    rows = []
-    for rec in df.to_dict("records"):
-        row = {k: _clean(v) for k, v in rec.items()}
-        case = row.get("case")
-        row["case"] = None if case in (None, "") else int(float(case))
-        for k in ("leader1", "leader2", "other", "robot", "event"):
-            row[k] = "" if row.get(k) is None else str(row[k])
-        rows.append(row)
-    return rows
-
-
-def _robot_params(summary: dict[str, Any], folder: Path) -> tuple[Any, Any, Any]:
-    """``(D, d, offsets)`` from summary.json, else from a scenario.toml in the folder."""
-    robot = summary.get("robot") if isinstance(summary.get("robot"), dict) else {}
-    D = robot.get("D", summary.get("D"))
-    d = robot.get("d", summary.get("d"))
-    offsets = summary.get("offsets")
-    if (D is None or d is None or offsets is None) and (folder / "scenario.toml").exists():
-        from formation.scenario import load_scenario
-
-        try:
-            sc = load_scenario(folder / "scenario.toml")
-        except Exception as err:  # a broken copy must not stop the figures
-            warnings.warn(f"{folder / 'scenario.toml'}: not used ({err})", stacklevel=3)
-        else:
-            D = sc.robot.D if D is None else D
-            d = sc.robot.d if d is None else d
-            if offsets is None:
-                offsets = {f.name: list(f.offset) for f in sc.followers}
-    return D, d, offsets
-
-
-def load_run(folder: str | Path) -> RunData:
-    """Read a saved run folder (``trajectory.csv``, ``events.csv``, ``summary.json``).
-
-    Parameters
-    ----------
-    folder : str or Path
-        What ``formation run --out`` wrote.
-
-    Returns
-    -------
-    RunData
-        ``D``/``d`` come from ``summary.json`` (``robot: {D, d}`` or top-level
-        ``D``, ``d``), offsets from its ``offsets`` object (``{name: [r, l]}``);
-        a ``scenario.toml`` in the folder is used for whatever is missing.
-
-    Raises
-    ------
-    FileNotFoundError
-        If the folder or its ``trajectory.csv`` is missing.
-    ValueError
-        If ``trajectory.csv`` lacks columns, has no rows, or robots have
-        different time grids.
-    """
-    import pandas as pd
-
-    folder = Path(folder)
-    traj = folder / TRAJECTORY_FILE
-    if not traj.exists():
-        raise FileNotFoundError(f"{traj}: no such file (is {folder} a saved run folder?)")
-    df = pd.read_csv(traj, dtype={"robot": str, "mode": str}, keep_default_na=False)
-    need = ["t", "robot", "x", "y", "theta", "v", "omega", "mode"]
-    missing = [c for c in need if c not in df.columns]
-    if missing:
-        raise ValueError(
-            f"{traj}: missing column(s) {', '.join(missing)}; expected header {','.join(need)}"
-        )
-    if df.empty:
-        raise ValueError(f"{traj}: no samples (only a header)")
-    summary: dict[str, Any] = {}
-    if (folder / SUMMARY_FILE).exists():
-        summary = json.loads((folder / SUMMARY_FILE).read_text(encoding="utf-8"))
-    in_file = list(dict.fromkeys(df["robot"]))
-    names = [n for n in summary.get("robots", []) if n in in_file]
-    names += [n for n in in_file if n not in names]
-    groups = {n: g.sort_values("t", kind="stable") for n, g in df.groupby("robot", sort=False)}
-    t = groups[names[0]]["t"].to_numpy(dtype=float)
-    for n in names[1:]:
-        tn = groups[n]["t"].to_numpy(dtype=float)
-        if tn.shape != t.shape or not np.allclose(tn, t):
-            raise ValueError(f"{traj}: robot {n} has a different time grid from {names[0]}")
-    q = np.stack([groups[n][["x", "y", "theta"]].to_numpy(dtype=float) for n in names], axis=1)
-    u = np.stack([groups[n][["v", "omega"]].to_numpy(dtype=float) for n in names], axis=1)
-    modes = np.stack([groups[n]["mode"].to_numpy(dtype=object) for n in names], axis=1)
-    D, d, offsets = _robot_params(summary, folder)
-    offset = None
-    if isinstance(offsets, dict) and all(n in offsets for n in names[1:]):
-        offset = np.array([[0.0, 0.0]] + [list(offsets[n]) for n in names[1:]], dtype=float)
-    return RunData(
-        names=tuple(names),
-        t=t,
-        q=q,
-        u=u,
-        modes=modes,
-        events=_read_events(folder / EVENTS_FILE),
-        summary=summary,
-        D=None if D is None else float(D),
-        d=None if d is None else float(d),
-        offset=offset,
-        scenario_name=str(summary.get("scenario", folder.name)),
-        supervisor=str(summary.get("supervisor", "")),
-    )
-
 
 # ---------------------------------------------------------------------------
 # Helpers shared with the animation
 # ---------------------------------------------------------------------------
+
+
+def _check_run(run: Any) -> Run:
+    """``run`` if it looks like a :class:`formation.run.Run`; a clear TypeError for a folder path."""
+    if isinstance(run, str | os.PathLike):
+        raise TypeError(
+            f"expected a formation.run.Run, got the path {os.fspath(run)!r}; "
+            "read a saved run with formation.io.read_run(folder)"
+        )
+    if not hasattr(run, "modes") or not hasattr(run, "pose"):
+        raise TypeError(f"expected a formation.run.Run, got {type(run).__name__}")
+    return run
 
 
 def robot_colors(n: int) -> list[str]:
@@ -330,68 +85,77 @@ def robot_colors(n: int) -> list[str]:
     return [ROBOT_COLORS[i % len(ROBOT_COLORS)] for i in range(n)]
 
 
-def mode_colors() -> dict[str, str]:
-    """Colour of each mode name of every registered supervisor (:attr:`formation.supervisor.Mode.color`)."""
-    return {name: m.color for name, m in known_modes().items()}
+def mode_colors(run: Run) -> dict[str, str]:
+    """Colour of each mode of the run, by name (:attr:`formation.supervisor.Mode.color`)."""
+    return {m.name: m.color for m in run.modes}
 
 
-def is_ll(modes: np.ndarray) -> np.ndarray:
-    """Boolean mask: the mode is an l-l mode (``LL-...``)."""
-    return np.char.startswith(np.asarray(modes, dtype=str), "LL")
+def is_ll(run: Run) -> np.ndarray:
+    """Boolean mask (S, N): the robot is in an l-l mode (:attr:`formation.supervisor.Mode.ll`)."""
+    return np.array([m.ll for m in run.modes], dtype=bool)[run.mode]
 
 
-def case_label(mode: str | None = None, case: int | None = None) -> str:
-    """Short label of an l-l mode or case: ``c1`` ... ``c4``, ``ll`` for the baseline."""
-    if case is not None:
-        return f"c{int(case)}"
-    if mode and mode.startswith("LL-case"):
-        return "c" + mode[len("LL-case"):]
-    return "ll"
+def case_label(mode: Mode | None = None, case: int | None = None) -> str:
+    """Short label of an l-l mode or of a case number: ``c1`` ... ``c4``; ``ll`` for a mode without a case (baseline).
 
-
-def ll_intervals(run: Any, robot: int) -> list[tuple[float, float, str]]:
-    """Intervals during which ``robot`` was under one l-l mode: ``(t0, t1, mode)``.
-
-    An interval starts at the first saved sample in that mode and ends at the
-    first sample in another mode (or the last sample).
+    ``case`` (an event's) wins over the mode's :attr:`~formation.supervisor.Mode.case`.
     """
-    r = as_run(run)
-    m = np.asarray(r.mode_names()[:, robot], dtype=str)
+    if not case and mode is not None:
+        case = mode.case
+    return f"c{int(case)}" if case else "ll"
+
+
+def _ll_spans(run: Run, robot: int) -> list[tuple[float, float, Mode]]:
+    """``(t0, t1, mode)`` of each stretch of ``robot`` in one l-l mode (see :func:`ll_intervals`)."""
+    m = np.asarray(run.mode[:, robot])
     out = []
     k, S = 0, len(m)
     while k < S:
         j = k + 1
         while j < S and m[j] == m[k]:
             j += 1
-        if m[k].startswith("LL"):
-            out.append((float(r.t[k]), float(r.t[min(j, S - 1)]), str(m[k])))
+        mode = run.modes[int(m[k])]
+        if mode.ll:
+            out.append((float(run.t[k]), float(run.t[min(j, S - 1)]), mode))
         k = j
     return out
 
 
-def _title(r: RunData) -> str:
+def ll_intervals(run: Run, robot: int) -> list[tuple[float, float, str]]:
+    """Intervals during which ``robot`` was under one l-l mode: ``(t0, t1, mode name)``.
+
+    An interval starts at the first saved sample in that mode and ends at the
+    first sample in another mode (or the last sample).
+    """
+    return [(t0, t1, mode.name) for t0, t1, mode in _ll_spans(_check_run(run), robot)]
+
+
+def _figure_of(ax: Axes) -> Figure:
+    """The figure the given axes belong to."""
+    return cast("Figure", ax.figure)
+
+
+def _title(r: Run) -> str:
     parts = [p for p in (r.scenario_name, r.supervisor and f"{r.supervisor} supervisor") if p]
     return " — ".join(parts)
 
 
 def _instant_indices(t: Array, instants: Sequence[float] | None) -> list[int]:
-    if instants is None:
-        if len(t) == 0:
-            return []
-        instants = np.linspace(t[0], t[-1], 5)
-    idx = np.clip(np.searchsorted(t, np.asarray(instants, dtype=float)), 0, len(t) - 1)
+    if instants is None and len(t) == 0:
+        return []
+    inst = np.linspace(t[0], t[-1], 5) if instants is None else np.asarray(instants, dtype=float)
+    idx = np.clip(np.searchsorted(t, inst), 0, len(t) - 1)
     # Pick the nearer neighbour.
     prev = np.clip(idx - 1, 0, len(t) - 1)
-    inst = np.asarray(instants, dtype=float)
     idx = np.where(np.abs(t[prev] - inst) < np.abs(t[idx] - inst), prev, idx)
     return sorted(set(int(i) for i in idx))
 
 
-def _new_axes(r: RunData, width: float = 9.0) -> tuple[Figure, Axes]:
+def _new_axes(r: Run, width: float = 9.0) -> tuple[Figure, Axes]:
     import matplotlib.pyplot as plt
 
     pad = (r.D or 0.0) + (r.d or 0.0) + 2.0
-    x, y = r.q[..., 0], r.q[..., 1]
+    x, y = r.pose[..., 0], r.pose[..., 1]
     xr = max(float(np.nanmax(x) - np.nanmin(x)) + 2 * pad, 1.0)
     yr = max(float(np.nanmax(y) - np.nanmin(y)) + 2 * pad, 1.0)
     # The legend takes ~2.4 in on the right; axes labels and title ~1 in.
@@ -406,7 +170,7 @@ def _new_axes(r: RunData, width: float = 9.0) -> tuple[Figure, Axes]:
 
 
 def trajectories(
-    run: Any,
+    run: Run,
     ax: Axes | None = None,
     instants: Sequence[float] | None = None,
     *,
@@ -423,7 +187,7 @@ def trajectories(
 
     Parameters
     ----------
-    run : Result, RunData or path of a saved run
+    run : formation.run.Run
     ax : matplotlib Axes, optional
         Draw into these axes (a new figure otherwise).
     instants : sequence of float, optional
@@ -442,13 +206,13 @@ def trajectories(
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle
 
-    r = as_run(run)
-    fig, ax = _new_axes(r) if ax is None else (ax.figure, ax)
+    r = _check_run(run)
+    fig, ax = _new_axes(r) if ax is None else (_figure_of(ax), ax)
     N = len(r.names)
     colors = robot_colors(N)
-    modes = r.mode_names()
-    ll = is_ll(modes)
-    xy = r.q[..., :2]
+    ll = is_ll(r)
+    pose = r.pose
+    xy = pose[..., :2]
 
     for i, name in enumerate(r.names):
         ax.plot(xy[:, i, 0], xy[:, i, 1], color=colors[i], lw=1.2, label=name, zorder=3)
@@ -466,7 +230,7 @@ def trajectories(
     ticks = []
     for k in idx:
         for i in range(N):
-            x, y, th = r.q[k, i]
+            x, y, th = pose[k, i]
             if D is not None:
                 ax.add_patch(Circle((x, y), D, facecolor=colors[i], alpha=0.18,
                                     edgecolor="none", zorder=1))
@@ -476,8 +240,8 @@ def trajectories(
                 if d is not None:
                     ax.add_patch(Circle((x, y), D + d, facecolor="none", edgecolor=colors[i],
                                         lw=0.7, ls=(0, (4, 3)), alpha=0.8, zorder=4))
-        top = float(np.max(r.q[k, :, 1])) + (D or 0.0) + (d or 0.0) + 0.8
-        ax.text(float(np.mean(r.q[k, :, 0])), top, f"t = {r.t[k]:.4g} s", ha="center",
+        top = float(np.max(pose[k, :, 1])) + (D or 0.0) + (d or 0.0) + 0.8
+        ax.text(float(np.mean(pose[k, :, 0])), top, f"t = {r.t[k]:.4g} s", ha="center",
                 va="bottom", fontsize=8, color="0.25", zorder=6)
     if ticks:
         ax.add_collection(LineCollection(ticks, colors="k", linewidths=1.0, zorder=5))
@@ -495,6 +259,7 @@ def trajectories(
     # Events. A robot that switches more than MAX_LABELS times (chattering)
     # gets small markers and no labels, so the paths stay readable.
     index = {n: i for i, n in enumerate(r.names)}
+    by_name = {m.name: m for m in r.modes}
     col = [e for e in r.events if e.get("event") == "collision"]
     to_ll = [e for e in r.events if e.get("event") == "switch-to-ll"]
     to_vr = [e for e in r.events if e.get("event") == "switch-to-vr"]
@@ -529,7 +294,7 @@ def trajectories(
             if e["event"] == "switch-to-vr":
                 text = "VR"
             else:
-                text = case_label(e.get("mode"), e.get("case"))
+                text = case_label(by_name.get(e.get("mode", "")), e.get("case"))
             ax.annotate(text, (e["x"], e["y"]), xytext=(4, 4), textcoords="offset points",
                         fontsize=8, fontweight="bold", color="0.15", zorder=10)
     if ll[:, 1:].any():
@@ -568,7 +333,7 @@ def trajectories(
 # ---------------------------------------------------------------------------
 
 
-def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple[Figure, Axes]:
+def distances(run: Run, ax: Axes | None = None, *, legend: bool = True) -> tuple[Figure, Axes]:
     """Control-point distance of every pair over time (the paper's Figure 11).
 
     Draws one line per pair (labelled ``R-F2`` etc.), the collision threshold
@@ -578,7 +343,7 @@ def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple
 
     Parameters
     ----------
-    run : Result, RunData or path of a saved run
+    run : formation.run.Run
     ax : matplotlib Axes, optional
     legend : bool
 
@@ -590,14 +355,14 @@ def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple
     """
     import matplotlib.pyplot as plt
 
-    r = as_run(run)
+    r = _check_run(run)
     if ax is None:
         fig, ax = plt.subplots(figsize=(9.0, 4.0), layout="constrained")
     else:
-        fig = ax.figure
+        fig = _figure_of(ax)
     N = len(r.names)
     colors = robot_colors(N)
-    xy = r.q[..., :2]
+    xy = r.pose[..., :2]
     pair_colors = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#17becf", "#bcbd22"]
     pairs = [(i, j) for i in range(N) for j in range(i + 1, N)]
     rho = {}
@@ -615,7 +380,7 @@ def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple
 
     # l-l intervals per follower.
     for i in range(1, N):
-        spans = ll_intervals(r, i)
+        spans = _ll_spans(r, i)
         for n, (t0, t1, _mode) in enumerate(spans):
             ax.axvspan(t0, t1, color=colors[i], alpha=0.12, lw=0, zorder=0,
                        label=f"{r.names[i]} under l-l" if n == 0 else None)
@@ -630,10 +395,10 @@ def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple
     for e in r.events:
         if e.get("event") != "collision":
             continue
-        i, j = index.get(e.get("other", "")), index.get(e.get("robot", ""))
-        if i is None or j is None or i == j:
+        a, b = index.get(e.get("other", "")), index.get(e.get("robot", ""))
+        if a is None or b is None or a == b:
             continue
-        key = (min(i, j), max(i, j))
+        key = (min(a, b), max(a, b))
         k = int(np.clip(np.searchsorted(r.t, e["t"]), 0, len(r.t) - 1))
         cx.append(e["t"])
         cy.append(rho[key][k])
@@ -659,12 +424,12 @@ def distances(run: Any, ax: Axes | None = None, *, legend: bool = True) -> tuple
 # ---------------------------------------------------------------------------
 
 
-def save_figures(run: Any, out_dir: str | Path, *, dpi: int = 150) -> list[Path]:
+def save_figures(run: Run, out_dir: str | Path, *, dpi: int = 150) -> list[Path]:
     """Write ``trajectories.png`` and ``distances.png`` into ``out_dir``.
 
     Parameters
     ----------
-    run : Result, RunData or path of a saved run
+    run : formation.run.Run
     out_dir : str or Path
         Created if needed.
     dpi : int
@@ -676,7 +441,7 @@ def save_figures(run: Any, out_dir: str | Path, *, dpi: int = 150) -> list[Path]
     """
     import matplotlib.pyplot as plt
 
-    r = as_run(run)
+    r = _check_run(run)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if r.D is None or r.d is None:

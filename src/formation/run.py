@@ -64,7 +64,8 @@ class Run:
     modes : tuple of Mode
         The supervisor's modes.
     events : list of dict
-        The event log with the columns of ``events.csv`` and ``mode``.
+        The event log with the columns of ``events.csv`` and ``mode`` (the
+        mode name after the event; not in a run read back from its folder).
     summary : dict
         What ``summary.json`` holds.
     supervisor : str

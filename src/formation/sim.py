@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation.errors import SimulationError
 from formation.events import EventLog, detect_events
 from formation.kinematics import Array
 from formation.metrics import Tally, summary
@@ -35,38 +36,6 @@ __all__ = [
     "simulate",
     "simulate_batch",
 ]
-
-
-class SimulationError(RuntimeError):
-    """The simulation produced a non-finite state or input (one line for the user).
-
-    Attributes
-    ----------
-    robot : str or None
-        The robot whose state or input went non-finite.
-    t : float or None
-        The simulated time [s].
-    mode : str or None
-        The mode (controller) in force for that robot (``VR``, ``LL-case3`` ...).
-    batch : int or None
-        The scenario of the batch.
-    detail : str
-        The message without the batch index (what it says of that scenario alone).
-    """
-
-    def __init__(
-        self,
-        message: str,
-        *,
-        robot: str | None = None,
-        t: float | None = None,
-        mode: str | None = None,
-        batch: int | None = None,
-        detail: str | None = None,
-    ) -> None:
-        super().__init__(message)
-        self.robot, self.t, self.mode, self.batch = robot, t, mode, batch
-        self.detail = message if detail is None else detail
 
 
 @dataclass(frozen=True, eq=False)

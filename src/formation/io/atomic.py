@@ -1,14 +1,11 @@
-"""Writing a run's output folder (the contract's files), atomically.
+"""Atomic output: folders and files that appear complete or not at all.
 
-``write_run(result, out)`` writes ``trajectory.csv``, ``events.csv``,
-``summary.json``, ``scenario.toml`` (the resolved scenario, so the run can be
-re-drawn and re-run) and the two figures into a temporary folder beside
-``out`` and renames it into place only when everything is written. An
-interrupted run never leaves a half-written or mixed folder, and an existing
-``out`` is replaced only by a complete new one (see :func:`atomic_folder`).
-
-The files hold no timestamps or absolute paths: the same scenario and options
-give byte-identical files. Such metadata goes to ``run.json``.
+:func:`atomic_folder` fills a hidden temporary folder beside the target and
+swaps it into place only when complete (atomically with ``renameat2`` on
+Linux, SIGINT and SIGTERM held back during the swap); :func:`check_output`
+checks a target before any work is done; :func:`remove_stale` removes the
+leftovers of killed runs; :func:`write_file_atomic` does the same for one
+file. Nothing here knows what a run is.
 """
 
 from __future__ import annotations
@@ -16,10 +13,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
-import json
-import math
 import os
-import platform
 import re
 import shutil
 import signal
@@ -30,103 +24,19 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from formation.events import EVENT_COLUMNS
-from formation.scenario import Scenario
-
 __all__ = [
-    "EVENT_COLUMNS",
     "RUN_MARKERS",
-    "TRAJECTORY_COLUMNS",
     "OutputError",
     "atomic_folder",
     "check_output",
+    "file_mode",
     "remove_stale",
-    "scenario_to_toml",
-    "write_run",
+    "write_file_atomic",
 ]
-
-#: Header of ``trajectory.csv`` for the unicycle (other models: :func:`trajectory_columns`).
-TRAJECTORY_COLUMNS = ("t", "robot", "x", "y", "theta", "v", "omega", "mode")
 
 
 class OutputError(OSError):
     """The output folder cannot be written (one line for the user)."""
-
-
-def _fmt(x: Any) -> str:
-    if x is None:
-        return ""
-    if isinstance(x, float):
-        if math.isnan(x):
-            return ""
-        return repr(round(x, 10))
-    return str(x)
-
-
-def trajectory_columns(result: Any) -> tuple[str, ...]:
-    """Header of ``trajectory.csv``: ``t, robot``, the model's states and inputs, ``mode``."""
-    return ("t", "robot", *result.columns, "mode")
-
-
-def _write_trajectory(result: Any, path: Path, chunk: int = 20_000) -> None:
-    """Rows of ``trajectory.csv``, formatted ``chunk`` saved steps at a time (bounded memory)."""
-    S, N = result.mode.shape
-    names = result.names
-    modes = result.mode_names()
-    with path.open("w", encoding="utf-8", newline="\n") as f:
-        f.write(",".join(trajectory_columns(result)) + "\n")
-        for lo in range(0, S, chunk):
-            hi = min(lo + chunk, S)
-            t_s = np.char.mod("%.10g", np.round(result.t[lo:hi], 10))
-            values = np.concatenate([result.q[lo:hi], result.u[lo:hi]], axis=-1)
-            cells = np.char.mod("%.10g", values)
-            m = modes[lo:hi]
-            f.writelines(
-                f"{t_s[s]},{names[i]},{','.join(cells[s, i])},{m[s, i]}\n"
-                for s in range(hi - lo)
-                for i in range(N)
-            )
-
-
-def _write_events(events: list[dict[str, Any]], path: Path) -> None:
-    with path.open("w", encoding="utf-8", newline="\n") as f:
-        f.write(",".join(EVENT_COLUMNS) + "\n")
-        for e in events:
-            f.write(",".join(_fmt(e[c]) for c in EVENT_COLUMNS) + "\n")
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def scenario_to_toml(sc: Scenario) -> str:
-    """The scenario as a TOML document that :func:`formation.load_scenario` reads back."""
-    from dataclasses import asdict
-
-    lines = [f"name = {_toml_value(sc.name)}", f"supervisor = {_toml_value(sc.supervisor)}"]
-    for table in ("robot", "sim", "gains", "ll", "switching"):
-        lines += ["", f"[{table}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(getattr(sc, table)).items()]
-    lines += ["", "[reference]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(sc.reference).items()]
-    for f in sc.followers:
-        lines += ["", "[[follower]]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(f).items()]
-    return "\n".join(lines) + "\n"
 
 
 #: Output folders replaced by :func:`write_run` must hold one of these files
@@ -189,8 +99,8 @@ def _signals_deferred() -> Iterator[None]:
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
-        for sig in pending:
-            signal.raise_signal(sig)
+        for signum in pending:
+            signal.raise_signal(signum)
 
 
 def _remove(path: Path) -> None:
@@ -225,7 +135,7 @@ def remove_stale(out: str | Path, before: float) -> list[Path]:
     """
     target = Path(os.path.abspath(out))
     pattern = _staging_pattern(target.name)
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(target.parent))
     except OSError:
@@ -360,79 +270,6 @@ def atomic_folder(out: str | Path, fill: Callable[[Path], None], *, markers: tup
     return out
 
 
-def write_run(result: Any, out: str | Path, *, figures: bool = True, extra: dict | None = None) -> Path:
-    """Write the contract's output folder for ``result`` to ``out`` (atomically).
-
-    Parameters
-    ----------
-    result : formation.sim.Result
-    out : path
-    figures : bool
-        Also draw ``trajectories.png`` and ``distances.png``.
-    extra : dict, optional
-        Additional keys for ``summary.json`` (e.g. the seed).
-    """
-
-    def fill(tmp: Path) -> None:
-        _write_trajectory(result, tmp / "trajectory.csv")
-        _write_events(result.events, tmp / "events.csv")
-        summary = dict(result.summary)
-        sc = result.scenario
-        summary["offsets"] = {f.name: list(f.offset) for f in sc.followers}
-        summary["robot"] = {"D": sc.robot.D, "d": sc.robot.d, "delta": sc.robot.delta}
-        if extra:
-            summary.update(extra)
-        bad = _non_finite(summary)
-        if bad:
-            from formation.sim import SimulationError
-
-            raise SimulationError(
-                f"summary value {bad[0]} is not finite ({bad[1]}): the inputs overflowed; nothing was written"
-            )
-        (tmp / "summary.json").write_text(
-            json.dumps(summary, indent=2, sort_keys=False, allow_nan=False) + "\n", encoding="utf-8"
-        )
-        (tmp / "scenario.toml").write_text(scenario_to_toml(sc), encoding="utf-8")
-        (tmp / "run.json").write_text(
-            json.dumps(
-                {
-                    "formation_version": _version(),
-                    "python": platform.python_version(),
-                    "numpy": np.__version__,
-                    "created_unix": round(time.time(), 3),
-                    "source": sc.source,
-                },
-                indent=2,
-            )
-            + "\n",
-            encoding="utf-8",
-        )
-        if figures:
-            from formation.plot import save_figures
-
-            save_figures(result, tmp)
-
-    return atomic_folder(out, fill, markers=RUN_MARKERS)
-
-
-def _non_finite(obj: Any, key: str = "") -> tuple[str, float] | None:
-    """The first ``(key path, value)`` of a non-finite float in nested dicts and lists, if any."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return key, obj
-    items = obj.items() if isinstance(obj, dict) else enumerate(obj) if isinstance(obj, list | tuple) else ()
-    for k, v in items:
-        found = _non_finite(v, f"{key}.{k}" if key and isinstance(k, str) else f"{key}[{k}]" if key else str(k))
-        if found:
-            return found
-    return None
-
-
-def _version() -> str:
-    from formation import __version__
-
-    return __version__
-
-
 def file_mode() -> int:
     """Permissions of a new file under the current umask (``0o666 & ~umask``)."""
     mask = os.umask(0)
@@ -440,7 +277,7 @@ def file_mode() -> int:
     return 0o666 & ~mask
 
 
-def write_file_atomic(path: str | os.PathLike, write: Callable[[str], None]) -> None:
+def write_file_atomic(path: str | os.PathLike[str], write: Callable[[str], object]) -> None:
     """Make ``path`` by ``write(tmp)`` into a temporary file next to it, then ``os.replace``.
 
     The file gets the usual permissions (:func:`file_mode`, not the 0600 of a

@@ -1,0 +1,51 @@
+"""Run folders on disk: writing them atomically, and reading them back.
+
+* :mod:`formation.io.run`: :func:`write_run` (the contract's output folder of
+  ``formation run``) and :func:`read_run` (a :class:`formation.run.Run` back
+  from such a folder), with :func:`as_run` (a Run, or the folder it is in);
+* :mod:`formation.io.atomic`: :func:`atomic_folder`, :func:`check_output`,
+  :func:`remove_stale`, :func:`write_file_atomic`: folders and files that
+  appear complete or not at all, whatever interrupts the writer;
+* :mod:`formation.io.events_csv`: ``events.csv`` both ways;
+* :mod:`formation.io.toml`: :func:`scenario_to_toml`, the resolved scenario as
+  ``scenario.toml``.
+
+::
+
+    import formation as fm
+    from formation.io import read_run, write_run
+
+    write_run(fm.simulate(fm.load_scenario("paper")), "out/paper")
+    run = read_run("out/paper")                 # a formation.run.Run
+    run.to_frame(); run.plot()
+"""
+
+from formation.events import EVENT_COLUMNS
+from formation.io.atomic import (
+    RUN_MARKERS,
+    OutputError,
+    atomic_folder,
+    check_output,
+    file_mode,
+    remove_stale,
+    write_file_atomic,
+)
+from formation.io.run import TRAJECTORY_COLUMNS, as_run, read_run, trajectory_columns, write_run
+from formation.io.toml import scenario_to_toml
+
+__all__ = [
+    "EVENT_COLUMNS",
+    "RUN_MARKERS",
+    "TRAJECTORY_COLUMNS",
+    "OutputError",
+    "as_run",
+    "atomic_folder",
+    "check_output",
+    "file_mode",
+    "read_run",
+    "remove_stale",
+    "scenario_to_toml",
+    "trajectory_columns",
+    "write_file_atomic",
+    "write_run",
+]

@@ -1,0 +1,48 @@
+"""A resolved scenario as TOML: ``scenario.toml`` of a run folder."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from formation.scenario import Scenario
+
+__all__ = ["scenario_to_toml"]
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def scenario_to_toml(sc: Scenario) -> str:
+    """The scenario as a TOML document that :func:`formation.load_scenario` reads back.
+
+    Every value is spelled out (defaults included), so the file repeats the run
+    on its own; the text depends only on the scenario (byte-identical for equal
+    scenarios).
+    """
+    lines = [f"name = {_toml_value(sc.name)}", f"supervisor = {_toml_value(sc.supervisor)}"]
+    for table in ("robot", "sim", "gains", "ll", "switching"):
+        lines += ["", f"[{table}]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(getattr(sc, table)).items()]
+    lines += ["", "[reference]"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(sc.reference).items()]
+    for f in sc.followers:
+        lines += ["", "[[follower]]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(f).items()]
+    return "\n".join(lines) + "\n"
