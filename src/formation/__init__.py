@@ -12,7 +12,10 @@ Quick use::
     fig, ax = res.plot()
 """
 
-from formation import comparators  # noqa: F401  (registers today's methods: cbf, orca)
+from formation import (
+    comparators,  # noqa: F401  (registers today's methods: cbf, orca)
+    safety,  # noqa: F401  (registers the safety filter: "<supervisor>+filter")
+)
 from formation.dynamics import Dynamics, dynamics_names, get_dynamics, register_dynamics
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant

@@ -47,14 +47,17 @@ __all__ = [
     "UnknownSupervisorError",
     "decide_where_busy",
     "get_supervisor",
+    "is_supervisor_name",
     "known_modes",
     "leader_label",
     "merge_state",
     "register",
+    "register_wrapper",
     "supervisor_class",
     "supervisor_names",
     "take_state",
     "unknown_supervisor",
+    "wrapped_names",
 ]
 
 
@@ -252,8 +255,14 @@ def register(name: str) -> Callable[[type[S]], type[S]]:
 
 
 def supervisor_names() -> tuple[str, ...]:
-    """Names of all registered supervisors."""
-    return tuple(_REGISTRY)
+    """Names of all registered supervisors (the plain list, without wrapped names).
+
+    ``name in supervisor_names()`` also accepts wrapped names such as
+    ``proposed+filter`` (:func:`register_wrapper`), so every place that
+    validates a name with ``in`` (scenario files, ``--supervisor``, sweep
+    specs) takes them; iterating, ``len`` and printing give the plain list.
+    """
+    return _SupervisorNames(_REGISTRY)
 
 
 def known_modes() -> dict[str, Mode]:
@@ -271,13 +280,20 @@ def known_modes() -> dict[str, Mode]:
 
 def unknown_supervisor(name: object) -> UnknownSupervisorError:
     """The one error for a supervisor name that is not registered."""
+    wrapped = "".join(f" (or <name>+{w})" for w in _WRAPPERS)
     return UnknownSupervisorError(
-        f"unknown supervisor {name!r}; expected one of {', '.join(supervisor_names())}"
+        f"unknown supervisor {name!r}; expected one of {', '.join(supervisor_names())}{wrapped}"
     )
 
 
 def supervisor_class(name: str) -> type:
-    """The class registered as ``name`` (:class:`UnknownSupervisorError` if none)."""
+    """The class registered as ``name`` (:class:`UnknownSupervisorError` if none).
+
+    For a wrapped name (``proposed+filter``) it is the wrapper's class.
+    """
+    split = _split_wrapped(name)
+    if split is not None:
+        return _WRAPPERS[split[1]]
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
@@ -285,7 +301,77 @@ def supervisor_class(name: str) -> type:
 
 
 def get_supervisor(name: str, params: Any = None) -> Supervisor:
-    """A new instance of the supervisor registered as ``name``, with ``params`` if given."""
+    """A new instance of the supervisor registered as ``name``, with ``params`` if given.
+
+    A wrapped name ``<inner>+<suffix>`` gives ``wrapper(get_supervisor(inner))``
+    (``wrapper(inner, params)`` with ``params``: they are the wrapper's, the
+    inner supervisor keeps its defaults).
+    """
+    split = _split_wrapped(name)
+    if split is not None:
+        inner, suffix = split
+        wrapper = _WRAPPERS[suffix]
+        inner_sup = get_supervisor(inner)
+        wrapped: Supervisor = wrapper(inner_sup) if params is None else wrapper(inner_sup, params)
+        return wrapped
     cls = supervisor_class(name)
     sup: Supervisor = cls() if params is None else cls(params)
     return sup
+
+
+# -- Wrappers: supervisors around supervisors, named "<inner>+<suffix>" ---------------
+#
+# A wrapper (e.g. the safety filter, ``formation.safety``) is a class built as
+# ``cls(inner)`` or ``cls(inner, params)`` around another supervisor instance.
+# Registering it under a suffix makes "<any name>+<suffix>" a supervisor name
+# everywhere names are accepted; supervisor_names() stays the plain list.
+
+_WRAPPERS: dict[str, type] = {}
+
+
+def register_wrapper(suffix: str, cls: type[S]) -> type[S]:
+    """Make ``"<name>+<suffix>"`` mean ``cls(get_supervisor(name))`` for every supervisor name.
+
+    Parameters
+    ----------
+    suffix : str
+        Non-empty, without ``+``.
+    cls : type
+        Called as ``cls(inner)`` or ``cls(inner, params)``; its instances are
+        supervisors (``name``, ``modes``, ``inputs``, ``init``, ``step``).
+    """
+    if not suffix or "+" in suffix:
+        raise ValueError(f"wrapper suffix {suffix!r}: expected a non-empty name without '+'")
+    if suffix in _WRAPPERS:
+        raise ValueError(f"supervisor wrapper {suffix!r} is already registered")
+    _WRAPPERS[suffix] = cls
+    return cls
+
+
+def wrapped_names() -> tuple[str, ...]:
+    """``"<name>+<suffix>"`` for every registered supervisor and wrapper (for help texts and docs)."""
+    return tuple(f"{n}+{w}" for w in _WRAPPERS for n in _REGISTRY)
+
+
+def is_supervisor_name(name: object) -> bool:
+    """A registered name or a wrapped one (``proposed+filter``, ``proposed+filter+filter``)."""
+    return isinstance(name, str) and (name in _REGISTRY or _split_wrapped(name) is not None)
+
+
+def _split_wrapped(name: object) -> tuple[str, str] | None:
+    """``(inner, suffix)`` of a valid wrapped name, else ``None``."""
+    if not isinstance(name, str) or "+" not in name:
+        return None
+    inner, _, suffix = name.rpartition("+")
+    if suffix in _WRAPPERS and is_supervisor_name(inner):
+        return inner, suffix
+    return None
+
+
+class _SupervisorNames(tuple[str, ...]):
+    """The registered names; membership also accepts wrapped names (:func:`supervisor_names`)."""
+
+    __slots__ = ()
+
+    def __contains__(self, name: object) -> bool:
+        return is_supervisor_name(name)

@@ -1,0 +1,134 @@
+"""The priority safety filter on random paper-10k starts: proposed against proposed+filter.
+
+    python benchmarks/safety_filter.py [--trials 1000] [--supervisors proposed proposed+filter]
+                                       [--between 10] [--chunk 500]
+
+The starts are the first ``--trials`` trials of ``examples/sweeps/paper-10k.toml``
+(its draw, seed, gains, 40 s at dt = 0.01): the same plants and the same row
+metrics as ``formation.sweep.run_sweep`` (``draw_trials``, ``apply_draws``,
+``batch_rows``), simulated with ``simulate_batch`` in chunks, so that the
+filter's final state (its intervention counts) can be read. Each step's arcs
+are also sampled at ``--between`` instants inside the step (0: off) for the
+closest distance between steps.
+
+Prints, per supervisor: contact rate (centre distance < 2D at some step)
+with a 95 % Wilson interval, contact between steps, the 1st percentile and
+minimum of the smallest distance, the closest distance between steps, reach
+rate, mean switches, mean intervention steps per run (smooth / fallback),
+runs with an intervention, episodes per run, and wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formation.kinematics import step
+from formation.metrics import wilson
+from formation.plant import Plant
+from formation.sim import simulate_batch
+from formation.supervisor import Geometry, get_supervisor
+from formation.sweep import apply_draws, batch_rows, draw_trials, load_sweep_spec
+
+SPEC = Path(__file__).resolve().parent.parent / "examples" / "sweeps" / "paper-10k.toml"
+
+
+class Probe:
+    """Wraps a supervisor: keeps its last state and the closest distance inside each step's arcs.
+
+    Only for measuring (it keeps results on the object, which supervisors do not).
+    """
+
+    def __init__(self, inner: Any, between: int) -> None:
+        self.inner, self.between = inner, between
+        self.name, self.modes, self.inputs = inner.name, inner.modes, inner.inputs
+        self.last: Any = None
+        self.closest: np.ndarray | None = None
+
+    def init(self, plant: Plant) -> Any:
+        self.closest = np.full(plant.B, np.inf)
+        return self.inner.init(plant)
+
+    def step(self, t: float, g: Geometry, state: Any, plant: Plant) -> tuple[np.ndarray, Any]:
+        u, new = self.inner.step(t, g, state, plant)
+        self.last = new
+        if self.between > 0 and t < plant.steps * plant.dt - 0.5 * plant.dt:
+            applied = plant.dynamics.clip(u, plant.v_max, plant.omega_max)
+            tau = plant.dt * np.arange(1, self.between + 1) / (self.between + 1)
+            p = step(g.q[None], applied[None], tau[:, None, None])[..., :2]  # (K, B, N, 2)
+            iu, ju = np.triu_indices(plant.N, 1)
+            d = p[:, :, iu] - p[:, :, ju]
+            near = np.hypot(d[..., 0], d[..., 1]).min(axis=(0, 2))
+            assert self.closest is not None
+            np.minimum(self.closest, near, out=self.closest)
+        return u, new
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=1000)
+    ap.add_argument("--supervisors", nargs="*", default=["proposed", "proposed+filter"])
+    ap.add_argument("--between", type=int, default=10, help="samples inside each step's arcs (0: off)")
+    ap.add_argument("--chunk", type=int, default=500)
+    args = ap.parse_args()
+    spec = load_sweep_spec(SPEC)
+    spec = dataclasses.replace(spec, trials=args.trials, supervisors=tuple(args.supervisors))
+    base = spec.base.to_plant()
+    draws = draw_trials(spec)
+    print(f"{args.trials} paper-10k starts (seed {spec.seed}), {spec.base.sim.duration:g} s at dt = "
+          f"{spec.base.sim.dt:g}, gains vr={list(spec.base.gains.vr)} ll={list(spec.base.gains.ll)}, "
+          f"{args.between} samples between steps")
+    print("| supervisor | contact [95% CI] | contact between steps | min distance p1 / min [m] | "
+          "closest between steps [m] | reach | mean switches | intervention steps/run (smooth, fallback) | "
+          "runs filtered | episodes/run | wall [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for name in args.supervisors:
+        rows, closest, counts = [], [], []
+        wall = 0.0
+        for lo in range(0, args.trials, args.chunk):
+            trials = list(range(lo, min(lo + args.chunk, args.trials)))
+            plant = apply_draws(base, [draws[k] for k in trials])
+            probe = Probe(get_supervisor(name), args.between)
+            t0 = time.perf_counter()
+            br = simulate_batch(plant, probe)
+            wall += time.perf_counter() - t0
+            rows.append(batch_rows(br, scenario=spec.base.name, trials=trials, seeds=[0] * len(trials)))
+            assert probe.closest is not None
+            closest.append(probe.closest)
+            st = probe.last
+            if hasattr(st, "interventions"):
+                counts.append(np.stack([st.interventions.sum(1), st.smooth_steps.sum(1), st.fallback_steps.sum(1),
+                                        st.episodes.sum(1), st.unmet_steps.sum(1)], axis=1))
+        import pandas as pd
+
+        df = pd.concat(rows, ignore_index=True)
+        between = np.concatenate(closest)
+        D = base.D[0]
+        n = len(df)
+        k = int(df["contact"].sum())
+        lo_ci, hi_ci = wilson(k, n)
+        kb = int((between < 2 * D).sum()) if args.between else 0
+        p1 = float(np.percentile(df["min_distance"], 1))
+        filt = "-"
+        runs = "-"
+        episodes = "-"
+        if counts:
+            c = np.concatenate(counts)
+            filt = f"{c[:, 0].mean():.2f} ({c[:, 1].mean():.2f}, {c[:, 2].mean():.2f})"
+            runs = f"{(c[:, 0] > 0).mean():.3f}"
+            episodes = f"{c[:, 3].mean():.2f}"
+            if c[:, 4].any():
+                filt += f", unmet {int(c[:, 4].sum())}"
+        bt = f"{between.min():.2f}" if args.between else "-"
+        print(f"| {name} | {k / n:.3f} [{lo_ci:.3f}, {hi_ci:.3f}] | {kb / n:.3f} | {p1:.2f} / "
+              f"{df['min_distance'].min():.2f} | {bt} | {df['reached'].mean():.3f} | {df['switches'].mean():.2f} | "
+              f"{filt} | {runs} | {episodes} | {wall:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,38 @@
+"""Safety filters: supervisors around supervisors that keep robots apart (``docs/safety.md``).
+
+:class:`SafetyFilter` wraps any supervisor and corrects its commands down the
+priority chain so that every pair keeps ``s = 2D + margin`` at every step
+(for the unicycle with unbounded inputs; see the docs for where that stops).
+It is registered as the wrapper ``filter``: ``"<supervisor>+filter"``
+(``proposed+filter``, ``vr-only+filter``, ...) is a supervisor name wherever
+names are accepted (scenario files, ``--supervisor``, sweep specs,
+:func:`formation.get_supervisor`), with :data:`DEFAULT_FILTER`; other
+parameters through the constructor,
+``SafetyFilter(get_supervisor("proposed"), FilterParams(margin=2.0))``.
+"""
+
+from formation.safety.discs import arc_to_point, circle_crossings, nearest_outside
+from formation.safety.filter import FALLBACK, NOMINAL, SMOOTH, STAGES, FilterState, SafetyFilter, filter_inputs
+from formation.safety.params import DEFAULT_FILTER, PREDICTIONS, FilterParams
+from formation.safety.qp import solve_qp2
+from formation.supervisor.base import register_wrapper, wrapped_names
+
+register_wrapper("filter", SafetyFilter)
+
+__all__ = [
+    "DEFAULT_FILTER",
+    "FALLBACK",
+    "NOMINAL",
+    "PREDICTIONS",
+    "SMOOTH",
+    "STAGES",
+    "FilterParams",
+    "FilterState",
+    "SafetyFilter",
+    "arc_to_point",
+    "circle_crossings",
+    "filter_inputs",
+    "nearest_outside",
+    "solve_qp2",
+    "wrapped_names",
+]

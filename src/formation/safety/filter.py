@@ -1,0 +1,295 @@
+"""The priority safety filter: a supervisor around any supervisor that keeps every pair at ``s``.
+
+At every step the wrapped (*inner*) supervisor computes its commands
+``u_nom``; the filter then goes down the priority chain, follower 1 first.
+Follower ``i`` is checked against every robot ``j < i`` (the reference
+included) at the end of the step, with the required distance
+``R_ij = s + (1 - kappa)(rho_ij - s)``, ``s = 2D + margin``. Robots above are
+predicted exactly (:mod:`formation.safety.predict`): the reference with its
+own input, followers above with their *filtered* inputs of this step
+(``prediction = "filtered"``) or with last step's inputs
+(``"previous"``). Follower ``i`` keeps the first of:
+
+0. **nominal**: ``u_nom`` itself, if its exact endpoint keeps every ``R_ij``
+   (then nothing changes: a run the filter never touches is bit-identical to
+   the inner supervisor's);
+1. **smooth**: the QP on the point ``L`` ahead
+   (:func:`smooth_candidate`), if its exact endpoint keeps every ``R_ij`` and
+   it changes the turn by at most ``max_turn_change`` and the distance driven
+   by at most ``max_speed_change`` over the step;
+2. **fallback**: the one-step arc to the point nearest to the nominal
+   endpoint outside every disc ``(p_j+, R_ij)``
+   (:func:`formation.safety.discs.nearest_outside`,
+   :func:`~formation.safety.discs.arc_to_point`).
+
+A follower's correction never changes a robot above it, and robots below
+it see its filtered endpoint. The certificate and its limits are in
+``docs/safety.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
+from formation.dynamics import UNICYCLE_INPUTS, Dynamics
+from formation.kinematics import Array
+from formation.plant import Plant
+from formation.safety.discs import arc_to_point, nearest_outside
+from formation.safety.params import DEFAULT_FILTER, FilterParams
+from formation.safety.predict import check_model, endpoint_one, endpoints, model_state
+from formation.safety.qp import solve_qp2
+from formation.supervisor.base import Mode, ModeState, Supervisor, get_supervisor
+from formation.supervisor.geometry import Geometry
+
+__all__ = ["FALLBACK", "NOMINAL", "SMOOTH", "STAGES", "FilterState", "SafetyFilter", "filter_inputs",
+           "smooth_candidate"]
+
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.integer[Any]]
+
+#: Codes of :attr:`FilterState.stage`.
+NOMINAL, SMOOTH, FALLBACK = 0, 1, 2
+STAGES = ("nominal", "smooth", "fallback")
+
+
+@dataclass(frozen=True, eq=False)
+class FilterState(ModeState):
+    """The safety filter's state: the inner supervisor's, and what the filter did.
+
+    All arrays are (B, N); row 0, the reference, is never filtered.
+
+    Attributes
+    ----------
+    mode : int array
+        The inner supervisor's mode (codes into its ``modes``): figures,
+        events and switch counts are those of the inner supervisor.
+    inner : ModeState
+        The inner supervisor's own state.
+    active : bool array
+        Filtered at the last step (its input is not the nominal one).
+    stage : int8 array
+        Which stage gave the last step's input: 0 nominal, 1 smooth,
+        2 fallback (:data:`STAGES`).
+    interventions : int array
+        Steps filtered so far (``smooth_steps + fallback_steps``).
+    smooth_steps, fallback_steps : int arrays
+        Steps given by the smooth candidate, by the exact fallback.
+    episodes : int array
+        Runs of consecutive filtered steps (interventions that started).
+    unmet_steps : int array
+        Steps whose input, even the fallback's, does not keep every ``R_ij``
+        at the predicted endpoint. Always 0 for the unicycle with unbounded
+        inputs (the certificate); counts where it stops under actuator limits
+        or another robot model.
+    """
+
+    inner: ModeState
+    active: BoolArray
+    stage: IntArray
+    interventions: IntArray
+    smooth_steps: IntArray
+    fallback_steps: IntArray
+    episodes: IntArray
+    unmet_steps: IntArray
+
+    def details(self, b: Array, i: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """The inner state's event details (leaders, target lengths, other robot)."""
+        return self.inner.details(b, i)
+
+
+class SafetyFilter:
+    """A priority safety filter around a supervisor (module docstring, ``docs/safety.md``).
+
+    Parameters
+    ----------
+    inner : Supervisor or str
+        The supervisor whose commands are filtered (an instance or a
+        registered name).
+    params : FilterParams
+        Defaults: :data:`formation.safety.DEFAULT_FILTER`.
+
+    Attributes
+    ----------
+    name : str
+        ``"<inner name>+filter"``.
+    modes : tuple of Mode
+        The inner supervisor's.
+    inputs : tuple of str
+        ``("v", "omega")``.
+
+    Examples
+    --------
+    >>> import formation as fm
+    >>> sup = fm.get_supervisor("proposed+filter")       # SafetyFilter(get_supervisor("proposed"))
+    >>> sup = SafetyFilter("vr-only", FilterParams(margin=2.0))
+    """
+
+    def __init__(self, inner: Supervisor | str, params: FilterParams = DEFAULT_FILTER) -> None:
+        if isinstance(inner, str):
+            inner = get_supervisor(inner)
+        if not isinstance(params, FilterParams):
+            raise TypeError(f"safety filter: params must be FilterParams, got {type(params).__name__}")
+        inputs = tuple(getattr(inner, "inputs", UNICYCLE_INPUTS))
+        if inputs != UNICYCLE_INPUTS:
+            raise ValueError(f"safety filter: the inner supervisor commands ({', '.join(inputs)}), "
+                             f"not ({', '.join(UNICYCLE_INPUTS)})")
+        self.inner = inner
+        self.params = params
+        self.name = f"{getattr(inner, 'name', type(inner).__name__)}+filter"
+        self.modes: tuple[Mode, ...] = tuple(inner.modes)
+        self.inputs = UNICYCLE_INPUTS
+
+    def __repr__(self) -> str:
+        return f"SafetyFilter({self.inner!r}, {self.params!r})"
+
+    def init(self, plant: Plant) -> FilterState:
+        """The inner supervisor's initial state, nothing filtered yet."""
+        check_model(plant.dynamics)
+        inner = self.inner.init(plant)
+        shape = (plant.B, plant.N)
+
+        def zeros() -> IntArray:
+            return np.zeros(shape, dtype=np.int64)
+
+        return FilterState(
+            mode=inner.mode, inner=inner, active=np.zeros(shape, dtype=bool), stage=np.zeros(shape, dtype=np.int8),
+            interventions=zeros(), smooth_steps=zeros(), fallback_steps=zeros(), episodes=zeros(),
+            unmet_steps=zeros(),
+        )
+
+    def step(self, t: float, g: Geometry, state: FilterState, plant: Plant) -> tuple[Array, FilterState]:
+        """The inner supervisor's commands, filtered; the new state."""
+        u_nom, inner = self.inner.step(t, g, state.inner, plant)
+        u, stage, unmet = filter_inputs(g, u_nom, plant, self.params)
+        active = stage != NOMINAL
+        new = FilterState(
+            mode=inner.mode,
+            inner=inner,
+            active=active,
+            stage=stage,
+            interventions=state.interventions + active,
+            smooth_steps=state.smooth_steps + (stage == SMOOTH),
+            fallback_steps=state.fallback_steps + (stage == FALLBACK),
+            episodes=state.episodes + (active & ~state.active),
+            unmet_steps=state.unmet_steps + unmet,
+        )
+        return u, new
+
+
+def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams = DEFAULT_FILTER
+                  ) -> tuple[Array, IntArray, BoolArray]:
+    """Filter the commands ``u_nom`` (B, N, 2) of one step down the priority chain.
+
+    Returns
+    -------
+    u : (B, N, 2)
+        The filtered commands (``u_nom`` itself, not a copy, when no follower
+        is corrected).
+    stage : int8 (B, N)
+        0 nominal, 1 smooth, 2 fallback.
+    unmet : bool (B, N)
+        The chosen input's predicted endpoint misses some ``R_ij``.
+    """
+    dyn, dt = plant.dynamics, plant.dt
+    B, N = u_nom.shape[:2]
+    x = model_state(dyn, g.q, g.u_prev)
+    E = endpoints(dyn, x, u_nom, plant.v_max, plant.omega_max, dt)  # nominal endpoints (B, N, 3)
+    if params.prediction == "previous":
+        heard = g.u_prev.copy()
+        heard[:, 0] = u_nom[:, 0]  # the reference's own input
+        P = endpoints(dyn, x, heard, plant.v_max, plant.omega_max, dt)
+    else:
+        P = E.copy()  # robots above: their filtered endpoints, filled in down the chain
+    s = params.barrier(plant.D)
+    u = u_nom
+    stage = np.zeros((B, N), dtype=np.int8)
+    unmet = np.zeros((B, N), dtype=bool)
+    for i in range(1, N):
+        R = params.required(g.rho[:, i, :i], s)  # (B, i)
+        d = E[:, i, None, :2] - P[:, :i, :2]
+        bad = np.flatnonzero((np.hypot(d[..., 0], d[..., 1]) < R).any(axis=1))
+        if bad.size == 0:
+            continue
+        if u is u_nom:
+            u = u_nom.copy()
+        u_i, e_i, st, miss = _correct(dyn, dt, params, g.q[bad, i], x[bad, i], u_nom[bad, i], E[bad, i],
+                                      P[bad, :i], R[bad], plant.v_max[bad], plant.omega_max[bad])
+        u[bad, i], stage[bad, i], unmet[bad, i] = u_i, st, miss
+        if params.prediction == "filtered":
+            P[bad, i] = e_i
+    return u, stage, unmet
+
+
+def _misses(e: Array, above: Array, R: Array) -> BoolArray:
+    """Endpoints ``e`` (b, 3) closer than ``R`` (b, m) to some robot above (b, m, 3)."""
+    d = e[:, None, :2] - above[..., :2]
+    return np.asarray((np.hypot(d[..., 0], d[..., 1]) < R).any(axis=1))
+
+
+def _correct(dyn: Dynamics, dt: float, params: FilterParams, q: Array, x: Array, u_nom: Array, e_nom: Array,
+             above: Array, R: Array, v_max: Array, omega_max: Array
+             ) -> tuple[Array, Array, IntArray, BoolArray]:
+    """Inputs, endpoints, stages and misses of followers whose nominal endpoint fails (b of them)."""
+    u_s, ok = smooth_candidate(q, u_nom, above, R, dt, params)
+    e = np.empty_like(e_nom)
+    u = np.empty_like(u_nom)
+    idx = np.flatnonzero(ok)
+    if idx.size:
+        e_s = endpoint_one(dyn, x[idx], u_s[idx], v_max[idx], omega_max[idx], dt)
+        passed = ~_misses(e_s, above[idx], R[idx])
+        ok[idx[~passed]] = False
+        idx = idx[passed]
+        u[idx], e[idx] = u_s[idx], e_s[passed]
+    fb = np.flatnonzero(~ok)
+    if fb.size:
+        target = nearest_outside(e_nom[fb, :2], above[fb, :, :2], R[fb] + params.tol, toward=q[fb, :2])
+        u[fb] = arc_to_point(q[fb], target, dt)
+        e[fb] = endpoint_one(dyn, x[fb], u[fb], v_max[fb], omega_max[fb], dt)
+    stage = np.where(ok, SMOOTH, FALLBACK).astype(np.int8)
+    return u, e, stage, _misses(e, above, R)
+
+
+def smooth_candidate(q: Array, u_nom: Array, above: Array, R: Array, dt: float,
+                     params: FilterParams = DEFAULT_FILTER) -> tuple[Array, BoolArray]:
+    """The smooth candidate of followers at poses ``q`` (b, 3) against robots above at ``above`` (b, m, 3).
+
+    The point ``p~ = p + L e(theta)`` moves as a single integrator with
+    velocity ``w`` (:mod:`formation.comparators.projection`). The control
+    point is within ``L`` of it, so a point ahead outside the disc
+    ``(p_j+, R_j + L)`` around robot ``j``'s predicted control point puts the
+    control point outside ``(p_j+, R_j)``. That distance after the step is
+    linearised at ``p~``: with ``n_j = (p~ - p_j+) / |p~ - p_j+|``,
+    ``n_j . (p~ + w dt - p_j+) >= R_j + L``, a half-plane outside the disc.
+    The QP ``min |w - w_nom|^2`` over these half-planes
+    (:func:`formation.safety.qp.solve_qp2`) gives ``w``, mapped back to
+    ``(v, omega)``. (Against the robots' points ahead with ``R_j`` instead,
+    the candidate's exact endpoint failed twice as often: a pair whose
+    control points are ``2L`` apart from where the points ahead say.)
+
+    Returns
+    -------
+    u : (b, 2)
+        The candidate (``u_nom`` where the QP is infeasible).
+    ok : bool (b,)
+        The QP is feasible and the candidate is within ``max_turn_change``
+        and ``max_speed_change`` of ``u_nom``. (Its exact endpoint is checked
+        by the caller.)
+    """
+    L = params.L
+    w0 = uni_to_si(q, u_nom, L)
+    here = point_ahead(q, L)
+    diff = here[:, None, :] - above[..., :2]
+    dist = np.hypot(diff[..., 0], diff[..., 1])
+    e = np.stack([np.cos(q[:, 2]), np.sin(q[:, 2])], axis=-1)
+    n = np.where((dist > 1e-12)[..., None], diff / np.maximum(dist, 1e-12)[..., None], e[:, None, :])
+    w, feasible = solve_qp2(w0, n, (R + L - dist) / dt)
+    u = np.where(feasible[:, None], si_to_uni(q, np.where(feasible[:, None], w, w0), L), u_nom)
+    change = np.abs(u - u_nom) * dt
+    ok = feasible & (change[:, 0] <= params.max_speed_change) & (change[:, 1] <= params.max_turn_change)
+    return u, ok
+
