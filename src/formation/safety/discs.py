@@ -136,7 +136,7 @@ def arc_to_point(q: Array, target: Array, dt: float) -> Array:
     dx = c * d[..., 0] + s * d[..., 1]  # along the heading
     dy = c * d[..., 1] - s * d[..., 0]  # to the left
     ahead = dx >= 0.0
-    a = np.where(ahead, np.arctan2(dy, dx), np.arctan2(-dy, -dx))
+    a = np.arctan2(np.where(ahead, dy, -dy), np.abs(dx))  # |dx|, not dx: -0.0 would give a = pi
     chord = np.hypot(dx, dy) * np.where(ahead, 1.0, -1.0)
     v = chord / (dt * _sinc(a))
     omega = 2.0 * a / dt
