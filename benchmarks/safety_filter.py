@@ -1,7 +1,8 @@
 """The priority safety filter on random paper-10k starts: proposed against proposed+filter.
 
     python benchmarks/safety_filter.py [--trials 1000] [--supervisors proposed proposed+filter]
-                                       [--between 10] [--chunk 500]
+                                       [--between 10] [--chunk 500] [--previous]
+                                       [--v-max 5 --omega-max 2] [--duration 40]
 
 The starts are the first ``--trials`` trials of ``examples/sweeps/paper-10k.toml``
 (its draw, seed, gains, 40 s at dt = 0.01): the same plants and the same row
@@ -11,17 +12,25 @@ filter's final state (its intervention counts) can be read. Each step's arcs
 are also sampled at ``--between`` instants inside the step (0: off) for the
 closest distance between steps.
 
+``--previous`` adds a row for ``proposed+filter`` with ``prediction =
+"previous"``; ``--v-max``, ``--omega-max`` put actuator limits on every
+follower (where the certificate stops: part 2 of the safety issue).
+
 Prints, per supervisor: contact rate (centre distance < 2D at some step)
 with a 95 % Wilson interval, contact between steps, the 1st percentile and
-minimum of the smallest distance, the closest distance between steps, reach
-rate, mean switches, mean intervention steps per run (smooth / fallback),
-runs with an intervention, episodes per run, and wall time.
+minimum of the smallest distance, the closest distance between steps, the
+barrier check (the smallest ``rho_ij(k) - min(rho_ij(0), s)`` over all runs,
+steps and pairs, ``s = 7`` m: >= 0 is the certificate), reach rate, mean
+switches, mean intervention steps per run (smooth, fallback; steps whose
+chosen input misses the barrier, if any), runs with an intervention,
+episodes per run, and wall time.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -31,6 +40,7 @@ import numpy as np
 from formation.kinematics import step
 from formation.metrics import wilson
 from formation.plant import Plant
+from formation.safety import FilterParams, SafetyFilter
 from formation.sim import simulate_batch
 from formation.supervisor import Geometry, get_supervisor
 from formation.sweep import apply_draws, batch_rows, draw_trials, load_sweep_spec
@@ -44,27 +54,33 @@ class Probe:
     Only for measuring (it keeps results on the object, which supervisors do not).
     """
 
-    def __init__(self, inner: Any, between: int) -> None:
-        self.inner, self.between = inner, between
+    def __init__(self, inner: Any, between: int, s: float = 7.0) -> None:
+        self.inner, self.between, self.s = inner, between, s
         self.name, self.modes, self.inputs = inner.name, inner.modes, inner.inputs
         self.last: Any = None
-        self.closest: np.ndarray | None = None
+        self.closest = self.slack = np.zeros(0)
+        self.rho0: np.ndarray | None = None
 
     def init(self, plant: Plant) -> Any:
         self.closest = np.full(plant.B, np.inf)
+        self.slack = np.full(plant.B, np.inf)
+        self.rho0 = None
         return self.inner.init(plant)
 
     def step(self, t: float, g: Geometry, state: Any, plant: Plant) -> tuple[np.ndarray, Any]:
+        if self.rho0 is None:
+            self.rho0 = g.rho.copy()
+        iu, ju = np.triu_indices(plant.N, 1)
+        gap = (g.rho - np.minimum(self.rho0, self.s))[:, iu, ju]
+        np.minimum(self.slack, gap.min(axis=1), out=self.slack)
         u, new = self.inner.step(t, g, state, plant)
         self.last = new
         if self.between > 0 and t < plant.steps * plant.dt - 0.5 * plant.dt:
             applied = plant.dynamics.clip(u, plant.v_max, plant.omega_max)
             tau = plant.dt * np.arange(1, self.between + 1) / (self.between + 1)
             p = step(g.q[None], applied[None], tau[:, None, None])[..., :2]  # (K, B, N, 2)
-            iu, ju = np.triu_indices(plant.N, 1)
             d = p[:, :, iu] - p[:, :, ju]
             near = np.hypot(d[..., 0], d[..., 1]).min(axis=(0, 2))
-            assert self.closest is not None
             np.minimum(self.closest, near, out=self.closest)
         return u, new
 
@@ -75,31 +91,42 @@ def main() -> None:
     ap.add_argument("--supervisors", nargs="*", default=["proposed", "proposed+filter"])
     ap.add_argument("--between", type=int, default=10, help="samples inside each step's arcs (0: off)")
     ap.add_argument("--chunk", type=int, default=500)
+    ap.add_argument("--previous", action="store_true", help="add proposed+filter with prediction = 'previous'")
+    ap.add_argument("--v-max", type=float, default=math.inf)
+    ap.add_argument("--omega-max", type=float, default=math.inf)
+    ap.add_argument("--duration", type=float, default=None, help="default: the spec's (40 s)")
     args = ap.parse_args()
     spec = load_sweep_spec(SPEC)
+    if args.duration is not None:
+        spec = dataclasses.replace(spec, base=spec.base.with_options(duration=args.duration))
     spec = dataclasses.replace(spec, trials=args.trials, supervisors=tuple(args.supervisors))
     base = spec.base.to_plant()
+    base = dataclasses.replace(base, v_max=np.full(base.B, args.v_max), omega_max=np.full(base.B, args.omega_max))
     draws = draw_trials(spec)
+    runs: list[tuple[str, Any]] = [(name, lambda name=name: get_supervisor(name)) for name in args.supervisors]
+    if args.previous:
+        runs.append(("proposed+filter (previous)",
+                     lambda: SafetyFilter("proposed", FilterParams(prediction="previous"))))
     print(f"{args.trials} paper-10k starts (seed {spec.seed}), {spec.base.sim.duration:g} s at dt = "
           f"{spec.base.sim.dt:g}, gains vr={list(spec.base.gains.vr)} ll={list(spec.base.gains.ll)}, "
-          f"{args.between} samples between steps")
+          f"v_max = {args.v_max:g}, omega_max = {args.omega_max:g}, {args.between} samples between steps")
     print("| supervisor | contact [95% CI] | contact between steps | min distance p1 / min [m] | "
-          "closest between steps [m] | reach | mean switches | intervention steps/run (smooth, fallback) | "
-          "runs filtered | episodes/run | wall [s] |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for name in args.supervisors:
-        rows, closest, counts = [], [], []
+          "closest between steps [m] | barrier check [m] | reach | mean switches | "
+          "intervention steps/run (smooth, fallback) | runs filtered | episodes/run | wall [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, make in runs:
+        rows, closest, slack, counts = [], [], [], []
         wall = 0.0
         for lo in range(0, args.trials, args.chunk):
             trials = list(range(lo, min(lo + args.chunk, args.trials)))
             plant = apply_draws(base, [draws[k] for k in trials])
-            probe = Probe(get_supervisor(name), args.between)
+            probe = Probe(make(), args.between)
             t0 = time.perf_counter()
             br = simulate_batch(plant, probe)
             wall += time.perf_counter() - t0
             rows.append(batch_rows(br, scenario=spec.base.name, trials=trials, seeds=[0] * len(trials)))
-            assert probe.closest is not None
             closest.append(probe.closest)
+            slack.append(probe.slack)
             st = probe.last
             if hasattr(st, "interventions"):
                 counts.append(np.stack([st.interventions.sum(1), st.smooth_steps.sum(1), st.fallback_steps.sum(1),
@@ -112,22 +139,21 @@ def main() -> None:
         n = len(df)
         k = int(df["contact"].sum())
         lo_ci, hi_ci = wilson(k, n)
-        kb = int((between < 2 * D).sum()) if args.between else 0
+        kb = f"{(between < 2 * D).mean():.3f}" if args.between else "-"
         p1 = float(np.percentile(df["min_distance"], 1))
-        filt = "-"
-        runs = "-"
-        episodes = "-"
+        filt = filtered = episodes = "-"
         if counts:
             c = np.concatenate(counts)
             filt = f"{c[:, 0].mean():.2f} ({c[:, 1].mean():.2f}, {c[:, 2].mean():.2f})"
-            runs = f"{(c[:, 0] > 0).mean():.3f}"
+            filtered = f"{(c[:, 0] > 0).mean():.3f}"
             episodes = f"{c[:, 3].mean():.2f}"
             if c[:, 4].any():
                 filt += f", unmet {int(c[:, 4].sum())}"
         bt = f"{between.min():.2f}" if args.between else "-"
-        print(f"| {name} | {k / n:.3f} [{lo_ci:.3f}, {hi_ci:.3f}] | {kb / n:.3f} | {p1:.2f} / "
-              f"{df['min_distance'].min():.2f} | {bt} | {df['reached'].mean():.3f} | {df['switches'].mean():.2f} | "
-              f"{filt} | {runs} | {episodes} | {wall:.1f} |", flush=True)
+        check = float(np.concatenate(slack).min())
+        print(f"| {name} | {k / n:.3f} [{lo_ci:.3f}, {hi_ci:.3f}] | {kb} | {p1:.2f} / "
+              f"{df['min_distance'].min():.2f} | {bt} | {check:.3g} | {df['reached'].mean():.3f} | "
+              f"{df['switches'].mean():.2f} | {filt} | {filtered} | {episodes} | {wall:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ it see its filtered endpoint. The certificate and its limits are in
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,7 +43,7 @@ from formation.safety.discs import arc_to_point, nearest_outside
 from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import check_model, endpoint_one, endpoints, model_state
 from formation.safety.qp import solve_qp2
-from formation.supervisor.base import Mode, ModeState, Supervisor, get_supervisor
+from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
 from formation.supervisor.geometry import Geometry
 
 __all__ = ["FALLBACK", "NOMINAL", "SMOOTH", "STAGES", "FilterState", "SafetyFilter", "filter_inputs",
@@ -122,12 +122,21 @@ class SafetyFilter:
     inputs : tuple of str
         ``("v", "omega")``.
 
+    ``name`` and ``modes`` are per instance (they are the inner
+    supervisor's); they are declared as class variables, with the plain
+    filter's values as class defaults, because the :class:`Supervisor`
+    protocol declares them so.
+
     Examples
     --------
     >>> import formation as fm
     >>> sup = fm.get_supervisor("proposed+filter")       # SafetyFilter(get_supervisor("proposed"))
     >>> sup = SafetyFilter("vr-only", FilterParams(margin=2.0))
     """
+
+    name: ClassVar[str] = "filter"
+    modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
+    inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
 
     def __init__(self, inner: Supervisor | str, params: FilterParams = DEFAULT_FILTER) -> None:
         if isinstance(inner, str):
@@ -140,9 +149,9 @@ class SafetyFilter:
                              f"not ({', '.join(UNICYCLE_INPUTS)})")
         self.inner = inner
         self.params = params
-        self.name = f"{getattr(inner, 'name', type(inner).__name__)}+filter"
-        self.modes: tuple[Mode, ...] = tuple(inner.modes)
-        self.inputs = UNICYCLE_INPUTS
+        # Per instance, over the class defaults (see the class docstring).
+        vars(self)["name"] = f"{getattr(inner, 'name', type(inner).__name__)}+filter"
+        vars(self)["modes"] = tuple(inner.modes)
 
     def __repr__(self) -> str:
         return f"SafetyFilter({self.inner!r}, {self.params!r})"
