@@ -293,6 +293,17 @@ def test_wrapped_names_everywhere(paper):
     assert _supervisor("proposed+filter") == "proposed+filter"
 
 
+def test_sweep_runs_a_filtered_supervisor(paper, tmp_path):
+    pytest.importorskip("pyarrow")
+    base = dataclasses.replace(paper, gains=fm.Gains()).with_options(duration=3.0)
+    spec = fm.SweepSpec(base, trials=6, seed=1, supervisors=("proposed", "proposed+filter"), chunk=3)
+    df = fm.run_sweep(spec, tmp_path / "sweep")
+    assert sorted(set(df["supervisor"])) == ["proposed", "proposed+filter"]
+    assert (tmp_path / "sweep" / "chunks" / "proposed+filter-00001.parquet").is_file()
+    filt = df[df["supervisor"] == "proposed+filter"]
+    assert (filt["error"] == "").all() and not filt["contact"].any()
+
+
 def _toml(sc: fm.Scenario) -> dict:
     return {
         "name": sc.name,

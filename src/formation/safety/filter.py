@@ -122,6 +122,8 @@ class SafetyFilter:
     inputs : tuple of str
         ``("v", "omega")``.
 
+    Notes
+    -----
     ``name`` and ``modes`` are per instance (they are the inner
     supervisor's); they are declared as class variables, with the plain
     filter's values as class defaults, because the :class:`Supervisor`
