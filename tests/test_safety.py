@@ -139,7 +139,7 @@ def test_arc_reaches_any_point(x, y, th, tx, ty, dt):
 @settings(max_examples=60, deadline=None)
 @given(st.integers(1, 5), st.integers(0, 2**32 - 1))
 def test_qp_equals_reference_solver(m, seed):
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize, nnls
 
     rng = np.random.default_rng(seed)
     n = 20
@@ -154,9 +154,15 @@ def test_qp_equals_reference_solver(m, seed):
         ref = minimize(lambda z, k=k: np.sum((z - w0[k]) ** 2), inner[k], jac=lambda z, k=k: 2 * (z - w0[k]),
                        constraints=cons,
                        method="SLSQP", options={"ftol": 1e-12, "maxiter": 500})
-        np.testing.assert_allclose(w[k], ref.x, atol=1e-6)
+        np.testing.assert_allclose(w[k], ref.x, atol=1e-5)  # SLSQP's own accuracy here: ~1e-6
         assert (A[k] @ w[k] >= b[k] - 1e-9).all()
-        assert np.sum((w[k] - w0[k]) ** 2) <= ref.fun + 1e-9  # never worse than the reference
+        # Exact optimality (KKT): w - w0 is a non-negative combination of the active normals.
+        active = np.abs(A[k] @ w[k] - b[k]) <= 1e-8 * (1 + np.abs(b[k]))
+        if active.any():
+            _lam, resid = nnls(A[k][active].T, w[k] - w0[k])
+            assert resid <= 1e-8 * (1 + np.abs(w0[k]).max())
+        else:
+            np.testing.assert_array_equal(w[k], w0[k])
 
 
 def test_qp_infeasible_and_trivial():
