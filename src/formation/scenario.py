@@ -238,13 +238,9 @@ class Scenario:
             need(getattr(swp, k) >= 0, f"switching.{k}", f"expected a value >= 0, got {getattr(swp, k):g}")
         for k in ("exit_tol", "max_dwell"):
             need(getattr(swp, k) > 0, f"switching.{k}", f"expected a value > 0, got {getattr(swp, k):g}")
-        from formation.supervisor import supervisor_names
+        from formation.supervisor.base import is_supervisor_name, unknown_supervisor
 
-        need(
-            self.supervisor in supervisor_names(),
-            "supervisor",
-            f"unknown supervisor {self.supervisor!r}; expected one of {', '.join(supervisor_names())}",
-        )
+        need(is_supervisor_name(self.supervisor), "supervisor", str(unknown_supervisor(self.supervisor)))
         need(_folder_name_ok(self.name), "name", f"expected a name usable as a folder name {_NAME_RULE}, "
              f"got {self.name!r}")
         need(len(self.followers) >= 1, "follower", "expected at least one [[follower]] table")
@@ -501,11 +497,11 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
     else:
         kw["name"] = Path(source).stem if source.endswith(".toml") else "scenario"
     if "supervisor" in top:
-        from formation.supervisor import supervisor_names
+        from formation.supervisor.base import is_supervisor_name, unknown_supervisor
 
         sup = rd.string(top["supervisor"], "supervisor")
-        if sup not in supervisor_names():
-            raise rd.fail("supervisor", f"unknown supervisor {sup!r}; expected one of {', '.join(supervisor_names())}")
+        if not is_supervisor_name(sup):
+            raise rd.fail("supervisor", str(unknown_supervisor(sup)))
         kw["supervisor"] = sup
     if "robot" in top:
         kw["robot"] = rd.params(top["robot"], "robot", RobotParams, ("v_max", "omega_max", "comm_range"))

@@ -34,7 +34,8 @@ from formation.io.atomic import RUN_MARKERS, atomic_folder
 from formation.io.toml import scenario_to_toml
 from formation.run import Run, column_names, modes_from_names
 from formation.scenario import Scenario, load_scenario
-from formation.supervisor import Mode, supervisor_class, supervisor_names
+from formation.supervisor import Mode, get_supervisor
+from formation.supervisor.base import is_supervisor_name
 
 __all__ = ["TRAJECTORY_COLUMNS", "as_run", "read_run", "trajectory_columns", "write_run"]
 
@@ -197,9 +198,8 @@ def _split_columns(cols: list[str], commanded: tuple[str, ...]) -> tuple[tuple[s
 
 def _mode_table(supervisor: Any, names: np.ndarray) -> tuple[Mode, ...]:
     """The registered supervisor's modes when they name every mode in the file, else :func:`modes_from_names`."""
-    if isinstance(supervisor, str) and supervisor in supervisor_names():
-        cls: Any = supervisor_class(supervisor)
-        modes: tuple[Mode, ...] = tuple(cls.modes)
+    if is_supervisor_name(supervisor):
+        modes: tuple[Mode, ...] = tuple(get_supervisor(supervisor).modes)
         if set(names.ravel()) <= {m.name for m in modes}:
             return modes
     return modes_from_names(names)
@@ -326,9 +326,7 @@ def read_run(folder: str | os.PathLike[str]) -> Run:
     mode_names = np.stack([groups[n]["mode"].to_numpy(dtype=object) for n in names], axis=1)
 
     sup = summary.get("supervisor", "")
-    registered = isinstance(sup, str) and sup in supervisor_names()
-    sup_cls: Any = supervisor_class(sup) if registered else None
-    commanded = tuple(getattr(sup_cls, "inputs", UNICYCLE_INPUTS))
+    commanded = tuple(get_supervisor(sup).inputs) if is_supervisor_name(sup) else UNICYCLE_INPUTS
     states, inputs = _split_columns(cols, commanded)
     modes = _mode_table(sup, mode_names)
     lut = {m.name: k for k, m in enumerate(modes)}
