@@ -17,10 +17,12 @@ from formation.collision import crossings
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.supervisor.base import Mode, ModeState, leader_label
 
-__all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "EventLog", "detect_events"]
+__all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "INTERVENTION", "EventLog", "detect_events"]
 
 #: What an event is: a collision detected (eq. 9), a switch into an l-l mode, a switch out of one.
-EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr")
+EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr", "intervention")
+#: Code of an ``intervention`` row: a safety filter starts changing a robot's commands.
+INTERVENTION = 3
 #: Columns of ``events.csv`` (the dictionaries of :meth:`EventLog.rows` also have ``mode``).
 EVENT_COLUMNS = ("t", "robot", "event", "case", "leader1", "leader2", "l13d", "l23d", "x", "y", "other")
 
@@ -100,6 +102,7 @@ def detect_events(
     old: ModeState,
     new: ModeState,
     modes: tuple[Mode, ...],
+    started: BoolArray | None = None,
 ) -> tuple[dict[str, Array | IntArray], Array, BoolArray]:
     """Events of one step, the new guard values and the switch mask.
 
@@ -108,7 +111,9 @@ def detect_events(
     logged for the lower-priority robot ``j`` with the other robot ``i``.
     A switch is a change of mode; it is logged with the new mode's case and
     the leaders and target lengths of the new state (``switch-to-ll``) or the
-    robot the old mode was about (``switch-to-vr``).
+    robot the old mode was about (``switch-to-vr``). ``started`` (B, N) marks
+    robots whose commands a safety filter starts changing at this step: an
+    ``intervention`` row each, after the switches.
 
     Returns
     -------
@@ -119,7 +124,7 @@ def detect_events(
     guard = rho - thr[..., None]
     hit = crossings(guard_prev, guard)
     switched = new.mode != old.mode
-    if not (hit.any() or switched.any()):
+    if not (hit.any() or switched.any() or (started is not None and started.any())):
         return {}, guard, switched
     hit &= np.triu(np.ones(hit.shape[-2:], dtype=bool), k=1)[None]  # i < j, once per pair
     cb, ci, cj = np.nonzero(hit)
@@ -146,4 +151,14 @@ def detect_events(
         "y": np.concatenate([q[cb, cj, 1], q[sb, sr, 1]]),
         "other": np.concatenate([ci, np.where(to_ll, other_new, other_old)]),
     }
+    if started is not None and started.any():
+        ib, ir = np.nonzero(started)
+        n = len(ib)
+        more: dict[str, Array | IntArray] = {
+            "t": np.full(n, t), "batch": ib, "robot": ir, "kind": np.full(n, INTERVENTION),
+            "case": np.zeros(n, dtype=np.int64), "mode": new.mode[ib, ir], "leader1": np.full(n, -1),
+            "leader2": np.full(n, -1), "l1d": np.full(n, np.nan), "l2d": np.full(n, np.nan),
+            "x": q[ib, ir, 0], "y": q[ib, ir, 1], "other": np.full(n, -1),
+        }
+        rows = {k: np.concatenate([v, more[k]]) for k, v in rows.items()}
     return rows, guard, switched

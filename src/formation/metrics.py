@@ -48,6 +48,8 @@ class Tally:
     last_out : (B, N) last time the formation error was >= FORMATION_TOL
     final_error : (B, N) formation error at the last step
     switches : (B, N) number of control switches
+    interventions : (B, N) steps whose command a safety filter changed
+    intervention_episodes : (B, N) runs of such steps (interventions that started)
     path_length : (B, N) distance travelled
     effort : (B, N) integral of v^2 + omega^2
     """
@@ -58,6 +60,8 @@ class Tally:
     last_out: Array
     final_error: Array
     switches: IntArray
+    interventions: IntArray
+    intervention_episodes: IntArray
     path_length: Array
     effort: Array
 
@@ -71,6 +75,8 @@ class Tally:
             last_out=np.full((B, N), -np.inf),
             final_error=np.zeros((B, N)),
             switches=np.zeros((B, N), dtype=np.int64),
+            interventions=np.zeros((B, N), dtype=np.int64),
+            intervention_episodes=np.zeros((B, N), dtype=np.int64),
             path_length=np.zeros((B, N)),
             effort=np.zeros((B, N)),
         )
@@ -188,6 +194,8 @@ class Metrics:
             "reached": self.reached,
             "time_to_formation": self.latest_time_to_formation,
             "switches": t.switches.sum(axis=1).astype(np.int64),
+            "interventions": t.interventions.sum(axis=1).astype(np.int64),
+            "intervention_episodes": t.intervention_episodes.sum(axis=1).astype(np.int64),
             "formation_error_final_max": t.final_error[:, 1:].max(axis=1, initial=0.0),
             "path_length": t.path_length[:, 1:].sum(axis=1),
             "control_effort": t.effort[:, 1:].sum(axis=1),
@@ -228,6 +236,9 @@ class Metrics:
             "path_length": {n: _num(t.path_length[b, i + 1]) for i, n in enumerate(fol)},
             "control_effort": {n: _num(t.effort[b, i + 1]) for i, n in enumerate(fol)},
             "events": int(self.events[b]),
+            "interventions": int(t.interventions[b].sum()),
+            "interventions_per_robot": {n: int(t.interventions[b, i + 1]) for i, n in enumerate(fol)},
+            "intervention_episodes": int(t.intervention_episodes[b].sum()),
         }
 
 

@@ -148,6 +148,7 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
         saved_u = np.empty((S, B, N, len(dyn.inputs)))
         saved_m = np.empty((S, B, N), dtype=np.int8)
     s = 0
+    flagged = np.zeros((B, N), dtype=bool)  # commands a safety filter changed at the last step
     for k in range(steps + 1):
         t = k * dt
         pose = x[..., :3]
@@ -156,7 +157,14 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
         u, new_state = sup.step(t, g, state, plant)
         u = dyn.clip(u, plant.v_max, plant.omega_max)
         _check_finite(t, x, u, new_state, plant, modes)
-        rows, guard, switched = detect_events(t, pose, rho, thr, guard, state, new_state, modes)
+        flags = new_state.intervened()
+        started = None
+        if flags is not None:
+            started = flags & ~flagged
+            flagged = flags
+            tally.interventions += flags
+            tally.intervention_episodes += started
+        rows, guard, switched = detect_events(t, pose, rho, thr, guard, state, new_state, modes, started)
         if rows:
             log.extend(rows)
         state = new_state

@@ -97,6 +97,10 @@ class FilterState(ModeState):
         """The inner state's event details (leaders, target lengths, other robot)."""
         return self.inner.details(b, i)
 
+    def intervened(self) -> BoolArray:
+        """``active``: the robots whose command of this step the filter changed."""
+        return self.active
+
 
 class SafetyFilter:
     """A priority safety filter around a supervisor (module docstring, ``docs/safety.md``).

@@ -144,6 +144,14 @@ class ModeState:
         none = np.full(n, NO_LEADER, dtype=np.int64)
         return none, none, np.full(n, np.nan), np.full(n, np.nan), none
 
+    def intervened(self) -> BoolArray | None:
+        """Robots (B, N) whose command of this step a safety filter changed; ``None``: this supervisor never does.
+
+        The simulator logs an ``intervention`` event when a robot's flag
+        rises and counts the flagged steps (``summary.json``, sweep rows).
+        """
+        return None
+
 
 St = TypeVar("St", bound=ModeState)
 

@@ -35,6 +35,8 @@ RESULT_COLUMNS = (
     "reached",
     "time_to_formation",
     "switches",
+    "interventions",
+    "intervention_episodes",
     "formation_error_final_max",
     "path_length",
     "control_effort",
@@ -93,7 +95,8 @@ def batch_rows(
 
 
 #: What a failed trial's row holds in place of each metric (every other metric column is NaN).
-_NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0}
+_NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0,
+                              "interventions": 0, "intervention_episodes": 0}
 
 
 def failed_rows(
