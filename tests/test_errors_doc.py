@@ -13,10 +13,13 @@ DOC = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split()
 
 # call name -> index of the message argument
 CALLS = {"need": 2, "fail": 1, "ScenarioError": 2, "BadInputError": 0, "OutputError": 0, "SimulationError": 0,
-         "_fail": 1}
+         "_fail": 1, "invalid": 0}
 # file -> more calls whose message is user-facing there (sweep specs raise ValueError, read as KEY: MESSAGE)
 FILES = {"scenario.py": (), "cli.py": (), "io.py": (), "sim.py": (), "sweep.py": ("ValueError",),
-         "report.py": ("ReportError",)}
+         "report.py": ("ReportError",), "schema/__init__.py": (), "params.py": ()}
+# Besides calls: the wording templates of declarations, Says(noun, below=..., small=..., ...), with their
+# {fields} left out, and the messages formation.schema.error_from builds (assigned to ``message``).
+TEMPLATE = re.compile(r"\{[a-z]*\}")
 
 
 def _name(func: ast.expr) -> str:
@@ -31,6 +34,14 @@ def message_pieces(path: Path, extra: tuple[str, ...] = ()) -> list[tuple[int, s
     }
     out = []
     for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "message" for t in node.targets):
+            out += [(node.lineno, p) for text in literals(node.value) for p in _pieces(text)]
+            continue
+        if isinstance(node, ast.Call) and _name(node.func) == "Says":
+            args = [*node.args[1:], *(k.value for k in node.keywords if k.arg != "noun")]  # the noun is no message
+            out += [(node.lineno, p) for a in args for text in literals(a) for t in TEMPLATE.split(text)
+                    for p in _pieces(t)]
+            continue
         if not isinstance(node, ast.Call):
             continue
         idx = CALLS.get(_name(node.func), 0 if _name(node.func) in extra else None)
@@ -39,12 +50,13 @@ def message_pieces(path: Path, extra: tuple[str, ...] = ()) -> list[tuple[int, s
         arg = node.args[idx]
         if isinstance(arg, ast.Call) and _name(arg.func) in helpers:
             arg = next(n for n in ast.walk(helpers[_name(arg.func)]) if isinstance(n, ast.Return)).value
-        for text in literals(arg):
-            for piece in re.split(r"\s{2,}", text):
-                piece = " ".join(piece.split()).strip(" ,;:")
-                if len(piece) >= 4:
-                    out.append((node.lineno, piece))
+        out += [(node.lineno, piece) for text in literals(arg) for piece in _pieces(text)]
     return out
+
+
+def _pieces(text: str) -> list[str]:
+    pieces = (" ".join(piece.split()).strip(" ,;:") for piece in re.split(r"\s{2,}", text))
+    return [p for p in pieces if len(p) >= 4]
 
 
 def literals(node: ast.expr) -> list[str]:
@@ -71,6 +83,9 @@ PIECES = [
 def test_found_the_messages():
     assert len(PIECES) > 80
     assert any("run too large" in p for _, _, p in PIECES)
+    assert any("expected a body radius >=" in p for f, _, p in PIECES if f == "params.py")  # a Says template
+    assert any("unknown key" in p for f, _, p in PIECES if f == "schema/__init__.py")  # a message of error_from
+    assert any("expected a number, got an integer too large" in p for f, _, p in PIECES if f == "schema/__init__.py")
 
 
 @pytest.mark.parametrize(("source", "line", "piece"), PIECES, ids=[f"{f}:{n}" for f, n, _ in PIECES])

@@ -30,6 +30,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -41,6 +43,7 @@ from _numdiff import ddt
 from formation.control.ll import ll_control, ll_lengths, lpsi_control
 from formation.kinematics import front_point, front_velocity, heading, normal, step, wrap_angle
 from formation.params import LLParams
+from formation.scenario import ScenarioError
 
 Array = NDArray[np.float64]
 
@@ -1052,11 +1055,21 @@ def test_ll_closed_loop_reaches_target_inside_band(params: LLParams) -> None:
 
 
 @pytest.mark.parametrize("name", ["sing_threshold", "damping", "min_length", "escape_speed"])
-@pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan"), 0.0, -1.0])
-def test_llparams_rejects_non_finite_and_non_positive(name: str, value: float) -> None:
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        (float("inf"), "expected a finite number, got inf"),
+        (float("-inf"), "expected a finite number, got -inf"),
+        (float("nan"), "expected a finite number, got nan"),
+        (0.0, "expected a value > 0, got 0"),
+        (-1.0, "expected a value > 0, got -1"),
+    ],
+)
+def test_llparams_rejects_non_finite_and_non_positive(name: str, value: float, expected: str) -> None:
     """Every ``LLParams`` field must be finite and > 0 (an infinite ``escape_speed`` would push unboundedly)."""
-    with pytest.raises(ValueError, match=f"{name}: expected a finite value > 0"):
+    with pytest.raises(ValueError, match=re.escape(f"ll.{name}: {expected}")) as err:
         LLParams(**{name: value})
+    assert isinstance(err.value, ScenarioError) and (err.value.key, err.value.message) == (f"ll.{name}", expected)
     assert getattr(LLParams(**{name: 0.5}), name) == 0.5
 
 

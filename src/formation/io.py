@@ -118,7 +118,7 @@ def scenario_to_toml(sc: Scenario) -> str:
     lines = [f"name = {_toml_value(sc.name)}", f"supervisor = {_toml_value(sc.supervisor)}"]
     for table in ("robot", "sim", "gains", "ll", "switching"):
         lines += ["", f"[{table}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(getattr(sc, table)).items()]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in getattr(sc, table).as_dict().items()]
     lines += ["", "[reference]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(sc.reference).items()]
     for f in sc.followers:

@@ -1,44 +1,80 @@
-"""Every parameter and default of the library, in one documented place.
+"""Every parameter and default of the library, declared once.
 
-Each group is a frozen dataclass. Scenario files set them by table
-(``[robot]``, ``[sim]``, ``[gains]``, ``[ll]``, ``[supervisor]``); Python users
-build them directly. ``docs/parameters.md`` explains each value and where the
-paper is silent about it.
+Each table of a scenario file is a frozen pydantic model: ``[robot]``
+:class:`RobotParams`, ``[sim]`` :class:`SimParams`, ``[gains]`` :class:`Gains`,
+``[ll]`` :class:`LLParams` and ``[switching]`` :class:`SwitchParams`. Each
+field declares its default, bounds (the type: :data:`~formation.schema.Positive`,
+:data:`~formation.schema.MinLength`, ...), unit and meaning; the TOML reader,
+Python construction (``RobotParams(D=-1)`` raises
+:class:`~formation.schema.ScenarioError` ``robot.D: expected a body radius >
+0, got -1``), the JSON Schema ``docs/scenario.schema.json`` and the tables of
+``docs/scenarios.md`` all come from these declarations (see
+:mod:`formation.schema`). ``docs/supervisors.md`` and ``docs/control.md``
+explain the values the paper is silent about.
+
+Instances are values: compared with ``==``, hashable, changed by
+``p.replace(dt=0.02)`` (validated again) and listed by ``p.as_dict()``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import Annotated, ClassVar, Literal, TypeAlias
 
-__all__ = ["Gains", "LLParams", "RobotParams", "SimParams", "SwitchParams"]
+from pydantic import BeforeValidator
+
+from formation.schema import (
+    MAX_MAGNITUDE,
+    MIN_LENGTH,
+    Count,
+    MinLength,
+    NonNegative,
+    Params,
+    Positive,
+    PositiveOrInf,
+    PositiveTime,
+    Says,
+    pair_or_scalar,
+    param,
+    string,
+)
+
+__all__ = ["MAX_MAGNITUDE", "MIN_LENGTH", "Gains", "LLParams", "RobotParams", "SimParams", "SwitchParams"]
+
+#: A gain: each number of ``gains.vr`` and ``gains.ll``.
+Gain: TypeAlias = Annotated[Positive, Says(below="expected gains > 0, got {vector}", at_vector=True)]
+#: ``(kx, ky)``; a TOML file may give one number for both.
+VRGains: TypeAlias = Annotated[tuple[Gain, Gain], pair_or_scalar("gains [kx, ky]", Gain)]
+#: ``(a1, a2)``; a TOML file may give one number for both.
+LLGains: TypeAlias = Annotated[tuple[Gain, Gain], pair_or_scalar("gains [a1, a2]", Gain)]
+#: Velocity of the virtual leader P_x of case 3.
+PxVelocity: TypeAlias = Annotated[Literal["leader", "zero"], BeforeValidator(string)]
 
 
-@dataclass(frozen=True)
-class RobotParams:
-    """Geometry and limits shared by all robots (paper Section 5: D=3, d=1, delta=0.1).
+class RobotParams(Params):
+    """Geometry and limits shared by all robots (paper Section 5: D=3, d=1, delta=0.1)."""
 
-    Attributes
-    ----------
-    D : float
-        Body radius, also the front-castor offset used by l-l control [m].
-    d : float
-        Required clearance between bodies; collision test is ``rho <= 2(D + d)`` [m].
-    delta : float
-        Margin added to l-l target lengths [m].
-    v_max, omega_max : float
-        Actuator limits; inputs are clipped to ``[-v_max, v_max]`` and
-        ``[-omega_max, omega_max]`` independently (``inf`` = none).
-    comm_range : float
-        Largest allowed follower-reference distance; only reported [m].
-    """
+    table: ClassVar[str] = "robot"
 
-    D: float = 3.0
-    d: float = 1.0
-    delta: float = 0.1
-    v_max: float = math.inf
-    omega_max: float = math.inf
-    comm_range: float = math.inf
+    D: MinLength = param(
+        3.0, "m", "Body radius, also the front-castor offset of l-l control.",
+        says=Says("a body radius", small="expected a body radius >= {bound} m (l-l inputs scale as 1/D), got {value}"),
+    )
+    d: NonNegative = param(
+        1.0, "m", "Required clearance between bodies: a collision is rho <= 2(D + d).", says=Says("a clearance")
+    )
+    delta: Positive = param(0.1, "m", "Margin added to the l-l target lengths.", says=Says("a margin"))
+    v_max: PositiveOrInf = param(
+        math.inf, "m/s", "Actuator limit: v is clipped to [-v_max, v_max] (inf: no limit).", says=Says("a limit")
+    )
+    omega_max: PositiveOrInf = param(
+        math.inf, "rad/s", "Actuator limit: omega is clipped to [-omega_max, omega_max], independently of v "
+        "(inf: no limit).", says=Says("a limit"),
+    )
+    comm_range: PositiveOrInf = param(
+        math.inf, "m", "Largest allowed follower-reference distance; only reported (summary.json).",
+        says=Says("a limit"),
+    )
 
     @property
     def safety(self) -> float:
@@ -51,24 +87,17 @@ class RobotParams:
         return 2.0 * (self.D + self.d) + self.D + self.delta
 
 
-@dataclass(frozen=True)
-class SimParams:
-    """Fixed-step simulation settings.
+class SimParams(Params):
+    """Fixed-step simulation settings."""
 
-    Attributes
-    ----------
-    duration : float
-        Simulated time [s].
-    dt : float
-        Integration and control step [s]; inputs are held over a step and the
-        unicycle is advanced exactly (see :func:`formation.kinematics.step`).
-    save_every : int
-        Keep every Nth step in the trajectory.
-    """
+    table: ClassVar[str] = "sim"
 
-    duration: float = 40.0
-    dt: float = 0.01
-    save_every: int = 1
+    duration: PositiveTime = param(40.0, "s", "Simulated time.", says=Says("a duration"))
+    dt: PositiveTime = param(
+        0.01, "s", "Integration and control step (at most duration); inputs are held over a step and the unicycle "
+        "is advanced exactly (formation.kinematics.step).", says=Says("a step"),
+    )
+    save_every: Count = param(1, "", "Keep every Nth step in trajectory.csv.", says=Says("an integer"))
 
     @property
     def steps(self) -> int:
@@ -76,26 +105,22 @@ class SimParams:
         return round(self.duration / self.dt)
 
 
-@dataclass(frozen=True)
-class Gains:
-    """Feedback gains.
+class Gains(Params):
+    """Feedback gains (each gain x sim.dt < 2: the held-input loop diverges otherwise)."""
 
-    Attributes
-    ----------
-    vr : tuple of float
-        ``(kx, ky)`` of VR tracking, ``K = diag(kx, ky)`` in the world frame;
-        the VR tracking error decays as ``exp(-K t)`` [1/s].
-    ll : tuple of float
-        ``(a1, a2)`` of l-l control: ``ldot_k = a_k (l_k^d - l_k)`` [1/s].
-    """
+    table: ClassVar[str] = "gains"
 
-    vr: tuple[float, float] = (1.0, 1.0)
-    ll: tuple[float, float] = (1.0, 1.0)
+    vr: VRGains = param(
+        (1.0, 1.0), "1/s", "(kx, ky) of VR tracking, K = diag(kx, ky) in the world frame: the VR tracking error "
+        "decays as exp(-K t). One number sets both.",
+    )
+    ll: LLGains = param(
+        (1.0, 1.0), "1/s", "(a1, a2) of l-l control: ldot_k = a_k (l_k^d - l_k). One number sets both."
+    )
 
 
-@dataclass(frozen=True)
-class LLParams:
-    """Handling of the l-l singularity ``sin(gamma_1 - gamma_2) = 0``.
+class LLParams(Params):
+    """Handling of the l-l singularity ``sin(gamma_1 - gamma_2) = 0`` (docs/control.md).
 
     The l-l law solves two rows ``(cos g_k, sin g_k) . x = b_k`` for
     ``x = (v, D omega)`` with leader 1 (the safety length) first:
@@ -104,80 +129,58 @@ class LLParams:
     ``alpha`` is damped with ``lam^2 = damping^2 (1 - (s / sing_threshold)^2)``
     and a push of up to ``escape_speed`` moves the front point around leader 1
     off the line. Continuous at the threshold, finite and bounded everywhere,
-    row 1 always exact (docs/control.md).
-
-    Attributes
-    ----------
-    sing_threshold : float
-        ``|sin(gamma_1 - gamma_2)|`` below which damping starts.
-    damping : float
-        Largest damping ``lam`` (dimensionless).
-    min_length : float
-        A leader closer than this to the front point is treated as lying
-        straight ahead (its direction is undefined) [m].
-    escape_speed : float
-        Largest tangential speed of the front point around leader 1 that
-        pushes it off the singular line while the second length is unmet [m/s].
+    row 1 always exact.
     """
 
-    sing_threshold: float = 0.1
-    damping: float = 0.1
-    min_length: float = 1e-6
-    escape_speed: float = 1.0
+    table: ClassVar[str] = "ll"
 
-    def __post_init__(self) -> None:
-        for name in ("sing_threshold", "damping", "min_length", "escape_speed"):
-            value = getattr(self, name)
-            if not (value > 0 and math.isfinite(value)):
-                raise ValueError(f"{name}: expected a finite value > 0, got {value}")
+    sing_threshold: Positive = param(0.1, "", "|sin(gamma_1 - gamma_2)| below which damping starts.")
+    damping: MinLength = param(
+        0.1, "", "Largest damping lam (dimensionless).",
+        says=Says(small="expected a value >= {bound} (l-l inputs near the singular line scale as 1/damping), "
+                  "got {value}"),
+    )
+    min_length: Positive = param(
+        1e-6, "m", "A leader closer than this to the front point is treated as lying straight ahead (its "
+        "direction is undefined).",
+    )
+    escape_speed: Positive = param(
+        1.0, "m/s", "Largest tangential speed of the front point around leader 1 that pushes it off the singular "
+        "line while the second length is unmet.",
+    )
 
 
-@dataclass(frozen=True)
-class SwitchParams:
-    """Rules of the switching supervisors that the paper leaves open.
+class SwitchParams(Params):
+    """Rules of the switching supervisors that the paper leaves open (docs/supervisors.md)."""
 
-    See ``docs/supervisors.md`` for the reading behind each default.
+    table: ClassVar[str] = "switching"
 
-    Attributes
-    ----------
-    min_dwell : float
-        A robot stays at least this long in a mode before it may switch again
-        (no chattering) [s].
-    hysteresis : float
-        ``proposed`` only: a case may end while VR tracking would bring the
-        robots closer only if they are farther apart than
-        ``2(D + d) + hysteresis``; otherwise the VR command must open the
-        distance. Without this a follower that leaves l-l control right at
-        ``2(D + d)`` is pulled straight back in [m].
-    exit_tol : float
-        Cases 1, 2 and 4 end once both l-l lengths are within this of their
-        targets (the follower reached P_x) and the collision is cleared [m].
-    max_dwell : float
-        A case 1, 2 or 4 ends after this long even if the lengths have not
-        converged, provided the collision is cleared (never a stall) [s].
-    circle_margin : float
-        When the two target circles of an l-l case do not cross at two points
-        (internally tangent or apart, e.g. eq. 10 with
-        ``sqrt(r^2 + l^2) < 2(D + d) + D``), the second length is moved into
-        ``[|s - l1| + circle_margin, s + l1 - circle_margin]``, ``s`` being the
-        distance between the two leaders [m].
-    px_velocity : str
-        Velocity given to the virtual leader P_x of case 3: ``"leader"`` (it
-        moves with the follower it revolves around) or ``"zero"``.
-    line_margin : float
-        Baseline only: the accessible area is the half-plane on the follower's
-        side of the line through its two leaders, shrunk by this margin [m].
-    """
-
-    min_dwell: float = 0.25
-    hysteresis: float = 1.0
-    exit_tol: float = 1.0
-    max_dwell: float = 20.0
-    circle_margin: float = 0.1
-    px_velocity: str = "leader"
-    line_margin: float = 3.0
-
-    def __post_init__(self) -> None:
-        if self.px_velocity not in ("leader", "zero"):
-            raise ValueError(f"px_velocity must be 'leader' or 'zero', got {self.px_velocity!r}")
-
+    min_dwell: NonNegative = param(
+        0.25, "s", "A robot stays at least this long in a mode before it may switch again (no chattering)."
+    )
+    hysteresis: NonNegative = param(
+        1.0, "m", "proposed only: a case may end while VR tracking would bring the robots closer only if they are "
+        "farther apart than 2(D + d) + hysteresis; otherwise the VR command must open the distance (without this "
+        "a follower that leaves l-l control right at 2(D + d) is pulled straight back in).",
+    )
+    exit_tol: Positive = param(
+        1.0, "m", "Cases 1, 2 and 4 end once both l-l lengths are within this of their targets (the follower "
+        "reached P_x) and the collision is cleared.",
+    )
+    max_dwell: PositiveOrInf = param(
+        20.0, "s", "A case 1, 2 or 4 ends after this long even if the lengths have not converged, provided the "
+        "collision is cleared (never a stall; inf: never time out).",
+    )
+    circle_margin: NonNegative = param(
+        0.1, "m", "When the two target circles of an l-l case do not cross at two points (internally tangent or "
+        "apart, e.g. eq. 10 with sqrt(r^2 + l^2) < 2(D + d) + D), the second length is moved into "
+        "[|s - l1| + circle_margin, s + l1 - circle_margin], s being the distance between the two leaders.",
+    )
+    px_velocity: PxVelocity = param(
+        "leader", "", "Velocity given to the virtual leader P_x of case 3: leader (it moves with the follower it "
+        "revolves around) or zero.",
+    )
+    line_margin: NonNegative = param(
+        3.0, "m", "baseline only: the accessible area is the half-plane on the follower's side of the line "
+        "through its two leaders, shrunk by this margin.",
+    )

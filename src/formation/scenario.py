@@ -1,27 +1,60 @@
 """Scenario files (TOML) -> frozen, validated :class:`Scenario` objects.
 
-The file format is in ``docs/scenarios.md`` and the contract. Every problem is
-reported as a :class:`ScenarioError` whose message is one line naming the
-file, the key path (``follower[1].offset``) and what was expected. Unknown
-keys are errors, with a "did you mean" suggestion.
+The file format is in ``docs/scenarios.md``. Every value is declared once:
+the tables ``[robot]``, ``[sim]``, ``[gains]``, ``[ll]`` and ``[switching]``
+in :mod:`formation.params`, and ``name``, ``supervisor``, ``[reference]`` and
+``[[follower]]`` here (:class:`ReferenceSpec`, :class:`FollowerSpec` and the
+declaration of the whole file, ``_ScenarioFile``). A file is validated
+against those declarations as it is read, a :class:`Scenario` built in Python
+against the same ones when it is built; :meth:`Scenario.validate` adds the
+rules that tie values together. Every problem is reported as a
+:class:`ScenarioError` whose message is one line naming the file, the key
+path (``follower[1].offset``) and what was expected. Unknown keys are errors,
+with a "did you mean" suggestion. :func:`scenario_json_schema` is the JSON
+Schema of the files (``docs/scenario.schema.json``).
 """
 
 from __future__ import annotations
 
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from importlib import resources
-from numbers import Integral, Real
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, TypeAlias
 
 import numpy as np
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo
 
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
+from formation.schema import (
+    MAX_MAGNITUDE,
+    MIN_LENGTH,
+    BoundedOrInf,
+    Coordinate,
+    Finite,
+    Integer,
+    MinLength,
+    Number,
+    Positive,
+    Says,
+    ScenarioError,
+    Text,
+    in_toml,
+    invalid,
+    json_schema,
+    kind,
+    param,
+    parameter_tables,
+    string,
+    table,
+    unknown_key,
+    vector,
+)
+from formation.schema import one_line as one_line
+from formation.schema import validate as _validate
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -35,6 +68,7 @@ __all__ = [
     "builtin_scenarios",
     "load_scenario",
     "parse_scenario",
+    "scenario_json_schema",
 ]
 
 #: Largest number of saved robot samples ((steps / save_every + 1) x robots) a
@@ -46,14 +80,6 @@ MAX_SAMPLES = 20_000_000
 #: Largest number of integration steps (``duration / dt``) of a run, saved or not
 #: (about a day of computing at 1 ms a step).
 MAX_STEPS = 100_000_000
-#: Largest magnitude of any finite number in a scenario except ``sim.duration``
-#: and ``sim.dt`` (those are bounded through ``MAX_STEPS``). Positions of 1e9 m
-#: still resolve 1e-7 m in double precision; beyond, squares of distances and
-#: gains times errors head for overflow.
-MAX_MAGNITUDE = 1e9
-#: Smallest body radius ``D`` and VR clearance ``l`` [m], and smallest l-l
-#: ``damping``: inputs scale as ``1 / l``, ``1 / D`` and ``1 / damping``.
-MIN_LENGTH = 1e-6
 #: Rough memory per saved sample while simulating [bytes] (measured: 45; the
 #: trajectory is preallocated, positions, inputs and a one-byte mode).
 BYTES_PER_SAMPLE = 60
@@ -63,50 +89,189 @@ CSV_BYTES_PER_SAMPLE = 45
 MAX_FILE_BYTES = 10_000_000
 
 
-def one_line(text: str) -> str:
-    """``text`` with every non-printable character (newline, tab, NUL ...) escaped."""
-    if text.isprintable():
-        return text
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+# ---------------------------------------------------------------------------
+# Declarations of the robots and of the whole file
+# ---------------------------------------------------------------------------
+
+_NAME_RULE = "(not empty, not '.' or '..', no '/' or '\\', no control characters or edge spaces)"
 
 
-class ScenarioError(ValueError):
-    """A scenario that cannot be used; ``str(err)`` is one line for the user.
+def _robot_name(name: str) -> str:
+    """Robot names go unquoted into CSV rows: no commas, quotes or control characters."""
+    if not (name.isprintable() and name == name.strip() and "," not in name and '"' not in name):
+        raise invalid(f"expected a name without commas, double quotes, control characters or edge spaces, got {name!r}")
+    return name
 
-    Attributes
-    ----------
-    source : str
-        The file (or built-in name) the scenario came from.
-    key : str
-        The key path, e.g. ``follower[1].offset`` (empty for file-level problems).
-    message : str
-        What was expected.
-    """
 
-    def __init__(self, source: str, key: str, message: str) -> None:
-        self.source = source
-        self.key = key
-        self.message = message
-        where = f"{source}: {key}: " if key else f"{source}: "
-        super().__init__(one_line(where + message))
+def _folder_name(name: str) -> str:
+    """A scenario name that ``out/<name>`` can use without leaving ``out/``."""
+    if name in ("", ".", "..") or not name.isprintable() or name != name.strip() or "/" in name or "\\" in name:
+        raise invalid(f"expected a name usable as a folder name {_NAME_RULE}, got {name!r}")
+    return name
+
+
+def _registered(name: str) -> str:
+    from formation.supervisor import supervisor_names
+
+    if name not in supervisor_names():
+        raise invalid(f"unknown supervisor {name!r}; expected one of {', '.join(supervisor_names())}")
+    return name
+
+
+def _supervisor_enum(js: dict[str, Any]) -> None:
+    from formation.supervisor import supervisor_names
+
+    js["enum"] = list(supervisor_names())
+
+
+def _no_default(js: dict[str, Any]) -> None:
+    js.pop("default", None)
+
+
+#: A robot name: a non-empty string without commas, double quotes, control characters or edge spaces.
+RobotName: TypeAlias = Annotated[
+    str, Field(min_length=1), AfterValidator(_robot_name), BeforeValidator(string),
+    Says(short="expected a non-empty name"),
+]
+#: ``(x, y, theta)`` [m, m, rad].
+Pose: TypeAlias = Annotated[tuple[Coordinate, Coordinate, Coordinate], vector(3, "a pose [x, y, theta]")]
+#: The reference's forward speed ``v`` (> 0, the paper's assumption iii).
+ForwardSpeed: TypeAlias = Annotated[
+    Positive, Says(below="expected v > 0 (paper assumption iii), got {value}", at_vector=True)
+]
+#: ``(v, omega)`` [m/s, rad/s].
+Velocity: TypeAlias = Annotated[tuple[ForwardSpeed, Coordinate], vector(2, "an input [v, omega]")]
+#: The ``l`` of an offset: VR tracking divides by it.
+Clearance: TypeAlias = Annotated[
+    MinLength,
+    Says(
+        below="expected l > 0 in (r, l) (VR tracking is unstable for l <= 0: a follower cannot trail abreast or "
+              "ahead; see docs/control.md), got l = {value}",
+        small="expected l >= {bound} m in (r, l) (VR tracking inputs scale as 1/l), got l = {value}",
+        at_vector=True,
+    ),
+]
+#: ``(r, l)`` [m]: the clearances of a follower's virtual robot.
+Offset: TypeAlias = Annotated[tuple[Coordinate, Clearance], vector(2, "clearances [r, l]")]
+
+#: Keys of ``[reference]`` a file must give (Python has defaults for them).
+_REFERENCE_REQUIRED = ("pose", "velocity")
+
+
+def _reference_schema(js: dict[str, Any]) -> None:
+    js["required"] = list(_REFERENCE_REQUIRED)
+    for k in _REFERENCE_REQUIRED:
+        js["properties"][k].pop("default", None)
 
 
 @dataclass(frozen=True)
 class ReferenceSpec:
     """The reference robot: its name, initial pose and constant input."""
 
-    name: str = "R"
-    pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    velocity: tuple[float, float] = (1.0, 0.0)
+    __pydantic_config__ = ConfigDict(extra="forbid", json_schema_extra=_reference_schema)
+
+    name: Annotated[
+        RobotName,
+        param(..., "", "Name of the reference robot: no commas, double quotes, control characters or edge spaces "
+              "(robot names go unquoted into the CSV files)."),
+    ] = "R"
+    pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")] = (0.0, 0.0, 0.0)
+    velocity: Annotated[
+        Velocity, param(..., "m/s, rad/s", "Constant input [v, omega]; v > 0 (the paper's assumption iii).")
+    ] = (1.0, 0.0)
 
 
 @dataclass(frozen=True)
 class FollowerSpec:
     """A follower: name, initial pose and the ``(r, l)`` clearances of its VR."""
 
-    name: str
-    pose: tuple[float, float, float]
-    offset: tuple[float, float]
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    name: Annotated[RobotName, param(..., "", "Name of the follower: unique, the same rules as the reference's.")]
+    pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")]
+    offset: Annotated[
+        Offset, param(..., "m", "(r, l): clearances of its virtual robot, l > 0 (docs/control.md).")
+    ]
+
+
+def _followers(value: Any, info: ValidationInfo) -> Any:
+    if in_toml(info):
+        if not isinstance(value, list):
+            raise invalid(f"expected an array of tables [[follower]], got {kind(value)}")
+    elif not isinstance(value, tuple | list):
+        raise invalid(f"expected a tuple of FollowerSpec, got {kind(value)}")
+    return value
+
+
+_FOLLOWER_SAYS = Says(
+    missing="missing required [[follower]] tables (at least one)", short="expected at least one [[follower]] table"
+)
+
+
+class _ScenarioFile(BaseModel):
+    """A scenario file: the declaration behind its checks, its JSON Schema and its reference tables."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: Annotated[str, AfterValidator(_folder_name), BeforeValidator(string)] = param(
+        "scenario", "", "Scenario name, also the default output folder out/NAME (default: the file name).",
+        schema=_no_default,
+    )
+    supervisor: Annotated[str, AfterValidator(_registered), BeforeValidator(string)] = param(
+        "proposed", "", "Supervisor of formation run (the CLI's --supervisor wins).", schema=_supervisor_enum
+    )
+    robot: Annotated[RobotParams, table(RobotParams)] = Field(
+        default_factory=RobotParams, description="Geometry and limits shared by all robots."
+    )
+    sim: Annotated[SimParams, table(SimParams)] = Field(default_factory=SimParams, description="Simulation settings.")
+    gains: Annotated[Gains, table(Gains)] = Field(default_factory=Gains, description="Feedback gains.")
+    ll: Annotated[LLParams, table(LLParams)] = Field(
+        default_factory=LLParams, description="Singularity handling of l-l control."
+    )
+    switching: Annotated[SwitchParams, table(SwitchParams)] = Field(
+        default_factory=SwitchParams, description="Rules of the switching supervisors that the paper leaves open."
+    )
+    reference: Annotated[ReferenceSpec, table(ReferenceSpec, _REFERENCE_REQUIRED)] = param(
+        ..., "", "The reference robot.", says=Says(missing="missing required table [reference]")
+    )
+    follower: Annotated[
+        tuple[Annotated[FollowerSpec, table(FollowerSpec)], ...], Field(min_length=1), BeforeValidator(_followers)
+    ] = param(..., "", "The followers, in priority order (first = highest).", says=_FOLLOWER_SAYS)
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of scenario files, from the declarations.
+
+    ``docs/scenario.schema.json`` is a copy (``python -m formation.schema``
+    rewrites it). Non-finite defaults (``inf``: no limit) are left out, JSON
+    having no infinity; the supervisor names are those registered now.
+
+    Returns
+    -------
+    dict
+    """
+    return json_schema(
+        _ScenarioFile,
+        "formation scenario",
+        "A scenario file of formation (docs/scenarios.md): tables [robot], [sim], [gains], [ll], [switching], "
+        "[reference] and [[follower]]; units metres, seconds, radians.",
+    )
+
+
+def scenario_parameter_tables() -> str:
+    """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
+    return parameter_tables(
+        _ScenarioFile,
+        ("", "robot", "sim", "gains", "ll", "switching", "reference", "follower"),
+        {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
+         "switching": "`[switching]`", "reference": "`[reference]`", "follower": "`[[follower]]`"},
+    )
+
+
+# ---------------------------------------------------------------------------
+# The scenario
+# ---------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -145,11 +310,11 @@ class Scenario:
         supervisor: str | None = None,
     ) -> Scenario:
         """A copy with simulation options overridden (validated again)."""
-        sim = self.sim
-        if dt is not None:
-            sim = replace(sim, dt=float(dt))
-        if duration is not None:
-            sim = replace(sim, duration=float(duration))
+        changes = {k: float(v) for k, v in (("dt", dt), ("duration", duration)) if v is not None}
+        try:
+            sim = self.sim.replace(**changes) if changes else self.sim
+        except ScenarioError as err:
+            raise ScenarioError(self.source, err.key, err.message) from None
         return replace(self, sim=sim, supervisor=supervisor or self.supervisor)
 
     def to_plant(self) -> Plant:
@@ -199,76 +364,36 @@ class Scenario:
 
     # -- validation ------------------------------------------------------
     def validate(self) -> None:
-        """Raise :class:`ScenarioError` on the first problem found."""
+        """Raise :class:`ScenarioError` on the first problem found.
+
+        Every value is checked against its declaration (the same as when a
+        file is read), then the rules that tie values together: ``dt <=
+        duration``, gain x dt < 2, unique robot names, no overlap at the
+        start, and the run size (``MAX_STEPS``, ``MAX_SAMPLES``).
+        """
         src = self.source
+        _validate(_ScenarioFile, self._document(), src)
         rp, sp = self.robot, self.sim
 
         def need(ok: bool, key: str, msg: str) -> None:
             if not ok:
                 raise ScenarioError(src, key, msg)
 
-        self._check_numbers(need)
-        need(rp.D > 0, "robot.D", f"expected a body radius > 0, got {rp.D:g}")
-        need(rp.D >= MIN_LENGTH, "robot.D", f"expected a body radius >= {MIN_LENGTH:g} m (l-l inputs scale as 1/D), "
-             f"got {rp.D:g}")
-        need(rp.d >= 0, "robot.d", f"expected a clearance >= 0, got {rp.d:g}")
-        need(rp.delta > 0, "robot.delta", f"expected a margin > 0, got {rp.delta:g}")
-        for k in ("v_max", "omega_max", "comm_range"):
-            need(getattr(rp, k) > 0, f"robot.{k}", f"expected a limit > 0, got {getattr(rp, k):g}")
-        need(sp.dt > 0, "sim.dt", f"expected a step > 0, got {sp.dt:g}")
-        need(sp.duration > 0, "sim.duration", f"expected a duration > 0, got {sp.duration:g}")
         need(sp.dt <= sp.duration, "sim.dt", f"expected dt <= duration ({sp.duration:g}), got {sp.dt:g}")
-        need(sp.save_every >= 1, "sim.save_every", f"expected an integer >= 1, got {sp.save_every}")
         for k in ("vr", "ll"):
             g = getattr(self.gains, k)
-            need(all(x > 0 for x in g), f"gains.{k}", f"expected gains > 0, got {list(g)}")
             need(
                 max(g) * sp.dt < 2,
                 f"gains.{k}",
                 f"expected gain x dt < 2 (with a larger step each correction overshoots and the loop diverges), "
                 f"got {max(g):g} x {sp.dt:g} = {max(g) * sp.dt:g}; lower gains.{k} or sim.dt",
             )
-        need(self.ll.sing_threshold > 0, "ll.sing_threshold", "expected a value > 0")
-        need(self.ll.damping > 0, "ll.damping", "expected a value > 0")
-        need(self.ll.damping >= MIN_LENGTH, "ll.damping", f"expected a value >= {MIN_LENGTH:g} "
-             f"(l-l inputs near the singular line scale as 1/damping), got {self.ll.damping:g}")
-        need(self.ll.min_length > 0, "ll.min_length", "expected a value > 0")
-        swp = self.switching
-        for k in ("min_dwell", "hysteresis", "circle_margin", "line_margin"):
-            need(getattr(swp, k) >= 0, f"switching.{k}", f"expected a value >= 0, got {getattr(swp, k):g}")
-        for k in ("exit_tol", "max_dwell"):
-            need(getattr(swp, k) > 0, f"switching.{k}", f"expected a value > 0, got {getattr(swp, k):g}")
-        from formation.supervisor import supervisor_names
-
-        need(
-            self.supervisor in supervisor_names(),
-            "supervisor",
-            f"unknown supervisor {self.supervisor!r}; expected one of {', '.join(supervisor_names())}",
-        )
-        need(_folder_name_ok(self.name), "name", f"expected a name usable as a folder name {_NAME_RULE}, "
-             f"got {self.name!r}")
-        need(len(self.followers) >= 1, "follower", "expected at least one [[follower]] table")
-        v_ref = self.reference.velocity[0]
-        need(v_ref > 0, "reference.velocity", f"expected v > 0 (paper assumption iii), got {v_ref:g}")
-        _check_robot_name(need, self.reference.name, "reference.name")
         seen: dict[str, str] = {self.reference.name: "reference.name"}
         for i, f in enumerate(self.followers):
-            key = f"follower[{i}]"
-            _check_robot_name(need, f.name, f"{key}.name")
+            key = f"follower[{i}].name"
             if f.name in seen:
-                need(False, f"{key}.name", f"name {f.name!r} is already used by {seen[f.name]}")
-            seen[f.name] = f"{key}.name"
-            need(
-                f.offset[1] > 0,
-                f"{key}.offset",
-                f"expected l > 0 in (r, l) (VR tracking is unstable for l <= 0: a follower "
-                f"cannot trail abreast or ahead; see docs/control.md), got l = {f.offset[1]:g}",
-            )
-            need(
-                f.offset[1] >= MIN_LENGTH,
-                f"{key}.offset",
-                f"expected l >= {MIN_LENGTH:g} m in (r, l) (VR tracking inputs scale as 1/l), got l = {f.offset[1]:g}",
-            )
+                need(False, key, f"name {f.name!r} is already used by {seen[f.name]}")
+            seen[f.name] = key
         poses = [self.reference.pose, *(f.pose for f in self.followers)]
         names = self.names
         keys = ["reference.pose", *(f"follower[{i}].pose" for i in range(len(self.followers)))]
@@ -301,81 +426,13 @@ class Scenario:
             f"or lower sim.duration",
         )
 
-    def _check_numbers(self, need: Any) -> None:
-        """Types, shapes, finiteness and magnitude of every number (files and Python alike)."""
-        rp, sp = self.robot, self.sim
-
-        def num(key: str, x: Any, inf_ok: bool = False, bounded: bool = True) -> None:
-            need(isinstance(x, Real) and not isinstance(x, bool), key, f"expected a number, got {_kind(x)}")
-            try:
-                xf = float(x)
-            except OverflowError:
-                need(False, key, "expected a number, got an integer too large for a float")
-            need(not math.isnan(xf), key, "expected a finite number, got nan")
-            need(inf_ok or not math.isinf(xf), key, f"expected a finite number, got {xf}")
-            need(not bounded or not math.isfinite(xf) or abs(xf) <= MAX_MAGNITUDE, key, _too_big(xf))
-
-        def vec(key: str, v: Any, n: int, what: str) -> None:
-            need(isinstance(v, tuple | list) and len(v) == n, key, f"expected {what} ({n} numbers), got {_kind(v)}")
-            for i, x in enumerate(v):
-                num(f"{key}[{i}]", x)
-
-        for k in ("D", "d", "delta"):
-            num(f"robot.{k}", getattr(rp, k))
-        for k in ("v_max", "omega_max", "comm_range"):
-            num(f"robot.{k}", getattr(rp, k), inf_ok=True)
-        num("sim.duration", sp.duration, bounded=False)
-        num("sim.dt", sp.dt, bounded=False)
-        need(
-            isinstance(sp.save_every, Integral) and not isinstance(sp.save_every, bool),
-            "sim.save_every",
-            f"expected an integer, got {_kind(sp.save_every)}",
-        )
-        vec("gains.vr", self.gains.vr, 2, "gains [kx, ky]")
-        vec("gains.ll", self.gains.ll, 2, "gains [a1, a2]")
-        for k in ("sing_threshold", "damping", "min_length"):
-            num(f"ll.{k}", getattr(self.ll, k))
-        for k in ("min_dwell", "hysteresis", "exit_tol", "circle_margin", "line_margin"):
-            num(f"switching.{k}", getattr(self.switching, k))
-        num("switching.max_dwell", self.switching.max_dwell, inf_ok=True)
-        vec("reference.pose", self.reference.pose, 3, "a pose [x, y, theta]")
-        vec("reference.velocity", self.reference.velocity, 2, "an input [v, omega]")
-        for i, f in enumerate(self.followers):
-            vec(f"follower[{i}].pose", f.pose, 3, "a pose [x, y, theta]")
-            vec(f"follower[{i}].offset", f.offset, 2, "clearances [r, l]")
-
-
-_NAME_RULE = "(not empty, not '.' or '..', no '/' or '\\', no control characters or edge spaces)"
-
-
-def _folder_name_ok(name: Any) -> bool:
-    """A scenario name that ``out/<name>`` can use without leaving ``out/``."""
-    return (
-        isinstance(name, str)
-        and name not in ("", ".", "..")
-        and name.isprintable()
-        and name == name.strip()
-        and "/" not in name
-        and "\\" not in name
-    )
-
-
-def _check_robot_name(need: Any, name: Any, key: str) -> None:
-    """Robot names go unquoted into CSV rows: no commas, quotes or control characters."""
-    need(isinstance(name, str), key, f"expected a string, got {_kind(name)}")
-    need(name != "", key, "expected a non-empty name")
-    need(
-        name.isprintable() and name == name.strip() and "," not in name and '"' not in name,
-        key,
-        f"expected a name without commas, double quotes, control characters or edge spaces, got {name!r}",
-    )
-
-
-def _too_big(x: float) -> str:
-    return (
-        f"expected a number between {-MAX_MAGNITUDE:g} and {MAX_MAGNITUDE:g} "
-        f"(formation.scenario.MAX_MAGNITUDE), got {x:g}"
-    )
+    def _document(self) -> dict[str, Any]:
+        """This scenario as the tables of a file (Python objects), to check against the declarations."""
+        return {
+            "name": self.name, "supervisor": self.supervisor, "robot": self.robot, "sim": self.sim,
+            "gains": self.gains, "ll": self.ll, "switching": self.switching, "reference": self.reference,
+            "follower": self.followers,
+        }
 
 
 def _size(n: float) -> str:
@@ -389,13 +446,16 @@ def _size(n: float) -> str:
 # TOML parsing
 # ---------------------------------------------------------------------------
 
-_TOP_KEYS = ("name", "supervisor", "robot", "sim", "gains", "ll", "switching", "reference", "follower")
-_REF_KEYS = ("name", "pose", "velocity")
-_FOL_KEYS = ("name", "pose", "offset")
+_NUMBERS = {(True, True): Coordinate, (True, False): Finite, (False, True): BoundedOrInf, (False, False): Number}
+_VECTORS: dict[tuple[int, str], Any] = {}
 
 
 class _Reader:
-    """Typed access to a TOML table with key paths for messages."""
+    """Typed access to a TOML table with key paths for messages (sweep specs read theirs with it).
+
+    Each method checks a value with the declarations' own types and raises
+    the :class:`ScenarioError` of the first problem.
+    """
 
     def __init__(self, source: str) -> None:
         self.source = source
@@ -405,150 +465,55 @@ class _Reader:
 
     def table(self, data: Any, key: str, allowed: tuple[str, ...]) -> Mapping[str, Any]:
         if not isinstance(data, Mapping):
-            raise self.fail(key, f"expected a table, got {_kind(data)}")
+            raise self.fail(key, f"expected a table, got {kind(data)}")
         for k in data:
             if k not in allowed:
-                hint = difflib.get_close_matches(str(k)[:100], allowed, n=1)
-                more = f"; did you mean {hint[0]!r}?" if hint else f"; allowed: {', '.join(allowed)}"
-                shown = str(k) if len(str(k)) <= 60 else str(k)[:60] + "..."
-                raise self.fail(f"{key}.{shown}" if key else shown, f"unknown key{more}")
+                raise ScenarioError(self.source, *unknown_key(key, k, allowed))
         return data
 
+    def _check(self, tp: Any, value: Any, key: str) -> Any:
+        return _validate(tp, value, self.source, key, toml=True)
+
     def number(self, value: Any, key: str, *, finite: bool = True, bounded: bool = True) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(key, f"expected a number, got {_kind(value)}")
-        try:
-            x = float(value)
-        except OverflowError:
-            raise self.fail(key, "expected a number, got an integer too large for a float") from None
-        if math.isnan(x) or (finite and math.isinf(x)):
-            raise self.fail(key, f"expected a finite number, got {value}")
-        if bounded and math.isfinite(x) and abs(x) > MAX_MAGNITUDE:
-            raise self.fail(key, _too_big(x))
-        return x
+        return float(self._check(_NUMBERS[finite, bounded], value, key))
 
     def integer(self, value: Any, key: str) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"expected an integer, got {_kind(value)}")
-        return int(value)
+        return int(self._check(Integer, value, key))
 
     def string(self, value: Any, key: str) -> str:
-        if not isinstance(value, str):
-            raise self.fail(key, f"expected a string, got {_kind(value)}")
-        return value
+        return str(self._check(Text, value, key))
 
     def vector(self, value: Any, key: str, n: int, what: str) -> tuple[float, ...]:
-        if not isinstance(value, list) or len(value) != n:
-            raise self.fail(key, f"expected {what} (a list of {n} numbers), got {_kind(value)}")
-        return tuple(self.number(x, f"{key}[{i}]") for i, x in enumerate(value))
-
-    def pair_or_scalar(self, value: Any, key: str) -> tuple[float, float]:
-        if isinstance(value, list):
-            return self.vector(value, key, 2, "a number or [x, y]")  # type: ignore[return-value]
-        x = self.number(value, key)
-        return (x, x)
+        if (n, what) not in _VECTORS:
+            _VECTORS[n, what] = Annotated[tuple[(Coordinate,) * n], vector(n, what)]  # type: ignore[misc]
+        return tuple(self._check(_VECTORS[n, what], value, key))
 
     def params(self, data: Any, key: str, cls: type, infinite_ok: tuple[str, ...] = ()) -> Any:
-        names = tuple(f.name for f in fields(cls))
-        tbl = self.table(data, key, names)
-        kw: dict[str, Any] = {}
-        types = {f.name: f.type for f in fields(cls)}
-        for k, v in tbl.items():
-            kk = f"{key}.{k}"
-            t = types[k]
-            if t in ("int", int):
-                kw[k] = self.integer(v, kk)
-            elif t in ("str", str):
-                kw[k] = self.string(v, kk)
-            elif "tuple" in str(t):
-                kw[k] = self.pair_or_scalar(v, kk)
-            else:
-                kw[k] = self.number(v, kk, finite=k not in infinite_ok, bounded=cls is not SimParams)
-        try:
-            return cls(**kw)
-        except ValueError as err:  # a dataclass's own check, e.g. "damping: expected a value > 0, got -1"
-            msg = str(err)
-            field_name, sep, rest = msg.partition(": ")
-            if sep and field_name in names:
-                raise self.fail(f"{key}.{field_name}", rest) from None
-            raise self.fail(key, msg) from None
-
-
-def _kind(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"a boolean ({str(value).lower()})"
-    if isinstance(value, str):
-        return f"a string ({value!r})" if len(value) < 40 else "a string"
-    if isinstance(value, int | float):
-        text = str(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
-        return f"a number ({text})"
-    if isinstance(value, tuple):
-        return f"a tuple of {len(value)}"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    if isinstance(value, Mapping):
-        return "a table"
-    return type(value).__name__
+        """The table ``data`` as ``cls`` (``infinite_ok`` is ignored: where ``inf`` is allowed is declared)."""
+        return self._check(Annotated[cls, table(cls)], data, key)
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document (a dict)."""
-    rd = _Reader(source)
-    top = rd.table(data, "", _TOP_KEYS)
-    kw: dict[str, Any] = {"source": source}
-    if "name" in top:
-        kw["name"] = rd.string(top["name"], "name")
+    if not isinstance(data, Mapping):
+        raise ScenarioError(source, "", f"expected a table, got {kind(data)}")
+    doc = _validate(_ScenarioFile, data, source, toml=True)
+    if "name" in data:
+        name = doc.name
     else:
-        kw["name"] = Path(source).stem if source.endswith(".toml") else "scenario"
-    if "supervisor" in top:
-        from formation.supervisor import supervisor_names
-
-        sup = rd.string(top["supervisor"], "supervisor")
-        if sup not in supervisor_names():
-            raise rd.fail("supervisor", f"unknown supervisor {sup!r}; expected one of {', '.join(supervisor_names())}")
-        kw["supervisor"] = sup
-    if "robot" in top:
-        kw["robot"] = rd.params(top["robot"], "robot", RobotParams, ("v_max", "omega_max", "comm_range"))
-    if "sim" in top:
-        kw["sim"] = rd.params(top["sim"], "sim", SimParams)
-    if "gains" in top:
-        kw["gains"] = rd.params(top["gains"], "gains", Gains)
-    if "ll" in top:
-        kw["ll"] = rd.params(top["ll"], "ll", LLParams)
-    if "switching" in top:
-        kw["switching"] = rd.params(top["switching"], "switching", SwitchParams, ("max_dwell",))
-    if "reference" not in top:
-        raise rd.fail("reference", "missing required table [reference]")
-    ref = rd.table(top["reference"], "reference", _REF_KEYS)
-    for k in ("pose", "velocity"):
-        if k not in ref:
-            raise rd.fail(f"reference.{k}", "missing required key")
-    kw["reference"] = ReferenceSpec(
-        name=rd.string(ref.get("name", "R"), "reference.name"),
-        pose=rd.vector(ref["pose"], "reference.pose", 3, "a pose [x, y, theta]"),  # type: ignore[arg-type]
-        velocity=rd.vector(ref["velocity"], "reference.velocity", 2, "an input [v, omega]"),  # type: ignore[arg-type]
+        name = Path(source).stem if source.endswith(".toml") else "scenario"
+    return Scenario(
+        reference=doc.reference,
+        followers=doc.follower,
+        name=name,
+        supervisor=doc.supervisor,
+        robot=doc.robot,
+        sim=doc.sim,
+        gains=doc.gains,
+        ll=doc.ll,
+        switching=doc.switching,
+        source=source,
     )
-    if "follower" not in top:
-        raise rd.fail("follower", "missing required [[follower]] tables (at least one)")
-    fols = top["follower"]
-    if not isinstance(fols, list):
-        raise rd.fail("follower", f"expected an array of tables [[follower]], got {_kind(fols)}")
-    followers = []
-    for i, f in enumerate(fols):
-        key = f"follower[{i}]"
-        tbl = rd.table(f, key, _FOL_KEYS)
-        for k in _FOL_KEYS:
-            if k not in tbl:
-                raise rd.fail(f"{key}.{k}", "missing required key")
-        followers.append(
-            FollowerSpec(
-                name=rd.string(tbl["name"], f"{key}.name"),
-                pose=rd.vector(tbl["pose"], f"{key}.pose", 3, "a pose [x, y, theta]"),  # type: ignore[arg-type]
-                offset=rd.vector(tbl["offset"], f"{key}.offset", 2, "clearances [r, l]"),  # type: ignore[arg-type]
-            )
-        )
-    kw["followers"] = tuple(followers)
-    return Scenario(**kw)
 
 
 def builtin_scenarios() -> dict[str, str]:

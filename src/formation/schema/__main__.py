@@ -1,0 +1,7 @@
+"""``python -m formation.schema``: rewrite (``--check``: compare) the documents generated from the declarations."""
+
+import sys
+
+from formation.schema import main
+
+sys.exit(main())
