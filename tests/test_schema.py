@@ -372,3 +372,25 @@ def test_scenario_toml_round_trip_is_unchanged(paper):
 def test_builtin_paper_is_among_the_files():
     assert FILES[0].read_text(encoding="utf-8") == resources.files("formation.scenarios").joinpath(
         "paper.toml").read_text("utf-8")
+
+
+def test_the_reader_of_sweep_specs_uses_the_same_declarations():
+    from formation.scenario import _Reader
+
+    rd = _Reader("s.toml")
+    assert rd.params({"vr": 0.5}, "gains", fm.Gains) == fm.Gains(vr=(0.5, 0.5))
+    for data, text in (({"vv": 1.0}, "s.toml: gains.vv: unknown key; allowed: vr, ll"),
+                       ({"vrr": 1.0}, "s.toml: gains.vrr: unknown key; did you mean 'vr'?"),
+                       ({"vr": [1.0, 0.0]}, "s.toml: gains.vr: expected gains > 0, got [1.0, 0.0]"),
+                       ([1.0], "s.toml: gains: expected a table, got a list of 1")):
+        with pytest.raises(fm.ScenarioError) as err:
+            rd.params(data, "gains", fm.Gains)
+        assert str(err.value) == text
+    assert rd.number(3, "dt") == 3.0 and isinstance(rd.number(3, "dt"), float)
+    with pytest.raises(fm.ScenarioError, match=r"^s.toml: dt: expected a finite number, got inf$"):
+        rd.number(math.inf, "dt")
+    with pytest.raises(fm.ScenarioError, match=r"^s.toml: trials: expected an integer, got a boolean \(true\)$"):
+        rd.integer(True, "trials")
+    assert rd.vector([1, 2], "draw.radius", 2, "an annulus [min, max]") == (1.0, 2.0)
+    with pytest.raises(fm.ScenarioError, match=r"^s.toml: draw.radius: expected an annulus \[min, max\] \(a list of 2"):
+        rd.vector([1.0], "draw.radius", 2, "an annulus [min, max]")

@@ -89,7 +89,6 @@ CSV_BYTES_PER_SAMPLE = 45
 MAX_FILE_BYTES = 10_000_000
 
 
-
 # ---------------------------------------------------------------------------
 # Declarations of the robots and of the whole file
 # ---------------------------------------------------------------------------
@@ -448,6 +447,7 @@ def _size(n: float) -> str:
 
 _NUMBERS = {(True, True): Coordinate, (True, False): Finite, (False, True): BoundedOrInf, (False, False): Number}
 _VECTORS: dict[tuple[int, str], Any] = {}
+_TABLES: dict[type, Any] = {}
 
 
 class _Reader:
@@ -490,7 +490,9 @@ class _Reader:
 
     def params(self, data: Any, key: str, cls: type, infinite_ok: tuple[str, ...] = ()) -> Any:
         """The table ``data`` as ``cls`` (``infinite_ok`` is ignored: where ``inf`` is allowed is declared)."""
-        return self._check(Annotated[cls, table(cls)], data, key)
+        if cls not in _TABLES:
+            _TABLES[cls] = Annotated[cls, table(cls)]
+        return self._check(_TABLES[cls], data, key)
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:

@@ -491,7 +491,8 @@ def _child(tp: Any, part: str | int) -> tuple[Any, list[Any]] | None:
 
 
 def _node(root: Any, loc: Sequence[str | int]) -> tuple[Any, list[Any]]:
-    node: tuple[Any, list[Any]] | None = (root, [])
+    """Type and metadata at ``loc`` in the type ``root`` (``(None, [])`` where the declarations end)."""
+    node: tuple[Any, list[Any]] | None = _split(root)
     for part in loc:
         node = _child(node[0], part) if node else None
     return node or (None, [])
