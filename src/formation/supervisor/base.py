@@ -58,6 +58,7 @@ __all__ = [
     "take_state",
     "unknown_supervisor",
     "wrapped_names",
+    "wrapper_suffixes",
 ]
 
 
@@ -348,6 +349,11 @@ def register_wrapper(suffix: str, cls: type[S]) -> type[S]:
         raise ValueError(f"supervisor wrapper {suffix!r} is already registered")
     _WRAPPERS[suffix] = cls
     return cls
+
+
+def wrapper_suffixes() -> tuple[str, ...]:
+    """Suffixes of the registered wrappers (``filter``)."""
+    return tuple(_WRAPPERS)
 
 
 def wrapped_names() -> tuple[str, ...]:

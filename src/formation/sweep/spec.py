@@ -204,7 +204,7 @@ def _check_drawn_gains(base: Scenario, draw: Draw) -> None:
         if extremes is None:
             continue
         try:
-            replace(base, gains=replace(base.gains, **{key: extremes}))
+            replace(base, gains=base.gains.replace(**{key: extremes}))
         except ScenarioError as err:
             raise ValueError(f"draw.{key}: {_range_message(key, err.message)}") from None
 
