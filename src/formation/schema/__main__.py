@@ -2,6 +2,6 @@
 
 import sys
 
-from formation.schema import main
+from formation.schema.docs import main
 
 sys.exit(main())
