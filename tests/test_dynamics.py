@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import re
+import tomllib
 
 import numpy as np
 import pytest
@@ -106,10 +108,43 @@ def test_unicycle_accel_without_limits_is_the_unicycle(paper):
     np.testing.assert_allclose(b.q[..., :3], a.q, rtol=0, atol=1e-9)
 
 
-def test_unicycle_accel_parameters_are_checked():
-    for bad in (0.0, -1.0, float("nan"), True, "2"):
-        with pytest.raises(ValueError, match="accel: expected a number > 0"):
-            UnicycleAccel(accel=bad)  # type: ignore[arg-type]
+@pytest.mark.parametrize(
+    ("bad", "says"),
+    [(0.0, "expected a limit > 0, got 0"), (-1.0, "expected a limit > 0, got -1"),
+     (float("nan"), "expected a finite number, got nan"), (True, "expected a number, got a boolean"),
+     ("2", "expected a number, got a string")],
+)
+def test_unicycle_accel_parameters_are_checked(bad, says):
+    with pytest.raises(fm.ScenarioError, match=f"^<scenario>: dynamics.accel: {says}"):
+        UnicycleAccel(accel=bad)
+
+
+def test_dynamics_table_of_a_scenario_file(paper, tmp_path):
+    from formation.io import read_run, scenario_to_toml, write_run
+
+    text = scenario_to_toml(paper)
+    assert '[dynamics]\nmodel = "unicycle"\n' in text
+    sc = fm.parse_scenario({**tomllib.loads(text), "dynamics": {"model": "unicycle-accel", "accel": 1.5}}, "a.toml")
+    assert sc.dynamics == UnicycleAccel(accel=1.5) and sc.to_plant().dynamics == sc.dynamics
+    # The resolved scenario keeps the model: a run folder reads back with it.
+    run = fm.simulate(sc, "vr-only", duration=1.0)
+    back = read_run(write_run(run, tmp_path / "run", figures=False))
+    assert back.scenario is not None and back.scenario.dynamics == UnicycleAccel(accel=1.5)
+    assert back.states == ("x", "y", "theta", "v", "omega")
+    np.testing.assert_allclose(back.q, run.q, rtol=1e-9, atol=1e-9)  # trajectory.csv keeps 10 digits
+    base = tomllib.loads(text)
+    for table, says in [
+        ({"model": "car"}, "dynamics.model: unknown robot model 'car'; expected one of"),
+        ({"model": "bicycle", "wheel": 2}, "dynamics.wheel: unknown key; did you mean 'wheelbase'?"),
+        ({"model": "unicycle", "accel": 1},
+         "dynamics.accel: unknown key: the robot model 'unicycle' has no parameters"),
+        ({"model": "bicycle", "steer_max": 2.0}, "dynamics.steer_max: expected an angle < 1.5708, got 2"),
+        (5, "dynamics: expected a table, got a number"),
+    ]:
+        with pytest.raises(fm.ScenarioError, match=f"^a.toml: {re.escape(says)}"):
+            fm.parse_scenario({**base, "dynamics": table}, "a.toml")
+    with pytest.raises(fm.ScenarioError, match=r"dynamics: expected a robot model of formation\.dynamics"):
+        dataclasses.replace(paper, dynamics="unicycle")
 
 
 def test_a_supervisor_must_command_what_the_model_takes(paper):

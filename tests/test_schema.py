@@ -148,8 +148,13 @@ def test_check_mode_reports_stale_documents(tmp_path, capsys):
 def test_schema_shape():
     sch = scenario_json_schema()
     assert sch["$schema"] == "https://json-schema.org/draft/2020-12/schema"
-    assert list(sch["properties"]) == ["name", "supervisor", "robot", "sim", "gains", "ll", "switching", "reference",
-                                       "follower"]
+    assert list(sch["properties"]) == ["name", "supervisor", "robot", "sim", "gains", "ll", "switching", "dynamics",
+                                       "reference", "follower"]
+    dyn = sch["$defs"]["DynamicsTable"]
+    assert dyn["properties"]["model"]["enum"] == list(fm.dynamics_names()) and dyn["additionalProperties"] is False
+    assert {"accel", "alpha", "wheelbase", "steer_max"} <= set(dyn["properties"])
+    assert not schema_errors({**PAPER, "dynamics": {"model": "unicycle-accel", "accel": 1.0}}, sch)
+    assert schema_errors({**PAPER, "dynamics": {"model": "car"}}, sch)
     assert sch["required"] == ["reference", "follower"] and sch["additionalProperties"] is False
     defs = sch["$defs"]
     robot = defs["RobotParams"]["properties"]

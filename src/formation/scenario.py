@@ -1,10 +1,9 @@
 """Scenario files (TOML) -> frozen, validated :class:`Scenario` objects.
 
-The file format is in ``docs/scenarios.md``. Every value is declared once:
-the tables ``[robot]``, ``[sim]``, ``[gains]``, ``[ll]`` and ``[switching]``
-in :mod:`formation.params`, and ``name``, ``supervisor``, ``[reference]`` and
-``[[follower]]`` here (:class:`ReferenceSpec`, :class:`FollowerSpec` and the
-declaration of the whole file, ``_ScenarioFile``). A file is validated
+The file format is in ``docs/scenarios.md``. Every value is declared once
+(:mod:`formation.params`, :mod:`formation.dynamics`, :mod:`formation.specs`:
+:class:`ReferenceSpec`, :class:`FollowerSpec` and the declaration of the
+whole file, :class:`~formation.specs.ScenarioFile`). A file is validated
 against those declarations as it is read, a :class:`Scenario` built in Python
 against the same ones when it is built; :meth:`Scenario.validate` adds the
 rules that tie values together. Every problem is reported as a
@@ -22,11 +21,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, TypeAlias
+from typing import Annotated, Any
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo
 
+from formation.dynamics import Dynamics, Unicycle, dynamics_names, get_dynamics_class
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.schema import (
@@ -36,25 +35,23 @@ from formation.schema import (
     Coordinate,
     Finite,
     Integer,
-    MinLength,
     Number,
-    Positive,
-    Says,
+    Params,
     ScenarioError,
     Text,
-    in_toml,
-    invalid,
-    json_schema,
     kind,
-    param,
-    parameter_tables,
-    string,
     table,
     unknown_key,
     vector,
 )
 from formation.schema import one_line as one_line
 from formation.schema import validate as _validate
+from formation.specs import FollowerSpec as FollowerSpec
+from formation.specs import ReferenceSpec as ReferenceSpec
+from formation.specs import ScenarioFile
+from formation.specs import dynamics_model as _dynamics_model
+from formation.specs import scenario_json_schema as scenario_json_schema
+from formation.specs import scenario_parameter_tables as scenario_parameter_tables
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -69,6 +66,7 @@ __all__ = [
     "load_scenario",
     "parse_scenario",
     "scenario_json_schema",
+    "scenario_parameter_tables",
 ]
 
 #: Largest number of saved robot samples ((steps / save_every + 1) x robots) a
@@ -87,194 +85,6 @@ BYTES_PER_SAMPLE = 60
 CSV_BYTES_PER_SAMPLE = 45
 #: Largest scenario file read [bytes].
 MAX_FILE_BYTES = 10_000_000
-
-
-# ---------------------------------------------------------------------------
-# Declarations of the robots and of the whole file
-# ---------------------------------------------------------------------------
-
-_NAME_RULE = "(not empty, not '.' or '..', no '/' or '\\', no control characters or edge spaces)"
-
-
-def _robot_name(name: str) -> str:
-    """Robot names go unquoted into CSV rows: no commas, quotes or control characters."""
-    if not (name.isprintable() and name == name.strip() and "," not in name and '"' not in name):
-        raise invalid(f"expected a name without commas, double quotes, control characters or edge spaces, got {name!r}")
-    return name
-
-
-def _folder_name(name: str) -> str:
-    """A scenario name that ``out/<name>`` can use without leaving ``out/``."""
-    if name in ("", ".", "..") or not name.isprintable() or name != name.strip() or "/" in name or "\\" in name:
-        raise invalid(f"expected a name usable as a folder name {_NAME_RULE}, got {name!r}")
-    return name
-
-
-def _registered(name: str) -> str:
-    from formation.supervisor.base import is_supervisor_name, unknown_supervisor
-
-    if not is_supervisor_name(name):
-        raise invalid(str(unknown_supervisor(name)))
-    return name
-
-
-def _supervisor_enum(js: dict[str, Any]) -> None:
-    """Registered names (completion) or a wrapped one such as ``proposed+filter`` (a pattern)."""
-    import re
-
-    from formation.supervisor.base import supervisor_names, wrapper_suffixes
-
-    names = list(supervisor_names())
-    js["anyOf"] = [{"enum": names}]
-    if wrapper_suffixes():
-        plain = "|".join(re.escape(n) for n in names)
-        wrap = "|".join(re.escape(w) for w in wrapper_suffixes())
-        text = " or ".join(f"`<name>+{w}`" for w in wrapper_suffixes())
-        js["anyOf"].append({"pattern": f"^({plain})(\\+({wrap}))+$", "x-text": text})
-
-
-def _no_default(js: dict[str, Any]) -> None:
-    js.pop("default", None)
-
-
-#: A robot name: a non-empty string without commas, double quotes, control characters or edge spaces.
-RobotName: TypeAlias = Annotated[
-    str, Field(min_length=1), AfterValidator(_robot_name), BeforeValidator(string),
-    Says(short="expected a non-empty name"),
-]
-#: ``(x, y, theta)`` [m, m, rad].
-Pose: TypeAlias = Annotated[tuple[Coordinate, Coordinate, Coordinate], vector(3, "a pose [x, y, theta]")]
-#: The reference's forward speed ``v`` (> 0, the paper's assumption iii).
-ForwardSpeed: TypeAlias = Annotated[
-    Positive, Says(below="expected v > 0 (paper assumption iii), got {value}", at_vector=True)
-]
-#: ``(v, omega)`` [m/s, rad/s].
-Velocity: TypeAlias = Annotated[tuple[ForwardSpeed, Coordinate], vector(2, "an input [v, omega]")]
-#: The ``l`` of an offset: VR tracking divides by it.
-Clearance: TypeAlias = Annotated[
-    MinLength,
-    Says(
-        below="expected l > 0 in (r, l) (VR tracking is unstable for l <= 0: a follower cannot trail abreast or "
-              "ahead; see docs/control.md), got l = {value}",
-        small="expected l >= {bound} m in (r, l) (VR tracking inputs scale as 1/l), got l = {value}",
-        at_vector=True,
-    ),
-]
-#: ``(r, l)`` [m]: the clearances of a follower's virtual robot.
-Offset: TypeAlias = Annotated[tuple[Coordinate, Clearance], vector(2, "clearances [r, l]")]
-
-#: Keys of ``[reference]`` a file must give (Python has defaults for them).
-_REFERENCE_REQUIRED = ("pose", "velocity")
-
-
-def _reference_schema(js: dict[str, Any]) -> None:
-    js["required"] = list(_REFERENCE_REQUIRED)
-    for k in _REFERENCE_REQUIRED:
-        js["properties"][k].pop("default", None)
-
-
-@dataclass(frozen=True)
-class ReferenceSpec:
-    """The reference robot: its name, initial pose and constant input."""
-
-    __pydantic_config__ = ConfigDict(extra="forbid", json_schema_extra=_reference_schema)
-
-    name: Annotated[
-        RobotName,
-        param(..., "", "Name of the reference robot: no commas, double quotes, control characters or edge spaces "
-              "(robot names go unquoted into the CSV files)."),
-    ] = "R"
-    pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")] = (0.0, 0.0, 0.0)
-    velocity: Annotated[
-        Velocity, param(..., "m/s, rad/s", "Constant input [v, omega]; v > 0 (the paper's assumption iii).")
-    ] = (1.0, 0.0)
-
-
-@dataclass(frozen=True)
-class FollowerSpec:
-    """A follower: name, initial pose and the ``(r, l)`` clearances of its VR."""
-
-    __pydantic_config__ = ConfigDict(extra="forbid")
-
-    name: Annotated[RobotName, param(..., "", "Name of the follower: unique, the same rules as the reference's.")]
-    pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")]
-    offset: Annotated[
-        Offset, param(..., "m", "(r, l): clearances of its virtual robot, l > 0 (docs/control.md).")
-    ]
-
-
-def _followers(value: Any, info: ValidationInfo) -> Any:
-    if in_toml(info):
-        if not isinstance(value, list):
-            raise invalid(f"expected an array of tables [[follower]], got {kind(value)}")
-    elif not isinstance(value, tuple | list):
-        raise invalid(f"expected a tuple of FollowerSpec, got {kind(value)}")
-    return value
-
-
-_FOLLOWER_SAYS = Says(
-    missing="missing required [[follower]] tables (at least one)", short="expected at least one [[follower]] table"
-)
-
-
-class _ScenarioFile(BaseModel):
-    """A scenario file: the declaration behind its checks, its JSON Schema and its reference tables."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    name: Annotated[str, AfterValidator(_folder_name), BeforeValidator(string)] = param(
-        "scenario", "", "Scenario name, also the default output folder out/NAME (default: the file name).",
-        schema=_no_default,
-    )
-    supervisor: Annotated[str, AfterValidator(_registered), BeforeValidator(string)] = param(
-        "proposed", "", "Supervisor of formation run (the CLI's --supervisor wins).", schema=_supervisor_enum
-    )
-    robot: Annotated[RobotParams, table(RobotParams)] = Field(
-        default_factory=RobotParams, description="Geometry and limits shared by all robots."
-    )
-    sim: Annotated[SimParams, table(SimParams)] = Field(default_factory=SimParams, description="Simulation settings.")
-    gains: Annotated[Gains, table(Gains)] = Field(default_factory=Gains, description="Feedback gains.")
-    ll: Annotated[LLParams, table(LLParams)] = Field(
-        default_factory=LLParams, description="Singularity handling of l-l control."
-    )
-    switching: Annotated[SwitchParams, table(SwitchParams)] = Field(
-        default_factory=SwitchParams, description="Rules of the switching supervisors that the paper leaves open."
-    )
-    reference: Annotated[ReferenceSpec, table(ReferenceSpec, _REFERENCE_REQUIRED)] = param(
-        ..., "", "The reference robot.", says=Says(missing="missing required table [reference]")
-    )
-    follower: Annotated[
-        tuple[Annotated[FollowerSpec, table(FollowerSpec)], ...], Field(min_length=1), BeforeValidator(_followers)
-    ] = param(..., "", "The followers, in priority order (first = highest).", says=_FOLLOWER_SAYS)
-
-
-def scenario_json_schema() -> dict[str, Any]:
-    """The JSON Schema (draft 2020-12) of scenario files, from the declarations.
-
-    ``docs/scenario.schema.json`` is a copy (``python -m formation.schema``
-    rewrites it). Non-finite defaults (``inf``: no limit) are left out, JSON
-    having no infinity; the supervisor names are those registered now.
-
-    Returns
-    -------
-    dict
-    """
-    return json_schema(
-        _ScenarioFile,
-        "formation scenario",
-        "A scenario file of formation (docs/scenarios.md): tables [robot], [sim], [gains], [ll], [switching], "
-        "[reference] and [[follower]]; units metres, seconds, radians.",
-    )
-
-
-def scenario_parameter_tables() -> str:
-    """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
-    return parameter_tables(
-        _ScenarioFile,
-        ("", "robot", "sim", "gains", "ll", "switching", "reference", "follower"),
-        {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
-         "switching": "`[switching]`", "reference": "`[reference]`", "follower": "`[[follower]]`"},
-    )
 
 
 # ---------------------------------------------------------------------------
@@ -300,6 +110,7 @@ class Scenario:
     ll: LLParams = field(default_factory=LLParams)
     switching: SwitchParams = field(default_factory=SwitchParams)
     source: str = "<scenario>"
+    dynamics: Dynamics = field(default_factory=Unicycle)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -352,6 +163,7 @@ class Scenario:
             save_every=self.sim.save_every,
             ll=self.ll,
             switch=self.switching,
+            dynamics=self.dynamics,
         )
 
     def warnings(self) -> list[str]:
@@ -380,7 +192,13 @@ class Scenario:
         start, and the run size (``MAX_STEPS``, ``MAX_SAMPLES``).
         """
         src = self.source
-        _validate(_ScenarioFile, self._document(), src)
+        _validate(ScenarioFile, self._document(), src)
+        dyn = self.dynamics
+        if not (isinstance(dyn, Params) and getattr(type(dyn), "name", None) in dynamics_names()):
+            raise ScenarioError(
+                src, "dynamics", f"expected a robot model of formation.dynamics ({', '.join(dynamics_names())}), "
+                f"got {kind(dyn)}"
+            )
         rp, sp = self.robot, self.sim
 
         def need(ok: bool, key: str, msg: str) -> None:
@@ -508,7 +326,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
     """Build a :class:`Scenario` from a parsed TOML document (a dict)."""
     if not isinstance(data, Mapping):
         raise ScenarioError(source, "", f"expected a table, got {kind(data)}")
-    doc = _validate(_ScenarioFile, data, source, toml=True)
+    doc = _validate(ScenarioFile, data, source, toml=True)
+    dynamics = _read_dynamics(data.get("dynamics"), source)
     if "name" in data:
         name = doc.name
     else:
@@ -524,7 +343,25 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         ll=doc.ll,
         switching=doc.switching,
         source=source,
+        dynamics=dynamics,
     )
+
+
+def _read_dynamics(data: Mapping[str, Any] | None, source: str) -> Dynamics:
+    """The ``[dynamics]`` table (already checked to be a table with a registered ``model``) as a model instance."""
+    if data is None:
+        return Unicycle()
+    name = _dynamics_model(data.get("model", "unicycle"))
+    cls: type[Params] = get_dynamics_class(name)
+    rest = {k: v for k, v in data.items() if k != "model"}
+    fields = tuple(cls.model_fields)
+    for k in rest:
+        if k not in fields:
+            if not fields:
+                raise ScenarioError(source, f"dynamics.{k}", f"unknown key: the robot model {name!r} has no parameters")
+            raise ScenarioError(source, *unknown_key("dynamics", k, fields))
+    dyn: Dynamics = _validate(Annotated[cls, table(cls)], rest, source, "dynamics", toml=True)
+    return dyn
 
 
 def builtin_scenarios() -> dict[str, str]:

@@ -13,6 +13,7 @@ from formation.dynamics.base import (
     clip_velocity,
     dynamics_names,
     get_dynamics,
+    get_dynamics_class,
     register_dynamics,
 )
 from formation.dynamics.bicycle import Bicycle
@@ -29,5 +30,6 @@ __all__ = [
     "clip_velocity",
     "dynamics_names",
     "get_dynamics",
+    "get_dynamics_class",
     "register_dynamics",
 ]

@@ -36,6 +36,7 @@ __all__ = [
     "clip_velocity",
     "dynamics_names",
     "get_dynamics",
+    "get_dynamics_class",
     "register_dynamics",
 ]
 
@@ -87,6 +88,10 @@ class Dynamics(Protocol):
         """States after ``dt`` from ``x`` under commands ``u`` held over the step."""
         ...
 
+    def as_dict(self) -> dict[str, Any]:
+        """The model's parameters and their values (``[dynamics]`` of ``scenario.toml``)."""
+        ...
+
 
 def clip_velocity(u: Array, v_max: Array, omega_max: Array) -> Array:
     """``u`` (B, N, 2) with the followers' ``v`` and ``omega`` clipped to ``[-max, max]`` (a copy).
@@ -121,6 +126,20 @@ def dynamics_names() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
+def get_dynamics_class(name: str) -> type:
+    """The class registered as ``name``.
+
+    Raises
+    ------
+    KeyError
+        For an unknown name (the message lists the known ones).
+    """
+    try:
+        return _REGISTRY[name]  # type: ignore[return-value]
+    except (KeyError, TypeError):
+        raise KeyError(f"unknown dynamics model {name!r}; known: {', '.join(sorted(_REGISTRY))}") from None
+
+
 def get_dynamics(name: str, params: Mapping[str, Any] | None = None) -> Dynamics:
     """A new instance of the model registered as ``name``, built with ``params``.
 
@@ -131,8 +150,6 @@ def get_dynamics(name: str, params: Mapping[str, Any] | None = None) -> Dynamics
     TypeError, ValueError
         For parameters the model does not take or rejects.
     """
-    try:
-        cls = _REGISTRY[name]
-    except KeyError:
-        raise KeyError(f"unknown dynamics model {name!r}; known: {', '.join(sorted(_REGISTRY))}") from None
-    return cls(**dict(params or {}))
+    cls = get_dynamics_class(name)
+    dyn: Dynamics = cls(**dict(params or {}))
+    return dyn

@@ -15,20 +15,20 @@ its command within a step. States ``(x, y, theta)``, commands ``(v, omega)``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import ClassVar
+from typing import Annotated, ClassVar
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from formation.dynamics.base import POSE_STATES, UNICYCLE_INPUTS, clip_velocity, register_dynamics
 from formation.kinematics import Array, step
+from formation.schema import MinLength, Params, Says, number, param
 
 __all__ = ["Bicycle"]
 
 
 @register_dynamics("bicycle")
-@dataclass(frozen=True)
-class Bicycle:
+class Bicycle(Params):
     """A kinematic bicycle.
 
     Parameters
@@ -39,19 +39,16 @@ class Bicycle:
         Largest steering angle, in ``(0, pi/2)`` [rad].
     """
 
-    wheelbase: float = 2.5
-    steer_max: float = 0.6
+    table: ClassVar[str] = "dynamics"
+    wheelbase: MinLength = param(
+        2.5, "m", "bicycle: distance from the rear axle (the control point) to the front axle.", says=Says("a length")
+    )
+    steer_max: Annotated[float, Field(gt=0, lt=math.pi / 2, allow_inf_nan=False), BeforeValidator(number)] = param(
+        0.6, "rad", "bicycle: largest steering angle, below pi/2.", says=Says("an angle")
+    )
     name: ClassVar[str]
     states: ClassVar[tuple[str, ...]] = POSE_STATES
     inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
-
-    def __post_init__(self) -> None:
-        checks = (("wheelbase", math.inf, "a length > 0"), ("steer_max", math.pi / 2, "an angle in (0, pi/2)"))
-        for key, high, what in checks:
-            x = getattr(self, key)
-            if isinstance(x, bool) or not isinstance(x, int | float) or not 0 < x < high:
-                raise ValueError(f"{key}: expected {what}, got {x!r}")
-            object.__setattr__(self, key, float(x))
 
     @property
     def curvature_max(self) -> float:

@@ -7,22 +7,22 @@ along an arc (:func:`formation.kinematics.step`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
 from formation.dynamics.base import POSE_STATES, UNICYCLE_INPUTS, clip_velocity, register_dynamics
 from formation.kinematics import Array, step
+from formation.schema import Params
 
 __all__ = ["Unicycle"]
 
 
 @register_dynamics("unicycle")
-@dataclass(frozen=True)
-class Unicycle:
+class Unicycle(Params):
     """The kinematic unicycle; it has no parameters of its own."""
 
+    table: ClassVar[str] = "dynamics"
     name: ClassVar[str]
     states: ClassVar[tuple[str, ...]] = POSE_STATES
     inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS

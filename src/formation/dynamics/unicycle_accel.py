@@ -17,43 +17,39 @@ input and keeps it (its motion is given).
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
 from formation.dynamics.base import POSE_STATES, UNICYCLE_INPUTS, clip_velocity, register_dynamics
 from formation.kinematics import Array, step
+from formation.schema import Params, PositiveOrInf, Says, param
 
 __all__ = ["UnicycleAccel"]
 
 
 @register_dynamics("unicycle-accel")
-@dataclass(frozen=True)
-class UnicycleAccel:
+class UnicycleAccel(Params):
     """A unicycle with bounded linear and angular acceleration.
 
     Parameters
     ----------
     accel : float
-        Largest change of speed per second [m/s^2] (``inf`` = the unicycle).
+        Largest change of speed per second [m/s^2] (``inf``: none).
     alpha : float
-        Largest change of turn rate per second [rad/s^2].
+        Largest change of turn rate per second [rad/s^2] (``inf``: none).
     """
 
-    accel: float = 2.0
-    alpha: float = 4.0
+    table: ClassVar[str] = "dynamics"
+    accel: PositiveOrInf = param(
+        2.0, "m/s^2", "unicycle-accel: largest change of speed per second (inf: none).", says=Says("a limit")
+    )
+    alpha: PositiveOrInf = param(
+        4.0, "rad/s^2", "unicycle-accel: largest change of turn rate per second (inf: none).", says=Says("a limit")
+    )
     name: ClassVar[str]
     states: ClassVar[tuple[str, ...]] = (*POSE_STATES, "v", "omega")
     inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
-
-    def __post_init__(self) -> None:
-        for key in ("accel", "alpha"):
-            x = getattr(self, key)
-            if isinstance(x, bool) or not isinstance(x, int | float) or math.isnan(x) or x <= 0:
-                raise ValueError(f"{key}: expected a number > 0 (inf allowed), got {x!r}")
-            object.__setattr__(self, key, float(x))
 
     def initial(self, pose: Array, u_ref: Array) -> Array:
         """Poses with zero velocity; the reference at its input ``u_ref``."""

@@ -40,6 +40,9 @@ def scenario_to_toml(sc: Scenario) -> str:
     for table in ("robot", "sim", "gains", "ll", "switching"):
         lines += ["", f"[{table}]"]
         lines += [f"{k} = {_toml_value(v)}" for k, v in getattr(sc, table).as_dict().items()]
+    dyn = sc.dynamics
+    lines += ["", "[dynamics]", f"model = {_toml_value(dyn.name)}"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in dyn.as_dict().items()]
     lines += ["", "[reference]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(sc.reference).items()]
     for f in sc.followers:

@@ -1,0 +1,273 @@
+"""The declarations of a scenario file: its robots, its robot model, the whole file.
+
+Every key of a scenario file is declared once: the tables ``[robot]``,
+``[sim]``, ``[gains]``, ``[ll]`` and ``[switching]`` in :mod:`formation.params`,
+the robot model's parameters in its module of :mod:`formation.dynamics`, and
+``name``, ``supervisor``, ``[dynamics]``, ``[reference]`` and ``[[follower]]``
+here (:class:`ReferenceSpec`, :class:`FollowerSpec`, :class:`ScenarioFile`).
+:mod:`formation.scenario` validates files and :class:`~formation.scenario.Scenario`
+objects against them; :func:`scenario_json_schema` and
+:func:`scenario_parameter_tables` turn them into ``docs/scenario.schema.json``
+and the tables of ``docs/scenarios.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Any, TypeAlias
+
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo
+
+from formation.dynamics import dynamics_names, get_dynamics_class
+from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
+from formation.schema import (
+    Coordinate,
+    MinLength,
+    Positive,
+    Says,
+    in_toml,
+    invalid,
+    json_schema,
+    kind,
+    param,
+    parameter_tables,
+    raw_schema,
+    string,
+    table,
+    vector,
+)
+
+__all__ = [
+    "DynamicsTable",
+    "FollowerSpec",
+    "ReferenceSpec",
+    "ScenarioFile",
+    "dynamics_model",
+    "scenario_json_schema",
+    "scenario_parameter_tables",
+]
+
+# ---------------------------------------------------------------------------
+# Declarations of the robots and of the whole file
+# ---------------------------------------------------------------------------
+
+_NAME_RULE = "(not empty, not '.' or '..', no '/' or '\\', no control characters or edge spaces)"
+
+
+def _robot_name(name: str) -> str:
+    """Robot names go unquoted into CSV rows: no commas, quotes or control characters."""
+    if not (name.isprintable() and name == name.strip() and "," not in name and '"' not in name):
+        raise invalid(f"expected a name without commas, double quotes, control characters or edge spaces, got {name!r}")
+    return name
+
+
+def _folder_name(name: str) -> str:
+    """A scenario name that ``out/<name>`` can use without leaving ``out/``."""
+    if name in ("", ".", "..") or not name.isprintable() or name != name.strip() or "/" in name or "\\" in name:
+        raise invalid(f"expected a name usable as a folder name {_NAME_RULE}, got {name!r}")
+    return name
+
+
+def _registered(name: str) -> str:
+    from formation.supervisor.base import is_supervisor_name, unknown_supervisor
+
+    if not is_supervisor_name(name):
+        raise invalid(str(unknown_supervisor(name)))
+    return name
+
+
+def _supervisor_enum(js: dict[str, Any]) -> None:
+    """Registered names (completion) or a wrapped one such as ``proposed+filter`` (a pattern)."""
+    import re
+
+    from formation.supervisor.base import supervisor_names, wrapper_suffixes
+
+    names = list(supervisor_names())
+    js["anyOf"] = [{"enum": names}]
+    if wrapper_suffixes():
+        plain = "|".join(re.escape(n) for n in names)
+        wrap = "|".join(re.escape(w) for w in wrapper_suffixes())
+        text = " or ".join(f"`<name>+{w}`" for w in wrapper_suffixes())
+        js["anyOf"].append({"pattern": f"^({plain})(\\+({wrap}))+$", "x-text": text})
+
+
+def _no_default(js: dict[str, Any]) -> None:
+    js.pop("default", None)
+
+
+#: A robot name: a non-empty string without commas, double quotes, control characters or edge spaces.
+RobotName: TypeAlias = Annotated[
+    str, Field(min_length=1), AfterValidator(_robot_name), BeforeValidator(string),
+    Says(short="expected a non-empty name"),
+]
+#: ``(x, y, theta)`` [m, m, rad].
+Pose: TypeAlias = Annotated[tuple[Coordinate, Coordinate, Coordinate], vector(3, "a pose [x, y, theta]")]
+#: The reference's forward speed ``v`` (> 0, the paper's assumption iii).
+ForwardSpeed: TypeAlias = Annotated[
+    Positive, Says(below="expected v > 0 (paper assumption iii), got {value}", at_vector=True)
+]
+#: ``(v, omega)`` [m/s, rad/s].
+Velocity: TypeAlias = Annotated[tuple[ForwardSpeed, Coordinate], vector(2, "an input [v, omega]")]
+#: The ``l`` of an offset: VR tracking divides by it.
+Clearance: TypeAlias = Annotated[
+    MinLength,
+    Says(
+        below="expected l > 0 in (r, l) (VR tracking is unstable for l <= 0: a follower cannot trail abreast or "
+              "ahead; see docs/control.md), got l = {value}",
+        small="expected l >= {bound} m in (r, l) (VR tracking inputs scale as 1/l), got l = {value}",
+        at_vector=True,
+    ),
+]
+#: ``(r, l)`` [m]: the clearances of a follower's virtual robot.
+Offset: TypeAlias = Annotated[tuple[Coordinate, Clearance], vector(2, "clearances [r, l]")]
+
+#: Keys of ``[reference]`` a file must give (Python has defaults for them).
+_REFERENCE_REQUIRED = ("pose", "velocity")
+
+
+def _reference_schema(js: dict[str, Any]) -> None:
+    js["required"] = list(_REFERENCE_REQUIRED)
+    for k in _REFERENCE_REQUIRED:
+        js["properties"][k].pop("default", None)
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """The reference robot: its name, initial pose and constant input."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid", json_schema_extra=_reference_schema)
+
+    name: Annotated[
+        RobotName,
+        param(..., "", "Name of the reference robot: no commas, double quotes, control characters or edge spaces "
+              "(robot names go unquoted into the CSV files)."),
+    ] = "R"
+    pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")] = (0.0, 0.0, 0.0)
+    velocity: Annotated[
+        Velocity, param(..., "m/s, rad/s", "Constant input [v, omega]; v > 0 (the paper's assumption iii).")
+    ] = (1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class FollowerSpec:
+    """A follower: name, initial pose and the ``(r, l)`` clearances of its VR."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    name: Annotated[RobotName, param(..., "", "Name of the follower: unique, the same rules as the reference's.")]
+    pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")]
+    offset: Annotated[
+        Offset, param(..., "m", "(r, l): clearances of its virtual robot, l > 0 (docs/control.md).")
+    ]
+
+
+def _followers(value: Any, info: ValidationInfo) -> Any:
+    if in_toml(info):
+        if not isinstance(value, list):
+            raise invalid(f"expected an array of tables [[follower]], got {kind(value)}")
+    elif not isinstance(value, tuple | list):
+        raise invalid(f"expected a tuple of FollowerSpec, got {kind(value)}")
+    return value
+
+
+_FOLLOWER_SAYS = Says(
+    missing="missing required [[follower]] tables (at least one)", short="expected at least one [[follower]] table"
+)
+
+
+def dynamics_model(name: Any) -> str:
+    """``name`` if it is a registered robot model (:func:`formation.dynamics.dynamics_names`)."""
+    string(name)
+    if name not in dynamics_names():
+        raise invalid(f"unknown robot model {name!r}; expected one of {', '.join(dynamics_names())}")
+    return str(name)
+
+
+def _dynamics_schema(js: dict[str, Any]) -> None:
+    """Every registered model's parameters, each under its own key (they are the models' declarations)."""
+    js["properties"]["model"]["enum"] = list(dynamics_names())
+    for name in dynamics_names():
+        props = raw_schema(get_dynamics_class(name)).get("properties", {})
+        for key, node in props.items():
+            js["properties"].setdefault(key, node)
+    js["additionalProperties"] = False
+
+
+class DynamicsTable(BaseModel):
+    """The robot model of every robot and its parameters.
+
+    Only ``model`` is checked here; the other keys are the chosen model's
+    parameters, read by :func:`formation.scenario.parse_scenario` against the
+    model's own declaration (``dynamics.accel``, ...).
+    """
+
+    model_config = ConfigDict(extra="allow", json_schema_extra=_dynamics_schema)
+
+    model: Annotated[str, AfterValidator(dynamics_model), BeforeValidator(string)] = param(
+        "unicycle", "", "Robot model (formation.dynamics): unicycle (the paper's), unicycle-accel (bounded "
+        "accelerations), bicycle (bounded steering); the other keys are its parameters."
+    )
+
+
+class ScenarioFile(BaseModel):
+    """A scenario file: the declaration behind its checks, its JSON Schema and its reference tables."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: Annotated[str, AfterValidator(_folder_name), BeforeValidator(string)] = param(
+        "scenario", "", "Scenario name, also the default output folder out/NAME (default: the file name).",
+        schema=_no_default,
+    )
+    supervisor: Annotated[str, AfterValidator(_registered), BeforeValidator(string)] = param(
+        "proposed", "", "Supervisor of formation run (the CLI's --supervisor wins).", schema=_supervisor_enum
+    )
+    robot: Annotated[RobotParams, table(RobotParams)] = Field(
+        default_factory=RobotParams, description="Geometry and limits shared by all robots."
+    )
+    sim: Annotated[SimParams, table(SimParams)] = Field(default_factory=SimParams, description="Simulation settings.")
+    gains: Annotated[Gains, table(Gains)] = Field(default_factory=Gains, description="Feedback gains.")
+    ll: Annotated[LLParams, table(LLParams)] = Field(
+        default_factory=LLParams, description="Singularity handling of l-l control."
+    )
+    switching: Annotated[SwitchParams, table(SwitchParams)] = Field(
+        default_factory=SwitchParams, description="Rules of the switching supervisors that the paper leaves open."
+    )
+    dynamics: Annotated[DynamicsTable, table(DynamicsTable)] = Field(
+        default_factory=DynamicsTable, description="The robot model of every robot and its parameters."
+    )
+    reference: Annotated[ReferenceSpec, table(ReferenceSpec, _REFERENCE_REQUIRED)] = param(
+        ..., "", "The reference robot.", says=Says(missing="missing required table [reference]")
+    )
+    follower: Annotated[
+        tuple[Annotated[FollowerSpec, table(FollowerSpec)], ...], Field(min_length=1), BeforeValidator(_followers)
+    ] = param(..., "", "The followers, in priority order (first = highest).", says=_FOLLOWER_SAYS)
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of scenario files, from the declarations.
+
+    ``docs/scenario.schema.json`` is a copy (``python -m formation.schema``
+    rewrites it). Non-finite defaults (``inf``: no limit) are left out, JSON
+    having no infinity; the supervisor names are those registered now.
+
+    Returns
+    -------
+    dict
+    """
+    return json_schema(
+        ScenarioFile,
+        "formation scenario",
+        "A scenario file of formation (docs/scenarios.md): tables [robot], [sim], [gains], [ll], [switching], "
+        "[reference] and [[follower]]; units metres, seconds, radians.",
+    )
+
+
+def scenario_parameter_tables() -> str:
+    """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
+    return parameter_tables(
+        ScenarioFile,
+        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "reference", "follower"),
+        {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
+         "switching": "`[switching]`", "dynamics": "`[dynamics]`", "reference": "`[reference]`",
+         "follower": "`[[follower]]`"},
+    )
