@@ -52,6 +52,7 @@ from formation.specs import ScenarioFile
 from formation.specs import dynamics_model as _dynamics_model
 from formation.specs import scenario_json_schema as scenario_json_schema
 from formation.specs import scenario_parameter_tables as scenario_parameter_tables
+from formation.supervisor.base import Supervisor, build_supervisor, params_types
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -111,6 +112,16 @@ class Scenario:
     switching: SwitchParams = field(default_factory=SwitchParams)
     source: str = "<scenario>"
     dynamics: Dynamics = field(default_factory=Unicycle)
+    supervisor_params: tuple[tuple[str, Any], ...] = ()
+
+    def make_supervisor(self, name: str | None = None) -> Supervisor:
+        """The supervisor ``name`` (default: the scenario's) with this scenario's parameter tables.
+
+        ``[supervisor.cbf]`` and the like (:attr:`supervisor_params`) apply to
+        the parts of the name they name (``cbf+filter``: ``cbf`` and
+        ``filter``); the other parts keep their defaults.
+        """
+        return build_supervisor(name or self.supervisor, dict(self.supervisor_params))
 
     def __post_init__(self) -> None:
         self.validate()
@@ -193,6 +204,14 @@ class Scenario:
         """
         src = self.source
         _validate(ScenarioFile, self._document(), src)
+        types = params_types()
+        for i, (key, value) in enumerate(self.supervisor_params):
+            where = f"supervisor.{key}" if isinstance(key, str) else f"supervisor_params[{i}]"
+            if key not in types:
+                raise ScenarioError(src, where, f"no supervisor or wrapper named {key!r} takes parameters; "
+                                    f"expected one of {', '.join(types)}")
+            if not isinstance(value, types[key]):
+                raise ScenarioError(src, where, f"expected a {types[key].__name__}, got {kind(value)}")
         dyn = self.dynamics
         if not (isinstance(dyn, Params) and getattr(type(dyn), "name", None) in dynamics_names()):
             raise ScenarioError(
@@ -326,6 +345,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
     """Build a :class:`Scenario` from a parsed TOML document (a dict)."""
     if not isinstance(data, Mapping):
         raise ScenarioError(source, "", f"expected a table, got {kind(data)}")
+    data, sup_params = _read_supervisor(data, source)
     doc = _validate(ScenarioFile, data, source, toml=True)
     dynamics = _read_dynamics(data.get("dynamics"), source)
     if "name" in data:
@@ -344,7 +364,30 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         switching=doc.switching,
         source=source,
         dynamics=dynamics,
+        supervisor_params=sup_params,
     )
+
+
+def _read_supervisor(data: Mapping[str, Any], source: str) -> tuple[Mapping[str, Any], tuple[tuple[str, Any], ...]]:
+    """``supervisor = "name"`` as it is, or a ``[supervisor]`` table: ``name`` and ``[supervisor.<x>]`` tables.
+
+    Returns the document with ``supervisor`` as its name, and the parameter
+    objects of the tables (each read against its class's declaration).
+    """
+    sup = data.get("supervisor")
+    if not isinstance(sup, Mapping):
+        return data, ()
+    types = params_types()
+    allowed = ("name", *types)
+    out = []
+    for key, value in sup.items():
+        if key == "name":
+            continue
+        if key not in types:
+            raise ScenarioError(source, *unknown_key("supervisor", key, allowed))
+        cls = types[key]
+        out.append((key, _validate(Annotated[cls, table(cls)], value, source, f"supervisor.{key}", toml=True)))
+    return {**data, "supervisor": sup.get("name", "proposed")}, tuple(out)
 
 
 def _read_dynamics(data: Mapping[str, Any] | None, source: str) -> Dynamics:

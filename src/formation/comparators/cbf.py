@@ -43,13 +43,15 @@ scenarios of the batch at once, and ``"qpsolvers"``, one
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
+from pydantic import BeforeValidator
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
+from formation.schema import Count, NonNegative, Params, Positive, Says, param, string
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
 from formation.supervisor.geometry import Geometry
 
@@ -64,70 +66,43 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class CBFParams:
-    """Parameters of the ``cbf`` supervisor (defaults in :data:`DEFAULT_CBF`).
+class CBFParams(Params):
+    """Parameters of the ``cbf`` supervisor (defaults in :data:`DEFAULT_CBF`; ``[supervisor.cbf]`` in a file).
 
-    Attributes
-    ----------
-    L : float
-        Projection distance: the certified point is ``L`` ahead of the
-        control point [m]. Small against the body, as in the Robotarium
-        (0.05 m there); but ``omega = (e_perp . w) / L`` grows as ``1 / L``
-        and at ``dt = 0.01`` s the certificate, a continuous-time one, is
-        broken between samples when ``omega dt`` is large: 1 m gave far
-        fewer contacts than 0.5 m over random starts (docs/supervisors.md).
-    margin : float
-        Added to ``2(D + d)`` to give the safety distance ``s`` of the points
-        ahead [m]. The control points then keep ``rho >= s - 2L``: the
-        default 1 m keeps them ``> 2D`` (no contact) for ``L < d + margin/2``.
-    gamma : float
-        Gain of the class-K function: [1/s] for ``"linear"``,
-        [1/(m^4 s)] for ``"cubic"``.
-    class_k : str
-        ``"linear"`` (``alpha(h) = gamma h``) or ``"cubic"``
-        (``gamma h^3``, the Robotarium's; ``h`` is in m^2, so its gain must be
-        re-tuned for 10-m robots: about ``1e-5`` here).
-    solver : str
-        ``"batched"`` (own dual active-set solver over the batch) or
-        ``"qpsolvers"`` (one :func:`qpsolvers.solve_qp` per scenario).
-    qp_solver : str
-        Solver name passed to qpsolvers (``"clarabel"``, ``"osqp"``, ...).
-    max_iter : int
-        Iterations of the batched active-set solver (one linear solve each).
-        Each adds or drops one constraint; the QPs here have at most
-        ``N(N-1)/2 + 4(N-1)`` constraints and converge in a few.
-    tol : float
-        Constraint tolerance of the batched solver, on the constraints
-        normalised to unit normals [m/s].
-    big_speed : float
-        Box bound on the point's velocity components when the plant has no
-        ``v_max`` [m/s] (otherwise the bound is ``v_max``).
+    ``L`` is small against the body, as in the Robotarium (0.05 m there);
+    but ``omega = (e_perp . w) / L`` grows as ``1 / L`` and at ``dt = 0.01`` s
+    the certificate, a continuous-time one, is broken between samples when
+    ``omega dt`` is large: 1 m gave far fewer contacts than 0.5 m over random
+    starts (docs/supervisors.md). With ``margin`` the control points keep
+    ``rho >= s - 2L``: the default 1 m keeps them ``> 2D`` (no contact) for
+    ``L < d + margin/2``. The cubic class-K function is the Robotarium's; ``h``
+    is in m^2, so its gain must be re-tuned for 10-m robots (about ``1e-5``).
     """
 
-    L: float = 1.0
-    margin: float = 1.0
-    gamma: float = 1.0
-    class_k: str = "linear"
-    solver: str = "batched"
-    qp_solver: str = "osqp"
-    max_iter: int = 100
-    tol: float = 1e-9
-    big_speed: float = 1e3
+    table: ClassVar[str] = "supervisor.cbf"
 
-    def __post_init__(self) -> None:
-        if not self.L > 0:
-            raise ValueError(f"L: expected a value > 0, got {self.L}")
-        if not self.margin >= 0:
-            raise ValueError(f"margin: expected a value >= 0, got {self.margin}")
-        if not self.gamma > 0:
-            raise ValueError(f"gamma: expected a value > 0, got {self.gamma}")
-        if self.class_k not in ("linear", "cubic"):
-            raise ValueError(f"class_k must be 'linear' or 'cubic', got {self.class_k!r}")
-        if self.solver not in ("batched", "qpsolvers"):
-            raise ValueError(f"solver must be 'batched' or 'qpsolvers', got {self.solver!r}")
-        if not (self.max_iter >= 1 and self.tol > 0 and self.big_speed > 0):
-            raise ValueError("max_iter must be >= 1, tol and big_speed > 0")
+    L: Positive = param(1.0, "m", "Projection distance: the certified point is L ahead of the control point.")
+    margin: NonNegative = param(
+        1.0, "m", "Added to 2(D + d) to give the safety distance s of the points ahead.", says=Says("a margin")
+    )
+    gamma: Positive = param(
+        1.0, "1/s", "Gain of the class-K function (1/s for linear; 1/(m^4 s) for cubic).", says=Says("a gain")
+    )
+    class_k: Annotated[Literal["linear", "cubic"], BeforeValidator(string)] = param(
+        "linear", "", "Class-K function: linear (gamma h) or cubic (gamma h^3, the Robotarium's)."
+    )
+    solver: Annotated[Literal["batched", "qpsolvers"], BeforeValidator(string)] = param(
+        "batched", "", "batched (own dual active-set solver over the batch) or qpsolvers (one solve_qp per "
+        "scenario, the reference)."
+    )
+    qp_solver: Annotated[str, BeforeValidator(string)] = param(
+        "osqp", "", "Solver name passed to qpsolvers (clarabel, osqp, ...)."
+    )
+    max_iter: Count = param(100, "", "Iterations of the batched active-set solver (one linear solve each).")
+    tol: Positive = param(1e-9, "m/s", "Constraint tolerance of the batched solver (unit-normal constraints).")
+    big_speed: Positive = param(
+        1e3, "m/s", "Box bound on the point's velocity components when the plant has no v_max.", says=Says("a limit")
+    )
 
     def safety_distance(self, D: Array, d: Array) -> Array:
         """``s = 2(D + d) + margin`` for the points ahead [m]."""
@@ -371,6 +346,7 @@ class CBF:
         self.params = params
 
     modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
+    params_type: ClassVar[type] = CBFParams
 
     def init(self, plant: Plant) -> ModeState:
         """All followers under VR tracking (the mode never changes)."""

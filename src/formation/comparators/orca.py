@@ -42,14 +42,15 @@ slower on large batches).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import ClassVar, Literal, overload
+from typing import Annotated, ClassVar, Literal, overload
 
 import numpy as np
+from pydantic import BeforeValidator, Field, model_validator
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
+from formation.schema import Count, Params, Positive, PositiveOrInf, Says, invalid, param, string
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
 from formation.supervisor.geometry import Geometry
 
@@ -67,61 +68,45 @@ __all__ = [
 RVO_EPSILON = 1e-5
 
 
-@dataclass(frozen=True)
-class ORCAParams:
-    """Parameters of the ``orca`` supervisor (defaults in :data:`DEFAULT_ORCA`).
+def _pyrvo_share(p: ORCAParams) -> ORCAParams:
+    if p.solver == "pyrvo" and p.ref_responsibility != 0.5:
+        raise invalid("solver 'pyrvo' (RVO2) supports only ref_responsibility = 0.5")
+    return p
 
-    Attributes
-    ----------
-    L : float
-        Projection distance of the point ahead [m] (as ``cbf``).
-    radius : float or None
-        Agent radius [m]; ``None``: ``D + d + L`` (see the module docstring).
-    time_horizon : float
-        ORCA's ``tau``: velocities are safe for at least this long [s].
-    neighbor_dist : float
-        Only robots whose points ahead are closer than this are neighbours
-        [m] (``inf``: all).
-    max_neighbors : int or None
-        At most this many (nearest) neighbours; ``None``: all.
-    max_speed : float
-        Radius of ORCA's speed circle when the plant has no ``v_max`` [m/s];
-        a follower's circle is never smaller than its preferred speed, so ORCA
-        never slows VR tracking down for want of neighbours. With a finite
-        ``v_max`` the circle is ``v_max`` (then ``|v| <= v_max``).
-    ref_responsibility : float
-        Share of a follower-reference conflict the follower resolves in one
-        step: ``0.5`` is RVO2 (the only value ``pyrvo`` supports), ``1.0``
-        the full burden. Follower-follower pairs always share it (0.5).
-    solver : str
-        ``"numpy"`` (batched) or ``"pyrvo"`` (RVO2, one simulator per scenario).
+
+class ORCAParams(Params):
+    """Parameters of the ``orca`` supervisor (defaults in :data:`DEFAULT_ORCA`; ``[supervisor.orca]`` in a file).
+
+    A follower's speed circle is never smaller than its preferred speed, so
+    ORCA never slows VR tracking down for want of neighbours; with a finite
+    ``v_max`` the circle is ``v_max`` (then ``|v| <= v_max``). A
+    follower-follower pair always shares a conflict (0.5).
     """
 
-    L: float = 0.5
-    radius: float | None = None
-    time_horizon: float = 2.0
-    neighbor_dist: float = math.inf
-    max_neighbors: int | None = None
-    max_speed: float = 5.0
-    ref_responsibility: float = 0.5
-    solver: str = "numpy"
+    table: ClassVar[str] = "supervisor.orca"
 
-    def __post_init__(self) -> None:
-        if not self.L > 0:
-            raise ValueError(f"L: expected a value > 0, got {self.L}")
-        if self.radius is not None and not self.radius > 0:
-            raise ValueError(f"radius: expected a value > 0 or None, got {self.radius}")
-        for name in ("time_horizon", "neighbor_dist", "max_speed"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}: expected a value > 0, got {getattr(self, name)}")
-        if self.max_neighbors is not None and self.max_neighbors < 1:
-            raise ValueError(f"max_neighbors: expected >= 1 or None, got {self.max_neighbors}")
-        if not 0 < self.ref_responsibility <= 1:
-            raise ValueError(f"ref_responsibility: expected a value in (0, 1], got {self.ref_responsibility}")
-        if self.solver not in ("numpy", "pyrvo"):
-            raise ValueError(f"solver must be 'numpy' or 'pyrvo', got {self.solver!r}")
-        if self.solver == "pyrvo" and self.ref_responsibility != 0.5:
-            raise ValueError("solver 'pyrvo' (RVO2) supports only ref_responsibility = 0.5")
+    L: Positive = param(0.5, "m", "Projection distance of the point ahead (as cbf).")
+    radius: Positive | None = param(None, "m", "Agent radius; omitted: D + d + L (the module docstring).")
+    time_horizon: Positive = param(2.0, "s", "ORCA's tau: velocities are safe for at least this long.")
+    neighbor_dist: PositiveOrInf = param(
+        math.inf, "m", "Only robots whose points ahead are closer than this are neighbours (inf: all).",
+        says=Says("a distance"),
+    )
+    max_neighbors: Count | None = param(None, "", "At most this many (nearest) neighbours; omitted: all.")
+    max_speed: Positive = param(
+        5.0, "m/s", "Radius of ORCA's speed circle when the plant has no v_max.", says=Says("a speed")
+    )
+    ref_responsibility: Annotated[Positive, Field(le=1.0)] = param(
+        0.5, "", "Share of a follower-reference conflict the follower resolves in one step: 0.5 is RVO2 (the only "
+        "value pyrvo supports), 1.0 the full burden."
+    )
+    solver: Annotated[Literal["numpy", "pyrvo"], BeforeValidator(string)] = param(
+        "numpy", "", "numpy (batched) or pyrvo (RVO2, one simulator per scenario)."
+    )
+
+    @model_validator(mode="after")
+    def _solver_share(self) -> ORCAParams:
+        return _pyrvo_share(self)
 
     def agent_radius(self, D: Array, d: Array) -> Array:
         """Radius of every agent [m]: ``radius`` or ``D + d + L``."""
@@ -449,6 +434,7 @@ class ORCA:
         self.params = params
 
     modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
+    params_type: ClassVar[type] = ORCAParams
 
     def init(self, plant: Plant) -> ModeState:
         """All followers under VR tracking (the mode never changes)."""

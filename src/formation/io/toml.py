@@ -7,10 +7,17 @@ import math
 from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
+from formation.supervisor.base import name_parts, params_types
+
 if TYPE_CHECKING:
     from formation.scenario import Scenario
 
 __all__ = ["scenario_to_toml"]
+
+
+def _params_dict(p: Any) -> dict[str, Any]:
+    """The fields of a parameter object (a ``Params`` model or a dataclass), in order."""
+    return p.as_dict() if hasattr(p, "as_dict") else asdict(p)
 
 
 def _toml_value(v: Any) -> str:
@@ -36,10 +43,21 @@ def scenario_to_toml(sc: Scenario) -> str:
     on its own; the text depends only on the scenario (byte-identical for equal
     scenarios).
     """
-    lines = [f"name = {_toml_value(sc.name)}", f"supervisor = {_toml_value(sc.supervisor)}"]
+    types = params_types()
+    given = dict(sc.supervisor_params)
+    used = [k for k in name_parts(sc.supervisor) if k in types]
+    tables = {k: given.get(k) or types[k]() for k in (*used, *(k for k in given if k not in used))}
+    lines = [f"name = {_toml_value(sc.name)}"]
+    if not tables:
+        lines.append(f"supervisor = {_toml_value(sc.supervisor)}")
     for table in ("robot", "sim", "gains", "ll", "switching"):
         lines += ["", f"[{table}]"]
         lines += [f"{k} = {_toml_value(v)}" for k, v in getattr(sc, table).as_dict().items()]
+    if tables:  # the supervisor's parameters, defaults spelled out, then any other table the scenario gave
+        lines += ["", "[supervisor]", f"name = {_toml_value(sc.supervisor)}"]
+        for key, p in tables.items():
+            lines += ["", f"[supervisor.{key}]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in _params_dict(p).items() if v is not None]
     dyn = sc.dynamics
     lines += ["", "[dynamics]", f"model = {_toml_value(dyn.name)}"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in dyn.as_dict().items()]

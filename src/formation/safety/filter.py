@@ -139,6 +139,7 @@ class SafetyFilter:
     name: ClassVar[str] = "filter"
     modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
     inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
+    params_type: ClassVar[type] = FilterParams
 
     def __init__(self, inner: Supervisor | str, params: FilterParams = DEFAULT_FILTER) -> None:
         if isinstance(inner, str):

@@ -22,7 +22,7 @@ Supervisors are registered by name (:func:`register`) and looked up with
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, Protocol, TypeVar
 
@@ -45,12 +45,15 @@ __all__ = [
     "ModeState",
     "Supervisor",
     "UnknownSupervisorError",
+    "build_supervisor",
     "decide_where_busy",
     "get_supervisor",
     "is_supervisor_name",
     "known_modes",
     "leader_label",
     "merge_state",
+    "name_parts",
+    "params_types",
     "register",
     "register_wrapper",
     "supervisor_class",
@@ -319,6 +322,51 @@ def get_supervisor(name: str, params: Any = None) -> Supervisor:
         return wrapped
     cls = supervisor_class(name)
     sup: Supervisor = cls() if params is None else cls(params)
+    return sup
+
+
+def name_parts(name: str) -> tuple[str, ...]:
+    """The registered supervisor and wrapper suffixes a name is made of: ``proposed+filter`` -> (proposed, filter)."""
+    split = _split_wrapped(name)
+    if split is None:
+        supervisor_class(name)  # unknown names raise
+        return (name,)
+    return (*name_parts(split[0]), split[1])
+
+
+def params_types() -> dict[str, type]:
+    """The parameter class of every registered supervisor and wrapper that has one, by table name.
+
+    The table name is the supervisor's name (``cbf``) or the wrapper's
+    suffix (``filter``): a scenario file sets them in ``[supervisor.cbf]``,
+    ``[supervisor.filter]``. A class declares its parameters as the class
+    attribute ``params_type`` and is built as ``cls(params)``.
+    """
+    out: dict[str, type] = {}
+    for key, cls in (*_REGISTRY.items(), *_WRAPPERS.items()):
+        pt = getattr(cls, "params_type", None)
+        if pt is not None:
+            out[key] = pt
+    return out
+
+
+def build_supervisor(name: str, params: Mapping[str, Any]) -> Supervisor:
+    """The supervisor ``name`` with the parameter objects of ``params`` (keyed by table name, :func:`params_types`).
+
+    Parts of the name without an entry keep their defaults:
+    ``build_supervisor("cbf+filter", {"cbf": CBFParams(gamma=2.0)})``.
+    """
+    split = _split_wrapped(name)
+    if split is not None:
+        inner, suffix = split
+        wrapper = _WRAPPERS[suffix]
+        p = params.get(suffix)
+        inner_sup = build_supervisor(inner, params)
+        wrapped: Supervisor = wrapper(inner_sup) if p is None else wrapper(inner_sup, p)
+        return wrapped
+    cls = supervisor_class(name)
+    p = params.get(name)
+    sup: Supervisor = cls() if p is None else cls(p)
     return sup
 
 
