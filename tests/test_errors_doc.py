@@ -15,8 +15,9 @@ DOC = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split()
 CALLS = {"need": 2, "fail": 1, "ScenarioError": 2, "BadInputError": 0, "OutputError": 0, "SimulationError": 0,
          "_fail": 1, "invalid": 0}
 # file -> more calls whose message is user-facing there (sweep specs raise ValueError, read as KEY: MESSAGE)
-FILES = {"scenario.py": (), "cli.py": (), "sim.py": (), "report.py": ("ReportError",), "errors.py": (),
-         "schema/__init__.py": (), "params.py": (),
+FILES = {"scenario.py": (), "cli.py": (), "sim.py": (), "errors.py": (), "params.py": (),
+         **{f"schema/{p.name}": () for p in sorted((ROOT / "src" / "formation" / "schema").glob("*.py"))},
+         **{f"report/{p.name}": ("ReportError",) for p in sorted((ROOT / "src" / "formation" / "report").glob("*.py"))},
          **{f"sweep/{p.name}": ("ValueError",) for p in sorted((ROOT / "src" / "formation" / "sweep").glob("*.py"))},
          **{f"io/{p.name}": () for p in sorted((ROOT / "src" / "formation" / "io").glob("*.py"))}}
 # Besides calls: the wording templates of declarations, Says(noun, below=..., small=..., ...), with their
@@ -86,8 +87,9 @@ def test_found_the_messages():
     assert len(PIECES) > 80
     assert any("run too large" in p for _, _, p in PIECES)
     assert any("expected a body radius >=" in p for f, _, p in PIECES if f == "params.py")  # a Says template
-    assert any("unknown key" in p for f, _, p in PIECES if f == "schema/__init__.py")  # a message of error_from
-    assert any("expected a number, got an integer too large" in p for f, _, p in PIECES if f == "schema/__init__.py")
+    assert any("unknown key" in p for f, _, p in PIECES if f.startswith("schema/"))  # a message of error_from
+    assert any("expected a number, got an integer too large" in p for f, _, p in PIECES if f.startswith("schema/"))
+    assert any("no such folder" in p for f, _, p in PIECES if f.startswith("report/"))  # a ReportError
 
 
 @pytest.mark.parametrize(("source", "line", "piece"), PIECES, ids=[f"{f}:{n}" for f, n, _ in PIECES])

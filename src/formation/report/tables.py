@@ -1,0 +1,224 @@
+"""The numbers of a sweep report: the results it reads and the tables it computes from them.
+
+:func:`load_results` reads ``results.parquet`` and ``sweep.json`` (or raises
+:class:`ReportError`), :func:`report_table` gives one row of statistics per
+supervisor, :func:`breakdown_table` the rates per scenario or formation, and
+:func:`outcome` each run's outcome (an index into :data:`OUTCOMES`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formation.metrics import wilson
+from formation.sweep import completed
+
+__all__ = ["OUTCOMES", "PERCENTILES", "ReportError", "breakdown_table", "load_results", "outcome", "report_table"]
+
+
+#: Percentiles of min distance in the table.
+PERCENTILES = (1, 5, 50, 95)
+
+#: Outcome of a trial, in drawing order, with its colour.
+OUTCOMES = (
+    ("reached, no contact", "#2a9d8f"),
+    ("not reached, no contact", "#e9a23b"),
+    ("contact", "#d62828"),
+    ("failed (non-finite)", "#555555"),
+)
+
+_NEEDED = ("supervisor", "trial", "contact", "min_distance", "reached", "time_to_formation", "switches",
+           "path_length", "control_effort")
+
+
+class ReportError(ValueError):
+    """A folder that holds no readable sweep results (one line for the user)."""
+
+
+def load_results(folder: str | os.PathLike) -> tuple[Any, dict[str, Any]]:
+    """The rows of ``folder/results.parquet`` and the record of ``folder/sweep.json`` (``{}`` if absent).
+
+    Raises
+    ------
+    ReportError
+        When the folder, the table or its columns are missing or unreadable.
+    """
+    import pandas as pd
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ReportError(f"{folder}: no such folder (expected the output folder of 'formation sweep')")
+    path = folder / "results.parquet"
+    if not path.is_file():
+        raise ReportError(f"{path}: not found (expected the output folder of a finished 'formation sweep')")
+    try:
+        df = pd.read_parquet(path)
+    except Exception as err:  # pyarrow raises several types for a damaged file
+        raise ReportError(f"{path}: cannot read Parquet ({type(err).__name__}: {err})") from None
+    missing = [c for c in _NEEDED if c not in df.columns]
+    if missing:
+        raise ReportError(f"{path}: missing columns {', '.join(missing)} (not a results table of formation sweep)")
+    if df.empty:
+        raise ReportError(f"{path}: no rows")
+    meta: dict[str, Any] = {}
+    mpath = folder / "sweep.json"
+    if mpath.is_file():
+        try:
+            meta = json.loads(mpath.read_text())
+        except (ValueError, UnicodeDecodeError) as err:
+            raise ReportError(f"{mpath}: not valid JSON ({err})") from None
+        if not isinstance(meta, dict):
+            raise ReportError(f"{mpath}: expected a JSON object")
+    return df, meta
+
+
+def outcome(df) -> np.ndarray:
+    """Index into :data:`OUTCOMES` of each row: 0 reached without contact, 1 not reached, 2 contact, 3 failed."""
+    contact = df["contact"].to_numpy(bool)
+    reached = df["reached"].to_numpy(bool)
+    failed = df["error"].fillna("").to_numpy(str) != "" if "error" in df else np.zeros(len(df), bool)
+    return np.where(failed, 3, np.where(contact, 2, np.where(reached, 0, 1)))
+
+
+def _order(df, meta: dict[str, Any]) -> list[str]:
+    """Supervisors in the sweep's order when known, else as they appear."""
+    present = list(dict.fromkeys(df["supervisor"]))
+    listed = [s for s in meta.get("supervisors", []) if s in present]
+    return listed + [s for s in present if s not in listed]
+
+
+def report_table(df, meta: dict[str, Any] | None = None):
+    """One row per supervisor with the report's statistics.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Rows of ``results.parquet``.
+    meta : dict, optional
+        ``sweep.json``; gives the supervisors' order and their compute time
+        (the sum of their chunks' seconds).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by supervisor: ``runs`` (completed), ``failed`` (runs whose
+        simulation went non-finite: no metrics, left out of every statistic),
+        ``contacts, contact_rate, contact_low, contact_high`` (95% Wilson interval), ``min_distance_p1 ... _p95``
+        [m], ``reach_rate``, ``median_time_to_formation`` [s] (of the runs
+        that reach formation; NaN if none), ``mean_switches``,
+        ``mean_path_length`` [m], ``mean_control_effort`` (integral of
+        v^2 + omega^2, summed over followers), ``compute_seconds`` (NaN when
+        not recorded).
+    """
+    import pandas as pd
+
+    meta = meta or {}
+    seconds = meta.get("chunk_seconds", {}) or {}
+    rows = []
+    for sup in _order(df, meta):
+        every = df[df["supervisor"] == sup]
+        g = completed(every)
+        n = len(g)
+        k = int(g["contact"].sum())
+        low, high = wilson(k, n) if n else (math.nan, math.nan)
+        md = g["min_distance"].to_numpy(float)
+        ttf = g.loc[g["reached"].astype(bool), "time_to_formation"]
+        secs = [float(v) for key, v in seconds.items() if key.rsplit("-", 1)[0] == sup]
+        row = {
+            "supervisor": sup,
+            "runs": n,
+            "failed": len(every) - n,
+            "contacts": k,
+            "contact_rate": k / n if n else math.nan,
+            "contact_low": low,
+            "contact_high": high,
+            **{f"min_distance_p{p}": float(np.percentile(md, p)) if n else math.nan for p in PERCENTILES},
+            "reach_rate": float(g["reached"].mean()) if n else math.nan,
+            "median_time_to_formation": float(ttf.median()) if len(ttf) else math.nan,
+            "mean_switches": float(g["switches"].mean()),
+            "mean_path_length": float(g["path_length"].mean()),
+            "mean_control_effort": float(g["control_effort"].mean()),
+            "compute_seconds": float(sum(secs)) if secs else math.nan,
+        }
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("supervisor")
+
+
+def _offset_labels(df) -> np.ndarray | None:
+    """A label per row naming its formation (the followers' offsets), or None without offset columns."""
+    ks = [k for k in _followers(df) if f"r{k}" in df.columns and f"l{k}" in df.columns]
+    if not ks:
+        return None
+    parts = [
+        df[f"r{k}"].map("{:g}".format).radd(f"F{k} (") + ", " + df[f"l{k}"].map("{:g}".format) + ")"
+        for k in ks
+    ]
+    label = parts[0]
+    for extra in parts[1:]:
+        label = label + ", " + extra
+    return label.to_numpy()
+
+
+def breakdown_table(df, meta: dict[str, Any] | None = None):
+    """Contact and reach rates per group of runs and supervisor.
+
+    The groups are the scenarios of a sweep of scenario files (``sweep.json``
+    ``kind`` ``scenarios``), else the formations (offset sets) when a random
+    sweep drew more than one; ``None`` when there is nothing to break down.
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        Columns ``group, supervisor, runs, contact_rate, contact_low,
+        contact_high, min_distance_min, reach_rate, mean_switches``.
+    """
+    import pandas as pd
+
+    meta = meta or {}
+    if _kind(df, meta) == "scenarios":
+        groups = df["scenario"].astype(str).to_numpy()
+        names = dict(zip(df["trial"], groups, strict=True))
+        if len(set(names.values())) < len(names):  # two scenarios of the same name: number them
+            groups = np.array([f"{g} (#{t})" for g, t in zip(groups, df["trial"], strict=True)], dtype=object)
+    else:
+        groups = _offset_labels(df)
+        if groups is None or len(set(groups)) < 2:
+            return None
+    rows = []
+    work = df.assign(_group=groups)
+    work = completed(work)
+    for group in dict.fromkeys(groups):
+        for sup in _order(df, meta):
+            g = work[(work["_group"] == group) & (work["supervisor"] == sup)]
+            if g.empty:
+                continue
+            k, n = int(g["contact"].sum()), len(g)
+            low, high = wilson(k, n) if n else (math.nan, math.nan)
+            rows.append({
+                "group": group, "supervisor": sup, "runs": n, "contact_rate": k / n, "contact_low": low,
+                "contact_high": high, "min_distance_min": float(g["min_distance"].min()),
+                "reach_rate": float(g["reached"].mean()), "mean_switches": float(g["switches"].mean()),
+            })
+    return pd.DataFrame(rows)
+
+
+def _kind(df, meta: dict[str, Any]) -> str:
+    """``scenarios`` for a sweep of scenario files, else ``random`` (from sweep.json, or guessed from the rows)."""
+    if meta.get("kind") in ("random", "scenarios"):
+        return meta["kind"]
+    return "scenarios" if "scenario" in df and df["scenario"].nunique() > 1 else "random"
+
+
+def _followers(df) -> list[int]:
+    ks = []
+    k = 1
+    while f"x{k}" in df.columns and f"y{k}" in df.columns:
+        ks.append(k)
+        k += 1
+    return ks

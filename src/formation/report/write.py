@@ -1,0 +1,206 @@
+"""Writing a sweep report: ``report.md``, the self-contained ``report.html`` and the two PNG figures.
+
+:func:`write_report` computes the tables (:mod:`formation.report.tables`) and
+the figures (:mod:`formation.report.figures`) of a sweep's folder, then
+writes the four files, each atomically.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from formation.io import write_file_atomic
+from formation.report.figures import _png, figure_min_distance_cdf, figure_start_map
+from formation.report.tables import PERCENTILES, _kind, breakdown_table, load_results, report_table
+
+__all__ = ["write_report"]
+
+
+_BREAKDOWN_HEADER = ("group", "supervisor", "runs", "contact (rate [95% CI])", "smallest min distance [m]",
+                     "reached (rate)", "mean switches")
+
+
+def _breakdown_cells(table) -> list[list[str]]:
+    """Rows of the breakdown; a group of one run shows yes / no instead of rates."""
+    out = []
+    for _, r in table.iterrows():
+        one = int(r["runs"]) == 1
+        contact = ("yes" if r["contact_rate"] else "no") if one else (
+            f"{r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]")
+        reached = ("yes" if r["reach_rate"] else "no") if one else f"{r['reach_rate']:.3f}"
+        out.append([str(r["group"]), str(r["supervisor"]), str(int(r["runs"])), contact,
+                    f"{r['min_distance_min']:.2f}", reached, f"{r['mean_switches']:.2f}"])
+    return out
+
+
+def _breakdown_title(df, meta: dict[str, Any]) -> str:
+    return "Per scenario" if _kind(df, meta) == "scenarios" else "Per formation"
+
+
+def _rate(p: float, low: float, high: float) -> str:
+    return "-" if math.isnan(p) else f"{p:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def _fmt(x: float, spec: str = ".3f") -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
+
+
+_HEADER = (
+    "supervisor", "runs", "contact [95% CI]", "min distance p1 / p5 / p50 / p95 [m]", "reached",
+    "median time to formation [s]", "mean switches", "mean path length [m]", "mean control effort",
+    "compute [s]",
+)
+
+
+def _cells(table) -> list[list[str]]:
+    rows = []
+    for sup, r in table.iterrows():
+        pct = " / ".join(_fmt(r[f"min_distance_p{p}"], ".2f") for p in PERCENTILES)
+        runs = str(int(r["runs"])) + (f" ({int(r['failed'])} failed)" if r["failed"] else "")
+        rows.append([
+            str(sup), runs,
+            _rate(r["contact_rate"], r["contact_low"], r["contact_high"]),
+            pct, _fmt(r["reach_rate"], ".3f"), _fmt(r["median_time_to_formation"], ".2f"),
+            _fmt(r["mean_switches"], ".2f"), _fmt(r["mean_path_length"], ".1f"),
+            _fmt(r["mean_control_effort"], ".1f"), _fmt(r["compute_seconds"], ".1f"),
+        ])
+    return rows
+
+
+def _describe(meta: dict[str, Any], df) -> list[str]:
+    """Lines saying what was swept."""
+    lines = []
+    if meta.get("kind") == "random":
+        dr = meta.get("draw", {})
+        lines.append(
+            f"{meta.get('trials')} random trials of scenario `{meta.get('scenario')}`, seed {meta.get('seed')}, "
+            f"{meta.get('duration')} s at dt = {meta.get('dt')} s."
+        )
+        heading = dr.get("heading") or [-math.pi, math.pi]
+        if heading[1] - heading[0] >= 2 * math.pi - 1e-9:
+            headings = "any heading"
+        else:
+            headings = f"headings in [{heading[0]:.3g}, {heading[1]:.3g}] rad relative to the reference's"
+        drawn = [f"follower starts in the annulus {dr.get('radius')} m around the reference, {headings}"]
+        if dr.get("offsets"):
+            drawn.append(f"offsets from {len(dr['offsets'])} sets")
+        if dr.get("vr"):
+            drawn.append(f"VR gains in {dr['vr']}")
+        if dr.get("ll"):
+            drawn.append(f"l-l gains in {dr['ll']}")
+        lines.append("Drawn per trial: " + "; ".join(drawn) + ".")
+    elif meta.get("kind") == "scenarios":
+        names = meta.get("scenarios", [])
+        lines.append(f"{len(names)} scenarios: " + ", ".join(f"`{n}`" for n in names) + ".")
+    else:
+        lines.append(f"{df['trial'].nunique()} trials (no sweep.json: what was drawn is not recorded).")
+    if "wall_seconds" in meta:
+        lines.append(
+            f"Last run: executor `{meta.get('executor')}`, workers {meta.get('workers') or 'default'}, "
+            f"wall time {meta['wall_seconds']:.1f} s. Compute is the sum of each supervisor's chunk times."
+        )
+    lines.append(
+        "Contact: two robots' control points closer than 2D. Reached: every follower within 0.5 m of its "
+        "place at the end. Interval: 95% Wilson score."
+    )
+    return lines
+
+
+def _md_table(header: tuple[str, ...], cells: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in cells)]
+
+
+def _markdown(table, meta, df, figures: dict[str, str], parts=None) -> str:
+    out = ["# Sweep report", ""]
+    out += _describe(meta, df)
+    out += ["", *_md_table(_HEADER, _cells(table))]
+    if parts is not None:
+        out += ["", f"## {_breakdown_title(df, meta)}", "", *_md_table(_BREAKDOWN_HEADER, _breakdown_cells(parts))]
+    out += ["", "## Min distance", "", f"![CDF of min distance]({figures['cdf']})", "",
+            "## Start positions by outcome", "", f"![start positions]({figures['starts']})", ""]
+    return "\n".join(out)
+
+
+def _html_table(header: tuple[str, ...], cells: list[list[str]]) -> str:
+    esc = html.escape
+    head = "".join(f"<th>{esc(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in cells)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _html(table, meta, df, images: dict[str, bytes], parts=None) -> str:
+    esc = html.escape
+
+    def img(key: str, alt: str) -> str:
+        data = base64.b64encode(images[key]).decode("ascii")
+        return f'<img alt="{esc(alt)}" src="data:image/png;base64,{data}">'
+
+    desc = "".join(f"<p>{esc(line).replace('`', '')}</p>" for line in _describe(meta, df))
+    extra = ""
+    if parts is not None:
+        extra = f"<h2>{esc(_breakdown_title(df, meta))}</h2>" + _html_table(_BREAKDOWN_HEADER, _breakdown_cells(parts))
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Sweep report</title>"
+        "<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+        "table{border-collapse:collapse;font-size:.9em}th,td{border:1px solid #ccc;padding:.3em .6em;"
+        "text-align:right}th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%}</style>"
+        f"</head><body><h1>Sweep report</h1>{desc}{_html_table(_HEADER, _cells(table))}{extra}"
+        f"<h2>Min distance</h2>{img('cdf', 'CDF of min distance')}"
+        f"<h2>Start positions by outcome</h2>{img('starts', 'start positions')}</body></html>\n"
+    )
+
+
+def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None) -> list[Path]:
+    """Write ``report.md``, ``report.html`` and their two figures for the sweep in ``folder``.
+
+    Parameters
+    ----------
+    folder : path
+        Output folder of a sweep (holds ``results.parquet``, maybe ``sweep.json``).
+    out : path, optional
+        Where to write (default: ``folder``); created if missing.
+
+    Returns
+    -------
+    list of Path
+        ``report.md``, ``report.html``, ``report-min-distance.png``, ``report-starts.png``.
+
+    Raises
+    ------
+    ReportError
+        When ``folder`` holds no readable results. Everything is computed
+        before the first file is written, and each file is written atomically.
+    """
+    folder = Path(folder)
+    df, meta = load_results(folder)
+    table = report_table(df, meta)
+    images = {
+        "cdf": _png(figure_min_distance_cdf(df, meta)[0]),
+        "starts": _png(figure_start_map(df, meta)[0]),
+    }
+    names = {"cdf": "report-min-distance.png", "starts": "report-starts.png"}
+    parts = breakdown_table(df, meta)
+    md = _markdown(table, meta, df, names, parts)
+    page = _html(table, meta, df, images, parts)
+    target = Path(out) if out is not None else folder
+    target.mkdir(parents=True, exist_ok=True)
+    files = {
+        "report.md": md.encode(),
+        "report.html": page.encode(),
+        names["cdf"]: images["cdf"],
+        names["starts"]: images["starts"],
+    }
+    paths = []
+    for name, data in files.items():
+
+        def write(tmp: str, data: bytes = data) -> None:
+            Path(tmp).write_bytes(data)
+
+        write_file_atomic(target / name, write)
+        paths.append(target / name)
+    return paths
