@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 from pathlib import Path
@@ -272,3 +273,66 @@ def test_limits_are_documented():
     for name in ("MAX_SAMPLES", "MAX_STEPS", "MAX_MAGNITUDE", "MIN_LENGTH"):
         assert name in text, name
     assert f"{fm.scenario.MAX_SAMPLES:,}" in text and f"{fm.scenario.MAX_STEPS:,}" in text
+
+
+# -- [supervisor] tables: parameters of supervisors and wrappers ----------------------------------
+
+
+def test_supervisor_tables_set_parameters(tmp_path):
+    import tomllib
+
+    import numpy as np
+
+    from formation.comparators import CBF, CBFParams
+    from formation.io import read_run, scenario_to_toml, write_run
+    from formation.safety import FilterParams, SafetyFilter
+
+    base = tomllib.loads(scenario_to_toml(fm.load_scenario("paper").with_options(duration=8.0)))
+    base.pop("supervisor")
+    sc = fm.parse_scenario(
+        {**base, "supervisor": {"name": "cbf+filter", "cbf": {"gamma": 2.0}, "filter": {"margin": 2.0}}}, "s.toml"
+    )
+    assert dict(sc.supervisor_params) == {"cbf": CBFParams(gamma=2.0), "filter": FilterParams(margin=2.0)}
+    sup = sc.make_supervisor()
+    assert sup.name == "cbf+filter" and sup.inner.params.gamma == 2.0 and sup.params.margin == 2.0
+    # simulate() builds the scenario's supervisor with them: the same run as the instance given by hand.
+    run = fm.simulate(sc)
+    by_hand = fm.simulate(sc, SafetyFilter(CBF(CBFParams(gamma=2.0)), FilterParams(margin=2.0)))
+    np.testing.assert_array_equal(run.q, by_hand.q)
+    default = fm.simulate(sc.with_options(supervisor="cbf"), fm.get_supervisor("cbf"))
+    assert not np.array_equal(fm.simulate(sc, "cbf").q, default.q)  # "cbf" alone still takes [supervisor.cbf]
+    # scenario.toml spells the tables out and reads back to the same scenario.
+    back = read_run(write_run(run, tmp_path / "run", figures=False)).scenario
+    assert back is not None and back.supervisor_params == sc.supervisor_params and back.supervisor == "cbf+filter"
+    # A plain supervisor keeps the one-line form.
+    assert 'supervisor = "proposed"' in scenario_to_toml(fm.load_scenario("paper"))
+
+
+@pytest.mark.parametrize(
+    ("table", "says"),
+    [
+        ({"name": "cbf", "cfb": {}}, "supervisor.cfb: unknown key; did you mean 'cbf'?"),
+        ({"name": "cbf", "cbf": {"gama": 1.0}}, "supervisor.cbf.gama: unknown key; did you mean 'gamma'?"),
+        ({"name": "cbf", "cbf": {"gamma": -1.0}}, "supervisor.cbf.gamma: expected a gain > 0, got -1"),
+        ({"name": "orca", "orca": {"solver": "pyrvo", "ref_responsibility": 1.0}},
+         "supervisor.orca: solver 'pyrvo' (RVO2) supports only ref_responsibility = 0.5"),
+        ({"name": "nope"}, "supervisor: unknown supervisor 'nope'"),
+        ({"name": "cbf", "cbf": 3}, "supervisor.cbf: expected a table, got a number (3)"),
+    ],
+)
+def test_supervisor_table_errors(table, says):
+    import re
+
+    data = {"reference": {"pose": [0, 0, 0], "velocity": [1, 0]},
+            "follower": [{"name": "F", "pose": [-10, 0, 0], "offset": [0, 5]}], "supervisor": table}
+    with pytest.raises(fm.ScenarioError, match="^s.toml: " + re.escape(says)):
+        fm.parse_scenario(data, "s.toml")
+
+
+def test_supervisor_params_checked_in_python(paper):
+    from formation.comparators import ORCAParams
+
+    with pytest.raises(fm.ScenarioError, match=r"supervisor\.proposed: no supervisor or wrapper named 'proposed'"):
+        dataclasses.replace(paper, supervisor_params=(("proposed", ORCAParams()),))
+    with pytest.raises(fm.ScenarioError, match=r"supervisor\.cbf: expected a CBFParams, got"):
+        dataclasses.replace(paper, supervisor_params=(("cbf", ORCAParams()),))

@@ -469,3 +469,20 @@ def test_a_failing_trial_costs_only_its_own_row(spec, reference, failing_supervi
     write_report(tmp_path)
     md = (tmp_path / "report.md").read_text()
     assert f"| {failing_supervisor} | {TRIALS - int(fails.sum())} ({int(fails.sum())} failed) |" in md
+
+
+def test_sweep_uses_the_scenarios_supervisor_tables(base, tmp_path):
+    """A base scenario's [supervisor.cbf] table reaches every chunk (in-process and in workers)."""
+    from formation.comparators import CBF, CBFParams
+    from formation.sweep import apply_draws
+    from formation.sweep.rows import batch_rows
+
+    tuned = dataclasses.replace(base, supervisor_params=(("cbf", CBFParams(gamma=3.0, L=0.8)),))
+    sp = SweepSpec(tuned, trials=4, seed=3, supervisors=("cbf",), chunk=2)
+    df = run_sweep(sp, tmp_path / "a", executor="processes", workers=2)
+    draws = draw_trials(sp)
+    br = fm.simulate_batch(apply_draws(tuned.to_plant(), draws), CBF(CBFParams(gamma=3.0, L=0.8)))
+    want = batch_rows(br, scenario=tuned.name, trials=range(4), seeds=trial_seeds(3, 4))
+    pd.testing.assert_frame_equal(df.reset_index(drop=True)[want.columns], want)
+    default = run_sweep(dataclasses.replace(sp, base=base), tmp_path / "b")
+    assert not np.array_equal(default["control_effort"].to_numpy(), df["control_effort"].to_numpy())

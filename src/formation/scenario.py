@@ -125,6 +125,12 @@ class Scenario:
 
     def __post_init__(self) -> None:
         self.validate()
+        # A table equal to its class's defaults says nothing: dropped, so a scenario read back from the
+        # scenario.toml that spells the defaults out equals the one that wrote it.
+        types = params_types()
+        kept = tuple((k, p) for k, p in self.supervisor_params if p != types[k]())
+        if kept != self.supervisor_params:
+            object.__setattr__(self, "supervisor_params", kept)
 
     # -- derived ---------------------------------------------------------
     @property

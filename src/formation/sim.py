@@ -199,13 +199,15 @@ def simulate(
     ----------
     scenario : Scenario
     supervisor : str or Supervisor, optional
-        Defaults to the scenario's ``supervisor`` (``proposed``).
+        Defaults to the scenario's ``supervisor`` (``proposed``). A name is
+        built with the scenario's parameter tables (``[supervisor.cbf]``, ...:
+        :meth:`~formation.scenario.Scenario.make_supervisor`).
     dt, duration : float, optional
         Override the scenario's ``[sim]`` values.
     """
     name = supervisor if isinstance(supervisor, str) else None
     sc = scenario.with_options(dt=dt, duration=duration, supervisor=name)
-    sup = supervisor if supervisor is not None and not isinstance(supervisor, str) else sc.supervisor
+    sup = supervisor if supervisor is not None and not isinstance(supervisor, str) else sc.make_supervisor()
     plant = sc.to_plant()
     br = simulate_batch(plant, sup, record=True)
     names = sc.names

@@ -16,7 +16,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any, TypeAlias
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationInfo,
+    create_model,
+)
 
 from formation.dynamics import dynamics_names, get_dynamics_class
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
@@ -89,6 +98,26 @@ def _supervisor_enum(js: dict[str, Any]) -> None:
         wrap = "|".join(re.escape(w) for w in wrapper_suffixes())
         text = " or ".join(f"`<name>+{w}`" for w in wrapper_suffixes())
         js["anyOf"].append({"pattern": f"^({plain})(\\+({wrap}))+$", "x-text": text})
+    tables = _supervisor_tables_model()
+    sub = TypeAdapter(tables).json_schema(mode="validation")
+    defs = sub.get("$defs", {})
+    props = {k: defs[v["$ref"].rsplit("/", 1)[1]] if "$ref" in v else v for k, v in sub["properties"].items()}
+    js["anyOf"].append({
+        "type": "object", "x-text": "a table: `name` and the `[supervisor.KEY]` tables below",
+        "properties": {"name": {"type": "string", "description": "The supervisor's name, as above."}, **props},
+        "additionalProperties": False,
+    })
+
+
+def _supervisor_tables_model() -> type[BaseModel]:
+    """A model with one field per ``[supervisor.KEY]`` table (for the schema and the docs' tables)."""
+    from formation.supervisor.base import params_types
+
+    fields: dict[str, Any] = {
+        key: (cls, Field(default=None, description=f"Parameters of {key} ({cls.__name__})."))
+        for key, cls in params_types().items()
+    }
+    return create_model("SupervisorTables", **fields)
 
 
 def _no_default(js: dict[str, Any]) -> None:
@@ -270,4 +299,12 @@ def scenario_parameter_tables() -> str:
         {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
          "switching": "`[switching]`", "dynamics": "`[dynamics]`", "reference": "`[reference]`",
          "follower": "`[[follower]]`"},
-    )
+    ) + "\n" + supervisor_parameter_tables()
+
+
+def supervisor_parameter_tables() -> str:
+    """The ``[supervisor.KEY]`` tables of ``docs/scenarios.md`` (Markdown), from the parameter classes."""
+    from formation.supervisor.base import params_types
+
+    keys = tuple(params_types())
+    return parameter_tables(_supervisor_tables_model(), keys, {k: f"`[supervisor.{k}]`" for k in keys})

@@ -67,7 +67,9 @@ __all__ = [
 
 
 class CBFParams(Params):
-    """Parameters of the ``cbf`` supervisor (defaults in :data:`DEFAULT_CBF`; ``[supervisor.cbf]`` in a file).
+    """Parameters of the cbf supervisor: barrier certificates on the points ahead of the followers.
+
+    Defaults in :data:`DEFAULT_CBF`; ``[supervisor.cbf]`` in a scenario file.
 
     ``L`` is small against the body, as in the Robotarium (0.05 m there);
     but ``omega = (e_perp . w) / L`` grows as ``1 / L`` and at ``dt = 0.01`` s

@@ -50,7 +50,7 @@ from pydantic import BeforeValidator, Field, model_validator
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
-from formation.schema import Count, Params, Positive, PositiveOrInf, Says, invalid, param, string
+from formation.schema import Count, Params, Positive, PositiveOrInf, Says, invalid, number, param, string
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
 from formation.supervisor.geometry import Geometry
 
@@ -75,7 +75,9 @@ def _pyrvo_share(p: ORCAParams) -> ORCAParams:
 
 
 class ORCAParams(Params):
-    """Parameters of the ``orca`` supervisor (defaults in :data:`DEFAULT_ORCA`; ``[supervisor.orca]`` in a file).
+    """Parameters of the orca supervisor: ORCA on the points ahead of the followers.
+
+    Defaults in :data:`DEFAULT_ORCA`; ``[supervisor.orca]`` in a scenario file.
 
     A follower's speed circle is never smaller than its preferred speed, so
     ORCA never slows VR tracking down for want of neighbours; with a finite
@@ -96,7 +98,7 @@ class ORCAParams(Params):
     max_speed: Positive = param(
         5.0, "m/s", "Radius of ORCA's speed circle when the plant has no v_max.", says=Says("a speed")
     )
-    ref_responsibility: Annotated[Positive, Field(le=1.0)] = param(
+    ref_responsibility: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False), BeforeValidator(number)] = param(
         0.5, "", "Share of a follower-reference conflict the follower resolves in one step: 0.5 is RVO2 (the only "
         "value pyrvo supports), 1.0 the full burden."
     )

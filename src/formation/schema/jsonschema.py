@@ -115,9 +115,10 @@ def _range(node: Mapping[str, Any]) -> str:
 def _allowed(node: Mapping[str, Any], defs: Mapping[str, Any]) -> str:
     if "$ref" in node:
         return "table"
-    if "anyOf" in node:  # a number or a pair of numbers
+    if "anyOf" in node:  # a number or a pair of numbers; a value or nothing (null: leave the key out)
         return " or ".join(
-            _allowed(n, defs) if n.get("type") != "array" else f"[{_allowed(n, defs)}]" for n in node["anyOf"]
+            _allowed(n, defs) if n.get("type") != "array" else f"[{_allowed(n, defs)}]"
+            for n in node["anyOf"] if n.get("type") != "null"
         )
     if node.get("type") == "array":
         items = node.get("prefixItems") or [node.get("items", {})]
@@ -163,7 +164,10 @@ def parameter_tables(model: type[BaseModel], tables: Sequence[str], names: Mappi
             out += [lead, ""]
         out += ["| Key | Default | Allowed | Unit | Meaning |", "|---|---|---|---|---|"]
         for k, p in props.items():
-            default = "required" if k in required else f"`{_default(p['default'])}`" if "default" in p else "-"
+            default = (
+                "required" if k in required else "omitted" if "default" in p and p["default"] is None
+                else f"`{_default(p['default'])}`" if "default" in p else "-"
+            )
             desc = " ".join(p.get("description", "").split()).replace("|", "\\|")
             out.append(f"| `{k}` | {default} | {_allowed(p, defs)} | {p.get('unit', '')} | {desc} |")
         out.append("")

@@ -74,7 +74,8 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     plant = task.base.to_plant()
     if task.draws is not None:
         plant = apply_draws(plant, task.draws)
-    df = simulate_rows(plant, task.supervisor, scenario=task.base.name, trials=task.trials, seeds=task.seeds)
+    sup = task.base.make_supervisor(task.supervisor)  # with the base scenario's [supervisor.*] tables
+    df = simulate_rows(plant, sup, scenario=task.base.name, trials=task.trials, seeds=task.seeds)
     write_parquet(df, Path(task.path))
     return ChunkResult(task.path, len(task.trials), time.perf_counter() - t0)
 

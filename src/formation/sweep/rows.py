@@ -15,6 +15,7 @@ import numpy as np
 
 from formation.plant import Plant
 from formation.sim import BatchResult, SimulationError, simulate_batch
+from formation.supervisor import Supervisor
 from formation.sweep.draws import draw_columns
 
 if TYPE_CHECKING:
@@ -140,7 +141,7 @@ def failed_rows(
 
 
 def simulate_rows(
-    plant: Plant, supervisor: str, *, scenario: str, trials: list[int], seeds: list[int]
+    plant: Plant, supervisor: str | Supervisor, *, scenario: str, trials: list[int], seeds: list[int]
 ) -> pd.DataFrame:
     """Rows of a batch (see :func:`batch_rows`); a trial whose simulation fails gets a row with its ``error``.
 
@@ -183,7 +184,8 @@ def simulate_rows(
         break
     if failed:
         idx = [k for k, _ in failed]
-        parts.append(failed_rows(plant.take(np.asarray(idx)), supervisor, scenario, [trials[k] for k in idx],
+        name = supervisor if isinstance(supervisor, str) else supervisor.name
+        parts.append(failed_rows(plant.take(np.asarray(idx)), name, scenario, [trials[k] for k in idx],
                                  [seeds[k] for k in idx], [m for _, m in failed]))
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
     return df.sort_values("trial", kind="stable").reset_index(drop=True)
