@@ -21,10 +21,12 @@ run: $(VENV)/.installed
 
 test: $(VENV)/.installed-test
 	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m mypy
 	$(PY) -m pytest -q
 
 lint: $(VENV)/.installed-test
 	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m mypy
 
 bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_paper.py
