@@ -44,7 +44,8 @@ def cli_proc(*args: str, cwd: Path | None = None, env: dict | None = None) -> su
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    """The files of ``folder`` but its marker (a new random id per write)."""
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.name != fio.MARKER}
 
 
 def hidden(parent: Path) -> list[str]:
@@ -156,11 +157,11 @@ def test_atomic_folder_refuses_unrelated_folders(tmp_path, monkeypatch):
     mine.mkdir()
     (mine / "chapter1.tex").write_text("precious")
     with pytest.raises(fio.OutputError, match="is not the output folder of a run"):
-        fio.atomic_folder(mine, fill_with("x"), markers=fio.RUN_MARKERS)
+        fio.atomic_folder(mine, fill_with("x"))
     assert (mine / "chapter1.tex").read_text() == "precious"
     empty = tmp_path / "empty"
     empty.mkdir()
-    fio.atomic_folder(empty, fill_with("x"), markers=fio.RUN_MARKERS)  # an empty folder may go
+    fio.atomic_folder(empty, fill_with("x"))  # an empty folder may go
     monkeypatch.chdir(mine)
     with pytest.raises(fio.OutputError, match="is the current folder"):
         fio.atomic_folder(".", fill_with("x"))
@@ -175,23 +176,31 @@ def test_atomic_folder_refuses_unrelated_folders(tmp_path, monkeypatch):
 
 
 def test_stale_staging_folders_are_removed_by_the_next_run(tmp_path):
+    """I6: leftovers are recognised by the staging marker inside them, never by their name."""
     out = tmp_path / "run"
     fio.atomic_folder(out, fill_with("one"))
     gone = dead_pid()
     old = time.time() - 3600
-    stale = [tmp_path / f".run.tmp-{gone}-abcdefgh", tmp_path / f".run.old-{gone}-ijklmnop"]
-    keep = [
-        tmp_path / f".run.tmp-{os.getppid()}-qrstuvwx",  # a live process: maybe still writing
-        tmp_path / f".run.tmp-{gone}-fresh123",  # changed after this run started
-        tmp_path / f".other.tmp-{gone}-abcdefgh",  # another output folder's
-        tmp_path / ".run.tmp-nopid",  # not ours
-    ]
-    for p in stale + keep:
+    stale = [tmp_path / f".run.tmp-{gone}-abcdefgh", tmp_path / f".run.old-{gone}-ijklmnop", tmp_path / ".any-name"]
+    keep = {
+        tmp_path / f".run.tmp-{os.getppid()}-qrstuvwx": os.getppid(),  # a live process: maybe still writing
+        tmp_path / f".run.tmp-{gone}-fresh123": gone,  # changed after this run started
+        tmp_path / f".other.tmp-{gone}-abcdefgh": gone,  # another output folder's (target "other")
+        tmp_path / ".run.tmp-nopid": None,  # no marker
+        tmp_path / f".run.tmp-{gone}-mine": None,  # a user's folder that looks like a leftover: no marker
+    }
+    for p in stale:
         p.mkdir()
+        fio.write_marker(p, "staging", pid=gone, target="run")
+    for p, pid in keep.items():
+        p.mkdir()
+        if pid is not None:
+            fio.write_marker(p, "staging", pid=pid, target=p.name.split(".")[1])
+    for p in [*stale, *keep]:
         (p / "trajectory.csv").write_text("partial")
         os.utime(p, (old, old))
     future = time.time() + 3600
-    os.utime(keep[1], (future, future))
+    os.utime(tmp_path / f".run.tmp-{gone}-fresh123", (future, future))
     fio.atomic_folder(out, fill_with("two"))
     assert all(not p.exists() for p in stale)
     assert all(p.exists() for p in keep)

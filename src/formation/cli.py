@@ -11,6 +11,7 @@ see tracebacks.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import signal
 import sys
@@ -204,6 +205,19 @@ def animate(
     typer.echo(str(target))
 
 
+#: errno values of a folder that cannot be written (full, read-only, not allowed, not a folder, ...).
+_FS_ERRNOS = frozenset(
+    getattr(errno, name) for name in (
+        "ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "ENOTDIR", "EISDIR", "EEXIST", "ENAMETOOLONG", "EIO",
+        "ENOENT", "ELOOP", "EFBIG", "EMLINK",
+    ) if hasattr(errno, name)
+)
+
+
+def _file_system_error(err: OSError) -> bool:
+    return not isinstance(err, TimeoutError | ConnectionError) and err.errno in _FS_ERRNOS
+
+
 def _rate_column():
     """A rich progress column: runs per second (trial x supervisor runs)."""
     from rich.progress import ProgressColumn
@@ -316,6 +330,10 @@ def sweep(
                                    progress=report, scheduler=scheduler)
         except ValueError as err:
             raise BadInputError(f"{target}: {err}") from None
+        except OSError as err:
+            if isinstance(err, OutputError) or not _file_system_error(err):
+                raise
+            raise OutputError(f"{target}: cannot write output folder ({err.strerror or err})") from None
     for line in summarize(df):
         typer.echo(line)
     typer.echo(f"{len(df)} rows -> {target / 'results.parquet'}")

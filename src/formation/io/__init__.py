@@ -4,8 +4,10 @@
   ``formation run``) and :func:`read_run` (a :class:`formation.run.Run` back
   from such a folder), with :func:`as_run` (a Run, or the folder it is in);
 * :mod:`formation.io.atomic`: :func:`atomic_folder`, :func:`check_output`,
-  :func:`remove_stale`, :func:`write_file_atomic`: folders and files that
-  appear complete or not at all, whatever interrupts the writer;
+  :func:`claim_output`, :func:`remove_stale`, :func:`write_file_atomic`:
+  folders and files that appear complete or not at all, whatever interrupts
+  the writer, and only where the tool may write (the ``.formation.json``
+  marker: :func:`write_marker`, :func:`read_marker`, :func:`record_files`);
 * :mod:`formation.io.events_csv`: ``events.csv`` both ways;
 * :mod:`formation.io.toml`: :func:`scenario_to_toml`, the resolved scenario as
   ``scenario.toml``.
@@ -22,30 +24,38 @@
 
 from formation.events import EVENT_COLUMNS
 from formation.io.atomic import (
-    RUN_MARKERS,
+    MARKER,
     OutputError,
     atomic_folder,
     check_output,
+    claim_output,
     file_mode,
+    read_marker,
+    record_files,
     remove_stale,
     write_file_atomic,
+    write_marker,
 )
 from formation.io.run import TRAJECTORY_COLUMNS, as_run, read_run, trajectory_columns, write_run
 from formation.io.toml import scenario_to_toml
 
 __all__ = [
     "EVENT_COLUMNS",
-    "RUN_MARKERS",
+    "MARKER",
     "TRAJECTORY_COLUMNS",
     "OutputError",
     "as_run",
     "atomic_folder",
     "check_output",
+    "claim_output",
     "file_mode",
+    "read_marker",
     "read_run",
+    "record_files",
     "remove_stale",
     "scenario_to_toml",
     "trajectory_columns",
     "write_file_atomic",
+    "write_marker",
     "write_run",
 ]

@@ -1,11 +1,25 @@
-"""Atomic output: folders and files that appear complete or not at all.
+"""Atomic output: folders and files that appear complete or not at all, and only where the tool may write.
 
-:func:`atomic_folder` fills a hidden temporary folder beside the target and
-swaps it into place only when complete (atomically with ``renameat2`` on
-Linux, SIGINT and SIGTERM held back during the swap); :func:`check_output`
-checks a target before any work is done; :func:`remove_stale` removes the
-leftovers of killed runs; :func:`write_file_atomic` does the same for one
-file. Nothing here knows what a run is.
+Two principles are enforced here, in one place (``docs/outputs.md``):
+
+1. **The tool only ever replaces or deletes what it wrote itself.** Every
+   folder it creates carries a marker, ``.formation.json``: the kind of
+   folder (``run``, ``sweep``, ``report`` or ``staging``), a random id and,
+   for a run, the files the tool wrote there (:func:`write_marker`,
+   :func:`read_marker`). A folder is replaced only if it is empty or holds a
+   valid marker of the same kind and nothing the marker does not list;
+   staging and leftover folders are recognised by a ``staging`` marker
+   inside them (with the process id and the target), never by their name.
+2. **Every file is written atomically**: :func:`write_file_atomic` (a
+   temporary file in the same folder, then a rename) and
+   :func:`atomic_folder` (a hidden temporary folder beside the target,
+   swapped into place atomically with ``renameat2`` on Linux, SIGINT and
+   SIGTERM held back during the swap).
+
+:func:`check_output` checks a run's target before any work is done,
+:func:`claim_output` checks and creates a sweep's (or report's) folder,
+:func:`remove_stale` removes the leftovers of killed runs. Nothing here knows
+what a run is.
 """
 
 from __future__ import annotations
@@ -13,25 +27,33 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import json
 import os
 import re
+import secrets
 import shutil
 import signal
+import stat
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 __all__ = [
-    "RUN_MARKERS",
+    "KINDS",
+    "MARKER",
     "OutputError",
     "atomic_folder",
     "check_output",
+    "claim_output",
     "file_mode",
+    "read_marker",
+    "record_files",
     "remove_stale",
     "write_file_atomic",
+    "write_marker",
 ]
 
 
@@ -39,22 +61,109 @@ class OutputError(OSError):
     """The output folder cannot be written (one line for the user)."""
 
 
-#: Output folders replaced by :func:`write_run` must hold one of these files
-#: (or be empty): an unrelated folder given as ``--out`` is never replaced.
-RUN_MARKERS = ("run.json", "summary.json")
+#: The marker file of every folder the tool creates.
+MARKER = ".formation.json"
+#: The kinds of folder a marker names.
+KINDS = ("run", "sweep", "report", "staging")
+_MARKER_TAG = "formation output folder"
+_MARKER_MAX_BYTES = 1 << 20
+_ID = re.compile(r"[0-9a-f]{32}")
+#: Longest output folder name: 255 bytes less room for the staging sibling's ``.NAME.tmp-PID-XXXXXXXX``.
+_MAX_NAME_BYTES = 255 - 40
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
 _renameat2: Any = None
 
 
+# ---------------------------------------------------------------------------
+# Markers
+# ---------------------------------------------------------------------------
+
+
+def write_marker(folder: str | Path, kind: str, *, files: Iterable[str] | None = None, **extra: Any) -> dict[str, Any]:
+    """Write ``folder/.formation.json`` (atomically): ``kind``, a new random id, ``files`` and ``extra``; return it."""
+    if kind not in KINDS:
+        raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+    marker: dict[str, Any] = {"formation": _MARKER_TAG, "kind": kind, "id": secrets.token_hex(16)}
+    if files is not None:
+        marker["files"] = sorted(set(files) - {MARKER})
+    marker.update(extra)
+    _write_json(Path(folder) / MARKER, marker)
+    return marker
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    text = json.dumps(data, indent=1, ensure_ascii=False) + "\n"
+    write_file_atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+
+def read_marker(folder: str | Path) -> dict[str, Any] | None:
+    """The marker of ``folder`` if it holds a valid one (a regular file the tool wrote), else None.
+
+    Valid: a small regular file (not a symlink) holding a JSON object with the
+    tool's tag, a known ``kind`` and a 32-hex-digit ``id``; a run's ``files``,
+    when present, is a list of names.
+    """
+    path = Path(folder) / MARKER
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > _MARKER_MAX_BYTES:
+            return None
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    if not (
+        isinstance(data, dict)
+        and data.get("formation") == _MARKER_TAG
+        and data.get("kind") in KINDS
+        and isinstance(data.get("id"), str)
+        and _ID.fullmatch(data["id"])
+    ):
+        return None
+    files = data.get("files")
+    if files is not None and not (isinstance(files, list) and all(isinstance(f, str) for f in files)):
+        return None
+    return data
+
+
+def record_files(folder: str | Path, *names: str) -> bool:
+    """Add ``names`` to the files listed by the run marker of ``folder`` (what ``plot`` and ``animate`` add).
+
+    Returns False (and writes nothing) when ``folder`` has no run marker.
+    """
+    marker = read_marker(folder)
+    if marker is None or marker["kind"] != "run":
+        return False
+    listed = set(marker.get("files") or ())
+    if set(names) <= listed:
+        return True
+    marker["files"] = sorted(listed | set(names))
+    try:
+        _write_json(Path(folder) / MARKER, marker)
+    except OSError:
+        return False
+    return True
+
+
 def _staging_prefix(name: str, kind: str) -> str:
-    """Prefix of the hidden siblings of ``out``: ``.NAME.tmp-PID-`` or ``.NAME.old-PID-``."""
+    """Prefix of the hidden siblings of ``out``: ``.NAME.tmp-PID-`` or ``.NAME.old-PID-`` (for people only)."""
     return f".{name}.{kind}-{os.getpid()}-"
 
 
-def _staging_pattern(name: str) -> re.Pattern[str]:
-    return re.compile(rf"\.{re.escape(name)}\.(?:tmp|old)-(\d+)-[A-Za-z0-9_]+")
+def _make_staging(target: Path, kind: str) -> Path:
+    """A new hidden folder beside ``target``, marked as staging of this process for ``target``."""
+    tmp = Path(tempfile.mkdtemp(prefix=_staging_prefix(target.name, kind), dir=target.parent))
+    try:
+        _mark_staging(tmp, target)
+    except BaseException:
+        _remove(tmp)
+        raise
+    return tmp
+
+
+def _mark_staging(folder: Path, target: Path) -> None:
+    write_marker(folder, "staging", pid=os.getpid(), target=target.name)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -127,24 +236,30 @@ def _pid_alive(pid: int) -> bool:
 
 
 def remove_stale(out: str | Path, before: float) -> list[Path]:
-    """Remove hidden ``.NAME.tmp-PID-*`` / ``.NAME.old-PID-*`` siblings of ``out`` left by killed runs.
+    """Remove the staging folders beside ``out`` that killed runs left; return the removed paths.
 
-    Only those whose process ``PID`` is gone and that were last modified
-    before ``before`` (a ``time.time()``) are removed, so a run still writing
-    beside ``out`` is never touched. Returns the removed paths.
+    A sibling is a leftover only if it is a hidden folder (not a symlink)
+    holding a valid ``staging`` marker for ``out``'s name whose process is
+    gone and that was last modified before ``before`` (a ``time.time()``), so
+    a run still writing beside ``out`` and any folder a user named like a
+    leftover are never touched.
     """
     target = Path(os.path.abspath(out))
-    pattern = _staging_pattern(target.name)
     removed: list[Path] = []
     try:
         entries = list(os.scandir(target.parent))
     except OSError:
         return removed
     for entry in entries:
-        m = pattern.fullmatch(entry.name)
-        if not m or int(m.group(1)) == os.getpid() or _pid_alive(int(m.group(1))):
-            continue
         try:
+            if not entry.name.startswith(".") or not entry.is_dir(follow_symlinks=False):
+                continue
+            marker = read_marker(entry.path)
+            if marker is None or marker["kind"] != "staging" or marker.get("target") != target.name:
+                continue
+            pid = marker.get("pid")
+            if not isinstance(pid, int) or isinstance(pid, bool) or pid == os.getpid() or _pid_alive(pid):
+                continue
             if entry.stat(follow_symlinks=False).st_mtime >= before:
                 continue
         except OSError:
@@ -154,7 +269,14 @@ def remove_stale(out: str | Path, before: float) -> list[Path]:
     return removed
 
 
-def _check_target(out: Path, target: Path, markers: tuple[str, ...]) -> None:
+def _place_check(out: Path, target: Path) -> None:
+    """Refuse ``/``, the current folder or its parents, a symlink, a non-folder and a name too long."""
+    if (
+        any(len(os.fsencode(part)) > 255 for part in target.parts)
+        or len(os.fsencode(target.name)) > _MAX_NAME_BYTES
+        or len(os.fsencode(target)) >= 4000
+    ):
+        raise OutputError(f"{out}: cannot create output folder ({os.strerror(errno.ENAMETOOLONG)})")
     if target == Path(target.anchor):
         raise OutputError(f"{out}: is the root folder; choose another output folder")
     try:
@@ -163,29 +285,50 @@ def _check_target(out: Path, target: Path, markers: tuple[str, ...]) -> None:
         cwd = None
     if cwd is not None and (target == cwd or target in cwd.parents):
         raise OutputError(f"{out}: is the current folder or one of its parents; choose another output folder")
+    if os.path.islink(target):
+        raise OutputError(
+            f"{out}: is a symbolic link; it is not followed or replaced: give the folder it points to, or another"
+        )
     if os.path.lexists(target) and not target.is_dir():
         raise OutputError(f"{out}: exists and is not a folder")
-    if markers and target.is_dir():
-        try:
-            empty = not any(True for _ in target.iterdir())
-        except OSError as err:
-            raise OutputError(f"{out}: cannot read the existing folder ({err.strerror or err})") from None
-        if not empty and not any((target / m).is_file() for m in markers):
+
+
+def _entries(out: Path, target: Path) -> list[str] | None:
+    """The names in ``target`` (None if it does not exist)."""
+    if not target.is_dir():
+        return None
+    try:
+        return [e.name for e in os.scandir(target)]
+    except OSError as err:
+        raise OutputError(f"{out}: cannot read the existing folder ({err.strerror or err})") from None
+
+
+def _check_target(out: Path, target: Path, kind: str | tuple[str, ...]) -> dict[str, Any] | None:
+    """Whether the tool may write ``target`` as a folder of ``kind``; its marker (None if new or empty)."""
+    _place_check(out, target)
+    names = _entries(out, target)
+    if not names:
+        return None
+    kinds = (kind,) if isinstance(kind, str) else kind
+    marker = read_marker(target)
+    if marker is None or marker["kind"] not in kinds:
+        what = kinds[0]
+        raise OutputError(
+            f"{out}: exists and is not the output folder of a {what} (no {MARKER} marker of a {what}); "
+            f"remove it or choose another output folder"
+        )
+    listed = marker.get("files")
+    if listed is not None:
+        foreign = sorted(set(names) - set(listed) - {MARKER})
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
             raise OutputError(
-                f"{out}: exists and is not the output folder of a run (no {' or '.join(markers)}); "
-                f"remove it or choose another output folder"
+                f"{out}: holds files that formation did not write ({shown}); move them or choose another output folder"
             )
+    return marker
 
 
-def check_output(out: str | Path, *, markers: tuple[str, ...] = RUN_MARKERS) -> None:
-    """Raise :class:`OutputError` now if :func:`atomic_folder` could not write ``out``.
-
-    The CLI calls this before simulating, so a bad ``--out`` is reported at
-    once rather than after the run.
-    """
-    out = Path(out)
-    target = Path(os.path.abspath(out))
-    _check_target(out, target, markers)
+def _creatable(out: Path, target: Path) -> None:
     anc = target.parent
     while not os.path.lexists(anc) and anc != anc.parent:
         anc = anc.parent
@@ -195,15 +338,63 @@ def check_output(out: str | Path, *, markers: tuple[str, ...] = RUN_MARKERS) -> 
         raise OutputError(f"{out}: cannot create output folder ({os.strerror(errno.EACCES)}: {anc})")
 
 
+def _absolute(out: Path) -> Path:
+    try:
+        return Path(os.path.abspath(out))
+    except OSError as err:  # the current folder was deleted
+        raise OutputError(f"{out}: cannot create output folder ({err.strerror or err})") from None
+
+
+def check_output(out: str | os.PathLike[str], *, kind: str = "run") -> None:
+    """Raise :class:`OutputError` now if :func:`atomic_folder` could not write ``out``.
+
+    The CLI calls this before simulating, so a bad ``--out`` is reported at
+    once rather than after the run.
+    """
+    out = Path(out)
+    target = _absolute(out)
+    _check_target(out, target, kind)
+    _creatable(out, target)
+
+
+def claim_output(out: str | os.PathLike[str], kind: str = "sweep", *, also: tuple[str, ...] = ()) -> Path:
+    """Make ``out`` a folder of ``kind`` that the tool writes into in place (a sweep's, a report's).
+
+    ``out`` must be new, empty, or hold a marker of ``kind`` (or of a kind in
+    ``also``: a report may go into its sweep's folder); ``/``, the current
+    folder, a symlink, a file, a user's folder are refused. A new or empty
+    folder is created and gets its marker. Returns the absolute path.
+
+    Raises
+    ------
+    OutputError
+        The one line for the user, before anything is written.
+    """
+    out = Path(out)
+    target = _absolute(out)
+    marker = _check_target(out, target, (kind, *also))
+    if marker is not None:
+        return target
+    _creatable(out, target)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        write_marker(target, kind)
+    except OSError as err:
+        raise OutputError(f"{out}: cannot create output folder ({err.strerror or err})") from None
+    return target
+
+
 def _swap_into_place(tmp: Path, target: Path) -> None:
     """Put the finished ``tmp`` at ``target``; a previous ``target`` goes only once ``tmp`` is there."""
     if not os.path.lexists(target):
         os.rename(tmp, target)
         return
     if _exchange(tmp, target):
-        _remove(tmp)  # now holds the previous output
+        with contextlib.suppress(OSError):
+            _mark_staging(tmp, target)  # now holds the previous output: a leftover if killed right here
+        _remove(tmp)
         return
-    old = Path(tempfile.mkdtemp(prefix=_staging_prefix(target.name, "old"), dir=target.parent))
+    old = _make_staging(target, "old")
     try:
         os.rename(target, old / "x")
         os.rename(tmp, target)
@@ -215,27 +406,30 @@ def _swap_into_place(tmp: Path, target: Path) -> None:
     _remove(old)
 
 
-def atomic_folder(out: str | Path, fill: Callable[[Path], None], *, markers: tuple[str, ...] = ()) -> Path:
+def atomic_folder(out: str | Path, fill: Callable[[Path], None], *, kind: str = "run") -> Path:
     """Create folder ``out`` by calling ``fill(tmp)`` on a fresh folder, then moving it into place.
 
-    The temporary folder ``.NAME.tmp-PID-XXXXXXXX`` lives beside ``out`` (same
-    file system, so the move is a rename). A previous ``out`` is swapped out
+    The temporary folder (named ``.NAME.tmp-PID-XXXXXXXX`` for people, marked
+    ``staging`` for the tool) lives beside ``out`` (same file system, so the
+    move is a rename). When ``fill`` is done, the marker becomes one of
+    ``kind`` listing the files ``fill`` wrote. A previous ``out`` is swapped out
     atomically (Linux ``renameat2``; elsewhere two renames with SIGINT and
     SIGTERM held back in between) and removed only once the new folder is in
     place. If ``fill`` raises or the process is interrupted, ``out`` is
     untouched and the temporary folder is removed. A process killed outright
-    (SIGKILL, power loss) can leave a hidden ``.NAME.tmp-PID-*`` (or
-    ``.NAME.old-PID-*``) sibling, never a changed ``out``; the next successful
-    call for the same ``out`` removes such leftovers (:func:`remove_stale`).
+    (SIGKILL, power loss) can leave a hidden staging sibling, never a changed
+    ``out``; the next successful call for the same ``out`` removes such
+    leftovers (:func:`remove_stale`).
 
     Parameters
     ----------
     out : path
+        New, empty, or a folder of ``kind`` the tool wrote (its marker lists
+        everything in it); anything else is refused.
     fill : callable
         Writes the folder's content into the path it is given.
-    markers : tuple of str
-        When given, an existing non-empty ``out`` is replaced only if it holds
-        one of these files (the CLI passes :data:`RUN_MARKERS`).
+    kind : str
+        The kind recorded in the marker (:data:`KINDS`).
 
     Raises
     ------
@@ -244,19 +438,21 @@ def atomic_folder(out: str | Path, fill: Callable[[Path], None], *, markers: tup
         not something this may replace.
     """
     out = Path(out)
-    target = Path(os.path.abspath(out))
-    _check_target(out, target, markers)
+    target = _absolute(out)
+    _check_target(out, target, kind)
     start = time.time()
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=_staging_prefix(target.name, "tmp"), dir=target.parent))
+        tmp = _make_staging(target, "tmp")
     except OSError as err:
         raise OutputError(f"{out}: cannot create output folder ({err.strerror or err})") from None
     try:
         try:
             fill(tmp)
+            write_marker(tmp, kind, files=os.listdir(tmp))
             os.chmod(tmp, 0o755)
             with _signals_deferred():
+                _check_target(out, target, kind)  # nothing appeared there meanwhile
                 _swap_into_place(tmp, target)
         except OSError as err:
             if isinstance(err, OutputError):

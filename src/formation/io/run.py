@@ -30,7 +30,7 @@ from formation._version import __version__
 from formation.dynamics import POSE_STATES, UNICYCLE_INPUTS
 from formation.errors import SimulationError
 from formation.io import events_csv
-from formation.io.atomic import RUN_MARKERS, atomic_folder
+from formation.io.atomic import atomic_folder
 from formation.io.toml import scenario_to_toml
 from formation.run import Run, column_names, modes_from_names
 from formation.scenario import Scenario, load_scenario
@@ -160,7 +160,7 @@ def write_run(run: Run, out: str | Path, *, figures: bool = True, extra: dict | 
         if figures:
             _save_figures(run, tmp)
 
-    return atomic_folder(out, fill, markers=RUN_MARKERS)
+    return atomic_folder(out, fill, kind="run")
 
 
 # ---------------------------------------------------------------------------

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from formation.io.atomic import claim_output
 from formation.scenario import Scenario
 from formation.sweep.chunks import ChunkTask, chunk_path
 from formation.sweep.draws import TrialDraw, draw_trials, trial_seeds
@@ -149,6 +150,9 @@ def run_sweep(
 
     Raises
     ------
+    formation.io.OutputError
+        When ``out`` is not new, empty or the folder of a sweep (its
+        ``.formation.json`` marker), or cannot be created: checked first.
     ValueError
         On an unknown executor, a bad ``workers``, ``workers`` or
         ``scheduler`` given with an executor object, or resuming into a
@@ -156,6 +160,7 @@ def run_sweep(
     ImportError
         When pyarrow is not installed (the ``sweep`` extra).
     """
+    claim_output(out, kind="sweep")  # before anything is written: new, empty, or a sweep's folder (OutputError)
     opts = _options(executor, workers, scheduler, resume, progress)
     plan = _Plan(Path(out), spec_record(spec), total=spec.trials * len(spec.supervisors))
     plan.timings = open_manifest(plan.record, plan.out, resume)
@@ -199,6 +204,7 @@ def run_scenarios(
         As :func:`run_sweep`; also on no scenarios, or an unknown or repeated
         supervisor.
     """
+    claim_output(out, kind="sweep")  # before anything is written: new, empty, or a sweep's folder (OutputError)
     opts = _options(executor, workers, scheduler, resume, progress)
     scenarios = tuple(scenarios)
     supervisors = tuple(supervisors)

@@ -1,0 +1,278 @@
+"""The principles of docs/outputs.md (issue 12): the tool replaces or deletes only what it wrote itself,
+writes every file atomically, and reports every output or damaged-input problem as one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import formation.io as fio
+import formation.io.atomic as fio_atomic
+from formation.cli import main
+
+
+def run_main(capsys, *args: str) -> tuple[int, str, str]:
+    """``formation ARGS`` in-process: (exit code, stdout, stderr)."""
+    capsys.readouterr()
+    try:
+        main(list(args))
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def one_line(err: str) -> bool:
+    return err.startswith("formation: ") and err.count("\n") == 1 and "Traceback" not in err
+
+
+@pytest.fixture(scope="module")
+def a_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("outputs") / "R"
+    code = subprocess.run(
+        [sys.executable, "-m", "formation", "run", "paper", "--duration", "2", "--no-figures", "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    ).returncode
+    assert code == 0
+    return out
+
+
+# -- principle 1: only what it wrote itself -----------------------------------------------------------------
+
+
+def _user_folder_with(name: str, content: str = "{}"):
+    def make(d: Path) -> Path:
+        p = d / "proj"
+        (p / "data").mkdir(parents=True)
+        (p / "thesis.tex").write_text("draft")
+        (p / "data" / "m.csv").write_text("1,2\n")
+        (p / name).write_text(content)
+        return p
+
+    return make
+
+
+def _run_folder_plus(a_run: Path, extra: str | None):
+    def make(d: Path) -> Path:
+        p = d / "R"
+        p.mkdir()
+        for f in a_run.iterdir():
+            (p / f.name).write_bytes(f.read_bytes())
+        if extra:
+            (p / extra).write_text("my notes")
+        return p
+
+    return make
+
+
+def _marked(kind: str):
+    def make(d: Path) -> Path:
+        p = d / "S"
+        p.mkdir()
+        fio.write_marker(p, kind)
+        (p / "sweep.json").write_text("{}")
+        return p
+
+    return make
+
+
+def _forged(text: str):
+    def make(d: Path) -> Path:
+        p = d / "F"
+        p.mkdir()
+        (p / fio.MARKER).write_text(text)
+        (p / "thesis.tex").write_text("draft")
+        return p
+
+    return make
+
+
+def _symlink(d: Path) -> Path:
+    real = d / "real_run"
+    real.mkdir()
+    (d / "link").symlink_to(real)
+    return d / "link"
+
+
+REFUSED = [
+    ("I1-summary.json", _user_folder_with("summary.json"), "is not the output folder of a run"),
+    ("I1-run.json", _user_folder_with("run.json"), "is not the output folder of a run"),
+    ("I1-a-sweep-folder", _marked("sweep"), "is not the output folder of a run"),
+    ("I1-marker-not-json", _forged("{"), "is not the output folder of a run"),
+    ("I1-marker-without-id", _forged(json.dumps({"formation": "formation output folder", "kind": "run"})),
+     "is not the output folder of a run"),
+    ("I9-symlink", _symlink, "is a symbolic link"),
+]
+
+
+@pytest.mark.parametrize(("case", "make", "fragment"), REFUSED, ids=[c for c, _, _ in REFUSED])
+def test_run_never_replaces_a_folder_it_did_not_write(tmp_path, capsys, case, make, fragment):
+    out = make(tmp_path)
+    before = tree(tmp_path)
+    code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out", str(out))
+    assert code == 2 and one_line(err) and fragment in err, err
+    assert tree(tmp_path) == before
+    assert os.path.islink(tmp_path / "link") or case != "I9-symlink"
+
+
+def test_run_refuses_a_run_folder_holding_a_users_file(tmp_path, capsys, a_run):
+    """I1: a run folder is replaced only if it holds nothing but what the tool wrote there."""
+    out = _run_folder_plus(a_run, "notes.txt")(tmp_path)
+    before = tree(out)
+    code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out", str(out))
+    assert code == 2 and one_line(err) and "holds files that formation did not write (notes.txt)" in err
+    assert tree(out) == before
+
+
+def test_run_replaces_its_own_folder_with_what_plot_and_animate_added(tmp_path, capsys, a_run):
+    out = _run_folder_plus(a_run, None)(tmp_path)
+    (out / "animation.gif").write_bytes(b"GIF89a")
+    assert fio.record_files(out, "animation.gif")  # what `formation animate` does after writing it
+    code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out", str(out))
+    assert code == 0, err
+    assert not (out / "animation.gif").exists()
+    marker = fio.read_marker(out)
+    assert marker is not None and marker["kind"] == "run"
+    assert set(marker["files"]) == {p.name for p in out.iterdir()} - {fio.MARKER}
+
+
+def test_empty_and_new_folders_are_written(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    for out in (tmp_path / "empty", tmp_path / "new" / "sub"):
+        code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out", str(out))
+        assert code == 0, err
+        assert fio.read_marker(out)["kind"] == "run"
+
+
+def test_a_scenario_named_like_a_leftover_is_not_removed(tmp_path, capsys):
+    """I6: a finished output named like a staging folder is output, and stays."""
+    looks = tmp_path / f".short.tmp-{999999}-abcdef"
+    code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out", str(looks))
+    assert code == 0, err
+    old = time.time() - 3600
+    os.utime(looks, (old, old))
+    code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out",
+                            str(tmp_path / "short"))
+    assert code == 0, err
+    assert (looks / "summary.json").is_file()
+
+
+def _deleted_cwd(tmp_path: Path, monkeypatch) -> str:
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    return "o"
+
+
+BAD_PLACES = [
+    ("E8-name-too-long", lambda d, mp: str(d / ("x" * 300)), "cannot create output folder (File name too long"),
+    ("E8-deleted-cwd", _deleted_cwd, "cannot create output folder ("),
+]
+
+
+@pytest.mark.parametrize(("case", "make", "fragment"), BAD_PLACES, ids=[c for c, _, _ in BAD_PLACES])
+def test_run_bad_output_place_is_exit_2(tmp_path, capsys, monkeypatch, case, make, fragment):
+    out = make(tmp_path, monkeypatch)
+    code, _, err = run_main(capsys, "run", "paper", "--duration", "0.1", "--no-figures", "--out", out)
+    assert code == 2 and one_line(err) and fragment in err, err
+
+
+def test_marker_is_verified():
+    assert fio_atomic.read_marker(Path("/nonexistent")) is None
+
+
+# -- principle 1 for sweeps (I5, E1) -------------------------------------------------------------------------
+
+SPEC = """scenario = "paper"
+trials = 2
+seed = 3
+supervisors = ["vr-only"]
+chunk = 2
+duration = 1.0
+dt = 0.05
+"""
+
+
+def _users_sweep_json(d: Path) -> Path:
+    p = d / "mine"
+    p.mkdir()
+    (p / "sweep.json").write_text('{"mine": true}')
+    (p / "notes.txt").write_text("keep")
+    return p
+
+
+def _a_file(d: Path) -> Path:
+    (d / "afile").write_text("x")
+    return d / "afile"
+
+
+def _cwd(d: Path) -> Path:
+    (d / "notes.txt").write_text("keep")
+    return Path(".")
+
+
+SWEEP_REFUSED = [
+    ("I5-cwd", _cwd, "is the current folder or one of its parents"),
+    ("I5-root", lambda d: Path("/"), "is the root folder"),
+    ("I5-users-sweep.json", _users_sweep_json, "is not the output folder of a sweep"),
+    ("I5-a-run-folder", lambda d: _marked("run")(d), "is not the output folder of a sweep"),
+    ("I5-symlink", _symlink, "is a symbolic link"),
+    ("E1-a-file", _a_file, "exists and is not a folder"),
+    ("E1-parent-a-file", lambda d: _a_file(d) / "sub", "cannot create output folder (Not a directory"),
+    ("E1-name-too-long", lambda d: d / ("x" * 300), "cannot create output folder (File name too long"),
+]
+
+
+@pytest.mark.parametrize("resume", [False, True], ids=["fresh", "resume"])
+@pytest.mark.parametrize(("case", "make", "fragment"), SWEEP_REFUSED, ids=[c for c, _, _ in SWEEP_REFUSED])
+def test_sweep_writes_only_new_empty_or_its_own_folder(tmp_path, capsys, monkeypatch, case, make, fragment, resume):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC)
+    monkeypatch.chdir(tmp_path)
+    out = make(tmp_path)
+    before = tree(tmp_path)
+    code, _, err = run_main(capsys, "sweep", str(spec), "--out", str(out), "--no-progress",
+                            *(["--resume"] if resume else []))
+    assert code == 2 and one_line(err) and fragment in err, err
+    assert tree(tmp_path) == before
+
+
+def test_sweep_folder_is_marked_and_resumable(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "o"
+    code, _, err = run_main(capsys, "sweep", str(spec), "--out", str(out), "--no-progress")
+    assert code == 0, err
+    assert fio.read_marker(out)["kind"] == "sweep"
+    code, _, err = run_main(capsys, "sweep", str(spec), "--out", str(out), "--no-progress", "--resume")
+    assert code == 0, err
+    (tmp_path / "empty").mkdir()
+    code, _, err = run_main(capsys, "sweep", str(spec), "--out", str(tmp_path / "empty"), "--no-progress")
+    assert code == 0, err
+
+
+def test_sweep_write_failure_is_exit_2(tmp_path, capsys, monkeypatch):
+    """E1: a full disk while writing the chunks is `cannot write output folder`, exit 2."""
+    import formation.sweep.chunks as chunks
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(chunks, "write_file_atomic", full)
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "o"
+    code, _, err = run_main(capsys, "sweep", str(spec), "--out", str(out), "--no-progress")
+    assert (code, err) == (2, f"formation: {out}: cannot write output folder (No space left on device)\n")
