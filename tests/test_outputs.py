@@ -276,3 +276,199 @@ def test_sweep_write_failure_is_exit_2(tmp_path, capsys, monkeypatch):
     out = tmp_path / "o"
     code, _, err = run_main(capsys, "sweep", str(spec), "--out", str(out), "--no-progress")
     assert (code, err) == (2, f"formation: {out}: cannot write output folder (No space left on device)\n")
+
+
+# -- principle 2: every file atomically (I3, I4, E6, E7) -----------------------------------------------------
+
+
+def _no_temp_files(folder: Path) -> bool:
+    return not [p for p in folder.rglob("*") if ".tmp" in p.name]
+
+
+def _full_disk_after(n_bytes: int):
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(b"x" * n_bytes)
+        raise OSError(28, "No space left on device")
+
+    return write
+
+
+@pytest.fixture
+def plotted(tmp_path, capsys, a_run) -> Path:
+    out = _run_folder_plus(a_run, None)(tmp_path)
+    code, _, err = run_main(capsys, "plot", str(out))
+    assert code == 0, err
+    return out
+
+
+def test_plot_replaces_figures_atomically(plotted, capsys, monkeypatch):
+    """I4: a full disk during `formation plot` leaves the previous PNGs intact; success is a new file renamed."""
+    import formation.plot as plot
+
+    before = tree(plotted)
+    ino = (plotted / "trajectories.png").stat().st_ino
+    monkeypatch.setattr(plot, "_writer", lambda data: _full_disk_after(len(data) // 2))
+    code, _, err = run_main(capsys, "plot", str(plotted))
+    assert (code, err) == (2, f"formation: {plotted}: cannot write the figures (No space left on device)\n")
+    assert tree(plotted) == before and _no_temp_files(plotted)
+    monkeypatch.undo()
+    code, _, err = run_main(capsys, "plot", str(plotted))
+    assert code == 0, err
+    assert (plotted / "trajectories.png").stat().st_ino != ino  # not rewritten in place
+    assert {"trajectories.png", "distances.png"} <= set(fio.read_marker(plotted)["files"])
+
+
+def _interrupt_at_frame(monkeypatch, exc: BaseException, n: int = 3):
+    import formation.animate as animate
+
+    real = animate._GifSink.add
+    count = {"n": 0}
+
+    def add(self, rgba):
+        count["n"] += 1
+        if count["n"] > n:
+            raise exc
+        real(self, rgba)
+
+    monkeypatch.setattr(animate._GifSink, "add", add)
+
+
+@pytest.mark.parametrize(
+    ("exc", "code", "message"),
+    [
+        (KeyboardInterrupt(), 130, "interrupted"),
+        (OSError(28, "No space left on device"), 2, "{gif}: cannot write the animation (No space left on device)"),
+    ],
+    ids=["I3-interrupted", "I3-disk-full"],
+)
+def test_animate_keeps_the_previous_file(plotted, capsys, monkeypatch, exc, code, message):
+    """I3: an interrupted or failed `formation animate` leaves the previous GIF and no partial file."""
+    gif = plotted / "animation.gif"
+    c, _, err = run_main(capsys, "animate", str(plotted), "--no-progress", "--max-frames", "10")
+    assert c == 0, err
+    assert "animation.gif" in fio.read_marker(plotted)["files"]
+    before = tree(plotted)
+    _interrupt_at_frame(monkeypatch, exc)
+    c, _, err = run_main(capsys, "animate", str(plotted), "--no-progress", "--max-frames", "10")
+    assert (c, err) == (code, f"formation: {message.format(gif=gif)}\n")
+    assert tree(plotted) == before and _no_temp_files(plotted)
+    c, _, err = run_main(capsys, "animate", str(plotted), "--no-progress", "--max-frames", "10",
+                         "--out", str(plotted / "new.gif"))
+    assert c == 130 or code == 2
+    assert not (plotted / "new.gif").exists() and _no_temp_files(plotted)
+
+
+def test_animate_mp4_interrupted_leaves_nothing(plotted, capsys, monkeypatch):
+    pytest.importorskip("imageio_ffmpeg")
+    import formation.animate as animate
+
+    real = animate._Mp4Sink.add
+    count = {"n": 0}
+
+    def add(self, rgba):
+        count["n"] += 1
+        if count["n"] > 3:
+            raise KeyboardInterrupt
+        real(self, rgba)
+
+    monkeypatch.setattr(animate._Mp4Sink, "add", add)
+    c, _, err = run_main(capsys, "animate", str(plotted), "--no-progress", "--max-frames", "10",
+                         "--out", str(plotted / "a.mp4"))
+    assert (c, err) == (130, "formation: interrupted\n")
+    assert not (plotted / "a.mp4").exists() and _no_temp_files(plotted)
+
+
+def test_animate_out_problems_are_exit_2(plotted, capsys, monkeypatch, tmp_path):
+    """E6: `--out` a folder, or a folder that cannot be written to."""
+    (tmp_path / "x.gif").mkdir()
+    c, _, err = run_main(capsys, "animate", str(plotted), "--no-progress", "--out", str(tmp_path / "x.gif"))
+    assert c == 2 and one_line(err) and "is a folder or a symbolic link; expected a .gif or .mp4 file" in err
+    import formation.io.atomic as atomic
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(atomic.tempfile, "mkstemp", denied)  # a 555 run folder (chmod cannot stop root)
+    c, _, err = run_main(capsys, "animate", str(plotted), "--no-progress", "--max-frames", "4")
+    assert (c, err) == (2, f"formation: {plotted / 'animation.gif'}: cannot write the animation (Permission denied)\n")
+
+
+@pytest.fixture(scope="module")
+def a_sweep(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("sweep")
+    (d / "s.toml").write_text(SPEC)
+    r = subprocess.run([sys.executable, "-m", "formation", "sweep", str(d / "s.toml"), "--out", str(d / "S"),
+                        "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return d / "S"
+
+
+def _damaged_sweep(a_sweep: Path, how):
+    def make(d: Path) -> Path:
+        import shutil
+
+        p = d / "S"
+        shutil.copytree(a_sweep, p)
+        how(p)
+        return p
+
+    return make
+
+
+def _edit_results(**cols):
+    def how(p: Path) -> None:
+        import pandas as pd
+
+        df = pd.read_parquet(p / "results.parquet")
+        for k, v in cols.items():
+            df[k] = v
+        df.to_parquet(p / "results.parquet")
+
+    return how
+
+
+REPORT_DAMAGED = [
+    ("E7-draw-5", lambda p: (p / "sweep.json").write_text('{"draw": 5, "kind": "random"}'), "cannot read the sweep's"),
+    ("E7-supervisors-5", lambda p: (p / "sweep.json").write_text('{"supervisors": 5}'), "cannot read the sweep's"),
+    ("E7-nan-metrics", _edit_results(min_distance=float("nan")), "cannot read the sweep's"),
+    ("E7-wrong-dtypes", _edit_results(contact="yes", trial="x"), "cannot read the sweep's"),
+    ("E7-strings-for-starts", _edit_results(x0="a"), "cannot read the sweep's"),
+]
+
+
+@pytest.mark.parametrize(("case", "how", "fragment"), REPORT_DAMAGED, ids=[c for c, _, _ in REPORT_DAMAGED])
+def test_report_on_damaged_sweeps_is_exit_2(tmp_path, capsys, a_sweep, case, how, fragment):
+    folder = _damaged_sweep(a_sweep, how)(tmp_path)
+    before = tree(folder)
+    code, _, err = run_main(capsys, "report", str(folder))
+    assert code == 2 and one_line(err) and fragment in err, err
+    assert tree(folder) == before
+
+
+def test_report_bad_out_and_full_disk_are_exit_2(tmp_path, capsys, monkeypatch, a_sweep):
+    """E7: --out a file / a user's folder; a full disk writes no report file at all."""
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.md").write_text("keep")
+    for out, fragment in ((tmp_path / "afile", "exists and is not a folder"),
+                          (tmp_path / "mine", "is not the output folder of a report")):
+        code, _, err = run_main(capsys, "report", str(a_sweep), "--out", str(out))
+        assert code == 2 and one_line(err) and fragment in err, err
+    import formation.report.write as write
+
+    calls = {"n": 0}
+
+    def writer(data):
+        def w(tmp: str) -> None:
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise OSError(28, "No space left on device")
+            Path(tmp).write_bytes(data)
+
+        return w
+
+    monkeypatch.setattr(write, "_writer", writer)
+    out = tmp_path / "r"
+    code, _, err = run_main(capsys, "report", str(a_sweep), "--out", str(out))
+    assert (code, err) == (2, f"formation: {out}: cannot write output folder (No space left on device)\n")
+    assert sorted(p.name for p in out.iterdir()) == [fio.MARKER]  # none of the four files: all or nothing

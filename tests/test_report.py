@@ -148,7 +148,7 @@ def test_report_cli(sweep_dir, tmp_path, capsys):
     lines = out.splitlines()
     assert lines[0].startswith("vr-only ") and lines[1].startswith("proposed ")
     assert "(24 runs)" in lines[0] and "contact" in lines[0]
-    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == sorted([*FILES, ".formation.json"])  # marked
 
 
 def test_report_of_a_scenario_sweep(tmp_path, capsys):

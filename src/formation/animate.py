@@ -20,6 +20,7 @@ active mode with its leaders (from the latest ``switch-to-ll`` event).
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -28,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from formation.io import as_run
+from formation.io.atomic import record_files, write_file_atomic
 from formation.plot import robot_colors
 
 if TYPE_CHECKING:
@@ -166,9 +168,12 @@ class _GifSink:
         if not self.frames:
             return
         self.frames[0].save(
-            self.path, save_all=True, append_images=self.frames[1:],
+            self.path, format="GIF", save_all=True, append_images=self.frames[1:],
             duration=max(round(1000.0 / self.fps), 10), loop=0, optimize=False,
         )
+
+    def abort(self) -> None:
+        self.frames.clear()
 
 
 class _Mp4Sink:
@@ -188,6 +193,10 @@ class _Mp4Sink:
 
     def close(self) -> None:
         self.gen.close()
+
+    def abort(self) -> None:
+        with contextlib.suppress(Exception):
+            self.gen.close()
 
 
 def _check_format(path: Path) -> str:
@@ -431,39 +440,45 @@ def animate(
     path.parent.mkdir(parents=True, exist_ok=True)
     scene = _Scene(r, dpi, width)
     total = len(frames)
-    sink: _GifSink | _Mp4Sink
-    if kind == "gif":
-        picks = sorted({int(frames[0]), int(frames[len(frames) // 2]), int(frames[-1])})
-        sink = _GifSink(path, fps, [scene.frame(k) for k in picks])
-    else:
-        sink = _Mp4Sink(path, fps, scene.size)
 
-    def render(tick: Callable[[int], None] | None) -> None:
-        for n, k in enumerate(frames):
-            sink.add(scene.frame(int(k)))
-            if tick is not None:
-                tick(n)
-            if progress_callback is not None:
-                progress_callback(n, total)
-
-    try:
-        if progress:
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-            )
-
-            with Progress(
-                TextColumn(f"rendering {path.name}"), BarColumn(), MofNCompleteColumn(),
-                TimeElapsedColumn(), transient=False,
-            ) as bar:
-                task = bar.add_task("frames", total=total)
-                render(lambda n: bar.update(task, completed=n + 1))
+    def render(tmp: str, tick: Callable[[int], None] | None) -> None:
+        sink: _GifSink | _Mp4Sink
+        if kind == "gif":
+            picks = sorted({int(frames[0]), int(frames[len(frames) // 2]), int(frames[-1])})
+            sink = _GifSink(Path(tmp), fps, [scene.frame(k) for k in picks])
         else:
-            render(None)
-    finally:
-        sink.close()
+            sink = _Mp4Sink(Path(tmp), fps, scene.size)
+        try:
+            for n, k in enumerate(frames):
+                sink.add(scene.frame(int(k)))
+                if tick is not None:
+                    tick(n)
+                if progress_callback is not None:
+                    progress_callback(n, total)
+        except BaseException:
+            sink.abort()
+            raise
+        sink.close()  # only a complete animation is saved
+
+    # Into a temporary file beside ``path``, renamed over it only when complete
+    # (formation.io.atomic): an interrupted or failed render leaves the previous file.
+    if progress:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        with Progress(
+            TextColumn(f"rendering {path.name}"), BarColumn(), MofNCompleteColumn(),
+            TimeElapsedColumn(), transient=False,
+        ) as bar:
+            task = bar.add_task("frames", total=total)
+            write_file_atomic(path, lambda tmp: render(tmp, lambda n: bar.update(task, completed=n + 1)),
+                              suffix=path.suffix)
+    else:
+        write_file_atomic(path, lambda tmp: render(tmp, None), suffix=path.suffix)
+    record_files(path.parent, path.name)  # a run folder's marker lists it
     return path

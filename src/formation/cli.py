@@ -174,7 +174,11 @@ def plot(
     from formation import plot as plotting
 
     saved = _load_run(run_dir)
-    for p in plotting.save_figures(saved, run_dir):
+    try:
+        paths = plotting.save_figures(saved, run_dir)
+    except OSError as err:  # the previous figures are untouched (written atomically)
+        raise OutputError(f"{run_dir}: cannot write the figures ({err.strerror or err})") from None
+    for p in paths:
         typer.echo(str(p))
 
 
@@ -198,10 +202,14 @@ def animate(
     target = out if out is not None else run_dir / "animation.gif"
     if target.suffix.lower() not in (".gif", ".mp4"):
         raise BadInputError(f"--out: {target}: expected a .gif or .mp4 file")
+    if os.path.isdir(target) or os.path.islink(target):
+        raise BadInputError(f"--out: {target}: is a folder or a symbolic link; expected a .gif or .mp4 file")
     try:
         render(saved, target, fps=fps, max_frames=max_frames, progress=progress)
     except ValueError as err:
         raise BadInputError(str(err)) from None
+    except OSError as err:  # a previous animation is untouched (written atomically), no partial file is left
+        raise OutputError(f"{target}: cannot write the animation ({err.strerror or err})") from None
     typer.echo(str(target))
 
 
@@ -352,9 +360,9 @@ def report(
 
     try:
         paths = write_report(sweep_dir, out)
+        table = report_table(*load_results(sweep_dir))
     except ReportError as err:
         raise BadInputError(str(err)) from None
-    table = report_table(*load_results(sweep_dir))
     for sup, r in table.iterrows():
         typer.echo(
             f"{sup:10s} contact {r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]  "

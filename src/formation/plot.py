@@ -21,16 +21,18 @@ around its control point, and its safety circle has radius ``D + d``, so two
 safety circles touch exactly at the collision threshold ``rho = 2(D + d)``.
 
 This module imports neither :mod:`formation.run` nor :mod:`formation.io` nor
-:mod:`formation.sim` (but for type hints): :meth:`formation.run.Run.plot` and
+:mod:`formation.sim` (but for type hints, and :mod:`formation.io.atomic` when
+:func:`save_figures` writes): :meth:`formation.run.Run.plot` and
 :func:`formation.io.write_run` load it when they draw.
 """
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -424,8 +426,20 @@ def distances(run: Run, ax: Axes | None = None, *, legend: bool = True) -> tuple
 # ---------------------------------------------------------------------------
 
 
+def _writer(data: bytes) -> Callable[[str], None]:
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(data)
+
+    return write
+
+
 def save_figures(run: Run, out_dir: str | Path, *, dpi: int = 150) -> list[Path]:
-    """Write ``trajectories.png`` and ``distances.png`` into ``out_dir``.
+    """Write ``trajectories.png`` and ``distances.png`` into ``out_dir``, atomically.
+
+    Both figures are drawn in memory first; then each goes to a temporary
+    file beside its target and both are renamed into place
+    (:func:`formation.io.atomic.write_files_atomic`): a failure (a full disk)
+    or an interruption leaves the previous PNGs as they were.
 
     Parameters
     ----------
@@ -449,13 +463,17 @@ def save_figures(run: Run, out_dir: str | Path, *, dpi: int = 150) -> list[Path]
             "robot size D, d unknown for this run: robot discs, safety circles and thresholds "
             "are not drawn", stacklevel=2,
         )
-    paths = []
+    from formation.io.atomic import record_files, write_files_atomic
+
+    pngs: dict[str, bytes] = {}
     for name, fn in (("trajectories.png", trajectories), ("distances.png", distances)):
         fig, _ = fn(r)
         try:
-            p = out / name
-            fig.savefig(p, dpi=dpi)
-            paths.append(p)
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=dpi)
+            pngs[name] = buf.getvalue()
         finally:
             plt.close(fig)
+    paths = write_files_atomic(out, {name: _writer(data) for name, data in pngs.items()})
+    record_files(out, *pngs)  # a run folder's marker lists them (formation.io.atomic)
     return paths

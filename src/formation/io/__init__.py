@@ -34,6 +34,7 @@ from formation.io.atomic import (
     record_files,
     remove_stale,
     write_file_atomic,
+    write_files_atomic,
     write_marker,
 )
 from formation.io.run import TRAJECTORY_COLUMNS, as_run, read_run, trajectory_columns, write_run
@@ -56,6 +57,7 @@ __all__ = [
     "scenario_to_toml",
     "trajectory_columns",
     "write_file_atomic",
+    "write_files_atomic",
     "write_marker",
     "write_run",
 ]

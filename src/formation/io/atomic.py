@@ -53,6 +53,7 @@ __all__ = [
     "record_files",
     "remove_stale",
     "write_file_atomic",
+    "write_files_atomic",
     "write_marker",
 ]
 
@@ -357,13 +358,16 @@ def check_output(out: str | os.PathLike[str], *, kind: str = "run") -> None:
     _creatable(out, target)
 
 
-def claim_output(out: str | os.PathLike[str], kind: str = "sweep", *, also: tuple[str, ...] = ()) -> Path:
+def claim_output(
+    out: str | os.PathLike[str], kind: str = "sweep", *, also: tuple[str, ...] = (), create: bool = True
+) -> Path:
     """Make ``out`` a folder of ``kind`` that the tool writes into in place (a sweep's, a report's).
 
     ``out`` must be new, empty, or hold a marker of ``kind`` (or of a kind in
     ``also``: a report may go into its sweep's folder); ``/``, the current
     folder, a symlink, a file, a user's folder are refused. A new or empty
-    folder is created and gets its marker. Returns the absolute path.
+    folder is created and gets its marker (with ``create=False``: only
+    checked). Returns the absolute path.
 
     Raises
     ------
@@ -376,6 +380,8 @@ def claim_output(out: str | os.PathLike[str], kind: str = "sweep", *, also: tupl
     if marker is not None:
         return target
     _creatable(out, target)
+    if not create:
+        return target
     try:
         target.mkdir(parents=True, exist_ok=True)
         write_marker(target, kind)
@@ -473,20 +479,40 @@ def file_mode() -> int:
     return 0o666 & ~mask
 
 
-def write_file_atomic(path: str | os.PathLike[str], write: Callable[[str], object]) -> None:
+def write_file_atomic(path: str | os.PathLike[str], write: Callable[[str], object], *, suffix: str = "") -> None:
     """Make ``path`` by ``write(tmp)`` into a temporary file next to it, then ``os.replace``.
 
     The file gets the usual permissions (:func:`file_mode`, not the 0600 of a
-    temporary file); on any error the temporary file is removed and
-    ``path`` is left as it was.
+    temporary file); on any error or interruption the temporary file is
+    removed and ``path`` is left as it was. The temporary file's name ends
+    with ``.tmp`` and ``suffix`` (``".gif"``: for writers that go by the suffix).
     """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    write_files_atomic(Path(path).parent, {Path(path).name: write}, suffix=suffix)
+
+
+def write_files_atomic(
+    folder: str | os.PathLike[str], files: dict[str, Callable[[str], object]], *, suffix: str = ""
+) -> list[Path]:
+    """Write several files of ``folder`` together: each into a temporary file, then all renamed into place.
+
+    Nothing is replaced until every file is written, so a full disk or an
+    interruption leaves all previous files as they were (the renames do not
+    need space). Returns the paths, in the order of ``files``.
+    """
+    folder = Path(folder)
+    temps: list[tuple[str, Path]] = []
     try:
-        write(tmp)
-        os.chmod(tmp, file_mode())
-        os.replace(tmp, path)
+        for name, write in files.items():
+            fd, tmp = tempfile.mkstemp(prefix=f".{name[:100]}-", suffix=".tmp" + suffix, dir=folder)
+            os.close(fd)
+            temps.append((tmp, folder / name))
+            write(tmp)
+            os.chmod(tmp, file_mode())
+        with _signals_deferred():
+            for tmp, path in temps:
+                os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        for tmp, _ in temps:
+            Path(tmp).unlink(missing_ok=True)
         raise
+    return [path for _, path in temps]

@@ -2,7 +2,9 @@
 
 :func:`write_report` computes the tables (:mod:`formation.report.tables`) and
 the figures (:mod:`formation.report.figures`) of a sweep's folder, then
-writes the four files, each atomically.
+writes the four files together and atomically
+(:func:`formation.io.write_files_atomic`): a full disk or an interruption
+leaves the previous report as it was.
 """
 
 from __future__ import annotations
@@ -14,9 +16,16 @@ import os
 from pathlib import Path
 from typing import Any
 
-from formation.io import write_file_atomic
+from formation.io import OutputError, claim_output, write_files_atomic
 from formation.report.figures import _png, figure_min_distance_cdf, figure_start_map
-from formation.report.tables import PERCENTILES, _kind, breakdown_table, load_results, report_table
+from formation.report.tables import (
+    PERCENTILES,
+    ReportError,
+    _kind,
+    breakdown_table,
+    load_results,
+    report_table,
+)
 
 __all__ = ["write_report"]
 
@@ -163,7 +172,8 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
     folder : path
         Output folder of a sweep (holds ``results.parquet``, maybe ``sweep.json``).
     out : path, optional
-        Where to write (default: ``folder``); created if missing.
+        Where to write (default: ``folder``); created if missing, with a
+        ``report`` marker (:func:`formation.io.claim_output`).
 
     Returns
     -------
@@ -173,34 +183,50 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
     Raises
     ------
     ReportError
-        When ``folder`` holds no readable results. Everything is computed
-        before the first file is written, and each file is written atomically.
+        When ``folder`` holds no readable results (missing, damaged, or
+        values of the wrong kind). Everything is computed before the first
+        file is written, and the files are written together and atomically.
+    formation.io.OutputError
+        When ``out`` is not new, empty, a report's or a sweep's folder (its
+        ``.formation.json`` marker), or cannot be written.
     """
     folder = Path(folder)
-    df, meta = load_results(folder)
-    table = report_table(df, meta)
-    images = {
-        "cdf": _png(figure_min_distance_cdf(df, meta)[0]),
-        "starts": _png(figure_start_map(df, meta)[0]),
-    }
-    names = {"cdf": "report-min-distance.png", "starts": "report-starts.png"}
-    parts = breakdown_table(df, meta)
-    md = _markdown(table, meta, df, names, parts)
-    page = _html(table, meta, df, images, parts)
     target = Path(out) if out is not None else folder
-    target.mkdir(parents=True, exist_ok=True)
+    if out is not None:
+        claim_output(target, "report", also=("sweep",), create=False)  # refused at once, before the work
+    df, meta = load_results(folder)
+    try:
+        table = report_table(df, meta)
+        images = {
+            "cdf": _png(figure_min_distance_cdf(df, meta)[0]),
+            "starts": _png(figure_start_map(df, meta)[0]),
+        }
+        names = {"cdf": "report-min-distance.png", "starts": "report-starts.png"}
+        parts = breakdown_table(df, meta)
+        md = _markdown(table, meta, df, names, parts)
+        page = _html(table, meta, df, images, parts)
+    except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as err:
+        # results.parquet or sweep.json edited by hand: values of the wrong kind (names, NaN metrics, a draw of 5)
+        raise ReportError(
+            f"{folder}: cannot read the sweep's results (damaged results.parquet or sweep.json: "
+            f"{type(err).__name__}: {err})"
+        ) from None
+    if out is not None:
+        claim_output(target, "report", also=("sweep",))
     files = {
         "report.md": md.encode(),
         "report.html": page.encode(),
         names["cdf"]: images["cdf"],
         names["starts"]: images["starts"],
     }
-    paths = []
-    for name, data in files.items():
+    try:
+        return write_files_atomic(target, {name: _writer(data) for name, data in files.items()})
+    except OSError as err:
+        raise OutputError(f"{target}: cannot write output folder ({err.strerror or err})") from None
 
-        def write(tmp: str, data: bytes = data) -> None:
-            Path(tmp).write_bytes(data)
 
-        write_file_atomic(target / name, write)
-        paths.append(target / name)
-    return paths
+def _writer(data: bytes):
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(data)
+
+    return write
