@@ -472,3 +472,62 @@ def test_report_bad_out_and_full_disk_are_exit_2(tmp_path, capsys, monkeypatch, 
     code, _, err = run_main(capsys, "report", str(a_sweep), "--out", str(out))
     assert (code, err) == (2, f"formation: {out}: cannot write output folder (No space left on device)\n")
     assert sorted(p.name for p in out.iterdir()) == [fio.MARKER]  # none of the four files: all or nothing
+
+
+# -- damaged run folders (E5, X3): one line, exit 2 ----------------------------------------------------------
+
+
+def _edit_summary(fn):
+    def how(p: Path) -> None:
+        d = json.loads((p / "summary.json").read_text())
+        (p / "scenario.toml").unlink()  # D, d then come from summary.json
+        fn(d)
+        (p / "summary.json").write_text(json.dumps(d))
+
+    return how
+
+
+def _set_D(value):
+    return _edit_summary(lambda d: d["robot"].__setitem__("D", value))
+
+
+def _first_x(value: str):
+    def how(p: Path) -> None:
+        lines = (p / "trajectory.csv").read_text().split("\n")
+        cells = lines[2].split(",")
+        cells[2] = value
+        lines[2] = ",".join(cells)
+        (p / "trajectory.csv").write_text("\n".join(lines))
+
+    return how
+
+
+DAMAGED_RUNS = [
+    ("E5-summary-list", lambda p: (p / "summary.json").write_text("[]"), 2, "expected a JSON object, got list"),
+    ("E5-summary-null", lambda p: (p / "summary.json").write_text("null"), 2, "expected a JSON object"),
+    ("E5-summary-string", lambda p: (p / "summary.json").write_text('"s"'), 2, "expected a JSON object"),
+    ("E5-summary-robots-5", lambda p: (p / "summary.json").write_text('{"robots": 5}'), 0, ""),
+    ("E5-X3-D-1e308", _set_D(1e308), 2, "robot.D: expected a finite length in [1e-06, 1e+09], got 1e+308"),
+    ("E5-D-nan", _set_D(float("nan")), 2, "robot.D: expected a finite length"),
+    ("E5-D-list", _set_D([1]), 2, "robot.D: expected a number, got [1]"),
+    ("E5-inf-in-trajectory", _first_x("inf"), 2, "non-finite values (nan, inf)"),
+    ("E5-nan-in-trajectory", _first_x("nan"), 2, "non-finite values (nan, inf)"),
+    ("E5-text-in-trajectory", _first_x("abc"), 2, "cannot read the saved run"),
+    ("E5-garbage-event", lambda p: (p / "events.csv").open("a").write("garbage,,,\n"), 2,
+     "t: expected a finite number, got 'garbage'"),
+]
+
+
+@pytest.mark.parametrize("command", ["plot", "animate"])
+@pytest.mark.parametrize(("case", "how", "code", "fragment"), DAMAGED_RUNS, ids=[c[0] for c in DAMAGED_RUNS])
+def test_damaged_run_folder_is_one_line_exit_2(tmp_path, capsys, a_run, command, case, how, code, fragment):
+    import shutil
+
+    folder = tmp_path / "R"
+    shutil.copytree(a_run, folder)
+    how(folder)
+    args = ["plot", str(folder)] if command == "plot" else ["animate", str(folder), "--no-progress", "--max-frames", "2"]
+    c, _, err = run_main(capsys, *args)
+    assert c == code, err
+    if code:
+        assert one_line(err) and f"{folder}: cannot read the saved run (" in err and fragment in err, err

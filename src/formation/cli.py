@@ -155,12 +155,41 @@ def _run_dir(path: Path) -> Path:
     return path
 
 
+#: What drawing a hand-edited run can raise beyond read_run's checks (values of the wrong kind or size).
+_DAMAGED = (ValueError, KeyError, TypeError, IndexError, OverflowError, AttributeError)
+
+
+@contextlib.contextmanager
+def _warnings_if_ok() -> Iterator[None]:
+    """Hold the warnings of a block back; show them only if it succeeds (an error stays one line)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    for text, w in {str(w.message): w for w in caught}.items():  # each once
+        warnings.showwarning(text, w.category, w.filename, w.lineno)
+
+
 def _load_run(path: Path) -> Run:
     folder = _run_dir(path)
     try:
-        return read_run(folder)
-    except (OSError, ValueError, KeyError) as err:  # a damaged or hand-edited folder
+        with _warnings_if_ok():
+            return read_run(folder)
+    except (OSError, *_DAMAGED) as err:  # a damaged or hand-edited folder
         raise BadInputError(f"{path}: cannot read the saved run ({err})") from None
+
+
+@contextlib.contextmanager
+def _drawing(path: Path, out: Path, what: str) -> Iterator[None]:
+    """Errors while drawing the saved run ``path`` into ``out``: the run's fault or the output's; exit 2, one line."""
+    try:
+        with _warnings_if_ok():
+            yield
+    except OutputError:
+        raise
+    except OSError as err:  # previous files untouched: every file is written atomically
+        raise OutputError(f"{out}: cannot write {what} ({err.strerror or err})") from None
+    except _DAMAGED as err:
+        raise BadInputError(f"{path}: cannot read the saved run ({type(err).__name__}: {err})") from None
 
 
 @app.command()
@@ -174,10 +203,8 @@ def plot(
     from formation import plot as plotting
 
     saved = _load_run(run_dir)
-    try:
+    with _drawing(run_dir, run_dir, "the figures"):
         paths = plotting.save_figures(saved, run_dir)
-    except OSError as err:  # the previous figures are untouched (written atomically)
-        raise OutputError(f"{run_dir}: cannot write the figures ({err.strerror or err})") from None
     for p in paths:
         typer.echo(str(p))
 
@@ -194,6 +221,7 @@ def animate(
 
     Python: ``animate.animate(read_run(DIR), path)`` (or ``animate.animate(DIR, path)``).
     """
+    from formation.animate import _check_format
     from formation.animate import animate as render
 
     if fps < 1 or max_frames < 2:
@@ -205,11 +233,11 @@ def animate(
     if os.path.isdir(target) or os.path.islink(target):
         raise BadInputError(f"--out: {target}: is a folder or a symbolic link; expected a .gif or .mp4 file")
     try:
-        render(saved, target, fps=fps, max_frames=max_frames, progress=progress)
+        _check_format(target)
     except ValueError as err:
         raise BadInputError(str(err)) from None
-    except OSError as err:  # a previous animation is untouched (written atomically), no partial file is left
-        raise OutputError(f"{target}: cannot write the animation ({err.strerror or err})") from None
+    with _drawing(run_dir, target, "the animation"):
+        render(saved, target, fps=fps, max_frames=max_frames, progress=progress)
     typer.echo(str(target))
 
 

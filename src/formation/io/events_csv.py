@@ -69,6 +69,18 @@ def read_events(path: Path) -> list[dict[str, Any]]:
         raise ValueError(f"{path}: missing column(s) {', '.join(missing)}; expected header {','.join(EVENT_COLUMNS)}")
     if "other" not in df.columns:  # the contract's ten columns, without our eleventh
         df["other"] = ""
+    for col in ("t", "x", "y", "l13d", "l23d", "case"):
+        if col in df.columns:
+            values = pd.to_numeric(df[col], errors="coerce")
+            bad = (values.isna() & df[col].notna()) | ~np.isfinite(values.fillna(0.0))
+            if col == "t":
+                bad |= df[col].isna()
+            if bad.any():
+                first = int(np.flatnonzero(bad.to_numpy())[0])
+                raise ValueError(
+                    f"{path}: row {first + 1}: {col}: expected a finite number, got {df[col].iloc[first]!r}"
+                )
+            df[col] = values
     rows = []
     for rec in df.to_dict("records"):
         row = {k: _clean(v) for k, v in rec.items()}

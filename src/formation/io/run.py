@@ -236,11 +236,22 @@ def _number(value: Any, where: str) -> float | None:
         raise ValueError(f"{where}: expected a number, got {value!r}") from None
 
 
+#: Largest length read back from summary.json (as formation.scenario.MAX_MAGNITUDE for scenarios).
+_MAX_LENGTH = 1e9
+
+
+def _length(value: Any, where: str, low: float) -> float | None:
+    x = _number(value, where)
+    if x is not None and not low <= x <= _MAX_LENGTH:  # also nan
+        raise ValueError(f"{where}: expected a finite length in [{low:g}, {_MAX_LENGTH:g}], got {x!r}")
+    return x
+
+
 def _from_summary(summary: dict[str, Any], names: tuple[str, ...]) -> tuple[Any, Any, Any]:
     """``(D, d, offset)`` from summary.json's ``robot: {D, d}`` (or top-level ``D``, ``d``) and ``offsets``."""
     robot: dict[str, Any] = summary["robot"] if isinstance(summary.get("robot"), dict) else {}
-    D = _number(robot.get("D", summary.get("D")), f"{SUMMARY_FILE}: robot.D")
-    d = _number(robot.get("d", summary.get("d")), f"{SUMMARY_FILE}: robot.d")
+    D = _length(robot.get("D", summary.get("D")), f"{SUMMARY_FILE}: robot.D", 1e-6)
+    d = _length(robot.get("d", summary.get("d")), f"{SUMMARY_FILE}: robot.d", 0.0)
     offsets = summary.get("offsets")
     offset = None
     if isinstance(offsets, dict) and all(n in offsets for n in names[1:]):
@@ -248,8 +259,8 @@ def _from_summary(summary: dict[str, Any], names: tuple[str, ...]) -> tuple[Any,
             offset = np.array([[0.0, 0.0]] + [list(offsets[n]) for n in names[1:]], dtype=float)
         except (TypeError, ValueError) as err:
             raise ValueError(f"{SUMMARY_FILE}: offsets: expected [r, l] pairs of numbers ({err})") from None
-        if offset.shape != (len(names), 2):
-            raise ValueError(f"{SUMMARY_FILE}: offsets: expected [r, l] pairs of numbers")
+        if offset.shape != (len(names), 2) or not (np.abs(offset) <= _MAX_LENGTH).all():
+            raise ValueError(f"{SUMMARY_FILE}: offsets: expected [r, l] pairs of finite numbers")
     return D, d, offset
 
 
@@ -323,6 +334,8 @@ def read_run(folder: str | os.PathLike[str]) -> Run:
         if tn.shape != t.shape or not np.allclose(tn, t):
             raise ValueError(f"{traj}: robot {n} has a different time grid from {names[0]}")
     values = np.stack([groups[n][cols].to_numpy(dtype=float) for n in names], axis=1)
+    if not (np.isfinite(t).all() and np.isfinite(values).all()):
+        raise ValueError(f"{traj}: non-finite values (nan, inf); a saved run holds finite numbers only")
     mode_names = np.stack([groups[n]["mode"].to_numpy(dtype=object) for n in names], axis=1)
 
     sup = summary.get("supervisor", "")
