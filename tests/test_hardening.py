@@ -275,16 +275,18 @@ def test_interrupted_cli_run_leaves_previous_output(finished_run, sig):
 
 
 def test_unreadable_file_is_exit_2(tmp_path, capsys, monkeypatch):
+    import formation.scenario as scenario
+
     f = tmp_path / "locked.toml"
     f.write_text((SRC / "scenarios" / "paper.toml").read_text())
-    real_open = Path.open
+    real_open = os.open
 
-    def deny(self, *args, **kwargs):
-        if self == f:
-            raise PermissionError(13, "Permission denied", str(self))
-        return real_open(self, *args, **kwargs)
+    def deny(path, *args, **kwargs):
+        if Path(path) == f:
+            raise PermissionError(13, "Permission denied", str(path))
+        return real_open(path, *args, **kwargs)
 
-    monkeypatch.setattr(Path, "open", deny)
+    monkeypatch.setattr(scenario.os, "open", deny)
     code, _, err = run_main(capsys, "check", str(f))
     assert code == 2 and err == f"formation: {f}: cannot read file (Permission denied)\n"
 

@@ -526,8 +526,72 @@ def test_damaged_run_folder_is_one_line_exit_2(tmp_path, capsys, a_run, command,
     folder = tmp_path / "R"
     shutil.copytree(a_run, folder)
     how(folder)
-    args = ["plot", str(folder)] if command == "plot" else ["animate", str(folder), "--no-progress", "--max-frames", "2"]
+    args = ["plot", str(folder)]
+    if command == "animate":
+        args = ["animate", str(folder), "--no-progress", "--max-frames", "2"]
     c, _, err = run_main(capsys, *args)
     assert c == code, err
     if code:
         assert one_line(err) and f"{folder}: cannot read the saved run (" in err and fragment in err, err
+
+
+# -- principle 4: bounds before work (I7, I8, H1) -------------------------------------------------------------
+
+PAPER = (Path(__file__).parents[1] / "src" / "formation" / "scenarios" / "paper.toml").read_text()
+
+
+@pytest.mark.parametrize(
+    ("name", "fragment"),
+    [
+        ("=cmd|' /C calc'!A0", "expected a name that does not start with =, +, - or @"),
+        ("@SUM(1+1)", "expected a name that does not start with =, +, - or @"),
+        ("+1", "does not start with =, +, - or @"),
+        ("-2", "does not start with =, +, - or @"),
+        ("x" * 65, "expected a name of at most 64 characters (formation.specs.MAX_NAME_LENGTH"),
+        ("x" * 100_000, "got 100,000 characters"),
+    ],
+    ids=["I7-cmd", "I7-at", "I7-plus", "I7-minus", "I8-65", "I8-100k"],
+)
+def test_robot_names_are_bounded(tmp_path, capsys, name, fragment):
+    f = tmp_path / "inject.toml"
+    f.write_text(PAPER.replace('name = "F1"', f"name = {json.dumps(name)}", 1))
+    code, _, err = run_main(capsys, "run", str(f), "--duration", "0.1", "--out", str(tmp_path / "o"))
+    assert code == 2 and one_line(err) and "follower[0].name: " in err and fragment in err, err
+    assert not (tmp_path / "o").exists()
+    ok = tmp_path / "ok.toml"
+    ok.write_text(PAPER.replace('name = "F1"', f'name = "{"y" * 64}"', 1).replace('name = "F2"', 'name = "a=b"', 1))
+    code, _, err = run_main(capsys, "check", str(ok))
+    assert code == 0, err
+
+
+def test_run_size_estimate_counts_names(monkeypatch):
+    """I8: the size of trajectory.csv in the run-size message counts the robot names."""
+    from dataclasses import replace
+
+    import formation as fm
+    import formation.scenario as scenario
+
+    sc = fm.load_scenario("paper").with_options(duration=4000.0)
+    long = replace(sc.followers[0], name="n" * 64)
+    monkeypatch.setattr(scenario, "MAX_SAMPLES", 1000)
+    sizes = []
+    for followers in (sc.followers, (long, *sc.followers[1:])):
+        with pytest.raises(fm.ScenarioError, match="run too large") as err:
+            replace(sc, followers=followers)
+        sizes.append(str(err.value).split("of memory and ")[1].split(" of trajectory.csv")[0])
+    assert sizes[0] != sizes[1], sizes  # 64-character names make a larger file
+
+
+@pytest.mark.parametrize("command", ["check", "run", "sweep"])
+def test_fifo_as_scenario_is_exit_2_at_once(tmp_path, command):
+    """H1: a FIFO without a writer is refused at once, not read forever."""
+    fifo = tmp_path / "f.toml"
+    os.mkfifo(fifo)
+    args = {"check": ["check", str(fifo)], "run": ["run", str(fifo), "--out", str(tmp_path / "o")],
+            "sweep": ["sweep", str(fifo), "--no-progress", "--out", str(tmp_path / "s")]}[command]
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "formation", *args], capture_output=True, text=True, timeout=60)
+    assert time.monotonic() - t0 < 30
+    assert r.returncode == 2 and r.stderr == (
+        f"formation: {fifo}: not a regular file (a FIFO, a device or a socket); expected a scenario file (.toml)\n"
+    )

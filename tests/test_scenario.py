@@ -139,7 +139,7 @@ def test_inf_limits_allowed():
         (
             mutate("sim.duration", 1e5),
             "sim: run too large: 30,000,003 saved samples ((steps / save_every + 1) x robots = "
-            "(10,000,000 / 1 + 1) x 3; about 1.8 GB of memory and 1.35 GB of trajectory.csv) exceeds the limit of "
+            "(10,000,000 / 1 + 1) x 3; about 1.8 GB of memory and 1.31 GB of trajectory.csv) exceeds the limit of "
             "20,000,000 (formation.scenario.MAX_SAMPLES); raise sim.save_every or sim.dt, or lower sim.duration",
         ),
     ],

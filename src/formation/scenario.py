@@ -16,6 +16,8 @@ Schema of the files (``docs/scenario.schema.json``).
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -73,7 +75,7 @@ __all__ = [
 #: Largest number of saved robot samples ((steps / save_every + 1) x robots) a
 #: run may hold. A saved sample takes about ``BYTES_PER_SAMPLE`` bytes of memory
 #: while the run is simulated and about ``CSV_BYTES_PER_SAMPLE`` bytes of
-#: ``trajectory.csv``. A run past it is refused; shrink it with ``sim.save_every``,
+#: ``trajectory.csv`` plus the robot's name. A run past it is refused; shrink it with ``sim.save_every``,
 #: ``sim.dt`` or ``sim.duration``, or change this number from Python.
 MAX_SAMPLES = 20_000_000
 #: Largest number of integration steps (``duration / dt``) of a run, saved or not
@@ -82,8 +84,9 @@ MAX_STEPS = 100_000_000
 #: Rough memory per saved sample while simulating [bytes] (measured: 45; the
 #: trajectory is preallocated, positions, inputs and a one-byte mode).
 BYTES_PER_SAMPLE = 60
-#: Rough size of one row of ``trajectory.csv`` [bytes] (measured: 44).
-CSV_BYTES_PER_SAMPLE = 45
+#: Rough size of one row of ``trajectory.csv`` [bytes] without the robot name, counted apart (measured: 44 with
+#: two-character names).
+CSV_BYTES_PER_SAMPLE = 42
 #: Largest scenario file read [bytes].
 MAX_FILE_BYTES = 10_000_000
 
@@ -266,13 +269,15 @@ class Scenario:
             f"(formation.scenario.MAX_STEPS); raise sim.dt or lower sim.duration",
         )
         steps = sp.steps
-        samples = (steps // sp.save_every + 1) * len(poses)
+        per_robot = steps // sp.save_every + 1
+        samples = per_robot * len(poses)
+        csv_bytes = samples * CSV_BYTES_PER_SAMPLE + per_robot * sum(len(n.encode("utf-8")) for n in names)
         need(
             samples <= MAX_SAMPLES,
             "sim",
             f"run too large: {samples:,} saved samples ((steps / save_every + 1) x robots = "
             f"({steps:,} / {sp.save_every} + 1) x {len(poses)}; about {_size(samples * BYTES_PER_SAMPLE)} "
-            f"of memory and {_size(samples * CSV_BYTES_PER_SAMPLE)} of trajectory.csv) exceeds the limit of "
+            f"of memory and {_size(csv_bytes)} of trajectory.csv) exceeds the limit of "
             f"{MAX_SAMPLES:,} (formation.scenario.MAX_SAMPLES); raise sim.save_every or sim.dt, "
             f"or lower sim.duration",
         )
@@ -374,6 +379,31 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
     )
 
 
+def _read_regular_file(path: Path, source: str) -> bytes:
+    """At most ``MAX_FILE_BYTES + 1`` bytes of a regular file; a FIFO, device or socket is refused at once.
+
+    Opened without blocking (a FIFO without a writer would wait forever), then
+    checked with ``fstat`` on the open file, so nothing can swap it in between.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as err:
+        raise ScenarioError(source, "", f"cannot read file ({err.strerror or err})") from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ScenarioError(
+                source, "", "not a regular file (a FIFO, a device or a socket); expected a scenario file (.toml)"
+            )
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            return fh.read(MAX_FILE_BYTES + 1)
+    except OSError as err:
+        raise ScenarioError(source, "", f"cannot read file ({err.strerror or err})") from None
+    finally:
+        os.close(fd)
+
+
 def _read_supervisor(data: Mapping[str, Any], source: str) -> tuple[Mapping[str, Any], tuple[tuple[str, Any], ...]]:
     """``supervisor = "name"`` as it is, or a ``[supervisor]`` table: ``name`` and ``[supervisor.<x>]`` tables.
 
@@ -455,11 +485,7 @@ def load_scenario(spec: str | Path) -> Scenario:
             raise ScenarioError(source, "", "file not found")
         if path.is_dir():
             raise ScenarioError(source, "", "is a directory, expected a scenario file (.toml)")
-        try:
-            with path.open("rb") as fh:
-                raw = fh.read(MAX_FILE_BYTES + 1)
-        except OSError as err:
-            raise ScenarioError(source, "", f"cannot read file ({err.strerror or err})") from None
+        raw = _read_regular_file(path, source)
         if len(raw) > MAX_FILE_BYTES:
             raise ScenarioError(
                 source, "", f"file too large for a scenario (more than {MAX_FILE_BYTES:,} bytes); expected a TOML file"

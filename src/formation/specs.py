@@ -63,10 +63,26 @@ __all__ = [
 _NAME_RULE = "(not empty, not '.' or '..', no '/' or '\\', no control characters or edge spaces)"
 
 
+#: Longest robot name [characters]: every saved sample repeats it in trajectory.csv.
+MAX_NAME_LENGTH = 64
+#: First characters a spreadsheet reads as a formula (CSV injection): refused at the start of a robot name.
+FORMULA_STARTS = ("=", "+", "-", "@")
+
+
 def _robot_name(name: str) -> str:
-    """Robot names go unquoted into CSV rows: no commas, quotes or control characters."""
+    """Robot names go unquoted into CSV rows: no commas, quotes or control characters; short; no formula."""
+    if len(name) > MAX_NAME_LENGTH:
+        raise invalid(
+            f"expected a name of at most {MAX_NAME_LENGTH} characters (formation.specs.MAX_NAME_LENGTH; every saved "
+            f"sample repeats it in trajectory.csv), got {len(name):,} characters"
+        )
     if not (name.isprintable() and name == name.strip() and "," not in name and '"' not in name):
         raise invalid(f"expected a name without commas, double quotes, control characters or edge spaces, got {name!r}")
+    if name.startswith(FORMULA_STARTS):
+        raise invalid(
+            f"expected a name that does not start with =, +, - or @ (a spreadsheet would run it as a formula), "
+            f"got {name!r}"
+        )
     return name
 
 
@@ -168,8 +184,9 @@ class ReferenceSpec:
 
     name: Annotated[
         RobotName,
-        param(..., "", "Name of the reference robot: no commas, double quotes, control characters or edge spaces "
-              "(robot names go unquoted into the CSV files)."),
+        param(..., "", "Name of the reference robot: at most 64 characters; no commas, double quotes, control "
+              "characters or edge spaces (robot names go unquoted into the CSV files); not starting with "
+              "=, +, - or @ (spreadsheet formulas)."),
     ] = "R"
     pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")] = (0.0, 0.0, 0.0)
     velocity: Annotated[
