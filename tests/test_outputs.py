@@ -595,3 +595,16 @@ def test_fifo_as_scenario_is_exit_2_at_once(tmp_path, command):
     assert r.returncode == 2 and r.stderr == (
         f"formation: {fifo}: not a regular file (a FIFO, a device or a socket); expected a scenario file (.toml)\n"
     )
+
+
+# -- principle 6: a closed stdout (E9) ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("args", [["check", "paper"], ["scenarios"]], ids=["check", "scenarios"])
+def test_closed_stdout_is_exit_141_without_noise(args):
+    """E9: `formation check paper | head -c0`: exit 141 (as a shell's SIGPIPE), nothing on stderr."""
+    r = subprocess.run(
+        ["bash", "-c", f'"{sys.executable}" -m formation {" ".join(args)} | head -c0; echo "${{PIPESTATUS[0]}}" >&2'],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert r.stderr == "141\n"

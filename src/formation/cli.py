@@ -445,6 +445,20 @@ def _quiet() -> Iterator[None]:
         yield
 
 
+#: Exit code when the reader of stdout went away (``formation check paper | head -c0``): 128 + SIGPIPE, as a shell.
+EXIT_CLOSED_STDOUT = 141
+
+
+def _closed_stdout() -> None:
+    """stdout was closed early: no message (nobody reads it), no 'Exception ignored' at exit; exit 141."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    sys.exit(EXIT_CLOSED_STDOUT)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the console script."""
     debug = os.environ.get("FORMATION_DEBUG") == "1"
@@ -453,12 +467,19 @@ def main(argv: list[str] | None = None) -> None:
             rv = app(args=argv, standalone_mode=False)
     except _Interrupted as err:
         _fail(128 + err.signum, "interrupted" if err.signum == signal.SIGINT else "terminated")
+    except BrokenPipeError:
+        _closed_stdout()
     except (ScenarioError, BadInputError, OutputError) as err:
         _fail(2, str(err))
     except typer.Abort:
         _fail(130, "interrupted")
     except typer.Exit as err:
         sys.exit(err.exit_code)
+    except SystemExit:
+        # click turns EPIPE on stdout into exit 1 after swapping sys.stdout for its PacifyFlushWrapper
+        if type(sys.stdout).__name__ == "PacifyFlushWrapper":
+            _closed_stdout()
+        raise
     except KeyboardInterrupt:
         _fail(130, "interrupted")
     except SimulationError as err:
@@ -480,6 +501,10 @@ def main(argv: list[str] | None = None) -> None:
             _fail(130, "interrupted")
         if isinstance(rv, int) and not isinstance(rv, bool) and rv != 0:
             sys.exit(rv)
+        try:
+            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        except BrokenPipeError:
+            _closed_stdout()
 
 
 if __name__ == "__main__":  # pragma: no cover
