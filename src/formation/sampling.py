@@ -23,6 +23,7 @@ def random_starts(
     *,
     radius: tuple[float, float] = (10.0, 40.0),
     min_gap: float | None = None,
+    max_draws: int = 10_000,
 ) -> Plant:
     """``n`` copies of ``base`` with followers started at random around the reference.
 
@@ -42,11 +43,20 @@ def random_starts(
         Inner and outer radius of the annulus [m].
     min_gap : float, optional
         Smallest allowed start distance between any two robots [m].
+    max_draws : int
+        Give up after this many rounds of drawing (each round draws again
+        every scenario still overlapping), as :func:`trial_starts` does.
 
     Returns
     -------
     Plant
         A batch of ``n`` scenarios.
+
+    Raises
+    ------
+    ValueError
+        When some scenario found no draw without overlap in ``max_draws``
+        rounds (the annulus is too small for the followers).
     """
     plant = base.to_plant()
     N = plant.N
@@ -55,7 +65,9 @@ def random_starts(
     q0 = plant.repeat(n).q0.copy()
     todo = np.arange(n)
     ref = q0[:, 0, :2]
-    while todo.size:
+    for _ in range(max_draws):
+        if not todo.size:
+            break
         m = todo.size
         rr = np.sqrt(rng.uniform(r_in**2, r_out**2, size=(m, N - 1)))
         phi = rng.uniform(-np.pi, np.pi, size=(m, N - 1))
@@ -66,6 +78,8 @@ def random_starts(
         dist = pairwise_distances(p)
         dist[:, np.arange(N), np.arange(N)] = np.inf
         todo = todo[dist.min(axis=(1, 2)) < gap]
+    if todo.size:
+        raise _no_starts(gap, max_draws, r_in, r_out)
     return replace(plant.repeat(n), q0=q0)
 
 
@@ -131,7 +145,12 @@ def trial_starts(
         dist[np.arange(n + 1), np.arange(n + 1)] = np.inf
         if dist.min() >= gap:
             return np.column_stack([pts[1:], theta])
-    raise ValueError(
+    raise _no_starts(gap, max_draws, r_in, r_out)
+
+
+def _no_starts(gap: float, max_draws: int, r_in: float, r_out: float) -> ValueError:
+    """The error of a sampling loop that gave up: the annulus cannot hold the robots."""
+    return ValueError(
         f"no follower starts at least {gap:g} m apart found in {max_draws} draws "
         f"in the annulus {r_in:g}-{r_out:g} m; widen the annulus"
     )
