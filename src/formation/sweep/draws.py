@@ -78,15 +78,20 @@ def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDra
     return TrialDraw(starts, offsets, k_vr, k_ll)
 
 
-def trial_seeds(seed: int, trials: int) -> np.ndarray:
-    """Integer seed of each trial, from ``SeedSequence(seed).spawn(trials)``, shape (trials,).
+def trial_seeds(seed: int, trials: int | Iterable[int]) -> np.ndarray:
+    """Integer seed of each trial, from ``SeedSequence(seed).spawn``: of ``range(trials)``, or of the given trials.
 
     Each is 63 bits of the trial's child sequence's state; the trial's
-    generator is ``numpy.random.default_rng(seed)``.
+    generator is ``numpy.random.default_rng(seed)``. Child ``k`` of
+    ``SeedSequence(seed).spawn(n)`` is ``SeedSequence(seed, spawn_key=(k,))``,
+    which is what is computed here: a chunk's seeds never need the children
+    of the other trials (``trial_seeds(s, range(a, b))`` equals
+    ``trial_seeds(s, b)[a:]``), so no sweep spawns all its trials up front.
     """
-    children = np.random.SeedSequence(seed).spawn(trials)
+    idx = range(trials) if isinstance(trials, int) else trials
     return np.array(
-        [int(c.generate_state(1, np.uint64)[0]) & _SEED_MASK for c in children], dtype=np.int64
+        [int(np.random.SeedSequence(seed, spawn_key=(k,)).generate_state(1, np.uint64)[0]) & _SEED_MASK for k in idx],
+        dtype=np.int64,
     )
 
 
@@ -96,9 +101,8 @@ def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[Tr
     Trial ``k`` uses only ``numpy.random.default_rng(trial_seeds(...)[k])``,
     so any subset gives the same draw for the same trial.
     """
-    seeds = trial_seeds(spec.seed, spec.trials)
-    idx = range(spec.trials) if trials is None else trials
-    return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(seeds[k]))) for k in idx]
+    idx = range(spec.trials) if trials is None else list(trials)
+    return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))) for s in trial_seeds(spec.seed, idx)]
 
 
 def draw_starts(spec: SweepSpec, trials: Iterable[int] | None = None) -> np.ndarray:

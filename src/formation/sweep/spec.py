@@ -19,7 +19,10 @@ from formation.scenario import Scenario, ScenarioError
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError
 
-__all__ = ["Draw", "SweepSpec", "check_supervisors"]
+__all__ = ["MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors"]
+
+#: Most trials a sweep may have (``trials``, ``--trials``); checked before anything is drawn or written.
+MAX_TRIALS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -100,7 +103,7 @@ class SweepSpec:
         Robots, reference motion, time grid and everything :class:`Draw` does
         not draw.
     trials : int
-        Number of random trials.
+        Number of random trials, at most :data:`MAX_TRIALS` (10,000,000).
     seed : int
         Root of ``numpy.random.SeedSequence(seed).spawn(trials)``.
     supervisors : tuple of str
@@ -114,11 +117,13 @@ class SweepSpec:
     Raises
     ------
     ValueError
-        On a non-positive ``trials`` or ``chunk``, a negative ``seed``, an
-        unknown or repeated supervisor, or drawn values the base scenario
-        refuses: offset sets that do not fit its followers or break its rules
+        On a non-positive ``trials`` or ``chunk``, more than
+        :data:`MAX_TRIALS` trials, a negative ``seed``, an unknown or
+        repeated supervisor, or drawn values the base scenario refuses:
+        offset sets that do not fit its followers or break its rules
         (``l > 0``), gain ranges whose largest value breaks its rules
-        (``gain x dt < 2``).
+        (``gain x dt < 2``), or an annulus that cannot hold the followers
+        (trial 0's starts are drawn: ``draw.radius: no follower starts ...``).
     """
 
     base: Scenario
@@ -136,9 +141,12 @@ class SweepSpec:
                 what = "a positive" if low else "a non-negative"
                 raise ValueError(f"{key}: expected {what} integer, got {x!r}")
             object.__setattr__(self, key, int(x))
+        if self.trials > MAX_TRIALS:
+            raise ValueError(f"trials: expected at most {MAX_TRIALS:,} trials, got {self.trials:,}")
         check_supervisors(self.supervisors)
         _check_drawn_offsets(self.base, self.draw)
         _check_drawn_gains(self.base, self.draw)
+        _check_drawn_starts(self)
 
     @property
     def chunks(self) -> int:
@@ -150,8 +158,13 @@ class SweepSpec:
         return range(index * self.chunk, min((index + 1) * self.chunk, self.trials))
 
     def fingerprint(self) -> str:
-        """A hash of everything that determines the rows (not of how they are computed)."""
-        text = repr((self.base, self.trials, self.seed, self.draw, self.chunk))
+        """A hash of everything that determines the rows (not of how they are computed).
+
+        Of the resolved spec: the base scenario's values, not the path its
+        file was given by (``source``), so ``sub/s.toml`` and ``$PWD/sub/s.toml``
+        are the same sweep.
+        """
+        text = repr((replace(self.base, source=""), self.trials, self.seed, self.draw, self.chunk))
         return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -174,6 +187,24 @@ def check_supervisors(names: tuple[str, ...]) -> None:
             raise ValueError(f"supervisors: {err}") from None
     if len(set(names)) != len(names):
         raise ValueError(f"supervisors: names repeat in {list(names)}")
+
+
+def _check_drawn_starts(spec: SweepSpec) -> None:
+    """Trial 0's follower starts must be found (``draw.radius``): an annulus too small for the robots fails here.
+
+    :func:`formation.sampling.trial_starts` gives up after ``max_draws``; its
+    message is said of ``draw.radius``, before anything runs or is written.
+    """
+    import numpy as np
+
+    from formation.sampling import trial_starts
+    from formation.sweep.draws import trial_seeds
+
+    rng = np.random.default_rng(int(trial_seeds(spec.seed, range(1))[0]))
+    try:
+        trial_starts(spec.base, rng, radius=spec.draw.radius, heading=spec.draw.heading)
+    except ValueError as err:
+        raise ValueError(f"draw.radius: {err}") from None
 
 
 def _check_drawn_offsets(base: Scenario, draw: Draw) -> None:
