@@ -486,3 +486,138 @@ def test_sweep_uses_the_scenarios_supervisor_tables(base, tmp_path):
     pd.testing.assert_frame_equal(df.reset_index(drop=True)[want.columns], want)
     default = run_sweep(dataclasses.replace(sp, base=base), tmp_path / "b")
     assert not np.array_equal(default["control_effort"].to_numpy(), df["control_effort"].to_numpy())
+
+
+# -- reliability (issue 12): a resume joins only chunks of its own sweep; bounds before work -----------------
+
+
+@pytest.fixture(scope="module")
+def small(base) -> SweepSpec:
+    """4 trials of 2 s in chunks of 2, one supervisor: a sweep folder in well under a second."""
+    return SweepSpec(base.with_options(duration=2.0), trials=4, seed=3, supervisors=("vr-only",), chunk=2)
+
+
+def _files(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    ("resume", "manifest"),
+    [(False, True), (True, True), (True, False), (False, False)],
+    ids=["fresh", "resume", "resume-without-sweep.json", "fresh-without-sweep.json"],
+)
+def test_a_folder_of_another_sweep_is_refused_and_kept(small, tmp_path, resume, manifest):
+    """I2: sweep B into a folder of sweep A, fresh or --resume, with or without A's sweep.json: refused, A intact."""
+    run_sweep(small, tmp_path)
+    if not manifest:
+        (tmp_path / "sweep.json").unlink()
+    before = _files(tmp_path)
+    other = dataclasses.replace(small, seed=4)
+    with pytest.raises(ValueError, match="made by a different sweep"):
+        run_sweep(other, tmp_path, resume=resume)
+    assert _files(tmp_path) == before
+
+
+def test_chunks_carry_the_fingerprint_and_a_resume_runs_damaged_ones_again(small, tmp_path):
+    """I2, X3: each chunk's Parquet metadata holds the fingerprint; a damaged chunk is re-run, not fatal."""
+    from formation.sweep.chunks import read_fingerprint
+
+    want = run_sweep(small, tmp_path)
+    paths = [chunk_path(tmp_path, "vr-only", c) for c in range(small.chunks)]
+    assert {read_fingerprint(p) for p in [*paths, tmp_path / "results.parquet"]} == {small.fingerprint()}
+    paths[1].write_bytes(b"PAR1 damaged")
+    pd.testing.assert_frame_equal(run_sweep(small, tmp_path, resume=True), want)
+    assert read_fingerprint(paths[1]) == small.fingerprint()
+
+
+def test_a_fresh_run_of_the_same_sweep_replaces_only_its_own_chunks(small, tmp_path):
+    want = run_sweep(small, tmp_path)
+    first, second = chunk_path(tmp_path, "vr-only", 0), chunk_path(tmp_path, "vr-only", 1)
+    first.write_bytes(second.read_bytes())  # this sweep's fingerprint, but not chunk 0's rows
+    pd.testing.assert_frame_equal(run_sweep(small, tmp_path), want)  # written again, not taken as done
+
+
+def test_two_sweeps_cannot_write_into_one_folder_at_once(small, tmp_path):
+    """I2: the folder's lock (.sweep.lock with the pid) refuses a second sweep while the first runs."""
+    from formation.sweep.manifest import LOCK_NAME, _lock
+
+    with _lock(tmp_path):
+        assert (tmp_path / LOCK_NAME).read_text().strip() == str(os.getpid())
+        with pytest.raises(ValueError, match=rf"another sweep \(pid {os.getpid()}\) is writing into this folder"):
+            run_sweep(small, tmp_path)
+    assert not (tmp_path / LOCK_NAME).exists()
+    (tmp_path / LOCK_NAME).write_text("999999999\n")  # left by a killed sweep: not locked, so not in the way
+    run_sweep(small, tmp_path)
+    assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_fingerprint_is_of_the_resolved_spec_not_the_path(tmp_path, monkeypatch):
+    """X1: the same spec given by a relative and an absolute path is the same sweep."""
+    from formation.sweep import load_sweep_spec
+
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "sc.toml").write_text(resources_paper())
+    (sub / "s.toml").write_text('scenario = "sc.toml"\ntrials = 2\nseed = 1\nduration = 1.0\n')
+    monkeypatch.chdir(tmp_path)
+    rel, absolute = load_sweep_spec("sub/s.toml"), load_sweep_spec(sub.resolve() / "s.toml")
+    assert rel.base.source != absolute.base.source and rel.fingerprint() == absolute.fingerprint()
+
+
+def resources_paper() -> str:
+    from importlib import resources
+
+    return resources.files("formation.scenarios").joinpath("paper.toml").read_text("utf-8")
+
+
+def test_nothing_is_left_when_a_run_fails_before_any_chunk(small, tmp_path):
+    """E3, O1: a run that fails before its first chunk leaves no folder (or no sweep.json) behind."""
+
+    class Broken(InProcess):
+        def run(self, tasks):
+            raise ConnectionError("no cluster")
+            yield  # pragma: no cover
+
+    with pytest.raises(ConnectionError):
+        run_sweep(small, tmp_path / "new", executor=Broken())
+    assert not (tmp_path / "new").exists()
+    with pytest.raises(ConnectionError):
+        run_sweep(small, tmp_path, executor=Broken())
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_trial_seeds_of_a_chunk_are_the_spawned_children():
+    """H2: a chunk's seeds need no spawn of every trial, and equal SeedSequence(seed).spawn's children."""
+    children = np.random.SeedSequence(11).spawn(30)
+    full = [int(c.generate_state(1, np.uint64)[0]) & ((1 << 63) - 1) for c in children]
+    assert trial_seeds(11, 30).tolist() == full
+    assert trial_seeds(11, range(10, 30)).tolist() == full[10:]
+
+
+def test_trials_are_bounded_and_drawn_per_chunk(base, small, tmp_path, monkeypatch):
+    """H2: at most MAX_TRIALS trials; a sweep never spawns (or draws) all its trials up front."""
+    from formation.sweep import MAX_TRIALS
+
+    with pytest.raises(ValueError, match=r"trials: expected at most 10,000,000 trials, got 1,000,000,000"):
+        SweepSpec(base, trials=10**9, seed=1)
+    assert MAX_TRIALS == 10_000_000
+
+    class NoSpawn(np.random.SeedSequence):
+        def spawn(self, n):
+            raise AssertionError(f"SeedSequence.spawn({n})")
+
+    monkeypatch.setattr(np.random, "SeedSequence", NoSpawn)
+    df = run_sweep(small, tmp_path)
+    assert df["seed"].tolist() == trial_seeds(small.seed, range(small.trials)).tolist()
+
+
+def test_an_annulus_too_small_for_the_robots_is_refused_at_once(base):
+    """H4, O1: random_starts gives up after max_draws like trial_starts; a spec names draw.radius."""
+    from formation.sampling import random_starts
+
+    rng = np.random.default_rng(1)
+    with pytest.raises(ValueError, match="no follower starts at least 6 m apart found in 50 draws"):
+        random_starts(base, 1, rng, radius=(0.0, 5.0), max_draws=50)
+    assert random_starts(base, 3, np.random.default_rng(1)).B == 3
+    with pytest.raises(ValueError, match=r"^draw\.radius: no follower starts .* widen the annulus"):
+        SweepSpec(base, trials=2, seed=1, draw=Draw(radius=(0.0, 5.0)))

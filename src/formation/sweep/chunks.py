@@ -2,7 +2,11 @@
 
 An executor (:mod:`formation.sweep.executors`) runs :class:`ChunkTask` s with
 :func:`run_chunk`, wherever it likes: each task carries everything it needs
-and writes its rows itself, atomically, to ``OUT/chunks/<supervisor>-<chunk>.parquet``.
+(a random sweep's task draws its trials itself, from their seeds) and writes
+its rows itself, atomically, to ``OUT/chunks/<supervisor>-<chunk>.parquet``.
+The file's Parquet metadata holds the sweep's fingerprint
+(:data:`FINGERPRINT_KEY`; :func:`read_fingerprint`), so a resume joins only
+chunks of the same sweep.
 """
 
 from __future__ import annotations
@@ -15,13 +19,18 @@ from typing import TYPE_CHECKING, NamedTuple
 
 from formation.io import write_file_atomic
 from formation.scenario import Scenario
-from formation.sweep.draws import TrialDraw, apply_draws
+from formation.sweep.draws import TrialDraw, apply_draws, draw_trial
 from formation.sweep.rows import simulate_rows
+from formation.sweep.spec import Draw
 
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["ChunkResult", "ChunkTask", "chunk_path", "run_chunk", "write_parquet"]
+__all__ = ["FINGERPRINT_KEY", "ChunkResult", "ChunkTask", "chunk_path", "read_fingerprint", "run_chunk",
+           "write_parquet"]
+
+#: Key of the sweep's fingerprint in a chunk file's Parquet (schema) metadata.
+FINGERPRINT_KEY = b"formation.sweep.fingerprint"
 
 
 @dataclass(frozen=True)
@@ -37,18 +46,24 @@ class ChunkTask:
         A registered supervisor name.
     trials, seeds : list of int
         Trial number and seed of each row.
-    draws : list of TrialDraw or None
-        One draw per trial; ``None`` runs ``base`` itself (one row).
+    draws : Draw, list of TrialDraw or None
+        What each trial draws (a :class:`~formation.sweep.spec.Draw`: each
+        trial is drawn here, by :func:`~formation.sweep.draws.draw_trial`
+        from ``default_rng(seed)``), or one draw per trial; ``None`` runs
+        ``base`` itself (one row).
     path : str
         The chunk file to write.
+    fingerprint : str
+        The sweep's fingerprint, written into the file's metadata.
     """
 
     base: Scenario
     supervisor: str
     trials: list[int]
     seeds: list[int]
-    draws: list[TrialDraw] | None
+    draws: Draw | list[TrialDraw] | None
     path: str
+    fingerprint: str = ""
 
 
 class ChunkResult(NamedTuple):
@@ -71,12 +86,17 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     ChunkResult
     """
     t0 = time.perf_counter()
+    import numpy as np
+
     plant = task.base.to_plant()
-    if task.draws is not None:
-        plant = apply_draws(plant, task.draws)
+    draws = task.draws
+    if isinstance(draws, Draw):
+        draws = [draw_trial(task.base, draws, np.random.default_rng(s)) for s in task.seeds]
+    if draws is not None:
+        plant = apply_draws(plant, draws)
     sup = task.base.make_supervisor(task.supervisor)  # with the base scenario's [supervisor.*] tables
     df = simulate_rows(plant, sup, scenario=task.base.name, trials=task.trials, seeds=task.seeds)
-    write_parquet(df, Path(task.path))
+    write_parquet(df, Path(task.path), task.fingerprint)
     return ChunkResult(task.path, len(task.trials), time.perf_counter() - t0)
 
 
@@ -85,11 +105,35 @@ def chunk_path(out: str | os.PathLike[str], supervisor: str, index: int) -> Path
     return Path(out) / "chunks" / f"{supervisor}-{index:05d}.parquet"
 
 
-def write_parquet(df: pd.DataFrame, path: Path) -> None:
-    """Write ``df`` to ``path`` atomically (a temporary file in the same folder, then ``os.replace``)."""
+def write_parquet(df: pd.DataFrame, path: Path, fingerprint: str = "") -> None:
+    """Write ``df`` to ``path`` atomically (a temporary file in the same folder, then ``os.replace``).
+
+    A non-empty ``fingerprint`` goes into the file's metadata (:data:`FINGERPRINT_KEY`).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     path.parent.mkdir(parents=True, exist_ok=True)
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    if fingerprint:
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}), FINGERPRINT_KEY: fingerprint.encode()})
 
     def write(tmp: str) -> None:
-        df.to_parquet(tmp, engine="pyarrow", index=False)
+        pq.write_table(table, tmp)
 
     write_file_atomic(path, write)
+
+
+def read_fingerprint(path: Path) -> str | None:
+    """The sweep fingerprint in a chunk file's metadata (``""`` if it has none).
+
+    Returns ``None`` when the file cannot be read as Parquet (damaged,
+    truncated): such a chunk is not finished, and a resume runs it again.
+    """
+    import pyarrow.parquet as pq
+
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except (OSError, ValueError):  # pyarrow.ArrowInvalid is a ValueError
+        return None
+    return meta.get(FINGERPRINT_KEY, b"").decode("utf-8", "replace")

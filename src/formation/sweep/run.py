@@ -1,24 +1,28 @@
 """Running a sweep: :func:`run_sweep` (random trials of a spec) and :func:`run_scenarios` (scenarios as they are).
 
-Both plan the chunk tasks (skipping finished chunks on resume), hand them to
-an executor (:mod:`formation.sweep.executors`), count the finished runs, and
-merge the chunk files into ``results.parquet`` (:mod:`formation.sweep.manifest`).
+Both open the sweep folder (:func:`formation.sweep.manifest.open_sweep`: its
+lock, the check that it holds only this sweep), plan the chunk tasks
+(skipping finished chunks on resume), hand them to an executor
+(:mod:`formation.sweep.executors`) one by one as it asks for them (a task is
+made only then: a random sweep's trials are seeded and drawn per chunk,
+never all up front), count the finished runs, and merge the chunk files into
+``results.parquet`` (:mod:`formation.sweep.manifest`).
 """
 
 from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from formation.scenario import Scenario
 from formation.sweep.chunks import ChunkTask, chunk_path
-from formation.sweep.draws import TrialDraw, draw_trials, trial_seeds
+from formation.sweep.draws import trial_seeds
 from formation.sweep.executors import Executor, bad_executor, get_executor
-from formation.sweep.manifest import open_manifest, scenarios_record, spec_record, write_results
+from formation.sweep.manifest import SweepFolder, open_sweep, scenarios_record, spec_record, write_results
 from formation.sweep.spec import SweepSpec, check_supervisors
 
 if TYPE_CHECKING:
@@ -42,19 +46,18 @@ class _Options:
 
 @dataclass
 class _Plan:
-    """What a run does: every chunk file, the tasks of those still to make, and the record of ``sweep.json``.
+    """What a run does: every chunk file and the record of ``sweep.json``.
 
-    ``timings`` are the chunk seconds kept from an earlier run (resume);
-    ``done`` counts the runs of the chunks already there, of ``total``.
+    ``tasks(folder)`` yields the tasks of the chunks still to make (those not
+    in ``folder.finished``), each made when the executor asks for it.
     """
 
     out: Path
     record: dict[str, Any]
     total: int
-    timings: dict[str, float] = field(default_factory=dict)
-    paths: list[Path] = field(default_factory=list)
-    todo: list[ChunkTask] = field(default_factory=list)
-    done: int = 0
+    paths: list[Path]
+    tasks: Callable[[SweepFolder], Iterator[ChunkTask]]
+    rows: Callable[[Path], int] = field(default=lambda path: 1)
 
 
 def _options(
@@ -76,26 +79,27 @@ def _options(
 
 
 def _execute(plan: _Plan, opts: _Options) -> pd.DataFrame:
-    """Run the plan's tasks, merge every chunk into ``results.parquet``, record timings; return the rows."""
-    timings = plan.timings
-    done, total = plan.done, plan.total
-    if opts.progress is not None:
-        opts.progress(done, total)
-    t0 = time.perf_counter()
-    try:
-        for result in opts.executor.run(plan.todo):
-            path, n, seconds = result
-            timings[Path(path).stem] = round(seconds, 4)
-            done += n
-            if opts.progress is not None:
-                opts.progress(done, total)
-    except BaseException:  # interrupted, or a chunk failed: stop at once, keep the finished chunks
-        opts.executor.stop()
-        raise
-    wall = time.perf_counter() - t0
-    run = {"chunk_seconds": dict(sorted(timings.items())), "executor": opts.executor.name,
-           "workers": opts.workers, "wall_seconds": round(wall, 3)}
-    return write_results(plan.out, plan.paths, plan.record, run)
+    """Open the folder, run the plan's tasks, merge every chunk into ``results.parquet``; return the rows."""
+    with open_sweep(plan.record, plan.out, plan.paths, opts.resume) as folder:
+        timings = folder.timings
+        done, total = sum(plan.rows(p) for p in plan.paths if p.name in folder.finished), plan.total
+        if opts.progress is not None:
+            opts.progress(done, total)
+        t0 = time.perf_counter()
+        try:
+            for result in opts.executor.run(plan.tasks(folder)):
+                path, n, seconds = result
+                timings[Path(path).stem] = round(seconds, 4)
+                done += n
+                if opts.progress is not None:
+                    opts.progress(done, total)
+        except BaseException:  # interrupted, or a chunk failed: stop at once, keep the finished chunks
+            opts.executor.stop()
+            raise
+        wall = time.perf_counter() - t0
+        run = {"chunk_seconds": dict(sorted(timings.items())), "executor": opts.executor.name,
+               "workers": opts.workers, "wall_seconds": round(wall, 3)}
+        return write_results(plan.out, plan.paths, plan.record, run)
 
 
 def run_sweep(
@@ -157,23 +161,24 @@ def run_sweep(
         When pyarrow is not installed (the ``sweep`` extra).
     """
     opts = _options(executor, workers, scheduler, resume, progress)
-    plan = _Plan(Path(out), spec_record(spec), total=spec.trials * len(spec.supervisors))
-    plan.timings = open_manifest(plan.record, plan.out, resume)
-    seeds = trial_seeds(spec.seed, spec.trials)
-    draws: dict[int, list[TrialDraw]] = {}
-    for sup in spec.supervisors:
-        for c in range(spec.chunks):
-            path = chunk_path(plan.out, sup, c)
-            plan.paths.append(path)
-            idx = spec.chunk_trials(c)
-            if resume and path.exists():
-                plan.done += len(idx)
-                continue
-            if c not in draws:
-                draws[c] = draw_trials(spec, idx)
-            plan.todo.append(ChunkTask(spec.base, sup, list(idx), seeds[idx.start:idx.stop].tolist(), draws[c],
-                                       str(path)))
-    return _execute(plan, opts)
+    out = Path(out)
+    record = spec_record(spec)
+    paths = [chunk_path(out, sup, c) for sup in spec.supervisors for c in range(spec.chunks)]
+
+    def tasks(folder: SweepFolder) -> Iterator[ChunkTask]:
+        for sup in spec.supervisors:
+            for c in range(spec.chunks):
+                path = chunk_path(out, sup, c)
+                if path.name in folder.finished:
+                    continue
+                idx = spec.chunk_trials(c)
+                yield ChunkTask(spec.base, sup, list(idx), trial_seeds(spec.seed, idx).tolist(), spec.draw, str(path),
+                                record["fingerprint"])
+
+    def rows(path: Path) -> int:
+        return len(spec.chunk_trials(int(path.stem.rpartition("-")[2])))
+
+    return _execute(_Plan(out, record, spec.trials * len(spec.supervisors), paths, tasks, rows), opts)
 
 
 def run_scenarios(
@@ -205,15 +210,16 @@ def run_scenarios(
     if not scenarios:
         raise ValueError("scenarios: expected at least one scenario")
     check_supervisors(supervisors)
-    plan = _Plan(Path(out), scenarios_record(scenarios, supervisors), total=len(scenarios) * len(supervisors))
-    plan.timings = open_manifest(plan.record, plan.out, resume)
-    for sup in supervisors:
-        for k, sc in enumerate(scenarios):
-            path = chunk_path(plan.out, sup, k)
-            plan.paths.append(path)
-            if resume and path.exists():
-                plan.done += 1
-                continue
-            plan.todo.append(ChunkTask(sc.with_options(supervisor=sup), sup, [k], [0], None, str(path)))
-    return _execute(plan, opts)
+    out = Path(out)
+    record = scenarios_record(scenarios, supervisors)
+    paths = [chunk_path(out, sup, k) for sup in supervisors for k in range(len(scenarios))]
 
+    def tasks(folder: SweepFolder) -> Iterator[ChunkTask]:
+        for sup in supervisors:
+            for k, sc in enumerate(scenarios):
+                path = chunk_path(out, sup, k)
+                if path.name not in folder.finished:
+                    yield ChunkTask(sc.with_options(supervisor=sup), sup, [k], [0], None, str(path),
+                                    record["fingerprint"])
+
+    return _execute(_Plan(out, record, len(scenarios) * len(supervisors), paths, tasks), opts)
