@@ -44,14 +44,25 @@ files) and :mod:`~formation.sweep.run` (:func:`run_sweep`,
 
 from formation.sweep.chunks import ChunkResult, ChunkTask, chunk_path, run_chunk
 from formation.sweep.draws import TrialDraw, apply_draws, draw_starts, draw_trial, draw_trials, trial_seeds
-from formation.sweep.executors import EXECUTORS, Dask, Executor, InProcess, Processes, get_executor
-from formation.sweep.load import is_sweep_spec, load_sweep_spec, scenario_paths
+from formation.sweep.executors import (
+    EXECUTORS,
+    Dask,
+    Executor,
+    InProcess,
+    Processes,
+    SchedulerUnreachableError,
+    check_scheduler,
+    get_executor,
+)
+from formation.sweep.load import MAX_SPEC_BYTES, is_sweep_spec, load_sweep_spec, scenario_paths
 from formation.sweep.rows import RESULT_COLUMNS, batch_rows, completed, simulate_rows, summarize
 from formation.sweep.run import run_scenarios, run_sweep
-from formation.sweep.spec import Draw, SweepSpec
+from formation.sweep.spec import MAX_TRIALS, Draw, SweepSpec
 
 __all__ = [
     "EXECUTORS",
+    "MAX_SPEC_BYTES",
+    "MAX_TRIALS",
     "RESULT_COLUMNS",
     "ChunkResult",
     "ChunkTask",
@@ -60,10 +71,12 @@ __all__ = [
     "Executor",
     "InProcess",
     "Processes",
+    "SchedulerUnreachableError",
     "SweepSpec",
     "TrialDraw",
     "apply_draws",
     "batch_rows",
+    "check_scheduler",
     "chunk_path",
     "completed",
     "draw_starts",

@@ -18,15 +18,20 @@ to them. Which executor runs a sweep never changes its rows.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import logging
 import multiprocessing
 import os
+import re
 import signal
+import sys
+import threading
 import time
 import traceback
-from collections import deque
 from collections.abc import Iterable, Iterator
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from itertools import islice
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 from types import FrameType
@@ -34,13 +39,26 @@ from typing import Any, Protocol, runtime_checkable
 
 from formation.sweep.chunks import ChunkResult, ChunkTask, run_chunk
 
-__all__ = ["EXECUTORS", "Dask", "Executor", "InProcess", "Processes", "bad_executor", "check_workers", "get_executor"]
+__all__ = ["CONNECT_SECONDS", "EXECUTORS", "WATCHDOG_SECONDS", "Dask", "Executor", "InProcess", "Processes",
+           "SchedulerUnreachableError", "bad_executor", "check_scheduler", "check_workers", "get_executor"]
 
 #: Executor names of :func:`get_executor` (and of ``formation sweep --executor``).
 EXECUTORS = ("inprocess", "processes", "dask")
 
 #: Seconds ended workers get to exit before they are killed.
 _STOP_SECONDS = 5.0
+
+#: Seconds :class:`Dask` waits to connect to a ``scheduler`` before giving up.
+CONNECT_SECONDS = 10.0
+
+#: A scheduler address: ``[PROTOCOL://]HOST:PORT``.
+_ADDRESS = re.compile(r"(?:(tcp|tls|ws|wss|ucx|inproc)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.-]+):([0-9]{1,5})")
+
+#: Loggers of Dask distributed (and what it runs on) kept quiet unless ``verbose``.
+_DASK_LOGGERS = ("distributed", "tornado", "asyncio")
+
+#: How often a worker process checks that the main process is still there [s].
+WATCHDOG_SECONDS = 1.0
 
 
 @runtime_checkable
@@ -107,11 +125,17 @@ class Processes:
 
     The workers are :mod:`multiprocessing` processes (default start method)
     owned by this object; each takes the next queued chunk when it is done
-    with one. :meth:`stop` drops the queued chunks and ends the workers
-    (SIGTERM, then SIGKILL after 5 s). A worker ignores SIGINT (Ctrl-C
-    reaches the whole process group: the main process decides) and on
-    SIGTERM removes the temporary file of the chunk it was writing. A worker
-    that dies raises :class:`concurrent.futures.process.BrokenProcessPool`.
+    with one; a task is taken from ``tasks`` only when a worker is free for
+    it. :meth:`stop` drops the queued chunks and ends the workers (SIGTERM,
+    then SIGKILL after 5 s). A worker ignores SIGINT (Ctrl-C reaches the
+    whole process group: the main process decides), on SIGTERM exits quietly
+    (no traceback), removing the temporary file of the chunk it was writing,
+    and dies with the main process: on Linux the kernel sends it SIGTERM
+    when the main process ends (``prctl(PR_SET_PDEATHSIG)``), and everywhere
+    a watchdog thread checks every :data:`WATCHDOG_SECONDS` that the main
+    process is still there, so a ``kill -9`` of the main process leaves no
+    orphans. A worker that dies raises
+    :class:`concurrent.futures.process.BrokenProcessPool`.
 
     Parameters
     ----------
@@ -131,23 +155,24 @@ class Processes:
 
     def run(self, tasks: Iterable[ChunkTask]) -> Iterator[ChunkResult]:
         """Run the tasks on the workers; yield each result as it arrives (in any order)."""
-        queue = deque(tasks)
-        if not queue:
-            return
+        queue = iter(tasks)
         if self._pool:
             raise RuntimeError("Processes: a run is under way; one at a time")
         ctx = multiprocessing.get_context()
         try:
-            for _ in range(min(self.workers or os.cpu_count() or 1, len(queue))):
+            for _ in range(self.workers or os.cpu_count() or 1):
+                task = next(queue, None)
+                if task is None:
+                    break
                 worker = _Worker.start(ctx)
                 self._pool.append(worker)
-                worker.give(queue.popleft())
+                worker.give(task)
             while busy := [w for w in self._pool if w.task is not None]:
                 ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy]))
                 for w in busy:
                     if w.conn in ready or w.process.sentinel in ready:
                         result = w.receive()
-                        w.give(queue.popleft() if queue else None)  # None: nothing left, the worker exits
+                        w.give(next(queue, None))  # None: nothing left, the worker exits
                         yield result
         finally:
             self.stop()
@@ -178,8 +203,14 @@ class _Worker:
     @classmethod
     def start(cls, ctx: Any) -> _Worker:
         ours, theirs = ctx.Pipe()
-        process = ctx.Process(target=_work, args=(theirs,), daemon=True, name="formation-sweep-worker")
-        process.start()
+        process = ctx.Process(target=_work, args=(theirs, os.getpid()), daemon=True, name="formation-sweep-worker")
+        # SIGINT and SIGTERM are blocked across the fork: the worker inherits the mask and unblocks them only
+        # once its own handlers are in place (a signal in between would run the main process's handlers there).
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
         theirs.close()  # only the worker holds its end: its death reads as EOF here
         return cls(process, ours)
 
@@ -208,10 +239,12 @@ class _Worker:
         raise value
 
 
-def _work(conn: Connection) -> None:
+def _work(conn: Connection, main: int) -> None:
     """A worker's loop: run the tasks sent on ``conn``, send back ``(ok, result or exception, traceback)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the main process ends the workers
     signal.signal(signal.SIGTERM, _exit_on_sigterm)  # also undoes a handler inherited on fork
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})  # blocked across the fork
+    _die_with(main)
     while True:
         try:
             task = conn.recv()
@@ -231,9 +264,63 @@ def _work(conn: Connection) -> None:
             conn.send((True, result, ""))
 
 
+def _die_with(main: int) -> None:
+    """End this worker (SIGTERM to itself: it exits quietly) when the main process ``main`` ends.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGTERM)``, the kernel's own notice.
+    Everywhere: a daemon thread that checks every :data:`WATCHDOG_SECONDS`
+    that the parent is still the one the worker started with and ``main``
+    still exists.
+    """
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1: PR_SET_PDEATHSIG
+
+    def gone() -> bool:
+        if os.getppid() != parent:
+            return True
+        try:
+            os.kill(main, 0)
+        except ProcessLookupError:
+            return True
+        except OSError:  # exists, another user's (cannot happen for our parent, but do not guess)
+            return False
+        return False
+
+    def watch() -> None:
+        while not gone():
+            time.sleep(WATCHDOG_SECONDS)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    if gone():  # the main process ended before the notice was asked for
+        os.kill(os.getpid(), signal.SIGTERM)
+    threading.Thread(target=watch, name="formation-sweep-watchdog", daemon=True).start()
+
+
 def _exit_on_sigterm(signum: int, frame: FrameType | None) -> None:
     """Exit quietly, unwinding (a chunk file being written is removed, never left half-written)."""
     raise SystemExit(128 + signum)
+
+
+class SchedulerUnreachableError(ConnectionError):
+    """:class:`Dask` could not connect to its ``scheduler`` within :data:`CONNECT_SECONDS`."""
+
+
+def check_scheduler(scheduler: Any) -> str | None:
+    """``scheduler`` if ``None`` or an address ``[PROTOCOL://]HOST:PORT`` (``tcp://10.0.0.5:8786``).
+
+    Raises
+    ------
+    ValueError
+        ``scheduler: expected an address tcp://HOST:PORT, got ...``.
+    """
+    if scheduler is None:
+        return None
+    m = _ADDRESS.fullmatch(scheduler) if isinstance(scheduler, str) else None
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ValueError(f"scheduler: expected an address tcp://HOST:PORT, got {scheduler!r}")
+    return scheduler
 
 
 class Dask:
@@ -241,25 +328,36 @@ class Dask:
 
     Without ``scheduler`` a ``LocalCluster`` of ``workers`` single-threaded
     worker processes is started on 127.0.0.1 for the run; with
-    ``scheduler="tcp://HOST:PORT"`` an existing cluster is used. Workers
-    write the chunk files themselves, so the output folder must be on a file
-    system they share. A chunk whose worker dies is run again elsewhere
-    (Dask's retries, up to 3). :meth:`stop` closes the client (the scheduler
-    drops the chunks no client wants any more) and the local cluster.
+    ``scheduler="tcp://HOST:PORT"`` an existing cluster is used (connecting
+    gives up after :data:`CONNECT_SECONDS`, 10 s, with
+    :class:`SchedulerUnreachableError`). Workers write the chunk files
+    themselves, so the output folder must be on a file system they share. A
+    chunk whose worker dies is run again elsewhere (Dask's retries, up to 3).
+    Tasks are submitted a few per worker ahead, as earlier ones finish.
+    :meth:`stop` closes the client (the scheduler drops the chunks no client
+    wants any more) and the local cluster.
+
+    Dask's own logging (of this process and of the local cluster's workers)
+    is silenced unless ``verbose``: a successful run, an interrupted one or a
+    closing cluster print nothing. The local cluster's processes ignore
+    SIGINT (Ctrl-C reaches the whole process group; this process ends them).
 
     Parameters
     ----------
     workers : int, optional
         Worker processes of the local cluster (default: the number of CPUs).
     scheduler : str, optional
-        Address of an existing cluster.
+        Address of an existing cluster, ``[PROTOCOL://]HOST:PORT``.
+    verbose : bool
+        Let Dask log (warnings and errors of the scheduler, workers and comms).
     """
 
     name = "dask"
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, verbose: bool = False) -> None:
         self.workers = check_workers(workers)
-        self.scheduler = scheduler
+        self.scheduler = check_scheduler(scheduler)
+        self.verbose = bool(verbose)
         self._client: Any = None
         self._cluster: Any = None
 
@@ -267,37 +365,83 @@ class Dask:
         return f"Dask(workers={self.workers!r}, scheduler={self.scheduler!r})"
 
     def run(self, tasks: Iterable[ChunkTask]) -> Iterator[ChunkResult]:
-        """Submit every task to the cluster; yield each result as it finishes."""
-        todo = list(tasks)
-        if not todo:
+        """Submit the tasks to the cluster, a few per worker ahead; yield each result as it finishes."""
+        queue = iter(tasks)
+        first = next(queue, None)
+        if first is None:
             return
         try:
             from distributed import Client, LocalCluster, as_completed
         except ImportError as exc:  # pragma: no cover - depends on the install
             raise ImportError("executor 'dask' needs dask.distributed: pip install 'formation[sweep]'") from exc
+        with self._quiet():
+            try:
+                if self.scheduler is None:
+                    with _sigint_ignored():  # inherited by the cluster's processes
+                        self._cluster = LocalCluster(
+                            n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address=None,
+                            silence_logs=logging.WARNING if self.verbose else logging.CRITICAL,
+                        )
+                    self._client = Client(self._cluster)
+                else:
+                    try:
+                        self._client = Client(self.scheduler, timeout=CONNECT_SECONDS)
+                    except (OSError, TimeoutError) as err:
+                        raise SchedulerUnreachableError(
+                            f"scheduler: cannot connect to {self.scheduler} within {CONNECT_SECONDS:g} s ({err})"
+                        ) from None
+                ahead = 2 * max(1, sum(self._client.nthreads().values()))
+                done = as_completed()
+                for task in (first, *islice(queue, ahead - 1)):
+                    done.add(self._client.submit(run_chunk, task, retries=3, pure=False))
+                for fut in done:
+                    result = fut.result()
+                    more = next(queue, None)
+                    if more is not None:
+                        done.add(self._client.submit(run_chunk, more, retries=3, pure=False))
+                    yield result
+            finally:
+                self.stop()
+
+    @contextlib.contextmanager
+    def _quiet(self) -> Iterator[None]:
+        """Dask's loggers at CRITICAL for the run (unless ``verbose``); their levels are restored after."""
+        if self.verbose:
+            yield
+            return
+        loggers = [logging.getLogger(n) for n in _DASK_LOGGERS]
+        levels = [lg.level for lg in loggers]
+        for lg in loggers:
+            lg.setLevel(logging.CRITICAL)
         try:
-            if self.scheduler is None:
-                self._cluster = LocalCluster(
-                    n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                    host="127.0.0.1", dashboard_address=None,
-                )
-                self._client = Client(self._cluster)
-            else:
-                self._client = Client(self.scheduler)
-            futures = [self._client.submit(run_chunk, task, retries=3, pure=False) for task in todo]
-            for fut in as_completed(futures):
-                yield fut.result()
+            yield
         finally:
-            self.stop()
+            for lg, level in zip(loggers, levels, strict=True):
+                lg.setLevel(level)
 
     def stop(self) -> None:
         """Close the client, then the local cluster if this object started one."""
         client, cluster = self._client, self._cluster
         self._client = self._cluster = None
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        with self._quiet():
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while processes are started (in the main thread only), so that they inherit it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def bad_executor(value: object) -> ValueError:
@@ -305,7 +449,9 @@ def bad_executor(value: object) -> ValueError:
     return ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {value!r}")
 
 
-def get_executor(name: str, workers: int | None = None, scheduler: str | None = None) -> Executor:
+def get_executor(
+    name: str, workers: int | None = None, scheduler: str | None = None, verbose: bool = False
+) -> Executor:
     """The executor of a name of :data:`EXECUTORS` (``formation sweep --executor``).
 
     Parameters
@@ -316,6 +462,8 @@ def get_executor(name: str, workers: int | None = None, scheduler: str | None = 
         ``"dask"`` (checked, and otherwise unused, for ``"inprocess"``).
     scheduler : str, optional
         ``"dask"`` only: the address of an existing cluster.
+    verbose : bool
+        ``"dask"`` only: let Dask log.
 
     Returns
     -------
@@ -325,7 +473,7 @@ def get_executor(name: str, workers: int | None = None, scheduler: str | None = 
     Raises
     ------
     ValueError
-        On an unknown name or a bad ``workers``.
+        On an unknown name, a bad ``workers`` or a bad ``scheduler`` address.
     """
     if not isinstance(name, str) or name not in EXECUTORS:
         raise bad_executor(name)
@@ -333,5 +481,5 @@ def get_executor(name: str, workers: int | None = None, scheduler: str | None = 
     if name == "processes":
         return Processes(workers)
     if name == "dask":
-        return Dask(workers, scheduler)
+        return Dask(workers, scheduler, verbose)
     return InProcess()
