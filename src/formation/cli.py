@@ -238,8 +238,10 @@ def sweep(
     resume: Annotated[bool, typer.Option(help="Skip chunks already written by an interrupted run.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
     scheduler: Annotated[
-        str | None, typer.Option(help="--executor dask: address of an existing cluster (default: a local one).")
+        str | None,
+        typer.Option(help="--executor dask: address of an existing cluster, tcp://HOST:PORT (default: a local one)."),
     ] = None,
+    verbose: Annotated[bool, typer.Option(help="--executor dask: let Dask log (quiet by default).")] = False,
 ) -> None:
     """Run a Monte Carlo sweep (random starts of a scenario) or a set of scenarios under several supervisors.
 
@@ -250,6 +252,9 @@ def sweep(
 
     from formation.sweep import (
         EXECUTORS,
+        SchedulerUnreachableError,
+        check_scheduler,
+        get_executor,
         is_sweep_spec,
         load_sweep_spec,
         run_scenarios,
@@ -262,6 +267,12 @@ def sweep(
         raise BadInputError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
     if scheduler is not None and executor != "dask":
         raise BadInputError("--scheduler: only with --executor dask")
+    if verbose and executor != "dask":
+        raise BadInputError("--verbose: only with --executor dask")
+    try:
+        check_scheduler(scheduler)
+    except ValueError as err:
+        raise BadInputError(f"--{err}") from None
     if workers is not None and workers < 1:
         raise BadInputError(f"--workers: expected an integer >= 1, got {workers}")
     sups = None
@@ -288,6 +299,9 @@ def sweep(
         total = sp.trials * len(sp.supervisors)
     else:
         files = scenario_paths(paths)
+        for f in files:
+            if is_sweep_spec(f):
+                raise BadInputError(f"{f}: is a sweep spec; give one spec alone, or only scenario files")
         scenarios = [load_scenario(str(f)) for f in files]
         run_sups = sups or ("vr-only", "baseline", "proposed")
         total = len(scenarios) * len(run_sups)
@@ -307,15 +321,17 @@ def sweep(
             if pb is not None:
                 pb.update(task, completed=done)
 
+        ex = get_executor(executor, workers, scheduler, verbose)
         try:
             if spec_mode:
-                df = run_sweep(sp, target, executor=executor, workers=workers, resume=resume, progress=report,
-                               scheduler=scheduler)
+                df = run_sweep(sp, target, executor=ex, resume=resume, progress=report)
             else:
-                df = run_scenarios(scenarios, run_sups, target, executor=executor, workers=workers, resume=resume,
-                                   progress=report, scheduler=scheduler)
-        except ValueError as err:
-            raise BadInputError(f"{target}: {err}") from None
+                df = run_scenarios(scenarios, run_sups, target, executor=ex, resume=resume, progress=report)
+        except SchedulerUnreachableError as err:
+            raise BadInputError(f"--{err}") from None
+        except ValueError as err:  # the folder's messages name it; others are said of it
+            msg = str(err)
+            raise BadInputError(msg if msg.startswith(str(target)) else f"{target}: {msg}") from None
     for line in summarize(df):
         typer.echo(line)
     typer.echo(f"{len(df)} rows -> {target / 'results.parquet'}")

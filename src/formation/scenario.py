@@ -468,8 +468,20 @@ def load_scenario(spec: str | Path) -> Scenario:
             text = raw.decode("utf-8-sig")
         except UnicodeDecodeError:
             raise ScenarioError(source, "", "not a text file (expected UTF-8 TOML)") from None
+    return parse_scenario(parse_toml(text, source), source)
+
+
+def parse_toml(text: str, source: str) -> dict[str, Any]:
+    """The TOML document ``text`` of the file ``source`` (scenario files, sweep specs).
+
+    Raises
+    ------
+    ScenarioError
+        One line for a syntax error (with line and column), nesting too deep
+        or an integer of more than 4300 digits.
+    """
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
     except RecursionError:
@@ -477,4 +489,3 @@ def load_scenario(spec: str | Path) -> Scenario:
     except ValueError as err:  # an integer of more than 4300 digits
         what = "an integer has too many digits" if "digits" in str(err) else str(err)
         raise ScenarioError(source, "", f"TOML syntax error: {what}") from None
-    return parse_scenario(data, source)

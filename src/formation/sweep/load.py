@@ -2,49 +2,70 @@
 
 :func:`load_sweep_spec` reads a spec into a :class:`~formation.sweep.spec.SweepSpec`;
 every problem is one :class:`formation.ScenarioError` line naming the file
-and the key. :func:`is_sweep_spec` tells a spec from a scenario file and
-:func:`scenario_paths` expands folders of scenario files.
+and the key. A spec file is at most :data:`MAX_SPEC_BYTES` (checked before
+it is parsed), may start with a UTF-8 byte order mark, and is parsed as
+scenario files are (:func:`formation.scenario.parse_toml`: nesting too deep or
+a huge integer is one line). :func:`is_sweep_spec` tells a spec from a
+scenario file and :func:`scenario_paths` expands folders of scenario files.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from formation.params import Gains
-from formation.scenario import ScenarioError, _Reader, load_scenario
+from formation.scenario import ScenarioError, _Reader, load_scenario, parse_toml
 from formation.sweep.spec import Draw, SweepSpec
 
-__all__ = ["is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
+__all__ = ["MAX_SPEC_BYTES", "is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
+
+#: Largest sweep spec file read [bytes]; a larger file is refused before it is parsed.
+MAX_SPEC_BYTES = 1_000_000
+
+#: How much of a larger file is looked at to tell a spec from a scenario file [bytes].
+_SNIFF_BYTES = 65_536
 
 _SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "draw")
 _DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll")
 
 
 def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The TOML document of ``path``.
+    """The TOML document of the sweep spec ``path`` (a UTF-8 byte order mark is skipped).
 
     Raises
     ------
     formation.ScenarioError
-        One line: the file is missing, a folder, not UTF-8 or not TOML.
+        One line: the file is missing, a folder, not a regular file, larger
+        than :data:`MAX_SPEC_BYTES`, not UTF-8 or not TOML (syntax, nesting
+        too deep, an integer of more than 4300 digits).
     """
-    import tomllib
-
     source = str(path)
     p = Path(path)
     if not p.is_file():
-        what = "is a directory, expected a sweep spec (.toml)" if p.is_dir() else "file not found"
+        what = ("is a directory, expected a sweep spec (.toml)" if p.is_dir()
+                else "not a regular file, expected a sweep spec (.toml)" if p.exists() else "file not found")
         raise ScenarioError(source, "", what)
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_SPEC_BYTES + 1)
+    except OSError as err:
+        raise ScenarioError(source, "", f"cannot read file ({err.strerror or err})") from None
+    if len(raw) > MAX_SPEC_BYTES:
+        raise ScenarioError(source, "", f"file too large for a sweep spec (more than {MAX_SPEC_BYTES:,} bytes)")
+    try:
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise ScenarioError(source, "", "not a text file (expected UTF-8 TOML)") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
+    return parse_toml(text, source)
+
+
+#: A line setting a top-level key only sweep specs have (before any [table] header).
+_SPEC_LINE = re.compile(rb"^[ \t]*(scenario|trials|seed|supervisors|chunk|duration|dt|draw)[ \t]*=", re.MULTILINE)
 
 
 def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
@@ -52,8 +73,18 @@ def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
 
     Scenario files have none of them (their name key is ``name``), so a
     spec with a typo or a missing key is still read, and reported, as a spec.
+    A file larger than :data:`MAX_SPEC_BYTES` is a spec (to be refused as
+    too large) when its first lines set such a key before any table.
     """
+    p = Path(path)
     try:
+        if not p.is_file():
+            return False
+        if p.stat().st_size > MAX_SPEC_BYTES:
+            with p.open("rb") as fh:
+                head = fh.read(_SNIFF_BYTES).removeprefix(b"\xef\xbb\xbf")
+            head = re.split(rb"^[ \t]*\[", head, maxsplit=1, flags=re.MULTILINE)[0]
+            return _SPEC_LINE.search(head) is not None
         data = read_toml(path)
     except (ScenarioError, OSError):
         return False
