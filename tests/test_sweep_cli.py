@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 import pytest
 
@@ -217,3 +219,156 @@ def test_progress_bar_shows_runs_rate_and_eta(tmp_path, monkeypatch, capsys):
     assert code == 0, err
     text = screen.getvalue()
     assert "12/12" in text and "runs/s" in text and "ETA" in text
+
+
+# -- reliability (issue 12) ------------------------------------------------------------------------------
+
+
+def _deep() -> str:
+    return "trials = 1\nx = " + "[" * 50_000 + "]" * 50_000 + "\n"
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "args", "fragment"),
+    [
+        ("H2", SPEC, ["--trials", "1000000000"], "--trials: expected at most 10,000,000 trials, got 1,000,000,000"),
+        ("O1", SPEC + "[draw]\nradius = [0.0, 5.0]\n", [],
+         "s.toml: draw.radius: no follower starts at least 6 m apart found in 10000 draws"),
+        ("O1-scheduler", SPEC, ["--executor", "dask", "--scheduler", "not a url"],
+         "--scheduler: expected an address tcp://HOST:PORT, got 'not a url'"),
+        ("verbose", SPEC, ["--verbose"], "--verbose: only with --executor dask"),
+        ("E2-deep", _deep(), [], "s.toml: TOML syntax error: arrays or tables nested too deep"),
+        ("E2-integer", SPEC.replace("seed = 3", "seed = " + "9" * 5000), [],
+         "s.toml: TOML syntax error: an integer has too many digits"),
+        ("H6", SPEC + "x = [" + ", ".join(["1.0"] * 300_000) + "]\n", [],
+         "s.toml: file too large for a sweep spec (more than 1,000,000 bytes)"),
+    ],
+    ids=lambda v: v if isinstance(v, str) and len(v) < 14 and not v.startswith(("s", "-")) else "",
+)
+def test_refused_before_anything_is_written(tmp_path, capsys, name, content, args, fragment):
+    """H2, O1, E2, H6: one line, exit 2, and no output folder (the spec and options are checked first)."""
+    spec = tmp_path / "s.toml"
+    spec.write_text(content)
+    code, _, err = run(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-progress", *args], capsys)
+    assert code == 2 and err.count("\n") == 1 and err.startswith("formation: ") and fragment in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("manifest", "fragment"),
+    [
+        ("[1]\n", "sweep.json: expected the JSON object of a sweep (with a fingerprint)"),
+        ('"s"\n', "sweep.json: expected the JSON object of a sweep (with a fingerprint)"),
+        ("{\n", "sweep.json: not valid JSON ("),
+        ('{"fingerprint": 5}\n', "sweep.json: expected the JSON object of a sweep"),
+        ('{"fingerprint": "other"}\n', "sweep.json: made by a different sweep (scenario, trials, seed, draw or chunk"),
+    ],
+)
+@pytest.mark.parametrize("resume", [True, False], ids=["resume", "fresh"])
+def test_a_damaged_or_foreign_sweep_json_is_one_line(tmp_path, capsys, manifest, fragment, resume):
+    """E4, I2: --resume (or a fresh run) into a folder whose sweep.json is damaged or another sweep's."""
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "sweep.json").write_text(manifest)
+    code, _, err = run(["sweep", str(spec), "--out", str(out), "--no-progress", *(["--resume"] * resume)], capsys)
+    assert code == 2 and err.count("\n") == 1 and fragment in err, err
+    assert err.count(str(out)) == 1  # the folder named once
+    assert sorted(p.name for p in out.iterdir()) == ["sweep.json"] and (out / "sweep.json").read_text() == manifest
+
+
+def test_resume_of_another_sweep_is_refused_and_of_the_same_typed_otherwise_accepted(tmp_path, capsys, monkeypatch):
+    """I2 (repro_I2.sh: B --resume into A's folder), X1 (the same spec by another path resumes)."""
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "a.toml").write_text(SPEC)
+    (sub / "b.toml").write_text(SPEC.replace("seed = 3", "seed = 4"))
+    monkeypatch.chdir(tmp_path)
+    assert run(["sweep", "sub/a.toml", "--out", "S", "--no-progress"], capsys)[0] == 0
+    rows = pd.read_parquet(tmp_path / "S" / "results.parquet")
+    for extra in ([], ["--resume"]):
+        code, _, err = run(["sweep", "sub/b.toml", "--out", "S", "--no-progress", *extra], capsys)
+        assert code == 2 and "made by a different sweep" in err and err.count("\n") == 1, err
+    code, _, err = run(["sweep", str(sub.resolve() / "a.toml"), "--out", "S", "--no-progress", "--resume"], capsys)
+    assert code == 0, err
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "S" / "results.parquet"), rows)
+
+
+def test_spec_with_a_bom_is_a_spec_and_a_spec_among_paths_is_refused(tmp_path, capsys):
+    """X2: a spec starting with a UTF-8 BOM runs as a spec; a spec given with other paths is refused by name."""
+    spec = tmp_path / "s.toml"
+    spec.write_text("\ufeff" + SPEC, encoding="utf-8")
+    code, out, err = run(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-progress"], capsys)
+    assert code == 0 and "12 rows" in out, err
+    for paths in ([str(spec), str(spec)], ["examples/scenarios/case1.toml", str(spec)], [str(tmp_path)]):
+        code, _, err = run(["sweep", *paths, "--out", str(tmp_path / "x"), "--no-progress"], capsys)
+        assert code == 2 and err.count("\n") == 1, err
+        assert "s.toml: is a sweep spec; give one spec alone, or only scenario files" in err
+    assert not (tmp_path / "x").exists()
+
+
+def _slow_spec(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC.replace("trials = 6", "trials = 40").replace("duration = 4.0", "duration = 30.0")
+                    .replace("chunk = 4", "chunk = 2"))
+    return spec
+
+
+def _children(pid: int) -> list[int]:
+    from pathlib import Path
+
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def _alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie waiting for init is gone for our purpose
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc (Linux)")
+def test_workers_are_silent_on_ctrl_c_and_die_with_a_killed_main_process(tmp_path):
+    """T1: Ctrl-C to the process group: exit 130, one line, no worker traceback. H5: kill -9: no orphans."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec = _slow_spec(tmp_path)
+    for how in ("ctrl-c", "kill-9"):
+        out = tmp_path / how
+        cmd = [sys.executable, "-m", "formation", "sweep", str(spec), "--out", str(out), "--no-progress",
+               "--executor", "processes", "--workers", "2"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list((out / "chunks").glob("*.parquet")):
+            time.sleep(0.05)
+        workers = _children(proc.pid)
+        assert len(workers) == 2
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)  # what a terminal does
+            _, err = proc.communicate(timeout=60)
+            assert proc.returncode == 130 and err == "formation: interrupted\n", err
+        else:
+            proc.kill()
+            proc.communicate(timeout=60)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers), how
+    # after kill -9 the lock (flock) is gone with the process: --resume finishes
+    done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and done.stderr == "", done.stderr

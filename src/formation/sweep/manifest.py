@@ -126,9 +126,11 @@ class SweepFolder:
     finished: set[str] = field(default_factory=set)
 
 
-def _different(out: Path, record: dict[str, Any], what: str) -> ValueError:
+def _different(record: dict[str, Any], what: str) -> ValueError:
     kind = "scenario, trials, seed, draw or chunk" if record["kind"] == "random" else "scenarios"
-    return ValueError(f"{what}: made by a different sweep ({kind} differ); use another folder (or remove {out})")
+    return ValueError(
+        f"{what}: made by a different sweep ({kind} differ); use another output folder, or empty this one"
+    )
 
 
 def _read_manifest(manifest: Path) -> dict[str, Any] | None:
@@ -246,7 +248,7 @@ def _check(record: dict[str, Any], out: Path, paths: Sequence[Path], resume: boo
     folder = SweepFolder(out)
     old = _read_manifest(out / "sweep.json")
     if old is not None and old["fingerprint"] != record["fingerprint"]:
-        raise _different(out, record, str(out / "sweep.json"))
+        raise _different(record, str(out / "sweep.json"))
     chunks = out / "chunks"
     found = sorted(chunks.glob("*.parquet")) if chunks.is_dir() else []
     mine = {p.name for p in paths}
@@ -258,7 +260,7 @@ def _check(record: dict[str, Any], out: Path, paths: Sequence[Path], resume: boo
                 p.unlink(missing_ok=True)
             continue
         if fp != record["fingerprint"]:
-            raise _different(out, record, str(p))
+            raise _different(record, str(p))
         ours.append(p)
     if resume:
         folder.finished = {p.name for p in ours if p.name in mine}
