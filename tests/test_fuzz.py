@@ -267,3 +267,91 @@ def test_fuzz_check_and_run(doc, capsys, tmp_path_factory):
             assert code_r == 0, f"check passed but run failed: {err_r}\n--- document ---\n{doc}"
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+# -- sweep specs (issue 12) ---------------------------------------------------------------------------
+
+#: Mutated sweep specs per run (each one read, and run when it is valid and short).
+SPEC_EXAMPLES = int(os.environ.get("FORMATION_FUZZ_SPEC_EXAMPLES", "60"))
+SPEC_DOCS = [
+    {"scenario": "paper", "trials": 2, "seed": 3, "supervisors": ["vr-only"], "chunk": 1, "duration": 0.5,
+     "dt": 0.05},
+    {"scenario": "paper", "trials": 2, "seed": 1, "supervisors": ["vr-only", "proposed"], "duration": 0.5,
+     "dt": 0.05, "gains": {"vr": 1.0, "ll": [1.0, 0.8]},
+     "draw": {"radius": [12.0, 30.0], "heading": [-0.5, 0.5], "vr": [0.5, 2.0], "ll": [0.3, 1.5],
+              "offsets": [[[10.0, 10.0], [-10.0, 1.0]], [[-10.0, 10.0], [10.0, 2.0]]]}},
+]
+
+
+@st.composite
+def spec_documents(draw) -> str:
+    doc = copy.deepcopy(draw(st.sampled_from(SPEC_DOCS)))
+    for _ in range(draw(st.integers(1, 3))):
+        kind = draw(st.sampled_from(["drop", "set", "set", "scale", "extra"]))
+        locs = paths(doc)
+        if kind == "extra":
+            at(doc, draw(st.sampled_from(containers(doc))))[
+                draw(st.one_of(text, st.sampled_from(["radius", "trials", "seed", "draw", "vr"])))
+            ] = draw(values)
+            continue
+        path = draw(st.sampled_from(locs))
+        parent, key = at(doc, path[:-1]), path[-1]
+        if kind == "drop":
+            del parent[key]
+        elif kind == "set":
+            parent[key] = draw(values)
+        elif isinstance(parent[key], int | float) and not isinstance(parent[key], bool):
+            parent[key] = parent[key] * draw(st.sampled_from([-1, 0, 1e-300, 1e300, 10**12, math.inf]))
+    out = to_toml(doc)
+    damage = draw(st.sampled_from(["none"] * 6 + ["truncate", "insert", "deep", "bom"]))
+    if damage == "truncate":
+        out = out[: draw(st.integers(0, len(out)))]
+    elif damage == "insert":
+        i = draw(st.integers(0, len(out)))
+        out = out[:i] + draw(st.sampled_from(["=", "[", "]", '"', "\n", "{", "\x00"])) + out[i:]
+    elif damage == "deep":
+        out = "deep = " + "[" * 5000 + "]" * 5000 + "\n" + out
+    elif damage == "bom":
+        out = "\ufeff" + out
+    return out
+
+
+def _short(path: Path) -> bool:
+    """Whether the spec, if valid, is a short sweep (so that running it is cheap); invalid ones are run."""
+    from formation.scenario import ScenarioError
+    from formation.sweep import is_sweep_spec, load_sweep_spec
+
+    if not is_sweep_spec(path):
+        return True
+    try:
+        sp = load_sweep_spec(path)
+    except ScenarioError:
+        return True
+    return sp.trials * len(sp.supervisors) * sp.base.sim.steps <= 2_000
+
+
+@settings(
+    max_examples=SPEC_EXAMPLES,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+@given(doc=spec_documents())
+def test_fuzz_sweep_specs(doc, capsys, tmp_path_factory):
+    """Mutated sweep specs: exit 0, or exit 2 with one line ``formation: ...`` and no output folder; no traceback."""
+    work = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
+    try:
+        f = work / "spec.toml"
+        f.write_text(doc, encoding="utf-8", errors="surrogatepass")
+        if not _short(f):
+            event("valid, long: not run")
+            return
+        out = work / "OUT"
+        code, _, err = call(capsys, ["sweep", str(f), "--out", str(out), "--no-progress"])
+        assert_clean_failure(code, err, doc)
+        event("ok" if code == 0 else err.split(": ")[2][:20] if err.count(": ") >= 3 else "file")
+        if code == 0:
+            assert (out / "results.parquet").is_file() and (out / "sweep.json").is_file()
+        else:
+            assert not out.exists(), err
+    finally:
+        shutil.rmtree(work, ignore_errors=True)

@@ -64,7 +64,6 @@ supervisors = ["vr-only"]
 def test_unreachable_scheduler_is_one_line_after_the_connect_timeout(tmp_path, capsys, monkeypatch):
     """E3: nothing listening: SchedulerUnreachableError after CONNECT_SECONDS, one line, exit 2, nothing left."""
     from _main import run_main
-
     from formation.sweep import executors
 
     assert executors.CONNECT_SECONDS == 10.0  # documented
