@@ -17,12 +17,9 @@ import numpy as np
 from formation.plant import Plant
 from formation.sampling import trial_starts
 from formation.scenario import Scenario
-from formation.sweep.spec import Draw, SweepSpec
+from formation.sweep.spec import Draw, SweepSpec, trial_seeds
 
 __all__ = ["TrialDraw", "apply_draws", "draw_columns", "draw_starts", "draw_trial", "draw_trials", "trial_seeds"]
-
-_SEED_MASK = (1 << 63) - 1  # trial seeds fit a signed 64-bit Parquet column
-
 
 @dataclass(frozen=True)
 class TrialDraw:
@@ -76,23 +73,6 @@ def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDra
     if draw.ll is not None:
         k_ll = rng.uniform(draw.ll[0], draw.ll[1], size=2)
     return TrialDraw(starts, offsets, k_vr, k_ll)
-
-
-def trial_seeds(seed: int, trials: int | Iterable[int]) -> np.ndarray:
-    """Integer seed of each trial, from ``SeedSequence(seed).spawn``: of ``range(trials)``, or of the given trials.
-
-    Each is 63 bits of the trial's child sequence's state; the trial's
-    generator is ``numpy.random.default_rng(seed)``. Child ``k`` of
-    ``SeedSequence(seed).spawn(n)`` is ``SeedSequence(seed, spawn_key=(k,))``,
-    which is what is computed here: a chunk's seeds never need the children
-    of the other trials (``trial_seeds(s, range(a, b))`` equals
-    ``trial_seeds(s, b)[a:]``), so no sweep spawns all its trials up front.
-    """
-    idx = range(trials) if isinstance(trials, int) else trials
-    return np.array(
-        [int(np.random.SeedSequence(seed, spawn_key=(k,)).generate_state(1, np.uint64)[0]) & _SEED_MASK for k in idx],
-        dtype=np.int64,
-    )
 
 
 def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[TrialDraw]:

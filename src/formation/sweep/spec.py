@@ -12,14 +12,19 @@ from __future__ import annotations
 import hashlib
 import math
 import numbers
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
+
+import numpy as np
 
 from formation.scenario import Scenario, ScenarioError
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError
 
-__all__ = ["MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors"]
+__all__ = ["MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors", "trial_seeds"]
+
+_SEED_MASK = (1 << 63) - 1  # trial seeds fit a signed 64-bit Parquet column
 
 #: Most trials a sweep may have (``trials``, ``--trials``); checked before anything is drawn or written.
 MAX_TRIALS = 10_000_000
@@ -189,16 +194,30 @@ def check_supervisors(names: tuple[str, ...]) -> None:
         raise ValueError(f"supervisors: names repeat in {list(names)}")
 
 
+def trial_seeds(seed: int, trials: int | Iterable[int]) -> np.ndarray:
+    """Integer seed of each trial, from ``SeedSequence(seed).spawn``: of ``range(trials)``, or of the given trials.
+
+    Each is 63 bits of the trial's child sequence's state; the trial's
+    generator is ``numpy.random.default_rng(seed)``. Child ``k`` of
+    ``SeedSequence(seed).spawn(n)`` is ``SeedSequence(seed, spawn_key=(k,))``,
+    which is what is computed here: a chunk's seeds never need the children
+    of the other trials (``trial_seeds(s, range(a, b))`` equals
+    ``trial_seeds(s, b)[a:]``), so no sweep spawns all its trials up front.
+    """
+    idx = range(trials) if isinstance(trials, int) else trials
+    return np.array(
+        [int(np.random.SeedSequence(seed, spawn_key=(k,)).generate_state(1, np.uint64)[0]) & _SEED_MASK for k in idx],
+        dtype=np.int64,
+    )
+
+
 def _check_drawn_starts(spec: SweepSpec) -> None:
     """Trial 0's follower starts must be found (``draw.radius``): an annulus too small for the robots fails here.
 
     :func:`formation.sampling.trial_starts` gives up after ``max_draws``; its
     message is said of ``draw.radius``, before anything runs or is written.
     """
-    import numpy as np
-
     from formation.sampling import trial_starts
-    from formation.sweep.draws import trial_seeds
 
     rng = np.random.default_rng(int(trial_seeds(spec.seed, range(1))[0]))
     try:
