@@ -17,12 +17,9 @@ import numpy as np
 from formation.plant import Plant
 from formation.sampling import trial_starts
 from formation.scenario import Scenario
-from formation.sweep.spec import Draw, SweepSpec
+from formation.sweep.spec import Draw, SweepSpec, trial_seeds
 
 __all__ = ["TrialDraw", "apply_draws", "draw_columns", "draw_starts", "draw_trial", "draw_trials", "trial_seeds"]
-
-_SEED_MASK = (1 << 63) - 1  # trial seeds fit a signed 64-bit Parquet column
-
 
 @dataclass(frozen=True)
 class TrialDraw:
@@ -78,27 +75,14 @@ def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDra
     return TrialDraw(starts, offsets, k_vr, k_ll)
 
 
-def trial_seeds(seed: int, trials: int) -> np.ndarray:
-    """Integer seed of each trial, from ``SeedSequence(seed).spawn(trials)``, shape (trials,).
-
-    Each is 63 bits of the trial's child sequence's state; the trial's
-    generator is ``numpy.random.default_rng(seed)``.
-    """
-    children = np.random.SeedSequence(seed).spawn(trials)
-    return np.array(
-        [int(c.generate_state(1, np.uint64)[0]) & _SEED_MASK for c in children], dtype=np.int64
-    )
-
-
 def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[TrialDraw]:
     """The draws of the given trials (all by default), each from its own generator.
 
     Trial ``k`` uses only ``numpy.random.default_rng(trial_seeds(...)[k])``,
     so any subset gives the same draw for the same trial.
     """
-    seeds = trial_seeds(spec.seed, spec.trials)
-    idx = range(spec.trials) if trials is None else trials
-    return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(seeds[k]))) for k in idx]
+    idx = range(spec.trials) if trials is None else list(trials)
+    return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))) for s in trial_seeds(spec.seed, idx)]
 
 
 def draw_starts(spec: SweepSpec, trials: Iterable[int] | None = None) -> np.ndarray:
