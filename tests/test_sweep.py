@@ -539,16 +539,19 @@ def test_a_fresh_run_of_the_same_sweep_replaces_only_its_own_chunks(small, tmp_p
 
 def test_two_sweeps_cannot_write_into_one_folder_at_once(small, tmp_path):
     """I2: the folder's lock (.sweep.lock with the pid) refuses a second sweep while the first runs."""
+    from formation.io.atomic import claim_output
     from formation.sweep.manifest import LOCK_NAME, _lock
 
-    with _lock(tmp_path):
-        assert (tmp_path / LOCK_NAME).read_text().strip() == str(os.getpid())
+    out = tmp_path / "sweep"
+    claim_output(out, kind="sweep")  # the folder of a sweep (marked), as the first sweep left it
+    with _lock(out):
+        assert (out / LOCK_NAME).read_text().strip() == str(os.getpid())
         with pytest.raises(ValueError, match=rf"another sweep \(pid {os.getpid()}\) is writing into this folder"):
-            run_sweep(small, tmp_path)
-    assert not (tmp_path / LOCK_NAME).exists()
-    (tmp_path / LOCK_NAME).write_text("999999999\n")  # left by a killed sweep: not locked, so not in the way
-    run_sweep(small, tmp_path)
-    assert not (tmp_path / LOCK_NAME).exists()
+            run_sweep(small, out)
+    assert not (out / LOCK_NAME).exists()
+    (out / LOCK_NAME).write_text("999999999\n")  # left by a killed sweep: not locked, so not in the way
+    run_sweep(small, out)
+    assert not (out / LOCK_NAME).exists()
 
 
 def test_fingerprint_is_of_the_resolved_spec_not_the_path(tmp_path, monkeypatch):

@@ -267,15 +267,18 @@ def test_refused_before_anything_is_written(tmp_path, capsys, name, content, arg
 @pytest.mark.parametrize("resume", [True, False], ids=["resume", "fresh"])
 def test_a_damaged_or_foreign_sweep_json_is_one_line(tmp_path, capsys, manifest, fragment, resume):
     """E4, I2: --resume (or a fresh run) into a folder whose sweep.json is damaged or another sweep's."""
+    from formation.io.atomic import MARKER, claim_output
+
     spec = tmp_path / "s.toml"
     spec.write_text(SPEC)
     out = tmp_path / "o"
-    out.mkdir()
+    claim_output(out, kind="sweep")  # a sweep's folder (marked), with a damaged or foreign sweep.json
     (out / "sweep.json").write_text(manifest)
     code, _, err = run(["sweep", str(spec), "--out", str(out), "--no-progress", *(["--resume"] * resume)], capsys)
     assert code == 2 and err.count("\n") == 1 and fragment in err, err
     assert err.count(str(out)) == 1  # the folder named once
-    assert sorted(p.name for p in out.iterdir()) == ["sweep.json"] and (out / "sweep.json").read_text() == manifest
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "sweep.json"]
+    assert (out / "sweep.json").read_text() == manifest
 
 
 def test_resume_of_another_sweep_is_refused_and_of_the_same_typed_otherwise_accepted(tmp_path, capsys, monkeypatch):

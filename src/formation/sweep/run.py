@@ -11,6 +11,7 @@ never all up front), count the finished runs, and merge the chunk files into
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from formation.io.atomic import claim_output
+from formation.io.atomic import MARKER, claim_output
 from formation.scenario import Scenario
 from formation.sweep.chunks import ChunkTask, chunk_path
 from formation.sweep.draws import trial_seeds
@@ -77,6 +78,31 @@ def _options(
         if value is not None:
             raise ValueError(f"{key}: only with an executor name; give it to the executor object ({executor!r})")
     return _Options(executor, executor.workers, resume, progress)
+
+
+def _claim(out: str | os.PathLike[str]) -> str:
+    """Claim ``out`` for a sweep (:func:`formation.io.atomic.claim_output`): "new", "empty" or "" (a sweep's)."""
+    path = Path(out)
+    try:
+        was = "" if path.is_symlink() else "new" if not path.exists() else (
+            "empty" if path.is_dir() and not any(path.iterdir()) else "")
+    except OSError:  # a name too long, a folder that cannot be read: claim_output says so in one line
+        was = ""
+    claim_output(out, kind="sweep")  # before anything is written: new, empty, or a sweep's folder (OutputError)
+    return was
+
+
+def _release_on_failure(was: str, out: Path, plan: _Plan, opts: _Options) -> pd.DataFrame:
+    """:func:`_execute`; a folder this run claimed new or empty is given back as it was when nothing else is in it."""
+    try:
+        return _execute(plan, opts)
+    except BaseException:
+        if was and out.is_dir() and {p.name for p in out.iterdir()} <= {MARKER}:
+            with contextlib.suppress(OSError):
+                (out / MARKER).unlink(missing_ok=True)
+                if was == "new":
+                    out.rmdir()
+        raise
 
 
 def _execute(plan: _Plan, opts: _Options) -> pd.DataFrame:
@@ -165,7 +191,7 @@ def run_sweep(
         When pyarrow is not installed (the ``sweep`` extra).
     """
     opts = _options(executor, workers, scheduler, resume, progress)
-    claim_output(out, kind="sweep")  # before anything is written: new, empty, or a sweep's folder (OutputError)
+    fresh = _claim(out)
     out = Path(out)
     record = spec_record(spec)
     paths = [chunk_path(out, sup, c) for sup in spec.supervisors for c in range(spec.chunks)]
@@ -183,7 +209,8 @@ def run_sweep(
     def rows(path: Path) -> int:
         return len(spec.chunk_trials(int(path.stem.rpartition("-")[2])))
 
-    return _execute(_Plan(out, record, spec.trials * len(spec.supervisors), paths, tasks, rows), opts)
+    return _release_on_failure(fresh, out, _Plan(out, record, spec.trials * len(spec.supervisors), paths, tasks, rows),
+                               opts)
 
 
 def run_scenarios(
@@ -210,12 +237,12 @@ def run_scenarios(
         supervisor.
     """
     opts = _options(executor, workers, scheduler, resume, progress)
-    claim_output(out, kind="sweep")  # before anything is written: new, empty, or a sweep's folder (OutputError)
     scenarios = tuple(scenarios)
     supervisors = tuple(supervisors)
     if not scenarios:
         raise ValueError("scenarios: expected at least one scenario")
     check_supervisors(supervisors)
+    fresh = _claim(out)
     out = Path(out)
     record = scenarios_record(scenarios, supervisors)
     paths = [chunk_path(out, sup, k) for sup in supervisors for k in range(len(scenarios))]
@@ -228,4 +255,4 @@ def run_scenarios(
                     yield ChunkTask(sc.with_options(supervisor=sup), sup, [k], [0], None, str(path),
                                     record["fingerprint"])
 
-    return _execute(_Plan(out, record, len(scenarios) * len(supervisors), paths, tasks), opts)
+    return _release_on_failure(fresh, out, _Plan(out, record, len(scenarios) * len(supervisors), paths, tasks), opts)
