@@ -9,8 +9,16 @@ names are accepted (scenario files, ``--supervisor``, sweep specs,
 :func:`formation.get_supervisor`), with :data:`DEFAULT_FILTER`; other
 parameters through the constructor,
 ``SafetyFilter(get_supervisor("proposed"), FilterParams(margin=2.0))``.
+
+:class:`BackupFilter` (wrapper ``backup``: ``"<supervisor>+backup"``) is the
+filter certified under actuator and acceleration limits: committed backup
+manoeuvres within the limits, mutual between all robots, and the certificate
+at the start (:func:`certify_start`: ``infeasible`` starts detected and
+counted apart).
 """
 
+from formation.safety.backup import DEFAULT_BACKUP, BackupParams, StartCertificate, certify_start
+from formation.safety.backup_filter import BACKUP_STAGES, BackupFilter, BackupState, backup_inputs
 from formation.safety.discs import arc_to_point, circle_crossings, nearest_outside
 from formation.safety.filter import FALLBACK, NOMINAL, SMOOTH, STAGES, FilterState, SafetyFilter, filter_inputs
 from formation.safety.params import DEFAULT_FILTER, PREDICTIONS, FilterParams
@@ -18,18 +26,27 @@ from formation.safety.qp import solve_qp2
 from formation.supervisor.base import register_wrapper, wrapped_names
 
 register_wrapper("filter", SafetyFilter)
+register_wrapper("backup", BackupFilter)
 
 __all__ = [
+    "BACKUP_STAGES",
+    "DEFAULT_BACKUP",
     "DEFAULT_FILTER",
     "FALLBACK",
     "NOMINAL",
     "PREDICTIONS",
     "SMOOTH",
     "STAGES",
+    "BackupFilter",
+    "BackupParams",
+    "BackupState",
     "FilterParams",
     "FilterState",
     "SafetyFilter",
+    "StartCertificate",
     "arc_to_point",
+    "backup_inputs",
+    "certify_start",
     "circle_crossings",
     "filter_inputs",
     "nearest_outside",

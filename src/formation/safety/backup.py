@@ -1,0 +1,485 @@
+"""Backup manoeuvres within the limits: their family, their exact rollout, and the clearance between plans.
+
+The pieces of the backup filter (:mod:`formation.safety.backup_filter`,
+``docs/safety.md``, "Under actuator and acceleration limits"), all batched:
+
+* :class:`BackupParams`: the filter's parameters (:data:`DEFAULT_BACKUP`).
+* :func:`family`: the backups of every scenario. A backup turns to a
+  *matched* heading (the reference's, ``theta_r``, or its opposite) at a
+  constant speed ``v_turn`` and ends at ``v_match`` (``+v_ref`` or
+  ``-v_ref``) with ``omega = 0``: a matched robot moves with the velocity
+  ``v_ref e(theta_r)`` of a straight-moving reference, so the distances
+  between matched robots (and to the reference) stay constant for ever.
+  ``v_turn = v_match + k v_ref`` for ``k`` in :attr:`BackupParams.offsets`.
+* :func:`rollout`: the commands and positions of backups from a state,
+  step by step as the simulator will compute them. The turn rate and speed
+  follow continuous piecewise-linear profiles ``omega(t)``, ``v(t)`` with
+  ``|omega| <= omega_max``, ``|d omega/dt| <= alpha``, ``|v| <= v_max``,
+  ``|dv/dt| <= accel``; the command of each step is the profile's average
+  over the step (from the profile's exact antiderivative), so consecutive
+  commands differ by at most ``alpha dt`` and ``accel dt`` and
+  ``unicycle-accel`` realises them exactly, and the heading turns by exactly
+  the profile's area (the matched heading, to rounding).
+* :func:`clearance`: a lower bound on the distance between two plans at
+  *every* instant (not only at steps): with ``d_n`` the distances at steps
+  and ``V`` a bound on the two speeds, ``rho(t) >= (d_n + d_n+1 - V dt) / 2``
+  on step ``n`` (each point moves at most ``|v| dt`` along its arc). After
+  the horizon both plans are matched and the distance is constant.
+* :func:`certify_start`: the certificate at ``t = 0`` (which starts it
+  covers, at which barrier; the starts it cannot cover).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation.dynamics import Dynamics, Unicycle, UnicycleAccel
+from formation.kinematics import Array, BoolArray, IntArray, step, wrap_angle
+from formation.plant import Plant
+
+__all__ = [
+    "DEFAULT_BACKUP",
+    "BackupParams",
+    "Family",
+    "Rollout",
+    "StartCertificate",
+    "antiderivative",
+    "certify_start",
+    "clearance",
+    "family",
+    "model_rates",
+    "reference_plan",
+    "rollout",
+    "speed_profile",
+    "turn_limit",
+    "turn_profile",
+]
+
+#: Stand-in for an infinite rate of change (the kinematic unicycle): a ramp lasts 1e-9 s.
+_FAST = 1e9
+#: Profiles are designed with rates this much below the limits, so rounding never exceeds them.
+_SHY = 1.0 - 1e-9
+
+
+@dataclass(frozen=True)
+class BackupParams:
+    """Parameters of :class:`formation.safety.BackupFilter` (defaults :data:`DEFAULT_BACKUP`).
+
+    Attributes
+    ----------
+    margin : float
+        The barrier is ``s = 2D + margin`` between control points [m] (7 m for
+        the paper's robots, as the one-step filter's).
+    horizon : float or None
+        Length of every committed plan [s]. ``None`` (default): ``pi /
+        omega_max + 3 omega_max / alpha + 0.15`` s, enough to stop turning
+        and turn by ``pi`` (1.72 s for ``omega_max = 2`` and no acceleration
+        limit, 3.22 s for ``alpha = 4``). Backups that are not matched by
+        the end of the horizon are not accepted.
+    offsets : tuple of float
+        Speeds while turning, ``v_turn = v_match + k v_ref`` for each ``k``
+        (clipped to ``v_max``): with the two matched headings, the family has
+        ``2 len(offsets)`` backups (6 by default: turning in place, at the
+        matched speed, at twice it or backwards).
+    smooth, fallback : bool
+        Also try the one-step filter's smooth candidate and its exact fallback
+        arc (:mod:`formation.safety.filter`, clipped to the limits) as the
+        first step when the nominal one has no safe backup. They slide along
+        the barrier where the committed backup would only follow the
+        reference; each is accepted only with a backup, like the nominal.
+    L : float
+        Point ahead of the smooth candidate [m].
+    tol : float
+        Plans must clear the barrier by this much [m], so that the rounding
+        of a rollout against the simulator's own step never matters.
+    """
+
+    margin: float = 1.0
+    horizon: float | None = None
+    offsets: tuple[float, ...] = (0.0, 1.0, -1.0)
+    smooth: bool = True
+    fallback: bool = True
+    L: float = 0.5
+    tol: float = 1e-6
+
+    def __post_init__(self) -> None:
+        def number(key: str, x: object) -> float:
+            if isinstance(x, bool) or not isinstance(x, int | float) or math.isnan(x):
+                raise ValueError(f"{key}: expected a number, got {x!r}")
+            return float(x)
+
+        object.__setattr__(self, "margin", number("margin", self.margin))
+        if not (self.margin >= 0 and math.isfinite(self.margin)):
+            raise ValueError(f"margin: expected a finite value >= 0, got {self.margin}")
+        if self.horizon is not None:
+            object.__setattr__(self, "horizon", number("horizon", self.horizon))
+            if not (self.horizon is not None and 0 < self.horizon < math.inf):
+                raise ValueError(f"horizon: expected a finite value > 0 or None, got {self.horizon}")
+        offsets = tuple(number("offsets", k) for k in self.offsets)
+        if not offsets or not all(math.isfinite(k) for k in offsets):
+            raise ValueError(f"offsets: expected a non-empty tuple of finite numbers, got {self.offsets!r}")
+        object.__setattr__(self, "offsets", offsets)
+        object.__setattr__(self, "L", number("L", self.L))
+        if not (self.L > 0 and math.isfinite(self.L)):
+            raise ValueError(f"L: expected a finite value > 0, got {self.L}")
+        object.__setattr__(self, "tol", number("tol", self.tol))
+        if not (self.tol > 0 and math.isfinite(self.tol)):
+            raise ValueError(f"tol: expected a finite value > 0, got {self.tol}")
+        for key in ("smooth", "fallback"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"{key}: expected true or false, got {getattr(self, key)!r}")
+
+    def barrier(self, D: Array) -> Array:
+        """``s = 2D + margin`` [m] for body radii ``D`` (B,)."""
+        return 2.0 * np.asarray(D, dtype=float) + self.margin
+
+    def steps(self, plant: Plant) -> int:
+        """Steps ``K`` of every plan of ``plant`` (the horizon over ``dt``, rounded up)."""
+        if self.horizon is not None:
+            T = self.horizon
+        else:
+            _accel, alpha = model_rates(plant.dynamics)
+            W = turn_limit(plant.omega_max, plant.dt)
+            T = float(np.max(math.pi / W + 3.0 * W / min(alpha, _FAST))) + 0.15
+        return max(2, math.ceil(T / plant.dt - 1e-9))
+
+
+#: The documented defaults; ``get_supervisor("proposed+backup")`` uses them.
+DEFAULT_BACKUP = BackupParams()
+
+
+def model_rates(dyn: Dynamics) -> tuple[float, float]:
+    """``(accel, alpha)`` of a robot model the backups are built for (``inf`` for the kinematic unicycle).
+
+    Raises
+    ------
+    ValueError
+        For other models (``bicycle``: its turn rate is bounded by its speed,
+        which the backups do not model).
+    """
+    if isinstance(dyn, UnicycleAccel):
+        return dyn.accel, dyn.alpha
+    if isinstance(dyn, Unicycle):
+        return math.inf, math.inf
+    raise ValueError(f"backup filter: robot model {dyn.name!r} is not supported; "
+                     f"its backups are built for 'unicycle' and 'unicycle-accel'")
+
+
+def turn_limit(omega_max: Array, dt: float) -> Array:
+    """The turn rate backups use: ``omega_max``, or ``pi / (2 dt)`` (a half turn in 2 steps) if larger."""
+    return np.minimum(np.asarray(omega_max, dtype=float), 0.5 * math.pi / dt)
+
+
+# -- profiles ------------------------------------------------------------------------------------
+
+
+def turn_profile(w0: Array, delta: Array, W: Array, alpha: float) -> tuple[Array, Array]:
+    """Breakpoints of a turn rate ``omega(t)`` from ``w0`` that turns by ``delta`` and ends at 0.
+
+    The profile is continuous and piecewise linear, ``|omega| <= W``,
+    ``|d omega / dt| <= alpha``, with area ``delta`` exactly: stop first if
+    ``w0`` turns the wrong way or would overshoot, then a trapezoid (a
+    triangle for small turns) at the largest rate allowed.
+
+    Parameters
+    ----------
+    w0, delta : (...) start rates [rad/s], signed turns [rad]
+    W : (...) largest rate (>= |w0|)
+    alpha : float
+        Largest change of rate [rad/s^2] (``inf`` allowed).
+
+    Returns
+    -------
+    T, V : (..., 5)
+        Times (non-decreasing, ``T[..., 0] = 0``) and values; ``omega = 0`` after ``T[..., 4]``.
+    """
+    a_ = min(alpha, _FAST) * _SHY
+    sigma = np.where(delta >= 0.0, 1.0, -1.0)
+    D = np.abs(delta)
+    a = sigma * w0  # the start rate, positive along the turn
+    stop_area = a * np.abs(a) / (2.0 * a_)
+    direct = (a >= 0.0) & (stop_area <= D)
+    w_s = np.where(direct, a, 0.0)
+    t_s = np.where(direct, 0.0, np.abs(a) / a_)
+    rest = np.where(direct, D, D - stop_area)
+    s2 = np.where(rest >= 0.0, 1.0, -1.0)
+    R = np.abs(rest)
+    P = np.minimum(W, np.sqrt(a_ * R + 0.5 * w_s * w_s))
+    P = np.maximum(P, w_s)
+    t_up = (P - w_s) / a_
+    t_dn = P / a_
+    ramps = (2.0 * P * P - w_s * w_s) / (2.0 * a_)
+    t_pl = np.where(P > 0.0, np.maximum(R - ramps, 0.0) / np.where(P > 0.0, P, 1.0), 0.0)
+    T = np.cumsum(np.stack([np.zeros_like(t_s), t_s, t_up, t_pl, t_dn], axis=-1), axis=-1)
+    V = np.stack([a, w_s, s2 * P, s2 * P, np.zeros_like(P)], axis=-1) * sigma[..., None]
+    return T, V
+
+
+def speed_profile(v0: Array, v_turn: Array, v_match: Array, t_turn: Array, accel: float) -> tuple[Array, Array]:
+    """Breakpoints of a speed ``v(t)``: to ``v_turn``, held until the turn ends (``t_turn``), then to ``v_match``.
+
+    Continuous, piecewise linear, ``|dv/dt| <= accel``; ``v = v_match`` after ``T[..., 3]``.
+
+    Returns
+    -------
+    T, V : (..., 4)
+    """
+    a_ = min(accel, _FAST) * _SHY
+    t_a = np.abs(v_turn - v0) / a_
+    t_hold = np.maximum(t_a, t_turn)
+    t_b = t_hold + np.abs(v_match - v_turn) / a_
+    T = np.stack([np.zeros_like(t_a), t_a, t_hold, t_b], axis=-1)
+    V = np.stack([v0, v_turn, v_turn, v_match], axis=-1)
+    return T, V
+
+
+def antiderivative(T: Array, V: Array, t: Array) -> Array:
+    """``int_0^t f`` of the piecewise-linear ``f`` through ``(T, V)`` (constant ``V[..., -1]`` after).
+
+    ``T``, ``V`` (..., k); ``t`` (n,) query times; returns (..., n).
+    """
+    t = np.asarray(t, dtype=float)
+    out = np.maximum(t - T[..., -1, None], 0.0)
+    out *= V[..., -1, None]
+    tau = np.empty_like(out)
+    for s in range(T.shape[-1] - 1):
+        L = T[..., s + 1] - T[..., s]
+        if not L.any():
+            continue
+        half_slope = np.where(L > 0.0, 0.5 * (V[..., s + 1] - V[..., s]) / np.where(L > 0.0, L, 1.0), 0.0)
+        np.subtract(t, T[..., s, None], out=tau)
+        np.maximum(tau, 0.0, out=tau)
+        np.minimum(tau, L[..., None], out=tau)
+        out += tau * (V[..., s, None] + half_slope[..., None] * tau)
+    return out
+
+
+# -- the family and its rollout ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Family:
+    """The backups of each scenario: target heading, matched end speed, speed while turning (b, c)."""
+
+    heading: Array
+    v_match: Array
+    v_turn: Array
+
+    def take(self, index: IntArray, choice: IntArray | None = None) -> Family:
+        """Scenarios ``index``, and of them the backups ``choice`` ((b,) or (b, c'); all if None)."""
+        h, vm, vt = self.heading[index], self.v_match[index], self.v_turn[index]
+        if choice is None:
+            return Family(h, vm, vt)
+        ch = choice if choice.ndim == 2 else choice[:, None]
+        r = np.arange(len(index))[:, None]
+        return Family(h[r, ch], vm[r, ch], vt[r, ch])
+
+
+def family(theta_ref: Array, v_ref: Array, v_max: Array, params: BackupParams) -> Family:
+    """The ``2 len(offsets)`` backups of each scenario (module docstring); (B,) inputs, (B, c) outputs.
+
+    Order: heading ``theta_r`` with each offset, then ``theta_r + pi`` with each offset.
+    """
+    k = np.asarray(params.offsets, dtype=float)
+    heads, matches, turns = [], [], []
+    for h, sign in ((theta_ref, 1.0), (theta_ref + math.pi, -1.0)):
+        vm = sign * v_ref
+        heads.append(np.broadcast_to(h[:, None], (h.size, k.size)))
+        matches.append(np.broadcast_to(vm[:, None], (h.size, k.size)))
+        turns.append(np.clip(vm[:, None] + k[None, :] * v_ref[:, None], -v_max[:, None], v_max[:, None]))
+    return Family(np.concatenate(heads, 1), np.concatenate(matches, 1), np.concatenate(turns, 1))
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    """Backups rolled out from a state over ``n`` steps (b scenarios, c backups each).
+
+    Attributes
+    ----------
+    p : (b, c, n + 1, 2) positions at the steps, ``p[:, :, 0]`` the start
+    u : (b, c, n, 2) the command of each step (= the velocity applied over it)
+    vb : (b, c) largest speed ``|v|`` of the backup (start included)
+    valid : bool (b, c)
+        Matched (``omega = 0``, ``v = v_match``) from the last step on and
+        ``|v_match| <= v_max``: the plan can be continued for ever.
+    """
+
+    p: Array
+    u: Array
+    vb: Array
+    valid: BoolArray
+
+
+def rollout(q: Array, vel: Array, fam: Family, n: int, dt: float, W: Array, v_max: Array,
+            accel: float, alpha: float) -> Rollout:
+    """The backups ``fam`` (b, c) from poses ``q`` (b, 3) at velocities ``vel`` (b, 2), over ``n`` steps.
+
+    ``W``, ``v_max`` (b,): turn rate and speed limits; ``accel``, ``alpha``: the
+    model's rates (``inf`` for the kinematic unicycle, whose ``vel`` is then
+    irrelevant). Positions are advanced step by step along the exact arc of
+    each step's command (:func:`formation.kinematics.step`'s formula).
+    """
+    b, c = fam.heading.shape
+    w0 = np.clip(vel[:, 1], -W, W)[:, None] * np.ones((1, c))
+    v0 = vel[:, 0][:, None] * np.ones((1, c))
+    delta = wrap_angle(fam.heading - q[:, 2, None])
+    Tw, Vw = turn_profile(w0, delta, W[:, None], alpha)
+    Tv, Vv = speed_profile(v0, fam.v_turn, fam.v_match, Tw[..., -1], accel)
+    tk = dt * np.arange(n + 1)
+    Th = antiderivative(Tw, Vw, tk)  # heading change at the steps (b, c, n + 1)
+    S = antiderivative(Tv, Vv, tk)
+    omega = np.diff(Th, axis=-1) / dt
+    v = np.diff(S, axis=-1) / dt
+    half = 0.5 * omega * dt
+    small = np.abs(half) < 1e-4
+    safe = np.where(small, 1.0, half)
+    ds = v * dt * np.where(small, 1.0 - half * half / 6.0, np.sin(safe) / safe)
+    mid = q[:, 2, None, None] + Th[..., :-1] + half
+    p = np.empty((b, c, n + 1, 2))
+    p[:, :, 0] = q[:, None, :2]
+    np.cumsum(ds * np.cos(mid), axis=-1, out=p[:, :, 1:, 0])
+    np.cumsum(ds * np.sin(mid), axis=-1, out=p[:, :, 1:, 1])
+    p[:, :, 1:] += q[:, None, None, :2]
+    end = np.maximum(Tw[..., -1], Tv[..., -1])
+    valid = (end <= (n - 1) * dt + 1e-12) & (np.abs(fam.v_match) <= v_max[:, None])
+    vb = np.max(np.abs(Vv), axis=-1)
+    return Rollout(p=p, u=np.stack([v, omega], axis=-1), vb=vb, valid=valid)
+
+
+def reference_plan(q_ref: Array, u_ref: Array, n: int, dt: float) -> Array:
+    """The reference's positions at the next ``n`` steps and now, (B, n + 1, 2) (its closed form)."""
+    tk = dt * np.arange(n + 1)
+    return np.asarray(step(q_ref[:, None, :], u_ref[:, None, :], tk[None, :])[..., :2])
+
+
+def clearance(P: Array, vP: Array, Q: Array, vQ: Array, dt: float) -> Array:
+    """Lower bound on the distance at every instant between plans ``P`` (b, c, n+1, 2) and ``Q`` (b, m, n+1, 2).
+
+    ``vP`` (b, c), ``vQ`` (b, m) bound the speeds along them. On each step
+    both points move at most ``(vP + vQ) dt`` apart from where they were, so
+    the distance is at least ``(d_n + d_n+1 - (vP + vQ) dt) / 2`` on step
+    ``n``; after the last step both plans are matched and the distance
+    stays ``d_n``. Returns (b, c, m).
+    """
+    d = P[:, :, None] - Q[:, None]
+    dist = np.hypot(d[..., 0], d[..., 1])  # (b, c, m, n + 1)
+    pair = dist[..., :-1] + dist[..., 1:]
+    return np.asarray(0.5 * (pair.min(axis=-1) - (vP[:, :, None] + vQ[:, None, :]) * dt))
+
+
+# -- the certificate at the start ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class StartCertificate:
+    """What :func:`certify_start` found for each scenario of a plant.
+
+    Attributes
+    ----------
+    barrier : (B, N, N)
+        The barrier of each pair, ``s_ij(0) = min(s, bound)`` where ``bound``
+        is the clearance of the committed backups chosen at the start
+        (symmetric; the diagonal is ``inf``). ``s`` for every pair whose
+        backups keep ``s``; lower for a pair that starts closer than ``s``
+        (or cannot be kept at ``s`` within the limits): the shrinking
+        barrier. The filter keeps ``rho_ij(t) >= s_ij(0)`` at every instant.
+    infeasible : bool (B,)
+        Some pair's barrier is below ``2D``: the certificate cannot exclude a
+        contact (no backup of some follower, given the backups of the robots
+        above it, keeps it ``2D`` from them). Counted apart, never re-drawn.
+    lowered : bool (B,)
+        Some pair's barrier is below ``s`` (but not below ``2D`` unless
+        infeasible).
+    plan_p, plan_u, plan_vb, plan_b, plan_vm :
+        The committed backups: positions (B, N, K + 1, 2), commands
+        (B, N, K, 2), speed bounds (B, N), family index (B, N), matched
+        speeds (B, N); row 0 is the reference's motion.
+    """
+
+    barrier: Array
+    infeasible: BoolArray
+    lowered: BoolArray
+    plan_p: Array
+    plan_u: Array
+    plan_vb: Array
+    plan_b: IntArray
+    plan_vm: Array
+
+
+def certify_start(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> StartCertificate:
+    """The certificate at ``t = 0``: committed backups for every follower, and the barrier each pair keeps.
+
+    Down the priority chain, follower ``i`` takes, of its backups from its
+    start state, the one with the largest clearance (:func:`clearance`) from
+    the reference's motion and the backups already chosen by the followers
+    above it; its barrier to each of them is ``min(s, clearance - tol)``.
+    A scenario whose barriers are all ``s`` is certified at ``s``; one with
+    some barrier in ``[2D, s)`` is certified at the lowered barrier; one with
+    some barrier below ``2D`` is *infeasible*: the certificate cannot exclude
+    a contact from this start. This is conservative (a larger family, or
+    other choices above, might save such a start), but never optimistic:
+    whatever it certifies, the filter keeps.
+
+    Raises
+    ------
+    ValueError
+        For a turning reference (``u_ref[:, 1] != 0``: matched backups
+        assume a straight one) or a robot model other than ``unicycle`` and
+        ``unicycle-accel``.
+    """
+    check_plant(plant)
+    dyn, dt = plant.dynamics, plant.dt
+    accel, alpha = model_rates(dyn)
+    B, N = plant.B, plant.N
+    K = params.steps(plant)
+    s = params.barrier(plant.D)
+    W = turn_limit(plant.omega_max, dt)
+    vel = plant.initial_velocity()
+    q0 = plant.q0
+    fam = family(q0[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params)
+    c = fam.heading.shape[1]
+    plan_p = np.zeros((B, N, K + 1, 2))
+    plan_u = np.zeros((B, N, K, 2))
+    plan_vb = np.zeros((B, N))
+    plan_b = np.zeros((B, N), dtype=np.int64)
+    plan_vm = np.zeros((B, N))
+    plan_p[:, 0] = reference_plan(q0[:, 0], plant.u_ref, K, dt)
+    plan_u[:, 0] = plant.u_ref[:, None, :]
+    plan_vb[:, 0] = np.abs(plant.u_ref[:, 0])
+    plan_vm[:, 0] = plant.u_ref[:, 0]
+    barrier = np.full((B, N, N), np.inf)
+    rows = np.arange(B)
+    for i in range(1, N):
+        r = rollout(q0[:, i], vel[:, i], fam, K, dt, W, plant.v_max, accel, alpha)
+        vb = np.maximum(r.vb, np.abs(vel[:, i, 0])[:, None])
+        lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt)  # (B, c, i)
+        score = np.where(r.valid, (lb - s[:, None, None]).min(axis=-1), -np.inf)
+        best = np.argmax(score, axis=1)
+        if not np.isfinite(score[rows, best]).all():  # no valid backup at all: the least bad one
+            best = np.where(np.isfinite(score[rows, best]), best,
+                            np.argmax((lb - s[:, None, None]).min(axis=-1), axis=1))
+        plan_p[:, i], plan_u[:, i] = r.p[rows, best], r.u[rows, best]
+        plan_vb[:, i], plan_b[:, i] = vb[rows, best], best
+        plan_vm[:, i] = fam.v_match[rows, best]
+        got = np.where(r.valid[rows, best][:, None], lb[rows, best], -np.inf)  # (B, i)
+        bar = np.clip(np.minimum(s[:, None], got - params.tol), 0.0, None)
+        barrier[:, i, :i] = bar
+        barrier[:, :i, i] = bar
+    assert c >= 1
+    off = ~np.eye(N, dtype=bool)
+    low = np.where(off[None], barrier, np.inf)
+    infeasible = (low < 2.0 * plant.D[:, None, None]).any(axis=(1, 2))
+    lowered = (low < s[:, None, None]).any(axis=(1, 2))
+    return StartCertificate(barrier=barrier, infeasible=infeasible, lowered=lowered, plan_p=plan_p,
+                            plan_u=plan_u, plan_vb=plan_vb, plan_b=plan_b, plan_vm=plan_vm)
+
+
+def check_plant(plant: Plant) -> None:
+    """Raise ``ValueError`` for what the backups do not cover: a turning reference, another robot model."""
+    model_rates(plant.dynamics)
+    if np.any(plant.u_ref[:, 1] != 0.0):
+        raise ValueError("backup filter: the reference must move straight (omega_ref = 0); "
+                         "its backups end matched with a straight-moving reference")

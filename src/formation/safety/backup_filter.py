@@ -1,0 +1,428 @@
+"""The backup filter: a safety filter certified under actuator and acceleration limits (``"<name>+backup"``).
+
+Every follower keeps a *committed plan*: ``K`` steps of commands within its
+limits (:mod:`formation.safety.backup`), ending matched with the reference,
+that stays clear of the committed plans of **all** other robots (mutual:
+robots above respect the committed backups of robots below, as those respect
+theirs) and of the reference's motion, at every instant, by the pair's
+barrier. At every step the filter goes down the priority chain; follower
+``i`` keeps the first of
+
+0. **nominal**: the inner supervisor's command for one step, then a backup
+   from where it ends (first its current backup, then the whole family), if
+   that plan clears every other plan;
+1. **smooth**: the same with the one-step filter's smooth candidate as the
+   first step (:func:`formation.safety.filter.smooth_candidate`, clipped);
+2. **fallback**: the same with the one-step filter's exact fallback arc
+   (clipped to the limits);
+3. **backup**: its committed plan, one step further.
+
+An accepted candidate becomes the follower's committed plan, checked against
+the plans of robots above as they are after their own choice this step, and
+of robots below as they were committed. By induction every pair of
+committed plans stays clear for ever, and the robots move along the first
+steps of their plans: ``docs/safety.md`` ("Under actuator and acceleration
+limits") gives the certificate, its assumptions and the measurements.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from formation.dynamics import UNICYCLE_INPUTS, Dynamics
+from formation.kinematics import Array, BoolArray, IntArray
+from formation.plant import Plant
+from formation.safety.backup import (
+    DEFAULT_BACKUP,
+    BackupParams,
+    Family,
+    certify_start,
+    check_plant,
+    clearance,
+    family,
+    model_rates,
+    reference_plan,
+    rollout,
+    turn_limit,
+)
+from formation.safety.discs import arc_to_point, nearest_outside
+from formation.safety.filter import smooth_candidate
+from formation.safety.params import FilterParams
+from formation.safety.predict import endpoints, model_state
+from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
+from formation.supervisor.geometry import Geometry
+
+__all__ = ["BACKUP", "BACKUP_STAGES", "BackupFilter", "BackupState", "backup_inputs"]
+
+#: Codes of :attr:`BackupState.stage` (0-2 as the one-step filter's, 3: the committed backup, 4: slide).
+BACKUP_STAGES = ("nominal", "smooth", "fallback", "backup", "slide")
+NOMINAL, SMOOTH, FALLBACK, BACKUP, SLIDE = 0, 1, 2, 3, 4
+
+
+@dataclass(frozen=True, eq=False)
+class BackupState(ModeState):
+    """The backup filter's state: the inner supervisor's, the committed plans, the barriers, what it did.
+
+    Arrays are (B, N) unless said; row 0, the reference, is never filtered.
+
+    Attributes
+    ----------
+    mode, inner :
+        The inner supervisor's mode codes and state.
+    active : bool array
+        Filtered at the last step (``stage != 0``).
+    stage : int8 array
+        0 nominal, 1 smooth, 2 fallback, 3 backup, 4 slide (:data:`BACKUP_STAGES`).
+    interventions : int array
+        Steps filtered so far (``slide + smooth + fallback + backup`` steps).
+    smooth_steps, fallback_steps, backup_steps, slide_steps : int arrays
+        Steps given by each correcting stage.
+    episodes : int array
+        Runs of consecutive filtered steps.
+    unmet_steps : int array
+        Steps whose applied input ends closer than the barrier to a robot
+        above, or away from its own plan (0 under the certificate; a
+        diagnostic).
+    parked : int array
+        Consecutive steps on the committed backup.
+    infeasible : bool (B,)
+        The certificate could not exclude a contact from the start
+        (:func:`formation.safety.backup.certify_start`): count these apart.
+    lowered : bool (B,)
+        Some pair started with a barrier below ``s``.
+    barrier0 : (B, N, N)
+        Each pair's barrier at the start, ``s_ij(0)``: the filter keeps
+        ``rho_ij(t) >= s_ij(0)`` at every instant.
+    barrier : (B, N, N)
+        Each pair's barrier now (never below ``barrier0``; raised back
+        towards ``s`` as accepted plans allow).
+    plan_p, plan_u, plan_vb, plan_b, plan_vm :
+        The committed plans as of the next step: positions (B, N, K + 1, 2)
+        from the next step on, commands (B, N, K, 2), speed bounds,
+        family index and matched speed (B, N).
+    """
+
+    inner: ModeState
+    active: BoolArray
+    stage: IntArray
+    interventions: IntArray
+    smooth_steps: IntArray
+    fallback_steps: IntArray
+    backup_steps: IntArray
+    slide_steps: IntArray
+    episodes: IntArray
+    unmet_steps: IntArray
+    parked: IntArray
+    infeasible: BoolArray
+    lowered: BoolArray
+    barrier0: Array
+    barrier: Array
+    plan_p: Array
+    plan_u: Array
+    plan_vb: Array
+    plan_b: IntArray
+    plan_vm: Array
+
+    def details(self, b: IntArray, i: IntArray) -> tuple[IntArray, IntArray, Array, Array, IntArray]:
+        """The inner state's event details."""
+        return self.inner.details(b, i)
+
+    def intervened(self) -> BoolArray:
+        """``active``: the robots whose command of this step the filter changed."""
+        return self.active
+
+
+class BackupFilter:
+    """The backup filter around a supervisor (module docstring, ``docs/safety.md``).
+
+    Parameters
+    ----------
+    inner : Supervisor or str
+        The supervisor whose commands are filtered.
+    params : BackupParams
+        Defaults: :data:`formation.safety.DEFAULT_BACKUP`.
+
+    Attributes
+    ----------
+    name : str
+        ``"<inner name>+backup"``.
+    modes : tuple of Mode
+        The inner supervisor's.
+
+    Examples
+    --------
+    >>> import formation as fm
+    >>> sup = fm.get_supervisor("proposed+backup")
+    >>> sup = BackupFilter("vr-only", BackupParams(margin=2.0))
+    """
+
+    name: ClassVar[str] = "backup"
+    modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
+    inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
+
+    def __init__(self, inner: Supervisor | str, params: BackupParams = DEFAULT_BACKUP) -> None:
+        if isinstance(inner, str):
+            inner = get_supervisor(inner)
+        if not isinstance(params, BackupParams):
+            raise TypeError(f"backup filter: params must be BackupParams, got {type(params).__name__}")
+        inputs = tuple(getattr(inner, "inputs", UNICYCLE_INPUTS))
+        if inputs != UNICYCLE_INPUTS:
+            raise ValueError(f"backup filter: the inner supervisor commands ({', '.join(inputs)}), "
+                             f"not ({', '.join(UNICYCLE_INPUTS)})")
+        self.inner = inner
+        self.params = params
+        vars(self)["name"] = f"{getattr(inner, 'name', type(inner).__name__)}+backup"
+        vars(self)["modes"] = tuple(inner.modes)
+
+    def __repr__(self) -> str:
+        return f"BackupFilter({self.inner!r}, {self.params!r})"
+
+    def init(self, plant: Plant) -> BackupState:
+        """The inner supervisor's initial state and the certificate at the start (:func:`certify_start`)."""
+        check_plant(plant)
+        cert = certify_start(plant, self.params)
+        inner = self.inner.init(plant)
+        shape = (plant.B, plant.N)
+
+        def zeros() -> IntArray:
+            return np.zeros(shape, dtype=np.int64)
+
+        return BackupState(
+            mode=inner.mode, inner=inner, active=np.zeros(shape, dtype=bool), stage=np.zeros(shape, dtype=np.int8),
+            interventions=zeros(), smooth_steps=zeros(), fallback_steps=zeros(), backup_steps=zeros(),
+            slide_steps=zeros(), episodes=zeros(), unmet_steps=zeros(), parked=zeros(), infeasible=cert.infeasible,
+            lowered=cert.lowered, barrier0=cert.barrier, barrier=cert.barrier.copy(), plan_p=cert.plan_p,
+            plan_u=cert.plan_u, plan_vb=cert.plan_vb, plan_b=cert.plan_b, plan_vm=cert.plan_vm,
+        )
+
+    def step(self, t: float, g: Geometry, state: BackupState, plant: Plant) -> tuple[Array, BackupState]:
+        """The inner supervisor's commands, filtered; the new state."""
+        u_nom, inner = self.inner.step(t, g, state.inner, plant)
+        u, stage, unmet, plans = backup_inputs(g, u_nom, plant, state, self.params)
+        active = stage != NOMINAL
+        return u, BackupState(
+            mode=inner.mode, inner=inner, active=active, stage=stage,
+            interventions=state.interventions + active,
+            smooth_steps=state.smooth_steps + (stage == SMOOTH),
+            fallback_steps=state.fallback_steps + (stage == FALLBACK),
+            backup_steps=state.backup_steps + (stage == BACKUP),
+            slide_steps=state.slide_steps + (stage == SLIDE),
+            episodes=state.episodes + (active & ~state.active),
+            unmet_steps=state.unmet_steps + unmet,
+            parked=np.where(stage == BACKUP, state.parked + 1, 0),
+            infeasible=state.infeasible, lowered=state.lowered, barrier0=state.barrier0,
+            **plans,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class _Chain:
+    """What one step of the chain works on (internal)."""
+
+    dyn: Dynamics
+    dt: float
+    K: int
+    accel: float
+    alpha: float
+    W: Array
+    v_max: Array
+    omega_max: Array
+    fam: Family
+    params: BackupParams
+
+
+def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
+                  params: BackupParams = DEFAULT_BACKUP) -> tuple[Array, IntArray, BoolArray, dict[str, Array]]:
+    """One step of the backup filter: commands, stages, misses and the committed plans for the next step.
+
+    Parameters
+    ----------
+    g : Geometry
+    u_nom : (B, N, 2) the inner supervisor's commands
+    plant : Plant
+    state : BackupState
+        Its committed plans (aligned with this step) and barriers.
+    params : BackupParams
+
+    Returns
+    -------
+    u : (B, N, 2)
+        Filtered commands (``u_nom``'s rows where the nominal was kept).
+    stage : int8 (B, N)
+    unmet : bool (B, N)
+        Diagnostic (0 under the certificate): the input's endpoint is not the
+        plan's, or is closer than the barrier to another robot's endpoint.
+    plans : dict
+        ``barrier`` and ``plan_*`` fields of the next state (shifted by a step).
+
+    Notes
+    -----
+    A Python loop over the followers (the priority chain) and over at most
+    four candidate first steps; everything inside is vectorised over the
+    scenarios that still need a decision.
+    """
+    dyn, dt = plant.dynamics, plant.dt
+    accel, alpha = model_rates(dyn)
+    B, N = u_nom.shape[:2]
+    P, U = state.plan_p.copy(), state.plan_u.copy()
+    VB, BK, VM, S = state.plan_vb.copy(), state.plan_b.copy(), state.plan_vm.copy(), state.barrier.copy()
+    K = U.shape[2]
+    P[:, 0] = reference_plan(g.q[:, 0], plant.u_ref, K, dt)
+    ch = _Chain(dyn=dyn, dt=dt, K=K, accel=accel, alpha=alpha, W=turn_limit(plant.omega_max, dt),
+                v_max=plant.v_max, omega_max=plant.omega_max,
+                fam=family(g.q[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params), params=params)
+    s = params.barrier(plant.D)
+    x = model_state(dyn, g.q, g.u_prev)
+    u = u_nom.copy()
+    stage = np.zeros((B, N), dtype=np.int8)
+    smooth_p = FilterParams(L=params.L, max_turn_change=math.inf, max_speed_change=math.inf)
+    passes = [(NOMINAL, True), (NOMINAL, False), (SLIDE, False)]
+    if params.smooth:
+        passes.append((SMOOTH, False))
+    if params.fallback:
+        passes.append((FALLBACK, False))
+    for i in range(1, N):
+        others = np.r_[0:i, i + 1:N]
+        todo = np.arange(B)
+        e_nom = _first_step(ch, todo, x[:, i], u_nom[:, i])[0]
+        for st, current in passes:
+            if todo.size == 0:
+                break
+            Q, vQ = P[todo][:, others], VB[todo][:, others]
+            req = S[todo, i][:, others]
+            q = g.q[todo, i]
+            if st == NOMINAL:
+                u1 = u_nom[todo, i]
+            elif st == SLIDE:
+                u1 = slide_candidate(g.q[todo, i], x[todo, i], u_nom[todo, i], Q[:, :, 1],
+                                     2.0 * (req + params.tol) + (ch.v_max[todo, None] + vQ) * dt - g.rho[todo, i][:, others],
+                                     dt, ch, todo)
+            elif st == SMOOTH:
+                u1 = smooth_candidate(q, u_nom[todo, i], Q[:, :, 1], req, dt, smooth_p)[0]
+            else:
+                target = nearest_outside(e_nom[todo, :2], Q[:, :, 1], req + params.tol, toward=q[:, :2])
+                u1 = arc_to_point(q, target, dt)
+            choice = BK[todo, i] if current else None
+            ok, res = _evaluate(ch, todo, x[todo, i], q, u1, choice, Q, vQ, req + params.tol)
+            if ok.any():
+                idx = todo[ok]
+                P[idx, i], U[idx, i], VB[idx, i], BK[idx, i], VM[idx, i] = (r[ok] for r in res[:5])
+                raised = np.maximum(req[ok], np.minimum(s[idx, None], res[5][ok] - params.tol))
+                S[idx[:, None], i, others[None, :]] = raised
+                S[idx[:, None], others[None, :], i] = raised
+                u[idx, i] = u1[ok] if st == NOMINAL else res[6][ok]
+                stage[idx, i] = st
+                todo = todo[~ok]
+        stage[todo, i] = BACKUP
+        u[todo, i] = U[todo, i, 0]
+    unmet = _misses(dyn, x, u, P, S, plant)
+    shift = plant.u_ref[:, 0, None] * np.stack([np.cos(g.q[:, 0, 2]), np.sin(g.q[:, 0, 2])], axis=-1) * dt
+    P_next = np.concatenate([P[:, :, 1:], P[:, :, -1:] + shift[:, None, None, :]], axis=2)
+    tail = np.stack([VM, np.zeros_like(VM)], axis=-1)[:, :, None, :]
+    U_next = np.concatenate([U[:, :, 1:], tail], axis=2)
+    plans = {"barrier": S, "plan_p": P_next, "plan_u": U_next, "plan_vb": VB, "plan_b": BK, "plan_vm": VM}
+    return u, stage, unmet, plans
+
+
+def slide_candidate(q: Array, x: Array, u_nom: Array, nxt: Array, R: Array, dt: float, ch: _Chain,
+                    idx: IntArray) -> Array:
+    """The nominal turn rate with the speed nearest to the nominal's that keeps the next step's distances.
+
+    Within the limits: the control point moves by about ``v dt e(theta)``
+    over the step, and each distance to another robot's next position
+    ``nxt`` (b, m, 2) is at least its projection on ``n_j``, the unit vector
+    from ``nxt_j`` to the follower now: ``|p + v dt e - nxt_j| >= r_j + v dt
+    (n_j . e)``, ``r_j = |p - nxt_j|``. Requiring that to be ``>= R_j``
+    bounds the speed alone. The speed is the nominal's clipped to
+    the interval these bounds leave (to its lower end if they cross), then
+    to the limits (and, for ``unicycle-accel``, this step's ramp). The
+    caller asks ``R_j = 2 (s_ij + tol) + (v_max + v_j) dt - rho_j``: what the
+    plan's clearance (:func:`formation.safety.backup.clearance`) needs of
+    the first step. Under limits this slides
+    along the barrier where the point-ahead candidate cannot (a follower
+    just ahead of the reference keeps its pace and turns away).
+    """
+    p = q[:, :2]
+    e = np.stack([np.cos(q[:, 2]), np.sin(q[:, 2])], axis=-1)
+    d = p[:, None, :] - nxt
+    r = np.hypot(d[..., 0], d[..., 1])
+    n = d / np.maximum(r, 1e-12)[..., None]
+    a = np.einsum("bmk,bk->bm", n, e) * dt  # |p + v dt e - nxt_j| >= r_j + a_j v
+    rhs = R - r
+    pos, neg = a > 1e-12, a < -1e-12
+    lo = np.where(pos, rhs / np.where(pos, a, 1.0), -np.inf).max(axis=1)
+    hi = np.where(neg, rhs / np.where(neg, a, 1.0), np.inf).min(axis=1)
+    v = np.clip(u_nom[:, 0], lo, np.maximum(lo, hi))  # lo wins if the bounds cross
+    vm = ch.v_max[idx]
+    v = np.clip(v, -vm, vm)
+    if x.shape[-1] > 3 and math.isfinite(ch.accel):
+        v = np.clip(v, x[:, 3] - ch.accel * dt * (1.0 - 1e-9), x[:, 3] + ch.accel * dt * (1.0 - 1e-9))
+    return np.stack([v, u_nom[:, 1]], axis=-1)
+
+
+def _first_step(ch: _Chain, idx: IntArray, x: Array, u1: Array) -> tuple[Array, Array, Array]:
+    """One step of followers in scenarios ``idx`` from states ``x`` (b, S) under commands ``u1`` (b, 2).
+
+    Returns the pose after it (b, 3), the velocity applied over it (b, 2)
+    and the command within the limits (b, 2), as the simulator computes them.
+    """
+    X = np.stack([x, x], axis=1)
+    Uc = ch.dyn.clip(np.stack([np.zeros_like(u1), u1], axis=1), ch.v_max[idx], ch.omega_max[idx])
+    vel = ch.dyn.velocity(X, Uc, ch.dt)[:, 1]
+    x1 = ch.dyn.step(X, Uc, ch.dt)[:, 1]
+    return x1[:, :3], vel, Uc[:, 1]
+
+
+def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: IntArray | None, Q: Array,
+              vQ: Array, req: Array) -> tuple[BoolArray, tuple[Array, ...]]:
+    """Plans "one step of ``u1``, then a backup" for followers in scenarios ``idx``, checked against ``Q``.
+
+    ``choice`` (b,): only that backup of the family (``None``: all of them).
+    ``Q`` (b, m, K + 1, 2), ``vQ`` (b, m): the other robots' plans and speed
+    bounds; ``req`` (b, m) the clearance each pair needs. A plan is accepted
+    if its backup is valid and its clearance from every other plan is at
+    least ``req``; of the accepted backups the one with the largest smallest
+    margin is taken.
+
+    Returns
+    -------
+    ok : bool (b,)
+    (p, u, vb, b, vm, lb, uc) :
+        Of the chosen plan: positions (b, K + 1, 2), commands (b, K, 2), speed
+        bound, family index, matched speed, clearance to each other robot
+        (b, m), and the first command within the limits (b, 2).
+    """
+    p1, vel1, uc = _first_step(ch, idx, x, u1)
+    fam = ch.fam.take(idx, choice)
+    r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha)
+    b, c = fam.heading.shape
+    Pc = np.empty((b, c, ch.K + 1, 2))
+    Pc[:, :, 0] = q[:, None, :2]
+    Pc[:, :, 1:] = r.p
+    vb = np.maximum(r.vb, np.abs(vel1[:, 0])[:, None])
+    lb = clearance(Pc, vb, Q, vQ, ch.dt)
+    margin = np.where(r.valid, (lb - req[:, None, :]).min(axis=-1), -np.inf)
+    best = np.argmax(margin, axis=1)
+    rows = np.arange(b)
+    ok = margin[rows, best] >= 0.0
+    Uc = np.empty((b, ch.K, 2))
+    Uc[:, 0] = vel1
+    Uc[:, 1:] = r.u[rows, best]
+    index = best if choice is None else choice
+    return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best], uc)
+
+
+def _misses(dyn: Dynamics, x: Array, u: Array, P: Array, S: Array, plant: Plant) -> BoolArray:
+    """Followers whose applied input ends away from their plan's next position (1e-6 m) or inside a barrier."""
+    E = endpoints(dyn, x, u, plant.v_max, plant.omega_max, plant.dt)[..., :2]
+    off = np.hypot(*np.moveaxis(E - P[:, :, 1], -1, 0)) > 1e-6
+    d = E[:, :, None] - E[:, None]
+    close = np.hypot(d[..., 0], d[..., 1]) < S - 1e-9
+    lower = np.tril(np.ones(close.shape[1:], dtype=bool), -1)
+    miss = off | (close & lower[None]).any(axis=2)
+    miss[:, 0] = False
+    return np.asarray(miss)
