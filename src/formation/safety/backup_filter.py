@@ -298,9 +298,8 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
             if st == NOMINAL:
                 u1 = u_nom[todo, i]
             elif st == SLIDE:
-                u1 = slide_candidate(g.q[todo, i], x[todo, i], u_nom[todo, i], Q[:, :, 1],
-                                     2.0 * (req + params.tol) + (ch.v_max[todo, None] + vQ) * dt - g.rho[todo, i][:, others],
-                                     dt, ch, todo)
+                need = 2.0 * (req + params.tol) + (ch.v_max[todo, None] + vQ) * dt - g.rho[todo, i][:, others]
+                u1 = slide_candidate(g.q[todo, i], x[todo, i], u_nom[todo, i], Q[:, :, 1], need, dt, ch, todo)
             elif st == SMOOTH:
                 u1 = smooth_candidate(q, u_nom[todo, i], Q[:, :, 1], req, dt, smooth_p)[0]
             else:
