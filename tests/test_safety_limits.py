@@ -71,7 +71,8 @@ class Probe:
         self.last = new
         f = new.stage[:, 1:] != 0
         if f.any():
-            over = np.maximum(np.abs(u[:, 1:, 0]) - plant.v_max[:, None], np.abs(u[:, 1:, 1]) - plant.omega_max[:, None])
+            over = np.maximum(np.abs(u[:, 1:, 0]) - plant.v_max[:, None],
+                              np.abs(u[:, 1:, 1]) - plant.omega_max[:, None])
             self.worst_limit = max(self.worst_limit, float(over[f].max()))
         dyn = plant.dynamics
         x = g.q if dyn.states == Unicycle.states else np.concatenate([g.q, g.u_prev], axis=-1)
@@ -161,7 +162,6 @@ def _check_run(plant, label):
     s = 2 * plant.D[0] + 1.0
     iu = probe.iu
     b0 = st_.barrier0[:, iu[0], iu[1]]
-    rho0 = probe.first.barrier0  # noqa: F841  (kept for debugging)
     assert (b0 <= s + 1e-12).all()
     assert probe.slack.min() >= -1e-9, probe.slack.min()  # every step, every pair: rho_ij(k) >= s_ij(0)
     assert probe.between.min() >= -1e-9, probe.between.min()  # and inside the steps
@@ -176,10 +176,7 @@ def _check_run(plant, label):
 
 def test_certificate_under_actuator_limits():
     plant = limited(paper_starts(16, seed=21, duration=15.0))
-    br, probe = _check_run(plant, "limits, 16 starts, 15 s")
-    # The one-step filter on the same starts breaks its barrier under these limits (why this filter exists).
-    raw = Probe(BackupFilter("proposed", BackupParams(margin=1.0)))
-    assert raw is not None
+    _check_run(plant, "limits, 16 starts, 15 s")
 
 
 def test_certificate_under_acceleration_limits():

@@ -328,7 +328,7 @@ def rollout(q: Array, vel: Array, fam: Family, n: int, dt: float, W: Array, v_ma
     delta = wrap_angle(fam.heading - q[:, 2, None])
     Tw, Vw = turn_profile(w0, delta, W[:, None], alpha)
     Tv, Vv = speed_profile(v0, fam.v_turn, fam.v_match, Tw[..., -1], accel)
-    tk = dt * np.arange(n + 1)
+    tk = np.asarray(dt * np.arange(n + 1), dtype=np.float64)
     Th = antiderivative(Tw, Vw, tk)  # heading change at the steps (b, c, n + 1)
     S = antiderivative(Tv, Vv, tk)
     omega = np.diff(Th, axis=-1) / dt
@@ -440,7 +440,6 @@ def certify_start(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> StartC
     vel = plant.initial_velocity()
     q0 = plant.q0
     fam = family(q0[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params)
-    c = fam.heading.shape[1]
     plan_p = np.zeros((B, N, K + 1, 2))
     plan_u = np.zeros((B, N, K, 2))
     plan_vb = np.zeros((B, N))
@@ -468,11 +467,10 @@ def certify_start(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> StartC
         bar = np.clip(np.minimum(s[:, None], got - params.tol), 0.0, None)
         barrier[:, i, :i] = bar
         barrier[:, :i, i] = bar
-    assert c >= 1
     off = ~np.eye(N, dtype=bool)
     low = np.where(off[None], barrier, np.inf)
-    infeasible = (low < 2.0 * plant.D[:, None, None]).any(axis=(1, 2))
-    lowered = (low < s[:, None, None]).any(axis=(1, 2))
+    infeasible = np.asarray((low < 2.0 * plant.D[:, None, None]).any(axis=(1, 2)), dtype=bool)
+    lowered = np.asarray((low < s[:, None, None]).any(axis=(1, 2)), dtype=bool)
     return StartCertificate(barrier=barrier, infeasible=infeasible, lowered=lowered, plan_p=plan_p,
                             plan_u=plan_u, plan_vb=plan_vb, plan_b=plan_b, plan_vm=plan_vm)
 

@@ -11,11 +11,16 @@ barrier. At every step the filter goes down the priority chain; follower
 0. **nominal**: the inner supervisor's command for one step, then a backup
    from where it ends (first its current backup, then the whole family), if
    that plan clears every other plan;
+4. **slide** (:func:`slide_candidate`): the nominal turn rate with the speed
+   nearest the nominal's that the linearised distances of the next step
+   allow, within the limits, then a backup;
 1. **smooth**: the same with the one-step filter's smooth candidate as the
    first step (:func:`formation.safety.filter.smooth_candidate`, clipped);
 2. **fallback**: the same with the one-step filter's exact fallback arc
    (clipped to the limits);
 3. **backup**: its committed plan, one step further.
+
+(in this order; the numbers are the codes of :attr:`BackupState.stage`).
 
 An accepted candidate becomes the follower's committed plan, checked against
 the plans of robots above as they are after their own choice this step, and
@@ -29,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -236,7 +241,7 @@ class _Chain:
 
 
 def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
-                  params: BackupParams = DEFAULT_BACKUP) -> tuple[Array, IntArray, BoolArray, dict[str, Array]]:
+                  params: BackupParams = DEFAULT_BACKUP) -> tuple[Array, IntArray, BoolArray, dict[str, Any]]:
     """One step of the backup filter: commands, stages, misses and the committed plans for the next step.
 
     Parameters
@@ -323,7 +328,8 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
     P_next = np.concatenate([P[:, :, 1:], P[:, :, -1:] + shift[:, None, None, :]], axis=2)
     tail = np.stack([VM, np.zeros_like(VM)], axis=-1)[:, :, None, :]
     U_next = np.concatenate([U[:, :, 1:], tail], axis=2)
-    plans = {"barrier": S, "plan_p": P_next, "plan_u": U_next, "plan_vb": VB, "plan_b": BK, "plan_vm": VM}
+    plans: dict[str, Any] = {"barrier": S, "plan_p": P_next, "plan_u": U_next, "plan_vb": VB, "plan_b": BK,
+                             "plan_vm": VM}
     return u, stage, unmet, plans
 
 
@@ -377,7 +383,7 @@ def _first_step(ch: _Chain, idx: IntArray, x: Array, u1: Array) -> tuple[Array, 
 
 
 def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: IntArray | None, Q: Array,
-              vQ: Array, req: Array) -> tuple[BoolArray, tuple[Array, ...]]:
+              vQ: Array, req: Array) -> tuple[BoolArray, tuple[Any, ...]]:
     """Plans "one step of ``u1``, then a backup" for followers in scenarios ``idx``, checked against ``Q``.
 
     ``choice`` (b,): only that backup of the family (``None``: all of them).
