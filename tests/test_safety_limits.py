@@ -99,7 +99,7 @@ def test_turn_profile_turns_exactly_within_its_rates(w0, delta, W, alpha):
     assert np.all(np.diff(T) >= -1e-12) and T[0] == 0.0 and V[-1] == 0.0
     assert np.all(np.abs(V) <= W * (1 + 1e-12))
     L = np.diff(T)
-    if math.isfinite(alpha):  # (ramps of 1e-9 s stand for the unicycle's jumps)
+    if math.isfinite(alpha):  # (the unicycle's rates are unbounded: jumps)
         slope = np.abs(np.diff(V))[L > 1e-12] / L[L > 1e-12]
         assert np.all(slope <= alpha * (1 + 1e-9))
     big = T[-1] + 1.0

@@ -58,8 +58,6 @@ __all__ = [
     "turn_profile",
 ]
 
-#: Stand-in for an infinite rate of change (the kinematic unicycle): a ramp lasts 1e-9 s.
-_FAST = 1e9
 #: Profiles are designed with rates this much below the limits, so rounding never exceeds them.
 _SHY = 1.0 - 1e-9
 
@@ -92,6 +90,23 @@ class BackupParams:
         reference; each is accepted only with a backup, like the nominal.
     L : float
         Point ahead of the smooth candidate [m].
+    push, buffer : float
+        The slide candidate asks each distance within ``buffer`` [m] of its
+        barrier to grow at ``push (s_ij + buffer - rho)`` [m/s] over the step
+        (``push`` in 1/s), so that a follower resting at the barrier moves
+        out to where a turn can be certified (0 turns it off).
+    escape_after, escape_for : float
+        The escape rule [s]: a follower filtered for ``escape_after`` seconds
+        in a row (parked on its backup or sliding along the barrier) takes
+        VR tracking towards its place (``Geometry.u_vr``) as its nominal
+        command for the next ``escape_for`` seconds, instead of the inner
+        supervisor's (whose l-l modes can hold it against the robot it
+        reacts to). Safety does not depend on the nominal; ``inf`` turns
+        the rule off.
+    retry_after, retry_every : int
+        A follower on its committed backup for ``retry_after`` steps in a row
+        tries its candidates again only every ``retry_every`` steps (cost
+        only: the committed plan is always safe).
     tol : float
         Plans must clear the barrier by this much [m], so that the rounding
         of a rollout against the simulator's own step never matters.
@@ -103,6 +118,12 @@ class BackupParams:
     smooth: bool = True
     fallback: bool = True
     L: float = 0.5
+    push: float = 1.0
+    buffer: float = 1.0
+    escape_after: float = 2.0
+    escape_for: float = 3.0
+    retry_after: int = 20
+    retry_every: int = 5
     tol: float = 1e-6
 
     def __post_init__(self) -> None:
@@ -125,6 +146,18 @@ class BackupParams:
         object.__setattr__(self, "L", number("L", self.L))
         if not (self.L > 0 and math.isfinite(self.L)):
             raise ValueError(f"L: expected a finite value > 0, got {self.L}")
+        for key in ("retry_after", "retry_every"):
+            x = getattr(self, key)
+            if isinstance(x, bool) or not isinstance(x, int) or x < 1:
+                raise ValueError(f"{key}: expected an integer >= 1, got {x!r}")
+        for key in ("push", "buffer"):
+            object.__setattr__(self, key, number(key, getattr(self, key)))
+            if not (getattr(self, key) >= 0 and math.isfinite(getattr(self, key))):
+                raise ValueError(f"{key}: expected a finite value >= 0, got {getattr(self, key)}")
+        for key in ("escape_after", "escape_for"):
+            object.__setattr__(self, key, number(key, getattr(self, key)))
+            if not getattr(self, key) > 0:
+                raise ValueError(f"{key}: expected a value > 0 (inf allowed), got {getattr(self, key)}")
         object.__setattr__(self, "tol", number("tol", self.tol))
         if not (self.tol > 0 and math.isfinite(self.tol)):
             raise ValueError(f"tol: expected a finite value > 0, got {self.tol}")
@@ -143,7 +176,7 @@ class BackupParams:
         else:
             _accel, alpha = model_rates(plant.dynamics)
             W = turn_limit(plant.omega_max, plant.dt)
-            T = float(np.max(math.pi / W + 3.0 * W / min(alpha, _FAST))) + 0.15
+            T = float(np.max(math.pi / W + 3.0 * W / alpha)) + 0.15
         return max(2, math.ceil(T / plant.dt - 1e-9))
 
 
@@ -196,10 +229,17 @@ def turn_profile(w0: Array, delta: Array, W: Array, alpha: float) -> tuple[Array
     T, V : (..., 5)
         Times (non-decreasing, ``T[..., 0] = 0``) and values; ``omega = 0`` after ``T[..., 4]``.
     """
-    a_ = min(alpha, _FAST) * _SHY
     sigma = np.where(delta >= 0.0, 1.0, -1.0)
     D = np.abs(delta)
     a = sigma * w0  # the start rate, positive along the turn
+    if math.isinf(alpha):  # jumps: the plateau alone
+        P = np.where(D > 0.0, W, 0.0)
+        t_pl = np.where(D > 0.0, D / np.where(D > 0.0, W, 1.0), 0.0)
+        z = np.zeros_like(P)
+        T = np.stack([z, z, z, t_pl, t_pl], axis=-1)
+        V = np.stack([a, a, P, P, z], axis=-1) * sigma[..., None]
+        return T, V
+    a_ = alpha * _SHY
     stop_area = a * np.abs(a) / (2.0 * a_)
     direct = (a >= 0.0) & (stop_area <= D)
     w_s = np.where(direct, a, 0.0)
@@ -227,8 +267,8 @@ def speed_profile(v0: Array, v_turn: Array, v_match: Array, t_turn: Array, accel
     -------
     T, V : (..., 4)
     """
-    a_ = min(accel, _FAST) * _SHY
-    t_a = np.abs(v_turn - v0) / a_
+    a_ = accel * _SHY
+    t_a = np.abs(v_turn - v0) / a_  # 0 for an unbounded accel: a jump
     t_hold = np.maximum(t_a, t_turn)
     t_b = t_hold + np.abs(v_match - v_turn) / a_
     T = np.stack([np.zeros_like(t_a), t_a, t_hold, t_b], axis=-1)

@@ -94,6 +94,13 @@ class BackupState(ModeState):
         diagnostic).
     parked : int array
         Consecutive steps on the committed backup.
+    stalled : int array
+        Consecutive filtered steps (any stage but nominal).
+    escape : int array
+        Steps left of the escape rule (:class:`BackupParams`): while
+        positive the nominal command is VR tracking's.
+    escapes : int array
+        Times the escape rule started.
     infeasible : bool (B,)
         The certificate could not exclude a contact from the start
         (:func:`formation.safety.backup.certify_start`): count these apart.
@@ -122,6 +129,9 @@ class BackupState(ModeState):
     episodes: IntArray
     unmet_steps: IntArray
     parked: IntArray
+    stalled: IntArray
+    escape: IntArray
+    escapes: IntArray
     infeasible: BoolArray
     lowered: BoolArray
     barrier0: Array
@@ -199,7 +209,8 @@ class BackupFilter:
         return BackupState(
             mode=inner.mode, inner=inner, active=np.zeros(shape, dtype=bool), stage=np.zeros(shape, dtype=np.int8),
             interventions=zeros(), smooth_steps=zeros(), fallback_steps=zeros(), backup_steps=zeros(),
-            slide_steps=zeros(), episodes=zeros(), unmet_steps=zeros(), parked=zeros(), infeasible=cert.infeasible,
+            slide_steps=zeros(), episodes=zeros(), unmet_steps=zeros(), parked=zeros(), stalled=zeros(), escape=zeros(),
+            escapes=zeros(), infeasible=cert.infeasible,
             lowered=cert.lowered, barrier0=cert.barrier, barrier=cert.barrier.copy(), plan_p=cert.plan_p,
             plan_u=cert.plan_u, plan_vb=cert.plan_vb, plan_b=cert.plan_b, plan_vm=cert.plan_vm,
         )
@@ -207,8 +218,17 @@ class BackupFilter:
     def step(self, t: float, g: Geometry, state: BackupState, plant: Plant) -> tuple[Array, BackupState]:
         """The inner supervisor's commands, filtered; the new state."""
         u_nom, inner = self.inner.step(t, g, state.inner, plant)
-        u, stage, unmet, plans = backup_inputs(g, u_nom, plant, state, self.params)
+        p = self.params
+        start = (state.stalled >= p.escape_after / plant.dt - 1e-9) & (state.escape == 0)
+        n_for = 2**62 if math.isinf(p.escape_for) else math.ceil(p.escape_for / plant.dt - 1e-9)
+        escape = np.where(start, n_for, state.escape)
+        escaping = escape > 0
+        escaping[:, 0] = False
+        if escaping.any():
+            u_nom = np.where(escaping[..., None], g.u_vr, u_nom)
+        u, stage, unmet, plans = backup_inputs(g, u_nom, plant, state, p)
         active = stage != NOMINAL
+        stalled = np.where(active, state.stalled + 1, 0)
         return u, BackupState(
             mode=inner.mode, inner=inner, active=active, stage=stage,
             interventions=state.interventions + active,
@@ -219,6 +239,8 @@ class BackupFilter:
             episodes=state.episodes + (active & ~state.active),
             unmet_steps=state.unmet_steps + unmet,
             parked=np.where(stage == BACKUP, state.parked + 1, 0),
+            stalled=np.where(escaping, 0, stalled), escape=np.maximum(escape - 1, 0),
+            escapes=state.escapes + (start & escaping),
             infeasible=state.infeasible, lowered=state.lowered, barrier0=state.barrier0,
             **plans,
         )
@@ -292,8 +314,11 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
         passes.append((FALLBACK, False))
     for i in range(1, N):
         others = np.r_[0:i, i + 1:N]
-        todo = np.arange(B)
-        e_nom = _first_step(ch, todo, x[:, i], u_nom[:, i])[0]
+        parked = state.parked[:, i]
+        retry = (parked < params.retry_after) | (parked % params.retry_every == 0)
+        todo = np.flatnonzero(retry)
+        wait = np.flatnonzero(~retry)
+        e_nom = _first_step(ch, np.arange(B), x[:, i], u_nom[:, i])[0]
         for st, current in passes:
             if todo.size == 0:
                 break
@@ -303,7 +328,9 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
             if st == NOMINAL:
                 u1 = u_nom[todo, i]
             elif st == SLIDE:
-                need = 2.0 * (req + params.tol) + (ch.v_max[todo, None] + vQ) * dt - g.rho[todo, i][:, others]
+                rho = g.rho[todo, i][:, others]
+                need = 2.0 * (req + params.tol) + (ch.v_max[todo, None] + vQ) * dt - rho
+                need = np.maximum(need, rho + params.push * dt * (req + params.buffer - rho))
                 u1 = slide_candidate(g.q[todo, i], x[todo, i], u_nom[todo, i], Q[:, :, 1], need, dt, ch, todo)
             elif st == SMOOTH:
                 u1 = smooth_candidate(q, u_nom[todo, i], Q[:, :, 1], req, dt, smooth_p)[0]
@@ -321,6 +348,7 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
                 u[idx, i] = u1[ok] if st == NOMINAL else res[6][ok]
                 stage[idx, i] = st
                 todo = todo[~ok]
+        todo = np.concatenate([todo, wait])
         stage[todo, i] = BACKUP
         u[todo, i] = U[todo, i, 0]
     unmet = _misses(dyn, x, u, P, S, plant)
@@ -402,6 +430,30 @@ def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: 
         (b, m), and the first command within the limits (b, 2).
     """
     p1, vel1, uc = _first_step(ch, idx, x, u1)
+    b = len(idx)
+    # The first step alone: if its part of the clearance already fails, every backup after it does.
+    d0 = q[:, None, :2] - Q[:, :, 0]
+    d1 = p1[:, None, :2] - Q[:, :, 1]
+    first = 0.5 * (np.hypot(d0[..., 0], d0[..., 1]) + np.hypot(d1[..., 0], d1[..., 1])
+                   - (np.abs(vel1[:, 0])[:, None] + vQ) * ch.dt)
+    live = np.flatnonzero((first >= req).all(axis=1))
+    ok = np.zeros(b, dtype=bool)
+    K = ch.K
+    out: tuple[Any, ...] = (np.zeros((b, K + 1, 2)), np.zeros((b, K, 2)), np.zeros(b), np.zeros(b, dtype=np.int64),
+                            np.zeros(b), np.zeros(Q.shape[:2]), uc)
+    if live.size == 0:
+        return ok, out
+    sub = None if choice is None else choice[live]
+    ok_l, res = _evaluate_rollouts(ch, idx[live], q[live], p1[live], vel1[live], sub, Q[live], vQ[live], req[live])
+    ok[live] = ok_l
+    for k in range(6):
+        out[k][live] = res[k]
+    return ok, out
+
+
+def _evaluate_rollouts(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Array, choice: IntArray | None,
+                       Q: Array, vQ: Array, req: Array) -> tuple[BoolArray, tuple[Any, ...]]:
+    """:func:`_evaluate` after the first step: roll out the backups and check their clearance."""
     fam = ch.fam.take(idx, choice)
     r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha)
     b, c = fam.heading.shape
@@ -418,7 +470,7 @@ def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: 
     Uc[:, 0] = vel1
     Uc[:, 1:] = r.u[rows, best]
     index = best if choice is None else choice
-    return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best], uc)
+    return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best])
 
 
 def _misses(dyn: Dynamics, x: Array, u: Array, P: Array, S: Array, plant: Plant) -> BoolArray:
