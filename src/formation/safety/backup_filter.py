@@ -50,7 +50,6 @@ from formation.safety.backup import (
     clearance,
     family,
     model_rates,
-    reference_plan,
     rollout,
     turn_limit,
 )
@@ -295,10 +294,17 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
     dyn, dt = plant.dynamics, plant.dt
     accel, alpha = model_rates(dyn)
     B, N = u_nom.shape[:2]
-    P, U = state.plan_p.copy(), state.plan_u.copy()
+    K = state.plan_u.shape[2]
+    # One slot more than a plan: the plans of the next step are the view [1:] (no second copy).
+    P_all = np.empty((B, N, K + 2, 2))
+    P = P_all[:, :, : K + 1]
+    P[...] = state.plan_p
+    U_all = np.empty((B, N, K + 1, 2))
+    U = U_all[:, :, :K]
+    U[...] = state.plan_u
     VB, BK, VM, S = state.plan_vb.copy(), state.plan_b.copy(), state.plan_vm.copy(), state.barrier.copy()
-    K = U.shape[2]
-    P[:, 0] = reference_plan(g.q[:, 0], plant.u_ref, K, dt)
+    vel_ref = plant.u_ref[:, 0, None] * g.e[:, 0]  # straight: p_ref(k + n) = p_ref(k) + n dt v_ref e(theta_r)
+    P[:, 0] = g.p[:, 0, None, :] + (dt * np.arange(K + 1))[None, :, None] * vel_ref[:, None, :]
     ch = _Chain(dyn=dyn, dt=dt, K=K, accel=accel, alpha=alpha, W=turn_limit(plant.omega_max, dt),
                 v_max=plant.v_max, omega_max=plant.omega_max,
                 fam=family(g.q[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params), params=params)
@@ -307,7 +313,7 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
     u = u_nom.copy()
     stage = np.zeros((B, N), dtype=np.int8)
     smooth_p = FilterParams(L=params.L, max_turn_change=math.inf, max_speed_change=math.inf)
-    passes = [(NOMINAL, True), (NOMINAL, False), (SLIDE, False)]
+    passes = [(NOMINAL, True), (NOMINAL, False), (SLIDE, True), (SLIDE, False)]
     if params.smooth:
         passes.append((SMOOTH, False))
     if params.fallback:
@@ -322,8 +328,8 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
         for st, current in passes:
             if todo.size == 0:
                 break
-            Q, vQ = P[todo][:, others], VB[todo][:, others]
-            req = S[todo, i][:, others]
+            Q, vQ = P[todo[:, None], others[None, :]], VB[todo[:, None], others[None, :]]
+            req = S[todo[:, None], i, others[None, :]]
             q = g.q[todo, i]
             if st == NOMINAL:
                 u1 = u_nom[todo, i]
@@ -352,10 +358,11 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
         stage[todo, i] = BACKUP
         u[todo, i] = U[todo, i, 0]
     unmet = _misses(dyn, x, u, P, S, plant)
-    shift = plant.u_ref[:, 0, None] * np.stack([np.cos(g.q[:, 0, 2]), np.sin(g.q[:, 0, 2])], axis=-1) * dt
-    P_next = np.concatenate([P[:, :, 1:], P[:, :, -1:] + shift[:, None, None, :]], axis=2)
-    tail = np.stack([VM, np.zeros_like(VM)], axis=-1)[:, :, None, :]
-    U_next = np.concatenate([U[:, :, 1:], tail], axis=2)
+    P_all[:, :, K + 1] = P[:, :, K] + (vel_ref * dt)[:, None, :]  # every plan ends matched
+    P_next = P_all[:, :, 1:]
+    U_all[:, :, K, 0] = VM
+    U_all[:, :, K, 1] = 0.0
+    U_next = U_all[:, :, 1:]
     plans: dict[str, Any] = {"barrier": S, "plan_p": P_next, "plan_u": U_next, "plan_vb": VB, "plan_b": BK,
                              "plan_vm": VM}
     return u, stage, unmet, plans
@@ -437,6 +444,9 @@ def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: 
     first = 0.5 * (np.hypot(d0[..., 0], d0[..., 1]) + np.hypot(d1[..., 0], d1[..., 1])
                    - (np.abs(vel1[:, 0])[:, None] + vQ) * ch.dt)
     live = np.flatnonzero((first >= req).all(axis=1))
+    if live.size == b:
+        ok_all, res_all = _evaluate_rollouts(ch, idx, q, p1, vel1, choice, Q, vQ, req)
+        return ok_all, (*res_all, uc)
     ok = np.zeros(b, dtype=bool)
     K = ch.K
     out: tuple[Any, ...] = (np.zeros((b, K + 1, 2)), np.zeros((b, K, 2)), np.zeros(b), np.zeros(b, dtype=np.int64),
