@@ -259,7 +259,8 @@ def test_names_and_parameters():
     assert supervisor_class("vr-only+backup") is BackupFilter
     assert "proposed+backup" in wrapped_names()
     assert fm.get_supervisor("vr-only+backup", BackupParams(margin=2.0)).params.margin == 2.0
-    for bad in ({"margin": -1.0}, {"horizon": 0.0}, {"offsets": ()}, {"tol": 0.0}, {"L": 0.0}, {"smooth": 1}):
+    for bad in ({"margin": -1.0}, {"horizon": 0.0}, {"offsets": ()}, {"tol": 0.0}, {"L": 0.0}, {"smooth": 1},
+                {"push": -1.0}, {"escape_after": 0.0}, {"retry_every": 0}, {"retry_after": 1.5}):
         with pytest.raises(ValueError):
             BackupParams(**bad)
     with pytest.raises(TypeError):

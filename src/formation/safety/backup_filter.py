@@ -94,7 +94,11 @@ class BackupState(ModeState):
     parked : int array
         Consecutive steps on the committed backup.
     stalled : int array
-        Consecutive filtered steps (any stage but nominal).
+        Filtered steps (any stage but nominal) since the last improvement
+        (consecutive ones, or any while no progress is made).
+    best, since : arrays
+        The smallest distance to its place so far (reset by an escape), and
+        steps since it last shrank by 0.1 m.
     escape : int array
         Steps left of the escape rule (:class:`BackupParams`): while
         positive the nominal command is VR tracking's.
@@ -129,6 +133,8 @@ class BackupState(ModeState):
     unmet_steps: IntArray
     parked: IntArray
     stalled: IntArray
+    best: Array
+    since: IntArray
     escape: IntArray
     escapes: IntArray
     infeasible: BoolArray
@@ -208,7 +214,8 @@ class BackupFilter:
         return BackupState(
             mode=inner.mode, inner=inner, active=np.zeros(shape, dtype=bool), stage=np.zeros(shape, dtype=np.int8),
             interventions=zeros(), smooth_steps=zeros(), fallback_steps=zeros(), backup_steps=zeros(),
-            slide_steps=zeros(), episodes=zeros(), unmet_steps=zeros(), parked=zeros(), stalled=zeros(), escape=zeros(),
+            slide_steps=zeros(), episodes=zeros(), unmet_steps=zeros(), parked=zeros(), stalled=zeros(), best=np.full(shape, np.inf),
+            since=zeros(), escape=zeros(),
             escapes=zeros(), infeasible=cert.infeasible,
             lowered=cert.lowered, barrier0=cert.barrier, barrier=cert.barrier.copy(), plan_p=cert.plan_p,
             plan_u=cert.plan_u, plan_vb=cert.plan_vb, plan_b=cert.plan_b, plan_vm=cert.plan_vm,
@@ -218,7 +225,12 @@ class BackupFilter:
         """The inner supervisor's commands, filtered; the new state."""
         u_nom, inner = self.inner.step(t, g, state.inner, plant)
         p = self.params
-        start = (state.stalled >= p.escape_after / plant.dt - 1e-9) & (state.escape == 0)
+        err = np.hypot(*np.moveaxis(g.p - g.vrr, -1, 0))
+        better = err < state.best - 0.1
+        best = np.where(better, err, state.best)
+        since = np.where(better, 0, state.since + 1)
+        stuck = (since >= p.escape_after / plant.dt - 1e-9) & (state.stalled > 0) & (err > 0.5)
+        start = ((state.stalled >= p.escape_after / plant.dt - 1e-9) | stuck) & (state.escape == 0)
         n_for = 2**62 if math.isinf(p.escape_for) else math.ceil(p.escape_for / plant.dt - 1e-9)
         escape = np.where(start, n_for, state.escape)
         escaping = escape > 0
@@ -227,7 +239,7 @@ class BackupFilter:
             u_nom = np.where(escaping[..., None], g.u_vr, u_nom)
         u, stage, unmet, plans = backup_inputs(g, u_nom, plant, state, p)
         active = stage != NOMINAL
-        stalled = np.where(active, state.stalled + 1, 0)
+        stalled = np.where(active, state.stalled + 1, np.where(better | start, 0, state.stalled))
         return u, BackupState(
             mode=inner.mode, inner=inner, active=active, stage=stage,
             interventions=state.interventions + active,
@@ -239,6 +251,7 @@ class BackupFilter:
             unmet_steps=state.unmet_steps + unmet,
             parked=np.where(stage == BACKUP, state.parked + 1, 0),
             stalled=np.where(escaping, 0, stalled), escape=np.maximum(escape - 1, 0),
+            best=np.where(start, err, best), since=np.where(start | escaping, 0, since),
             escapes=state.escapes + (start & escaping),
             infeasible=state.infeasible, lowered=state.lowered, barrier0=state.barrier0,
             **plans,
