@@ -214,8 +214,8 @@ class BackupFilter:
         return BackupState(
             mode=inner.mode, inner=inner, active=np.zeros(shape, dtype=bool), stage=np.zeros(shape, dtype=np.int8),
             interventions=zeros(), smooth_steps=zeros(), fallback_steps=zeros(), backup_steps=zeros(),
-            slide_steps=zeros(), episodes=zeros(), unmet_steps=zeros(), parked=zeros(), stalled=zeros(), best=np.full(shape, np.inf),
-            since=zeros(), escape=zeros(),
+            slide_steps=zeros(), episodes=zeros(), unmet_steps=zeros(), parked=zeros(), stalled=zeros(),
+            best=np.full(shape, np.inf), since=zeros(), escape=zeros(),
             escapes=zeros(), infeasible=cert.infeasible,
             lowered=cert.lowered, barrier0=cert.barrier, barrier=cert.barrier.copy(), plan_p=cert.plan_p,
             plan_u=cert.plan_u, plan_vb=cert.plan_vb, plan_b=cert.plan_b, plan_vm=cert.plan_vm,
