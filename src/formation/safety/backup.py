@@ -97,9 +97,11 @@ class BackupParams:
         out to where a turn can be certified (0 turns it off).
     escape_after, escape_for : float
         The escape rule [s]: a follower filtered for ``escape_after`` seconds
-        in a row (parked on its backup or sliding along the barrier) takes
-        VR tracking towards its place (``Geometry.u_vr``) as its nominal
-        command for the next ``escape_for`` seconds, instead of the inner
+        in a row (parked on its backup or sliding along the barrier), or
+        filtered at all while its distance to its place has not shrunk by
+        0.1 m for ``escape_after`` seconds (and is above 0.5 m), takes VR
+        tracking towards its place (``Geometry.u_vr``) as its nominal command
+        for the next ``escape_for`` seconds, instead of the inner
         supervisor's (whose l-l modes can hold it against the robot it
         reacts to). Safety does not depend on the nominal; ``inf`` turns
         the rule off.
