@@ -54,10 +54,10 @@ from formation.safety.backup import (
     turn_limit,
 )
 from formation.safety.discs import arc_to_point, nearest_outside
-from formation.safety.filter import smooth_candidate
+from formation.safety.filter import WrappedState, smooth_candidate
 from formation.safety.params import FilterParams
 from formation.safety.predict import endpoints, model_state
-from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
+from formation.supervisor.base import MODE_REF, MODE_VR, Mode, Supervisor, get_supervisor
 from formation.supervisor.geometry import Geometry
 
 __all__ = ["BACKUP", "BACKUP_STAGES", "BackupFilter", "BackupState", "backup_inputs"]
@@ -68,7 +68,7 @@ NOMINAL, SMOOTH, FALLBACK, BACKUP, SLIDE = 0, 1, 2, 3, 4
 
 
 @dataclass(frozen=True, eq=False)
-class BackupState(ModeState):
+class BackupState(WrappedState):
     """The backup filter's state: the inner supervisor's, the committed plans, the barriers, what it did.
 
     Arrays are (B, N) unless said; row 0, the reference, is never filtered.
@@ -121,8 +121,6 @@ class BackupState(ModeState):
         family index and matched speed (B, N).
     """
 
-    inner: ModeState
-    active: BoolArray
     stage: IntArray
     interventions: IntArray
     smooth_steps: IntArray
@@ -147,13 +145,6 @@ class BackupState(ModeState):
     plan_b: IntArray
     plan_vm: Array
 
-    def details(self, b: IntArray, i: IntArray) -> tuple[IntArray, IntArray, Array, Array, IntArray]:
-        """The inner state's event details."""
-        return self.inner.details(b, i)
-
-    def intervened(self) -> BoolArray:
-        """``active``: the robots whose command of this step the filter changed."""
-        return self.active
 
 
 class BackupFilter:

@@ -45,7 +45,7 @@ from formation.safety.qp import solve_qp2
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
 from formation.supervisor.geometry import Geometry
 
-__all__ = ["FALLBACK", "NOMINAL", "SMOOTH", "STAGES", "FilterState", "SafetyFilter", "filter_inputs",
+__all__ = ["FALLBACK", "NOMINAL", "SMOOTH", "STAGES", "FilterState", "SafetyFilter", "WrappedState", "filter_inputs",
            "smooth_candidate"]
 
 #: Codes of :attr:`FilterState.stage`.
@@ -54,7 +54,33 @@ STAGES = ("nominal", "smooth", "fallback")
 
 
 @dataclass(frozen=True, eq=False)
-class FilterState(ModeState):
+class WrappedState(ModeState):
+    """The state of a filter around a supervisor: the inner supervisor's state and what the filter changed.
+
+    Attributes
+    ----------
+    mode : int array (B, N)
+        The inner supervisor's mode: figures, events and switch counts are its.
+    inner : ModeState
+        The inner supervisor's own state.
+    active : bool array (B, N)
+        Filtered at the last step (the command is not the inner supervisor's).
+    """
+
+    inner: ModeState
+    active: BoolArray
+
+    def details(self, b: IntArray, i: IntArray) -> tuple[IntArray, IntArray, Array, Array, IntArray]:
+        """The inner state's event details (leaders, target lengths, other robot)."""
+        return self.inner.details(b, i)
+
+    def intervened(self) -> BoolArray:
+        """``active``: the robots whose command of this step the filter changed."""
+        return self.active
+
+
+@dataclass(frozen=True, eq=False)
+class FilterState(WrappedState):
     """The safety filter's state: the inner supervisor's, and what the filter did.
 
     All arrays are (B, N); row 0, the reference, is never filtered.
@@ -84,22 +110,12 @@ class FilterState(ModeState):
         or another robot model.
     """
 
-    inner: ModeState
-    active: BoolArray
     stage: IntArray
     interventions: IntArray
     smooth_steps: IntArray
     fallback_steps: IntArray
     episodes: IntArray
     unmet_steps: IntArray
-
-    def details(self, b: IntArray, i: IntArray) -> tuple[IntArray, IntArray, Array, Array, IntArray]:
-        """The inner state's event details (leaders, target lengths, other robot)."""
-        return self.inner.details(b, i)
-
-    def intervened(self) -> BoolArray:
-        """``active``: the robots whose command of this step the filter changed."""
-        return self.active
 
 
 class SafetyFilter:
