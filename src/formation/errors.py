@@ -2,7 +2,32 @@
 
 from __future__ import annotations
 
-__all__ = ["SimulationError"]
+from typing import Any
+
+from formation.schema.errors import kind
+
+__all__ = ["SimulationError", "expect", "expect_supervisor"]
+
+
+def expect(value: Any, types: type | tuple[type, ...], where: str, what: str) -> None:
+    """Raise ``TypeError("where: expected what, got KIND")`` unless ``value`` is one of ``types``.
+
+    The public Python API checks its arguments with it at its edge, so a wrong
+    type is one clear line naming the argument, not an error from deep inside.
+    """
+    if not isinstance(value, types):
+        raise TypeError(f"{where}: expected {what}, got {kind(value)}")
+
+
+def expect_supervisor(value: Any, where: str) -> None:
+    """A supervisor: a registered name (str) or an object with ``modes``, ``init`` and ``step``."""
+    if isinstance(value, str):
+        return
+    if not (hasattr(value, "modes") and callable(getattr(value, "init", None))
+            and callable(getattr(value, "step", None))):
+        raise TypeError(
+            f"{where}: expected a supervisor name (str) or a supervisor (modes, init, step), got {kind(value)}"
+        )
 
 
 class SimulationError(RuntimeError):

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation.errors import SimulationError
+from formation.errors import SimulationError, expect, expect_supervisor
 from formation.events import EventLog, detect_events
 from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
@@ -129,6 +129,8 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
     ValueError
         If the supervisor's commands are not the robot model's inputs.
     """
+    expect(plant, Plant, "simulate_batch: plant", "a formation.Plant (Scenario.to_plant())")
+    expect_supervisor(supervisor, "simulate_batch: supervisor")
     sup = get_supervisor(supervisor) if isinstance(supervisor, str) else supervisor
     _check_models(sup, plant)
     dyn, modes = plant.dynamics, tuple(sup.modes)
@@ -205,6 +207,9 @@ def simulate(
     dt, duration : float, optional
         Override the scenario's ``[sim]`` values.
     """
+    expect(scenario, Scenario, "simulate: scenario", "a formation.Scenario (formation.load_scenario(...))")
+    if supervisor is not None:
+        expect_supervisor(supervisor, "simulate: supervisor")
     name = supervisor if isinstance(supervisor, str) else None
     sc = scenario.with_options(dt=dt, duration=duration, supervisor=name)
     sup = supervisor if supervisor is not None and not isinstance(supervisor, str) else sc.make_supervisor()

@@ -28,7 +28,7 @@ import numpy as np
 
 from formation._version import __version__
 from formation.dynamics import POSE_STATES, UNICYCLE_INPUTS
-from formation.errors import SimulationError
+from formation.errors import SimulationError, expect
 from formation.io import events_csv
 from formation.io.atomic import atomic_folder
 from formation.io.toml import scenario_to_toml
@@ -128,6 +128,7 @@ def write_run(run: Run, out: str | Path, *, figures: bool = True, extra: dict | 
     ValueError
         When ``run`` has no scenario (a run read back without ``scenario.toml``).
     """
+    expect(run, Run, "write_run: run", "a formation.Run (formation.simulate(...) or read_run(...))")
     sc = run.scenario
     if sc is None:
         raise ValueError("write_run: the run has no scenario (read back without scenario.toml); nothing was written")

@@ -19,8 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from formation.errors import expect
 from formation.io.atomic import MARKER, claim_output
 from formation.scenario import Scenario
+from formation.schema import kind
 from formation.sweep.chunks import ChunkTask, chunk_path
 from formation.sweep.draws import trial_seeds
 from formation.sweep.executors import Executor, bad_executor, get_executor
@@ -190,6 +192,7 @@ def run_sweep(
     ImportError
         When pyarrow is not installed (the ``sweep`` extra).
     """
+    expect(spec, SweepSpec, "run_sweep: spec", "a formation.SweepSpec (formation.load_sweep_spec(...))")
     opts = _options(executor, workers, scheduler, resume, progress)
     fresh = _claim(out)
     out = Path(out)
@@ -237,8 +240,13 @@ def run_scenarios(
         supervisor.
     """
     opts = _options(executor, workers, scheduler, resume, progress)
+    for arg, value, what in (("scenarios", scenarios, "formation.Scenario"), ("supervisors", supervisors, "names")):
+        if isinstance(value, str | bytes | Scenario) or not hasattr(value, "__iter__"):
+            raise TypeError(f"run_scenarios: {arg}: expected a list of {what}, got {kind(value)}")
     scenarios = tuple(scenarios)
     supervisors = tuple(supervisors)
+    for k, sc in enumerate(scenarios):
+        expect(sc, Scenario, f"run_scenarios: scenarios[{k}]", "a formation.Scenario (formation.load_scenario(...))")
     if not scenarios:
         raise ValueError("scenarios: expected at least one scenario")
     check_supervisors(supervisors)
