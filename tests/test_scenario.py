@@ -336,3 +336,19 @@ def test_supervisor_params_checked_in_python(paper):
         dataclasses.replace(paper, supervisor_params=(("proposed", ORCAParams()),))
     with pytest.raises(fm.ScenarioError, match=r"supervisor\.cbf: expected a CBFParams, got"):
         dataclasses.replace(paper, supervisor_params=(("cbf", ORCAParams()),))
+
+
+def test_names_and_paths_refused_before_any_work(tmp_path, paper):
+    """Issue 12, X3: a name too long for its output folder fails check (not run, after simulating); a symlink loop."""
+    import re
+    import tomllib
+
+    doc = tomllib.loads(scenario_to_toml(paper))
+    with pytest.raises(fm.ScenarioError, match=r"^n\.toml: name: expected a name of at most 200 bytes"):
+        fm.parse_scenario({**doc, "name": "x" * 240}, "n.toml")
+    assert fm.parse_scenario({**doc, "name": "x" * 200}, "n.toml").name == "x" * 200
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.symlink_to(b)
+    b.symlink_to(a)
+    with pytest.raises(fm.ScenarioError, match=re.escape(f"{a}: a broken symbolic link or a loop of symbolic links")):
+        fm.load_scenario(a)

@@ -482,6 +482,8 @@ def load_scenario(spec: str | Path) -> Scenario:
     else:
         source = spec_s
         if not exists:
+            if os.path.lexists(path):  # a symbolic link to nothing, or a loop of them
+                raise ScenarioError(source, "", "a broken symbolic link or a loop of symbolic links")
             raise ScenarioError(source, "", "file not found")
         if path.is_dir():
             raise ScenarioError(source, "", "is a directory, expected a scenario file (.toml)")

@@ -86,10 +86,20 @@ def _robot_name(name: str) -> str:
     return name
 
 
+#: Longest scenario name in bytes (UTF-8): ``out/<name>`` and its staging folder beside it must fit the
+#: file system's 255-byte names (formation.io.atomic keeps 40 bytes for the staging suffix).
+MAX_SCENARIO_NAME_BYTES = 200
+
+
 def _folder_name(name: str) -> str:
     """A scenario name that ``out/<name>`` can use without leaving ``out/``."""
     if name in ("", ".", "..") or not name.isprintable() or name != name.strip() or "/" in name or "\\" in name:
         raise invalid(f"expected a name usable as a folder name {_NAME_RULE}, got {name!r}")
+    if len(name.encode("utf-8", "surrogatepass")) > MAX_SCENARIO_NAME_BYTES:
+        raise invalid(
+            f"expected a name of at most {MAX_SCENARIO_NAME_BYTES} bytes (it names the output folder out/NAME), "
+            f"got {len(name.encode('utf-8', 'surrogatepass'))}"
+        )
     return name
 
 
