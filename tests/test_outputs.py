@@ -608,3 +608,19 @@ def test_closed_stdout_is_exit_141_without_noise(args):
         capture_output=True, text=True, timeout=120,
     )
     assert r.stderr == "141\n"
+
+
+def test_read_only_file_system_is_named_as_such(tmp_path, monkeypatch):
+    """Issue 12, X3: an output folder on a read-only file system says so, not 'Permission denied'."""
+    import os
+    import types
+
+    from formation.io import atomic
+
+    monkeypatch.setattr(atomic.os, "access", lambda *a, **k: False)
+    monkeypatch.setattr(atomic.os, "statvfs", lambda p: types.SimpleNamespace(f_flag=os.ST_RDONLY))
+    with pytest.raises(atomic.OutputError, match=r"cannot create output folder \(Read-only file system: "):
+        atomic.check_output(tmp_path / "new" / "run")
+    monkeypatch.setattr(atomic.os, "statvfs", lambda p: types.SimpleNamespace(f_flag=0))
+    with pytest.raises(atomic.OutputError, match=r"cannot create output folder \(Permission denied: "):
+        atomic.check_output(tmp_path / "new" / "run")

@@ -336,7 +336,16 @@ def _creatable(out: Path, target: Path) -> None:
     if not anc.is_dir():
         raise OutputError(f"{out}: cannot create output folder ({os.strerror(errno.ENOTDIR)}: {anc})")
     if not os.access(anc, os.W_OK | os.X_OK):
-        raise OutputError(f"{out}: cannot create output folder ({os.strerror(errno.EACCES)}: {anc})")
+        why = errno.EROFS if _read_only(anc) else errno.EACCES  # say which: a read-only file system is not a permission
+        raise OutputError(f"{out}: cannot create output folder ({os.strerror(why)}: {anc})")
+
+
+def _read_only(path: Path) -> bool:
+    """Whether ``path`` lies on a file system mounted read-only."""
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):  # no statvfs (Windows): say "permission"
+        return False
 
 
 def _absolute(out: Path) -> Path:
