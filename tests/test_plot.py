@@ -248,3 +248,47 @@ def test_read_run_errors(tmp_path):
     (tmp_path / "trajectory.csv").write_text("t,robot,x\n0,R,1\n", encoding="utf-8")
     with pytest.raises(ValueError, match="missing column"):
         read_run(tmp_path)
+
+
+def lattice_scenario(tmp_path: Path, n: int) -> Path:
+    """A reference and ``n`` followers on a lattice 50 m apart, each already at its place; 1 s."""
+    lines = ['name = "many"', "[robot]", "D = 3.0", "d = 1.0", "delta = 0.1",
+             "[sim]", "duration = 1.0", "dt = 0.01", "save_every = 1",
+             "[reference]", 'name = "R"', "pose = [0.0, 0.0, 0.0]", "velocity = [2.5, 0.0]"]
+    side = int(n**0.5) + 1
+    for k in range(n):
+        i, j = divmod(k, side)
+        x, y = -50.0 * (i + 1), 50.0 * (j - side // 2)
+        lines += ["[[follower]]", f'name = "F{k + 1}"', f"pose = [{x}, {y}, 0.0]",
+                  f"offset = [{-y}, {-x}]"]
+    path = tmp_path / "many.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_large_team_figures_are_bounded_and_say_simplified(tmp_path):
+    """Issue 12, H3: 200 followers (20100 pairs) draw in seconds, not minutes."""
+    import time
+
+    res = fm.simulate(fm.load_scenario(lattice_scenario(tmp_path, 200)))
+    run = as_run(res)
+    t0 = time.perf_counter()
+    paths = plot.save_figures(run, tmp_path / "out")
+    elapsed = time.perf_counter() - t0
+    assert [p.name for p in paths] == ["trajectories.png", "distances.png"]
+    assert elapsed < 10.0, elapsed
+    _, ax = plot.trajectories(run)
+    assert "simplified" in ax.get_title() and not ax.patches  # no snapshot discs
+    assert len(ax.lines) == 201
+    _, ax = plot.distances(run)
+    assert "simplified" in ax.get_title() and "20 closest of 20100 pairs" in ax.get_title()
+    labels = [line.get_label() for line in ax.lines]
+    assert len(labels) == plot.MAX_PAIRS_DRAWN + 3 and "minimum over all 20100 pairs" in labels
+    # The envelope is the minimum over all pairs: the lattice spacing.
+    assert np.allclose(ax.lines[plot.MAX_PAIRS_DRAWN].get_ydata(), 50.0, atol=1.0)
+
+
+def test_small_team_figures_are_not_simplified(short_result):
+    for fn in (plot.trajectories, plot.distances):
+        _, ax = fn(as_run(short_result))
+        assert "simplified" not in ax.get_title()

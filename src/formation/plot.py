@@ -64,6 +64,18 @@ ROBOT_COLORS = ("#222222", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b"
 #: Above this many switches of one robot, switch points are marked but not labelled.
 MAX_LABELS = 12
 
+#: Above this many robots (reference included) the figures are simplified so that
+#: drawing them stays bounded (issue 12, H3): ``trajectories.png`` draws the paths
+#: only (no robot discs, safety circles or per-robot legend entries) and
+#: ``distances.png`` shades one band for "a follower under l-l" instead of one per
+#: follower. The title says so. See docs/outputs.md.
+MAX_ROBOTS_DETAILED = 30
+
+#: Above this many pairs ``distances.png`` draws only the ``MAX_PAIRS_DRAWN`` pairs
+#: that come closest, plus the minimum over all pairs at each instant (the
+#: envelope); the title says so.
+MAX_PAIRS_DRAWN = 20
+
 
 # ---------------------------------------------------------------------------
 # Helpers shared with the animation
@@ -137,9 +149,31 @@ def _figure_of(ax: Axes) -> Figure:
     return cast("Figure", ax.figure)
 
 
-def _title(r: Run) -> str:
+def _title(r: Run, note: str = "") -> str:
     parts = [p for p in (r.scenario_name, r.supervisor and f"{r.supervisor} supervisor") if p]
-    return " — ".join(parts)
+    title = " — ".join(parts)
+    return f"{title}\n{note}" if note and title else (note or title)
+
+
+def _pair_distances(xy: Array) -> tuple[list[tuple[int, int]], Array, Array]:
+    """All pairs ``(i, j)``, each pair's minimum distance over time, and the envelope.
+
+    The envelope is the minimum over all pairs at each sample. Memory stays
+    O(samples x robots): one robot's row of pairs at a time.
+    """
+    S, N = xy.shape[0], xy.shape[1]
+    pairs: list[tuple[int, int]] = []
+    mins: list[Array] = []
+    env = np.full(S, np.inf)
+    for i in range(N - 1):
+        rows = norm(xy[:, i + 1:] - xy[:, i : i + 1])  # (S, N - 1 - i)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
+            mins.append(np.nanmin(rows, axis=0))
+            env = np.fmin(env, np.nanmin(rows, axis=1))
+        pairs.extend((i, j) for j in range(i + 1, N))
+    pair_min = np.concatenate(mins) if mins else np.zeros(0)
+    return pairs, pair_min, np.where(np.isinf(env), np.nan, env)
 
 
 def _instant_indices(t: Array, instants: Sequence[float] | None) -> list[int]:
@@ -202,7 +236,9 @@ def trajectories(
     -------
     (Figure, Axes)
         ``ax.lines`` holds exactly one line per robot (the paths), labelled
-        with the robot names.
+        with the robot names. Above :data:`MAX_ROBOTS_DETAILED` robots the
+        snapshots and the per-robot legend entries are left out and the title
+        says ``simplified: ...``.
     """
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
@@ -211,6 +247,7 @@ def trajectories(
     r = _check_run(run)
     fig, ax = _new_axes(r) if ax is None else (_figure_of(ax), ax)
     N = len(r.names)
+    detailed = N <= MAX_ROBOTS_DETAILED
     colors = robot_colors(N)
     ll = is_ll(r)
     pose = r.pose
@@ -226,8 +263,8 @@ def trajectories(
                                capstyle="round", zorder=2)
             )
 
-    # Snapshots at a few instants.
-    idx = _instant_indices(r.t, instants)
+    # Snapshots at a few instants (not for a large team: MAX_ROBOTS_DETAILED).
+    idx = _instant_indices(r.t, instants) if detailed else []
     D, d = r.D, r.d
     ticks = []
     for k in idx:
@@ -252,9 +289,8 @@ def trajectories(
     # Desired places at the end.
     place = r.desired_places()
     if place is not None and N > 1:
-        for i in range(1, N):
-            ax.scatter(place[-1, i, 0], place[-1, i, 1], marker="x", s=45, color=colors[i],
-                       linewidths=1.6, zorder=7)
+        ax.scatter(place[-1, 1:, 0], place[-1, 1:, 1], marker="x", s=45 if detailed else 12,
+                   c=colors[1:], linewidths=1.6 if detailed else 0.8, zorder=7)
         handles.append(Line2D([], [], ls="none", marker="x", color="0.3", mew=1.6,
                               label="desired place (end)"))
 
@@ -265,7 +301,10 @@ def trajectories(
     col = [e for e in r.events if e.get("event") == "collision"]
     to_ll = [e for e in r.events if e.get("event") == "switch-to-ll"]
     to_vr = [e for e in r.events if e.get("event") == "switch-to-vr"]
-    n_switch = {n: sum(e["robot"] == n for e in to_ll + to_vr) for n in r.names}
+    by_robot: dict[str, list[dict[str, Any]]] = {}
+    for e in to_ll + to_vr:
+        by_robot.setdefault(e["robot"], []).append(e)
+    n_switch = {n: len(by_robot.get(n, ())) for n in r.names}
 
     def sizes(evs: list[dict[str, Any]], big: float, small: float) -> list[float]:
         return [big if n_switch.get(e["robot"], 0) <= MAX_LABELS else small for e in evs]
@@ -291,8 +330,7 @@ def trajectories(
     for name in r.names:
         if n_switch[name] > MAX_LABELS:
             continue
-        mine = [e for e in to_ll + to_vr if e["robot"] == name]
-        for e in mine:
+        for e in by_robot.get(name, ()):
             if e["event"] == "switch-to-vr":
                 text = "VR"
             else:
@@ -321,10 +359,12 @@ def trajectories(
     ax.autoscale_view()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(_title(r), fontsize=11)
+    note = "" if detailed else (
+        f"simplified: paths only, no robot snapshots ({N} robots > {MAX_ROBOTS_DETAILED})")
+    ax.set_title(_title(r, note), fontsize=11 if detailed else 10)
     ax.grid(True, lw=0.4, alpha=0.4)
     if legend:
-        path_handles = list(ax.lines)
+        path_handles = list(ax.lines) if detailed else []
         ax.legend(handles=path_handles + handles, fontsize=8, loc="upper left",
                   bbox_to_anchor=(1.01, 1.0), frameon=False, borderaxespad=0.0)
     return fig, ax
@@ -353,25 +393,41 @@ def distances(run: Run, ax: Axes | None = None, *, legend: bool = True) -> tuple
     -------
     (Figure, Axes)
         ``ax.lines`` holds one line per pair, then the threshold line and the
-        contact line (when ``D`` and ``d`` are known).
+        contact line (when ``D`` and ``d`` are known). Above
+        :data:`MAX_PAIRS_DRAWN` pairs only the closest pairs are drawn, then a
+        line for the minimum over all pairs; above :data:`MAX_ROBOTS_DETAILED`
+        robots one band shades "a follower under l-l". The title then says
+        ``simplified: ...``.
     """
     import matplotlib.pyplot as plt
 
     r = _check_run(run)
+    N = len(r.names)
     if ax is None:
-        fig, ax = plt.subplots(figsize=(9.0, 4.0), layout="constrained")
+        # Room for the legend: up to MAX_PAIRS_DRAWN pairs plus a few lines.
+        h = 4.0 if N * (N - 1) // 2 <= 12 else 6.0
+        fig, ax = plt.subplots(figsize=(9.0, h), layout="constrained")
     else:
         fig = _figure_of(ax)
-    N = len(r.names)
     colors = robot_colors(N)
     xy = r.pose[..., :2]
     pair_colors = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#17becf", "#bcbd22"]
-    pairs = [(i, j) for i in range(N) for j in range(i + 1, N)]
+    all_pairs, pair_min, envelope = _pair_distances(xy)
+    notes = []
+    if len(all_pairs) > MAX_PAIRS_DRAWN:
+        order = np.argsort(np.where(np.isnan(pair_min), np.inf, pair_min), kind="stable")
+        pairs = [all_pairs[k] for k in sorted(order[:MAX_PAIRS_DRAWN])]
+        notes.append(f"{MAX_PAIRS_DRAWN} closest of {len(all_pairs)} pairs + minimum over all")
+    else:
+        pairs = all_pairs
     rho = {}
     for k, (i, j) in enumerate(pairs):
         rho[i, j] = norm(xy[:, i] - xy[:, j])
         ax.plot(r.t, rho[i, j], color=pair_colors[k % len(pair_colors)], lw=1.4,
                 label=f"{r.names[i]}-{r.names[j]}", zorder=3)
+    if len(pairs) < len(all_pairs):
+        ax.plot(r.t, envelope, color="k", lw=2.2, alpha=0.5, zorder=4,
+                label=f"minimum over all {len(all_pairs)} pairs")
     if r.D is not None and r.d is not None:
         thr = 2.0 * (r.D + r.d)
         ax.axhline(thr, color="#d62728", ls="--", lw=1.1, zorder=2,
@@ -380,16 +436,25 @@ def distances(run: Run, ax: Axes | None = None, *, legend: bool = True) -> tuple
         ax.axhline(2.0 * r.D, color="k", ls=":", lw=1.1, zorder=2,
                    label=f"contact 2D = {2.0 * r.D:g} m")
 
-    # l-l intervals per follower.
-    for i in range(1, N):
-        spans = _ll_spans(r, i)
-        for n, (t0, t1, _mode) in enumerate(spans):
-            ax.axvspan(t0, t1, color=colors[i], alpha=0.12, lw=0, zorder=0,
-                       label=f"{r.names[i]} under l-l" if n == 0 else None)
-        if 0 < len(spans) <= MAX_LABELS:
-            for t0, t1, mode in spans:
-                ax.text(0.5 * (t0 + t1), 0.98, case_label(mode), transform=ax.get_xaxis_transform(),
-                        ha="center", va="top", fontsize=8, color=colors[i], fontweight="bold")
+    # l-l intervals per follower; one band for any follower in a large team.
+    if N <= MAX_ROBOTS_DETAILED:
+        for i in range(1, N):
+            spans = _ll_spans(r, i)
+            for n, (t0, t1, _mode) in enumerate(spans):
+                ax.axvspan(t0, t1, color=colors[i], alpha=0.12, lw=0, zorder=0,
+                           label=f"{r.names[i]} under l-l" if n == 0 else None)
+            if 0 < len(spans) <= MAX_LABELS:
+                for t0, t1, mode in spans:
+                    ax.text(0.5 * (t0 + t1), 0.98, case_label(mode),
+                            transform=ax.get_xaxis_transform(), ha="center", va="top",
+                            fontsize=8, color=colors[i], fontweight="bold")
+    else:
+        notes.append(f"one l-l band ({N} robots > {MAX_ROBOTS_DETAILED})")
+        any_ll = is_ll(r)[:, 1:].any(axis=1)
+        if any_ll.any():
+            ax.fill_between(r.t, 0, 1, where=any_ll, transform=ax.get_xaxis_transform(),
+                            color="0.5", alpha=0.15, lw=0, zorder=0, step="post",
+                            label="a follower under l-l")
 
     # Collision detections on the affected pair.
     index = {n: i for i, n in enumerate(r.names)}
@@ -400,10 +465,9 @@ def distances(run: Run, ax: Axes | None = None, *, legend: bool = True) -> tuple
         a, b = index.get(e.get("other", "")), index.get(e.get("robot", ""))
         if a is None or b is None or a == b:
             continue
-        key = (min(a, b), max(a, b))
         k = int(np.clip(np.searchsorted(r.t, e["t"]), 0, len(r.t) - 1))
         cx.append(e["t"])
-        cy.append(rho[key][k])
+        cy.append(float(np.hypot(*(xy[k, a] - xy[k, b]))))
     if cx:
         ax.scatter(cx, cy, s=40, facecolors="none", edgecolors="#d62728", linewidths=1.3,
                    zorder=5, label="collision detected")
@@ -413,7 +477,7 @@ def distances(run: Run, ax: Axes | None = None, *, legend: bool = True) -> tuple
     ax.set_ylim(0.0, 1.1 * max(top, 2.0 * (r.D or 0.0) + 2.0 * (r.d or 0.0), 1.0))
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title(_title(r), fontsize=11)
+    ax.set_title(_title(r, "simplified: " + "; ".join(notes) if notes else ""), fontsize=10)
     ax.grid(True, lw=0.4, alpha=0.4)
     if legend:
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False,
