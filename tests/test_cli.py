@@ -148,3 +148,23 @@ def test_rerun_replaces_a_previous_output(tmp_path):
 def test_no_arguments_shows_the_help():
     r = cli()
     assert r.returncode == 2 and r.stdout.startswith("Usage: ") and "run" in r.stdout and r.stderr == ""
+
+
+def test_unusable_matplotlib_config_dir_is_silent(tmp_path):
+    """Issue 12, M1: matplotlib's two warning lines about MPLCONFIGDIR never reach stderr.
+
+    A folder under a file cannot be created, even by root (chmod would not stop root).
+    """
+    import os
+
+    (tmp_path / "afile").write_text("")
+    (tmp_path / "tmp").mkdir()
+    env = {**os.environ, "MPLCONFIGDIR": str(tmp_path / "afile" / "sub"), "MPLBACKEND": "Agg",
+           "TMPDIR": str(tmp_path / "tmp")}
+    r = subprocess.run(
+        [sys.executable, "-m", "formation", "run", "paper", "--duration", "2", "--out", "o"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=300, env=env,
+    )
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert (tmp_path / "o" / "trajectories.png").is_file()
+    assert not list((tmp_path / "tmp").iterdir())  # the temporary config folder is removed

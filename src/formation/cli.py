@@ -475,9 +475,54 @@ def _closed_stdout() -> None:
     sys.exit(EXIT_CLOSED_STDOUT)
 
 
+def _usable_dir(path: Path) -> bool:
+    """Matplotlib's own test of its config and cache folders: creatable and writable."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(path, os.W_OK) and path.is_dir()
+
+
+def _matplotlib_config_dir() -> None:
+    """Point matplotlib at a private temporary folder when its own is unusable (issue 12, M1).
+
+    Matplotlib then falls back to a temporary folder itself but logs two
+    unprefixed warning lines on stderr, on an otherwise successful run. The
+    folders checked are the ones matplotlib uses: ``MPLCONFIGDIR`` when set,
+    else the XDG config and cache folders. The temporary folder is removed at
+    exit. The library (``import formation``) never does this.
+    """
+    import atexit
+    import shutil
+    import tempfile
+
+    configured = os.environ.get("MPLCONFIGDIR")
+    try:
+        if configured:
+            candidates = [Path(configured)]
+        elif sys.platform.startswith(("linux", "freebsd")):
+            home = Path.home()
+            candidates = [
+                Path(os.environ.get("XDG_CONFIG_HOME") or home / ".config") / "matplotlib",
+                Path(os.environ.get("XDG_CACHE_HOME") or home / ".cache") / "matplotlib",
+            ]
+        else:
+            candidates = [Path.home() / ".matplotlib"]
+        if all(_usable_dir(c) for c in candidates):
+            return
+        tmp = tempfile.mkdtemp(prefix="formation-matplotlib-")
+    except (OSError, RuntimeError):  # no home, no usable temporary folder: leave it to matplotlib
+        return
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    os.environ["MPLCONFIGDIR"] = tmp
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the console script."""
     debug = os.environ.get("FORMATION_DEBUG") == "1"
+    if "matplotlib" not in sys.modules:
+        _matplotlib_config_dir()
     try:
         with _signals(), _quiet():
             rv = app(args=argv, standalone_mode=False)
