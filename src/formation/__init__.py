@@ -1,4 +1,4 @@
-"""formation: collision-free leader-follower formation control of unicycle robots.
+"""formation: leader-follower formation control of unicycle robots with collision avoidance.
 
 Implements Virtual Robot tracking, l-l control and the reactive switching
 schemes of "Controlling formations of multiple mobile robots with inter-robot

@@ -29,7 +29,7 @@ from formation.run import Run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import SimulationError, simulate
 from formation.supervisor import supervisor_class, supervisor_names
-from formation.supervisor.base import UnknownSupervisorError
+from formation.supervisor.base import UnknownSupervisorError, wrapper_suffixes
 
 # Usage errors (exit 2) are click's while typer runs on the click package (before typer 0.22); since
 # 0.22 typer carries its own copy of click, whose exceptions derive from the public typer.TyperException
@@ -48,7 +48,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
-    help="Collision-free leader-follower formation control of unicycle robots.",
+    help="Leader-follower formation control of unicycle robots with collision avoidance.",
 )
 
 
@@ -79,7 +79,9 @@ def _positive(opt: str, x: float | None) -> float | None:
 def run(
     scenario: Annotated[str, typer.Argument(help="Scenario file (.toml) or built-in name (paper).")],
     supervisor: Annotated[
-        str | None, typer.Option(help=f"One of: {', '.join(supervisor_names())} (default: the scenario's).")
+        str | None,
+        typer.Option(help=f"One of: {', '.join(supervisor_names())}, or any of them + a safety filter "
+                     f"({', '.join('<name>+' + w for w in wrapper_suffixes())}) (default: the scenario's)."),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Output folder (default out/<scenario name>).")] = None,
     dt: Annotated[float | None, typer.Option(help="Integration step [s].")] = None,
