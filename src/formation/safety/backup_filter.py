@@ -54,10 +54,10 @@ from formation.safety.backup import (
     turn_limit,
 )
 from formation.safety.discs import arc_to_point, nearest_outside
-from formation.safety.filter import WrappedState, smooth_candidate
+from formation.safety.filter import WrappedState, smooth_candidate, wrap
 from formation.safety.params import FilterParams
 from formation.safety.predict import endpoints, model_state
-from formation.supervisor.base import MODE_REF, MODE_VR, Mode, Supervisor, get_supervisor
+from formation.supervisor.base import MODE_REF, MODE_VR, Mode, Supervisor
 from formation.supervisor.geometry import Geometry
 
 __all__ = ["BACKUP", "BACKUP_STAGES", "BackupFilter", "BackupState", "backup_inputs"]
@@ -175,19 +175,11 @@ class BackupFilter:
     modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
     inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
 
+    inner: Supervisor
+    params: BackupParams
+
     def __init__(self, inner: Supervisor | str, params: BackupParams = DEFAULT_BACKUP) -> None:
-        if isinstance(inner, str):
-            inner = get_supervisor(inner)
-        if not isinstance(params, BackupParams):
-            raise TypeError(f"backup filter: params must be BackupParams, got {type(params).__name__}")
-        inputs = tuple(getattr(inner, "inputs", UNICYCLE_INPUTS))
-        if inputs != UNICYCLE_INPUTS:
-            raise ValueError(f"backup filter: the inner supervisor commands ({', '.join(inputs)}), "
-                             f"not ({', '.join(UNICYCLE_INPUTS)})")
-        self.inner = inner
-        self.params = params
-        vars(self)["name"] = f"{getattr(inner, 'name', type(inner).__name__)}+backup"
-        vars(self)["modes"] = tuple(inner.modes)
+        wrap(self, inner, params, BackupParams, "backup filter", "backup")
 
     def __repr__(self) -> str:
         return f"BackupFilter({self.inner!r}, {self.params!r})"

@@ -30,7 +30,7 @@ it see its filtered endpoint. The certificate and its limits are in
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -118,6 +118,27 @@ class FilterState(WrappedState):
     unmet_steps: IntArray
 
 
+def wrap(sup: Any, inner: Supervisor | str, params: Any, params_type: type, what: str, suffix: str) -> None:
+    """Set up a filter ``sup`` around ``inner``: checks, ``inner``, ``params``, and its per-instance name and modes.
+
+    ``inner`` is an instance or a registered name; it must command
+    ``(v, omega)``. ``name`` becomes ``"<inner name>+<suffix>"`` and ``modes``
+    the inner supervisor's (per instance, over the class defaults).
+    """
+    if isinstance(inner, str):
+        inner = get_supervisor(inner)
+    if not isinstance(params, params_type):
+        raise TypeError(f"{what}: params must be {params_type.__name__}, got {type(params).__name__}")
+    inputs = tuple(getattr(inner, "inputs", UNICYCLE_INPUTS))
+    if inputs != UNICYCLE_INPUTS:
+        raise ValueError(f"{what}: the inner supervisor commands ({', '.join(inputs)}), "
+                         f"not ({', '.join(UNICYCLE_INPUTS)})")
+    sup.inner = inner
+    sup.params = params
+    sup.__dict__["name"] = f"{getattr(inner, 'name', type(inner).__name__)}+{suffix}"
+    sup.__dict__["modes"] = tuple(inner.modes)
+
+
 class SafetyFilter:
     """A priority safety filter around a supervisor (module docstring, ``docs/safety.md``).
 
@@ -157,20 +178,11 @@ class SafetyFilter:
     inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
     params_type: ClassVar[type] = FilterParams
 
+    inner: Supervisor
+    params: FilterParams
+
     def __init__(self, inner: Supervisor | str, params: FilterParams = DEFAULT_FILTER) -> None:
-        if isinstance(inner, str):
-            inner = get_supervisor(inner)
-        if not isinstance(params, FilterParams):
-            raise TypeError(f"safety filter: params must be FilterParams, got {type(params).__name__}")
-        inputs = tuple(getattr(inner, "inputs", UNICYCLE_INPUTS))
-        if inputs != UNICYCLE_INPUTS:
-            raise ValueError(f"safety filter: the inner supervisor commands ({', '.join(inputs)}), "
-                             f"not ({', '.join(UNICYCLE_INPUTS)})")
-        self.inner = inner
-        self.params = params
-        # Per instance, over the class defaults (see the class docstring).
-        vars(self)["name"] = f"{getattr(inner, 'name', type(inner).__name__)}+filter"
-        vars(self)["modes"] = tuple(inner.modes)
+        wrap(self, inner, params, FilterParams, "safety filter", "filter")
 
     def __repr__(self) -> str:
         return f"SafetyFilter({self.inner!r}, {self.params!r})"
