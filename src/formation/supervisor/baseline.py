@@ -135,7 +135,9 @@ class Baseline:
         q = g.q
         mode, other = state.mode, state.other
         dwell_ok = t - state.t_switch >= sw.min_dwell
-        go_ll = any_f & dwell_ok & ((mode == VR) | ((mode == BASELINE) & (j != other)))
+        # A collision seen under VR tracking starts l-l at once; min_dwell only
+        # guards a change of the other follower and leaving l-l.
+        go_ll = any_f & ((mode == VR) | (dwell_ok & (mode == BASELINE) & (j != other)))
         rho_io = pair_values(g.rho, other)
         go_vr = (mode == BASELINE) & ~go_ll & dwell_ok & (rho_io > g.thr)  # cleared, eq. 8
 

@@ -190,7 +190,9 @@ class Proposed:
 
         # --- transitions ---
         dwell_ok = t - state.t_switch >= sw.min_dwell
-        go_case = uncovered & dwell_ok
+        # A new eq. 9 collision seen under VR tracking starts its case at once;
+        # min_dwell only guards case-to-case changes and leaving l-l.
+        go_case = uncovered & (dwell_ok | (mode == VR))
         go_vr = ~uncovered & can_end & dwell_ok
         new_mode = np.where(go_case, desired, np.where(go_vr, VR, mode))
         new_other = np.where(go_case, np.where(desired == CASE1, 0, j), np.where(go_vr, -1, other))
