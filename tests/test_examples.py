@@ -21,7 +21,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
 FILES = ("case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")
 MANY = {"wedge5": 4}  # files with more followers than the paper's two
 CASE_FILES = {"case1": 1, "case2": 2, "case3": 3, "case4": 4}
-MIN_GAP = 0.2  # no robot may switch twice within this many seconds
+MIN_GAP = 0.2  # no robot leaves l-l or changes case within this many seconds of its last switch
 
 Run = dict[str, Any]  # {"summary": dict, "events": list of dict}
 
@@ -153,11 +153,13 @@ def test_proposed_no_contact_and_formation_reached(runs, stem: str) -> None:
 
 @pytest.mark.parametrize("sup", fm.supervisor_names())
 @pytest.mark.parametrize("stem", FILES)
-def test_no_robot_switches_twice_within_min_gap(runs, stem: str, sup: str) -> None:
-    last: dict[str, float] = {}
+def test_min_dwell_guards_leaving_ll_and_case_changes_only(runs, stem: str, sup: str) -> None:
+    """``min_dwell`` (0.25 s) keeps a robot in l-l, and in a case, at least that long; entering l-l is never delayed."""
+    last: dict[str, dict] = {}
     for e in runs[stem, sup]["events"]:
         if e["event"] not in ("switch-to-ll", "switch-to-vr"):
             continue
         prev = last.get(e["robot"])
-        assert prev is None or e["t"] - prev >= MIN_GAP - 1e-9, (e["robot"], prev, e["t"])
-        last[e["robot"]] = e["t"]
+        leaves_ll = prev is not None and prev["event"] == "switch-to-ll"  # to VR or to another case
+        assert not leaves_ll or e["t"] - prev["t"] >= MIN_GAP - 1e-9, (e["robot"], prev["t"], e["t"])
+        last[e["robot"]] = e

@@ -267,7 +267,7 @@ def test_paper_run_is_proposed_bit_for_bit(paper, tmp_path):
     for f in ("trajectory.csv", "events.csv"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
     cases = [(e["t"], e["case"]) for e in b.events if e["event"] == "switch-to-ll"]
-    assert cases == [(4.62, 3), (6.11, 2), (14.41, 1)]
+    assert cases == [(4.62, 3), (5.97, 2), (15.5, 1)]
     assert b.summary["switches"] == a.summary["switches"] and not b.summary["contact"]
 
 

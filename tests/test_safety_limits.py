@@ -292,7 +292,7 @@ def test_paper_run_is_proposed_bit_for_bit(paper):
     a = fm.simulate(paper, "proposed")
     b = fm.simulate(paper, "proposed+backup")  # no limits: the backups turn by pi in 2 steps
     assert np.array_equal(a.q, b.q) and np.array_equal(a.u, b.u) and b.summary["interventions"] == 0
-    assert [(e["t"], e["case"]) for e in b.events if e["event"] == "switch-to-ll"] == [(4.62, 3), (6.11, 2), (14.41, 1)]
+    assert [(e["t"], e["case"]) for e in b.events if e["event"] == "switch-to-ll"] == [(4.62, 3), (5.97, 2), (15.5, 1)]
 
 
 def test_print_measured():

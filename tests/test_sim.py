@@ -54,6 +54,33 @@ def test_proposed_reproduces_section5(paper_runs):
     assert not switch_events(res, "F1")
 
 
+@pytest.mark.parametrize("name", ["proposed", "baseline"])
+def test_a_collision_seen_under_vr_tracking_starts_ll_at_once(paper_runs, name):
+    """min_dwell never delays a reaction: F2 leaves case 3 at 5.86 s and meets F1 again 0.11 s later.
+
+    The switch to l-l is logged at the same step as the collision, though it is
+    within min_dwell (0.25 s) of the last switch; with the reaction held back
+    (the rule before issue 9), proposed's case 2 started at 6.11 s and F1-F2
+    dipped to 7.27 m.
+    """
+    res = paper_runs[name]
+    mode = "VR"
+    for e in (e for e in res.events if e["robot"] == "F2"):
+        if e["event"] == "collision" and mode == "VR" and (name == "proposed" or e["other"] != "R"):
+            # the baseline does not look at the reference
+            nxt = next(f for f in res.events if f["robot"] == "F2" and f["event"] != "collision" and f["t"] >= e["t"])
+            assert nxt["event"] == "switch-to-ll" and nxt["t"] == e["t"], (e, nxt)
+        elif e["event"] == "switch-to-ll":
+            mode = "LL"
+        elif e["event"] == "switch-to-vr":
+            mode = "VR"
+    if name == "proposed":
+        sw = [(e["t"], e["event"]) for e in switch_events(res, "F2")]
+        ll, vr = "switch-to-ll", "switch-to-vr"
+        assert sw[:4] == [(4.62, ll), (5.86, vr), (5.97, ll), (11.27, vr)]
+        assert res.summary["min_distance"]["F1-F2"] > 7.9
+
+
 def test_baseline_repeats_collisions_on_paper(paper_runs):
     """The J-M scheme meets F1 again and again (the paper's second weakness)."""
     s = paper_runs["baseline"].summary
@@ -98,10 +125,10 @@ def test_supervisor_conformance(paper_runs, name):
             assert e["leader1"] and e["leader2"] and e["l13d"] > 0 and e["l23d"] > 0
     changes = int((np.diff(res.mode, axis=0) != 0).sum())
     assert changes == len(switch_events(res)) == res.summary["switches"]
-    # No robot switches twice within 0.2 s.
+    # No robot leaves l-l (to VR tracking or another case) within 0.2 s of entering it (min_dwell 0.25 s).
     for robot in res.names:
-        t = [e["t"] for e in switch_events(res, robot)]
-        assert all(b - a >= 0.2 - 1e-9 for a, b in itertools.pairwise(t))
+        ev = switch_events(res, robot)
+        assert all(b["t"] - a["t"] >= 0.2 - 1e-9 for a, b in itertools.pairwise(ev) if a["event"] == "switch-to-ll")
 
 
 def test_result_frame_and_errors(paper_runs):

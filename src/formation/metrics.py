@@ -141,6 +141,9 @@ class Metrics:
     latest_time_to_formation : (B,) the latest follower's (NaN if not reached)
     events : (B,) int, events of each scenario
     comm_range : (B,) the scenario's ``comm_range``
+    start : (B,) str, the certificate at ``t = 0`` of each start
+        (:data:`formation.safety.START_STATUSES`); ``infeasible`` starts are
+        those no input within the limits can keep out of contact
     """
 
     names: tuple[str, ...]
@@ -154,12 +157,14 @@ class Metrics:
     latest_time_to_formation: Array
     events: IntArray
     comm_range: Array
+    start: np.ndarray
 
     @staticmethod
     def of(
-        tally: Tally, names: tuple[str, ...], *, D: Array, dt: float, events: IntArray, comm_range: Array
+        tally: Tally, names: tuple[str, ...], *, D: Array, dt: float, events: IntArray, comm_range: Array,
+        start: np.ndarray,
     ) -> Metrics:
-        """Metrics of a batch from its tally; ``D``, ``comm_range`` (B,) and ``events`` (B,) per scenario."""
+        """Metrics of a batch from its tally; ``D``, ``comm_range``, ``events`` and ``start`` (B,) per scenario."""
         B, N = tally.final_error.shape
         iu, ju = np.triu_indices(N, 1)
         pair_d = tally.min_distance[:, iu, ju]  # (B, P)
@@ -175,7 +180,7 @@ class Metrics:
             pairs=[(int(i), int(j)) for i, j in zip(iu, ju, strict=True)],
             contact=np.asarray(pair_min < 2.0 * np.asarray(D)), reached=reached, time_to_formation=ttf,
             latest_time_to_formation=latest, events=np.asarray(events, dtype=np.int64),
-            comm_range=np.asarray(comm_range, dtype=float),
+            comm_range=np.asarray(comm_range, dtype=float), start=np.asarray(start, dtype=object),
         )
 
     def pair_name(self, k: int) -> str:
@@ -200,6 +205,8 @@ class Metrics:
             "path_length": t.path_length[:, 1:].sum(axis=1),
             "control_effort": t.effort[:, 1:].sum(axis=1),
             "events": self.events,
+            "start_certificate": self.start,
+            "infeasible_start": np.asarray(self.start == "infeasible", dtype=bool),
         }
 
     def summary(self, b: int, *, scenario: str, supervisor: str, duration: float, dt: float) -> dict[str, Any]:
@@ -239,6 +246,8 @@ class Metrics:
             "interventions": int(t.interventions[b].sum()),
             "interventions_per_robot": {n: int(t.interventions[b, i + 1]) for i, n in enumerate(fol)},
             "intervention_episodes": int(t.intervention_episodes[b].sum()),
+            "start_certificate": str(self.start[b]),
+            "infeasible_start": bool(self.start[b] == "infeasible"),
         }
 
 

@@ -187,8 +187,13 @@ class Scenario:
         )
 
     def warnings(self) -> list[str]:
-        """Things that are allowed but worth telling (robots starting inside a safety circle)."""
-        out = []
+        """Things that are allowed but worth telling: robots starting inside a safety circle, an infeasible start.
+
+        A start is infeasible when the certificate at ``t = 0``
+        (:func:`formation.safety.certify_start`) finds a pair that no backup
+        within the actuator limits keeps out of contact.
+        """
+        out = self._infeasible_pairs()
         poses = [self.reference.pose, *(f.pose for f in self.followers)]
         names = self.names
         thr = self.robot.safety
@@ -201,6 +206,24 @@ class Scenario:
                         f"safety distance 2(D+d) = {thr:.3g} m"
                     )
         return out
+
+    def _infeasible_pairs(self) -> list[str]:
+        from formation.safety.backup import check_plant
+        from formation.safety.certificate import certify_start
+
+        plant = self.to_plant()
+        try:
+            check_plant(plant)
+        except ValueError:
+            return []
+        cert = certify_start(plant)
+        names, low = self.names, 2.0 * self.robot.D
+        return [
+            f"the start is infeasible: no backup within the limits keeps {names[i]} out of contact with {names[j]} "
+            f"(certificate at t = 0: barrier {cert.barrier[0, i, j]:.3g} m < 2D = {low:.3g} m; docs/safety.md); "
+            "runs from it are counted apart (infeasible_start)"
+            for i in range(1, len(names)) for j in range(i) if cert.barrier[0, i, j] < low
+        ]
 
     # -- validation ------------------------------------------------------
     def validate(self) -> None:

@@ -26,6 +26,8 @@ from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
 from formation.plant import Plant
 from formation.run import Run
+from formation.safety.backup import DEFAULT_BACKUP, BackupParams
+from formation.safety.certificate import start_status
 from formation.scenario import Scenario
 from formation.supervisor import get_supervisor
 from formation.supervisor.base import Mode, ModeState, Supervisor
@@ -51,6 +53,10 @@ class BatchResult:
         The supervisor's modes (``mode`` holds codes into it).
     tally : Tally
     events : EventLog
+    start : (B,) str array
+        What the certificate at ``t = 0`` says of each start
+        (:func:`formation.safety.start_status`: ``certified``, ``lowered``,
+        ``infeasible`` or ``none``), whatever the supervisor.
     t, q, u, mode : arrays or None
         Saved samples, shapes (S,), (S, B, N, X) states, (S, B, N, U)
         commands, (S, B, N), when the run was recorded.
@@ -61,6 +67,7 @@ class BatchResult:
     modes: tuple[Mode, ...]
     tally: Tally
     events: EventLog
+    start: np.ndarray
     t: Array | None = None
     q: Array | None = None
     u: Array | None = None
@@ -71,7 +78,8 @@ class BatchResult:
         """Every metric of every scenario of the batch (:class:`formation.metrics.Metrics`), computed once."""
         p = self.plant
         return Metrics.of(
-            self.tally, p.names, D=p.D, dt=p.dt, events=self.events.counts(p.B), comm_range=p.comm_range
+            self.tally, p.names, D=p.D, dt=p.dt, events=self.events.counts(p.B), comm_range=p.comm_range,
+            start=self.start,
         )
 
 
@@ -109,6 +117,12 @@ def _check_models(sup: Supervisor, plant: Plant) -> None:
         )
 
 
+def start_of(plant: Plant, supervisor: Supervisor) -> np.ndarray:
+    """The certificate at ``t = 0`` of each start (B,), with a backup filter's own parameters."""
+    params = getattr(supervisor, "params", None)
+    return start_status(plant, params if isinstance(params, BackupParams) else DEFAULT_BACKUP)
+
+
 def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool = False) -> BatchResult:
     """Simulate a batch of scenarios under one supervisor.
 
@@ -138,6 +152,7 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
     x = dyn.initial(plant.q0, plant.u_ref)
     vel = plant.initial_velocity()
     state = sup.init(plant)
+    start = start_of(plant, sup)
     tally = Tally.new(B, N)
     log = EventLog()
     guard = np.full((B, N, N), np.inf)
@@ -181,9 +196,9 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
             tally.switches += switched
     name = getattr(sup, "name", type(sup).__name__)
     if not record:
-        return BatchResult(plant, name, modes, tally, log)
+        return BatchResult(plant, name, modes, tally, log, start)
     return BatchResult(
-        plant, name, modes, tally, log,
+        plant, name, modes, tally, log, start,
         t=saved_t, q=saved_q, u=saved_u, mode=saved_m,
     )
 

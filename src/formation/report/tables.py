@@ -112,9 +112,13 @@ def report_table(df, meta: dict[str, Any] | None = None):
         ``contacts, contact_rate, contact_low, contact_high`` (95% Wilson interval), ``min_distance_p1 ... _p95``
         [m], ``reach_rate``, ``median_time_to_formation`` [s] (of the runs
         that reach formation; NaN if none), ``mean_switches``,
-        ``mean_path_length`` [m], ``mean_control_effort`` (integral of
-        v^2 + omega^2, summed over followers), ``compute_seconds`` (NaN when
-        not recorded).
+        ``mean_interventions`` (steps a safety filter changed the command),
+        ``infeasible`` (starts the certificate at ``t = 0`` finds infeasible:
+        no input within the limits keeps them out of contact; 0 for results
+        written before the column existed), ``contacts_feasible`` (contacts
+        on the other starts), ``mean_path_length`` [m],
+        ``mean_control_effort`` (integral of v^2 + omega^2, summed over
+        followers), ``compute_seconds`` (NaN when not recorded).
     """
     import pandas as pd
 
@@ -129,6 +133,8 @@ def report_table(df, meta: dict[str, Any] | None = None):
         low, high = wilson(k, n) if n else (math.nan, math.nan)
         md = g["min_distance"].to_numpy(float)
         ttf = g.loc[g["reached"].astype(bool), "time_to_formation"]
+        bad = g["infeasible_start"].to_numpy(bool) if "infeasible_start" in g else np.zeros(n, bool)
+        hit = g["contact"].to_numpy(bool)
         secs = [float(v) for key, v in seconds.items() if key.rsplit("-", 1)[0] == sup]
         row = {
             "supervisor": sup,
@@ -142,6 +148,9 @@ def report_table(df, meta: dict[str, Any] | None = None):
             "reach_rate": float(g["reached"].mean()) if n else math.nan,
             "median_time_to_formation": float(ttf.median()) if len(ttf) else math.nan,
             "mean_switches": float(g["switches"].mean()),
+            "mean_interventions": float(g["interventions"].mean()) if "interventions" in g else math.nan,
+            "infeasible": int(bad.sum()),
+            "contacts_feasible": int((hit & ~bad).sum()),
             "mean_path_length": float(g["path_length"].mean()),
             "mean_control_effort": float(g["control_effort"].mean()),
             "compute_seconds": float(sum(secs)) if secs else math.nan,

@@ -61,9 +61,15 @@ def _fmt(x: float, spec: str = ".3f") -> str:
 
 _HEADER = (
     "supervisor", "runs", "contact [95% CI]", "min distance p1 / p5 / p50 / p95 [m]", "reached",
-    "median time to formation [s]", "mean switches", "mean path length [m]", "mean control effort",
-    "compute [s]",
+    "median time to formation [s]", "mean switches", "mean interventions", "infeasible starts",
+    "mean path length [m]", "mean control effort", "compute [s]",
 )
+
+
+def _infeasible(r: Any) -> str:
+    """``0``, or ``k (c in contact)``: the infeasible starts and the contacts among them."""
+    k = int(r["infeasible"])
+    return str(k) if k == 0 else f"{k} ({int(r['contacts']) - int(r['contacts_feasible'])} in contact)"
 
 
 def _cells(table) -> list[list[str]]:
@@ -75,7 +81,8 @@ def _cells(table) -> list[list[str]]:
             str(sup), runs,
             _rate(r["contact_rate"], r["contact_low"], r["contact_high"]),
             pct, _fmt(r["reach_rate"], ".3f"), _fmt(r["median_time_to_formation"], ".2f"),
-            _fmt(r["mean_switches"], ".2f"), _fmt(r["mean_path_length"], ".1f"),
+            _fmt(r["mean_switches"], ".2f"), _fmt(r["mean_interventions"], ".2f"), _infeasible(r),
+            _fmt(r["mean_path_length"], ".1f"),
             _fmt(r["mean_control_effort"], ".1f"), _fmt(r["compute_seconds"], ".1f"),
         ])
     return rows

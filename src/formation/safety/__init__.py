@@ -17,8 +17,9 @@ at the start (:func:`certify_start`: ``infeasible`` starts detected and
 counted apart).
 """
 
-from formation.safety.backup import DEFAULT_BACKUP, BackupParams, StartCertificate, certify_start
+from formation.safety.backup import DEFAULT_BACKUP, BackupParams
 from formation.safety.backup_filter import BACKUP_STAGES, BackupFilter, BackupState, backup_inputs
+from formation.safety.certificate import START_STATUSES, StartCertificate, certify_start, start_status
 from formation.safety.discs import arc_to_point, circle_crossings, nearest_outside
 from formation.safety.filter import FALLBACK, NOMINAL, SMOOTH, STAGES, FilterState, SafetyFilter, filter_inputs
 from formation.safety.params import DEFAULT_FILTER, PREDICTIONS, FilterParams
@@ -37,6 +38,7 @@ __all__ = [
     "PREDICTIONS",
     "SMOOTH",
     "STAGES",
+    "START_STATUSES",
     "BackupFilter",
     "BackupParams",
     "BackupState",
@@ -51,5 +53,6 @@ __all__ = [
     "filter_inputs",
     "nearest_outside",
     "solve_qp2",
+    "start_status",
     "wrapped_names",
 ]

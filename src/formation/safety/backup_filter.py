@@ -45,7 +45,6 @@ from formation.safety.backup import (
     DEFAULT_BACKUP,
     BackupParams,
     Family,
-    certify_start,
     check_plant,
     clearance,
     family,
@@ -53,6 +52,7 @@ from formation.safety.backup import (
     rollout,
     turn_limit,
 )
+from formation.safety.certificate import certify_start
 from formation.safety.discs import arc_to_point, nearest_outside
 from formation.safety.filter import WrappedState, smooth_candidate, wrap
 from formation.safety.params import FilterParams
@@ -106,7 +106,7 @@ class BackupState(WrappedState):
         Times the escape rule started.
     infeasible : bool (B,)
         The certificate could not exclude a contact from the start
-        (:func:`formation.safety.backup.certify_start`): count these apart.
+        (:func:`formation.safety.certificate.certify_start`): count these apart.
     lowered : bool (B,)
         Some pair started with a barrier below ``s``.
     barrier0 : (B, N, N)

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from formation.plant import Plant
+from formation.safety.certificate import start_status
 from formation.sim import BatchResult, SimulationError, simulate_batch
 from formation.supervisor import Supervisor
 from formation.sweep.draws import draw_columns
@@ -42,6 +43,8 @@ RESULT_COLUMNS = (
     "path_length",
     "control_effort",
     "events",
+    "start_certificate",
+    "infeasible_start",
     "steps",
     "error",
 )
@@ -72,7 +75,11 @@ def batch_rows(
         follower ends within 0.5 m of its place; ``time_to_formation`` is the
         latest follower's (NaN if not reached); ``switches`` the switches of
         all robots; ``path_length`` and ``control_effort`` are sums over the
-        followers.
+        followers. ``start_certificate`` is what the certificate at ``t = 0``
+        says of the start (``certified``, ``lowered``, ``infeasible``, ``none``:
+        :func:`formation.safety.start_status`) and ``infeasible_start`` whether
+        it is ``infeasible``: no input within the limits keeps it out of
+        contact; count these apart.
     """
     import pandas as pd
 
@@ -97,7 +104,8 @@ def batch_rows(
 
 #: What a failed trial's row holds in place of each metric (every other metric column is NaN).
 _NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0,
-                              "interventions": 0, "intervention_episodes": 0}
+                              "interventions": 0, "intervention_episodes": 0, "infeasible_start": False}
+_TEXT = ("min_distance_pair", "start_certificate")
 
 
 def failed_rows(
@@ -131,11 +139,13 @@ def failed_rows(
         "supervisor": np.full(B, supervisor, dtype=object),
         "steps": np.full(B, plant.steps, dtype=np.int64),
         "error": np.asarray(errors, dtype=object),
+        "start_certificate": start_status(plant),  # a property of the start: known without the run
     }
     cols = {
-        c: given.get(c, np.full(B, _NO_METRIC.get(c, np.nan), dtype=object if c == "min_distance_pair" else None))
+        c: given.get(c, np.full(B, _NO_METRIC.get(c, np.nan), dtype=object if c in _TEXT else None))
         for c in RESULT_COLUMNS
     }
+    cols["infeasible_start"] = np.asarray(cols["start_certificate"] == "infeasible", dtype=bool)
     cols.update(draw_columns(plant))
     return pd.DataFrame(cols)
 
@@ -212,6 +222,7 @@ def summarize(df: pd.DataFrame) -> list[str]:
         med = f"{ttf.median():.2f} s" if len(ttf) else "-"
         rates = (f"contact {ok['contact'].mean():.3f}  reached {ok['reached'].mean():.3f}  "
                  f"median time to formation {med}  mean switches {ok['switches'].mean():.2f}") if len(ok) else "-"
-        more = f", {failed} failed" if failed else ""
+        bad = int(ok["infeasible_start"].sum()) if "infeasible_start" in ok else 0
+        more = (f", {failed} failed" if failed else "") + (f", {bad} infeasible starts" if bad else "")
         lines.append(f"{sup:10s} {rates}  ({len(g)} trials{more})")
     return lines
