@@ -270,6 +270,57 @@ def test_names_and_parameters():
     assert BackupParams().steps(dataclasses.replace(plant, dynamics=ACCEL)) == 323  # + 3 omega_max / alpha
 
 
+BACKUP_FILE = """name = "backup-table"
+[supervisor]
+name = "vr-only+backup"
+[supervisor.backup]
+margin = 2.0
+offsets = [0.0, 1.0]
+smooth = false
+[robot]
+v_max = 5.0
+omega_max = 2.0
+[sim]
+duration = 2.0
+[reference]
+pose = [0.0, 0.0, 0.0]
+velocity = [2.5, 0.0]
+[[follower]]
+name = "F1"
+pose = [-20.0, 0.0, 0.0]
+offset = [10.0, 10.0]
+"""
+
+
+def test_backup_table_in_a_scenario_file(tmp_path):
+    """``[supervisor.backup]`` is declared like every table: read, applied, written back, refused in one line."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "s.toml"
+    path.write_text(BACKUP_FILE)
+    sc = fm.load_scenario(str(path))
+    want = BackupParams(margin=2.0, offsets=(0.0, 1.0), smooth=False)
+    assert dict(sc.supervisor_params) == {"backup": want}
+    sup = sc.make_supervisor()
+    assert isinstance(sup, BackupFilter) and sup.params == want
+    by_hand = fm.simulate(sc, BackupFilter("vr-only", want))
+    from_file = fm.simulate(sc)
+    assert np.array_equal(by_hand.q, from_file.q) and from_file.supervisor == "vr-only+backup"
+    out = subprocess.run([sys.executable, "-m", "formation", "run", str(path), "--out", str(tmp_path / "run"),
+                          "--no-figures"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    again = fm.load_scenario(str(tmp_path / "run" / "scenario.toml"))
+    assert again.supervisor_params == sc.supervisor_params
+    for bad, words in (("smooth = false", "supervisor.backup.smooth = 1"), ("offsets = [0.0, 1.0]", "offsets = []"),
+                       ("margin = 2.0", "margin = -1.0")):
+        path.write_text(BACKUP_FILE.replace(bad, words.replace("supervisor.backup.", "")))
+        out = subprocess.run([sys.executable, "-m", "formation", "check", str(path)], capture_output=True, text=True)
+        key = words.split(" = ")[0].replace("supervisor.backup.", "")
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+        assert f"supervisor.backup.{key}" in out.stderr and str(path) in out.stderr
+
+
 def test_refuses_what_it_does_not_cover():
     plant = limited(paper_starts(2, seed=1, duration=1.0))
     with pytest.raises(ValueError, match="straight"):

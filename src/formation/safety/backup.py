@@ -36,12 +36,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from formation.dynamics import Dynamics, Unicycle, UnicycleAccel
 from formation.kinematics import Array, BoolArray, IntArray, step, wrap_angle
 from formation.plant import Plant
+from formation.schema import Count, Flag, Floats, NonNegative, Params, Positive, PositiveOrInf, Says, param
 
 __all__ = [
     "DEFAULT_BACKUP",
@@ -64,110 +66,61 @@ __all__ = [
 _SHY = 1.0 - 1e-9
 
 
-@dataclass(frozen=True)
-class BackupParams:
-    """Parameters of :class:`formation.safety.BackupFilter` (defaults :data:`DEFAULT_BACKUP`).
+class BackupParams(Params):
+    """Parameters of :class:`formation.safety.BackupFilter` (``[supervisor.backup]``; defaults :data:`DEFAULT_BACKUP`).
 
-    Attributes
-    ----------
-    margin : float
-        The barrier is ``s = 2D + margin`` between control points [m] (7 m for
-        the paper's robots, as the one-step filter's).
-    horizon : float or None
-        Length of every committed plan [s]. ``None`` (default): ``pi /
-        omega_max + 3 omega_max / alpha + 0.15`` s, enough to stop turning
-        and turn by ``pi`` (1.72 s for ``omega_max = 2`` and no acceleration
-        limit, 3.22 s for ``alpha = 4``). Backups that are not matched by
-        the end of the horizon are not accepted.
-    offsets : tuple of float
-        Speeds while turning, ``v_turn = v_match + k v_ref`` for each ``k``
-        (clipped to ``v_max``): with the two matched headings, the family has
-        ``2 len(offsets)`` backups (6 by default: turning in place, at the
-        matched speed, at twice it or backwards).
-    smooth, fallback : bool
-        Also try the one-step filter's smooth candidate and its exact fallback
-        arc (:mod:`formation.safety.filter`, clipped to the limits) as the
-        first step when the nominal one has no safe backup. They slide along
-        the barrier where the committed backup would only follow the
-        reference; each is accepted only with a backup, like the nominal.
-    L : float
-        Point ahead of the smooth candidate [m].
-    push, buffer : float
-        The slide candidate asks each distance within ``buffer`` [m] of its
-        barrier to grow at ``push (s_ij + buffer - rho)`` [m/s] over the step
-        (``push`` in 1/s), so that a follower resting at the barrier moves
-        out to where a turn can be certified (0 turns it off).
-    escape_after, escape_for : float
-        The escape rule [s]: a follower filtered for ``escape_after`` seconds
-        in a row (parked on its backup or sliding along the barrier), or
-        filtered at all while its distance to its place has not shrunk by
-        0.1 m for ``escape_after`` seconds (and is above 0.5 m), takes VR
-        tracking towards its place (``Geometry.u_vr``) as its nominal command
-        for the next ``escape_for`` seconds, instead of the inner
-        supervisor's (whose l-l modes can hold it against the robot it
-        reacts to). Safety does not depend on the nominal; ``inf`` turns
-        the rule off.
-    retry_after, retry_every : int
-        A follower on its committed backup for ``retry_after`` steps in a row
-        tries its candidates again only every ``retry_every`` steps (cost
-        only: the committed plan is always safe).
-    tol : float
-        Plans must clear the barrier by this much [m], so that the rounding
-        of a rollout against the simulator's own step never matters.
+    ``docs/safety.md`` ("Under actuator and acceleration limits") gives the
+    design; each field's text is in the parameter tables of
+    ``docs/scenarios.md``.
     """
 
-    margin: float = 1.0
-    horizon: float | None = None
-    offsets: tuple[float, ...] = (0.0, 1.0, -1.0)
-    smooth: bool = True
-    fallback: bool = True
-    L: float = 0.5
-    push: float = 1.0
-    buffer: float = 1.0
-    escape_after: float = 2.0
-    escape_for: float = 3.0
-    retry_after: int = 20
-    retry_every: int = 5
-    tol: float = 1e-6
+    table: ClassVar[str] = "supervisor.backup"
 
-    def __post_init__(self) -> None:
-        def number(key: str, x: object) -> float:
-            if isinstance(x, bool) or not isinstance(x, int | float) or math.isnan(x):
-                raise ValueError(f"{key}: expected a number, got {x!r}")
-            return float(x)
-
-        object.__setattr__(self, "margin", number("margin", self.margin))
-        if not (self.margin >= 0 and math.isfinite(self.margin)):
-            raise ValueError(f"margin: expected a finite value >= 0, got {self.margin}")
-        if self.horizon is not None:
-            object.__setattr__(self, "horizon", number("horizon", self.horizon))
-            if not (self.horizon is not None and 0 < self.horizon < math.inf):
-                raise ValueError(f"horizon: expected a finite value > 0 or None, got {self.horizon}")
-        offsets = tuple(number("offsets", k) for k in self.offsets)
-        if not offsets or not all(math.isfinite(k) for k in offsets):
-            raise ValueError(f"offsets: expected a non-empty tuple of finite numbers, got {self.offsets!r}")
-        object.__setattr__(self, "offsets", offsets)
-        object.__setattr__(self, "L", number("L", self.L))
-        if not (self.L > 0 and math.isfinite(self.L)):
-            raise ValueError(f"L: expected a finite value > 0, got {self.L}")
-        for key in ("retry_after", "retry_every"):
-            x = getattr(self, key)
-            if isinstance(x, bool) or not isinstance(x, int) or x < 1:
-                raise ValueError(f"{key}: expected an integer >= 1, got {x!r}")
-        for key in ("push", "buffer"):
-            object.__setattr__(self, key, number(key, getattr(self, key)))
-            if not (getattr(self, key) >= 0 and math.isfinite(getattr(self, key))):
-                raise ValueError(f"{key}: expected a finite value >= 0, got {getattr(self, key)}")
-        for key in ("escape_after", "escape_for"):
-            object.__setattr__(self, key, number(key, getattr(self, key)))
-            if not getattr(self, key) > 0:
-                raise ValueError(f"{key}: expected a value > 0 (inf allowed), got {getattr(self, key)}")
-        object.__setattr__(self, "tol", number("tol", self.tol))
-        if not (self.tol > 0 and math.isfinite(self.tol)):
-            raise ValueError(f"tol: expected a finite value > 0, got {self.tol}")
-        for key in ("smooth", "fallback"):
-            if not isinstance(getattr(self, key), bool):
-                raise ValueError(f"{key}: expected true or false, got {getattr(self, key)!r}")
+    margin: NonNegative = param(
+        1.0, "m", "The barrier is s = 2D + margin between control points (7 m for the paper's robots, as the "
+        "one-step filter's).", says=Says("a margin"),
+    )
+    horizon: Positive | None = param(
+        None, "s", "Length of every committed plan. Omitted: pi / omega_max + 3 omega_max / alpha + 0.15 s, enough "
+        "to stop turning and turn by pi (1.72 s for omega_max = 2 without an acceleration limit, 3.22 s with "
+        "alpha = 4). Backups not matched by the end of the horizon are not accepted.",
+    )
+    offsets: Floats = param(
+        (0.0, 1.0, -1.0), "", "Speeds while turning, v_turn = v_match + k v_ref for each k (clipped to v_max): with "
+        "the two matched headings the family has 2 len(offsets) backups (turning in place, at the matched speed, "
+        "at twice it or backwards).",
+    )
+    smooth: Flag = param(
+        True, "", "Also try the one-step filter's smooth candidate as the first step when the nominal one has no "
+        "safe backup (accepted only with a backup, like the nominal).",
+    )
+    fallback: Flag = param(
+        True, "", "Also try the one-step filter's exact fallback arc (clipped to the limits) as the first step "
+        "when the nominal one has no safe backup (accepted only with a backup).",
+    )
+    L: Positive = param(0.5, "m", "Point ahead of the smooth candidate.")
+    push: NonNegative = param(
+        1.0, "1/s", "The slide candidate asks each distance within buffer of its barrier to grow at push (s_ij + "
+        "buffer - rho) over the step, so that a follower resting at the barrier moves out to where a turn can be "
+        "certified (0 turns it off).",
+    )
+    buffer: NonNegative = param(1.0, "m", "Distance from the barrier within which the slide candidate pushes out.")
+    escape_after: PositiveOrInf = param(
+        2.0, "s", "The escape rule: a follower filtered this long in a row, or filtered at all while its distance "
+        "to its place has not shrunk by 0.1 m for this long (and is above 0.5 m), takes VR tracking towards its "
+        "place as its nominal for escape_for seconds, instead of the inner supervisor's command. Safety does not "
+        "depend on the nominal; inf turns the rule off.",
+    )
+    escape_for: PositiveOrInf = param(3.0, "s", "How long the escape rule's VR-tracking nominal lasts.")
+    retry_after: Count = param(
+        20, "", "A follower on its committed backup this many steps in a row tries its candidates again only every "
+        "retry_every steps (cost only: the committed plan is always safe).",
+    )
+    retry_every: Count = param(5, "", "See retry_after.")
+    tol: Positive = param(
+        1e-6, "m", "Plans must clear the barrier by this much, so that the rounding of a rollout against the "
+        "simulator's own step never matters.",
+    )
 
     def barrier(self, D: Array) -> Array:
         """``s = 2D + margin`` [m] for body radii ``D`` (B,)."""

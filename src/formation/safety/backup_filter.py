@@ -174,6 +174,7 @@ class BackupFilter:
     name: ClassVar[str] = "backup"
     modes: ClassVar[tuple[Mode, ...]] = (MODE_REF, MODE_VR)
     inputs: ClassVar[tuple[str, ...]] = UNICYCLE_INPUTS
+    params_type: ClassVar[type] = BackupParams
 
     inner: Supervisor
     params: BackupParams

@@ -5,12 +5,13 @@ Every default is the design that was measured (``docs/safety.md``).
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from formation.kinematics import Array
+from formation.schema import NonNegative, NonNegativeOrInf, Params, Positive, Says, number, param, string
 
 __all__ = ["DEFAULT_FILTER", "PREDICTIONS", "FilterParams"]
 
@@ -18,80 +19,46 @@ __all__ = ["DEFAULT_FILTER", "PREDICTIONS", "FilterParams"]
 PREDICTIONS = ("filtered", "previous")
 
 
-@dataclass(frozen=True)
-class FilterParams:
-    """Parameters of :class:`formation.safety.SafetyFilter`.
+class FilterParams(Params):
+    """Parameters of :class:`formation.safety.SafetyFilter` (``[supervisor.filter]`` in a scenario file).
 
-    Attributes
-    ----------
-    margin : float
-        Added to the contact distance ``2D``: the barrier is
-        ``s = 2D + margin`` between control points [m] (7 m for the paper's
-        ``D = 3``). 1 m keeps 1 m of free space between the bodies and is
-        below eq. 9's ``2(D + d) = 8`` m, so the filter acts only after
-        ``proposed``'s switching has had its chance (the paper run never
-        reaches 7 m: 7.27 m is its closest pair).
-    kappa : float
-        Discrete barrier rate in ``(0, 1]``: the required distance after the
-        step is ``R_ij = s + (1 - kappa)(rho_ij - s)``
-        (``h(k+1) >= (1 - kappa) h(k)`` with ``h = rho - s``, Agrawal and
-        Sreenath 2017). ``1`` (default) lets a pair come straight to ``s``
-        and acts only at the barrier; smaller values act earlier, further out
-        (``0.1`` changed the paper run: cases 2 and 1 disappeared).
-    L : float
-        Distance of the point ahead ``p + L e(theta)`` driven as a single
-        integrator by the smooth candidate [m]
-        (:mod:`formation.comparators.projection`).
-    max_turn_change : float
-        Largest change of the turn over one step, ``|omega - omega_nom| dt``,
-        for which the smooth candidate is accepted [rad per step].
-    max_speed_change : float
-        Largest change of the distance driven over one step,
-        ``|v - v_nom| dt``, for which the smooth candidate is accepted
-        [m per step]. Without these two guards one run of the prototype
-        reached 1e5 m/s (``omega = (e_perp . w) / L`` grows without bound
-        when ``w`` turns).
-    prediction : str
-        ``"filtered"`` (default): robots above move with their *filtered*
-        inputs of this step, passed down the priority chain (the reference
-        with its own input); the certificate holds. ``"previous"``: followers
-        above are predicted with the inputs they applied over the previous
-        step (what a radio gives, ``Geometry.u_prev``); not certified, since
-        a robot above may change its input (docs/safety.md).
-    tol : float
-        The exact fallback aims this far outside the discs, so the rounding
-        of the arc that reaches the point never lands it inside [m].
+    Every default is the design that was measured (``docs/safety.md``); each
+    field's text is in the parameter tables of ``docs/scenarios.md``.
     """
 
-    margin: float = 1.0
-    kappa: float = 1.0
-    L: float = 0.5
-    max_turn_change: float = 0.5
-    max_speed_change: float = 1.0
-    prediction: str = "filtered"
-    tol: float = 1e-6
+    table: ClassVar[str] = "supervisor.filter"
 
-    def __post_init__(self) -> None:
-        def number(key: str) -> float:
-            x = getattr(self, key)
-            if isinstance(x, bool) or not isinstance(x, int | float) or math.isnan(x):
-                raise ValueError(f"{key}: expected a number, got {x!r}")
-            object.__setattr__(self, key, float(x))
-            return float(x)
-
-        if not (number("margin") >= 0 and math.isfinite(self.margin)):
-            raise ValueError(f"margin: expected a finite value >= 0, got {self.margin}")
-        if not 0 < number("kappa") <= 1:
-            raise ValueError(f"kappa: expected a value in (0, 1], got {self.kappa}")
-        if not (number("L") > 0 and math.isfinite(self.L)):
-            raise ValueError(f"L: expected a finite value > 0, got {self.L}")
-        for key in ("max_turn_change", "max_speed_change"):
-            if not number(key) >= 0:
-                raise ValueError(f"{key}: expected a value >= 0 (inf allowed), got {getattr(self, key)}")
-        if not (number("tol") > 0 and math.isfinite(self.tol)):
-            raise ValueError(f"tol: expected a finite value > 0, got {self.tol}")
-        if self.prediction not in PREDICTIONS:
-            raise ValueError(f"prediction: expected one of {', '.join(PREDICTIONS)}, got {self.prediction!r}")
+    margin: NonNegative = param(
+        1.0, "m", "Added to the contact distance 2D: the barrier is s = 2D + margin between control points (7 m for "
+        "the paper's D = 3): 1 m of free space between the bodies, below eq. 9's 2(D + d) = 8 m, so that "
+        "proposed's switching acts first.", says=Says("a margin"),
+    )
+    kappa: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False), BeforeValidator(number)] = param(
+        1.0, "", "Discrete barrier rate in (0, 1]: the distance required after the step is R_ij = s + (1 - kappa)"
+        "(rho_ij - s) (h(k+1) >= (1 - kappa) h(k), h = rho - s; Agrawal and Sreenath 2017). 1 lets a pair come "
+        "straight to s and acts only at the barrier; smaller values act earlier, further out.",
+    )
+    L: Positive = param(
+        0.5, "m", "Distance of the point ahead p + L e(theta) that the smooth candidate drives as a single "
+        "integrator.",
+    )
+    max_turn_change: NonNegativeOrInf = param(
+        0.5, "rad", "Largest change of the turn over one step, |omega - omega_nom| dt, for which the smooth "
+        "candidate is accepted (inf: any).",
+    )
+    max_speed_change: NonNegativeOrInf = param(
+        1.0, "m", "Largest change of the distance driven over one step, |v - v_nom| dt, for which the smooth "
+        "candidate is accepted (inf: any). Without these two guards one run of the prototype reached 1e5 m/s.",
+    )
+    prediction: Annotated[Literal["filtered", "previous"], BeforeValidator(string)] = param(
+        "filtered", "", "filtered: robots above move with their filtered inputs of this step, passed down the "
+        "priority chain (certified); previous: followers above move with the inputs they applied over the "
+        "previous step, as a radio would tell (not certified: a robot above may change its input).",
+    )
+    tol: Positive = param(
+        1e-6, "m", "The exact fallback aims this far outside the discs, so that the rounding of the arc that "
+        "reaches the point never lands it inside.",
+    )
 
     def barrier(self, D: Array) -> Array:
         """``s = 2D + margin`` [m] for body radii ``D`` (B,)."""

@@ -29,9 +29,12 @@ __all__ = [
     "Coordinate",
     "Count",
     "Finite",
+    "Flag",
+    "Floats",
     "Integer",
     "MinLength",
     "NonNegative",
+    "NonNegativeOrInf",
     "Number",
     "Positive",
     "PositiveOrInf",
@@ -100,6 +103,26 @@ def integer(value: Any) -> int:
     return int(value)
 
 
+def flag(value: Any) -> bool:
+    """``value`` itself if it is a boolean (``true`` / ``false`` in TOML; never ``1`` or ``"yes"``)."""
+    if not isinstance(value, bool):
+        raise invalid(f"expected true or false, got {kind(value)}")
+    return value
+
+
+def floats(value: Any, info: ValidationInfo) -> tuple[float, ...]:
+    """A non-empty list (TOML) or tuple/list (Python) of finite numbers, as a tuple of floats."""
+    if not isinstance(value, list | tuple) or (in_toml(info) and not isinstance(value, list)):
+        raise invalid(f"expected a non-empty list of numbers, got {kind(value)}")
+    if not value:
+        raise invalid("expected a non-empty list of numbers, got an empty list")
+    out = tuple(number(x) for x in value)
+    for x in out:
+        if not math.isfinite(x) or abs(x) > MAX_MAGNITUDE:
+            raise invalid(_too_big(x) if math.isfinite(x) else f"expected finite numbers, got {x}")
+    return out
+
+
 def string(value: Any) -> str:
     """``value`` itself if it is a string."""
     if not isinstance(value, str):
@@ -135,6 +158,13 @@ PositiveOrInf: TypeAlias = Annotated[
     AfterValidator(_bounded_if_finite),
     _NUMBER,
 ]
+#: A number >= 0 that may be ``inf`` (no bound); finite values within ``MAX_MAGNITUDE`` (as :data:`PositiveOrInf`).
+NonNegativeOrInf: TypeAlias = Annotated[
+    float,
+    Field(ge=0, allow_inf_nan=True, json_schema_extra={"x-allow-inf": True}),
+    AfterValidator(_bounded_if_finite),
+    _NUMBER,
+]
 #: A finite number > 0 of any size (``sim.duration``, ``sim.dt``: bounded through ``MAX_STEPS``).
 PositiveTime: TypeAlias = Annotated[float, Field(gt=0, allow_inf_nan=False), _NUMBER]
 #: Any finite number.
@@ -147,6 +177,10 @@ Number: TypeAlias = Annotated[float, _NUMBER]
 Integer: TypeAlias = Annotated[int, BeforeValidator(integer)]
 #: An integer >= 1.
 Count: TypeAlias = Annotated[int, Field(ge=1), BeforeValidator(integer)]
+#: ``true`` or ``false``.
+Flag: TypeAlias = Annotated[bool, BeforeValidator(flag)]
+#: A non-empty tuple of finite numbers (a list in TOML).
+Floats: TypeAlias = Annotated[tuple[float, ...], BeforeValidator(floats)]
 #: A string.
 Text: TypeAlias = Annotated[str, BeforeValidator(string)]
 
