@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from formation.params import Gains
-from formation.scenario import ScenarioError, _Reader, load_scenario, parse_toml
+from formation.scenario import ScenarioError, load_scenario, parse_toml
+from formation.schema.reader import Reader
 from formation.sweep.spec import Draw, SweepSpec
 
 __all__ = ["MAX_SPEC_BYTES", "is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
@@ -91,7 +92,7 @@ def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
     return any(k in data for k in _SPEC_KEYS if k != "gains")
 
 
-def _read_draw(rd: _Reader, data: Any) -> Draw:
+def _read_draw(rd: Reader, data: Any) -> Draw:
     """The ``[draw]`` table; its errors are named ``draw.KEY``."""
     tbl = rd.table(data, "draw", _DRAW_KEYS)
     kw: dict[str, Any] = {}
@@ -142,7 +143,7 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
     source = str(path)
     p = Path(path)
     data = read_toml(p)
-    rd = _Reader(source)
+    rd = Reader(source)
     for key in _DRAW_KEYS:
         if key in data and key not in _SPEC_KEYS:
             raise rd.fail(key, f"unknown key at the top level; it belongs in the [draw] table (draw.{key})")
