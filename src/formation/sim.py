@@ -82,20 +82,29 @@ def _check_finite(t: float, x: Array, u: Array, state: ModeState, plant: Plant, 
     ok_q = np.asarray(np.isfinite(x).all(axis=-1))  # (B, N): an array, not the scalar of a 1-D ``all``
     ok_u = np.asarray(np.isfinite(u).all(axis=-1))
     bad = ~(ok_q & ok_u)
-    dyn = plant.dynamics
     b, i = (int(k[0]) for k in np.nonzero(bad))
-    if not ok_q[b, i]:
-        what, values = f"state ({', '.join(dyn.states)})", x[b, i]
-    else:
-        what, values = f"input ({', '.join(dyn.inputs)})", u[b, i]
+    state_bad = not ok_q[b, i]
+    raise nonfinite_error(t, b, i, state_bad, x[b, i] if state_bad else u[b, i], int(state.mode[b, i]), plant, modes)
+
+
+def nonfinite_error(
+    t: float, b: int, i: int, state_bad: bool, values: Array, mode_code: int, plant: Plant, modes: tuple[Mode, ...]
+) -> SimulationError:
+    """The error for robot ``i`` of scenario ``b`` whose state (``state_bad``) or input ``values`` are not finite.
+
+    ``mode_code`` is the robot's mode after the step's decision. Both engines
+    (numpy and :mod:`formation.engine`) raise it.
+    """
+    dyn = plant.dynamics
+    what = f"state ({', '.join(dyn.states)})" if state_bad else f"input ({', '.join(dyn.inputs)})"
     shown = ", ".join(f"{float(v):.6g}" for v in values)
-    mode = modes[int(state.mode[b, i])]
+    mode = modes[mode_code]
     where = f" (scenario {b} of the batch)" if plant.B > 1 else ""
     detail = (
         f"robot {plant.names[i]}: non-finite {what} = ({shown}) at t = {t:.6g} s "
         f"under {mode.controller} (mode {mode.name})"
     )
-    raise SimulationError(detail + where, robot=plant.names[i], t=float(t), mode=mode.name, batch=b, detail=detail)
+    return SimulationError(detail + where, robot=plant.names[i], t=float(t), mode=mode.name, batch=b, detail=detail)
 
 
 def _check_models(sup: Supervisor, plant: Plant) -> None:
@@ -109,7 +118,27 @@ def _check_models(sup: Supervisor, plant: Plant) -> None:
         )
 
 
-def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool = False) -> BatchResult:
+def _backend(backend: str, plant: Plant, sup: Supervisor) -> str:
+    """``numpy`` or ``numba``: the engine that runs ``backend`` (``auto``: numba where it is installed and runs them)."""
+    from formation import engine
+    from formation.engine.batch import unsupported
+
+    if backend == "numpy":
+        return backend
+    if backend not in engine.BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(engine.BACKENDS)}, got {backend!r}")
+    missing = None if engine.available() else "numba is not installed (pip install 'formation[fast]')"
+    why = missing or unsupported(plant, sup)
+    if why is None:
+        return "numba"
+    if backend == "auto":
+        return "numpy"
+    raise ValueError(f"backend 'numba': {why}; use backend 'numpy' (or 'auto' to fall back to it)")
+
+
+def simulate_batch(
+    plant: Plant, supervisor: str | Supervisor, *, record: bool = False, backend: str = "numpy"
+) -> BatchResult:
     """Simulate a batch of scenarios under one supervisor.
 
     Parameters
@@ -121,18 +150,33 @@ def simulate_batch(plant: Plant, supervisor: str | Supervisor, *, record: bool =
         instance.
     record : bool
         Keep every ``save_every``-th sample of states, commands and modes.
+    backend : {"numpy", "numba", "auto"}
+        The engine: this module's numpy loop (the reference), the compiled
+        kernels of :mod:`formation.engine` (the same results to the last bit,
+        for the ``unicycle`` model under ``vr-only``, ``proposed`` and
+        ``baseline``), or numba where it is installed and runs the plant and
+        supervisor, numpy otherwise.
 
     Raises
     ------
     SimulationError
         As soon as a state or input becomes non-finite.
     ValueError
-        If the supervisor's commands are not the robot model's inputs.
+        If the supervisor's commands are not the robot model's inputs, or
+        ``backend="numba"`` cannot run them (it names what it lacks).
     """
     expect(plant, Plant, "simulate_batch: plant", "a formation.Plant (Scenario.to_plant())")
     expect_supervisor(supervisor, "simulate_batch: supervisor")
     sup = get_supervisor(supervisor) if isinstance(supervisor, str) else supervisor
     _check_models(sup, plant)
+    if _backend(backend, plant, sup) == "numba":
+        from formation.engine.batch import run
+
+        raw = run(plant, sup, record=record)
+        return BatchResult(
+            plant, getattr(sup, "name", type(sup).__name__), tuple(sup.modes), raw.tally, raw.events,
+            t=raw.t, q=raw.q, u=raw.u, mode=raw.mode,
+        )
     dyn, modes = plant.dynamics, tuple(sup.modes)
     B, N, dt = plant.B, plant.N, plant.dt
     x = dyn.initial(plant.q0, plant.u_ref)

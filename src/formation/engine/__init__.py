@@ -1,0 +1,45 @@
+"""A compiled (numba) engine, bit-identical to the numpy one.
+
+``simulate_batch(plant, supervisor, backend="numba")`` runs the batch with
+the kernels of this package instead of the numpy loop of
+:mod:`formation.sim`: one compiled loop per scenario, ``numba.prange`` over
+the scenarios, the time loop inside. Every result (tally, event log, saved
+samples, errors) is the numpy engine's to the last bit; ``tests/test_engine.py``
+checks that. The numpy engine stays the reference.
+
+Modules: :mod:`~formation.engine.cache` (the hash-named numba cache),
+:mod:`~formation.engine.batch` (plant in, results out), and the kernels
+``_scalar`` (one robot), ``_supervisors`` (one scenario's decision) and
+``_loop`` (the batch), imported only through :func:`kernels`.
+
+numba is optional (``pip install 'formation[fast]'``): :func:`available`
+says whether it is installed; nothing here imports it until a kernel runs.
+"""
+
+from __future__ import annotations
+
+import functools
+from types import ModuleType
+
+from formation.engine.cache import available, cache_dir, source_key
+
+__all__ = ["BACKENDS", "available", "cache_dir", "kernels", "source_key"]
+
+#: Values of ``simulate_batch(..., backend=)`` and ``[sim] backend``.
+BACKENDS = ("numpy", "numba", "auto")
+
+
+@functools.cache
+def kernels() -> ModuleType:
+    """The kernel module :mod:`formation.engine._loop`, imported once with numba's cache in :func:`cache_dir`.
+
+    The first call in a process loads the compiled kernels from that folder
+    (well under a second) or, the first time for these sources, compiles them
+    (tens of seconds).
+    """
+    from formation.engine.cache import numba_cache_dir
+
+    with numba_cache_dir():
+        from formation.engine import _loop
+
+    return _loop

@@ -1,0 +1,262 @@
+"""The compiled simulation loop: one scenario per ``prange`` iteration, the time loop inside.
+
+:func:`run_batch` is the numba twin of :func:`formation.sim.simulate_batch`
+for the ``unicycle`` model: per step the geometry (``Geometry.of``), the
+tally (``Tally.observe``), the supervisor (:data:`VR_ONLY`, :data:`PROPOSED`,
+:data:`BASELINE_SUP`), the actuator clip, the finiteness check, the event
+rows (``detect_events``), the saved sample and the arc step, in the numpy
+loop's order. Outputs are written into arrays the caller allocates
+(:mod:`formation.engine.batch` builds the ``BatchResult`` from them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from formation.engine._scalar import arc_step, clip
+from formation.engine._supervisors import (
+    L1D,
+    L2D,
+    LEADER1,
+    LEADER2,
+    MODE,
+    OTHER,
+    SW_FIELDS,
+    baseline_step,
+    proposed_step,
+)
+from formation.metrics import FORMATION_TOL
+from formation.supervisor.base import NO_LEADER
+
+#: Supervisor codes.
+VR_ONLY, PROPOSED, BASELINE_SUP = 0, 1, 2
+#: Columns of the integer event rows ``ev_i`` (and ``ev_f``: l1d, l2d, x, y).
+EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = range(8)
+#: Columns of ``bad`` (a scenario that went non-finite): step, robot, 0 state / 1 input, mode.
+BAD_K, BAD_ROBOT, BAD_INPUT, BAD_MODE = range(4)
+
+
+@njit(cache=True)
+def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, rho) -> None:
+    """``Geometry.of`` of one scenario, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2) and ``rho`` (N, N)."""
+    N = x.shape[0]
+    for i in range(N):
+        c = math.cos(x[i, 2])
+        s = math.sin(x[i, 2])
+        e[i, 0] = c
+        e[i, 1] = s
+        en[i, 0] = -s
+        en[i, 1] = c
+    vel[0, 0] = u_ref[0] * e[0, 0]
+    vel[0, 1] = u_ref[0] * e[0, 1]
+    for i in range(1, N):
+        vel[i, 0] = vel_prev[i, 0] * e[i, 0]
+        vel[i, 1] = vel_prev[i, 0] * e[i, 1]
+    qx, qy = x[0, 0], x[0, 1]
+    er0, er1, enr0, enr1 = e[0, 0], e[0, 1], en[0, 0], en[0, 1]
+    vr_, wr_ = u_ref[0], u_ref[1]
+    for i in range(N):
+        r, l = offset[i, 0], offset[i, 1]
+        vrr[i, 0] = qx - l * er0 - r * enr0
+        vrr[i, 1] = qy - l * er1 - r * enr1
+        a = vr_ + r * wr_
+        b = l * wr_
+        vrr_vel[i, 0] = a * er0 - b * enr0
+        vrr_vel[i, 1] = a * er1 - b * enr1
+    u_vr[0, 0] = u_ref[0]
+    u_vr[0, 1] = u_ref[1]
+    for i in range(1, N):  # formation.control.vr.vr_tracking
+        r, l = offset[i, 0], offset[i, 1]
+        px = x[i, 0] + l * e[i, 0] + r * en[i, 0]
+        py = x[i, 1] + l * e[i, 1] + r * en[i, 1]
+        w0 = vel[0, 0] + k_vr[0] * (qx - px)
+        w1 = vel[0, 1] + k_vr[1] * (qy - py)
+        omega = (en[i, 0] * w0 + en[i, 1] * w1) / l
+        u_vr[i, 0] = (e[i, 0] * w0 + e[i, 1] * w1) + r * omega
+        u_vr[i, 1] = omega
+    for i in range(N):
+        for j in range(N):
+            rho[i, j] = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
+
+
+@njit(cache=True)
+def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
+    """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count."""
+    N = x.shape[0]
+    cap = ev_i.shape[0]
+    for i in range(N):
+        for j in range(i + 1, N):
+            g = rho[i, j] - thr
+            if guard[i, j] > 0 and g <= 0:
+                if n < cap:
+                    ev_i[n, EV_K] = k
+                    ev_i[n, EV_KIND] = 0
+                    ev_i[n, EV_CASE] = 0
+                    ev_i[n, EV_MODE] = ni[MODE, j]
+                    ev_i[n, EV_LEADER1] = NO_LEADER
+                    ev_i[n, EV_LEADER2] = NO_LEADER
+                    ev_i[n, EV_ROBOT] = j
+                    ev_i[n, EV_OTHER] = i
+                    ev_f[n, 0] = math.nan
+                    ev_f[n, 1] = math.nan
+                    ev_f[n, 2] = x[j, 0]
+                    ev_f[n, 3] = x[j, 1]
+                n += 1
+            guard[i, j] = g
+    for r in range(N):
+        m = ni[MODE, r]
+        if m != si[MODE, r]:
+            if n < cap:
+                to_ll = mode_ll[m] != 0
+                ev_i[n, EV_K] = k
+                ev_i[n, EV_KIND] = 1 if to_ll else 2
+                ev_i[n, EV_CASE] = mode_case[m]
+                ev_i[n, EV_MODE] = m
+                ev_i[n, EV_LEADER1] = ni[LEADER1, r]
+                ev_i[n, EV_LEADER2] = ni[LEADER2, r]
+                ev_i[n, EV_ROBOT] = r
+                ev_i[n, EV_OTHER] = ni[OTHER, r] if to_ll else si[OTHER, r]
+                ev_f[n, 0] = nf[L1D, r]
+                ev_f[n, 1] = nf[L2D, r]
+                ev_f[n, 2] = x[r, 0]
+                ev_f[n, 3] = x[r, 1]
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def run_scenario(
+    b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
+    px_zero, record, mode_ll, mode_case, si0, sf0,
+    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
+) -> None:
+    """Simulate scenario ``b`` of the batch (see :func:`run_batch`)."""
+    N = q0.shape[1]
+    x = q0[b].copy()
+    vel_prev = np.zeros((N, 2))
+    vel_prev[0, 0] = u_ref[b, 0]
+    vel_prev[0, 1] = u_ref[b, 1]
+    e = np.empty((N, 2))
+    en = np.empty((N, 2))
+    vel = np.empty((N, 2))
+    vrr = np.empty((N, 2))
+    vrr_vel = np.empty((N, 2))
+    u_vr = np.empty((N, 2))
+    u = np.empty((N, 2))
+    rho = np.empty((N, N))
+    guard = np.full((N, N), np.inf)
+    si = si0.copy()
+    sf = sf0.copy()
+    ni = si0.copy()
+    nf = sf0.copy()
+    with_ref = np.zeros(N, dtype=np.bool_)
+    any_f = np.zeros(N, dtype=np.bool_)
+    nearest = np.zeros(N, dtype=np.int64)
+    ub, offb, kvb = u_ref[b], offset[b], k_vr[b]
+    thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
+    a1, a2 = k_ll[b, 0], k_ll[b, 1]
+    vmax, wmax = v_max[b], omega_max[b]
+    n = 0
+    s = 0
+    for k in range(steps + 1):
+        t = k * dt
+        _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr, rho)
+        # Tally.observe
+        for i in range(N):
+            for j in range(N):
+                r = rho[i, j]
+                if r < min_d[b, i, j]:
+                    t_min[b, i, j] = t
+                min_d[b, i, j] = min(min_d[b, i, j], r)
+            max_ref[b, i] = max(max_ref[b, i], rho[i, 0])
+            err = 0.0 if i == 0 else math.hypot(x[i, 0] - vrr[i, 0], x[i, 1] - vrr[i, 1])
+            if err >= FORMATION_TOL:
+                last_out[b, i] = t
+            final_err[b, i] = err
+        # the supervisor
+        if sup == PROPOSED:
+            proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
+                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
+        elif sup == BASELINE_SUP:
+            baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
+                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
+        else:
+            ni[:, :] = si
+            nf[:, :] = sf
+            u[:, :] = u_vr
+        # Unicycle.clip (row 0, the reference, untouched)
+        for i in range(1, N):
+            u[i, 0] = clip(u[i, 0], -vmax, vmax)
+            u[i, 1] = clip(u[i, 1], -wmax, wmax)
+        # _check_finite
+        for i in range(N):
+            ok_q = math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
+            ok_u = math.isfinite(u[i, 0]) and math.isfinite(u[i, 1])
+            if not (ok_q and ok_u):
+                bad[b, BAD_K] = k
+                bad[b, BAD_ROBOT] = i
+                bad[b, BAD_INPUT] = 0 if not ok_q else 1
+                bad[b, BAD_MODE] = ni[MODE, i]
+                for c in range(3):
+                    bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
+                ev_n[b] = n
+                return
+        n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i[b], ev_f[b], n)
+        if record and (k % every == 0 or k == steps):
+            for i in range(N):
+                saved_q[s, b, i, 0] = x[i, 0]
+                saved_q[s, b, i, 1] = x[i, 1]
+                saved_q[s, b, i, 2] = x[i, 2]
+                saved_u[s, b, i, 0] = u[i, 0]
+                saved_u[s, b, i, 1] = u[i, 1]
+                saved_m[s, b, i] = ni[MODE, i]
+            s += 1
+        for i in range(N):
+            if ni[MODE, i] != si[MODE, i]:
+                switches[b, i] += 1
+        si, ni = ni, si
+        sf, nf = nf, sf
+        if k < steps:
+            for i in range(N):
+                v, w = u[i, 0], u[i, 1]
+                path[b, i] += abs(v) * dt
+                effort[b, i] += (v * v + w * w) * dt
+                x[i, 0], x[i, 1], x[i, 2] = arc_step(x[i, 0], x[i, 1], x[i, 2], v, w, dt)
+                vel_prev[i, 0] = v
+                vel_prev[i, 1] = w
+    ev_n[b] = n
+
+
+@njit(parallel=True, cache=True)
+def run_batch(
+    sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
+    px_zero, record, mode_ll, mode_case, si0, sf0,
+    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
+) -> None:
+    """Simulate every scenario of a batch, ``prange`` over scenarios.
+
+    Inputs are the plant's arrays (``thr`` its ``safety``, ``Lc`` its
+    ``ll_clearance``), the supervisor code ``sup``, the initial packed state
+    ``si0`` (4, N), ``sf0`` (4, N) and each mode's l-l flag and case. Outputs,
+    filled in place: the :class:`~formation.metrics.Tally` arrays (initialised
+    by the caller as ``Tally.new`` does), the saved samples (``record``), the
+    event rows ``ev_i`` (B, cap, 8), ``ev_f`` (B, cap, 4) and their count
+    ``ev_n`` (B,) (a count above ``cap``: rows were dropped, run again with
+    more room), and ``bad`` (B, 4) with ``bad_vals`` (B, 3) for a scenario
+    that went non-finite (``bad[b, 0] = -1`` otherwise).
+    """
+    for b in prange(q0.shape[0]):
+        run_scenario(
+            b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
+            px_zero, record, mode_ll, mode_case, si0, sf0,
+            min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+            saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
+        )
+
+
+__all__ = ["BASELINE_SUP", "PROPOSED", "SW_FIELDS", "VR_ONLY", "run_batch", "run_scenario"]

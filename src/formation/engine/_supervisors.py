@@ -1,0 +1,305 @@
+"""The supervisors' decisions for one scenario at one step (``proposed``, ``baseline``).
+
+Each mirrors the ``step``/``decide`` of its numpy class robot by robot (the
+same tests in the same order) on one scenario's arrays. The state is packed:
+``si`` (4, N) int64 rows :data:`MODE`, :data:`LEADER1`, :data:`LEADER2`,
+:data:`OTHER`; ``sf`` (4, N) float64 rows :data:`SIDE`, :data:`T_SWITCH`,
+:data:`L1D`, :data:`L2D` (:class:`formation.supervisor.switching.LLState`).
+A step reads the old state and writes the new one into ``ni``, ``nf`` and the
+commands into ``u``. ``swp`` holds the :class:`formation.params.SwitchParams`
+values (:data:`SW_FIELDS`), ``llp`` the l-l ones (:func:`_scalar.ll_control`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from formation.engine._scalar import (
+    accessible_point,
+    feasible_length,
+    leader,
+    ll_control,
+    opening_speed,
+    rear_point,
+    side_of_line,
+)
+from formation.supervisor.base import NO_LEADER, PX_LEADER, VR, VRR_LEADER
+from formation.supervisor.baseline import BASELINE
+from formation.supervisor.proposed import CASE1, CASE2, CASE3, CASE4
+
+#: Rows of the packed state.
+MODE, LEADER1, LEADER2, OTHER = 0, 1, 2, 3
+SIDE, T_SWITCH, L1D, L2D = 0, 1, 2, 3
+#: Order of the SwitchParams values in ``swp``.
+SW_FIELDS = ("min_dwell", "hysteresis", "exit_tol", "max_dwell", "circle_margin", "line_margin")
+
+
+@njit(cache=True)
+def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
+    """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,)."""
+    N = rho.shape[0]
+    with_ref[0] = False
+    any_f[0] = False
+    nearest[0] = -1
+    for i in range(1, N):
+        with_ref[i] = rho[i, 0] <= thr
+        best = math.inf
+        jb = -1
+        for j in range(1, i):
+            r = rho[i, j]
+            if r <= thr and (jb < 0 or r < best):
+                best = r
+                jb = j
+        any_f[i] = jb >= 0
+        nearest[i] = jb
+
+
+@njit(cache=True)
+def keep_state(si, sf, ni, nf, u_vr, u) -> None:
+    """The state unchanged and VR tracking for every robot (a scenario with nothing to decide)."""
+    ni[:, :] = si
+    nf[:, :] = sf
+    u[:, :] = u_vr
+
+
+@njit(cache=True)
+def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
+                  si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
+    """``Proposed.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
+    N = x.shape[0]
+    conflicts(rho, thr, with_ref, any_f, nearest)
+    busy = False
+    for i in range(N):
+        busy = busy or si[MODE, i] >= CASE1 or with_ref[i] or any_f[i]
+    if not busy:
+        keep_state(si, sf, ni, nf, u_vr, u)
+        return
+    min_dwell, hysteresis, exit_tol, max_dwell, circle_margin = swp[0], swp[1], swp[2], swp[3], swp[4]
+    prx, pry = x[0, 0], x[0, 1]
+    base = Lc - delta
+    ni[:, 0] = si[:, 0]
+    nf[:, 0] = sf[:, 0]
+    u[0, 0] = u_vr[0, 0]
+    u[0, 1] = u_vr[0, 1]
+    for i in range(1, N):
+        pix, piy = x[i, 0], x[i, 1]
+        vx, vy = vrr[i, 0], vrr[i, 1]
+        wr, af, j = with_ref[i], any_f[i], nearest[i]
+        mode, other = si[MODE, i], si[OTHER, i]
+        side, t_switch, l1d, l2d = sf[SIDE, i], sf[T_SWITCH, i], sf[L1D, i], sf[L2D, i]
+        # --- what the follower is in collision with now ---
+        jj = max(j, 0)
+        pjx, pjy = x[jj, 0], x[jj, 1]
+        far_side = side_of_line(pjx, pjy, prx, pry, vx, vy) * side_of_line(pjx, pjy, prx, pry, pix, piy) < 0
+        rear = af and rho[jj, 0] <= 2.0 * thr and far_side
+        if wr and af:
+            desired = CASE4
+        elif wr:
+            desired = CASE1
+        elif rear:
+            desired = CASE3
+        elif af:
+            desired = CASE2
+        else:
+            desired = 0
+        # --- does the case in force handle every current conflict? ---
+        new_f = af and j != other
+        if mode == VR:
+            uncovered = desired != 0
+        elif mode == CASE1:
+            uncovered = af
+        elif mode == CASE2:
+            uncovered = wr or new_f or desired == CASE3
+        elif mode == CASE3:
+            uncovered = wr or new_f
+        elif mode == CASE4:
+            uncovered = new_f
+        else:
+            uncovered = False
+        # --- may the case in force end? ---
+        oo = max(other, 0)
+        pox, poy = x[oo, 0], x[oo, 1]
+        pxx, pxy, pvx, pvy = 0.0, 0.0, 0.0, 0.0
+        if si[LEADER2, i] == PX_LEADER:  # side != 0 there: numpy's _px computed P_x
+            pxx, pxy = rear_point(pix, piy, pox, poy, Lc, side)
+            if not px_zero:
+                pvx, pvy = vel[oo, 0], vel[oo, 1]
+        p1x, p1y, _, _ = leader(si[LEADER1, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+        p2x, p2y, _, _ = leader(si[LEADER2, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+        pfx = pix + D * e[i, 0]
+        pfy = piy + D * e[i, 1]
+        l1 = math.hypot(pfx - p1x, pfy - p1y)
+        l2 = math.hypot(pfx - p2x, pfy - p2y)
+        reached = (abs(l1 - l1d) < exit_tol) and (abs(l2 - l2d) < exit_tol)
+        timed_out = t - t_switch >= max_dwell
+        rho_ir = rho[i, 0]
+        rho_io = rho[i, oo]
+        far = thr + hysteresis
+        ok_r = (rho_ir > thr) and (
+            (rho_ir > far)
+            or opening_speed(pix, piy, x[0, 0], x[0, 1], u_vr[i, 0], e[i, 0], e[i, 1], vel[0, 0], vel[0, 1]) >= 0
+        )
+        ok_o = (rho_io > thr) and (
+            (rho_io > far)
+            or opening_speed(pix, piy, pox, poy, u_vr[i, 0], e[i, 0], e[i, 1], vel[oo, 0], vel[oo, 1]) >= 0
+        )
+        clear_r = rho_ir > thr
+        clear_o = rho_io > thr
+        if mode == CASE1:
+            can_end = clear_r and ((ok_r and reached) or timed_out)
+        elif mode == CASE2:
+            can_end = clear_o and ((ok_o and reached) or timed_out)
+        elif mode == CASE3:
+            same_side = side_of_line(pox, poy, prx, pry, vx, vy) * side_of_line(pox, poy, prx, pry, pix, piy) > 0
+            can_end = clear_o and same_side and (ok_o or timed_out)
+        elif mode == CASE4:
+            can_end = clear_r and clear_o and ((ok_r and ok_o and reached) or timed_out)
+        else:
+            can_end = False
+        # --- transitions ---
+        dwell_ok = t - t_switch >= min_dwell
+        go_case = uncovered and (dwell_ok or mode == VR)
+        go_vr = (not uncovered) and can_end and dwell_ok
+        if go_case:
+            new_mode = desired
+            new_other = 0 if desired == CASE1 else j
+        elif go_vr:
+            new_mode = VR
+            new_other = -1
+        else:
+            new_mode = mode
+            new_other = other
+        no = max(new_other, 0)
+        pnx, pny = x[no, 0], x[no, 1]
+        awx = pnx - prx
+        awy = pny - pry
+        dx = pix - pnx
+        dy = piy - pny
+        ccw = -dy * awx + dx * awy >= 0
+        if go_case and desired == CASE3:
+            new_side = 1.0 if ccw else -1.0
+        elif new_mode == CASE3:
+            new_side = side
+        else:
+            new_side = 0.0
+        # --- leaders and target lengths of the new mode ---
+        if new_mode == CASE1 or new_mode == CASE4:
+            leader1 = 0
+        elif new_mode == CASE2 or new_mode == CASE3:
+            leader1 = new_other
+        else:
+            leader1 = NO_LEADER
+        if new_mode == CASE1 or new_mode == CASE2:
+            leader2 = VRR_LEADER
+        elif new_mode == CASE3:
+            leader2 = PX_LEADER
+        elif new_mode == CASE4:
+            leader2 = new_other
+        else:
+            leader2 = NO_LEADER
+        if new_mode == CASE1:
+            l2_case = abs(math.hypot(vx - prx, vy - pry) - base) + delta
+        elif new_mode == CASE2:
+            l2_case = abs(math.hypot(vx - pnx, vy - pny) - base) + delta
+        elif new_mode == CASE3:
+            l2_case = delta
+        elif new_mode == CASE4:
+            l2_case = Lc
+        else:
+            l2_case = math.nan
+        in_ll = new_mode >= CASE1
+        new_l1d = Lc if in_ll else math.nan
+        ni[MODE, i] = new_mode
+        ni[LEADER1, i] = leader1
+        ni[LEADER2, i] = leader2
+        ni[OTHER, i] = new_other
+        nf[SIDE, i] = new_side
+        nf[T_SWITCH, i] = t if (go_case or go_vr) else t_switch
+        nf[L1D, i] = new_l1d
+        if not in_ll:
+            nf[L2D, i] = math.nan
+            u[i, 0] = u_vr[i, 0]
+            u[i, 1] = u_vr[i, 1]
+            continue
+        pxx, pxy, pvx, pvy = 0.0, 0.0, 0.0, 0.0
+        if leader2 == PX_LEADER:  # new_side != 0 there
+            pxx, pxy = rear_point(pix, piy, pnx, pny, Lc, new_side)
+            if not px_zero:
+                pvx, pvy = vel[no, 0], vel[no, 1]
+        p1x, p1y, v1x, v1y = leader(leader1, i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+        p2x, p2y, v2x, v2y = leader(leader2, i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+        new_l2d = feasible_length(math.hypot(p1x - p2x, p1y - p2y), new_l1d, l2_case, circle_margin)
+        nf[L2D, i] = new_l2d
+        u[i, 0], u[i, 1] = ll_control(
+            pix, piy, e[i, 0], e[i, 1], en[i, 0], en[i, 1], D, p1x, p1y, v1x, v1y, p2x, p2y, v2x, v2y,
+            new_l1d, new_l2d, a1, a2, llp,
+        )
+
+
+@njit(cache=True)
+def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
+                  si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
+    """``Baseline.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
+    N = x.shape[0]
+    conflicts(rho, thr, with_ref, any_f, nearest)
+    busy = False
+    for i in range(N):
+        busy = busy or si[MODE, i] == BASELINE or any_f[i]
+    if not busy:
+        keep_state(si, sf, ni, nf, u_vr, u)
+        return
+    min_dwell, circle_margin, line_margin = swp[0], swp[4], swp[5]
+    ni[:, 0] = si[:, 0]
+    nf[:, 0] = sf[:, 0]
+    u[0, 0] = u_vr[0, 0]
+    u[0, 1] = u_vr[0, 1]
+    for i in range(1, N):
+        af, j = any_f[i], nearest[i]
+        mode, other = si[MODE, i], si[OTHER, i]
+        t_switch = sf[T_SWITCH, i]
+        dwell_ok = t - t_switch >= min_dwell
+        go_ll = af and ((mode == VR) or (dwell_ok and mode == BASELINE and j != other))
+        rho_io = rho[i, max(other, 0)]
+        go_vr = mode == BASELINE and (not go_ll) and dwell_ok and rho_io > thr
+        if go_ll:
+            new_mode, new_other = BASELINE, j
+        elif go_vr:
+            new_mode, new_other = VR, -1
+        else:
+            new_mode, new_other = mode, other
+        in_ll = new_mode == BASELINE
+        l1d = sf[L1D, i] if in_ll else math.nan
+        l2d = sf[L2D, i] if in_ll else math.nan
+        if go_ll:
+            prx, pry = x[0, 0], x[0, 1]
+            pjx, pjy = x[j, 0], x[j, 1]
+            fx = x[i, 0] + D * e[i, 0]
+            fy = x[i, 1] + D * e[i, 1]
+            px, py = accessible_point(prx, pry, pjx, pjy, fx, fy, vrr[i, 0], vrr[i, 1], Lc, line_margin)
+            l1d = math.hypot(px - prx, py - pry)
+            l2d = math.hypot(px - pjx, py - pjy)
+        leader1 = 0 if in_ll else NO_LEADER
+        leader2 = new_other if in_ll else NO_LEADER
+        ni[MODE, i] = new_mode
+        ni[LEADER1, i] = leader1
+        ni[LEADER2, i] = leader2
+        ni[OTHER, i] = new_other
+        nf[SIDE, i] = sf[SIDE, i]
+        nf[T_SWITCH, i] = t if (go_ll or go_vr) else t_switch
+        nf[L1D, i] = l1d
+        if not in_ll:
+            nf[L2D, i] = math.nan
+            u[i, 0] = u_vr[i, 0]
+            u[i, 1] = u_vr[i, 1]
+            continue
+        # leader_points(g, state, g.p, g.vel): codes here are robots (0 and the other follower)
+        p1x, p1y, v1x, v1y = leader(leader1, i, x, vel, vrr, vrr_vel, x[i, 0], x[i, 1], vel[i, 0], vel[i, 1])
+        p2x, p2y, v2x, v2y = leader(leader2, i, x, vel, vrr, vrr_vel, x[i, 0], x[i, 1], vel[i, 0], vel[i, 1])
+        new_l2d = feasible_length(math.hypot(p1x - p2x, p1y - p2y), l1d, l2d, circle_margin)
+        nf[L2D, i] = new_l2d
+        u[i, 0], u[i, 1] = ll_control(
+            x[i, 0], x[i, 1], e[i, 0], e[i, 1], en[i, 0], en[i, 1], D, p1x, p1y, v1x, v1y, p2x, p2y, v2x, v2y,
+            l1d, new_l2d, a1, a2, llp,
+        )

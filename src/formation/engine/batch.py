@@ -1,0 +1,179 @@
+"""The numba backend of :func:`formation.sim.simulate_batch`: plant in, the numpy engine's results out.
+
+:func:`unsupported` says what a plant and supervisor need that the kernels
+do not have; :func:`run` packs the plant's arrays, calls
+:func:`formation.engine._loop.run_batch` and builds the same
+:class:`~formation.metrics.Tally`, :class:`~formation.events.EventLog` and
+saved samples as the numpy loop, in the same order.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from formation.dynamics import Unicycle
+from formation.events import EventLog
+from formation.kinematics import Array, IntArray
+from formation.metrics import Tally
+from formation.plant import Plant
+from formation.supervisor.base import NO_LEADER, Mode, Supervisor
+from formation.supervisor.baseline import Baseline
+from formation.supervisor.proposed import Proposed
+from formation.supervisor.vr_only import VROnly
+
+__all__ = ["SUPPORTED_SUPERVISORS", "Raw", "run", "supervisor_code", "unsupported"]
+
+#: The supervisors the kernels implement, by class, and their codes in :mod:`formation.engine._loop`.
+_CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
+#: Their registered names.
+SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
+#: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again).
+EVENT_ROOM = 64
+
+
+class Raw(NamedTuple):
+    """What :func:`run` gives :func:`formation.sim.simulate_batch`."""
+
+    tally: Tally
+    events: EventLog
+    t: Array | None
+    q: Array | None
+    u: Array | None
+    mode: IntArray | None
+
+
+def supervisor_code(sup: object) -> int | None:
+    """The kernel's code of a supervisor instance (``None``: not implemented; subclasses are not)."""
+    return _CODES.get(type(sup))
+
+
+def unsupported(plant: Plant, sup: object) -> str | None:
+    """What of ``plant`` and ``sup`` the numba backend does not implement (``None``: it runs them)."""
+    out = []
+    if supervisor_code(sup) is None:
+        name = getattr(sup, "name", type(sup).__name__)
+        out.append(f"supervisor {name!r} (it runs {', '.join(SUPPORTED_SUPERVISORS)})")
+    if type(plant.dynamics) is not Unicycle:
+        out.append(f"robot model {getattr(plant.dynamics, 'name', type(plant.dynamics).__name__)!r} (it runs unicycle)")
+    return "; ".join(out) or None
+
+
+def _f64(x: Array) -> Array:
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def _initial_state(B: int, N: int) -> tuple[IntArray, Array]:
+    """``LLState.initial`` of one scenario, packed: ints (mode, leader1, leader2, other), floats (side, t_switch, l1d, l2d)."""
+    si = np.full((4, N), NO_LEADER, dtype=np.int64)
+    si[0] = 1  # VR
+    si[0, 0] = 0  # REF
+    si[3] = -1
+    sf = np.empty((4, N))
+    sf[0] = 0.0
+    sf[1] = -np.inf
+    sf[2:] = np.nan
+    return si, sf
+
+
+def _kernel_call(plant: Plant, code: int, modes: tuple[Mode, ...], record: bool, room: int) -> dict[str, Any]:
+    """One call of the batch kernel; its output arrays by name."""
+    from formation.engine import kernels
+
+    k = kernels()
+    B, N, steps, every = plant.B, plant.N, plant.steps, plant.save_every
+    S = steps // every + 1 + (steps % every != 0) if record else 1
+    Bs, Ns = (B, N) if record else (1, 1)
+    tally = Tally.new(B, N)
+    out: dict[str, Any] = {
+        "tally": tally,
+        "saved_q": np.empty((S, Bs, Ns, 3)),
+        "saved_u": np.empty((S, Bs, Ns, 2)),
+        "saved_m": np.empty((S, Bs, Ns), dtype=np.int8),
+        "ev_i": np.empty((B, room, 8), dtype=np.int64),
+        "ev_f": np.empty((B, room, 4)),
+        "ev_n": np.zeros(B, dtype=np.int64),
+        "bad": np.full((B, 4), -1, dtype=np.int64),
+        "bad_vals": np.full((B, 3), np.nan),
+    }
+    ll, sw = plant.ll, plant.switch
+    llp = np.array([ll.sing_threshold, ll.damping**2, ll.min_length, ll.escape_speed], dtype=np.float64)
+    swp = np.array([float(getattr(sw, f)) for f in k.SW_FIELDS], dtype=np.float64)
+    si0, sf0 = _initial_state(B, N)
+    k.run_batch(
+        int(code), _f64(plant.q0), _f64(plant.offset), _f64(plant.u_ref), _f64(plant.D), _f64(plant.safety),
+        _f64(plant.ll_clearance), _f64(plant.delta), _f64(plant.v_max), _f64(plant.omega_max), _f64(plant.k_vr),
+        _f64(plant.k_ll), float(plant.dt), int(steps), int(every), llp, swp, bool(sw.px_velocity == "zero"),
+        bool(record), np.array([m.ll for m in modes], dtype=np.int64), np.array([m.case for m in modes], dtype=np.int64),
+        si0, sf0,
+        tally.min_distance, tally.t_min_distance, tally.max_ref_distance, tally.last_out, tally.final_error,
+        tally.switches, tally.path_length, tally.effort,
+        out["saved_q"], out["saved_u"], out["saved_m"], out["ev_i"], out["ev_f"], out["ev_n"], out["bad"],
+        out["bad_vals"],
+    )
+    return out
+
+
+def _rows(ev_i: IntArray, ev_f: Array, counts: IntArray, batch: IntArray) -> tuple[IntArray, Array, IntArray, IntArray]:
+    """The kept rows, flat: ints, floats, scenario (``batch[b]``) and place in the scenario's rows."""
+    mask = np.arange(ev_i.shape[1])[None, :] < counts[:, None]
+    b, seq = np.nonzero(mask)
+    return ev_i[mask], ev_f[mask], batch[b], seq
+
+
+def _first_bad(out: dict[str, Any]) -> int | None:
+    """The scenario whose state or input went non-finite first (earliest step, then lowest index)."""
+    bad = out["bad"]
+    hit = np.flatnonzero(bad[:, 0] >= 0)
+    if not len(hit):
+        return None
+    return int(hit[np.argmin(bad[hit, 0], kind="stable")])
+
+
+def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
+    """Simulate ``plant`` under ``sup`` with the compiled kernels (:func:`unsupported` must be ``None``).
+
+    Raises
+    ------
+    SimulationError
+        The one the numpy engine raises, for the same robot at the same step.
+    """
+    from formation.sim import nonfinite_error
+
+    code = supervisor_code(sup)
+    if code is None:  # pragma: no cover - simulate_batch checks unsupported() first
+        raise ValueError(unsupported(plant, sup))
+    modes = tuple(sup.modes)
+    out = _kernel_call(plant, code, modes, record, EVENT_ROOM)
+    b = _first_bad(out)
+    if b is not None:
+        k, i, is_input, mode = (int(v) for v in out["bad"][b])
+        values = out["bad_vals"][b, : 2 if is_input else 3]
+        raise nonfinite_error(k * plant.dt, b, i, not is_input, values, mode, plant, modes)
+    counts = out["ev_n"]
+    over = np.flatnonzero(counts > EVENT_ROOM)
+    keep = np.minimum(counts, EVENT_ROOM)
+    keep[over] = 0
+    parts = [_rows(out["ev_i"], out["ev_f"], keep, np.arange(plant.B))]
+    if len(over):  # scenarios with more events than room: run them again with room for all
+        again = _kernel_call(plant.take(over), code, modes, False, int(counts[over].max()))
+        parts.append(_rows(again["ev_i"], again["ev_f"], again["ev_n"], over))
+    ints = np.concatenate([p[0] for p in parts])
+    floats = np.concatenate([p[1] for p in parts])
+    batch = np.concatenate([p[2] for p in parts])
+    seq = np.concatenate([p[3] for p in parts])
+    # detect_events' order: by step; collisions of every scenario, then switches; by scenario; as found
+    order = np.lexsort((seq, batch, ints[:, 1] != 0, ints[:, 0]))
+    ints, floats, batch = ints[order], floats[order], batch[order]
+    log = EventLog(
+        t=(ints[:, 0].astype(np.float64) * plant.dt).tolist(), batch=batch.tolist(), robot=ints[:, 6].tolist(),
+        kind=ints[:, 1].tolist(), case=ints[:, 2].tolist(), mode=ints[:, 3].tolist(), leader1=ints[:, 4].tolist(),
+        leader2=ints[:, 5].tolist(), l1d=floats[:, 0].tolist(), l2d=floats[:, 1].tolist(), x=floats[:, 2].tolist(),
+        y=floats[:, 3].tolist(), other=ints[:, 7].tolist(),
+    )
+    if not record:
+        return Raw(out["tally"], log, None, None, None, None)
+    steps, every = plant.steps, plant.save_every
+    saved_t = np.array([k * plant.dt for k in range(steps + 1) if k % every == 0 or k == steps], dtype=np.float64)
+    return Raw(out["tally"], log, saved_t, out["saved_q"], out["saved_u"], out["saved_m"])
