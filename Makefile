@@ -9,7 +9,7 @@ export MPLBACKEND := Agg
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e .
+	$(PY) -m pip install --quiet -e '.[fast]'
 	touch $@
 
 $(VENV)/.installed-test: $(VENV)/.installed

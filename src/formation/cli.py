@@ -24,10 +24,11 @@ import click
 import typer
 
 from formation.cli_process import Interrupted, closed_stdout, matplotlib_config_dir, quiet, signals
+from formation.engine import BACKENDS
 from formation.io import OutputError, check_output, read_run, write_run
 from formation.run import Run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
-from formation.sim import SimulationError, simulate
+from formation.sim import BackendError, SimulationError, simulate
 from formation.supervisor import supervisor_class, supervisor_names
 from formation.supervisor.base import UnknownSupervisorError, wrapper_suffixes
 
@@ -69,6 +70,16 @@ def _supervisor(name: str | None) -> str | None:
     return _supervisor_option("--supervisor", name)
 
 
+_BACKEND_HELP = ("Engine: numpy, numba (compiled, the same results; unicycle under vr-only, proposed, baseline) "
+                 "or auto (default: the scenario's [sim] backend).")
+
+
+def _backend(name: str | None) -> str | None:
+    if name is not None and name not in BACKENDS:
+        raise BadInputError(f"--backend: expected one of {', '.join(BACKENDS)}, got {name!r}")
+    return name
+
+
 def _positive(opt: str, x: float | None) -> float | None:
     if x is not None and not (x > 0 and x < float("inf")):
         raise BadInputError(f"{opt}: expected a finite number > 0, got {x}")
@@ -88,6 +99,7 @@ def run(
     duration: Annotated[float | None, typer.Option(help="Simulated time [s].")] = None,
     seed: Annotated[int | None, typer.Option(help="Seed, recorded in summary.json.")] = None,
     figures: Annotated[bool, typer.Option(help="Draw trajectories.png and distances.png.")] = True,
+    backend: Annotated[str | None, typer.Option(help=_BACKEND_HELP)] = None,
 ) -> None:
     """Simulate a scenario and write the output folder.
 
@@ -95,11 +107,14 @@ def run(
     """
     sc = load_scenario(scenario)
     sup = _supervisor(supervisor)
-    sc = sc.with_options(dt=_positive("--dt", dt), duration=_positive("--duration", duration), supervisor=sup)
+    sc = sc.with_options(dt=_positive("--dt", dt), duration=_positive("--duration", duration), supervisor=sup,
+                         backend=_backend(backend))
     target = out if out is not None else Path("out") / sc.name
     check_output(target)
     try:
         res = simulate(sc)
+    except BackendError as err:
+        raise BadInputError(f"{sc.source}: {err}") from None
     except SimulationError as err:
         raise SimulationError(f"{sc.source} [supervisor {sc.supervisor}]: {err}; nothing was written") from None
     write_run(res, target, figures=figures, extra={"seed": seed} if seed is not None else None)
@@ -293,6 +308,7 @@ def sweep(
         typer.Option(help="--executor dask: address of an existing cluster, tcp://HOST:PORT (default: a local one)."),
     ] = None,
     verbose: Annotated[bool, typer.Option(help="--executor dask: let Dask log (quiet by default).")] = False,
+    backend: Annotated[str | None, typer.Option(help=_BACKEND_HELP.replace("scenario's", "scenarios'"))] = None,
 ) -> None:
     """Run a Monte Carlo sweep (random starts of a scenario) or a set of scenarios under several supervisors.
 
@@ -344,6 +360,7 @@ def sweep(
                 supervisors=sp.supervisors if sups is None else sups,
                 trials=sp.trials if trials is None else trials,
                 seed=sp.seed if seed is None else seed,
+                base=sp.base.with_options(backend=_backend(backend)),
             )
         except ValueError as err:
             raise BadInputError(f"--{err}") from None
@@ -353,7 +370,7 @@ def sweep(
         for f in files:
             if is_sweep_spec(f):
                 raise BadInputError(f"{f}: is a sweep spec; give one spec alone, or only scenario files")
-        scenarios = [load_scenario(str(f)) for f in files]
+        scenarios = [load_scenario(str(f)).with_options(backend=_backend(backend)) for f in files]
         run_sups = sups or ("vr-only", "baseline", "proposed")
         total = len(scenarios) * len(run_sups)
     target = out if out is not None else Path("out") / f"sweep-{paths[0].stem or 'scenarios'}"

@@ -49,6 +49,8 @@ VRGains: TypeAlias = Annotated[tuple[Gain, Gain], pair_or_scalar("gains [kx, ky]
 LLGains: TypeAlias = Annotated[tuple[Gain, Gain], pair_or_scalar("gains [a1, a2]", Gain)]
 #: Velocity of the virtual leader P_x of case 3.
 PxVelocity: TypeAlias = Annotated[Literal["leader", "zero"], BeforeValidator(string)]
+#: The engine of a run (:func:`formation.sim.simulate_batch`).
+Backend: TypeAlias = Annotated[Literal["numpy", "numba", "auto"], BeforeValidator(string)]
 
 
 class RobotParams(Params):
@@ -98,6 +100,12 @@ class SimParams(Params):
         "is advanced exactly (formation.kinematics.step).", says=Says("a step"),
     )
     save_every: Count = param(1, "", "Keep every Nth step in trajectory.csv.", says=Says("an integer"))
+    backend: Backend = param(
+        "numpy", "", "Engine: numpy (the reference), numba (compiled kernels, the same results to the last bit; the "
+        "unicycle model under vr-only, proposed or baseline; needs the fast extra) or auto (numba where it is "
+        "installed and runs the scenario, numpy otherwise). Not written to a run's scenario.toml: it changes no "
+        "result.", repr=False,
+    )
 
     @property
     def steps(self) -> int:

@@ -147,9 +147,14 @@ class Scenario:
         dt: float | None = None,
         duration: float | None = None,
         supervisor: str | None = None,
+        backend: str | None = None,
     ) -> Scenario:
         """A copy with simulation options overridden (validated again)."""
-        changes = {k: float(v) for k, v in (("dt", dt), ("duration", duration)) if v is not None}
+        changes: dict[str, float | str] = {
+            k: float(v) for k, v in (("dt", dt), ("duration", duration)) if v is not None
+        }
+        if backend is not None:
+            changes["backend"] = backend
         try:
             sim = self.sim.replace(**changes) if changes else self.sim
         except ScenarioError as err:

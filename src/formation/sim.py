@@ -32,8 +32,10 @@ from formation.supervisor.base import Mode, ModeState, Supervisor
 from formation.supervisor.geometry import Geometry
 
 __all__ = [
+    "BackendError",
     "BatchResult",
     "SimulationError",
+    "resolve_backend",
     "simulate",
     "simulate_batch",
 ]
@@ -118,22 +120,37 @@ def _check_models(sup: Supervisor, plant: Plant) -> None:
         )
 
 
-def _backend(backend: str, plant: Plant, sup: Supervisor) -> str:
-    """``numpy`` or ``numba``: the engine that runs ``backend`` (``auto``: numba where it is installed and runs them)."""
+class BackendError(ValueError):
+    """A ``backend`` that is not known, or ``numba`` for what the compiled engine does not run."""
+
+
+def resolve_backend(backend: str, plant: Plant, supervisor: str | Supervisor) -> str:
+    """The engine that runs ``plant`` under ``supervisor`` for ``backend``: ``numpy`` or ``numba``.
+
+    ``auto`` is numba where it is installed and runs them (:mod:`formation.engine`),
+    numpy otherwise.
+
+    Raises
+    ------
+    BackendError
+        For an unknown name, or ``numba`` where numba is not installed or does
+        not run the plant's robot model or the supervisor (the message names which).
+    """
     from formation import engine
     from formation.engine.batch import unsupported
 
     if backend == "numpy":
         return backend
     if backend not in engine.BACKENDS:
-        raise ValueError(f"backend: expected one of {', '.join(engine.BACKENDS)}, got {backend!r}")
+        raise BackendError(f"backend: expected one of {', '.join(engine.BACKENDS)}, got {backend!r}")
+    sup = get_supervisor(supervisor) if isinstance(supervisor, str) else supervisor
     missing = None if engine.available() else "numba is not installed (pip install 'formation[fast]')"
     why = missing or unsupported(plant, sup)
     if why is None:
         return "numba"
     if backend == "auto":
         return "numpy"
-    raise ValueError(f"backend 'numba': {why}; use backend 'numpy' (or 'auto' to fall back to it)")
+    raise BackendError(f"backend 'numba' does not run {why}; use backend 'numpy' (or 'auto' to fall back to it)")
 
 
 def simulate_batch(
@@ -163,13 +180,13 @@ def simulate_batch(
         As soon as a state or input becomes non-finite.
     ValueError
         If the supervisor's commands are not the robot model's inputs, or
-        ``backend="numba"`` cannot run them (it names what it lacks).
+        ``backend="numba"`` cannot run them (:class:`BackendError`, naming what it lacks).
     """
     expect(plant, Plant, "simulate_batch: plant", "a formation.Plant (Scenario.to_plant())")
     expect_supervisor(supervisor, "simulate_batch: supervisor")
     sup = get_supervisor(supervisor) if isinstance(supervisor, str) else supervisor
     _check_models(sup, plant)
-    if _backend(backend, plant, sup) == "numba":
+    if resolve_backend(backend, plant, sup) == "numba":
         from formation.engine.batch import run
 
         raw = run(plant, sup, record=record)
@@ -238,6 +255,7 @@ def simulate(
     *,
     dt: float | None = None,
     duration: float | None = None,
+    backend: str | None = None,
 ) -> Run:
     """Simulate one scenario and keep its trajectory.
 
@@ -250,15 +268,17 @@ def simulate(
         :meth:`~formation.scenario.Scenario.make_supervisor`).
     dt, duration : float, optional
         Override the scenario's ``[sim]`` values.
+    backend : {"numpy", "numba", "auto"}, optional
+        Overrides the scenario's ``[sim] backend`` (:func:`simulate_batch`).
     """
     expect(scenario, Scenario, "simulate: scenario", "a formation.Scenario (formation.load_scenario(...))")
     if supervisor is not None:
         expect_supervisor(supervisor, "simulate: supervisor")
     name = supervisor if isinstance(supervisor, str) else None
-    sc = scenario.with_options(dt=dt, duration=duration, supervisor=name)
+    sc = scenario.with_options(dt=dt, duration=duration, supervisor=name, backend=backend)
     sup = supervisor if supervisor is not None and not isinstance(supervisor, str) else sc.make_supervisor()
     plant = sc.to_plant()
-    br = simulate_batch(plant, sup, record=True)
+    br = simulate_batch(plant, sup, record=True, backend=sc.sim.backend)
     names = sc.names
     assert br.t is not None and br.q is not None and br.u is not None and br.mode is not None
     summ = br.metrics.summary(0, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=sc.sim.dt)

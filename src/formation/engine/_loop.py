@@ -39,7 +39,7 @@ EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = ra
 BAD_K, BAD_ROBOT, BAD_INPUT, BAD_MODE = range(4)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, rho) -> None:
     """``Geometry.of`` of one scenario, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2) and ``rho`` (N, N)."""
     N = x.shape[0]
@@ -82,7 +82,7 @@ def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, 
             rho[i, j] = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
     """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count."""
     N = x.shape[0]
@@ -127,7 +127,7 @@ def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_scenario(
     b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
     px_zero, record, mode_ll, mode_case, si0, sf0,
@@ -231,7 +231,7 @@ def run_scenario(
     ev_n[b] = n
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def run_batch(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
     px_zero, record, mode_ll, mode_case, si0, sf0,

@@ -16,7 +16,7 @@ from numba import njit
 
 from formation.supervisor.base import PX_LEADER, VRR_LEADER
 
-_inline = njit(inline="always", cache=True)
+_inline = njit(inline="always", cache=True, error_model="numpy")
 
 
 @_inline
@@ -185,7 +185,7 @@ def _radial(cx: float, cy: float, tx: float, ty: float, R: float, nx: float, ny:
     return cx + R * nx, cy + R * ny
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def accessible_point(
     pax: float, pay: float, pbx: float, pby: float, ox: float, oy: float,
     tx: float, ty: float, R: float, m: float,

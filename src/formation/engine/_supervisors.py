@@ -36,7 +36,7 @@ SIDE, T_SWITCH, L1D, L2D = 0, 1, 2, 3
 SW_FIELDS = ("min_dwell", "hysteresis", "exit_tol", "max_dwell", "circle_margin", "line_margin")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
     """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,)."""
     N = rho.shape[0]
@@ -56,7 +56,7 @@ def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
         nearest[i] = jb
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def keep_state(si, sf, ni, nf, u_vr, u) -> None:
     """The state unchanged and VR tracking for every robot (a scenario with nothing to decide)."""
     ni[:, :] = si
@@ -64,7 +64,7 @@ def keep_state(si, sf, ni, nf, u_vr, u) -> None:
     u[:, :] = u_vr
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
                   si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
     """``Proposed.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
@@ -238,7 +238,7 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
                   si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
     """``Baseline.step`` of one scenario (decide where busy, VR tracking elsewhere)."""

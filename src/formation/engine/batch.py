@@ -64,8 +64,11 @@ def _f64(x: Array) -> Array:
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
-def _initial_state(B: int, N: int) -> tuple[IntArray, Array]:
-    """``LLState.initial`` of one scenario, packed: ints (mode, leader1, leader2, other), floats (side, t_switch, l1d, l2d)."""
+def _initial_state(N: int) -> tuple[IntArray, Array]:
+    """``LLState.initial`` of one scenario, packed.
+
+    Ints (mode, leader1, leader2, other) and floats (side, t_switch, l1d, l2d), each (4, N).
+    """
     si = np.full((4, N), NO_LEADER, dtype=np.int64)
     si[0] = 1  # VR
     si[0, 0] = 0  # REF
@@ -100,13 +103,13 @@ def _kernel_call(plant: Plant, code: int, modes: tuple[Mode, ...], record: bool,
     ll, sw = plant.ll, plant.switch
     llp = np.array([ll.sing_threshold, ll.damping**2, ll.min_length, ll.escape_speed], dtype=np.float64)
     swp = np.array([float(getattr(sw, f)) for f in k.SW_FIELDS], dtype=np.float64)
-    si0, sf0 = _initial_state(B, N)
+    si0, sf0 = _initial_state(N)
     k.run_batch(
         int(code), _f64(plant.q0), _f64(plant.offset), _f64(plant.u_ref), _f64(plant.D), _f64(plant.safety),
         _f64(plant.ll_clearance), _f64(plant.delta), _f64(plant.v_max), _f64(plant.omega_max), _f64(plant.k_vr),
         _f64(plant.k_ll), float(plant.dt), int(steps), int(every), llp, swp, bool(sw.px_velocity == "zero"),
-        bool(record), np.array([m.ll for m in modes], dtype=np.int64), np.array([m.case for m in modes], dtype=np.int64),
-        si0, sf0,
+        bool(record), np.array([m.ll for m in modes], dtype=np.int64),
+        np.array([m.case for m in modes], dtype=np.int64), si0, sf0,
         tally.min_distance, tally.t_min_distance, tally.max_ref_distance, tally.last_out, tally.final_error,
         tally.switches, tally.path_length, tally.effort,
         out["saved_q"], out["saved_u"], out["saved_m"], out["ev_i"], out["ev_f"], out["ev_n"], out["bad"],
@@ -128,7 +131,7 @@ def _first_bad(out: dict[str, Any]) -> int | None:
     hit = np.flatnonzero(bad[:, 0] >= 0)
     if not len(hit):
         return None
-    return int(hit[np.argmin(bad[hit, 0], kind="stable")])
+    return int(hit[np.argmin(bad[hit, 0])])  # the first of equal steps
 
 
 def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:

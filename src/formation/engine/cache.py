@@ -25,6 +25,7 @@ import os
 import platform
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 __all__ = ["KERNEL_SOURCES", "available", "cache_dir", "numba_cache_dir", "source_key"]
 
@@ -92,8 +93,9 @@ def cache_dir(key: str | None = None) -> Path:
 @contextlib.contextmanager
 def numba_cache_dir() -> Iterator[Path]:
     """Set ``numba.config.CACHE_DIR`` to :func:`cache_dir` for the block (import the kernel modules in it)."""
-    from numba.core import config
+    from numba.core import config as numba_config
 
+    config: Any = numba_config  # its settings are set at run time, not declared
     path = cache_dir()
     path.mkdir(parents=True, exist_ok=True)
     old = config.CACHE_DIR

@@ -52,7 +52,10 @@ def scenario_to_toml(sc: Scenario) -> str:
         lines.append(f"supervisor = {_toml_value(sc.supervisor)}")
     for table in ("robot", "sim", "gains", "ll", "switching"):
         lines += ["", f"[{table}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in getattr(sc, table).as_dict().items()]
+        values = getattr(sc, table).as_dict()
+        if table == "sim":  # the engine changes no result (formation.engine): the file is the same whichever ran
+            values.pop("backend", None)
+        lines += [f"{k} = {_toml_value(v)}" for k, v in values.items()]
     if tables:  # the supervisor's parameters, defaults spelled out, then any other table the scenario gave
         lines += ["", "[supervisor]", f"name = {_toml_value(sc.supervisor)}"]
         for key, p in tables.items():

@@ -279,6 +279,7 @@ def param(
     *,
     says: Says | None = None,
     schema: Callable[[dict[str, Any]], None] | None = None,
+    repr: bool = True,
 ) -> Any:
     """A field declaration: default, unit, description and wording (bounds are in the type).
 
@@ -294,6 +295,9 @@ def param(
         How its failures read.
     schema : callable, optional
         Called with the field's JSON Schema to complete it (e.g. an ``enum``).
+    repr : bool
+        Whether ``repr`` of the parameters shows it (sweep fingerprints hash
+        ``repr``: a setting that changes no result leaves it out).
 
     Returns
     -------
@@ -307,7 +311,9 @@ def param(
             schema(js)
 
     # a dict where it can be: pydantic merges dicts (with those of the type), not a dict and a function
-    info: Any = Field(default, description=doc, json_schema_extra=extra if schema else {"unit": unit} if unit else None)
+    info: Any = Field(
+        default, description=doc, json_schema_extra=extra if schema else {"unit": unit} if unit else None, repr=repr
+    )
     if says is not None:
         info.metadata.append(says)
     return info

@@ -95,7 +95,9 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     if draws is not None:
         plant = apply_draws(plant, draws)
     sup = task.base.make_supervisor(task.supervisor)  # with the base scenario's [supervisor.*] tables
-    df = simulate_rows(plant, sup, scenario=task.base.name, trials=task.trials, seeds=task.seeds)
+    df = simulate_rows(
+        plant, sup, scenario=task.base.name, trials=task.trials, seeds=task.seeds, backend=task.base.sim.backend
+    )
     write_parquet(df, Path(task.path), task.fingerprint)
     return ChunkResult(task.path, len(task.trials), time.perf_counter() - t0)
 

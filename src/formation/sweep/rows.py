@@ -141,7 +141,13 @@ def failed_rows(
 
 
 def simulate_rows(
-    plant: Plant, supervisor: str | Supervisor, *, scenario: str, trials: list[int], seeds: list[int]
+    plant: Plant,
+    supervisor: str | Supervisor,
+    *,
+    scenario: str,
+    trials: list[int],
+    seeds: list[int],
+    backend: str = "numpy",
 ) -> pd.DataFrame:
     """Rows of a batch (see :func:`batch_rows`); a trial whose simulation fails gets a row with its ``error``.
 
@@ -160,6 +166,8 @@ def simulate_rows(
         Value of the ``scenario`` column.
     trials, seeds : list of int
         Trial number and seed of each scenario of the batch.
+    backend : str
+        The engine (:func:`formation.sim.simulate_batch`).
 
     Returns
     -------
@@ -173,7 +181,7 @@ def simulate_rows(
     parts = []
     while keep:
         try:
-            br = simulate_batch(plant.take(np.asarray(keep)), supervisor)
+            br = simulate_batch(plant.take(np.asarray(keep)), supervisor, backend=backend)
         except SimulationError as err:
             if err.batch is None:  # pragma: no cover - every SimulationError of simulate_batch names its scenario
                 raise

@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,6 +23,7 @@ from formation.errors import expect
 from formation.io.atomic import MARKER, claim_output
 from formation.scenario import Scenario
 from formation.schema import kind
+from formation.sim import BackendError, resolve_backend
 from formation.sweep.chunks import ChunkTask, chunk_path
 from formation.sweep.draws import trial_seeds
 from formation.sweep.executors import Executor, bad_executor, get_executor
@@ -32,7 +33,7 @@ from formation.sweep.spec import SweepSpec, check_supervisors
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["run_scenarios", "run_sweep"]
+__all__ = ["check_backend", "run_scenarios", "run_sweep"]
 
 #: ``progress(done, total)``: trial x supervisor runs finished, of all.
 Progress = Callable[[int, int], None]
@@ -131,6 +132,25 @@ def _execute(plan: _Plan, opts: _Options) -> pd.DataFrame:
         return write_results(plan.out, plan.paths, plan.record, run)
 
 
+def check_backend(scenarios: Sequence[Scenario], supervisors: Sequence[str]) -> None:
+    """Refuse, before any chunk runs, a ``[sim] backend`` that cannot run a scenario under a supervisor.
+
+    Raises
+    ------
+    formation.sim.BackendError
+        Naming the scenario, the supervisor and what the engine lacks.
+    """
+    for sc in scenarios:
+        if sc.sim.backend == "numpy":
+            continue
+        plant = sc.to_plant()
+        for sup in supervisors:
+            try:
+                resolve_backend(sc.sim.backend, plant, sc.make_supervisor(sup))
+            except BackendError as err:
+                raise BackendError(f"scenario {sc.name!r} under {sup}: {err}") from None
+
+
 def run_sweep(
     spec: SweepSpec,
     out: str | os.PathLike[str],
@@ -194,6 +214,7 @@ def run_sweep(
     """
     expect(spec, SweepSpec, "run_sweep: spec", "a formation.SweepSpec (formation.load_sweep_spec(...))")
     opts = _options(executor, workers, scheduler, resume, progress)
+    check_backend([spec.base], spec.supervisors)
     fresh = _claim(out)
     out = Path(out)
     record = spec_record(spec)
@@ -250,6 +271,7 @@ def run_scenarios(
     if not scenarios:
         raise ValueError("scenarios: expected at least one scenario")
     check_supervisors(supervisors)
+    check_backend(scenarios, supervisors)
     fresh = _claim(out)
     out = Path(out)
     record = scenarios_record(scenarios, supervisors)

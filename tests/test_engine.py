@@ -1,0 +1,276 @@
+"""The numba engine (issue 10) gives the numpy engine's results to the last bit.
+
+Every test runs the same plant through both engines and compares tallies,
+event logs and recorded samples exactly (NaN equal to NaN, dtypes equal), so a
+change to either implementation alone fails here. The kernels compile once
+per set of sources (tens of seconds) and are then loaded from the numba cache.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+numba = pytest.importorskip("numba")
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+import formation as fm  # noqa: E402
+from formation.engine import batch as engine_batch  # noqa: E402
+from formation.engine.cache import KERNEL_SOURCES, cache_dir, source_key  # noqa: E402
+from formation.events import EventLog  # noqa: E402
+from formation.metrics import Tally  # noqa: E402
+from formation.sampling import random_starts  # noqa: E402
+from formation.sim import BackendError, BatchResult, SimulationError, simulate_batch  # noqa: E402
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+SUPERVISORS = ("vr-only", "proposed", "baseline")
+
+
+def assert_same(a: BatchResult, b: BatchResult) -> None:
+    """Exact equality of everything a batch result holds (NaN-aware)."""
+    assert (a.supervisor, a.modes) == (b.supervisor, b.modes)
+    for f in dataclasses.fields(Tally):
+        x, y = getattr(a.tally, f.name), getattr(b.tally, f.name)
+        assert x.dtype == y.dtype and x.shape == y.shape, f.name
+        np.testing.assert_array_equal(x, y, err_msg=f"tally.{f.name}", strict=True)
+    assert len(a.events) == len(b.events)
+    for f in dataclasses.fields(EventLog):
+        x, y = getattr(a.events, f.name), getattr(b.events, f.name)
+        assert [type(v) for v in x] == [type(v) for v in y], f"events.{f.name}"
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=f"events.{f.name}", strict=True)
+    for name in ("t", "q", "u", "mode"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            np.testing.assert_array_equal(x, y, err_msg=name, strict=True)
+
+
+def both(plant: fm.Plant, supervisor: str, record: bool = True) -> tuple[BatchResult, BatchResult]:
+    a = simulate_batch(plant, supervisor, record=record)
+    b = simulate_batch(plant, supervisor, record=record, backend="numba")
+    assert_same(a, b)
+    return a, b
+
+
+def modes_entered(br: BatchResult) -> set[int]:
+    return {m for m, k in zip(br.events.mode, br.events.kind, strict=True) if k == 1}
+
+
+@pytest.mark.parametrize("supervisor", SUPERVISORS)
+def test_paper_run(paper, supervisor):
+    a, _ = both(paper.to_plant(), supervisor)
+    assert len(a.events) > 0
+
+
+def test_paper_run_through_simulate(paper):
+    """``simulate`` takes the scenario's ``[sim] backend``: the same Run, file for file."""
+    sc = paper.with_options(duration=15.0)
+    ref = fm.simulate(sc, "proposed")
+    got = fm.simulate(sc.with_options(backend="numba"), "proposed")
+    assert got.scenario.sim.backend == "numba"
+    assert got.events == ref.events
+    assert got.summary == ref.summary
+    for name in ("t", "q", "u", "mode"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), strict=True)
+
+
+@pytest.mark.parametrize("supervisor", SUPERVISORS)
+def test_examples(supervisor):
+    """Every example scenario (cases 1-4, figure 6, wedge5 ...), 20 s each; every case is entered."""
+    entered: set[int] = set()
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        sc = fm.load_scenario(str(path))
+        sc = sc.with_options(duration=min(sc.sim.duration, 20.0))
+        a, _ = both(sc.to_plant(), supervisor)
+        entered |= modes_entered(a)
+    if supervisor == "proposed":
+        assert entered == {2, 3, 4}  # (case 4 in test_random_starts_saved_every)
+    if supervisor == "baseline":
+        assert entered == {2}
+
+
+@pytest.mark.parametrize("supervisor", SUPERVISORS)
+def test_random_starts_saved_every(paper, supervisor):
+    """64 random starts, 20 s, every 7th step saved (the last step too)."""
+    base = paper.with_options(duration=20.0)
+    base = dataclasses.replace(base, sim=base.sim.replace(save_every=7))
+    plant = random_starts(base, 64, np.random.default_rng(1))
+    a, _ = both(plant, supervisor)
+    assert a.t is not None and a.t[-1] == plant.steps * plant.dt
+    assert modes_entered(a) == {"vr-only": set(), "proposed": {2, 3, 4, 5}, "baseline": {2}}[supervisor]
+
+
+def lattice(tmp_path: Path, followers: int) -> fm.Scenario:
+    """A reference and ``followers`` followers whose places form a lattice behind it."""
+    lines = ['name = "lattice"', "[sim]", "duration = 15.0", "dt = 0.01",
+             "[reference]", 'name = "R"', "pose = [0.0, 0.0, 0.0]", "velocity = [2.0, 0.05]"]
+    side = int(np.ceil(np.sqrt(followers)))
+    for k in range(followers):
+        row, col = divmod(k, side)
+        lines += ["[[follower]]", f'name = "F{k + 1}"', f"pose = [{-15.0 * (k + 1)}, 0.0, 0.0]",
+                  f"offset = [{12.0 * (col - side // 2)}, {12.0 * (row + 1)}]"]
+    path = tmp_path / f"lattice{followers}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return fm.load_scenario(str(path))
+
+
+@pytest.mark.parametrize("supervisor", ("proposed", "baseline"))
+def test_ten_robot_lattice(tmp_path, supervisor):
+    """N = 10 from random starts in an annulus: many conflicts at once."""
+    plant = random_starts(lattice(tmp_path, 9), 12, np.random.default_rng(2), radius=(10.0, 45.0))
+    assert plant.N == 10
+    a, _ = both(plant, supervisor)
+    assert a.tally.switches.sum() > 0
+
+
+@pytest.mark.parametrize("supervisor", ("proposed", "baseline"))
+def test_actuator_limits_and_px_velocity_zero(paper, supervisor):
+    """Finite v_max / omega_max (the clip binds) and ``px_velocity = "zero"``."""
+    base = dataclasses.replace(paper, switching=paper.switching.replace(px_velocity="zero"))
+    plant = random_starts(base.with_options(duration=20.0), 32, np.random.default_rng(3))
+    plant = dataclasses.replace(plant, v_max=np.full(plant.B, 3.0), omega_max=np.linspace(0.3, 1.0, plant.B))
+    a, _ = both(plant, supervisor)
+    assert a.u is not None and np.any(np.abs(a.u[:, :, 1:, 1]) == 0.3)  # omega hit its limit
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    supervisor=st.sampled_from(SUPERVISORS),
+    B=st.integers(1, 4),
+    px=st.sampled_from(("leader", "zero")),
+    v_max=st.sampled_from((np.inf, 2.0, 4.0)),
+    every=st.integers(1, 5),
+    min_dwell=st.sampled_from((0.0, 0.25, 1.0)),
+)
+def test_random_starts_hypothesis(paper, seed, supervisor, B, px, v_max, every, min_dwell):
+    sw = paper.switching.replace(px_velocity=px, min_dwell=min_dwell)
+    base = dataclasses.replace(paper, switching=sw, sim=paper.sim.replace(duration=8.0, save_every=every))
+    plant = random_starts(base, B, np.random.default_rng(seed), radius=(8.0, 30.0))
+    plant = dataclasses.replace(plant, v_max=np.full(B, v_max))
+    both(plant, supervisor)
+
+
+def test_without_recording_and_many_events(paper, monkeypatch):
+    """``record=False``; scenarios with more events than the kernel keeps are run again, in order."""
+    plant = random_starts(paper.with_options(duration=20.0), 16, np.random.default_rng(4))
+    a = simulate_batch(plant, "baseline")
+    assert a.t is None
+    counts = a.events.counts(plant.B)
+    monkeypatch.setattr(engine_batch, "EVENT_ROOM", int(np.median(counts)))
+    b = simulate_batch(plant, "baseline", backend="numba")
+    assert (counts > engine_batch.EVENT_ROOM).any()
+    assert_same(a, b)
+
+
+@pytest.mark.parametrize("at_start", [False, True])
+def test_non_finite_error_is_the_same(paper, at_start):
+    """The same SimulationError (robot, time, mode, scenario, message) from both engines.
+
+    ``D = 0`` in scenarios 1 and 2: their l-l commands divide by it (the
+    first of two scenarios failing at the same step is named); or a NaN start.
+    """
+    plant = paper.with_options(duration=15.0).to_plant().repeat(3)
+    D = plant.D.copy()
+    D[1:] = 0.0
+    plant = dataclasses.replace(plant, D=D)
+    if at_start:
+        q0 = plant.q0.copy()
+        q0[2, 1, 1] = np.nan
+        plant = dataclasses.replace(plant, q0=q0)
+    errors = []
+    for backend in ("numpy", "numba"):
+        with np.errstate(all="ignore"), pytest.raises(SimulationError) as info:
+            simulate_batch(plant, "proposed", backend=backend)
+        err = info.value
+        errors.append((str(err), err.robot, err.t, err.mode, err.batch, err.detail))
+    assert errors[0] == errors[1]
+    assert errors[0][4] == (2 if at_start else 1)
+    assert (errors[0][2] == 0) == at_start
+
+
+@pytest.mark.parametrize(
+    ("supervisor", "model", "names"),
+    [
+        ("cbf", "unicycle", "supervisor 'cbf'"),
+        ("proposed+filter", "unicycle", "supervisor 'proposed+filter'"),
+        ("proposed", "unicycle-accel", "robot model 'unicycle-accel'"),
+    ],
+)
+def test_unsupported_is_refused_or_falls_back(paper, supervisor, model, names):
+    sc = paper.with_options(duration=1.0)
+    if model != "unicycle":
+        sc = dataclasses.replace(sc, dynamics=fm.get_dynamics(model))
+    plant = sc.to_plant()
+    with pytest.raises(BackendError, match=re.escape(f"backend 'numba' does not run {names} (it runs")):
+        simulate_batch(plant, supervisor, backend="numba")
+    auto = simulate_batch(plant, supervisor, backend="auto")  # numpy
+    assert_same(auto, simulate_batch(plant, supervisor))
+
+
+def test_unknown_backend(paper):
+    with pytest.raises(BackendError, match="backend: expected one of numpy, numba, auto, got 'jax'"):
+        simulate_batch(paper.to_plant(), "proposed", backend="jax")
+    with pytest.raises(fm.ScenarioError, match="backend"):
+        paper.with_options(backend="jax")
+
+
+def test_auto_runs_numba(paper, monkeypatch):
+    """``auto`` takes the kernels where they run the plant (the numpy loop is not called)."""
+    import formation.sim as sim
+
+    monkeypatch.setattr(sim, "detect_events", None)  # the numpy loop would call it
+    plant = paper.with_options(duration=2.0).to_plant()
+    simulate_batch(plant, "proposed", backend="auto")
+
+
+def test_cache_key_follows_every_kernel_source(tmp_path, monkeypatch):
+    """Editing any file the kernels are built from (a helper, a mode code) changes the cache folder."""
+    package = Path(fm.__file__).parent
+    for rel in KERNEL_SOURCES:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(package / rel, tmp_path / rel)
+    key = source_key(tmp_path)
+    assert key == source_key()
+    assert source_key(tmp_path, numba_version="0.0") != key
+    keys = {key}
+    for rel, old, new in [
+        ("engine/_scalar.py", "return 1.0 - a * a / 6.0", "return 1.0 - a * a / 6.000001"),
+        ("supervisor/proposed.py", "CASE4 = 2, 3, 4, 5", "CASE4 = 2, 3, 5, 4"),
+        ("metrics.py", "FORMATION_TOL = 0.5", "FORMATION_TOL = 0.25"),
+    ]:
+        text = (tmp_path / rel).read_text()
+        assert old in text
+        (tmp_path / rel).write_text(text.replace(old, new))
+        keys.add(source_key(tmp_path))
+        (tmp_path / rel).write_text(text)
+    assert len(keys) == 4
+    assert source_key(tmp_path) == key
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nc"))
+    assert cache_dir(key) == tmp_path / "nc" / "formation" / key
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.delenv("FORMATION_CACHE_DIR", raising=False)
+    assert cache_dir(key) == tmp_path / "xdg" / "formation" / "numba" / key
+
+
+def test_kernels_are_cached_in_the_keyed_folder():
+    from formation.engine import kernels
+
+    kernels()
+    folder = cache_dir()
+    assert any(folder.rglob("_loop.run_batch-*.nbi")), folder  # numba's index of the batch kernel
+    assert any(folder.rglob("_supervisors.proposed_step-*.nbi")), folder
+
+
+def test_backend_is_not_in_scenario_toml(paper):
+    from formation.io.toml import scenario_to_toml
+
+    assert scenario_to_toml(paper.with_options(backend="numba")) == scenario_to_toml(paper)
