@@ -274,3 +274,74 @@ def test_backend_is_not_in_scenario_toml(paper):
     from formation.io.toml import scenario_to_toml
 
     assert scenario_to_toml(paper.with_options(backend="numba")) == scenario_to_toml(paper)
+
+
+def test_cli_run_backend_writes_the_same_files(tmp_path, capsys):
+    from _main import run_main
+
+    folders = {}
+    for backend in ("numpy", "numba"):
+        out = tmp_path / backend
+        code, _, err = run_main(["run", "paper", "--duration", "12", "--no-figures", "--backend", backend,
+                                 "--out", str(out)], capsys)
+        assert code == 0, err
+        folders[backend] = out
+    for name in ("trajectory.csv", "events.csv", "summary.json", "scenario.toml"):
+        assert (folders["numba"] / name).read_bytes() == (folders["numpy"] / name).read_bytes(), name
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--supervisor", "cbf", "--backend", "numba"], "backend 'numba' does not run supervisor 'cbf'"),
+        (["--backend", "jax"], "--backend: expected one of numpy, numba, auto, got 'jax'"),
+    ],
+)
+def test_cli_run_backend_refused(tmp_path, capsys, args, fragment):
+    from _main import run_main
+
+    code, _, err = run_main(["run", "paper", "--duration", "1", "--out", str(tmp_path / "o"), *args], capsys)
+    assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_sweep_backend(tmp_path, capsys):
+    """``formation sweep --backend numba``: the workers run the kernels; the same rows."""
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("pyarrow")
+    from _main import run_main
+
+    spec = tmp_path / "s.toml"
+    spec.write_text('scenario = "paper"\ntrials = 6\nseed = 3\nsupervisors = ["baseline", "proposed"]\n'
+                    "chunk = 4\nduration = 6.0\ndt = 0.02\n")
+    frames = []
+    for backend in ("numpy", "numba"):
+        out = tmp_path / backend
+        code, _, err = run_main(["sweep", str(spec), "--out", str(out), "--no-progress", "--backend", backend], capsys)
+        assert code == 0, err
+        frames.append(pd.read_parquet(out / "results.parquet"))
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+    code, _, err = run_main(["sweep", str(spec), "--out", str(tmp_path / "c"), "--no-progress", "--backend", "numba",
+                             "--supervisors", "proposed,orca"], capsys)
+    assert code == 2 and "under orca: backend 'numba' does not run supervisor 'orca'" in err, err
+    assert not (tmp_path / "c").exists()
+
+
+def test_sweep_workers_use_the_backend(paper, monkeypatch):
+    """A chunk runs ``simulate_batch`` with its base scenario's backend."""
+    import formation.sweep.rows as rows
+    from formation.sweep.chunks import ChunkTask, run_chunk
+
+    pytest.importorskip("pyarrow")
+    seen = []
+
+    def spy(plant, supervisor, *, record=False, backend="numpy"):
+        seen.append(backend)
+        return simulate_batch(plant, supervisor, record=record, backend=backend)
+
+    monkeypatch.setattr(rows, "simulate_batch", spy)
+    base = paper.with_options(duration=1.0, backend="numba")
+    task = ChunkTask(base, "proposed", [0], [0], None, str(Path(__file__).parent / "_never_written.parquet"))
+    monkeypatch.setattr("formation.sweep.chunks.write_parquet", lambda *a, **k: None)
+    run_chunk(task)
+    assert seen == ["numba"]
