@@ -2,6 +2,7 @@
 
     python benchmarks/throughput.py [--supervisors proposed ...] [--batches 1 100 10000]
                                     [--steps N] [--quick] [--against OLD_SRC]
+                                    [--backend numpy numba]
 
 For each supervisor and batch size ``B`` this times
 ``formation.sim.simulate_batch(plant, supervisor)`` (``record=False``) on
@@ -22,6 +23,13 @@ cell is run in a fresh subprocess, once with ``PYTHONPATH=OLD_SRC`` (e.g. a
 ``git archive`` of an older commit's ``src``) and once with this checkout's
 ``src``, alternating which goes first, and the ratio new/old is printed.
 CPU time is shared on most machines, so quote ratios measured in one run.
+
+``--backend numpy numba`` times every cell with both engines
+(``simulate_batch(..., backend=...)``) in the same run and prints them side
+by side with the ratio numba/numpy; a supervisor the numba engine does not
+run shows ``-``. The kernels are loaded (or compiled) before the timing, and
+they use every core of the machine (``numba.prange`` over the batch), so the
+multi-process rows are for the numpy engine only.
 """
 
 from __future__ import annotations
@@ -63,29 +71,42 @@ def make_plant(B: int, steps: int, seed: int):
     return plant
 
 
-def timed_run(plant, supervisor: str) -> float:
+def timed_run(plant, supervisor: str, backend: str = "numpy") -> float:
     """Wall time [s] of one ``simulate_batch`` call (``record=False``)."""
     from formation.sim import simulate_batch
 
     t0 = time.perf_counter()
-    simulate_batch(plant, supervisor)
+    simulate_batch(plant, supervisor, backend=backend)
     return time.perf_counter() - t0
 
 
-def _warm(supervisor: str) -> float:
-    """Import the library and run a few steps (a worker's first task)."""
-    return timed_run(make_plant(4, 5, 0), supervisor)
+def _warm(supervisor: str, backend: str = "numpy") -> float:
+    """Import the library and run a few steps (a worker's first task; loads the numba kernels)."""
+    return timed_run(make_plant(4, 5, 0), supervisor, backend)
 
 
-def measure(supervisor: str, B: int, steps: int, seed: int, repeat: int, workers: int = 1) -> dict:
+def runs_on(supervisor: str, backend: str) -> bool:
+    """Whether ``backend`` runs ``supervisor`` on the benchmark's plants."""
+    from formation.sim import BackendError, resolve_backend
+
+    try:
+        resolve_backend(backend, make_plant(1, 1, 0), supervisor)
+    except BackendError:
+        return False
+    return True
+
+
+def measure(
+    supervisor: str, B: int, steps: int, seed: int, repeat: int, workers: int = 1, backend: str = "numpy"
+) -> dict:
     """Best wall time of ``repeat`` runs of one cell; ``workers > 1`` splits the batch over processes."""
     plant = make_plant(B, steps, seed)
     N = plant.N
-    _warm(supervisor)
+    _warm(supervisor, backend)
     best = float("inf")
     if workers == 1:
         for _ in range(repeat):
-            best = min(best, timed_run(plant, supervisor))
+            best = min(best, timed_run(plant, supervisor, backend))
     else:
         edges = np.linspace(0, B, workers + 1).round().astype(int)
         parts = [plant.take(slice(int(a), int(b))) for a, b in itertools.pairwise(edges)]
@@ -96,7 +117,7 @@ def measure(supervisor: str, B: int, steps: int, seed: int, repeat: int, workers
                 list(pool.map(timed_run, parts, [supervisor] * workers))
                 best = min(best, time.perf_counter() - t0)
     return {
-        "supervisor": supervisor, "B": B, "N": N, "steps": steps, "workers": workers, "wall": best,
+        "supervisor": supervisor, "backend": backend, "B": B, "N": N, "steps": steps, "workers": workers, "wall": best,
         "rate": B * N * steps / best, "us_per_step": 1e6 * best / steps,
     }
 
@@ -124,6 +145,25 @@ def cells(args) -> list[tuple[str, int, int, int]]:
     return out
 
 
+def side_by_side(args) -> None:
+    """Every cell under each backend of ``args.backend``, and the ratio of the last to the first."""
+    first, last = args.backend[0], args.backend[-1]
+    print(f"{'supervisor':10s} {'B':>6s} {'cores':>5s} {'steps':>6s} "
+          + " ".join(f"{b + ' r-s/s':>13s} {b + ' us/step':>15s}" for b in args.backend)
+          + f" {last + '/' + first:>12s}")
+    for sup, B, steps, workers in cells(args):
+        res = {}
+        for backend in args.backend:
+            if runs_on(sup, backend) and (workers == 1 or backend == "numpy"):
+                res[backend] = measure(sup, B, steps, args.seed, args.repeat, workers, backend)
+        cols = " ".join(
+            f"{res[b]['rate']:13.3g} {res[b]['us_per_step']:15.1f}" if b in res else f"{'-':>13s} {'-':>15s}"
+            for b in args.backend
+        )
+        ratio = f"{res[last]['rate'] / res[first]['rate']:12.2f}" if first in res and last in res else f"{'-':>12s}"
+        print(f"{sup:10s} {B:6d} {workers:5d} {steps:6d} {cols} {ratio}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--supervisors", nargs="+", default=list(SUPERVISORS))
@@ -134,14 +174,22 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="processes of the multi-core figure (1: none)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--against", type=Path, default=None, help="src folder of a version to compare with")
+    ap.add_argument("--backend", nargs="+", default=["numpy"], choices=["numpy", "numba"],
+                    help="engine(s); two: side by side with the ratio")
     ap.add_argument("--one", nargs=4, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.against is not None and len(args.backend) > 1:
+        ap.error("--against compares versions of one backend; give one --backend")
 
     if args.one:  # one cell in this interpreter, JSON out (used by --against)
         sup, B, steps, workers = args.one
         print(json.dumps(measure(sup, int(B), int(steps), args.seed, args.repeat, int(workers))))
         return
 
+    if len(args.backend) > 1:
+        side_by_side(args)
+        return
+    backend = args.backend[0]
     head = f"{'supervisor':10s} {'B':>6s} {'cores':>5s} {'steps':>6s} {'wall [s]':>9s} {'us/step':>10s}"
     if args.against is None:
         print(f"{head} {'robot-steps/s':>14s}")
@@ -149,7 +197,7 @@ def main() -> None:
         print(f"{head} {'old r-s/s':>12s} {'new r-s/s':>12s} {'new/old':>8s}")
     for k, (sup, B, steps, workers) in enumerate(cells(args)):
         if args.against is None:
-            r = measure(sup, B, steps, args.seed, args.repeat, workers)
+            r = measure(sup, B, steps, args.seed, args.repeat, workers, backend)
             print(f"{sup:10s} {B:6d} {workers:5d} {steps:6d} {r['wall']:9.2f} {r['us_per_step']:10.1f} "
                   f"{r['rate']:14.3g}", flush=True)
             continue

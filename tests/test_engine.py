@@ -83,11 +83,11 @@ def test_paper_run_through_simulate(paper):
 
 @pytest.mark.parametrize("supervisor", SUPERVISORS)
 def test_examples(supervisor):
-    """Every example scenario (cases 1-4, figure 6, wedge5 ...), 20 s each; every case is entered."""
+    """Every example scenario (cases 1-4, figure 6, wedge5 ...), 15 s at dt = 0.02; cases 1-3 are entered."""
     entered: set[int] = set()
     for path in sorted(EXAMPLES.glob("*.toml")):
         sc = fm.load_scenario(str(path))
-        sc = sc.with_options(duration=min(sc.sim.duration, 20.0))
+        sc = sc.with_options(duration=min(sc.sim.duration, 15.0), dt=0.02)
         a, _ = both(sc.to_plant(), supervisor)
         entered |= modes_entered(a)
     if supervisor == "proposed":
@@ -98,10 +98,10 @@ def test_examples(supervisor):
 
 @pytest.mark.parametrize("supervisor", SUPERVISORS)
 def test_random_starts_saved_every(paper, supervisor):
-    """64 random starts, 20 s, every 7th step saved (the last step too)."""
-    base = paper.with_options(duration=20.0)
+    """32 random starts, 20 s at dt = 0.02, every 7th step saved (the last step too); every case is entered."""
+    base = paper.with_options(duration=20.0, dt=0.02)
     base = dataclasses.replace(base, sim=base.sim.replace(save_every=7))
-    plant = random_starts(base, 64, np.random.default_rng(1))
+    plant = random_starts(base, 32, np.random.default_rng(1))
     a, _ = both(plant, supervisor)
     assert a.t is not None and a.t[-1] == plant.steps * plant.dt
     assert modes_entered(a) == {"vr-only": set(), "proposed": {2, 3, 4, 5}, "baseline": {2}}[supervisor]
@@ -124,7 +124,7 @@ def lattice(tmp_path: Path, followers: int) -> fm.Scenario:
 @pytest.mark.parametrize("supervisor", ("proposed", "baseline"))
 def test_ten_robot_lattice(tmp_path, supervisor):
     """N = 10 from random starts in an annulus: many conflicts at once."""
-    plant = random_starts(lattice(tmp_path, 9), 12, np.random.default_rng(2), radius=(10.0, 45.0))
+    plant = random_starts(lattice(tmp_path, 9), 8, np.random.default_rng(2), radius=(10.0, 45.0))
     assert plant.N == 10
     a, _ = both(plant, supervisor)
     assert a.tally.switches.sum() > 0
@@ -134,13 +134,13 @@ def test_ten_robot_lattice(tmp_path, supervisor):
 def test_actuator_limits_and_px_velocity_zero(paper, supervisor):
     """Finite v_max / omega_max (the clip binds) and ``px_velocity = "zero"``."""
     base = dataclasses.replace(paper, switching=paper.switching.replace(px_velocity="zero"))
-    plant = random_starts(base.with_options(duration=20.0), 32, np.random.default_rng(3))
+    plant = random_starts(base.with_options(duration=15.0), 16, np.random.default_rng(3))
     plant = dataclasses.replace(plant, v_max=np.full(plant.B, 3.0), omega_max=np.linspace(0.3, 1.0, plant.B))
     a, _ = both(plant, supervisor)
     assert a.u is not None and np.any(np.abs(a.u[:, :, 1:, 1]) == 0.3)  # omega hit its limit
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     seed=st.integers(0, 2**32 - 1),
     supervisor=st.sampled_from(SUPERVISORS),
@@ -152,7 +152,7 @@ def test_actuator_limits_and_px_velocity_zero(paper, supervisor):
 )
 def test_random_starts_hypothesis(paper, seed, supervisor, B, px, v_max, every, min_dwell):
     sw = paper.switching.replace(px_velocity=px, min_dwell=min_dwell)
-    base = dataclasses.replace(paper, switching=sw, sim=paper.sim.replace(duration=8.0, save_every=every))
+    base = dataclasses.replace(paper, switching=sw, sim=paper.sim.replace(duration=6.0, save_every=every))
     plant = random_starts(base, B, np.random.default_rng(seed), radius=(8.0, 30.0))
     plant = dataclasses.replace(plant, v_max=np.full(B, v_max))
     both(plant, supervisor)

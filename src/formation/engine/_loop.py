@@ -259,4 +259,21 @@ def run_batch(
         )
 
 
-__all__ = ["BASELINE_SUP", "PROPOSED", "SW_FIELDS", "VR_ONLY", "run_batch", "run_scenario"]
+@njit(cache=True, error_model="numpy")
+def run_batch_serial(
+    sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
+    px_zero, record, mode_ll, mode_case, si0, sf0,
+    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
+) -> None:
+    """:func:`run_batch` in this thread: for a batch too small to share out (no thread start-up and join)."""
+    for b in range(q0.shape[0]):
+        run_scenario(
+            b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
+            px_zero, record, mode_ll, mode_case, si0, sf0,
+            min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+            saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
+        )
+
+
+__all__ = ["BASELINE_SUP", "PROPOSED", "SW_FIELDS", "VR_ONLY", "run_batch", "run_batch_serial", "run_scenario"]

@@ -31,6 +31,8 @@ _CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
 SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
 #: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again).
 EVENT_ROOM = 64
+#: Smaller batches run in the calling thread (starting and joining numba's threads costs more).
+SERIAL_BELOW = 2
 
 
 class Raw(NamedTuple):
@@ -104,7 +106,8 @@ def _kernel_call(plant: Plant, code: int, modes: tuple[Mode, ...], record: bool,
     llp = np.array([ll.sing_threshold, ll.damping**2, ll.min_length, ll.escape_speed], dtype=np.float64)
     swp = np.array([float(getattr(sw, f)) for f in k.SW_FIELDS], dtype=np.float64)
     si0, sf0 = _initial_state(N)
-    k.run_batch(
+    kernel = k.run_batch if B >= SERIAL_BELOW else k.run_batch_serial
+    kernel(
         int(code), _f64(plant.q0), _f64(plant.offset), _f64(plant.u_ref), _f64(plant.D), _f64(plant.safety),
         _f64(plant.ll_clearance), _f64(plant.delta), _f64(plant.v_max), _f64(plant.omega_max), _f64(plant.k_vr),
         _f64(plant.k_ll), float(plant.dt), int(steps), int(every), llp, swp, bool(sw.px_velocity == "zero"),
