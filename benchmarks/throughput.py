@@ -81,8 +81,8 @@ def timed_run(plant, supervisor: str, backend: str = "numpy") -> float:
 
 
 def _warm(supervisor: str, backend: str = "numpy") -> float:
-    """Import the library and run a few steps (a worker's first task; loads the numba kernels)."""
-    return timed_run(make_plant(4, 5, 0), supervisor, backend)
+    """Import the library and run a few steps (a worker's first task; loads the numba kernels, both of them)."""
+    return sum(timed_run(make_plant(B, 5, 0), supervisor, backend) for B in (1, 4))
 
 
 def runs_on(supervisor: str, backend: str) -> bool:

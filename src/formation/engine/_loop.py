@@ -77,9 +77,12 @@ def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, 
         omega = (en[i, 0] * w0 + en[i, 1] * w1) / l
         u_vr[i, 0] = (e[i, 0] * w0 + e[i, 1] * w1) + r * omega
         u_vr[i, 1] = omega
-    for i in range(N):
-        for j in range(N):
-            rho[i, j] = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
+    for i in range(N):  # hypot(-a, -b) is hypot(a, b) exactly: each pair once
+        rho[i, i] = 0.0
+        for j in range(i + 1, N):
+            r = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
+            rho[i, j] = r
+            rho[j, i] = r
 
 
 @njit(cache=True, error_model="numpy")
