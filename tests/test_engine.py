@@ -131,6 +131,16 @@ def test_ten_robot_lattice(tmp_path, supervisor):
 
 
 @pytest.mark.parametrize("supervisor", ("proposed", "baseline"))
+def test_fifty_robots(tmp_path, supervisor):
+    """N = 50 (1225 pairs) from random starts, 10 s at dt = 0.02."""
+    sc = lattice(tmp_path, 49).with_options(duration=10.0, dt=0.02)
+    plant = random_starts(sc, 2, np.random.default_rng(6), radius=(10.0, 150.0))
+    assert plant.N == 50
+    a, _ = both(plant, supervisor)
+    assert a.tally.switches.sum() > 0 and (a.events.counts(2) > 0).all()
+
+
+@pytest.mark.parametrize("supervisor", ("proposed", "baseline"))
 def test_actuator_limits_and_px_velocity_zero(paper, supervisor):
     """Finite v_max / omega_max (the clip binds) and ``px_velocity = "zero"``."""
     base = dataclasses.replace(paper, switching=paper.switching.replace(px_velocity="zero"))
