@@ -271,6 +271,18 @@ def test_cache_key_follows_every_kernel_source(tmp_path, monkeypatch):
     assert cache_dir(key) == tmp_path / "xdg" / "formation" / "numba" / key
 
 
+def test_an_unwritable_cache_folder_falls_back_to_tmp(tmp_path, monkeypatch):
+    from formation.engine.cache import writable
+
+    blocked = tmp_path / "file"
+    blocked.write_text("")  # a file where the folder's parent should be
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    got = writable(blocked / "abc123")
+    assert got.name == "abc123" and got.is_dir() and got.parent.parent == tmp_path / "tmp"
+    assert writable(tmp_path / "ok" / "k") == tmp_path / "ok" / "k"
+
+
 def test_kernels_are_cached_in_the_keyed_folder():
     from formation.engine import kernels
 

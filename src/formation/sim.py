@@ -190,6 +190,8 @@ def simulate_batch(
         from formation.engine.batch import run
 
         raw = run(plant, sup, record=record)
+        if raw.failure is not None:
+            raise nonfinite_error(*raw.failure, plant, tuple(sup.modes))
         return BatchResult(
             plant, getattr(sup, "name", type(sup).__name__), tuple(sup.modes), raw.tally, raw.events,
             t=raw.t, q=raw.q, u=raw.u, mode=raw.mode,

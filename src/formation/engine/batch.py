@@ -23,7 +23,7 @@ from formation.supervisor.baseline import Baseline
 from formation.supervisor.proposed import Proposed
 from formation.supervisor.vr_only import VROnly
 
-__all__ = ["SUPPORTED_SUPERVISORS", "Raw", "run", "supervisor_code", "unsupported"]
+__all__ = ["SUPPORTED_SUPERVISORS", "Failure", "Raw", "run", "supervisor_code", "unsupported"]
 
 #: The supervisors the kernels implement, by class, and their codes in :mod:`formation.engine._loop`.
 _CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
@@ -35,8 +35,19 @@ EVENT_ROOM = 64
 SERIAL_BELOW = 2
 
 
+class Failure(NamedTuple):
+    """The first robot whose state or input went non-finite: what :func:`formation.sim.nonfinite_error` takes."""
+
+    t: float
+    b: int
+    i: int
+    state_bad: bool
+    values: Array
+    mode: int
+
+
 class Raw(NamedTuple):
-    """What :func:`run` gives :func:`formation.sim.simulate_batch`."""
+    """What :func:`run` gives :func:`formation.sim.simulate_batch`: the results, or the failure (``failure``)."""
 
     tally: Tally
     events: EventLog
@@ -44,6 +55,7 @@ class Raw(NamedTuple):
     q: Array | None
     u: Array | None
     mode: IntArray | None
+    failure: Failure | None = None
 
 
 def supervisor_code(sup: object) -> int | None:
@@ -140,13 +152,9 @@ def _first_bad(out: dict[str, Any]) -> int | None:
 def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     """Simulate ``plant`` under ``sup`` with the compiled kernels (:func:`unsupported` must be ``None``).
 
-    Raises
-    ------
-    SimulationError
-        The one the numpy engine raises, for the same robot at the same step.
+    A state or input that went non-finite gives ``Raw.failure``: the robot
+    and step for which the numpy engine raises its ``SimulationError``.
     """
-    from formation.sim import nonfinite_error
-
     code = supervisor_code(sup)
     if code is None:  # pragma: no cover - simulate_batch checks unsupported() first
         raise ValueError(unsupported(plant, sup))
@@ -156,7 +164,8 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     if b is not None:
         k, i, is_input, mode = (int(v) for v in out["bad"][b])
         values = out["bad_vals"][b, : 2 if is_input else 3]
-        raise nonfinite_error(k * plant.dt, b, i, not is_input, values, mode, plant, modes)
+        return Raw(out["tally"], EventLog(), None, None, None, None, Failure(k * plant.dt, b, i, not is_input, values,
+                                                                              mode))
     counts = out["ev_n"]
     over = np.flatnonzero(counts > EVENT_ROOM)
     keep = np.minimum(counts, EVENT_ROOM)

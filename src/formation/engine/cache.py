@@ -9,7 +9,9 @@ stale kernel is never loaded. The folder is
 
 * ``$NUMBA_CACHE_DIR/formation/<key>`` when ``NUMBA_CACHE_DIR`` is set,
 * else ``$FORMATION_CACHE_DIR/numba/<key>`` when that is set,
-* else ``$XDG_CACHE_HOME/formation/numba/<key>`` (``~/.cache/...``).
+* else ``$XDG_CACHE_HOME/formation/numba/<key>`` (``~/.cache/...``);
+* and where that folder cannot be written, ``<tmp>/formation-numba-<uid>/<key>``
+  (never numba's own ``__pycache__`` folders, which would miss edits).
 
 numba reads its cache folder when a function is decorated, so the kernel
 modules are imported inside :func:`numba_cache_dir`, which sets
@@ -23,11 +25,12 @@ import hashlib
 import importlib.util
 import os
 import platform
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["KERNEL_SOURCES", "available", "cache_dir", "numba_cache_dir", "source_key"]
+__all__ = ["KERNEL_SOURCES", "available", "cache_dir", "numba_cache_dir", "source_key", "writable"]
 
 #: Files the kernels are compiled from, relative to the ``formation`` package:
 #: the kernel modules and the modules whose constants they freeze in (mode and
@@ -90,14 +93,27 @@ def cache_dir(key: str | None = None) -> Path:
     return Path(xdg) / "formation" / "numba" / key
 
 
+def writable(path: Path) -> Path:
+    """``path``, created, or the same key under the temporary folder when ``path`` cannot be written."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if os.access(path, os.W_OK):
+            return path
+    except OSError:
+        pass
+    user = os.getuid() if hasattr(os, "getuid") else "user"
+    alt = Path(tempfile.gettempdir()) / f"formation-numba-{user}" / path.name
+    alt.mkdir(parents=True, exist_ok=True)
+    return alt
+
+
 @contextlib.contextmanager
 def numba_cache_dir() -> Iterator[Path]:
     """Set ``numba.config.CACHE_DIR`` to :func:`cache_dir` for the block (import the kernel modules in it)."""
     from numba.core import config as numba_config
 
     config: Any = numba_config  # its settings are set at run time, not declared
-    path = cache_dir()
-    path.mkdir(parents=True, exist_ok=True)
+    path = writable(cache_dir())
     old = config.CACHE_DIR
     config.CACHE_DIR = str(path)
     try:
