@@ -142,7 +142,8 @@ def check(
         f"  robot: D={rp.D:g} d={rp.d:g} delta={rp.delta:g}  collision at rho <= {rp.safety:g} m, "
         f"contact at < {2 * rp.D:g} m"
     )
-    typer.echo(f"  sim: duration={sp.duration:g} s dt={sp.dt:g} s ({sp.steps} steps), save_every={sp.save_every}")
+    typer.echo(f"  sim: duration={sp.duration:g} s dt={sp.dt:g} s ({sp.steps} steps), save_every={sp.save_every}, "
+               f"backend={sp.backend}")
     typer.echo(f"  gains: vr={list(sc.gains.vr)} ll={list(sc.gains.ll)}")
     ref = sc.reference
     typer.echo(f"  {ref.name} (reference): pose={list(ref.pose)} velocity={list(ref.velocity)}")
