@@ -159,10 +159,19 @@ def test_actuator_limits_and_px_velocity_zero(paper, supervisor):
     v_max=st.sampled_from((np.inf, 2.0, 4.0)),
     every=st.integers(1, 5),
     min_dwell=st.sampled_from((0.0, 0.25, 1.0)),
+    max_dwell=st.sampled_from((np.inf, 20.0, 1.5)),
+    exit_tol=st.sampled_from((1.0, 0.2)),
+    hysteresis=st.sampled_from((0.0, 1.0, 3.0)),
+    sing_threshold=st.sampled_from((0.1, 0.5)),
 )
-def test_random_starts_hypothesis(paper, seed, supervisor, B, px, v_max, every, min_dwell):
-    sw = paper.switching.replace(px_velocity=px, min_dwell=min_dwell)
-    base = dataclasses.replace(paper, switching=sw, sim=paper.sim.replace(duration=6.0, save_every=every))
+def test_random_starts_hypothesis(
+    paper, seed, supervisor, B, px, v_max, every, min_dwell, max_dwell, exit_tol, hysteresis, sing_threshold
+):
+    """Random starts, switching rules, l-l singularity handling, limits and sampling."""
+    sw = paper.switching.replace(px_velocity=px, min_dwell=min_dwell, max_dwell=max_dwell, exit_tol=exit_tol,
+                                 hysteresis=hysteresis)
+    base = dataclasses.replace(paper, switching=sw, ll=paper.ll.replace(sing_threshold=sing_threshold),
+                               sim=paper.sim.replace(duration=6.0, save_every=every))
     plant = random_starts(base, B, np.random.default_rng(seed), radius=(8.0, 30.0))
     plant = dataclasses.replace(plant, v_max=np.full(B, v_max))
     both(plant, supervisor)
@@ -223,6 +232,21 @@ def test_unsupported_is_refused_or_falls_back(paper, supervisor, model, names):
         simulate_batch(plant, supervisor, backend="numba")
     auto = simulate_batch(plant, supervisor, backend="auto")  # numpy
     assert_same(auto, simulate_batch(plant, supervisor))
+
+
+def test_sim_backend_key_of_a_scenario_file(tmp_path, capsys, monkeypatch):
+    """``[sim] backend = "auto"`` in a file: ``formation run`` takes the kernels (the numpy loop is not called)."""
+    import formation.sim as sim
+    from _main import run_main
+
+    path = tmp_path / "s.toml"
+    text = (Path(fm.__file__).parent / "scenarios" / "paper.toml").read_text()
+    assert "[sim]\n" in text
+    path.write_text(text.replace("[sim]\n", '[sim]\nbackend = "auto"\n').replace("duration = 40.0", "duration = 2.0"))
+    assert fm.load_scenario(str(path)).sim.backend == "auto"
+    monkeypatch.setattr(sim, "detect_events", None)  # the numpy loop would call it
+    code, _, err = run_main(["run", str(path), "--no-figures", "--out", str(tmp_path / "o")], capsys)
+    assert code == 0, err
 
 
 def test_unknown_backend(paper):
