@@ -189,21 +189,27 @@ def test_without_recording_and_many_events(paper, monkeypatch):
     assert_same(a, b)
 
 
-@pytest.mark.parametrize("at_start", [False, True])
+@pytest.mark.parametrize("at_start", [False, True, "nan-clipped"])
 def test_non_finite_error_is_the_same(paper, at_start):
     """The same SimulationError (robot, time, mode, scenario, message) from both engines.
 
     ``D = 0`` in scenarios 1 and 2: their l-l commands divide by it (the
-    first of two scenarios failing at the same step is named); or a NaN start.
+    first of two scenarios failing at the same step is named); or a NaN
+    start; or a follower whose VR offset is ``(0, 0)`` (``v = 0 * inf``, NaN,
+    which the actuator clip must not turn into a number).
     """
     plant = paper.with_options(duration=15.0).to_plant().repeat(3)
     D = plant.D.copy()
     D[1:] = 0.0
     plant = dataclasses.replace(plant, D=D)
-    if at_start:
+    if at_start is True:
         q0 = plant.q0.copy()
         q0[2, 1, 1] = np.nan
         plant = dataclasses.replace(plant, q0=q0)
+    if at_start == "nan-clipped":
+        offset = plant.offset.copy()
+        offset[2, 2] = 0.0
+        plant = dataclasses.replace(plant, offset=offset, v_max=np.full(3, 2.0), omega_max=np.full(3, 0.5))
     errors = []
     for backend in ("numpy", "numba"):
         with np.errstate(all="ignore"), pytest.raises(SimulationError) as info:
@@ -211,8 +217,10 @@ def test_non_finite_error_is_the_same(paper, at_start):
         err = info.value
         errors.append((str(err), err.robot, err.t, err.mode, err.batch, err.detail))
     assert errors[0] == errors[1]
-    assert errors[0][4] == (2 if at_start else 1)
-    assert (errors[0][2] == 0) == at_start
+    assert errors[0][4] == (1 if at_start is False else 2)
+    assert (errors[0][2] == 0) == (at_start is not False)
+    if at_start == "nan-clipped":
+        assert "non-finite input (v, omega) = (nan, " in errors[0][0]
 
 
 @pytest.mark.parametrize(
