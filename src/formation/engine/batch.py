@@ -18,7 +18,7 @@ from formation.events import EventLog
 from formation.kinematics import Array, IntArray
 from formation.metrics import Tally
 from formation.plant import Plant
-from formation.supervisor.base import NO_LEADER, Mode, Supervisor
+from formation.supervisor.base import NO_LEADER, REF, VR, Mode, Supervisor
 from formation.supervisor.baseline import Baseline
 from formation.supervisor.proposed import Proposed
 from formation.supervisor.vr_only import VROnly
@@ -83,14 +83,14 @@ def _initial_state(N: int) -> tuple[IntArray, Array]:
 
     Ints (mode, leader1, leader2, other) and floats (side, t_switch, l1d, l2d), each (4, N).
     """
-    si = np.full((4, N), NO_LEADER, dtype=np.int64)
-    si[0] = 1  # VR
-    si[0, 0] = 0  # REF
-    si[3] = -1
+    si = np.full((4, N), NO_LEADER, dtype=np.int64)  # leaders: none
+    si[0] = VR
+    si[0, 0] = REF
+    si[3] = -1  # other: none
     sf = np.empty((4, N))
-    sf[0] = 0.0
-    sf[1] = -np.inf
-    sf[2:] = np.nan
+    sf[0] = 0.0  # side
+    sf[1] = -np.inf  # t_switch: never
+    sf[2:] = np.nan  # l1d, l2d
     return si, sf
 
 
@@ -155,6 +155,9 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     A state or input that went non-finite gives ``Raw.failure``: the robot
     and step for which the numpy engine raises its ``SimulationError``.
     """
+    from formation.engine import kernels
+
+    k = kernels()
     code = supervisor_code(sup)
     if code is None:  # pragma: no cover - simulate_batch checks unsupported() first
         raise ValueError(unsupported(plant, sup))
@@ -162,10 +165,10 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     out = _kernel_call(plant, code, modes, record, EVENT_ROOM)
     b = _first_bad(out)
     if b is not None:
-        k, i, is_input, mode = (int(v) for v in out["bad"][b])
+        step, i, is_input, mode = (int(v) for v in out["bad"][b])
         values = out["bad_vals"][b, : 2 if is_input else 3]
-        return Raw(out["tally"], EventLog(), None, None, None, None, Failure(k * plant.dt, b, i, not is_input, values,
-                                                                              mode))
+        failure = Failure(step * plant.dt, b, i, not is_input, values, mode)
+        return Raw(out["tally"], EventLog(), None, None, None, None, failure)
     counts = out["ev_n"]
     over = np.flatnonzero(counts > EVENT_ROOM)
     keep = np.minimum(counts, EVENT_ROOM)
@@ -179,16 +182,20 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     batch = np.concatenate([p[2] for p in parts])
     seq = np.concatenate([p[3] for p in parts])
     # detect_events' order: by step; collisions of every scenario, then switches; by scenario; as found
-    order = np.lexsort((seq, batch, ints[:, 1] != 0, ints[:, 0]))
+    order = np.lexsort((seq, batch, ints[:, k.EV_KIND] != 0, ints[:, k.EV_K]))
     ints, floats, batch = ints[order], floats[order], batch[order]
+
+    def col(c: int) -> list[Any]:
+        return list(ints[:, c].tolist())
+
     log = EventLog(
-        t=(ints[:, 0].astype(np.float64) * plant.dt).tolist(), batch=batch.tolist(), robot=ints[:, 6].tolist(),
-        kind=ints[:, 1].tolist(), case=ints[:, 2].tolist(), mode=ints[:, 3].tolist(), leader1=ints[:, 4].tolist(),
-        leader2=ints[:, 5].tolist(), l1d=floats[:, 0].tolist(), l2d=floats[:, 1].tolist(), x=floats[:, 2].tolist(),
-        y=floats[:, 3].tolist(), other=ints[:, 7].tolist(),
+        t=(ints[:, k.EV_K].astype(np.float64) * plant.dt).tolist(), batch=batch.tolist(), robot=col(k.EV_ROBOT),
+        kind=col(k.EV_KIND), case=col(k.EV_CASE), mode=col(k.EV_MODE), leader1=col(k.EV_LEADER1),
+        leader2=col(k.EV_LEADER2), l1d=floats[:, 0].tolist(), l2d=floats[:, 1].tolist(), x=floats[:, 2].tolist(),
+        y=floats[:, 3].tolist(), other=col(k.EV_OTHER),
     )
     if not record:
         return Raw(out["tally"], log, None, None, None, None)
     steps, every = plant.steps, plant.save_every
-    saved_t = np.array([k * plant.dt for k in range(steps + 1) if k % every == 0 or k == steps], dtype=np.float64)
+    saved_t = np.array([s * plant.dt for s in range(steps + 1) if s % every == 0 or s == steps], dtype=np.float64)
     return Raw(out["tally"], log, saved_t, out["saved_q"], out["saved_u"], out["saved_m"])
