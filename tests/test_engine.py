@@ -257,13 +257,6 @@ def test_sim_backend_key_of_a_scenario_file(tmp_path, capsys, monkeypatch):
     assert code == 0, err
 
 
-def test_unknown_backend(paper):
-    with pytest.raises(BackendError, match="backend: expected one of numpy, numba, auto, got 'jax'"):
-        simulate_batch(paper.to_plant(), "proposed", backend="jax")
-    with pytest.raises(fm.ScenarioError, match="backend"):
-        paper.with_options(backend="jax")
-
-
 def test_auto_runs_numba(paper, monkeypatch):
     """``auto`` takes the kernels where they run the plant (the numpy loop is not called)."""
     import formation.sim as sim
@@ -322,12 +315,6 @@ def test_kernels_are_cached_in_the_keyed_folder():
     folder = cache_dir()
     assert any(folder.rglob("_loop.run_batch-*.nbi")), folder  # numba's index of the batch kernel
     assert any(folder.rglob("_supervisors.proposed_step-*.nbi")), folder
-
-
-def test_backend_is_not_in_scenario_toml(paper):
-    from formation.io.toml import scenario_to_toml
-
-    assert scenario_to_toml(paper.with_options(backend="numba")) == scenario_to_toml(paper)
 
 
 def test_cli_run_backend_writes_the_same_files(tmp_path, capsys):

@@ -150,7 +150,8 @@ def resolve_backend(backend: str, plant: Plant, supervisor: str | Supervisor) ->
         return "numba"
     if backend == "auto":
         return "numpy"
-    raise BackendError(f"backend 'numba' does not run {why}; use backend 'numpy' (or 'auto' to fall back to it)")
+    what = f"backend 'numba': {missing}" if missing else f"backend 'numba' does not run {why}"
+    raise BackendError(f"{what}; use backend 'numpy' (or 'auto' to fall back to it)")
 
 
 def simulate_batch(
