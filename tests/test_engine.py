@@ -386,3 +386,23 @@ def test_sweep_workers_use_the_backend(paper, monkeypatch):
     monkeypatch.setattr("formation.sweep.chunks.write_parquet", lambda *a, **k: None)
     run_chunk(task)
     assert seen == ["numba"]
+
+
+def test_sweep_in_worker_processes_after_a_parallel_run(paper, tmp_path):
+    """Processes forked after this process ran numba's threads: the workers run their batches in one thread."""
+    pytest.importorskip("pyarrow")
+    from formation.sweep import load_sweep_spec, run_sweep
+
+    simulate_batch(random_starts(paper.with_options(duration=1.0), 8, np.random.default_rng(0)), "proposed",
+                   backend="numba")  # numba's thread pool is up in this process
+    spec = tmp_path / "s.toml"
+    spec.write_text('scenario = "paper"\ntrials = 8\nseed = 2\nsupervisors = ["proposed"]\nchunk = 4\n'
+                    "duration = 5.0\ndt = 0.02\n")
+    sp = load_sweep_spec(spec)
+    frames = []
+    for backend in ("numba", "numpy"):
+        sb = dataclasses.replace(sp, base=sp.base.with_options(backend=backend))
+        frames.append(run_sweep(sb, tmp_path / backend, executor="processes", workers=2))
+    import pandas as pd
+
+    pd.testing.assert_frame_equal(frames[0], frames[1])

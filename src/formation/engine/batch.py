@@ -9,6 +9,7 @@ saved samples as the numpy loop, in the same order.
 
 from __future__ import annotations
 
+import multiprocessing
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -33,6 +34,17 @@ SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
 EVENT_ROOM = 64
 #: Smaller batches run in the calling thread (starting and joining numba's threads costs more).
 SERIAL_BELOW = 2
+
+
+def _serial(B: int) -> bool:
+    """Whether a batch of ``B`` runs in the calling thread rather than on numba's threads.
+
+    Small batches do (:data:`SERIAL_BELOW`), and every batch of a worker
+    process (``multiprocessing``: the sweep executors), whose parallelism is
+    the processes: numba's OpenMP threads do not survive a ``fork`` (a forked
+    child that starts them is terminated).
+    """
+    return B < SERIAL_BELOW or multiprocessing.parent_process() is not None
 
 
 class Failure(NamedTuple):
@@ -118,7 +130,7 @@ def _kernel_call(plant: Plant, code: int, modes: tuple[Mode, ...], record: bool,
     llp = np.array([ll.sing_threshold, ll.damping**2, ll.min_length, ll.escape_speed], dtype=np.float64)
     swp = np.array([float(getattr(sw, f)) for f in k.SW_FIELDS], dtype=np.float64)
     si0, sf0 = _initial_state(N)
-    kernel = k.run_batch if B >= SERIAL_BELOW else k.run_batch_serial
+    kernel = k.run_batch_serial if _serial(B) else k.run_batch
     kernel(
         int(code), _f64(plant.q0), _f64(plant.offset), _f64(plant.u_ref), _f64(plant.D), _f64(plant.safety),
         _f64(plant.ll_clearance), _f64(plant.delta), _f64(plant.v_max), _f64(plant.omega_max), _f64(plant.k_vr),
