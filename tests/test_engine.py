@@ -163,11 +163,14 @@ def test_actuator_limits_and_px_velocity_zero(paper, supervisor):
     exit_tol=st.sampled_from((1.0, 0.2)),
     hysteresis=st.sampled_from((0.0, 1.0, 3.0)),
     sing_threshold=st.sampled_from((0.1, 0.5)),
+    five=st.booleans(),
 )
 def test_random_starts_hypothesis(
-    paper, seed, supervisor, B, px, v_max, every, min_dwell, max_dwell, exit_tol, hysteresis, sing_threshold
+    paper, seed, supervisor, B, px, v_max, every, min_dwell, max_dwell, exit_tol, hysteresis, sing_threshold, five
 ):
-    """Random starts, switching rules, l-l singularity handling, limits and sampling."""
+    """Random starts (3 robots, or the 5 of wedge5), switching rules, l-l singularity handling, limits, sampling."""
+    if five:
+        paper = fm.load_scenario(str(EXAMPLES / "wedge5.toml"))
     sw = paper.switching.replace(px_velocity=px, min_dwell=min_dwell, max_dwell=max_dwell, exit_tol=exit_tol,
                                  hysteresis=hysteresis)
     base = dataclasses.replace(paper, switching=sw, ll=paper.ll.replace(sing_threshold=sing_threshold),
