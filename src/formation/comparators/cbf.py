@@ -34,6 +34,12 @@ paper's collision threshold ``2(D + d) = 8`` (``margin = 2L`` would give that,
 at the price of ``s = 10`` m, which forbids formations with a follower 10 m
 from the reference: see ``docs/supervisors.md``).
 
+Two variants, off by default (:mod:`formation.comparators.variants`):
+``priority = "ordered"`` (one QP per follower in priority order: only the
+lower robot of a follower-follower pair is constrained) and ``deadlock =
+"right-hand"`` (a stuck follower's nominal is pushed to its right; Wang, Ames &
+Egerstedt 2017).
+
 Two solvers (``CBFParams.solver``): ``"batched"`` (default), a dual
 active-set method (Lawson-Hanson on the dual of the QP) run over all
 scenarios of the batch at once, and ``"qpsolvers"``, one
@@ -46,12 +52,24 @@ from dataclasses import dataclass, field
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
-from pydantic import BeforeValidator
+from pydantic import BeforeValidator, model_validator
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
+from formation.comparators.variants import (
+    VARIANT_FIELDS,
+    DeadlockRule,
+    Fraction,
+    Priority,
+    cbf_velocities,
+    deadlock_far_param,
+    deadlock_param,
+    deadlock_push_param,
+    deadlock_ratio_param,
+    priority_param,
+)
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
-from formation.schema import Count, NonNegative, Params, Positive, Says, param, string
+from formation.schema import Count, NonNegative, Params, Positive, Says, invalid, param, string
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
 from formation.supervisor.geometry import Geometry
 
@@ -105,6 +123,19 @@ class CBFParams(Params):
     big_speed: Positive = param(
         1e3, "m/s", "Box bound on the point's velocity components when the plant has no v_max.", says=Says("a limit")
     )
+    #: Written to scenario.toml only when not at their defaults (formation.io.toml).
+    quiet_defaults: ClassVar[tuple[str, ...]] = VARIANT_FIELDS
+    priority: Priority = priority_param()
+    deadlock: DeadlockRule = deadlock_param()
+    deadlock_ratio: Fraction = deadlock_ratio_param(0.1)
+    deadlock_far: Positive = deadlock_far_param(0.5)
+    deadlock_push: Positive = deadlock_push_param(1.0)
+
+    @model_validator(mode="after")
+    def _variants_batched(self) -> CBFParams:
+        if self.solver == "qpsolvers" and (self.priority != "none" or self.deadlock != "none"):
+            raise invalid("solver 'qpsolvers' supports only priority = 'none' and deadlock = 'none'")
+        return self
 
     def safety_distance(self, D: Array, d: Array) -> Array:
         """``s = 2(D + d) + margin`` for the points ahead [m]."""
@@ -372,9 +403,15 @@ class CBF:
     def filter(self, q: Array, u_nom: Array, plant: Plant) -> tuple[Array, QPInfo | None]:
         """Filtered inputs (B, N, 2) for nominal inputs ``u_nom`` (row 0: the reference's).
 
-        Also returns the batched solver's :class:`QPInfo` (``None`` for qpsolvers).
+        Also returns the batched solver's :class:`QPInfo` (``None`` for qpsolvers
+        and for the variants of ``priority`` and ``deadlock``,
+        :func:`formation.comparators.variants.cbf_velocities`).
         """
         prm = self.params
+        if prm.priority != "none" or prm.deadlock != "none":  # formation.comparators.variants
+            u = u_nom.copy()
+            u[:, 1:] = si_to_uni(q[:, 1:], cbf_velocities(q, u_nom, plant, prm), prm.L)
+            return u, None
         w0, A, b, bound = self.qp(q, u_nom, plant)
         if prm.solver == "batched":
             ws, info = solve_box_qp(w0, A, b, bound, max_iter=prm.max_iter, tol=prm.tol)

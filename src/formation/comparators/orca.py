@@ -31,6 +31,12 @@ so in effect the follower takes it all, with a lag of a few steps. The numpy
 solver can instead give the follower the full responsibility in one step
 (``ref_responsibility = 1.0``); RVO2 (``solver = "pyrvo"``) cannot.
 
+Two variants, off by default (:mod:`formation.comparators.variants`):
+``priority = "ordered"`` (responsibility 1 for the lower robot of a
+follower-follower pair, none for the higher: it has no line for the lower)
+and ``deadlock = "right-hand"`` (a stuck follower's preferred velocity is
+pushed to its right; RVO2's examples perturb it at random instead).
+
 Two solvers (``ORCAParams.solver``): ``"numpy"`` (default) re-implements
 RVO2's ``Agent::computeNewVelocity`` and linear programs for all followers of
 all scenarios at once (loops over neighbours only); ``"pyrvo"`` builds one
@@ -48,6 +54,19 @@ import numpy as np
 from pydantic import BeforeValidator, Field, model_validator
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
+from formation.comparators.rvo2 import orca_velocities_pyrvo
+from formation.comparators.variants import (
+    VARIANT_FIELDS,
+    DeadlockRule,
+    Fraction,
+    Priority,
+    break_deadlocks,
+    deadlock_far_param,
+    deadlock_param,
+    deadlock_push_param,
+    deadlock_ratio_param,
+    priority_param,
+)
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.schema import Count, Params, Positive, PositiveOrInf, Says, invalid, number, param, string
@@ -71,6 +90,8 @@ RVO_EPSILON = 1e-5
 def _pyrvo_share(p: ORCAParams) -> ORCAParams:
     if p.solver == "pyrvo" and p.ref_responsibility != 0.5:
         raise invalid("solver 'pyrvo' (RVO2) supports only ref_responsibility = 0.5")
+    if p.solver == "pyrvo" and p.priority != "none":
+        raise invalid("solver 'pyrvo' (RVO2) supports only priority = 'none'")
     return p
 
 
@@ -105,6 +126,13 @@ class ORCAParams(Params):
     solver: Annotated[Literal["numpy", "pyrvo"], BeforeValidator(string)] = param(
         "numpy", "", "numpy (batched) or pyrvo (RVO2, one simulator per scenario)."
     )
+    #: Written to scenario.toml only when not at their defaults (formation.io.toml).
+    quiet_defaults: ClassVar[tuple[str, ...]] = VARIANT_FIELDS
+    priority: Priority = priority_param()
+    deadlock: DeadlockRule = deadlock_param()
+    deadlock_ratio: Fraction = deadlock_ratio_param(0.1)
+    deadlock_far: Positive = deadlock_far_param(0.5)
+    deadlock_push: Positive = deadlock_push_param(1.0)
 
     @model_validator(mode="after")
     def _solver_share(self) -> ORCAParams:
@@ -299,6 +327,7 @@ def orca_velocities(
     neighbor_dist: float = ...,
     max_neighbors: int | None = ...,
     ref_responsibility: float = ...,
+    priority: bool = ...,
     return_infeasible: Literal[False] = ...,
 ) -> Array: ...
 
@@ -316,6 +345,7 @@ def orca_velocities(
     neighbor_dist: float = ...,
     max_neighbors: int | None = ...,
     ref_responsibility: float = ...,
+    priority: bool = ...,
     return_infeasible: Literal[True],
 ) -> tuple[Array, BoolArray]: ...
 
@@ -332,6 +362,7 @@ def orca_velocities(
     neighbor_dist: float = math.inf,
     max_neighbors: int | None = None,
     ref_responsibility: float = 0.5,
+    priority: bool = False,
     return_infeasible: bool = False,
 ) -> Array | tuple[Array, BoolArray]:
     """New velocities of the followers, RVO2's ``computeNewVelocity`` batched.
@@ -345,6 +376,10 @@ def orca_velocities(
         Radius of every agent.
     max_speed : (B, N)
         Speed-circle radius of each agent.
+
+    priority : bool
+        A follower has no line for the followers after it and takes the whole
+        of each conflict with those before it (responsibility 1).
 
     Returns
     -------
@@ -362,6 +397,8 @@ def orca_velocities(
     rel_vel = vel[:, own, None] - vel[:, others]
     distSq = _dot(rel_pos, rel_pos)
     valid = distSq < neighbor_dist * neighbor_dist
+    if priority:
+        valid &= others < own[:, None]  # the lower-priority followers are absent
     key = np.where(valid, distSq, np.inf)
     order = np.argsort(key, axis=-1, kind="stable")
     take = lambda x: np.take_along_axis(x, order[..., None] if x.ndim == 4 else order, axis=2)  # noqa: E731
@@ -369,7 +406,7 @@ def orca_velocities(
     is_ref = np.take_along_axis(np.broadcast_to(others == 0, (B, F, K)), order, axis=2)
     if max_neighbors is not None and max_neighbors < K:
         valid &= np.arange(K) < max_neighbors
-    resp = np.where(is_ref, ref_responsibility, 0.5)
+    resp = np.where(is_ref, ref_responsibility, 1.0 if priority else 0.5)
     R = 2.0 * radius[:, None, None]
     point, direction = orca_lines(rel_pos, rel_vel, vel[:, own, None], R, tau, dt, resp)
     # flatten problems: (B * F, K, ...)
@@ -385,47 +422,6 @@ def orca_velocities(
     if return_infeasible:
         return result.reshape(B, F, 2), (fail >= 0).reshape(B, F)
     return result.reshape(B, F, 2)
-
-
-def orca_velocities_pyrvo(
-    pos: Array,
-    vel: Array,
-    pref: Array,
-    radius: Array,
-    max_speed: Array,
-    *,
-    tau: float,
-    dt: float,
-    neighbor_dist: float = math.inf,
-    max_neighbors: int | None = None,
-) -> Array:
-    """The same with RVO2 (pyrvo): one simulator per scenario, one ``do_step``.
-
-    The simulator is built afresh from the arguments, so nothing is carried
-    between calls. Agent 0 is the reference with ``max_neighbors = 0``.
-    """
-    import pyrvo  # lazy: an optional dependency (``formation[safety]``)
-
-    B, N = pos.shape[:2]
-    nd = float(min(neighbor_dist, 1e9))
-    mn = N - 1 if max_neighbors is None else int(max_neighbors)
-    out = np.empty((B, N - 1, 2))
-    for b in range(B):
-        sim = pyrvo.RVOSimulator()
-        sim.set_time_step(float(dt))
-        r = float(radius[b])
-        for i in range(N):
-            sim.add_agent(
-                (float(pos[b, i, 0]), float(pos[b, i, 1])),
-                nd, 0 if i == 0 else mn, float(tau), 1.0, r, float(max_speed[b, i]),
-                (float(vel[b, i, 0]), float(vel[b, i, 1])),
-            )
-            sim.set_agent_pref_velocity(i, (float(pref[b, i, 0]), float(pref[b, i, 1])))
-        sim.do_step()
-        for i in range(1, N):
-            v = sim.get_agent_velocity(i)
-            out[b, i - 1] = (v.x, v.y)
-    return out
 
 
 @register("orca")
@@ -455,16 +451,25 @@ class ORCA:
         max_speed = np.where(np.isfinite(vmax), vmax, np.maximum(prm.max_speed, speed))
         max_speed[:, 0] = np.maximum(speed[:, 0], 1e-9)  # the reference keeps its velocity
         radius = prm.agent_radius(plant.D, plant.d)
-        if prm.solver == "numpy":
-            return orca_velocities(
-                pos, vel, pref, radius, max_speed, tau=prm.time_horizon, dt=plant.dt,
-                neighbor_dist=prm.neighbor_dist, max_neighbors=prm.max_neighbors,
-                ref_responsibility=prm.ref_responsibility,
+
+        def solve(idx: IntArray, pref_f: Array) -> Array:
+            pr = np.concatenate([pref[idx, :1], pref_f], axis=1)
+            tau, nd, mn = prm.time_horizon, prm.neighbor_dist, prm.max_neighbors
+            if prm.solver == "numpy":
+                return orca_velocities(
+                    pos[idx], vel[idx], pr, radius[idx], max_speed[idx], tau=tau, dt=plant.dt, neighbor_dist=nd,
+                    max_neighbors=mn, ref_responsibility=prm.ref_responsibility, priority=prm.priority == "ordered",
+                )
+            return orca_velocities_pyrvo(
+                pos[idx], vel[idx], pr, radius[idx], max_speed[idx], tau=tau, dt=plant.dt, neighbor_dist=nd,
+                max_neighbors=mn,
             )
-        return orca_velocities_pyrvo(
-            pos, vel, pref, radius, max_speed, tau=prm.time_horizon, dt=plant.dt,
-            neighbor_dist=prm.neighbor_dist, max_neighbors=prm.max_neighbors,
-        )
+
+        w = solve(np.arange(plant.B), pref[:, 1:])
+        if prm.deadlock == "right-hand":
+            w = break_deadlocks(w, pref[:, 1:], pref[:, 0], ratio=prm.deadlock_ratio, far=prm.deadlock_far,
+                                push=prm.deadlock_push, solve=solve)
+        return w
 
     def step(self, t: float, g: Geometry, state: ModeState, plant: Plant) -> tuple[Array, ModeState]:
         """ORCA inputs (the simulator applies the actuator limits); the state never changes."""

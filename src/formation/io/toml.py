@@ -41,7 +41,11 @@ def scenario_to_toml(sc: Scenario) -> str:
 
     Every value is spelled out (defaults included), so the file repeats the run
     on its own; the text depends only on the scenario (byte-identical for equal
-    scenarios).
+    scenarios). The one exception: the fields a parameter class names in
+    ``quiet_defaults`` (the comparators' variant switches, whose defaults are
+    the plain methods) are written only when they differ from their defaults,
+    so a plain ``cbf`` or ``orca`` run's file reads as before the variants
+    existed; reading it back gives the same defaults.
     """
     types = params_types()
     given = dict(sc.supervisor_params)
@@ -57,7 +61,9 @@ def scenario_to_toml(sc: Scenario) -> str:
         lines += ["", "[supervisor]", f"name = {_toml_value(sc.supervisor)}"]
         for key, p in tables.items():
             lines += ["", f"[supervisor.{key}]"]
-            lines += [f"{k} = {_toml_value(v)}" for k, v in _params_dict(p).items() if v is not None]
+            quiet, fields = getattr(p, "quiet_defaults", ()), getattr(type(p), "model_fields", {})
+            lines += [f"{k} = {_toml_value(v)}" for k, v in _params_dict(p).items()
+                      if v is not None and not (k in quiet and v == fields[k].default)]
     dyn = sc.dynamics
     lines += ["", "[dynamics]", f"model = {_toml_value(dyn.name)}"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in dyn.as_dict().items()]
