@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from formation.params import Gains
-from formation.scenario import ScenarioError, _Reader, load_scenario, parse_toml
+from formation.scenario import ScenarioError, _read_supervisor, _Reader, load_scenario, parse_toml
 from formation.sweep.spec import Draw, SweepSpec
 
 __all__ = ["MAX_SPEC_BYTES", "is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
@@ -30,7 +30,7 @@ MAX_SPEC_BYTES = 1_000_000
 #: How much of a larger file is looked at to tell a spec from a scenario file [bytes].
 _SNIFF_BYTES = 65_536
 
-_SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "draw")
+_SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "supervisor", "draw")
 _DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll")
 
 
@@ -88,7 +88,20 @@ def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
         data = read_toml(path)
     except (ScenarioError, OSError):
         return False
-    return any(k in data for k in _SPEC_KEYS if k != "gains")
+    return any(k in data for k in _SPEC_KEYS if k not in ("gains", "supervisor"))  # scenario files have those
+
+
+def _read_supervisor_tables(rd: _Reader, data: Any) -> tuple[tuple[str, Any], ...]:
+    """The ``[supervisor.<name>]`` tables of a spec (as a scenario file's; errors named ``supervisor.<name>.KEY``).
+
+    A spec names its supervisors in ``supervisors``, so ``supervisor.name``
+    is refused.
+    """
+    if not isinstance(data, dict):
+        raise rd.fail("supervisor", "expected parameter tables ([supervisor.cbf], [supervisor.orca], ...)")
+    if "name" in data:
+        raise rd.fail("supervisor.name", "a sweep spec names its supervisors in supervisors = [...]")
+    return _read_supervisor({"supervisor": data}, rd.source)[1]
 
 
 def _read_draw(rd: _Reader, data: Any) -> Draw:
@@ -122,7 +135,10 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
 
     ``scenario`` is a built-in name or a scenario file, relative to the spec's
     folder; ``duration`` and ``dt`` optionally override the scenario's; the
-    optional ``[gains]`` table overrides its gains; the optional ``[draw]``
+    optional ``[gains]`` table overrides its gains; the optional
+    ``[supervisor.<name>]`` tables (``[supervisor.cbf]``, ...) set the
+    parameters of those supervisors, over the scenario's own tables of the
+    same names; the optional ``[draw]``
     table is a :class:`~formation.sweep.spec.Draw`.
 
     Parameters
@@ -159,6 +175,9 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
             base = base.with_options(dt=overrides.get("dt"), duration=overrides.get("duration"))
         if "gains" in top:
             base = replace(base, gains=rd.params(top["gains"], "gains", Gains))
+        if "supervisor" in top:
+            tables = dict(base.supervisor_params) | dict(_read_supervisor_tables(rd, top["supervisor"]))
+            base = replace(base, supervisor_params=tuple(tables.items()))
     except ScenarioError as err:  # the scenario's own rules (e.g. gain x dt < 2), named as spec keys
         raise ScenarioError(source, err.key.removeprefix("sim."), err.message) from None
     kw: dict[str, Any] = {"trials": rd.integer(top["trials"], "trials"), "seed": rd.integer(top["seed"], "seed")}

@@ -60,8 +60,18 @@ def spec_record(spec: SweepSpec) -> dict[str, Any]:
         "dt": spec.base.sim.dt,
         "D": spec.base.robot.D,
         "d": spec.base.robot.d,
+        "supervisor_params": _tables_record(spec.base),
         "fingerprint": spec.fingerprint(),
     }
+
+
+def _tables_record(sc: Scenario) -> dict[str, dict[str, Any]]:
+    """The base scenario's supervisor parameter tables: of each, the fields not at their defaults."""
+    out = {}
+    for key, p in sc.supervisor_params:
+        base = type(p)().as_dict()
+        out[key] = {k: v for k, v in p.as_dict().items() if v != base[k]}
+    return out
 
 
 def scenarios_record(scenarios: Sequence[Scenario], supervisors: Sequence[str]) -> dict[str, Any]:
