@@ -6,6 +6,9 @@ The starts are trials ``0 .. trials-1`` of ``examples/sweeps/paper-10k.toml``
 (the same seed, annulus, gains, 40 s at ``dt = 0.01``): the first rows of the
 evaluation of ``docs/evaluation.md``. Every setting of a comparator's grid
 (:data:`GRIDS`, full factorial) runs on them, in one batch per setting.
+``big_speed`` is cbf's box on the certified velocity of a point ahead (the
+plant has no ``v_max``): 1000 m/s (the default) or 100 m/s. A first grid
+without it (``margin`` 0.5, 1, 2 instead) is in ``docs/evaluation.md``.
 
 Prints, per comparator, one row per setting (the parameters that differ from
 the defaults; ``default`` for none): contact rate (some pair closer than
@@ -46,9 +49,10 @@ SPEC = Path(__file__).resolve().parent.parent / "examples" / "sweeps" / "paper-1
 #: The grid of each comparator: parameter -> values (the default among them).
 GRIDS: dict[str, dict[str, list[Any]]] = {
     "cbf": {
-        "margin": [0.5, 1.0, 2.0],
         "L": [0.5, 1.0],
+        "margin": [0.5, 1.0],
         "gamma": [1.0, 4.0],
+        "big_speed": [1000.0, 100.0],
         "priority": ["none", "ordered"],
         "deadlock": ["none", "right-hand"],
     },
