@@ -233,3 +233,22 @@ def test_sweep_spec_tables_are_validated(tmp_path, table, key):
     with pytest.raises(fm.ScenarioError) as err:
         load_sweep_spec(path)
     assert key in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("sup", [CBF(CBFParams(priority="ordered", deadlock="right-hand")),
+                                 CBF(CBFParams(deadlock="right-hand")),
+                                 ORCA(ORCAParams(priority="ordered", deadlock="right-hand"))],
+                         ids=["cbf-ordered-deadlock", "cbf-deadlock", "orca-ordered-deadlock"])
+def test_variants_batched_equal_one_by_one(sup):
+    """A scenario's run does not depend on the other scenarios of its batch (the re-solves take subsets)."""
+    from formation.sampling import random_starts
+    from formation.sim import simulate_batch
+
+    base = fm.load_scenario("paper").with_options(duration=8.0)
+    base = fm.Scenario(**{**{f: getattr(base, f) for f in base.__dataclass_fields__}, "gains": fm.Gains()})
+    plant = random_starts(base, 6, np.random.default_rng(11))
+    batch = simulate_batch(plant, sup, record=True)
+    assert not np.allclose(batch.q, simulate_batch(plant, type(sup)(), record=True).q)  # the variant acted
+    for b in range(plant.B):
+        one = simulate_batch(plant.take(b), sup, record=True)
+        np.testing.assert_allclose(batch.q[:, b], one.q[:, 0], rtol=0, atol=1e-9)
