@@ -48,13 +48,13 @@ scenarios of the batch at once, and ``"qpsolvers"``, one
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from pydantic import BeforeValidator, model_validator
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
+from formation.comparators.qp import QPInfo, barrier_constraints, solve_box_qp, solve_box_qp_qpsolvers
 from formation.comparators.variants import (
     VARIANT_FIELDS,
     DeadlockRule,
@@ -67,7 +67,7 @@ from formation.comparators.variants import (
     deadlock_ratio_param,
     priority_param,
 )
-from formation.kinematics import Array, BoolArray, IntArray
+from formation.kinematics import Array
 from formation.plant import Plant
 from formation.schema import Count, NonNegative, Params, Positive, Says, invalid, param, string
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, ModeState, register
@@ -144,231 +144,6 @@ class CBFParams(Params):
 
 #: The documented defaults; ``get_supervisor("cbf")`` uses them.
 DEFAULT_CBF = CBFParams()
-
-
-def _pairs(N: int) -> tuple[IntArray, IntArray]:
-    i, j = np.triu_indices(N, k=1)
-    return i, j
-
-
-def barrier_constraints(
-    p: Array, w_ref: Array, s: Array, gamma: float, class_k: str = "linear"
-) -> tuple[Array, Array, Array]:
-    """Certificates of all pairs as normalised linear constraints ``A w >= b``.
-
-    Parameters
-    ----------
-    p : (B, N, 2)
-        Points ahead (row 0 the reference).
-    w_ref : (B, 2)
-        The reference point's velocity (a constant: it does not cooperate).
-    s : (B,)
-        Safety distance.
-
-    Returns
-    -------
-    A : (B, M, 2(N-1))
-        One row per pair ``i < j`` (``M = N(N-1)/2``), acting on the stacked
-        follower velocities ``(w_1x, w_1y, w_2x, ...)``; rows are
-        ``2 (p_i - p_j) . (w_i - w_j) >= -alpha(h)`` divided by
-        ``2 |p_i - p_j|`` (unit normals).
-    b : (B, M)
-    h : (B, M)
-        ``|p_i - p_j|^2 - s^2``.
-    """
-    B, N = p.shape[:2]
-    I, J = _pairs(N)
-    e = p[:, I] - p[:, J]  # (B, M, 2)
-    r = np.hypot(e[..., 0], e[..., 1])
-    h = r * r - (s * s)[:, None]
-    tiny = 1e-12
-    n = np.where((r > tiny)[..., None], e / np.maximum(r, tiny)[..., None], np.array([1.0, 0.0]))
-    alpha = gamma * h if class_k == "linear" else gamma * h**3
-    M = len(I)
-    full = np.zeros((B, M, N, 2))
-    m = np.arange(M)
-    full[:, m, I] = n
-    full[:, m, J] = -n
-    b = -alpha / (2.0 * np.maximum(r, tiny))
-    # The reference's velocity is known: its part moves to the right-hand side.
-    b = b - np.sum(full[:, :, 0] * w_ref[:, None, :], axis=-1)
-    A = full[:, :, 1:].reshape(B, M, 2 * (N - 1))
-    return A, b, h
-
-
-@dataclass(frozen=True, eq=False)
-class QPInfo:
-    """Diagnostics of a batched solve.
-
-    ``active``: scenarios whose nominal violated a constraint (solved);
-    ``iterations``: iterations of the active-set loop;
-    ``converged``: per scenario, the KKT conditions hold to ``tol``.
-    """
-
-    active: BoolArray
-    iterations: int
-    converged: BoolArray = field(repr=False)
-
-
-def _nnqp(G: Array, c: Array, max_iter: int, tol: float) -> tuple[Array, BoolArray, int]:
-    """``min 1/2 lam' G lam - c' lam`` over ``lam >= 0``, batched (Lawson-Hanson).
-
-    ``G`` (n, M, M) is positive semidefinite (``A A'``), ``c`` (n, M). The
-    passive set grows by the most violated constraint (largest ``c - G lam``)
-    and shrinks by interpolation steps that keep ``lam >= 0``. Each iteration
-    is one batched linear solve; finished problems are frozen.
-    """
-    n, M = c.shape
-    lam = np.zeros((n, M))
-    P = np.zeros((n, M), dtype=bool)
-    done = np.zeros(n, dtype=bool)
-    eye = np.eye(M)
-    ridge = 1e-13 * np.maximum(np.max(np.diagonal(G, axis1=1, axis2=2), axis=1), 1.0)
-    it = 0
-    for it in range(1, max_iter + 1):
-        a = np.nonzero(~done)[0]
-        if a.size == 0:
-            it -= 1
-            break
-        Ga, ca, Pa, la = G[a], c[a], P[a], lam[a]
-        both = Pa[:, :, None] & Pa[:, None, :]
-        Gm = np.where(both, Ga, 0.0) + eye * np.where(Pa, ridge[a, None], 1.0)[:, None, :]
-        s = np.linalg.solve(Gm, np.where(Pa, ca, 0.0)[..., None])[..., 0]
-        s = np.where(Pa, s, 0.0)
-        pos = np.all(~Pa | (s > 0.0), axis=1)
-        # positive: accept, then add the most violated constraint or stop
-        w = ca - np.einsum("nij,nj->ni", Ga, s)
-        w_out = np.where(Pa, -np.inf, w)
-        k = np.argmax(w_out, axis=1)
-        wk = w_out[np.arange(a.size), k]
-        add = pos & (wk > tol)
-        fin = pos & ~(wk > tol)
-        # not positive: step back towards lam until a passive entry hits 0
-        blocked = Pa & (s <= 0.0)
-        den = la - s
-        ratio = np.where(blocked, la / np.where(den > 0, den, 1.0), np.inf)
-        jmin = np.argmin(ratio, axis=1)
-        alpha = np.where(pos, 1.0, ratio[np.arange(a.size), jmin])
-        l_step = la + alpha[:, None] * (s - la)
-        P_step = Pa & (l_step > 0.0)
-        P_step[np.arange(a.size), jmin] = False
-        l_new = np.where(pos[:, None], s, np.where(P_step, l_step, 0.0))
-        P_new = np.where(pos[:, None], Pa, P_step)
-        P_new[np.arange(a.size)[add], k[add]] = True
-        lam[a] = l_new
-        P[a] = P_new
-        done[a[fin]] = True
-    return lam, done, it
-
-
-def _feasible(w: Array, A: Array, b: Array, bound: Array, tol: float) -> BoolArray:
-    """``A w >= b`` and ``|w| <= bound`` to ``tol`` (relative to the data), per scenario."""
-    scale = 1.0 + np.maximum(np.max(np.abs(b), axis=1), bound)
-    gap = np.max(b - np.einsum("bmv,bv->bm", A, w), axis=1)
-    over = np.max(np.abs(w), axis=1) - bound
-    return np.isfinite(w).all(axis=1) & (gap <= tol * scale) & (over <= tol * scale)
-
-
-def _active_set(w0: Array, A: Array, b: Array, max_iter: int, tol: float) -> tuple[Array, BoolArray, int]:
-    """Batched active-set solve of ``min |w - w0|^2`` s.t. ``A w >= b``: (w, converged, iterations)."""
-    c = b - np.einsum("bmv,bv->bm", A, w0)
-    G = np.einsum("nmv,nkv->nmk", A, A)
-    lam, done, it = _nnqp(G, c, max_iter, tol)
-    return w0 + np.einsum("nmv,nm->nv", A, lam), done, it
-
-
-def _with_box(A: Array, b: Array, bound: Array) -> tuple[Array, Array]:
-    """``A``, ``b`` with the rows of ``-bound <= w_k <= bound`` appended."""
-    n, _, V = A.shape
-    eye = np.broadcast_to(np.eye(V), (n, V, V))
-    lo = np.broadcast_to(-bound[:, None], (n, V))
-    return np.concatenate([A, eye, -eye], axis=1), np.concatenate([b, lo, lo], axis=1)
-
-
-def solve_box_qp(
-    w0: Array, A: Array, b: Array, bound: Array, *, max_iter: int = 100, tol: float = 1e-9
-) -> tuple[Array, QPInfo]:
-    """Batched ``min |w - w0|^2`` s.t. ``A w >= b``, ``|w_k| <= bound`` (componentwise).
-
-    Parameters
-    ----------
-    w0 : (B, V)
-        Nominal; it must lie inside the box.
-    A : (B, M, V), b : (B, M)
-    bound : (B,)
-
-    Scenarios whose nominal satisfies every constraint to ``tol`` return it
-    unchanged (no solve). The others are solved without the box first; where
-    that solution leaves the box, again with the box rows (the same QP
-    either way: a box that does not bind changes nothing, and leaving its
-    rows out keeps the linear solves small). A scenario whose QP is
-    infeasible (only possible with the box: without it the certificates can
-    always be met, see ``docs/supervisors.md``) is solved without the box and
-    its solution clipped to it: the certificates win over the speed bound,
-    which the actuator limits then enforce.
-
-    Every scenario's arithmetic depends on its own data only, so a batch gives
-    the same numbers as each scenario alone.
-
-    Returns the solutions (B, V) and :class:`QPInfo`.
-    """
-    c = b - np.einsum("bmv,bv->bm", A, w0)
-    need = (c > tol).any(axis=1)
-    out = w0.copy()
-    converged = np.ones(w0.shape[0], dtype=bool)
-    it = 0
-    if not need.any():
-        return out, QPInfo(active=need, iterations=0, converged=converged)
-    idx = np.nonzero(need)[0]
-    free, done, it = _active_set(w0[idx], A[idx], b[idx], max_iter, tol)
-    out[idx], converged[idx] = free, done
-    over = np.max(np.abs(free), axis=1) > bound[idx] * (1.0 + tol)
-    if over.any():
-        j = idx[over]
-        Ab, bb = _with_box(A[j], b[j], bound[j])
-        boxed, done_b, it_b = _active_set(w0[j], Ab, bb, max_iter, tol)
-        it = max(it, it_b)
-        ok = done_b & _feasible(boxed, A[j], b[j], bound[j], 1e3 * tol)
-        # infeasible with the box: the certificates first, then clip (else: rounding only)
-        out[j] = np.clip(np.where(ok[:, None], boxed, free[over]), -bound[j, None], bound[j, None])
-        converged[j] = np.where(ok, done_b, done[over])
-    return out, QPInfo(active=need, iterations=it, converged=converged)
-
-
-def solve_box_qp_qpsolvers(w0: Array, A: Array, b: Array, bound: Array, solver: str = "osqp") -> Array:
-    """The same QPs, one :func:`qpsolvers.solve_qp` call per scenario (the reference).
-
-    An infeasible QP is solved again without the box and the solution clipped
-    to the box, as in :func:`solve_box_qp`; a scenario that still fails keeps
-    its nominal ``w0``.
-    """
-    import warnings
-
-    import qpsolvers  # lazy: an optional dependency (``formation[safety]``)
-    from scipy import sparse
-
-    B, V = w0.shape
-    P = sparse.eye(V, format="csc")
-    opts = _QP_OPTIONS.get(solver, {})
-    out = w0.copy()
-    for k in range(B):
-        G = sparse.csc_matrix(-A[k])
-        for ub in (np.full(V, float(bound[k])), None):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                lb = None if ub is None else -ub
-                x = qpsolvers.solve_qp(P, -w0[k], G, -b[k], lb=lb, ub=ub, solver=solver, **opts)
-            if x is not None:
-                out[k] = np.clip(x, -bound[k], bound[k])
-                break
-    return out
-
-
-#: Tight tolerances for the reference solvers (their defaults stop near 1e-4 on these QPs).
-_QP_OPTIONS: dict[str, dict] = {
-    "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "polish": False, "max_iter": 200000},
-    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
-}
 
 
 @register("cbf")

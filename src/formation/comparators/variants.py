@@ -66,6 +66,7 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from formation.comparators.projection import point_ahead, uni_to_si
+from formation.comparators.qp import barrier_constraints, solve_box_qp
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.schema import Says, number, param, string
@@ -215,8 +216,6 @@ def cbf_ordered(p: Array, w_ref: Array, w0: Array, s: Array, bound: Array, prm: 
     s, bound : (B,)
         Safety distance and box bound.
     """
-    from formation.comparators.cbf import solve_box_qp
-
     B, N = p.shape[:2]
     known = np.concatenate([w_ref[:, None], np.zeros_like(w0)], axis=1)  # (B, N, 2): filled in order
     tiny = 1e-12
@@ -250,8 +249,6 @@ def cbf_velocities(q: Array, u_nom: Array, plant: Plant, prm: CBFParams) -> Arra
     joint QP of :meth:`formation.comparators.cbf.CBF.qp` is solved, and with
     the deadlock rule solved again for the scenarios with a stuck follower.
     """
-    from formation.comparators.cbf import barrier_constraints, solve_box_qp
-
     L = prm.L
     B, N = plant.B, plant.N
     w = uni_to_si(q, u_nom, L)
