@@ -50,7 +50,8 @@ frame, because the followers' goals (their places) move with the reference:
    to the reference (:func:`push_right`), and the scenario is solved again
    with it (:func:`break_deadlocks`). A push, not a turn: turning a 100-m/s
    nominal by 45 degrees adds 70 m/s sideways, and the sampled-data filter
-   then lets the robots collide (tried: contacts rose).
+   then lets the robots collide (tried on trial 0 of ``paper-10k``: F2 came
+   within 2.38 m of the reference; ``docs/evaluation.md``).
 
 The rule has no memory and no random numbers: a run is as reproducible, and
 a batch as independent of its other scenarios, as without it. Where no
