@@ -26,8 +26,9 @@ barrier certificates for collisions-free multirobot systems*, IEEE T-RO
 33(3)) point out these deadlocks and that a small perturbation of the nominal
 command moves the robots out of them; Grover, Liu & Sycara (2020, *Deadlock
 analysis and resolution for multi-robot systems*, WAFR) characterise them as
-standstills on the boundary of the safe set, short of the goal, and resolve
-them by steering the robots consistently to one side. RVO2's own examples
+standstills on the boundary of the safe set, short of the goal (a force
+equilibrium), and give a decentralised algorithm that moves the robots out of
+that set. RVO2's own examples
 perturb every preferred velocity a little "to avoid deadlocks due to perfect
 symmetry" (``examples/Blocks.cc``: a random vector of length below 1e-4);
 velocity-obstacle planners that must break symmetry deterministically use the
