@@ -387,9 +387,9 @@ def test_builtin_paper_is_among_the_files():
 
 
 def test_the_reader_of_sweep_specs_uses_the_same_declarations():
-    from formation.scenario import _Reader
+    from formation.schema.reader import Reader
 
-    rd = _Reader("s.toml")
+    rd = Reader("s.toml")
     assert rd.params({"vr": 0.5}, "gains", fm.Gains) == fm.Gains(vr=(0.5, 0.5))
     for data, text in (({"vv": 1.0}, "s.toml: gains.vv: unknown key; allowed: vr, ll"),
                        ({"vrr": 1.0}, "s.toml: gains.vrr: unknown key; did you mean 'vr'?"),
