@@ -35,10 +35,26 @@ $(VENV)/.installed-sweep: $(VENV)/.installed
 	$(PY) -m pip install --quiet -e '.[sweep]'
 	touch $@
 
-# docs/evaluation.md: 10,000 random starts x 5 supervisors (about 5 min on 2 cores), then the report
+# docs/evaluation.md, every table: the sweeps of examples/sweeps/ (cheapest first after
+# paper-10k), each followed by its report in out/sweep-NAME, then the 10,000-start
+# between-steps check of the one-step filter. TIME_PLACEHOLDER
+
 evaluate: $(VENV)/.installed-sweep
 	$(VENV)/bin/formation sweep examples/sweeps/paper-10k.toml --executor processes --out out/sweep-paper-10k
 	$(VENV)/bin/formation report out/sweep-paper-10k
+	$(VENV)/bin/formation sweep examples/sweeps/paper-varied.toml --executor processes --out out/sweep-paper-varied
+	$(VENV)/bin/formation report out/sweep-paper-varied
+	$(VENV)/bin/formation sweep examples/sweeps/wedge5.toml --executor processes --out out/sweep-wedge5
+	$(VENV)/bin/formation report out/sweep-wedge5
+	$(VENV)/bin/formation sweep examples/sweeps/wedge5-120.toml --executor processes --out out/sweep-wedge5-120
+	$(VENV)/bin/formation report out/sweep-wedge5-120
+	$(VENV)/bin/formation sweep examples/sweeps/paper-limits.toml --executor processes --out out/sweep-paper-limits
+	$(VENV)/bin/formation report out/sweep-paper-limits
+	$(VENV)/bin/formation sweep examples/sweeps/ten.toml --executor processes --out out/sweep-ten
+	$(VENV)/bin/formation report out/sweep-ten
+	$(VENV)/bin/formation sweep examples/sweeps/paper-accel.toml --executor processes --out out/sweep-paper-accel
+	$(VENV)/bin/formation report out/sweep-paper-accel
+	mkdir -p out && $(PY) benchmarks/safety_filter.py --trials 10000 --between 10 | tee out/safety-filter-10k.md
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info

@@ -1,0 +1,71 @@
+"""The evaluation specs of ``examples/sweeps/`` and ``make evaluate`` agree, and every spec runs.
+
+Each spec is loaded with :func:`formation.sweep.load_sweep_spec` and two of its
+trials run for 1 s under each of its supervisors (the evaluations themselves,
+thousands of starts, are ``make evaluate``: docs/evaluation.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from formation.sweep import load_sweep_spec, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = sorted((ROOT / "examples" / "sweeps").glob("*.toml"))
+
+
+def _evaluate_recipe() -> str:
+    text = (ROOT / "Makefile").read_text(encoding="utf-8")
+    m = re.search(r"^evaluate:.*\n((?:\t.*\n)+)", text, re.MULTILINE)
+    assert m, "no evaluate target in the Makefile"
+    return m.group(1)
+
+
+@pytest.mark.parametrize("path", SPECS, ids=[p.stem for p in SPECS])
+def test_make_evaluate_sweeps_and_reports_every_spec(path: Path) -> None:
+    recipe = _evaluate_recipe()
+    out = f"out/sweep-{path.stem}"
+    assert f"sweep examples/sweeps/{path.name} --executor processes --out {out}" in recipe
+    assert f"report {out}" in recipe
+    # the spec's header comment gives the same two commands
+    head = path.read_text(encoding="utf-8").split("\n\n")[0]
+    assert f"formation sweep examples/sweeps/{path.name}" in head and f"formation report {out}" in head
+
+
+def test_limit_specs_carry_their_limits() -> None:
+    limits = load_sweep_spec(ROOT / "examples" / "sweeps" / "paper-limits.toml")
+    accel = load_sweep_spec(ROOT / "examples" / "sweeps" / "paper-accel.toml")
+    ref = load_sweep_spec(ROOT / "examples" / "sweeps" / "paper-10k.toml")
+    for sp in (limits, accel):
+        assert (sp.base.robot.v_max, sp.base.robot.omega_max) == (5.0, 2.0)
+        assert sp.base.sim.duration == 60.0 and sp.seed == ref.seed and sp.draw == ref.draw
+        assert sp.base.gains == ref.base.gains
+        assert {"proposed", "proposed+filter", "proposed+backup"} <= set(sp.supervisors)
+    assert type(limits.base.to_plant().dynamics).__name__ == "Unicycle"
+    dyn = accel.base.to_plant().dynamics
+    assert type(dyn).__name__ == "UnicycleAccel" and (dyn.accel, dyn.alpha) == (2.0, 4.0)
+    assert math.isinf(ref.base.robot.v_max)
+
+
+def test_ten_robot_places_are_apart() -> None:
+    sp = load_sweep_spec(ROOT / "examples" / "sweeps" / "ten.toml")
+    assert len(sp.base.followers) == 9 and sp.base.sim.duration == 120.0
+    places = [(0.0, 0.0), *(tuple(f.offset) for f in sp.base.followers)]
+    gap = min(math.dist(a, b) for i, a in enumerate(places) for b in places[i + 1:])
+    assert gap > 2 * (sp.base.robot.D + sp.base.robot.d)
+
+
+@pytest.mark.parametrize("path", SPECS, ids=[p.stem for p in SPECS])
+def test_spec_runs_two_trials_under_each_supervisor(path: Path, tmp_path: Path) -> None:
+    sp = load_sweep_spec(path)
+    small = dataclasses.replace(sp, trials=2, chunk=2, base=sp.base.with_options(duration=1.0))
+    df = run_sweep(small, tmp_path)
+    assert len(df) == 2 * len(sp.supervisors) and set(df["supervisor"]) == set(sp.supervisors)
+    assert (df["error"] == "").all() and df["min_distance"].notna().all()
+    assert {"interventions", "infeasible_start", "start_certificate"} <= set(df.columns)
