@@ -40,21 +40,21 @@ $(VENV)/.installed-sweep: $(VENV)/.installed
 # between-steps check of the one-step filter. TIME_PLACEHOLDER
 
 evaluate: $(VENV)/.installed-sweep
-	$(VENV)/bin/formation sweep examples/sweeps/paper-10k.toml --executor processes --out out/sweep-paper-10k
+	$(VENV)/bin/formation sweep examples/sweeps/paper-10k.toml --backend auto --executor processes --out out/sweep-paper-10k
 	$(VENV)/bin/formation report out/sweep-paper-10k
-	$(VENV)/bin/formation sweep examples/sweeps/paper-10k-tuned-comparators.toml --executor processes --out out/sweep-paper-10k-tuned-comparators
+	$(VENV)/bin/formation sweep examples/sweeps/paper-10k-tuned-comparators.toml --backend auto --executor processes --out out/sweep-paper-10k-tuned-comparators
 	$(VENV)/bin/formation report out/sweep-paper-10k-tuned-comparators
-	$(VENV)/bin/formation sweep examples/sweeps/paper-varied.toml --executor processes --out out/sweep-paper-varied
+	$(VENV)/bin/formation sweep examples/sweeps/paper-varied.toml --backend auto --executor processes --out out/sweep-paper-varied
 	$(VENV)/bin/formation report out/sweep-paper-varied
-	$(VENV)/bin/formation sweep examples/sweeps/wedge5.toml --executor processes --out out/sweep-wedge5
+	$(VENV)/bin/formation sweep examples/sweeps/wedge5.toml --backend auto --executor processes --out out/sweep-wedge5
 	$(VENV)/bin/formation report out/sweep-wedge5
-	$(VENV)/bin/formation sweep examples/sweeps/wedge5-120.toml --executor processes --out out/sweep-wedge5-120
+	$(VENV)/bin/formation sweep examples/sweeps/wedge5-120.toml --backend auto --executor processes --out out/sweep-wedge5-120
 	$(VENV)/bin/formation report out/sweep-wedge5-120
-	$(VENV)/bin/formation sweep examples/sweeps/paper-limits.toml --executor processes --out out/sweep-paper-limits
+	$(VENV)/bin/formation sweep examples/sweeps/paper-limits.toml --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
-	$(VENV)/bin/formation sweep examples/sweeps/ten.toml --executor processes --out out/sweep-ten
+	$(VENV)/bin/formation sweep examples/sweeps/ten.toml --backend auto --executor processes --out out/sweep-ten
 	$(VENV)/bin/formation report out/sweep-ten
-	$(VENV)/bin/formation sweep examples/sweeps/paper-accel.toml --executor processes --out out/sweep-paper-accel
+	$(VENV)/bin/formation sweep examples/sweeps/paper-accel.toml --backend auto --executor processes --out out/sweep-paper-accel
 	$(VENV)/bin/formation report out/sweep-paper-accel
 	mkdir -p out && $(PY) benchmarks/safety_filter.py --trials 10000 --between 10 | tee out/safety-filter-10k.md
 
