@@ -31,7 +31,7 @@ def _evaluate_recipe() -> str:
 def test_make_evaluate_sweeps_and_reports_every_spec(path: Path) -> None:
     recipe = _evaluate_recipe()
     out = f"out/sweep-{path.stem}"
-    assert f"sweep examples/sweeps/{path.name} --executor processes --out {out}" in recipe
+    assert f"sweep examples/sweeps/{path.name} --backend auto --executor processes --out {out}" in recipe
     assert f"report {out}" in recipe
     # the spec's header comment gives the same two commands
     head = path.read_text(encoding="utf-8").split("\n\n")[0]
@@ -55,7 +55,7 @@ def test_limit_specs_carry_their_limits() -> None:
 
 def test_ten_robot_places_are_apart() -> None:
     sp = load_sweep_spec(ROOT / "examples" / "sweeps" / "ten.toml")
-    assert len(sp.base.followers) == 9 and sp.base.sim.duration == 120.0
+    assert len(sp.base.followers) == 9 and sp.base.sim.duration == 240.0
     places = [(0.0, 0.0), *(tuple(f.offset) for f in sp.base.followers)]
     gap = min(math.dist(a, b) for i, a in enumerate(places) for b in places[i + 1:])
     assert gap > 2 * (sp.base.robot.D + sp.base.robot.d)
