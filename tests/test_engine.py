@@ -317,7 +317,7 @@ def test_kernels_are_cached_in_the_keyed_folder():
     kernels()
     folder = cache_dir()
     assert any(folder.rglob("_loop.run_batch-*.nbi")), folder  # numba's index of the batch kernel
-    assert any(folder.rglob("_supervisors.proposed_step-*.nbi")), folder
+    assert any(folder.rglob("_loop.run_scenario-*.nbi")), folder
 
 
 def test_cli_run_backend_writes_the_same_files(tmp_path, capsys):

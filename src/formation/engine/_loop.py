@@ -26,6 +26,7 @@ from formation.engine._supervisors import (
     OTHER,
     SW_FIELDS,
     baseline_step,
+    keep_state,
     proposed_step,
 )
 from formation.metrics import FORMATION_TOL
@@ -39,7 +40,7 @@ EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = ra
 BAD_K, BAD_ROBOT, BAD_INPUT, BAD_MODE = range(4)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, rho) -> None:
     """``Geometry.of`` of one scenario, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2) and ``rho`` (N, N)."""
     N = x.shape[0]
@@ -85,7 +86,7 @@ def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, 
             rho[j, i] = r
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
     """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count."""
     N = x.shape[0]
@@ -163,6 +164,7 @@ def run_scenario(
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
     vmax, wmax = v_max[b], omega_max[b]
+    ev_ib, ev_fb = ev_i[b], ev_f[b]
     n = 0
     s = 0
     for k in range(steps + 1):
@@ -188,9 +190,7 @@ def run_scenario(
             baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
                           px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
         else:
-            ni[:, :] = si
-            nf[:, :] = sf
-            u[:, :] = u_vr
+            keep_state(si, sf, ni, nf, u_vr, u)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)
@@ -208,7 +208,7 @@ def run_scenario(
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
                 return
-        n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i[b], ev_f[b], n)
+        n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if record and (k % every == 0 or k == steps):
             for i in range(N):
                 saved_q[s, b, i, 0] = x[i, 0]

@@ -36,7 +36,7 @@ SIDE, T_SWITCH, L1D, L2D = 0, 1, 2, 3
 SW_FIELDS = ("min_dwell", "hysteresis", "exit_tol", "max_dwell", "circle_margin", "line_margin")
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
     """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,)."""
     N = rho.shape[0]
@@ -56,15 +56,25 @@ def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
         nearest[i] = jb
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
+def copy_column(si, sf, ni, nf, i) -> None:
+    """Robot ``i``'s packed state unchanged: ``ni[:, i] = si[:, i]``, ``nf[:, i] = sf[:, i]`` (no array views)."""
+    for r in range(si.shape[0]):
+        ni[r, i] = si[r, i]
+    for r in range(sf.shape[0]):
+        nf[r, i] = sf[r, i]
+
+
+@njit(inline="always", cache=True, error_model="numpy")
 def keep_state(si, sf, ni, nf, u_vr, u) -> None:
     """The state unchanged and VR tracking for every robot (a scenario with nothing to decide)."""
-    ni[:, :] = si
-    nf[:, :] = sf
-    u[:, :] = u_vr
+    for i in range(u.shape[0]):
+        copy_column(si, sf, ni, nf, i)
+        u[i, 0] = u_vr[i, 0]
+        u[i, 1] = u_vr[i, 1]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
                   si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
     """``Proposed.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
@@ -79,8 +89,7 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
     min_dwell, hysteresis, exit_tol, max_dwell, circle_margin = swp[0], swp[1], swp[2], swp[3], swp[4]
     prx, pry = x[0, 0], x[0, 1]
     base = Lc - delta
-    ni[:, 0] = si[:, 0]
-    nf[:, 0] = sf[:, 0]
+    copy_column(si, sf, ni, nf, 0)
     u[0, 0] = u_vr[0, 0]
     u[0, 1] = u_vr[0, 1]
     for i in range(1, N):
@@ -238,7 +247,7 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
                   si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
     """``Baseline.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
@@ -251,8 +260,7 @@ def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         keep_state(si, sf, ni, nf, u_vr, u)
         return
     min_dwell, circle_margin, line_margin = swp[0], swp[4], swp[5]
-    ni[:, 0] = si[:, 0]
-    nf[:, 0] = sf[:, 0]
+    copy_column(si, sf, ni, nf, 0)
     u[0, 0] = u_vr[0, 0]
     u[0, 1] = u_vr[0, 1]
     for i in range(1, N):
