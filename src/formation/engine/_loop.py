@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from formation.engine._filter import filter_step
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -29,6 +30,7 @@ from formation.engine._supervisors import (
     keep_state,
     proposed_step,
 )
+from formation.events import INTERVENTION
 from formation.metrics import FORMATION_TOL
 from formation.supervisor.base import NO_LEADER
 
@@ -131,11 +133,39 @@ def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_
     return n
 
 
+@njit(inline="always", cache=True, error_model="numpy")
+def _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_i, ev_f, n):
+    """The numpy loop's ``flags``/``started``: tally the filtered robots, an ``intervention`` row per start."""
+    cap = ev_i.shape[0]
+    for r in range(x.shape[0]):
+        started = active[r] and not flagged[r]
+        flagged[r] = active[r]
+        if active[r]:
+            interventions[b, r] += 1
+        if started:
+            episodes[b, r] += 1
+            if n < cap:
+                ev_i[n, EV_K] = k
+                ev_i[n, EV_KIND] = INTERVENTION
+                ev_i[n, EV_CASE] = 0
+                ev_i[n, EV_MODE] = ni[MODE, r]
+                ev_i[n, EV_LEADER1] = -1
+                ev_i[n, EV_LEADER2] = -1
+                ev_i[n, EV_ROBOT] = r
+                ev_i[n, EV_OTHER] = -1
+                ev_f[n, 0] = math.nan
+                ev_f[n, 1] = math.nan
+                ev_f[n, 2] = x[r, 0]
+                ev_f[n, 3] = x[r, 1]
+            n += 1
+    return n
+
+
 @njit(cache=True, error_model="numpy")
 def run_scenario(
     b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0,
-    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
     """Simulate scenario ``b`` of the batch (see :func:`run_batch`)."""
@@ -160,6 +190,14 @@ def run_scenario(
     with_ref = np.zeros(N, dtype=np.bool_)
     any_f = np.zeros(N, dtype=np.bool_)
     nearest = np.zeros(N, dtype=np.int64)
+    fE = np.empty((N, 3))  # the safety filter's scratch, and which robots it changed (now, last step)
+    fP = np.empty((N, 3))
+    fR = np.empty(N)
+    fA = np.empty((N, 2))
+    fb = np.empty(N)
+    fn = np.empty(N)
+    active = np.zeros(N, dtype=np.bool_)
+    flagged = np.zeros(N, dtype=np.bool_)
     ub, offb, kvb = u_ref[b], offset[b], k_vr[b]
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -191,6 +229,8 @@ def run_scenario(
                           px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
         else:
             keep_state(si, sf, ni, nf, u_vr, u)
+        if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
+            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fn, active)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)
@@ -209,6 +249,8 @@ def run_scenario(
                 ev_n[b] = n
                 return
         n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
+        if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
+            n = _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_ib, ev_fb, n)
         if record and (k % every == 0 or k == steps):
             for i in range(N):
                 saved_q[s, b, i, 0] = x[i, 0]
@@ -237,8 +279,8 @@ def run_scenario(
 @njit(parallel=True, cache=True, error_model="numpy")
 def run_batch(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0,
-    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
     """Simulate every scenario of a batch, ``prange`` over scenarios.
@@ -256,8 +298,8 @@ def run_batch(
     for b in prange(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0,
-            min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
 
@@ -265,16 +307,16 @@ def run_batch(
 @njit(cache=True, error_model="numpy")
 def run_batch_serial(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0,
-    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
     """:func:`run_batch` in this thread: for a batch too small to share out (no thread start-up and join)."""
     for b in range(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0,
-            min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
 

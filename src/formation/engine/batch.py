@@ -15,10 +15,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from formation.dynamics import Unicycle
-from formation.events import EventLog
+from formation.events import INTERVENTION, EventLog
 from formation.kinematics import Array, IntArray
 from formation.metrics import Tally
 from formation.plant import Plant
+from formation.safety.filter import SafetyFilter
 from formation.supervisor.base import NO_LEADER, REF, VR, Mode, Supervisor
 from formation.supervisor.baseline import Baseline
 from formation.supervisor.proposed import Proposed
@@ -28,8 +29,10 @@ __all__ = ["SUPPORTED_SUPERVISORS", "Failure", "Raw", "run", "supervisor_code", 
 
 #: The supervisors the kernels implement, by class, and their codes in :mod:`formation.engine._loop`.
 _CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
-#: Their registered names.
+#: Their registered names; each also inside the safety filter (``<name>+filter``, :class:`SafetyFilter`).
 SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
+#: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).
+_PREDICTIONS = {"filtered": 1, "previous": 2}
 #: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again).
 EVENT_ROOM = 64
 #: Smaller batches run in the calling thread (starting and joining numba's threads costs more).
@@ -71,8 +74,26 @@ class Raw(NamedTuple):
 
 
 def supervisor_code(sup: object) -> int | None:
-    """The kernel's code of a supervisor instance (``None``: not implemented; subclasses are not)."""
+    """The kernel's code of a supervisor instance, or of the one a :class:`SafetyFilter` wraps.
+
+    ``None``: not implemented (subclasses are not, nor a filter with a
+    prediction the kernel lacks).
+    """
+    if type(sup) is SafetyFilter:
+        if sup.params.prediction not in _PREDICTIONS:
+            return None
+        sup = sup.inner
     return _CODES.get(type(sup))
+
+
+def _filter_args(sup: object) -> tuple[int, Array]:
+    """The kernel's filter arguments: the prediction code (0: no filter) and the ``FP_FIELDS`` values."""
+    from formation.engine._filter import FP_FIELDS
+
+    if type(sup) is not SafetyFilter:
+        return 0, np.zeros(len(FP_FIELDS))
+    p = sup.params
+    return _PREDICTIONS[p.prediction], np.array([float(getattr(p, f)) for f in FP_FIELDS], dtype=np.float64)
 
 
 def unsupported(plant: Plant, sup: object) -> str | None:
@@ -80,7 +101,12 @@ def unsupported(plant: Plant, sup: object) -> str | None:
     out = []
     if supervisor_code(sup) is None:
         name = getattr(sup, "name", type(sup).__name__)
-        out.append(f"supervisor {name!r} (it runs {', '.join(SUPPORTED_SUPERVISORS)})")
+        runs = ", ".join(SUPPORTED_SUPERVISORS)
+        if type(sup) is SafetyFilter and sup.params.prediction not in _PREDICTIONS:
+            out.append(f"supervisor {name!r} with prediction {sup.params.prediction!r} "
+                       f"(it runs {', '.join(_PREDICTIONS)})")
+        else:
+            out.append(f"supervisor {name!r} (it runs {runs}, each also +filter)")
     if type(plant.dynamics) is not Unicycle:
         out.append(f"robot model {getattr(plant.dynamics, 'name', type(plant.dynamics).__name__)!r} (it runs unicycle)")
     return "; ".join(out) or None
@@ -106,11 +132,15 @@ def _initial_state(N: int) -> tuple[IntArray, Array]:
     return si, sf
 
 
-def _kernel_call(plant: Plant, code: int, modes: tuple[Mode, ...], record: bool, room: int) -> dict[str, Any]:
+def _kernel_call(plant: Plant, sup: Supervisor, record: bool, room: int) -> dict[str, Any]:
     """One call of the batch kernel; its output arrays by name."""
     from formation.engine import kernels
 
     k = kernels()
+    code, modes = supervisor_code(sup), tuple(sup.modes)
+    if code is None:  # pragma: no cover - simulate_batch checks unsupported() first
+        raise ValueError(unsupported(plant, sup))
+    prediction, fp = _filter_args(sup)
     B, N, steps, every = plant.B, plant.N, plant.steps, plant.save_every
     S = steps // every + 1 + (steps % every != 0) if record else 1
     Bs, Ns = (B, N) if record else (1, 1)
@@ -136,9 +166,9 @@ def _kernel_call(plant: Plant, code: int, modes: tuple[Mode, ...], record: bool,
         _f64(plant.ll_clearance), _f64(plant.delta), _f64(plant.v_max), _f64(plant.omega_max), _f64(plant.k_vr),
         _f64(plant.k_ll), float(plant.dt), int(steps), int(every), llp, swp, bool(sw.px_velocity == "zero"),
         bool(record), np.array([m.ll for m in modes], dtype=np.int64),
-        np.array([m.case for m in modes], dtype=np.int64), si0, sf0,
+        np.array([m.case for m in modes], dtype=np.int64), si0, sf0, prediction, fp,
         tally.min_distance, tally.t_min_distance, tally.max_ref_distance, tally.last_out, tally.final_error,
-        tally.switches, tally.path_length, tally.effort,
+        tally.switches, tally.interventions, tally.intervention_episodes, tally.path_length, tally.effort,
         out["saved_q"], out["saved_u"], out["saved_m"], out["ev_i"], out["ev_f"], out["ev_n"], out["bad"],
         out["bad_vals"],
     )
@@ -170,11 +200,7 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     from formation.engine import kernels
 
     k = kernels()
-    code = supervisor_code(sup)
-    if code is None:  # pragma: no cover - simulate_batch checks unsupported() first
-        raise ValueError(unsupported(plant, sup))
-    modes = tuple(sup.modes)
-    out = _kernel_call(plant, code, modes, record, EVENT_ROOM)
+    out = _kernel_call(plant, sup, record, EVENT_ROOM)
     b = _first_bad(out)
     if b is not None:
         step, i, is_input, mode = (int(v) for v in out["bad"][b])
@@ -187,14 +213,17 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     keep[over] = 0
     parts = [_rows(out["ev_i"], out["ev_f"], keep, np.arange(plant.B))]
     if len(over):  # scenarios with more events than room: run them again with room for all
-        again = _kernel_call(plant.take(over), code, modes, False, int(counts[over].max()))
+        again = _kernel_call(plant.take(over), sup, False, int(counts[over].max()))
         parts.append(_rows(again["ev_i"], again["ev_f"], again["ev_n"], over))
     ints = np.concatenate([p[0] for p in parts])
     floats = np.concatenate([p[1] for p in parts])
     batch = np.concatenate([p[2] for p in parts])
     seq = np.concatenate([p[3] for p in parts])
-    # detect_events' order: by step; collisions of every scenario, then switches; by scenario; as found
-    order = np.lexsort((seq, batch, ints[:, k.EV_KIND] != 0, ints[:, k.EV_K]))
+    # detect_events' order: by step; collisions of every scenario, then switches, then interventions;
+    # by scenario; as found
+    kind = ints[:, k.EV_KIND]
+    group = np.where(kind == 0, 0, np.where(kind == INTERVENTION, 2, 1))
+    order = np.lexsort((seq, batch, group, ints[:, k.EV_K]))
     ints, floats, batch = ints[order], floats[order], batch[order]
 
     def col(c: int) -> list[Any]:

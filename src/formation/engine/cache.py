@@ -33,16 +33,19 @@ from typing import Any
 __all__ = ["KERNEL_SOURCES", "available", "cache_dir", "numba_cache_dir", "source_key", "writable"]
 
 #: Files the kernels are compiled from, relative to the ``formation`` package:
-#: the kernel modules and the modules whose constants they freeze in (mode and
-#: leader codes, the formation tolerance).
+#: the kernel modules and the modules whose constants they freeze in (mode,
+#: leader and event codes, the formation tolerance, the discs' tiny distance).
 KERNEL_SOURCES = (
     "engine/_scalar.py",
     "engine/_supervisors.py",
+    "engine/_filter.py",
     "engine/_loop.py",
     "supervisor/base.py",
     "supervisor/proposed.py",
     "supervisor/baseline.py",
     "metrics.py",
+    "events.py",
+    "safety/discs.py",
 )
 
 _PACKAGE = Path(__file__).resolve().parents[1]

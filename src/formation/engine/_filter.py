@@ -1,0 +1,304 @@
+"""The priority safety filter of one scenario at one step (:class:`formation.safety.SafetyFilter`).
+
+:func:`filter_step` mirrors :func:`formation.safety.filter.filter_inputs` for
+the ``unicycle`` robot by robot, down the priority chain: the nominal
+endpoints (``endpoints``), the required distances (``FilterParams.required``),
+the smooth candidate (:func:`smooth_candidate`: ``smooth_candidate`` and
+``solve_qp2``, active sets enumerated in the same order) and the exact
+fallback (:func:`nearest_outside`, :func:`arc_to_point`:
+:mod:`formation.safety.discs`). Every candidate is evaluated with the numpy
+code's operations in its order, and ``argmin`` is "the first of the
+smallest", so the chosen inputs are the numpy filter's to the last bit.
+
+``fp`` holds the :class:`~formation.safety.FilterParams` values in the order
+of :data:`FP_FIELDS`; ``prediction`` is :data:`FILTERED` or :data:`PREVIOUS`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, objmode
+
+from formation.engine._scalar import arc_step, clip, sinc
+from formation.safety.discs import _TINY as TINY
+
+_inline = njit(inline="always", cache=True, error_model="numpy")
+
+#: Order of the FilterParams values in ``fp``.
+FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol")
+FP_MARGIN, FP_KAPPA, FP_L, FP_TURN, FP_SPEED, FP_TOL = range(6)
+#: Codes of ``FilterParams.prediction`` (0: no filter).
+FILTERED, PREVIOUS = 1, 2
+
+
+@_inline
+def maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (a NaN wins)."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a >= b else b
+
+
+@njit(cache=True, error_model="numpy")
+def arctan2(y: float, x: float) -> float:
+    """``np.arctan2`` itself: numpy's loop (SIMD on some machines) differs from libm's ``atan2`` in the last bit."""
+    with objmode(a="float64"):
+        a = float(np.arctan2(np.float64(y), np.float64(x)))
+    return a
+
+
+@_inline
+def endpoint(x: float, y: float, th: float, v: float, w: float, vmax: float, wmax: float,
+             dt: float) -> tuple[float, float, float]:
+    """``predict.endpoint_one`` of a follower: the actuator clip, then the exact arc."""
+    return arc_step(x, y, th, clip(v, -vmax, vmax), clip(w, -wmax, wmax), dt)
+
+
+@_inline
+def misses(ex: float, ey: float, P, R, m: int) -> bool:
+    """``filter._misses``: the endpoint is closer than ``R[j]`` to some robot ``j < m`` at ``P[j]``."""
+    out = False
+    for j in range(m):
+        out = out or math.hypot(ex - P[j, 0], ey - P[j, 1]) < R[j]
+    return out
+
+
+@_inline
+def _qp_feasible(wx: float, wy: float, A, b, m: int, tol: float) -> bool:
+    """``solve_qp2``'s ``feas`` of one candidate: finite and every ``A_k . w - b_k >= -tol``."""
+    if not (math.isfinite(wx) and math.isfinite(wy)):
+        return False
+    for k in range(m):
+        if not ((wx * A[k, 0] + wy * A[k, 1]) - b[k] >= -tol):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def solve_qp2(w0x: float, w0y: float, A, b, n2, m: int) -> tuple[float, float, bool]:
+    """``formation.safety.qp.solve_qp2`` of one QP with ``m`` constraints (rows of ``A``, ``b``; ``n2`` scratch)."""
+    mb = 0.0
+    for k in range(m):
+        mb = maximum(mb, abs(b[k]))
+    scale = maximum(1.0, maximum(mb, math.hypot(w0x, w0y)))
+    tol = 1e-9 * scale
+    for k in range(m):
+        n2[k] = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1]
+    # candidate 0: w0; argmin keeps the first of the smallest costs (inf where infeasible)
+    any_ok = _qp_feasible(w0x, w0y, A, b, m, tol)
+    best_x, best_y = w0x, w0y
+    best_c = 0.0 if any_ok else math.inf
+    for k in range(m):  # the projections onto each constraint's line
+        if n2[k] > 0.0:
+            step = (b[k] - (A[k, 0] * w0x + A[k, 1] * w0y)) / n2[k]
+        else:
+            step = math.nan
+        wx = w0x + step * A[k, 0]
+        wy = w0y + step * A[k, 1]
+        ok = _qp_feasible(wx, wy, A, b, m, tol)
+        dx = wx - w0x
+        dy = wy - w0y
+        c = dx * dx + dy * dy if ok else math.inf
+        any_ok = any_ok or ok
+        if c < best_c:
+            best_c, best_x, best_y = c, wx, wy
+    for i in range(m):  # the vertices, pairs i < j in np.triu_indices order
+        for j in range(i + 1, m):
+            det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
+            good = abs(det) > 1e-12 * math.sqrt(n2[i] * n2[j])
+            inv = 1.0 / det if good else math.nan
+            wx = (b[i] * A[j, 1] - b[j] * A[i, 1]) * inv
+            wy = (A[i, 0] * b[j] - A[j, 0] * b[i]) * inv
+            ok = _qp_feasible(wx, wy, A, b, m, tol)
+            dx = wx - w0x
+            dy = wy - w0y
+            c = dx * dx + dy * dy if ok else math.inf
+            any_ok = any_ok or ok
+            if c < best_c:
+                best_c, best_x, best_y = c, wx, wy
+    if not any_ok:
+        return math.nan, math.nan, False
+    return best_x, best_y, True
+
+
+@njit(cache=True, error_model="numpy")
+def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, R, m: int, dt: float, fp,
+                     A, b, n2) -> tuple[float, float, bool]:
+    """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` robots above (``P``, ``R``).
+
+    ``A`` (N, 2), ``b``, ``n2`` (N,) are scratch. Returns the candidate
+    ``(v, omega)`` and whether it is accepted before its endpoint check.
+    """
+    L = fp[FP_L]
+    c = math.cos(th)
+    s = math.sin(th)
+    Lw = L * om0
+    w0x = v0 * c + Lw * -s  # uni_to_si
+    w0y = v0 * s + Lw * c
+    hx = qx + L * c  # point_ahead
+    hy = qy + L * s
+    for k in range(m):
+        dx = hx - P[k, 0]
+        dy = hy - P[k, 1]
+        dist = math.hypot(dx, dy)
+        if dist > 1e-12:
+            d = max(dist, 1e-12)
+            A[k, 0] = dx / d
+            A[k, 1] = dy / d
+        else:
+            A[k, 0] = c
+            A[k, 1] = s
+        b[k] = (R[k] + L - dist) / dt
+    wx, wy, feasible = solve_qp2(w0x, w0y, A, b, n2, m)
+    if not feasible:
+        return v0, om0, False
+    v = c * wx + s * wy  # si_to_uni
+    om = (c * wy - s * wx) / L
+    ok = (abs(v - v0) * dt <= fp[FP_SPEED]) and (abs(om - om0) * dt <= fp[FP_TURN])
+    return v, om, ok
+
+
+@_inline
+def _admissible(yx: float, yy: float, C, r, m: int) -> bool:
+    """``nearest_outside``'s ``admissible``: finite and not inside any disc (beyond the ``1e-9`` slack)."""
+    if not (math.isfinite(yx) and math.isfinite(yy)):
+        return False
+    for k in range(m):
+        if math.hypot(yx - C[k, 0], yy - C[k, 1]) < r[k] - 1e-9 * maximum(1.0, r[k]):
+            return False
+    return True
+
+
+@_inline
+def crossing(c1x: float, c1y: float, r1: float, c2x: float, c2y: float, r2: float,
+             sign: float) -> tuple[float, float]:
+    """``discs.circle_crossings``: its ``p`` (``sign = 1``) or ``q`` (``sign = -1``); NaN where the circles do not meet."""
+    dx = c2x - c1x
+    dy = c2y - c1y
+    dist = math.hypot(dx, dy)
+    ok = (dist > TINY) and (dist <= r1 + r2) and (dist >= abs(r1 - r2))
+    if not ok:
+        return math.nan, math.nan
+    a = (r1 * r1 - r2 * r2 + dist * dist) / (2.0 * dist)
+    h = math.sqrt(maximum(r1 * r1 - a * a, 0.0))
+    ux = dx / dist
+    uy = dy / dist
+    mx = c1x + a * ux
+    my = c1y + a * uy
+    if sign > 0:
+        return mx + h * -uy, my + h * ux
+    return mx - h * -uy, my - h * ux
+
+
+@njit(cache=True, error_model="numpy")
+def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float) -> tuple[float, float]:
+    """``formation.safety.discs.nearest_outside`` of one point ``e`` and ``m`` discs ``(C[k], r[k])``, toward ``t``.
+
+    Candidates in the numpy order: ``e``, the radial projections, every
+    pair's first crossing point, every pair's second; the first admissible
+    one of smallest squared distance (``e`` itself when none is admissible).
+    """
+    best_x, best_y = ex, ey
+    best_c = 0.0 if _admissible(ex, ey, C, r, m) else math.inf
+    for k in range(m):
+        dx = ex - C[k, 0]
+        dy = ey - C[k, 1]
+        dist = math.hypot(dx, dy)
+        if dist > TINY:
+            d = max(dist, TINY)
+            ux, uy = dx / d, dy / d
+        else:
+            ax = tx - C[k, 0]
+            ay = ty - C[k, 1]
+            tn = math.hypot(ax, ay)
+            if tn > TINY:
+                d = max(tn, TINY)
+                ux, uy = ax / d, ay / d
+            else:
+                ux, uy = 1.0, 0.0
+        yx = C[k, 0] + r[k] * ux
+        yy = C[k, 1] + r[k] * uy
+        gx = yx - ex
+        gy = yy - ey
+        c = gx * gx + gy * gy if _admissible(yx, yy, C, r, m) else math.inf
+        if c < best_c:
+            best_c, best_x, best_y = c, yx, yy
+    for sign in (1.0, -1.0):
+        for i in range(m):
+            for j in range(i + 1, m):
+                yx, yy = crossing(C[i, 0], C[i, 1], r[i], C[j, 0], C[j, 1], r[j], sign)
+                gx = yx - ex
+                gy = yy - ey
+                c = gx * gx + gy * gy if _admissible(yx, yy, C, r, m) else math.inf
+                if c < best_c:
+                    best_c, best_x, best_y = c, yx, yy
+    return best_x, best_y
+
+
+@njit(cache=True, error_model="numpy")
+def arc_to_point(qx: float, qy: float, th: float, px: float, py: float, dt: float) -> tuple[float, float]:
+    """``formation.safety.discs.arc_to_point``: the ``(v, omega)`` whose one-step arc from ``q`` ends at ``p``."""
+    c = math.cos(th)
+    s = math.sin(th)
+    d0 = px - qx
+    d1 = py - qy
+    dx = c * d0 + s * d1
+    dy = c * d1 - s * d0
+    ahead = dx >= 0.0
+    a = arctan2(dy if ahead else -dy, abs(dx))
+    chord = math.hypot(dx, dy) * (1.0 if ahead else -1.0)
+    return chord / (dt * sinc(a)), 2.0 * a / dt
+
+
+@njit(cache=True, error_model="numpy")
+def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
+                E, P, R, A, b, n2, active) -> None:
+    """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
+
+    ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
+    ``rho`` (N, N) distances. ``E``, ``P`` (N, 3), ``R``, ``b``, ``n2`` (N,),
+    ``A`` (N, 2) are scratch; ``active[i]`` says whether follower ``i``'s
+    command was changed (stage smooth or fallback).
+    """
+    N = x.shape[0]
+    for i in range(N):  # the nominal endpoints (the reference's input unclipped)
+        if i == 0:
+            E[0, 0], E[0, 1], E[0, 2] = arc_step(x[0, 0], x[0, 1], x[0, 2], u[0, 0], u[0, 1], dt)
+        else:
+            E[i, 0], E[i, 1], E[i, 2] = endpoint(x[i, 0], x[i, 1], x[i, 2], u[i, 0], u[i, 1], vmax, wmax, dt)
+        active[i] = False
+    for i in range(N):
+        if prediction == PREVIOUS and i > 0:
+            P[i, 0], P[i, 1], P[i, 2] = endpoint(x[i, 0], x[i, 1], x[i, 2], vel_prev[i, 0], vel_prev[i, 1],
+                                                 vmax, wmax, dt)
+        else:
+            P[i, 0], P[i, 1], P[i, 2] = E[i, 0], E[i, 1], E[i, 2]
+    s = 2.0 * D + fp[FP_MARGIN]
+    kappa = fp[FP_KAPPA]
+    for i in range(1, N):
+        for j in range(i):  # FilterParams.required
+            R[j] = s if kappa == 1.0 else s + (1.0 - kappa) * (rho[i, j] - s)
+        if not misses(E[i, 0], E[i, 1], P, R, i):
+            continue
+        qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
+        v0, om0 = u[i, 0], u[i, 1]
+        v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, n2)
+        ex, ey, eth = 0.0, 0.0, 0.0
+        if ok:
+            ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+            ok = not misses(ex, ey, P, R, i)
+        if not ok:  # the exact fallback, aiming tol outside the discs
+            for j in range(i):
+                b[j] = R[j] + fp[FP_TOL]
+            tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy)
+            v, om = arc_to_point(qx, qy, th, tx, ty, dt)
+            ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+        u[i, 0] = v
+        u[i, 1] = om
+        active[i] = True
+        if prediction == FILTERED:
+            P[i, 0], P[i, 1], P[i, 2] = ex, ey, eth
