@@ -1,0 +1,127 @@
+"""The numba engine runs the one-step safety filter (``<inner>+filter``) to the numpy engine's last bit.
+
+Each test runs a plant through both engines and compares everything
+(:func:`test_engine.assert_same`: tallies with ``interventions`` and
+``intervention_episodes``, the event log with its ``intervention`` rows,
+recorded q/u/mode). The numpy run is watched (``filter_inputs`` wrapped) to
+check that the filter acted and which stages it used: nominal, smooth and
+fallback all occur in the random batches.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from test_engine import EXAMPLES, assert_same  # noqa: E402
+
+import formation as fm  # noqa: E402
+import formation.safety.filter as filter_mod  # noqa: E402
+from formation.events import INTERVENTION  # noqa: E402
+from formation.safety import FilterParams, SafetyFilter  # noqa: E402
+from formation.sampling import random_starts  # noqa: E402
+from formation.sim import BackendError, BatchResult, simulate_batch  # noqa: E402
+
+INNER = ("proposed", "vr-only", "baseline")
+
+
+def both(plant: fm.Plant, sup: object, monkeypatch: pytest.MonkeyPatch) -> tuple[BatchResult, set[int]]:
+    """Both engines' results, asserted equal; the numpy result and the filter stages it used."""
+    stages: set[int] = set()
+    real = filter_mod.filter_inputs
+
+    def spy(*args, **kwargs):
+        u, stage, unmet = real(*args, **kwargs)
+        stages.update(int(s) for s in np.unique(stage[:, 1:]))
+        return u, stage, unmet
+
+    with monkeypatch.context() as m:
+        m.setattr(filter_mod, "filter_inputs", spy)
+        a = simulate_batch(plant, sup, record=True)  # type: ignore[arg-type]
+    b = simulate_batch(plant, sup, record=True, backend="numba")  # type: ignore[arg-type]
+    assert_same(a, b)
+    return a, stages
+
+
+def intervention_rows(br: BatchResult) -> int:
+    return sum(k == INTERVENTION for k in br.events.kind)
+
+
+@pytest.fixture
+def starts(paper):
+    """24 random starts of the paper scenario, 12 s at dt = 0.02: the filter acts in many."""
+    return random_starts(paper.with_options(duration=12.0, dt=0.02), 24, np.random.default_rng(1))
+
+
+@pytest.mark.parametrize("inner", INNER)
+def test_random_starts(starts, inner, monkeypatch):
+    a, stages = both(starts, f"{inner}+filter", monkeypatch)
+    assert a.tally.interventions.sum() > 0
+    assert intervention_rows(a) == a.tally.intervention_episodes.sum() > 0
+    assert stages == {0, 1, 2}  # nominal, smooth and fallback all used
+
+
+@pytest.mark.parametrize("inner", INNER)
+def test_prediction_previous_and_kappa(starts, inner, monkeypatch):
+    params = FilterParams(prediction="previous", kappa=0.5, margin=2.0)
+    a, stages = both(starts, SafetyFilter(inner, params), monkeypatch)
+    assert a.tally.interventions.sum() > 0 and 2 in stages
+
+
+@pytest.mark.parametrize("inner", ("proposed", "vr-only"))
+def test_actuator_limits(starts, inner, monkeypatch):
+    """Finite v_max / omega_max: the clip binds inside the filter's predictions and after it."""
+    plant = dataclasses.replace(starts, v_max=np.full(starts.B, 3.0), omega_max=np.linspace(0.3, 1.0, starts.B))
+    a, _ = both(plant, f"{inner}+filter", monkeypatch)
+    assert a.tally.interventions.sum() > 0
+    assert a.u is not None and np.any(np.abs(a.u[:, :, 1:, 1]) == 0.3)
+
+
+def test_five_robots_and_loose_guards(monkeypatch):
+    """wedge5 (up to 4 robots above a follower: QP vertices, disc crossings), guards off."""
+    sc = fm.load_scenario(str(EXAMPLES / "wedge5.toml"))
+    plant = random_starts(sc.with_options(duration=8.0, dt=0.02), 8, np.random.default_rng(5), radius=(8.0, 25.0))
+    params = FilterParams(max_turn_change=np.inf, max_speed_change=np.inf, margin=3.0)
+    a, stages = both(plant, SafetyFilter("proposed", params), monkeypatch)
+    assert a.tally.interventions.sum() > 0 and 1 in stages
+
+
+def test_paper_run_never_filtered(paper, monkeypatch):
+    """The paper run: the filter never acts, and proposed+filter is proposed to the last bit in both engines."""
+    a, stages = both(paper.to_plant(), "proposed+filter", monkeypatch)
+    assert stages == {0} and a.tally.interventions.sum() == 0
+    plain = simulate_batch(paper.to_plant(), "proposed", record=True, backend="numba")
+    np.testing.assert_array_equal(plain.u, a.u, strict=True)
+
+
+def test_unsupported_inner_is_refused(paper):
+    plant = paper.with_options(duration=1.0).to_plant()
+    with pytest.raises(BackendError, match=r"does not run supervisor 'cbf\+filter' \(it runs .*each also \+filter\)"):
+        simulate_batch(plant, "cbf+filter", backend="numba")
+    assert_same(simulate_batch(plant, "cbf+filter", backend="auto"), simulate_batch(plant, "cbf+filter"))
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    inner=st.sampled_from(INNER),
+    B=st.integers(1, 4),
+    prediction=st.sampled_from(("filtered", "previous")),
+    kappa=st.sampled_from((1.0, 0.3)),
+    margin=st.sampled_from((0.0, 1.0, 4.0)),
+    L=st.sampled_from((0.5, 2.0)),
+    turn=st.sampled_from((0.5, 0.05, np.inf)),
+    v_max=st.sampled_from((np.inf, 3.0)),
+)
+def test_random_starts_hypothesis(paper, monkeypatch, seed, inner, B, prediction, kappa, margin, L, turn, v_max):
+    base = paper.with_options(duration=5.0, dt=0.02)
+    plant = random_starts(base, B, np.random.default_rng(seed), radius=(8.0, 30.0))
+    plant = dataclasses.replace(plant, v_max=np.full(B, v_max))
+    params = FilterParams(prediction=prediction, kappa=kappa, margin=margin, L=L, max_turn_change=turn)
+    both(plant, SafetyFilter(inner, params), monkeypatch)
