@@ -27,9 +27,11 @@ CPU time is shared on most machines, so quote ratios measured in one run.
 ``--backend numpy numba`` times every cell with both engines
 (``simulate_batch(..., backend=...)``) in the same run and prints them side
 by side with the ratio numba/numpy; a supervisor the numba engine does not
-run shows ``-``. The kernels are loaded (or compiled) before the timing, and
-they use every core of the machine (``numba.prange`` over the batch), so the
-multi-process rows are for the numpy engine only.
+run shows ``-``. The kernels are loaded (or compiled) before the timing. In
+one process they use every core (``numba.prange`` over the batch); in the
+"2 cores" row each worker process runs its half in its own thread (as the
+sweep workers do), so that row is the sum over the processes for both
+engines. Supervisor names may be wrapped: ``--supervisors proposed+filter``.
 """
 
 from __future__ import annotations
@@ -111,10 +113,10 @@ def measure(
         edges = np.linspace(0, B, workers + 1).round().astype(int)
         parts = [plant.take(slice(int(a), int(b))) for a, b in itertools.pairwise(edges)]
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(_warm, [supervisor] * workers))
+            list(pool.map(_warm, [supervisor] * workers, [backend] * workers))
             for _ in range(repeat):
                 t0 = time.perf_counter()
-                list(pool.map(timed_run, parts, [supervisor] * workers))
+                list(pool.map(timed_run, parts, [supervisor] * workers, [backend] * workers))
                 best = min(best, time.perf_counter() - t0)
     return {
         "supervisor": supervisor, "backend": backend, "B": B, "N": N, "steps": steps, "workers": workers, "wall": best,
@@ -148,20 +150,20 @@ def cells(args) -> list[tuple[str, int, int, int]]:
 def side_by_side(args) -> None:
     """Every cell under each backend of ``args.backend``, and the ratio of the last to the first."""
     first, last = args.backend[0], args.backend[-1]
-    print(f"{'supervisor':10s} {'B':>6s} {'cores':>5s} {'steps':>6s} "
+    print(f"{'supervisor':16s} {'B':>6s} {'cores':>5s} {'steps':>6s} "
           + " ".join(f"{b + ' r-s/s':>13s} {b + ' us/step':>15s}" for b in args.backend)
           + f" {last + '/' + first:>12s}")
     for sup, B, steps, workers in cells(args):
         res = {}
         for backend in args.backend:
-            if runs_on(sup, backend) and (workers == 1 or backend == "numpy"):
+            if runs_on(sup, backend):
                 res[backend] = measure(sup, B, steps, args.seed, args.repeat, workers, backend)
         cols = " ".join(
             f"{res[b]['rate']:13.3g} {res[b]['us_per_step']:15.1f}" if b in res else f"{'-':>13s} {'-':>15s}"
             for b in args.backend
         )
         ratio = f"{res[last]['rate'] / res[first]['rate']:12.2f}" if first in res and last in res else f"{'-':>12s}"
-        print(f"{sup:10s} {B:6d} {workers:5d} {steps:6d} {cols} {ratio}", flush=True)
+        print(f"{sup:16s} {B:6d} {workers:5d} {steps:6d} {cols} {ratio}", flush=True)
 
 
 def main() -> None:
@@ -190,7 +192,7 @@ def main() -> None:
         side_by_side(args)
         return
     backend = args.backend[0]
-    head = f"{'supervisor':10s} {'B':>6s} {'cores':>5s} {'steps':>6s} {'wall [s]':>9s} {'us/step':>10s}"
+    head = f"{'supervisor':16s} {'B':>6s} {'cores':>5s} {'steps':>6s} {'wall [s]':>9s} {'us/step':>10s}"
     if args.against is None:
         print(f"{head} {'robot-steps/s':>14s}")
     else:
@@ -198,7 +200,7 @@ def main() -> None:
     for k, (sup, B, steps, workers) in enumerate(cells(args)):
         if args.against is None:
             r = measure(sup, B, steps, args.seed, args.repeat, workers, backend)
-            print(f"{sup:10s} {B:6d} {workers:5d} {steps:6d} {r['wall']:9.2f} {r['us_per_step']:10.1f} "
+            print(f"{sup:16s} {B:6d} {workers:5d} {steps:6d} {r['wall']:9.2f} {r['us_per_step']:10.1f} "
                   f"{r['rate']:14.3g}", flush=True)
             continue
         order = [("old", args.against), ("new", SRC)]
@@ -206,7 +208,7 @@ def main() -> None:
             order.reverse()
         res = {name: measure_in(src, sup, B, steps, args.seed, args.repeat, workers) for name, src in order}
         old, new = res["old"], res["new"]
-        print(f"{sup:10s} {B:6d} {workers:5d} {steps:6d} {new['wall']:9.2f} {new['us_per_step']:10.1f} "
+        print(f"{sup:16s} {B:6d} {workers:5d} {steps:6d} {new['wall']:9.2f} {new['us_per_step']:10.1f} "
               f"{old['rate']:12.3g} {new['rate']:12.3g} {new['rate'] / old['rate']:8.2f}", flush=True)
 
 

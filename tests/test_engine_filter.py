@@ -17,16 +17,16 @@ import pytest
 
 pytest.importorskip("numba")
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-from test_engine import EXAMPLES, assert_same  # noqa: E402
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-import formation as fm  # noqa: E402
-import formation.safety.filter as filter_mod  # noqa: E402
-from formation.events import INTERVENTION  # noqa: E402
-from formation.safety import FilterParams, SafetyFilter  # noqa: E402
-from formation.sampling import random_starts  # noqa: E402
-from formation.sim import BackendError, BatchResult, simulate_batch  # noqa: E402
+import formation as fm
+import formation.safety.filter as filter_mod
+from formation.events import INTERVENTION
+from formation.safety import FilterParams, SafetyFilter
+from formation.sampling import random_starts
+from formation.sim import BackendError, BatchResult, simulate_batch
+from test_engine import EXAMPLES, assert_same
 
 INNER = ("proposed", "vr-only", "baseline")
 

@@ -176,7 +176,7 @@ def _admissible(yx: float, yy: float, C, r, m: int) -> bool:
 @_inline
 def crossing(c1x: float, c1y: float, r1: float, c2x: float, c2y: float, r2: float,
              sign: float) -> tuple[float, float]:
-    """``discs.circle_crossings``: its ``p`` (``sign = 1``) or ``q`` (``sign = -1``); NaN where the circles do not meet."""
+    """``discs.circle_crossings``: its ``p`` (``sign = 1``) or ``q`` (``sign = -1``); NaN if they do not meet."""
     dx = c2x - c1x
     dy = c2y - c1y
     dist = math.hypot(dx, dy)
@@ -254,7 +254,7 @@ def arc_to_point(qx: float, qy: float, th: float, px: float, py: float, dt: floa
     return chord / (dt * sinc(a)), 2.0 * a / dt
 
 
-@njit(cache=True, error_model="numpy")
+@_inline
 def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
                 E, P, R, A, b, n2, active) -> None:
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
@@ -262,7 +262,9 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
     ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
     ``rho`` (N, N) distances. ``E``, ``P`` (N, 3), ``R``, ``b``, ``n2`` (N,),
     ``A`` (N, 2) are scratch; ``active[i]`` says whether follower ``i``'s
-    command was changed (stage smooth or fallback).
+    command was changed (stage smooth or fallback). Inlined into the time
+    loop (a compiled call with array arguments costs reference-count
+    atomics); the rarely needed stages are calls.
     """
     N = x.shape[0]
     for i in range(N):  # the nominal endpoints (the reference's input unclipped)

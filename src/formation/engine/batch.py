@@ -20,7 +20,7 @@ from formation.kinematics import Array, IntArray
 from formation.metrics import Tally
 from formation.plant import Plant
 from formation.safety.filter import SafetyFilter
-from formation.supervisor.base import NO_LEADER, REF, VR, Mode, Supervisor
+from formation.supervisor.base import NO_LEADER, REF, VR, Supervisor
 from formation.supervisor.baseline import Baseline
 from formation.supervisor.proposed import Proposed
 from formation.supervisor.vr_only import VROnly
