@@ -186,7 +186,7 @@ def simulate_batch(
         The engine: this module's numpy loop (the reference), the compiled
         kernels of :mod:`formation.engine` (the same results to the last bit,
         for the ``unicycle`` model under ``vr-only``, ``proposed`` and
-        ``baseline``), or numba where it is installed and runs the plant and
+        ``baseline``, each also as ``<name>+filter``), or numba where it is installed and runs the plant and
         supervisor, numpy otherwise.
 
     Raises
