@@ -230,7 +230,7 @@ def test_non_finite_error_is_the_same(paper, at_start):
     ("supervisor", "model", "names"),
     [
         ("cbf", "unicycle", "supervisor 'cbf'"),
-        ("proposed+filter", "unicycle", "supervisor 'proposed+filter'"),
+        ("proposed+backup", "unicycle", "supervisor 'proposed+backup'"),
         ("proposed", "unicycle-accel", "robot model 'unicycle-accel'"),
     ],
 )
