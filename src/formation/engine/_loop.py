@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from formation.engine._filter import filter_step
+from formation.engine._memory import keep_alive, unmanaged
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -170,39 +171,46 @@ def run_scenario(
 ) -> None:
     """Simulate scenario ``b`` of the batch (see :func:`run_batch`)."""
     N = q0.shape[1]
-    x = q0[b].copy()
-    vel_prev = np.zeros((N, 2))
+    # owned arrays, and unmanaged views of them (and of the arguments) for the loop: no refcount atomics
+    x_o = q0[b].copy()
+    vel_prev_o = np.zeros((N, 2))
+    f2 = np.empty((8, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA
+    f3 = np.empty((2, N, 3))  # fE, fP
+    fNN = np.empty((2, N, N))  # rho, guard
+    f1 = np.empty((3, N))  # fR, fb, fn
+    state_o = np.empty((2, si0.shape[0], N), dtype=np.int64)
+    fstate_o = np.empty((2, sf0.shape[0], N))
+    flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
+    nearest_o = np.zeros(N, dtype=np.int64)
+    x = unmanaged(x_o)
+    vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
     vel_prev[0, 1] = u_ref[b, 1]
-    e = np.empty((N, 2))
-    en = np.empty((N, 2))
-    vel = np.empty((N, 2))
-    vrr = np.empty((N, 2))
-    vrr_vel = np.empty((N, 2))
-    u_vr = np.empty((N, 2))
-    u = np.empty((N, 2))
-    rho = np.empty((N, N))
-    guard = np.full((N, N), np.inf)
-    si = si0.copy()
-    sf = sf0.copy()
-    ni = si0.copy()
-    nf = sf0.copy()
-    with_ref = np.zeros(N, dtype=np.bool_)
-    any_f = np.zeros(N, dtype=np.bool_)
-    nearest = np.zeros(N, dtype=np.int64)
-    fE = np.empty((N, 3))  # the safety filter's scratch, and which robots it changed (now, last step)
-    fP = np.empty((N, 3))
-    fR = np.empty(N)
-    fA = np.empty((N, 2))
-    fb = np.empty(N)
-    fn = np.empty(N)
-    active = np.zeros(N, dtype=np.bool_)
-    flagged = np.zeros(N, dtype=np.bool_)
-    ub, offb, kvb = u_ref[b], offset[b], k_vr[b]
+    e, en, vel, vrr = unmanaged(f2[0]), unmanaged(f2[1]), unmanaged(f2[2]), unmanaged(f2[3])
+    vrr_vel, u_vr, u, fA = unmanaged(f2[4]), unmanaged(f2[5]), unmanaged(f2[6]), unmanaged(f2[7])
+    fE, fP = unmanaged(f3[0]), unmanaged(f3[1])  # the safety filter's scratch
+    rho, guard = unmanaged(fNN[0]), unmanaged(fNN[1])
+    guard[:, :] = np.inf
+    fR, fb, fn = unmanaged(f1[0]), unmanaged(f1[1]), unmanaged(f1[2])
+    si, ni = unmanaged(state_o[0]), unmanaged(state_o[1])
+    sf, nf = unmanaged(fstate_o[0]), unmanaged(fstate_o[1])
+    si[:, :] = si0
+    ni[:, :] = si0
+    sf[:, :] = sf0
+    nf[:, :] = sf0
+    with_ref, any_f = unmanaged(flags_o[0]), unmanaged(flags_o[1])
+    active, flagged = unmanaged(flags_o[2]), unmanaged(flags_o[3])  # robots the filter changed (now, last step)
+    nearest = unmanaged(nearest_o)
+    ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
     vmax, wmax = v_max[b], omega_max[b]
-    ev_ib, ev_fb = ev_i[b], ev_f[b]
+    ev_ib, ev_fb = unmanaged(ev_i[b]), unmanaged(ev_f[b])
+    llp, swp, fp = unmanaged(llp), unmanaged(swp), unmanaged(fp)
+    mode_ll, mode_case = unmanaged(mode_ll), unmanaged(mode_case)
+    min_d, t_min, max_ref, last_out = unmanaged(min_d), unmanaged(t_min), unmanaged(max_ref), unmanaged(last_out)
+    final_err, switches, path, effort = unmanaged(final_err), unmanaged(switches), unmanaged(path), unmanaged(effort)
+    interventions, episodes = unmanaged(interventions), unmanaged(episodes)
     n = 0
     s = 0
     for k in range(steps + 1):
@@ -247,6 +255,7 @@ def run_scenario(
                 for c in range(3):
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
                 return
         n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
@@ -274,6 +283,7 @@ def run_scenario(
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
     ev_n[b] = n
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
