@@ -255,6 +255,33 @@ def arc_to_point(qx: float, qy: float, th: float, px: float, py: float, dt: floa
 
 
 @_inline
+def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: float,
+              kappa: float) -> bool:
+    """Whether no follower's nominal endpoint can come within ``R_ij`` of a robot above (the filter keeps ``u``).
+
+    A robot's exact arc over the step moves it at most ``|v| dt`` (``|sinc| <= 1``), so a pair whose
+    distance now, less both robots' moves, exceeds ``R_ij`` by more than any rounding (``1e-9`` of the
+    coordinates, speeds and ``R_ij``) passes :func:`filter_step`'s test; when every pair passes, nothing
+    is corrected and the predictions are never read. NaN fails every comparison: such a step is filtered.
+    """
+    N = x.shape[0]
+    for i in range(1, N):
+        sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
+        for j in range(i):
+            if j == 0:
+                sp_j = abs(u[0, 0]) * dt
+            elif prediction == PREVIOUS:
+                sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
+            else:
+                sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
+            R = s if kappa == 1.0 else s + (1.0 - kappa) * (rho[i, j] - s)
+            size = 1.0 + abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1]) + abs(R) + sp_i + sp_j
+            if not (rho[i, j] - sp_i - sp_j > R + 1e-9 * size):
+                return False
+    return True
+
+
+@_inline
 def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
                 E, P, R, A, b, n2, active) -> None:
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
@@ -267,6 +294,12 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
     atomics); the rarely needed stages are calls.
     """
     N = x.shape[0]
+    s = 2.0 * D + fp[FP_MARGIN]
+    kappa = fp[FP_KAPPA]
+    if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa):
+        for i in range(N):
+            active[i] = False
+        return
     for i in range(N):  # the nominal endpoints (the reference's input unclipped)
         if i == 0:
             E[0, 0], E[0, 1], E[0, 2] = arc_step(x[0, 0], x[0, 1], x[0, 2], u[0, 0], u[0, 1], dt)
@@ -279,8 +312,6 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
                                                  vmax, wmax, dt)
         else:
             P[i, 0], P[i, 1], P[i, 2] = E[i, 0], E[i, 1], E[i, 2]
-    s = 2.0 * D + fp[FP_MARGIN]
-    kappa = fp[FP_KAPPA]
     for i in range(1, N):
         for j in range(i):  # FilterParams.required
             R[j] = s if kappa == 1.0 else s + (1.0 - kappa) * (rho[i, j] - s)
