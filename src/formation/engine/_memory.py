@@ -14,16 +14,16 @@ its caller).
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
 
-@intrinsic
-def unmanaged(typingctx: Any, arr: Any) -> Any:
-    """The array ``arr`` without its ``meminfo`` and ``parent``: not reference-counted, not freed by numba."""
+def _unmanaged(typingctx: Any, arr: Any) -> Any:
+    """Typing and code of :func:`unmanaged`."""
     if not isinstance(arr, types.Array):
         return None
 
@@ -34,6 +34,11 @@ def unmanaged(typingctx: Any, arr: Any) -> Any:
         return view._getvalue()
 
     return arr(arr), codegen
+
+
+#: ``unmanaged(arr)``: the array ``arr`` without its ``meminfo`` and ``parent``
+#: (not reference-counted, not freed by numba); in compiled code only.
+unmanaged = cast(Callable[[Any], Any], intrinsic(_unmanaged))
 
 
 @njit(cache=True)
