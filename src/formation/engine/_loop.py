@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from formation.engine._filter import filter_step
+from formation.engine._memory import keep_alive, unmanaged
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -26,8 +28,10 @@ from formation.engine._supervisors import (
     OTHER,
     SW_FIELDS,
     baseline_step,
+    keep_state,
     proposed_step,
 )
+from formation.events import INTERVENTION
 from formation.metrics import FORMATION_TOL
 from formation.supervisor.base import NO_LEADER
 
@@ -39,7 +43,7 @@ EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = ra
 BAD_K, BAD_ROBOT, BAD_INPUT, BAD_MODE = range(4)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, rho) -> None:
     """``Geometry.of`` of one scenario, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2) and ``rho`` (N, N)."""
     N = x.shape[0]
@@ -85,7 +89,7 @@ def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, 
             rho[j, i] = r
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
     """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count."""
     N = x.shape[0]
@@ -130,39 +134,83 @@ def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_
     return n
 
 
+@njit(inline="always", cache=True, error_model="numpy")
+def _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_i, ev_f, n):
+    """The numpy loop's ``flags``/``started``: tally the filtered robots, an ``intervention`` row per start."""
+    cap = ev_i.shape[0]
+    for r in range(x.shape[0]):
+        started = active[r] and not flagged[r]
+        flagged[r] = active[r]
+        if active[r]:
+            interventions[b, r] += 1
+        if started:
+            episodes[b, r] += 1
+            if n < cap:
+                ev_i[n, EV_K] = k
+                ev_i[n, EV_KIND] = INTERVENTION
+                ev_i[n, EV_CASE] = 0
+                ev_i[n, EV_MODE] = ni[MODE, r]
+                ev_i[n, EV_LEADER1] = -1
+                ev_i[n, EV_LEADER2] = -1
+                ev_i[n, EV_ROBOT] = r
+                ev_i[n, EV_OTHER] = -1
+                ev_f[n, 0] = math.nan
+                ev_f[n, 1] = math.nan
+                ev_f[n, 2] = x[r, 0]
+                ev_f[n, 3] = x[r, 1]
+            n += 1
+    return n
+
+
 @njit(cache=True, error_model="numpy")
 def run_scenario(
     b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0,
-    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
     """Simulate scenario ``b`` of the batch (see :func:`run_batch`)."""
     N = q0.shape[1]
-    x = q0[b].copy()
-    vel_prev = np.zeros((N, 2))
+    # owned arrays, and unmanaged views of them (and of the arguments) for the loop: no refcount atomics
+    x_o = q0[b].copy()
+    vel_prev_o = np.zeros((N, 2))
+    f2 = np.empty((8, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA
+    f3 = np.empty((2, N, 3))  # fE, fP
+    fNN = np.empty((2, N, N))  # rho, guard
+    f1 = np.empty((3, N))  # fR, fb, fn
+    state_o = np.empty((2, si0.shape[0], N), dtype=np.int64)
+    fstate_o = np.empty((2, sf0.shape[0], N))
+    flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
+    nearest_o = np.zeros(N, dtype=np.int64)
+    x = unmanaged(x_o)
+    vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
     vel_prev[0, 1] = u_ref[b, 1]
-    e = np.empty((N, 2))
-    en = np.empty((N, 2))
-    vel = np.empty((N, 2))
-    vrr = np.empty((N, 2))
-    vrr_vel = np.empty((N, 2))
-    u_vr = np.empty((N, 2))
-    u = np.empty((N, 2))
-    rho = np.empty((N, N))
-    guard = np.full((N, N), np.inf)
-    si = si0.copy()
-    sf = sf0.copy()
-    ni = si0.copy()
-    nf = sf0.copy()
-    with_ref = np.zeros(N, dtype=np.bool_)
-    any_f = np.zeros(N, dtype=np.bool_)
-    nearest = np.zeros(N, dtype=np.int64)
-    ub, offb, kvb = u_ref[b], offset[b], k_vr[b]
+    e, en, vel, vrr = unmanaged(f2[0]), unmanaged(f2[1]), unmanaged(f2[2]), unmanaged(f2[3])
+    vrr_vel, u_vr, u, fA = unmanaged(f2[4]), unmanaged(f2[5]), unmanaged(f2[6]), unmanaged(f2[7])
+    fE, fP = unmanaged(f3[0]), unmanaged(f3[1])  # the safety filter's scratch
+    rho, guard = unmanaged(fNN[0]), unmanaged(fNN[1])
+    guard[:, :] = np.inf
+    fR, fb, fn = unmanaged(f1[0]), unmanaged(f1[1]), unmanaged(f1[2])
+    si, ni = unmanaged(state_o[0]), unmanaged(state_o[1])
+    sf, nf = unmanaged(fstate_o[0]), unmanaged(fstate_o[1])
+    si[:, :] = si0
+    ni[:, :] = si0
+    sf[:, :] = sf0
+    nf[:, :] = sf0
+    with_ref, any_f = unmanaged(flags_o[0]), unmanaged(flags_o[1])
+    active, flagged = unmanaged(flags_o[2]), unmanaged(flags_o[3])  # robots the filter changed (now, last step)
+    nearest = unmanaged(nearest_o)
+    ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
     vmax, wmax = v_max[b], omega_max[b]
+    ev_ib, ev_fb = unmanaged(ev_i[b]), unmanaged(ev_f[b])
+    llp, swp, fp = unmanaged(llp), unmanaged(swp), unmanaged(fp)
+    mode_ll, mode_case = unmanaged(mode_ll), unmanaged(mode_case)
+    min_d, t_min, max_ref, last_out = unmanaged(min_d), unmanaged(t_min), unmanaged(max_ref), unmanaged(last_out)
+    final_err, switches, path, effort = unmanaged(final_err), unmanaged(switches), unmanaged(path), unmanaged(effort)
+    interventions, episodes = unmanaged(interventions), unmanaged(episodes)
     n = 0
     s = 0
     for k in range(steps + 1):
@@ -188,9 +236,9 @@ def run_scenario(
             baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
                           px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
         else:
-            ni[:, :] = si
-            nf[:, :] = sf
-            u[:, :] = u_vr
+            keep_state(si, sf, ni, nf, u_vr, u)
+        if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
+            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fn, active)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)
@@ -207,8 +255,11 @@ def run_scenario(
                 for c in range(3):
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
                 return
-        n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i[b], ev_f[b], n)
+        n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
+        if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
+            n = _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_ib, ev_fb, n)
         if record and (k % every == 0 or k == steps):
             for i in range(N):
                 saved_q[s, b, i, 0] = x[i, 0]
@@ -232,13 +283,14 @@ def run_scenario(
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
     ev_n[b] = n
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def run_batch(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0,
-    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
     """Simulate every scenario of a batch, ``prange`` over scenarios.
@@ -256,8 +308,8 @@ def run_batch(
     for b in prange(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0,
-            min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
 
@@ -265,16 +317,16 @@ def run_batch(
 @njit(cache=True, error_model="numpy")
 def run_batch_serial(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0,
-    min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
     """:func:`run_batch` in this thread: for a batch too small to share out (no thread start-up and join)."""
     for b in range(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0,
-            min_d, t_min, max_ref, last_out, final_err, switches, path, effort,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
 
