@@ -111,7 +111,7 @@ class BackupParams(Params):
         "place as its nominal for escape_for seconds, instead of the inner supervisor's command. Safety does not "
         "depend on the nominal; inf turns the rule off.",
     )
-    escape_for: PositiveOrInf = param(3.0, "s", "How long the escape rule's VR-tracking nominal lasts.")
+    escape_for: PositiveOrInf = param(6.0, "s", "How long the escape rule's VR-tracking nominal lasts.")
     retry_after: Count = param(
         20, "", "A follower on its committed backup this many steps in a row tries its candidates again only every "
         "retry_every steps (cost only: the committed plan is always safe).",
