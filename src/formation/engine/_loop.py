@@ -304,10 +304,12 @@ def run_batch(
     ``ev_n`` (B,) (a count above ``cap``: rows were dropped, run again with
     more room), and ``bad`` (B, 4) with ``bad_vals`` (B, 3) for a scenario
     that went non-finite (``bad[b, 0] = -1`` otherwise).
+    The scenario index is passed as ``int64``, as :func:`run_batch_serial`'s
+    (``prange`` counts in ``uint64``): one compiled ``run_scenario`` for both.
     """
     for b in prange(q0.shape[0]):
         run_scenario(
-            b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
+            np.int64(b), sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
             px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
             min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
