@@ -366,8 +366,8 @@ def test_cli_sweep_backend(tmp_path, capsys):
         frames.append(pd.read_parquet(out / "results.parquet"))
     pd.testing.assert_frame_equal(frames[0], frames[1])
     code, _, err = run_main(["sweep", str(spec), "--out", str(tmp_path / "c"), "--no-progress", "--backend", "numba",
-                             "--supervisors", "proposed,orca"], capsys)
-    assert code == 2 and "under orca: backend 'numba' does not run supervisor 'orca'" in err, err
+                             "--supervisors", "proposed,proposed+backup"], capsys)
+    assert code == 2 and "under proposed+backup: backend 'numba' does not run supervisor 'proposed+backup'" in err, err
     assert not (tmp_path / "c").exists()
 
 

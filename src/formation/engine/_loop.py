@@ -3,7 +3,7 @@
 :func:`run_batch` is the numba twin of :func:`formation.sim.simulate_batch`
 for the ``unicycle`` model: per step the geometry (``Geometry.of``), the
 tally (``Tally.observe``), the supervisor (:data:`VR_ONLY`, :data:`PROPOSED`,
-:data:`BASELINE_SUP`), the actuator clip, the finiteness check, the event
+:data:`BASELINE_SUP`, :data:`ORCA_SUP`), the actuator clip, the finiteness check, the event
 rows (``detect_events``), the saved sample and the arc step, in the numpy
 loop's order. Outputs are written into arrays the caller allocates
 (:mod:`formation.engine.batch` builds the ``BatchResult`` from them).
@@ -18,6 +18,7 @@ from numba import njit, prange
 
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
+from formation.engine._orca import orca_step
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -37,6 +38,7 @@ from formation.supervisor.base import NO_LEADER
 
 #: Supervisor codes.
 VR_ONLY, PROPOSED, BASELINE_SUP = 0, 1, 2
+ORCA_SUP = 4  # engine/_orca.py
 #: Columns of the integer event rows ``ev_i`` (and ``ev_f``: l1d, l2d, x, y).
 EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = range(8)
 #: Columns of ``bad`` (a scenario that went non-finite): step, robot, 0 state / 1 input, mode.
@@ -165,7 +167,7 @@ def _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_i, 
 @njit(cache=True, error_model="numpy")
 def run_scenario(
     b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -182,6 +184,9 @@ def run_scenario(
     fstate_o = np.empty((2, sf0.shape[0], N))
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
+    no = N if sup == ORCA_SUP else 0  # orca's scratch (engine/_orca.py) and parameters
+    orca_f, orca_1, orca_i = np.empty((9, no, 2)), np.empty((2, no)), np.zeros((4, no), dtype=np.int64)
+    of, o1, oi, opb = unmanaged(orca_f), unmanaged(orca_1), unmanaged(orca_i), unmanaged(op[b])
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
@@ -235,6 +240,8 @@ def run_scenario(
         elif sup == BASELINE_SUP:
             baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
                           px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
+        elif sup == ORCA_SUP:
+            orca_step(x, e, u_vr, vel_prev, si, sf, ni, nf, vmax, wmax, dt, opb, of, o1, oi, u)
         else:
             keep_state(si, sf, ni, nf, u_vr, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
@@ -256,6 +263,7 @@ def run_scenario(
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
                 keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+                keep_alive(orca_f, orca_1, orca_i)
                 return
         n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
@@ -284,12 +292,13 @@ def run_scenario(
                 vel_prev[i, 1] = w
     ev_n[b] = n
     keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+    keep_alive(orca_f, orca_1, orca_i)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def run_batch(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -297,7 +306,8 @@ def run_batch(
 
     Inputs are the plant's arrays (``thr`` its ``safety``, ``Lc`` its
     ``ll_clearance``), the supervisor code ``sup``, the initial packed state
-    ``si0`` (4, N), ``sf0`` (4, N) and each mode's l-l flag and case. Outputs,
+    ``si0`` (4, N), ``sf0`` (4, N), each mode's l-l flag and case, the filter's
+    ``fp`` and orca's ``op`` (B, ``OP_FIELDS``: engine/_orca.py). Outputs,
     filled in place: the :class:`~formation.metrics.Tally` arrays (initialised
     by the caller as ``Tally.new`` does), the saved samples (``record``), the
     event rows ``ev_i`` (B, cap, 8), ``ev_f`` (B, cap, 4) and their count
@@ -308,7 +318,7 @@ def run_batch(
     for b in prange(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
             min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
@@ -317,7 +327,7 @@ def run_batch(
 @njit(cache=True, error_model="numpy")
 def run_batch_serial(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -325,10 +335,12 @@ def run_batch_serial(
     for b in range(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
             min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
 
 
-__all__ = ["BASELINE_SUP", "PROPOSED", "SW_FIELDS", "VR_ONLY", "run_batch", "run_batch_serial", "run_scenario"]
+__all__ = [
+    "BASELINE_SUP", "ORCA_SUP", "PROPOSED", "SW_FIELDS", "VR_ONLY", "run_batch", "run_batch_serial", "run_scenario",
+]

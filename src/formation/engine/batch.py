@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from formation.comparators.orca import ORCA
 from formation.dynamics import Unicycle
 from formation.events import INTERVENTION, EventLog
 from formation.kinematics import Array, IntArray
@@ -28,9 +29,9 @@ from formation.supervisor.vr_only import VROnly
 __all__ = ["SUPPORTED_SUPERVISORS", "Failure", "Raw", "run", "supervisor_code", "unsupported"]
 
 #: The supervisors the kernels implement, by class, and their codes in :mod:`formation.engine._loop`.
-_CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
+_CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2, ORCA: 4}
 #: Their registered names; each also inside the safety filter (``<name>+filter``, :class:`SafetyFilter`).
-SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
+SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline", "orca")
 #: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).
 _PREDICTIONS = {"filtered": 1, "previous": 2}
 #: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again).
@@ -77,13 +78,22 @@ def supervisor_code(sup: object) -> int | None:
     """The kernel's code of a supervisor instance, or of the one a :class:`SafetyFilter` wraps.
 
     ``None``: not implemented (subclasses are not, nor a filter with a
-    prediction the kernel lacks).
+    prediction the kernel lacks, nor parameters :func:`_refused` names).
     """
     if type(sup) is SafetyFilter:
         if sup.params.prediction not in _PREDICTIONS:
             return None
         sup = sup.inner
+    if _refused(sup) is not None:
+        return None
     return _CODES.get(type(sup))
+
+
+def _refused(sup: object) -> str | None:
+    """The parameters of a supervisor the kernels implement that they do not run (``None``: they run it)."""
+    if type(sup) is ORCA and sup.params.solver != "numpy":
+        return f"solver {sup.params.solver!r} (it runs the numpy solver)"
+    return None
 
 
 def _filter_args(sup: object) -> tuple[int, Array]:
@@ -96,15 +106,38 @@ def _filter_args(sup: object) -> tuple[int, Array]:
     return _PREDICTIONS[p.prediction], np.array([float(getattr(p, f)) for f in FP_FIELDS], dtype=np.float64)
 
 
+def _orca_args(plant: Plant, sup: object) -> Array:
+    """orca's parameters of every scenario, (B, ``OP_FIELDS``) (zeros for another supervisor)."""
+    from formation.engine._orca import OP_FIELDS
+
+    inner = sup.inner if type(sup) is SafetyFilter else sup
+    op = np.zeros((plant.B, len(OP_FIELDS)))
+    if type(inner) is not ORCA:
+        return op
+    p = inner.params
+    coded: dict[str, Any] = {
+        "radius": p.agent_radius(plant.D, plant.d),  # D + d + L, as ORCA.velocities computes it
+        "max_neighbors": -1.0 if p.max_neighbors is None else float(p.max_neighbors),
+        "priority": float(p.priority == "ordered"),
+        "deadlock": float(p.deadlock == "right-hand"),
+    }
+    for c, f in enumerate(OP_FIELDS):
+        op[:, c] = coded[f] if f in coded else float(getattr(p, f))
+    return op
+
+
 def unsupported(plant: Plant, sup: object) -> str | None:
     """What of ``plant`` and ``sup`` the numba backend does not implement (``None``: it runs them)."""
     out = []
     if supervisor_code(sup) is None:
         name = getattr(sup, "name", type(sup).__name__)
         runs = ", ".join(SUPPORTED_SUPERVISORS)
+        inner = sup.inner if type(sup) is SafetyFilter else sup
         if type(sup) is SafetyFilter and sup.params.prediction not in _PREDICTIONS:
             out.append(f"supervisor {name!r} with prediction {sup.params.prediction!r} "
                        f"(it runs {', '.join(_PREDICTIONS)})")
+        elif _refused(inner) is not None:
+            out.append(f"supervisor {name!r} with {_refused(inner)}")
         else:
             out.append(f"supervisor {name!r} (it runs {runs}, each also +filter)")
     if type(plant.dynamics) is not Unicycle:
@@ -141,6 +174,7 @@ def _kernel_call(plant: Plant, sup: Supervisor, record: bool, room: int) -> dict
     if code is None:  # pragma: no cover - simulate_batch checks unsupported() first
         raise ValueError(unsupported(plant, sup))
     prediction, fp = _filter_args(sup)
+    op = _orca_args(plant, sup)
     B, N, steps, every = plant.B, plant.N, plant.steps, plant.save_every
     S = steps // every + 1 + (steps % every != 0) if record else 1
     Bs, Ns = (B, N) if record else (1, 1)
@@ -166,7 +200,7 @@ def _kernel_call(plant: Plant, sup: Supervisor, record: bool, room: int) -> dict
         _f64(plant.ll_clearance), _f64(plant.delta), _f64(plant.v_max), _f64(plant.omega_max), _f64(plant.k_vr),
         _f64(plant.k_ll), float(plant.dt), int(steps), int(every), llp, swp, bool(sw.px_velocity == "zero"),
         bool(record), np.array([m.ll for m in modes], dtype=np.int64),
-        np.array([m.case for m in modes], dtype=np.int64), si0, sf0, prediction, fp,
+        np.array([m.case for m in modes], dtype=np.int64), si0, sf0, prediction, fp, op,
         tally.min_distance, tally.t_min_distance, tally.max_ref_distance, tally.last_out, tally.final_error,
         tally.switches, tally.interventions, tally.intervention_episodes, tally.path_length, tally.effort,
         out["saved_q"], out["saved_u"], out["saved_m"], out["ev_i"], out["ev_f"], out["ev_n"], out["bad"],

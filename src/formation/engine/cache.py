@@ -34,11 +34,13 @@ __all__ = ["KERNEL_SOURCES", "available", "cache_dir", "numba_cache_dir", "sourc
 
 #: Files the kernels are compiled from, relative to the ``formation`` package:
 #: the kernel modules and the modules whose constants they freeze in (mode,
-#: leader and event codes, the formation tolerance, the discs' tiny distance).
+#: leader and event codes, the formation tolerance, the discs' tiny distance,
+#: ORCA's epsilon).
 KERNEL_SOURCES = (
     "engine/_scalar.py",
     "engine/_supervisors.py",
     "engine/_filter.py",
+    "engine/_orca.py",
     "engine/_memory.py",
     "engine/_loop.py",
     "supervisor/base.py",
@@ -47,6 +49,7 @@ KERNEL_SOURCES = (
     "metrics.py",
     "events.py",
     "safety/discs.py",
+    "comparators/orca.py",
 )
 
 _PACKAGE = Path(__file__).resolve().parents[1]
