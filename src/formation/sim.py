@@ -27,7 +27,8 @@ from formation.metrics import Metrics, Tally
 from formation.plant import Plant
 from formation.run import Run
 from formation.safety.backup import DEFAULT_BACKUP, BackupParams
-from formation.safety.certificate import start_status
+from formation.safety.backup_filter import BackupFilter, BackupState
+from formation.safety.certificate import start_status, status_words
 from formation.scenario import Scenario
 from formation.supervisor import get_supervisor
 from formation.supervisor.base import Mode, ModeState, Supervisor
@@ -128,8 +129,15 @@ def _check_models(sup: Supervisor, plant: Plant) -> None:
         )
 
 
-def start_of(plant: Plant, supervisor: Supervisor) -> np.ndarray:
-    """The certificate at ``t = 0`` of each start (B,), with a backup filter's own parameters."""
+def start_of(plant: Plant, supervisor: Supervisor, state: ModeState | None = None) -> np.ndarray:
+    """The certificate at ``t = 0`` of each start (B,), with a backup filter's own parameters.
+
+    ``state``: the supervisor's initial state, if known. A backup filter's
+    holds its certificate (:func:`formation.safety.certify_start` with its
+    parameters): its words are read from it, not computed again.
+    """
+    if isinstance(supervisor, BackupFilter) and isinstance(state, BackupState):
+        return status_words(state.infeasible, state.lowered)
     params = getattr(supervisor, "params", None)
     return start_status(plant, params if isinstance(params, BackupParams) else DEFAULT_BACKUP)
 
@@ -216,7 +224,7 @@ def simulate_batch(
     x = dyn.initial(plant.q0, plant.u_ref)
     vel = plant.initial_velocity()
     state = sup.init(plant)
-    start = start_of(plant, sup)
+    start = start_of(plant, sup, state)
     tally = Tally.new(B, N)
     log = EventLog()
     guard = np.full((B, N, N), np.inf)

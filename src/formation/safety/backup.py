@@ -35,6 +35,7 @@ The certificate at ``t = 0`` that uses them is in
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -54,9 +55,12 @@ __all__ = [
     "check_plant",
     "clearance",
     "family",
+    "is_valid",
     "model_rates",
+    "profiles",
     "reference_plan",
     "rollout",
+    "segments",
     "speed_profile",
     "turn_limit",
     "turn_profile",
@@ -233,10 +237,19 @@ def speed_profile(v0: Array, v_turn: Array, v_match: Array, t_turn: Array, accel
     return T, V
 
 
-def antiderivative(T: Array, V: Array, t: Array) -> Array:
+def segments(T: Array) -> tuple[bool, ...]:
+    """Which segments of the profiles ``T`` (..., k) have some positive length: those :func:`antiderivative` adds."""
+    return tuple(bool((T[..., s + 1] - T[..., s]).any()) for s in range(T.shape[-1] - 1))
+
+
+def antiderivative(T: Array, V: Array, t: Array, used: Sequence[bool] | None = None) -> Array:
     """``int_0^t f`` of the piecewise-linear ``f`` through ``(T, V)`` (constant ``V[..., -1]`` after).
 
-    ``T``, ``V`` (..., k); ``t`` (n,) query times; returns (..., n).
+    ``T``, ``V`` (..., k); ``t`` (n,) query times; returns (..., n). A
+    segment of length 0 everywhere adds nothing and is skipped; ``used``
+    (:func:`segments` of a larger batch that ``T`` is part of) makes the
+    same choice as for that batch, so that a part gives the batch's values
+    to the last bit (the sign of a zero included).
     """
     t = np.asarray(t, dtype=float)
     out = np.maximum(t - T[..., -1, None], 0.0)
@@ -244,7 +257,7 @@ def antiderivative(T: Array, V: Array, t: Array) -> Array:
     tau = np.empty_like(out)
     for s in range(T.shape[-1] - 1):
         L = T[..., s + 1] - T[..., s]
-        if not L.any():
+        if not (L.any() if used is None else used[s]):
             continue
         half_slope = np.where(L > 0.0, 0.5 * (V[..., s + 1] - V[..., s]) / np.where(L > 0.0, L, 1.0), 0.0)
         np.subtract(t, T[..., s, None], out=tau)
@@ -310,24 +323,46 @@ class Rollout:
     valid: BoolArray
 
 
+def profiles(q: Array, vel: Array, fam: Family, W: Array, accel: float, alpha: float) -> tuple[Array, ...]:
+    """The turn-rate and speed profiles of the backups ``fam`` (b, c) from ``q``, ``vel``: ``(Tw, Vw, Tv, Vv)``.
+
+    :func:`turn_profile` (b, c, 5) and :func:`speed_profile` (b, c, 4), as
+    :func:`rollout` computes them.
+    """
+    c = fam.heading.shape[1]
+    w0 = np.clip(vel[:, 1], -W, W)[:, None] * np.ones((1, c))
+    v0 = vel[:, 0][:, None] * np.ones((1, c))
+    delta = wrap_angle(fam.heading - q[:, 2, None])
+    Tw, Vw = turn_profile(w0, delta, W[:, None], alpha)
+    Tv, Vv = speed_profile(v0, fam.v_turn, fam.v_match, Tw[..., -1], accel)
+    return Tw, Vw, Tv, Vv
+
+
+def is_valid(Tw: Array, Tv: Array, v_match: Array, n: int, dt: float, v_max: Array) -> BoolArray:
+    """:attr:`Rollout.valid` of backups with profiles ``Tw``, ``Tv`` (..., k) over ``n`` steps.
+
+    ``v_match`` (...) and ``v_max`` (broadcast to it): the backups' matched speeds and the speed limits.
+    """
+    end = np.maximum(Tw[..., -1], Tv[..., -1])
+    return np.asarray((end <= (n - 1) * dt + 1e-12) & (np.abs(v_match) <= v_max), dtype=bool)
+
+
 def rollout(q: Array, vel: Array, fam: Family, n: int, dt: float, W: Array, v_max: Array,
-            accel: float, alpha: float) -> Rollout:
+            accel: float, alpha: float, used: tuple[Sequence[bool], Sequence[bool]] | None = None) -> Rollout:
     """The backups ``fam`` (b, c) from poses ``q`` (b, 3) at velocities ``vel`` (b, 2), over ``n`` steps.
 
     ``W``, ``v_max`` (b,): turn rate and speed limits; ``accel``, ``alpha``: the
     model's rates (``inf`` for the kinematic unicycle, whose ``vel`` is then
     irrelevant). Positions are advanced step by step along the exact arc of
     each step's command (:func:`formation.kinematics.step`'s formula).
+    ``used``: the :func:`segments` of the turn and speed profiles of a
+    larger batch these scenarios are part of (:func:`antiderivative`).
     """
     b, c = fam.heading.shape
-    w0 = np.clip(vel[:, 1], -W, W)[:, None] * np.ones((1, c))
-    v0 = vel[:, 0][:, None] * np.ones((1, c))
-    delta = wrap_angle(fam.heading - q[:, 2, None])
-    Tw, Vw = turn_profile(w0, delta, W[:, None], alpha)
-    Tv, Vv = speed_profile(v0, fam.v_turn, fam.v_match, Tw[..., -1], accel)
+    Tw, Vw, Tv, Vv = profiles(q, vel, fam, W, accel, alpha)
     tk = np.asarray(dt * np.arange(n + 1), dtype=np.float64)
-    Th = antiderivative(Tw, Vw, tk)  # heading change at the steps (b, c, n + 1)
-    S = antiderivative(Tv, Vv, tk)
+    Th = antiderivative(Tw, Vw, tk, None if used is None else used[0])  # heading change at the steps (b, c, n + 1)
+    S = antiderivative(Tv, Vv, tk, None if used is None else used[1])
     omega = np.diff(Th, axis=-1) / dt
     v = np.diff(S, axis=-1) / dt
     half = 0.5 * omega * dt
@@ -340,8 +375,7 @@ def rollout(q: Array, vel: Array, fam: Family, n: int, dt: float, W: Array, v_ma
     np.cumsum(ds * np.cos(mid), axis=-1, out=p[:, :, 1:, 0])
     np.cumsum(ds * np.sin(mid), axis=-1, out=p[:, :, 1:, 1])
     p[:, :, 1:] += q[:, None, None, :2]
-    end = np.maximum(Tw[..., -1], Tv[..., -1])
-    valid = (end <= (n - 1) * dt + 1e-12) & (np.abs(fam.v_match) <= v_max[:, None])
+    valid = is_valid(Tw, Tv, fam.v_match, n, dt, v_max[:, None])
     vb = np.max(np.abs(Vv), axis=-1)
     return Rollout(p=p, u=np.stack([v, omega], axis=-1), vb=vb, valid=valid)
 
@@ -361,10 +395,12 @@ def clearance(P: Array, vP: Array, Q: Array, vQ: Array, dt: float) -> Array:
     ``n``; after the last step both plans are matched and the distance
     stays ``d_n``. Returns (b, c, m).
     """
-    d = P[:, :, None] - Q[:, None]
-    dist = np.hypot(d[..., 0], d[..., 1])  # (b, c, m, n + 1)
-    pair = dist[..., :-1] + dist[..., 1:]
-    return np.asarray(0.5 * (pair.min(axis=-1) - (vP[:, :, None] + vQ[:, None, :]) * dt))
+    b, c, m = P.shape[0], P.shape[1], Q.shape[1]
+    near = np.empty((b, c, m))
+    for j in range(m):  # one plan of Q at a time: (b, c, n + 1) arrays, no (b, c, m, n + 1, 2) one
+        dist = np.hypot(P[..., 0] - Q[:, j, None, :, 0], P[..., 1] - Q[:, j, None, :, 1])
+        near[:, :, j] = (dist[..., :-1] + dist[..., 1:]).min(axis=-1)
+    return np.asarray(0.5 * (near - (vP[:, :, None] + vQ[:, None, :]) * dt))
 
 
 def check_plant(plant: Plant) -> None:

@@ -7,6 +7,13 @@ gives the barrier each pair keeps (``docs/safety.md``, "At the start").
 ``start_certificate`` of ``summary.json`` and of a sweep's rows
 (:data:`START_STATUSES`), for every run whatever its supervisor: a start that
 no input within the limits can keep clear is reported, never re-drawn.
+
+The backups are rolled out a few scenarios at a time (the same values as
+all at once, to the last bit). :func:`start_status` first sets apart the
+starts whose every pair keeps ``s`` whichever backups are chosen, a bound
+known without rolling out (:func:`formation.safety.start_bound.surely_certified`): with unbounded inputs
+(the paper's robots) that is nearly every start, and only the others are
+rolled out.
 """
 
 from __future__ import annotations
@@ -20,16 +27,20 @@ from formation.plant import Plant
 from formation.safety.backup import (
     DEFAULT_BACKUP,
     BackupParams,
+    Family,
     check_plant,
     clearance,
     family,
     model_rates,
+    profiles,
     reference_plan,
     rollout,
+    segments,
     turn_limit,
 )
+from formation.safety.start_bound import surely_certified
 
-__all__ = ["START_STATUSES", "StartCertificate", "certify_start", "start_status"]
+__all__ = ["START_STATUSES", "StartCertificate", "certify_start", "start_status", "status_words"]
 
 #: What the certificate says of a start: ``certified`` (every pair's barrier is
 #: ``s``), ``lowered`` (some pair's barrier is in ``[2D, s)``: it starts closer
@@ -75,6 +86,11 @@ class StartCertificate:
     plan_vm: Array
 
 
+#: Scenarios rolled out at once: about this many values in each (b, c, K + 1) array, so that they stay in
+#: the processor's cache (a few times faster than the whole batch at once, for the same values).
+_CHUNK_VALUES = 1 << 17
+
+
 def certify_start(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> StartCertificate:
     """The certificate at ``t = 0``: committed backups for every follower, and the barrier each pair keeps.
 
@@ -97,48 +113,86 @@ def certify_start(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> StartC
         ``unicycle-accel``.
     """
     check_plant(plant)
-    dyn, dt = plant.dynamics, plant.dt
-    accel, alpha = model_rates(dyn)
-    B, N = plant.B, plant.N
-    K = params.steps(plant)
-    s = params.barrier(plant.D)
-    W = turn_limit(plant.omega_max, dt)
-    vel = plant.initial_velocity()
-    q0 = plant.q0
-    fam = family(q0[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params)
-    plan_p = np.zeros((B, N, K + 1, 2))
-    plan_u = np.zeros((B, N, K, 2))
-    plan_vb = np.zeros((B, N))
-    plan_b = np.zeros((B, N), dtype=np.int64)
-    plan_vm = np.zeros((B, N))
-    plan_p[:, 0] = reference_plan(q0[:, 0], plant.u_ref, K, dt)
-    plan_u[:, 0] = plant.u_ref[:, None, :]
-    plan_vb[:, 0] = np.abs(plant.u_ref[:, 0])
-    plan_vm[:, 0] = plant.u_ref[:, 0]
-    barrier = np.full((B, N, N), np.inf)
-    rows = np.arange(B)
-    for i in range(1, N):
-        r = rollout(q0[:, i], vel[:, i], fam, K, dt, W, plant.v_max, accel, alpha)
-        vb = np.maximum(r.vb, np.abs(vel[:, i, 0])[:, None])
-        lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt)  # (B, c, i)
-        score = np.where(r.valid, (lb - s[:, None, None]).min(axis=-1), -np.inf)
-        best = np.argmax(score, axis=1)
-        if not np.isfinite(score[rows, best]).all():  # no valid backup at all: the least bad one
-            best = np.where(np.isfinite(score[rows, best]), best,
-                            np.argmax((lb - s[:, None, None]).min(axis=-1), axis=1))
-        plan_p[:, i], plan_u[:, i] = r.p[rows, best], r.u[rows, best]
-        plan_vb[:, i], plan_b[:, i] = vb[rows, best], best
-        plan_vm[:, i] = fam.v_match[rows, best]
-        got = np.where(r.valid[rows, best][:, None], lb[rows, best], -np.inf)  # (B, i)
-        bar = np.clip(np.minimum(s[:, None], got - params.tol), 0.0, None)
-        barrier[:, i, :i] = bar
-        barrier[:, :i, i] = bar
-    off = ~np.eye(N, dtype=bool)
-    low = np.where(off[None], barrier, np.inf)
-    infeasible = np.asarray((low < 2.0 * plant.D[:, None, None]).any(axis=(1, 2)), dtype=bool)
-    lowered = np.asarray((low < s[:, None, None]).any(axis=(1, 2)), dtype=bool)
+    B, N, K = plant.B, plant.N, params.steps(plant)
+    plans = (np.zeros((B, N, K + 1, 2)), np.zeros((B, N, K, 2)), np.zeros((B, N)), np.zeros((B, N), dtype=np.int64),
+             np.zeros((B, N)))
+    barrier = _chain(plant, params, K, plans)
+    infeasible, lowered = _flags(barrier, plant.D, params.barrier(plant.D))
+    plan_p, plan_u, plan_vb, plan_b, plan_vm = plans
     return StartCertificate(barrier=barrier, infeasible=infeasible, lowered=lowered, plan_p=plan_p,
                             plan_u=plan_u, plan_vb=plan_vb, plan_b=plan_b, plan_vm=plan_vm)
+
+
+def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, ...] | None,
+           chunk: int | None = None) -> Array:
+    """The barriers (B, N, N) of :func:`certify_start` with ``K``-step plans, ``chunk`` scenarios at a time.
+
+    ``plans`` (``plan_p``, ``plan_u``, ``plan_vb``, ``plan_b``, ``plan_vm``,
+    zeros) receive the committed backups, or ``None`` where only the
+    barriers are needed. Every scenario's values are those of the whole
+    batch at once: the operations are per scenario, and the profiles'
+    segments are chosen for the whole batch (:func:`~formation.safety.backup.segments`).
+    """
+    dt = plant.dt
+    accel, alpha = model_rates(plant.dynamics)
+    B, N = plant.B, plant.N
+    s = params.barrier(plant.D)
+    W = turn_limit(plant.omega_max, dt)
+    vel, q0, u_ref, v_max = plant.initial_velocity(), plant.q0, plant.u_ref, plant.v_max
+    fam = family(q0[:, 0, 2], u_ref[:, 0], v_max, params)
+    used: list[tuple[tuple[bool, ...], tuple[bool, ...]] | None] = [None]
+    for i in range(1, N):
+        Tw, _, Tv, _ = profiles(q0[:, i], vel[:, i], fam, W, accel, alpha)
+        used.append((segments(Tw), segments(Tv)))
+    if chunk is None:
+        chunk = max(1, _CHUNK_VALUES // (fam.heading.shape[1] * (K + 1)))
+    barrier = np.full((B, N, N), np.inf)
+    for lo in range(0, B, chunk):
+        sl = slice(lo, min(lo + chunk, B))
+        b = sl.stop - sl.start
+        rows = np.arange(b)
+        f = Family(fam.heading[sl], fam.v_match[sl], fam.v_turn[sl])
+        if plans is None:
+            plan_p, plan_vb = np.zeros((b, N, K + 1, 2)), np.zeros((b, N))
+        else:
+            plan_p, plan_u, plan_vb, plan_b, plan_vm = (a[sl] for a in plans)
+            plan_u[:, 0] = u_ref[sl, None, :]
+            plan_vm[:, 0] = u_ref[sl, 0]
+        plan_p[:, 0] = reference_plan(q0[sl, 0], u_ref[sl], K, dt)
+        plan_vb[:, 0] = np.abs(u_ref[sl, 0])
+        s_ = s[sl, None, None]
+        for i in range(1, N):
+            r = rollout(q0[sl, i], vel[sl, i], f, K, dt, W[sl], v_max[sl], accel, alpha, used[i])
+            vb = np.maximum(r.vb, np.abs(vel[sl, i, 0])[:, None])
+            lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt)  # (b, c, i)
+            score = np.where(r.valid, (lb - s_).min(axis=-1), -np.inf)
+            best = np.argmax(score, axis=1)
+            if not np.isfinite(score[rows, best]).all():  # no valid backup at all: the least bad one
+                best = np.where(np.isfinite(score[rows, best]), best, np.argmax((lb - s_).min(axis=-1), axis=1))
+            plan_p[:, i], plan_vb[:, i] = r.p[rows, best], vb[rows, best]
+            if plans is not None:
+                plan_u[:, i], plan_b[:, i], plan_vm[:, i] = r.u[rows, best], best, f.v_match[rows, best]
+            got = np.where(r.valid[rows, best][:, None], lb[rows, best], -np.inf)  # (b, i)
+            bar = np.clip(np.minimum(s_[:, 0], got - params.tol), 0.0, None)
+            barrier[sl, i, :i] = bar
+            barrier[sl, :i, i] = bar
+    return barrier
+
+
+def _flags(barrier: Array, D: Array, s: Array) -> tuple[BoolArray, BoolArray]:
+    """``infeasible`` and ``lowered`` (B,) of the barriers (B, N, N): some pair's below ``2D``, below ``s``."""
+    N = barrier.shape[1]
+    off = ~np.eye(N, dtype=bool)
+    low = np.where(off[None], barrier, np.inf)
+    infeasible = np.asarray((low < 2.0 * D[:, None, None]).any(axis=(1, 2)), dtype=bool)
+    lowered = np.asarray((low < s[:, None, None]).any(axis=(1, 2)), dtype=bool)
+    return infeasible, lowered
+
+
+def status_words(infeasible: BoolArray, lowered: BoolArray) -> np.ndarray:
+    """The :data:`START_STATUSES` word of each scenario (object array) from a :class:`StartCertificate`'s flags."""
+    word = np.where(infeasible, "infeasible", np.where(lowered, "lowered", "certified"))
+    return np.asarray(word, dtype=object)
 
 
 def start_status(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> np.ndarray:
@@ -149,11 +203,21 @@ def start_status(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> np.ndar
     certificate holds for every start without contact; it matters under
     actuator and acceleration limits (``v_max``, ``omega_max``,
     ``unicycle-accel``).
+
+    The words are :func:`certify_start`'s; the starts that
+    :func:`~formation.safety.start_bound.surely_certified` settles are ``certified`` without rolling out
+    their backups, the others are rolled out (barriers only, with the whole
+    batch's horizon).
     """
     try:
         check_plant(plant)
     except ValueError:
         return np.full(plant.B, "none", dtype=object)
-    cert = certify_start(plant, params)
-    word = np.where(cert.infeasible, "infeasible", np.where(cert.lowered, "lowered", "certified"))
-    return np.asarray(word, dtype=object)
+    K = params.steps(plant)
+    word = np.full(plant.B, "certified", dtype=object)
+    rest = np.flatnonzero(~surely_certified(plant, params, K))
+    if rest.size:
+        sub = plant.take(rest)
+        word[rest] = status_words(*_flags(_chain(sub, params, K, None), sub.D, params.barrier(sub.D)))
+    return word
+
