@@ -372,9 +372,10 @@ def rollout(q: Array, vel: Array, fam: Family, n: int, dt: float, W: Array, v_ma
     mid = q[:, 2, None, None] + Th[..., :-1] + half
     p = np.empty((b, c, n + 1, 2))
     p[:, :, 0] = q[:, None, :2]
-    np.cumsum(ds * np.cos(mid), axis=-1, out=p[:, :, 1:, 0])
-    np.cumsum(ds * np.sin(mid), axis=-1, out=p[:, :, 1:, 1])
-    p[:, :, 1:] += q[:, None, None, :2]
+    for k, e in ((0, np.cos(mid)), (1, np.sin(mid))):  # contiguous (b, c, n) arrays, then into p
+        walk = np.cumsum(ds * e, axis=-1)
+        walk += q[:, k, None, None]
+        p[:, :, 1:, k] = walk
     valid = is_valid(Tw, Tv, fam.v_match, n, dt, v_max[:, None])
     vb = np.max(np.abs(Vv), axis=-1)
     return Rollout(p=p, u=np.stack([v, omega], axis=-1), vb=vb, valid=valid)
