@@ -371,6 +371,35 @@ def test_cli_sweep_backend(tmp_path, capsys):
     assert not (tmp_path / "c").exists()
 
 
+def test_a_process_sweep_loads_the_kernels_once_before_its_workers_start(tmp_path):
+    """``run_sweep(executor="processes")`` on the compiled engine loads (or compiles) the kernels in the caller first.
+
+    Forked workers inherit them and spawned ones load the cache it filled: a
+    cold cache is compiled once per sweep, not once per worker. The caller
+    runs no chunk itself, so without that step it would hold no compiled kernel.
+    """
+    import subprocess
+    import sys
+
+    pytest.importorskip("pyarrow")
+    code = (
+        "import dataclasses\n"
+        "import formation as fm\n"
+        "from formation.engine import kernels\n"
+        "spec = fm.load_sweep_spec('S')\n"
+        "spec = dataclasses.replace(spec, base=spec.base.with_options(backend='numba'))\n"
+        "fm.run_sweep(spec, 'OUT', executor='processes', workers=2)\n"
+        "print(len(kernels().run_batch_serial.signatures))\n"
+    )
+    spec = tmp_path / "s.toml"
+    spec.write_text('scenario = "paper"\ntrials = 4\nseed = 3\nsupervisors = ["proposed"]\n'
+                    'chunk = 2\nduration = 1.0\ndt = 0.02\n')
+    code = code.replace("S", str(spec)).replace("OUT", str(tmp_path / "o"))
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split()[-1] == "1"
+
+
 def test_sweep_workers_use_the_backend(paper, monkeypatch):
     """A chunk runs ``simulate_batch`` with its base scenario's backend."""
     import formation.sweep.rows as rows

@@ -63,6 +63,8 @@ class _Plan:
     paths: list[Path]
     tasks: Callable[[SweepFolder], Iterator[ChunkTask]]
     rows: Callable[[Path], int] = field(default=lambda path: 1)
+    #: A scenario and supervisor the compiled engine runs (``None``: none does), for :func:`_warm`.
+    compiled: tuple[Scenario, str] | None = None
 
 
 def _options(
@@ -116,6 +118,8 @@ def _execute(plan: _Plan, opts: _Options) -> pd.DataFrame:
         if opts.progress is not None:
             opts.progress(done, total)
         t0 = time.perf_counter()
+        if plan.compiled is not None and opts.executor.name != "inprocess":
+            _warm(*plan.compiled)
         try:
             for result in opts.executor.run(plan.tasks(folder)):
                 path, n, seconds = result
@@ -132,23 +136,44 @@ def _execute(plan: _Plan, opts: _Options) -> pd.DataFrame:
         return write_results(plan.out, plan.paths, plan.record, run)
 
 
-def check_backend(scenarios: Sequence[Scenario], supervisors: Sequence[str]) -> None:
+def check_backend(scenarios: Sequence[Scenario], supervisors: Sequence[str]) -> list[tuple[Scenario, str]]:
     """Refuse, before any chunk runs, a ``[sim] backend`` that cannot run a scenario under a supervisor.
+
+    Returns
+    -------
+    list of (Scenario, str)
+        The scenarios and supervisors the compiled engine will run.
 
     Raises
     ------
     formation.sim.BackendError
         Naming the scenario, the supervisor and what the engine lacks.
     """
+    compiled = []
     for sc in scenarios:
         if sc.sim.backend == "numpy":
             continue
         plant = sc.to_plant()
         for sup in supervisors:
             try:
-                resolve_backend(sc.sim.backend, plant, sc.make_supervisor(sup))
+                if resolve_backend(sc.sim.backend, plant, sc.make_supervisor(sup)) == "numba":
+                    compiled.append((sc, sup))
             except BackendError as err:
                 raise BackendError(f"scenario {sc.name!r} under {sup}: {err}") from None
+    return compiled
+
+
+def _warm(scenario: Scenario, supervisor: str) -> None:
+    """Load the compiled kernels in this process (compile them, the first time for these sources) before workers start.
+
+    One step of ``scenario`` under ``supervisor``: forked workers inherit the
+    loaded kernels, spawned ones (Dask) load them from the cache this fills,
+    so a sweep compiles once, not once per worker started on a cold cache.
+    """
+    from formation.sim import simulate_batch
+
+    plant = scenario.with_options(duration=scenario.sim.dt).to_plant()
+    simulate_batch(plant, scenario.make_supervisor(supervisor), backend="numba")
 
 
 def run_sweep(
@@ -214,7 +239,7 @@ def run_sweep(
     """
     expect(spec, SweepSpec, "run_sweep: spec", "a formation.SweepSpec (formation.load_sweep_spec(...))")
     opts = _options(executor, workers, scheduler, resume, progress)
-    check_backend([spec.base], spec.supervisors)
+    compiled = check_backend([spec.base], spec.supervisors)
     fresh = _claim(out)
     out = Path(out)
     record = spec_record(spec)
@@ -233,8 +258,9 @@ def run_sweep(
     def rows(path: Path) -> int:
         return len(spec.chunk_trials(int(path.stem.rpartition("-")[2])))
 
-    return _release_on_failure(fresh, out, _Plan(out, record, spec.trials * len(spec.supervisors), paths, tasks, rows),
-                               opts)
+    plan = _Plan(out, record, spec.trials * len(spec.supervisors), paths, tasks, rows,
+                 compiled[0] if compiled else None)
+    return _release_on_failure(fresh, out, plan, opts)
 
 
 def run_scenarios(
@@ -271,7 +297,7 @@ def run_scenarios(
     if not scenarios:
         raise ValueError("scenarios: expected at least one scenario")
     check_supervisors(supervisors)
-    check_backend(scenarios, supervisors)
+    compiled = check_backend(scenarios, supervisors)
     fresh = _claim(out)
     out = Path(out)
     record = scenarios_record(scenarios, supervisors)
@@ -285,4 +311,6 @@ def run_scenarios(
                     yield ChunkTask(sc.with_options(supervisor=sup), sup, [k], [0], None, str(path),
                                     record["fingerprint"])
 
-    return _release_on_failure(fresh, out, _Plan(out, record, len(scenarios) * len(supervisors), paths, tasks), opts)
+    plan = _Plan(out, record, len(scenarios) * len(supervisors), paths, tasks,
+                 compiled=compiled[0] if compiled else None)
+    return _release_on_failure(fresh, out, plan, opts)
