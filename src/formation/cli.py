@@ -70,7 +70,7 @@ def _supervisor(name: str | None) -> str | None:
     return _supervisor_option("--supervisor", name)
 
 
-_BACKEND_HELP = ("Engine: numpy, numba (compiled, the same results; unicycle under vr-only, proposed, baseline) "
+_BACKEND_HELP = ("Engine: numpy, numba (compiled, the same results; unicycle under vr-only, proposed, baseline, cbf) "
                  "or auto (default: the scenario's [sim] backend).")
 
 

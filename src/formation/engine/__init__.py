@@ -10,8 +10,9 @@ checks that. The numpy engine stays the reference.
 Modules: :mod:`~formation.engine.cache` (the hash-named numba cache),
 :mod:`~formation.engine.batch` (plant in, results out), and the kernels
 ``_scalar`` (one robot), ``_supervisors`` (one scenario's decision),
-``_filter`` (the one-step safety filter around either) and ``_loop`` (the
-batch), imported only through :func:`kernels`.
+``_filter`` (the one-step safety filter around either), ``_cbf`` (the cbf
+supervisor and its QPs; ``_lapack`` finds numpy's LAPACK for it) and
+``_loop`` (the batch), imported only through :func:`kernels`.
 
 numba is optional (``pip install 'formation[fast]'``): :func:`available`
 says whether it is installed; nothing here imports it until a kernel runs.

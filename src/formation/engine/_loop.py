@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
 from formation.engine._scalar import arc_step, clip
@@ -37,6 +38,7 @@ from formation.supervisor.base import NO_LEADER
 
 #: Supervisor codes.
 VR_ONLY, PROPOSED, BASELINE_SUP = 0, 1, 2
+CBF_SUP = 3  # engine/_cbf.py
 #: Columns of the integer event rows ``ev_i`` (and ``ev_f``: l1d, l2d, x, y).
 EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = range(8)
 #: Columns of ``bad`` (a scenario that went non-finite): step, robot, 0 state / 1 input, mode.
@@ -165,7 +167,7 @@ def _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_i, 
 @njit(cache=True, error_model="numpy")
 def run_scenario(
     b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, cp,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -182,6 +184,7 @@ def run_scenario(
     fstate_o = np.empty((2, sf0.shape[0], N))
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
+    cbf_o = scratch(N if sup == CBF_SUP else 2)  # the cbf QP's scratch (engine/_cbf.py)
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
@@ -201,6 +204,8 @@ def run_scenario(
     with_ref, any_f = unmanaged(flags_o[0]), unmanaged(flags_o[1])
     active, flagged = unmanaged(flags_o[2]), unmanaged(flags_o[3])  # robots the filter changed (now, last step)
     nearest = unmanaged(nearest_o)
+    cA, cG, cLU, cvec = unmanaged(cbf_o[0]), unmanaged(cbf_o[1]), unmanaged(cbf_o[2]), unmanaged(cbf_o[3])
+    cpiv, cflags, cp = unmanaged(cbf_o[4]), unmanaged(cbf_o[5]), unmanaged(cp)
     ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -237,6 +242,8 @@ def run_scenario(
                           px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
         else:
             keep_state(si, sf, ni, nf, u_vr, u)
+            if sup == CBF_SUP:  # CBF.step: the followers' certified inputs
+                cbf_step(x, e, u_vr, thr_b, vmax, wmax, cp, cA, cG, cLU, cvec, cpiv, cflags, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
             filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fn, active)
         # Unicycle.clip (row 0, the reference, untouched)
@@ -255,7 +262,7 @@ def run_scenario(
                 for c in range(3):
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
-                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, cbf_o)
                 return
         n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
@@ -283,13 +290,13 @@ def run_scenario(
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
     ev_n[b] = n
-    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, cbf_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def run_batch(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, cp,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -297,7 +304,9 @@ def run_batch(
 
     Inputs are the plant's arrays (``thr`` its ``safety``, ``Lc`` its
     ``ll_clearance``), the supervisor code ``sup``, the initial packed state
-    ``si0`` (4, N), ``sf0`` (4, N) and each mode's l-l flag and case. Outputs,
+    ``si0`` (4, N), ``sf0`` (4, N), each mode's l-l flag and case, the safety
+    filter's ``prediction`` code and values ``fp`` (:mod:`formation.engine._filter`)
+    and the cbf values ``cp`` (:data:`formation.engine._cbf.CP_FIELDS`). Outputs,
     filled in place: the :class:`~formation.metrics.Tally` arrays (initialised
     by the caller as ``Tally.new`` does), the saved samples (``record``), the
     event rows ``ev_i`` (B, cap, 8), ``ev_f`` (B, cap, 4) and their count
@@ -308,7 +317,7 @@ def run_batch(
     for b in prange(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, cp,
             min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
@@ -317,7 +326,7 @@ def run_batch(
 @njit(cache=True, error_model="numpy")
 def run_batch_serial(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, cp,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -325,7 +334,7 @@ def run_batch_serial(
     for b in range(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, cp,
             min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )

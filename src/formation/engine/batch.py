@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from formation.comparators.cbf import CBF
 from formation.dynamics import Unicycle
 from formation.events import INTERVENTION, EventLog
 from formation.kinematics import Array, IntArray
@@ -28,9 +29,11 @@ from formation.supervisor.vr_only import VROnly
 __all__ = ["SUPPORTED_SUPERVISORS", "Failure", "Raw", "run", "supervisor_code", "unsupported"]
 
 #: The supervisors the kernels implement, by class, and their codes in :mod:`formation.engine._loop`.
-_CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
+_CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2, CBF: 3}
 #: Their registered names; each also inside the safety filter (``<name>+filter``, :class:`SafetyFilter`).
-SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
+SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline", "cbf")
+#: The most robots of a cbf run (priority "none"): larger box QPs (over 99 rows) reach OpenBLAS's threaded solver.
+CBF_MAX_ROBOTS = 11
 #: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).
 _PREDICTIONS = {"filtered": 1, "previous": 2}
 #: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again).
@@ -96,6 +99,38 @@ def _filter_args(sup: object) -> tuple[int, Array]:
     return _PREDICTIONS[p.prediction], np.array([float(getattr(p, f)) for f in FP_FIELDS], dtype=np.float64)
 
 
+def _cbf_args(sup: object) -> Array:
+    """The kernel's cbf arguments: the ``CP_FIELDS`` values of the (inner) :class:`CBF` (zeros for another)."""
+    from formation.engine._cbf import CP_FIELDS
+
+    inner = sup.inner if type(sup) is SafetyFilter else sup
+    if type(inner) is not CBF:
+        return np.zeros(len(CP_FIELDS))
+    p = inner.params
+    codes = {"cubic": p.class_k == "cubic", "ordered": p.priority == "ordered",
+             "right_hand": p.deadlock == "right-hand"}
+    return np.array([float(codes[f] if f in codes else getattr(p, f)) for f in CP_FIELDS], dtype=np.float64)
+
+
+def _cbf_unsupported(plant: Plant, sup: object) -> str | None:
+    """What of a cbf supervisor (or one inside a filter) the kernel lacks; ``None`` if it runs it or it is not cbf."""
+    from formation.engine._lapack import numpy_dgesv
+
+    inner = sup.inner if type(sup) is SafetyFilter else sup
+    if type(inner) is not CBF:
+        return None
+    name = getattr(sup, "name", "cbf")
+    p = inner.params
+    if p.solver != "batched":
+        return f"supervisor {name!r} with solver {p.solver!r} (it runs solver 'batched')"
+    if p.priority == "none" and plant.N > CBF_MAX_ROBOTS:
+        return (f"supervisor {name!r} with {plant.N} robots (it runs up to {CBF_MAX_ROBOTS}: larger QPs reach "
+                "OpenBLAS's threaded solver)")
+    if numpy_dgesv() is None:
+        return f"supervisor {name!r} here (numpy's LAPACK dgesv, 64-bit integers, was not found)"
+    return None
+
+
 def unsupported(plant: Plant, sup: object) -> str | None:
     """What of ``plant`` and ``sup`` the numba backend does not implement (``None``: it runs them)."""
     out = []
@@ -107,6 +142,8 @@ def unsupported(plant: Plant, sup: object) -> str | None:
                        f"(it runs {', '.join(_PREDICTIONS)})")
         else:
             out.append(f"supervisor {name!r} (it runs {runs}, each also +filter)")
+    elif (why := _cbf_unsupported(plant, sup)) is not None:
+        out.append(why)
     if type(plant.dynamics) is not Unicycle:
         out.append(f"robot model {getattr(plant.dynamics, 'name', type(plant.dynamics).__name__)!r} (it runs unicycle)")
     return "; ".join(out) or None
@@ -166,7 +203,7 @@ def _kernel_call(plant: Plant, sup: Supervisor, record: bool, room: int) -> dict
         _f64(plant.ll_clearance), _f64(plant.delta), _f64(plant.v_max), _f64(plant.omega_max), _f64(plant.k_vr),
         _f64(plant.k_ll), float(plant.dt), int(steps), int(every), llp, swp, bool(sw.px_velocity == "zero"),
         bool(record), np.array([m.ll for m in modes], dtype=np.int64),
-        np.array([m.case for m in modes], dtype=np.int64), si0, sf0, prediction, fp,
+        np.array([m.case for m in modes], dtype=np.int64), si0, sf0, prediction, fp, _cbf_args(sup),
         tally.min_distance, tally.t_min_distance, tally.max_ref_distance, tally.last_out, tally.final_error,
         tally.switches, tally.interventions, tally.intervention_episodes, tally.path_length, tally.effort,
         out["saved_q"], out["saved_u"], out["saved_m"], out["ev_i"], out["ev_f"], out["ev_n"], out["bad"],
