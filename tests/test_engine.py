@@ -229,7 +229,7 @@ def test_non_finite_error_is_the_same(paper, at_start):
 @pytest.mark.parametrize(
     ("supervisor", "model", "names"),
     [
-        ("cbf", "unicycle", "supervisor 'cbf'"),
+        ("cbf+backup", "unicycle", "supervisor 'cbf+backup'"),
         ("proposed+backup", "unicycle", "supervisor 'proposed+backup'"),
         ("proposed", "unicycle-accel", "robot model 'unicycle-accel'"),
     ],
@@ -337,7 +337,8 @@ def test_cli_run_backend_writes_the_same_files(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (["--supervisor", "cbf", "--backend", "numba"], "backend 'numba' does not run supervisor 'cbf'"),
+        (["--supervisor", "proposed+backup", "--backend", "numba"],
+         "backend 'numba' does not run supervisor 'proposed+backup'"),
         (["--backend", "jax"], "--backend: expected one of numpy, numba, auto, got 'jax'"),
     ],
 )

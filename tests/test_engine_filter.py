@@ -102,9 +102,10 @@ def test_paper_run_never_filtered(paper, monkeypatch):
 
 def test_unsupported_inner_is_refused(paper):
     plant = paper.with_options(duration=1.0).to_plant()
-    with pytest.raises(BackendError, match=r"does not run supervisor 'cbf\+filter' \(it runs .*each also \+filter\)"):
-        simulate_batch(plant, "cbf+filter", backend="numba")
-    assert_same(simulate_batch(plant, "cbf+filter", backend="auto"), simulate_batch(plant, "cbf+filter"))
+    name = "proposed+backup+filter"  # an inner supervisor the kernels do not run
+    with pytest.raises(BackendError, match=r"does not run supervisor 'proposed\+backup\+filter' \(it runs "):
+        simulate_batch(plant, name, backend="numba")
+    assert_same(simulate_batch(plant, name, backend="auto"), simulate_batch(plant, name))
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
