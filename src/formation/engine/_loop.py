@@ -3,7 +3,7 @@
 :func:`run_batch` is the numba twin of :func:`formation.sim.simulate_batch`
 for the ``unicycle`` model: per step the geometry (``Geometry.of``), the
 tally (``Tally.observe``), the supervisor (:data:`VR_ONLY`, :data:`PROPOSED`,
-:data:`BASELINE_SUP`, :data:`ORCA_SUP`), the actuator clip, the finiteness check, the event
+:data:`BASELINE_SUP`, :data:`CBF_SUP`, :data:`ORCA_SUP`), the actuator clip, the finiteness check, the event
 rows (``detect_events``), the saved sample and the arc step, in the numpy
 loop's order. Outputs are written into arrays the caller allocates
 (:mod:`formation.engine.batch` builds the ``BatchResult`` from them).
@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
 from formation.engine._orca import orca_step
@@ -38,6 +39,7 @@ from formation.supervisor.base import NO_LEADER
 
 #: Supervisor codes.
 VR_ONLY, PROPOSED, BASELINE_SUP = 0, 1, 2
+CBF_SUP = 3  # engine/_cbf.py
 ORCA_SUP = 4  # engine/_orca.py
 #: Columns of the integer event rows ``ev_i`` (and ``ev_f``: l1d, l2d, x, y).
 EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = range(8)
@@ -167,7 +169,7 @@ def _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_i, 
 @njit(cache=True, error_model="numpy")
 def run_scenario(
     b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -187,6 +189,7 @@ def run_scenario(
     no = N if sup == ORCA_SUP else 0  # orca's scratch (engine/_orca.py) and parameters
     orca_f, orca_1, orca_i = np.empty((9, no, 2)), np.empty((2, no)), np.zeros((4, no), dtype=np.int64)
     of, o1, oi, opb = unmanaged(orca_f), unmanaged(orca_1), unmanaged(orca_i), unmanaged(op[b])
+    cbf_o = scratch(N if sup == CBF_SUP else 2)  # the cbf QP's scratch (engine/_cbf.py)
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
@@ -206,6 +209,8 @@ def run_scenario(
     with_ref, any_f = unmanaged(flags_o[0]), unmanaged(flags_o[1])
     active, flagged = unmanaged(flags_o[2]), unmanaged(flags_o[3])  # robots the filter changed (now, last step)
     nearest = unmanaged(nearest_o)
+    cA, cG, cLU, cvec = unmanaged(cbf_o[0]), unmanaged(cbf_o[1]), unmanaged(cbf_o[2]), unmanaged(cbf_o[3])
+    cpiv, cflags, cp = unmanaged(cbf_o[4]), unmanaged(cbf_o[5]), unmanaged(cp)
     ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -244,6 +249,8 @@ def run_scenario(
             orca_step(x, e, u_vr, vel_prev, si, sf, ni, nf, vmax, wmax, dt, opb, of, o1, oi, u)
         else:
             keep_state(si, sf, ni, nf, u_vr, u)
+            if sup == CBF_SUP:  # CBF.step: the followers' certified inputs
+                cbf_step(x, e, u_vr, thr_b, vmax, wmax, cp, cA, cG, cLU, cvec, cpiv, cflags, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
             filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fn, active)
         # Unicycle.clip (row 0, the reference, untouched)
@@ -262,7 +269,7 @@ def run_scenario(
                 for c in range(3):
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
-                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, cbf_o)
                 keep_alive(orca_f, orca_1, orca_i)
                 return
         n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
@@ -291,14 +298,14 @@ def run_scenario(
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
     ev_n[b] = n
-    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, cbf_o)
     keep_alive(orca_f, orca_1, orca_i)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def run_batch(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -306,8 +313,10 @@ def run_batch(
 
     Inputs are the plant's arrays (``thr`` its ``safety``, ``Lc`` its
     ``ll_clearance``), the supervisor code ``sup``, the initial packed state
-    ``si0`` (4, N), ``sf0`` (4, N), each mode's l-l flag and case, the filter's
-    ``fp`` and orca's ``op`` (B, ``OP_FIELDS``: engine/_orca.py). Outputs,
+    ``si0`` (4, N), ``sf0`` (4, N), each mode's l-l flag and case, the safety
+    filter's ``prediction`` code and values ``fp`` (:mod:`formation.engine._filter`),
+    orca's ``op`` (B, ``OP_FIELDS``: engine/_orca.py) and the cbf values ``cp``
+    (:data:`formation.engine._cbf.CP_FIELDS`). Outputs,
     filled in place: the :class:`~formation.metrics.Tally` arrays (initialised
     by the caller as ``Tally.new`` does), the saved samples (``record``), the
     event rows ``ev_i`` (B, cap, 8), ``ev_f`` (B, cap, 4) and their count
@@ -319,8 +328,9 @@ def run_batch(
     """
     for b in prange(q0.shape[0]):
         run_scenario(
-            np.int64(b), sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
+            np.int64(b), sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every,
+            llp, swp,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
             min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
@@ -329,7 +339,7 @@ def run_batch(
 @njit(cache=True, error_model="numpy")
 def run_batch_serial(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
+    px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
     min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
 ) -> None:
@@ -337,12 +347,13 @@ def run_batch_serial(
     for b in range(q0.shape[0]):
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
-            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op,
+            px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
             min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals,
         )
 
 
 __all__ = [
-    "BASELINE_SUP", "ORCA_SUP", "PROPOSED", "SW_FIELDS", "VR_ONLY", "run_batch", "run_batch_serial", "run_scenario",
+    "BASELINE_SUP", "CBF_SUP", "ORCA_SUP", "PROPOSED", "SW_FIELDS", "VR_ONLY", "run_batch", "run_batch_serial",
+    "run_scenario",
 ]

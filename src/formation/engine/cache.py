@@ -40,6 +40,8 @@ KERNEL_SOURCES = (
     "engine/_scalar.py",
     "engine/_supervisors.py",
     "engine/_filter.py",
+    "engine/_cbf.py",
+    "engine/_lapack.py",
     "engine/_orca.py",
     "engine/_memory.py",
     "engine/_loop.py",
