@@ -37,7 +37,7 @@ $(VENV)/.installed-sweep: $(VENV)/.installed
 
 # docs/evaluation.md, every table: the sweeps of examples/sweeps/ (cheapest first after
 # paper-10k), each followed by its report in out/sweep-NAME, then the 10,000-start
-# between-steps check of the one-step filter. TIME_PLACEHOLDER
+# between-steps check of the one-step filter (about 2 hours in all on 2 cores: docs/evaluation.md).
 
 evaluate: $(VENV)/.installed-sweep
 	$(VENV)/bin/formation sweep examples/sweeps/paper-10k.toml --backend auto --executor processes --out out/sweep-paper-10k
