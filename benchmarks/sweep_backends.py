@@ -1,13 +1,14 @@
 """A sweep spec under both engines: wall time of each, and whether their rows are identical.
 
     python benchmarks/sweep_backends.py [SPEC] [--trials N] [--workers 2]
-                                        [--backends numba numpy] [--supervisors ...]
+                                        [--backends numba numpy] [--supervisors ...] [--out DIR]
 
 Runs ``SPEC`` (default ``examples/sweeps/paper-10k.toml``, the first sweep of
 ``make evaluate``: 10,000 starts x 5 supervisors) with
 :func:`formation.sweep.run_sweep` once per backend (``[sim] backend`` of the
 spec's base scenario set as ``formation sweep --backend`` does), each into a
-fresh temporary folder with ``executor="processes"``, and prints each run's
+fresh temporary folder (``--out DIR``: ``DIR/<backend>``, kept, for
+``formation report``) with ``executor="processes"``, and prints each run's
 wall time (the whole call: workers' start-up, loading the compiled kernels
 from their cache, writing the chunks and ``results.parquet``), the rate in
 runs per second and, when both ran, the ratio and the result of
@@ -42,6 +43,7 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--backends", nargs="+", default=["numba", "numpy"], choices=["numba", "numpy", "auto"])
     ap.add_argument("--supervisors", nargs="+", default=None, help="default: the spec's")
+    ap.add_argument("--out", type=Path, default=None, help="keep each backend's sweep folder in OUT/<backend>")
     args = ap.parse_args()
 
     spec = load_sweep_spec(args.spec)
@@ -60,7 +62,8 @@ def main() -> int:
         for backend in args.backends:
             sp = dataclasses.replace(spec, base=spec.base.with_options(backend=backend))
             t0 = time.perf_counter()
-            rows[backend] = run_sweep(sp, Path(tmp) / backend, executor="processes", workers=args.workers)
+            out = (args.out if args.out is not None else Path(tmp)) / backend
+            rows[backend] = run_sweep(sp, out, executor="processes", workers=args.workers)
             wall[backend] = time.perf_counter() - t0
             print(f"  {backend:>6}: {wall[backend]:8.1f} s wall, {runs / wall[backend]:9.1f} runs/s")
     if len(rows) < 2:
