@@ -1,8 +1,14 @@
 """Shared fixtures. Figures never open a window in tests."""
 
 import os
+import signal
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# A shell without job control starts background commands with SIGINT ignored, and
+# children inherit that: the Ctrl-C tests would see no KeyboardInterrupt. Python's
+# own handler again here (its subprocesses then start with the default action).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import pytest
 
