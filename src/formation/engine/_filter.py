@@ -21,7 +21,8 @@ import math
 import numpy as np
 from numba import njit, objmode
 
-from formation.engine._scalar import arc_step, clip, sinc
+from formation.engine._pairs import distance
+from formation.engine._scalar import arc_step, beyond, clip, sinc
 from formation.safety.discs import _TINY as TINY
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
@@ -60,11 +61,16 @@ def endpoint(x: float, y: float, th: float, v: float, w: float, vmax: float, wma
 
 @_inline
 def misses(ex: float, ey: float, P, R, m: int) -> bool:
-    """``filter._misses``: the endpoint is closer than ``R[j]`` to some robot ``j < m`` at ``P[j]``."""
-    out = False
+    """``filter._misses``: the endpoint is closer than ``R[j]`` to some robot ``j < m`` at ``P[j]``.
+
+    ``hypot`` only where the squared distance cannot tell (:func:`~formation.engine._scalar.beyond`).
+    """
     for j in range(m):
-        out = out or math.hypot(ex - P[j, 0], ey - P[j, 1]) < R[j]
-    return out
+        dx = ex - P[j, 0]
+        dy = ey - P[j, 1]
+        if not beyond(dx * dx + dy * dy, R[j]) and math.hypot(dx, dy) < R[j]:
+            return True
+    return False
 
 
 @_inline
@@ -88,7 +94,9 @@ def solve_qp2(w0x: float, w0y: float, A, b, n2, m: int) -> tuple[float, float, b
     tol = 1e-9 * scale
     for k in range(m):
         n2[k] = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1]
-    # candidate 0: w0; argmin keeps the first of the smallest costs (inf where infeasible)
+    # candidate 0: w0; argmin keeps the first of the smallest costs (inf where infeasible). A candidate
+    # no cheaper than the best so far is not checked once some candidate was feasible: it cannot be chosen
+    # (it costs inf or at least best_c) nor change any_ok.
     any_ok = _qp_feasible(w0x, w0y, A, b, m, tol)
     best_x, best_y = w0x, w0y
     best_c = 0.0 if any_ok else math.inf
@@ -99,12 +107,14 @@ def solve_qp2(w0x: float, w0y: float, A, b, n2, m: int) -> tuple[float, float, b
             step = math.nan
         wx = w0x + step * A[k, 0]
         wy = w0y + step * A[k, 1]
-        ok = _qp_feasible(wx, wy, A, b, m, tol)
         dx = wx - w0x
         dy = wy - w0y
-        c = dx * dx + dy * dy if ok else math.inf
+        c = dx * dx + dy * dy
+        if any_ok and not c < best_c:
+            continue
+        ok = _qp_feasible(wx, wy, A, b, m, tol)
         any_ok = any_ok or ok
-        if c < best_c:
+        if ok and c < best_c:
             best_c, best_x, best_y = c, wx, wy
     for i in range(m):  # the vertices, pairs i < j in np.triu_indices order
         for j in range(i + 1, m):
@@ -113,12 +123,14 @@ def solve_qp2(w0x: float, w0y: float, A, b, n2, m: int) -> tuple[float, float, b
             inv = 1.0 / det if good else math.nan
             wx = (b[i] * A[j, 1] - b[j] * A[i, 1]) * inv
             wy = (A[i, 0] * b[j] - A[j, 0] * b[i]) * inv
-            ok = _qp_feasible(wx, wy, A, b, m, tol)
             dx = wx - w0x
             dy = wy - w0y
-            c = dx * dx + dy * dy if ok else math.inf
+            c = dx * dx + dy * dy
+            if any_ok and not c < best_c:
+                continue
+            ok = _qp_feasible(wx, wy, A, b, m, tol)
             any_ok = any_ok or ok
-            if c < best_c:
+            if ok and c < best_c:
                 best_c, best_x, best_y = c, wx, wy
     if not any_ok:
         return math.nan, math.nan, False
@@ -168,7 +180,10 @@ def _admissible(yx: float, yy: float, C, r, m: int) -> bool:
     if not (math.isfinite(yx) and math.isfinite(yy)):
         return False
     for k in range(m):
-        if math.hypot(yx - C[k, 0], yy - C[k, 1]) < r[k] - 1e-9 * maximum(1.0, r[k]):
+        dx = yx - C[k, 0]
+        dy = yy - C[k, 1]
+        lim = r[k] - 1e-9 * maximum(1.0, r[k])
+        if not beyond(dx * dx + dy * dy, lim) and math.hypot(dx, dy) < lim:
             return False
     return True
 
@@ -179,6 +194,8 @@ def crossing(c1x: float, c1y: float, r1: float, c2x: float, c2y: float, r2: floa
     """``discs.circle_crossings``: its ``p`` (``sign = 1``) or ``q`` (``sign = -1``); NaN if they do not meet."""
     dx = c2x - c1x
     dy = c2y - c1y
+    if beyond(dx * dx + dy * dy, r1 + r2):  # hypot > r1 + r2: apart (most pairs)
+        return math.nan, math.nan
     dist = math.hypot(dx, dy)
     ok = (dist > TINY) and (dist <= r1 + r2) and (dist >= abs(r1 - r2))
     if not ok:
@@ -201,6 +218,8 @@ def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float) ->
     Candidates in the numpy order: ``e``, the radial projections, every
     pair's first crossing point, every pair's second; the first admissible
     one of smallest squared distance (``e`` itself when none is admissible).
+    A candidate no closer than the best so far is not checked (it cannot be
+    chosen).
     """
     best_x, best_y = ex, ey
     best_c = 0.0 if _admissible(ex, ey, C, r, m) else math.inf
@@ -224,8 +243,8 @@ def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float) ->
         yy = C[k, 1] + r[k] * uy
         gx = yx - ex
         gy = yy - ey
-        c = gx * gx + gy * gy if _admissible(yx, yy, C, r, m) else math.inf
-        if c < best_c:
+        c = gx * gx + gy * gy
+        if c < best_c and _admissible(yx, yy, C, r, m):
             best_c, best_x, best_y = c, yx, yy
     for sign in (1.0, -1.0):
         for i in range(m):
@@ -233,8 +252,8 @@ def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float) ->
                 yx, yy = crossing(C[i, 0], C[i, 1], r[i], C[j, 0], C[j, 1], r[j], sign)
                 gx = yx - ex
                 gy = yy - ey
-                c = gx * gx + gy * gy if _admissible(yx, yy, C, r, m) else math.inf
-                if c < best_c:
+                c = gx * gx + gy * gy
+                if c < best_c and _admissible(yx, yy, C, r, m):
                     best_c, best_x, best_y = c, yx, yy
     return best_x, best_y
 
@@ -263,6 +282,10 @@ def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: f
     distance now, less both robots' moves, exceeds ``R_ij`` by more than any rounding (``1e-9`` of the
     coordinates, speeds and ``R_ij``) passes :func:`filter_step`'s test; when every pair passes, nothing
     is corrected and the predictions are never read. NaN fails every comparison: such a step is filtered.
+    With ``kappa = 1`` a pair whose squared distance is surely above the bound (with a ``1e-6`` margin)
+    passes without its ``hypot`` (``rho`` holds ``inf`` for pairs beyond the conflict distance,
+    :mod:`formation.engine._pairs`; this test is only a shortcut, a pair it cannot pass is tested with
+    its distance).
     """
     N = x.shape[0]
     for i in range(1, N):
@@ -274,9 +297,19 @@ def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: f
                 sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
             else:
                 sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
-            R = s if kappa == 1.0 else s + (1.0 - kappa) * (rho[i, j] - s)
-            size = 1.0 + abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1]) + abs(R) + sp_i + sp_j
-            if not (rho[i, j] - sp_i - sp_j > R + 1e-9 * size):
+            ax = abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1])
+            if kappa == 1.0:
+                dx = x[i, 0] - x[j, 0]
+                dy = x[i, 1] - x[j, 1]
+                bound = s + 1e-9 * (1.0 + ax + abs(s) + sp_i + sp_j) + sp_i + sp_j
+                if beyond(dx * dx + dy * dy, bound * (1.0 + 1e-6)):
+                    continue
+            r = rho[i, j]
+            if r == math.inf:
+                r = distance(x, i, j)
+            R = s if kappa == 1.0 else s + (1.0 - kappa) * (r - s)
+            size = 1.0 + ax + abs(R) + sp_i + sp_j
+            if not (r - sp_i - sp_j > R + 1e-9 * size):
                 return False
     return True
 
@@ -287,7 +320,8 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
 
     ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
-    ``rho`` (N, N) distances. ``E``, ``P`` (N, 3), ``R``, ``b``, ``n2`` (N,),
+    ``rho`` (N, N) distances (``inf`` where not stored, :mod:`formation.engine._pairs`).
+    ``E``, ``P`` (N, 3), ``R``, ``b``, ``n2`` (N,),
     ``A`` (N, 2) are scratch; ``active[i]`` says whether follower ``i``'s
     command was changed (stage smooth or fallback). Inlined into the time
     loop (a compiled call with array arguments costs reference-count
@@ -314,7 +348,11 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
             P[i, 0], P[i, 1], P[i, 2] = E[i, 0], E[i, 1], E[i, 2]
     for i in range(1, N):
         for j in range(i):  # FilterParams.required
-            R[j] = s if kappa == 1.0 else s + (1.0 - kappa) * (rho[i, j] - s)
+            if kappa == 1.0:
+                R[j] = s
+            else:
+                r = rho[i, j]
+                R[j] = s + (1.0 - kappa) * ((r if r != math.inf else distance(x, i, j)) - s)
         if not misses(E[i, 0], E[i, 1], P, R, i):
             continue
         qx, qy, th = x[i, 0], x[i, 1], x[i, 2]

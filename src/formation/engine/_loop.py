@@ -18,6 +18,7 @@ from numba import njit, prange
 
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
+from formation.engine._pairs import observe_pairs, settle_pairs, start_pairs
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -44,8 +45,8 @@ BAD_K, BAD_ROBOT, BAD_INPUT, BAD_MODE = range(4)
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, rho) -> None:
-    """``Geometry.of`` of one scenario, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2) and ``rho`` (N, N)."""
+def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr) -> None:
+    """``Geometry.of`` of one scenario but ``rho``, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2)."""
     N = x.shape[0]
     for i in range(N):
         c = math.cos(x[i, 2])
@@ -81,12 +82,6 @@ def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, 
         omega = (en[i, 0] * w0 + en[i, 1] * w1) / l
         u_vr[i, 0] = (e[i, 0] * w0 + e[i, 1] * w1) + r * omega
         u_vr[i, 1] = omega
-    for i in range(N):  # hypot(-a, -b) is hypot(a, b) exactly: each pair once
-        rho[i, i] = 0.0
-        for j in range(i + 1, N):
-            r = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
-            rho[i, j] = r
-            rho[j, i] = r
 
 
 @njit(inline="always", cache=True, error_model="numpy")
@@ -182,6 +177,7 @@ def run_scenario(
     fstate_o = np.empty((2, sf0.shape[0], N))
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
+    lz_o = np.empty((4, N * (N - 1) // 2))  # the lazy tally's candidates (engine/_pairs.py)
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
@@ -201,6 +197,7 @@ def run_scenario(
     with_ref, any_f = unmanaged(flags_o[0]), unmanaged(flags_o[1])
     active, flagged = unmanaged(flags_o[2]), unmanaged(flags_o[3])  # robots the filter changed (now, last step)
     nearest = unmanaged(nearest_o)
+    lz = unmanaged(lz_o)
     ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -211,18 +208,16 @@ def run_scenario(
     min_d, t_min, max_ref, last_out = unmanaged(min_d), unmanaged(t_min), unmanaged(max_ref), unmanaged(last_out)
     final_err, switches, path, effort = unmanaged(final_err), unmanaged(switches), unmanaged(path), unmanaged(effort)
     interventions, episodes = unmanaged(interventions), unmanaged(episodes)
+    start_pairs(b, min_d, lz)
+    cut = thr_b if sup <= BASELINE_SUP else math.inf  # rho beyond thr is not needed by these supervisors
     n = 0
     s = 0
     for k in range(steps + 1):
         t = k * dt
-        _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr, rho)
-        # Tally.observe
+        _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr)
+        observe_pairs(b, t, x, cut, rho, min_d, t_min, lz)  # rho, and Tally.observe's smallest distances
+        # the rest of Tally.observe
         for i in range(N):
-            for j in range(N):
-                r = rho[i, j]
-                if r < min_d[b, i, j]:
-                    t_min[b, i, j] = t
-                min_d[b, i, j] = min(min_d[b, i, j], r)
             max_ref[b, i] = max(max_ref[b, i], rho[i, 0])
             err = 0.0 if i == 0 else math.hypot(x[i, 0] - vrr[i, 0], x[i, 1] - vrr[i, 1])
             if err >= FORMATION_TOL:
@@ -255,7 +250,8 @@ def run_scenario(
                 for c in range(3):
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
-                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+                settle_pairs(b, min_d, t_min, lz)
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o)
                 return
         n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
@@ -283,7 +279,8 @@ def run_scenario(
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
     ev_n[b] = n
-    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o)
+    settle_pairs(b, min_d, t_min, lz)
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")

@@ -18,6 +18,10 @@ from formation.supervisor.base import PX_LEADER, VRR_LEADER
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
+#: Relative and absolute slack of :func:`beyond` and :func:`short_of`: far above the rounding of a squared
+#: distance (a few ulp) and of libm's ``hypot`` (under 1 ulp); the absolute term keeps both off subnormals.
+SLACK, TINY2 = 1e-9, 1e-290
+
 
 @_inline
 def side_of_line(ax: float, ay: float, bx: float, by: float, px: float, py: float) -> float:
@@ -27,6 +31,29 @@ def side_of_line(ax: float, ay: float, bx: float, by: float, px: float, py: floa
     apx = px - ax
     apy = py - ay
     return abx * apy - aby * apx
+
+
+@_inline
+def beyond(d2: float, r: float) -> bool:
+    """Whether ``math.hypot(dx, dy) > |r|`` for sure, from ``d2 = dx * dx + dy * dy`` alone (no ``hypot``).
+
+    ``False`` means "not sure": the caller then computes ``hypot``. A
+    comparison ``hypot(dx, dy) < r`` (or ``<= r``) is false when this is
+    true, so a test that skips ``hypot`` on it gives the same result to the
+    last bit. NaN gives ``False``; an infinite ``r`` gives ``False``.
+    """
+    return d2 > r * r * (1.0 + SLACK) + TINY2
+
+
+@_inline
+def short_of(d2: float, r2: float) -> bool:
+    """Whether ``hypot(dx, dy) < sqrt(r2)`` for sure (``d2`` as in :func:`beyond`; ``r2`` a squared length).
+
+    With the same slack, ``short_of(d2_a, d2_b)`` says the distance of
+    ``a`` rounds below that of ``b``, and ``beyond``-style
+    ``d2_a > d2_b (1 + SLACK) + TINY2`` that it rounds above.
+    """
+    return d2 < r2 * (1.0 - SLACK) - TINY2
 
 
 @_inline

@@ -6,7 +6,8 @@ same tests in the same order) on one scenario's arrays. The state is packed:
 :data:`OTHER`; ``sf`` (4, N) float64 rows :data:`SIDE`, :data:`T_SWITCH`,
 :data:`L1D`, :data:`L2D` (:class:`formation.supervisor.switching.LLState`).
 A step reads the old state and writes the new one into ``ni``, ``nf`` and the
-commands into ``u``. ``swp`` holds the :class:`formation.params.SwitchParams`
+commands into ``u``. ``rho`` holds ``inf`` for follower pairs surely beyond
+the conflict distance ``thr`` (:mod:`formation.engine._pairs`). ``swp`` holds the :class:`formation.params.SwitchParams`
 values (:data:`SW_FIELDS`), ``llp`` the l-l ones (:func:`_scalar.ll_control`).
 """
 
@@ -16,6 +17,7 @@ import math
 
 from numba import njit
 
+from formation.engine._pairs import distance
 from formation.engine._scalar import (
     accessible_point,
     feasible_length,
@@ -145,6 +147,8 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         timed_out = t - t_switch >= max_dwell
         rho_ir = rho[i, 0]
         rho_io = rho[i, oo]
+        if rho_io == math.inf:  # beyond the conflict distance: not stored (engine/_pairs.py)
+            rho_io = distance(x, i, oo)
         far = thr + hysteresis
         ok_r = (rho_ir > thr) and (
             (rho_ir > far)
@@ -269,7 +273,7 @@ def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         t_switch = sf[T_SWITCH, i]
         dwell_ok = t - t_switch >= min_dwell
         go_ll = af and ((mode == VR) or (dwell_ok and mode == BASELINE and j != other))
-        rho_io = rho[i, max(other, 0)]
+        rho_io = rho[i, max(other, 0)]  # inf beyond thr (engine/_pairs.py): compared with thr only
         go_vr = mode == BASELINE and (not go_ll) and dwell_ok and rho_io > thr
         if go_ll:
             new_mode, new_other = BASELINE, j
