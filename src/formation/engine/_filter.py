@@ -22,7 +22,8 @@ import numpy as np
 from numba import njit, objmode
 
 from formation.engine._pairs import distance
-from formation.engine._scalar import arc_step, beyond, clip, sinc
+from formation.engine._qp import solve_qp2
+from formation.engine._scalar import arc_step, beyond, clip, maximum, out_of_reach, sinc
 from formation.safety.discs import _TINY as TINY
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
@@ -32,16 +33,6 @@ FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol
 FP_MARGIN, FP_KAPPA, FP_L, FP_TURN, FP_SPEED, FP_TOL = range(6)
 #: Codes of ``FilterParams.prediction`` (0: no filter).
 FILTERED, PREVIOUS = 1, 2
-
-
-@_inline
-def maximum(a: float, b: float) -> float:
-    """``np.maximum`` of two floats (a NaN wins)."""
-    if a != a:
-        return a
-    if b != b:
-        return b
-    return a if a >= b else b
 
 
 @njit(cache=True, error_model="numpy")
@@ -73,76 +64,12 @@ def misses(ex: float, ey: float, P, R, m: int) -> bool:
     return False
 
 
-@_inline
-def _qp_feasible(wx: float, wy: float, A, b, m: int, tol: float) -> bool:
-    """``solve_qp2``'s ``feas`` of one candidate: finite and every ``A_k . w - b_k >= -tol``."""
-    if not (math.isfinite(wx) and math.isfinite(wy)):
-        return False
-    for k in range(m):
-        if not ((wx * A[k, 0] + wy * A[k, 1]) - b[k] >= -tol):
-            return False
-    return True
-
-
-@njit(cache=True, error_model="numpy")
-def solve_qp2(w0x: float, w0y: float, A, b, n2, m: int) -> tuple[float, float, bool]:
-    """``formation.safety.qp.solve_qp2`` of one QP with ``m`` constraints (rows of ``A``, ``b``; ``n2`` scratch)."""
-    mb = 0.0
-    for k in range(m):
-        mb = maximum(mb, abs(b[k]))
-    scale = maximum(1.0, maximum(mb, math.hypot(w0x, w0y)))
-    tol = 1e-9 * scale
-    for k in range(m):
-        n2[k] = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1]
-    # candidate 0: w0; argmin keeps the first of the smallest costs (inf where infeasible). A candidate
-    # no cheaper than the best so far is not checked once some candidate was feasible: it cannot be chosen
-    # (it costs inf or at least best_c) nor change any_ok.
-    any_ok = _qp_feasible(w0x, w0y, A, b, m, tol)
-    best_x, best_y = w0x, w0y
-    best_c = 0.0 if any_ok else math.inf
-    for k in range(m):  # the projections onto each constraint's line
-        if n2[k] > 0.0:
-            step = (b[k] - (A[k, 0] * w0x + A[k, 1] * w0y)) / n2[k]
-        else:
-            step = math.nan
-        wx = w0x + step * A[k, 0]
-        wy = w0y + step * A[k, 1]
-        dx = wx - w0x
-        dy = wy - w0y
-        c = dx * dx + dy * dy
-        if any_ok and not c < best_c:
-            continue
-        ok = _qp_feasible(wx, wy, A, b, m, tol)
-        any_ok = any_ok or ok
-        if ok and c < best_c:
-            best_c, best_x, best_y = c, wx, wy
-    for i in range(m):  # the vertices, pairs i < j in np.triu_indices order
-        for j in range(i + 1, m):
-            det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
-            good = abs(det) > 1e-12 * math.sqrt(n2[i] * n2[j])
-            inv = 1.0 / det if good else math.nan
-            wx = (b[i] * A[j, 1] - b[j] * A[i, 1]) * inv
-            wy = (A[i, 0] * b[j] - A[j, 0] * b[i]) * inv
-            dx = wx - w0x
-            dy = wy - w0y
-            c = dx * dx + dy * dy
-            if any_ok and not c < best_c:
-                continue
-            ok = _qp_feasible(wx, wy, A, b, m, tol)
-            any_ok = any_ok or ok
-            if ok and c < best_c:
-                best_c, best_x, best_y = c, wx, wy
-    if not any_ok:
-        return math.nan, math.nan, False
-    return best_x, best_y, True
-
-
 @njit(cache=True, error_model="numpy")
 def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, R, m: int, dt: float, fp,
-                     A, b, n2) -> tuple[float, float, bool]:
+                     A, b, q) -> tuple[float, float, bool]:
     """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` robots above (``P``, ``R``).
 
-    ``A`` (N, 2), ``b``, ``n2`` (N,) are scratch. Returns the candidate
+    ``A`` (N, 2), ``b`` (N,), ``q`` (4, N) are scratch. Returns the candidate
     ``(v, omega)`` and whether it is accepted before its endpoint check.
     """
     L = fp[FP_L]
@@ -165,7 +92,7 @@ def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, 
             A[k, 0] = c
             A[k, 1] = s
         b[k] = (R[k] + L - dist) / dt
-    wx, wy, feasible = solve_qp2(w0x, w0y, A, b, n2, m)
+    wx, wy, feasible = solve_qp2(w0x, w0y, A, b, q, m)
     if not feasible:
         return v0, om0, False
     v = c * wx + s * wy  # si_to_uni
@@ -212,21 +139,33 @@ def crossing(c1x: float, c1y: float, r1: float, c2x: float, c2y: float, r2: floa
 
 
 @njit(cache=True, error_model="numpy")
-def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float) -> tuple[float, float]:
+def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float, gap) -> tuple[float, float]:
     """``formation.safety.discs.nearest_outside`` of one point ``e`` and ``m`` discs ``(C[k], r[k])``, toward ``t``.
 
     Candidates in the numpy order: ``e``, the radial projections, every
     pair's first crossing point, every pair's second; the first admissible
     one of smallest squared distance (``e`` itself when none is admissible).
     A candidate no closer than the best so far is not checked (it cannot be
-    chosen).
+    chosen), nor a pair of discs that cannot meet, nor one whose crossing
+    points are all too far from ``e``: a computed crossing point of discs
+    ``i`` and ``j`` lies within ``r_k + 1.8e-3 r_max^2`` of both centres
+    (rounding of ``a``, at worst ``3 u (r_i + r_j)^2 / |c_i - c_j|`` with
+    ``|c_i - c_j| > 1e-12``; ``4e-3`` used), so it is at least ``gap[k] =
+    |e - c_k| - r_k - 4e-3 r_max^2`` (less a ``1e-9`` relative margin)
+    from ``e``. ``gap`` (N,) is scratch.
     """
     best_x, best_y = ex, ey
     best_c = 0.0 if _admissible(ex, ey, C, r, m) else math.inf
+    r_max = 0.0
+    for k in range(m):
+        r_max = maximum(r_max, abs(r[k]))
+    spread = 4e-3 * r_max * r_max
     for k in range(m):
         dx = ex - C[k, 0]
         dy = ey - C[k, 1]
         dist = math.hypot(dx, dy)
+        reach = r[k] + spread
+        gap[k] = dist - reach - 1e-9 * (1.0 + dist + reach + abs(C[k, 0]) + abs(C[k, 1]))
         if dist > TINY:
             d = max(dist, TINY)
             ux, uy = dx / d, dy / d
@@ -248,7 +187,11 @@ def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float) ->
             best_c, best_x, best_y = c, yx, yy
     for sign in (1.0, -1.0):
         for i in range(m):
+            if out_of_reach(gap[i], best_c):
+                continue
             for j in range(i + 1, m):
+                if out_of_reach(gap[j], best_c):
+                    continue
                 yx, yy = crossing(C[i, 0], C[i, 1], r[i], C[j, 0], C[j, 1], r[j], sign)
                 gx = yx - ex
                 gy = yy - ey
@@ -316,13 +259,13 @@ def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: f
 
 @_inline
 def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
-                E, P, R, A, b, n2, active) -> None:
+                E, P, R, A, b, q, active) -> None:
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
 
     ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
     ``rho`` (N, N) distances (``inf`` where not stored, :mod:`formation.engine._pairs`).
-    ``E``, ``P`` (N, 3), ``R``, ``b``, ``n2`` (N,),
-    ``A`` (N, 2) are scratch; ``active[i]`` says whether follower ``i``'s
+    ``E``, ``P`` (N, 3), ``R``, ``b`` (N,),
+    ``A`` (N, 2), ``q`` (4, N) are scratch; ``active[i]`` says whether follower ``i``'s
     command was changed (stage smooth or fallback). Inlined into the time
     loop (a compiled call with array arguments costs reference-count
     atomics); the rarely needed stages are calls.
@@ -357,7 +300,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
             continue
         qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
         v0, om0 = u[i, 0], u[i, 1]
-        v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, n2)
+        v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
         ex, ey, eth = 0.0, 0.0, 0.0
         if ok:
             ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
@@ -365,7 +308,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
         if not ok:  # the exact fallback, aiming tol outside the discs
             for j in range(i):
                 b[j] = R[j] + fp[FP_TOL]
-            tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy)
+            tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q[1])
             v, om = arc_to_point(qx, qy, th, tx, ty, dt)
             ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
         u[i, 0] = v

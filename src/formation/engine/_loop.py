@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
-from formation.engine._pairs import observe_pairs, settle_pairs, start_pairs
+from formation.engine._pairs import CALL_FROM, observe_pairs, observe_pairs_call, settle_pairs, start_pairs
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -91,7 +91,10 @@ def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_
     cap = ev_i.shape[0]
     for i in range(N):
         for j in range(i + 1, N):
-            g = rho[i, j] - thr
+            r = rho[i, j]
+            if r == math.inf:  # its guard is inf already (engine/_pairs.py): g = inf, no collision
+                continue
+            g = r - thr
             if guard[i, j] > 0 and g <= 0:
                 if n < cap:
                     ev_i[n, EV_K] = k
@@ -172,12 +175,13 @@ def run_scenario(
     f2 = np.empty((8, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA
     f3 = np.empty((2, N, 3))  # fE, fP
     fNN = np.empty((2, N, N))  # rho, guard
-    f1 = np.empty((3, N))  # fR, fb, fn
+    f1 = np.empty((6, N))  # fR, fb, fq (4 rows)
     state_o = np.empty((2, si0.shape[0], N), dtype=np.int64)
     fstate_o = np.empty((2, sf0.shape[0], N))
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
-    lz_o = np.empty((4, N * (N - 1) // 2))  # the lazy tally's candidates (engine/_pairs.py)
+    lz_o = np.empty(N * (N - 1) // 2)  # the lazy tally's candidates and positions (engine/_pairs.py)
+    xy_o = np.empty((4, N))
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
@@ -187,7 +191,7 @@ def run_scenario(
     fE, fP = unmanaged(f3[0]), unmanaged(f3[1])  # the safety filter's scratch
     rho, guard = unmanaged(fNN[0]), unmanaged(fNN[1])
     guard[:, :] = np.inf
-    fR, fb, fn = unmanaged(f1[0]), unmanaged(f1[1]), unmanaged(f1[2])
+    fR, fb, fq = unmanaged(f1[0]), unmanaged(f1[1]), unmanaged(f1[2:])
     si, ni = unmanaged(state_o[0]), unmanaged(state_o[1])
     sf, nf = unmanaged(fstate_o[0]), unmanaged(fstate_o[1])
     si[:, :] = si0
@@ -197,7 +201,7 @@ def run_scenario(
     with_ref, any_f = unmanaged(flags_o[0]), unmanaged(flags_o[1])
     active, flagged = unmanaged(flags_o[2]), unmanaged(flags_o[3])  # robots the filter changed (now, last step)
     nearest = unmanaged(nearest_o)
-    lz = unmanaged(lz_o)
+    lz, xy = unmanaged(lz_o), unmanaged(xy_o)
     ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -208,14 +212,17 @@ def run_scenario(
     min_d, t_min, max_ref, last_out = unmanaged(min_d), unmanaged(t_min), unmanaged(max_ref), unmanaged(last_out)
     final_err, switches, path, effort = unmanaged(final_err), unmanaged(switches), unmanaged(path), unmanaged(effort)
     interventions, episodes = unmanaged(interventions), unmanaged(episodes)
-    start_pairs(b, min_d, lz)
+    start_pairs(b, min_d, rho, lz)
     cut = thr_b if sup <= BASELINE_SUP else math.inf  # rho beyond thr is not needed by these supervisors
     n = 0
     s = 0
     for k in range(steps + 1):
         t = k * dt
         _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr)
-        observe_pairs(b, t, x, cut, rho, min_d, t_min, lz)  # rho, and Tally.observe's smallest distances
+        if N < CALL_FROM:  # rho, and Tally.observe's smallest distances
+            observe_pairs(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy)
+        else:
+            observe_pairs_call(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy)
         # the rest of Tally.observe
         for i in range(N):
             max_ref[b, i] = max(max_ref[b, i], rho[i, 0])
@@ -233,7 +240,7 @@ def run_scenario(
         else:
             keep_state(si, sf, ni, nf, u_vr, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
-            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fn, active)
+            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fq, active)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)
@@ -250,8 +257,8 @@ def run_scenario(
                 for c in range(3):
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
-                settle_pairs(b, min_d, t_min, lz)
-                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o)
+                settle_pairs(b, t, min_d, t_min, lz, xy)
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o)
                 return
         n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
@@ -279,8 +286,8 @@ def run_scenario(
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
     ev_n[b] = n
-    settle_pairs(b, min_d, t_min, lz)
-    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o)
+    settle_pairs(b, steps * dt, min_d, t_min, lz, xy)
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")

@@ -7,27 +7,41 @@ ten times a squared distance ``d2 = dx * dx + dy * dy``, and the squared
 distance alone decides most of what the loop does with a pair: it is far
 above the conflict distance, or far above the pair's smallest distance so
 far. :func:`observe_pairs` computes ``hypot`` only where ``d2`` cannot decide
-(:func:`~formation.engine._scalar.beyond`: a relative slack of ``1e-9``), so
-every result is the numpy engine's to the last bit:
+(``d2 > cut^2 (1 + SLACK)``, :func:`~formation.engine._scalar.beyond`, a relative slack of
+:data:`~formation.engine._scalar.SLACK`), so every result is the numpy
+engine's to the last bit:
 
 * ``rho`` (N, N): the exact distance of every pair with the reference (row
   and column 0) and of every pair not surely farther than ``cut`` apart;
   ``+inf`` for the others (surely farther than ``cut``: conflicts and
   collisions compare ``rho`` with ``thr <= cut`` only; the filter and the
   supervisors compute the distance of such a pair themselves where they need
-  it, :func:`distance`). ``cut = inf`` stores every distance.
+  it, :func:`distance`). ``cut = inf`` stores every distance. An entry is
+  written only when it changes (most pairs stay ``inf``), and a pair that
+  becomes ``inf`` gets the collision guard ``inf`` (what ``detect_events``
+  would store for it: ``rho - thr > 0``), so the event test can skip every
+  ``inf`` pair.
 * The tally: the smallest distance of a pair over the run is the smallest
   of its ``hypot`` values, and its time the first step that reaches it. A
   step whose ``d2`` is surely above the smallest so far cannot set either
   and is skipped. A step surely below it becomes the pair's *candidate*
-  (``d2``, ``dx``, ``dy``, ``t`` kept, no ``hypot``): a later step surely
-  below the candidate replaces it (the candidate would have been overtaken),
-  a later step surely above it is skipped, and anything closer to call
-  settles the candidate and the step with ``hypot`` in order
-  (``Tally.observe``'s rule: ``t_min = t`` where ``rho < min_d``, then
-  ``min_d = min(min_d, rho)``). :func:`settle_pairs` settles the candidates
-  left at the end and copies the upper triangle to the lower one (``rho`` is
+  (its ``d2`` kept, no ``hypot``): the next step either replaces it (surely
+  closer still: the candidate would have been overtaken), or settles it
+  (folded in with ``hypot`` of the previous step's positions, kept in
+  ``xy``, at the previous step's time: surely farther, or too close to call,
+  when this step is folded in too). Folding is ``Tally.observe``'s rule
+  (``t_min = t`` where ``rho < min_d``, then ``min_d = min(min_d, rho)``), in
+  the order of the steps. :func:`settle_pairs` settles the candidates of the
+  last step and copies the upper triangle to the lower one (``rho`` is
   symmetric to the last bit, and ``Tally.new`` starts both triangles alike).
+  A pair closing in stores one float a step; one that keeps its distance or
+  opens up, nothing.
+
+From :data:`CALL_FROM` robots on the pass is a compiled call
+(:func:`observe_pairs_call`) rather than inlined into the time loop: in its
+own function the loop keeps its values in registers (inlined, the time
+loop's register pressure spilled them), and the call's cost is negligible
+beside ``N (N - 1) / 2`` pairs.
 """
 
 from __future__ import annotations
@@ -36,15 +50,17 @@ import math
 
 from numba import njit
 
-from formation.engine._scalar import SLACK, TINY2, beyond, short_of
+from formation.engine._scalar import SLACK, TINY2
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
-#: Rows of the lazy tally's scratch ``lz`` (4, N (N - 1) / 2), one column per pair i < j in row order:
-#: the squared length to beat (the candidate's ``d2``, else ``min_d ** 2``), the candidate's ``dx``, ``dy``
-#: and time (``NONE``: no candidate).
-LIM2, CDX, CDY, CT = 0, 1, 2, 3
-NONE = -1.0
+#: The lazy tally's scratch ``lz`` (N (N - 1) / 2,), one entry per pair i < j in row order: the candidate's
+#: squared distance (``> TINY2``: a candidate of the previous step), else ``-min_d ** 2`` (``<= 0``: none).
+#: Its absolute value is the squared length to beat.
+#: Rows of the positions' scratch ``xy`` (4, N): this step's x and y, the previous step's.
+X_NOW, Y_NOW, X_PREV, Y_PREV = 0, 1, 2, 3
+#: Robots from which :func:`observe_pairs_call` runs the pass (measured: docs/performance.md, "Many robots").
+CALL_FROM = 16
 
 
 @_inline
@@ -54,15 +70,16 @@ def distance(x, i: int, j: int) -> float:
 
 
 @_inline
-def start_pairs(b: int, min_d, lz) -> None:
-    """Set the scratch ``lz`` (4, N (N - 1) / 2) from the tally's ``min_d[b]``: no candidates yet."""
+def start_pairs(b: int, min_d, rho, lz) -> None:
+    """Set the scratch ``lz`` (N (N - 1) / 2,) from the tally's ``min_d[b]`` (no candidates), ``rho`` to ``inf``."""
     N = min_d.shape[1]
     p = 0
     for i in range(N):
+        for j in range(N):
+            rho[i, j] = math.inf
         for j in range(i + 1, N):
             m = min_d[b, i, j]
-            lz[LIM2, p] = m * m
-            lz[CT, p] = NONE
+            lz[p] = -(m * m)
             p += 1
 
 
@@ -75,63 +92,88 @@ def _fold(b: int, i: int, j: int, r: float, t: float, min_d, t_min) -> None:
 
 
 @_inline
-def _settle(b: int, i: int, j: int, p: int, min_d, t_min, lz) -> None:
-    """Fold in pair ``p``'s candidate, if any, and drop it; the squared length to beat is then ``min_d ** 2``."""
-    if lz[CT, p] != NONE:
-        _fold(b, i, j, math.hypot(lz[CDX, p], lz[CDY, p]), lz[CT, p], min_d, t_min)
-        lz[CT, p] = NONE
-    m = min_d[b, i, j]
-    lz[LIM2, p] = m * m
+def _settle(b: int, i: int, j: int, p: int, t: float, X: int, Y: int, xy, min_d, t_min, lz) -> None:
+    """Fold in pair ``p``'s candidate, if any (positions in rows ``X``, ``Y`` of ``xy``, time ``t``), and drop it."""
+    if lz[p] > 0.0:
+        _fold(b, i, j, math.hypot(xy[X, i] - xy[X, j], xy[Y, i] - xy[Y, j]), t, min_d, t_min)
+        m = min_d[b, i, j]
+        lz[p] = -(m * m)
 
 
 @_inline
-def observe_pairs(b: int, t: float, x, cut: float, rho, min_d, t_min, lz) -> None:
+def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy) -> None:
     """``rho`` (N, N) of poses ``x`` (N, 3) and the pairs' part of ``Tally.observe`` at time ``t`` (module docstring).
 
-    ``min_d``, ``t_min`` (B, N, N) are the tally's; only their diagonal and
-    upper triangle are kept up to date (:func:`settle_pairs` completes them).
+    ``t_prev`` is the previous step's time (its candidates are settled at
+    it). ``guard`` (N, N) is the collision guard of
+    :func:`formation.engine._loop._events` (set to ``inf`` where ``rho``
+    becomes ``inf``). ``min_d``, ``t_min`` (B, N, N) are the tally's; only
+    their diagonal and upper triangle are kept up to date
+    (:func:`settle_pairs` completes them). ``lz`` (N (N - 1) / 2,) and
+    ``xy`` (4, N) are the pass's scratch, kept from step to step. The
+    common cases (skip, new candidate) are branch-free selects: which of
+    the two a pair takes changes from pair to pair.
     """
     N = x.shape[0]
+    cut2 = cut * cut * (1.0 + SLACK) + TINY2  # beyond(d2, cut), hoisted
+    up = 1.0 + SLACK
+    down = 1.0 - SLACK
     for i in range(N):
         rho[i, i] = 0.0
         _fold(b, i, i, 0.0, t, min_d, t_min)
+        xy[X_PREV, i] = xy[X_NOW, i]
+        xy[Y_PREV, i] = xy[Y_NOW, i]
+        xy[X_NOW, i] = x[i, 0]
+        xy[Y_NOW, i] = x[i, 1]
+    xs = xy[X_NOW]
+    ys = xy[Y_NOW]
     p = 0
     for i in range(N):
-        xi = x[i, 0]
-        yi = x[i, 1]
+        xi = xs[i]
+        yi = ys[i]
         for j in range(i + 1, N):
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
+            dx = xi - xs[j]
+            dy = yi - ys[j]
             d2 = dx * dx + dy * dy
-            if i == 0 or not beyond(d2, cut):
+            if i == 0 or not d2 > cut2:
                 r = math.hypot(dx, dy)
             else:
                 r = math.inf
-            rho[i, j] = r
-            rho[j, i] = r
-            lim2 = lz[LIM2, p]
-            if not d2 > lim2 * (1.0 + SLACK) + TINY2:  # else surely farther than the smallest so far: skipped
-                if short_of(d2, lim2):  # surely closer: the new candidate
-                    lz[LIM2, p] = d2
-                    lz[CDX, p] = dx
-                    lz[CDY, p] = dy
-                    lz[CT, p] = t
-                else:  # too close to call: settle the candidate, then this step
-                    _settle(b, i, j, p, min_d, t_min, lz)
+            if r != rho[i, j]:
+                rho[i, j] = r
+                rho[j, i] = r
+                if r == math.inf:
+                    guard[i, j] = math.inf
+            c = lz[p]
+            lim2 = abs(c)
+            farther = d2 > lim2 * up + TINY2  # surely farther than the smallest so far (or the candidate)
+            closer = (d2 < lim2 * down - TINY2) & (d2 > TINY2)  # surely closer: the new candidate
+            if (farther & (c > 0.0)) | (not (farther | closer)):  # settle the candidate; fold in a close call
+                _settle(b, i, j, p, t_prev, X_PREV, Y_PREV, xy, min_d, t_min, lz)
+                if not farther:
                     _fold(b, i, j, r if r != math.inf else math.hypot(dx, dy), t, min_d, t_min)
                     m = min_d[b, i, j]
-                    lz[LIM2, p] = m * m
+                    lz[p] = -(m * m)
+            else:  # skipped, or the new candidate (the old one is overtaken)
+                lz[p] = d2 if closer else c
             p += 1
 
 
+@njit(cache=True, error_model="numpy")
+def observe_pairs_call(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy) -> None:
+    """:func:`observe_pairs` as a compiled call (from :data:`CALL_FROM` robots; pass unmanaged arrays)."""
+    observe_pairs(b, t, t_prev, x, cut, rho, guard, min_d, t_min, lz, xy)
+
+
 @_inline
-def settle_pairs(b: int, min_d, t_min, lz) -> None:
-    """The end of the run: fold in the candidates left, copy the upper triangle of ``min_d[b]``, ``t_min[b]`` down."""
+def settle_pairs(b: int, t: float, min_d, t_min, lz, xy) -> None:
+    """After the last pass (at time ``t``): fold in its candidates, copy the upper triangle of ``min_d[b]``,
+    ``t_min[b]`` down."""
     N = min_d.shape[1]
     p = 0
     for i in range(N):
         for j in range(i + 1, N):
-            _settle(b, i, j, p, min_d, t_min, lz)
+            _settle(b, i, j, p, t, X_NOW, Y_NOW, xy, min_d, t_min, lz)
             min_d[b, j, i] = min_d[b, i, j]
             t_min[b, j, i] = t_min[b, i, j]
             p += 1

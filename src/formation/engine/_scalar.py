@@ -18,9 +18,10 @@ from formation.supervisor.base import PX_LEADER, VRR_LEADER
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
-#: Relative and absolute slack of :func:`beyond` and :func:`short_of`: far above the rounding of a squared
-#: distance (a few ulp) and of libm's ``hypot`` (under 1 ulp); the absolute term keeps both off subnormals.
-SLACK, TINY2 = 1e-9, 1e-290
+#: Relative and absolute slack of :func:`beyond` and of the lazy tally (:mod:`formation.engine._pairs`): far
+#: above the rounding of a squared distance (3 ulp) and of libm's ``hypot`` (under 1 ulp; 1e-12 is about 4500
+#: ulp); the absolute term keeps both off subnormals.
+SLACK, TINY2 = 1e-12, 1e-290
 
 
 @_inline
@@ -46,14 +47,24 @@ def beyond(d2: float, r: float) -> bool:
 
 
 @_inline
-def short_of(d2: float, r2: float) -> bool:
-    """Whether ``hypot(dx, dy) < sqrt(r2)`` for sure (``d2`` as in :func:`beyond`; ``r2`` a squared length).
+def maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (a NaN wins)."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a >= b else b
 
-    With the same slack, ``short_of(d2_a, d2_b)`` says the distance of
-    ``a`` rounds below that of ``b``, and ``beyond``-style
-    ``d2_a > d2_b (1 + SLACK) + TINY2`` that it rounds above.
+
+@_inline
+def out_of_reach(lb: float, best_c: float) -> bool:
+    """Whether a candidate at least ``lb`` (a bound with its own margin) from the target costs more than ``best_c``.
+
+    The computed cost ``dx * dx + dy * dy`` of a point at least ``lb`` away
+    is at least ``lb^2 (1 - 5 ulp)``; ``1e-9`` covers that and the rounding
+    of ``lb^2`` here.
     """
-    return d2 < r2 * (1.0 - SLACK) - TINY2
+    return lb > 0.0 and lb * lb * (1.0 - 1e-9) > best_c
 
 
 @_inline

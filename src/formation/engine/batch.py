@@ -33,8 +33,12 @@ _CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
 SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
 #: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).
 _PREDICTIONS = {"filtered": 1, "previous": 2}
-#: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again).
+#: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again), times
+#: :func:`event_room`'s scale for many robots or long runs.
 EVENT_ROOM = 64
+#: The most event rows :func:`event_room` gives a batch in all (the rows are ``np.empty``: a page never
+#: written costs no memory).
+ROW_BUDGET = 1 << 20
 #: Smaller batches run in the calling thread (starting and joining numba's threads costs more).
 SERIAL_BELOW = 2
 
@@ -110,6 +114,19 @@ def unsupported(plant: Plant, sup: object) -> str | None:
     if type(plant.dynamics) is not Unicycle:
         out.append(f"robot model {getattr(plant.dynamics, 'name', type(plant.dynamics).__name__)!r} (it runs unicycle)")
     return "; ".join(out) or None
+
+
+def event_room(plant: Plant) -> int:
+    """Event rows kept per scenario: :data:`EVENT_ROOM` times one per 64 rows ``N (8 + steps / 100)``.
+
+    That is about five times the rows of the benchmark's 100-robot lattice
+    (464 in 300 steps), so a scenario of many robots is not run twice; the
+    batch gets at most :data:`ROW_BUDGET` rows (at least ``EVENT_ROOM`` a
+    scenario). The paper scenario and batches of a few robots keep
+    ``EVENT_ROOM``.
+    """
+    scale = max(1, plant.N * (8 + plant.steps // 100) // 64)
+    return min(EVENT_ROOM * scale, max(EVENT_ROOM, ROW_BUDGET // max(plant.B, 1)))
 
 
 def _f64(x: Array) -> Array:
@@ -200,7 +217,8 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     from formation.engine import kernels
 
     k = kernels()
-    out = _kernel_call(plant, sup, record, EVENT_ROOM)
+    room = event_room(plant)
+    out = _kernel_call(plant, sup, record, room)
     b = _first_bad(out)
     if b is not None:
         step, i, is_input, mode = (int(v) for v in out["bad"][b])
@@ -208,8 +226,8 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
         failure = Failure(step * plant.dt, b, i, not is_input, values, mode)
         return Raw(out["tally"], EventLog(), None, None, None, None, failure)
     counts = out["ev_n"]
-    over = np.flatnonzero(counts > EVENT_ROOM)
-    keep = np.minimum(counts, EVENT_ROOM)
+    over = np.flatnonzero(counts > room)
+    keep = np.minimum(counts, room)
     keep[over] = 0
     parts = [_rows(out["ev_i"], out["ev_f"], keep, np.arange(plant.B))]
     if len(over):  # scenarios with more events than room: run them again with room for all

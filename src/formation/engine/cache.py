@@ -39,6 +39,7 @@ KERNEL_SOURCES = (
     "engine/_scalar.py",
     "engine/_supervisors.py",
     "engine/_filter.py",
+    "engine/_qp.py",
     "engine/_pairs.py",
     "engine/_memory.py",
     "engine/_loop.py",

@@ -1,0 +1,184 @@
+"""The smooth candidate's QP in two variables for one follower (``formation.safety.qp.solve_qp2``).
+
+numpy's ``solve_qp2`` evaluates every candidate of the active-set
+enumeration, ``w0``, the ``m`` projections of ``w0`` onto the constraints'
+lines and the ``m (m - 1) / 2`` vertices, and takes ``argmin`` of the costs
+(``inf`` where infeasible): the smallest cost, the first index among equal
+ones. That rule does not depend on the order the candidates are looked at
+when it is kept as "the smallest (cost, index)", so :func:`solve_qp2`
+gives the same candidate (and the same ``feasible``) while evaluating few:
+
+* first the projections onto the :data:`NEAR` lines nearest to ``w0`` and
+  their vertices (the answer, nearly always: the best cost is then small);
+* then every candidate in numpy's order, each skipped where it cannot win:
+  its cost above the best (or equal, with a larger index) once some
+  candidate was feasible (``any_ok`` is then already true); a vertex
+  ``(i, j)`` whose lines are both too far from ``w0`` without computing it
+  (:func:`_reach`), and whole rows of vertices.
+
+With the 100-robot lattice (``m`` up to 99 robots above) this took a QP from
+about 12 us to about 1 us (docs/performance.md, "Many robots").
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from formation.engine._scalar import maximum, out_of_reach
+
+_inline = njit(inline="always", cache=True, error_model="numpy")
+
+#: Lines looked at first (their projections and vertices).
+NEAR = 8
+#: Rows of the scratch ``q`` (4, N): ``|A_k|^2``, the distance of ``w0`` to line ``k``, the bound
+#: :func:`_reach` and the indices of the :data:`NEAR` nearest lines.
+Q_N2, Q_DIST, Q_REACH, Q_NEAR = 0, 1, 2, 3
+
+
+@_inline
+def feasible(wx: float, wy: float, A, b, m: int, tol: float) -> bool:
+    """``solve_qp2``'s ``feas`` of one candidate: finite and every ``A_k . w - b_k >= -tol`` (numpy's ``slack``)."""
+    if not (math.isfinite(wx) and math.isfinite(wy)):
+        return False
+    for k in range(m):
+        if not ((wx * A[k, 0] + wy * A[k, 1]) - b[k] >= -tol):
+            return False
+    return True
+
+
+@_inline
+def _reach(dist: float, w0n: float) -> float:
+    """A lower bound on ``|w - w0|`` for every computed vertex ``w`` on a line ``dist`` from ``w0`` (``|w0| = w0n``).
+
+    A vertex that passes ``good`` (``|det| > 1e-12 |A_i| |A_j|``) is
+    computed within ``5.4e-4 (beta_i + beta_j)`` of both its lines
+    (``beta = |b| / |A|``: the rounding of its numerators and of ``det``,
+    over ``|det|``), and ``beta <= dist + |w0|``; so it is at least
+    ``max(dist_i, dist_j) (1 - 1.08e-3) - 1.08e-3 |w0|`` from ``w0``. The
+    ``2e-3`` here also covers the rounding of ``dist`` and of this bound.
+    """
+    return dist * (1.0 - 2e-3) - 2e-3 * (1.0 + w0n)
+
+
+@_inline
+def _projection(k: int, w0x: float, w0y: float, A, b, n2: float) -> tuple[float, float, float]:
+    """Candidate ``1 + k``: ``w0`` projected onto line ``k``, and its cost."""
+    if n2 > 0.0:
+        step = (b[k] - (A[k, 0] * w0x + A[k, 1] * w0y)) / n2
+    else:
+        step = math.nan
+    wx = w0x + step * A[k, 0]
+    wy = w0y + step * A[k, 1]
+    dx = wx - w0x
+    dy = wy - w0y
+    return wx, wy, dx * dx + dy * dy
+
+
+@_inline
+def _vertex(i: int, j: int, w0x: float, w0y: float, A, b, q) -> tuple[float, float, float]:
+    """The vertex of lines ``i < j`` (NaN where ``det`` is too small), and its cost."""
+    det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
+    good = abs(det) > 1e-12 * math.sqrt(q[Q_N2, i] * q[Q_N2, j])
+    inv = 1.0 / det if good else math.nan
+    wx = (b[i] * A[j, 1] - b[j] * A[i, 1]) * inv
+    wy = (A[i, 0] * b[j] - A[j, 0] * b[i]) * inv
+    dx = wx - w0x
+    dy = wy - w0y
+    return wx, wy, dx * dx + dy * dy
+
+
+@_inline
+def _wins(c: float, idx: int, best_c: float, best_i: int) -> bool:
+    """``argmin``'s order: a smaller cost, or the same cost at a smaller index."""
+    return c < best_c or (c == best_c and idx < best_i)
+
+
+@_inline
+def _take(ok: bool, wx: float, wy: float, c: float, idx: int, any_ok: bool, best_c: float, best_i: int,
+          best_x: float, best_y: float) -> tuple[bool, float, int, float, float]:
+    """The state ``(any_ok, best_c, best_i, best_x, best_y)`` after candidate ``idx`` (``ok``: it is feasible).
+
+    (The caller checks feasibility itself, only where the candidate can win
+    or ``any_ok`` is still false: :func:`feasible` inlined into another
+    inlined function compiled to a loop five times slower.)
+    """
+    take = ok and _wins(c, idx, best_c, best_i)
+    if take:
+        return True, c, idx, wx, wy
+    return any_ok or ok, best_c, best_i, best_x, best_y
+
+
+@njit(cache=True, error_model="numpy")
+def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bool]:
+    """``formation.safety.qp.solve_qp2`` of one QP with ``m`` constraints (rows of ``A``, ``b``; module docstring).
+
+    ``q`` (4, N) is scratch (:data:`Q_N2` ...). Candidate indices are
+    numpy's: 0 for ``w0``, ``1 + k`` for the projection onto line ``k``,
+    ``1 + m + p`` for the ``p``-th vertex in ``np.triu_indices`` order.
+    Returns the solution and whether the QP is feasible (NaN, False if not).
+    """
+    mb = 0.0
+    for k in range(m):
+        mb = maximum(mb, abs(b[k]))
+    w0n = math.hypot(w0x, w0y)
+    scale = maximum(1.0, maximum(mb, w0n))
+    tol = 1e-9 * scale
+    for k in range(m):
+        n2 = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1]
+        q[Q_N2, k] = n2
+        q[Q_DIST, k] = abs(b[k] - (A[k, 0] * w0x + A[k, 1] * w0y)) / math.sqrt(n2)
+        q[Q_REACH, k] = _reach(q[Q_DIST, k], w0n)
+    # the NEAR lines nearest to w0, by insertion into q[Q_NEAR] (sorted by distance)
+    K = 0
+    worst = math.inf
+    for k in range(m):
+        d = q[Q_DIST, k]
+        if K < NEAR or d < worst:
+            pos = min(K, NEAR - 1)
+            while pos > 0 and q[Q_DIST, int(q[Q_NEAR, pos - 1])] > d:
+                q[Q_NEAR, pos] = q[Q_NEAR, pos - 1]
+                pos -= 1
+            q[Q_NEAR, pos] = k
+            K = min(K + 1, NEAR)
+            worst = q[Q_DIST, int(q[Q_NEAR, K - 1])]
+    any_ok = feasible(w0x, w0y, A, b, m, tol)  # candidate 0: w0
+    best_c, best_i, best_x, best_y = 0.0 if any_ok else math.inf, 0, w0x, w0y
+    for a in range(K):  # the projections onto the nearest lines and their vertices first
+        k = int(q[Q_NEAR, a])
+        wx, wy, c = _projection(k, w0x, w0y, A, b, q[Q_N2, k])
+        if not any_ok or _wins(c, 1 + k, best_c, best_i):
+            ok = feasible(wx, wy, A, b, m, tol)
+            any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, 1 + k, any_ok, best_c, best_i, best_x, best_y)
+    for a in range(K):
+        for a2 in range(a + 1, K):
+            i = min(int(q[Q_NEAR, a]), int(q[Q_NEAR, a2]))
+            j = max(int(q[Q_NEAR, a]), int(q[Q_NEAR, a2]))
+            wx, wy, c = _vertex(i, j, w0x, w0y, A, b, q)
+            idx = 1 + m + i * m - i * (i + 1) // 2 + (j - i - 1)
+            if not any_ok or _wins(c, idx, best_c, best_i):
+                ok = feasible(wx, wy, A, b, m, tol)
+                any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, idx, any_ok, best_c, best_i, best_x,
+                                                               best_y)
+    for k in range(m):  # then everything, in numpy's order, skipping what cannot win
+        wx, wy, c = _projection(k, w0x, w0y, A, b, q[Q_N2, k])
+        if not any_ok or _wins(c, 1 + k, best_c, best_i):
+            ok = feasible(wx, wy, A, b, m, tol)
+            any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, 1 + k, any_ok, best_c, best_i, best_x, best_y)
+    idx = 1 + m
+    for i in range(m):
+        if any_ok and out_of_reach(q[Q_REACH, i], best_c):
+            idx += m - 1 - i
+            continue
+        for j in range(i + 1, m):
+            if not (any_ok and out_of_reach(q[Q_REACH, j], best_c)):
+                wx, wy, c = _vertex(i, j, w0x, w0y, A, b, q)
+                if not any_ok or _wins(c, idx, best_c, best_i):
+                    ok = feasible(wx, wy, A, b, m, tol)
+                    any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, idx, any_ok, best_c, best_i,
+                                                                   best_x, best_y)
+            idx += 1
+    if not any_ok:
+        return math.nan, math.nan, False
+    return best_x, best_y, True
