@@ -217,53 +217,119 @@ def arc_to_point(qx: float, qy: float, th: float, px: float, py: float, dt: floa
 
 
 @_inline
+def _moves(x, u, vel_prev, vmax: float, dt: float, prediction: int) -> tuple[float, float]:
+    """The largest ``|v| dt`` a robot's nominal arc (or prediction) can move it, and ``max |x| + |y|`` (for sizes).
+
+    As :func:`far_apart` takes them: the reference's input unclipped, a
+    follower's clipped, a robot above with ``prediction = "previous"`` its
+    last input. NaN gives NaN (every test that uses it then fails).
+    """
+    sp = abs(u[0, 0]) * dt
+    ext = abs(x[0, 0]) + abs(x[0, 1])
+    for i in range(1, x.shape[0]):
+        sp = maximum(sp, abs(clip(u[i, 0], -vmax, vmax)) * dt)
+        if prediction == PREVIOUS:
+            sp = maximum(sp, abs(clip(vel_prev[i, 0], -vmax, vmax)) * dt)
+        ext = maximum(ext, abs(x[i, 0]) + abs(x[i, 1]))
+    return sp, ext
+
+
+@_inline
 def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: float,
-              kappa: float) -> bool:
+              kappa: float, cut: float, near) -> bool:
     """Whether no follower's nominal endpoint can come within ``R_ij`` of a robot above (the filter keeps ``u``).
 
     A robot's exact arc over the step moves it at most ``|v| dt`` (``|sinc| <= 1``), so a pair whose
     distance now, less both robots' moves, exceeds ``R_ij`` by more than any rounding (``1e-9`` of the
     coordinates, speeds and ``R_ij``) passes :func:`filter_step`'s test; when every pair passes, nothing
     is corrected and the predictions are never read. NaN fails every comparison: such a step is filtered.
-    With ``kappa = 1`` a pair whose squared distance is surely above the bound (with a ``1e-6`` margin)
-    passes without its ``hypot`` (``rho`` holds ``inf`` for pairs beyond the conflict distance,
-    :mod:`formation.engine._pairs`; this test is only a shortcut, a pair it cannot pass is tested with
-    its distance).
+    With ``kappa = 1``, where every pair off the near list (surely farther than ``cut``,
+    :mod:`formation.engine._pairs`) passes the test at the largest moves (margins ``1e-12``, ``1e-9``),
+    only the near pairs are tested; otherwise every pair is, one whose squared distance is surely above its
+    bound (``1e-6`` margin) without its ``hypot``. (Only a shortcut: any doubt falls to the filter.)
     """
     N = x.shape[0]
+    if kappa == 1.0:
+        sp, ext = _moves(x, u, vel_prev, vmax, dt, prediction)
+        if cut * (1.0 - 1e-12) - 2.0 * sp > (s + 1e-9 * (1.0 + 2.0 * ext + abs(s) + 2.0 * sp)) * (1.0 + 1e-9):
+            P0 = N * (N - 1) // 2
+            for i in range(1, N):
+                sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
+                for k in range(near[P0 + i], near[P0 + i + 1]):
+                    j = near[k]
+                    if not _pair_passes(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, i, j, sp_i):
+                        return False
+            return True
     for i in range(1, N):
         sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
         for j in range(i):
-            if j == 0:
-                sp_j = abs(u[0, 0]) * dt
-            elif prediction == PREVIOUS:
-                sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
-            else:
-                sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
-            ax = abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1])
-            if kappa == 1.0:
-                dx = x[i, 0] - x[j, 0]
-                dy = x[i, 1] - x[j, 1]
-                bound = s + 1e-9 * (1.0 + ax + abs(s) + sp_i + sp_j) + sp_i + sp_j
-                if beyond(dx * dx + dy * dy, bound * (1.0 + 1e-6)):
-                    continue
-            r = rho[i, j]
-            if r == math.inf:
-                r = distance(x, i, j)
-            R = s if kappa == 1.0 else s + (1.0 - kappa) * (r - s)
-            size = 1.0 + ax + abs(R) + sp_i + sp_j
-            if not (r - sp_i - sp_j > R + 1e-9 * size):
+            if not _pair_passes(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, i, j, sp_i):
                 return False
     return True
 
 
 @_inline
+def _pair_passes(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: float, kappa: float,
+                 i: int, j: int, sp_i: float) -> bool:
+    """:func:`far_apart`'s test of one pair ``j < i`` (``sp_i``: follower ``i``'s move)."""
+    if j == 0:
+        sp_j = abs(u[0, 0]) * dt
+    elif prediction == PREVIOUS:
+        sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
+    else:
+        sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
+    ax = abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1])
+    if kappa == 1.0:
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        bound = s + 1e-9 * (1.0 + ax + abs(s) + sp_i + sp_j) + sp_i + sp_j
+        if beyond(dx * dx + dy * dy, bound * (1.0 + 1e-6)):
+            return True
+    r = rho[i, j]
+    if r == math.inf:
+        r = distance(x, i, j)
+    R = s if kappa == 1.0 else s + (1.0 - kappa) * (r - s)
+    size = 1.0 + ax + abs(R) + sp_i + sp_j
+    return r - sp_i - sp_j > R + 1e-9 * size
+
+
+@_inline
+def _moved(px: float, py: float, x, i: int) -> float:
+    """An upper bound on ``|p - p_i|`` (its L1 norm, rounded up): how far robot ``i`` ends from where it is."""
+    return (abs(px - x[i, 0]) + abs(py - x[i, 1])) * (1.0 + 1e-12)
+
+
+@_inline
+def misses_near(ex: float, ey: float, P, R, i: int, near, x, cut: float, up_to: float, s: float,
+                kappa: float) -> bool:
+    """:func:`misses` of follower ``i``'s endpoint ``e``, looking at its near list only where that is exact.
+
+    A robot ``j < i`` off the list is farther than ``cut`` now; its endpoint
+    ``P[j]`` is within ``up_to`` of it (the largest :func:`_moved` of the
+    robots above), and ``e`` within :func:`_moved` of robot ``i``. Where
+    ``cut`` less both exceeds ``R_j = s`` (``kappa = 1``, margins ``1e-12``,
+    ``1e-9``), ``|e - P[j]| < R_j`` cannot hold for such a robot.
+    """
+    if kappa == 1.0 and cut * (1.0 - 1e-12) - _moved(ex, ey, x, i) - up_to > s * (1.0 + 1e-9) + 1e-300:
+        P0 = x.shape[0] * (x.shape[0] - 1) // 2
+        for k in range(near[P0 + i], near[P0 + i + 1]):
+            j = near[k]
+            dx = ex - P[j, 0]
+            dy = ey - P[j, 1]
+            if not beyond(dx * dx + dy * dy, R[j]) and math.hypot(dx, dy) < R[j]:
+                return True
+        return False
+    return misses(ex, ey, P, R, i)
+
+
+@_inline
 def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
-                E, P, R, A, b, q, active) -> None:
+                E, P, R, A, b, q, active, cut: float, near) -> None:
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
 
     ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
-    ``rho`` (N, N) distances (``inf`` where not stored, :mod:`formation.engine._pairs`).
+    ``rho`` (N, N) distances (``inf`` where not stored) and ``near`` the
+    near list of the pairs within ``cut`` (:mod:`formation.engine._pairs`).
     ``E``, ``P`` (N, 3), ``R``, ``b`` (N,),
     ``A`` (N, 2), ``q`` (4, N) are scratch; ``active[i]`` says whether follower ``i``'s
     command was changed (stage smooth or fallback). Inlined into the time
@@ -273,7 +339,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
     N = x.shape[0]
     s = 2.0 * D + fp[FP_MARGIN]
     kappa = fp[FP_KAPPA]
-    if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa):
+    if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, cut, near):
         for i in range(N):
             active[i] = False
         return
@@ -289,30 +355,31 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
                                                  vmax, wmax, dt)
         else:
             P[i, 0], P[i, 1], P[i, 2] = E[i, 0], E[i, 1], E[i, 2]
+        if kappa == 1.0:  # FilterParams.required
+            R[i] = s
+    up_to = _moved(P[0, 0], P[0, 1], x, 0)  # the largest move of the robots above i (their P final)
     for i in range(1, N):
-        for j in range(i):  # FilterParams.required
-            if kappa == 1.0:
-                R[j] = s
-            else:
+        if kappa != 1.0:
+            for j in range(i):
                 r = rho[i, j]
                 R[j] = s + (1.0 - kappa) * ((r if r != math.inf else distance(x, i, j)) - s)
-        if not misses(E[i, 0], E[i, 1], P, R, i):
-            continue
-        qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
-        v0, om0 = u[i, 0], u[i, 1]
-        v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
-        ex, ey, eth = 0.0, 0.0, 0.0
-        if ok:
-            ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
-            ok = not misses(ex, ey, P, R, i)
-        if not ok:  # the exact fallback, aiming tol outside the discs
-            for j in range(i):
-                b[j] = R[j] + fp[FP_TOL]
-            tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q[1])
-            v, om = arc_to_point(qx, qy, th, tx, ty, dt)
-            ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
-        u[i, 0] = v
-        u[i, 1] = om
-        active[i] = True
-        if prediction == FILTERED:
-            P[i, 0], P[i, 1], P[i, 2] = ex, ey, eth
+        if misses_near(E[i, 0], E[i, 1], P, R, i, near, x, cut, up_to, s, kappa):
+            qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
+            v0, om0 = u[i, 0], u[i, 1]
+            v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
+            ex, ey, eth = 0.0, 0.0, 0.0
+            if ok:
+                ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+                ok = not misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa)
+            if not ok:  # the exact fallback, aiming tol outside the discs
+                for j in range(i):
+                    b[j] = R[j] + fp[FP_TOL]
+                tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q[1])
+                v, om = arc_to_point(qx, qy, th, tx, ty, dt)
+                ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+            u[i, 0] = v
+            u[i, 1] = om
+            active[i] = True
+            if prediction == FILTERED:
+                P[i, 0], P[i, 1], P[i, 2] = ex, ey, eth
+        up_to = maximum(up_to, _moved(P[i, 0], P[i, 1], x, i))

@@ -85,16 +85,34 @@ def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr) 
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
-    """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count."""
+def _sort_collisions(ev_i, ev_f, lo, hi) -> None:
+    """Rows ``lo:hi`` (this step's collisions) in ``detect_events``' order: by (other, robot), i.e. (i, j)."""
+    for a in range(lo + 1, hi):
+        c = a
+        while c > lo and (ev_i[c, EV_OTHER], ev_i[c, EV_ROBOT]) < (ev_i[c - 1, EV_OTHER], ev_i[c - 1, EV_ROBOT]):
+            for f in range(ev_i.shape[1]):
+                ev_i[c, f], ev_i[c - 1, f] = ev_i[c - 1, f], ev_i[c, f]
+            for f in range(ev_f.shape[1]):
+                ev_f[c, f], ev_f[c - 1, f] = ev_f[c - 1, f], ev_f[c, f]
+            c -= 1
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _events(k, x, rho, thr, guard, near, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
+    """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count.
+
+    Only pairs on the near list can collide (every other pair is beyond
+    ``thr`` and its guard is ``inf``, engine/_pairs.py); the list runs by
+    ``j``, so the step's collision rows are then sorted by ``(i, j)``.
+    """
     N = x.shape[0]
     cap = ev_i.shape[0]
-    for i in range(N):
-        for j in range(i + 1, N):
-            r = rho[i, j]
-            if r == math.inf:  # its guard is inf already (engine/_pairs.py): g = inf, no collision
-                continue
-            g = r - thr
+    P0 = N * (N - 1) // 2
+    n0 = n
+    for j in range(N):
+        for q in range(near[P0 + j], near[P0 + j + 1]):
+            i = near[q]
+            g = rho[i, j] - thr
             if guard[i, j] > 0 and g <= 0:
                 if n < cap:
                     ev_i[n, EV_K] = k
@@ -111,6 +129,7 @@ def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_
                     ev_f[n, 3] = x[j, 1]
                 n += 1
             guard[i, j] = g
+    _sort_collisions(ev_i, ev_f, n0, min(n, cap))
     for r in range(N):
         m = ni[MODE, r]
         if m != si[MODE, r]:
@@ -180,8 +199,9 @@ def run_scenario(
     fstate_o = np.empty((2, sf0.shape[0], N))
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
-    lz_o = np.empty(N * (N - 1) // 2)  # the lazy tally's candidates and positions (engine/_pairs.py)
+    lz_o = np.empty(N * (N - 1) // 2)  # the lazy tally's candidates, positions, near list (engine/_pairs.py)
     xy_o = np.empty((4, N))
+    near_o = np.empty(N * (N - 1) // 2 + N + 1, dtype=np.int64)
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
@@ -201,7 +221,7 @@ def run_scenario(
     with_ref, any_f = unmanaged(flags_o[0]), unmanaged(flags_o[1])
     active, flagged = unmanaged(flags_o[2]), unmanaged(flags_o[3])  # robots the filter changed (now, last step)
     nearest = unmanaged(nearest_o)
-    lz, xy = unmanaged(lz_o), unmanaged(xy_o)
+    lz, xy, near = unmanaged(lz_o), unmanaged(xy_o), unmanaged(near_o)
     ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -220,9 +240,9 @@ def run_scenario(
         t = k * dt
         _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr)
         if N < CALL_FROM:  # rho, and Tally.observe's smallest distances
-            observe_pairs(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy)
+            observe_pairs(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy, near)
         else:
-            observe_pairs_call(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy)
+            observe_pairs_call(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy, near)
         # the rest of Tally.observe
         for i in range(N):
             max_ref[b, i] = max(max_ref[b, i], rho[i, 0])
@@ -233,14 +253,15 @@ def run_scenario(
         # the supervisor
         if sup == PROPOSED:
             proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
-                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
+                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest, near)
         elif sup == BASELINE_SUP:
             baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
-                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
+                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest, near)
         else:
             keep_state(si, sf, ni, nf, u_vr, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
-            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fq, active)
+            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fq, active, cut,
+                        near)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)
@@ -258,9 +279,9 @@ def run_scenario(
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
                 settle_pairs(b, t, min_d, t_min, lz, xy)
-                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o)
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o, near_o)
                 return
-        n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
+        n = _events(k, x, rho, thr_b, guard, near, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
             n = _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_ib, ev_fb, n)
         if record and (k % every == 0 or k == steps):
@@ -287,7 +308,7 @@ def run_scenario(
                 vel_prev[i, 1] = w
     ev_n[b] = n
     settle_pairs(b, steps * dt, min_d, t_min, lz, xy)
-    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o)
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o, near_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")

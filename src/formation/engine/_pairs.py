@@ -7,7 +7,7 @@ ten times a squared distance ``d2 = dx * dx + dy * dy``, and the squared
 distance alone decides most of what the loop does with a pair: it is far
 above the conflict distance, or far above the pair's smallest distance so
 far. :func:`observe_pairs` computes ``hypot`` only where ``d2`` cannot decide
-(``d2 > cut^2 (1 + SLACK)``, :func:`~formation.engine._scalar.beyond`, a relative slack of
+(:func:`~formation.engine._scalar.beyond`, a relative slack of
 :data:`~formation.engine._scalar.SLACK`), so every result is the numpy
 engine's to the last bit:
 
@@ -17,10 +17,12 @@ engine's to the last bit:
   collisions compare ``rho`` with ``thr <= cut`` only; the filter and the
   supervisors compute the distance of such a pair themselves where they need
   it, :func:`distance`). ``cut = inf`` stores every distance. An entry is
-  written only when it changes (most pairs stay ``inf``), and a pair that
-  becomes ``inf`` gets the collision guard ``inf`` (what ``detect_events``
-  would store for it: ``rho - thr > 0``), so the event test can skip every
-  ``inf`` pair.
+  written only when it changes (most pairs stay ``inf``).
+* The *near list* (``near``): the pairs not surely beyond ``cut``, grouped
+  by robot (the larger index). Conflicts, collisions and the safety filter
+  look at these pairs only (the filter, where every other pair is surely
+  out of its reach). A pair that leaves the list gets the collision guard
+  ``inf`` (what ``detect_events`` would keep for it: ``rho - thr > 0``).
 * The tally: the smallest distance of a pair over the run is the smallest
   of its ``hypot`` values, and its time the first step that reaches it. A
   step whose ``d2`` is surely above the smallest so far cannot set either
@@ -37,7 +39,9 @@ engine's to the last bit:
   A pair closing in stores one float a step; one that keeps its distance or
   opens up, nothing.
 
-From :data:`CALL_FROM` robots on the pass is a compiled call
+The pass runs over the pairs ``i < j`` grouped by ``j`` (the lower
+triangle's rows), ``p`` numbering them in that order. From
+:data:`CALL_FROM` robots on the pass is a compiled call
 (:func:`observe_pairs_call`) rather than inlined into the time loop: in its
 own function the loop keeps its values in registers (inlined, the time
 loop's register pressure spilled them), and the call's cost is negligible
@@ -54,7 +58,7 @@ from formation.engine._scalar import SLACK, TINY2
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
-#: The lazy tally's scratch ``lz`` (N (N - 1) / 2,), one entry per pair i < j in row order: the candidate's
+#: The lazy tally's scratch ``lz`` (N (N - 1) / 2,), one entry per pair i < j (grouped by j): the candidate's
 #: squared distance (``> TINY2``: a candidate of the previous step), else ``-min_d ** 2`` (``<= 0``: none).
 #: Its absolute value is the squared length to beat.
 #: Rows of the positions' scratch ``xy`` (4, N): this step's x and y, the previous step's.
@@ -74,10 +78,10 @@ def start_pairs(b: int, min_d, rho, lz) -> None:
     """Set the scratch ``lz`` (N (N - 1) / 2,) from the tally's ``min_d[b]`` (no candidates), ``rho`` to ``inf``."""
     N = min_d.shape[1]
     p = 0
-    for i in range(N):
-        for j in range(N):
-            rho[i, j] = math.inf
-        for j in range(i + 1, N):
+    for j in range(N):
+        for i in range(N):
+            rho[j, i] = math.inf
+        for i in range(j):
             m = min_d[b, i, j]
             lz[p] = -(m * m)
             p += 1
@@ -101,20 +105,27 @@ def _settle(b: int, i: int, j: int, p: int, t: float, X: int, Y: int, xy, min_d,
 
 
 @_inline
-def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy) -> None:
+def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy, near) -> None:
     """``rho`` (N, N) of poses ``x`` (N, 3) and the pairs' part of ``Tally.observe`` at time ``t`` (module docstring).
 
     ``t_prev`` is the previous step's time (its candidates are settled at
     it). ``guard`` (N, N) is the collision guard of
-    :func:`formation.engine._loop._events` (set to ``inf`` where ``rho``
-    becomes ``inf``). ``min_d``, ``t_min`` (B, N, N) are the tally's; only
-    their diagonal and upper triangle are kept up to date
+    :func:`formation.engine._loop._events` (set to ``inf`` where a pair
+    leaves the near list). ``min_d``, ``t_min`` (B, N, N) are the tally's;
+    only their diagonal and upper triangle are kept up to date
     (:func:`settle_pairs` completes them). ``lz`` (N (N - 1) / 2,) and
     ``xy`` (4, N) are the pass's scratch, kept from step to step. The
     common cases (skip, new candidate) are branch-free selects: which of
     the two a pair takes changes from pair to pair.
+
+    ``near`` (N (N - 1) / 2 + N + 1,) gets the pairs not surely beyond
+    ``cut`` (with the reference too), grouped by their larger index ``j``
+    and in increasing ``i < j`` within a group: ``near[P + j]`` to
+    ``near[P + j + 1]`` (``P = N (N - 1) / 2``) are the places in ``near``
+    of robot ``j``'s near robots ``i < j``.
     """
     N = x.shape[0]
+    P = N * (N - 1) // 2
     cut2 = cut * cut * (1.0 + SLACK) + TINY2  # beyond(d2, cut), hoisted
     up = 1.0 + SLACK
     down = 1.0 - SLACK
@@ -128,22 +139,30 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, mi
     xs = xy[X_NOW]
     ys = xy[Y_NOW]
     p = 0
-    for i in range(N):
-        xi = xs[i]
-        yi = ys[i]
-        for j in range(i + 1, N):
-            dx = xi - xs[j]
-            dy = yi - ys[j]
+    K = 0
+    for j in range(N):
+        near[P + j] = K
+        xj = xs[j]
+        yj = ys[j]
+        for i in range(j):
+            dx = xs[i] - xj
+            dy = ys[i] - yj
             d2 = dx * dx + dy * dy
-            if i == 0 or not d2 > cut2:
+            close = not d2 > cut2
+            if close:
+                near[K] = i
+                K += 1
+            if i == 0 or close:
                 r = math.hypot(dx, dy)
             else:
                 r = math.inf
-            if r != rho[i, j]:
-                rho[i, j] = r
+            if r != rho[j, i]:
                 rho[j, i] = r
-                if r == math.inf:
+                rho[i, j] = r
+                if not close:  # a pair of followers left the near list (rho became inf)
                     guard[i, j] = math.inf
+            if i == 0 and not close and guard[0, j] != math.inf:  # so did a pair with the reference
+                guard[0, j] = math.inf
             c = lz[p]
             lim2 = abs(c)
             farther = d2 > lim2 * up + TINY2  # surely farther than the smallest so far (or the candidate)
@@ -157,12 +176,14 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, mi
             else:  # skipped, or the new candidate (the old one is overtaken)
                 lz[p] = d2 if closer else c
             p += 1
+    near[P + N] = K
 
 
 @njit(cache=True, error_model="numpy")
-def observe_pairs_call(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy) -> None:
+def observe_pairs_call(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy,
+                       near) -> None:
     """:func:`observe_pairs` as a compiled call (from :data:`CALL_FROM` robots; pass unmanaged arrays)."""
-    observe_pairs(b, t, t_prev, x, cut, rho, guard, min_d, t_min, lz, xy)
+    observe_pairs(b, t, t_prev, x, cut, rho, guard, min_d, t_min, lz, xy, near)
 
 
 @_inline
@@ -171,8 +192,8 @@ def settle_pairs(b: int, t: float, min_d, t_min, lz, xy) -> None:
     ``t_min[b]`` down."""
     N = min_d.shape[1]
     p = 0
-    for i in range(N):
-        for j in range(i + 1, N):
+    for j in range(N):
+        for i in range(j):
             _settle(b, i, j, p, t, X_NOW, Y_NOW, xy, min_d, t_min, lz)
             min_d[b, j, i] = min_d[b, i, j]
             t_min[b, j, i] = t_min[b, i, j]

@@ -7,7 +7,8 @@ same tests in the same order) on one scenario's arrays. The state is packed:
 :data:`L1D`, :data:`L2D` (:class:`formation.supervisor.switching.LLState`).
 A step reads the old state and writes the new one into ``ni``, ``nf`` and the
 commands into ``u``. ``rho`` holds ``inf`` for follower pairs surely beyond
-the conflict distance ``thr`` (:mod:`formation.engine._pairs`). ``swp`` holds the :class:`formation.params.SwitchParams`
+the conflict distance ``thr``, and ``near`` lists the others
+(:mod:`formation.engine._pairs`). ``swp`` holds the :class:`formation.params.SwitchParams`
 values (:data:`SW_FIELDS`), ``llp`` the l-l ones (:func:`_scalar.ll_control`).
 """
 
@@ -39,9 +40,15 @@ SW_FIELDS = ("min_dwell", "hysteresis", "exit_tol", "max_dwell", "circle_margin"
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
-    """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,)."""
+def conflicts(rho, thr: float, near, with_ref, any_f, nearest) -> None:
+    """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,).
+
+    Follower ``i``'s candidates are its near list (robots ``j < i`` within
+    the conflict distance, :mod:`formation.engine._pairs`; every other
+    ``rho[i, j]`` exceeds ``thr``), in increasing ``j`` as numpy's loop.
+    """
     N = rho.shape[0]
+    P0 = N * (N - 1) // 2
     with_ref[0] = False
     any_f[0] = False
     nearest[0] = -1
@@ -49,9 +56,10 @@ def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
         with_ref[i] = rho[i, 0] <= thr
         best = math.inf
         jb = -1
-        for j in range(1, i):
+        for k in range(near[P0 + i], near[P0 + i + 1]):
+            j = near[k]
             r = rho[i, j]
-            if r <= thr and (jb < 0 or r < best):
+            if j > 0 and r <= thr and (jb < 0 or r < best):
                 best = r
                 jb = j
         any_f[i] = jb >= 0
@@ -78,10 +86,10 @@ def keep_state(si, sf, ni, nf, u_vr, u) -> None:
 
 @njit(inline="always", cache=True, error_model="numpy")
 def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
-                  si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
+                  si, sf, ni, nf, u, with_ref, any_f, nearest, near) -> None:
     """``Proposed.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
     N = x.shape[0]
-    conflicts(rho, thr, with_ref, any_f, nearest)
+    conflicts(rho, thr, near, with_ref, any_f, nearest)
     busy = False
     for i in range(N):
         busy = busy or si[MODE, i] >= CASE1 or with_ref[i] or any_f[i]
@@ -253,10 +261,10 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
 
 @njit(inline="always", cache=True, error_model="numpy")
 def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
-                  si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
+                  si, sf, ni, nf, u, with_ref, any_f, nearest, near) -> None:
     """``Baseline.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
     N = x.shape[0]
-    conflicts(rho, thr, with_ref, any_f, nearest)
+    conflicts(rho, thr, near, with_ref, any_f, nearest)
     busy = False
     for i in range(N):
         busy = busy or si[MODE, i] == BASELINE or any_f[i]

@@ -33,12 +33,12 @@ _CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2}
 SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline")
 #: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).
 _PREDICTIONS = {"filtered": 1, "previous": 2}
-#: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again), times
-#: :func:`event_room`'s scale for many robots or long runs.
+#: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again); more for
+#: many robots (:func:`event_room`).
 EVENT_ROOM = 64
 #: The most event rows :func:`event_room` gives a batch in all (the rows are ``np.empty``: a page never
-#: written costs no memory).
-ROW_BUDGET = 1 << 20
+#: written costs no memory), and the robots from which it scales the room.
+ROW_BUDGET, MANY = 1 << 20, 10
 #: Smaller batches run in the calling thread (starting and joining numba's threads costs more).
 SERIAL_BELOW = 2
 
@@ -117,16 +117,18 @@ def unsupported(plant: Plant, sup: object) -> str | None:
 
 
 def event_room(plant: Plant) -> int:
-    """Event rows kept per scenario: :data:`EVENT_ROOM` times one per 64 rows ``N (8 + steps / 100)``.
+    """Event rows kept per scenario: :data:`EVENT_ROOM` below :data:`MANY` robots, else about one per 16 robot-steps.
 
-    That is about five times the rows of the benchmark's 100-robot lattice
-    (464 in 300 steps), so a scenario of many robots is not run twice; the
-    batch gets at most :data:`ROW_BUDGET` rows (at least ``EVENT_ROOM`` a
-    scenario). The paper scenario and batches of a few robots keep
-    ``EVENT_ROOM``.
+    The benchmark's 100-robot lattice under ``proposed+filter`` logged 464
+    rows in 300 steps and 5301 in 3000 (mostly intervention rows): 1875 and
+    18,750 rows of room, so such a scenario is not run twice. The batch gets
+    at most :data:`ROW_BUDGET` rows (at least ``EVENT_ROOM`` a scenario);
+    small formations keep ``EVENT_ROOM`` (their batches are the large ones).
     """
-    scale = max(1, plant.N * (8 + plant.steps // 100) // 64)
-    return min(EVENT_ROOM * scale, max(EVENT_ROOM, ROW_BUDGET // max(plant.B, 1)))
+    if plant.N < MANY:
+        return EVENT_ROOM
+    want = max(EVENT_ROOM, plant.N * plant.steps // 16)
+    return min(want, max(EVENT_ROOM, ROW_BUDGET // max(plant.B, 1)))
 
 
 def _f64(x: Array) -> Array:
