@@ -14,10 +14,13 @@ gives the same candidate (and the same ``feasible``) while evaluating few:
   its cost above the best (or equal, with a larger index) once some
   candidate was feasible (``any_ok`` is then already true); a vertex
   ``(i, j)`` whose lines are both too far from ``w0`` without computing it
-  (:func:`_reach`), and whole rows of vertices.
+  (:func:`_reach`), and whole rows of vertices;
+* a candidate's feasibility tries the constraints that rejected the latest
+  candidates first (:func:`_failing`; an infeasible QP must reject all).
 
-With the 100-robot lattice (``m`` up to 99 robots above) this took a QP from
-about 12 us to about 1 us (docs/performance.md, "Many robots").
+On the QPs of the benchmark's 100-robot lattice (3000 steps, ``m`` = 47
+robots above on average) this took a QP from about 26 us to about 3 us
+(docs/performance.md, "Many robots").
 """
 
 from __future__ import annotations
@@ -38,14 +41,33 @@ Q_N2, Q_DIST, Q_REACH, Q_NEAR = 0, 1, 2, 3
 
 
 @_inline
-def feasible(wx: float, wy: float, A, b, m: int, tol: float) -> bool:
-    """``solve_qp2``'s ``feas`` of one candidate: finite and every ``A_k . w - b_k >= -tol`` (numpy's ``slack``)."""
+def _holds(wx: float, wy: float, A, b, k: int, tol: float) -> bool:
+    """Constraint ``k`` at ``w``: ``A_k . w - b_k >= -tol`` (numpy's ``slack >= -tol``)."""
+    return (wx * A[k, 0] + wy * A[k, 1]) - b[k] >= -tol
+
+
+@_inline
+def _failing(wx: float, wy: float, A, b, m: int, tol: float, h0: int, h1: int, h2: int) -> int:
+    """``solve_qp2``'s ``feas`` of one candidate: -1 if feasible, else a constraint it breaks (``m``: not finite).
+
+    The answer does not depend on the order, so the hints ``h0, h1, h2``
+    (the constraints that rejected the latest candidates, -1: none) are
+    tried first: where the QP is infeasible, every candidate must be
+    rejected, and a few constraints whose half-planes do not meet reject
+    nearly all of them.
+    """
     if not (math.isfinite(wx) and math.isfinite(wy)):
-        return False
+        return m
+    if h0 >= 0 and not _holds(wx, wy, A, b, h0, tol):
+        return h0
+    if h1 >= 0 and not _holds(wx, wy, A, b, h1, tol):
+        return h1
+    if h2 >= 0 and not _holds(wx, wy, A, b, h2, tol):
+        return h2
     for k in range(m):
-        if not ((wx * A[k, 0] + wy * A[k, 1]) - b[k] >= -tol):
-            return False
-    return True
+        if not _holds(wx, wy, A, b, k, tol):
+            return k
+    return -1
 
 
 @_inline
@@ -95,19 +117,26 @@ def _wins(c: float, idx: int, best_c: float, best_i: int) -> bool:
     return c < best_c or (c == best_c and idx < best_i)
 
 
-@_inline
-def _take(ok: bool, wx: float, wy: float, c: float, idx: int, any_ok: bool, best_c: float, best_i: int,
-          best_x: float, best_y: float) -> tuple[bool, float, int, float, float]:
-    """The state ``(any_ok, best_c, best_i, best_x, best_y)`` after candidate ``idx`` (``ok``: it is feasible).
+State = tuple[bool, float, int, float, float, int, int, int]
 
-    (The caller checks feasibility itself, only where the candidate can win
-    or ``any_ok`` is still false: :func:`feasible` inlined into another
-    inlined function compiled to a loop five times slower.)
+
+@_inline
+def _after(kv: int, m: int, wx: float, wy: float, c: float, idx: int, st: State) -> State:
+    """The state ``(any_ok, best_c, best_i, best_x, best_y, h0, h1, h2)`` after candidate ``idx``.
+
+    ``kv`` is the candidate's :func:`_failing`.
+
+    :func:`_failing` is called by the caller: inlined into another inlined
+    function returning a tuple, its loop compiled five times slower.
     """
-    take = ok and _wins(c, idx, best_c, best_i)
-    if take:
-        return True, c, idx, wx, wy
-    return any_ok or ok, best_c, best_i, best_x, best_y
+    any_ok, best_c, best_i, best_x, best_y, h0, h1, h2 = st
+    if kv < 0:
+        if _wins(c, idx, best_c, best_i):
+            return True, c, idx, wx, wy, h0, h1, h2
+        return True, best_c, best_i, best_x, best_y, h0, h1, h2
+    if kv < m and kv != h0:  # the new first hint
+        return any_ok, best_c, best_i, best_x, best_y, kv, h0, h1 if kv != h1 else h2
+    return st
 
 
 @njit(cache=True, error_model="numpy")
@@ -143,42 +172,36 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
             q[Q_NEAR, pos] = k
             K = min(K + 1, NEAR)
             worst = q[Q_DIST, int(q[Q_NEAR, K - 1])]
-    any_ok = feasible(w0x, w0y, A, b, m, tol)  # candidate 0: w0
-    best_c, best_i, best_x, best_y = 0.0 if any_ok else math.inf, 0, w0x, w0y
-    for a in range(K):  # the projections onto the nearest lines and their vertices first
-        k = int(q[Q_NEAR, a])
+    ok = _failing(w0x, w0y, A, b, m, tol, -1, -1, -1) < 0  # candidate 0: w0
+    st = (ok, 0.0 if ok else math.inf, 0, w0x, w0y, -1, -1, -1)
+    for a in range(K + m):  # the projections onto the nearest lines first, then all in numpy's order
+        k = int(q[Q_NEAR, a]) if a < K else a - K
         wx, wy, c = _projection(k, w0x, w0y, A, b, q[Q_N2, k])
-        if not any_ok or _wins(c, 1 + k, best_c, best_i):
-            ok = feasible(wx, wy, A, b, m, tol)
-            any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, 1 + k, any_ok, best_c, best_i, best_x, best_y)
-    for a in range(K):
+        if not st[0] or _wins(c, 1 + k, st[1], st[2]):
+            kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
+            st = _after(kv, m, wx, wy, c, 1 + k, st)
+    for a in range(K):  # the vertices of the nearest lines first
         for a2 in range(a + 1, K):
             i = min(int(q[Q_NEAR, a]), int(q[Q_NEAR, a2]))
             j = max(int(q[Q_NEAR, a]), int(q[Q_NEAR, a2]))
             wx, wy, c = _vertex(i, j, w0x, w0y, A, b, q)
             idx = 1 + m + i * m - i * (i + 1) // 2 + (j - i - 1)
-            if not any_ok or _wins(c, idx, best_c, best_i):
-                ok = feasible(wx, wy, A, b, m, tol)
-                any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, idx, any_ok, best_c, best_i, best_x,
-                                                               best_y)
-    for k in range(m):  # then everything, in numpy's order, skipping what cannot win
-        wx, wy, c = _projection(k, w0x, w0y, A, b, q[Q_N2, k])
-        if not any_ok or _wins(c, 1 + k, best_c, best_i):
-            ok = feasible(wx, wy, A, b, m, tol)
-            any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, 1 + k, any_ok, best_c, best_i, best_x, best_y)
+            if not st[0] or _wins(c, idx, st[1], st[2]):
+                kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
+                st = _after(kv, m, wx, wy, c, idx, st)
     idx = 1 + m
-    for i in range(m):
-        if any_ok and out_of_reach(q[Q_REACH, i], best_c):
+    for i in range(m):  # then all, in numpy's order, skipping what cannot win
+        if st[0] and out_of_reach(q[Q_REACH, i], st[1]):
             idx += m - 1 - i
             continue
         for j in range(i + 1, m):
-            if not (any_ok and out_of_reach(q[Q_REACH, j], best_c)):
+            if not (st[0] and out_of_reach(q[Q_REACH, j], st[1])):
                 wx, wy, c = _vertex(i, j, w0x, w0y, A, b, q)
-                if not any_ok or _wins(c, idx, best_c, best_i):
-                    ok = feasible(wx, wy, A, b, m, tol)
-                    any_ok, best_c, best_i, best_x, best_y = _take(ok, wx, wy, c, idx, any_ok, best_c, best_i,
-                                                                   best_x, best_y)
+                if not st[0] or _wins(c, idx, st[1], st[2]):
+                    kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
+                    st = _after(kv, m, wx, wy, c, idx, st)
             idx += 1
+    any_ok, _, _, best_x, best_y, _, _, _ = st
     if not any_ok:
         return math.nan, math.nan, False
     return best_x, best_y, True
