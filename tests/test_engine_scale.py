@@ -72,6 +72,7 @@ def _run_pairs():
     settle; and a count of the steps' disagreements with all pairs (near list, ``rho``, guards)."""
     pairs = _pairs_module()
     observe_pairs, settle_pairs, start_pairs = pairs.observe_pairs, pairs.settle_pairs, pairs.start_pairs
+    rows = pairs.XY_ROWS
 
     @njit(error_model="numpy")
     def run(q, cut, steps, dt, thr):
@@ -82,7 +83,7 @@ def _run_pairs():
         rho = np.empty((N, N))
         guard = np.full((N, N), np.inf)
         lz = np.empty(P)
-        xy = np.empty((4, N))
+        xy = np.empty((rows, N))
         near = np.empty(P + N + 1, dtype=np.int64)
         bad = 0
         start_pairs(0, min_d, rho, lz)

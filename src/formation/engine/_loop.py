@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
-from formation.engine._pairs import CALL_FROM, observe_pairs, observe_pairs_call, settle_pairs, start_pairs
+from formation.engine._pairs import CALL_FROM, XY_ROWS, observe_pairs, observe_pairs_call, settle_pairs, start_pairs
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -200,7 +200,7 @@ def run_scenario(
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
     lz_o = np.empty(N * (N - 1) // 2)  # the lazy tally's candidates, positions, near list (engine/_pairs.py)
-    xy_o = np.empty((4, N))
+    xy_o = np.empty((XY_ROWS, N))
     near_o = np.empty(N * (N - 1) // 2 + N + 1, dtype=np.int64)
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)

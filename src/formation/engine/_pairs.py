@@ -61,8 +61,9 @@ _inline = njit(inline="always", cache=True, error_model="numpy")
 #: The lazy tally's scratch ``lz`` (N (N - 1) / 2,), one entry per pair i < j (grouped by j): the candidate's
 #: squared distance (``> TINY2``: a candidate of the previous step), else ``-min_d ** 2`` (``<= 0``: none).
 #: Its absolute value is the squared length to beat.
-#: Rows of the positions' scratch ``xy`` (4, N): this step's x and y, the previous step's.
-X_NOW, Y_NOW, X_PREV, Y_PREV = 0, 1, 2, 3
+#: Rows of the pass's scratch ``xy`` (5, N): this step's x and y, the previous step's, and a row's marks.
+X_NOW, Y_NOW, X_PREV, Y_PREV, WORK = 0, 1, 2, 3, 4
+XY_ROWS = 5
 #: Robots from which :func:`observe_pairs_call` runs the pass (measured: docs/performance.md, "Many robots").
 CALL_FROM = 16
 
@@ -105,6 +106,41 @@ def _settle(b: int, i: int, j: int, p: int, t: float, X: int, Y: int, xy, min_d,
 
 
 @_inline
+def _pair(b: int, i: int, j: int, p: int, settle: bool, t: float, t_prev: float, xy, cut2: float, rho, guard,
+          min_d, t_min, lz, near, K: int) -> int:
+    """The rest of pair ``(i, j)``'s step after the branch-free scan: ``rho``, the near list, the guard, a settle.
+
+    Returns the near list's new length.
+    """
+    dx = xy[X_NOW, i] - xy[X_NOW, j]
+    dy = xy[Y_NOW, i] - xy[Y_NOW, j]
+    d2 = dx * dx + dy * dy
+    close = not d2 > cut2
+    if close:
+        near[K] = i
+        K += 1
+    if i == 0 or close:
+        r = math.hypot(dx, dy)
+    else:
+        r = math.inf
+    if r != rho[j, i]:
+        rho[j, i] = r
+        rho[i, j] = r
+        if not close:  # a pair of followers left the near list (rho became inf)
+            guard[i, j] = math.inf
+    if i == 0 and not close and guard[0, j] != math.inf:  # so did a pair with the reference
+        guard[0, j] = math.inf
+    if settle:  # settle the candidate; fold in a close call
+        farther = d2 > abs(lz[p]) * (1.0 + SLACK) + TINY2
+        _settle(b, i, j, p, t_prev, X_PREV, Y_PREV, xy, min_d, t_min, lz)
+        if not farther:
+            _fold(b, i, j, r if r != math.inf else math.hypot(dx, dy), t, min_d, t_min)
+            m = min_d[b, i, j]
+            lz[p] = -(m * m)
+    return K
+
+
+@_inline
 def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy, near) -> None:
     """``rho`` (N, N) of poses ``x`` (N, 3) and the pairs' part of ``Tally.observe`` at time ``t`` (module docstring).
 
@@ -114,9 +150,14 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, mi
     leaves the near list). ``min_d``, ``t_min`` (B, N, N) are the tally's;
     only their diagonal and upper triangle are kept up to date
     (:func:`settle_pairs` completes them). ``lz`` (N (N - 1) / 2,) and
-    ``xy`` (4, N) are the pass's scratch, kept from step to step. The
-    common cases (skip, new candidate) are branch-free selects: which of
-    the two a pair takes changes from pair to pair.
+    ``xy`` (5, N) are the pass's scratch, kept from step to step.
+
+    Each row ``j`` is scanned twice: a branch-free loop (the compiler
+    vectorises it) takes the common cases of the tally (skip, new
+    candidate) and marks in ``xy[WORK]`` the pairs that need more (a
+    candidate to settle or a close call, a pair within ``cut``, or one that
+    just left it); then those, and the pair with the reference, get
+    :func:`_pair`.
 
     ``near`` (N (N - 1) / 2 + N + 1,) gets the pairs not surely beyond
     ``cut`` (with the reference too), grouped by their larger index ``j``
@@ -138,44 +179,39 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, mi
         xy[Y_NOW, i] = x[i, 1]
     xs = xy[X_NOW]
     ys = xy[Y_NOW]
-    p = 0
+    work = xy[WORK]
+    p0 = 0
     K = 0
     for j in range(N):
         near[P + j] = K
         xj = xs[j]
         yj = ys[j]
-        for i in range(j):
+        rj = rho[j]
+        todo = False
+        for i in range(j):  # branch-free (an integer reduction: a float sum would not vectorise)
             dx = xs[i] - xj
             dy = ys[i] - yj
             d2 = dx * dx + dy * dy
-            close = not d2 > cut2
-            if close:
-                near[K] = i
-                K += 1
-            if i == 0 or close:
-                r = math.hypot(dx, dy)
-            else:
-                r = math.inf
-            if r != rho[j, i]:
-                rho[j, i] = r
-                rho[i, j] = r
-                if not close:  # a pair of followers left the near list (rho became inf)
-                    guard[i, j] = math.inf
-            if i == 0 and not close and guard[0, j] != math.inf:  # so did a pair with the reference
-                guard[0, j] = math.inf
-            c = lz[p]
+            c = lz[p0 + i]
             lim2 = abs(c)
             farther = d2 > lim2 * up + TINY2  # surely farther than the smallest so far (or the candidate)
             closer = (d2 < lim2 * down - TINY2) & (d2 > TINY2)  # surely closer: the new candidate
-            if (farther & (c > 0.0)) | (not (farther | closer)):  # settle the candidate; fold in a close call
-                _settle(b, i, j, p, t_prev, X_PREV, Y_PREV, xy, min_d, t_min, lz)
-                if not farther:
-                    _fold(b, i, j, r if r != math.inf else math.hypot(dx, dy), t, min_d, t_min)
-                    m = min_d[b, i, j]
-                    lz[p] = -(m * m)
-            else:  # skipped, or the new candidate (the old one is overtaken)
-                lz[p] = d2 if closer else c
-            p += 1
+            settle = (farther & (c > 0.0)) | (not (farther | closer))
+            more = (not d2 > cut2) | (rj[i] != math.inf)
+            w = (1.0 if settle else 0.0) + (2.0 if more else 0.0)
+            work[i] = w
+            todo = todo | (settle & (i > 0)) | (more & (i > 0))
+            lz[p0 + i] = d2 if closer else c  # skipped, or the new candidate (the old one is overtaken)
+        if j > 0:  # the pair with the reference (its rho is always exact)
+            K = _pair(b, 0, j, p0, work[0] == 1.0 or work[0] == 3.0, t, t_prev, xy, cut2, rho, guard, min_d, t_min,
+                      lz, near, K)
+        if todo:
+            for i in range(1, j):
+                w = work[i]
+                if w != 0.0:
+                    K = _pair(b, i, j, p0 + i, w == 1.0 or w == 3.0, t, t_prev, xy, cut2, rho, guard, min_d, t_min,
+                              lz, near, K)
+        p0 += j
     near[P + N] = K
 
 
