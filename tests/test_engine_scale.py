@@ -193,10 +193,8 @@ def test_nearest_outside_is_numpy():
 
 def test_thirty_robots_filtered(tmp_path, monkeypatch):
     """A 30-robot lattice from random starts under ``proposed+filter``: the filter corrects, both engines agree."""
-    pairs = _pairs_module()
     sc = lattice(tmp_path, 29).with_options(duration=3.0, dt=0.02)
     plant = random_starts(sc, 2, np.random.default_rng(7), radius=(10.0, 60.0))
-    assert plant.N >= pairs.CALL_FROM  # the pass runs as a call
     stages: set[int] = set()
     real = filter_mod.filter_inputs
 

@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
-from formation.engine._pairs import CALL_FROM, XY_ROWS, observe_pairs, observe_pairs_call, settle_pairs, start_pairs
+from formation.engine._pairs import XY_ROWS, observe_pairs, settle_pairs, start_pairs
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -239,10 +239,7 @@ def run_scenario(
     for k in range(steps + 1):
         t = k * dt
         _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr)
-        if N < CALL_FROM:  # rho, and Tally.observe's smallest distances
-            observe_pairs(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy, near)
-        else:
-            observe_pairs_call(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy, near)
+        observe_pairs(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy, near)  # rho, Tally.observe's pairs
         # the rest of Tally.observe
         for i in range(N):
             max_ref[b, i] = max(max_ref[b, i], rho[i, 0])

@@ -40,12 +40,9 @@ engine's to the last bit:
   opens up, nothing.
 
 The pass runs over the pairs ``i < j`` grouped by ``j`` (the lower
-triangle's rows), ``p`` numbering them in that order. From
-:data:`CALL_FROM` robots on the pass is a compiled call
-(:func:`observe_pairs_call`) rather than inlined into the time loop: in its
-own function the loop keeps its values in registers (inlined, the time
-loop's register pressure spilled them), and the call's cost is negligible
-beside ``N (N - 1) / 2`` pairs.
+triangle's rows), ``p`` numbering them in that order, each row in two
+loops: a branch-free one the compiler vectorises, then the few pairs it
+marked (:func:`observe_pairs`).
 """
 
 from __future__ import annotations
@@ -64,8 +61,6 @@ _inline = njit(inline="always", cache=True, error_model="numpy")
 #: Rows of the pass's scratch ``xy`` (5, N): this step's x and y, the previous step's, and a row's marks.
 X_NOW, Y_NOW, X_PREV, Y_PREV, WORK = 0, 1, 2, 3, 4
 XY_ROWS = 5
-#: Robots from which :func:`observe_pairs_call` runs the pass (measured: docs/performance.md, "Many robots").
-CALL_FROM = 16
 
 
 @_inline
@@ -213,13 +208,6 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, mi
                               lz, near, K)
         p0 += j
     near[P + N] = K
-
-
-@njit(cache=True, error_model="numpy")
-def observe_pairs_call(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy,
-                       near) -> None:
-    """:func:`observe_pairs` as a compiled call (from :data:`CALL_FROM` robots; pass unmanaged arrays)."""
-    observe_pairs(b, t, t_prev, x, cut, rho, guard, min_d, t_min, lz, xy, near)
 
 
 @_inline
