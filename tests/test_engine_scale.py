@@ -6,7 +6,7 @@
   jittering at the rounding level, at the cut), ``rho`` and the near list
   against all pairs;
 * the QP (``engine/_qp.py``) and the fallback's nearest point
-  (``engine/_filter.py``) against :func:`formation.safety.qp.solve_qp2` and
+  (``engine/_discs.py``) against :func:`formation.safety.qp.solve_qp2` and
   :func:`formation.safety.discs.nearest_outside` on random problems with
   ties, degenerate rows, infeasible QPs and many constraints;
 * a 30-robot lattice under ``proposed+filter`` through both engines.
@@ -172,10 +172,10 @@ def test_qp_is_numpy_solve_qp2():
 
 def test_nearest_outside_is_numpy():
     kernels()
-    from formation.engine._filter import nearest_outside
+    from formation.engine._discs import nearest_outside
 
     rng = np.random.default_rng(12)
-    gap = np.empty(64)
+    q = np.empty((4, 64))
     for trial in range(2000):
         m = int(rng.integers(1, 8)) if trial % 2 else int(rng.integers(20, 60))
         C = rng.uniform(-12.0, 12.0, (m, 2)) * (1.0 if trial % 2 else 8.0)
@@ -187,7 +187,7 @@ def test_nearest_outside_is_numpy():
         e = C[0] + rng.normal(size=2) * 2.0 if trial % 7 else C[0].copy()  # at a centre: toward decides
         toward = e + rng.normal(size=2)
         Y = np_nearest_outside(e[None], C[None], r[None], toward=toward[None])
-        y = nearest_outside(e[0], e[1], np.ascontiguousarray(C), r, m, toward[0], toward[1], gap)
+        y = nearest_outside(e[0], e[1], np.ascontiguousarray(C), r, m, toward[0], toward[1], q)
         np.testing.assert_array_equal(y, Y[0], err_msg=f"trial {trial}", strict=True)
 
 

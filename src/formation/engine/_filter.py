@@ -4,8 +4,8 @@
 the ``unicycle`` robot by robot, down the priority chain: the nominal
 endpoints (``endpoints``), the required distances (``FilterParams.required``),
 the smooth candidate (:func:`smooth_candidate`: ``smooth_candidate`` and
-``solve_qp2``, active sets enumerated in the same order) and the exact
-fallback (:func:`nearest_outside`, :func:`arc_to_point`:
+``solve_qp2``, :mod:`formation.engine._qp`) and the exact
+fallback (:func:`~formation.engine._discs.nearest_outside`, :func:`arc_to_point`:
 :mod:`formation.safety.discs`). Every candidate is evaluated with the numpy
 code's operations in its order, and ``argmin`` is "the first of the
 smallest", so the chosen inputs are the numpy filter's to the last bit.
@@ -21,10 +21,10 @@ import math
 import numpy as np
 from numba import njit, objmode
 
+from formation.engine._discs import nearest_outside
 from formation.engine._pairs import distance
 from formation.engine._qp import solve_qp2
-from formation.engine._scalar import arc_step, beyond, clip, maximum, out_of_reach, sinc
-from formation.safety.discs import _TINY as TINY
+from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
@@ -99,106 +99,6 @@ def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, 
     om = (c * wy - s * wx) / L
     ok = (abs(v - v0) * dt <= fp[FP_SPEED]) and (abs(om - om0) * dt <= fp[FP_TURN])
     return v, om, ok
-
-
-@_inline
-def _admissible(yx: float, yy: float, C, r, m: int) -> bool:
-    """``nearest_outside``'s ``admissible``: finite and not inside any disc (beyond the ``1e-9`` slack)."""
-    if not (math.isfinite(yx) and math.isfinite(yy)):
-        return False
-    for k in range(m):
-        dx = yx - C[k, 0]
-        dy = yy - C[k, 1]
-        lim = r[k] - 1e-9 * maximum(1.0, r[k])
-        if not beyond(dx * dx + dy * dy, lim) and math.hypot(dx, dy) < lim:
-            return False
-    return True
-
-
-@_inline
-def crossing(c1x: float, c1y: float, r1: float, c2x: float, c2y: float, r2: float,
-             sign: float) -> tuple[float, float]:
-    """``discs.circle_crossings``: its ``p`` (``sign = 1``) or ``q`` (``sign = -1``); NaN if they do not meet."""
-    dx = c2x - c1x
-    dy = c2y - c1y
-    if beyond(dx * dx + dy * dy, r1 + r2):  # hypot > r1 + r2: apart (most pairs)
-        return math.nan, math.nan
-    dist = math.hypot(dx, dy)
-    ok = (dist > TINY) and (dist <= r1 + r2) and (dist >= abs(r1 - r2))
-    if not ok:
-        return math.nan, math.nan
-    a = (r1 * r1 - r2 * r2 + dist * dist) / (2.0 * dist)
-    h = math.sqrt(maximum(r1 * r1 - a * a, 0.0))
-    ux = dx / dist
-    uy = dy / dist
-    mx = c1x + a * ux
-    my = c1y + a * uy
-    if sign > 0:
-        return mx + h * -uy, my + h * ux
-    return mx - h * -uy, my - h * ux
-
-
-@njit(cache=True, error_model="numpy")
-def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float, gap) -> tuple[float, float]:
-    """``formation.safety.discs.nearest_outside`` of one point ``e`` and ``m`` discs ``(C[k], r[k])``, toward ``t``.
-
-    Candidates in the numpy order: ``e``, the radial projections, every
-    pair's first crossing point, every pair's second; the first admissible
-    one of smallest squared distance (``e`` itself when none is admissible).
-    A candidate no closer than the best so far is not checked (it cannot be
-    chosen), nor a pair of discs that cannot meet, nor one whose crossing
-    points are all too far from ``e``: a computed crossing point of discs
-    ``i`` and ``j`` lies within ``r_k + 1.8e-3 r_max^2`` of both centres
-    (rounding of ``a``, at worst ``3 u (r_i + r_j)^2 / |c_i - c_j|`` with
-    ``|c_i - c_j| > 1e-12``; ``4e-3`` used), so it is at least ``gap[k] =
-    |e - c_k| - r_k - 4e-3 r_max^2`` (less a ``1e-9`` relative margin)
-    from ``e``. ``gap`` (N,) is scratch.
-    """
-    best_x, best_y = ex, ey
-    best_c = 0.0 if _admissible(ex, ey, C, r, m) else math.inf
-    r_max = 0.0
-    for k in range(m):
-        r_max = maximum(r_max, abs(r[k]))
-    spread = 4e-3 * r_max * r_max
-    for k in range(m):
-        dx = ex - C[k, 0]
-        dy = ey - C[k, 1]
-        dist = math.hypot(dx, dy)
-        reach = r[k] + spread
-        gap[k] = dist - reach - 1e-9 * (1.0 + dist + reach + abs(C[k, 0]) + abs(C[k, 1]))
-        if dist > TINY:
-            d = max(dist, TINY)
-            ux, uy = dx / d, dy / d
-        else:
-            ax = tx - C[k, 0]
-            ay = ty - C[k, 1]
-            tn = math.hypot(ax, ay)
-            if tn > TINY:
-                d = max(tn, TINY)
-                ux, uy = ax / d, ay / d
-            else:
-                ux, uy = 1.0, 0.0
-        yx = C[k, 0] + r[k] * ux
-        yy = C[k, 1] + r[k] * uy
-        gx = yx - ex
-        gy = yy - ey
-        c = gx * gx + gy * gy
-        if c < best_c and _admissible(yx, yy, C, r, m):
-            best_c, best_x, best_y = c, yx, yy
-    for sign in (1.0, -1.0):
-        for i in range(m):
-            if out_of_reach(gap[i], best_c):
-                continue
-            for j in range(i + 1, m):
-                if out_of_reach(gap[j], best_c):
-                    continue
-                yx, yy = crossing(C[i, 0], C[i, 1], r[i], C[j, 0], C[j, 1], r[j], sign)
-                gx = yx - ex
-                gy = yy - ey
-                c = gx * gx + gy * gy
-                if c < best_c and _admissible(yx, yy, C, r, m):
-                    best_c, best_x, best_y = c, yx, yy
-    return best_x, best_y
 
 
 @njit(cache=True, error_model="numpy")
@@ -374,7 +274,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
             if not ok:  # the exact fallback, aiming tol outside the discs
                 for j in range(i):
                     b[j] = R[j] + fp[FP_TOL]
-                tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q[1])
+                tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q)
                 v, om = arc_to_point(qx, qy, th, tx, ty, dt)
                 ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
             u[i, 0] = v

@@ -85,27 +85,32 @@ def _reach(dist: float, w0n: float) -> float:
 
 
 @_inline
-def _projection(k: int, w0x: float, w0y: float, A, b, n2: float) -> tuple[float, float, float]:
-    """Candidate ``1 + k``: ``w0`` projected onto line ``k``, and its cost."""
+def _projection(w0x: float, w0y: float, a0: float, a1: float, bk: float, n2: float) -> tuple[float, float, float]:
+    """``w0`` projected onto the line ``a . w = bk`` (``n2 = |a|^2``), and its cost.
+
+    (Scalars, not the arrays: an array bound to an inlined function's
+    parameter costs a reference-count call in the loop.)
+    """
     if n2 > 0.0:
-        step = (b[k] - (A[k, 0] * w0x + A[k, 1] * w0y)) / n2
+        step = (bk - (a0 * w0x + a1 * w0y)) / n2
     else:
         step = math.nan
-    wx = w0x + step * A[k, 0]
-    wy = w0y + step * A[k, 1]
+    wx = w0x + step * a0
+    wy = w0y + step * a1
     dx = wx - w0x
     dy = wy - w0y
     return wx, wy, dx * dx + dy * dy
 
 
 @_inline
-def _vertex(i: int, j: int, w0x: float, w0y: float, A, b, q) -> tuple[float, float, float]:
-    """The vertex of lines ``i < j`` (NaN where ``det`` is too small), and its cost."""
-    det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
-    good = abs(det) > 1e-12 * math.sqrt(q[Q_N2, i] * q[Q_N2, j])
+def _vertex(w0x: float, w0y: float, ai0: float, ai1: float, bi: float, n2i: float, aj0: float, aj1: float, bj: float,
+            n2j: float) -> tuple[float, float, float]:
+    """The vertex of lines ``i < j`` (NaN where ``det`` is too small), and its cost (scalars: :func:`_projection`)."""
+    det = ai0 * aj1 - ai1 * aj0
+    good = abs(det) > 1e-12 * math.sqrt(n2i * n2j)
     inv = 1.0 / det if good else math.nan
-    wx = (b[i] * A[j, 1] - b[j] * A[i, 1]) * inv
-    wy = (A[i, 0] * b[j] - A[j, 0] * b[i]) * inv
+    wx = (bi * aj1 - bj * ai1) * inv
+    wy = (ai0 * bj - aj0 * bi) * inv
     dx = wx - w0x
     dy = wy - w0y
     return wx, wy, dx * dx + dy * dy
@@ -176,7 +181,7 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
     st = (ok, 0.0 if ok else math.inf, 0, w0x, w0y, -1, -1, -1)
     for a in range(K + m):  # the projections onto the nearest lines first, then all in numpy's order
         k = int(q[Q_NEAR, a]) if a < K else a - K
-        wx, wy, c = _projection(k, w0x, w0y, A, b, q[Q_N2, k])
+        wx, wy, c = _projection(w0x, w0y, A[k, 0], A[k, 1], b[k], q[Q_N2, k])
         if not st[0] or _wins(c, 1 + k, st[1], st[2]):
             kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
             st = _after(kv, m, wx, wy, c, 1 + k, st)
@@ -184,7 +189,7 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
         for a2 in range(a + 1, K):
             i = min(int(q[Q_NEAR, a]), int(q[Q_NEAR, a2]))
             j = max(int(q[Q_NEAR, a]), int(q[Q_NEAR, a2]))
-            wx, wy, c = _vertex(i, j, w0x, w0y, A, b, q)
+            wx, wy, c = _vertex(w0x, w0y, A[i, 0], A[i, 1], b[i], q[Q_N2, i], A[j, 0], A[j, 1], b[j], q[Q_N2, j])
             idx = 1 + m + i * m - i * (i + 1) // 2 + (j - i - 1)
             if not st[0] or _wins(c, idx, st[1], st[2]):
                 kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
@@ -194,9 +199,10 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
         if st[0] and out_of_reach(q[Q_REACH, i], st[1]):
             idx += m - 1 - i
             continue
+        ai0, ai1, bi, n2i = A[i, 0], A[i, 1], b[i], q[Q_N2, i]
         for j in range(i + 1, m):
             if not (st[0] and out_of_reach(q[Q_REACH, j], st[1])):
-                wx, wy, c = _vertex(i, j, w0x, w0y, A, b, q)
+                wx, wy, c = _vertex(w0x, w0y, ai0, ai1, bi, n2i, A[j, 0], A[j, 1], b[j], q[Q_N2, j])
                 if not st[0] or _wins(c, idx, st[1], st[2]):
                     kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
                     st = _after(kv, m, wx, wy, c, idx, st)

@@ -138,47 +138,47 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         else:
             uncovered = False
         # --- may the case in force end? ---
-        oo = max(other, 0)
-        pox, poy = x[oo, 0], x[oo, 1]
-        pxx, pxy, pvx, pvy = 0.0, 0.0, 0.0, 0.0
-        if si[LEADER2, i] == PX_LEADER:  # side != 0 there: numpy's _px computed P_x
-            pxx, pxy = rear_point(pix, piy, pox, poy, Lc, side)
-            if not px_zero:
-                pvx, pvy = vel[oo, 0], vel[oo, 1]
-        p1x, p1y, _, _ = leader(si[LEADER1, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
-        p2x, p2y, _, _ = leader(si[LEADER2, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
-        pfx = pix + D * e[i, 0]
-        pfy = piy + D * e[i, 1]
-        l1 = math.hypot(pfx - p1x, pfy - p1y)
-        l2 = math.hypot(pfx - p2x, pfy - p2y)
-        reached = (abs(l1 - l1d) < exit_tol) and (abs(l2 - l2d) < exit_tol)
-        timed_out = t - t_switch >= max_dwell
-        rho_ir = rho[i, 0]
-        rho_io = rho[i, oo]
-        if rho_io == math.inf:  # beyond the conflict distance: not stored (engine/_pairs.py)
-            rho_io = distance(x, i, oo)
-        far = thr + hysteresis
-        ok_r = (rho_ir > thr) and (
-            (rho_ir > far)
-            or opening_speed(pix, piy, x[0, 0], x[0, 1], u_vr[i, 0], e[i, 0], e[i, 1], vel[0, 0], vel[0, 1]) >= 0
-        )
-        ok_o = (rho_io > thr) and (
-            (rho_io > far)
-            or opening_speed(pix, piy, pox, poy, u_vr[i, 0], e[i, 0], e[i, 1], vel[oo, 0], vel[oo, 1]) >= 0
-        )
-        clear_r = rho_ir > thr
-        clear_o = rho_io > thr
-        if mode == CASE1:
-            can_end = clear_r and ((ok_r and reached) or timed_out)
-        elif mode == CASE2:
-            can_end = clear_o and ((ok_o and reached) or timed_out)
-        elif mode == CASE3:
-            same_side = side_of_line(pox, poy, prx, pry, vx, vy) * side_of_line(pox, poy, prx, pry, pix, piy) > 0
-            can_end = clear_o and same_side and (ok_o or timed_out)
-        elif mode == CASE4:
-            can_end = clear_r and clear_o and ((ok_r and ok_o and reached) or timed_out)
-        else:
-            can_end = False
+        can_end = False  # VR tracking: nothing to end (numpy computes the tests below for every follower;
+        if CASE1 <= mode <= CASE4:  # they feed can_end alone, so VR followers skip them)
+            oo = max(other, 0)
+            pox, poy = x[oo, 0], x[oo, 1]
+            pxx, pxy, pvx, pvy = 0.0, 0.0, 0.0, 0.0
+            if si[LEADER2, i] == PX_LEADER:  # side != 0 there: numpy's _px computed P_x
+                pxx, pxy = rear_point(pix, piy, pox, poy, Lc, side)
+                if not px_zero:
+                    pvx, pvy = vel[oo, 0], vel[oo, 1]
+            p1x, p1y, _, _ = leader(si[LEADER1, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+            p2x, p2y, _, _ = leader(si[LEADER2, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+            pfx = pix + D * e[i, 0]
+            pfy = piy + D * e[i, 1]
+            l1 = math.hypot(pfx - p1x, pfy - p1y)
+            l2 = math.hypot(pfx - p2x, pfy - p2y)
+            reached = (abs(l1 - l1d) < exit_tol) and (abs(l2 - l2d) < exit_tol)
+            timed_out = t - t_switch >= max_dwell
+            rho_ir = rho[i, 0]
+            rho_io = rho[i, oo]
+            if rho_io == math.inf:  # beyond the conflict distance: not stored (engine/_pairs.py)
+                rho_io = distance(x, i, oo)
+            far = thr + hysteresis
+            ok_r = (rho_ir > thr) and (
+                (rho_ir > far)
+                or opening_speed(pix, piy, x[0, 0], x[0, 1], u_vr[i, 0], e[i, 0], e[i, 1], vel[0, 0], vel[0, 1]) >= 0
+            )
+            ok_o = (rho_io > thr) and (
+                (rho_io > far)
+                or opening_speed(pix, piy, pox, poy, u_vr[i, 0], e[i, 0], e[i, 1], vel[oo, 0], vel[oo, 1]) >= 0
+            )
+            clear_r = rho_ir > thr
+            clear_o = rho_io > thr
+            if mode == CASE1:
+                can_end = clear_r and ((ok_r and reached) or timed_out)
+            elif mode == CASE2:
+                can_end = clear_o and ((ok_o and reached) or timed_out)
+            elif mode == CASE3:
+                same_side = side_of_line(pox, poy, prx, pry, vx, vy) * side_of_line(pox, poy, prx, pry, pix, piy) > 0
+                can_end = clear_o and same_side and (ok_o or timed_out)
+            else:
+                can_end = clear_r and clear_o and ((ok_r and ok_o and reached) or timed_out)
         # --- transitions ---
         dwell_ok = t - t_switch >= min_dwell
         go_case = uncovered and (dwell_ok or mode == VR)

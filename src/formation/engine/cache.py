@@ -40,6 +40,7 @@ KERNEL_SOURCES = (
     "engine/_supervisors.py",
     "engine/_filter.py",
     "engine/_qp.py",
+    "engine/_discs.py",
     "engine/_pairs.py",
     "engine/_memory.py",
     "engine/_loop.py",
