@@ -9,9 +9,10 @@ checks that. The numpy engine stays the reference.
 
 Modules: :mod:`~formation.engine.cache` (the hash-named numba cache),
 :mod:`~formation.engine.batch` (plant in, results out), and the kernels
-``_scalar`` (one robot), ``_supervisors`` (one scenario's decision),
-``_filter`` (the one-step safety filter around either) and ``_loop`` (the
-batch), imported only through :func:`kernels`.
+``_scalar`` (one robot), ``_pairs`` (the pairs' pass), ``_supervisors``
+(one scenario's decision), ``_filter`` (the one-step safety filter around
+either, with ``_qp`` and ``_discs``) and ``_loop`` (the batch), imported
+only through :func:`kernels`.
 
 numba is optional (``pip install 'formation[fast]'``): :func:`available`
 says whether it is installed; nothing here imports it until a kernel runs.
