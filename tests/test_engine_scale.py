@@ -54,6 +54,10 @@ def trajectory(N: int, steps: int, seed: int) -> np.ndarray:
         t = k * DT
         q[k, :, 0] = p0[:, 0] + v[:, 0] * np.sin(w * t + 1.0) * 3.0
         q[k, :, 1] = p0[:, 1] + v[:, 1] * t
+    if N < 10:  # a few robots: the pass folds every pair at once (engine/_pairs.DIRECT_UP_TO)
+        q[:, 1, :2] = q[0, 1, :2]
+        q[::3, 2, :2] = q[::3, 3, :2]
+        return q
     q[:, 1, :2] = q[0, 1, :2]  # robots 1 and 2 parked: the same distance at every step (too close to call)
     q[:, 2, :2] = q[0, 1, :2] + np.array([4.0, 3.0])
     q[:, 3, :2] = q[:, 0, :2] + np.array([7.9, 0.0])  # with the reference: inside the cut, rigidly
@@ -72,12 +76,13 @@ def _run_pairs():
     settle; and a count of the steps' disagreements with all pairs (near list, ``rho``, guards)."""
     pairs = _pairs_module()
     observe_pairs, settle_pairs, start_pairs = pairs.observe_pairs, pairs.settle_pairs, pairs.start_pairs
-    rows = pairs.XY_ROWS
+    rows, direct = pairs.XY_ROWS, pairs.DIRECT_UP_TO
 
     @njit(error_model="numpy")
     def run(q, cut, steps, dt, thr):
         N = q.shape[1]
         P = N * (N - 1) // 2
+        lazy = N > direct  # else rho is exact for every pair
         min_d = np.full((1, N, N), np.inf)
         t_min = np.zeros((1, N, N))
         rho = np.empty((N, N))
@@ -99,9 +104,9 @@ def _run_pairs():
                     r = math.hypot(q[k, i, 0] - q[k, j, 0], q[k, i, 1] - q[k, j, 1])
                     if r <= cut and not listed[i]:
                         bad += 1  # a pair within the cut left off the list
-                    if (listed[i] or i == 0) and not (rho[i, j] == r and rho[j, i] == r):
+                    if (listed[i] or i == 0 or not lazy) and not (rho[i, j] == r and rho[j, i] == r):
                         bad += 1  # a listed pair (or one with the reference) without its exact distance
-                    if not listed[i] and i > 0 and rho[i, j] != math.inf:
+                    if lazy and not listed[i] and i > 0 and rho[i, j] != math.inf:
                         bad += 1
                     if not listed[i] and guard[i, j] != math.inf:
                         bad += 1  # off the list, the guard must say "no collision"
@@ -111,7 +116,7 @@ def _run_pairs():
     return run
 
 
-@pytest.mark.parametrize(("N", "cut"), [(12, 8.0), (40, 8.0), (12, math.inf), (12, 0.0)])
+@pytest.mark.parametrize(("N", "cut"), [(12, 8.0), (40, 8.0), (12, math.inf), (12, 0.0), (5, 8.0)])
 def test_lazy_tally_is_tally_observe(N, cut):
     run = _run_pairs()
     for steps in (1, 2, 157, 400):

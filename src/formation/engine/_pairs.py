@@ -61,6 +61,9 @@ _inline = njit(inline="always", cache=True, error_model="numpy")
 #: Rows of the pass's scratch ``xy`` (5, N): this step's x and y, the previous step's, and a row's marks.
 X_NOW, Y_NOW, X_PREV, Y_PREV, WORK = 0, 1, 2, 3, 4
 XY_ROWS = 5
+#: Up to this many robots the pass takes every pair's ``hypot`` and folds it into the tally at once (``rho``
+#: exact everywhere, no candidates): 3-8% faster than the lazy pass at N = 3 to 6, slower from 8 (measured).
+DIRECT_UP_TO = 6
 
 
 @_inline
@@ -177,6 +180,23 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, mi
     work = xy[WORK]
     p0 = 0
     K = 0
+    if N <= DIRECT_UP_TO:  # a few robots: every pair's hypot, folded at once (measured faster there)
+        for j in range(N):
+            near[P + j] = K
+            for i in range(j):
+                dx = xs[i] - xs[j]
+                dy = ys[i] - ys[j]
+                r = math.hypot(dx, dy)
+                rho[j, i] = r
+                rho[i, j] = r
+                if not dx * dx + dy * dy > cut2:
+                    near[K] = i
+                    K += 1
+                elif guard[i, j] != math.inf:
+                    guard[i, j] = math.inf
+                _fold(b, i, j, r, t, min_d, t_min)
+        near[P + N] = K
+        return
     for j in range(N):
         near[P + j] = K
         xj = xs[j]
