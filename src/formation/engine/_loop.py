@@ -199,9 +199,9 @@ def run_scenario(
     fstate_o = np.empty((2, sf0.shape[0], N))
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
-    lz_o = np.empty(N * (N - 1) // 2)  # the lazy tally's candidates, positions, near list (engine/_pairs.py)
-    xy_o = np.empty((XY_ROWS, N))
-    near_o = np.empty(N * (N - 1) // 2 + N + 1, dtype=np.int64)
+    lz_o = np.empty(N * (N - 1) // 2)  # engine/_pairs.py: the lazy tally's candidates,
+    xy_o = np.empty((XY_ROWS, N))  # positions and marks,
+    near_o = np.empty(N * (N - 1) // 2 + N + 1, dtype=np.int64)  # the near list
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
