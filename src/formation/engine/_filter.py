@@ -4,8 +4,8 @@
 the ``unicycle`` robot by robot, down the priority chain: the nominal
 endpoints (``endpoints``), the required distances (``FilterParams.required``),
 the smooth candidate (:func:`smooth_candidate`: ``smooth_candidate`` and
-``solve_qp2``, active sets enumerated in the same order) and the exact
-fallback (:func:`nearest_outside`, :func:`arc_to_point`:
+``solve_qp2``, :mod:`formation.engine._qp`) and the exact
+fallback (:func:`~formation.engine._discs.nearest_outside`, :func:`arc_to_point`:
 :mod:`formation.safety.discs`). Every candidate is evaluated with the numpy
 code's operations in its order, and ``argmin`` is "the first of the
 smallest", so the chosen inputs are the numpy filter's to the last bit.
@@ -21,8 +21,10 @@ import math
 import numpy as np
 from numba import njit, objmode
 
-from formation.engine._scalar import arc_step, clip, sinc
-from formation.safety.discs import _TINY as TINY
+from formation.engine._discs import nearest_outside
+from formation.engine._pairs import distance
+from formation.engine._qp import solve_qp2
+from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
@@ -31,16 +33,6 @@ FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol
 FP_MARGIN, FP_KAPPA, FP_L, FP_TURN, FP_SPEED, FP_TOL = range(6)
 #: Codes of ``FilterParams.prediction`` (0: no filter).
 FILTERED, PREVIOUS = 1, 2
-
-
-@_inline
-def maximum(a: float, b: float) -> float:
-    """``np.maximum`` of two floats (a NaN wins)."""
-    if a != a:
-        return a
-    if b != b:
-        return b
-    return a if a >= b else b
 
 
 @njit(cache=True, error_model="numpy")
@@ -60,77 +52,24 @@ def endpoint(x: float, y: float, th: float, v: float, w: float, vmax: float, wma
 
 @_inline
 def misses(ex: float, ey: float, P, R, m: int) -> bool:
-    """``filter._misses``: the endpoint is closer than ``R[j]`` to some robot ``j < m`` at ``P[j]``."""
-    out = False
+    """``filter._misses``: the endpoint is closer than ``R[j]`` to some robot ``j < m`` at ``P[j]``.
+
+    ``hypot`` only where the squared distance cannot tell (:func:`~formation.engine._scalar.beyond`).
+    """
     for j in range(m):
-        out = out or math.hypot(ex - P[j, 0], ey - P[j, 1]) < R[j]
-    return out
-
-
-@_inline
-def _qp_feasible(wx: float, wy: float, A, b, m: int, tol: float) -> bool:
-    """``solve_qp2``'s ``feas`` of one candidate: finite and every ``A_k . w - b_k >= -tol``."""
-    if not (math.isfinite(wx) and math.isfinite(wy)):
-        return False
-    for k in range(m):
-        if not ((wx * A[k, 0] + wy * A[k, 1]) - b[k] >= -tol):
-            return False
-    return True
-
-
-@njit(cache=True, error_model="numpy")
-def solve_qp2(w0x: float, w0y: float, A, b, n2, m: int) -> tuple[float, float, bool]:
-    """``formation.safety.qp.solve_qp2`` of one QP with ``m`` constraints (rows of ``A``, ``b``; ``n2`` scratch)."""
-    mb = 0.0
-    for k in range(m):
-        mb = maximum(mb, abs(b[k]))
-    scale = maximum(1.0, maximum(mb, math.hypot(w0x, w0y)))
-    tol = 1e-9 * scale
-    for k in range(m):
-        n2[k] = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1]
-    # candidate 0: w0; argmin keeps the first of the smallest costs (inf where infeasible)
-    any_ok = _qp_feasible(w0x, w0y, A, b, m, tol)
-    best_x, best_y = w0x, w0y
-    best_c = 0.0 if any_ok else math.inf
-    for k in range(m):  # the projections onto each constraint's line
-        if n2[k] > 0.0:
-            step = (b[k] - (A[k, 0] * w0x + A[k, 1] * w0y)) / n2[k]
-        else:
-            step = math.nan
-        wx = w0x + step * A[k, 0]
-        wy = w0y + step * A[k, 1]
-        ok = _qp_feasible(wx, wy, A, b, m, tol)
-        dx = wx - w0x
-        dy = wy - w0y
-        c = dx * dx + dy * dy if ok else math.inf
-        any_ok = any_ok or ok
-        if c < best_c:
-            best_c, best_x, best_y = c, wx, wy
-    for i in range(m):  # the vertices, pairs i < j in np.triu_indices order
-        for j in range(i + 1, m):
-            det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
-            good = abs(det) > 1e-12 * math.sqrt(n2[i] * n2[j])
-            inv = 1.0 / det if good else math.nan
-            wx = (b[i] * A[j, 1] - b[j] * A[i, 1]) * inv
-            wy = (A[i, 0] * b[j] - A[j, 0] * b[i]) * inv
-            ok = _qp_feasible(wx, wy, A, b, m, tol)
-            dx = wx - w0x
-            dy = wy - w0y
-            c = dx * dx + dy * dy if ok else math.inf
-            any_ok = any_ok or ok
-            if c < best_c:
-                best_c, best_x, best_y = c, wx, wy
-    if not any_ok:
-        return math.nan, math.nan, False
-    return best_x, best_y, True
+        dx = ex - P[j, 0]
+        dy = ey - P[j, 1]
+        if not beyond(dx * dx + dy * dy, R[j]) and math.hypot(dx, dy) < R[j]:
+            return True
+    return False
 
 
 @njit(cache=True, error_model="numpy")
 def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, R, m: int, dt: float, fp,
-                     A, b, n2) -> tuple[float, float, bool]:
+                     A, b, q) -> tuple[float, float, bool]:
     """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` robots above (``P``, ``R``).
 
-    ``A`` (N, 2), ``b``, ``n2`` (N,) are scratch. Returns the candidate
+    ``A`` (N, 2), ``b`` (N,), ``q`` (4, N) are scratch. Returns the candidate
     ``(v, omega)`` and whether it is accepted before its endpoint check.
     """
     L = fp[FP_L]
@@ -153,90 +92,13 @@ def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, 
             A[k, 0] = c
             A[k, 1] = s
         b[k] = (R[k] + L - dist) / dt
-    wx, wy, feasible = solve_qp2(w0x, w0y, A, b, n2, m)
+    wx, wy, feasible = solve_qp2(w0x, w0y, A, b, q, m)
     if not feasible:
         return v0, om0, False
     v = c * wx + s * wy  # si_to_uni
     om = (c * wy - s * wx) / L
     ok = (abs(v - v0) * dt <= fp[FP_SPEED]) and (abs(om - om0) * dt <= fp[FP_TURN])
     return v, om, ok
-
-
-@_inline
-def _admissible(yx: float, yy: float, C, r, m: int) -> bool:
-    """``nearest_outside``'s ``admissible``: finite and not inside any disc (beyond the ``1e-9`` slack)."""
-    if not (math.isfinite(yx) and math.isfinite(yy)):
-        return False
-    for k in range(m):
-        if math.hypot(yx - C[k, 0], yy - C[k, 1]) < r[k] - 1e-9 * maximum(1.0, r[k]):
-            return False
-    return True
-
-
-@_inline
-def crossing(c1x: float, c1y: float, r1: float, c2x: float, c2y: float, r2: float,
-             sign: float) -> tuple[float, float]:
-    """``discs.circle_crossings``: its ``p`` (``sign = 1``) or ``q`` (``sign = -1``); NaN if they do not meet."""
-    dx = c2x - c1x
-    dy = c2y - c1y
-    dist = math.hypot(dx, dy)
-    ok = (dist > TINY) and (dist <= r1 + r2) and (dist >= abs(r1 - r2))
-    if not ok:
-        return math.nan, math.nan
-    a = (r1 * r1 - r2 * r2 + dist * dist) / (2.0 * dist)
-    h = math.sqrt(maximum(r1 * r1 - a * a, 0.0))
-    ux = dx / dist
-    uy = dy / dist
-    mx = c1x + a * ux
-    my = c1y + a * uy
-    if sign > 0:
-        return mx + h * -uy, my + h * ux
-    return mx - h * -uy, my - h * ux
-
-
-@njit(cache=True, error_model="numpy")
-def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float) -> tuple[float, float]:
-    """``formation.safety.discs.nearest_outside`` of one point ``e`` and ``m`` discs ``(C[k], r[k])``, toward ``t``.
-
-    Candidates in the numpy order: ``e``, the radial projections, every
-    pair's first crossing point, every pair's second; the first admissible
-    one of smallest squared distance (``e`` itself when none is admissible).
-    """
-    best_x, best_y = ex, ey
-    best_c = 0.0 if _admissible(ex, ey, C, r, m) else math.inf
-    for k in range(m):
-        dx = ex - C[k, 0]
-        dy = ey - C[k, 1]
-        dist = math.hypot(dx, dy)
-        if dist > TINY:
-            d = max(dist, TINY)
-            ux, uy = dx / d, dy / d
-        else:
-            ax = tx - C[k, 0]
-            ay = ty - C[k, 1]
-            tn = math.hypot(ax, ay)
-            if tn > TINY:
-                d = max(tn, TINY)
-                ux, uy = ax / d, ay / d
-            else:
-                ux, uy = 1.0, 0.0
-        yx = C[k, 0] + r[k] * ux
-        yy = C[k, 1] + r[k] * uy
-        gx = yx - ex
-        gy = yy - ey
-        c = gx * gx + gy * gy if _admissible(yx, yy, C, r, m) else math.inf
-        if c < best_c:
-            best_c, best_x, best_y = c, yx, yy
-    for sign in (1.0, -1.0):
-        for i in range(m):
-            for j in range(i + 1, m):
-                yx, yy = crossing(C[i, 0], C[i, 1], r[i], C[j, 0], C[j, 1], r[j], sign)
-                gx = yx - ex
-                gy = yy - ey
-                c = gx * gx + gy * gy if _admissible(yx, yy, C, r, m) else math.inf
-                if c < best_c:
-                    best_c, best_x, best_y = c, yx, yy
-    return best_x, best_y
 
 
 @njit(cache=True, error_model="numpy")
@@ -255,40 +117,121 @@ def arc_to_point(qx: float, qy: float, th: float, px: float, py: float, dt: floa
 
 
 @_inline
+def _moves(x, u, vel_prev, vmax: float, dt: float, prediction: int) -> tuple[float, float]:
+    """The largest ``|v| dt`` a robot's nominal arc (or prediction) can move it, and ``max |x| + |y|`` (for sizes).
+
+    As :func:`far_apart` takes them: the reference's input unclipped, a
+    follower's clipped, a robot above with ``prediction = "previous"`` its
+    last input. NaN gives NaN (every test that uses it then fails).
+    """
+    sp = abs(u[0, 0]) * dt
+    ext = abs(x[0, 0]) + abs(x[0, 1])
+    for i in range(1, x.shape[0]):
+        sp = maximum(sp, abs(clip(u[i, 0], -vmax, vmax)) * dt)
+        if prediction == PREVIOUS:
+            sp = maximum(sp, abs(clip(vel_prev[i, 0], -vmax, vmax)) * dt)
+        ext = maximum(ext, abs(x[i, 0]) + abs(x[i, 1]))
+    return sp, ext
+
+
+@_inline
 def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: float,
-              kappa: float) -> bool:
+              kappa: float, cut: float, near) -> bool:
     """Whether no follower's nominal endpoint can come within ``R_ij`` of a robot above (the filter keeps ``u``).
 
     A robot's exact arc over the step moves it at most ``|v| dt`` (``|sinc| <= 1``), so a pair whose
     distance now, less both robots' moves, exceeds ``R_ij`` by more than any rounding (``1e-9`` of the
     coordinates, speeds and ``R_ij``) passes :func:`filter_step`'s test; when every pair passes, nothing
     is corrected and the predictions are never read. NaN fails every comparison: such a step is filtered.
+    With ``kappa = 1``, where every pair off the near list (surely farther than ``cut``,
+    :mod:`formation.engine._pairs`) passes the test at the largest moves (margins ``1e-12``, ``1e-9``),
+    only the near pairs are tested; otherwise every pair is, one whose squared distance is surely above its
+    bound (``1e-6`` margin) without its ``hypot``. (Only a shortcut: any doubt falls to the filter.)
     """
     N = x.shape[0]
+    if kappa == 1.0:
+        sp, ext = _moves(x, u, vel_prev, vmax, dt, prediction)
+        if cut * (1.0 - 1e-12) - 2.0 * sp > (s + 1e-9 * (1.0 + 2.0 * ext + abs(s) + 2.0 * sp)) * (1.0 + 1e-9):
+            P0 = N * (N - 1) // 2
+            for i in range(1, N):
+                sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
+                for k in range(near[P0 + i], near[P0 + i + 1]):
+                    j = near[k]
+                    if not _pair_passes(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, i, j, sp_i):
+                        return False
+            return True
     for i in range(1, N):
         sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
         for j in range(i):
-            if j == 0:
-                sp_j = abs(u[0, 0]) * dt
-            elif prediction == PREVIOUS:
-                sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
-            else:
-                sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
-            R = s if kappa == 1.0 else s + (1.0 - kappa) * (rho[i, j] - s)
-            size = 1.0 + abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1]) + abs(R) + sp_i + sp_j
-            if not (rho[i, j] - sp_i - sp_j > R + 1e-9 * size):
+            if not _pair_passes(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, i, j, sp_i):
                 return False
     return True
 
 
 @_inline
+def _pair_passes(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: float, kappa: float,
+                 i: int, j: int, sp_i: float) -> bool:
+    """:func:`far_apart`'s test of one pair ``j < i`` (``sp_i``: follower ``i``'s move)."""
+    if j == 0:
+        sp_j = abs(u[0, 0]) * dt
+    elif prediction == PREVIOUS:
+        sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
+    else:
+        sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
+    ax = abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1])
+    if kappa == 1.0:
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        bound = s + 1e-9 * (1.0 + ax + abs(s) + sp_i + sp_j) + sp_i + sp_j
+        if beyond(dx * dx + dy * dy, bound * (1.0 + 1e-6)):
+            return True
+    r = rho[i, j]
+    if r == math.inf:
+        r = distance(x, i, j)
+    R = s if kappa == 1.0 else s + (1.0 - kappa) * (r - s)
+    size = 1.0 + ax + abs(R) + sp_i + sp_j
+    return r - sp_i - sp_j > R + 1e-9 * size
+
+
+@_inline
+def _moved(px: float, py: float, x, i: int) -> float:
+    """An upper bound on ``|p - p_i|`` (its L1 norm, rounded up): how far robot ``i`` ends from where it is."""
+    return (abs(px - x[i, 0]) + abs(py - x[i, 1])) * (1.0 + 1e-12)
+
+
+@_inline
+def misses_near(ex: float, ey: float, P, R, i: int, near, x, cut: float, up_to: float, s: float,
+                kappa: float) -> bool:
+    """:func:`misses` of follower ``i``'s endpoint ``e``, looking at its near list only where that is exact.
+
+    A robot ``j < i`` off the list is farther than ``cut`` now; its endpoint
+    ``P[j]`` is within ``up_to`` of it (the largest :func:`_moved` of the
+    robots above), and ``e`` within :func:`_moved` of robot ``i``. Where
+    ``cut`` less both exceeds ``R_j = s`` (``kappa = 1``, margins ``1e-12``,
+    ``1e-9``), ``|e - P[j]| < R_j`` cannot hold for such a robot.
+    """
+    if kappa == 1.0 and cut * (1.0 - 1e-12) - _moved(ex, ey, x, i) - up_to > s * (1.0 + 1e-9) + 1e-300:
+        P0 = x.shape[0] * (x.shape[0] - 1) // 2
+        for k in range(near[P0 + i], near[P0 + i + 1]):
+            j = near[k]
+            dx = ex - P[j, 0]
+            dy = ey - P[j, 1]
+            if not beyond(dx * dx + dy * dy, R[j]) and math.hypot(dx, dy) < R[j]:
+                return True
+        return False
+    return misses(ex, ey, P, R, i)
+
+
+@_inline
 def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
-                E, P, R, A, b, n2, active) -> None:
+                E, P, R, A, b, q, active, cut: float, near) -> None:
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
 
     ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
-    ``rho`` (N, N) distances. ``E``, ``P`` (N, 3), ``R``, ``b``, ``n2`` (N,),
-    ``A`` (N, 2) are scratch; ``active[i]`` says whether follower ``i``'s
+    ``rho`` (N, N) distances (``inf`` where not stored) and ``near`` the
+    near list of the pairs within ``cut`` (:mod:`formation.engine._pairs`).
+    ``E``, ``P`` (N, 3), ``R``, ``b`` (N,),
+    ``A`` (N, 2), ``q`` (4, N) are scratch; ``active[i]`` says whether follower ``i``'s
     command was changed (stage smooth or fallback). Inlined into the time
     loop (a compiled call with array arguments costs reference-count
     atomics); the rarely needed stages are calls.
@@ -296,7 +239,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
     N = x.shape[0]
     s = 2.0 * D + fp[FP_MARGIN]
     kappa = fp[FP_KAPPA]
-    if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa):
+    if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, cut, near):
         for i in range(N):
             active[i] = False
         return
@@ -312,26 +255,31 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
                                                  vmax, wmax, dt)
         else:
             P[i, 0], P[i, 1], P[i, 2] = E[i, 0], E[i, 1], E[i, 2]
+        if kappa == 1.0:  # FilterParams.required
+            R[i] = s
+    up_to = _moved(P[0, 0], P[0, 1], x, 0)  # the largest move of the robots above i (their P final)
     for i in range(1, N):
-        for j in range(i):  # FilterParams.required
-            R[j] = s if kappa == 1.0 else s + (1.0 - kappa) * (rho[i, j] - s)
-        if not misses(E[i, 0], E[i, 1], P, R, i):
-            continue
-        qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
-        v0, om0 = u[i, 0], u[i, 1]
-        v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, n2)
-        ex, ey, eth = 0.0, 0.0, 0.0
-        if ok:
-            ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
-            ok = not misses(ex, ey, P, R, i)
-        if not ok:  # the exact fallback, aiming tol outside the discs
+        if kappa != 1.0:
             for j in range(i):
-                b[j] = R[j] + fp[FP_TOL]
-            tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy)
-            v, om = arc_to_point(qx, qy, th, tx, ty, dt)
-            ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
-        u[i, 0] = v
-        u[i, 1] = om
-        active[i] = True
-        if prediction == FILTERED:
-            P[i, 0], P[i, 1], P[i, 2] = ex, ey, eth
+                r = rho[i, j]
+                R[j] = s + (1.0 - kappa) * ((r if r != math.inf else distance(x, i, j)) - s)
+        if misses_near(E[i, 0], E[i, 1], P, R, i, near, x, cut, up_to, s, kappa):
+            qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
+            v0, om0 = u[i, 0], u[i, 1]
+            v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
+            ex, ey, eth = 0.0, 0.0, 0.0
+            if ok:
+                ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+                ok = not misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa)
+            if not ok:  # the exact fallback, aiming tol outside the discs
+                for j in range(i):
+                    b[j] = R[j] + fp[FP_TOL]
+                tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q)
+                v, om = arc_to_point(qx, qy, th, tx, ty, dt)
+                ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+            u[i, 0] = v
+            u[i, 1] = om
+            active[i] = True
+            if prediction == FILTERED:
+                P[i, 0], P[i, 1], P[i, 2] = ex, ey, eth
+        up_to = maximum(up_to, _moved(P[i, 0], P[i, 1], x, i))

@@ -20,6 +20,7 @@ from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
 from formation.engine._orca import orca_step
+from formation.engine._pairs import XY_ROWS, observe_pairs, settle_pairs, start_pairs
 from formation.engine._scalar import arc_step, clip
 from formation.engine._supervisors import (
     L1D,
@@ -48,8 +49,8 @@ BAD_K, BAD_ROBOT, BAD_INPUT, BAD_MODE = range(4)
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, rho) -> None:
-    """``Geometry.of`` of one scenario, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2) and ``rho`` (N, N)."""
+def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr) -> None:
+    """``Geometry.of`` of one scenario but ``rho``, into ``e, en, vel, vrr, vrr_vel, u_vr`` (N, 2)."""
     N = x.shape[0]
     for i in range(N):
         c = math.cos(x[i, 2])
@@ -85,21 +86,36 @@ def _geometry(x, vel_prev, u_ref, offset, k_vr, e, en, vel, vrr, vrr_vel, u_vr, 
         omega = (en[i, 0] * w0 + en[i, 1] * w1) / l
         u_vr[i, 0] = (e[i, 0] * w0 + e[i, 1] * w1) + r * omega
         u_vr[i, 1] = omega
-    for i in range(N):  # hypot(-a, -b) is hypot(a, b) exactly: each pair once
-        rho[i, i] = 0.0
-        for j in range(i + 1, N):
-            r = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
-            rho[i, j] = r
-            rho[j, i] = r
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
-    """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count."""
+def _sort_collisions(ev_i, ev_f, lo, hi) -> None:
+    """Rows ``lo:hi`` (this step's collisions) in ``detect_events``' order: by (other, robot), i.e. (i, j)."""
+    for a in range(lo + 1, hi):
+        c = a
+        while c > lo and (ev_i[c, EV_OTHER], ev_i[c, EV_ROBOT]) < (ev_i[c - 1, EV_OTHER], ev_i[c - 1, EV_ROBOT]):
+            for f in range(ev_i.shape[1]):
+                ev_i[c, f], ev_i[c - 1, f] = ev_i[c - 1, f], ev_i[c, f]
+            for f in range(ev_f.shape[1]):
+                ev_f[c, f], ev_f[c - 1, f] = ev_f[c - 1, f], ev_f[c, f]
+            c -= 1
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _events(k, x, rho, thr, guard, near, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_f, n):
+    """``detect_events`` of one scenario: collision rows (i < j), then switch rows; the new row count.
+
+    Only pairs on the near list can collide (every other pair is beyond
+    ``thr`` and its guard is ``inf``, engine/_pairs.py); the list runs by
+    ``j``, so the step's collision rows are then sorted by ``(i, j)``.
+    """
     N = x.shape[0]
     cap = ev_i.shape[0]
-    for i in range(N):
-        for j in range(i + 1, N):
+    P0 = N * (N - 1) // 2
+    n0 = n
+    for j in range(N):
+        for q in range(near[P0 + j], near[P0 + j + 1]):
+            i = near[q]
             g = rho[i, j] - thr
             if guard[i, j] > 0 and g <= 0:
                 if n < cap:
@@ -117,6 +133,7 @@ def _events(k, x, rho, thr, guard, si, ni, sf, nf, mode_ll, mode_case, ev_i, ev_
                     ev_f[n, 3] = x[j, 1]
                 n += 1
             guard[i, j] = g
+    _sort_collisions(ev_i, ev_f, n0, min(n, cap))
     for r in range(N):
         m = ni[MODE, r]
         if m != si[MODE, r]:
@@ -181,7 +198,7 @@ def run_scenario(
     f2 = np.empty((8, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA
     f3 = np.empty((2, N, 3))  # fE, fP
     fNN = np.empty((2, N, N))  # rho, guard
-    f1 = np.empty((3, N))  # fR, fb, fn
+    f1 = np.empty((6, N))  # fR, fb, fq (4 rows)
     state_o = np.empty((2, si0.shape[0], N), dtype=np.int64)
     fstate_o = np.empty((2, sf0.shape[0], N))
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
@@ -190,6 +207,9 @@ def run_scenario(
     orca_f, orca_1, orca_i = np.empty((9, no, 2)), np.empty((2, no)), np.zeros((4, no), dtype=np.int64)
     of, o1, oi, opb = unmanaged(orca_f), unmanaged(orca_1), unmanaged(orca_i), unmanaged(op[b])
     cbf_o = scratch(N if sup == CBF_SUP else 2)  # the cbf QP's scratch (engine/_cbf.py)
+    lz_o = np.empty(N * (N - 1) // 2)  # engine/_pairs.py: the lazy tally's candidates,
+    xy_o = np.empty((XY_ROWS, N))  # positions and marks,
+    near_o = np.empty(N * (N - 1) // 2 + N + 1, dtype=np.int64)  # the near list
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
@@ -199,7 +219,7 @@ def run_scenario(
     fE, fP = unmanaged(f3[0]), unmanaged(f3[1])  # the safety filter's scratch
     rho, guard = unmanaged(fNN[0]), unmanaged(fNN[1])
     guard[:, :] = np.inf
-    fR, fb, fn = unmanaged(f1[0]), unmanaged(f1[1]), unmanaged(f1[2])
+    fR, fb, fq = unmanaged(f1[0]), unmanaged(f1[1]), unmanaged(f1[2:])
     si, ni = unmanaged(state_o[0]), unmanaged(state_o[1])
     sf, nf = unmanaged(fstate_o[0]), unmanaged(fstate_o[1])
     si[:, :] = si0
@@ -211,6 +231,7 @@ def run_scenario(
     nearest = unmanaged(nearest_o)
     cA, cG, cLU, cvec = unmanaged(cbf_o[0]), unmanaged(cbf_o[1]), unmanaged(cbf_o[2]), unmanaged(cbf_o[3])
     cpiv, cflags, cp = unmanaged(cbf_o[4]), unmanaged(cbf_o[5]), unmanaged(cp)
+    lz, xy, near = unmanaged(lz_o), unmanaged(xy_o), unmanaged(near_o)
     ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -221,18 +242,16 @@ def run_scenario(
     min_d, t_min, max_ref, last_out = unmanaged(min_d), unmanaged(t_min), unmanaged(max_ref), unmanaged(last_out)
     final_err, switches, path, effort = unmanaged(final_err), unmanaged(switches), unmanaged(path), unmanaged(effort)
     interventions, episodes = unmanaged(interventions), unmanaged(episodes)
+    start_pairs(b, min_d, rho, lz)
+    cut = thr_b if sup <= BASELINE_SUP else math.inf  # rho beyond thr is not needed by these supervisors
     n = 0
     s = 0
     for k in range(steps + 1):
         t = k * dt
-        _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr, rho)
-        # Tally.observe
+        _geometry(x, vel_prev, ub, offb, kvb, e, en, vel, vrr, vrr_vel, u_vr)
+        observe_pairs(b, t, (k - 1) * dt, x, cut, rho, guard, min_d, t_min, lz, xy, near)  # rho, Tally.observe's pairs
+        # the rest of Tally.observe
         for i in range(N):
-            for j in range(N):
-                r = rho[i, j]
-                if r < min_d[b, i, j]:
-                    t_min[b, i, j] = t
-                min_d[b, i, j] = min(min_d[b, i, j], r)
             max_ref[b, i] = max(max_ref[b, i], rho[i, 0])
             err = 0.0 if i == 0 else math.hypot(x[i, 0] - vrr[i, 0], x[i, 1] - vrr[i, 1])
             if err >= FORMATION_TOL:
@@ -241,10 +260,10 @@ def run_scenario(
         # the supervisor
         if sup == PROPOSED:
             proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
-                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
+                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest, near)
         elif sup == BASELINE_SUP:
             baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr_b, D_b, Lc_b, delta_b, a1, a2, llp, swp,
-                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest)
+                          px_zero, si, sf, ni, nf, u, with_ref, any_f, nearest, near)
         elif sup == ORCA_SUP:
             orca_step(x, e, u_vr, vel_prev, si, sf, ni, nf, vmax, wmax, dt, opb, of, o1, oi, u)
         else:
@@ -252,7 +271,8 @@ def run_scenario(
             if sup == CBF_SUP:  # CBF.step: the followers' certified inputs
                 cbf_step(x, e, u_vr, thr_b, vmax, wmax, cp, cA, cG, cLU, cvec, cpiv, cflags, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
-            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fn, active)
+            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fq, active, cut,
+                        near)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)
@@ -269,10 +289,11 @@ def run_scenario(
                 for c in range(3):
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
-                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, cbf_o)
-                keep_alive(orca_f, orca_1, orca_i)
+                settle_pairs(b, t, min_d, t_min, lz, xy)
+                keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o, near_o)
+                keep_alive(orca_f, orca_1, orca_i, cbf_o)
                 return
-        n = _events(k, x, rho, thr_b, guard, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
+        n = _events(k, x, rho, thr_b, guard, near, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
             n = _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_ib, ev_fb, n)
         if record and (k % every == 0 or k == steps):
@@ -298,8 +319,9 @@ def run_scenario(
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
     ev_n[b] = n
-    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, cbf_o)
-    keep_alive(orca_f, orca_1, orca_i)
+    settle_pairs(b, steps * dt, min_d, t_min, lz, xy)
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o, near_o)
+    keep_alive(orca_f, orca_1, orca_i, cbf_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")

@@ -18,6 +18,11 @@ from formation.supervisor.base import PX_LEADER, VRR_LEADER
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
+#: Relative and absolute slack of :func:`beyond` and of the lazy tally (:mod:`formation.engine._pairs`): far
+#: above the rounding of a squared distance (3 ulp) and of libm's ``hypot`` (under 1 ulp; 1e-12 is about 4500
+#: ulp); the absolute term keeps both off subnormals.
+SLACK, TINY2 = 1e-12, 1e-290
+
 
 @_inline
 def side_of_line(ax: float, ay: float, bx: float, by: float, px: float, py: float) -> float:
@@ -27,6 +32,39 @@ def side_of_line(ax: float, ay: float, bx: float, by: float, px: float, py: floa
     apx = px - ax
     apy = py - ay
     return abx * apy - aby * apx
+
+
+@_inline
+def beyond(d2: float, r: float) -> bool:
+    """Whether ``math.hypot(dx, dy) > |r|`` for sure, from ``d2 = dx * dx + dy * dy`` alone (no ``hypot``).
+
+    ``False`` means "not sure": the caller then computes ``hypot``. A
+    comparison ``hypot(dx, dy) < r`` (or ``<= r``) is false when this is
+    true, so a test that skips ``hypot`` on it gives the same result to the
+    last bit. NaN gives ``False``; an infinite ``r`` gives ``False``.
+    """
+    return d2 > r * r * (1.0 + SLACK) + TINY2
+
+
+@_inline
+def maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (a NaN wins)."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a >= b else b
+
+
+@_inline
+def out_of_reach(lb: float, best_c: float) -> bool:
+    """Whether a candidate at least ``lb`` (a bound with its own margin) from the target costs more than ``best_c``.
+
+    The computed cost ``dx * dx + dy * dy`` of a point at least ``lb`` away
+    is at least ``lb^2 (1 - 5 ulp)``; ``1e-9`` covers that and the rounding
+    of ``lb^2`` here.
+    """
+    return lb > 0.0 and lb * lb * (1.0 - 1e-9) > best_c
 
 
 @_inline

@@ -6,7 +6,9 @@ same tests in the same order) on one scenario's arrays. The state is packed:
 :data:`OTHER`; ``sf`` (4, N) float64 rows :data:`SIDE`, :data:`T_SWITCH`,
 :data:`L1D`, :data:`L2D` (:class:`formation.supervisor.switching.LLState`).
 A step reads the old state and writes the new one into ``ni``, ``nf`` and the
-commands into ``u``. ``swp`` holds the :class:`formation.params.SwitchParams`
+commands into ``u``. ``rho`` holds ``inf`` for follower pairs surely beyond
+the conflict distance ``thr``, and ``near`` lists the others
+(:mod:`formation.engine._pairs`). ``swp`` holds the :class:`formation.params.SwitchParams`
 values (:data:`SW_FIELDS`), ``llp`` the l-l ones (:func:`_scalar.ll_control`).
 """
 
@@ -16,6 +18,7 @@ import math
 
 from numba import njit
 
+from formation.engine._pairs import distance
 from formation.engine._scalar import (
     accessible_point,
     feasible_length,
@@ -37,9 +40,15 @@ SW_FIELDS = ("min_dwell", "hysteresis", "exit_tol", "max_dwell", "circle_margin"
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
-    """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,)."""
+def conflicts(rho, thr: float, near, with_ref, any_f, nearest) -> None:
+    """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,).
+
+    Follower ``i``'s candidates are its near list (robots ``j < i`` within
+    the conflict distance, :mod:`formation.engine._pairs`; every other
+    ``rho[i, j]`` exceeds ``thr``), in increasing ``j`` as numpy's loop.
+    """
     N = rho.shape[0]
+    P0 = N * (N - 1) // 2
     with_ref[0] = False
     any_f[0] = False
     nearest[0] = -1
@@ -47,9 +56,10 @@ def conflicts(rho, thr: float, with_ref, any_f, nearest) -> None:
         with_ref[i] = rho[i, 0] <= thr
         best = math.inf
         jb = -1
-        for j in range(1, i):
+        for k in range(near[P0 + i], near[P0 + i + 1]):
+            j = near[k]
             r = rho[i, j]
-            if r <= thr and (jb < 0 or r < best):
+            if j > 0 and r <= thr and (jb < 0 or r < best):
                 best = r
                 jb = j
         any_f[i] = jb >= 0
@@ -76,10 +86,10 @@ def keep_state(si, sf, ni, nf, u_vr, u) -> None:
 
 @njit(inline="always", cache=True, error_model="numpy")
 def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
-                  si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
+                  si, sf, ni, nf, u, with_ref, any_f, nearest, near) -> None:
     """``Proposed.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
     N = x.shape[0]
-    conflicts(rho, thr, with_ref, any_f, nearest)
+    conflicts(rho, thr, near, with_ref, any_f, nearest)
     busy = False
     for i in range(N):
         busy = busy or si[MODE, i] >= CASE1 or with_ref[i] or any_f[i]
@@ -128,45 +138,47 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         else:
             uncovered = False
         # --- may the case in force end? ---
-        oo = max(other, 0)
-        pox, poy = x[oo, 0], x[oo, 1]
-        pxx, pxy, pvx, pvy = 0.0, 0.0, 0.0, 0.0
-        if si[LEADER2, i] == PX_LEADER:  # side != 0 there: numpy's _px computed P_x
-            pxx, pxy = rear_point(pix, piy, pox, poy, Lc, side)
-            if not px_zero:
-                pvx, pvy = vel[oo, 0], vel[oo, 1]
-        p1x, p1y, _, _ = leader(si[LEADER1, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
-        p2x, p2y, _, _ = leader(si[LEADER2, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
-        pfx = pix + D * e[i, 0]
-        pfy = piy + D * e[i, 1]
-        l1 = math.hypot(pfx - p1x, pfy - p1y)
-        l2 = math.hypot(pfx - p2x, pfy - p2y)
-        reached = (abs(l1 - l1d) < exit_tol) and (abs(l2 - l2d) < exit_tol)
-        timed_out = t - t_switch >= max_dwell
-        rho_ir = rho[i, 0]
-        rho_io = rho[i, oo]
-        far = thr + hysteresis
-        ok_r = (rho_ir > thr) and (
-            (rho_ir > far)
-            or opening_speed(pix, piy, x[0, 0], x[0, 1], u_vr[i, 0], e[i, 0], e[i, 1], vel[0, 0], vel[0, 1]) >= 0
-        )
-        ok_o = (rho_io > thr) and (
-            (rho_io > far)
-            or opening_speed(pix, piy, pox, poy, u_vr[i, 0], e[i, 0], e[i, 1], vel[oo, 0], vel[oo, 1]) >= 0
-        )
-        clear_r = rho_ir > thr
-        clear_o = rho_io > thr
-        if mode == CASE1:
-            can_end = clear_r and ((ok_r and reached) or timed_out)
-        elif mode == CASE2:
-            can_end = clear_o and ((ok_o and reached) or timed_out)
-        elif mode == CASE3:
-            same_side = side_of_line(pox, poy, prx, pry, vx, vy) * side_of_line(pox, poy, prx, pry, pix, piy) > 0
-            can_end = clear_o and same_side and (ok_o or timed_out)
-        elif mode == CASE4:
-            can_end = clear_r and clear_o and ((ok_r and ok_o and reached) or timed_out)
-        else:
-            can_end = False
+        can_end = False  # VR tracking: nothing to end (numpy computes the tests below for every follower;
+        if CASE1 <= mode <= CASE4:  # they feed can_end alone, so VR followers skip them)
+            oo = max(other, 0)
+            pox, poy = x[oo, 0], x[oo, 1]
+            pxx, pxy, pvx, pvy = 0.0, 0.0, 0.0, 0.0
+            if si[LEADER2, i] == PX_LEADER:  # side != 0 there: numpy's _px computed P_x
+                pxx, pxy = rear_point(pix, piy, pox, poy, Lc, side)
+                if not px_zero:
+                    pvx, pvy = vel[oo, 0], vel[oo, 1]
+            p1x, p1y, _, _ = leader(si[LEADER1, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+            p2x, p2y, _, _ = leader(si[LEADER2, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+            pfx = pix + D * e[i, 0]
+            pfy = piy + D * e[i, 1]
+            l1 = math.hypot(pfx - p1x, pfy - p1y)
+            l2 = math.hypot(pfx - p2x, pfy - p2y)
+            reached = (abs(l1 - l1d) < exit_tol) and (abs(l2 - l2d) < exit_tol)
+            timed_out = t - t_switch >= max_dwell
+            rho_ir = rho[i, 0]
+            rho_io = rho[i, oo]
+            if rho_io == math.inf:  # beyond the conflict distance: not stored (engine/_pairs.py)
+                rho_io = distance(x, i, oo)
+            far = thr + hysteresis
+            ok_r = (rho_ir > thr) and (
+                (rho_ir > far)
+                or opening_speed(pix, piy, x[0, 0], x[0, 1], u_vr[i, 0], e[i, 0], e[i, 1], vel[0, 0], vel[0, 1]) >= 0
+            )
+            ok_o = (rho_io > thr) and (
+                (rho_io > far)
+                or opening_speed(pix, piy, pox, poy, u_vr[i, 0], e[i, 0], e[i, 1], vel[oo, 0], vel[oo, 1]) >= 0
+            )
+            clear_r = rho_ir > thr
+            clear_o = rho_io > thr
+            if mode == CASE1:
+                can_end = clear_r and ((ok_r and reached) or timed_out)
+            elif mode == CASE2:
+                can_end = clear_o and ((ok_o and reached) or timed_out)
+            elif mode == CASE3:
+                same_side = side_of_line(pox, poy, prx, pry, vx, vy) * side_of_line(pox, poy, prx, pry, pix, piy) > 0
+                can_end = clear_o and same_side and (ok_o or timed_out)
+            else:
+                can_end = clear_r and clear_o and ((ok_r and ok_o and reached) or timed_out)
         # --- transitions ---
         dwell_ok = t - t_switch >= min_dwell
         go_case = uncovered and (dwell_ok or mode == VR)
@@ -249,10 +261,10 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
 
 @njit(inline="always", cache=True, error_model="numpy")
 def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
-                  si, sf, ni, nf, u, with_ref, any_f, nearest) -> None:
+                  si, sf, ni, nf, u, with_ref, any_f, nearest, near) -> None:
     """``Baseline.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
     N = x.shape[0]
-    conflicts(rho, thr, with_ref, any_f, nearest)
+    conflicts(rho, thr, near, with_ref, any_f, nearest)
     busy = False
     for i in range(N):
         busy = busy or si[MODE, i] == BASELINE or any_f[i]
@@ -269,7 +281,7 @@ def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         t_switch = sf[T_SWITCH, i]
         dwell_ok = t - t_switch >= min_dwell
         go_ll = af and ((mode == VR) or (dwell_ok and mode == BASELINE and j != other))
-        rho_io = rho[i, max(other, 0)]
+        rho_io = rho[i, max(other, 0)]  # inf beyond thr (engine/_pairs.py): compared with thr only
         go_vr = mode == BASELINE and (not go_ll) and dwell_ok and rho_io > thr
         if go_ll:
             new_mode, new_other = BASELINE, j

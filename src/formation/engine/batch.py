@@ -37,8 +37,12 @@ SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline", "cbf", "orca")
 CBF_MAX_ROBOTS = 11
 #: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).
 _PREDICTIONS = {"filtered": 1, "previous": 2}
-#: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again).
+#: Rows kept per scenario before the kernel runs out of room (those scenarios are then run again); more for
+#: many robots (:func:`event_room`).
 EVENT_ROOM = 64
+#: The most event rows :func:`event_room` gives a batch in all (the rows are ``np.empty``: a page never
+#: written costs no memory), and the robots from which it scales the room.
+ROW_BUDGET, MANY = 1 << 20, 10
 #: Smaller batches run in the calling thread (starting and joining numba's threads costs more).
 SERIAL_BELOW = 2
 
@@ -182,6 +186,21 @@ def unsupported(plant: Plant, sup: object) -> str | None:
     return "; ".join(out) or None
 
 
+def event_room(plant: Plant) -> int:
+    """Event rows kept per scenario: :data:`EVENT_ROOM` below :data:`MANY` robots, else about one per 16 robot-steps.
+
+    The benchmark's 100-robot lattice under ``proposed+filter`` logged 464
+    rows in 300 steps and 5301 in 3000 (mostly intervention rows): 1875 and
+    18,750 rows of room, so such a scenario is not run twice. The batch gets
+    at most :data:`ROW_BUDGET` rows (at least ``EVENT_ROOM`` a scenario);
+    small formations keep ``EVENT_ROOM`` (their batches are the large ones).
+    """
+    if plant.N < MANY:
+        return EVENT_ROOM
+    want = max(EVENT_ROOM, plant.N * plant.steps // 16)
+    return min(want, max(EVENT_ROOM, ROW_BUDGET // max(plant.B, 1)))
+
+
 def _f64(x: Array) -> Array:
     return np.ascontiguousarray(x, dtype=np.float64)
 
@@ -271,7 +290,8 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     from formation.engine import kernels
 
     k = kernels()
-    out = _kernel_call(plant, sup, record, EVENT_ROOM)
+    room = event_room(plant)
+    out = _kernel_call(plant, sup, record, room)
     b = _first_bad(out)
     if b is not None:
         step, i, is_input, mode = (int(v) for v in out["bad"][b])
@@ -279,8 +299,8 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
         failure = Failure(step * plant.dt, b, i, not is_input, values, mode)
         return Raw(out["tally"], EventLog(), None, None, None, None, failure)
     counts = out["ev_n"]
-    over = np.flatnonzero(counts > EVENT_ROOM)
-    keep = np.minimum(counts, EVENT_ROOM)
+    over = np.flatnonzero(counts > room)
+    keep = np.minimum(counts, room)
     keep[over] = 0
     parts = [_rows(out["ev_i"], out["ev_f"], keep, np.arange(plant.B))]
     if len(over):  # scenarios with more events than room: run them again with room for all
