@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 export MPLBACKEND := Agg
+# pytest processes for `make test` (pytest-xdist): one per core; TEST_WORKERS=0 runs in this process.
+TEST_WORKERS ?= auto
 
 .PHONY: run test lint bench evaluate clean
 
@@ -22,7 +24,7 @@ run: $(VENV)/.installed
 test: $(VENV)/.installed-test
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m mypy
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 lint: $(VENV)/.installed-test
 	$(PY) -m ruff check src tests benchmarks

@@ -78,7 +78,12 @@ def test_unreachable_scheduler_is_one_line_after_the_connect_timeout(tmp_path, c
 
 
 def test_many_worker_sweep_prints_nothing_on_stderr(tmp_path):
-    """T2, M1: Dask's logging is quiet unless --verbose: a successful many-worker sweep prints no traceback."""
+    """T2, M1: Dask's logging is quiet unless --verbose: a successful many-worker sweep prints no traceback.
+
+    Dask's default dashboard port is held meanwhile (another cluster, another sweep): no
+    "Port 8787 is already in use" warning either.
+    """
+    import socket
     import subprocess
     import sys
 
@@ -86,7 +91,13 @@ def test_many_worker_sweep_prints_nothing_on_stderr(tmp_path):
     spec.write_text(TINY)
     cmd = [sys.executable, "-m", "formation", "sweep", str(spec), "--executor", "dask", "--workers", "6",
            "--out", str(tmp_path / "o"), "--no-progress"]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    with socket.socket() as held:
+        try:
+            held.bind(("", 8787))
+            held.listen()
+        except OSError:
+            pass  # already held by something else: the same situation
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and done.stderr == "", done.stderr
     assert "6 rows" in done.stdout
 

@@ -380,7 +380,10 @@ class Dask:
                     with _sigint_ignored():  # inherited by the cluster's processes
                         self._cluster = LocalCluster(
                             n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                            host="127.0.0.1", dashboard_address=None,
+                            # Any free local port, no dashboard: the scheduler's HTTP server
+                            # otherwise wants :8787 and warns when another cluster holds it.
+                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                            scheduler_kwargs={"dashboard": False},
                             silence_logs=logging.WARNING if self.verbose else logging.CRITICAL,
                         )
                     self._client = Client(self._cluster)
