@@ -8,10 +8,14 @@ per set of sources (tens of seconds) and are then loaded from the numba cache.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import re
 import shutil
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import Any
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -52,11 +56,41 @@ def assert_same(a: BatchResult, b: BatchResult) -> None:
             np.testing.assert_array_equal(x, y, err_msg=name, strict=True)
 
 
-def both(plant: fm.Plant, supervisor: str, record: bool = True) -> tuple[BatchResult, BatchResult]:
-    a = simulate_batch(plant, supervisor, record=record)
-    b = simulate_batch(plant, supervisor, record=record, backend="numba")
+#: A spy of the numpy run: module, attribute, and what replaces it given the original.
+Spy = tuple[object, str, Callable[[Any], Any]]
+
+
+def both(
+    plant: fm.Plant, supervisor: object, record: bool = True, spies: Iterable[Spy] = ()
+) -> tuple[BatchResult, BatchResult]:
+    """The numpy and numba engines' results of ``plant``, asserted equal (:func:`assert_same`).
+
+    Each spy ``(module, name, wrap)`` replaces ``module.name`` by
+    ``wrap(original)`` for the numpy run only (to see which paths it took);
+    the originals are back before the numba run.
+    """
+    with contextlib.ExitStack() as stack:
+        for module, name, wrap in spies:
+            stack.enter_context(mock.patch.object(module, name, wrap(getattr(module, name))))
+        a = simulate_batch(plant, supervisor, record=record)  # type: ignore[arg-type]
+    b = simulate_batch(plant, supervisor, record=record, backend="numba")  # type: ignore[arg-type]
     assert_same(a, b)
     return a, b
+
+
+def filter_stages(stages: set[int]) -> Spy:
+    """A spy of ``safety.filter.filter_inputs`` adding the filter stages it used (but 0) to ``stages``."""
+    import formation.safety.filter as filter_mod
+
+    def wrap(real: Callable[..., Any]) -> Callable[..., Any]:
+        def spy(*args: Any, **kwargs: Any) -> Any:
+            u, stage, unmet = real(*args, **kwargs)
+            stages.update(int(s) for s in np.unique(stage[:, 1:]))
+            return u, stage, unmet
+
+        return spy
+
+    return (filter_mod, "filter_inputs", wrap)
 
 
 def modes_entered(br: BatchResult) -> set[int]:

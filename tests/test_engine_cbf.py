@@ -26,25 +26,24 @@ from formation.safety import FilterParams, SafetyFilter
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
 from test_engine import assert_same, lattice
+from test_engine import both as both_engines
 
 #: The tuned setting of examples/sweeps/paper-10k-tuned-comparators.toml.
 TUNED = CBFParams(margin=0.5)
 
 
-def both(plant: fm.Plant, sup: object, monkeypatch: pytest.MonkeyPatch) -> tuple[BatchResult, set[int]]:
+def both(plant: fm.Plant, sup: object) -> tuple[BatchResult, set[int]]:
     """Both engines' results, asserted equal; the numpy result and the row counts of the QPs it solved."""
     rows: set[int] = set()
-    real = qp_mod._active_set
 
-    def spy(w0, A, b, max_iter, tol):
-        rows.add(A.shape[1])
-        return real(w0, A, b, max_iter, tol)
+    def wrap(real):
+        def spy(w0, A, b, max_iter, tol):
+            rows.add(A.shape[1])
+            return real(w0, A, b, max_iter, tol)
 
-    with monkeypatch.context() as m:
-        m.setattr(qp_mod, "_active_set", spy)
-        a = simulate_batch(plant, sup, record=True)  # type: ignore[arg-type]
-    b = simulate_batch(plant, sup, record=True, backend="numba")  # type: ignore[arg-type]
-    assert_same(a, b)
+        return spy
+
+    a, _ = both_engines(plant, sup, spies=[(qp_mod, "_active_set", wrap)])
     return a, rows
 
 
@@ -55,15 +54,15 @@ def starts(paper):
 
 
 @pytest.mark.parametrize("params", [CBFParams(), TUNED], ids=["default", "tuned"])
-def test_random_starts(starts, params, monkeypatch):
-    _, rows = both(starts, CBF(params), monkeypatch)
+def test_random_starts(starts, params):
+    _, rows = both(starts, CBF(params))
     assert 3 in rows  # the three pairs' certificates
 
 
-def test_actuator_limits(starts, monkeypatch):
+def test_actuator_limits(starts):
     """Finite v_max / omega_max: the box binds (QPs with the 8 box rows), the clips bind."""
     plant = dataclasses.replace(starts, v_max=np.full(starts.B, 2.0), omega_max=np.linspace(0.3, 1.0, starts.B))
-    a, rows = both(plant, CBF(TUNED), monkeypatch)
+    a, rows = both(plant, CBF(TUNED))
     assert rows == {3, 11}
     assert a.u is not None and np.any(np.abs(a.u[:, :, 1:, 1]) == 0.3)
 
@@ -84,25 +83,25 @@ def test_variants(paper, params, monkeypatch):
     pushes = []
     real = variants.push_right
     monkeypatch.setattr(variants, "push_right", lambda *a, **k: pushes.append(1) or real(*a, **k))
-    _, rows = both(plant, CBF(params), monkeypatch)
+    _, rows = both(plant, CBF(params))
     assert rows == ({2, 6} if params.priority == "ordered" else {3, 11})  # F2's QP (F1's never binds), boxed
     assert pushes  # stuck followers were pushed
 
 
-def test_ten_robot_lattice(tmp_path, monkeypatch):
+def test_ten_robot_lattice(tmp_path):
     """N = 10 (45 pairs, 81 rows with the box) from random starts."""
     sc = lattice(tmp_path, 9).with_options(duration=5.0, dt=0.02)
     plant = random_starts(sc, 3, np.random.default_rng(2), radius=(10.0, 45.0))
     plant = dataclasses.replace(plant, v_max=np.full(plant.B, 6.0))
-    _, rows = both(plant, "cbf", monkeypatch)
+    _, rows = both(plant, "cbf")
     assert rows == {45, 81}
 
 
-def test_paper_run_and_filter(paper, monkeypatch):
+def test_paper_run_and_filter(paper):
     """The paper run, and cbf inside the one-step safety filter (a margin wider than cbf's: the filter acts)."""
-    both(paper.to_plant(), "cbf", monkeypatch)
+    both(paper.to_plant(), "cbf")
     plant = random_starts(paper.with_options(duration=8.0, dt=0.02), 6, np.random.default_rng(1))
-    a, _ = both(plant, SafetyFilter("cbf", FilterParams(margin=4.0)), monkeypatch)
+    a, _ = both(plant, SafetyFilter("cbf", FilterParams(margin=4.0)))
     assert a.tally.intervention_episodes.sum() > 0
 
 

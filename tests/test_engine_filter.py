@@ -21,31 +21,20 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import formation as fm
-import formation.safety.filter as filter_mod
 from formation.events import INTERVENTION
 from formation.safety import FilterParams, SafetyFilter
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
-from test_engine import EXAMPLES, assert_same
+from test_engine import EXAMPLES, assert_same, filter_stages
+from test_engine import both as both_engines
 
 INNER = ("proposed", "vr-only", "baseline")
 
 
-def both(plant: fm.Plant, sup: object, monkeypatch: pytest.MonkeyPatch) -> tuple[BatchResult, set[int]]:
+def both(plant: fm.Plant, sup: object) -> tuple[BatchResult, set[int]]:
     """Both engines' results, asserted equal; the numpy result and the filter stages it used."""
     stages: set[int] = set()
-    real = filter_mod.filter_inputs
-
-    def spy(*args, **kwargs):
-        u, stage, unmet = real(*args, **kwargs)
-        stages.update(int(s) for s in np.unique(stage[:, 1:]))
-        return u, stage, unmet
-
-    with monkeypatch.context() as m:
-        m.setattr(filter_mod, "filter_inputs", spy)
-        a = simulate_batch(plant, sup, record=True)  # type: ignore[arg-type]
-    b = simulate_batch(plant, sup, record=True, backend="numba")  # type: ignore[arg-type]
-    assert_same(a, b)
+    a, _ = both_engines(plant, sup, spies=[filter_stages(stages)])
     return a, stages
 
 
@@ -60,41 +49,41 @@ def starts(paper):
 
 
 @pytest.mark.parametrize("inner", INNER)
-def test_random_starts(starts, inner, monkeypatch):
-    a, stages = both(starts, f"{inner}+filter", monkeypatch)
+def test_random_starts(starts, inner):
+    a, stages = both(starts, f"{inner}+filter")
     assert a.tally.interventions.sum() > 0
     assert intervention_rows(a) == a.tally.intervention_episodes.sum() > 0
     assert stages == {0, 1, 2}  # nominal, smooth and fallback all used
 
 
 @pytest.mark.parametrize("inner", INNER)
-def test_prediction_previous_and_kappa(starts, inner, monkeypatch):
+def test_prediction_previous_and_kappa(starts, inner):
     params = FilterParams(prediction="previous", kappa=0.5, margin=2.0)
-    a, stages = both(starts, SafetyFilter(inner, params), monkeypatch)
+    a, stages = both(starts, SafetyFilter(inner, params))
     assert a.tally.interventions.sum() > 0 and 2 in stages
 
 
 @pytest.mark.parametrize("inner", ("proposed", "vr-only"))
-def test_actuator_limits(starts, inner, monkeypatch):
+def test_actuator_limits(starts, inner):
     """Finite v_max / omega_max: the clip binds inside the filter's predictions and after it."""
     plant = dataclasses.replace(starts, v_max=np.full(starts.B, 3.0), omega_max=np.linspace(0.3, 1.0, starts.B))
-    a, _ = both(plant, f"{inner}+filter", monkeypatch)
+    a, _ = both(plant, f"{inner}+filter")
     assert a.tally.interventions.sum() > 0
     assert a.u is not None and np.any(np.abs(a.u[:, :, 1:, 1]) == 0.3)
 
 
-def test_five_robots_and_loose_guards(monkeypatch):
+def test_five_robots_and_loose_guards():
     """wedge5 (up to 4 robots above a follower: QP vertices, disc crossings), guards off."""
     sc = fm.load_scenario(str(EXAMPLES / "wedge5.toml"))
     plant = random_starts(sc.with_options(duration=8.0, dt=0.02), 8, np.random.default_rng(5), radius=(8.0, 25.0))
     params = FilterParams(max_turn_change=np.inf, max_speed_change=np.inf, margin=3.0)
-    a, stages = both(plant, SafetyFilter("proposed", params), monkeypatch)
+    a, stages = both(plant, SafetyFilter("proposed", params))
     assert a.tally.interventions.sum() > 0 and 1 in stages
 
 
-def test_paper_run_never_filtered(paper, monkeypatch):
+def test_paper_run_never_filtered(paper):
     """The paper run: the filter never acts, and proposed+filter is proposed to the last bit in both engines."""
-    a, stages = both(paper.to_plant(), "proposed+filter", monkeypatch)
+    a, stages = both(paper.to_plant(), "proposed+filter")
     assert stages == {0} and a.tally.interventions.sum() == 0
     plain = simulate_batch(paper.to_plant(), "proposed", record=True, backend="numba")
     np.testing.assert_array_equal(plain.u, a.u, strict=True)
@@ -120,9 +109,9 @@ def test_unsupported_inner_is_refused(paper):
     turn=st.sampled_from((0.5, 0.05, np.inf)),
     v_max=st.sampled_from((np.inf, 3.0)),
 )
-def test_random_starts_hypothesis(paper, monkeypatch, seed, inner, B, prediction, kappa, margin, L, turn, v_max):
+def test_random_starts_hypothesis(paper, seed, inner, B, prediction, kappa, margin, L, turn, v_max):
     base = paper.with_options(duration=5.0, dt=0.02)
     plant = random_starts(base, B, np.random.default_rng(seed), radius=(8.0, 30.0))
     plant = dataclasses.replace(plant, v_max=np.full(B, v_max))
     params = FilterParams(prediction=prediction, kappa=kappa, margin=margin, L=L, max_turn_change=turn)
-    both(plant, SafetyFilter(inner, params), monkeypatch)
+    both(plant, SafetyFilter(inner, params))

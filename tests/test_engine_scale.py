@@ -24,14 +24,12 @@ numba = pytest.importorskip("numba")
 
 from numba import njit  # noqa: E402
 
-import formation.safety.filter as filter_mod  # noqa: E402
 from formation.engine import kernels  # noqa: E402
 from formation.metrics import Tally  # noqa: E402
 from formation.safety.discs import nearest_outside as np_nearest_outside  # noqa: E402
 from formation.safety.qp import solve_qp2 as np_solve_qp2  # noqa: E402
 from formation.sampling import random_starts  # noqa: E402
-from formation.sim import simulate_batch  # noqa: E402
-from test_engine import assert_same, lattice  # noqa: E402
+from test_engine import both, filter_stages, lattice  # noqa: E402
 
 DT = 0.01
 
@@ -196,21 +194,10 @@ def test_nearest_outside_is_numpy():
         np.testing.assert_array_equal(y, Y[0], err_msg=f"trial {trial}", strict=True)
 
 
-def test_thirty_robots_filtered(tmp_path, monkeypatch):
+def test_thirty_robots_filtered(tmp_path):
     """A 30-robot lattice from random starts under ``proposed+filter``: the filter corrects, both engines agree."""
     sc = lattice(tmp_path, 29).with_options(duration=3.0, dt=0.02)
     plant = random_starts(sc, 2, np.random.default_rng(7), radius=(10.0, 60.0))
     stages: set[int] = set()
-    real = filter_mod.filter_inputs
-
-    def spy(*args, **kwargs):
-        u, stage, unmet = real(*args, **kwargs)
-        stages.update(int(s) for s in np.unique(stage[:, 1:]))
-        return u, stage, unmet
-
-    with monkeypatch.context() as m:
-        m.setattr(filter_mod, "filter_inputs", spy)
-        a = simulate_batch(plant, "proposed+filter", record=True)
-    b = simulate_batch(plant, "proposed+filter", record=True, backend="numba")
-    assert_same(a, b)
+    a, _ = both(plant, "proposed+filter", spies=[filter_stages(stages)])
     assert a.tally.interventions.sum() > 0 and {1, 2} <= stages

@@ -28,7 +28,7 @@ import math
 
 from numba import njit
 
-from formation.engine._scalar import beyond, maximum, out_of_reach
+from formation.engine._scalar import beyond, maximum, out_of_reach, wins
 from formation.safety.discs import _TINY as TINY
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
@@ -116,12 +116,6 @@ def _radial(ex: float, ey: float, cx: float, cy: float, r: float, tx: float, ty:
     return yx, yy, gx * gx + gy * gy
 
 
-@_inline
-def _wins(c: float, idx: int, best_c: float, best_i: int) -> bool:
-    """``argmin``'s order: a smaller cost, or the same cost at a smaller index."""
-    return c < best_c or (c == best_c and idx < best_i)
-
-
 @njit(cache=True, error_model="numpy")
 def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float, q) -> tuple[float, float]:
     """``formation.safety.discs.nearest_outside`` of one point ``e`` and ``m`` discs ``(C[k], r[k])``, toward ``t``.
@@ -160,7 +154,7 @@ def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float, q)
         if a >= K and out_of_reach(q[Q_RADIAL, k], best_c):
             continue
         yx, yy, c = _radial(ex, ey, C[k, 0], C[k, 1], r[k], tx, ty)
-        if _wins(c, 1 + k, best_c, best_i) and _admissible(yx, yy, C, r, m):
+        if wins(c, 1 + k, best_c, best_i) and _admissible(yx, yy, C, r, m):
             best_c, best_i, best_x, best_y = c, 1 + k, yx, yy
     P = m * (m - 1) // 2
     for s, sign in enumerate((1.0, -1.0)):  # the crossing points, in numpy's order
@@ -176,6 +170,6 @@ def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float, q)
                 gy = yy - ey
                 c = gx * gx + gy * gy
                 idx = base + i * m - i * (i + 1) // 2 + (j - i - 1)
-                if _wins(c, idx, best_c, best_i) and _admissible(yx, yy, C, r, m):
+                if wins(c, idx, best_c, best_i) and _admissible(yx, yy, C, r, m):
                     best_c, best_i, best_x, best_y = c, idx, yx, yy
     return best_x, best_y

@@ -29,7 +29,7 @@ import math
 
 from numba import njit
 
-from formation.engine._scalar import maximum, out_of_reach
+from formation.engine._scalar import maximum, out_of_reach, wins
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
@@ -116,12 +116,6 @@ def _vertex(w0x: float, w0y: float, ai0: float, ai1: float, bi: float, n2i: floa
     return wx, wy, dx * dx + dy * dy
 
 
-@_inline
-def _wins(c: float, idx: int, best_c: float, best_i: int) -> bool:
-    """``argmin``'s order: a smaller cost, or the same cost at a smaller index."""
-    return c < best_c or (c == best_c and idx < best_i)
-
-
 State = tuple[bool, float, int, float, float, int, int, int]
 
 
@@ -136,7 +130,7 @@ def _after(kv: int, m: int, wx: float, wy: float, c: float, idx: int, st: State)
     """
     any_ok, best_c, best_i, best_x, best_y, h0, h1, h2 = st
     if kv < 0:
-        if _wins(c, idx, best_c, best_i):
+        if wins(c, idx, best_c, best_i):
             return True, c, idx, wx, wy, h0, h1, h2
         return True, best_c, best_i, best_x, best_y, h0, h1, h2
     if kv < m and kv != h0:  # the new first hint
@@ -182,7 +176,7 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
     for a in range(K + m):  # the projections onto the nearest lines first, then all in numpy's order
         k = int(q[Q_NEAR, a]) if a < K else a - K
         wx, wy, c = _projection(w0x, w0y, A[k, 0], A[k, 1], b[k], q[Q_N2, k])
-        if not st[0] or _wins(c, 1 + k, st[1], st[2]):
+        if not st[0] or wins(c, 1 + k, st[1], st[2]):
             kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
             st = _after(kv, m, wx, wy, c, 1 + k, st)
     for a in range(K):  # the vertices of the nearest lines first
@@ -191,7 +185,7 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
             j = max(int(q[Q_NEAR, a]), int(q[Q_NEAR, a2]))
             wx, wy, c = _vertex(w0x, w0y, A[i, 0], A[i, 1], b[i], q[Q_N2, i], A[j, 0], A[j, 1], b[j], q[Q_N2, j])
             idx = 1 + m + i * m - i * (i + 1) // 2 + (j - i - 1)
-            if not st[0] or _wins(c, idx, st[1], st[2]):
+            if not st[0] or wins(c, idx, st[1], st[2]):
                 kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
                 st = _after(kv, m, wx, wy, c, idx, st)
     idx = 1 + m
@@ -203,7 +197,7 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
         for j in range(i + 1, m):
             if not (st[0] and out_of_reach(q[Q_REACH, j], st[1])):
                 wx, wy, c = _vertex(w0x, w0y, ai0, ai1, bi, n2i, A[j, 0], A[j, 1], b[j], q[Q_N2, j])
-                if not st[0] or _wins(c, idx, st[1], st[2]):
+                if not st[0] or wins(c, idx, st[1], st[2]):
                     kv = _failing(wx, wy, A, b, m, tol, st[5], st[6], st[7])
                     st = _after(kv, m, wx, wy, c, idx, st)
             idx += 1

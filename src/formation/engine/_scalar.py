@@ -264,3 +264,13 @@ def accessible_point(
                 best_d = dk
                 best = k
     return cx[best], cy[best]
+
+
+@_inline
+def wins(c: float, idx: int, best_c: float, best_i: int) -> bool:
+    """``np.argmin``'s order of candidates: a smaller cost, or the same cost at a smaller index.
+
+    Keeping "the smallest (cost, index)" lets the filter's QP (engine/_qp.py)
+    and fallback (engine/_discs.py) look at their candidates in any order.
+    """
+    return c < best_c or (c == best_c and idx < best_i)
