@@ -89,11 +89,12 @@ def test_the_bound_holds_along_every_backup(rows, model):
     vel = plant.initial_velocity()
     tk = plant.dt * np.arange(K + 1)
     e_r = np.stack([np.cos(plant.q0[:, 0, 2]), np.sin(plant.q0[:, 0, 2])], axis=-1)
+    E_all, fast_all, valid_all = backup_stray(plant, fam, K, slice(None))  # (B, N - 1, c)
     for i in range(1, plant.N):
         r = rollout(plant.q0[:, i], vel[:, i], fam, K, plant.dt, W, plant.v_max, accel, alpha)
         line = plant.q0[:, i, None, :2] + tk[None, :, None] * (plant.u_ref[:, 0, None] * e_r)[:, None, :]
         for j in range(fam.heading.shape[1]):
-            E, fast, valid = backup_stray(plant, fam, K, i, j)
+            E, fast, valid = E_all[:, i - 1, j], fast_all[:, i - 1, j], valid_all[:, i - 1, j]
             np.testing.assert_array_equal(valid, r.valid[:, j])
             np.testing.assert_array_equal(fast, r.vb[:, j])
             stray = np.hypot(*np.moveaxis(r.p[:, j] - line, -1, 0)).max(axis=1)
@@ -145,3 +146,27 @@ def test_chunks_give_the_whole_batchs_values_to_the_last_bit():
         cert = certify_start(plant)
         whole = [cert.barrier, cert.plan_p, cert.plan_u, cert.plan_vb, cert.plan_b.astype(float), cert.plan_vm]
         assert out[0] == out[1] == out[2] == [a.tobytes() for a in whole]
+
+
+def test_many_robots_the_bound_is_the_certificates():
+    """Lattices of 12 and 40 robots from random starts (with limits, too): what the bound settles is certified."""
+    seen: set[bool] = set()
+    for F, model in ((11, None), (11, "limits"), (39, None)):
+        side = math.ceil(math.sqrt(F))
+        sc = fm.Scenario(
+            reference=fm.ReferenceSpec(pose=(0.0, 0.0, 0.0), velocity=(2.0, 0.0)),
+            followers=tuple(fm.FollowerSpec(f"F{k + 1}", (-15.0 * (k + 1), 0.0, 0.0),
+                                            (12.0 * (k % side - side // 2), 12.0 * (k // side + 1)))
+                            for k in range(F)),
+            sim=fm.SimParams(duration=1.0, dt=0.01),
+        )
+        plant = random_starts(sc, 6, np.random.default_rng(F), radius=(10.0, 30.0 + 2.0 * F))
+        if model == "limits":
+            plant = dataclasses.replace(plant, v_max=np.full(6, 5.0), omega_max=np.full(6, 2.0))
+        sure = surely_certified(plant)
+        cert = certify_start(plant)
+        assert list(start_status(plant)) == list(status_words(cert.infeasible, cert.lowered))
+        off = ~np.eye(plant.N, dtype=bool)
+        assert (cert.barrier[sure][:, off] == DEFAULT_BACKUP.barrier(plant.D)[sure, None]).all(), (F, model)
+        seen.update(sure.tolist())
+    assert seen == {True, False}  # both sides of the bound taken

@@ -387,6 +387,10 @@ def reference_plan(q_ref: Array, u_ref: Array, n: int, dt: float) -> Array:
     return np.asarray(step(q_ref[:, None, :], u_ref[:, None, :], tk[None, :])[..., :2])
 
 
+#: Largest array (values) :func:`clearance` builds at once: a few MB, and one numpy call for many plans.
+_CLEARANCE_BLOCK = 1 << 18
+
+
 def clearance(P: Array, vP: Array, Q: Array, vQ: Array, dt: float) -> Array:
     """Lower bound on the distance at every instant between plans ``P`` (b, c, n+1, 2) and ``Q`` (b, m, n+1, 2).
 
@@ -398,9 +402,13 @@ def clearance(P: Array, vP: Array, Q: Array, vQ: Array, dt: float) -> Array:
     """
     b, c, m = P.shape[0], P.shape[1], Q.shape[1]
     near = np.empty((b, c, m))
-    for j in range(m):  # one plan of Q at a time: (b, c, n + 1) arrays, no (b, c, m, n + 1, 2) one
-        dist = np.hypot(P[..., 0] - Q[:, j, None, :, 0], P[..., 1] - Q[:, j, None, :, 1])
-        near[:, :, j] = (dist[..., :-1] + dist[..., 1:]).min(axis=-1)
+    # Plans of Q a block at a time: (b, c, block, n + 1) arrays of about _CLEARANCE_BLOCK values at most.
+    block = max(1, _CLEARANCE_BLOCK // (b * c * P.shape[2]))
+    Px, Py = P[:, :, None, :, 0], P[:, :, None, :, 1]
+    for lo in range(0, m, block):
+        hi = min(lo + block, m)
+        dist = np.hypot(Px - Q[:, None, lo:hi, :, 0], Py - Q[:, None, lo:hi, :, 1])
+        near[:, :, lo:hi] = (dist[..., :-1] + dist[..., 1:]).min(axis=-1)
     return np.asarray(0.5 * (near - (vP[:, :, None] + vQ[:, None, :]) * dt))
 
 

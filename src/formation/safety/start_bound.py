@@ -85,61 +85,61 @@ def surely_certified(plant: Plant, params: BackupParams = DEFAULT_BACKUP, K: int
 
 
 def _bound(plant: Plant, params: BackupParams, K: int, fine: bool) -> BoolArray:
-    """The bound of the module docstring; ``fine``: with every backup's profiles, else with backup 0's only."""
-    dt, B, N = plant.dt, plant.B, plant.N
+    """The bound of the module docstring; ``fine``: with every backup's profiles, else with backup 0's only.
+
+    Every follower and backup at once: arrays (B, N - 1, c) for the backups'
+    figures, (B, N, N) for the pairs.
+    """
+    dt, N = plant.dt, plant.N
     q0, v_ref = plant.q0, plant.u_ref[:, 0]
-    rest = plant.initial_velocity()[:, :, 0]
+    rest = np.abs(plant.initial_velocity()[:, 1:, 0])[:, :, None]  # (B, F, 1)
     fam = family(q0[:, 0, 2], v_ref, plant.v_max, params)
     speed = np.abs(v_ref)
-    stray = [np.zeros(B)] + [np.full(B, -np.inf) for _ in range(1, N)]  # E_i over the backups it may commit
-    vb = [speed] + [np.full(B, -np.inf) for _ in range(1, N)]
-    top = speed  # the largest speed of any plan it may commit
-    ok = np.ones(B, dtype=bool)
-    for i in range(1, N):
-        some = np.zeros(B, dtype=bool)
-        for j in range(fam.heading.shape[1]):
-            may: BoolArray | bool
-            if fine or j == 0:
-                E, fast, may = backup_stray(plant, fam, K, i, j)
-                some |= may
-            else:  # M = K; it may be committed
-                fast = np.maximum(np.maximum(np.abs(rest[:, i]), np.abs(fam.v_turn[:, j])), np.abs(fam.v_match[:, j]))
-                E, may = K * dt * (fast + speed), True
-            stray[i] = np.where(may, np.maximum(stray[i], E), stray[i])
-            vb[i] = np.where(may, np.maximum(vb[i], np.maximum(fast, np.abs(rest[:, i]))), vb[i])
-            top = np.where(may, np.maximum(top, fast), top)
-        ok &= some
+    cols = slice(None) if fine else slice(0, 1)
+    E, fast, may = backup_stray(plant, fam, K, cols)  # (B, F, c) or (B, F, 1)
+    ok: BoolArray = np.all(np.any(may, axis=2), axis=1)  # every follower has a valid backup (coarse: its backup 0)
+    if not fine:  # the others with M = K; any of them may be committed
+        fast_k = np.maximum(np.maximum(rest, np.abs(fam.v_turn[:, None, 1:])), np.abs(fam.v_match[:, None, 1:]))
+        E = np.concatenate([E, K * dt * (fast_k + speed[:, None, None])], axis=2)
+        fast = np.concatenate([fast, fast_k], axis=2)
+        may = np.concatenate([may, np.ones(fast_k.shape, dtype=bool)], axis=2)
+    # E_i and vb_i over the backups follower i may commit (-inf where none); the reference's own
+    stray = np.concatenate([np.zeros((plant.B, 1)), np.where(may, E, -np.inf).max(axis=2)], axis=1)  # (B, N)
+    vb = np.concatenate([speed[:, None], np.where(may, np.maximum(fast, rest), -np.inf).max(axis=2)], axis=1)
+    top = np.maximum(speed, np.where(may, fast, -np.inf).max(axis=(1, 2)))  # the largest speed of any plan
     x, y = q0[:, :, 0], q0[:, :, 1]
     scale = 1.0 + np.maximum(np.abs(x).max(axis=1), np.abs(y).max(axis=1)) + K * dt * (top + speed)
     need = params.barrier(plant.D) + params.tol + 1e-11 * (K + 1) * scale
-    for i in range(1, N):
-        for j in range(i):
-            d0 = np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j])
-            ok &= d0 - stray[i] - stray[j] - 0.5 * (vb[i] + vb[j]) * dt >= need
-    return ok
+    i, j = np.tril_indices(N, -1)  # every pair i > j
+    d0 = np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j])
+    gap = d0 - stray[:, i] - stray[:, j] - 0.5 * (vb[:, i] + vb[:, j]) * dt
+    return ok & (gap >= need[:, None]).all(axis=1)
 
 
-def backup_stray(plant: Plant, fam: Family, K: int, i: int, j: int) -> tuple[Array, Array, BoolArray]:
-    """``E_ib`` of the module docstring, ``max|Vv|`` and validity of backup ``j`` of follower ``i``, (B,) each.
+def backup_stray(plant: Plant, fam: Family, K: int, cols: slice) -> tuple[Array, Array, BoolArray]:
+    """``E_ib`` of the module docstring, ``max|Vv|`` and validity of the backups ``cols`` of every follower.
 
-    The profiles are :func:`~formation.safety.backup.rollout`'s for
-    ``fam`` (``family`` of the plant), one backup at a time: (B,) arrays,
-    the same values element by element as the rollouts' (b, c) ones.
+    Arrays (B, N - 1, c), c the backups in ``cols``. The profiles are
+    :func:`~formation.safety.backup.rollout`'s for ``fam`` (``family`` of
+    the plant), element by element the same formulas as the rollouts' (b, c) ones.
     """
     dt = plant.dt
     accel, alpha = model_rates(plant.dynamics)
-    W = turn_limit(plant.omega_max, dt)
-    vel, q0, v_ref = plant.initial_velocity()[:, i], plant.q0, plant.u_ref[:, 0]
-    head, vm, vt = fam.heading[:, j], fam.v_match[:, j], fam.v_turn[:, j]
-    v0 = vel[:, 0] * 1.0
-    Tw, Vw = turn_profile(np.clip(vel[:, 1], -W, W) * 1.0, wrap_angle(head - q0[:, i, 2]), W, alpha)
-    Tv, _ = speed_profile(v0, vt, vm, Tw[:, -1], accel)
-    valid = is_valid(Tw, Tv, vm, K, dt, plant.v_max)
+    W = turn_limit(plant.omega_max, dt)[:, None, None]
+    vel, q0, v_ref = plant.initial_velocity()[:, 1:, None, :], plant.q0, plant.u_ref[:, 0, None, None]
+    head, vm, vt = fam.heading[:, None, cols], fam.v_match[:, None, cols], fam.v_turn[:, None, cols]
+    shape = np.broadcast_shapes(vel.shape[:3], head.shape)
+    head, vm, vt = (np.broadcast_to(a, shape) for a in (head, vm, vt))
+    v0 = np.broadcast_to(vel[..., 0] * 1.0, shape)
+    heading0 = q0[:, 1:, None, 2]
+    Tw, Vw = turn_profile(np.clip(vel[..., 1], -W, W) * 1.0, wrap_angle(head - heading0), W, alpha)
+    Tv, _ = speed_profile(v0, vt, vm, Tw[..., -1], accel)
+    valid = is_valid(Tw, Tv, vm, K, dt, plant.v_max[:, None, None])
     fast = np.maximum(np.maximum(np.abs(v0), np.abs(vt)), np.abs(vm))  # max |Vv|
     tk = np.asarray(dt * np.arange(K + 1), dtype=np.float64)  # the rollouts' step times
-    C = np.searchsorted(tk[:K], np.maximum(Tw[:, -1], Tv[:, -1]), side="left")  # the steps before the end
-    h = q0[:, i, 2] + antiderivative(Tw, Vw, tk[K:])[:, 0]  # the heading after the turn
-    th = q0[:, 0, 2]
+    C = np.searchsorted(tk[:K], np.maximum(Tw[..., -1], Tv[..., -1]), side="left")  # the steps before the end
+    h = heading0 + antiderivative(Tw, Vw, tk[K:])[..., 0]  # the heading after the turn
+    th = q0[:, 0, 2, None, None]
     off = np.abs(vm * np.cos(h) - v_ref * np.cos(th)) + np.abs(vm * np.sin(h) - v_ref * np.sin(th))  # >= 2-norm
     E = C * dt * (fast + np.abs(v_ref)) + np.where(C < K, (K - C) * dt * off, 0.0)
     return E, fast, valid
