@@ -140,38 +140,36 @@ def sumprod(a, i: int, b, j: int, n: int) -> float:
     return 0.0 + (s0 + s1)
 
 
-@njit(types.int64(_F2, _i8, _i8), cache=True, error_model="numpy")
+@njit(types.int64(_F2, _i8, _i8, _f8), cache=True, error_model="numpy")
+def _arg_np(v, row: int, n: int, sign: float) -> int:
+    """``np.argmax`` (``sign = 1``) or ``np.argmin`` (``-1``) of ``v[row, :n]``: the first NaN, else the first best.
+
+    ``sign * x > sign * best`` is ``x > best`` or ``x < best`` exactly (negation is exact, infinities included).
+    """
+    k = 0
+    best = v[row, 0]
+    if best != best:
+        return 0
+    for i in range(1, n):
+        x = v[row, i]
+        if x != x:
+            return i
+        if sign * x > sign * best:
+            best = x
+            k = i
+    return k
+
+
+@_inline
 def argmax_np(v, row: int, n: int) -> int:
     """``np.argmax`` of ``v[row, :n]``: the first NaN, else the first largest."""
-    k = 0
-    best = v[row, 0]
-    if best != best:
-        return 0
-    for i in range(1, n):
-        x = v[row, i]
-        if x != x:
-            return i
-        if x > best:
-            best = x
-            k = i
-    return k
+    return _arg_np(v, row, n, 1.0)
 
 
-@njit(types.int64(_F2, _i8, _i8), cache=True, error_model="numpy")
+@_inline
 def argmin_np(v, row: int, n: int) -> int:
     """``np.argmin`` of ``v[row, :n]``: the first NaN, else the first smallest."""
-    k = 0
-    best = v[row, 0]
-    if best != best:
-        return 0
-    for i in range(1, n):
-        x = v[row, i]
-        if x != x:
-            return i
-        if x < best:
-            best = x
-            k = i
-    return k
+    return _arg_np(v, row, n, -1.0)
 
 
 @njit(types.void(_F2, _i8), cache=True, error_model="numpy")

@@ -28,7 +28,7 @@ import math
 
 from numba import njit
 
-from formation.engine._scalar import beyond, maximum, out_of_reach, wins
+from formation.engine._scalar import beyond, keep_nearest, maximum, out_of_reach, wins
 from formation.safety.discs import _TINY as TINY
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
@@ -142,13 +142,7 @@ def nearest_outside(ex: float, ey: float, C, r, m: int, tx: float, ty: float, q)
         lb = abs(dist - r[k]) - 1e-9 * (1.0 + dist + abs(r[k]) + abs(C[k, 0]) + abs(C[k, 1]) + abs(ex) + abs(ey))
         q[Q_RADIAL, k] = lb
         if K < NEAR or lb < worst:
-            pos = min(K, NEAR - 1)
-            while pos > 0 and q[Q_RADIAL, int(q[Q_NEAR, pos - 1])] > lb:
-                q[Q_NEAR, pos] = q[Q_NEAR, pos - 1]
-                pos -= 1
-            q[Q_NEAR, pos] = k
-            K = min(K + 1, NEAR)
-            worst = q[Q_RADIAL, int(q[Q_NEAR, K - 1])]
+            K, worst = keep_nearest(q, Q_RADIAL, Q_NEAR, NEAR, K, k, lb)
     for a in range(K + m):  # the radial projections: the nearest circles first, then all in numpy's order
         k = int(q[Q_NEAR, a]) if a < K else a - K
         if a >= K and out_of_reach(q[Q_RADIAL, k], best_c):

@@ -29,7 +29,7 @@ import math
 
 from numba import njit
 
-from formation.engine._scalar import maximum, out_of_reach, wins
+from formation.engine._scalar import keep_nearest, maximum, out_of_reach, wins
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
@@ -164,13 +164,7 @@ def solve_qp2(w0x: float, w0y: float, A, b, q, m: int) -> tuple[float, float, bo
     for k in range(m):
         d = q[Q_DIST, k]
         if K < NEAR or d < worst:
-            pos = min(K, NEAR - 1)
-            while pos > 0 and q[Q_DIST, int(q[Q_NEAR, pos - 1])] > d:
-                q[Q_NEAR, pos] = q[Q_NEAR, pos - 1]
-                pos -= 1
-            q[Q_NEAR, pos] = k
-            K = min(K + 1, NEAR)
-            worst = q[Q_DIST, int(q[Q_NEAR, K - 1])]
+            K, worst = keep_nearest(q, Q_DIST, Q_NEAR, NEAR, K, k, d)
     ok = _failing(w0x, w0y, A, b, m, tol, -1, -1, -1) < 0  # candidate 0: w0
     st = (ok, 0.0 if ok else math.inf, 0, w0x, w0y, -1, -1, -1)
     for a in range(K + m):  # the projections onto the nearest lines first, then all in numpy's order

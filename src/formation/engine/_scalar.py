@@ -274,3 +274,21 @@ def wins(c: float, idx: int, best_c: float, best_i: int) -> bool:
     and fallback (engine/_discs.py) look at their candidates in any order.
     """
     return c < best_c or (c == best_c and idx < best_i)
+
+
+@_inline
+def keep_nearest(q, key: int, out: int, cap: int, K: int, k: int, d: float) -> tuple[int, float]:
+    """Candidate ``k``, of key ``d``, into ``q[out, :K]``: the indices of the ``cap`` smallest keys ``q[key]`` so far.
+
+    Kept sorted by key (an equal key after the earlier index). Call it only
+    when ``K < cap`` or ``d`` is below the largest kept key (the check
+    stays in the caller's loop, without binding ``q``); returns the new ``K``
+    and that largest key.
+    """
+    pos = min(K, cap - 1)
+    while pos > 0 and q[key, int(q[out, pos - 1])] > d:
+        q[out, pos] = q[out, pos - 1]
+        pos -= 1
+    q[out, pos] = k
+    K = min(K + 1, cap)
+    return K, q[key, int(q[out, K - 1])]
