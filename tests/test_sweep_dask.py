@@ -31,7 +31,8 @@ def test_local_cluster_gives_the_inprocess_rows(tmp_path, reference):
 
 def test_worker_killed_mid_sweep_loses_nothing(tmp_path, reference):
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+        dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},  # as executors.py: no port 8787
     ) as cluster:
         with distributed.Client(cluster) as client:  # closed before run_sweep opens its own
             pids = sorted(client.run(os.getpid).values())
