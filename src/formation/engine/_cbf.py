@@ -56,7 +56,7 @@ CP_FIELDS = ("L", "margin", "gamma", "cubic", "max_iter", "tol", "big_speed", "o
 CP_L, CP_MARGIN, CP_GAMMA, CP_CUBIC, CP_MAX_ITER, CP_TOL, CP_BIG, CP_ORDERED, CP_RIGHT, CP_RATIO, CP_FAR, CP_PUSH = (
     range(12))
 #: Rows of the vector scratch ``vec`` (:func:`scratch`).
-R_B, R_C, R_LAM, R_S, R_W, R_W0, R_FREE, R_OUT, R_WALL, R_WNOM, R_PUSH, R_P, R_H = range(13)
+R_B, R_C, R_LAM, R_S, R_W, R_W0, R_FREE, R_OUT, R_WALL, R_WNOM, R_PUSH, R_P, R_H, R_R = range(14)
 #: The certificates' tiny distance (``qp.barrier_constraints``).
 TINY = 1e-12
 
@@ -328,6 +328,7 @@ def joint_rows(A, vec, N: int, s: float, cp) -> int:
             ex = vec[R_P, 2 * i] - vec[R_P, 2 * j]
             ey = vec[R_P, 2 * i + 1] - vec[R_P, 2 * j + 1]
             r = math.hypot(ex, ey)
+            vec[R_R, m] = r  # for the rows, after alpha(h)
             vec[R_H, m] = r * r - s * s
             m += 1
     _alpha(vec, m, cp)
@@ -336,7 +337,7 @@ def joint_rows(A, vec, N: int, s: float, cp) -> int:
         for j in range(i + 1, N):
             ex = vec[R_P, 2 * i] - vec[R_P, 2 * j]
             ey = vec[R_P, 2 * i + 1] - vec[R_P, 2 * j + 1]
-            r = math.hypot(ex, ey)
+            r = vec[R_R, m]
             nx, ny = (ex / r, ey / r) if r > TINY else (1.0, 0.0)
             for v in range(V):
                 A[m, v] = 0.0
@@ -407,11 +408,12 @@ def ordered(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> No
         px, py = vec[R_P, 2 * k], vec[R_P, 2 * k + 1]
         for j in range(k):
             r = math.hypot(vec[R_P, 2 * j] - px, vec[R_P, 2 * j + 1] - py)
+            vec[R_R, j] = r  # for the rows, after alpha(h)
             vec[R_H, j] = r * r - s * s
         _alpha(vec, k, cp)
         for j in range(k):
             ex, ey = vec[R_P, 2 * j] - px, vec[R_P, 2 * j + 1] - py
-            r = math.hypot(ex, ey)
+            r = vec[R_R, j]
             nx, ny = (ex / r, ey / r) if r > TINY else (1.0, 0.0)
             A[j, 0] = -nx
             A[j, 1] = -ny
@@ -440,7 +442,7 @@ def scratch(N: int) -> tuple:
     V = 2 * (N - 1)
     Mb = N * (N - 1) // 2 + 2 * V  # every pair, and the box rows
     rows = max(Mb, 2 * N)
-    return (np.zeros((Mb, V)), np.zeros((Mb, Mb)), np.zeros(Mb * Mb), np.zeros((R_H + 1, rows)),
+    return (np.zeros((Mb, V)), np.zeros((Mb, Mb)), np.zeros(Mb * Mb), np.zeros((R_R + 1, rows)),
             np.zeros(Mb, dtype=np.int64), np.zeros((2, Mb), dtype=np.bool_))
 
 

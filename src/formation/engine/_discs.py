@@ -92,22 +92,20 @@ def _gap(dist: float, r: float, spread: float, cx: float, cy: float) -> float:
 
 
 @_inline
+def _unit(dx: float, dy: float) -> tuple[float, float, bool]:
+    """``(dx, dy) / max(|.|, TINY)`` and whether ``|.| > TINY`` (numpy's normalisation in ``safety.discs``)."""
+    n = math.hypot(dx, dy)
+    d = max(n, TINY)
+    return dx / d, dy / d, n > TINY
+
+
+@_inline
 def _radial(ex: float, ey: float, cx: float, cy: float, r: float, tx: float, ty: float) -> tuple[float, float, float]:
     """Candidate ``1 + k``: ``e`` projected radially onto circle ``(c, r)`` (toward ``t`` from the centre), its cost."""
-    dx = ex - cx
-    dy = ey - cy
-    dist = math.hypot(dx, dy)
-    if dist > TINY:
-        d = max(dist, TINY)
-        ux, uy = dx / d, dy / d
-    else:
-        ax = tx - cx
-        ay = ty - cy
-        tn = math.hypot(ax, ay)
-        if tn > TINY:
-            d = max(tn, TINY)
-            ux, uy = ax / d, ay / d
-        else:
+    ux, uy, ok = _unit(ex - cx, ey - cy)
+    if not ok:
+        ux, uy, ok = _unit(tx - cx, ty - cy)
+        if not ok:
             ux, uy = 1.0, 0.0
     yx = cx + r * ux
     yy = cy + r * uy
