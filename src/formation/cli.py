@@ -16,8 +16,6 @@ import errno
 import os
 import signal
 import sys
-import warnings
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -37,10 +35,12 @@ from formation.cli_process import (
     signals,
     standard_streams,
 )
+from formation.cli_runs import BadInputError
+from formation.cli_runs import drawing as _drawing
+from formation.cli_runs import load_run as _load_run
 from formation.engine import BACKENDS
 from formation.engine.batch import SUPPORTED_SUPERVISORS
-from formation.io import OutputError, check_output, check_replaceable, read_run, write_run
-from formation.run import Run
+from formation.io import OutputError, check_output, check_replaceable, write_run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import BackendError, SimulationError, simulate
 from formation.supervisor import supervisor_class, supervisor_names
@@ -66,10 +66,6 @@ app = typer.Typer(
     rich_markup_mode=None,
     help="Leader-follower formation control of unicycle robots with collision avoidance.",
 )
-
-
-class BadInputError(Exception):
-    """A user error: printed as one line, exit code 2."""
 
 
 def _supervisor_option(opt: str, name: str | None) -> str | None:
@@ -177,52 +173,6 @@ def scenarios() -> None:
     """
     for name, desc in builtin_scenarios().items():
         typer.echo(f"{name:12s} {desc}")
-
-
-def _run_dir(path: Path) -> Path:
-    if not path.is_dir():
-        raise BadInputError(f"{path}: not a folder of a saved run")
-    for f in ("trajectory.csv", "events.csv", "summary.json"):
-        if not (path / f).is_file():
-            raise BadInputError(f"{path}: missing {f}; expected the output folder of 'formation run'")
-    return path
-
-
-#: What drawing a hand-edited run can raise beyond read_run's checks (values of the wrong kind or size).
-_DAMAGED = (ValueError, KeyError, TypeError, IndexError, OverflowError, AttributeError)
-
-
-@contextlib.contextmanager
-def _warnings_if_ok() -> Iterator[None]:
-    """Hold the warnings of a block back; show them only if it succeeds (an error stays one line)."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        yield
-    for text, w in {str(w.message): w for w in caught}.items():  # each once
-        warnings.showwarning(text, w.category, w.filename, w.lineno)
-
-
-def _load_run(path: Path) -> Run:
-    folder = _run_dir(path)
-    try:
-        with _warnings_if_ok():
-            return read_run(folder)
-    except (OSError, *_DAMAGED) as err:  # a damaged or hand-edited folder
-        raise BadInputError(f"{path}: cannot read the saved run ({err})") from None
-
-
-@contextlib.contextmanager
-def _drawing(path: Path, out: Path, what: str) -> Iterator[None]:
-    """Errors while drawing the saved run ``path`` into ``out``: the run's fault or the output's; exit 2, one line."""
-    try:
-        with _warnings_if_ok():
-            yield
-    except OutputError:
-        raise
-    except OSError as err:  # previous files untouched: every file is written atomically
-        raise OutputError(f"{out}: cannot write {what} ({err.strerror or err})") from None
-    except _DAMAGED as err:
-        raise BadInputError(f"{path}: cannot read the saved run ({type(err).__name__}: {err})") from None
 
 
 @app.command()
