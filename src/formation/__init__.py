@@ -18,6 +18,7 @@ from formation import (
 )
 from formation._version import __version__ as __version__
 from formation.dynamics import Dynamics, dynamics_names, get_dynamics, register_dynamics
+from formation.io.mcap_export import export_mcap
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.report import write_report
@@ -60,6 +61,7 @@ __all__ = [
     "SwitchParams",
     "builtin_scenarios",
     "dynamics_names",
+    "export_mcap",
     "get_dynamics",
     "get_supervisor",
     "load_scenario",

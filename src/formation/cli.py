@@ -22,6 +22,7 @@ from typing import Annotated, Any
 import click
 import typer
 
+from formation.cli_export import export
 from formation.cli_process import (
     EXIT_WORKER_DIED,
     Interrupted,
@@ -223,6 +224,9 @@ def animate(
     with _drawing(run_dir, target, "the animation"):
         render(saved, target, fps=fps, max_frames=max_frames, progress=progress)
     typer.echo(shown(target))
+
+
+app.command("export")(export)
 
 
 #: errno values of a folder that cannot be written (full, read-only, not allowed, not a folder, ...).
