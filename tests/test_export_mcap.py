@@ -215,6 +215,17 @@ def test_the_ros2_encoder_writes_the_same_bytes(messages, schemas, tmp_path):
     assert {m[0]: m[4] for m in read(again)} == {t: m[4] for t, m in firsts.items()}
 
 
+def test_summary_has_the_statistics_ros2_bag_reads(bag, messages):
+    """rosbag2 takes the message counts, start and duration of a bag from the MCAP summary's statistics."""
+    with bag.open("rb") as f:
+        summary = mcap_reader.make_reader(f).get_summary()
+    stats = summary.statistics
+    assert stats.message_count == len(messages)
+    assert (stats.message_start_time, stats.message_end_time) == (0, max(m[2] for m in messages))
+    counts = {summary.channels[c].topic: n for c, n in stats.channel_message_counts.items()}
+    assert counts == {t: len(on(messages, t)) for t in {m[0] for m in messages}}
+
+
 def test_schemas_carry_their_dependencies(schemas):
     odom = schemas["nav_msgs/msg/Odometry"]
     assert odom.startswith("# This represents an estimate of a position and velocity in free space.")
