@@ -8,6 +8,7 @@ definitions stored in the file, and re-encoded by it to the same bytes.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -253,6 +254,22 @@ def test_topics_frame_and_a_run_object(folder, tmp_path, csv):
         with pytest.raises(TypeError, match="^" + says):
             fm.export_mcap(*args, **kwargs)
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_sparse_samples_keep_every_message_in_time_order(tmp_path):
+    """Saved every 7th step: events fall between samples, at their own times; the last sample is 6 s."""
+    paper = fm.load_scenario("paper")
+    sc = dataclasses.replace(paper, sim=paper.sim.replace(duration=6.0, save_every=7))
+    folder = write_run(fm.simulate(sc), tmp_path / "sparse", figures=False)
+    got = read(fm.export_mcap(folder, tmp_path / "sparse.mcap"))
+    assert [m[2] for m in got] == sorted(m[2] for m in got)
+    csv = pd.read_csv(folder / "trajectory.csv", dtype={"t": str})
+    grid = sorted({int(Decimal(t) * 10**9) for t in csv["t"]})
+    assert grid[-1] == 6 * 10**9 and grid[-2] == 5_950_000_000
+    assert [m[2] for m in on(got, "/clock")] == [stamp_ns(m[5].clock) for m in on(got, "/clock")] == grid
+    events = pd.read_csv(folder / "events.csv", dtype=str)
+    at = [m[2] for m in on(got, "/events")]
+    assert at == [int(Decimal(t) * 10**9) for t in events["t"]] and not set(at) <= set(grid)
 
 
 def test_names_and_times_for_ros():
