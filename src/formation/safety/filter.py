@@ -29,6 +29,7 @@ it see its filtered endpoint. The certificate and its limits are in
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -236,9 +237,20 @@ class SafetyFilter:
         return u, new
 
 
-def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams = DEFAULT_FILTER
-                  ) -> tuple[Array, IntArray, BoolArray]:
+def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams = DEFAULT_FILTER,
+                  *, only: Sequence[int] | None = None) -> tuple[Array, IntArray, BoolArray]:
     """Filter the commands ``u_nom`` (B, N, 2) of one step down the priority chain.
+
+    Parameters
+    ----------
+    only : sequence of int, optional
+        The followers whose commands are filtered (default: every follower).
+        The others' commands are kept as given, so their endpoints are final:
+        a follower of ``only`` yields to every robot above it and to every
+        robot not in ``only``, and each pair with a robot of ``only`` is
+        handled by one of its robots (the one of ``only``, the lower one if
+        both are). The certificate of ``docs/safety.md`` then holds for every
+        such pair. Used by the shield of :mod:`formation.envs`.
 
     Returns
     -------
@@ -264,20 +276,31 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     u = u_nom
     stage = np.zeros((B, N), dtype=np.int8)
     unmet = np.zeros((B, N), dtype=bool)
-    for i in range(1, N):
-        R = params.required(g.rho[:, i, :i], s)  # (B, i)
-        d = E[:, i, None, :2] - P[:, :i, :2]
+    for i, others in _chain(N, only):
+        R = params.required(g.rho[:, i, others], s)  # (B, M)
+        d = E[:, i, None, :2] - P[:, others, :2]
         bad = np.flatnonzero((np.hypot(d[..., 0], d[..., 1]) < R).any(axis=1))
         if bad.size == 0:
             continue
         if u is u_nom:
             u = u_nom.copy()
         u_i, e_i, st, miss = _correct(dyn, dt, params, g.q[bad, i], x[bad, i], u_nom[bad, i], E[bad, i],
-                                      P[bad, :i], R[bad], plant.v_max[bad], plant.omega_max[bad])
+                                      P[bad][:, others], R[bad], plant.v_max[bad], plant.omega_max[bad])
         u[bad, i], stage[bad, i], unmet[bad, i] = u_i, st, miss
         if params.prediction == "filtered":
             P[bad, i] = e_i
     return u, stage, unmet
+
+
+def _chain(N: int, only: Sequence[int] | None) -> list[tuple[int, slice | IntArray]]:
+    """Each filtered follower, in priority order, and the robots it yields to (a slice ``:i`` for the full chain)."""
+    if only is None:
+        return [(i, slice(0, i)) for i in range(1, N)]
+    chosen = sorted({int(i) for i in only})
+    if any(not 1 <= i < N for i in chosen):
+        raise ValueError(f"filter_inputs: only: expected followers 1 to {N - 1}, got {list(only)!r}")
+    return [(i, np.array([j for j in range(N) if j < i or (j != i and j not in chosen)], dtype=np.int64))
+            for i in chosen]
 
 
 def _misses(e: Array, above: Array, R: Array) -> BoolArray:

@@ -163,15 +163,29 @@ St = TypeVar("St", bound=ModeState)
 
 
 def take_state(state: St, index: IntArray) -> St:
-    """The state of the scenarios ``index`` (an integer array over the batch axis)."""
-    return type(state)(**{f.name: getattr(state, f.name)[index] for f in fields(state)})
+    """The state of the scenarios ``index`` (an integer array over the batch axis).
+
+    A field that is itself a state (a filter's ``inner``) is taken the same way.
+    """
+    out: dict[str, Any] = {}
+    for f in fields(state):
+        x = getattr(state, f.name)
+        out[f.name] = take_state(x, index) if isinstance(x, ModeState) else x[index]
+    return type(state)(**out)
 
 
 def merge_state(state: St, index: IntArray, sub: St) -> St:
-    """A copy of ``state`` with the scenarios ``index`` replaced by ``sub`` (as from :func:`take_state`)."""
+    """A copy of ``state`` with the scenarios ``index`` replaced by ``sub`` (as from :func:`take_state`).
+
+    A field that is itself a state (a filter's ``inner``) is merged the same way.
+    """
     out: dict[str, Any] = {}
     for f in fields(state):
-        x = getattr(state, f.name).copy()
+        x = getattr(state, f.name)
+        if isinstance(x, ModeState):
+            out[f.name] = merge_state(x, index, getattr(sub, f.name))
+            continue
+        x = x.copy()
         x[index] = getattr(sub, f.name)
         out[f.name] = x
     return type(state)(**out)
