@@ -7,10 +7,12 @@ bit, observations and rewards are recomputed from that run's trajectory.
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +29,7 @@ from formation.safety import DEFAULT_FILTER
 from formation.sim import BackendError, simulate_batch
 from formation.supervisor.base import MODE_REF, MODE_VR, ModeState
 
+ROOT = Path(__file__).resolve().parents[1]
 UNLIMITED = {"limits": (math.inf, math.inf), "normalize": False}
 #: Starts packed close around the reference: contacts come quickly.
 CLOSE = fm.Draw(radius=(6.5, 14.0))
@@ -281,3 +284,14 @@ def test_episodes_at_different_steps_are_decided_at_their_own_time():
         np.testing.assert_array_equal(info["supervisor_action"][:, 0], info["t"])
         times.add(tuple(np.round(info["t"], 6)))
     assert any(len(set(t)) > 1 for t in times), "the episodes never ran at different steps"
+
+
+def test_the_measuring_script_writes_what_its_table_shows(tmp_path):
+    out = tmp_path / "envs.json"
+    subprocess.run([sys.executable, "benchmarks/envs_random_policy.py", "--episodes", "3", "--duration", "0.3",
+                    "--json", str(out)], check=True, capture_output=True, cwd=ROOT)
+    record = json.loads(out.read_text(encoding="utf-8"))
+    rows = record["results"]["rows"]
+    assert [(r["policy"], r["shield"]) for r in rows] == [("random", False), ("random", True),
+                                                         ("scripted", False), ("scripted", True)]
+    assert all(r["episodes"] == 3 and 0 <= r["learner_contacts"] <= r["any_contacts"] <= 3 for r in rows)

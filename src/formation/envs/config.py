@@ -17,6 +17,7 @@ import numpy as np
 from formation.kinematics import Array
 from formation.plant import Plant
 from formation.safety.params import DEFAULT_FILTER, FilterParams
+from formation.safety.predict import check_model
 from formation.scenario import Scenario, load_scenario
 from formation.supervisor.base import Supervisor, is_supervisor_name, supervisor_problem, unknown_supervisor
 from formation.sweep.spec import Draw
@@ -223,9 +224,15 @@ def setup(config: EnvConfig, *, every_follower: bool = False) -> Setup:
         if name not in followers:
             raise _fail("learner", f"a follower's name ({', '.join(followers)})", name)
         learners = (1 + followers.index(name),)
+    shield = _shield(config)
+    if shield is not None:
+        try:
+            check_model(plant.dynamics)
+        except ValueError as err:
+            raise ValueError(f"formation.envs: shield: {err}") from None
     return Setup(
         config=config, scenario=sc, plant=plant, supervisor=sup, learners=learners, draw=_draw(config.starts),
-        scale=_scale(config, sc), radius=_radius(config, sc), slots=_slots(config, plant.N), shield=_shield(config),
+        scale=_scale(config, sc), radius=_radius(config, sc), slots=_slots(config, plant.N), shield=shield,
     )
 
 
