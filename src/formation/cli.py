@@ -16,7 +16,6 @@ import errno
 import os
 import signal
 import sys
-import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
@@ -26,6 +25,7 @@ import typer
 
 from formation.cli_process import (
     EXIT_WORKER_DIED,
+    BadInputError,
     Interrupted,
     StdoutClosedError,
     StdoutError,
@@ -36,6 +36,7 @@ from formation.cli_process import (
     shown,
     signals,
     standard_streams,
+    warnings_if_ok,
 )
 from formation.engine import BACKENDS
 from formation.engine.batch import SUPPORTED_SUPERVISORS
@@ -66,10 +67,6 @@ app = typer.Typer(
     rich_markup_mode=None,
     help="Leader-follower formation control of unicycle robots with collision avoidance.",
 )
-
-
-class BadInputError(Exception):
-    """A user error: printed as one line, exit code 2."""
 
 
 def _supervisor_option(opt: str, name: str | None) -> str | None:
@@ -192,20 +189,10 @@ def _run_dir(path: Path) -> Path:
 _DAMAGED = (ValueError, KeyError, TypeError, IndexError, OverflowError, AttributeError)
 
 
-@contextlib.contextmanager
-def _warnings_if_ok() -> Iterator[None]:
-    """Hold the warnings of a block back; show them only if it succeeds (an error stays one line)."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        yield
-    for text, w in {str(w.message): w for w in caught}.items():  # each once
-        warnings.showwarning(text, w.category, w.filename, w.lineno)
-
-
 def _load_run(path: Path) -> Run:
     folder = _run_dir(path)
     try:
-        with _warnings_if_ok():
+        with warnings_if_ok():
             return read_run(folder)
     except (OSError, *_DAMAGED) as err:  # a damaged or hand-edited folder
         raise BadInputError(f"{path}: cannot read the saved run ({err})") from None
@@ -215,7 +202,7 @@ def _load_run(path: Path) -> Run:
 def _drawing(path: Path, out: Path, what: str) -> Iterator[None]:
     """Errors while drawing the saved run ``path`` into ``out``: the run's fault or the output's; exit 2, one line."""
     try:
-        with _warnings_if_ok():
+        with warnings_if_ok():
             yield
     except OutputError:
         raise

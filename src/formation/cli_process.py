@@ -21,8 +21,22 @@ import typer
 
 from formation.scenario import one_line
 
-__all__ = ["EXIT_CLOSED_STDOUT", "EXIT_WORKER_DIED", "Interrupted", "StdoutClosedError", "StdoutError", "closed_stdout",
-           "matplotlib_config_dir", "quiet", "say", "signals", "standard_streams"]
+__all__ = ["EXIT_CLOSED_STDOUT", "EXIT_WORKER_DIED", "BadInputError", "Interrupted", "StdoutClosedError", "StdoutError",
+           "closed_stdout", "matplotlib_config_dir", "quiet", "say", "signals", "standard_streams", "warnings_if_ok"]
+
+
+class BadInputError(Exception):
+    """A user error: one line, exit code 2 (raised by the command modules; :func:`formation.cli.main` prints it)."""
+
+
+@contextlib.contextmanager
+def warnings_if_ok() -> Iterator[None]:
+    """Hold the warnings of a block back; show them only if it succeeds (an error stays one line)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    for text, w in {str(w.message): w for w in caught}.items():  # each once
+        warnings.showwarning(text, w.category, w.filename, w.lineno)
 
 
 class Interrupted(BaseException):
