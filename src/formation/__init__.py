@@ -33,7 +33,7 @@ from formation.scenario import (
 )
 from formation.sim import BatchResult, SimulationError, simulate, simulate_batch
 from formation.supervisor import Mode, Supervisor, get_supervisor, register, supervisor_names
-from formation.sweep import Draw, SweepSpec, load_sweep_spec, run_scenarios, run_sweep
+from formation.sweep import Draw, SweepSpec, load_sweep_spec, replay_trial, run_scenarios, run_sweep
 
 #: The former name of :class:`Run` (what :func:`simulate` returns).
 Result = Run
@@ -67,6 +67,7 @@ __all__ = [
     "parse_scenario",
     "register",
     "register_dynamics",
+    "replay_trial",
     "run_scenarios",
     "run_sweep",
     "simulate",

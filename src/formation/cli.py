@@ -23,6 +23,7 @@ from typing import Annotated, Any
 import click
 import typer
 
+from formation import cli_view
 from formation.cli_process import (
     EXIT_WORKER_DIED,
     BadInputError,
@@ -437,6 +438,9 @@ def report(
         )
     for p in paths:
         typer.echo(shown(p))
+
+
+app.command()(cli_view.replay)
 
 
 def _fail(code: int, msg: str) -> None:

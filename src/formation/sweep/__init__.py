@@ -36,8 +36,9 @@ The modules: :mod:`~formation.sweep.spec` (:class:`Draw`, :class:`SweepSpec`),
 (the unit of work), :mod:`~formation.sweep.executors` (:class:`InProcess`,
 :class:`Processes`, :class:`Dask`), :mod:`~formation.sweep.manifest`
 (``sweep.json``, ``results.parquet``), :mod:`~formation.sweep.load` (spec
-files) and :mod:`~formation.sweep.run` (:func:`run_sweep`,
-:func:`run_scenarios`). Everything public is importable from
+files), :mod:`~formation.sweep.run` (:func:`run_sweep`,
+:func:`run_scenarios`) and :mod:`~formation.sweep.replay` (:func:`replay_trial`:
+one trial of a finished sweep simulated again, as a single run). Everything public is importable from
 ``formation.sweep``.
 """
 
@@ -56,6 +57,7 @@ from formation.sweep.executors import (
     get_executor,
 )
 from formation.sweep.load import MAX_SPEC_BYTES, is_sweep_spec, load_sweep_spec, scenario_paths
+from formation.sweep.replay import replay_scenario, replay_trial, trial_scenario
 from formation.sweep.rows import RESULT_COLUMNS, batch_rows, completed, simulate_rows, summarize
 from formation.sweep.run import run_scenarios, run_sweep
 from formation.sweep.spec import MAX_TRIALS, Draw, SweepSpec
@@ -87,11 +89,14 @@ __all__ = [
     "get_executor",
     "is_sweep_spec",
     "load_sweep_spec",
+    "replay_scenario",
+    "replay_trial",
     "run_chunk",
     "run_scenarios",
     "run_sweep",
     "scenario_paths",
     "simulate_rows",
     "summarize",
+    "trial_scenario",
     "trial_seeds",
 ]

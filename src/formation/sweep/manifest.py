@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from formation.io import write_file_atomic
+from formation.io import scenario_to_toml, write_file_atomic
 from formation.scenario import Scenario
 from formation.sweep.chunks import read_fingerprint, write_parquet
 from formation.sweep.spec import Draw, SweepSpec
@@ -47,7 +47,11 @@ LOCK_NAME = ".sweep.lock"
 
 
 def spec_record(spec: SweepSpec) -> dict[str, Any]:
-    """The record of a random sweep (``kind`` ``random``): the spec, ``D``, ``d`` and its fingerprint."""
+    """The record of a random sweep (``kind`` ``random``): the spec, ``D``, ``d`` and its fingerprint.
+
+    ``base_scenario_toml`` is the resolved base scenario (``scenario.toml``'s text), so that a trial can be
+    simulated again from the folder alone (:func:`formation.sweep.replay_trial`).
+    """
     return {
         "kind": "random",
         "scenario": spec.base.name,
@@ -61,6 +65,7 @@ def spec_record(spec: SweepSpec) -> dict[str, Any]:
         "D": spec.base.robot.D,
         "d": spec.base.robot.d,
         "supervisor_params": _tables_record(spec.base),
+        "base_scenario_toml": scenario_to_toml(spec.base),
         "fingerprint": spec.fingerprint(),
     }
 
@@ -75,11 +80,16 @@ def _tables_record(sc: Scenario) -> dict[str, dict[str, Any]]:
 
 
 def scenarios_record(scenarios: Sequence[Scenario], supervisors: Sequence[str]) -> dict[str, Any]:
-    """The record of a sweep of scenarios (``kind`` ``scenarios``); ``D`` and ``d`` when all share them."""
+    """The record of a sweep of scenarios (``kind`` ``scenarios``); ``D`` and ``d`` when all share them.
+
+    ``scenarios_toml`` holds each resolved scenario (``scenario.toml``'s text), so that one can be simulated
+    again from the folder alone (:func:`formation.sweep.replay_trial`).
+    """
     record: dict[str, Any] = {
         "kind": "scenarios",
         "scenarios": [sc.name for sc in scenarios],
         "sources": [sc.source for sc in scenarios],
+        "scenarios_toml": [scenario_to_toml(sc) for sc in scenarios],
         "supervisors": list(supervisors),
         # of the scenarios' values, not of the paths they were given by (``source``)
         "fingerprint": hashlib.sha256(repr(tuple(replace(sc, source="") for sc in scenarios)).encode()).hexdigest(),
