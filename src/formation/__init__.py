@@ -34,6 +34,7 @@ from formation.scenario import (
 from formation.sim import BatchResult, SimulationError, simulate, simulate_batch
 from formation.supervisor import Mode, Supervisor, get_supervisor, register, supervisor_names
 from formation.sweep import Draw, SweepSpec, load_sweep_spec, replay_trial, run_scenarios, run_sweep
+from formation.view import write_view
 
 #: The former name of :class:`Run` (what :func:`simulate` returns).
 Result = Run
@@ -74,4 +75,5 @@ __all__ = [
     "simulate_batch",
     "supervisor_names",
     "write_report",
+    "write_view",
 ]

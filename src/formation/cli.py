@@ -440,6 +440,7 @@ def report(
         typer.echo(shown(p))
 
 
+app.command()(cli_view.view)
 app.command()(cli_view.replay)
 
 

@@ -1,6 +1,7 @@
-"""``formation replay``: the command (registered by :mod:`formation.cli`).
+"""``formation view`` and ``formation replay``: the commands (registered by :mod:`formation.cli`).
 
-It is one library call: ``write_run(formation.replay_trial(SWEEP, N, S), OUT)``.
+Each is one library call: ``formation.write_view(PATH, OUT)``, and
+``write_run(formation.replay_trial(SWEEP, N, S), OUT)``.
 """
 
 from __future__ import annotations
@@ -10,11 +11,40 @@ from typing import Annotated
 
 import typer
 
-from formation.cli_process import BadInputError, shown
-from formation.io import check_output, write_run
+from formation.cli_process import BadInputError, shown, warnings_if_ok
+from formation.io import OutputError, check_output, write_run
 from formation.sim import BackendError, SimulationError, simulate
 
-__all__ = ["replay"]
+__all__ = ["replay", "view"]
+
+
+def view(
+    path: Annotated[
+        Path, typer.Argument(metavar="RUN|SWEEP", help="Output folder of 'formation run' or of 'formation sweep'.")
+    ],
+    out: Annotated[Path | None, typer.Option(help="The HTML file to write (default RUN/view.html).")] = None,
+) -> None:
+    """Write an interactive view: one self-contained HTML file to open in a browser (no network needed).
+
+    A run: play, pause, a time slider and speed, zoom and pan, robots with heading and safety circle in
+    the colours of their modes, events and contacts, distance and input charts. A sweep: a sortable table
+    and a start map; a click on a trial shows the command that opens its run.
+
+    Python: ``formation.write_view(PATH, OUT)``.
+    """
+    from formation.view import write_view
+
+    try:
+        with warnings_if_ok():
+            written = write_view(path, out)
+    except OutputError:
+        raise
+    except ValueError as err:
+        raise BadInputError(str(err)) from None
+    except OSError as err:
+        target = out if out is not None else path / "view.html"
+        raise OutputError(f"{target}: cannot write the view ({err.strerror or err})") from None
+    typer.echo(shown(written))
 
 
 def replay(
