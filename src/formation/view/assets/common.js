@@ -152,11 +152,13 @@
       ctx.moveTo(0, p); ctx.lineTo(cam.w, p);
     }
     ctx.stroke();
-    for (let x = Math.ceil(w0[0] / step) * step; x <= w1[0]; x += step) {
-      ctx.fillText(+x.toPrecision(6) + " m", cam.toPx(x, 0)[0] + 2, cam.h - 3);
+    for (let x = Math.ceil(w0[0] / step) * step; x <= w1[0]; x += step) {  // not over the y labels
+      const p = cam.toPx(x, 0)[0];
+      if (p > 44) ctx.fillText(+x.toPrecision(6) + " m", p + 2, cam.h - 3);
     }
-    for (let y = Math.ceil(w0[1] / step) * step; y <= w1[1]; y += step) {
-      ctx.fillText(+y.toPrecision(6) + " m", 2, cam.toPx(0, y)[1] - 2);
+    for (let y = Math.ceil(w0[1] / step) * step; y <= w1[1]; y += step) {  // nor these over the x labels
+      const p = cam.toPx(0, y)[1];
+      if (p < cam.h - 14) ctx.fillText(+y.toPrecision(6) + " m", 2, p - 2);
     }
     ctx.restore();
   }
