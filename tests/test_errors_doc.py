@@ -15,7 +15,8 @@ DOC = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split()
 CALLS = {"need": 2, "fail": 1, "ScenarioError": 2, "BadInputError": 0, "OutputError": 0, "SimulationError": 0,
          "_fail": 1, "invalid": 0}
 # file -> more calls whose message is user-facing there (sweep specs raise ValueError, read as KEY: MESSAGE)
-FILES = {"scenario.py": (), "cli.py": (), "sim.py": (), "errors.py": (), "params.py": (),
+FILES = {"scenario.py": (), "cli.py": (), "cli_view.py": (), "sim.py": (), "errors.py": (), "params.py": (),
+         **{f"view/{p.name}": ("ValueError",) for p in sorted((ROOT / "src" / "formation" / "view").glob("*.py"))},
          **{f"schema/{p.name}": () for p in sorted((ROOT / "src" / "formation" / "schema").glob("*.py"))},
          **{f"report/{p.name}": ("ReportError",) for p in sorted((ROOT / "src" / "formation" / "report").glob("*.py"))},
          **{f"sweep/{p.name}": ("ValueError",) for p in sorted((ROOT / "src" / "formation" / "sweep").glob("*.py"))},
