@@ -34,7 +34,8 @@ from formation.scenario import (
 )
 from formation.sim import BatchResult, SimulationError, simulate, simulate_batch
 from formation.supervisor import Mode, Supervisor, get_supervisor, register, supervisor_names
-from formation.sweep import Draw, SweepSpec, load_sweep_spec, run_scenarios, run_sweep
+from formation.sweep import Draw, SweepSpec, load_sweep_spec, replay_trial, run_scenarios, run_sweep
+from formation.view import write_view
 
 #: The former name of :class:`Run` (what :func:`simulate` returns).
 Result = Run
@@ -69,10 +70,12 @@ __all__ = [
     "parse_scenario",
     "register",
     "register_dynamics",
+    "replay_trial",
     "run_scenarios",
     "run_sweep",
     "simulate",
     "simulate_batch",
     "supervisor_names",
     "write_report",
+    "write_view",
 ]

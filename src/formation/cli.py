@@ -22,9 +22,11 @@ from typing import Annotated, Any
 import click
 import typer
 
+from formation import cli_view
 from formation.cli_export import export
 from formation.cli_process import (
     EXIT_WORKER_DIED,
+    BadInputError,
     Interrupted,
     StdoutClosedError,
     StdoutError,
@@ -36,7 +38,6 @@ from formation.cli_process import (
     signals,
     standard_streams,
 )
-from formation.cli_runs import BadInputError
 from formation.cli_runs import drawing as _drawing
 from formation.cli_runs import load_run as _load_run
 from formation.engine import BACKENDS
@@ -404,6 +405,10 @@ def report(
         )
     for p in paths:
         typer.echo(shown(p))
+
+
+app.command()(cli_view.view)
+app.command()(cli_view.replay)
 
 
 def _fail(code: int, msg: str) -> None:

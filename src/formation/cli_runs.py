@@ -9,18 +9,14 @@ traceback. Nothing here is a command.
 from __future__ import annotations
 
 import contextlib
-import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
+from formation.cli_process import BadInputError, warnings_if_ok
 from formation.io import OutputError, read_run
 from formation.run import Run
 
 __all__ = ["DAMAGED", "BadInputError", "drawing", "load_run", "run_dir", "warnings_if_ok"]
-
-
-class BadInputError(Exception):
-    """A user error: printed as one line, exit code 2."""
 
 
 def run_dir(path: Path) -> Path:
@@ -35,16 +31,6 @@ def run_dir(path: Path) -> Path:
 
 #: What drawing a hand-edited run can raise beyond read_run's checks (values of the wrong kind or size).
 DAMAGED = (ValueError, KeyError, TypeError, IndexError, OverflowError, AttributeError)
-
-
-@contextlib.contextmanager
-def warnings_if_ok() -> Iterator[None]:
-    """Hold the warnings of a block back; show them only if it succeeds (an error stays one line)."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        yield
-    for text, w in {str(w.message): w for w in caught}.items():  # each once
-        warnings.showwarning(text, w.category, w.filename, w.lineno)
 
 
 def load_run(path: Path) -> Run:
