@@ -279,6 +279,8 @@ def test_scenario_file_whose_name_is_not_utf8(tmp_path, capsys):
     code, _, err = run_main(capsys, "check", str(f))
     assert code == 2 and one_line(err), err
     assert "name: " in err and "not valid UTF-8" in err and "control characters" not in err, err
+    r = _cli("check", _bytes_name(b"\xff\xfe.toml"), cwd=tmp_path)  # stderr shows the bytes as stdout does
+    assert r.returncode == 2 and r.stderr.startswith(b"formation: \\xff\\xfe.toml: name:"), r.stderr
     (tmp_path / _bytes_name(b"\xff\xfe2.toml")).write_text('name = "ok"\n' + without_name)
     r = _cli("check", _bytes_name(b"\xff\xfe2.toml"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -292,3 +294,26 @@ def test_sweep_into_a_folder_whose_name_is_not_utf8(tmp_path, capsys):
     assert code == 2 and one_line(err) and "cannot create output folder" in err and "UTF-8" in err, err
     assert not os.path.lexists(out)
     assert sorted(os.listdir(tmp_path)) == ["s.toml"]
+
+
+# -- a marker lists a name only once the tool's file is there ----------------------------------------------------
+
+
+def test_a_failed_rename_leaves_the_name_unlisted(monkeypatch, run_copy):
+    """A rename that fails (or an interruption before it) must not leave the marker listing a file never written:
+    a user's file of that name would later count as the tool's."""
+    real = os.replace
+
+    def replace(src, dst):
+        if Path(dst).name == "b.png":
+            raise OSError(28, "No space left on device")
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(OSError, match="No space left"):
+        fio.write_owned_files(run_copy, {n: (lambda tmp: Path(tmp).write_bytes(b"png")) for n in ("a.png", "b.png")})
+    assert not (run_copy / "b.png").exists()
+    assert "b.png" not in (fio.read_marker(run_copy) or {})["files"]
+    monkeypatch.setattr(os, "replace", real)
+    fio.write_owned_files(run_copy, {"b.png": lambda tmp: Path(tmp).write_bytes(b"png")})
+    assert "b.png" in (fio.read_marker(run_copy) or {})["files"]  # once written, listed

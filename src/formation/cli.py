@@ -27,15 +27,18 @@ import typer
 from formation.cli_process import (
     EXIT_WORKER_DIED,
     Interrupted,
+    StdoutClosedError,
     StdoutError,
     closed_stdout,
     matplotlib_config_dir,
     quiet,
     say,
+    shown,
     signals,
     standard_streams,
 )
 from formation.engine import BACKENDS
+from formation.engine.batch import SUPPORTED_SUPERVISORS
 from formation.io import OutputError, check_output, check_replaceable, read_run, write_run
 from formation.run import Run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
@@ -82,19 +85,15 @@ def _supervisor(name: str | None) -> str | None:
     return _supervisor_option("--supervisor", name)
 
 
-_BACKEND_HELP = ("Engine: numpy, numba (compiled, the same results; unicycle under vr-only, proposed, baseline, cbf) "
-                 "or auto (default: the scenario's [sim] backend).")
+_BACKEND_HELP = (f"Engine: numpy, numba (compiled, the same results; the unicycle model under "
+                 f"{', '.join(SUPPORTED_SUPERVISORS)}, each also +filter) or auto (default: the scenario's [sim] "
+                 "backend).")
 
 
 def _backend(name: str | None) -> str | None:
     if name is not None and name not in BACKENDS:
         raise BadInputError(f"--backend: expected one of {', '.join(BACKENDS)}, got {name!r}")
     return name
-
-
-def _shown(path: object) -> str:
-    """A path as text any terminal takes: bytes of its name that are not UTF-8 as ``\\xNN``."""
-    return os.fsencode(str(path)).decode("utf-8", "backslashreplace")
 
 
 def _positive(opt: str, x: float | None) -> float | None:
@@ -140,7 +139,7 @@ def run(
     typer.echo(
         f"{sc.name} [{res.supervisor}]: contact={str(s['contact']).lower()} "
         f"min distance {worst:.3f} m, switches {s['switches']}, "
-        f"reached={str(s['reached']).lower()} -> {_shown(target)}"
+        f"reached={str(s['reached']).lower()} -> {shown(target)}"
     )
 
 
@@ -154,7 +153,7 @@ def check(
     """
     sc = load_scenario(scenario)
     rp, sp = sc.robot, sc.sim
-    typer.echo(f"{_shown(sc.source)}: ok — scenario {sc.name!r}, supervisor {sc.supervisor}")
+    typer.echo(f"{shown(sc.source)}: ok — scenario {sc.name!r}, supervisor {sc.supervisor}")
     typer.echo(
         f"  robot: D={rp.D:g} d={rp.d:g} delta={rp.delta:g}  collision at rho <= {rp.safety:g} m, "
         f"contact at < {2 * rp.D:g} m"
@@ -241,7 +240,7 @@ def plot(
     with _drawing(run_dir, run_dir, "the figures"):
         paths = plotting.save_figures(saved, run_dir)
     for p in paths:
-        typer.echo(_shown(p))
+        typer.echo(shown(p))
 
 
 @app.command()
@@ -273,7 +272,7 @@ def animate(
         raise BadInputError(str(err)) from None
     with _drawing(run_dir, target, "the animation"):
         render(saved, target, fps=fps, max_frames=max_frames, progress=progress)
-    typer.echo(_shown(target))
+    typer.echo(shown(target))
 
 
 #: errno values of a folder that cannot be written (full, read-only, not allowed, not a folder, ...).
@@ -425,7 +424,7 @@ def sweep(
             raise OutputError(f"{target}: cannot write output folder ({err.strerror or err})") from None
     for line in summarize(df):
         typer.echo(line)
-    typer.echo(f"{len(df)} rows -> {_shown(target / 'results.parquet')}")
+    typer.echo(f"{len(df)} rows -> {shown(target / 'results.parquet')}")
 
 
 @app.command()
@@ -450,7 +449,7 @@ def report(
             f"reached {r['reach_rate']:.3f}  min distance p5 {r['min_distance_p5']:.2f} m  ({int(r['runs'])} runs)"
         )
     for p in paths:
-        typer.echo(_shown(p))
+        typer.echo(shown(p))
 
 
 def _fail(code: int, msg: str) -> None:
@@ -479,20 +478,24 @@ def _dispatch(argv: list[str] | None, debug: bool) -> None:
             rv = app(args=argv, standalone_mode=False)
     except Interrupted as err:
         _fail(128 + err.signum, "interrupted" if err.signum == signal.SIGINT else "terminated")
-    except BrokenPipeError:
+    except StdoutClosedError:
         closed_stdout()
     except (ScenarioError, BadInputError, OutputError) as err:
         _fail(2, str(err))
-    except WorkerDiedError as err:  # the system's doing (out of memory, kill -9), not a bug
-        _fail(EXIT_WORKER_DIED, f"{err}; the finished chunks are kept: run the same command with --resume to go on")
+    except WorkerDiedError as err:  # killed from outside (out of memory, kill -9): exit 3; else maybe a bug: 1
+        _fail(1 if err.maybe_bug else EXIT_WORKER_DIED,
+              f"{err}; the finished chunks are kept: run the same command with --resume to go on")
     except typer.Abort:
         _fail(130, "interrupted")
     except typer.Exit as err:
         sys.exit(err.exit_code)
-    except SystemExit:
-        # click turns EPIPE on stdout into exit 1 after swapping sys.stdout for its PacifyFlushWrapper
+    except SystemExit as err:
+        # click turns any EPIPE into exit 1 after swapping sys.stdout for its PacifyFlushWrapper
         if type(sys.stdout).__name__ == "PacifyFlushWrapper":
-            closed_stdout()
+            if isinstance(err.__context__, StdoutClosedError):
+                closed_stdout()
+            if isinstance(err.__context__, BrokenPipeError):  # another pipe's (a worker's, a socket's)
+                _internal(err.__context__, debug)
         raise
     except KeyboardInterrupt:
         _fail(130, "interrupted")
@@ -507,9 +510,7 @@ def _dispatch(argv: list[str] | None, debug: bool) -> None:
                 typer.echo(message)
                 sys.exit(2)
             _fail(2, f"{message} (see 'formation --help')")
-        if debug:
-            raise
-        _fail(1, f"internal error: {type(err).__name__}: {err} (FORMATION_DEBUG=1 shows the traceback)")
+        _internal(err, debug)
     else:
         # Without standalone mode typer returns, rather than raises, an exit code
         # (130 when it caught a KeyboardInterrupt itself).
@@ -520,8 +521,15 @@ def _dispatch(argv: list[str] | None, debug: bool) -> None:
         try:
             if sys.stdout is not None:
                 sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
-        except BrokenPipeError:
+        except StdoutClosedError:
             closed_stdout()
+
+
+def _internal(err: BaseException, debug: bool) -> None:
+    """An internal error (a bug): one line, exit 1; with ``FORMATION_DEBUG=1`` raise ``err`` (its traceback)."""
+    if debug:
+        raise err
+    _fail(1, f"internal error: {type(err).__name__}: {err} (FORMATION_DEBUG=1 shows the traceback)")
 
 
 if __name__ == "__main__":  # pragma: no cover

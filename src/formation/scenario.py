@@ -28,6 +28,7 @@ from typing import Annotated, Any
 import numpy as np
 
 from formation.dynamics import Dynamics, Unicycle, dynamics_names, get_dynamics_class
+from formation.errors import count_text
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.schema import (
@@ -47,7 +48,7 @@ from formation.specs import ScenarioFile
 from formation.specs import dynamics_model as _dynamics_model
 from formation.specs import scenario_json_schema as scenario_json_schema
 from formation.specs import scenario_parameter_tables as scenario_parameter_tables
-from formation.supervisor.base import Supervisor, build_supervisor, params_types
+from formation.supervisor.base import Supervisor, build_supervisor, params_types, supervisor_problem
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -189,7 +190,8 @@ class Scenario:
 
         A start is infeasible when the certificate at ``t = 0``
         (:func:`formation.safety.certify_start`) finds a pair that no backup
-        within the actuator limits keeps out of contact.
+        within the actuator limits keeps out of contact; not computed (said
+        so) for plans longer than :data:`formation.safety.backup.MAX_PLAN_STEPS`.
         """
         out = self._infeasible_pairs()
         poses = [self.reference.pose, *(f.pose for f in self.followers)]
@@ -206,14 +208,14 @@ class Scenario:
         return out
 
     def _infeasible_pairs(self) -> list[str]:
-        from formation.safety.backup import check_plant
+        from formation.safety.backup import plant_problem
         from formation.safety.certificate import certify_start
 
         plant = self.to_plant()
-        try:
-            check_plant(plant)
-        except ValueError:
-            return []
+        problem = plant_problem(plant)
+        if problem is not None:  # not covered: start_certificate none, said only of plans too long
+            long = problem[0] == "supervisor.backup.horizon"
+            return [f"no start certificate (start_certificate = none): {problem[1].split('; ')[0]}"] if long else []
         cert = certify_start(plant)
         names, low = self.names, 2.0 * self.robot.D
         return [
@@ -230,7 +232,8 @@ class Scenario:
         Every value is checked against its declaration (the same as when a
         file is read), then the rules that tie values together: ``dt <=
         duration``, gain x dt < 2, unique robot names, no overlap at the
-        start, and the run size (``MAX_STEPS``, ``MAX_SAMPLES``).
+        start, the run size (``MAX_STEPS``, ``MAX_SAMPLES``), and what the
+        supervisor cannot run at all (:func:`formation.supervisor.base.supervisor_problem`).
         """
         src = self.source
         _validate(ScenarioFile, self._document(), src)
@@ -283,10 +286,9 @@ class Scenario:
                 )
         ratio = sp.duration / sp.dt  # inf when it overflows
         need(
-            ratio <= MAX_STEPS,
+            math.isfinite(ratio) and round(ratio) <= MAX_STEPS,
             "sim",
-            f"run too large: {f'{ratio:.3g}' if math.isfinite(ratio) else 'more than 1e308'} steps "
-            f"(sim.duration / sim.dt) exceeds the limit of {MAX_STEPS:,} "
+            f"run too large: {count_text(ratio)} steps (sim.duration / sim.dt) exceeds the limit of {MAX_STEPS:,} "
             f"(formation.scenario.MAX_STEPS); raise sim.dt or lower sim.duration",
         )
         steps = sp.steps
@@ -302,6 +304,9 @@ class Scenario:
             f"{MAX_SAMPLES:,} (formation.scenario.MAX_SAMPLES); raise sim.save_every or sim.dt, "
             f"or lower sim.duration",
         )
+        problem = supervisor_problem(self.supervisor, dict(self.supervisor_params), self.to_plant())
+        if problem is not None:
+            need(False, problem[0], f"supervisor {self.supervisor!r}: {problem[1]}")
 
     def _document(self) -> dict[str, Any]:
         """This scenario as the tables of a file (Python objects), to check against the declarations."""
@@ -310,6 +315,7 @@ class Scenario:
             "gains": self.gains, "ll": self.ll, "switching": self.switching, "reference": self.reference,
             "follower": self.followers,
         }
+
 
 
 def _size(n: float) -> str:
@@ -340,7 +346,10 @@ def _name_of_file(source: str) -> str:
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
-    """Build a :class:`Scenario` from a parsed TOML document (a dict)."""
+    """Build a :class:`Scenario` from a parsed TOML document (a dict); ``source`` (a str, else TypeError) names it."""
+    if not isinstance(source, str):
+        raise TypeError(f"parse_scenario: source must be a str (the name used in messages), "
+                        f"got {type(source).__name__}")
     if not isinstance(data, Mapping):
         raise ScenarioError(source, "", f"expected a table, got {kind(data)}")
     data, sup_params = _read_supervisor(data, source)

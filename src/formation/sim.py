@@ -18,6 +18,7 @@ moves on them. :func:`simulate_batch` returns a :class:`BatchResult`;
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -150,34 +151,79 @@ class BackendError(ValueError):
     """A ``backend`` that is not known, or ``numba`` for what the compiled engine does not run."""
 
 
+def _refused(what: str) -> BackendError:
+    return BackendError(f"{what}; use backend 'numpy' (or 'auto' to fall back to it)")
+
+
+def _numpy_instead(backend: str, why: str) -> str:
+    """``numpy`` for ``backend="auto"`` where numba cannot start (one warning a process), else the BackendError."""
+    if backend != "auto":
+        raise _refused(f"backend 'numba': {why}")
+    _warn_numpy(why)
+    return "numpy"
+
+
+@functools.cache
+def _warn_numpy(why: str) -> None:
+    warnings.warn(f"backend 'auto' runs numpy: {why}", RuntimeWarning, stacklevel=4)
+
+
 def resolve_backend(backend: str, plant: Plant, supervisor: str | Supervisor) -> str:
     """The engine that runs ``plant`` under ``supervisor`` for ``backend``: ``numpy`` or ``numba``.
 
-    ``auto`` is numba where it is installed and runs them (:mod:`formation.engine`),
-    numpy otherwise.
+    ``auto`` is numba where it is installed, can start and runs them
+    (:mod:`formation.engine`), numpy otherwise (with one warning a process
+    where numba is installed but cannot start: an invalid ``NUMBA_*``
+    environment variable, ``NUMBA_DISABLE_JIT``).
 
     Raises
     ------
     BackendError
-        For an unknown name, or ``numba`` where numba is not installed or does
-        not run the plant's robot model or the supervisor (the message names which).
+        For an unknown name, or ``numba`` where numba is not installed or
+        cannot start, or does not run the plant's robot model, the supervisor
+        or one of their integers (the message names which).
     """
     from formation import engine
-    from formation.engine.batch import unsupported
+    from formation.engine.batch import unfit, unsupported
+    from formation.engine.runtime import unusable
 
     if backend == "numpy":
         return backend
     if backend not in engine.BACKENDS:
         raise BackendError(f"backend: expected one of {', '.join(engine.BACKENDS)}, got {backend!r}")
     sup = get_supervisor(supervisor) if isinstance(supervisor, str) else supervisor
-    missing = None if engine.available() else "numba is not installed (pip install 'formation[fast]')"
-    why = missing or unsupported(plant, sup)
+    if not engine.available():
+        if backend == "auto":
+            return "numpy"
+        raise _refused("backend 'numba': numba is not installed (pip install 'formation[fast]')")
+    why = unsupported(plant, sup)
+    if why is None:
+        if (cannot := unusable()) is not None:
+            return _numpy_instead(backend, cannot)
+        why = unfit(plant, sup)
     if why is None:
         return "numba"
     if backend == "auto":
         return "numpy"
-    what = f"backend 'numba': {missing}" if missing else f"backend 'numba' does not run {why}"
-    raise BackendError(f"{what}; use backend 'numpy' (or 'auto' to fall back to it)")
+    raise _refused(f"backend 'numba' does not run {why}")
+
+
+def _compiled(plant: Plant, sup: Supervisor, record: bool, backend: str) -> BatchResult | None:
+    """The batch on the compiled engine; ``None`` for ``backend="auto"`` where numba's threads do not start."""
+    from formation.engine.batch import run
+    from formation.engine.runtime import UnavailableError
+
+    try:
+        raw = run(plant, sup, record=record)
+    except UnavailableError as err:  # as resolve_backend where numba cannot start
+        _numpy_instead(backend, str(err))
+        return None
+    if raw.failure is not None:
+        raise nonfinite_error(*raw.failure, plant, tuple(sup.modes))
+    return BatchResult(
+        plant, getattr(sup, "name", type(sup).__name__), tuple(sup.modes), raw.tally, raw.events,
+        start_of(plant, sup), t=raw.t, q=raw.q, u=raw.u, mode=raw.mode,
+    )
 
 
 def simulate_batch(
@@ -214,15 +260,9 @@ def simulate_batch(
     sup = get_supervisor(supervisor) if isinstance(supervisor, str) else supervisor
     _check_models(sup, plant)
     if resolve_backend(backend, plant, sup) == "numba":
-        from formation.engine.batch import run
-
-        raw = run(plant, sup, record=record)
-        if raw.failure is not None:
-            raise nonfinite_error(*raw.failure, plant, tuple(sup.modes))
-        return BatchResult(
-            plant, getattr(sup, "name", type(sup).__name__), tuple(sup.modes), raw.tally, raw.events,
-            start_of(plant, sup), t=raw.t, q=raw.q, u=raw.u, mode=raw.mode,
-        )
+        compiled = _compiled(plant, sup, record, backend)
+        if compiled is not None:
+            return compiled
     dyn, modes = plant.dynamics, tuple(sup.modes)
     B, N, dt = plant.B, plant.N, plant.dt
     tally = Tally.new(B, N)

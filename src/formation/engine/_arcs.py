@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from formation import arcs as ar
-from formation.engine._scalar import sinc
+from formation.engine._scalar import minimum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
@@ -37,16 +37,6 @@ def scratch():
 def pick(x: float, bound: float) -> float:
     """``formation.arcs._pick``: ``x`` below ``bound``, else ``bound``."""
     return x if x < bound else bound
-
-
-@_inline
-def minimum(a: float, b: float) -> float:
-    """``np.minimum`` of two floats (a NaN wins)."""
-    if a != a:
-        return a
-    if b != b:
-        return b
-    return a if a <= b else b
 
 
 @_inline
@@ -161,7 +151,7 @@ def evaluate(k, a: float, b: float) -> tuple[float, float, float, float]:
     pmin, s = cubic_min(f0, c1, c2, c3, sl, sr)
     slack = ar.MARGIN * (f0 + 2.0 * dm * n1 * hb + (n1 * n1 + dm * n2) * h2 + (n1 * n2 + dm * n3) * (h2 * hb))
     lbf = pmin - rem - slack
-    lb = math.sqrt(0.0 if lbf < 0.0 else lbf) - k[ar.DR]
+    lb = math.sqrt(lbf if lbf >= 0.0 else 0.0) - k[ar.DR]  # a NaN bound (overflow) is no bound: 0
     ts = min(max(m + s, a), b)
     return m, dm, ts, lb
 

@@ -49,6 +49,7 @@ from formation.safety.backup import (
     clearance,
     family,
     model_rates,
+    plant_problem,
     rollout,
     turn_limit,
 )
@@ -184,6 +185,14 @@ class BackupFilter:
 
     def __repr__(self) -> str:
         return f"BackupFilter({self.inner!r}, {self.params!r})"
+
+    @staticmethod
+    def refuses(plant: Plant, params: BackupParams | None = None) -> tuple[str, str] | None:
+        """``(key, message)`` of a plant it cannot run (:func:`~formation.safety.backup.plant_problem`), else None.
+
+        The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated).
+        """
+        return plant_problem(plant, DEFAULT_BACKUP if params is None else params)
 
     def init(self, plant: Plant) -> BackupState:
         """The inner supervisor's initial state and the certificate at the start (:func:`certify_start`)."""
@@ -438,8 +447,9 @@ def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: 
     # The first step alone: if its part of the clearance already fails, every backup after it does.
     d0 = q[:, None, :2] - Q[:, :, 0]
     d1 = p1[:, None, :2] - Q[:, :, 1]
-    first = 0.5 * (np.hypot(d0[..., 0], d0[..., 1]) + np.hypot(d1[..., 0], d1[..., 1])
-                   - (np.abs(vel1[:, 0])[:, None] + vQ) * ch.dt)
+    with np.errstate(invalid="ignore"):  # inf - inf (an unbounded speed): NaN, which fails the test below, as it must
+        first = 0.5 * (np.hypot(d0[..., 0], d0[..., 1]) + np.hypot(d1[..., 0], d1[..., 1])
+                       - (np.abs(vel1[:, 0])[:, None] + vQ) * ch.dt)
     live = np.flatnonzero((first >= req).all(axis=1))
     if live.size == b:
         ok_all, res_all = _evaluate_rollouts(ch, idx, q, p1, vel1, choice, Q, vQ, req)
