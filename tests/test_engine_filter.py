@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 import formation as fm
 from formation.events import INTERVENTION
 from formation.safety import FilterParams, SafetyFilter
+from formation.safety.filter import ESCAPE, SHORT, STAGES
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
 from test_engine import EXAMPLES, assert_same, filter_stages
@@ -53,7 +54,15 @@ def test_random_starts(starts, inner):
     a, stages = both(starts, f"{inner}+filter")
     assert a.tally.interventions.sum() > 0
     assert intervention_rows(a) == a.tally.intervention_episodes.sum() > 0
-    assert stages == {0, 1, 2}  # nominal, smooth and fallback all used
+    assert {0, 1, 2} <= stages <= set(range(len(STAGES)))  # nominal, smooth and fallback all used
+
+
+@pytest.mark.parametrize("inner", ["proposed", "vr-only"])
+def test_rescues_along_the_step(paper, inner):
+    """48 starts at dt = 0.1: fallback arcs that pass through a robot above inside the step, and the rescues."""
+    plant = random_starts(paper.with_options(duration=8.0, dt=0.1), 48, np.random.default_rng(3))
+    a, stages = both(plant, f"{inner}+filter")
+    assert ESCAPE in stages or SHORT in stages
 
 
 @pytest.mark.parametrize("inner", INNER)

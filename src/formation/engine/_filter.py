@@ -21,6 +21,7 @@ import math
 import numpy as np
 from numba import njit, objmode
 
+from formation.engine._along import clears, far_off
 from formation.engine._discs import nearest_outside
 from formation.engine._pairs import distance
 from formation.engine._qp import solve_qp2
@@ -29,8 +30,8 @@ from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
 #: Order of the FilterParams values in ``fp``.
-FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol")
-FP_MARGIN, FP_KAPPA, FP_L, FP_TURN, FP_SPEED, FP_TOL = range(6)
+FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol", "slack")
+FP_MARGIN, FP_KAPPA, FP_L, FP_TURN, FP_SPEED, FP_TOL, FP_SLACK = range(7)
 #: Codes of ``FilterParams.prediction`` (0: no filter).
 FILTERED, PREVIOUS = 1, 2
 
@@ -223,16 +224,53 @@ def misses_near(ex: float, ey: float, P, R, i: int, near, x, cut: float, up_to: 
 
 
 @_inline
+def _velocity(u, i: int, vmax: float, wmax: float, out) -> None:
+    """``predict.velocities`` of robot ``i`` (a unicycle holds its command: clipped, the reference's not)."""
+    if i == 0:
+        out[0, 0], out[0, 1] = u[0, 0], u[0, 1]
+    else:
+        out[i, 0], out[i, 1] = clip(u[i, 0], -vmax, vmax), clip(u[i, 1], -wmax, wmax)
+
+
+@_inline
+def _passes(x, i: int, ex: float, ey: float, v: float, om: float, vmax: float, wmax: float, P, V, R, rho, fp,
+            dt: float, work, near, cut: float, up_to: float, far: bool, s: float, kappa: float) -> bool:
+    """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step."""
+    if misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa):
+        return False
+    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp[FP_SLACK], dt,
+                  work, near, far)
+
+
+@njit(cache=True, error_model="numpy")
+def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q, rho, fp, dt: float, work,
+            near, cut: float, up_to: float, far: bool, s: float, kappa: float, E) -> tuple[float, float, bool]:
+    """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did."""
+    for c in range(8):
+        if c == 0:  # ESCAPE
+            tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
+            v, om = arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
+        else:
+            frac = 0.5**c if c < 7 else 0.0
+            v, om = v0 * frac, om0 * frac
+        ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
+        if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa):
+            return v, om, True
+    return v0, om0, False
+
+
+@_inline
 def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
-                E, P, R, A, b, q, active, cut: float, near) -> None:
+                E, P, V, R, A, b, q, active, cut: float, near, work) -> None:
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
 
     ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
     ``rho`` (N, N) distances (``inf`` where not stored) and ``near`` the
     near list of the pairs within ``cut`` (:mod:`formation.engine._pairs`).
-    ``E``, ``P`` (N, 3), ``R``, ``b`` (N,),
-    ``A`` (N, 2), ``q`` (4, N) are scratch; ``active[i]`` says whether follower ``i``'s
-    command was changed (stage smooth or fallback). Inlined into the time
+    ``E``, ``P`` (N, 3), ``V`` (N, 2), ``R``, ``b`` (N,),
+    ``A`` (N, 2), ``q`` (4, N), ``work`` (the law's, :func:`formation.engine._arcs.scratch`) are scratch;
+    ``active[i]`` says whether follower ``i``'s
+    command was changed (any stage but nominal). Inlined into the time
     loop (a compiled call with array arguments costs reference-count
     atomics); the rarely needed stages are calls.
     """
@@ -249,37 +287,54 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
         else:
             E[i, 0], E[i, 1], E[i, 2] = endpoint(x[i, 0], x[i, 1], x[i, 2], u[i, 0], u[i, 1], vmax, wmax, dt)
         active[i] = False
+    ext = 0.0
     for i in range(N):
         if prediction == PREVIOUS and i > 0:
             P[i, 0], P[i, 1], P[i, 2] = endpoint(x[i, 0], x[i, 1], x[i, 2], vel_prev[i, 0], vel_prev[i, 1],
                                                  vmax, wmax, dt)
+            _velocity(vel_prev, i, vmax, wmax, V)
         else:
             P[i, 0], P[i, 1], P[i, 2] = E[i, 0], E[i, 1], E[i, 2]
+            _velocity(u, i, vmax, wmax, V)
         if kappa == 1.0:  # FilterParams.required
             R[i] = s
+        ext = maximum(ext, abs(x[i, 0]) + abs(x[i, 1]))
     up_to = _moved(P[0, 0], P[0, 1], x, 0)  # the largest move of the robots above i (their P final)
+    up_sp = abs(V[0, 0]) * dt  # and the longest arc
     for i in range(1, N):
         if kappa != 1.0:
             for j in range(i):
                 r = rho[i, j]
                 R[j] = s + (1.0 - kappa) * ((r if r != math.inf else distance(x, i, j)) - s)
-        if misses_near(E[i, 0], E[i, 1], P, R, i, near, x, cut, up_to, s, kappa):
-            qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
-            v0, om0 = u[i, 0], u[i, 1]
+        qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
+        v0, om0 = u[i, 0], u[i, 1]
+        far = far_off(cut, abs(clip(v0, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
+        if not _passes(x, i, E[i, 0], E[i, 1], v0, om0, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to,
+                       far, s, kappa):
             v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
-            ex, ey, eth = 0.0, 0.0, 0.0
             if ok:
-                ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
-                ok = not misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa)
+                ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+                far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
+                ok = _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s,
+                             kappa)
             if not ok:  # the exact fallback, aiming tol outside the discs
                 for j in range(i):
                     b[j] = R[j] + fp[FP_TOL]
                 tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q)
                 v, om = arc_to_point(qx, qy, th, tx, ty, dt)
-                ex, ey, eth = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+                ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+                far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
+                if not _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far,
+                               s, kappa):
+                    v1, om1, rescued = _rescue(x, i, v0, om0, vmax, wmax, P, V, R, b, q, rho, fp, dt, work, near,
+                                               cut, up_to, False, s, kappa, E)
+                    if rescued:
+                        v, om = v1, om1
             u[i, 0] = v
             u[i, 1] = om
             active[i] = True
             if prediction == FILTERED:
-                P[i, 0], P[i, 1], P[i, 2] = ex, ey, eth
+                P[i, 0], P[i, 1], P[i, 2] = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
+                _velocity(u, i, vmax, wmax, V)
         up_to = maximum(up_to, _moved(P[i, 0], P[i, 1], x, i))
+        up_sp = maximum(up_sp, abs(V[i, 0]) * dt)

@@ -208,7 +208,7 @@ def run_scenario(
     # owned arrays, and unmanaged views of them (and of the arguments) for the loop: no refcount atomics
     x_o = q0[b].copy()
     vel_prev_o = np.zeros((N, 2))
-    f2 = np.empty((8, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA
+    f2 = np.empty((9, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA, fV
     f3 = np.empty((2, N, 3))  # fE, fP
     fNN = np.empty((2, N, N))  # rho, guard
     f1 = np.empty((6, N))  # fR, fb, fq (4 rows)
@@ -232,6 +232,7 @@ def run_scenario(
     vel_prev[0, 1] = u_ref[b, 1]
     e, en, vel, vrr = unmanaged(f2[0]), unmanaged(f2[1]), unmanaged(f2[2]), unmanaged(f2[3])
     vrr_vel, u_vr, u, fA = unmanaged(f2[4]), unmanaged(f2[5]), unmanaged(f2[6]), unmanaged(f2[7])
+    fV = unmanaged(f2[8])
     fE, fP = unmanaged(f3[0]), unmanaged(f3[1])  # the safety filter's scratch
     rho, guard = unmanaged(fNN[0]), unmanaged(fNN[1])
     guard[:, :] = np.inf
@@ -295,8 +296,8 @@ def run_scenario(
             if sup == CBF_SUP:  # CBF.step: the followers' certified inputs
                 cbf_step(x, e, u_vr, thr_b, vmax, wmax, cp, cA, cG, cLU, cvec, cpiv, cflags, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
-            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fq, active, cut,
-                        near)
+            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fV, fR, fA, fb, fq, active,
+                        cut, near, aw)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)

@@ -4,23 +4,33 @@ At every step the wrapped (*inner*) supervisor computes its commands
 ``u_nom``; the filter then goes down the priority chain, follower 1 first.
 Follower ``i`` is checked against every robot ``j < i`` (the reference
 included) at the end of the step, with the required distance
-``R_ij = s + (1 - kappa)(rho_ij - s)``, ``s = 2D + margin``. Robots above are
+``R_ij = s + (1 - kappa)(rho_ij - s)``, ``s = 2D + margin``, and all along the
+step, with the floor ``F_ij = min(rho_ij, R_ij) - slack``
+(:mod:`formation.safety.along`: both robots on their arcs, certified in
+continuous time). Robots above are
 predicted exactly (:mod:`formation.safety.predict`): the reference with its
 own input, followers above with their *filtered* inputs of this step
 (``prediction = "filtered"``) or with last step's inputs
-(``"previous"``). Follower ``i`` keeps the first of:
+(``"previous"``). Follower ``i`` keeps the first input that passes both
+tests of:
 
-0. **nominal**: ``u_nom`` itself, if its exact endpoint keeps every ``R_ij``
-   (then nothing changes: a run the filter never touches is bit-identical to
-   the inner supervisor's);
+0. **nominal**: ``u_nom`` itself (then nothing changes: a run the filter
+   never touches is bit-identical to the inner supervisor's);
 1. **smooth**: the QP on the point ``L`` ahead
-   (:func:`smooth_candidate`), if its exact endpoint keeps every ``R_ij`` and
-   it changes the turn by at most ``max_turn_change`` and the distance driven
-   by at most ``max_speed_change`` over the step;
+   (:func:`smooth_candidate`), if it changes the turn by at most
+   ``max_turn_change`` and the distance driven by at most
+   ``max_speed_change`` over the step;
 2. **fallback**: the one-step arc to the point nearest to the nominal
    endpoint outside every disc ``(p_j+, R_ij)``
    (:func:`formation.safety.discs.nearest_outside`,
-   :func:`~formation.safety.discs.arc_to_point`).
+   :func:`~formation.safety.discs.arc_to_point`);
+3. **escape**: the arc to the point nearest to where the follower is now
+   outside every disc;
+4. **short**: the nominal input scaled by 1/2, 1/4, ..., 1/64, then 0
+   (standing still).
+
+When none passes, the fallback is applied and the step counted in
+``unmet_steps``.
 
 A follower's correction never changes a robot above it, and robots below
 it see its filtered endpoint. The certificate and its limits are in
@@ -38,9 +48,10 @@ from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.dynamics import UNICYCLE_INPUTS, Dynamics
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
+from formation.safety.along import clears_along, floors
 from formation.safety.discs import arc_to_point, nearest_outside
 from formation.safety.params import DEFAULT_FILTER, FilterParams
-from formation.safety.predict import check_model, endpoint_one, endpoints, model_state
+from formation.safety.predict import check_model, endpoint_one, endpoints, model_state, velocities, velocity_one
 from formation.safety.qp import solve_qp2
 from formation.supervisor.base import MAX_WRAPPERS, MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
 from formation.supervisor.geometry import Geometry
@@ -49,8 +60,12 @@ __all__ = ["FALLBACK", "NOMINAL", "SMOOTH", "STAGES", "FilterState", "SafetyFilt
            "smooth_candidate"]
 
 #: Codes of :attr:`FilterState.stage`.
-NOMINAL, SMOOTH, FALLBACK = 0, 1, 2
-STAGES = ("nominal", "smooth", "fallback")
+NOMINAL, SMOOTH, FALLBACK, ESCAPE, SHORT = 0, 1, 2, 3, 4
+STAGES = ("nominal", "smooth", "fallback", "escape", "short")
+#: The rescues tried in order when the fallback's arc comes too close inside the step: the escape (the arc to
+#: the nearest point outside the discs to where the follower is), then the nominal input shortened to half, a
+#: quarter, ..., 1/64 of it, then standing still (stage ``short``).
+RESCUES = ((ESCAPE, 1.0), *((SHORT, 0.5**k) for k in range(1, 7)), (SHORT, 0.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,22 +113,27 @@ class FilterState(WrappedState):
         Which stage gave the last step's input: 0 nominal, 1 smooth,
         2 fallback (:data:`STAGES`).
     interventions : int array
-        Steps filtered so far (``smooth_steps + fallback_steps``).
+        Steps filtered so far (``smooth_steps + fallback_steps + rescue_steps``).
     smooth_steps, fallback_steps : int arrays
         Steps given by the smooth candidate, by the exact fallback.
+    rescue_steps : int array
+        Steps given by a rescue (:data:`RESCUES`: the fallback's arc came too
+        close inside the step).
     episodes : int array
         Runs of consecutive filtered steps (interventions that started).
     unmet_steps : int array
-        Steps whose input, even the fallback's, does not keep every ``R_ij``
-        at the predicted endpoint. Always 0 for the unicycle with unbounded
-        inputs (the certificate); counts where it stops under actuator limits
-        or another robot model.
+        Steps where no candidate passed: the applied fallback misses some
+        ``R_ij`` at its predicted endpoint (never for the unicycle with
+        unbounded inputs: the certificate at the steps) or some floor along
+        the step. A run with none kept every pair at or above its floor at
+        every instant.
     """
 
     stage: IntArray
     interventions: IntArray
     smooth_steps: IntArray
     fallback_steps: IntArray
+    rescue_steps: IntArray
     episodes: IntArray
     unmet_steps: IntArray
 
@@ -213,8 +233,8 @@ class SafetyFilter:
 
         return FilterState(
             mode=inner.mode, inner=inner, active=np.zeros(shape, dtype=bool), stage=np.zeros(shape, dtype=np.int8),
-            interventions=zeros(), smooth_steps=zeros(), fallback_steps=zeros(), episodes=zeros(),
-            unmet_steps=zeros(),
+            interventions=zeros(), smooth_steps=zeros(), fallback_steps=zeros(), rescue_steps=zeros(),
+            episodes=zeros(), unmet_steps=zeros(),
         )
 
     def step(self, t: float, g: Geometry, state: FilterState, plant: Plant) -> tuple[Array, FilterState]:
@@ -230,6 +250,7 @@ class SafetyFilter:
             interventions=state.interventions + active,
             smooth_steps=state.smooth_steps + (stage == SMOOTH),
             fallback_steps=state.fallback_steps + (stage == FALLBACK),
+            rescue_steps=state.rescue_steps + (stage >= ESCAPE),
             episodes=state.episodes + (active & ~state.active),
             unmet_steps=state.unmet_steps + unmet,
         )
@@ -240,6 +261,10 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
                   ) -> tuple[Array, IntArray, BoolArray]:
     """Filter the commands ``u_nom`` (B, N, 2) of one step down the priority chain.
 
+    A follower's input is accepted when its endpoint keeps every ``R_ij`` and
+    its arc keeps every floor ``F_ij`` along the step
+    (:mod:`formation.safety.along`).
+
     Returns
     -------
     u : (B, N, 2)
@@ -248,36 +273,71 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     stage : int8 (B, N)
         0 nominal, 1 smooth, 2 fallback.
     unmet : bool (B, N)
-        The chosen input's predicted endpoint misses some ``R_ij``.
+        The chosen input misses some ``R_ij`` at its endpoint or some floor
+        along the step.
     """
     dyn, dt = plant.dynamics, plant.dt
     B, N = u_nom.shape[:2]
     x = model_state(dyn, g.q, g.u_prev)
-    E = endpoints(dyn, x, u_nom, plant.v_max, plant.omega_max, dt)  # nominal endpoints (B, N, 3)
+    lim = (plant.v_max, plant.omega_max)
+    E = endpoints(dyn, x, u_nom, *lim, dt)  # nominal endpoints (B, N, 3)
+    W = velocities(dyn, x, u_nom, *lim, dt)  # and velocities (B, N, 2)
     if params.prediction == "previous":
         heard = g.u_prev.copy()
         heard[:, 0] = u_nom[:, 0]  # the reference's own input
-        P = endpoints(dyn, x, heard, plant.v_max, plant.omega_max, dt)
+        P, V = endpoints(dyn, x, heard, *lim, dt), velocities(dyn, x, heard, *lim, dt)
     else:
-        P = E.copy()  # robots above: their filtered endpoints, filled in down the chain
+        P, V = E.copy(), W.copy()  # robots above: their filtered arcs, filled in down the chain
     s = params.barrier(plant.D)
     u = u_nom
     stage = np.zeros((B, N), dtype=np.int8)
     unmet = np.zeros((B, N), dtype=bool)
     for i in range(1, N):
         R = params.required(g.rho[:, i, :i], s)  # (B, i)
-        d = E[:, i, None, :2] - P[:, :i, :2]
-        bad = np.flatnonzero((np.hypot(d[..., 0], d[..., 1]) < R).any(axis=1))
+        F = floors(g.rho[:, i, :i], R, params.slack)
+        ok = ~_misses(E[:, i], P[:, :i], R)
+        idx = np.flatnonzero(ok)
+        ok[idx] = clears_along(g.q[idx, i], W[idx, i], E[idx, i], g.q[idx, :i], V[idx, :i], P[idx, :i], F[idx], dt)
+        bad = np.flatnonzero(~ok)
         if bad.size == 0:
             continue
         if u is u_nom:
             u = u_nom.copy()
-        u_i, e_i, st, miss = _correct(dyn, dt, params, g.q[bad, i], x[bad, i], u_nom[bad, i], E[bad, i],
-                                      P[bad, :i], R[bad], plant.v_max[bad], plant.omega_max[bad])
+        above = _Above(g.q[bad, :i], P[bad, :i], V[bad, :i], R[bad], F[bad])
+        u_i, e_i, w_i, st, miss = _correct(dyn, dt, params, g.q[bad, i], x[bad, i], u_nom[bad, i], E[bad, i],
+                                           above, plant.v_max[bad], plant.omega_max[bad])
         u[bad, i], stage[bad, i], unmet[bad, i] = u_i, st, miss
         if params.prediction == "filtered":
-            P[bad, i] = e_i
+            P[bad, i], V[bad, i] = e_i, w_i
     return u, stage, unmet
+
+
+@dataclass(frozen=True)
+class _Above:
+    """The robots above the followers being corrected (b of them, m robots above each).
+
+    ``q`` (b, m, 3) poses now, ``P`` (b, m, 3) endpoints, ``V`` (b, m, 2)
+    velocities over the step, ``R`` (b, m) required distances at the end,
+    ``F`` (b, m) floors along the step.
+    """
+
+    q: Array
+    P: Array
+    V: Array
+    R: Array
+    F: Array
+
+    def take(self, idx: IntArray) -> _Above:
+        """The rows ``idx``."""
+        return _Above(self.q[idx], self.P[idx], self.V[idx], self.R[idx], self.F[idx])
+
+    def passes(self, q: Array, w: Array, e: Array, dt: float) -> BoolArray:
+        """Followers at ``q`` (b, 3) holding ``w`` (b, 2) to ``e`` (b, 3): ``R_ij`` at the end, floors along."""
+        ok = ~_misses(e, self.P, self.R)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            ok[idx] = clears_along(q[idx], w[idx], e[idx], self.q[idx], self.V[idx], self.P[idx], self.F[idx], dt)
+        return ok
 
 
 def _misses(e: Array, above: Array, R: Array) -> BoolArray:
@@ -287,26 +347,47 @@ def _misses(e: Array, above: Array, R: Array) -> BoolArray:
 
 
 def _correct(dyn: Dynamics, dt: float, params: FilterParams, q: Array, x: Array, u_nom: Array, e_nom: Array,
-             above: Array, R: Array, v_max: Array, omega_max: Array
-             ) -> tuple[Array, Array, IntArray, BoolArray]:
-    """Inputs, endpoints, stages and misses of followers whose nominal endpoint fails (b of them)."""
-    u_s, ok = smooth_candidate(q, u_nom, above, R, dt, params)
+             above: _Above, v_max: Array, omega_max: Array
+             ) -> tuple[Array, Array, Array, IntArray, BoolArray]:
+    """Inputs, endpoints, velocities, stages and misses of followers whose nominal input fails (b of them)."""
+    u_s, ok = smooth_candidate(q, u_nom, above.P, above.R, dt, params)
     e = np.empty_like(e_nom)
     u = np.empty_like(u_nom)
+    w = np.empty_like(u_nom)
     idx = np.flatnonzero(ok)
     if idx.size:
         e_s = endpoint_one(dyn, x[idx], u_s[idx], v_max[idx], omega_max[idx], dt)
-        passed = ~_misses(e_s, above[idx], R[idx])
+        w_s = velocity_one(dyn, x[idx], u_s[idx], v_max[idx], omega_max[idx], dt)
+        passed = above.take(idx).passes(q[idx], w_s, e_s, dt)
         ok[idx[~passed]] = False
         idx = idx[passed]
-        u[idx], e[idx] = u_s[idx], e_s[passed]
+        u[idx], e[idx], w[idx] = u_s[idx], e_s[passed], w_s[passed]
     fb = np.flatnonzero(~ok)
+    miss = np.zeros(len(q), dtype=bool)
     if fb.size:
-        target = nearest_outside(e_nom[fb, :2], above[fb, :, :2], R[fb] + params.tol, toward=q[fb, :2])
+        target = nearest_outside(e_nom[fb, :2], above.P[fb, :, :2], above.R[fb] + params.tol, toward=q[fb, :2])
         u[fb] = arc_to_point(q[fb], target, dt)
         e[fb] = endpoint_one(dyn, x[fb], u[fb], v_max[fb], omega_max[fb], dt)
+        w[fb] = velocity_one(dyn, x[fb], u[fb], v_max[fb], omega_max[fb], dt)
+        miss[fb] = ~above.take(fb).passes(q[fb], w[fb], e[fb], dt)
     stage = np.where(ok, SMOOTH, FALLBACK).astype(np.int8)
-    return u, e, stage, _misses(e, above, R)
+    rest = np.flatnonzero(miss)
+    for kind, frac in RESCUES:  # the fallback's arc comes too close inside the step
+        if rest.size == 0:
+            break
+        if kind == ESCAPE:  # the nearest point outside the discs to where the follower is
+            target = nearest_outside(q[rest, :2], above.P[rest, :, :2], above.R[rest] + params.tol,
+                                     toward=e_nom[rest, :2])
+            u_c = arc_to_point(q[rest], target, dt)
+        else:  # the nominal input, shortened (0: stand still)
+            u_c = u_nom[rest] * frac
+        e_c = endpoint_one(dyn, x[rest], u_c, v_max[rest], omega_max[rest], dt)
+        w_c = velocity_one(dyn, x[rest], u_c, v_max[rest], omega_max[rest], dt)
+        passed = above.take(rest).passes(q[rest], w_c, e_c, dt)
+        won = rest[passed]
+        u[won], e[won], w[won], stage[won], miss[won] = u_c[passed], e_c[passed], w_c[passed], kind, False
+        rest = rest[~passed]
+    return u, e, w, stage, miss
 
 
 def smooth_candidate(q: Array, u_nom: Array, above: Array, R: Array, dt: float,

@@ -60,6 +60,12 @@ class FilterParams(Params):
         "reaches the point never lands it inside.",
     )
 
+    slack: NonNegative = param(
+        0.1, "m", "How far inside a step a pair may come below the smaller of its distance now and R_ij: a "
+        "candidate is accepted only if its arc stays at or above that floor less slack from every robot above, "
+        "at every instant of the step (certified). 0.1 m of the 1 m margin: the bodies stay 0.9 m apart.",
+    )
+
     def barrier(self, D: Array) -> Array:
         """``s = 2D + margin`` [m] for body radii ``D`` (B,)."""
         return 2.0 * np.asarray(D, dtype=float) + self.margin

@@ -22,7 +22,7 @@ import numpy as np
 from formation.dynamics import POSE_STATES, Dynamics
 from formation.kinematics import Array
 
-__all__ = ["check_model", "endpoint_one", "endpoints", "model_state"]
+__all__ = ["check_model", "endpoint_one", "endpoints", "model_state", "velocities", "velocity_one"]
 
 _VELOCITY_STATES = (*POSE_STATES, "v", "omega")
 
@@ -63,3 +63,19 @@ def endpoint_one(dyn: Dynamics, x: Array, u: Array, v_max: Array, omega_max: Arr
     X = np.stack([x, x], axis=1)
     U = np.stack([np.zeros_like(u), u], axis=1)
     return np.asarray(dyn.step(X, dyn.clip(U, v_max, omega_max), dt)[:, 1, :3])
+
+
+def velocities(dyn: Dynamics, x: Array, u: Array, v_max: Array, omega_max: Array, dt: float) -> Array:
+    """The velocities ``(v, omega)`` (B, N, 2) every robot holds over the step under commands ``u``.
+
+    The arcs :func:`endpoints` ends (robot models that move on arcs,
+    :func:`formation.dynamics.moves_on_arcs`).
+    """
+    return np.asarray(dyn.velocity(x, dyn.clip(u, v_max, omega_max), dt))
+
+
+def velocity_one(dyn: Dynamics, x: Array, u: Array, v_max: Array, omega_max: Array, dt: float) -> Array:
+    """:func:`velocities` of one follower per scenario, (b, 2) (as :func:`endpoint_one`)."""
+    X = np.stack([x, x], axis=1)
+    U = np.stack([np.zeros_like(u), u], axis=1)
+    return np.asarray(dyn.velocity(X, dyn.clip(U, v_max, omega_max), dt)[:, 1])

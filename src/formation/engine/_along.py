@@ -1,0 +1,75 @@
+"""Whether a follower's arc keeps every floor along the step (:mod:`formation.safety.along`), one follower.
+
+:func:`clears` mirrors :func:`formation.safety.along.clears_along` pair by
+pair with the same operations (the ends' bound, then the certified law of
+:mod:`formation.engine._arcs` where the bound cannot tell), so it decides as
+the numpy filter does, to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from formation import arcs as ar
+from formation.engine._arcs import arc_min
+from formation.engine._pairs import distance
+from formation.engine._scalar import minimum
+
+_inline = njit(inline="always", cache=True, error_model="numpy")
+
+
+@_inline
+def pair_clears(x, i: int, j: int, ex: float, ey: float, vi: float, wi: float, P, V, floor: float, dt: float,
+                work) -> bool:
+    """Follower ``i`` from ``x[i]`` to ``(ex, ey)`` holding ``(vi, wi)`` stays at or above ``floor`` from robot
+    ``j`` (from ``x[j]`` to ``P[j]`` holding ``V[j]``) over the whole step."""
+    r0 = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
+    r1 = math.hypot(ex - P[j, 0], ey - P[j, 1])
+    speed = abs(vi) + abs(V[j, 0])
+    if 0.5 * ((r0 + r1) - speed * dt) >= floor:  # arcs.ends_bound
+        return True
+    _, _, lower, _ = arc_min(x[i, 0], x[i, 1], x[i, 2], vi, wi, x[j, 0], x[j, 1], x[j, 2], V[j, 0], V[j, 1], dt,
+                             ar.TOL, work)
+    return lower >= floor
+
+
+@_inline
+def floor_of(x, rho, R, i: int, j: int, slack: float) -> float:
+    """``along.floors`` of the pair ``j < i``: ``min(rho_ij, R_j) - slack`` (``rho`` ``inf`` where not stored)."""
+    r = rho[i, j]
+    if r == math.inf:
+        r = distance(x, i, j)
+    return minimum(r, R[j]) - slack
+
+
+@njit(cache=True, error_model="numpy")
+def clears(x, i: int, ex: float, ey: float, vi: float, wi: float, P, V, R, rho, slack: float, dt: float, work,
+           near, far: bool) -> bool:
+    """``clears_along`` of follower ``i``: every robot ``j < i``, or only those of its near list when ``far``
+    says the others surely clear (:func:`far_off`)."""
+    if far:
+        P0 = x.shape[0] * (x.shape[0] - 1) // 2
+        for k in range(near[P0 + i], near[P0 + i + 1]):
+            j = near[k]
+            if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack), dt, work):
+                return False
+        return True
+    for j in range(i):
+        if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack), dt, work):
+            return False
+    return True
+
+
+@_inline
+def far_off(cut: float, move: float, s: float, ext: float, kappa: float) -> bool:
+    """Whether every robot off a follower's near list (farther than ``cut`` now) surely clears its floor.
+
+    ``move`` bounds the two robots' arc lengths over the step (``|v_i| dt``
+    plus the largest ``|v_j| dt`` above), ``ext`` the coordinates' size.
+    Over the step such a pair stays above ``cut - move``; the ends' bound
+    :func:`pair_clears` computes is then above ``s >= R_ij >= floor``
+    (``kappa = 1``), rounding covered by ``1e-9`` of the sizes.
+    """
+    return kappa == 1.0 and cut * (1.0 - 1e-12) - move * (1.0 + 1e-12) > s + 1e-9 * (1.0 + abs(s) + ext + move)

@@ -1,0 +1,114 @@
+"""The one-step safety filter keeps each pair at its floor all along every step, not only at the steps.
+
+A candidate input is accepted only when its arc stays at or above the floor
+``F_ij = min(rho_ij, R_ij) - slack`` from every robot above (both on their
+arcs, :mod:`formation.safety.along`). These tests check that property with
+the certified arc-to-arc law on what the filter returned, step by step, in
+batches where the nominal arcs do pass through other robots inside a step
+while ending outside them (what a check of the endpoints alone lets by).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+from unittest import mock
+
+import numpy as np
+import pytest
+
+import formation as fm
+import formation.safety.filter as filter_mod
+from formation.arcs import arc_min_bounds
+from formation.safety import FilterParams, SafetyFilter
+from formation.safety.filter import ESCAPE, FALLBACK, NOMINAL, filter_inputs
+from formation.sampling import random_starts
+from formation.sim import simulate_batch
+from formation.supervisor.geometry import Geometry
+
+DEFAULT = FilterParams()
+
+
+def watched(plant: fm.Plant, sup: Any) -> list[tuple[Any, ...]]:
+    """Run ``plant`` under ``sup`` (numpy); each step's (q, rho, u_nom, u, stage, unmet) as the filter saw it."""
+    steps: list[tuple[Any, ...]] = []
+    real = filter_mod.filter_inputs
+
+    def spy(g: Geometry, u_nom: Any, plant_: fm.Plant, params: FilterParams = DEFAULT, **kw: Any) -> Any:
+        u, stage, unmet = real(g, u_nom, plant_, params, **kw)
+        steps.append((g.q.copy(), g.rho.copy(), u_nom.copy(), u.copy(), stage.copy(), unmet.copy()))
+        return u, stage, unmet
+
+    with mock.patch.object(filter_mod, "filter_inputs", spy):
+        simulate_batch(plant, sup)
+    return steps
+
+
+def arc_minima(q: np.ndarray, u: np.ndarray, plant: fm.Plant) -> np.ndarray:
+    """Each pair's closest distance over the step (B, N, N), ``i > j`` filled: the law on the applied inputs."""
+    w = u.copy()
+    w[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
+    w[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
+    N = q.shape[1]
+    out = np.full((q.shape[0], N, N), np.inf)
+    for i in range(1, N):
+        for j in range(i):
+            out[:, i, j] = arc_min_bounds(q[:, i], w[:, i], q[:, j], w[:, j], plant.dt)[0]
+    return out
+
+
+@pytest.fixture(scope="module")
+def fast_starts() -> fm.Plant:
+    """48 random paper starts at dt = 0.1, 8 s: start-up commands of hundreds of m/s."""
+    paper = fm.load_scenario("paper")
+    return random_starts(paper.with_options(duration=8.0, dt=0.1), 48, np.random.default_rng(3))
+
+
+@pytest.mark.parametrize("inner", ["proposed", "vr-only"])
+def test_every_accepted_arc_keeps_its_floor(fast_starts: fm.Plant, inner: str) -> None:
+    plant = fast_starts
+    s = DEFAULT.barrier(plant.D)[:, None]
+    passed_through = accepted = 0
+    stages: set[int] = set()
+    for q, rho, u_nom, u, stage, unmet in watched(plant, f"{inner}+filter"):
+        got, nominal = arc_minima(q, u, plant), arc_minima(q, u_nom, plant)
+        stages.update(np.unique(stage[:, 1:]).tolist())
+        for i in range(1, plant.N):
+            floor = np.minimum(rho[:, i, :i], s) - DEFAULT.slack
+            ok = ~unmet[:, i]
+            assert (got[ok, i, :i] >= floor[ok] - 1e-9).all(), f"follower {i}: an accepted arc dips below its floor"
+            accepted += int(ok.sum())
+            # what a check of the endpoints alone lets by: the nominal ends outside s, dips below the floor inside
+            passed_through += int(((nominal[:, i, :i] < floor - 1e-3).any(axis=1) & (stage[:, i] != NOMINAL)).sum())
+    assert passed_through > 0  # the batch has arcs the filter had to refuse inside the step
+    assert accepted > 0
+    assert {NOMINAL, FALLBACK} <= stages
+    assert max(stages) >= ESCAPE  # a rescue was needed and found
+
+
+def test_a_nominal_arc_through_the_reference_is_refused(paper: fm.Scenario) -> None:
+    """F1 drives 30 m in one step straight through the reference and ends 15 m past it."""
+    plant = dataclasses.replace(paper.with_options(dt=0.01).to_plant(), q0=np.array(
+        [[[0.0, 0.0, 0.0], [-15.0, 0.0, 0.0], [-60.0, 40.0, 0.0]]]))
+    q = plant.q0
+    g = Geometry.of(q, np.zeros((1, 3, 2)), plant)
+    u_nom = np.array([[[2.5, 0.0], [3000.0, 0.0], [0.0, 0.0]]])
+    end = q[0, 1, 0] + 3000.0 * plant.dt
+    assert end - 2.5 * plant.dt > DEFAULT.barrier(plant.D)[0]  # the endpoint alone passes
+    u, stage, unmet = filter_inputs(g, u_nom, plant)
+    assert stage[0, 1] != NOMINAL and not unmet[0, 1]
+    d = arc_minima(q, u, plant)[0, 1, 0]
+    assert d >= min(15.0, DEFAULT.barrier(plant.D)[0]) - DEFAULT.slack
+    assert arc_minima(q, u_nom, plant)[0, 1, 0] < 1e-6  # the nominal goes through the reference
+
+
+def test_slack_is_a_parameter(fast_starts: fm.Plant) -> None:
+    """A larger slack accepts more arcs (fewer rescues); every accepted arc still keeps the looser floor."""
+    loose = FilterParams(slack=0.5)
+    sup = SafetyFilter("vr-only", loose)
+    s = loose.barrier(fast_starts.D)[:, None]
+    for q, rho, _, u, _, unmet in watched(fast_starts, sup):
+        got = arc_minima(q, u, fast_starts)
+        for i in range(1, fast_starts.N):
+            ok = ~unmet[:, i]
+            assert (got[ok, i, :i] >= np.minimum(rho[:, i, :i], s)[ok] - 0.5 - 1e-9).all()
