@@ -61,7 +61,7 @@ def test_random_starts(starts, inner):
 def test_rescues_along_the_step(paper, inner):
     """48 starts at dt = 0.1: fallback arcs that pass through a robot above inside the step, and the rescues."""
     plant = random_starts(paper.with_options(duration=8.0, dt=0.1), 48, np.random.default_rng(3))
-    a, stages = both(plant, f"{inner}+filter")
+    _, stages = both(plant, f"{inner}+filter")
     assert ESCAPE in stages or SHORT in stages
 
 

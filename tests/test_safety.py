@@ -181,7 +181,7 @@ def test_every_pair_keeps_its_distance_at_every_step(inner):
     st_ = probe.last
     assert st_.unmet_steps.sum() == 0
     assert st_.interventions.sum() > 0  # the filter had work to do
-    assert (st_.interventions == st_.smooth_steps + st_.fallback_steps).all()
+    assert (st_.interventions == st_.smooth_steps + st_.fallback_steps + st_.rescue_steps).all()
     assert (st_.episodes <= st_.interventions).all() and (st_.interventions[:, 0] == 0).all()
     assert probe.between.min() > 2 * plant.D[0]  # and no contact inside the steps, measured 10x per step
     # The unfiltered supervisor on the same starts does touch (the filter is what keeps them apart).
@@ -331,4 +331,4 @@ def test_state_records_each_stage():
     assert st_.mode.shape == (1, 3) and st_.inner.mode is st_.mode
     assert set(np.unique(st_.stage)) <= {NOMINAL, SMOOTH, FALLBACK}
     assert (st_.active == (st_.stage != NOMINAL)).all()
-    assert st_.fallback_steps.sum() + st_.smooth_steps.sum() == st_.interventions.sum() > 0
+    assert st_.fallback_steps.sum() + st_.smooth_steps.sum() + st_.rescue_steps.sum() == st_.interventions.sum() > 0
