@@ -4,9 +4,10 @@
 for the ``unicycle`` model: per step the geometry (``Geometry.of``), the
 tally (``Tally.observe``), the supervisor (:data:`VR_ONLY`, :data:`PROPOSED`,
 :data:`BASELINE_SUP`, :data:`CBF_SUP`, :data:`ORCA_SUP`), the actuator clip, the finiteness check, the event
-rows (``detect_events``), the saved sample and the arc step, in the numpy
-loop's order. Outputs are written into arrays the caller allocates
-(:mod:`formation.engine.batch` builds the ``BatchResult`` from them).
+rows (``detect_events``), the saved sample, the arc step and the pairs'
+dips along it (``ArcTally``), in the numpy loop's order. Outputs are
+written into arrays the caller allocates (:mod:`formation.engine.batch`
+builds the ``BatchResult`` from them).
 """
 
 from __future__ import annotations
@@ -16,11 +17,22 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from formation.engine._arcs import scratch as arc_scratch
 from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
 from formation.engine._memory import keep_alive, unmanaged
 from formation.engine._orca import orca_step
-from formation.engine._pairs import XY_ROWS, observe_pairs, settle_pairs, start_pairs
+from formation.engine._pairs import (
+    CT_ROWS,
+    TH_START,
+    XY_ROWS,
+    arc_pairs,
+    observe_pairs,
+    settle_arcs,
+    settle_pairs,
+    start_arcs,
+    start_pairs,
+)
 from formation.engine._scalar import arc_step, clip
 from formation.engine._stop import stopped
 from formation.engine._supervisors import (
@@ -188,7 +200,7 @@ def _interventions(b, k, x, ni, active, flagged, interventions, episodes, ev_i, 
 def run_scenario(
     b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
     px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
-    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
+    min_c, t_c, min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals, stop,
 ) -> None:
     """Simulate scenario ``b`` of the batch (see :func:`run_batch`)."""
@@ -196,7 +208,7 @@ def run_scenario(
     # owned arrays, and unmanaged views of them (and of the arguments) for the loop: no refcount atomics
     x_o = q0[b].copy()
     vel_prev_o = np.zeros((N, 2))
-    f2 = np.empty((8, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA
+    f2 = np.empty((9, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA, fV
     f3 = np.empty((2, N, 3))  # fE, fP
     fNN = np.empty((2, N, N))  # rho, guard
     f1 = np.empty((6, N))  # fR, fb, fq (4 rows)
@@ -211,12 +223,16 @@ def run_scenario(
     lz_o = np.empty(N * (N - 1) // 2)  # engine/_pairs.py: the lazy tally's candidates,
     xy_o = np.empty((XY_ROWS, N))  # positions and marks,
     near_o = np.empty(N * (N - 1) // 2 + N + 1, dtype=np.int64)  # the near list
+    arc_o = np.empty((2, N * (N - 1) // 2))  # the arcs' pass (engine/_pairs.py): running minima and distances,
+    ct_o = np.empty((CT_ROWS, N))  # positions, headings, speeds and marks,
+    aw_o = arc_scratch()  # the arcs' law's scratch
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = u_ref[b, 0]
     vel_prev[0, 1] = u_ref[b, 1]
     e, en, vel, vrr = unmanaged(f2[0]), unmanaged(f2[1]), unmanaged(f2[2]), unmanaged(f2[3])
     vrr_vel, u_vr, u, fA = unmanaged(f2[4]), unmanaged(f2[5]), unmanaged(f2[6]), unmanaged(f2[7])
+    fV = unmanaged(f2[8])
     fE, fP = unmanaged(f3[0]), unmanaged(f3[1])  # the safety filter's scratch
     rho, guard = unmanaged(fNN[0]), unmanaged(fNN[1])
     guard[:, :] = np.inf
@@ -233,6 +249,8 @@ def run_scenario(
     cA, cG, cLU, cvec = unmanaged(cbf_o[0]), unmanaged(cbf_o[1]), unmanaged(cbf_o[2]), unmanaged(cbf_o[3])
     cpiv, cflags, cp = unmanaged(cbf_o[4]), unmanaged(cbf_o[5]), unmanaged(cp)
     lz, xy, near = unmanaged(lz_o), unmanaged(xy_o), unmanaged(near_o)
+    mc, rk, ct, aw = unmanaged(arc_o[0]), unmanaged(arc_o[1]), unmanaged(ct_o), unmanaged(aw_o)
+    th0 = ct[TH_START]
     ub, offb, kvb = unmanaged(u_ref[b]), unmanaged(offset[b]), unmanaged(k_vr[b])
     thr_b, D_b, Lc_b, delta_b = thr[b], D[b], Lc[b], delta[b]
     a1, a2 = k_ll[b, 0], k_ll[b, 1]
@@ -241,9 +259,11 @@ def run_scenario(
     llp, swp, fp = unmanaged(llp), unmanaged(swp), unmanaged(fp)
     mode_ll, mode_case = unmanaged(mode_ll), unmanaged(mode_case)
     min_d, t_min, max_ref, last_out = unmanaged(min_d), unmanaged(t_min), unmanaged(max_ref), unmanaged(last_out)
+    min_c, t_c = unmanaged(min_c), unmanaged(t_c)
     final_err, switches, path, effort = unmanaged(final_err), unmanaged(switches), unmanaged(path), unmanaged(effort)
     interventions, episodes = unmanaged(interventions), unmanaged(episodes)
     start_pairs(b, min_d, rho, lz)
+    start_arcs(x, mc, rk)
     cut = thr_b if sup <= BASELINE_SUP else math.inf  # rho beyond thr is not needed by these supervisors
     n = 0
     s = 0
@@ -276,8 +296,8 @@ def run_scenario(
             if sup == CBF_SUP:  # CBF.step: the followers' certified inputs
                 cbf_step(x, e, u_vr, thr_b, vmax, wmax, cp, cA, cG, cLU, cvec, cpiv, cflags, u)
         if prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
-            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fR, fA, fb, fq, active, cut,
-                        near)
+            filter_step(x, u, vel_prev, rho, D_b, vmax, wmax, dt, prediction, fp, fE, fP, fV, fR, fA, fb, fq, active,
+                        cut, near, aw)
         # Unicycle.clip (row 0, the reference, untouched)
         for i in range(1, N):
             u[i, 0] = clip(u[i, 0], -vmax, vmax)
@@ -295,8 +315,9 @@ def run_scenario(
                     bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
                 ev_n[b] = n
                 settle_pairs(b, t, min_d, t_min, lz, xy)
+                settle_arcs(b, min_d, t_min, min_c, t_c)
                 keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o, near_o)
-                keep_alive(orca_f, orca_1, orca_i, cbf_o)
+                keep_alive(orca_f, orca_1, orca_i, cbf_o, arc_o, ct_o, aw_o)
                 return
         n = _events(k, x, rho, thr_b, guard, near, si, ni, sf, nf, mode_ll, mode_case, ev_ib, ev_fb, n)
         if prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
@@ -320,20 +341,23 @@ def run_scenario(
                 v, w = u[i, 0], u[i, 1]
                 path[b, i] += abs(v) * dt
                 effort[b, i] += (v * v + w * w) * dt
+                th0[i] = x[i, 2]
                 x[i, 0], x[i, 1], x[i, 2] = arc_step(x[i, 0], x[i, 1], x[i, 2], v, w, dt)
                 vel_prev[i, 0] = v
                 vel_prev[i, 1] = w
+            arc_pairs(b, t, dt, xy, e, ct, x, u, min_c, t_c, mc, rk, aw)  # ArcTally: the step's arcs
     ev_n[b] = n
     settle_pairs(b, steps * dt, min_d, t_min, lz, xy)
+    settle_arcs(b, min_d, t_min, min_c, t_c)
     keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, state_o, fstate_o, flags_o, nearest_o, lz_o, xy_o, near_o)
-    keep_alive(orca_f, orca_1, orca_i, cbf_o)
+    keep_alive(orca_f, orca_1, orca_i, cbf_o, arc_o, ct_o, aw_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy", nogil=True)
 def run_batch(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
     px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
-    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
+    min_c, t_c, min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals, stop,
 ) -> None:
     """Simulate every scenario of a batch, ``prange`` over scenarios.
@@ -345,7 +369,8 @@ def run_batch(
     orca's ``op`` (B, ``OP_FIELDS``: engine/_orca.py) and the cbf values ``cp``
     (:data:`formation.engine._cbf.CP_FIELDS`). Outputs,
     filled in place: the :class:`~formation.metrics.Tally` arrays (initialised
-    by the caller as ``Tally.new`` does), the saved samples (``record``), the
+    by the caller as ``Tally.new`` does, in its order: ``min_c``, ``t_c`` the
+    continuous minima, ``min_d``, ``t_min`` those at the steps), the saved samples (``record``), the
     event rows ``ev_i`` (B, cap, 8), ``ev_f`` (B, cap, 4) and their count
     ``ev_n`` (B,) (a count above ``cap``: rows were dropped, run again with
     more room), and ``bad`` (B, 4) with ``bad_vals`` (B, 3) for a scenario
@@ -361,7 +386,7 @@ def run_batch(
             np.int64(b), sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every,
             llp, swp,
             px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
-            min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
+            min_c, t_c, min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals, stop,
         )
 
@@ -370,7 +395,7 @@ def run_batch(
 def run_batch_serial(
     sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
     px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
-    min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
+    min_c, t_c, min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
     saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals, stop,
 ) -> None:
     """:func:`run_batch` in this thread: for a batch too small to share out (no thread start-up and join)."""
@@ -378,7 +403,7 @@ def run_batch_serial(
         run_scenario(
             b, sup, q0, offset, u_ref, D, thr, Lc, delta, v_max, omega_max, k_vr, k_ll, dt, steps, every, llp, swp,
             px_zero, record, mode_ll, mode_case, si0, sf0, prediction, fp, op, cp,
-            min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
+            min_c, t_c, min_d, t_min, max_ref, last_out, final_err, switches, interventions, episodes, path, effort,
             saved_q, saved_u, saved_m, ev_i, ev_f, ev_n, bad, bad_vals, stop,
         )
 
