@@ -24,6 +24,7 @@ from typing import Annotated, Any
 import click
 import typer
 
+from formation._version import __version__
 from formation.cli_process import (
     EXIT_WORKER_DIED,
     Interrupted,
@@ -64,8 +65,24 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},  # every command's context inherits it
     help="Leader-follower formation control of unicycle robots with collision avoidance.",
 )
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(f"formation {__version__} (formation-control)")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_show_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """Leader-follower formation control of unicycle robots with collision avoidance."""
 
 
 class BadInputError(Exception):
