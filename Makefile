@@ -11,10 +11,11 @@ TEST_WORKERS ?= auto
 
 .PHONY: run test lint bench evaluate docs-data docs-tables clean
 
+# What the README's tour uses: the compiled engine, Parquet for sweeps, MP4 animations.
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[fast]'
+	$(PY) -m pip install --quiet -e '.[fast,parquet,video]'
 	touch $@
 
 $(VENV)/.installed-test: $(VENV)/.installed
@@ -60,33 +61,33 @@ docs-data: $(VENV)/.installed-test
 	$(PY) benchmarks/docs_tables.py
 
 # Every measurement the docs' tables come from (docs/evaluation.md, "How long each takes": about 5 hours
-# on 2 cores in all, most of it the backup filter and the benchmarks of the safety filters): the sweeps of
-# examples/sweeps/ (cheapest first after paper-10k), each followed by its report in out/sweep-NAME and its
-# tables in docs/data/sweep-NAME.json; the benchmarks of docs/evaluation.md and docs/safety.md (their output
+# on 2 cores in all, most of it the backup filter and the benchmarks of the safety filters): the built-in
+# sweep specs (`formation scenarios` lists them; cheapest first after paper-10k), each followed by its report
+# in out/sweep-NAME and its tables in docs/data/sweep-NAME.json; the benchmarks of docs/evaluation.md and docs/safety.md (their output
 # in out/NAME.md); then docs-data, which rewrites the generated blocks.
 evaluate: $(VENV)/.installed-test
-	$(VENV)/bin/formation sweep examples/sweeps/paper-10k.toml --backend auto --executor processes --out out/sweep-paper-10k
+	$(VENV)/bin/formation sweep paper-10k --backend auto --executor processes --out out/sweep-paper-10k
 	$(VENV)/bin/formation report out/sweep-paper-10k
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-10k --figures evaluation --json docs/data/sweep-paper-10k.json
-	$(VENV)/bin/formation sweep examples/sweeps/paper-10k-tuned-comparators.toml --backend auto --executor processes --out out/sweep-paper-10k-tuned-comparators
+	$(VENV)/bin/formation sweep paper-10k-tuned-comparators --backend auto --executor processes --out out/sweep-paper-10k-tuned-comparators
 	$(VENV)/bin/formation report out/sweep-paper-10k-tuned-comparators
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-10k-tuned-comparators --json docs/data/sweep-paper-10k-tuned-comparators.json
-	$(VENV)/bin/formation sweep examples/sweeps/paper-varied.toml --backend auto --executor processes --out out/sweep-paper-varied
+	$(VENV)/bin/formation sweep paper-varied --backend auto --executor processes --out out/sweep-paper-varied
 	$(VENV)/bin/formation report out/sweep-paper-varied
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-varied --json docs/data/sweep-paper-varied.json
-	$(VENV)/bin/formation sweep examples/sweeps/wedge5.toml --backend auto --executor processes --out out/sweep-wedge5
+	$(VENV)/bin/formation sweep wedge5 --backend auto --executor processes --out out/sweep-wedge5
 	$(VENV)/bin/formation report out/sweep-wedge5
 	$(PY) benchmarks/sweep_table.py out/sweep-wedge5 --json docs/data/sweep-wedge5.json
-	$(VENV)/bin/formation sweep examples/sweeps/wedge5-120.toml --backend auto --executor processes --out out/sweep-wedge5-120
+	$(VENV)/bin/formation sweep wedge5-120 --backend auto --executor processes --out out/sweep-wedge5-120
 	$(VENV)/bin/formation report out/sweep-wedge5-120
 	$(PY) benchmarks/sweep_table.py out/sweep-wedge5-120 --json docs/data/sweep-wedge5-120.json
-	$(VENV)/bin/formation sweep examples/sweeps/paper-limits.toml --backend auto --executor processes --out out/sweep-paper-limits
+	$(VENV)/bin/formation sweep paper-limits --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits --json docs/data/sweep-paper-limits.json
-	$(VENV)/bin/formation sweep examples/sweeps/ten.toml --backend auto --executor processes --out out/sweep-ten
+	$(VENV)/bin/formation sweep ten --backend auto --executor processes --out out/sweep-ten
 	$(VENV)/bin/formation report out/sweep-ten
 	$(PY) benchmarks/sweep_table.py out/sweep-ten --json docs/data/sweep-ten.json
-	$(VENV)/bin/formation sweep examples/sweeps/paper-accel.toml --backend auto --executor processes --out out/sweep-paper-accel
+	$(VENV)/bin/formation sweep paper-accel --backend auto --executor processes --out out/sweep-paper-accel
 	$(VENV)/bin/formation report out/sweep-paper-accel
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-accel --json docs/data/sweep-paper-accel.json
 	mkdir -p out

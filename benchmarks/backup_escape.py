@@ -1,7 +1,7 @@
 """The backup filter's escape rule on paper-accel starts: reach and contacts for settings of ``[supervisor.backup]``.
 
     python benchmarks/backup_escape.py --trials 1000 1500 [--set escape_for=6] [--set escape_after=1]
-                                       [--spec examples/sweeps/paper-accel.toml] [--chunk 125]
+                                       [--spec paper-accel] [--chunk 125]
 
 Runs ``proposed+backup`` on trials ``LO..HI`` of the spec (its draw, seed and
 60 s; the same plants as ``formation sweep``: ``draw_trials``,
@@ -24,7 +24,7 @@ from formation.safety import BackupFilter, BackupParams
 from formation.sim import simulate_batch
 from formation.sweep import apply_draws, draw_trials, load_sweep_spec
 
-SPEC = Path(__file__).resolve().parent.parent / "examples" / "sweeps" / "paper-accel.toml"
+SPEC = "paper-accel"  # a built-in sweep spec (formation scenarios lists them), or a file
 
 
 def setting(text: str) -> tuple[str, BackupParams]:
@@ -37,7 +37,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, nargs=2, default=[1000, 1500], metavar=("LO", "HI"))
     ap.add_argument("--set", dest="sets", action="append", default=[], help="KEY=VALUE of [supervisor.backup]")
-    ap.add_argument("--spec", type=Path, default=SPEC)
+    ap.add_argument("--spec", default=SPEC)
     ap.add_argument("--chunk", type=int, default=125)
     args = ap.parse_args()
     lo, hi = args.trials
@@ -45,7 +45,7 @@ def main() -> None:
     spec = dataclasses.replace(spec, trials=max(hi, spec.trials))
     draws = draw_trials(spec)
     base = spec.base.to_plant()
-    print(f"proposed+backup, trials {lo}-{hi - 1} of {args.spec.name}, {spec.base.sim.duration:g} s")
+    print(f"proposed+backup, trials {lo}-{hi - 1} of {Path(args.spec).stem}, {spec.base.sim.duration:g} s")
     for label, params in [("default", BackupParams()), *map(setting, args.sets)]:
         reached = contact = infeasible = n = 0
         t0 = time.perf_counter()

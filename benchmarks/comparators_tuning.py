@@ -2,7 +2,7 @@
 
     python benchmarks/comparators_tuning.py [--trials 200] [--check 1000] [--comparators cbf orca]
 
-The starts are trials ``0 .. trials-1`` of ``examples/sweeps/paper-10k.toml``
+The starts are trials ``0 .. trials-1`` of the built-in sweep ``paper-10k``
 (the same seed, annulus, gains, 40 s at ``dt = 0.01``): the first rows of the
 evaluation of ``docs/evaluation.md``. Every setting of a comparator's grid
 (:data:`GRIDS`, full factorial) runs on them, in one batch per setting.
@@ -30,7 +30,6 @@ import argparse
 import itertools
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -44,7 +43,7 @@ from formation.sweep.draws import apply_draws, draw_trial
 from formation.sweep.rows import simulate_rows
 from formation.sweep.spec import SweepSpec, trial_seeds
 
-SPEC = Path(__file__).resolve().parent.parent / "examples" / "sweeps" / "paper-10k.toml"
+SPEC = "paper-10k"  # a built-in sweep spec
 
 #: The grid of each comparator: parameter -> values (the default among them).
 GRIDS: dict[str, dict[str, list[Any]]] = {
@@ -140,7 +139,7 @@ def main() -> None:
     args = ap.parse_args()
     spec = load_sweep_spec(SPEC)
     plant, trials, seeds = starts(spec, range(args.trials))
-    print(f"starts: trials 0-{args.trials - 1} of {SPEC.name} (seed {spec.seed}), "
+    print(f"starts: trials 0-{args.trials - 1} of {SPEC} (seed {spec.seed}), "
           f"{spec.base.sim.duration:g} s at dt = {spec.base.sim.dt:g}")
     chosen = {}
     for name in args.comparators:

@@ -2,7 +2,7 @@
 
     python benchmarks/examples_table.py [--json PATH]
 
-Each file in examples/scenarios/ under every supervisor: contact / closest
+Each built-in example scenario under every supervisor: contact / closest
 pair [m] / switches / every follower in place at the end. ``--json`` also
 writes the numbers for docs/supervisors.md ("Example scenarios").
 """
@@ -10,13 +10,13 @@ writes the numbers for docs/supervisors.md ("Example scenarios").
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 import formation as fm
 from _docdata import add_json_option, save, table, views
 
-HERE = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+#: The built-in example scenarios (their results are keyed by file name, NAME.toml).
+EXAMPLES = ("case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")
 SUPERVISORS = ("proposed", "baseline", "vr-only")
 #: What each example sets up (the table's second column).
 GEOMETRY = {
@@ -55,10 +55,10 @@ def main() -> None:
     add_json_option(ap)
     args = ap.parse_args()
     files = {}
-    for path in sorted(HERE.glob("*.toml")):
-        sc = fm.load_scenario(path)
-        files[path.name] = {sup: measure(fm.simulate(sc, sup).summary) for sup in SUPERVISORS}
-        print(path.name, "done", flush=True)
+    for name in EXAMPLES:
+        sc = fm.load_scenario(name)
+        files[f"{name}.toml"] = {sup: measure(fm.simulate(sc, sup).summary) for sup in SUPERVISORS}
+        print(name, "done", flush=True)
     results = {"files": files}
     print(render(results, None))
     if args.json is not None:

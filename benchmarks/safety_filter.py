@@ -4,7 +4,7 @@
                                        [--between 10] [--chunk 500] [--previous]
                                        [--v-max 5 --omega-max 2] [--duration 40] [--json PATH]
 
-The starts are the first ``--trials`` trials of ``examples/sweeps/paper-10k.toml``
+The starts are the first ``--trials`` trials of the built-in sweep ``paper-10k``
 (its draw, seed, gains, 40 s at dt = 0.01): the same plants and the same row
 metrics as ``formation.sweep.run_sweep`` (``draw_trials``, ``apply_draws``,
 ``batch_rows``), simulated with ``simulate_batch`` in chunks, so that the
@@ -33,7 +33,6 @@ import argparse
 import dataclasses
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -47,7 +46,7 @@ from formation.sim import simulate_batch
 from formation.supervisor import Geometry, get_supervisor
 from formation.sweep import apply_draws, batch_rows, draw_trials, load_sweep_spec
 
-SPEC = Path(__file__).resolve().parent.parent / "examples" / "sweeps" / "paper-10k.toml"
+SPEC = "paper-10k"  # a built-in sweep spec
 HEADER = ("supervisor", "contact [95% CI]", "contact between steps", "min distance p1 / min [m]",
           "closest between steps [m]", "barrier check [m]", "reach", "mean switches",
           "intervention steps/run (smooth, fallback)", "runs filtered", "episodes/run", "wall [s]")

@@ -3,7 +3,7 @@
     python benchmarks/safety_limits.py [--trials 300] [--duration 60] [--between 10]
                                        [--models limits accel] [--accel 2 --alpha 4]
 
-The starts are the first ``--trials`` trials of ``examples/sweeps/paper-10k.toml``
+The starts are the first ``--trials`` trials of the built-in sweep ``paper-10k``
 (its draw, seed and gains), run for ``--duration`` s at dt = 0.01 with every
 follower limited to ``v <= 5`` m/s, ``|omega| <= 2`` rad/s, once with the
 kinematic ``unicycle`` (``limits``) and once with ``unicycle-accel``
@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,7 +38,7 @@ from formation.sim import simulate_batch
 from formation.supervisor import Geometry, get_supervisor
 from formation.sweep import apply_draws, draw_trials, load_sweep_spec
 
-SPEC = Path(__file__).resolve().parent.parent / "examples" / "sweeps" / "paper-10k.toml"
+SPEC = "paper-10k"  # a built-in sweep spec
 
 
 class Probe:

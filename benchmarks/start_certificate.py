@@ -11,8 +11,8 @@ Cells (best of ``--repeat`` each):
   apart: its share of the call.
 * ``certify_start`` and ``start_status`` on 10,000 random paper starts
   (unbounded inputs) and on 1000 random starts of
-  ``examples/sweeps/scenarios/paper-limits.toml`` (v_max = 5,
-  omega_max = 2) and ``paper-accel.toml`` (``unicycle-accel``): the backup
+  the built-in scenario ``paper-limits`` (v_max = 5,
+  omega_max = 2) and ``paper-accel`` (``unicycle-accel``): the backup
   filter computes ``certify_start`` at the start of every run.
 
 ``--against OLD_SRC`` runs every cell in a fresh interpreter once with
@@ -36,7 +36,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = ROOT / "examples" / "sweeps" / "scenarios"
 CELLS = (
     ("call", "paper", 10_000), ("certify_start", "paper", 10_000), ("start_status", "paper", 10_000),
     ("certify_start", "paper-limits", 1000), ("start_status", "paper-limits", 1000),
@@ -52,7 +51,7 @@ def make_plant(scenario: str, B: int, steps: int = 200, seed: int = 0):
     if scenario == "paper":
         base = dataclasses.replace(fm.load_scenario("paper"), gains=fm.Gains())
     else:
-        base = fm.load_scenario(str(SCENARIOS / f"{scenario}.toml"))
+        base = fm.load_scenario(scenario)  # a built-in: paper-limits, paper-accel
     base = base.with_options(dt=0.01, duration=steps * 0.01)
     return random_starts(base, B, np.random.default_rng(seed))
 

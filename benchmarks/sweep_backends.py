@@ -3,7 +3,7 @@
     python benchmarks/sweep_backends.py [SPEC] [--trials N] [--workers 2]
                                         [--backends numba numpy] [--supervisors ...] [--out DIR]
 
-Runs ``SPEC`` (default ``examples/sweeps/paper-10k.toml``, the first sweep of
+Runs ``SPEC`` (default the built-in sweep ``paper-10k``, the first sweep of
 ``make evaluate``: 10,000 starts x 5 supervisors) with
 :func:`formation.sweep.run_sweep` once per backend (``[sim] backend`` of the
 spec's base scenario set as ``formation sweep --backend`` does), each into a
@@ -33,12 +33,10 @@ import pandas as pd
 
 from formation.sweep import load_sweep_spec, run_sweep
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("spec", nargs="?", type=Path, default=ROOT / "examples" / "sweeps" / "paper-10k.toml")
+    ap.add_argument("spec", nargs="?", default="paper-10k", help="a sweep spec file or a built-in name")
     ap.add_argument("--trials", type=int, default=None, help="the spec's first N trials (default: all)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--backends", nargs="+", default=["numba", "numpy"], choices=["numba", "numpy", "auto"])
@@ -53,7 +51,7 @@ def main() -> int:
         supervisors=spec.supervisors if args.supervisors is None else tuple(args.supervisors),
     )
     runs = spec.trials * len(spec.supervisors)
-    print(f"{args.spec.name}: {spec.trials} trials x {len(spec.supervisors)} supervisors "
+    print(f"{Path(args.spec).stem}: {spec.trials} trials x {len(spec.supervisors)} supervisors "
           f"({', '.join(spec.supervisors)}) = {runs} runs, {spec.base.sim.duration:g} s at dt = {spec.base.sim.dt:g}, "
           f"executor processes, {args.workers} workers")
     rows: dict[str, pd.DataFrame] = {}

@@ -1,6 +1,6 @@
 """A sweep's report tables (and figures) as a data file for the docs.
 
-    formation sweep examples/sweeps/NAME.toml ... --out out/sweep-NAME
+    formation sweep NAME ... --out out/sweep-NAME
     formation report out/sweep-NAME
     python benchmarks/sweep_table.py out/sweep-NAME [--figures PREFIX] --json docs/data/sweep-NAME.json
 

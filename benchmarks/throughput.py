@@ -17,8 +17,8 @@ numba engine does not run shows ``-``. The kernels are loaded (or compiled)
 before the timing. Supervisor names may be wrapped: ``proposed+filter``.
 
 The formations (:func:`formation_scenario`): N = 3 is the paper scenario,
-N = 5 ``examples/scenarios/wedge5.toml``, N = 10
-``examples/sweeps/scenarios/ten.toml`` (a wedge with a tail), each with its
+N = 5 the built-in scenario ``wedge5``, N = 10
+``ten`` (a wedge with a tail), each with its
 sweep's start annulus; any other N is a lattice of ``N - 1`` places 12 m
 apart behind the paper's reference, followers started in an annulus wide
 enough for :func:`~formation.sampling.random_starts` to find starts without
@@ -87,8 +87,8 @@ SRC = ROOT / "src"
 #: The named formations: scenario (built-in name or file) and the start annulus of its sweep.
 NAMED = {
     3: ("paper", (10.0, 40.0)),
-    5: (str(ROOT / "examples" / "scenarios" / "wedge5.toml"), (10.0, 50.0)),
-    10: (str(ROOT / "examples" / "sweeps" / "scenarios" / "ten.toml"), (10.0, 60.0)),
+    5: ("wedge5", (10.0, 50.0)),
+    10: ("ten", (10.0, 60.0)),
 }
 #: Distance between neighbouring places of the lattice formations [m] (> 2(D + d) = 8 m).
 SPACING = 12.0

@@ -62,7 +62,8 @@ def test_check_and_scenarios():
     r = cli("check", "paper")
     assert r.returncode == 0 and "ok" in r.stdout and "F2 (priority 2)" in r.stdout
     r = cli("scenarios")
-    assert r.returncode == 0 and r.stdout.startswith("paper")
+    assert r.returncode == 0 and r.stdout.startswith("scenarios (formation run NAME):\n")
+    assert "\n  paper " in r.stdout and "\nsweep specs (formation sweep NAME):\n" in r.stdout
 
 
 def test_check_warns_about_start_inside_safety(tmp_path):
@@ -86,7 +87,7 @@ def test_check_warns_about_start_inside_safety(tmp_path):
         (("frobnicate",), "No such command"),
         (("plot", "nowhere"), "nowhere: not a folder of a saved run"),
         # issue 4
-        (("check", "papr"), "papr: no such file and no built-in scenario of that name; built-ins: paper"),
+        (("check", "papr"), "papr: no such file and no built-in scenario of that name; built-ins: case1, case2,"),
         (("check", ""), "'': expected a scenario file (.toml) or a built-in name"),
         (("check", "sub/none.toml"), "sub/none.toml: file not found"),
         (("run", "paper", "--duration", "1e308"), "paper: sim: run too large: more than 1e308 steps"),

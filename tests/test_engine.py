@@ -33,7 +33,8 @@ from formation.metrics import Tally  # noqa: E402
 from formation.sampling import random_starts  # noqa: E402
 from formation.sim import BackendError, BatchResult, SimulationError, simulate_batch  # noqa: E402
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+#: The built-in example scenarios (cases 1-4, figure 6, target near the line, five robots).
+EXAMPLES = ("case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")
 SUPERVISORS = ("vr-only", "proposed", "baseline")
 
 
@@ -119,8 +120,8 @@ def test_paper_run_through_simulate(paper):
 def test_examples(supervisor):
     """Every example scenario (cases 1-4, figure 6, wedge5 ...), 15 s at dt = 0.02; cases 1-3 are entered."""
     entered: set[int] = set()
-    for path in sorted(EXAMPLES.glob("*.toml")):
-        sc = fm.load_scenario(str(path))
+    for name in EXAMPLES:
+        sc = fm.load_scenario(name)
         sc = sc.with_options(duration=min(sc.sim.duration, 15.0), dt=0.02)
         a, _ = both(sc.to_plant(), supervisor)
         entered |= modes_entered(a)

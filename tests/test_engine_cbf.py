@@ -28,7 +28,7 @@ from formation.sim import BackendError, BatchResult, simulate_batch
 from test_engine import assert_same, lattice
 from test_engine import both as both_engines
 
-#: The tuned setting of examples/sweeps/paper-10k-tuned-comparators.toml.
+#: The tuned setting of the built-in sweep paper-10k-tuned-comparators.
 TUNED = CBFParams(margin=0.5)
 
 

@@ -28,7 +28,7 @@ from formation.sim import BackendError, BatchResult, simulate_batch
 from test_engine import EXAMPLES, assert_same, lattice
 from test_engine import both as both_engines
 
-TUNED = ORCAParams(time_horizon=1.0, deadlock="right-hand")  # examples/sweeps/paper-10k-tuned-comparators.toml
+TUNED = ORCAParams(time_horizon=1.0, deadlock="right-hand")  # the sweep paper-10k-tuned-comparators
 
 
 def both(plant: fm.Plant, sup: object) -> tuple[BatchResult, collections.Counter]:

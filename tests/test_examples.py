@@ -1,4 +1,4 @@
-"""The example scenarios in ``examples/scenarios/`` do what their comments say.
+"""The built-in example scenarios (``formation/scenarios/``) do what their comments say.
 
 Each file is simulated once per supervisor. Files with the same robots and
 time grid are stacked into one batch (``simulate_batch``), so the whole
@@ -17,7 +17,7 @@ import pytest
 import formation as fm
 from formation.sim import simulate_batch
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+EXAMPLES = Path(fm.__file__).parent / "scenarios"
 FILES = ("case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")
 MANY = {"wedge5": 4}  # files with more followers than the paper's two
 CASE_FILES = {"case1": 1, "case2": 2, "case3": 3, "case4": 4}

@@ -1,7 +1,7 @@
 """Fuzzing: mutated copies of valid scenarios through ``formation check`` and ``formation run``.
 
 Every document is a valid scenario (the built-in paper scenario and
-``examples/scenarios/*.toml``) with a few mutations: dropped keys, wrong
+the built-in examples) with a few mutations: dropped keys, wrong
 types, extreme and non-finite values (TOML has ``inf`` and ``nan``), unicode
 names and keys, deep nesting, random extra keys, tables and lists swapped,
 and raw-text damage. It is written with the small TOML writer below and run
@@ -35,12 +35,10 @@ from hypothesis import strategies as st
 
 from formation.cli import main
 
-ROOT = Path(__file__).parents[1]
 #: 500 in CI; FORMATION_FUZZ_EXAMPLES=5000 for a longer hunt.
 EXAMPLES = int(os.environ.get("FORMATION_FUZZ_EXAMPLES", "500"))
-SEEDS = [resources.files("formation.scenarios").joinpath("paper.toml").read_text("utf-8")] + [
-    p.read_text("utf-8") for p in sorted((ROOT / "examples" / "scenarios").glob("*.toml"))
-]
+SEEDS = [resources.files("formation.scenarios").joinpath(f"{name}.toml").read_text("utf-8") for name in (
+    "paper", "case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")]
 DOCS = [tomllib.loads(text) for text in SEEDS]
 
 # -- a small TOML writer -------------------------------------------------------------

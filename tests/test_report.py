@@ -152,7 +152,7 @@ def test_report_cli(sweep_dir, tmp_path, capsys):
 
 
 def test_report_of_a_scenario_sweep(tmp_path, capsys):
-    code, _, err = run(["sweep", "examples/scenarios/figure6.toml", "examples/scenarios/case3.toml",
+    code, _, err = run(["sweep", "figure6", "case3",
                         "--out", str(tmp_path), "--no-progress"], capsys)
     assert code == 0, err
     code, _out, err = run(["report", str(tmp_path)], capsys)

@@ -72,7 +72,7 @@ class Probe:
 
 def paper_starts(n: int, seed: int, duration: float = 15.0, name: str = "paper") -> fm.Plant:
     """``n`` random starts of a built-in or example scenario with the library's gains (as paper-10k)."""
-    base = fm.load_scenario(name) if name == "paper" else fm.load_scenario(f"examples/scenarios/{name}.toml")
+    base = fm.load_scenario(name)
     base = dataclasses.replace(base, gains=fm.Gains()).with_options(duration=duration, dt=0.01)
     return random_starts(base, n, np.random.default_rng(seed), radius=(10.0, 40.0 if name == "paper" else 50.0))
 

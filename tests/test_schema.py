@@ -31,7 +31,7 @@ from formation.schema import docs as schema_docs
 ROOT = Path(__file__).parents[1]
 SCHEMA_FILE = ROOT / "docs" / "scenario.schema.json"
 FILES = [ROOT / "src" / "formation" / "scenarios" / "paper.toml",
-         *sorted((ROOT / "examples" / "scenarios").glob("*.toml"))]
+         *sorted(p for p in (ROOT / "src" / "formation" / "scenarios").glob("*.toml") if p.stem != "paper")]
 PAPER = tomllib.loads(FILES[0].read_text(encoding="utf-8"))
 
 

@@ -372,7 +372,7 @@ def test_files_get_the_usual_permissions(spec, tmp_path):
 
 
 def test_run_scenarios_rows_are_single_runs(tmp_path):
-    scenarios = [fm.load_scenario(f"examples/scenarios/{n}.toml").with_options(duration=12.0)
+    scenarios = [fm.load_scenario(n).with_options(duration=12.0)
                  for n in ("case1", "figure6")]
     df = run_scenarios(scenarios, ("baseline", "proposed"), tmp_path)
     assert len(df) == 4 and list(df["scenario"]) == ["case1", "figure6"] * 2
@@ -391,7 +391,7 @@ def test_run_scenarios_rows_are_single_runs(tmp_path):
         run_scenarios(scenarios[:1], ("baseline",), tmp_path, resume=True)
 
 
-SWEEP_EXAMPLES = sorted(Path("examples/sweeps").glob("*.toml"))
+SWEEP_EXAMPLES = sorted((Path(fm.__file__).parent / "scenarios" / "sweeps").glob("*.toml"))
 
 
 @pytest.mark.parametrize("path", SWEEP_EXAMPLES, ids=[p.stem for p in SWEEP_EXAMPLES])

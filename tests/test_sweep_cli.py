@@ -7,8 +7,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+import formation as fm
 from _main import run_main as run
 from _wait import wait_until
+
+#: The built-in scenario files.
+SCENARIOS = Path(fm.__file__).parent / "scenarios"
 
 SPEC = """scenario = "paper"
 trials = 6
@@ -86,7 +90,7 @@ def test_bad_options(tmp_path, capsys):
     assert code == 2 and "--trials: expected a positive integer, got 0" in err
     code, _, err = run(["sweep", str(spec), "--seed", "-1"], capsys)
     assert code == 2 and "--seed: expected a non-negative integer, got -1" in err
-    code, _, err = run(["sweep", "examples/scenarios/case1.toml", "--trials", "3"], capsys)
+    code, _, err = run(["sweep", "case1", "--trials", "3"], capsys)
     assert code == 2 and "--trials: only with a sweep spec" in err
     (tmp_path / "empty").mkdir()
     code, _, err = run(["sweep", str(tmp_path / "empty")], capsys)
@@ -136,9 +140,9 @@ def test_sweep_of_scenario_files_and_folders(tmp_path, capsys):
     folder = tmp_path / "sc"
     folder.mkdir()
     for name in ("case1", "case2"):
-        text = open(f"examples/scenarios/{name}.toml").read()
+        text = (SCENARIOS / f"{name}.toml").read_text()
         (folder / f"{name}.toml").write_text(text)
-    code, out, err = run(["sweep", str(folder), "examples/scenarios/figure6.toml", "--out", str(tmp_path / "o"),
+    code, out, err = run(["sweep", str(folder), "figure6", "--out", str(tmp_path / "o"),
                           "--supervisors", "baseline,proposed", "--no-progress"], capsys)
     assert code == 0, err
     df = pd.read_parquet(tmp_path / "o" / "results.parquet")
@@ -146,7 +150,7 @@ def test_sweep_of_scenario_files_and_folders(tmp_path, capsys):
     assert list(df.loc[df["supervisor"] == "proposed", "scenario"]) == ["case1", "case2", "figure6"]
     assert "6 rows" in out
     # default supervisors: vr-only, baseline, proposed
-    code, out, err = run(["sweep", "examples/scenarios/figure6.toml", "--out", str(tmp_path / "p"),
+    code, out, err = run(["sweep", str(SCENARIOS / "figure6.toml"), "--out", str(tmp_path / "p"),
                           "--no-progress"], capsys)
     assert code == 0, err
     assert set(pd.read_parquet(tmp_path / "p" / "results.parquet")["supervisor"]) == {
@@ -303,7 +307,7 @@ def test_spec_with_a_bom_is_a_spec_and_a_spec_among_paths_is_refused(tmp_path, c
     spec.write_text("\ufeff" + SPEC, encoding="utf-8")
     code, out, err = run(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-progress"], capsys)
     assert code == 0 and "12 rows" in out, err
-    for paths in ([str(spec), str(spec)], ["examples/scenarios/case1.toml", str(spec)], [str(tmp_path)]):
+    for paths in ([str(spec), str(spec)], ["case1", str(spec)], [str(tmp_path)]):
         code, _, err = run(["sweep", *paths, "--out", str(tmp_path / "x"), "--no-progress"], capsys)
         assert code == 2 and err.count("\n") == 1, err
         assert "s.toml: is a sweep spec; give one spec alone, or only scenario files" in err

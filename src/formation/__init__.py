@@ -33,7 +33,7 @@ from formation.scenario import (
 )
 from formation.sim import BatchResult, SimulationError, simulate, simulate_batch
 from formation.supervisor import Mode, Supervisor, get_supervisor, register, supervisor_names
-from formation.sweep import Draw, SweepSpec, load_sweep_spec, run_scenarios, run_sweep
+from formation.sweep import Draw, SweepSpec, builtin_sweeps, load_sweep_spec, run_scenarios, run_sweep
 
 #: The former name of :class:`Run` (what :func:`simulate` returns).
 Result = Run
@@ -59,6 +59,7 @@ __all__ = [
     "SweepSpec",
     "SwitchParams",
     "builtin_scenarios",
+    "builtin_sweeps",
     "dynamics_names",
     "get_dynamics",
     "get_supervisor",

@@ -188,12 +188,19 @@ def check(
 
 @app.command()
 def scenarios() -> None:
-    """List the built-in scenarios.
+    """List the built-in scenarios (formation run NAME) and sweep specs (formation sweep NAME).
 
-    Python: ``builtin_scenarios()``.
+    Python: ``builtin_scenarios()`` and ``builtin_sweeps()``.
     """
-    for name, desc in builtin_scenarios().items():
-        typer.echo(f"{name:12s} {desc}")
+    from formation.sweep import builtin_sweeps
+
+    tables = {"scenarios (formation run NAME)": builtin_scenarios(),
+              "sweep specs (formation sweep NAME)": builtin_sweeps()}
+    width = max(len(name) for table in tables.values() for name in table)
+    for title, table in tables.items():
+        typer.echo(f"{title}:")
+        for name, desc in table.items():
+            typer.echo(f"  {name:{width}s}  {desc}")
 
 
 def _run_dir(path: Path) -> Path:

@@ -21,12 +21,12 @@ import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 
+from formation import scenarios as builtin
 from formation.dynamics import Dynamics, Unicycle, dynamics_names, get_dynamics_class
 from formation.errors import count_text
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
@@ -437,18 +437,12 @@ def _read_dynamics(data: Mapping[str, Any] | None, source: str) -> Dynamics:
 
 
 def builtin_scenarios() -> dict[str, str]:
-    """Built-in scenario names and their one-line descriptions."""
-    out = {}
-    for entry in sorted(resources.files("formation.scenarios").iterdir(), key=lambda p: p.name):
-        if entry.name.endswith(".toml"):
-            text = entry.read_text(encoding="utf-8")
-            first = text.splitlines()[0] if text else ""
-            out[entry.name[:-5]] = first.lstrip("# ").strip()
-    return out
+    """Built-in scenario names (``formation run NAME``) and their one-line descriptions."""
+    return builtin.descriptions()
 
 
 def load_scenario(spec: str | Path) -> Scenario:
-    """Load a scenario from a TOML file path or a built-in name (``paper``).
+    """Load a scenario from a TOML file path or a built-in name (``paper``, ``figure6``: :func:`builtin_scenarios`).
 
     Raises
     ------
@@ -464,13 +458,13 @@ def load_scenario(spec: str | Path) -> Scenario:
         exists = path.exists()
     except (OSError, ValueError) as err:  # a name too long, a NUL byte
         raise ScenarioError(spec_s, "", f"cannot read file ({getattr(err, 'strerror', None) or err})") from None
-    if not spec_s.endswith(".toml") and not exists and "/" not in spec_s and "\\" not in spec_s:
-        known = builtin_scenarios()
+    if not exists and builtin.is_name(spec_s):
+        known = builtin.builtin_files()
         if spec_s not in known:
             raise ScenarioError(
                 spec_s, "", f"no such file and no built-in scenario of that name; built-ins: {', '.join(known)}"
             )
-        text = resources.files("formation.scenarios").joinpath(spec_s + ".toml").read_text("utf-8")
+        text = known[spec_s].read_text("utf-8")
         source = spec_s
     else:
         source = spec_s

@@ -40,7 +40,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
-SCENARIOS = ("paper", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "examples" / "scenarios").glob("*.toml")))
+#: The built-in scenarios (formation/scenarios/) run under every supervisor: the paper's and the examples.
+SCENARIOS = ("paper", "case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")
 SUPERVISORS = ("vr-only", "baseline", "proposed", "cbf", "orca")
 #: Supervisors that solve linear systems with LAPACK (``np.linalg.solve`` in cbf's box QP): OpenBLAS picks its
 #: kernels by CPU, and they round differently.
@@ -51,15 +52,15 @@ CHAOTIC = ("orca",)
 #: Length of the runs added for coverage and of the cbf runs [s] (cbf's crowded scenes condition its QPs worse
 #: as they go on: wedge5's last-bit differences grow from 1e-13 to 1e-10 after 40 s).
 SHORT = 20.0
-LIMITS = "examples/sweeps/scenarios/paper-limits.toml"  # the paper's robots with v_max = 5, omega_max = 2
-ACCEL = "examples/sweeps/scenarios/paper-accel.toml"  # and the unicycle-accel model (2 m/s^2, 4 rad/s^2)
+LIMITS = "paper-limits"  # the paper's robots with v_max = 5, omega_max = 2
+ACCEL = "paper-accel"  # and the unicycle-accel model (2 m/s^2, 4 rad/s^2)
 #: Cases beyond every example under every supervisor, where the safety filters act (interventions > 0),
 #: under actuator limits and under the unicycle-accel model.
 EXTRA = (
     ("paper", "vr-only+filter"),
-    ("examples/scenarios/target-near-line.toml", "proposed+filter"),
-    ("examples/scenarios/wedge5.toml", "vr-only+filter"),
-    ("examples/scenarios/target-near-line.toml", "proposed+backup"),
+    ("target-near-line", "proposed+filter"),
+    ("wedge5", "vr-only+filter"),
+    ("target-near-line", "proposed+backup"),
     (LIMITS, "proposed"),
     (LIMITS, "proposed+filter"),
     (LIMITS, "proposed+backup"),
@@ -71,7 +72,7 @@ EXTRA = (
     (ACCEL, "proposed+backup"),
 )
 #: The sweep whose rows are compared: paper-varied's draws (starts, headings, offsets, gains), 500 trials.
-SWEEP = {"spec": "examples/sweeps/paper-varied.toml", "trials": 500, "duration": 20.0}
+SWEEP = {"spec": "paper-varied", "trials": 500, "duration": 20.0}
 RUN_FILES = ("trajectory.csv", "events.csv", "summary.json", "scenario.toml")
 #: values.npz keeps every EVERY-th saved sample of a LAPACK case's poses and commands (all of its modes).
 EVERY = 10
@@ -79,7 +80,7 @@ EVERY = 10
 
 @dataclass(frozen=True)
 class Case:
-    """One golden run: a scenario (built-in name or path from the root), a supervisor, a duration override."""
+    """One golden run: a scenario (built-in name, or a path from the root), a supervisor, a duration override."""
 
     scenario: str
     supervisor: str
@@ -192,7 +193,7 @@ def sweep_rows(backend: str = "numpy") -> dict[str, Any]:
     """Each supervisor's rows (sorted by trial) of the SWEEP-trial sweep, with ``backend``."""
     from formation.sweep import load_sweep_spec, run_sweep
 
-    spec = load_sweep_spec(ROOT / SWEEP["spec"])
+    spec = load_sweep_spec(SWEEP["spec"])
     base = spec.base.with_options(duration=SWEEP["duration"], backend=backend)
     spec = replace(spec, base=base, trials=SWEEP["trials"], supervisors=SUPERVISORS)
     with tempfile.TemporaryDirectory() as tmp:
@@ -208,7 +209,7 @@ def degenerate_path() -> float:
     """
     import formation as fm
 
-    base = fm.load_sweep_spec(ROOT / SWEEP["spec"]).base
+    base = fm.load_sweep_spec(SWEEP["spec"]).base
     return 2.0 * abs(base.reference.velocity[0]) * SWEEP["duration"] * len(base.followers)
 
 

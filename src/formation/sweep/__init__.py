@@ -12,6 +12,10 @@ an annulus around the reference, headings, offsets from a list, gains).
     spec = SweepSpec(fm.load_scenario("paper"), trials=1000, seed=1,
                      supervisors=("vr-only", "baseline", "proposed"), draw=Draw(radius=(10.0, 40.0)))
     df = run_sweep(spec, "out/sweep", executor="processes", workers=2)   # or executor=Processes(workers=2)
+    df = run_sweep(fm.load_sweep_spec("paper-10k"), "out/sweep-paper-10k")   # a built-in spec, by name
+
+The built-in specs (:func:`builtin_sweeps`, ``formation scenarios`` lists
+them) ship with the package.
 
 Randomness: ``numpy.random.SeedSequence(seed).spawn(trials)`` gives each trial
 its own child; the child's state gives the trial's integer ``seed`` (the
@@ -55,7 +59,7 @@ from formation.sweep.executors import (
     check_scheduler,
     get_executor,
 )
-from formation.sweep.load import MAX_SPEC_BYTES, is_sweep_spec, load_sweep_spec, scenario_paths
+from formation.sweep.load import MAX_SPEC_BYTES, builtin_sweeps, is_sweep_spec, load_sweep_spec, scenario_paths
 from formation.sweep.rows import RESULT_COLUMNS, batch_rows, completed, simulate_rows, summarize
 from formation.sweep.run import run_scenarios, run_sweep
 from formation.sweep.spec import MAX_TRIALS, Draw, SweepSpec
@@ -78,6 +82,7 @@ __all__ = [
     "WorkerDiedError",
     "apply_draws",
     "batch_rows",
+    "builtin_sweeps",
     "check_scheduler",
     "chunk_path",
     "completed",

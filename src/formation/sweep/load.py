@@ -7,6 +7,8 @@ it is parsed), may start with a UTF-8 byte order mark, and is parsed as
 scenario files are (:func:`formation.scenario.parse_toml`: nesting too deep or
 a huge integer is one line). :func:`is_sweep_spec` tells a spec from a
 scenario file and :func:`scenario_paths` expands folders of scenario files.
+A spec is a file or the name of a built-in spec (:func:`builtin_sweeps`,
+shipped in ``formation/scenarios/sweeps/``).
 """
 
 from __future__ import annotations
@@ -18,12 +20,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from formation import scenarios as builtin
 from formation.params import Gains
 from formation.scenario import ScenarioError, _read_supervisor, load_scenario, parse_toml
 from formation.schema.reader import Reader
 from formation.sweep.spec import Draw, SweepSpec
 
-__all__ = ["MAX_SPEC_BYTES", "is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
+__all__ = ["MAX_SPEC_BYTES", "builtin_sweeps", "is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
 
 #: Largest sweep spec file read [bytes]; a larger file is refused before it is parsed.
 MAX_SPEC_BYTES = 1_000_000
@@ -33,6 +36,25 @@ _SNIFF_BYTES = 65_536
 
 _SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "supervisor", "draw")
 _DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll")
+
+
+def builtin_sweeps() -> dict[str, str]:
+    """Built-in sweep spec names (``formation sweep NAME``) and their one-line descriptions."""
+    return builtin.descriptions(builtin.SWEEPS)
+
+
+def _builtin_text(path: str | os.PathLike[str]) -> str | None:
+    """The text of the built-in spec named ``path`` (a name, not a file that exists), else ``None``."""
+    name = str(path)
+    if not builtin.is_name(name):
+        return None
+    try:
+        if Path(name).exists():
+            return None
+    except (OSError, ValueError):  # a name too long, a NUL byte: not a built-in either
+        return None
+    entry = builtin.builtin_files(builtin.SWEEPS).get(name)
+    return None if entry is None else entry.read_text(encoding="utf-8")
 
 
 def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -78,6 +100,8 @@ def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
     too large) when its first lines set such a key before any table.
     """
     p = Path(path)
+    if _builtin_text(path) is not None:
+        return True
     try:
         if not p.is_file():
             return False
@@ -134,8 +158,9 @@ def _read_draw(rd: Reader, data: Any) -> Draw:
 def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
     """Read a sweep spec file (TOML; format in ``docs/sweeps.md``).
 
+    ``path`` is a file or the name of a built-in spec (:func:`builtin_sweeps`).
     ``scenario`` is a built-in name or a scenario file, relative to the spec's
-    folder; ``duration`` and ``dt`` optionally override the scenario's; the
+    folder (a built-in spec names a built-in scenario); ``duration`` and ``dt`` optionally override the scenario's; the
     optional ``[gains]`` table overrides its gains; the optional
     ``[supervisor.<name>]`` tables (``[supervisor.cbf]``, ...) set the
     parameters of those supervisors, over the scenario's own tables of the
@@ -144,8 +169,8 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
 
     Parameters
     ----------
-    path : path
-        The spec file.
+    path : path or str
+        The spec file, or a built-in spec's name (``paper-10k``).
 
     Returns
     -------
@@ -158,7 +183,8 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
     """
     source = str(path)
     p = Path(path)
-    data = read_toml(p)
+    text = _builtin_text(path)
+    data = read_toml(p) if text is None else parse_toml(text, source)
     rd = Reader(source)
     for key in _DRAW_KEYS:
         if key in data and key not in _SPEC_KEYS:
@@ -169,7 +195,7 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
             raise rd.fail(key, "missing required key")
     name = rd.string(top["scenario"], "scenario")
     local = p.parent / name
-    base = load_scenario(local if local.is_file() else name)
+    base = load_scenario(local if text is None and local.is_file() else name)
     overrides = {k: rd.number(top[k], k) for k in ("duration", "dt") if k in top}
     try:
         if overrides:
@@ -199,12 +225,13 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
 
 
 def scenario_paths(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
-    """Scenario files of ``paths``: files as given, folders as their ``*.toml`` (sorted).
+    """Scenario files of ``paths``: files and built-in scenario names as given, folders as their ``*.toml`` (sorted).
 
     Raises
     ------
     formation.ScenarioError
-        On a path that does not exist or a folder without ``.toml`` files.
+        On a folder without ``.toml`` files, or a name that is neither a
+        file, a built-in scenario nor (alone) a built-in sweep spec.
     """
     out: list[Path] = []
     for raw in paths:
@@ -215,5 +242,22 @@ def scenario_paths(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
                 raise ScenarioError(str(p), "", "folder holds no scenario files (*.toml)")
             out.extend(found)
         else:
+            _check_name(str(raw))
             out.append(p)
     return out
+
+
+def _check_name(name: str) -> None:
+    """Refuse a name that is no file, no built-in scenario and no built-in sweep spec, listing both kinds."""
+    try:
+        if not builtin.is_name(name) or Path(name).exists():
+            return
+        if name in builtin.builtin_files() or name in builtin.builtin_files(builtin.SWEEPS):
+            return  # a spec among other paths is refused by its caller (give one spec alone)
+    except (OSError, ValueError):
+        return  # load_scenario says what is wrong with such a path
+    raise ScenarioError(
+        name, "", f"no such file, built-in sweep spec or built-in scenario of that name; sweep specs: "
+        f"{', '.join(builtin.builtin_files(builtin.SWEEPS))}; scenarios: {', '.join(builtin.builtin_files())} "
+        "(formation scenarios lists them)",
+    )
