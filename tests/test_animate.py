@@ -68,7 +68,7 @@ def test_mp4(short_run, tmp_path):
 
 def test_mp4_without_ffmpeg(short_run, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # import now fails
-    with pytest.raises(ValueError, match=r"formation\[video\]"):
+    with pytest.raises(ValueError, match=r"pip install 'formation-control\[video\]'"):
         animate(short_run, tmp_path / "a.mp4", progress=False)
     assert not (tmp_path / "a.mp4").exists()
 

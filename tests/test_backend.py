@@ -26,7 +26,7 @@ def test_auto_falls_back_to_numpy_without_numba(paper, no_numba, monkeypatch):
 
 
 def test_numba_without_numba_says_how_to_install(paper, no_numba):
-    msg = r"^backend 'numba': numba is not installed \(pip install 'formation\[fast\]'\)"
+    msg = r"^backend 'numba': numba is not installed \(pip install 'formation-control\[fast\]'\)"
     with pytest.raises(BackendError, match=msg):
         simulate_batch(paper.to_plant(), "proposed", backend="numba")
 

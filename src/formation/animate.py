@@ -7,7 +7,7 @@
 
     res = fm.simulate(fm.load_scenario("paper"))
     animate(res, "paper.gif")                 # or a saved run folder: animate("out/paper", ...)
-    animate(res, "paper.mp4", fps=30)         # needs `pip install formation[video]`
+    animate(res, "paper.mp4", fps=30)         # needs `pip install 'formation-control[video]'`
 
 Each frame shows the robots as discs of radius ``D`` coloured by their mode
 (the colours and legend labels of the run's own modes, ``run.modes``:
@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from formation.errors import install_line, installed
 from formation.io import as_run
 from formation.io.markers import check_replaceable, write_owned_files
 from formation.plot import robot_colors
@@ -204,13 +205,9 @@ def _check_format(path: Path) -> str:
     if suffix == ".gif":
         return "gif"
     if suffix == ".mp4":
-        try:
-            import imageio_ffmpeg  # noqa: F401
-        except ImportError:
-            raise ValueError(
-                f"{path}: writing MP4 needs ffmpeg; install it with `pip install formation[video]` "
-                "(or write a .gif)"
-            ) from None
+        if not installed("imageio_ffmpeg"):
+            raise ValueError(f"{path}: writing MP4 needs imageio-ffmpeg, which is not installed: "
+                             f"{install_line('video')} (or write a .gif)")
         return "mp4"
     raise ValueError(f"{path}: unsupported animation format {path.suffix!r}; use .gif or .mp4")
 
@@ -425,7 +422,7 @@ def animate(
     ------
     ValueError
         For an unsupported suffix, an MP4 without ``imageio-ffmpeg``
-        (``pip install formation[video]``), or bad ``fps``/``duration``/``max_frames``.
+        (``pip install 'formation-control[video]'``), or bad ``fps``/``duration``/``max_frames``.
     formation.io.OutputError
         When ``path`` exists and is not a file the tool wrote (one that the
         ``.formation.json`` marker of its folder lists): it is never replaced.

@@ -40,6 +40,7 @@ from formation.cli_process import (
 )
 from formation.engine import BACKENDS
 from formation.engine.batch import SUPPORTED_SUPERVISORS
+from formation.errors import MissingPackageError
 from formation.io import OutputError, check_output, check_replaceable, read_run, write_run
 from formation.run import Run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
@@ -504,7 +505,7 @@ def _dispatch(argv: list[str] | None, debug: bool) -> None:
         _fail(128 + err.signum, "interrupted" if err.signum == signal.SIGINT else "terminated")
     except StdoutClosedError:
         closed_stdout()
-    except (ScenarioError, BadInputError, OutputError) as err:
+    except (ScenarioError, BadInputError, OutputError, MissingPackageError) as err:  # a missing extra names its line
         _fail(2, str(err))
     except WorkerDiedError as err:  # killed from outside (out of memory, kill -9): exit 3; else maybe a bug: 1
         _fail(1 if err.maybe_bug else EXIT_WORKER_DIED,

@@ -2,12 +2,53 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from typing import Any
 
 from formation.schema.errors import kind
 
-__all__ = ["SimulationError", "count_text", "expect", "expect_supervisor"]
+__all__ = ["DISTRIBUTION", "MissingPackageError", "SimulationError", "count_text", "expect", "expect_supervisor",
+           "install_line", "installed", "require"]
+
+#: The name of the package on the index (``pip install formation-control``; the import name is ``formation``).
+DISTRIBUTION = "formation-control"
+
+
+def install_line(extra: str) -> str:
+    """The command that installs the optional packages of ``extra``: ``pip install 'formation-control[EXTRA]'``."""
+    return f"pip install '{DISTRIBUTION}[{extra}]'"
+
+
+class MissingPackageError(ImportError):
+    """An optional package that a feature needs is not installed; ``str(err)`` is one line ending in its
+    install command (:func:`install_line`). The command line exits with code 2."""
+
+
+def installed(module: str) -> bool:
+    """Whether ``module`` (a top-level name: ``pyarrow``) can be imported, without importing it."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a broken parent package, a module set to None in sys.modules
+        return False
+
+
+def require(module: str, extra: str, what: str) -> None:
+    """Raise :class:`MissingPackageError` unless ``module`` is installed.
+
+    Parameters
+    ----------
+    module : str
+        The module to find (``pyarrow``, ``distributed``, ``imageio_ffmpeg``).
+    extra : str
+        The extra of ``formation-control`` that installs it.
+    what : str
+        What needs it, the start of the message (``a sweep's results (Parquet)``): "WHAT needs MODULE, which
+        is not installed: pip install 'formation-control[EXTRA]'".
+    """
+    if not installed(module):
+        raise MissingPackageError(f"{what} needs {module}, which is not installed: {install_line(extra)}",
+                                  name=module)
 
 
 def count_text(count: float) -> str:

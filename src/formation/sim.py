@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation.errors import SimulationError, expect, expect_supervisor
+from formation.errors import SimulationError, expect, expect_supervisor, install_line
 from formation.events import EventLog, detect_events
 from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
@@ -191,7 +191,7 @@ def resolve_backend(backend: str, plant: Plant, supervisor: str | Supervisor) ->
     if not engine.available():
         if backend == "auto":
             return "numpy"
-        raise _refused("backend 'numba': numba is not installed (pip install 'formation[fast]')")
+        raise _refused(f"backend 'numba': numba is not installed ({install_line('fast')})")
     why = unsupported(plant, sup)
     if why is None:
         if (cannot := unusable()) is not None:

@@ -5,7 +5,7 @@ style, :mod:`formation.comparators.cbf`); ``orca``: VR tracking's preferred
 velocities through ORCA (RVO2, :mod:`formation.comparators.orca`). Both drive
 the point a distance ``L`` ahead of each control point as a single integrator
 (:mod:`formation.comparators.projection`). Their optional dependencies
-(``qpsolvers``, ``pyrvo``: ``pip install formation[safety]``) are imported
+(``qpsolvers``, ``pyrvo``: ``pip install 'formation-control[reference]'``) are imported
 only when the reference solvers are selected.
 """
 

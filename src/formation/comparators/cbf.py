@@ -67,6 +67,7 @@ from formation.comparators.variants import (
     deadlock_ratio_param,
     priority_param,
 )
+from formation.errors import install_line
 from formation.kinematics import Array
 from formation.plant import Plant
 from formation.schema import Count, NonNegative, Params, Positive, Says, invalid, param, string
@@ -136,7 +137,7 @@ class CBFParams(Params):
     @classmethod
     def _qpsolvers_installed(cls, value: str) -> str:
         if value == "qpsolvers" and _qpsolvers() is None:
-            raise invalid("solver 'qpsolvers' needs the qpsolvers package (pip install 'formation[safety]'), "
+            raise invalid(f"solver 'qpsolvers' needs the qpsolvers package ({install_line('reference')}), "
                           "which is not installed; use solver 'batched'")
         return value
 

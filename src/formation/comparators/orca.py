@@ -51,7 +51,7 @@ import math
 from typing import Annotated, ClassVar, Literal, overload
 
 import numpy as np
-from pydantic import BeforeValidator, Field, model_validator
+from pydantic import BeforeValidator, Field, field_validator, model_validator
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.comparators.rvo2 import orca_velocities_pyrvo
@@ -67,6 +67,7 @@ from formation.comparators.variants import (
     deadlock_ratio_param,
     priority_param,
 )
+from formation.errors import install_line, installed
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.schema import Count, Params, Positive, PositiveOrInf, Says, invalid, number, param, string
@@ -133,6 +134,14 @@ class ORCAParams(Params):
     deadlock_ratio: Fraction = deadlock_ratio_param(0.1)
     deadlock_far: Positive = deadlock_far_param(0.5)
     deadlock_push: Positive = deadlock_push_param(1.0)
+
+    @field_validator("solver")
+    @classmethod
+    def _pyrvo_installed(cls, value: str) -> str:
+        if value == "pyrvo" and not installed("pyrvo"):
+            raise invalid(f"solver 'pyrvo' needs the pyrvo package ({install_line('reference')}), "
+                          "which is not installed; use solver 'numpy'")
+        return value
 
     @model_validator(mode="after")
     def _solver_share(self) -> ORCAParams:

@@ -213,7 +213,7 @@ def solve_box_qp_qpsolvers(w0: Array, A: Array, b: Array, bound: Array, solver: 
     """
     import warnings
 
-    import qpsolvers  # lazy: an optional dependency (``formation[safety]``)
+    import qpsolvers  # lazy: an optional dependency (``formation-control[reference]``)
     from scipy import sparse
 
     B, V = w0.shape

@@ -1,7 +1,7 @@
 """RVO2 (pyrvo) as the reference solver of ``orca``: :func:`orca_velocities_pyrvo`.
 
 Re-exported by :mod:`formation.comparators.orca`, which documents the agents
-it builds; pyrvo is an optional dependency (``formation[safety]``), imported
+it builds; pyrvo is an optional dependency (``formation-control[reference]``), imported
 only when this solver runs.
 """
 
@@ -33,7 +33,7 @@ def orca_velocities_pyrvo(
     The simulator is built afresh from the arguments, so nothing is carried
     between calls. Agent 0 is the reference with ``max_neighbors = 0``.
     """
-    import pyrvo  # lazy: an optional dependency (``formation[safety]``)
+    import pyrvo  # lazy: an optional dependency (``formation-control[reference]``)
 
     B, N = pos.shape[:2]
     nd = float(min(neighbor_dist, 1e9))

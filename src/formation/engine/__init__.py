@@ -19,7 +19,7 @@ only through :func:`kernels`; ``_arcs`` (the closest distance along a step,
 :mod:`~formation.engine.runtime` (whether numba can start here, and a kernel
 call that a signal interrupts).
 
-numba is optional (``pip install 'formation[fast]'``): :func:`available`
+numba is optional (``pip install 'formation-control[fast]'``): :func:`available`
 says whether it is installed; nothing here imports it until a kernel runs.
 """
 

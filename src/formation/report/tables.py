@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from formation.errors import install_line, installed
 from formation.metrics import wilson
 from formation.sweep import completed
 
@@ -57,6 +58,8 @@ def load_results(folder: str | os.PathLike) -> tuple[Any, dict[str, Any]]:
     path = folder / "results.parquet"
     if not path.is_file():
         raise ReportError(f"{path}: not found (expected the output folder of a finished 'formation sweep')")
+    if not installed("pyarrow"):
+        raise ReportError(f"{path}: reading Parquet needs pyarrow, which is not installed: {install_line('parquet')}")
     try:
         df = pd.read_parquet(path)
     except Exception as err:  # pyarrow raises several types for a damaged file

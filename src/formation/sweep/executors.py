@@ -37,6 +37,7 @@ from multiprocessing.process import BaseProcess
 from types import FrameType
 from typing import Any, Protocol, runtime_checkable
 
+from formation.errors import MissingPackageError, install_line, require
 from formation.sweep.chunks import ChunkResult, ChunkTask, run_chunk
 
 __all__ = ["CONNECT_SECONDS", "EXECUTORS", "WATCHDOG_SECONDS", "Dask", "Executor", "InProcess", "Processes",
@@ -367,7 +368,7 @@ def check_scheduler(scheduler: Any) -> str | None:
 
 
 class Dask:
-    """Run the chunks on Dask distributed (``pip install 'formation[sweep]'``).
+    """Run the chunks on Dask distributed (``pip install 'formation-control[sweep]'``).
 
     Without ``scheduler`` a ``LocalCluster`` of ``workers`` single-threaded
     worker processes is started on 127.0.0.1 for the run; with
@@ -400,6 +401,7 @@ class Dask:
     name = "dask"
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None, verbose: bool = False) -> None:
+        require("distributed", "sweep", "executor 'dask'")
         self.workers = check_workers(workers)
         self.scheduler = check_scheduler(scheduler)
         self.verbose = bool(verbose)
@@ -417,8 +419,9 @@ class Dask:
             return
         try:
             from distributed import Client, KilledWorker, LocalCluster, as_completed
-        except ImportError as exc:  # pragma: no cover - depends on the install
-            raise ImportError("executor 'dask' needs dask.distributed: pip install 'formation[sweep]'") from exc
+        except ImportError as exc:  # pragma: no cover - found when constructed, then not importable
+            raise MissingPackageError(f"executor 'dask': cannot import distributed ({exc}): "
+                                      f"{install_line('sweep')}") from exc
         with self._quiet():
             try:
                 if self.scheduler is None:

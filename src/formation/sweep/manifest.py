@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import hashlib
 import json
 import os
@@ -169,7 +168,15 @@ def _lock(out: Path) -> Iterator[None]:
 
     The kernel drops the lock when the process ends, however it ends, so a
     lock left by a killed sweep never blocks; the file is removed at the end.
+    ``fcntl`` is imported here, not with the module, so that ``import
+    formation`` works where it is missing; a sweep there is refused (the
+    package declares POSIX).
     """
+    try:
+        import fcntl
+    except ImportError:
+        raise ValueError(f"{out}: a sweep locks its folder with fcntl.flock, which this system lacks "
+                         "(formation sweeps run on POSIX systems)") from None
     path = out / LOCK_NAME
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)

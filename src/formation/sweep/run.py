@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from formation.errors import expect
+from formation.errors import expect, require
 from formation.io.atomic import MARKER, OutputError, claim_output
 from formation.scenario import Scenario
 from formation.schema import kind
@@ -71,10 +71,7 @@ def _options(
     executor: str | Executor, workers: int | None, scheduler: str | None, resume: bool, progress: Progress | None
 ) -> _Options:
     """Check the run options; an executor name becomes its :class:`Executor` (:func:`get_executor`)."""
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ImportError("formation.sweep writes Parquet and needs pyarrow: pip install 'formation[sweep]'") from exc
+    require("pyarrow", "parquet", "a sweep's results (Parquet files)")
     if isinstance(executor, str):
         return _Options(get_executor(executor, workers, scheduler), workers, resume, progress)
     if not isinstance(executor, Executor):
@@ -252,8 +249,10 @@ def run_sweep(
         On an unknown executor, a bad ``workers``, ``workers`` or
         ``scheduler`` given with an executor object, or resuming into a
         folder of a different spec.
-    ImportError
-        When pyarrow is not installed (the ``sweep`` extra).
+    formation.errors.MissingPackageError
+        An :class:`ImportError`: pyarrow is not installed (the ``parquet``
+        extra), or executor ``"dask"`` without Dask distributed (the ``sweep``
+        extra); before anything is written.
     """
     expect(spec, SweepSpec, "run_sweep: spec", "a formation.SweepSpec (formation.load_sweep_spec(...))")
     opts = _options(executor, workers, scheduler, resume, progress)
