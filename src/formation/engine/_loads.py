@@ -8,14 +8,18 @@ cached kernel a :class:`CheckedCache`: an entry that cannot be read, or that
 is not the compiled function and signature asked for, is deleted (the
 function's index and data files, which formation wrote: they are in its
 source-keyed folder, :mod:`formation.engine.cache`) and numba compiles the
-kernel afresh and saves it again; one warning names the folder. Imported
-only by :func:`formation.engine.kernels` (it imports numba).
+kernel afresh and saves it again; one warning names the folder. The first
+kernel of a process that is not in the cache, and so is compiled, prints
+:data:`COMPILING` on stderr, once (a first run compiles for about a minute,
+later ones load in well under a second). Imported only by
+:func:`formation.engine.kernels` (it imports numba).
 """
 
 from __future__ import annotations
 
 import contextlib
 import glob
+import sys
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,10 +29,26 @@ from numba.core import sigutils
 from numba.core.caching import FunctionCache
 from numba.core.dispatcher import Dispatcher
 
-__all__ = ["CheckedCache", "checked_loads"]
+__all__ = ["COMPILING", "CheckedCache", "checked_loads"]
 
 #: The folders named in a warning already (one warning per folder and process).
 _warned: set[Path] = set()
+
+#: Said on stderr when the first kernel of a process has to be compiled (it is not in the cache).
+COMPILING = "formation: compiling the engine (about a minute, once)..."
+
+#: Whether :data:`COMPILING` was said in this process.
+_said: list[bool] = []
+
+
+def _say_compiling() -> None:
+    """Print :data:`COMPILING` on stderr, the first time in this process (nothing if stderr cannot be written)."""
+    if _said:
+        return
+    _said.append(True)
+    with contextlib.suppress(OSError, ValueError, AttributeError):  # closed, full, or no stderr at all
+        sys.stderr.write(COMPILING + "\n")
+        sys.stderr.flush()
 
 
 class CheckedCache(FunctionCache):
@@ -39,13 +59,18 @@ class CheckedCache(FunctionCache):
         self._folder = folder
 
     def load_overload(self, sig: Any, target_context: Any) -> Any:
-        """The cached compiled function for ``sig``, or ``None`` (numba then compiles it) if absent or damaged."""
+        """The cached compiled function for ``sig``, or ``None`` (numba then compiles it) if absent or damaged.
+
+        An absent entry says :data:`COMPILING` (once per process); a damaged one its warning.
+        """
         try:
             cres = super().load_overload(sig, target_context)
         except Exception as err:  # whatever a damaged file raises (UnpicklingError, EOFError, ...)
             self._discard(f"{type(err).__name__}: {str(err).strip().splitlines()[0] if str(err).strip() else ''}")
             return None
-        if cres is not None and not self._is_for(cres, sig):
+        if cres is None:
+            _say_compiling()
+        elif not self._is_for(cres, sig):
             self._discard(f"it holds {getattr(getattr(cres, 'fndesc', None), 'qualname', 'another function')!s}")
             return None
         return cres
