@@ -67,7 +67,7 @@ def test_check_env_passes(options):
 
 
 @pytest.mark.parametrize("options", [{"starts": "random", "shield": True},
-                                     {"scenario": "examples/scenarios/wedge5.toml", "starts": CLOSE,
+                                     {"scenario": "wedge5", "starts": CLOSE,
                                       "terminate_on_contact": True, "supervisor": "vr-only"}])
 def test_parallel_api_test_passes(options):
     with warnings.catch_warnings():
@@ -105,7 +105,7 @@ def test_following_the_supervisor_reproduces_the_plain_run(paper, learner):
 
 
 def test_following_the_supervisor_reproduces_random_starts_and_limits():
-    sc = fm.load_scenario("examples/sweeps/scenarios/paper-limits.toml")
+    sc = fm.load_scenario("paper-limits")
     env = FollowerEnv(scenario=sc, starts="random", duration=4.0, normalize=False)  # limits: the robots' own
     _, info = env.reset(seed=11)
     plant = env.episodes.plant  # the drawn start

@@ -23,7 +23,7 @@ from formation.supervisor.geometry import Geometry
 
 def _close_batch(n: int, seed: int) -> tuple[fm.Plant, Geometry, np.ndarray]:
     """``n`` wedge5 starts packed close (6-14 m), with random fast commands: many pairs reach the barrier."""
-    base = fm.load_scenario("examples/scenarios/wedge5.toml")
+    base = fm.load_scenario("wedge5")
     rng = np.random.default_rng(seed)
     plant = random_starts(base, n, rng, radius=(6.0, 14.0))
     u = np.empty((n, plant.N, 2))
@@ -37,7 +37,7 @@ def _close_batch(n: int, seed: int) -> tuple[fm.Plant, Geometry, np.ndarray]:
 @pytest.mark.parametrize("only", [(2,), (1, 3), (4,), (1, 2, 3, 4)])
 def test_filtering_some_followers_keeps_every_pair_with_one_of_them_apart(only):
     plant, g, u = _close_batch(300, seed=len(only))
-    out, stage, unmet = filter_inputs(g, u, plant, only=only)
+    out, stage, _ = filter_inputs(g, u, plant, only=only)
     others = [j for j in range(plant.N) if j not in only]
     np.testing.assert_array_equal(out[:, others], u[:, others])  # fixed commands stay as given
     assert not stage[:, others].any()

@@ -156,7 +156,7 @@ def test_a_sweep_of_a_built_in_without_the_recorded_base_still_replays(tmp_path)
 
 
 def test_a_sweep_of_scenario_files_replays_each_scenario(tmp_path):
-    files = [Path("examples/scenarios/case1.toml"), Path("examples/scenarios/figure6.toml")]
+    files = [Path(__file__).parents[1] / "src/formation/scenarios" / f for f in ("case1.toml", "figure6.toml")]
     scenarios = [fm.load_scenario(f).with_options(duration=6.0) for f in files]
     df = run_scenarios(scenarios, ("baseline", "proposed"), tmp_path / "sw")
     for _, row in df.iterrows():

@@ -34,7 +34,15 @@ from formation.scenario import (
 )
 from formation.sim import BatchResult, SimulationError, simulate, simulate_batch
 from formation.supervisor import Mode, Supervisor, get_supervisor, register, supervisor_names
-from formation.sweep import Draw, SweepSpec, load_sweep_spec, replay_trial, run_scenarios, run_sweep
+from formation.sweep import (
+    Draw,
+    SweepSpec,
+    builtin_sweeps,
+    load_sweep_spec,
+    replay_trial,
+    run_scenarios,
+    run_sweep,
+)
 from formation.view import write_view
 
 #: The former name of :class:`Run` (what :func:`simulate` returns).
@@ -61,6 +69,7 @@ __all__ = [
     "SweepSpec",
     "SwitchParams",
     "builtin_scenarios",
+    "builtin_sweeps",
     "dynamics_names",
     "export_mcap",
     "get_dynamics",

@@ -23,6 +23,7 @@ import click
 import typer
 
 from formation import cli_view
+from formation._version import __version__
 from formation.cli_export import export
 from formation.cli_process import (
     EXIT_WORKER_DIED,
@@ -42,6 +43,7 @@ from formation.cli_runs import drawing as _drawing
 from formation.cli_runs import load_run as _load_run
 from formation.engine import BACKENDS
 from formation.engine.batch import SUPPORTED_SUPERVISORS
+from formation.errors import MissingPackageError
 from formation.io import OutputError, check_output, check_replaceable, write_run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import BackendError, SimulationError, simulate
@@ -66,8 +68,24 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},  # every command's context inherits it
     help="Leader-follower formation control of unicycle robots with collision avoidance.",
 )
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(f"formation {__version__} (formation-control)")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_show_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """Leader-follower formation control of unicycle robots with collision avoidance."""
 
 
 def _supervisor_option(opt: str, name: str | None) -> str | None:
@@ -169,12 +187,19 @@ def check(
 
 @app.command()
 def scenarios() -> None:
-    """List the built-in scenarios.
+    """List the built-in scenarios (formation run NAME) and sweep specs (formation sweep NAME).
 
-    Python: ``builtin_scenarios()``.
+    Python: ``builtin_scenarios()`` and ``builtin_sweeps()``.
     """
-    for name, desc in builtin_scenarios().items():
-        typer.echo(f"{name:12s} {desc}")
+    from formation.sweep import builtin_sweeps
+
+    tables = {"scenarios (formation run NAME)": builtin_scenarios(),
+              "sweep specs (formation sweep NAME)": builtin_sweeps()}
+    width = max(len(name) for table in tables.values() for name in table)
+    for title, table in tables.items():
+        typer.echo(f"{title}:")
+        for name, desc in table.items():
+            typer.echo(f"  {name:{width}s}  {desc}")
 
 
 @app.command()
@@ -439,7 +464,7 @@ def _dispatch(argv: list[str] | None, debug: bool) -> None:
         _fail(128 + err.signum, "interrupted" if err.signum == signal.SIGINT else "terminated")
     except StdoutClosedError:
         closed_stdout()
-    except (ScenarioError, BadInputError, OutputError) as err:
+    except (ScenarioError, BadInputError, OutputError, MissingPackageError) as err:  # a missing extra names its line
         _fail(2, str(err))
     except WorkerDiedError as err:  # killed from outside (out of memory, kill -9): exit 3; else maybe a bug: 1
         _fail(1 if err.maybe_bug else EXIT_WORKER_DIED,

@@ -25,7 +25,7 @@ from formation.sweep.spec import Draw
 __all__ = ["DEFAULT_LIMITS", "EnvConfig", "RewardWeights", "Setup", "setup"]
 
 #: The learner's command range ``(v, omega)`` [m/s, rad/s] when the scenario sets no actuator limits: twice the
-#: paper reference's speed and 2 rad/s (the limits of ``examples/sweeps/scenarios/paper-limits.toml``).
+#: paper reference's speed and 2 rad/s (the limits of the built-in scenario ``paper-limits``).
 DEFAULT_LIMITS = (5.0, 2.0)
 
 
