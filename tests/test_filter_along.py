@@ -16,6 +16,8 @@ from unittest import mock
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import formation as fm
 import formation.safety.filter as filter_mod
@@ -112,3 +114,20 @@ def test_slack_is_a_parameter(fast_starts: fm.Plant) -> None:
         for i in range(1, fast_starts.N):
             ok = ~unmet[:, i]
             assert (got[ok, i, :i] >= np.minimum(rho[:, i, :i], s)[ok] - 0.5 - 1e-9).all()
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), dt=st.sampled_from([0.01, 0.03, 0.05, 0.1, 0.2]),
+       inner=st.sampled_from(["proposed", "vr-only", "baseline"]), radius=st.sampled_from([(8.0, 20.0), (10.0, 40.0)]))
+def test_accepted_arcs_keep_their_floor_on_any_start(seed: int, dt: float, inner: str,
+                                                      radius: tuple[float, float]) -> None:
+    """Random starts, steps and inner supervisors: every accepted arc keeps its floor; the steps keep R_ij."""
+    paper = fm.load_scenario("paper")
+    plant = random_starts(paper.with_options(duration=3.0, dt=dt), 8, np.random.default_rng(seed), radius=radius)
+    s = DEFAULT.barrier(plant.D)[:, None]
+    for q, rho, _, u, _, unmet in watched(plant, f"{inner}+filter"):
+        got = arc_minima(q, u, plant)
+        for i in range(1, plant.N):
+            ok = ~unmet[:, i]
+            floor = np.minimum(rho[:, i, :i], s) - DEFAULT.slack
+            assert (got[ok, i, :i] >= floor[ok] - 1e-9).all()
