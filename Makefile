@@ -9,7 +9,7 @@ SHELL := bash
 # pytest processes for `make test` (pytest-xdist): one per core; TEST_WORKERS=0 runs in this process.
 TEST_WORKERS ?= auto
 
-.PHONY: run test lint bench evaluate docs-data docs-tables clean
+.PHONY: run test lint bench evaluate docs docs-data docs-tables clean
 
 # What the README's tour uses: the compiled engine, Parquet for sweeps, MP4 animations.
 $(VENV)/.installed: pyproject.toml
@@ -40,6 +40,15 @@ bench: $(VENV)/.installed
 $(VENV)/.installed-sweep: $(VENV)/.installed
 	$(PY) -m pip install --quiet -e '.[sweep]'
 	touch $@
+
+$(VENV)/.installed-docs: $(VENV)/.installed
+	$(PY) -m pip install --quiet -e '.[docs]'
+	touch $@
+
+# The docs site (mkdocs.yml): docs/*.md, README.md as the home page, the API reference from the docstrings and
+# the tutorial (docs/tutorial.py), into site/; --strict fails on a broken link or picture.
+docs: $(VENV)/.installed-docs
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
 
 # The generated blocks of README.md and docs/*.md (benchmarks/docs_tables.py): rewritten from the data files
 # of docs/data/ (seconds, nothing simulated); tests/test_docs_tables.py fails when one is out of date.
@@ -104,4 +113,4 @@ evaluate: $(VENV)/.installed-test
 	$(MAKE) docs-data
 
 clean:
-	rm -rf $(VENV) out build *.egg-info src/*.egg-info
+	rm -rf $(VENV) out build site *.egg-info src/*.egg-info
