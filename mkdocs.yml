@@ -1,6 +1,7 @@
 # The docs site: `make docs` (mkdocs build --strict into site/). The pages are docs/*.md as they are,
 # the home page is README.md, the API reference comes from the docstrings (docs/api.md), and the
-# tutorial page is docs/tutorial.py (docs/hooks.py renders both).
+# tutorial page is docs/tutorial.py (docs/hooks.py renders both); the docstrings' Sphinx roles become links
+# (docs/griffe_roles.py).
 site_name: formation
 site_description: Leader-follower formation control of unicycle robots with inter-robot collision avoidance
 docs_dir: docs
@@ -9,6 +10,7 @@ use_directory_urls: false
 strict: true
 exclude_docs: |
   hooks.py
+  griffe_roles.py
   tutorial.ipynb
 theme:
   name: material
@@ -30,6 +32,7 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions: [docs/griffe_roles.py:SphinxRoles]
             docstring_style: numpy
             show_source: false
             show_root_heading: true

@@ -136,3 +136,16 @@ def test_tutorial_page_has_every_cell(site: Path):
         for line in cell.splitlines():
             assert line.strip() in text, f"tutorial.html lacks {line!r}"
     assert (site / "tutorial.py").read_text(encoding="utf-8") == source
+
+
+def test_sphinx_roles_become_links(site: Path):
+    spec = importlib.util.spec_from_file_location("griffe_roles", ROOT / "docs" / "griffe_roles.py")
+    assert spec is not None and spec.loader is not None
+    roles = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(roles)
+    out = roles.cross_references("See :func:`run_sweep` and :class:`~formation.run.Run`.", "formation.sweep")
+    assert out == ('See <autoref identifier="formation.sweep.run_sweep" optional><code>run_sweep</code></autoref>'
+                   ' and <autoref identifier="formation.run.Run" optional><code>Run</code></autoref>.')
+    page = (site / "api.html").read_text(encoding="utf-8")
+    assert not re.search(r":(func|class|mod|data|meth|attr):", text_of(site / "api.html"))
+    assert 'href="#formation.safety.SafetyFilter"' in page  # a role naming an object of the page links to it
