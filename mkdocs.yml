@@ -8,6 +8,10 @@ docs_dir: docs
 site_dir: site
 use_directory_urls: false
 strict: true
+# Headings get GitHub's anchors (the docs' links are written for GitHub), and a link to a missing anchor
+# fails the strict build.
+validation:
+  anchors: warn
 exclude_docs: |
   hooks.py
   griffe_roles.py
@@ -23,6 +27,7 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
+      slugify: !!python/object/apply:pymdownx.slugs.slugify {kwds: {case: lower}}
   - admonition
   - pymdownx.superfences
 plugins:
