@@ -182,7 +182,8 @@ def test_a_script_records_its_own_command(tmp_path):
 
 # -- no project history in the user docs -----------------------------------------------------------------------
 
-HISTORY = re.compile(r"\b[Ii]ssues?\b|\b[Ii]ssue's\b|\bcommit `?[0-9a-f]{7,40}\b|`[0-9a-f]{7,40}`|"
+HISTORY = re.compile(r"\b[Ii]ssues?\b|\b[Ii]ssue's\b|\b[Tt]he contract\b|\bcontract\.md\b|"
+                     r"\bcommit `?[0-9a-f]{7,40}\b|`[0-9a-f]{7,40}`|"
                      r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*[0-9])[0-9a-f]{7,40}\b")
 
 
@@ -196,7 +197,7 @@ def test_the_docs_name_no_issues_or_commits(path):
 
 def test_the_history_check_catches_what_it_should():
     for line in ("Until issue 9 the dwell rule", "Issue 10's targets", "after b69a421", "as of commit `dddf29c`",
-                 "Against the issue's targets"):
+                 "Against the issue's targets", "as the contract says", "shared/design/contract.md"):
         assert HISTORY.search(line), line
     for line in ("dt = 0.001 gives 4.625 s", "1e-9 m/s", "seed 10, 3.60e7 robot-steps/s", "the baseline"):
         assert not HISTORY.search(line), line
