@@ -163,3 +163,39 @@ def test_proposed_random_starts_finite_and_no_stall(paper):
     # ... and the great majority reach their places.
     reached = (br.tally.final_error[:, 1:] < 0.5).all(axis=1)
     assert reached.mean() > 0.9
+
+
+# -- the start certificate goes through the supervisor protocol ---------------------------------------
+
+
+def test_the_start_certificate_is_the_supervisors_own_through_its_hook():
+    """A supervisor's ``start_certificate(plant, state)`` gives the reported words; ``None`` leaves the default."""
+    from formation.safety import start_status
+
+    plant = fm.load_scenario("paper").with_options(duration=0.05).to_plant()
+
+    class Says(fm.get_supervisor("vr-only").__class__):
+        words: object = None
+
+        def start_certificate(self, plant, state):
+            assert isinstance(state, ModeState)  # the numpy loop passes the initial state
+            return self.words
+
+    sup = Says()
+    assert list(simulate_batch(plant, sup).start) == list(start_status(plant)) == ["certified"]
+    sup.words = np.array(["lowered"])
+    assert list(simulate_batch(plant, sup).start) == ["lowered"]
+
+
+def test_a_filter_around_the_backup_filter_reports_the_backup_filters_certificate():
+    """``<name>+backup+filter``: the safety filter has no certificate of its own; the words are the backup filter's."""
+    from formation.safety import BackupParams, start_status
+    from formation.supervisor.base import build_supervisor
+
+    plant = fm.load_scenario("paper-limits").with_options(duration=0.05).to_plant()
+    wide = BackupParams(margin=20.0)  # s = 2D + 20 m: the paper's start is closer than that
+    words = start_status(plant, wide)
+    assert list(words) != list(start_status(plant))  # the parameters matter here
+    for name in ("vr-only+backup", "vr-only+backup+filter"):
+        sup = build_supervisor(name, {"backup": wide})
+        assert list(simulate_batch(plant, sup).start) == list(words), name

@@ -31,12 +31,10 @@ from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
 from formation.plant import Plant
 from formation.run import Run
-from formation.safety.backup import DEFAULT_BACKUP, BackupParams
-from formation.safety.backup_filter import BackupFilter, BackupState
-from formation.safety.certificate import start_status, status_words
+from formation.safety.certificate import start_status
 from formation.scenario import Scenario
 from formation.supervisor import get_supervisor
-from formation.supervisor.base import Mode, ModeState, Supervisor
+from formation.supervisor.base import Mode, ModeState, Supervisor, start_certificate
 from formation.supervisor.geometry import Geometry
 
 __all__ = [
@@ -135,16 +133,16 @@ def _check_models(sup: Supervisor, plant: Plant) -> None:
 
 
 def start_of(plant: Plant, supervisor: Supervisor, state: ModeState | None = None) -> np.ndarray:
-    """The certificate at ``t = 0`` of each start (B,), with a backup filter's own parameters.
+    """The certificate at ``t = 0`` of each start (B,): the supervisor's own words, else the default certificate's.
 
-    ``state``: the supervisor's initial state, if known. A backup filter's
-    holds its certificate (:func:`formation.safety.certify_start` with its
-    parameters): its words are read from it, not computed again.
+    ``state``: the supervisor's initial state, if known. A supervisor with a
+    certificate of its own (the backup filter, its parameters) gives its words
+    through the protocol's hook (:func:`formation.supervisor.base.start_certificate`,
+    read from ``state`` where it holds them); the others get
+    :func:`formation.safety.start_status` with the default parameters.
     """
-    if isinstance(supervisor, BackupFilter) and isinstance(state, BackupState):
-        return status_words(state.infeasible, state.lowered)
-    params = getattr(supervisor, "params", None)
-    return start_status(plant, params if isinstance(params, BackupParams) else DEFAULT_BACKUP)
+    words = start_certificate(supervisor, plant, state)
+    return start_status(plant) if words is None else words
 
 
 class BackendError(ValueError):
@@ -357,7 +355,7 @@ def simulate(
     br = simulate_batch(plant, sup, record=True, backend=sc.sim.backend)
     names = sc.names
     assert br.t is not None and br.q is not None and br.u is not None and br.mode is not None
-    summ = br.metrics.summary(0, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=sc.sim.dt)
+    summ = br.metrics.summary(0, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=plant.dt)
     return Run(
         names=names, t=br.t, q=br.q[:, 0], u=br.u[:, 0], mode=br.mode[:, 0], modes=br.modes,
         events=br.events.rows(0, names, br.modes), summary=summ, supervisor=br.supervisor, scenario=sc,

@@ -53,7 +53,7 @@ from formation.safety.backup import (
     rollout,
     turn_limit,
 )
-from formation.safety.certificate import certify_start
+from formation.safety.certificate import certify_start, start_status, status_words
 from formation.safety.discs import arc_to_point, nearest_outside
 from formation.safety.filter import WrappedState, smooth_candidate, wrap
 from formation.safety.params import FilterParams
@@ -193,6 +193,17 @@ class BackupFilter:
         The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated).
         """
         return plant_problem(plant, DEFAULT_BACKUP if params is None else params)
+
+    def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray:
+        """The certificate at ``t = 0`` of each start (B,), with this filter's parameters.
+
+        The hook of :func:`formation.supervisor.base.start_certificate`: read from
+        its initial ``state`` when given (:meth:`init` certified the starts),
+        else :func:`~formation.safety.certificate.start_status`.
+        """
+        if isinstance(state, BackupState):
+            return status_words(state.infeasible, state.lowered)
+        return start_status(plant, self.params)
 
     def init(self, plant: Plant) -> BackupState:
         """The inner supervisor's initial state and the certificate at the start (:func:`certify_start`)."""

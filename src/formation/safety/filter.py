@@ -55,6 +55,7 @@ from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import check_model, endpoint_one, endpoints, model_state, velocities, velocity_one
 from formation.safety.qp import solve_qp2
 from formation.supervisor.base import MAX_WRAPPERS, MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
+from formation.supervisor.base import start_certificate as inner_start_certificate
 from formation.supervisor.geometry import Geometry
 
 __all__ = ["FALLBACK", "NOMINAL", "SMOOTH", "STAGES", "FilterState", "SafetyFilter", "WrappedState", "filter_inputs",
@@ -222,6 +223,10 @@ class SafetyFilter:
 
     def __repr__(self) -> str:
         return f"SafetyFilter({self.inner!r}, {self.params!r})"
+
+    def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray | None:
+        """The inner supervisor's words (:func:`formation.supervisor.base.start_certificate`): none of its own."""
+        return inner_start_certificate(self.inner, plant, state.inner if isinstance(state, WrappedState) else None)
 
     def init(self, plant: Plant) -> FilterState:
         """The inner supervisor's initial state, nothing filtered yet."""

@@ -57,6 +57,7 @@ __all__ = [
     "params_types",
     "register",
     "register_wrapper",
+    "start_certificate",
     "supervisor_class",
     "supervisor_names",
     "supervisor_problem",
@@ -203,6 +204,8 @@ class Supervisor(Protocol):
     inputs : tuple of str
         The commands it produces; the plant's robot model must take them
         (:attr:`formation.dynamics.Dynamics.inputs`).
+
+    Optional: ``start_certificate(plant, state)`` (:func:`start_certificate`).
     """
 
     name: ClassVar[str]
@@ -219,6 +222,17 @@ class Supervisor(Protocol):
         The simulator applies the robot model's actuator limits to ``u``.
         """
         ...
+
+
+def start_certificate(supervisor: Supervisor, plant: Plant, state: Any = None) -> np.ndarray | None:
+    """The supervisor's own words (B,) for the certificate at ``t = 0``; ``None``: it has none (the default's apply).
+
+    The protocol's optional hook ``start_certificate(plant, state)`` (``state``:
+    the initial one, or ``None``): the backup filter's words, with its
+    parameters; a wrapper without a certificate forwards to its inner supervisor.
+    """
+    hook = getattr(supervisor, "start_certificate", None)
+    return None if hook is None else hook(plant, state)
 
 
 def decide_where_busy(
