@@ -23,6 +23,7 @@ from typing import Annotated, ClassVar, Literal, TypeAlias
 
 from pydantic import BeforeValidator
 
+from formation.control.ll import DEFAULT_SINGULARITY
 from formation.schema import (
     MAX_MAGNITUDE,
     MIN_LENGTH,
@@ -140,23 +141,29 @@ class LLParams(Params):
     and a push of up to ``escape_speed`` moves the front point around leader 1
     off the line. Continuous at the threshold, finite and bounded everywhere,
     row 1 always exact.
+
+    The law (:func:`formation.control.ll.ll_control`) reads these fields
+    (:class:`formation.control.ll.Singularity`); the defaults are its own
+    (:data:`formation.control.ll.DEFAULT_SINGULARITY`).
     """
 
     table: ClassVar[str] = "ll"
 
-    sing_threshold: Positive = param(0.1, "", "|sin(gamma_1 - gamma_2)| below which damping starts.")
+    sing_threshold: Positive = param(
+        DEFAULT_SINGULARITY.sing_threshold, "", "|sin(gamma_1 - gamma_2)| below which damping starts."
+    )
     damping: MinLength = param(
-        0.1, "", "Largest damping lam (dimensionless).",
+        DEFAULT_SINGULARITY.damping, "", "Largest damping lam (dimensionless).",
         says=Says(small="expected a value >= {bound} (l-l inputs near the singular line scale as 1/damping), "
                   "got {value}"),
     )
     min_length: Positive = param(
-        1e-6, "m", "A leader closer than this to the front point is treated as lying straight ahead (its "
-        "direction is undefined).",
+        DEFAULT_SINGULARITY.min_length, "m", "A leader closer than this to the front point is treated as lying "
+        "straight ahead (its direction is undefined).",
     )
     escape_speed: Positive = param(
-        1.0, "m/s", "Largest tangential speed of the front point around leader 1 that pushes it off the singular "
-        "line while the second length is unmet.",
+        DEFAULT_SINGULARITY.escape_speed, "m/s", "Largest tangential speed of the front point around leader 1 "
+        "that pushes it off the singular line while the second length is unmet.",
     )
 
 

@@ -20,21 +20,68 @@ whose solution is eq. 6 inverted:
 The law is singular where ``p'`` and the two leaders are collinear. The
 system is solved with leader 1 (the safety length) first, and near that line
 the second row is damped and the front point is pushed off the line
-(:class:`formation.params.LLParams`): never NaN or Inf, never unbounded, and
+(:class:`Singularity`, declared and checked as ``[ll]``,
+:class:`formation.params.LLParams`): never NaN or Inf, never unbounded, and
 the safety length keeps its rate even on the line.
+
+A law imports no parameter module: it reads what it needs of its parameters
+through :class:`Singularity`; the defaults are :data:`DEFAULT_SINGULARITY`
+(``LLParams`` takes its defaults from it).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from formation.kinematics import Array, front_point, heading, norm, normal
-from formation.params import LLParams
 
-__all__ = ["ll_control", "ll_lengths", "lpsi_control"]
+__all__ = ["DEFAULT_SINGULARITY", "Singularity", "SingularityValues", "ll_control", "ll_lengths", "lpsi_control"]
 
-_DEFAULT = LLParams()
+
+class Singularity(Protocol):
+    """What the l-l law reads of its handling of the singular line (:class:`formation.params.LLParams` has it).
+
+    Attributes
+    ----------
+    sing_threshold : float
+        ``|sin(gamma_1 - gamma_2)|`` below which damping starts.
+    damping : float
+        Largest damping ``lam``.
+    min_length : float
+        A leader closer than this to the front point lies straight ahead (m).
+    escape_speed : float
+        Largest push of the front point around leader 1 off the line (m/s).
+    """
+
+    @property
+    def sing_threshold(self) -> float: ...
+
+    @property
+    def damping(self) -> float: ...
+
+    @property
+    def min_length(self) -> float: ...
+
+    @property
+    def escape_speed(self) -> float: ...
+
+
+@dataclass(frozen=True)
+class SingularityValues:
+    """A plain :class:`Singularity`: the law's defaults (unchecked; scenarios give a checked ``LLParams``)."""
+
+    sing_threshold: float = 0.1
+    damping: float = 0.1
+    min_length: float = 1e-6
+    escape_speed: float = 1.0
+
+
+#: The defaults of the l-l law's singularity handling: those of ``[ll]`` (:class:`formation.params.LLParams`).
+DEFAULT_SINGULARITY = SingularityValues()
 
 
 def _unit_towards(p: Array, leader: Array, e: Array, min_length: float) -> tuple[Array, Array]:
@@ -63,7 +110,7 @@ def ll_lengths(
 
 
 def _solve_prioritised(
-    c1: Array, s1: Array, c2: Array, s2: Array, b1: Array, b2: Array, l1: Array, l2: Array, params: LLParams
+    c1: Array, s1: Array, c2: Array, s2: Array, b1: Array, b2: Array, l1: Array, l2: Array, params: Singularity
 ) -> tuple[Array, Array]:
     """Solve the l-l rows ``(c_k, s_k) . x = b_k`` for ``x = (v, D omega)``, leader 1 first.
 
@@ -105,7 +152,7 @@ def ll_control(
     l1d: ArrayLike,
     l2d: ArrayLike,
     gain: ArrayLike,
-    params: LLParams = _DEFAULT,
+    params: Singularity = DEFAULT_SINGULARITY,
     *,
     e: Array | None = None,
     en: Array | None = None,
@@ -124,8 +171,9 @@ def ll_control(
         Target lengths.
     gain : array, shape (..., 2)
         ``(a1, a2)``.
-    params : LLParams
-        Singularity handling.
+    params : Singularity
+        Singularity handling (an :class:`formation.params.LLParams`; default
+        :data:`DEFAULT_SINGULARITY`).
     e, en : array, shape (..., 2), optional
         ``heading`` and ``normal`` of ``q[..., 2]``, if already computed.
 
