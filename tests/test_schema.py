@@ -24,9 +24,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import formation as fm
+from formation import scenario_docs
 from formation.io import scenario_to_toml
 from formation.scenario import scenario_json_schema
-from formation.schema import docs as schema_docs
 
 ROOT = Path(__file__).parents[1]
 SCHEMA_FILE = ROOT / "docs" / "scenario.schema.json"
@@ -122,13 +122,14 @@ def schema_errors(doc: Any, sch: dict | None = None) -> list[str]:
 
 def test_checked_in_schema_is_the_generated_one():
     assert json.loads(SCHEMA_FILE.read_text(encoding="utf-8")) == scenario_json_schema()
-    docs = schema_docs.documents(ROOT / "docs")
-    assert SCHEMA_FILE.read_text(encoding="utf-8") == docs[SCHEMA_FILE], "run python -m formation.schema"
+    docs = scenario_docs.documents(ROOT / "docs")
+    assert SCHEMA_FILE.read_text(encoding="utf-8") == docs[SCHEMA_FILE], "run python -m formation.scenario_docs"
 
 
 def test_parameter_tables_of_the_docs_are_up_to_date():
     md = ROOT / "docs" / "scenarios.md"
-    assert md.read_text(encoding="utf-8") == schema_docs.documents(ROOT / "docs")[md], "run python -m formation.schema"
+    fresh = scenario_docs.documents(ROOT / "docs")[md]
+    assert md.read_text(encoding="utf-8") == fresh, "run python -m formation.scenario_docs"
 
 
 def test_check_mode_reports_stale_documents(tmp_path, capsys):
@@ -136,13 +137,13 @@ def test_check_mode_reports_stale_documents(tmp_path, capsys):
     docs.mkdir()
     md = (ROOT / "docs" / "scenarios.md").read_text(encoding="utf-8")
     (docs / "scenarios.md").write_text(md.replace("| `D` | `3.0` |", "| `D` | `4.0` |"), encoding="utf-8")
-    assert schema_docs.main(["--docs", str(docs), "--check"]) == 1
+    assert scenario_docs.main(["--docs", str(docs), "--check"]) == 1
     assert not (docs / "scenario.schema.json").exists()
     assert "out of date" in capsys.readouterr().out
-    assert schema_docs.main(["--docs", str(docs)]) == 0
+    assert scenario_docs.main(["--docs", str(docs)]) == 0
     assert (docs / "scenarios.md").read_text(encoding="utf-8") == md
     assert (docs / "scenario.schema.json").read_text(encoding="utf-8") == SCHEMA_FILE.read_text(encoding="utf-8")
-    assert schema_docs.main(["--docs", str(docs), "--check"]) == 0
+    assert scenario_docs.main(["--docs", str(docs), "--check"]) == 0
 
 
 def test_schema_shape():

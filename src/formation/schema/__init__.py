@@ -16,8 +16,11 @@ one declaration
   (``docs/scenario.schema.json``) and :func:`parameter_tables` the reference
   tables of ``docs/scenarios.md``.
 
-``python -m formation.schema`` rewrites both documents; ``--check`` only
-compares them with what the declarations give (exit code 1 if stale).
+``python -m formation.scenario_docs`` (:mod:`formation.scenario_docs`, above
+this package: the scenario's declarations are built on it) rewrites both
+documents; ``--check`` only compares them with what the declarations give
+(exit code 1 if stale). This package imports nothing of ``formation``
+outside itself.
 
 The declarations themselves are in :mod:`formation.params` (the tables
 ``[robot]``, ``[sim]``, ``[gains]``, ``[ll]``, ``[switching]``) and
@@ -37,7 +40,7 @@ The package is split by job; every name above is importable from
   the :class:`Params` base model;
 * :mod:`formation.schema.jsonschema`: :func:`json_schema`,
   :func:`parameter_tables` and :func:`raw_schema`;
-* :mod:`formation.schema.docs`: the generated documents (``python -m formation.schema``).
+* :mod:`formation.schema.reader`: typed reading of TOML tables (:class:`Reader`).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 (``docs/scenario.schema.json``), :func:`parameter_tables` the reference tables
 of ``docs/scenarios.md`` (key, default, allowed values, unit, meaning), both
 from :func:`raw_schema`, pydantic's schema of the declarations.
-:mod:`formation.schema.docs` writes them to the files.
+:mod:`formation.scenario_docs` writes the scenario's to the files.
 """
 
 from __future__ import annotations
