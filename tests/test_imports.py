@@ -252,3 +252,23 @@ def test_layers(module, forbidden):
     reached = GRAPH.reachable(module) - {"formation.io.atomic", "formation.io.markers", "formation.io.files"}
     bad = sorted(m for m in reached if any(m == f or (f != GRAPH.root and GRAPH.inside(m, f)) for f in forbidden))
     assert bad == [], f"{module} reaches {bad}"
+
+
+def test_the_simulator_knows_no_particular_wrapper():
+    """sim.py reaches the backup filter only through the supervisor protocol (its ``start_certificate`` hook)."""
+    assert "formation.safety.backup_filter" not in GRAPH.edges["formation.sim"]
+    assert "formation.safety.filter" not in GRAPH.edges["formation.sim"]
+
+
+def test_laws_import_no_parameter_module():
+    """The laws (``control/``) take their parameters as arguments: no edge to ``formation.params``."""
+    bad = sorted(m for m in GRAPH.files if (m == "formation.control" or GRAPH.inside(m, "formation.control"))
+                 and "formation.params" in GRAPH.reachable(m))
+    assert bad == [], f"{bad} reach formation.params"
+
+
+def test_the_schema_package_imports_nothing_above_it():
+    """``formation.schema`` (the lowest package: declarations, checks, errors) imports only itself."""
+    inside = {m for m in GRAPH.files if m == "formation.schema" or GRAPH.inside(m, "formation.schema")}
+    bad = sorted({f"{m} -> {t}" for m in inside for t in GRAPH.edges[m] if t not in inside})
+    assert bad == [], "formation.schema imports modules above it:\n" + "\n".join(bad)
