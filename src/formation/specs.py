@@ -302,7 +302,7 @@ class ScenarioFile(BaseModel):
 def scenario_json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of scenario files, from the declarations.
 
-    ``docs/scenario.schema.json`` is a copy (``python -m formation.schema``
+    ``docs/scenario.schema.json`` is a copy (``python -m formation.scenario_docs``
     rewrites it). Non-finite defaults (``inf``: no limit) are left out, JSON
     having no infinity; the supervisor names are those registered now.
 
