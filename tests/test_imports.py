@@ -183,7 +183,7 @@ def test_found_the_modules_and_their_imports():
     assert {"formation", "formation.run", "formation.plot", "formation.io", "formation.io.run"} <= set(GRAPH.files)
     assert "formation.plot" in GRAPH.edges["formation.run"]  # the function-level import of Run.plot() is seen
     assert "formation.supervisor.base" in GRAPH.edges["formation.run"]
-    assert "formation.comparators" in GRAPH.edges["formation"]  # `from formation import comparators`: the submodule
+    assert "formation.comparators" in GRAPH.edges["formation.registry"]  # `from formation import comparators`
 
 
 def test_edge_rules_on_a_made_up_package(tmp_path):
@@ -272,3 +272,21 @@ def test_the_schema_package_imports_nothing_above_it():
     inside = {m for m in GRAPH.files if m == "formation.schema" or GRAPH.inside(m, "formation.schema")}
     bad = sorted({f"{m} -> {t}" for m in inside for t in GRAPH.edges[m] if t not in inside})
     assert bad == [], "formation.schema imports modules above it:\n" + "\n".join(bad)
+
+
+def test_the_built_in_parts_are_registered_in_one_module():
+    """The root imports no part for its registration alone: ``formation.registry`` imports them all, and only them."""
+    parts = {"formation.dynamics", "formation.supervisor", "formation.comparators", "formation.safety"}
+    assert "formation.registry" in GRAPH.edges["formation"]
+    assert GRAPH.edges["formation.registry"] == parts
+    assert not GRAPH.edges["formation"] & {"formation.comparators", "formation.safety"}
+    import formation.registry
+    from formation.dynamics import dynamics_names, get_dynamics
+    from formation.supervisor.base import supervisor_class, supervisor_names, wrapper_suffixes
+
+    assert {p.__name__ for p in formation.registry.PARTS} == parts
+    classes = [supervisor_class(n) for n in supervisor_names()] + [supervisor_class(f"vr-only+{w}")
+                                                                    for w in wrapper_suffixes()]
+    classes += [type(get_dynamics(n)) for n in dynamics_names()]
+    outside = sorted(c.__module__ for c in classes if not any(GRAPH.inside(c.__module__, p) for p in parts))
+    assert outside == [], f"built-in parts registered outside formation.registry's packages: {outside}"

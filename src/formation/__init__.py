@@ -12,10 +12,7 @@ Quick use::
     fig, ax = res.plot()
 """
 
-from formation import (
-    comparators,  # noqa: F401  (registers today's methods: cbf, orca)
-    safety,  # noqa: F401  (registers the safety filter: "<supervisor>+filter")
-)
+from formation import registry  # noqa: F401  (registers the built-in models, supervisors and wrappers)
 from formation._version import __version__ as __version__
 from formation.dynamics import Dynamics, dynamics_names, get_dynamics, register_dynamics
 from formation.io.mcap_export import export_mcap
