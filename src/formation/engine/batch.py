@@ -32,7 +32,7 @@ __all__ = ["SUPPORTED_SUPERVISORS", "Failure", "Raw", "run", "supervisor_code", 
 #: The supervisors the kernels implement, by class, and their codes in :mod:`formation.engine._loop`.
 _CODES: dict[type, int] = {VROnly: 0, Proposed: 1, Baseline: 2, CBF: 3, ORCA: 4}
 #: Their registered names; each also inside the safety filter (``<name>+filter``, :class:`SafetyFilter`).
-SUPPORTED_SUPERVISORS = ("vr-only", "proposed", "baseline", "cbf", "orca")
+SUPPORTED_SUPERVISORS = ("vr-only", "baseline", "proposed", "cbf", "orca")
 #: The most robots of a cbf run (priority "none"): larger box QPs (over 99 rows) reach OpenBLAS's threaded solver.
 CBF_MAX_ROBOTS = 11
 #: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).

@@ -22,12 +22,15 @@ from formation.scenario import MAX_MAGNITUDE, Scenario, ScenarioError
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError, supervisor_problem
 
-__all__ = ["MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors", "trial_seeds"]
+__all__ = ["DEFAULT_SUPERVISORS", "MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors", "trial_seeds"]
 
 _SEED_MASK = (1 << 63) - 1  # trial seeds fit a signed 64-bit Parquet column
 
 #: Most trials a sweep may have (``trials``, ``--trials``); checked before anything is drawn or written.
 MAX_TRIALS = 10_000_000
+
+#: The supervisors of a sweep that names none: the paper's three (VR tracking alone, its baseline, its scheme).
+DEFAULT_SUPERVISORS = ("vr-only", "baseline", "proposed")
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,7 @@ class SweepSpec:
     base: Scenario
     trials: int
     seed: int
-    supervisors: tuple[str, ...] = ("vr-only", "baseline", "proposed")
+    supervisors: tuple[str, ...] = DEFAULT_SUPERVISORS
     draw: Draw = Draw()
     chunk: int = 250
 
