@@ -22,8 +22,9 @@ from typing import Annotated, Any
 import click
 import typer
 
-from formation import cli_view
+from formation import cli_help, cli_view
 from formation._version import __version__
+from formation.cli_check import check
 from formation.cli_export import export
 from formation.cli_process import (
     EXIT_WORKER_DIED,
@@ -47,9 +48,10 @@ from formation.errors import MissingPackageError
 from formation.io import OutputError, check_output, check_replaceable, write_run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import BackendError, SimulationError, simulate
-from formation.supervisor import supervisor_class, supervisor_names
-from formation.supervisor.base import UnknownSupervisorError, wrapper_suffixes
-from formation.sweep.executors import WorkerDiedError
+from formation.supervisor import supervisor_class
+from formation.supervisor.base import UnknownSupervisorError
+from formation.sweep.executors import EXECUTORS, WorkerDiedError
+from formation.sweep.spec import DEFAULT_SUPERVISORS
 
 # Usage errors (exit 2) are click's while typer runs on the click package (before typer 0.22); since
 # 0.22 typer carries its own copy of click, whose exceptions derive from the public typer.TyperException
@@ -81,11 +83,17 @@ def _show_version(value: bool) -> None:
 
 @app.callback()
 def _options(
+    ctx: typer.Context,
     version: Annotated[
         bool, typer.Option("--version", callback=_show_version, is_eager=True, help="Print the version and exit.")
     ] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="Print nothing but errors (no progress, summaries or warnings).")
+    ] = False,
 ) -> None:
     """Leader-follower formation control of unicycle robots with collision avoidance."""
+    if quiet:
+        ctx.with_resource(cli_help.silenced())
 
 
 def _supervisor_option(opt: str, name: str | None) -> str | None:
@@ -101,9 +109,10 @@ def _supervisor(name: str | None) -> str | None:
     return _supervisor_option("--supervisor", name)
 
 
-_BACKEND_HELP = (f"Engine: numpy, numba (compiled, the same results; the unicycle model under "
-                 f"{', '.join(SUPPORTED_SUPERVISORS)}, each also +filter) or auto (default: the scenario's [sim] "
-                 "backend).")
+_BACKEND_HELP = ("Engine: numpy, numba (compiled, the same results; the unicycle model under "
+                 f"{', '.join(SUPPORTED_SUPERVISORS)}, each also +filter) "
+                 "or auto (default: the scenario's [sim] backend).")
+_BACKENDS = cli_help.choices(BACKENDS)
 
 
 def _backend(name: str | None) -> str | None:
@@ -120,18 +129,20 @@ def _positive(opt: str, x: float | None) -> float | None:
 
 @app.command()
 def run(
-    scenario: Annotated[str, typer.Argument(help="Scenario file (.toml) or built-in name (paper).")],
+    scenario: Annotated[
+        str, typer.Argument(metavar="SCENARIO", help="Scenario file (.toml) or built-in name (paper).")
+    ],
     supervisor: Annotated[
-        str | None,
-        typer.Option(help=f"One of: {', '.join(supervisor_names())}, or any of them + a safety filter "
-                     f"({', '.join('<name>+' + w for w in wrapper_suffixes())}) (default: the scenario's)."),
+        str | None, typer.Option(metavar="NAME", help=cli_help.supervisor_help("the scenario's"))
     ] = None,
-    out: Annotated[Path | None, typer.Option(help="Output folder (default out/<scenario name>).")] = None,
-    dt: Annotated[float | None, typer.Option(help="Integration step [s].")] = None,
-    duration: Annotated[float | None, typer.Option(help="Simulated time [s].")] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed, recorded in summary.json.")] = None,
+    out: Annotated[
+        Path | None, typer.Option(metavar="FOLDER", help="Output folder (default out/<scenario name>).")
+    ] = None,
+    dt: Annotated[float | None, typer.Option(metavar="SECONDS", help="Integration step [s].")] = None,
+    duration: Annotated[float | None, typer.Option(metavar="SECONDS", help="Simulated time [s].")] = None,
+    seed: Annotated[int | None, typer.Option(metavar="N", help="Seed, recorded in summary.json.")] = None,
     figures: Annotated[bool, typer.Option(help="Draw trajectories.png and distances.png.")] = True,
-    backend: Annotated[str | None, typer.Option(help=_BACKEND_HELP)] = None,
+    backend: Annotated[str | None, typer.Option(metavar=_BACKENDS, help=_BACKEND_HELP)] = None,
 ) -> None:
     """Simulate a scenario and write the output folder.
 
@@ -159,30 +170,7 @@ def run(
     )
 
 
-@app.command()
-def check(
-    scenario: Annotated[str, typer.Argument(help="Scenario file (.toml) or built-in name.")],
-) -> None:
-    """Validate a scenario and print a one-screen summary.
-
-    Python: ``load_scenario(S)`` (raises ScenarioError) and ``Scenario.warnings()``.
-    """
-    sc = load_scenario(scenario)
-    rp, sp = sc.robot, sc.sim
-    typer.echo(f"{shown(sc.source)}: ok — scenario {sc.name!r}, supervisor {sc.supervisor}")
-    typer.echo(
-        f"  robot: D={rp.D:g} d={rp.d:g} delta={rp.delta:g}  collision at rho <= {rp.safety:g} m, "
-        f"contact at < {2 * rp.D:g} m"
-    )
-    typer.echo(f"  sim: duration={sp.duration:g} s dt={sp.dt:g} s ({sp.steps} steps), save_every={sp.save_every}, "
-               f"backend={sp.backend}")
-    typer.echo(f"  gains: vr={list(sc.gains.vr)} ll={list(sc.gains.ll)}")
-    ref = sc.reference
-    typer.echo(f"  {ref.name} (reference): pose={list(ref.pose)} velocity={list(ref.velocity)}")
-    for k, f in enumerate(sc.followers, start=1):
-        typer.echo(f"  {f.name} (priority {k}): pose={list(f.pose)} offset (r, l)={list(f.offset)}")
-    for w in sc.warnings():
-        typer.echo(f"  warning: {w}")
+app.command()(check)
 
 
 @app.command()
@@ -223,9 +211,11 @@ def plot(
 @app.command()
 def animate(
     run_dir: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of a run.")],
-    out: Annotated[Path | None, typer.Option(help="GIF or MP4 file (default DIR/animation.gif).")] = None,
-    fps: Annotated[int, typer.Option(help="Frames per second.")] = 20,
-    max_frames: Annotated[int, typer.Option(help="Most frames to render.")] = 800,
+    out: Annotated[
+        Path | None, typer.Option(metavar="FILE", help="GIF or MP4 file (default DIR/animation.gif).")
+    ] = None,
+    fps: Annotated[int, typer.Option(metavar="N", help="Frames per second.")] = 20,
+    max_frames: Annotated[int, typer.Option(metavar="N", help="Most frames to render.")] = 800,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Render a saved run to an animated GIF (or MP4 with imageio-ffmpeg).
@@ -290,23 +280,34 @@ def sweep(
             help="One sweep spec (.toml with trials, seed, ...; docs/sweeps.md), or scenario files and folders.",
         ),
     ],
-    out: Annotated[Path | None, typer.Option(help="Output folder (default out/sweep-<first path name>).")] = None,
+    out: Annotated[
+        Path | None, typer.Option(metavar="FOLDER", help="Output folder (default out/sweep-<first path name>).")
+    ] = None,
     supervisors: Annotated[
         str | None,
-        typer.Option(help="Comma-separated supervisor names (default: the spec's, or vr-only,baseline,proposed)."),
+        typer.Option(metavar="NAME,...", help="Comma-separated supervisors. "
+                     + cli_help.supervisor_help(f"the spec's, or {','.join(DEFAULT_SUPERVISORS)}")),
     ] = None,
-    trials: Annotated[int | None, typer.Option(help="Sweep spec only: run this many trials instead.")] = None,
-    seed: Annotated[int | None, typer.Option(help="Sweep spec only: use this seed instead.")] = None,
-    executor: Annotated[str, typer.Option(help="inprocess, processes or dask.")] = "inprocess",
-    workers: Annotated[int | None, typer.Option(help="Worker processes for --executor processes.")] = None,
+    trials: Annotated[
+        int | None, typer.Option(metavar="N", help="Sweep spec only: run this many trials instead.")
+    ] = None,
+    seed: Annotated[int | None, typer.Option(metavar="N", help="Sweep spec only: use this seed instead.")] = None,
+    executor: Annotated[
+        str, typer.Option(metavar=cli_help.choices(EXECUTORS), help="Where the runs go: this process, worker "
+                          "processes or a Dask cluster.")
+    ] = "inprocess",
+    workers: Annotated[int | None, typer.Option(metavar="N", help="Worker processes for --executor processes.")] = None,
     resume: Annotated[bool, typer.Option(help="Skip chunks already written by an interrupted run.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
     scheduler: Annotated[
         str | None,
-        typer.Option(help="--executor dask: address of an existing cluster, tcp://HOST:PORT (default: a local one)."),
+        typer.Option(metavar="ADDRESS", help="--executor dask: address of an existing cluster, tcp://HOST:PORT "
+                     "(default: a local one)."),
     ] = None,
     verbose: Annotated[bool, typer.Option(help="--executor dask: let Dask log (quiet by default).")] = False,
-    backend: Annotated[str | None, typer.Option(help=_BACKEND_HELP.replace("scenario's", "scenarios'"))] = None,
+    backend: Annotated[
+        str | None, typer.Option(metavar=_BACKENDS, help=_BACKEND_HELP.replace("scenario's", "scenarios'"))
+    ] = None,
 ) -> None:
     """Run a Monte Carlo sweep (random starts of a scenario) or a set of scenarios under several supervisors.
 
@@ -316,7 +317,6 @@ def sweep(
     from dataclasses import replace
 
     from formation.sweep import (
-        EXECUTORS,
         SchedulerUnreachableError,
         check_scheduler,
         get_executor,
@@ -369,7 +369,7 @@ def sweep(
             if is_sweep_spec(f):
                 raise BadInputError(f"{f}: is a sweep spec; give one spec alone, or only scenario files")
         scenarios = [load_scenario(str(f)).with_options(backend=_backend(backend)) for f in files]
-        run_sups = sups or ("vr-only", "baseline", "proposed")
+        run_sups = sups or DEFAULT_SUPERVISORS
         total = len(scenarios) * len(run_sups)
     target = out if out is not None else Path("out") / f"sweep-{paths[0].stem or 'scenarios'}"
     bar: contextlib.AbstractContextManager[Any] = contextlib.nullcontext(None)
@@ -410,30 +410,29 @@ def sweep(
 @app.command()
 def report(
     sweep_dir: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of 'formation sweep'.")],
-    out: Annotated[Path | None, typer.Option(help="Where to write the report (default DIR).")] = None,
+    out: Annotated[Path | None, typer.Option(metavar="FOLDER", help="Where to write the report (default DIR).")] = None,
 ) -> None:
     """Write report.md and a self-contained report.html (table, CDF of min distance, start map) for a sweep.
 
     Python: ``report.write_report(DIR)``.
     """
-    from formation.report import ReportError, load_results, report_table, write_report
+    from formation.report import ReportError, load_results, report_lines, report_table, write_report
 
     try:
         paths = write_report(sweep_dir, out)
         table = report_table(*load_results(sweep_dir))
     except ReportError as err:
         raise BadInputError(str(err)) from None
-    for sup, r in table.iterrows():
-        typer.echo(
-            f"{sup:10s} contact {r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]  "
-            f"reached {r['reach_rate']:.3f}  min distance p5 {r['min_distance_p5']:.2f} m  ({int(r['runs'])} runs)"
-        )
+    for line in report_lines(table):
+        typer.echo(line)
     for p in paths:
         typer.echo(shown(p))
 
 
 app.command()(cli_view.view)
 app.command()(cli_view.replay)
+app.command()(cli_help.completion)
+cli_help.polish_commands(app)
 
 
 def _fail(code: int, msg: str) -> None:
@@ -446,6 +445,8 @@ def main(argv: list[str] | None = None) -> None:
     debug = os.environ.get("FORMATION_DEBUG") == "1"
     if "matplotlib" not in sys.modules:
         matplotlib_config_dir()
+    if os.environ.get("_FORMATION_COMPLETE"):  # the shell asks for completions (formation completion SHELL)
+        cli_help.init_completion()
     try:
         with standard_streams() as stdout_closed:
             _dispatch(argv, debug)
@@ -459,7 +460,7 @@ def _dispatch(argv: list[str] | None, debug: bool) -> None:
     """Run the command of ``argv``; every way it ends is an exit code of docs/errors.md."""
     try:
         with signals(), quiet():
-            rv = app(args=argv, standalone_mode=False)
+            rv = app(args=argv, prog_name=cli_help.PROG, standalone_mode=False)
     except Interrupted as err:
         _fail(128 + err.signum, "interrupted" if err.signum == signal.SIGINT else "terminated")
     except StdoutClosedError:

@@ -51,13 +51,17 @@ def replay(
     sweep: Annotated[Path, typer.Argument(metavar="SWEEP", help="Output folder of 'formation sweep'.")],
     trial: Annotated[int, typer.Option(help="The trial (the 'trial' column of its row).")],
     supervisor: Annotated[
-        str | None, typer.Option(help="The supervisor of its row (may be left out when the sweep ran one).")
+        str | None,
+        typer.Option(metavar="NAME", help="The supervisor of its row (may be left out when the sweep ran one)."),
     ] = None,
     out: Annotated[
         Path | None, typer.Option(help="Output folder of the run (default SWEEP-<supervisor>-trial<N> beside SWEEP).")
     ] = None,
     figures: Annotated[bool, typer.Option(help="Draw trajectories.png and distances.png.")] = True,
-    backend: Annotated[str | None, typer.Option(help="Engine: numpy, numba or auto (default: the sweep's).")] = None,
+    backend: Annotated[
+        str | None,
+        typer.Option(metavar="[numpy|numba|auto]", help="Engine: numpy, numba or auto (default: the sweep's)."),
+    ] = None,
 ) -> None:
     """Simulate one trial of a sweep again and write its run folder (for plot, animate and view).
 

@@ -38,6 +38,7 @@ from formation.report.tables import (
     breakdown_table,
     load_results,
     outcome,
+    report_lines,
     report_table,
 )
 from formation.report.write import write_report
@@ -51,6 +52,7 @@ __all__ = [
     "figure_start_map",
     "load_results",
     "outcome",
+    "report_lines",
     "report_table",
     "write_report",
 ]

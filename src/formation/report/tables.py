@@ -20,7 +20,8 @@ from formation.errors import install_line, installed
 from formation.metrics import wilson
 from formation.sweep import completed
 
-__all__ = ["OUTCOMES", "PERCENTILES", "ReportError", "breakdown_table", "load_results", "outcome", "report_table"]
+__all__ = ["OUTCOMES", "PERCENTILES", "ReportError", "breakdown_table", "load_results", "outcome", "report_lines",
+           "report_table"]
 
 
 #: Percentiles of min distance in the table.
@@ -90,10 +91,14 @@ def outcome(df) -> np.ndarray:
 
 
 def _order(df, meta: dict[str, Any]) -> list[str]:
-    """Supervisors in the sweep's order when known, else as they appear."""
+    """The supervisors of ``df`` in the one order of every table (:func:`formation.supervisor.supervisor_order`).
+
+    Names not registered (in this process) follow, in the sweep's order (``meta``, ``sweep.json``) when known.
+    """
+    from formation.supervisor import supervisor_order
+
     present = list(dict.fromkeys(df["supervisor"]))
-    listed = [s for s in meta.get("supervisors", []) if s in present]
-    return listed + [s for s in present if s not in listed]
+    return supervisor_order([*(s for s in meta.get("supervisors", []) if s in present), *present])
 
 
 def report_table(df, meta: dict[str, Any] | None = None):
@@ -104,7 +109,7 @@ def report_table(df, meta: dict[str, Any] | None = None):
     df : pandas.DataFrame
         Rows of ``results.parquet``.
     meta : dict, optional
-        ``sweep.json``; gives the supervisors' order and their compute time
+        ``sweep.json``; gives the supervisors' compute time
         (the sum of their chunks' seconds).
 
     Returns
@@ -160,6 +165,19 @@ def report_table(df, meta: dict[str, Any] | None = None):
         }
         rows.append(row)
     return pd.DataFrame(rows).set_index("supervisor")
+
+
+def report_lines(table) -> list[str]:
+    """One aligned line per supervisor of a :func:`report_table`: contact rate and interval, reach, p5 distance."""
+    from formation.sweep.rows import aligned
+
+    rows = [
+        (str(sup), [("contact", f"{r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]"),
+                    ("reached", f"{r['reach_rate']:.3f}"), ("min distance p5", f"{r['min_distance_p5']:.2f} m")],
+         f"({int(r['runs'])} runs)")
+        for sup, r in table.iterrows()
+    ]
+    return aligned(rows)
 
 
 def _offset_labels(df) -> np.ndarray | None:

@@ -22,7 +22,7 @@ from formation.sweep.draws import draw_columns
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["RESULT_COLUMNS", "batch_rows", "completed", "failed_rows", "simulate_rows", "summarize"]
+__all__ = ["RESULT_COLUMNS", "aligned", "batch_rows", "completed", "failed_rows", "simulate_rows", "summarize"]
 
 #: The columns every results table has, in order; the start poses
 #: ``x1, y1, theta1, x2, ...`` (followers in priority order) follow them.
@@ -223,17 +223,36 @@ def summarize(df: pd.DataFrame) -> list[str]:
     """One line per supervisor: contact rate, reach rate, median time to formation, mean switches.
 
     Rates are over the completed runs; failed runs (non-finite, see
-    :func:`simulate_rows`) are counted apart.
+    :func:`simulate_rows`) are counted apart. Supervisors come in
+    :func:`~formation.supervisor.supervisor_order`; the columns are aligned.
     """
-    lines = []
-    for sup, g in df.groupby("supervisor", sort=False):
+    from formation.supervisor import supervisor_order
+
+    rows = []
+    for sup in supervisor_order(df["supervisor"]):
+        g = df[df["supervisor"] == sup]
         ok = completed(g)
         failed = len(g) - len(ok)
         ttf = ok.loc[ok["reached"], "time_to_formation"]
-        med = f"{ttf.median():.2f} s" if len(ttf) else "-"
-        rates = (f"contact {ok['contact'].mean():.3f}  reached {ok['reached'].mean():.3f}  "
-                 f"median time to formation {med}  mean switches {ok['switches'].mean():.2f}") if len(ok) else "-"
+        n = len(ok)
+        cells = [("contact", f"{ok['contact'].mean():.3f}" if n else "-"),
+                 ("reached", f"{ok['reached'].mean():.3f}" if n else "-"),
+                 ("median time to formation", f"{ttf.median():.2f} s" if len(ttf) else "-"),
+                 ("mean switches", f"{ok['switches'].mean():.2f}" if n else "-")]
         bad = int(ok["infeasible_start"].sum()) if "infeasible_start" in ok else 0
         more = (f", {failed} failed" if failed else "") + (f", {bad} infeasible starts" if bad else "")
-        lines.append(f"{sup:10s} {rates}  ({len(g)} trials{more})")
-    return lines
+        rows.append((str(sup), cells, f"({len(g)} trials{more})"))
+    return aligned(rows)
+
+
+def aligned(rows: list[tuple[str, list[tuple[str, str]], str]]) -> list[str]:
+    """Lines ``NAME  label value  label value  ...  TAIL`` whose names and values line up in columns.
+
+    Each row is ``(name, [(label, value), ...], tail)``; rows have the same
+    labels. Names are left-aligned, values right-aligned.
+    """
+    width = max((len(name) for name, _, _ in rows), default=0)
+    widths = [max(len(cells[k][1]) for _, cells, _ in rows) for k in range(len(rows[0][1]))] if rows else []
+    return ["  ".join([name.ljust(width),
+                       *(f"{label} {value:>{w}}" for (label, value), w in zip(cells, widths, strict=True)), tail])
+            for name, cells, tail in rows]

@@ -1,0 +1,68 @@
+"""``formation check``: validate a scenario or a sweep spec and print a one-screen summary."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import typer
+
+from formation.cli_process import shown
+from formation.scenario import Scenario, load_scenario
+from formation.sweep.spec import SweepSpec
+
+__all__ = ["check"]
+
+
+def check(
+    path: Annotated[
+        str, typer.Argument(metavar="SCENARIO|SPEC", help="Scenario or sweep spec: a .toml file or a built-in name.")
+    ],
+) -> None:
+    """Validate a scenario or a sweep spec and print a one-screen summary.
+
+    Python: ``load_scenario(S)`` (raises ScenarioError) and ``Scenario.warnings()``, or ``load_sweep_spec(S)``.
+    """
+    from formation.sweep import is_sweep_spec, load_sweep_spec
+
+    if is_sweep_spec(path):
+        spec = load_sweep_spec(path)
+        typer.echo(f"{shown(path)}: ok — sweep spec, {spec.trials:,} trials x {len(spec.supervisors)} supervisors")
+        _spec_lines(spec)
+        _scenario_lines(spec.base, "  base scenario")
+    else:
+        sc = load_scenario(path)
+        typer.echo(f"{shown(sc.source)}: ok — scenario {sc.name!r}, supervisor {sc.supervisor}")
+        _scenario_lines(sc, "")
+
+
+def _spec_lines(spec: SweepSpec) -> None:
+    """The sweep's own lines: supervisors, seed, chunks and what is drawn."""
+    d = spec.draw
+    typer.echo(f"  supervisors: {', '.join(spec.supervisors)}")
+    typer.echo(f"  seed={spec.seed} chunk={spec.chunk} trials ({math.ceil(spec.trials / spec.chunk):,} chunks)")
+    offsets = f"one of {len(d.offsets)} offset sets" if d.offsets else "the base scenario's offsets"
+    gains = ", ".join(f"{k} in {list(v)}" for k, v in (("vr", d.vr), ("ll", d.ll)) if v is not None)
+    typer.echo(f"  draw: starts at {d.radius[0]:g}-{d.radius[1]:g} m, heading in [{d.heading[0]:.3g}, "
+               f"{d.heading[1]:.3g}] rad, {offsets}, {gains or 'the base gains'}")
+
+
+def _scenario_lines(sc: Scenario, title: str) -> None:
+    """The lines of a scenario: robot, time grid, gains, robots and warnings (under ``title`` if given)."""
+    rp, sp = sc.robot, sc.sim
+    if title:
+        typer.echo(f"{title}: {sc.name!r} ({shown(sc.source)})")
+    pad = "    " if title else "  "
+    typer.echo(
+        f"{pad}robot: D={rp.D:g} d={rp.d:g} delta={rp.delta:g}  collision at rho <= {rp.safety:g} m, "
+        f"contact at < {2 * rp.D:g} m"
+    )
+    typer.echo(f"{pad}sim: duration={sp.duration:g} s dt={sp.dt:g} s ({sp.steps} steps), save_every={sp.save_every}, "
+               f"backend={sp.backend}")
+    typer.echo(f"{pad}gains: vr={list(sc.gains.vr)} ll={list(sc.gains.ll)}")
+    ref = sc.reference
+    typer.echo(f"{pad}{ref.name} (reference): pose={list(ref.pose)} velocity={list(ref.velocity)}")
+    for k, f in enumerate(sc.followers, start=1):
+        typer.echo(f"{pad}{f.name} (priority {k}): pose={list(f.pose)} offset (r, l)={list(f.offset)}")
+    for w in sc.warnings():
+        typer.echo(f"{pad}warning: {w}")
