@@ -19,7 +19,7 @@ from formation.engine import BACKENDS
 from formation.engine.batch import SUPPORTED_SUPERVISORS
 from formation.supervisor import supervisor_names
 from formation.supervisor.base import wrapper_suffixes
-from formation.sweep import EXECUTORS, load_sweep_spec
+from formation.sweep import EXECUTORS, builtin_sweeps, load_sweep_spec
 
 COMMANDS = [info.name or info.callback.__name__ for info in app.registered_commands]  # type: ignore[union-attr]
 #: What typer shows for a Python type: ``<str>``, ``<int>``, ``<float>``, ``<path>``, ``<list[Path]>`` ...
@@ -89,7 +89,7 @@ def test_one_supervisor_order():
     ordered = supervisor_order([*wrapped, "nobody", *reversed(names)])
     assert [n.split("+")[0] for n in ordered[:-1]] == [n for n in names for _ in range(1 + len(wrapper_suffixes()))]
     assert ordered[0] == names[0] and ordered[-1] == "nobody"
-    for spec in ("paper-10k", "wedge5", "paper-varied"):  # the shipped specs list them in that order too
+    for spec in builtin_sweeps():  # the shipped specs list them in that order too
         sups = load_sweep_spec(spec).supervisors
         assert supervisor_order(sups) == list(sups), spec
 
