@@ -258,19 +258,6 @@ def _file_system_error(err: OSError) -> bool:
     return not isinstance(err, TimeoutError | ConnectionError) and err.errno in _FS_ERRNOS
 
 
-def _rate_column():
-    """A rich progress column: runs per second (trial x supervisor runs)."""
-    from rich.progress import ProgressColumn
-    from rich.text import Text
-
-    class RateColumn(ProgressColumn):
-        def render(self, task) -> Text:
-            speed = task.finished_speed or task.speed
-            return Text("-- runs/s" if speed is None else f"{speed:,.1f} runs/s")
-
-    return RateColumn()
-
-
 @app.command()
 def sweep(
     paths: Annotated[
@@ -377,7 +364,7 @@ def sweep(
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
         bar = Progress(
-            "sweep", BarColumn(), MofNCompleteColumn(), "runs", _rate_column(), TimeElapsedColumn(), "ETA",
+            "sweep", BarColumn(), MofNCompleteColumn(), "runs", cli_help.rate_column(), TimeElapsedColumn(), "ETA",
             TimeRemainingColumn(), transient=True,
         )
     with bar as pb:

@@ -32,6 +32,7 @@ __all__ = [
     "completion_script",
     "init_completion",
     "polish_commands",
+    "rate_column",
     "silenced",
     "supervisor_help",
 ]
@@ -100,6 +101,19 @@ def polish_commands(app: typer.Typer) -> None:
             info.short_help = doc.split("\n\n", 1)[0].replace("\n", " ").strip() or None
         if info.cls in (None, TyperCommand):
             info.cls = PlainCommand
+
+
+def rate_column() -> Any:
+    """A rich progress column: runs per second (trial x supervisor runs)."""
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        def render(self, task) -> Text:
+            speed = task.finished_speed or task.speed
+            return Text("-- runs/s" if speed is None else f"{speed:,.1f} runs/s")
+
+    return RateColumn()
 
 
 @contextlib.contextmanager
