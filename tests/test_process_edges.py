@@ -205,11 +205,12 @@ def test_broken_pipe_that_is_not_stdout_is_an_internal_error(monkeypatch, capsys
     import errno
 
     import formation.cli as cli
+    import formation.cli_check as cli_check
 
     def broken(name):
         raise BrokenPipeError(errno.EPIPE, "Broken pipe")
 
-    monkeypatch.setattr(cli, "load_scenario", broken)
+    monkeypatch.setattr(cli_check, "load_scenario", broken)
     monkeypatch.setattr(sys, "stderr", sys.stderr)  # restored after, whatever the command does with it
     with pytest.raises(SystemExit) as exc:
         cli.main(["check", "paper"])
