@@ -33,6 +33,7 @@ __all__ = [
     "Array",
     "BoolArray",
     "IntArray",
+    "angle_between",
     "front_point",
     "front_velocity",
     "heading",
@@ -57,6 +58,11 @@ def wrap_angle(a: ArrayLike) -> Array:
     a = np.asarray(a, dtype=float)
     w = (a + np.pi) % (2.0 * np.pi) - np.pi
     return np.where(w >= np.pi, w - 2.0 * np.pi, w)  # rounding can give +pi just below -pi
+
+
+def angle_between(a: ArrayLike, b: ArrayLike) -> Array:
+    """``a - b`` wrapped to ``[-pi, pi)``: how far heading ``b`` must turn to face ``a``."""
+    return wrap_angle(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
 
 
 def norm(p: ArrayLike) -> Array:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from formation.envs.config import RewardWeights
-from formation.kinematics import Array, BoolArray, IntArray, norm, wrap_angle
+from formation.kinematics import Array, BoolArray, IntArray, angle_between, norm
 from formation.plant import Plant
 from formation.supervisor.geometry import Geometry
 
@@ -48,7 +48,7 @@ def observe(g: Geometry, learners: IntArray, radius: float, slots: int) -> Array
     e, en = g.e[:, learners], g.en[:, learners]  # (B, L, 2)
     out = np.zeros((B, L, obs_size(slots)))
     out[..., 0:2] = _body(g.vrr[:, learners] - g.p[:, learners], e, en)
-    out[..., 2] = wrap_angle(g.q[:, 0:1, 2] - g.q[:, learners, 2])
+    out[..., 2] = angle_between(g.q[:, 0:1, 2], g.q[:, learners, 2])
     out[..., 3:5] = _body(g.vrr_vel[:, learners], e, en)
     out[..., 5:7] = g.u_prev[:, learners]
     if slots == 0 or N == 1:
