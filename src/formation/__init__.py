@@ -19,6 +19,7 @@ from formation import (
 from formation._version import __version__ as __version__
 from formation.dynamics import Dynamics, dynamics_names, get_dynamics, register_dynamics
 from formation.io.mcap_export import export_mcap
+from formation.live import run_live
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.report import write_report
@@ -80,6 +81,7 @@ __all__ = [
     "register",
     "register_dynamics",
     "replay_trial",
+    "run_live",
     "run_scenarios",
     "run_sweep",
     "simulate",

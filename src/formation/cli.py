@@ -22,7 +22,7 @@ from typing import Annotated, Any
 import click
 import typer
 
-from formation import cli_view
+from formation import cli_live, cli_view
 from formation._version import __version__
 from formation.cli_export import export
 from formation.cli_process import (
@@ -132,6 +132,7 @@ def run(
     seed: Annotated[int | None, typer.Option(help="Seed, recorded in summary.json.")] = None,
     figures: Annotated[bool, typer.Option(help="Draw trajectories.png and distances.png.")] = True,
     backend: Annotated[str | None, typer.Option(help=_BACKEND_HELP)] = None,
+    live: Annotated[bool, typer.Option(help="Show the run in a window while it simulates (numpy engine).")] = False,
 ) -> None:
     """Simulate a scenario and write the output folder.
 
@@ -141,10 +142,11 @@ def run(
     sup = _supervisor(supervisor)
     sc = sc.with_options(dt=_positive("--dt", dt), duration=_positive("--duration", duration), supervisor=sup,
                          backend=_backend(backend))
+    run_it = cli_live.live_simulator(sc) if live else simulate  # --live: its refusals before anything runs
     target = out if out is not None else Path("out") / sc.name
     check_output(target)
     try:
-        res = simulate(sc)
+        res = run_it(sc)
     except BackendError as err:
         raise BadInputError(f"{sc.source}: {err}") from None
     except SimulationError as err:
@@ -157,6 +159,8 @@ def run(
         f"min distance {worst:.3f} m, switches {s['switches']}, "
         f"reached={str(s['reached']).lower()} -> {shown(target)}"
     )
+    if live:
+        cli_live.keep_open()
 
 
 @app.command()
