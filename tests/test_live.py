@@ -162,6 +162,26 @@ def test_cli_refuses_in_one_line_before_simulating(tmp_path, monkeypatch, capsys
     assert not out.exists()
 
 
+def test_cli_live_writes_the_plain_runs_folder(tmp_path, monkeypatch, capsys):
+    """The command's wiring, with the display check passed (the window is then an Agg figure of pyplot)."""
+    import matplotlib.pyplot as plt
+
+    import formation.live
+
+    monkeypatch.setattr(formation.live, "check_display", lambda: None)
+    args = ["run", "paper", "--duration", "3", "--no-figures", "--out"]
+    code, live_out, err = run_main([*args, str(tmp_path / "live"), "--live", "--backend", "auto"], capsys)
+    assert code == 0, err
+    shown = plt.get_fignums()
+    plt.close("all")
+    assert len(shown) == 1  # the window, left open (no terminal to wait in)
+    code, plain_out, err = run_main([*args, str(tmp_path / "plain")], capsys)
+    assert code == 0, err
+    assert live_out.split(" -> ")[0] == plain_out.split(" -> ")[0]  # the same summary line
+    for name in ("trajectory.csv", "events.csv", "summary.json"):
+        assert (tmp_path / "live" / name).read_bytes() == (tmp_path / "plain" / name).read_bytes(), name
+
+
 @pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run is not installed (a virtual display)")
 def test_cli_live_in_a_real_window(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("MPLBACKEND", "DISPLAY", "WAYLAND_DISPLAY")}

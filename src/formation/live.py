@@ -84,6 +84,8 @@ class _Watched:
         self._seen = seen
 
     def __getattr__(self, name: str) -> Any:
+        if name == "inner":  # not set yet (a copy being made)
+            raise AttributeError(name)
         return getattr(self.inner, name)
 
     def init(self, plant: Plant) -> Any:
@@ -225,7 +227,7 @@ def run_live(
     expect(scenario, Scenario, "run_live: scenario", "a formation.Scenario (formation.load_scenario(...))")
     if supervisor is not None:
         expect_supervisor(supervisor, "run_live: supervisor")
-    if every is not None and (isinstance(every, bool) or not isinstance(every, int) or every < 1):
+    if every is not None and (isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1):
         raise ValueError(f"run_live: every: expected a whole number of saved samples >= 1, got {every!r}")
     if speed is not None and not (isinstance(speed, int | float) and math.isfinite(speed) and speed > 0):
         raise ValueError(f"run_live: speed: expected a positive number of simulated seconds a second, got {speed!r}")
@@ -236,7 +238,7 @@ def run_live(
     sup_name = getattr(sup, "name", type(sup).__name__)
     scene = _LiveScene(fig, sc, tuple(sup.modes), f"{sc.name} — {sup_name} supervisor")
     sample = sc.sim.dt * sc.sim.save_every
-    stride = every if every is not None else max(1, round((speed or 1.0) / (FPS * sample)))
+    stride = int(every) if every is not None else max(1, round((speed or 1.0) / (FPS * sample)))
     closed = []
     fig.canvas.mpl_connect("close_event", lambda _event: closed.append(True))
     start = time.perf_counter()
