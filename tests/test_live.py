@@ -169,7 +169,7 @@ def test_cli_live_writes_the_plain_runs_folder(tmp_path, monkeypatch, capsys):
     import formation.live
 
     monkeypatch.setattr(formation.live, "check_display", lambda: None)
-    args = ["run", "paper", "--duration", "3", "--no-figures", "--out"]
+    args = ["run", "paper", "--duration", "1.5", "--no-figures", "--out"]
     code, live_out, err = run_main([*args, str(tmp_path / "live"), "--live", "--backend", "auto"], capsys)
     assert code == 0, err
     shown = plt.get_fignums()

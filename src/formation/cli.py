@@ -132,7 +132,7 @@ def run(
     seed: Annotated[int | None, typer.Option(help="Seed, recorded in summary.json.")] = None,
     figures: Annotated[bool, typer.Option(help="Draw trajectories.png and distances.png.")] = True,
     backend: Annotated[str | None, typer.Option(help=_BACKEND_HELP)] = None,
-    live: Annotated[bool, typer.Option(help="Show the run in a window while it simulates (numpy engine).")] = False,
+    live: Annotated[bool, typer.Option("--live", help="Show the run in a window while it simulates.")] = False,
 ) -> None:
     """Simulate a scenario and write the output folder.
 
