@@ -26,7 +26,7 @@ from formation.safety import FilterParams, SafetyFilter
 from formation.safety.filter import ESCAPE, SHORT, STAGES
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
-from test_engine import EXAMPLES, assert_same, filter_stages
+from test_engine import assert_same, filter_stages
 from test_engine import both as both_engines
 
 INNER = ("proposed", "vr-only", "baseline")
@@ -83,7 +83,7 @@ def test_actuator_limits(starts, inner):
 
 def test_five_robots_and_loose_guards():
     """wedge5 (up to 4 robots above a follower: QP vertices, disc crossings), guards off."""
-    sc = fm.load_scenario(str(EXAMPLES / "wedge5.toml"))
+    sc = fm.load_scenario("wedge5")
     plant = random_starts(sc.with_options(duration=8.0, dt=0.02), 8, np.random.default_rng(5), radius=(8.0, 25.0))
     params = FilterParams(max_turn_change=np.inf, max_speed_change=np.inf, margin=3.0)
     a, stages = both(plant, SafetyFilter("proposed", params))
