@@ -245,14 +245,23 @@ def _passes(x, i: int, ex: float, ey: float, v: float, om: float, vmax: float, w
 @njit(cache=True, error_model="numpy")
 def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q, rho, fp, dt: float, work,
             near, cut: float, up_to: float, far: bool, s: float, kappa: float, E) -> tuple[float, float, bool]:
-    """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did."""
-    for c in range(8):
+    """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
+
+    ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
+    """
+    fastest = abs(v0)
+    for j in range(i):
+        fastest = maximum(fastest, abs(V[j, 0]))
+    for c in range(16):
         if c == 0:  # ESCAPE
             tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
             v, om = arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
-        else:
+        elif c < 8:  # SHORT
             frac = 0.5**c if c < 7 else 0.0
             v, om = v0 * frac, om0 * frac
+        else:  # DASH: +-2, 4, 8, 16 times the fastest
+            k = 2.0 ** (1 + (c - 8) // 2)
+            v, om = (k if c % 2 == 0 else -k) * fastest, 0.0
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
         if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa):
             return v, om, True

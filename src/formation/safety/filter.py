@@ -27,7 +27,9 @@ tests of:
 3. **escape**: the arc to the point nearest to where the follower is now
    outside every disc;
 4. **short**: the nominal input scaled by 1/2, 1/4, ..., 1/64, then 0
-   (standing still).
+   (standing still);
+5. **dash**: straight ahead, then straight back, at 2, 4, 8, 16 times the
+   fastest speed in play.
 
 When none passes, the fallback is applied and the step counted in
 ``unmet_steps``.
@@ -62,12 +64,15 @@ __all__ = ["FALLBACK", "NOMINAL", "SMOOTH", "STAGES", "FilterState", "SafetyFilt
            "smooth_candidate"]
 
 #: Codes of :attr:`FilterState.stage`.
-NOMINAL, SMOOTH, FALLBACK, ESCAPE, SHORT = 0, 1, 2, 3, 4
-STAGES = ("nominal", "smooth", "fallback", "escape", "short")
+NOMINAL, SMOOTH, FALLBACK, ESCAPE, SHORT, DASH = 0, 1, 2, 3, 4, 5
+STAGES = ("nominal", "smooth", "fallback", "escape", "short", "dash")
 #: The rescues tried in order when the fallback's arc comes too close inside the step: the escape (the arc to
 #: the nearest point outside the discs to where the follower is), then the nominal input shortened to half, a
-#: quarter, ..., 1/64 of it, then standing still (stage ``short``).
-RESCUES = ((ESCAPE, 1.0), *((SHORT, 0.5**k) for k in range(1, 7)), (SHORT, 0.0))
+#: quarter, ..., 1/64 of it, then standing still (stage ``short``), then straight ahead and straight back at 2,
+#: 4, 8 and 16 times the fastest speed in play (stage ``dash``: the follower's nominal and the robots above; a
+#: unicycle moves only along its heading, so against a robot coming at it sideways only a fast run clears).
+RESCUES = ((ESCAPE, 1.0), *((SHORT, 0.5**k) for k in range(1, 7)), (SHORT, 0.0),
+           *((DASH, sign * 2.0**k) for k in range(1, 5) for sign in (1.0, -1.0)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -409,8 +414,11 @@ def _correct(dyn: Dynamics, dt: float, params: FilterParams, q: Array, x: Array,
             target = nearest_outside(q[rest, :2], above.P[rest, :, :2], above.R[rest] + params.tol,
                                      toward=e_nom[rest, :2])
             u_c = arc_to_point(q[rest], target, dt)
-        else:  # the nominal input, shortened (0: stand still)
+        elif kind == SHORT:  # the nominal input, shortened (0: stand still)
             u_c = u_nom[rest] * frac
+        else:  # DASH: straight, frac times the fastest speed in play
+            u_c = np.zeros_like(u_nom[rest])
+            u_c[:, 0] = frac * np.maximum(np.abs(u_nom[rest, 0]), np.abs(above.V[rest, :, 0]).max(axis=1))
         e_c = endpoint_one(dyn, x[rest], u_c, v_max[rest], omega_max[rest], dt)
         w_c = velocity_one(dyn, x[rest], u_c, v_max[rest], omega_max[rest], dt)
         passed = above.take(rest).passes(q[rest], w_c, e_c, dt)
