@@ -205,7 +205,7 @@ def test_random_starts_hypothesis(
 ):
     """Random starts (3 robots, or the 5 of wedge5), switching rules, l-l singularity handling, limits, sampling."""
     if five:
-        paper = fm.load_scenario(str(EXAMPLES / "wedge5.toml"))
+        paper = fm.load_scenario("wedge5")
     sw = paper.switching.replace(px_velocity=px, min_dwell=min_dwell, max_dwell=max_dwell, exit_tol=exit_tol,
                                  hysteresis=hysteresis)
     base = dataclasses.replace(paper, switching=sw, ll=paper.ll.replace(sing_threshold=sing_threshold),

@@ -23,10 +23,10 @@ from hypothesis import strategies as st
 import formation as fm
 from formation.events import INTERVENTION
 from formation.safety import FilterParams, SafetyFilter
-from formation.safety.filter import ESCAPE, SHORT, STAGES
+from formation.safety.filter import DASH, ESCAPE, SHORT, STAGES
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
-from test_engine import EXAMPLES, assert_same, filter_stages
+from test_engine import assert_same, filter_stages
 from test_engine import both as both_engines
 
 INNER = ("proposed", "vr-only", "baseline")
@@ -83,7 +83,7 @@ def test_actuator_limits(starts, inner):
 
 def test_five_robots_and_loose_guards():
     """wedge5 (up to 4 robots above a follower: QP vertices, disc crossings), guards off."""
-    sc = fm.load_scenario(str(EXAMPLES / "wedge5.toml"))
+    sc = fm.load_scenario("wedge5")
     plant = random_starts(sc.with_options(duration=8.0, dt=0.02), 8, np.random.default_rng(5), radius=(8.0, 25.0))
     params = FilterParams(max_turn_change=np.inf, max_speed_change=np.inf, margin=3.0)
     a, stages = both(plant, SafetyFilter("proposed", params))
@@ -124,3 +124,12 @@ def test_random_starts_hypothesis(paper, seed, inner, B, prediction, kappa, marg
     plant = dataclasses.replace(plant, v_max=np.full(B, v_max))
     params = FilterParams(prediction=prediction, kappa=kappa, margin=margin, L=L, max_turn_change=turn)
     both(plant, SafetyFilter(inner, params))
+
+
+def test_dash_rescue_against_a_robot_coming_sideways(paper):
+    """The reference drives at 50 m/s straight at F1, which faces across its path 7.5 m ahead: only a run clears."""
+    base = paper.with_options(duration=1.0, dt=0.1).to_plant()
+    q0 = np.array([[[0.0, 0.0, 0.0], [7.5, 0.0, np.pi / 2], [-80.0, 60.0, 0.0]]])
+    plant = dataclasses.replace(base, q0=q0, u_ref=np.array([[50.0, 0.0]]))
+    _, stages = both(plant, "vr-only+filter")
+    assert DASH in stages

@@ -25,7 +25,7 @@ from formation.engine import batch as engine_batch
 from formation.safety import FilterParams, SafetyFilter
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
-from test_engine import EXAMPLES, assert_same, lattice
+from test_engine import assert_same, lattice
 from test_engine import both as both_engines
 
 TUNED = ORCAParams(time_horizon=1.0, deadlock="right-hand")  # the sweep paper-10k-tuned-comparators
@@ -74,7 +74,7 @@ def test_random_starts(starts, params):
 
 def test_variants_five_robots():
     """wedge5 with priorities, a neighbour limit and range, full responsibility, a given radius and speed."""
-    sc = fm.load_scenario(str(EXAMPLES / "wedge5.toml"))
+    sc = fm.load_scenario("wedge5")
     plant = random_starts(sc.with_options(duration=10.0), 6, np.random.default_rng(5), radius=(8.0, 25.0))
     params = ORCAParams(priority="ordered", max_neighbors=2, neighbor_dist=20.0, ref_responsibility=1.0,
                         radius=2.0, max_speed=3.0, deadlock="right-hand")
