@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 import formation as fm
 from formation.events import INTERVENTION
 from formation.safety import FilterParams, SafetyFilter
-from formation.safety.filter import ESCAPE, SHORT, STAGES
+from formation.safety.filter import DASH, ESCAPE, SHORT, STAGES
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
 from test_engine import assert_same, filter_stages
@@ -124,3 +124,12 @@ def test_random_starts_hypothesis(paper, seed, inner, B, prediction, kappa, marg
     plant = dataclasses.replace(plant, v_max=np.full(B, v_max))
     params = FilterParams(prediction=prediction, kappa=kappa, margin=margin, L=L, max_turn_change=turn)
     both(plant, SafetyFilter(inner, params))
+
+
+def test_dash_rescue_against_a_robot_coming_sideways(paper):
+    """The reference drives at 50 m/s straight at F1, which faces across its path 7.5 m ahead: only a run clears."""
+    base = paper.with_options(duration=1.0, dt=0.1).to_plant()
+    q0 = np.array([[[0.0, 0.0, 0.0], [7.5, 0.0, np.pi / 2], [-80.0, 60.0, 0.0]]])
+    plant = dataclasses.replace(base, q0=q0, u_ref=np.array([[50.0, 0.0]]))
+    _, stages = both(plant, "vr-only+filter")
+    assert DASH in stages
