@@ -20,8 +20,8 @@ contact at the steps only, the 1st percentile and minimum of the smallest
 distance (continuous time), the smallest distance at the steps, the barrier
 check (the smallest ``rho_ij(k) - min(rho_ij(0), s)`` over all runs, steps and
 pairs, ``s = 7`` m: >= 0 is the certificate at the steps), the floor check
-(the smallest ``min_t rho_ij(t) - (min(rho_ij(0), s) - slack)`` over all runs
-and pairs: >= 0 is the filter's floor kept in continuous time), reach rate,
+(the smallest ``min_t rho_ij(t) - F(min(rho_ij(0), s))`` over all runs and pairs,
+``F(m) = m - min(slack, (m - 2D) / 2)``: >= 0 is the filter's floor kept in continuous time), reach rate,
 mean switches, mean intervention steps per run (smooth, fallback, rescue),
 the steps where no candidate passed (unmet), runs with an intervention,
 episodes per run, and wall time. ``--json`` also writes the table for
@@ -89,10 +89,15 @@ class Probe:
         return u, new
 
 
-def floor_check(min_distance: np.ndarray, rho0: np.ndarray, s: float, slack: float) -> float:
-    """The smallest ``min_t rho_ij(t) - (min(rho_ij(0), s) - slack)`` over the runs and pairs (B, N, N)."""
+def floor_check(min_distance: np.ndarray, rho0: np.ndarray, s: float, slack: float, contact: float) -> float:
+    """The smallest ``min_t rho_ij(t) - F(min(rho_ij(0), s))`` over the runs and pairs (B, N, N).
+
+    ``F(m) = m - min(slack, (m - contact) / 2)`` (``formation.safety.along.floors``, at least ``m`` once
+    ``m <= contact``): the floor the filter keeps along every step, by induction over the steps.
+    """
     iu, ju = np.triu_indices(rho0.shape[1], 1)
-    return float((min_distance[:, iu, ju] - (np.minimum(rho0[:, iu, ju], s) - slack)).min())
+    m = np.minimum(rho0[:, iu, ju], s)
+    return float((min_distance[:, iu, ju] - (m - np.clip((m - contact) / 2.0, 0.0, slack))).min())
 
 
 def measure(name: str, make: Any, base: Plant, draws: list[Any], spec: Any, chunk: int) -> list[str]:
@@ -114,7 +119,8 @@ def measure(name: str, make: Any, base: Plant, draws: list[Any], spec: Any, chun
         st = probe.last
         params = getattr(probe.inner, "params", None)
         assert probe.rho0 is not None
-        floors.append(floor_check(br.tally.min_distance, probe.rho0, probe.s, getattr(params, "slack", 0.0)))
+        floors.append(floor_check(br.tally.min_distance, probe.rho0, probe.s, getattr(params, "slack", 0.0),
+                                  2.0 * float(base.D[0])))
         if hasattr(st, "interventions"):
             counts.append(np.stack([st.interventions.sum(1), st.smooth_steps.sum(1), st.fallback_steps.sum(1),
                                     st.rescue_steps.sum(1), st.episodes.sum(1), st.unmet_steps.sum(1)], axis=1))

@@ -31,6 +31,12 @@ from formation.supervisor.geometry import Geometry
 DEFAULT = FilterParams()
 
 
+def floor_of(rho: np.ndarray, R: np.ndarray, slack: float, D: np.ndarray) -> np.ndarray:
+    """The floor written out: ``m - min(slack, (m - 2D) / 2)``, ``m = min(rho, R)``, no dip below contact."""
+    m = np.minimum(rho, R)
+    return m - np.clip((m - 2.0 * D) / 2.0, 0.0, slack)
+
+
 def watched(plant: fm.Plant, sup: Any) -> list[tuple[Any, ...]]:
     """Run ``plant`` under ``sup`` (numpy); each step's (q, rho, u_nom, u, stage, unmet) as the filter saw it."""
     steps: list[tuple[Any, ...]] = []
@@ -76,7 +82,7 @@ def test_every_accepted_arc_keeps_its_floor(fast_starts: fm.Plant, inner: str) -
         got, nominal = arc_minima(q, u, plant), arc_minima(q, u_nom, plant)
         stages.update(np.unique(stage[:, 1:]).tolist())
         for i in range(1, plant.N):
-            floor = np.minimum(rho[:, i, :i], s) - DEFAULT.slack
+            floor = floor_of(rho[:, i, :i], s, DEFAULT.slack, plant.D[:, None])
             ok = ~unmet[:, i]
             assert (got[ok, i, :i] >= floor[ok] - 1e-9).all(), f"follower {i}: an accepted arc dips below its floor"
             accepted += int(ok.sum())
@@ -100,7 +106,7 @@ def test_a_nominal_arc_through_the_reference_is_refused(paper: fm.Scenario) -> N
     u, stage, unmet = filter_inputs(g, u_nom, plant)
     assert stage[0, 1] != NOMINAL and not unmet[0, 1]
     d = arc_minima(q, u, plant)[0, 1, 0]
-    assert d >= min(15.0, DEFAULT.barrier(plant.D)[0]) - DEFAULT.slack
+    assert d >= DEFAULT.barrier(plant.D)[0] - DEFAULT.slack
     assert arc_minima(q, u_nom, plant)[0, 1, 0] < 1e-6  # the nominal goes through the reference
 
 
@@ -113,7 +119,7 @@ def test_slack_is_a_parameter(fast_starts: fm.Plant) -> None:
         got = arc_minima(q, u, fast_starts)
         for i in range(1, fast_starts.N):
             ok = ~unmet[:, i]
-            assert (got[ok, i, :i] >= np.minimum(rho[:, i, :i], s)[ok] - 0.5 - 1e-9).all()
+            assert (got[ok, i, :i] >= floor_of(rho[:, i, :i], s, 0.5, fast_starts.D[:, None])[ok] - 1e-9).all()
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -129,5 +135,19 @@ def test_accepted_arcs_keep_their_floor_on_any_start(seed: int, dt: float, inner
         got = arc_minima(q, u, plant)
         for i in range(1, plant.N):
             ok = ~unmet[:, i]
-            floor = np.minimum(rho[:, i, :i], s) - DEFAULT.slack
+            floor = floor_of(rho[:, i, :i], s, DEFAULT.slack, plant.D[:, None])
             assert (got[ok, i, :i] >= floor[ok] - 1e-9).all()
+            contact = np.broadcast_to(2.0 * plant.D[:, None], floor.shape)
+            apart = ok[:, None] & (np.minimum(rho[:, i, :i], s) > contact)  # accepted, not in contact now
+            assert (got[:, i, :i][apart] > contact[apart]).all()  # no contact inside the step
+
+
+def test_the_floor_never_allows_contact() -> None:
+    """A pair may dip slack below min(rho, R), but at most half its way to contact, and none once in contact."""
+    from formation.safety.along import floors
+
+    rho = np.array([[7.0, 20.0, 6.02, 6.2, 5.9]])
+    R = np.full_like(rho, 7.0)
+    got = floors(rho, R, 0.1, np.array([[6.0]]))
+    np.testing.assert_allclose(got, [[6.9, 6.9, 6.01, 6.1, 5.9]], atol=1e-12)
+    assert (got[rho > 6.0] > 6.0).all()

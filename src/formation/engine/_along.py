@@ -15,7 +15,7 @@ from numba import njit
 from formation import arcs as ar
 from formation.engine._arcs import arc_min
 from formation.engine._pairs import distance
-from formation.engine._scalar import minimum
+from formation.engine._scalar import maximum, minimum
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
@@ -36,28 +36,29 @@ def pair_clears(x, i: int, j: int, ex: float, ey: float, vi: float, wi: float, P
 
 
 @_inline
-def floor_of(x, rho, R, i: int, j: int, slack: float) -> float:
-    """``along.floors`` of the pair ``j < i``: ``min(rho_ij, R_j) - slack`` (``rho`` ``inf`` where not stored)."""
+def floor_of(x, rho, R, i: int, j: int, slack: float, contact: float) -> float:
+    """``along.floors`` of the pair ``j < i`` (``rho`` ``inf`` where not stored)."""
     r = rho[i, j]
     if r == math.inf:
         r = distance(x, i, j)
-    return minimum(r, R[j]) - slack
+    m = minimum(r, R[j])
+    return m - minimum(maximum(0.5 * (m - contact), 0.0), slack)
 
 
 @njit(cache=True, error_model="numpy")
-def clears(x, i: int, ex: float, ey: float, vi: float, wi: float, P, V, R, rho, slack: float, dt: float, work,
-           near, far: bool) -> bool:
+def clears(x, i: int, ex: float, ey: float, vi: float, wi: float, P, V, R, rho, slack: float, contact: float,
+           dt: float, work, near, far: bool) -> bool:
     """``clears_along`` of follower ``i``: every robot ``j < i``, or only those of its near list when ``far``
     says the others surely clear (:func:`far_off`)."""
     if far:
         P0 = x.shape[0] * (x.shape[0] - 1) // 2
         for k in range(near[P0 + i], near[P0 + i + 1]):
             j = near[k]
-            if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack), dt, work):
+            if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack, contact), dt, work):
                 return False
         return True
     for j in range(i):
-        if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack), dt, work):
+        if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack, contact), dt, work):
             return False
     return True
 

@@ -234,17 +234,19 @@ def _velocity(u, i: int, vmax: float, wmax: float, out) -> None:
 
 @_inline
 def _passes(x, i: int, ex: float, ey: float, v: float, om: float, vmax: float, wmax: float, P, V, R, rho, fp,
-            dt: float, work, near, cut: float, up_to: float, far: bool, s: float, kappa: float) -> bool:
+            dt: float, work, near, cut: float, up_to: float, far: bool, s: float, kappa: float,
+            contact: float) -> bool:
     """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step."""
     if misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa):
         return False
-    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp[FP_SLACK], dt,
+    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp[FP_SLACK], contact, dt,
                   work, near, far)
 
 
 @njit(cache=True, error_model="numpy")
 def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q, rho, fp, dt: float, work,
-            near, cut: float, up_to: float, far: bool, s: float, kappa: float, E) -> tuple[float, float, bool]:
+            near, cut: float, up_to: float, far: bool, s: float, kappa: float, contact: float,
+            E) -> tuple[float, float, bool]:
     """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
 
     ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
@@ -263,7 +265,8 @@ def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R,
             k = 2.0 ** (1 + (c - 8) // 2)
             v, om = (k if c % 2 == 0 else -k) * fastest, 0.0
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
-        if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa):
+        if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa,
+                   contact):
             return v, om, True
     return v0, om0, False
 
@@ -285,6 +288,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
     """
     N = x.shape[0]
     s = 2.0 * D + fp[FP_MARGIN]
+    contact = 2.0 * D
     kappa = fp[FP_KAPPA]
     if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, cut, near):
         for i in range(N):
@@ -319,13 +323,13 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
         v0, om0 = u[i, 0], u[i, 1]
         far = far_off(cut, abs(clip(v0, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
         if not _passes(x, i, E[i, 0], E[i, 1], v0, om0, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to,
-                       far, s, kappa):
+                       far, s, kappa, contact):
             v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
             if ok:
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
                 ok = _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s,
-                             kappa)
+                             kappa, contact)
             if not ok:  # the exact fallback, aiming tol outside the discs
                 for j in range(i):
                     b[j] = R[j] + fp[FP_TOL]
@@ -334,9 +338,9 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
                 if not _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far,
-                               s, kappa):
+                               s, kappa, contact):
                     v1, om1, rescued = _rescue(x, i, v0, om0, vmax, wmax, P, V, R, b, q, rho, fp, dt, work, near,
-                                               cut, up_to, False, s, kappa, E)
+                                               cut, up_to, False, s, kappa, contact, E)
                     if rescued:
                         v, om = v1, om1
             u[i, 0] = v

@@ -25,13 +25,17 @@ from formation.kinematics import Array, BoolArray
 __all__ = ["clears_along", "floors"]
 
 
-def floors(rho: Array, R: Array, slack: float) -> Array:
-    """``F_ij = min(rho_ij, R_ij) - slack``: the least distance a pair may reach inside the step.
+def floors(rho: Array, R: Array, slack: float, contact: Array) -> Array:
+    """``F_ij = m - min(slack, (m - contact) / 2)``, ``m = min(rho_ij, R_ij)``: the least distance inside the step.
 
     ``rho`` (b, m) the distances now, ``R`` (b, m) the required distances
-    after the step. NaN stays NaN (the test then fails).
+    after the step, ``contact`` (b, 1) the contact distance ``2D``. A pair may
+    dip ``slack`` below ``m``, but never more than half its way to contact
+    (and not at all once closer than ``contact``): the floor stays above
+    ``contact`` whenever ``m`` is. NaN stays NaN (the test then fails).
     """
-    return np.minimum(rho, R) - slack
+    m = np.minimum(rho, R)
+    return m - np.minimum(np.maximum(0.5 * (m - contact), 0.0), slack)
 
 
 def clears_along(q_i: Array, w_i: Array, e_i: Array, q_j: Array, w_j: Array, e_j: Array, floor: Array,

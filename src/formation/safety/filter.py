@@ -317,7 +317,7 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     for i, others in _chain(N, only):
         rho_i = g.rho[:, i][:, others]  # (B, M): the robots follower i yields to
         R = params.required(rho_i, s)
-        F = floors(rho_i, R, params.slack)
+        F = floors(rho_i, R, params.slack, 2.0 * np.asarray(plant.D, dtype=float)[:, None])
         q_o, P_o, V_o = g.q[:, others], P[:, others], V[:, others]
         ok = ~_misses(E[:, i], P_o, R)
         idx = np.flatnonzero(ok)
