@@ -133,3 +133,10 @@ def test_dash_rescue_against_a_robot_coming_sideways(paper):
     plant = dataclasses.replace(base, q0=q0, u_ref=np.array([[50.0, 0.0]]))
     _, stages = both(plant, "vr-only+filter")
     assert DASH in stages
+
+
+def test_the_engine_tries_the_rescues_numpy_tries():
+    from formation.engine._filter import N_RESCUES
+    from formation.safety.filter import RESCUES
+
+    assert len(RESCUES) == N_RESCUES

@@ -21,13 +21,18 @@ import math
 import numpy as np
 from numba import njit, objmode
 
-from formation.engine._along import clears, far_off
+from formation import arcs as ar
+from formation.engine._along import clears, far_off, floor_of
+from formation.engine._arcs import arc_min
 from formation.engine._discs import nearest_outside
 from formation.engine._pairs import distance
 from formation.engine._qp import solve_qp2
 from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
+
+#: The rescues of ``filter.RESCUES``: the escape, 7 shortened inputs, 10 dashes.
+N_RESCUES = 18
 
 #: Order of the FilterParams values in ``fp``.
 FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol", "slack")
@@ -243,6 +248,61 @@ def _passes(x, i: int, ex: float, ey: float, v: float, om: float, vmax: float, w
                   work, near, far)
 
 
+@_inline
+def _fastest(V, i: int) -> float:
+    """numpy's ``max_j |V_j|`` over the robots above (a maximum is exact in any order; a NaN wins)."""
+    fastest = abs(V[0, 0])
+    for j in range(1, i):
+        fastest = maximum(fastest, abs(V[j, 0]))
+    return fastest
+
+
+@_inline
+def _candidate(c: int, x, i: int, v0: float, om0: float, fastest: float, P, b, q, E,
+               dt: float) -> tuple[float, float]:
+    """Rescue ``c`` of ``RESCUES``: 0 escape, 1-7 short, 8-17 dash (+-1, 2, 4, 8, 16 times ``fastest``)."""
+    if c == 0:  # ESCAPE
+        tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
+        return arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
+    if c < 8:  # SHORT
+        frac = 0.5**c if c < 7 else 0.0
+        return v0 * frac, om0 * frac
+    k = 2.0 ** ((c - 8) // 2)
+    return (k if c % 2 == 0 else -k) * fastest, 0.0
+
+
+@_inline
+def _worst_margin(x, i: int, v: float, om: float, V, R, rho, slack: float, contact: float, dt: float,
+                  work) -> float:
+    """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above, NaN as ``-inf``."""
+    worst = math.inf
+    for j in range(i):
+        _, _, lower, _ = arc_min(x[i, 0], x[i, 1], x[i, 2], v, om, x[j, 0], x[j, 1], x[j, 2], V[j, 0], V[j, 1], dt,
+                                 ar.TOL, work)
+        g = lower - floor_of(x, rho, R, i, j, slack, contact)
+        if g != g:
+            g = -math.inf
+        if g < worst:
+            worst = g
+    return worst
+
+
+@njit(cache=True, error_model="numpy")
+def _best_effort(x, i: int, vf: float, omf: float, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q,
+                 rho, fp, dt: float, work, contact: float, E) -> tuple[float, float]:
+    """When no candidate passes: the fallback ``(vf, omf)`` or the rescue whose arc comes least below its floors."""
+    fastest = _fastest(V, i)
+    slack = fp[FP_SLACK]
+    best_v, best_om = vf, omf
+    best = _worst_margin(x, i, clip(vf, -vmax, vmax), clip(omf, -wmax, wmax), V, R, rho, slack, contact, dt, work)
+    for c in range(N_RESCUES):
+        v, om = _candidate(c, x, i, v0, om0, fastest, P, b, q, E, dt)
+        m = _worst_margin(x, i, clip(v, -vmax, vmax), clip(om, -wmax, wmax), V, R, rho, slack, contact, dt, work)
+        if m > best:
+            best, best_v, best_om = m, v, om
+    return best_v, best_om
+
+
 @njit(cache=True, error_model="numpy")
 def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q, rho, fp, dt: float, work,
             near, cut: float, up_to: float, far: bool, s: float, kappa: float, contact: float,
@@ -251,19 +311,9 @@ def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R,
 
     ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
     """
-    fastest = abs(v0)
-    for j in range(i):
-        fastest = maximum(fastest, abs(V[j, 0]))
-    for c in range(16):
-        if c == 0:  # ESCAPE
-            tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
-            v, om = arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
-        elif c < 8:  # SHORT
-            frac = 0.5**c if c < 7 else 0.0
-            v, om = v0 * frac, om0 * frac
-        else:  # DASH: +-2, 4, 8, 16 times the fastest
-            k = 2.0 ** (1 + (c - 8) // 2)
-            v, om = (k if c % 2 == 0 else -k) * fastest, 0.0
+    fastest = _fastest(V, i)
+    for c in range(N_RESCUES):
+        v, om = _candidate(c, x, i, v0, om0, fastest, P, b, q, E, dt)
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
         if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa,
                    contact):
@@ -343,6 +393,9 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
                                                cut, up_to, False, s, kappa, contact, E)
                     if rescued:
                         v, om = v1, om1
+                    else:  # the best effort
+                        v, om = _best_effort(x, i, v, om, v0, om0, vmax, wmax, P, V, R, b, q, rho, fp, dt, work,
+                                             contact, E)
             u[i, 0] = v
             u[i, 1] = om
             active[i] = True

@@ -28,11 +28,12 @@ tests of:
    outside every disc;
 4. **short**: the nominal input scaled by 1/2, 1/4, ..., 1/64, then 0
    (standing still);
-5. **dash**: straight ahead, then straight back, at 2, 4, 8, 16 times the
-   fastest speed in play.
+5. **dash**: straight ahead, then straight back, at 1, 2, 4, 8, 16 times
+   the speed of the fastest robot above.
 
-When none passes, the fallback is applied and the step counted in
-``unmet_steps``.
+When none passes, the candidate (fallback or rescue) whose arc comes least
+below its floors (the largest ``min_j (lower_ij - F_ij)``, the arcs' law on
+every pair) is applied and the step counted in ``unmet_steps``.
 
 A follower's correction never changes a robot above it, and robots below
 it see its filtered endpoint. The certificate and its limits are in
@@ -47,6 +48,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from formation.arcs import arc_min_bounds
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.dynamics import UNICYCLE_INPUTS, Dynamics
 from formation.kinematics import Array, BoolArray, IntArray
@@ -68,11 +70,11 @@ NOMINAL, SMOOTH, FALLBACK, ESCAPE, SHORT, DASH = 0, 1, 2, 3, 4, 5
 STAGES = ("nominal", "smooth", "fallback", "escape", "short", "dash")
 #: The rescues tried in order when the fallback's arc comes too close inside the step: the escape (the arc to
 #: the nearest point outside the discs to where the follower is), then the nominal input shortened to half, a
-#: quarter, ..., 1/64 of it, then standing still (stage ``short``), then straight ahead and straight back at 2,
-#: 4, 8 and 16 times the fastest speed in play (stage ``dash``: the follower's nominal and the robots above; a
-#: unicycle moves only along its heading, so against a robot coming at it sideways only a fast run clears).
+#: quarter, ..., 1/64 of it, then standing still (stage ``short``), then straight ahead and straight back at 1,
+#: 2, 4, 8 and 16 times the fastest robot above (stage ``dash``: a unicycle moves only along its heading, so
+#: against a robot coming at it sideways only a run at a few times its speed clears).
 RESCUES = ((ESCAPE, 1.0), *((SHORT, 0.5**k) for k in range(1, 7)), (SHORT, 0.0),
-           *((DASH, sign * 2.0**k) for k in range(1, 5) for sign in (1.0, -1.0)))
+           *((DASH, sign * 2.0**k) for k in range(5) for sign in (1.0, -1.0)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -366,6 +368,17 @@ class _Above:
         """The rows ``idx``."""
         return _Above(self.q[idx], self.P[idx], self.V[idx], self.R[idx], self.F[idx])
 
+    def worst_margin(self, q: Array, w: Array, dt: float) -> Array:
+        """``min_j (lower_ij - F_ij)`` (b,) of followers at ``q`` holding ``w``: the law's bound on every pair.
+
+        NaN counts as ``-inf``.
+        """
+        m = self.F.shape[1]
+        _, _, lower = arc_min_bounds(np.repeat(q[:, None], m, axis=1), np.repeat(w[:, None], m, axis=1), self.q,
+                                     self.V, dt)
+        g = lower - self.F
+        return np.asarray(np.where(np.isnan(g), -np.inf, g).min(axis=1))
+
     def passes(self, q: Array, w: Array, e: Array, dt: float) -> BoolArray:
         """Followers at ``q`` (b, 3) holding ``w`` (b, 2) to ``e`` (b, 3): ``R_ij`` at the end, floors along."""
         ok = ~_misses(e, self.P, self.R)
@@ -407,25 +420,42 @@ def _correct(dyn: Dynamics, dt: float, params: FilterParams, q: Array, x: Array,
         miss[fb] = ~above.take(fb).passes(q[fb], w[fb], e[fb], dt)
     stage = np.where(ok, SMOOTH, FALLBACK).astype(np.int8)
     rest = np.flatnonzero(miss)
+    tried = [(FALLBACK, u[rest], e[rest], w[rest])]  # for the best effort, when nothing passes
     for kind, frac in RESCUES:  # the fallback's arc comes too close inside the step
         if rest.size == 0:
             break
-        if kind == ESCAPE:  # the nearest point outside the discs to where the follower is
-            target = nearest_outside(q[rest, :2], above.P[rest, :, :2], above.R[rest] + params.tol,
-                                     toward=e_nom[rest, :2])
-            u_c = arc_to_point(q[rest], target, dt)
-        elif kind == SHORT:  # the nominal input, shortened (0: stand still)
-            u_c = u_nom[rest] * frac
-        else:  # DASH: straight, frac times the fastest speed in play
-            u_c = np.zeros_like(u_nom[rest])
-            u_c[:, 0] = frac * np.maximum(np.abs(u_nom[rest, 0]), np.abs(above.V[rest, :, 0]).max(axis=1))
+        u_c = _rescue(kind, frac, q[rest], u_nom[rest], e_nom[rest], above.take(rest), params.tol, dt)
         e_c = endpoint_one(dyn, x[rest], u_c, v_max[rest], omega_max[rest], dt)
         w_c = velocity_one(dyn, x[rest], u_c, v_max[rest], omega_max[rest], dt)
         passed = above.take(rest).passes(q[rest], w_c, e_c, dt)
         won = rest[passed]
         u[won], e[won], w[won], stage[won], miss[won] = u_c[passed], e_c[passed], w_c[passed], kind, False
+        tried = [(k, uu[~passed], ee[~passed], ww[~passed]) for k, uu, ee, ww in tried]
+        tried.append((kind, u_c[~passed], e_c[~passed], w_c[~passed]))
         rest = rest[~passed]
+    if rest.size:  # none passes: the candidate whose arc comes least below its floors (still unmet)
+        near = above.take(rest)
+        best = np.full(rest.size, -np.inf)
+        for kind, u_c, e_c, w_c in tried:
+            margin = near.worst_margin(q[rest], w_c, dt)
+            better = margin > best
+            k = rest[better]
+            u[k], e[k], w[k], stage[k] = u_c[better], e_c[better], w_c[better], kind
+            best[better] = margin[better]
     return u, e, w, stage, miss
+
+
+def _rescue(kind: int, frac: float, q: Array, u_nom: Array, e_nom: Array, above: _Above, tol: float,
+            dt: float) -> Array:
+    """The input of one rescue of :data:`RESCUES` for followers at ``q`` (b, 3)."""
+    if kind == ESCAPE:  # the nearest point outside the discs to where the follower is
+        target = nearest_outside(q[:, :2], above.P[..., :2], above.R + tol, toward=e_nom[:, :2])
+        return arc_to_point(q, target, dt)
+    if kind == SHORT:  # the nominal input, shortened (0: stand still)
+        return u_nom * frac
+    u_c = np.zeros_like(u_nom)  # DASH: straight, frac times the fastest speed in play
+    u_c[:, 0] = frac * np.abs(above.V[..., 0]).max(axis=1)
+    return u_c
 
 
 def smooth_candidate(q: Array, u_nom: Array, above: Array, R: Array, dt: float,
