@@ -21,13 +21,18 @@ import math
 import numpy as np
 from numba import njit, objmode
 
-from formation.engine._along import clears, far_off
+from formation import arcs as ar
+from formation.engine._along import clears, far_off, floor_of
+from formation.engine._arcs import arc_min
 from formation.engine._discs import nearest_outside
 from formation.engine._pairs import distance
 from formation.engine._qp import solve_qp2
 from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
+
+#: The rescues of ``filter.RESCUES``: the escape, 7 shortened inputs, 10 dashes.
+N_RESCUES = 18
 
 #: Order of the FilterParams values in ``fp``.
 FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol", "slack")
@@ -234,36 +239,84 @@ def _velocity(u, i: int, vmax: float, wmax: float, out) -> None:
 
 @_inline
 def _passes(x, i: int, ex: float, ey: float, v: float, om: float, vmax: float, wmax: float, P, V, R, rho, fp,
-            dt: float, work, near, cut: float, up_to: float, far: bool, s: float, kappa: float) -> bool:
+            dt: float, work, near, cut: float, up_to: float, far: bool, s: float, kappa: float,
+            contact: float) -> bool:
     """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step."""
     if misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa):
         return False
-    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp[FP_SLACK], dt,
+    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp[FP_SLACK], contact, dt,
                   work, near, far)
+
+
+@_inline
+def _fastest(V, i: int) -> float:
+    """numpy's ``max_j |V_j|`` over the robots above (a maximum is exact in any order; a NaN wins)."""
+    fastest = abs(V[0, 0])
+    for j in range(1, i):
+        fastest = maximum(fastest, abs(V[j, 0]))
+    return fastest
+
+
+@_inline
+def _candidate(c: int, x, i: int, v0: float, om0: float, fastest: float, P, b, q, E,
+               dt: float) -> tuple[float, float]:
+    """Rescue ``c`` of ``RESCUES``: 0 escape, 1-7 short, 8-17 dash (+-1, 2, 4, 8, 16 times ``fastest``)."""
+    if c == 0:  # ESCAPE
+        tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
+        return arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
+    if c < 8:  # SHORT
+        frac = 0.5**c if c < 7 else 0.0
+        return v0 * frac, om0 * frac
+    k = 2.0 ** ((c - 8) // 2)
+    return (k if c % 2 == 0 else -k) * fastest, 0.0
+
+
+@_inline
+def _worst_margin(x, i: int, v: float, om: float, V, R, rho, slack: float, contact: float, dt: float,
+                  work) -> float:
+    """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above, NaN as ``-inf``."""
+    worst = math.inf
+    for j in range(i):
+        _, _, lower, _ = arc_min(x[i, 0], x[i, 1], x[i, 2], v, om, x[j, 0], x[j, 1], x[j, 2], V[j, 0], V[j, 1], dt,
+                                 ar.TOL, work)
+        g = lower - floor_of(x, rho, R, i, j, slack, contact)
+        if g != g:
+            g = -math.inf
+        if g < worst:
+            worst = g
+    return worst
+
+
+@njit(cache=True, error_model="numpy")
+def _best_effort(x, i: int, vf: float, omf: float, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q,
+                 rho, fp, dt: float, work, contact: float, E) -> tuple[float, float]:
+    """When no candidate passes: the fallback ``(vf, omf)`` or the rescue whose arc comes least below its floors."""
+    fastest = _fastest(V, i)
+    slack = fp[FP_SLACK]
+    best_v, best_om = vf, omf
+    best = _worst_margin(x, i, clip(vf, -vmax, vmax), clip(omf, -wmax, wmax), V, R, rho, slack, contact, dt, work)
+    for c in range(N_RESCUES):
+        v, om = _candidate(c, x, i, v0, om0, fastest, P, b, q, E, dt)
+        m = _worst_margin(x, i, clip(v, -vmax, vmax), clip(om, -wmax, wmax), V, R, rho, slack, contact, dt, work)
+        if m > best:
+            best, best_v, best_om = m, v, om
+    return best_v, best_om
 
 
 @njit(cache=True, error_model="numpy")
 def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q, rho, fp, dt: float, work,
-            near, cut: float, up_to: float, far: bool, s: float, kappa: float, E) -> tuple[float, float, bool]:
+            near, cut: float, up_to: float, far: bool, s: float, kappa: float, contact: float,
+            E) -> tuple[float, float, bool]:
     """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
 
     ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
     """
-    fastest = abs(v0)
-    for j in range(i):
-        fastest = maximum(fastest, abs(V[j, 0]))
-    for c in range(16):
-        if c == 0:  # ESCAPE
-            tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
-            v, om = arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
-        elif c < 8:  # SHORT
-            frac = 0.5**c if c < 7 else 0.0
-            v, om = v0 * frac, om0 * frac
-        else:  # DASH: +-2, 4, 8, 16 times the fastest
-            k = 2.0 ** (1 + (c - 8) // 2)
-            v, om = (k if c % 2 == 0 else -k) * fastest, 0.0
+    fastest = _fastest(V, i)
+    for c in range(N_RESCUES):
+        v, om = _candidate(c, x, i, v0, om0, fastest, P, b, q, E, dt)
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
-        if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa):
+        if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa,
+                   contact):
             return v, om, True
     return v0, om0, False
 
@@ -285,6 +338,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
     """
     N = x.shape[0]
     s = 2.0 * D + fp[FP_MARGIN]
+    contact = 2.0 * D
     kappa = fp[FP_KAPPA]
     if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, cut, near):
         for i in range(N):
@@ -319,13 +373,13 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
         v0, om0 = u[i, 0], u[i, 1]
         far = far_off(cut, abs(clip(v0, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
         if not _passes(x, i, E[i, 0], E[i, 1], v0, om0, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to,
-                       far, s, kappa):
+                       far, s, kappa, contact):
             v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
             if ok:
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
                 ok = _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s,
-                             kappa)
+                             kappa, contact)
             if not ok:  # the exact fallback, aiming tol outside the discs
                 for j in range(i):
                     b[j] = R[j] + fp[FP_TOL]
@@ -334,11 +388,14 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
                 if not _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far,
-                               s, kappa):
+                               s, kappa, contact):
                     v1, om1, rescued = _rescue(x, i, v0, om0, vmax, wmax, P, V, R, b, q, rho, fp, dt, work, near,
-                                               cut, up_to, False, s, kappa, E)
+                                               cut, up_to, False, s, kappa, contact, E)
                     if rescued:
                         v, om = v1, om1
+                    else:  # the best effort
+                        v, om = _best_effort(x, i, v, om, v0, om0, vmax, wmax, P, V, R, b, q, rho, fp, dt, work,
+                                             contact, E)
             u[i, 0] = v
             u[i, 1] = om
             active[i] = True
