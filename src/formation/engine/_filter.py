@@ -290,13 +290,21 @@ def _worst_margin(x, i: int, v: float, om: float, V, R, rho, slack: float, conta
 @njit(cache=True, error_model="numpy")
 def _best_effort(x, i: int, vf: float, omf: float, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q,
                  rho, fp, dt: float, work, contact: float, E) -> tuple[float, float]:
-    """When no candidate passes: the fallback ``(vf, omf)`` or the rescue whose arc comes least below its floors."""
+    """When no candidate passes: of the fallback ``(vf, omf)`` and the rescues keeping every ``R_ij`` at the end,
+    the one whose arc comes least below its floors (the fallback if none of them does)."""
     fastest = _fastest(V, i)
     slack = fp[FP_SLACK]
     best_v, best_om = vf, omf
-    best = _worst_margin(x, i, clip(vf, -vmax, vmax), clip(omf, -wmax, wmax), V, R, rho, slack, contact, dt, work)
+    ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], vf, omf, vmax, wmax, dt)
+    best = -math.inf
+    if not misses(ex, ey, P, R, i):
+        best = _worst_margin(x, i, clip(vf, -vmax, vmax), clip(omf, -wmax, wmax), V, R, rho, slack, contact, dt,
+                             work)
     for c in range(N_RESCUES):
         v, om = _candidate(c, x, i, v0, om0, fastest, P, b, q, E, dt)
+        ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
+        if misses(ex, ey, P, R, i):  # only those keeping every R_ij at the end
+            continue
         m = _worst_margin(x, i, clip(v, -vmax, vmax), clip(om, -wmax, wmax), V, R, rho, slack, contact, dt, work)
         if m > best:
             best, best_v, best_om = m, v, om

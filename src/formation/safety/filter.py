@@ -31,9 +31,11 @@ tests of:
 5. **dash**: straight ahead, then straight back, at 1, 2, 4, 8, 16 times
    the speed of the fastest robot above.
 
-When none passes, the candidate (fallback or rescue) whose arc comes least
-below its floors (the largest ``min_j (lower_ij - F_ij)``, the arcs' law on
-every pair) is applied and the step counted in ``unmet_steps``.
+When none passes, of the candidates (fallback and rescues) that keep every
+``R_ij`` at the end, the one whose arc comes least below its floors (the
+largest ``min_j (lower_ij - F_ij)``, the arcs' law on every pair) is applied
+and the step counted in ``unmet_steps``; the certificate at the steps stays
+whole.
 
 A follower's correction never changes a robot above it, and robots below
 it see its filtered endpoint. The certificate and its limits are in
@@ -433,11 +435,11 @@ def _correct(dyn: Dynamics, dt: float, params: FilterParams, q: Array, x: Array,
         tried = [(k, uu[~passed], ee[~passed], ww[~passed]) for k, uu, ee, ww in tried]
         tried.append((kind, u_c[~passed], e_c[~passed], w_c[~passed]))
         rest = rest[~passed]
-    if rest.size:  # none passes: the candidate whose arc comes least below its floors (still unmet)
-        near = above.take(rest)
+    if rest.size:  # none passes: of those keeping every R_ij at the end, the one whose arc comes least below
+        near = above.take(rest)  # its floors (still unmet; the fallback always keeps them without limits)
         best = np.full(rest.size, -np.inf)
         for kind, u_c, e_c, w_c in tried:
-            margin = near.worst_margin(q[rest], w_c, dt)
+            margin = np.where(_misses(e_c, near.P, near.R), -np.inf, near.worst_margin(q[rest], w_c, dt))
             better = margin > best
             k = rest[better]
             u[k], e[k], w[k], stage[k] = u_c[better], e_c[better], w_c[better], kind
