@@ -140,3 +140,26 @@ def test_the_engine_tries_the_rescues_numpy_tries():
     from formation.safety.filter import RESCUES
 
     assert len(RESCUES) == N_RESCUES
+
+
+def test_best_effort_when_no_candidate_keeps_every_floor():
+    """A wedge5 start (trial 774 of wedge5-120) where F4, at the barrier from two robots above, has no input that
+    keeps every floor at 11.11 s: both engines take the same best effort, and the steps keep the barrier (the
+    arc still dips: none of the candidates avoids it)."""
+    from formation.sweep import apply_draws, draw_trials, load_sweep_spec
+
+    spec = load_sweep_spec("wedge5-120")
+    plant = apply_draws(spec.base.with_options(duration=11.5).to_plant(), draw_trials(spec, [774]))
+    unmet: list[bool] = []
+    import formation.safety.filter as filter_mod
+
+    def spy(real):
+        def wrapped(*args, **kwargs):
+            u, stage, miss = real(*args, **kwargs)
+            unmet.append(bool(miss.any()))
+            return u, stage, miss
+        return wrapped
+
+    a, _ = both_engines(plant, "proposed+filter", spies=[(filter_mod, "filter_inputs", spy)])
+    assert any(unmet)  # the best effort was taken
+    assert a.tally.min_distance_at_steps[0][np.triu_indices(plant.N, 1)].min() >= 7.0 - 1e-9  # R_ij kept
