@@ -120,7 +120,7 @@ def test_every_install_hint_names_the_distribution_and_a_real_extra():
                 assert isinstance(extra, ast.Constant) and extra.value in EXTRAS, (path.name, ast.dump(extra))
     assert hints
     for where, hint in hints:
-        m = re.fullmatch(r"pip install '?formation-control\[(\w+)\]'?", hint.strip().rstrip(".,;"))
+        m = re.fullmatch(r"pip install '?formation-control\[(\w+)\]'?", hint.strip().rstrip('.,;"'))
         assert m and m[1] in EXTRAS, (where, hint)
 
 

@@ -20,11 +20,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from formation.errors import MissingPackageError, install_line
+
 try:
     import gymnasium
 except ImportError as err:  # pragma: no cover - depends on the installation
-    raise ImportError(
-        f"formation.envs needs gymnasium ({err}); install it with: pip install 'formation-control[envs]'"
+    raise MissingPackageError(
+        f"formation.envs needs gymnasium ({err}); install it with: {install_line('envs')}"
     ) from None
 
 from formation.envs.config import DEFAULT_LIMITS, EnvConfig, RewardWeights
@@ -53,7 +55,7 @@ def __getattr__(name: str) -> Any:
         except ImportError as err:
             if "pettingzoo" not in str(err):
                 raise
-            raise ImportError(f"formation.envs.FollowersParallelEnv needs pettingzoo ({err}); install it with: "
-                              "pip install 'formation-control[envs]'") from None
+            raise MissingPackageError(f"formation.envs.FollowersParallelEnv needs pettingzoo ({err}); install it "
+                                      f"with: {install_line('envs')}") from None
         return FollowersParallelEnv
     raise AttributeError(f"module 'formation.envs' has no attribute {name!r}")
