@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from formation.report.tables import OUTCOMES, _followers, _order, outcome
+from formation.report.tables import OUTCOMES, _order, follower_columns, outcome
 from formation.sweep import completed
 
 __all__ = ["figure_min_distance_cdf", "figure_start_map"]
@@ -75,7 +75,7 @@ def figure_start_map(df, meta: dict[str, Any] | None = None):
 
     meta = meta or {}
     sups = _order(df, meta)
-    ks = _followers(df) or [1]
+    ks = follower_columns(df) or [1]
     fig = Figure(figsize=(2.9 * len(sups) + 0.6, 2.9 * len(ks) + 0.8), layout="constrained")
     axes = np.atleast_2d(fig.subplots(len(ks), len(sups), squeeze=False, sharex=True, sharey=True))
     rel = "x0" in df.columns and "y0" in df.columns

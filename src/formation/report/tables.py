@@ -182,7 +182,7 @@ def report_lines(table) -> list[str]:
 
 def _offset_labels(df) -> np.ndarray | None:
     """A label per row naming its formation (the followers' offsets), or None without offset columns."""
-    ks = [k for k in _followers(df) if f"r{k}" in df.columns and f"l{k}" in df.columns]
+    ks = [k for k in follower_columns(df) if f"r{k}" in df.columns and f"l{k}" in df.columns]
     if not ks:
         return None
     parts = [
@@ -245,7 +245,8 @@ def _kind(df, meta: dict[str, Any]) -> str:
     return "scenarios" if "scenario" in df and df["scenario"].nunique() > 1 else "random"
 
 
-def _followers(df) -> list[int]:
+def follower_columns(df: Any) -> list[int]:
+    """The followers ``k`` whose start columns ``xk``, ``yk`` a sweep's rows have (1, 2, ...)."""
     ks = []
     k = 1
     while f"x{k}" in df.columns and f"y{k}" in df.columns:

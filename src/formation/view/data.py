@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from formation.plot_style import robot_colors
+from formation.report.tables import follower_columns
 from formation.run import Run
 
 __all__ = ["MAX_CONTACTS", "MAX_PAIRS", "MAX_RUN_VALUES", "MAX_SWEEP_ROWS", "SWEEP_COLUMNS", "run_data",
@@ -169,15 +170,6 @@ SWEEP_COLUMNS = ("trial", "seed", "supervisor", "scenario", "contact", "reached"
                  "path_length", "control_effort", "start_certificate", "error")
 
 
-def _followers(df: Any) -> list[int]:
-    ks = []
-    k = 1
-    while f"x{k}" in df.columns and f"y{k}" in df.columns:
-        ks.append(k)
-        k += 1
-    return ks
-
-
 def sweep_data(df: Any, meta: dict[str, Any], folder: str | os.PathLike[str]) -> dict[str, Any]:
     """The data of a sweep's page: its rows (columns :data:`SWEEP_COLUMNS` it has), starts, outcomes and record.
 
@@ -210,7 +202,7 @@ def sweep_data(df: Any, meta: dict[str, Any], folder: str | os.PathLike[str]) ->
             columns[c] = [str(v) for v in values] if c == "seed" else [_plain(v) for v in values]
     rel = "x0" in df.columns and "y0" in df.columns
     starts = []
-    for k in _followers(df):
+    for k in follower_columns(df):
         x = df[f"x{k}"].to_numpy(float) - (df["x0"].to_numpy(float) if rel else 0.0)
         y = df[f"y{k}"].to_numpy(float) - (df["y0"].to_numpy(float) if rel else 0.0)
         starts.append({"k": k, "x": [_plain(v) for v in x.tolist()], "y": [_plain(v) for v in y.tolist()]})
