@@ -194,3 +194,25 @@ def test_completion_for_an_unknown_shell_is_bad_input(capsys):
     code, out, err = in_process(capsys, "completion", "tcsh")
     assert code == 2 and out == ""
     assert err == "formation: completion: expected one of bash, zsh, fish, got 'tcsh'\n"
+
+
+def test_a_scenario_with_a_stray_sweep_key_is_checked_as_a_scenario(tmp_path, capsys):
+    """A scenario file with a top-level ``dt`` (a sweep spec's key) fails in check exactly as in run."""
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "src/formation/scenarios/paper.toml").read_text()
+    f = tmp_path / "stray.toml"
+    f.write_text("dt = 0.01\n" + text)
+    from formation.cli import main
+
+    codes = []
+    errs = []
+    for argv in (["check", str(f)], ["run", str(f), "--out", str(tmp_path / "o"), "--no-figures"]):
+        try:
+            main(argv)
+            codes.append(0)
+        except SystemExit as e:
+            codes.append(e.code)
+        errs.append(capsys.readouterr().err)
+    assert codes == [2, 2]
+    assert errs[0] == errs[1] and "dt: unknown key" in errs[0]

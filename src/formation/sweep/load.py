@@ -36,6 +36,8 @@ _SNIFF_BYTES = 65_536
 
 _SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "supervisor", "draw")
 _DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll")
+#: Tables only scenario files have: a document with one of them is a scenario file, whatever else it sets.
+_SCENARIO_TABLES = ("robot", "sim", "reference", "follower")
 
 
 def builtin_sweeps() -> dict[str, str]:
@@ -95,7 +97,9 @@ def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
     """Whether ``path`` is a TOML file with a top-level key only sweep specs have (``trials``, ``scenario``, ...).
 
     Scenario files have none of them (their name key is ``name``), so a
-    spec with a typo or a missing key is still read, and reported, as a spec.
+    spec with a typo or a missing key is still read, and reported, as a spec;
+    a document with a scenario file's tables (``[robot]``, ``[sim]``,
+    ``[reference]``, ``[[follower]]``) is a scenario file, a stray key and all.
     A file larger than :data:`MAX_SPEC_BYTES` is a spec (to be refused as
     too large) when its first lines set such a key before any table.
     """
@@ -112,6 +116,8 @@ def is_sweep_spec(path: str | os.PathLike[str]) -> bool:
             return _SPEC_LINE.search(head) is not None
         data = read_toml(path)
     except (ScenarioError, OSError):
+        return False
+    if any(k in data for k in _SCENARIO_TABLES):  # a scenario file with a stray key: read and reported as one
         return False
     return any(k in data for k in _SPEC_KEYS if k not in ("gains", "supervisor"))  # scenario files have those
 
