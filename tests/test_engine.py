@@ -316,8 +316,8 @@ def test_cache_key_follows_every_kernel_source(tmp_path, monkeypatch):
     keys = {key}
     for rel, old, new in [
         ("engine/_scalar.py", "return 1.0 - a * a / 6.0", "return 1.0 - a * a / 6.000001"),
-        ("supervisor/proposed.py", "CASE4 = 2, 3, 4, 5", "CASE4 = 2, 3, 5, 4"),
-        ("metrics.py", "FORMATION_TOL = 0.5", "FORMATION_TOL = 0.25"),
+        ("contract.py", "CASE1, CASE2, CASE3, CASE4 = 2, 3, 4, 5", "CASE1, CASE2, CASE3, CASE4 = 2, 3, 5, 4"),
+        ("contract.py", "FORMATION_TOL = 0.5", "FORMATION_TOL = 0.25"),
     ]:
         text = (tmp_path / rel).read_text()
         assert old in text
@@ -332,6 +332,21 @@ def test_cache_key_follows_every_kernel_source(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     monkeypatch.delenv("FORMATION_CACHE_DIR", raising=False)
     assert cache_dir(key) == tmp_path / "xdg" / "formation" / "numba" / key
+
+
+def test_numpy_modules_are_not_kernel_sources(tmp_path):
+    """The kernels read codes from the contract only: editing a supervisor or a metric keeps numba's cache."""
+    assert "contract.py" in KERNEL_SOURCES
+    assert all(rel.startswith("engine/_") or rel == "contract.py" for rel in KERNEL_SOURCES)
+    package = Path(fm.__file__).parent
+    for rel in (*KERNEL_SOURCES, "supervisor/proposed.py", "metrics.py"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(package / rel, tmp_path / rel)
+    key = source_key(tmp_path)
+    for rel in ("supervisor/proposed.py", "metrics.py"):
+        with open(tmp_path / rel, "a") as f:
+            f.write("\nEDITED = 1\n")
+    assert source_key(tmp_path) == key
 
 
 def test_an_unwritable_cache_folder_falls_back_to_tmp(tmp_path, monkeypatch):

@@ -290,3 +290,36 @@ def test_the_built_in_parts_are_registered_in_one_module():
     classes += [type(get_dynamics(n)) for n in dynamics_names()]
     outside = sorted(c.__module__ for c in classes if not any(GRAPH.inside(c.__module__, p) for p in parts))
     assert outside == [], f"built-in parts registered outside formation.registry's packages: {outside}"
+
+
+def test_the_kernels_import_only_the_engine_and_the_contract():
+    """A kernel module (``engine/_*.py``) imports only the engine, :mod:`formation.contract`, numba, numpy, math.
+
+    Besides the standard library's typing helpers; so the files numba's cache key covers
+    (``engine.cache.KERNEL_SOURCES``) are all the files the kernels are built from.
+    """
+    from formation.engine.cache import KERNEL_SOURCES
+
+    allowed = {"numba", "numpy", "math", "llvmlite", "ctypes", "functools", "collections", "typing", "__future__",
+               "contextlib", "glob", "sys", "warnings", "pathlib"}
+    kernels = sorted(m for m in GRAPH.files if GRAPH.inside(m, "formation.engine") and m.split(".")[-1].startswith("_"))
+    assert kernels, "no kernel module found"
+    bad = []
+    for m in kernels:
+        for node in _runtime_imports(ast.parse(GRAPH.files[m].read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+            for name in names:
+                top = name.split(".")[0]
+                if top == "formation":
+                    ok = name == "formation" and isinstance(node, ast.ImportFrom) and all(
+                        a.name == "contract" for a in node.names)
+                    ok = ok or name == "formation.contract" or name.startswith("formation.engine")
+                elif not top:
+                    ok = True
+                else:
+                    ok = top in allowed
+                if not ok:
+                    bad.append(f"{m}: {name}")
+    assert bad == [], "kernel modules import beyond the engine and the contract:\n" + "\n".join(bad)
+    sources = {f"engine/{m.split('.')[-1]}.py" for m in kernels} | {"contract.py"}
+    assert sources - {"engine/_loads.py"} <= set(KERNEL_SOURCES), "a kernel module not in the cache key"

@@ -52,6 +52,47 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from formation.contract import (
+    DIP,
+    DR,
+    K1I,
+    K1J,
+    K2I,
+    K2J,
+    K3I,
+    K3J,
+    K4I,
+    K4J,
+    K5I,
+    K5J,
+    MARGIN,
+    MAX_DEPTH,
+    MAX_LIVE,
+    NCOL,
+    REL_TOL,
+    REM,
+    ROUND,
+    S1,
+    S2,
+    S3,
+    S4,
+    S5,
+    S6,
+    S7,
+    SKIP_PAD,
+    THI,
+    THJ,
+    TINY,
+    TOL,
+    VI,
+    VJ,
+    WI,
+    WJ,
+    XI,
+    XJ,
+    YI,
+    YJ,
+)
 from formation.kinematics import Array, BoolArray, IntArray, _sinc
 
 __all__ = [
@@ -59,37 +100,8 @@ __all__ = [
     "cannot_lower", "ends_bound", "monotone", "relative_speed", "skip_margin", "taylor_bound",
 ]
 
-#: Default absolute tolerance of the certified minimum [m].
-TOL = 1e-9
-#: The tolerance is at least this fraction of the pair's coordinate scale (the rounding of its positions is
-#: about 2**-52 of it): 5.7e-14, so 1e-9 m holds up to 17 km.
-REL_TOL = 2.0**-44
-#: Rounding margin of a position difference, relative to the scale (a few ulp of each coordinate).
-ROUND = 2.0**-49
-#: Relative rounding margin of the Taylor polynomial (on the sum of its terms' magnitudes).
-MARGIN = 8.0 * 2.0**-52
-#: ``1 / 4!`` of the remainder, enlarged to cover the rounding of its bound.
-REM = (1.0 + 64.0 * 2.0**-52) / 24.0
-#: Absolute rounding margin of a distance [m]: the squares of smaller distances are subnormal.
-TINY = 1e-150
-#: Largest number of halvings of ``[0, dt]`` and of open intervals of one pair.
-MAX_DEPTH, MAX_LIVE = 60, 1024
 #: Pairs solved together by the numpy law (bounds its memory).
 CHUNK = 1024
-#: Rounding margin of the cheap bounds (:func:`skip_margin`), relative to the coordinate scale: far above the
-#: rounding of the positions and distances they compare (about ``2**-48`` of the scale), below a nanometre up to
-#: 17 km.
-SKIP_PAD = 2.0**-44
-#: A step's closest distance counts as a dip below its ends (``formation.arc_tally``) when it is more than this
-#: [m] (plus the step's :func:`skip_margin`) below both. A micrometre: robots in formation wobble by up to about
-#: that between the steps, and resolving it would send a few percent of their pair-steps to the law.
-DIP = 1e-6
-
-# Columns of the pairs' constants (:func:`_constants`).
-XI, YI, THI, VI, WI, XJ, YJ, THJ, VJ, WJ = range(10)
-K1I, K2I, K3I, K4I, K5I, K1J, K2J, K3J, K4J, K5J = range(10, 20)
-S1, S2, S3, S4, S5, S6, S7, DR = range(20, 28)
-NCOL = 28
 
 
 def _pick(x: Array, bound: Array) -> Array:

@@ -14,6 +14,9 @@ from typing import Any
 import numpy as np
 
 from formation.collision import crossings
+from formation.contract import (
+    INTERVENTION,  # an ``intervention`` row: a safety filter starts changing a robot's commands
+)
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.supervisor.base import Mode, ModeState, leader_label
 
@@ -21,8 +24,6 @@ __all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "INTERVENTION", "EventLog", "detect_e
 
 #: What an event is: a collision detected (eq. 9), a switch into an l-l mode, a switch out of one.
 EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr", "intervention")
-#: Code of an ``intervention`` row: a safety filter starts changing a robot's commands.
-INTERVENTION = 3
 #: Columns of ``events.csv`` (the dictionaries of :meth:`EventLog.rows` also have ``mode``).
 EVENT_COLUMNS = ("t", "robot", "event", "case", "leader1", "leader2", "l13d", "l23d", "x", "y", "other")
 

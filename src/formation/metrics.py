@@ -21,12 +21,11 @@ from typing import Any
 import numpy as np
 
 from formation.collision import pairwise_distances
+from formation.contract import FORMATION_TOL
 from formation.kinematics import Array, BoolArray, IntArray, norm, vrr_point
 
 __all__ = ["FORMATION_TOL", "Metrics", "Tally", "formation_error", "wilson"]
 
-#: A follower is "in formation" when it is within this distance of its place [m].
-FORMATION_TOL = 0.5
 def formation_error(q: Array, offset: Array, place: Array | None = None) -> Array:
     """Distance from each robot to its desired place (its VRR), shape (..., N).
 

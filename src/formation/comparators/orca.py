@@ -67,6 +67,7 @@ from formation.comparators.variants import (
     deadlock_ratio_param,
     priority_param,
 )
+from formation.contract import RVO_EPSILON
 from formation.errors import install_line, installed
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
@@ -84,8 +85,6 @@ __all__ = [
     "orca_velocities_pyrvo",
 ]
 
-#: RVO2's tolerance for parallel lines.
-RVO_EPSILON = 1e-5
 
 
 def _pyrvo_share(p: ORCAParams) -> ORCAParams:

@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
-from formation import arcs as ar
+from formation import contract as ar  # the arcs' law's constants
 from formation.engine._scalar import minimum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")

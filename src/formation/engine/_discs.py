@@ -28,8 +28,8 @@ import math
 
 from numba import njit
 
+from formation.contract import DISCS_TINY as TINY
 from formation.engine._scalar import beyond, keep_nearest, maximum, out_of_reach, wins
-from formation.safety.discs import _TINY as TINY
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit, objmode
 
-from formation import arcs as ar
+from formation import contract as ar  # the arcs' law's constants
 from formation.engine._along import clears, far_off, floor_of
 from formation.engine._arcs import arc_min
 from formation.engine._discs import nearest_outside

@@ -17,6 +17,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from formation.contract import FORMATION_TOL, INTERVENTION, NO_LEADER
 from formation.engine._arcs import scratch as arc_scratch
 from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
@@ -47,9 +48,6 @@ from formation.engine._supervisors import (
     keep_state,
     proposed_step,
 )
-from formation.events import INTERVENTION
-from formation.metrics import FORMATION_TOL
-from formation.supervisor.base import NO_LEADER
 
 #: Supervisor codes.
 VR_ONLY, PROPOSED, BASELINE_SUP = 0, 1, 2

@@ -28,7 +28,7 @@ import math
 
 from numba import njit
 
-from formation.comparators.orca import RVO_EPSILON
+from formation.contract import RVO_EPSILON
 from formation.engine._filter import maximum
 from formation.engine._scalar import clip, minimum
 from formation.engine._supervisors import keep_state

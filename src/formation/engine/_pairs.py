@@ -68,7 +68,7 @@ import math
 
 from numba import njit
 
-from formation import arcs as ar
+from formation import contract as ar  # the arcs' law's constants
 from formation.engine._arcs import arc_min
 from formation.engine._scalar import SLACK, TINY2
 

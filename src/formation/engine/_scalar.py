@@ -14,7 +14,7 @@ import math
 
 from numba import njit
 
-from formation.supervisor.base import PX_LEADER, VRR_LEADER
+from formation.contract import PX_LEADER, VRR_LEADER
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 

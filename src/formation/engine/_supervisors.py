@@ -18,6 +18,7 @@ import math
 
 from numba import njit
 
+from formation.contract import BASELINE, CASE1, CASE2, CASE3, CASE4, NO_LEADER, PX_LEADER, VR, VRR_LEADER
 from formation.engine._pairs import distance
 from formation.engine._scalar import (
     accessible_point,
@@ -28,9 +29,6 @@ from formation.engine._scalar import (
     rear_point,
     side_of_line,
 )
-from formation.supervisor.base import NO_LEADER, PX_LEADER, VR, VRR_LEADER
-from formation.supervisor.baseline import BASELINE
-from formation.supervisor.proposed import CASE1, CASE2, CASE3, CASE4
 
 #: Rows of the packed state.
 MODE, LEADER1, LEADER2, OTHER = 0, 1, 2, 3

@@ -33,9 +33,10 @@ from typing import Any
 __all__ = ["KERNEL_SOURCES", "available", "cache_dir", "numba_cache_dir", "source_key", "writable"]
 
 #: Files the kernels are compiled from, relative to the ``formation`` package:
-#: the kernel modules and the modules whose constants they freeze in (mode,
-#: leader and event codes, the formation tolerance, the discs' tiny distance,
-#: ORCA's epsilon, the arc distance's margins).
+#: the kernel modules and :mod:`formation.contract`, the only module of the
+#: package they import (its codes and constants are frozen into them); the
+#: layouts they read arrive as argument types (:mod:`formation.engine.layout`),
+#: which numba's cache keys on.
 KERNEL_SOURCES = (
     "engine/_scalar.py",
     "engine/_supervisors.py",
@@ -50,14 +51,8 @@ KERNEL_SOURCES = (
     "engine/_stop.py",
     "engine/_loop.py",
     "engine/_arcs.py",
-    "supervisor/base.py",
-    "supervisor/proposed.py",
-    "supervisor/baseline.py",
-    "metrics.py",
-    "events.py",
-    "safety/discs.py",
-    "comparators/orca.py",
-    "arcs.py",
+    "engine/_along.py",
+    "contract.py",
 )
 
 _PACKAGE = Path(__file__).resolve().parents[1]

@@ -25,11 +25,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from formation.contract import DISCS_TINY
 from formation.kinematics import Array
 
 __all__ = ["arc_to_point", "circle_crossings", "nearest_outside"]
 
-_TINY = 1e-12
+_TINY = DISCS_TINY
 
 
 def circle_crossings(c1: Array, r1: Array, c2: Array, r2: Array) -> tuple[Array, Array, NDArray[np.bool_]]:

@@ -28,6 +28,7 @@ from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 
+from formation.contract import NO_LEADER, PX_LEADER, REF, VR, VRR_LEADER
 from formation.dynamics import UNICYCLE_INPUTS
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
@@ -100,12 +101,9 @@ class Mode:
 #: The first two modes of every supervisor: codes 0 and 1.
 MODE_REF = Mode("REF", "reference", "#c7c7c7", "the reference's given input")
 MODE_VR = Mode("VR", "VR tracking", "#9ecae1", "VR tracking")
-REF, VR = 0, 1
-
-# Leader codes of an l-l law: a robot index (>= 0) or one of these virtual leaders.
-NO_LEADER = -1
-VRR_LEADER = -2  # the follower's own VRR (its desired place)
-PX_LEADER = -3  # the virtual point P_x of case 3
+# Their codes REF, VR = 0, 1; leader codes of an l-l law: a robot index (>= 0) or one of NO_LEADER,
+# VRR_LEADER (the follower's own VRR, its desired place), PX_LEADER (the virtual point P_x of case 3):
+# formation.contract.
 
 
 def leader_label(code: int, robot: str, names: tuple[str, ...]) -> str:

@@ -24,6 +24,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from formation.contract import BASELINE  # ``Baseline.modes[BASELINE]`` is ``LL-baseline``
 from formation.kinematics import Array, BoolArray, IntArray, front_point, norm, rot90
 from formation.plant import Plant
 from formation.supervisor.base import MODE_REF, MODE_VR, NO_LEADER, VR, Mode, decide_where_busy, register
@@ -32,8 +33,6 @@ from formation.supervisor.switching import LLState, commands, feasible_lengths, 
 
 __all__ = ["BASELINE", "Baseline", "accessible_point"]
 
-#: Mode code of the baseline's l-l control (``Baseline.modes[BASELINE]`` is ``LL-baseline``).
-BASELINE = 2
 
 
 def accessible_point(

@@ -47,6 +47,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from formation.contract import CASE1, CASE2, CASE3, CASE4  # ``Proposed.modes[CASE1]`` is ``LL-case1``
 from formation.control.ll import ll_lengths
 from formation.kinematics import Array, BoolArray, IntArray, norm, rot90, side_of_line
 from formation.plant import Plant
@@ -66,8 +67,6 @@ from formation.supervisor.switching import LLState, commands, feasible_lengths, 
 
 __all__ = ["CASE1", "CASE2", "CASE3", "CASE4", "Proposed", "rear_point"]
 
-#: Mode codes of the four cases (``Proposed.modes[CASE1]`` is ``LL-case1``).
-CASE1, CASE2, CASE3, CASE4 = 2, 3, 4, 5
 _CASE_COLORS = ("#fdae6b", "#a1d99b", "#fc9272", "#bcbddc")
 
 
