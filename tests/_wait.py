@@ -1,9 +1,11 @@
-"""Wait for a condition a test can see (a file written, a process gone), never for a guessed delay."""
+"""Wait for a condition a test can see (a file written, a process gone, a ready line), never for a guessed delay."""
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
+from typing import IO
 
 
 def wait_until(ready: Callable[[], bool], what: str, timeout: float = 120.0, poll: float = 0.05) -> None:
@@ -17,3 +19,18 @@ def wait_until(ready: Callable[[], bool], what: str, timeout: float = 120.0, pol
         if time.monotonic() > deadline:
             raise AssertionError(f"not within {timeout:g} s: {what}")
         time.sleep(poll)
+
+
+def read_line(stream: IO[str], what: str, timeout: float = 120.0) -> str:
+    """The next line of a child's ``stream`` (its ready line); fail the test naming ``what`` if none within ``timeout``.
+
+    A thread reads, so a child that hangs before saying it is ready fails the test
+    instead of hanging it; the caller ends the child (then the thread's read ends too).
+    """
+    got: list[str] = []
+    reader = threading.Thread(target=lambda: got.append(stream.readline()), daemon=True)
+    reader.start()
+    reader.join(timeout)
+    if not got:
+        raise AssertionError(f"not within {timeout:g} s: {what}")
+    return got[0]

@@ -22,6 +22,7 @@ import formation as fm
 import formation.io as fio
 import formation.io.atomic as fio_atomic
 import formation.io.events_csv as fio_events_csv
+from _wait import read_line, wait_until
 from formation.cli import main
 from formation.kinematics import side_of_line, wrap_angle
 from formation.sim import simulate_batch
@@ -65,6 +66,28 @@ def run_main(capsys, *args: str) -> tuple[int, str, str]:
         code = exc.code if isinstance(exc.code, int) else 1
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def signal_self_and_wait(sig: int) -> None:
+    """Send ``sig`` to this process; return once the handler installed now has run (or raised).
+
+    The handler runs at the next check of the interpreter, not inside ``os.kill``:
+    the poll is what lets it run, and its deadline is what fails a handler that never runs.
+    """
+    handled: list[int] = []
+    inner = signal.getsignal(sig)
+    assert callable(inner), inner
+
+    def recording(signum, frame):
+        handled.append(signum)
+        inner(signum, frame)
+
+    signal.signal(sig, recording)
+    try:
+        os.kill(os.getpid(), sig)
+        wait_until(lambda: bool(handled), f"the handler of signal {sig} to run", timeout=60)
+    finally:
+        signal.signal(sig, inner)
 
 
 def dead_pid() -> int:
@@ -134,8 +157,7 @@ def test_signals_are_held_during_the_swap(tmp_path, monkeypatch):
     steps = []
     with pytest.raises(KeyboardInterrupt):
         with fio_atomic._signals_deferred():
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.05)
+            signal_self_and_wait(signal.SIGINT)
             steps.append("swap finished")
     assert steps == ["swap finished"]
 
@@ -144,8 +166,7 @@ def test_signals_are_held_during_the_swap(tmp_path, monkeypatch):
     real = fio_atomic._exchange
 
     def ctrl_c_mid_swap(a, b):
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)
+        signal_self_and_wait(signal.SIGINT)
         return real(a, b)
 
     monkeypatch.setattr(fio_atomic, "_exchange", ctrl_c_mid_swap)
@@ -215,14 +236,15 @@ def test_killed_while_writing_leaves_previous_folder_and_next_run_cleans(tmp_pat
     fio.atomic_folder(out, fill_with("previous"))
     child = textwrap.dedent(
         """
-        import sys, time
+        import signal, sys
         from pathlib import Path
         from formation.io import atomic_folder
 
         def fill(tmp):
             (tmp / "a.txt").write_text("half-written")
             print("filling", flush=True)
-            time.sleep(120)
+            while True:
+                signal.pause()  # until the test's signal ends this run (the test kills it if that fails)
 
         atomic_folder(Path(sys.argv[1]), fill)
         """
@@ -232,9 +254,14 @@ def test_killed_while_writing_leaves_previous_folder_and_next_run_cleans(tmp_pat
             [sys.executable, "-c", child, str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
-        assert p.stdout.readline().strip() == "filling"
-        p.send_signal(sig)
-        p.communicate(timeout=60)
+        try:
+            assert read_line(p.stdout, "the child to say it is filling the folder") == "filling\n"
+            p.send_signal(sig)
+            p.communicate(timeout=60)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
         assert p.returncode != 0
         assert snapshot(out) == {"a.txt": b"previous"}
         left = [n for n in hidden(tmp_path) if n.startswith(".run.tmp-")]
@@ -242,7 +269,9 @@ def test_killed_while_writing_leaves_previous_folder_and_next_run_cleans(tmp_pat
             assert left == []  # cleaned up on the way out
         else:
             assert left == [f".run.tmp-{p.pid}-" + left[0].rsplit("-", 1)[1]]  # documented leftover
-    time.sleep(0.05)
+    leftover = (tmp_path / left[0]).stat().st_mtime
+    # the next run removes only leftovers last changed before it started: wait for the clock, not a guess
+    wait_until(lambda: time.time() > leftover, "the clock to pass the leftover's last change", timeout=60)
     fio.atomic_folder(out, fill_with("next"))
     assert snapshot(out) == {"a.txt": b"next"}
     assert hidden(tmp_path) == []
@@ -280,9 +309,14 @@ def test_interrupted_cli_run_leaves_previous_output(finished_run, sig):
     imports alone can take seconds); the 400 s run takes far longer than the signal to arrive."""
     before = snapshot(finished_run)
     p = cli_proc("run", "paper", "--duration", "400", "--out", str(finished_run), script=SAYS_WHEN_SIMULATING)
-    assert p.stderr.readline() == "simulating\n"
-    p.send_signal(sig)
-    _, err = p.communicate(timeout=300)
+    try:
+        assert read_line(p.stderr, "the run to say it is simulating") == "simulating\n"
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     if sig == signal.SIGINT:
         assert (p.returncode, err) == (130, "formation: interrupted\n")
     elif sig == signal.SIGTERM:

@@ -6,7 +6,6 @@ import dataclasses
 import json
 import multiprocessing
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -182,14 +181,15 @@ def test_resume_recomputes_only_missing_chunk(reference, spec, tmp_path):
     run_sweep(spec, tmp_path)
     paths = [chunk_path(tmp_path, s, c) for s in SUPS for c in range(spec.chunks)]
     assert all(p.exists() for p in paths) and len(paths) == len(SUPS) * 4
-    old = {p: p.stat().st_mtime_ns for p in paths}
+    old = 1_000_000_000_000_000_000  # a past time stamp (ns) no rewrite can give a chunk: never a wait for the clock
+    for p in paths:
+        os.utime(p, ns=(old, old))
     gone = chunk_path(tmp_path, "baseline", 2)
     gone.unlink()
-    time.sleep(0.01)
     seen = []
     df = run_sweep(spec, tmp_path, resume=True, progress=lambda done, total: seen.append((done, total)))
     assert gone.exists()
-    assert all(p.stat().st_mtime_ns == old[p] for p in paths if p != gone)
+    assert all(p.stat().st_mtime_ns == old for p in paths if p != gone)  # the others were not rewritten
     pd.testing.assert_frame_equal(df, reference)
     merged = pd.read_parquet(tmp_path / "results.parquet")
     assert not merged.duplicated(["supervisor", "trial"]).any()

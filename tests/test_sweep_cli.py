@@ -368,7 +368,7 @@ def test_workers_are_silent_on_ctrl_c_and_die_with_a_killed_main_process(tmp_pat
         else:
             proc.kill()
             proc.communicate(timeout=60)
-        wait_until(lambda ws=workers: not any(_alive(w) for w in ws), f"the workers gone after {how}", timeout=10)
+        wait_until(lambda ws=workers: not any(_alive(w) for w in ws), f"the workers gone after {how}", timeout=60)
     # after kill -9 the lock (flock) is gone with the process: --resume finishes
     done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and done.stderr == "", done.stderr
