@@ -113,17 +113,17 @@ def test_warning_on_a_full_stderr_does_not_change_the_outcome(tmp_path):
 KILLING_WORKER = """
 import multiprocessing, os, signal, sys
 multiprocessing.set_start_method("fork", force=True)  # the patch below reaches the workers
-import formation.sweep.executors as executors
+import formation.sweep.processes as processes
 from formation.cli import main
 
-real = executors.run_chunk
+real = processes.run_chunk
 
 def run_chunk(task):
     if task.path.endswith("vr-only-00002.parquet"):
         os.kill(os.getpid(), signal.SIGKILL)
     return real(task)
 
-executors.run_chunk = run_chunk
+processes.run_chunk = run_chunk
 main(sys.argv[1:])
 """
 
@@ -155,10 +155,10 @@ def test_killed_sweep_worker_is_exit_3_and_resume_finishes(tmp_path):
 DYING_BETWEEN_CHUNKS = """
 import multiprocessing, os, signal, sys
 multiprocessing.set_start_method("fork", force=True)  # the patches below reach the workers
-import formation.sweep.executors as executors
+import formation.sweep.processes as processes
 from formation.cli import main
 
-real_work, real_receive = executors._work, executors._Worker.receive
+real_work, real_receive = processes._work, processes._Worker.receive
 
 class Dying:
     def __init__(self, conn):
@@ -177,7 +177,7 @@ def receive(self):
     self.process.join()
     return result
 
-executors._work, executors._Worker.receive = work, receive
+processes._work, processes._Worker.receive = work, receive
 main(sys.argv[1:])
 """
 

@@ -158,9 +158,9 @@ def test_failed_chunk_in_a_worker_ends_the_run(spec, tmp_path, monkeypatch, how)
     """A chunk that raises re-raises its error here; a worker that dies is BrokenProcessPool; no worker is left."""
     from concurrent.futures.process import BrokenProcessPool
 
-    import formation.sweep.executors as executors
+    import formation.sweep.processes as processes
 
-    real = executors.run_chunk
+    real = processes.run_chunk
 
     def bad(task):
         if task.trials[0] == 5:
@@ -169,7 +169,7 @@ def test_failed_chunk_in_a_worker_ends_the_run(spec, tmp_path, monkeypatch, how)
             raise ZeroDivisionError("boom")
         return real(task)
 
-    monkeypatch.setattr(executors, "run_chunk", bad)
+    monkeypatch.setattr(processes, "run_chunk", bad)
     before = set(multiprocessing.active_children())
     with pytest.raises(ZeroDivisionError if how == "raises" else BrokenProcessPool):
         run_sweep(spec, tmp_path, executor="processes", workers=2)

@@ -38,7 +38,7 @@ The modules: :mod:`~formation.sweep.spec` (:class:`Draw`, :class:`SweepSpec`),
 :mod:`~formation.sweep.draws` (seeds and per-trial draws),
 :mod:`~formation.sweep.rows` (result rows), :mod:`~formation.sweep.chunks`
 (the unit of work), :mod:`~formation.sweep.executors` (:class:`InProcess`,
-:class:`Processes`, :class:`Dask`), :mod:`~formation.sweep.manifest`
+:class:`Processes` of :mod:`~formation.sweep.processes`, :class:`Dask`), :mod:`~formation.sweep.manifest`
 (``sweep.json``, ``results.parquet``), :mod:`~formation.sweep.load` (spec
 files), :mod:`~formation.sweep.run` (:func:`run_sweep`,
 :func:`run_scenarios`) and :mod:`~formation.sweep.replay` (:func:`replay_trial`:
