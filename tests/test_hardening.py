@@ -331,7 +331,7 @@ def test_interrupted_cli_run_leaves_previous_output(finished_run, sig):
 
 
 def test_unreadable_file_is_exit_2(tmp_path, capsys, monkeypatch):
-    import formation.scenario as scenario
+    import formation.scenario_files as scenario_files
 
     f = tmp_path / "locked.toml"
     f.write_text((SRC / "scenarios" / "paper.toml").read_text())
@@ -342,7 +342,7 @@ def test_unreadable_file_is_exit_2(tmp_path, capsys, monkeypatch):
             raise PermissionError(13, "Permission denied", str(path))
         return real_open(path, *args, **kwargs)
 
-    monkeypatch.setattr(scenario.os, "open", deny)
+    monkeypatch.setattr(scenario_files.os, "open", deny)
     code, _, err = run_main(capsys, "check", str(f))
     assert code == 2 and err == f"formation: {f}: cannot read file (Permission denied)\n"
 

@@ -22,7 +22,8 @@ from typing import Any
 
 from formation import scenarios as builtin
 from formation.params import Gains
-from formation.scenario import ScenarioError, _read_supervisor, load_scenario, parse_toml
+from formation.scenario import ScenarioError, load_scenario, parse_toml
+from formation.scenario_files import read_supervisor
 from formation.schema.reader import Reader
 from formation.sweep.spec import Draw, SweepSpec
 
@@ -132,7 +133,7 @@ def _read_supervisor_tables(rd: Reader, data: Any) -> tuple[tuple[str, Any], ...
         raise rd.fail("supervisor", "expected parameter tables ([supervisor.cbf], [supervisor.orca], ...)")
     if "name" in data:
         raise rd.fail("supervisor.name", "a sweep spec names its supervisors in supervisors = [...]")
-    return _read_supervisor({"supervisor": data}, rd.source)[1]
+    return read_supervisor({"supervisor": data}, rd.source)[1]
 
 
 def _read_draw(rd: Reader, data: Any) -> Draw:
