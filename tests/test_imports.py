@@ -38,6 +38,9 @@ Besides:
   ``formation.plot`` reaches none of ``formation.run``, ``formation.sim`` and
   ``formation.io`` at run time (it names them under ``TYPE_CHECKING`` only);
   ``formation.io`` reaches neither ``formation.sim`` nor the root.
+
+And no module is over 500 code lines (non-blank lines; :data:`OVERSIZED` lists
+the exceptions, none today).
 """
 
 from __future__ import annotations
@@ -290,3 +293,43 @@ def test_the_built_in_parts_are_registered_in_one_module():
     classes += [type(get_dynamics(n)) for n in dynamics_names()]
     outside = sorted(c.__module__ for c in classes if not any(GRAPH.inside(c.__module__, p) for p in parts))
     assert outside == [], f"built-in parts registered outside formation.registry's packages: {outside}"
+
+
+# -- module size -------------------------------------------------------------------------------------------
+
+#: Most code lines (non-blank lines, docstrings and comments included) of a module of ``src/formation``.
+MAX_MODULE_LINES = 500
+#: Modules allowed over it for now, each with the reason (none today; a listed module must still be over).
+OVERSIZED: dict[str, str] = {}
+
+
+def code_lines(path: Path) -> int:
+    """Non-blank lines of a file."""
+    return sum(1 for line in path.read_text(encoding="utf-8").splitlines() if line.strip())
+
+
+def oversized(src: Path, name: str, limit: int = MAX_MODULE_LINES) -> dict[str, int]:
+    """``{module: code lines}`` of the modules of the package ``src/NAME`` over ``limit``."""
+    graph = ImportGraph(src, name)
+    return {m: n for m, p in graph.files.items() if (n := code_lines(p)) > limit}
+
+
+def test_module_size_rule_on_a_made_up_package(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "small.py").write_text("x = 1\n" * 500 + "\n   \n" * 300)  # 500 code lines: blank ones do not count
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "sub" / "big.py").write_text("# one\n" * 501)
+    assert oversized(tmp_path, "pkg") == {"pkg.sub.big": 501}
+
+
+def test_no_module_over_500_code_lines():
+    """A module past about 500 lines does several jobs: split it by responsibility (docs/architecture.md)."""
+    big = {m: n for m, n in oversized(SRC, "formation").items() if m not in OVERSIZED}
+    assert big == {}, f"modules over {MAX_MODULE_LINES} code lines (non-blank): {big}"
+
+
+def test_oversized_modules_listed_are_still_over():
+    """A listed module that got split must leave the list."""
+    assert set(OVERSIZED) <= set(oversized(SRC, "formation"))
