@@ -43,7 +43,7 @@ from formation.cli_process import (
 from formation.cli_runs import drawing as _drawing
 from formation.cli_runs import load_run as _load_run
 from formation.engine import BACKENDS
-from formation.engine.batch import SUPPORTED_SUPERVISORS
+from formation.engine.registry import SUPPORTED_SUPERVISORS
 from formation.errors import MissingPackageError
 from formation.io import OutputError, check_output, check_replaceable, write_run
 from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line

@@ -23,9 +23,9 @@ approximated:
 
 ``np.clip`` is the loop numpy uses for scalar bounds (:func:`npclip`),
 ``np.max`` and ``np.argmax``/``argmin`` propagate or pick NaN as numpy's do.
-``cp`` holds the :class:`~formation.comparators.cbf.CBFParams` values in the
-order of :data:`CP_FIELDS` (codes for ``class_k``, ``priority`` and
-``deadlock``).
+``cp`` is the scenario's :class:`~formation.comparators.cbf.CBFParams` pack
+(:data:`formation.engine.layout.CBFPack`: ``cubic``, ``ordered`` and
+``right_hand`` for ``class_k``, ``priority`` and ``deadlock``).
 """
 
 from __future__ import annotations
@@ -50,11 +50,6 @@ _inline = njit(inline="always", cache=True, error_model="numpy")
 _F1, _F2, _I1, _B2 = types.float64[::1], types.float64[:, ::1], types.int64[::1], types.boolean[:, ::1]
 _i8, _f8 = types.int64, types.float64
 
-#: Order of the CBFParams values in ``cp`` (``cubic``, ``ordered``, ``right_hand``: 0 or 1).
-CP_FIELDS = ("L", "margin", "gamma", "cubic", "max_iter", "tol", "big_speed", "ordered", "right_hand",
-             "deadlock_ratio", "deadlock_far", "deadlock_push")
-CP_L, CP_MARGIN, CP_GAMMA, CP_CUBIC, CP_MAX_ITER, CP_TOL, CP_BIG, CP_ORDERED, CP_RIGHT, CP_RATIO, CP_FAR, CP_PUSH = (
-    range(12))
 #: Rows of the vector scratch ``vec`` (:func:`scratch`).
 R_B, R_C, R_LAM, R_S, R_W, R_W0, R_FREE, R_OUT, R_WALL, R_WNOM, R_PUSH, R_P, R_H, R_R = range(14)
 #: The certificates' tiny distance (``qp.barrier_constraints``).
@@ -311,13 +306,13 @@ def box_qp(A, vec, m: int, V: int, bound: float, max_iter: int, tol: float, G, l
 @_inline
 def _alpha(vec, n: int, cp) -> None:
     """``alpha(h)`` in place of ``h = vec[R_H, :n]``: ``gamma h`` or ``gamma h ** 3``."""
-    if cp[CP_CUBIC] != 0.0:
+    if cp.cubic:
         cubes(vec, n)
     for i in range(n):
-        vec[R_H, i] = cp[CP_GAMMA] * vec[R_H, i]
+        vec[R_H, i] = cp.gamma * vec[R_H, i]
 
 
-@njit(types.int64(_F2, _F2, _i8, _f8, _F1), cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")  # ``cp`` is a pack: typed at its first call
 def joint_rows(A, vec, N: int, s: float, cp) -> int:
     """``qp.barrier_constraints``: rows ``A[:M]``, ``vec[R_B, :M]`` of all pairs; the points ahead in ``vec[R_P]``."""
     V = 2 * (N - 1)
@@ -356,7 +351,7 @@ def joint_rows(A, vec, N: int, s: float, cp) -> int:
 def _stuck(wx: float, wy: float, nx: float, ny: float, rx: float, ry: float, cp) -> bool:
     """``variants.stuck`` of one follower: certified ``w``, nominal ``n``, the reference's ``r``."""
     nominal = math.hypot(nx - rx, ny - ry)
-    return (math.hypot(wx - rx, wy - ry) < cp[CP_RATIO] * nominal) and (nominal > cp[CP_FAR])
+    return (math.hypot(wx - rx, wy - ry) < cp.deadlock_ratio * nominal) and (nominal > cp.deadlock_far)
 
 
 @_inline
@@ -370,18 +365,18 @@ def _push(vec, row: int, f: int, rx: float, ry: float, push: float, out: int) ->
     vec[out, 2 * f + 1] = ny + push * (-relx / d)
 
 
-@njit(types.void(_F2, _F2, _i8, _f8, _f8, _F1, _F2, _F1, _I1, _B2), cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")  # ``cp`` is a pack: typed at its first call
 def joint(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> None:
     """``cbf_velocities`` with ``priority = "none"``: the joint QP (and the deadlock rule) into ``vec[R_WALL, 2:]``."""
     F = N - 1
     V = 2 * F
-    max_iter, tol = int(cp[CP_MAX_ITER]), cp[CP_TOL]
+    max_iter, tol = int(cp.max_iter), cp.tol
     rx, ry = vec[R_WALL, 0], vec[R_WALL, 1]
     m = joint_rows(A, vec, N, s, cp)
     for v in range(V):
         vec[R_W0, v] = vec[R_WNOM, v]
     box_qp(A, vec, m, V, bound, max_iter, tol, G, lu, piv, flags)
-    if cp[CP_RIGHT] != 0.0:  # variants.break_deadlocks
+    if cp.right_hand:  # variants.break_deadlocks
         any_stuck = False
         for f in range(F):
             st = _stuck(vec[R_OUT, 2 * f], vec[R_OUT, 2 * f + 1], vec[R_WNOM, 2 * f], vec[R_WNOM, 2 * f + 1],
@@ -389,7 +384,7 @@ def joint(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> None
             vec[R_PUSH, 2 * f] = vec[R_WNOM, 2 * f]
             vec[R_PUSH, 2 * f + 1] = vec[R_WNOM, 2 * f + 1]
             if st:
-                _push(vec, R_WNOM, f, rx, ry, cp[CP_PUSH], R_PUSH)
+                _push(vec, R_WNOM, f, rx, ry, cp.deadlock_push, R_PUSH)
             any_stuck = any_stuck or st
         if any_stuck:
             for v in range(V):
@@ -399,10 +394,10 @@ def joint(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> None
         vec[R_WALL, 2 + v] = vec[R_OUT, v]
 
 
-@njit(types.void(_F2, _F2, _i8, _f8, _f8, _F1, _F2, _F1, _I1, _B2), cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")  # ``cp`` is a pack: typed at its first call
 def ordered(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> None:
     """``variants.cbf_ordered``: one QP per follower, F1 first, into ``vec[R_WALL, 2:]`` (``known``)."""
-    max_iter, tol = int(cp[CP_MAX_ITER]), cp[CP_TOL]
+    max_iter, tol = int(cp.max_iter), cp.tol
     rx, ry = vec[R_WALL, 0], vec[R_WALL, 1]
     for k in range(1, N):
         px, py = vec[R_P, 2 * k], vec[R_P, 2 * k + 1]
@@ -423,9 +418,9 @@ def ordered(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> No
         vec[R_W0, 0] = vec[R_WNOM, 2 * f]
         vec[R_W0, 1] = vec[R_WNOM, 2 * f + 1]
         box_qp(A, vec, k, 2, bound, max_iter, tol, G, lu, piv, flags)
-        if cp[CP_RIGHT] != 0.0 and _stuck(vec[R_OUT, 0], vec[R_OUT, 1], vec[R_WNOM, 2 * f], vec[R_WNOM, 2 * f + 1],
+        if cp.right_hand and _stuck(vec[R_OUT, 0], vec[R_OUT, 1], vec[R_WNOM, 2 * f], vec[R_WNOM, 2 * f + 1],
                                           rx, ry, cp):
-            _push(vec, R_WNOM, f, rx, ry, cp[CP_PUSH], R_PUSH)
+            _push(vec, R_WNOM, f, rx, ry, cp.deadlock_push, R_PUSH)
             vec[R_W0, 0] = vec[R_PUSH, 2 * f]
             vec[R_W0, 1] = vec[R_PUSH, 2 * f + 1]
             box_qp(A, vec, k, 2, bound, max_iter, tol, G, lu, piv, flags)
@@ -447,16 +442,21 @@ def scratch(N: int) -> tuple:
 
 
 @njit(cache=True, error_model="numpy")
-def cbf_step(x, e, u_vr, thr: float, vmax: float, wmax: float, cp, A, G, lu, vec, piv, flags, u) -> None:
+def cbf_step(g, sc, cp, cw, u) -> None:
     """``CBF.step`` of one scenario: the followers' rows of ``u`` (N, 2) (row 0 is left alone).
 
-    ``x`` (N, 3) poses, ``e`` (N, 2) their headings, ``u_vr`` VR tracking
-    (row 0: the reference's input), ``thr`` the plant's ``safety``
-    (``2(D + d)``); the rest is scratch from :func:`scratch`.
+    ``g`` the step's geometry (poses ``x`` (N, 3), headings ``e`` (N, 2), VR
+    tracking ``u_vr``, row 0 the reference's input), ``sc`` the scenario's
+    plant values (its limits), ``cp`` its :class:`~formation.comparators.cbf.CBFParams`
+    pack (:data:`formation.engine.layout.CBFPack`, with ``safety_distance``);
+    ``cw`` the scratch from :func:`scratch`.
     """
+    x, e, u_vr = g.x, g.e, g.u_vr
+    vmax, wmax = sc.v_max, sc.omega_max
+    A, G, lu, vec, piv, flags = cw
     N = x.shape[0]
-    L = cp[CP_L]
-    bound = vmax if math.isfinite(vmax) else cp[CP_BIG]
+    L = cp.L
+    bound = vmax if math.isfinite(vmax) else cp.big_speed
     for i in range(N):  # u_nom (followers clipped), uni_to_si, point_ahead; w0 clipped to the box
         v, om = u_vr[i, 0], u_vr[i, 1]
         if i > 0:
@@ -473,8 +473,8 @@ def cbf_step(x, e, u_vr, thr: float, vmax: float, wmax: float, cp, A, G, lu, vec
         else:
             vec[R_WNOM, 2 * i - 2] = npclip(wx, -bound, bound)
             vec[R_WNOM, 2 * i - 1] = npclip(wy, -bound, bound)
-    sd = thr + cp[CP_MARGIN]  # CBFParams.safety_distance: 2(D + d) + margin
-    if cp[CP_ORDERED] != 0.0:
+    sd = cp.safety_distance  # CBFParams.safety_distance: 2(D + d) + margin
+    if cp.ordered:
         ordered(A, vec, N, sd, bound, cp, G, lu, piv, flags)
     else:
         joint(A, vec, N, sd, bound, cp, G, lu, piv, flags)

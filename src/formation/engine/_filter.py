@@ -10,8 +10,9 @@ fallback (:func:`~formation.engine._discs.nearest_outside`, :func:`arc_to_point`
 code's operations in its order, and ``argmin`` is "the first of the
 smallest", so the chosen inputs are the numpy filter's to the last bit.
 
-``fp`` holds the :class:`~formation.safety.FilterParams` values in the order
-of :data:`FP_FIELDS`; ``prediction`` is :data:`FILTERED` or :data:`PREVIOUS`.
+``fp`` is the scenario's :class:`~formation.safety.FilterParams` pack
+(:data:`formation.engine.layout.FilterPack`, its ``barrier`` ``2D + margin``);
+``prediction`` is :data:`FILTERED` or :data:`PREVIOUS`.
 """
 
 from __future__ import annotations
@@ -34,9 +35,6 @@ _inline = njit(inline="always", cache=True, error_model="numpy")
 #: The rescues of ``filter.RESCUES``: the escape, 7 shortened inputs, 10 dashes.
 N_RESCUES = 18
 
-#: Order of the FilterParams values in ``fp``.
-FP_FIELDS = ("margin", "kappa", "L", "max_turn_change", "max_speed_change", "tol", "slack")
-FP_MARGIN, FP_KAPPA, FP_L, FP_TURN, FP_SPEED, FP_TOL, FP_SLACK = range(7)
 #: Codes of ``FilterParams.prediction`` (0: no filter).
 FILTERED, PREVIOUS = 1, 2
 
@@ -78,7 +76,7 @@ def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, 
     ``A`` (N, 2), ``b`` (N,), ``q`` (4, N) are scratch. Returns the candidate
     ``(v, omega)`` and whether it is accepted before its endpoint check.
     """
-    L = fp[FP_L]
+    L = fp.L
     c = math.cos(th)
     s = math.sin(th)
     Lw = L * om0
@@ -103,7 +101,7 @@ def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, 
         return v0, om0, False
     v = c * wx + s * wy  # si_to_uni
     om = (c * wy - s * wx) / L
-    ok = (abs(v - v0) * dt <= fp[FP_SPEED]) and (abs(om - om0) * dt <= fp[FP_TURN])
+    ok = (abs(v - v0) * dt <= fp.max_speed_change) and (abs(om - om0) * dt <= fp.max_turn_change)
     return v, om, ok
 
 
@@ -244,7 +242,7 @@ def _passes(x, i: int, ex: float, ey: float, v: float, om: float, vmax: float, w
     """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step."""
     if misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa):
         return False
-    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp[FP_SLACK], contact, dt,
+    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp.slack, contact, dt,
                   work, near, far)
 
 
@@ -293,7 +291,7 @@ def _best_effort(x, i: int, vf: float, omf: float, v0: float, om0: float, vmax: 
     """When no candidate passes: of the fallback ``(vf, omf)`` and the rescues keeping every ``R_ij`` at the end,
     the one whose arc comes least below its floors (the fallback if none of them does)."""
     fastest = _fastest(V, i)
-    slack = fp[FP_SLACK]
+    slack = fp.slack
     best_v, best_om = vf, omf
     ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], vf, omf, vmax, wmax, dt)
     best = -math.inf
@@ -330,24 +328,26 @@ def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R,
 
 
 @_inline
-def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: float, prediction: int, fp,
-                E, P, V, R, A, b, q, active, cut: float, near, work) -> None:
+def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, cut: float) -> None:
     """``filter_inputs`` of one scenario: filter the nominal commands ``u`` (N, 2) in place.
 
-    ``x`` (N, 3) poses, ``vel_prev`` (N, 2) last step's velocities (``Geometry.u_prev``),
-    ``rho`` (N, N) distances (``inf`` where not stored) and ``near`` the
-    near list of the pairs within ``cut`` (:mod:`formation.engine._pairs`).
-    ``E``, ``P`` (N, 3), ``V`` (N, 2), ``R``, ``b`` (N,),
-    ``A`` (N, 2), ``q`` (4, N), ``work`` (the law's, :func:`formation.engine._arcs.scratch`) are scratch;
+    ``g`` the step's geometry: ``x`` (N, 3) poses, ``rho`` (N, N) distances
+    (``inf`` where not stored) and ``near`` the near list of the pairs within
+    ``cut`` (:mod:`formation.engine._pairs`); ``vel_prev`` (N, 2) last step's
+    velocities (``Geometry.u_prev``), ``sc`` the scenario's plant values.
+    ``fw`` (:class:`formation.engine._frames.FilterWork`) is scratch;
     ``active[i]`` says whether follower ``i``'s
     command was changed (any stage but nominal). Inlined into the time
     loop (a compiled call with array arguments costs reference-count
     atomics); the rarely needed stages are calls.
     """
+    x, rho, near = g.x, g.rho, g.near
+    D, vmax, wmax = sc.D, sc.v_max, sc.omega_max
+    E, P, V, R, A, b, q, work = fw
     N = x.shape[0]
-    s = 2.0 * D + fp[FP_MARGIN]
+    s = fp.barrier  # FilterParams.barrier: 2D + margin
     contact = 2.0 * D
-    kappa = fp[FP_KAPPA]
+    kappa = fp.kappa
     if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, cut, near):
         for i in range(N):
             active[i] = False
@@ -390,7 +390,7 @@ def filter_step(x, u, vel_prev, rho, D: float, vmax: float, wmax: float, dt: flo
                              kappa, contact)
             if not ok:  # the exact fallback, aiming tol outside the discs
                 for j in range(i):
-                    b[j] = R[j] + fp[FP_TOL]
+                    b[j] = R[j] + fp.tol
                 tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q)
                 v, om = arc_to_point(qx, qy, th, tx, ty, dt)
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)

@@ -18,8 +18,9 @@ The helpers (:func:`orca_line`, :func:`lp1`, ...) are ``inline="always"``; the s
 time loop of :mod:`formation.engine._loop` compiles no larger than it must
 (their arrays are the loop's unmanaged views: no reference-count atomics).
 
-``op`` holds one scenario's parameters in the order of :data:`OP_FIELDS`
-(:func:`formation.engine.batch._orca_args`).
+``op`` is one scenario's :class:`~formation.comparators.orca.ORCAParams`
+pack (:data:`formation.engine.layout.ORCAPack`, its ``radius`` the agent
+radius ``D + d + L`` of the scenario).
 """
 
 from __future__ import annotations
@@ -35,12 +36,6 @@ from formation.engine._supervisors import keep_state
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
-#: Order of the parameters in ``op`` (``radius``: the agent radius of the scenario, ``ORCAParams.agent_radius``;
-#: ``max_neighbors``: -1 for none; ``priority``: 1 for ``"ordered"``; ``deadlock``: 1 for ``"right-hand"``).
-OP_FIELDS = ("radius", "L", "time_horizon", "neighbor_dist", "max_neighbors", "max_speed", "ref_responsibility",
-             "priority", "deadlock", "deadlock_ratio", "deadlock_far", "deadlock_push")
-(OP_RADIUS, OP_L, OP_TAU, OP_ND, OP_MAXN, OP_MAX_SPEED, OP_REF_RESP, OP_PRIORITY, OP_DEADLOCK, OP_RATIO, OP_FAR,
- OP_PUSH) = range(12)
 #: Rows of the scratch arrays: ``of`` (9, N, 2), ``o1`` (2, N), ``oi`` (4, N) int64.
 POS, VEL, PREF, OPT, W, PT, DR, PP, PD = range(9)
 MAX_SPEED, KEY = range(2)
@@ -211,9 +206,9 @@ def solve_follower(i: int, pos, vel, optx: float, opty: float, radius: float, op
     """
     N = pos.shape[0]
     K = N - 1
-    nd = op[OP_ND]
+    nd = op.neighbor_dist
     nd2 = nd * nd
-    priority = op[OP_PRIORITY] != 0.0
+    priority = op.ordered
     c = 0
     for j in range(N):  # every other agent in index order, then a stable sort by squared distance
         if j == i:
@@ -233,17 +228,17 @@ def solve_follower(i: int, pos, vel, optx: float, opty: float, radius: float, op
         order[a] = j
         valid[a] = 1 if ok else 0
         c += 1
-    mn = int(op[OP_MAXN])
+    mn = int(op.max_neighbors)
     if 0 <= mn < K:
         for a in range(mn, K):
             valid[a] = 0
-    R = 2.0 * op[OP_RADIUS]
+    R = 2.0 * op.radius
     resp_f = 1.0 if priority else 0.5
     for a in range(K):
         j = order[a]
         pt[a, 0], pt[a, 1], dr[a, 0], dr[a, 1] = orca_line(
             pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
-            vel[i, 0], vel[i, 1], R, inv_tau, inv_dt, op[OP_REF_RESP] if j == 0 else resp_f,
+            vel[i, 0], vel[i, 1], R, inv_tau, inv_dt, op.ref_responsibility if j == 0 else resp_f,
         )
     rx, ry, fail = lp2(pt, dr, valid, K, radius, optx, opty, False)
     if fail >= 0:
@@ -261,19 +256,22 @@ def _solve_all(pos, vel, opt, ms, op, inv_tau: float, inv_dt: float, of, o1, oi)
 
 
 @njit(cache=True, error_model="numpy")
-def orca_step(x, e, u_vr, vel_prev, si, sf, ni, nf, vmax: float, wmax: float, dt: float, op, of, o1, oi,
-              u) -> None:
+def orca_step(g, vel_prev, s, ns, sc, op, ow, u) -> None:
     """``ORCA.step`` of one scenario: the state unchanged, the commands into ``u`` (N, 2).
 
-    ``x`` poses, ``e`` headings, ``u_vr`` VR tracking's inputs and
-    ``vel_prev`` last step's ``(v, omega)`` (``Geometry.u_prev``); ``op``
-    the parameters (:data:`OP_FIELDS`); ``of`` (9, N, 2), ``o1`` (2, N) and
-    ``oi`` (4, N) int64 scratch (their rows: :data:`POS` ..., :data:`MAX_SPEED`
-    ..., :data:`ORDER` ...).
+    ``g`` the step's geometry (poses, headings, VR tracking's inputs), ``vel_prev``
+    last step's ``(v, omega)`` (``Geometry.u_prev``), ``sc`` the scenario's plant
+    values, ``op`` its :class:`~formation.comparators.orca.ORCAParams` pack
+    (:data:`formation.engine.layout.ORCAPack`); ``ow`` the scratch ``of`` (9, N, 2),
+    ``o1`` (2, N) and ``oi`` (4, N) int64 (their rows: :data:`POS` ...,
+    :data:`MAX_SPEED` ..., :data:`ORDER` ...).
     """
+    x, e, u_vr = g.x, g.e, g.u_vr
+    vmax, wmax, dt = sc.v_max, sc.omega_max, sc.dt
+    of, o1, oi = ow
     N = x.shape[0]
-    keep_state(si, sf, ni, nf, u_vr, u)
-    L = op[OP_L]
+    keep_state(s, ns, u_vr, u)
+    L = op.L
     pos, vel, pref, w, ms = of[POS], of[VEL], of[PREF], of[W], o1[MAX_SPEED]
     finite = math.isfinite(vmax)
     for i in range(N):  # point_ahead, uni_to_si of the clipped VR inputs and of u_prev, the speed circles
@@ -295,14 +293,14 @@ def orca_step(x, e, u_vr, vel_prev, si, sf, ni, nf, vmax: float, wmax: float, dt
             Lw = L * vel_prev[i, 1]
             vel[i, 0] = vel_prev[i, 0] * c + Lw * -s
             vel[i, 1] = vel_prev[i, 0] * s + Lw * c
-            ms[i] = vmax if finite else maximum(op[OP_MAX_SPEED], speed)
-    inv_tau = 1.0 / op[OP_TAU]
+            ms[i] = vmax if finite else maximum(op.max_speed, speed)
+    inv_tau = 1.0 / op.time_horizon
     inv_dt = 1.0 / dt
     _solve_all(pos, vel, pref, ms, op, inv_tau, inv_dt, of, o1, oi)
-    if op[OP_DEADLOCK] != 0.0:  # break_deadlocks: stuck, push_right, the scenario solved again
+    if op.right_hand:  # break_deadlocks: stuck, push_right, the scenario solved again
         stuck = oi[STUCK]
         wrx, wry = pref[0, 0], pref[0, 1]
-        ratio, far, push = op[OP_RATIO], op[OP_FAR], op[OP_PUSH]
+        ratio, far, push = op.deadlock_ratio, op.deadlock_far, op.deadlock_push
         any_stuck = False
         for i in range(1, N):
             nominal = math.hypot(pref[i, 0] - wrx, pref[i, 1] - wry)

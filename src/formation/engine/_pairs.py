@@ -163,16 +163,17 @@ def _pair(b: int, i: int, j: int, p: int, settle: bool, t: float, t_prev: float,
 
 
 @_inline
-def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, min_d, t_min, lz, xy, near) -> None:
+def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, pw, tally) -> None:
     """``rho`` (N, N) of poses ``x`` (N, 3) and the pairs' part of ``Tally.observe`` at time ``t`` (module docstring).
 
     ``t_prev`` is the previous step's time (its candidates are settled at
-    it). ``guard`` (N, N) is the collision guard of
-    :func:`formation.engine._loop._events` (set to ``inf`` where a pair
-    leaves the near list). ``min_d``, ``t_min`` (B, N, N) are the tally's;
-    only their diagonal and upper triangle are kept up to date
-    (:func:`settle_pairs` completes them). ``lz`` (N (N - 1) / 2,) and
-    ``xy`` (5, N) are the pass's scratch, kept from step to step.
+    it). ``pw`` (:class:`formation.engine._frames.PairsWork`) holds ``rho``,
+    ``guard`` (N, N), the collision guard of :func:`formation.engine._loop._events`
+    (set to ``inf`` where a pair leaves the near list), ``lz`` (N (N - 1) / 2,)
+    and ``xy`` (5, N), the pass's scratch, kept from step to step, and ``near``.
+    ``tally`` is the tally's pack: of its ``min_distance_at_steps`` and
+    ``t_min_distance_at_steps`` (B, N, N) only the diagonal and upper triangle
+    are kept up to date (:func:`settle_pairs` completes them).
 
     Each row ``j`` is scanned twice: a branch-free loop (the compiler
     vectorises it) takes the common cases of the tally (skip, new
@@ -187,6 +188,8 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, rho, guard, mi
     ``near[P + j + 1]`` (``P = N (N - 1) / 2``) are the places in ``near``
     of robot ``j``'s near robots ``i < j``.
     """
+    rho, guard, lz, xy, near = pw
+    min_d, t_min = tally.min_distance_at_steps, tally.t_min_distance_at_steps
     N = x.shape[0]
     P = N * (N - 1) // 2
     cut2 = cut * cut * (1.0 + SLACK) + TINY2  # beyond(d2, cut), hoisted
@@ -383,22 +386,25 @@ def _check(b: int, i: int, j: int, p: int, t: float, dt: float, pad: float, scal
 
 
 @_inline
-def arc_pairs(b: int, t: float, dt: float, xy, e, ct, x, u, min_c, t_c, mc, rk, work) -> None:
+def arc_pairs(b: int, t: float, dt: float, x, u, e, aw, tally) -> None:
     """The dips of every pair along the step from ``t`` (``ArcTally.add`` of one scenario, folded at once).
 
+    ``x`` (N, 3) are the poses at the step's end, ``u`` (N, 2) the inputs
+    held over it, ``e`` (N, 2) the headings' unit vectors at ``t``
+    (``_geometry``). ``aw`` (:class:`formation.engine._frames.ArcsWork`):
     ``xy`` holds the positions at ``t`` (rows ``X_NOW``, ``Y_NOW`` of this
-    step's :func:`observe_pairs`), ``e`` (N, 2) the headings' unit vectors
-    at ``t`` (``_geometry``) and ``ct[TH_START]`` the headings, ``x`` (N, 3)
-    the poses at the step's end and ``u`` (N, 2) the inputs held over it.
-    ``min_c``, ``t_c`` (B, N, N) get the dips (upper triangle);
-    ``mc``, ``rk`` as :func:`start_arcs` says; ``work`` is the law's scratch
-    (:func:`formation.engine._arcs.scratch`).
+    step's :func:`observe_pairs`), ``ct[TH_START]`` the headings, ``mc``,
+    ``rk`` as :func:`start_arcs` says, ``work`` is the law's scratch
+    (:func:`formation.engine._arcs.scratch`). The tally's ``min_distance``,
+    ``t_min_distance`` (B, N, N) get the dips (upper triangle).
 
     The branch-free loop clears a pair whose squared distances at both ends
     are at least ``(m + pad + speed dt / 2)^2`` (``m`` its running minimum,
     ``speed = |v_i| + |v_j|``: then :func:`formation.arcs.ends_bound` clears
     it), with no square root, for the many pairs far from theirs.
     """
+    xy, ct, mc, rk, work = aw
+    min_c, t_c = tally.min_distance, tally.t_min_distance
     N = x.shape[0]
     xs = xy[X_NOW]
     ys = xy[Y_NOW]
@@ -453,11 +459,14 @@ def arc_pairs(b: int, t: float, dt: float, xy, e, ct, x, u, min_c, t_c, mc, rk, 
 
 
 @_inline
-def settle_arcs(b: int, min_d, t_min, min_c, t_c) -> None:
-    """After :func:`settle_pairs`: ``min_c[b]``, ``t_c[b]`` become the steps' minima with the dips (both triangles).
+def settle_arcs(b: int, tally) -> None:
+    """After :func:`settle_pairs`: the tally's ``min_distance[b]``, ``t_min_distance[b]`` become the steps' minima
+    (``min_distance_at_steps``) with the dips, in both triangles.
 
     The least distance, then the earliest time (``formation.arc_tally.ArcTally.finish``).
     """
+    min_d, t_min = tally.min_distance_at_steps, tally.t_min_distance_at_steps
+    min_c, t_c = tally.min_distance, tally.t_min_distance
     N = min_c.shape[1]
     for j in range(N):
         min_c[b, j, j] = min_d[b, j, j]

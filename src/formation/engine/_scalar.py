@@ -178,14 +178,14 @@ def ll_control(
     p1x: float, p1y: float, v1x: float, v1y: float, p2x: float, p2y: float, v2x: float, v2y: float,
     l1d: float, l2d: float, a1: float, a2: float, llp,
 ) -> tuple[float, float]:
-    """``formation.control.ll.ll_control`` of one follower; ``llp`` holds the :class:`LLParams` values.
+    """``formation.control.ll.ll_control`` of one follower; ``llp`` is the :class:`LLParams` pack.
 
-    ``llp = (sing_threshold, damping ** 2, min_length, escape_speed)``.
+    (:data:`formation.engine.layout.LLPack`, with ``damping2 = damping ** 2``).
     """
-    s0 = llp[0]
-    lam2_max = llp[1]
-    min_length = llp[2]
-    escape = llp[3]
+    s0 = llp.sing_threshold
+    lam2_max = llp.damping2
+    min_length = llp.min_length
+    escape = llp.escape_speed
     pfx = x + D * e0
     pfy = y + D * e1
     l1, n1x, n1y = unit_towards(pfx, pfy, p1x, p1y, e0, e1, min_length)

@@ -1,15 +1,16 @@
 """The supervisors' decisions for one scenario at one step (``proposed``, ``baseline``).
 
 Each mirrors the ``step``/``decide`` of its numpy class robot by robot (the
-same tests in the same order) on one scenario's arrays. The state is packed:
-``si`` (4, N) int64 rows :data:`MODE`, :data:`LEADER1`, :data:`LEADER2`,
-:data:`OTHER`; ``sf`` (4, N) float64 rows :data:`SIDE`, :data:`T_SWITCH`,
-:data:`L1D`, :data:`L2D` (:class:`formation.supervisor.switching.LLState`).
-A step reads the old state and writes the new one into ``ni``, ``nf`` and the
-commands into ``u``. ``rho`` holds ``inf`` for follower pairs surely beyond
-the conflict distance ``thr``, and ``near`` lists the others
-(:mod:`formation.engine._pairs`). ``swp`` holds the :class:`formation.params.SwitchParams`
-values (:data:`SW_FIELDS`), ``llp`` the l-l ones (:func:`_scalar.ll_control`).
+same tests in the same order) on one scenario's arrays. The state is one
+scenario's :class:`formation.supervisor.switching.LLState`, a named tuple of
+its fields ((N,) each, :data:`formation.engine.layout.LLStatePack`): a step
+reads the old state ``s`` and writes the new one into ``ns`` and the commands
+into ``u``. ``g`` is the step's geometry (:class:`formation.engine._frames.Geo`):
+``g.rho`` holds ``inf`` for follower pairs surely beyond the conflict
+distance ``sc.safety``, and ``g.near`` lists the others
+(:mod:`formation.engine._pairs`). ``sc`` is the scenario's plant values,
+``sup`` the supervisor's pack (``sup.switch``: :class:`formation.params.SwitchParams`,
+``sup.ll`` the l-l ones, :func:`_scalar.ll_control`).
 """
 
 from __future__ import annotations
@@ -29,17 +30,12 @@ from formation.engine._scalar import (
     rear_point,
     side_of_line,
 )
-
-#: Rows of the packed state.
-MODE, LEADER1, LEADER2, OTHER = 0, 1, 2, 3
-SIDE, T_SWITCH, L1D, L2D = 0, 1, 2, 3
-#: Order of the SwitchParams values in ``swp``.
-SW_FIELDS = ("min_dwell", "hysteresis", "exit_tol", "max_dwell", "circle_margin", "line_margin")
+from formation.engine._tuples import copy_at
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def conflicts(rho, thr: float, near, with_ref, any_f, nearest) -> None:
-    """``Geometry.conflicts`` of one scenario, into ``with_ref``, ``any_f`` and ``nearest`` (N,).
+def conflicts(rho, thr: float, near, cf) -> None:
+    """``Geometry.conflicts`` of one scenario, into ``cf`` (:class:`formation.engine._frames.Conflicts`).
 
     Follower ``i``'s candidates are its near list (robots ``j < i`` within
     the conflict distance, :mod:`formation.engine._pairs`; every other
@@ -47,6 +43,7 @@ def conflicts(rho, thr: float, near, with_ref, any_f, nearest) -> None:
     """
     N = rho.shape[0]
     P0 = N * (N - 1) // 2
+    with_ref, any_f, nearest = cf.with_ref, cf.any_f, cf.nearest
     with_ref[0] = False
     any_f[0] = False
     nearest[0] = -1
@@ -65,47 +62,43 @@ def conflicts(rho, thr: float, near, with_ref, any_f, nearest) -> None:
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def copy_column(si, sf, ni, nf, i) -> None:
-    """Robot ``i``'s packed state unchanged: ``ni[:, i] = si[:, i]``, ``nf[:, i] = sf[:, i]`` (no array views)."""
-    for r in range(si.shape[0]):
-        ni[r, i] = si[r, i]
-    for r in range(sf.shape[0]):
-        nf[r, i] = sf[r, i]
-
-
-@njit(inline="always", cache=True, error_model="numpy")
-def keep_state(si, sf, ni, nf, u_vr, u) -> None:
+def keep_state(s, ns, u_vr, u) -> None:
     """The state unchanged and VR tracking for every robot (a scenario with nothing to decide)."""
     for i in range(u.shape[0]):
-        copy_column(si, sf, ni, nf, i)
+        copy_at(s, ns, i)
         u[i, 0] = u_vr[i, 0]
         u[i, 1] = u_vr[i, 1]
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
-                  si, sf, ni, nf, u, with_ref, any_f, nearest, near) -> None:
+def proposed_step(t, g, sc, sup, s, ns, u, cf) -> None:
     """``Proposed.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
+    x, e, en, vel, rho, vrr, vrr_vel, u_vr = g.x, g.e, g.en, g.vel, g.rho, g.vrr, g.vrr_vel, g.u_vr
+    thr, D, Lc, delta, a1, a2 = sc.safety, sc.D, sc.ll_clearance, sc.delta, sc.k_ll[0], sc.k_ll[1]
+    sw, llp = sup.switch, sup.ll
+    with_ref, any_f, nearest = cf.with_ref, cf.any_f, cf.nearest
     N = x.shape[0]
-    conflicts(rho, thr, near, with_ref, any_f, nearest)
+    conflicts(rho, thr, g.near, cf)
     busy = False
     for i in range(N):
-        busy = busy or si[MODE, i] >= CASE1 or with_ref[i] or any_f[i]
+        busy = busy or s.mode[i] >= CASE1 or with_ref[i] or any_f[i]
     if not busy:
-        keep_state(si, sf, ni, nf, u_vr, u)
+        keep_state(s, ns, u_vr, u)
         return
-    min_dwell, hysteresis, exit_tol, max_dwell, circle_margin = swp[0], swp[1], swp[2], swp[3], swp[4]
+    min_dwell, hysteresis, exit_tol, max_dwell, circle_margin = (sw.min_dwell, sw.hysteresis, sw.exit_tol,
+                                                                   sw.max_dwell, sw.circle_margin)
+    px_zero = sw.px_zero
     prx, pry = x[0, 0], x[0, 1]
     base = Lc - delta
-    copy_column(si, sf, ni, nf, 0)
+    copy_at(s, ns, 0)
     u[0, 0] = u_vr[0, 0]
     u[0, 1] = u_vr[0, 1]
     for i in range(1, N):
         pix, piy = x[i, 0], x[i, 1]
         vx, vy = vrr[i, 0], vrr[i, 1]
         wr, af, j = with_ref[i], any_f[i], nearest[i]
-        mode, other = si[MODE, i], si[OTHER, i]
-        side, t_switch, l1d, l2d = sf[SIDE, i], sf[T_SWITCH, i], sf[L1D, i], sf[L2D, i]
+        mode, other = s.mode[i], s.other[i]
+        side, t_switch, l1d, l2d = s.side[i], s.t_switch[i], s.l1d[i], s.l2d[i]
         # --- what the follower is in collision with now ---
         jj = max(j, 0)
         pjx, pjy = x[jj, 0], x[jj, 1]
@@ -141,12 +134,12 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
             oo = max(other, 0)
             pox, poy = x[oo, 0], x[oo, 1]
             pxx, pxy, pvx, pvy = 0.0, 0.0, 0.0, 0.0
-            if si[LEADER2, i] == PX_LEADER:  # side != 0 there: numpy's _px computed P_x
+            if s.leader2[i] == PX_LEADER:  # side != 0 there: numpy's _px computed P_x
                 pxx, pxy = rear_point(pix, piy, pox, poy, Lc, side)
                 if not px_zero:
                     pvx, pvy = vel[oo, 0], vel[oo, 1]
-            p1x, p1y, _, _ = leader(si[LEADER1, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
-            p2x, p2y, _, _ = leader(si[LEADER2, i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+            p1x, p1y, _, _ = leader(s.leader1[i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
+            p2x, p2y, _, _ = leader(s.leader2[i], i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
             pfx = pix + D * e[i, 0]
             pfy = piy + D * e[i, 1]
             l1 = math.hypot(pfx - p1x, pfy - p1y)
@@ -230,15 +223,15 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
             l2_case = math.nan
         in_ll = new_mode >= CASE1
         new_l1d = Lc if in_ll else math.nan
-        ni[MODE, i] = new_mode
-        ni[LEADER1, i] = leader1
-        ni[LEADER2, i] = leader2
-        ni[OTHER, i] = new_other
-        nf[SIDE, i] = new_side
-        nf[T_SWITCH, i] = t if (go_case or go_vr) else t_switch
-        nf[L1D, i] = new_l1d
+        ns.mode[i] = new_mode
+        ns.leader1[i] = leader1
+        ns.leader2[i] = leader2
+        ns.other[i] = new_other
+        ns.side[i] = new_side
+        ns.t_switch[i] = t if (go_case or go_vr) else t_switch
+        ns.l1d[i] = new_l1d
         if not in_ll:
-            nf[L2D, i] = math.nan
+            ns.l2d[i] = math.nan
             u[i, 0] = u_vr[i, 0]
             u[i, 1] = u_vr[i, 1]
             continue
@@ -250,7 +243,7 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         p1x, p1y, v1x, v1y = leader(leader1, i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
         p2x, p2y, v2x, v2y = leader(leader2, i, x, vel, vrr, vrr_vel, pxx, pxy, pvx, pvy)
         new_l2d = feasible_length(math.hypot(p1x - p2x, p1y - p2y), new_l1d, l2_case, circle_margin)
-        nf[L2D, i] = new_l2d
+        ns.l2d[i] = new_l2d
         u[i, 0], u[i, 1] = ll_control(
             pix, piy, e[i, 0], e[i, 1], en[i, 0], en[i, 1], D, p1x, p1y, v1x, v1y, p2x, p2y, v2x, v2y,
             new_l1d, new_l2d, a1, a2, llp,
@@ -258,25 +251,28 @@ def proposed_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, a1, a2, llp, swp, px_zero,
-                  si, sf, ni, nf, u, with_ref, any_f, nearest, near) -> None:
+def baseline_step(t, g, sc, sup, s, ns, u, cf) -> None:
     """``Baseline.step`` of one scenario (decide where busy, VR tracking elsewhere)."""
+    x, e, en, vel, rho, vrr, vrr_vel, u_vr = g.x, g.e, g.en, g.vel, g.rho, g.vrr, g.vrr_vel, g.u_vr
+    thr, D, Lc, a1, a2 = sc.safety, sc.D, sc.ll_clearance, sc.k_ll[0], sc.k_ll[1]
+    sw, llp = sup.switch, sup.ll
+    any_f, nearest = cf.any_f, cf.nearest
     N = x.shape[0]
-    conflicts(rho, thr, near, with_ref, any_f, nearest)
+    conflicts(rho, thr, g.near, cf)
     busy = False
     for i in range(N):
-        busy = busy or si[MODE, i] == BASELINE or any_f[i]
+        busy = busy or s.mode[i] == BASELINE or any_f[i]
     if not busy:
-        keep_state(si, sf, ni, nf, u_vr, u)
+        keep_state(s, ns, u_vr, u)
         return
-    min_dwell, circle_margin, line_margin = swp[0], swp[4], swp[5]
-    copy_column(si, sf, ni, nf, 0)
+    min_dwell, circle_margin, line_margin = sw.min_dwell, sw.circle_margin, sw.line_margin
+    copy_at(s, ns, 0)
     u[0, 0] = u_vr[0, 0]
     u[0, 1] = u_vr[0, 1]
     for i in range(1, N):
         af, j = any_f[i], nearest[i]
-        mode, other = si[MODE, i], si[OTHER, i]
-        t_switch = sf[T_SWITCH, i]
+        mode, other = s.mode[i], s.other[i]
+        t_switch = s.t_switch[i]
         dwell_ok = t - t_switch >= min_dwell
         go_ll = af and ((mode == VR) or (dwell_ok and mode == BASELINE and j != other))
         rho_io = rho[i, max(other, 0)]  # inf beyond thr (engine/_pairs.py): compared with thr only
@@ -288,8 +284,8 @@ def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         else:
             new_mode, new_other = mode, other
         in_ll = new_mode == BASELINE
-        l1d = sf[L1D, i] if in_ll else math.nan
-        l2d = sf[L2D, i] if in_ll else math.nan
+        l1d = s.l1d[i] if in_ll else math.nan
+        l2d = s.l2d[i] if in_ll else math.nan
         if go_ll:
             prx, pry = x[0, 0], x[0, 1]
             pjx, pjy = x[j, 0], x[j, 1]
@@ -300,15 +296,15 @@ def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
             l2d = math.hypot(px - pjx, py - pjy)
         leader1 = 0 if in_ll else NO_LEADER
         leader2 = new_other if in_ll else NO_LEADER
-        ni[MODE, i] = new_mode
-        ni[LEADER1, i] = leader1
-        ni[LEADER2, i] = leader2
-        ni[OTHER, i] = new_other
-        nf[SIDE, i] = sf[SIDE, i]
-        nf[T_SWITCH, i] = t if (go_ll or go_vr) else t_switch
-        nf[L1D, i] = l1d
+        ns.mode[i] = new_mode
+        ns.leader1[i] = leader1
+        ns.leader2[i] = leader2
+        ns.other[i] = new_other
+        ns.side[i] = s.side[i]
+        ns.t_switch[i] = t if (go_ll or go_vr) else t_switch
+        ns.l1d[i] = l1d
         if not in_ll:
-            nf[L2D, i] = math.nan
+            ns.l2d[i] = math.nan
             u[i, 0] = u_vr[i, 0]
             u[i, 1] = u_vr[i, 1]
             continue
@@ -316,7 +312,7 @@ def baseline_step(t, x, e, en, vel, rho, vrr, vrr_vel, u_vr, thr, D, Lc, delta, 
         p1x, p1y, v1x, v1y = leader(leader1, i, x, vel, vrr, vrr_vel, x[i, 0], x[i, 1], vel[i, 0], vel[i, 1])
         p2x, p2y, v2x, v2y = leader(leader2, i, x, vel, vrr, vrr_vel, x[i, 0], x[i, 1], vel[i, 0], vel[i, 1])
         new_l2d = feasible_length(math.hypot(p1x - p2x, p1y - p2y), l1d, l2d, circle_margin)
-        nf[L2D, i] = new_l2d
+        ns.l2d[i] = new_l2d
         u[i, 0], u[i, 1] = ll_control(
             x[i, 0], x[i, 1], e[i, 0], e[i, 1], en[i, 0], en[i, 1], D, p1x, p1y, v1x, v1y, p2x, p2y, v2x, v2y,
             l1d, new_l2d, a1, a2, llp,

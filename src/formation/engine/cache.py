@@ -52,6 +52,8 @@ KERNEL_SOURCES = (
     "engine/_loop.py",
     "engine/_arcs.py",
     "engine/_along.py",
+    "engine/_frames.py",
+    "engine/_tuples.py",
     "contract.py",
 )
 

@@ -1,0 +1,99 @@
+"""Named tuples in compiled code: one scenario's view of a pack, unmanaged views, copies.
+
+The kernels take their arguments as named tuples (:mod:`formation.engine.layout`).
+The implementations are compiled functions of their own, not inlined: numba
+0.68's inliner mixed an inlined implementation made here up with other
+inlined functions of the caller (a write through an inlined helper was lost).
+These helpers work on any of them, field by field, so a field added to a
+declaration needs no edit here:
+
+* :func:`at`: scenario ``b``'s view of a pack: ``field[b]`` of every array
+  field (a ``(B,)`` array gives a number, a ``(B, N, 2)`` one an ``(N, 2)``
+  view), every other field as it is; typed as the pack's ``At`` class (same
+  field names).
+* :func:`unmanaged_all`: every array field without its ``meminfo``
+  (:func:`formation.engine._memory.unmanaged`, for the time loop).
+* :func:`fresh`: :func:`at` with every array field copied.
+* :func:`copy_at`: ``dst.f[i] = src.f[i]`` for every field ``f``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, cast
+
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic, overload
+
+__all__ = ["at", "copy_at", "fresh", "unmanaged_all"]
+
+
+def _compiled(name: str, body: str, env: dict[str, Any]) -> Callable[..., Any]:
+    """A function from its source (the implementations below are written for the tuple's fields)."""
+    scope = {"__name__": __name__, **env}
+    exec(body, scope)
+    return cast(Callable[..., Any], scope[name])
+
+
+def at(pack, b):
+    """Scenario ``b``'s view of ``pack`` (compiled code only)."""
+    raise NotImplementedError("formation.engine._tuples.at runs in compiled code only")
+
+
+@overload(at)
+def _at(pack, b):  # numba compares these names with the implementation's
+    if not isinstance(pack, types.NamedTuple):
+        return None
+    items = ", ".join(f"pack[{k}][b]" if isinstance(t, types.Array) else f"pack[{k}]"
+                      for k, t in enumerate(pack.types))
+    return _compiled("impl", f"def impl(pack, b):\n    return view({items})\n", {"view": pack.instance_class.At})
+
+
+def fresh(pack, b):
+    """Scenario ``b``'s copy of ``pack``: :func:`at` with every array field copied (compiled code only)."""
+    raise NotImplementedError("formation.engine._tuples.fresh runs in compiled code only")
+
+
+@overload(fresh)
+def _fresh(pack, b):
+    if not isinstance(pack, types.NamedTuple):
+        return None
+    items = ", ".join(f"pack[{k}][b].copy()" if isinstance(t, types.Array) else f"pack[{k}]"
+                      for k, t in enumerate(pack.types))
+    return _compiled("impl", f"def impl(pack, b):\n    return view({items})\n", {"view": pack.instance_class.At})
+
+
+def copy_at(src, dst, i):
+    """``dst.f[i] = src.f[i]`` for every field (compiled code only)."""
+    raise NotImplementedError("formation.engine._tuples.copy_at runs in compiled code only")
+
+
+@overload(copy_at)
+def _copy_at(src, dst, i):
+    if not isinstance(src, types.BaseTuple):
+        return None
+    body = "".join(f"    dst[{k}][i] = src[{k}][i]\n" for k in range(len(cast(Any, src).types)))
+    return _compiled("impl", "def impl(src, dst, i):\n" + (body or "    pass\n"), {})
+
+
+def _unmanaged_all(typingctx: Any, tup: Any) -> Any:
+    """Typing and code of :func:`unmanaged_all`."""
+    if not isinstance(tup, types.BaseTuple):
+        return None
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        out = args[0]
+        for k, ty in enumerate(cast(Any, tup).types):
+            if isinstance(ty, types.Array):
+                view = cgutils.create_struct_proxy(ty)(context, builder, value=builder.extract_value(out, k))
+                view.meminfo = cgutils.get_null_value(view.meminfo.type)
+                view.parent = cgutils.get_null_value(view.parent.type)
+                out = builder.insert_value(out, view._getvalue(), k)
+        return out
+
+    return tup(tup), codegen
+
+
+#: ``unmanaged_all(pack)``: ``pack`` with every array field unmanaged (its owner must outlive it).
+unmanaged_all = cast(Callable[[Any], Any], intrinsic(_unmanaged_all))
