@@ -30,7 +30,6 @@ from formation.engine._frames import (
     Geo,
     OrcaWork,
     PairsWork,
-    SupervisorPack,
 )
 from formation.engine._memory import keep_alive, unmanaged
 from formation.engine._orca import orca_step
@@ -48,7 +47,7 @@ from formation.engine._pairs import (
 from formation.engine._scalar import arc_step, clip
 from formation.engine._stop import stopped
 from formation.engine._supervisors import baseline_step, keep_state, proposed_step
-from formation.engine._tuples import at, fresh, unmanaged_all
+from formation.engine._tuples import at, fresh, nest, unmanaged_all
 
 #: Supervisor codes (the registry's, :mod:`formation.engine.registry`).
 VR_ONLY, PROPOSED, BASELINE_SUP, CBF_SUP, ORCA_SUP = 0, 1, 2, 3, 4
@@ -277,8 +276,9 @@ def _advance(b, dt, x, u, vel_prev, th0, tally) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def run_scenario(b, plant, sup, init, tally, out, record, stop) -> None:
+def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None:
     """Simulate scenario ``b`` of the batch (see :func:`run_batch`)."""
+    sup = nest(head, params)
     N = plant.q0.shape[1]
     # owned arrays, and unmanaged views of them (and of the arguments) for the loop: no refcount atomics
     sc = unmanaged_all(at(plant, b))
@@ -368,13 +368,14 @@ def run_scenario(b, plant, sup, init, tally, out, record, stop) -> None:
 
 
 @njit(parallel=True, cache=True, error_model="numpy", nogil=True)
-def run_batch(plant, sup, init, tally, out, record, stop) -> None:
+def run_batch(plant, head, params, init, tally, out, record, stop) -> None:
     """Simulate every scenario of a batch, ``prange`` over scenarios.
 
     The arguments are the named tuples of :mod:`formation.engine.layout`:
-    ``plant`` (:data:`~formation.engine.layout.PlantPack`), ``sup``
-    (:data:`~formation.engine.layout.SupervisorPack`: the supervisor's code,
-    the filter's prediction code, its modes and parameter packs), ``init``
+    ``plant`` (:data:`~formation.engine.layout.PlantPack`), ``head`` and
+    ``params`` (the supervisor's :data:`~formation.engine._frames.SupervisorPack`
+    made flat, ``layout.flat``: its code, the filter's prediction code, its
+    modes, and its parameter packs' values; ``prange`` takes flat tuples only), ``init``
     (the initial :data:`~formation.engine.layout.LLStatePack`, (B, N) each),
     ``tally`` (:data:`~formation.engine.layout.TallyPack`, initialised by the
     caller as ``Tally.new`` does, filled in place) and ``out``
@@ -391,17 +392,15 @@ def run_batch(plant, sup, init, tally, out, record, stop) -> None:
     ``int64``, as :func:`run_batch_serial`'s (``prange`` counts in
     ``uint64``): one compiled ``run_scenario`` for both.
     """
-    code, prediction, mode_ll, mode_case, ll, switch, filter_, cbf, orca = sup  # flat: what prange takes
     for b in prange(plant.q0.shape[0]):
-        packs = SupervisorPack(code, prediction, mode_ll, mode_case, ll, switch, filter_, cbf, orca)
-        run_scenario(np.int64(b), plant, packs, init, tally, out, record, stop)
+        run_scenario(np.int64(b), plant, head, params, init, tally, out, record, stop)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def run_batch_serial(plant, sup, init, tally, out, record, stop) -> None:
+def run_batch_serial(plant, head, params, init, tally, out, record, stop) -> None:
     """:func:`run_batch` in this thread: for a batch too small to share out (no thread start-up and join)."""
     for b in range(plant.q0.shape[0]):
-        run_scenario(b, plant, sup, init, tally, out, record, stop)
+        run_scenario(b, plant, head, params, init, tally, out, record, stop)
 
 
 __all__ = [

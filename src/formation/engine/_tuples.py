@@ -15,6 +15,7 @@ declaration needs no edit here:
   (:func:`formation.engine._memory.unmanaged`, for the time loop).
 * :func:`fresh`: :func:`at` with every array field copied.
 * :func:`copy_at`: ``dst.f[i] = src.f[i]`` for every field ``f``.
+* :func:`nest`: the supervisor's pack from the flat parts the parallel loop takes.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
 
-__all__ = ["at", "copy_at", "fresh", "unmanaged_all"]
+__all__ = ["at", "copy_at", "fresh", "nest", "unmanaged_all"]
 
 
 def _compiled(name: str, body: str, env: dict[str, Any]) -> Callable[..., Any]:
@@ -75,6 +76,24 @@ def _copy_at(src, dst, i):
         return None
     body = "".join(f"    dst[{k}][i] = src[{k}][i]\n" for k in range(len(cast(Any, src).types)))
     return _compiled("impl", "def impl(src, dst, i):\n" + (body or "    pass\n"), {})
+
+
+def nest(head, params):
+    """The supervisor's pack again from its flat parts (``layout.flat``), in compiled code only."""
+    raise NotImplementedError("formation.engine._tuples.nest runs in compiled code only")
+
+
+@overload(nest)
+def _nest(head, params):
+    cls = getattr(params, "instance_class", None)
+    if not isinstance(head, types.NamedTuple) or cls is None or not hasattr(cls, "Groups"):
+        return None
+    env: dict[str, Any] = {"whole": cls.Whole}
+    parts = [f"head[{k}]" for k in range(len(head.types))]
+    for g, (sub, lo, hi) in enumerate(cls.Groups):
+        env[f"g{g}"] = sub
+        parts.append(f"g{g}(" + ", ".join(f"params[{k}]" for k in range(lo, hi)) + ")")
+    return _compiled("impl", f"def impl(head, params):\n    return whole({', '.join(parts)})\n", env)
 
 
 def _unmanaged_all(typingctx: Any, tup: Any) -> Any:

@@ -156,7 +156,8 @@ def _kernel_call(plant: Plant, sup: Supervisor, record: bool, room: int) -> tupl
     tally, out = Tally.new(plant.B, plant.N), _outputs(plant, record, room)
     init = layout.pack_state(LLState.initial(plant))
     serial = _serial(plant.B)
-    call(k.run_batch_serial if serial else k.run_batch, plant_pack, sup_pack, init, layout.pack_tally(tally), out,
+    head, params = layout.flat(sup_pack)
+    call(k.run_batch_serial if serial else k.run_batch, plant_pack, head, params, init, layout.pack_tally(tally), out,
          bool(record), parallel=not serial, short=plant.B * plant.steps * plant.N * plant.N < SHORT_BELOW)
     return tally, out
 

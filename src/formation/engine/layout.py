@@ -213,6 +213,27 @@ def pack_supervisor(plant: Plant, code: int, prediction: int, modes: Any, params
     )
 
 
+#: The parameter packs of a :data:`SupervisorPack`, in its order: its field, the pack's spec.
+_GROUPS = (("ll", _LL), ("switch", _SWITCH), ("filter", _FILTER), ("cbf", _CBF), ("orca", _ORCA))
+#: The head of a :data:`SupervisorPack` (its fields before the packs) and its packs' fields in one flat tuple
+#: (``group__field``): what the kernels' parallel loop takes (numba's ``prange`` takes flat tuples only);
+#: :func:`formation.engine._tuples.nest` builds the :data:`SupervisorPack` again in each scenario.
+SupervisorHead = _named("SupervisorHead", SupervisorPack._fields[: -len(_GROUPS)])
+ParamsPack = _named("ParamsPack", tuple(f"{g}__{f}" for g, spec in _GROUPS for f in spec.type._fields))
+_bounds, _start = [], 0
+for _g, _spec in _GROUPS:
+    _bounds.append((_spec.type, _start, _start + len(_spec.type._fields)))
+    _start += len(_spec.type._fields)
+setattr(ParamsPack, "Groups", tuple(_bounds))  # noqa: B010 - read by _tuples.nest
+setattr(ParamsPack, "Whole", SupervisorPack)  # noqa: B010
+
+
+def flat(sup: Any) -> tuple[Any, Any]:
+    """A :data:`SupervisorPack` as the kernels' parallel loop takes it: its head and its packs' values, flat."""
+    head = SupervisorHead(*sup[: len(SupervisorHead._fields)])
+    return head, ParamsPack(*(v for g, _ in _GROUPS for v in getattr(sup, g)))
+
+
 #: The kernels' outputs besides the tally: saved samples, event rows and their counts, the first non-finite
 #: value of each scenario (:mod:`formation.engine._loop` names their columns).
 OutputPack = _named("OutputPack", ("saved_q", "saved_u", "saved_m", "ev_i", "ev_f", "ev_n", "bad", "bad_vals"))
