@@ -180,3 +180,23 @@ def test_a_subclass_runs_on_numpy():
     plant = fm.load_scenario("paper").to_plant()
     assert registry.resolve(plant, Mine()) == (
         "supervisor 'proposed' (it runs vr-only, baseline, proposed, cbf, orca, each also +filter)")
+
+
+def test_the_tuple_helpers_in_python():
+    """``at``, ``fresh``, ``copy_at`` and ``nest`` do in Python what their compiled overloads do."""
+    from formation.engine._tuples import at, copy_at, fresh, nest
+
+    plant = fm.load_scenario("paper").to_plant()
+    packed = layout.pack_plant(plant)
+    view = at(packed, 0)
+    assert type(view) is layout.PlantPack.At and view.D == plant.D[0] and view.q0.shape == (plant.N, 3)
+    state = layout.pack_state(LLState.initial(plant))
+    a, b = fresh(state, 0), fresh(state, 0)
+    a.mode[1] = 7
+    assert state.mode[0, 1] != 7
+    copy_at(a, b, 1)
+    assert b.mode[1] == 7
+    sup = layout.pack_supervisor(plant, 1, 0, fm.get_supervisor("proposed").modes, {})
+    again = nest(*layout.flat(sup))
+    assert type(again) is type(sup) and again.switch == sup.switch and again.ll == sup.ll
+    assert np.array_equal(again.cbf.safety_distance, sup.cbf.safety_distance)

@@ -5,7 +5,8 @@ The implementations are compiled functions of their own, not inlined: numba
 0.68's inliner mixed an inlined implementation made here up with other
 inlined functions of the caller (a write through an inlined helper was lost).
 These helpers work on any of them, field by field, so a field added to a
-declaration needs no edit here:
+declaration needs no edit here (each is also a Python function doing the
+same, for tests and a debugger; numba compiles its ``overload``):
 
 * :func:`at`: scenario ``b``'s view of a pack: ``field[b]`` of every array
   field (a ``(B,)`` array gives a number, a ``(B, N, 2)`` one an ``(N, 2)``
@@ -23,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, cast
 
+import numpy as np
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
@@ -38,8 +40,8 @@ def _compiled(name: str, body: str, env: dict[str, Any]) -> Callable[..., Any]:
 
 
 def at(pack, b):
-    """Scenario ``b``'s view of ``pack`` (compiled code only)."""
-    raise NotImplementedError("formation.engine._tuples.at runs in compiled code only")
+    """Scenario ``b``'s view of ``pack`` (in Python as in compiled code)."""
+    return type(pack).At(*(f[b] if isinstance(f, np.ndarray) else f for f in pack))
 
 
 @overload(at)
@@ -52,8 +54,8 @@ def _at(pack, b):  # numba compares these names with the implementation's
 
 
 def fresh(pack, b):
-    """Scenario ``b``'s copy of ``pack``: :func:`at` with every array field copied (compiled code only)."""
-    raise NotImplementedError("formation.engine._tuples.fresh runs in compiled code only")
+    """Scenario ``b``'s copy of ``pack``: :func:`at` with every array field copied."""
+    return type(pack).At(*(f[b].copy() if isinstance(f, np.ndarray) else f for f in pack))
 
 
 @overload(fresh)
@@ -66,8 +68,9 @@ def _fresh(pack, b):
 
 
 def copy_at(src, dst, i):
-    """``dst.f[i] = src.f[i]`` for every field (compiled code only)."""
-    raise NotImplementedError("formation.engine._tuples.copy_at runs in compiled code only")
+    """``dst.f[i] = src.f[i]`` for every field."""
+    for a, c in zip(src, dst, strict=True):
+        c[i] = a[i]
 
 
 @overload(copy_at)
@@ -79,8 +82,9 @@ def _copy_at(src, dst, i):
 
 
 def nest(head, params):
-    """The supervisor's pack again from its flat parts (``layout.flat``), in compiled code only."""
-    raise NotImplementedError("formation.engine._tuples.nest runs in compiled code only")
+    """The supervisor's pack again from its flat parts (``layout.flat``)."""
+    cls = type(params)
+    return cls.Whole(*head, *(sub(*params[lo:hi]) for sub, lo, hi in cls.Groups))
 
 
 @overload(nest)

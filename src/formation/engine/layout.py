@@ -113,7 +113,10 @@ class _Spec:
     def pack(self, p: Params, plant: Plant, label: str) -> Any:
         """The pack of ``p`` (a ``decl``) for ``plant``; ``label`` names it in an :class:`UnfitError`."""
         values = [_real(getattr(p, f), f"{label} with {f}") for f in self.numbers]
-        values += [fn(p, plant) for fn in self.derived.values()]
+        try:
+            values += [fn(p, plant) for fn in self.derived.values()]
+        except UnfitError as err:
+            raise UnfitError(f"{label} with {err}") from None
         return self.type(*values)
 
 
