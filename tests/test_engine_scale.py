@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import collections
 import functools
 import math
 
@@ -68,10 +69,16 @@ def trajectory(N: int, steps: int, seed: int) -> np.ndarray:
     return q
 
 
+#: The two tally arrays the pairs' pass keeps (``observe_pairs`` reads them by name).
+Minima = collections.namedtuple("Minima", ["min_distance_at_steps", "t_min_distance_at_steps"])
+
+
 @functools.cache
 def _run_pairs():
     """The time loop's use of the pass, compiled: start, ``observe_pairs`` each step, guards as the events set them,
     settle; and a count of the steps' disagreements with all pairs (near list, ``rho``, guards)."""
+    from formation.engine._frames import PairsWork
+
     pairs = _pairs_module()
     observe_pairs, settle_pairs, start_pairs = pairs.observe_pairs, pairs.settle_pairs, pairs.start_pairs
     rows, direct = pairs.XY_ROWS, pairs.DIRECT_UP_TO
@@ -91,7 +98,8 @@ def _run_pairs():
         bad = 0
         start_pairs(0, min_d, rho, lz)
         for k in range(steps):
-            observe_pairs(0, k * dt, (k - 1) * dt, q[k], cut, rho, guard, min_d, t_min, lz, xy, near)
+            observe_pairs(0, k * dt, (k - 1) * dt, q[k], cut, PairsWork(rho, guard, lz, xy, near),
+                          Minima(min_d, t_min))
             for j in range(N):
                 listed = np.zeros(N, dtype=np.bool_)
                 for m in range(near[P + j], near[P + j + 1]):
