@@ -41,20 +41,9 @@ def _functions(path: Path) -> list[tuple[str, int]]:
 
 #: Inner helpers still wider than :data:`MAX_PARAMETERS` (each must stay wide while listed: shrink, then delete).
 STILL_WIDE = {
-    "_along.py:clears",
-    "_along.py:pair_clears",
     "_arcs.py:arc_min",
     "_arcs.py:constants",
     "_cbf.py:box_qp",
-    "_filter.py:_best_effort",
-    "_filter.py:_candidate",
-    "_filter.py:_pair_passes",
-    "_filter.py:_passes",
-    "_filter.py:_rescue",
-    "_filter.py:_worst_margin",
-    "_filter.py:far_apart",
-    "_filter.py:misses_near",
-    "_filter.py:smooth_candidate",
     "_orca.py:lp3",
     "_orca.py:solve_follower",
     "_pairs.py:_arc_min",

@@ -21,10 +21,12 @@ _inline = njit(inline="always", cache=True, error_model="numpy")
 
 
 @_inline
-def pair_clears(x, i: int, j: int, ex: float, ey: float, vi: float, wi: float, P, V, floor: float, dt: float,
+def pair_clears(x, i: int, j: int, e: tuple[float, float], vel: tuple[float, float], P, V, floor: float, dt: float,
                 work) -> bool:
-    """Follower ``i`` from ``x[i]`` to ``(ex, ey)`` holding ``(vi, wi)`` stays at or above ``floor`` from robot
-    ``j`` (from ``x[j]`` to ``P[j]`` holding ``V[j]``) over the whole step."""
+    """Follower ``i`` from ``x[i]`` to ``e = (ex, ey)`` holding ``vel = (vi, wi)`` stays at or above ``floor`` from
+    robot ``j`` (from ``x[j]`` to ``P[j]`` holding ``V[j]``) over the whole step."""
+    ex, ey = e
+    vi, wi = vel
     r0 = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
     r1 = math.hypot(ex - P[j, 0], ey - P[j, 1])
     speed = abs(vi) + abs(V[j, 0])
@@ -46,19 +48,26 @@ def floor_of(x, rho, R, i: int, j: int, slack: float, contact: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def clears(x, i: int, ex: float, ey: float, vi: float, wi: float, P, V, R, rho, slack: float, contact: float,
-           dt: float, work, near, far: bool) -> bool:
+def clears(x, i: int, e: tuple[float, float], vel: tuple[float, float], fw, rho, floors: tuple[float, float],
+           dt: float, near, far: bool) -> bool:
     """``clears_along`` of follower ``i``: every robot ``j < i``, or only those of its near list when ``far``
-    says the others surely clear (:func:`far_off`)."""
+    says the others surely clear (:func:`far_off`).
+
+    ``e`` the endpoint ``(ex, ey)``, ``vel`` the held ``(v, omega)``, ``fw``
+    the filter's :class:`~formation.engine._frames.FilterWork` (its ``P``,
+    ``V``, ``R``, ``work``), ``floors`` ``(slack, contact)``.
+    """
+    _, P, V, R, _, _, _, work = fw
+    slack, contact = floors
     if far:
         P0 = x.shape[0] * (x.shape[0] - 1) // 2
         for k in range(near[P0 + i], near[P0 + i + 1]):
             j = near[k]
-            if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack, contact), dt, work):
+            if not pair_clears(x, i, j, e, vel, P, V, floor_of(x, rho, R, i, j, slack, contact), dt, work):
                 return False
         return True
     for j in range(i):
-        if not pair_clears(x, i, j, ex, ey, vi, wi, P, V, floor_of(x, rho, R, i, j, slack, contact), dt, work):
+        if not pair_clears(x, i, j, e, vel, P, V, floor_of(x, rho, R, i, j, slack, contact), dt, work):
             return False
     return True
 

@@ -69,13 +69,18 @@ def misses(ex: float, ey: float, P, R, m: int) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
-def smooth_candidate(qx: float, qy: float, th: float, v0: float, om0: float, P, R, m: int, dt: float, fp,
-                     A, b, q) -> tuple[float, float, bool]:
+def smooth_candidate(pose: tuple[float, float, float], vel0: tuple[float, float], m: int, dt: float, fp,
+                     fw) -> tuple[float, float, bool]:
     """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` robots above (``P``, ``R``).
 
-    ``A`` (N, 2), ``b`` (N,), ``q`` (4, N) are scratch. Returns the candidate
-    ``(v, omega)`` and whether it is accepted before its endpoint check.
+    ``pose`` the follower's ``(x, y, theta)``, ``vel0`` its nominal ``(v, omega)``;
+    ``fw`` the :class:`~formation.engine._frames.FilterWork` (its ``P``, ``R``;
+    ``A``, ``b``, ``q`` are scratch). Returns the candidate ``(v, omega)`` and
+    whether it is accepted before its endpoint check.
     """
+    qx, qy, th = pose
+    v0, om0 = vel0
+    _, P, _, R, A, b, q, _ = fw
     L = fp.L
     c = math.cos(th)
     s = math.sin(th)
@@ -139,8 +144,8 @@ def _moves(x, u, vel_prev, vmax: float, dt: float, prediction: int) -> tuple[flo
 
 
 @_inline
-def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: float,
-              kappa: float, cut: float, near) -> bool:
+def far_apart(x, u, vel_prev, rho, mv: tuple[float, float, int], sk: tuple[float, float], cut: float,
+              near) -> bool:
     """Whether no follower's nominal endpoint can come within ``R_ij`` of a robot above (the filter keeps ``u``).
 
     A robot's exact arc over the step moves it at most ``|v| dt`` (``|sinc| <= 1``), so a pair whose
@@ -151,7 +156,10 @@ def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: f
     :mod:`formation.engine._pairs`) passes the test at the largest moves (margins ``1e-12``, ``1e-9``),
     only the near pairs are tested; otherwise every pair is, one whose squared distance is surely above its
     bound (``1e-6`` margin) without its ``hypot``. (Only a shortcut: any doubt falls to the filter.)
+    ``mv`` is ``(vmax, dt, prediction)``, ``sk`` ``(s, kappa)``.
     """
+    vmax, dt, prediction = mv
+    s, kappa = sk
     N = x.shape[0]
     if kappa == 1.0:
         sp, ext = _moves(x, u, vel_prev, vmax, dt, prediction)
@@ -161,21 +169,23 @@ def far_apart(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: f
                 sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
                 for k in range(near[P0 + i], near[P0 + i + 1]):
                     j = near[k]
-                    if not _pair_passes(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, i, j, sp_i):
+                    if not _pair_passes(x, u, vel_prev, rho, mv, sk, i, j, sp_i):
                         return False
             return True
     for i in range(1, N):
         sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
         for j in range(i):
-            if not _pair_passes(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, i, j, sp_i):
+            if not _pair_passes(x, u, vel_prev, rho, mv, sk, i, j, sp_i):
                 return False
     return True
 
 
 @_inline
-def _pair_passes(x, u, vel_prev, rho, vmax: float, dt: float, prediction: int, s: float, kappa: float,
-                 i: int, j: int, sp_i: float) -> bool:
-    """:func:`far_apart`'s test of one pair ``j < i`` (``sp_i``: follower ``i``'s move)."""
+def _pair_passes(x, u, vel_prev, rho, mv: tuple[float, float, int], sk: tuple[float, float], i: int, j: int,
+                 sp_i: float) -> bool:
+    """:func:`far_apart`'s test of one pair ``j < i`` (``sp_i``: follower ``i``'s move; ``mv``, ``sk`` as there)."""
+    vmax, dt, prediction = mv
+    s, kappa = sk
     if j == 0:
         sp_j = abs(u[0, 0]) * dt
     elif prediction == PREVIOUS:
@@ -204,16 +214,20 @@ def _moved(px: float, py: float, x, i: int) -> float:
 
 
 @_inline
-def misses_near(ex: float, ey: float, P, R, i: int, near, x, cut: float, up_to: float, s: float,
-                kappa: float) -> bool:
+def misses_near(e: tuple[float, float], P, R, i: int, near, x, reach: tuple[float, float],
+                sk: tuple[float, float]) -> bool:
     """:func:`misses` of follower ``i``'s endpoint ``e``, looking at its near list only where that is exact.
 
     A robot ``j < i`` off the list is farther than ``cut`` now; its endpoint
     ``P[j]`` is within ``up_to`` of it (the largest :func:`_moved` of the
     robots above), and ``e`` within :func:`_moved` of robot ``i``. Where
     ``cut`` less both exceeds ``R_j = s`` (``kappa = 1``, margins ``1e-12``,
-    ``1e-9``), ``|e - P[j]| < R_j`` cannot hold for such a robot.
+    ``1e-9``), ``|e - P[j]| < R_j`` cannot hold for such a robot. ``e`` is
+    ``(ex, ey)``, ``reach`` ``(cut, up_to)``, ``sk`` ``(s, kappa)``.
     """
+    ex, ey = e
+    cut, up_to = reach
+    s, kappa = sk
     if kappa == 1.0 and cut * (1.0 - 1e-12) - _moved(ex, ey, x, i) - up_to > s * (1.0 + 1e-9) + 1e-300:
         P0 = x.shape[0] * (x.shape[0] - 1) // 2
         for k in range(near[P0 + i], near[P0 + i + 1]):
@@ -236,14 +250,21 @@ def _velocity(u, i: int, vmax: float, wmax: float, out) -> None:
 
 
 @_inline
-def _passes(x, i: int, ex: float, ey: float, v: float, om: float, vmax: float, wmax: float, P, V, R, rho, fp,
-            dt: float, work, near, cut: float, up_to: float, far: bool, s: float, kappa: float,
-            contact: float) -> bool:
-    """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step."""
-    if misses_near(ex, ey, P, R, i, near, x, cut, up_to, s, kappa):
+def _passes(x, i: int, e: tuple[float, float], vel: tuple[float, float], lim: tuple[float, float, float], fw, rho,
+            near, ctx: tuple[float, float, float, float, float, float], far: bool) -> bool:
+    """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step.
+
+    ``e`` the endpoint ``(ex, ey)``, ``vel`` the input ``(v, omega)``, ``lim``
+    ``(vmax, wmax, dt)``, ``fw`` the :class:`~formation.engine._frames.FilterWork`,
+    ``ctx`` ``(cut, up_to, s, kappa, slack, contact)``.
+    """
+    v, om = vel
+    vmax, wmax, dt = lim
+    cut, up_to, s, kappa, slack, contact = ctx
+    _, P, _, R, _, _, _, _ = fw
+    if misses_near(e, P, R, i, near, x, (cut, up_to), (s, kappa)):
         return False
-    return clears(x, i, ex, ey, clip(v, -vmax, vmax), clip(om, -wmax, wmax), P, V, R, rho, fp.slack, contact, dt,
-                  work, near, far)
+    return clears(x, i, e, (clip(v, -vmax, vmax), clip(om, -wmax, wmax)), fw, rho, (slack, contact), dt, near, far)
 
 
 @_inline
@@ -256,9 +277,13 @@ def _fastest(V, i: int) -> float:
 
 
 @_inline
-def _candidate(c: int, x, i: int, v0: float, om0: float, fastest: float, P, b, q, E,
-               dt: float) -> tuple[float, float]:
-    """Rescue ``c`` of ``RESCUES``: 0 escape, 1-7 short, 8-17 dash (+-1, 2, 4, 8, 16 times ``fastest``)."""
+def _candidate(c: int, x, i: int, vel0: tuple[float, float], fastest: float, fw, dt: float) -> tuple[float, float]:
+    """Rescue ``c`` of ``RESCUES``: 0 escape, 1-7 short, 8-17 dash (+-1, 2, 4, 8, 16 times ``fastest``).
+
+    ``vel0`` the nominal ``(v, omega)``; ``fw`` the :class:`~formation.engine._frames.FilterWork`.
+    """
+    v0, om0 = vel0
+    E, P, _, _, _, b, q, _ = fw
     if c == 0:  # ESCAPE
         tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
         return arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
@@ -270,9 +295,15 @@ def _candidate(c: int, x, i: int, v0: float, om0: float, fastest: float, P, b, q
 
 
 @_inline
-def _worst_margin(x, i: int, v: float, om: float, V, R, rho, slack: float, contact: float, dt: float,
-                  work) -> float:
-    """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above, NaN as ``-inf``."""
+def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[float, float], dt: float) -> float:
+    """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above, NaN as ``-inf``.
+
+    ``vel`` the held ``(v, omega)``, ``fw`` the :class:`~formation.engine._frames.FilterWork`,
+    ``floors`` ``(slack, contact)``.
+    """
+    v, om = vel
+    _, _, V, R, _, _, _, work = fw
+    slack, contact = floors
     worst = math.inf
     for j in range(i):
         _, _, lower, _ = arc_min(x[i, 0], x[i, 1], x[i, 2], v, om, x[j, 0], x[j, 1], x[j, 2], V[j, 0], V[j, 1], dt,
@@ -286,43 +317,50 @@ def _worst_margin(x, i: int, v: float, om: float, V, R, rho, slack: float, conta
 
 
 @njit(cache=True, error_model="numpy")
-def _best_effort(x, i: int, vf: float, omf: float, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q,
-                 rho, fp, dt: float, work, contact: float, E) -> tuple[float, float]:
-    """When no candidate passes: of the fallback ``(vf, omf)`` and the rescues keeping every ``R_ij`` at the end,
-    the one whose arc comes least below its floors (the fallback if none of them does)."""
+def _best_effort(x, i: int, velf: tuple[float, float], vel0: tuple[float, float], lim: tuple[float, float, float],
+                 fw, rho, floors: tuple[float, float]) -> tuple[float, float]:
+    """When no candidate passes: of the fallback ``velf = (vf, omf)`` and the rescues keeping every ``R_ij`` at the
+    end, the one whose arc comes least below its floors (the fallback if none of them does).
+
+    ``vel0`` the nominal ``(v, omega)``, ``lim`` ``(vmax, wmax, dt)``, ``fw`` the
+    :class:`~formation.engine._frames.FilterWork`, ``floors`` ``(slack, contact)``.
+    """
+    vf, omf = velf
+    vmax, wmax, dt = lim
+    _, P, V, R, _, _, _, _ = fw
     fastest = _fastest(V, i)
-    slack = fp.slack
     best_v, best_om = vf, omf
     ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], vf, omf, vmax, wmax, dt)
     best = -math.inf
     if not misses(ex, ey, P, R, i):
-        best = _worst_margin(x, i, clip(vf, -vmax, vmax), clip(omf, -wmax, wmax), V, R, rho, slack, contact, dt,
-                             work)
+        best = _worst_margin(x, i, (clip(vf, -vmax, vmax), clip(omf, -wmax, wmax)), fw, rho, floors, dt)
     for c in range(N_RESCUES):
-        v, om = _candidate(c, x, i, v0, om0, fastest, P, b, q, E, dt)
+        v, om = _candidate(c, x, i, vel0, fastest, fw, dt)
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
         if misses(ex, ey, P, R, i):  # only those keeping every R_ij at the end
             continue
-        m = _worst_margin(x, i, clip(v, -vmax, vmax), clip(om, -wmax, wmax), V, R, rho, slack, contact, dt, work)
+        m = _worst_margin(x, i, (clip(v, -vmax, vmax), clip(om, -wmax, wmax)), fw, rho, floors, dt)
         if m > best:
             best, best_v, best_om = m, v, om
     return best_v, best_om
 
 
 @njit(cache=True, error_model="numpy")
-def _rescue(x, i: int, v0: float, om0: float, vmax: float, wmax: float, P, V, R, b, q, rho, fp, dt: float, work,
-            near, cut: float, up_to: float, far: bool, s: float, kappa: float, contact: float,
-            E) -> tuple[float, float, bool]:
+def _rescue(x, i: int, vel0: tuple[float, float], lim: tuple[float, float, float], fw, rho, near,
+            ctx: tuple[float, float, float, float, float, float], far: bool) -> tuple[float, float, bool]:
     """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
 
     ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
+    ``vel0`` the nominal ``(v, omega)``; ``lim``, ``fw``, ``ctx`` as :func:`_passes` takes them.
     """
+    v0, om0 = vel0
+    vmax, wmax, dt = lim
+    V = fw.V
     fastest = _fastest(V, i)
     for c in range(N_RESCUES):
-        v, om = _candidate(c, x, i, v0, om0, fastest, P, b, q, E, dt)
+        v, om = _candidate(c, x, i, vel0, fastest, fw, dt)
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
-        if _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s, kappa,
-                   contact):
+        if _passes(x, i, (ex, ey), (v, om), lim, fw, rho, near, ctx, far):
             return v, om, True
     return v0, om0, False
 
@@ -343,12 +381,13 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
     """
     x, rho, near = g.x, g.rho, g.near
     D, vmax, wmax = sc.D, sc.v_max, sc.omega_max
-    E, P, V, R, A, b, q, work = fw
+    E, P, V, R, _, b, q, _ = fw
+    lim = (vmax, wmax, dt)
     N = x.shape[0]
     s = fp.barrier  # FilterParams.barrier: 2D + margin
     contact = 2.0 * D
     kappa = fp.kappa
-    if far_apart(x, u, vel_prev, rho, vmax, dt, prediction, s, kappa, cut, near):
+    if far_apart(x, u, vel_prev, rho, (vmax, dt, prediction), (s, kappa), cut, near):
         for i in range(N):
             active[i] = False
         return
@@ -380,14 +419,13 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
         qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
         v0, om0 = u[i, 0], u[i, 1]
         far = far_off(cut, abs(clip(v0, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
-        if not _passes(x, i, E[i, 0], E[i, 1], v0, om0, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to,
-                       far, s, kappa, contact):
-            v, om, ok = smooth_candidate(qx, qy, th, v0, om0, P, R, i, dt, fp, A, b, q)
+        ctx = (cut, up_to, s, kappa, fp.slack, contact)
+        if not _passes(x, i, (E[i, 0], E[i, 1]), (v0, om0), lim, fw, rho, near, ctx, far):
+            v, om, ok = smooth_candidate((qx, qy, th), (v0, om0), i, dt, fp, fw)
             if ok:
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
-                ok = _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far, s,
-                             kappa, contact)
+                ok = _passes(x, i, (ex, ey), (v, om), lim, fw, rho, near, ctx, far)
             if not ok:  # the exact fallback, aiming tol outside the discs
                 for j in range(i):
                     b[j] = R[j] + fp.tol
@@ -395,15 +433,12 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
                 v, om = arc_to_point(qx, qy, th, tx, ty, dt)
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
-                if not _passes(x, i, ex, ey, v, om, vmax, wmax, P, V, R, rho, fp, dt, work, near, cut, up_to, far,
-                               s, kappa, contact):
-                    v1, om1, rescued = _rescue(x, i, v0, om0, vmax, wmax, P, V, R, b, q, rho, fp, dt, work, near,
-                                               cut, up_to, False, s, kappa, contact, E)
+                if not _passes(x, i, (ex, ey), (v, om), lim, fw, rho, near, ctx, far):
+                    v1, om1, rescued = _rescue(x, i, (v0, om0), lim, fw, rho, near, ctx, False)
                     if rescued:
                         v, om = v1, om1
                     else:  # the best effort
-                        v, om = _best_effort(x, i, v, om, v0, om0, vmax, wmax, P, V, R, b, q, rho, fp, dt, work,
-                                             contact, E)
+                        v, om = _best_effort(x, i, (v, om), (v0, om0), lim, fw, rho, (fp.slack, contact))
             u[i, 0] = v
             u[i, 1] = om
             active[i] = True
