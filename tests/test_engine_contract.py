@@ -57,13 +57,6 @@ STILL_WIDE = {
     "_filter.py:smooth_candidate",
     "_orca.py:lp3",
     "_orca.py:solve_follower",
-    "_pairs.py:_arc_min",
-    "_pairs.py:_check",
-    "_pairs.py:_dip",
-    "_pairs.py:_pair",
-    "_pairs.py:_settle",
-    "_pairs.py:monotone",
-    "_pairs.py:taylor_bound",
     "_scalar.py:_admissible",
     "_scalar.py:ll_control",
 }

@@ -119,8 +119,12 @@ def _fold(b: int, i: int, j: int, r: float, t: float, min_d, t_min) -> None:
 
 
 @_inline
-def _settle(b: int, i: int, j: int, p: int, t: float, X: int, Y: int, xy, min_d, t_min, lz) -> None:
-    """Fold in pair ``p``'s candidate, if any (positions in rows ``X``, ``Y`` of ``xy``, time ``t``), and drop it."""
+def _settle(b: int, i: int, j: int, p: int, t: float, X: int, Y: int, xy, steps, lz) -> None:
+    """Fold in pair ``p``'s candidate, if any (positions in rows ``X``, ``Y`` of ``xy``, time ``t``), and drop it.
+
+    ``steps`` is ``(min_d, t_min)``, the tally's minima at the steps and their times.
+    """
+    min_d, t_min = steps
     if lz[p] > 0.0:
         _fold(b, i, j, math.hypot(xy[X, i] - xy[X, j], xy[Y, i] - xy[Y, j]), t, min_d, t_min)
         m = min_d[b, i, j]
@@ -128,12 +132,15 @@ def _settle(b: int, i: int, j: int, p: int, t: float, X: int, Y: int, xy, min_d,
 
 
 @_inline
-def _pair(b: int, i: int, j: int, p: int, settle: bool, t: float, t_prev: float, xy, cut2: float, rho, guard,
-          min_d, t_min, lz, near, K: int) -> int:
+def _pair(b: int, i: int, j: int, p: int, settle: bool, times, cut2: float, pw, steps, K: int) -> int:
     """The rest of pair ``(i, j)``'s step after the branch-free scan: ``rho``, the near list, the guard, a settle.
 
-    Returns the near list's new length.
+    ``times`` is ``(t, t_prev)``, ``pw`` the :class:`~formation.engine._frames.PairsWork`, ``steps`` the
+    tally's ``(min_d, t_min)`` at the steps. Returns the near list's new length.
     """
+    t, t_prev = times
+    rho, guard, lz, xy, near = pw
+    min_d, t_min = steps
     dx = xy[X_NOW, i] - xy[X_NOW, j]
     dy = xy[Y_NOW, i] - xy[Y_NOW, j]
     d2 = dx * dx + dy * dy
@@ -154,7 +161,7 @@ def _pair(b: int, i: int, j: int, p: int, settle: bool, t: float, t_prev: float,
         guard[0, j] = math.inf
     if settle:  # settle the candidate; fold in a close call
         farther = d2 > abs(lz[p]) * (1.0 + SLACK) + TINY2
-        _settle(b, i, j, p, t_prev, X_PREV, Y_PREV, xy, min_d, t_min, lz)
+        _settle(b, i, j, p, t_prev, X_PREV, Y_PREV, xy, steps, lz)
         if not farther:
             _fold(b, i, j, r if r != math.inf else math.hypot(dx, dy), t, min_d, t_min)
             m = min_d[b, i, j]
@@ -190,6 +197,8 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, pw, tally) -> 
     """
     rho, guard, lz, xy, near = pw
     min_d, t_min = tally.min_distance_at_steps, tally.t_min_distance_at_steps
+    steps = (min_d, t_min)
+    times = (t, t_prev)
     N = x.shape[0]
     P = N * (N - 1) // 2
     cut2 = cut * cut * (1.0 + SLACK) + TINY2  # beyond(d2, cut), hoisted
@@ -245,14 +254,12 @@ def observe_pairs(b: int, t: float, t_prev: float, x, cut: float, pw, tally) -> 
             todo = todo | (settle & (i > 0)) | (more & (i > 0))
             lz[p0 + i] = d2 if closer else c  # skipped, or the new candidate (the old one is overtaken)
         if j > 0:  # the pair with the reference (its rho is always exact)
-            K = _pair(b, 0, j, p0, work[0] == 1.0 or work[0] == 3.0, t, t_prev, xy, cut2, rho, guard, min_d, t_min,
-                      lz, near, K)
+            K = _pair(b, 0, j, p0, work[0] == 1.0 or work[0] == 3.0, times, cut2, pw, steps, K)
         if todo:
             for i in range(1, j):
                 w = work[i]
                 if w != 0.0:
-                    K = _pair(b, i, j, p0 + i, w == 1.0 or w == 3.0, t, t_prev, xy, cut2, rho, guard, min_d, t_min,
-                              lz, near, K)
+                    K = _pair(b, i, j, p0 + i, w == 1.0 or w == 3.0, times, cut2, pw, steps, K)
         p0 += j
     near[P + N] = K
 
@@ -265,7 +272,7 @@ def settle_pairs(b: int, t: float, min_d, t_min, lz, xy) -> None:
     p = 0
     for j in range(N):
         for i in range(j):
-            _settle(b, i, j, p, t, X_NOW, Y_NOW, xy, min_d, t_min, lz)
+            _settle(b, i, j, p, t, X_NOW, Y_NOW, xy, (min_d, t_min), lz)
             min_d[b, j, i] = min_d[b, i, j]
             t_min[b, j, i] = t_min[b, i, j]
             p += 1
@@ -294,15 +301,25 @@ def start_arcs(x, mc, rk) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _arc_min(xi, yi, thi, vi, wi, xj, yj, thj, vj, wj, dt, work):
-    """:func:`formation.engine._arcs.arc_min` at the default tolerance, not inlined (one copy of the law)."""
+def _arc_min(qi, ui, qj, uj, dt, work):
+    """:func:`formation.engine._arcs.arc_min` at the default tolerance, not inlined (one copy of the law).
+
+    ``qi``, ``qj`` are the poses ``(x, y, theta)``, ``ui``, ``uj`` the inputs ``(v, omega)``.
+    """
+    xi, yi, thi = qi
+    vi, wi = ui
+    xj, yj, thj = qj
+    vj, wj = uj
     return arc_min(xi, yi, thi, vi, wi, xj, yj, thj, vj, wj, dt, ar.TOL, work)
 
 
 @_inline
-def taylor_bound(dx: float, dy: float, dvx: float, dvy: float, dax: float, day: float, r0: float, w: float,
-                 curv: float, jerk: float, dt: float) -> float:
-    """``formation.arcs.taylor_bound`` of one pair."""
+def taylor_bound(d, dv, da, r0: float, w: float, curv: float, jerk: float, dt: float) -> float:
+    """``formation.arcs.taylor_bound`` of one pair: ``d``, ``dv``, ``da`` the relative position, velocity and
+    acceleration ``(x, y)``."""
+    dx, dy = d
+    dvx, dvy = dv
+    dax, day = da
     d2 = dx * dx + dy * dy
     g2 = 2.0 * (dx * dvx + dy * dvy)
     h = (dvx * dvx + dvy * dvy) + (dx * dax + dy * day)
@@ -316,9 +333,13 @@ def taylor_bound(dx: float, dy: float, dvx: float, dvy: float, dax: float, day: 
 
 
 @_inline
-def monotone(dx: float, dy: float, dvx: float, dvy: float, dax: float, day: float, r0: float, w: float,
-             speed: float, curv: float, jerk: float, dt: float, scale: float) -> bool:
-    """``formation.arcs.monotone`` of one pair."""
+def monotone(d, dv, da, r0: float, w: float, speed: float, curv: float, jerk: float, dt: float,
+             scale: float) -> bool:
+    """``formation.arcs.monotone`` of one pair: ``d``, ``dv``, ``da`` the relative position, velocity and
+    acceleration ``(x, y)``."""
+    dx, dy = d
+    dvx, dvy = dv
+    dax, day = da
     g = dx * dvx + dy * dvy
     g1 = (dvx * dvx + dvy * dvy) + (dx * dax + dy * day)
     reach = r0 + w * dt
@@ -332,10 +353,17 @@ def monotone(dx: float, dy: float, dvx: float, dvy: float, dax: float, day: floa
 
 
 @_inline
-def _dip(b: int, i: int, j: int, p: int, t: float, dt: float, pad: float, xs, ys, xe, ye, th, u, min_c, t_c, mc,
-         work) -> None:
-    """The law on pair ``(i, j)``: a dip below both ends (``formation.arc_tally``) folded into ``min_c``, ``t_c``."""
-    d, tau, _, _ = _arc_min(xs[i], ys[i], th[i], u[i, 0], u[i, 1], xs[j], ys[j], th[j], u[j, 0], u[j, 1], dt, work)
+def _dip(b: int, i: int, j: int, p: int, st, paths, dips, mc, work) -> None:
+    """The law on pair ``(i, j)``: a dip below both ends (``formation.arc_tally``) folded into ``min_c``, ``t_c``.
+
+    ``st`` is ``(t, dt, pad, scale)``, ``paths`` ``(xs, ys, xe, ye, th, u)`` and ``dips`` ``(min_c, t_c)``
+    (:func:`arc_pairs`).
+    """
+    t, dt, pad, _ = st
+    xs, ys, xe, ye, th, u = paths
+    min_c, t_c = dips
+    d, tau, _, _ = _arc_min((xs[i], ys[i], th[i]), (u[i, 0], u[i, 1]), (xs[j], ys[j], th[j]), (u[j, 0], u[j, 1]), dt,
+                            work)
     s0 = math.hypot(xs[i] - xs[j], ys[i] - ys[j])
     s1 = math.hypot(xe[i] - xe[j], ye[i] - ye[j])
     if d < min(s0, s1) - (ar.DIP + pad):
@@ -348,10 +376,14 @@ def _dip(b: int, i: int, j: int, p: int, t: float, dt: float, pad: float, xs, ys
 
 
 @_inline
-def _check(b: int, i: int, j: int, p: int, t: float, dt: float, pad: float, scale: float, xs, ys, xe, ye, th, u,
-           ct, min_c, t_c, mc, work) -> None:
+def _check(b: int, i: int, j: int, p: int, st, paths, ct, dips, mc, work) -> None:
     """A pair the squared test left: the running minimum, then :func:`monotone` (its first test alone, then
-    in full), the ends' bound and :func:`taylor_bound`, then the law."""
+    in full), the ends' bound and :func:`taylor_bound`, then the law.
+
+    ``st`` is ``(t, dt, pad, scale)``, ``paths`` ``(xs, ys, xe, ye, th, u)``, ``dips`` ``(min_c, t_c)``.
+    """
+    _, dt, pad, scale = st
+    xs, ys, xe, ye, _, _ = paths
     dx = xe[i] - xe[j]
     dy = ye[i] - ye[j]
     r1 = math.sqrt(dx * dx + dy * dy)
@@ -374,15 +406,15 @@ def _check(b: int, i: int, j: int, p: int, t: float, dt: float, pad: float, scal
     jk = ct[JERK, i] + ct[JERK, j]
     r0 = math.sqrt(dx0 * dx0 + dy0 * dy0)
     w = min(s, math.sqrt(dvx * dvx + dvy * dvy) + c * dt)  # formation.arcs.relative_speed
-    if monotone(dx0, dy0, dvx, dvy, dax, day, r0, w, s, c, jk, dt, scale):
+    if monotone((dx0, dy0), (dvx, dvy), (dax, day), r0, w, s, c, jk, dt, scale):
         return
     lb = 0.5 * ((r0 + r1) - w * dt)  # formation.arcs.ends_bound
     if lb >= m + pad and lb < math.inf:
         return
-    low = max(lb, taylor_bound(dx0, dy0, dvx, dvy, dax, day, r0, w, c, jk, dt))
+    low = max(lb, taylor_bound((dx0, dy0), (dvx, dvy), (dax, day), r0, w, c, jk, dt))
     if (low >= m + pad and low < math.inf) or low >= min(r0, r1) - ar.DIP:  # above the minimum, or no dip
         return
-    _dip(b, i, j, p, t, dt, pad, xs, ys, xe, ye, th, u, min_c, t_c, mc, work)
+    _dip(b, i, j, p, st, paths, dips, mc, work)
 
 
 @_inline
@@ -433,6 +465,9 @@ def arc_pairs(b: int, t: float, dt: float, x, u, e, aw, tally) -> None:
         vmax = max(vmax, sp[i])
     scale = cmax + 2.0 * vmax * dt
     pad = ar.SKIP_PAD * scale + ar.TINY  # formation.arcs.skip_margin
+    st = (t, dt, pad, scale)
+    paths = (xs, ys, xe, ye, th, u)
+    dips = (min_c, t_c)
     up = 1.0 + SLACK
     p0 = 0
     for j in range(N):
@@ -454,7 +489,7 @@ def arc_pairs(b: int, t: float, dt: float, x, u, e, aw, tally) -> None:
         if todo:
             for i in range(j):
                 if mark[i] != 0.0:
-                    _check(b, i, j, p0 + i, t, dt, pad, scale, xs, ys, xe, ye, th, u, ct, min_c, t_c, mc, work)
+                    _check(b, i, j, p0 + i, st, paths, ct, dips, mc, work)
         p0 += j
 
 
