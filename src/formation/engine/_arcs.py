@@ -157,8 +157,15 @@ def evaluate(k, a: float, b: float) -> tuple[float, float, float, float]:
 
 
 @_inline
-def constants(k, xi, yi, thi, vi, wi, xj, yj, thj, vj, wj, dt: float, tol: float) -> float:
-    """``formation.arcs._constants`` of one pair into ``k`` (28,); returns its tolerance (``_solve_flat``)."""
+def constants(k, qi, ui, qj, uj, dt: float, tol: float) -> float:
+    """``formation.arcs._constants`` of one pair into ``k`` (28,); returns its tolerance (``_solve_flat``).
+
+    ``qi``, ``qj`` are the poses ``(x, y, theta)``, ``ui``, ``uj`` the inputs ``(v, omega)``.
+    """
+    xi, yi, thi = qi
+    vi, wi = ui
+    xj, yj, thj = qj
+    vj, wj = uj
     k[ar.XI], k[ar.YI], k[ar.THI], k[ar.VI], k[ar.WI] = xi, yi, thi, vi, wi
     k[ar.XJ], k[ar.YJ], k[ar.THJ], k[ar.VJ], k[ar.WJ] = xj, yj, thj, vj, wj
     ki = vi
@@ -193,7 +200,7 @@ def arc_min(
     if not ok:
         return math.nan, math.nan, math.nan, 0
     k = work[KROW]
-    tol_eff = constants(k, xi, yi, thi, vi, wi, xj, yj, thj, vj, wj, dt, tol)
+    tol_eff = constants(k, (xi, yi, thi), (vi, wi), (xj, yj, thj), (vj, wj), dt, tol)
     best = math.hypot(xi - xj, yi - yj)
     tau = 0.0
     d1 = distance(k, dt)
