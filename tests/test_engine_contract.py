@@ -54,8 +54,6 @@ STILL_WIDE = {
     "_filter.py:far_apart",
     "_filter.py:misses_near",
     "_filter.py:smooth_candidate",
-    "_orca.py:lp3",
-    "_orca.py:solve_follower",
     "_scalar.py:_admissible",
     "_scalar.py:ll_control",
 }

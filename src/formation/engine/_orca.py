@@ -163,8 +163,10 @@ def lp2(pt, dr, valid, K: int, radius: float, optx: float, opty: float,
 
 
 @njit(cache=True, error_model="numpy")
-def lp3(pt, dr, valid, K: int, begin: int, radius: float, rx: float, ry: float, pp, pd, pv) -> tuple[float, float]:
-    """``orca._lp3`` (``linearProgram3``, no obstacles) from line ``begin``; ``pp``, ``pd``, ``pv`` scratch."""
+def lp3(pt, dr, valid, K: int, begin: int, radius: float, start, pp, pd, pv) -> tuple[float, float]:
+    """``orca._lp3`` (``linearProgram3``, no obstacles) from line ``begin`` and result ``start = (x, y)``;
+    ``pp``, ``pd``, ``pv`` scratch."""
+    rx, ry = start
     distance = 0.0
     for i in range(begin, K):
         pix, piy, dix, diy = pt[i, 0], pt[i, 1], dr[i, 0], dr[i, 1]
@@ -196,14 +198,20 @@ def lp3(pt, dr, valid, K: int, begin: int, radius: float, rx: float, ry: float, 
 
 
 @njit(cache=True, error_model="numpy")
-def solve_follower(i: int, pos, vel, optx: float, opty: float, radius: float, op, inv_tau: float, inv_dt: float,
-                   pt, dr, pp, pd, key, order, valid, pv) -> tuple[float, float]:
-    """``orca_velocities`` of follower ``i``: its new velocity for preferred velocity ``opt``.
+def solve_follower(i: int, pos, vel, opt, radius: float, op, rates, of, o1, oi) -> tuple[float, float]:
+    """``orca_velocities`` of follower ``i``: its new velocity for preferred velocity ``opt = (x, y)``.
 
     ``pos``, ``vel`` (N, 2): every agent's point ahead and current velocity;
-    ``radius`` its speed circle. The rest is scratch: ``pt``, ``dr``, ``pp``,
-    ``pd`` (N, 2), ``key`` (N,), ``order``, ``valid``, ``pv`` (N,) int64.
+    ``radius`` its speed circle; ``rates`` is ``(inv_tau, inv_dt)``. The rest
+    is scratch (:class:`~formation.engine._frames.OrcaWork`'s ``of``, ``o1``,
+    ``oi``): ``pt``, ``dr``, ``pp``, ``pd`` (N, 2), ``key`` (N,), ``order``,
+    ``valid``, ``pv`` (N,) int64.
     """
+    optx, opty = opt
+    inv_tau, inv_dt = rates
+    pt, dr, pp, pd = of[PT], of[DR], of[PP], of[PD]
+    key = o1[KEY]
+    order, valid, pv = oi[ORDER], oi[VALID], oi[PVALID]
     N = pos.shape[0]
     K = N - 1
     nd = op.neighbor_dist
@@ -242,7 +250,7 @@ def solve_follower(i: int, pos, vel, optx: float, opty: float, radius: float, op
         )
     rx, ry, fail = lp2(pt, dr, valid, K, radius, optx, opty, False)
     if fail >= 0:
-        rx, ry = lp3(pt, dr, valid, K, fail, radius, rx, ry, pp, pd, pv)
+        rx, ry = lp3(pt, dr, valid, K, fail, radius, (rx, ry), pp, pd, pv)
     return rx, ry
 
 
@@ -251,8 +259,8 @@ def _solve_all(pos, vel, opt, ms, op, inv_tau: float, inv_dt: float, of, o1, oi)
     """Every follower's ORCA velocity for preferred velocities ``opt`` (N, 2), into ``of[W]``."""
     w = of[W]
     for i in range(1, pos.shape[0]):
-        w[i, 0], w[i, 1] = solve_follower(i, pos, vel, opt[i, 0], opt[i, 1], ms[i], op, inv_tau, inv_dt, of[PT],
-                                          of[DR], of[PP], of[PD], o1[KEY], oi[ORDER], oi[VALID], oi[PVALID])
+        w[i, 0], w[i, 1] = solve_follower(i, pos, vel, (opt[i, 0], opt[i, 1]), ms[i], op, (inv_tau, inv_dt), of, o1,
+                                          oi)
 
 
 @njit(cache=True, error_model="numpy")
