@@ -44,7 +44,6 @@ STILL_WIDE = {
     "_along.py:clears",
     "_along.py:pair_clears",
     "_arcs.py:arc_min",
-    "_cbf.py:box_qp",
     "_filter.py:_best_effort",
     "_filter.py:_candidate",
     "_filter.py:_pair_passes",

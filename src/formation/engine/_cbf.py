@@ -266,13 +266,16 @@ def _feasible(A, vec, m: int, V: int, bound: float, tol: float) -> bool:
     return finite and (gap <= tol * scale) and (wmax - bound <= tol * scale)
 
 
-@njit(types.void(_F2, _F2, _i8, _i8, _f8, _i8, _f8, _F2, _F1, _I1, _B2), cache=True, error_model="numpy")
-def box_qp(A, vec, m: int, V: int, bound: float, max_iter: int, tol: float, G, lu, piv, flags) -> None:
+@njit(types.void(_F2, _F2, _i8, _i8, _f8, types.Tuple((_i8, _f8)), _F2, _F1, _I1, _B2), cache=True,
+      error_model="numpy")
+def box_qp(A, vec, m: int, V: int, bound: float, limits, G, lu, piv, flags) -> None:
     """``qp.solve_box_qp`` of one scenario: rows ``A[:m]``, ``vec[R_B, :m]``, nominal ``vec[R_W0]``.
 
-    The solution goes to ``vec[R_OUT]``; the box rows, when needed, to
-    ``A[m:m + 2V]``, ``vec[R_B, m:m + 2V]``.
+    ``limits`` is the solver's ``(max_iter, tol)``. The solution goes to
+    ``vec[R_OUT]``; the box rows, when needed, to ``A[m:m + 2V]``,
+    ``vec[R_B, m:m + 2V]``.
     """
+    max_iter, tol = limits
     need = False
     for i in range(m):
         need = need or (vec[R_B, i] - sumprod(A, i, vec, R_W0, V)) > tol
@@ -375,7 +378,7 @@ def joint(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> None
     m = joint_rows(A, vec, N, s, cp)
     for v in range(V):
         vec[R_W0, v] = vec[R_WNOM, v]
-    box_qp(A, vec, m, V, bound, max_iter, tol, G, lu, piv, flags)
+    box_qp(A, vec, m, V, bound, (max_iter, tol), G, lu, piv, flags)
     if cp.right_hand:  # variants.break_deadlocks
         any_stuck = False
         for f in range(F):
@@ -389,7 +392,7 @@ def joint(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> None
         if any_stuck:
             for v in range(V):
                 vec[R_W0, v] = vec[R_PUSH, v]
-            box_qp(A, vec, m, V, bound, max_iter, tol, G, lu, piv, flags)
+            box_qp(A, vec, m, V, bound, (max_iter, tol), G, lu, piv, flags)
     for v in range(V):
         vec[R_WALL, 2 + v] = vec[R_OUT, v]
 
@@ -417,13 +420,13 @@ def ordered(A, vec, N: int, s: float, bound: float, cp, G, lu, piv, flags) -> No
         f = k - 1
         vec[R_W0, 0] = vec[R_WNOM, 2 * f]
         vec[R_W0, 1] = vec[R_WNOM, 2 * f + 1]
-        box_qp(A, vec, k, 2, bound, max_iter, tol, G, lu, piv, flags)
+        box_qp(A, vec, k, 2, bound, (max_iter, tol), G, lu, piv, flags)
         if cp.right_hand and _stuck(vec[R_OUT, 0], vec[R_OUT, 1], vec[R_WNOM, 2 * f], vec[R_WNOM, 2 * f + 1],
                                           rx, ry, cp):
             _push(vec, R_WNOM, f, rx, ry, cp.deadlock_push, R_PUSH)
             vec[R_W0, 0] = vec[R_PUSH, 2 * f]
             vec[R_W0, 1] = vec[R_PUSH, 2 * f + 1]
-            box_qp(A, vec, k, 2, bound, max_iter, tol, G, lu, piv, flags)
+            box_qp(A, vec, k, 2, bound, (max_iter, tol), G, lu, piv, flags)
         vec[R_WALL, 2 * k] = vec[R_OUT, 0]
         vec[R_WALL, 2 * k + 1] = vec[R_OUT, 1]
 
