@@ -53,7 +53,6 @@ STILL_WIDE = {
     "_filter.py:far_apart",
     "_filter.py:misses_near",
     "_filter.py:smooth_candidate",
-    "_scalar.py:_admissible",
     "_scalar.py:ll_control",
 }
 

@@ -214,8 +214,12 @@ def ll_control(
 
 
 @_inline
-def _admissible(cx: float, cy: float, pax: float, pay: float, pbx: float, pby: float,
-                nx: float, ny: float, m: float, R: float, tol: float) -> bool:
+def _admissible(c, pa, pb, n, m: float, R: float, tol: float) -> bool:
+    """Candidate ``c`` against ``pa``, ``pb`` and normal ``n`` (points ``(x, y)``; ``accessible_point``)."""
+    cx, cy = c
+    pax, pay = pa
+    pbx, pby = pb
+    nx, ny = n
     return (
         ((cx - pax) * nx + (cy - pay) * ny >= m - tol)
         & (math.hypot(cx - pax, cy - pay) >= R - tol)
@@ -268,7 +272,7 @@ def accessible_point(
     best = 0
     best_d = math.inf
     for k in range(9):
-        if _admissible(cx[k], cy[k], pax, pay, pbx, pby, n0, n1, m, R, tol):
+        if _admissible((cx[k], cy[k]), (pax, pay), (pbx, pby), (n0, n1), m, R, tol):
             dk = math.hypot(cx[k] - tx, cy[k] - ty)
             if dk < best_d:
                 best_d = dk
