@@ -42,18 +42,6 @@ def _functions(path: Path) -> list[tuple[str, int]]:
 #: Inner helpers still wider than :data:`MAX_PARAMETERS` (each must stay wide while listed: shrink, then delete).
 STILL_WIDE = {
     "_arcs.py:arc_min",
-    "_arcs.py:constants",
-    "_cbf.py:box_qp",
-    "_orca.py:lp3",
-    "_orca.py:solve_follower",
-    "_pairs.py:_arc_min",
-    "_pairs.py:_check",
-    "_pairs.py:_dip",
-    "_pairs.py:_pair",
-    "_pairs.py:_settle",
-    "_pairs.py:monotone",
-    "_pairs.py:taylor_bound",
-    "_scalar.py:_admissible",
     "_scalar.py:ll_control",
 }
 
