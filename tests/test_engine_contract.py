@@ -40,10 +40,7 @@ def _functions(path: Path) -> list[tuple[str, int]]:
 
 
 #: Inner helpers still wider than :data:`MAX_PARAMETERS` (each must stay wide while listed: shrink, then delete).
-STILL_WIDE = {
-    "_arcs.py:arc_min",
-    "_scalar.py:ll_control",
-}
+STILL_WIDE: set[str] = set()
 
 
 def test_no_engine_function_takes_more_than_ten_parameters():

@@ -32,8 +32,8 @@ def pair_clears(x, i: int, j: int, e: tuple[float, float], vel: tuple[float, flo
     speed = abs(vi) + abs(V[j, 0])
     if 0.5 * ((r0 + r1) - speed * dt) >= floor:  # arcs.ends_bound
         return True
-    _, _, lower, _ = arc_min(x[i, 0], x[i, 1], x[i, 2], vi, wi, x[j, 0], x[j, 1], x[j, 2], V[j, 0], V[j, 1], dt,
-                             ar.TOL, work)
+    _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (vi, wi), (x[j, 0], x[j, 1], x[j, 2]), (V[j, 0], V[j, 1]),
+                             dt, ar.TOL, work)
     return lower >= floor
 
 

@@ -186,14 +186,16 @@ def constants(k, qi, ui, qj, uj, dt: float, tol: float) -> float:
 
 
 @_inline
-def arc_min(
-    xi: float, yi: float, thi: float, vi: float, wi: float,
-    xj: float, yj: float, thj: float, vj: float, wj: float, dt: float, tol: float, work,
-) -> tuple[float, float, float, int]:
+def arc_min(qi, ui, qj, uj, dt: float, tol: float, work) -> tuple[float, float, float, int]:
     """``formation.arcs._solve`` of one pair: ``(dmin, tau, lower, intervals evaluated)``.
 
-    ``work`` is a scratch array of :func:`scratch`.
+    ``qi``, ``qj`` are the poses ``(x, y, theta)`` at the step's start, ``ui``, ``uj`` the inputs ``(v, omega)``
+    held over it; ``work`` is a scratch array of :func:`scratch`.
     """
+    xi, yi, thi = qi
+    vi, wi = ui
+    xj, yj, thj = qj
+    vj, wj = uj
     ok = (math.isfinite(xi) and math.isfinite(yi) and math.isfinite(thi) and math.isfinite(vi)
           and math.isfinite(wi) and math.isfinite(xj) and math.isfinite(yj) and math.isfinite(thj)
           and math.isfinite(vj) and math.isfinite(wj) and math.isfinite(dt) and dt >= 0.0)
@@ -270,8 +272,8 @@ def arc_min_batch(qi, ui, qj, uj, dt, tol: float):
     evals = np.zeros(n, dtype=np.int64)
     work = scratch()
     for p in range(n):
-        d, t, lo, ev = arc_min(qi[p, 0], qi[p, 1], qi[p, 2], ui[p, 0], ui[p, 1],
-                               qj[p, 0], qj[p, 1], qj[p, 2], uj[p, 0], uj[p, 1], dt[p], tol, work)
+        d, t, lo, ev = arc_min((qi[p, 0], qi[p, 1], qi[p, 2]), (ui[p, 0], ui[p, 1]),
+                               (qj[p, 0], qj[p, 1], qj[p, 2]), (uj[p, 0], uj[p, 1]), dt[p], tol, work)
         out[0, p] = d
         out[1, p] = t
         out[2, p] = lo

@@ -306,8 +306,8 @@ def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[fl
     slack, contact = floors
     worst = math.inf
     for j in range(i):
-        _, _, lower, _ = arc_min(x[i, 0], x[i, 1], x[i, 2], v, om, x[j, 0], x[j, 1], x[j, 2], V[j, 0], V[j, 1], dt,
-                                 ar.TOL, work)
+        _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (v, om), (x[j, 0], x[j, 1], x[j, 2]),
+                                 (V[j, 0], V[j, 1]), dt, ar.TOL, work)
         g = lower - floor_of(x, rho, R, i, j, slack, contact)
         if g != g:
             g = -math.inf

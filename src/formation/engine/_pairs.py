@@ -306,11 +306,7 @@ def _arc_min(qi, ui, qj, uj, dt, work):
 
     ``qi``, ``qj`` are the poses ``(x, y, theta)``, ``ui``, ``uj`` the inputs ``(v, omega)``.
     """
-    xi, yi, thi = qi
-    vi, wi = ui
-    xj, yj, thj = qj
-    vj, wj = uj
-    return arc_min(xi, yi, thi, vi, wi, xj, yj, thj, vj, wj, dt, ar.TOL, work)
+    return arc_min(qi, ui, qj, uj, dt, ar.TOL, work)
 
 
 @_inline

@@ -173,15 +173,18 @@ def unit_towards(
 
 
 @_inline
-def ll_control(
-    x: float, y: float, e0: float, e1: float, en0: float, en1: float, D: float,
-    p1x: float, p1y: float, v1x: float, v1y: float, p2x: float, p2y: float, v2x: float, v2y: float,
-    l1d: float, l2d: float, a1: float, a2: float, llp,
-) -> tuple[float, float]:
+def ll_control(me, D: float, lead1, lead2, lengths, gains, llp) -> tuple[float, float]:
     """``formation.control.ll.ll_control`` of one follower; ``llp`` is the :class:`LLParams` pack.
 
-    (:data:`formation.engine.layout.LLPack`, with ``damping2 = damping ** 2``).
+    (:data:`formation.engine.layout.LLPack`, with ``damping2 = damping ** 2``). ``me`` is the follower's
+    ``(x, y, e0, e1, en0, en1)`` (position, heading and normal), ``lead1``, ``lead2`` each leader's
+    ``(px, py, vx, vy)``, ``lengths`` the targets ``(l1d, l2d)``, ``gains`` ``(a1, a2)``.
     """
+    x, y, e0, e1, en0, en1 = me
+    p1x, p1y, v1x, v1y = lead1
+    p2x, p2y, v2x, v2y = lead2
+    l1d, l2d = lengths
+    a1, a2 = gains
     s0 = llp.sing_threshold
     lam2_max = llp.damping2
     min_length = llp.min_length

@@ -245,8 +245,8 @@ def proposed_step(t, g, sc, sup, s, ns, u, cf) -> None:
         new_l2d = feasible_length(math.hypot(p1x - p2x, p1y - p2y), new_l1d, l2_case, circle_margin)
         ns.l2d[i] = new_l2d
         u[i, 0], u[i, 1] = ll_control(
-            pix, piy, e[i, 0], e[i, 1], en[i, 0], en[i, 1], D, p1x, p1y, v1x, v1y, p2x, p2y, v2x, v2y,
-            new_l1d, new_l2d, a1, a2, llp,
+            (pix, piy, e[i, 0], e[i, 1], en[i, 0], en[i, 1]), D, (p1x, p1y, v1x, v1y), (p2x, p2y, v2x, v2y),
+            (new_l1d, new_l2d), (a1, a2), llp,
         )
 
 
@@ -314,6 +314,6 @@ def baseline_step(t, g, sc, sup, s, ns, u, cf) -> None:
         new_l2d = feasible_length(math.hypot(p1x - p2x, p1y - p2y), l1d, l2d, circle_margin)
         ns.l2d[i] = new_l2d
         u[i, 0], u[i, 1] = ll_control(
-            x[i, 0], x[i, 1], e[i, 0], e[i, 1], en[i, 0], en[i, 1], D, p1x, p1y, v1x, v1y, p2x, p2y, v2x, v2y,
-            l1d, new_l2d, a1, a2, llp,
+            (x[i, 0], x[i, 1], e[i, 0], e[i, 1], en[i, 0], en[i, 1]), D, (p1x, p1y, v1x, v1y), (p2x, p2y, v2x, v2y),
+            (l1d, new_l2d), (a1, a2), llp,
         )
