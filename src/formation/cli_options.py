@@ -9,7 +9,7 @@ from __future__ import annotations
 from formation import cli_help
 from formation.cli_process import BadInputError
 from formation.engine import BACKENDS
-from formation.engine.batch import SUPPORTED_SUPERVISORS
+from formation.engine.registry import SUPPORTED_SUPERVISORS
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError
 

@@ -173,19 +173,22 @@ def unit_towards(
 
 
 @_inline
-def ll_control(
-    x: float, y: float, e0: float, e1: float, en0: float, en1: float, D: float,
-    p1x: float, p1y: float, v1x: float, v1y: float, p2x: float, p2y: float, v2x: float, v2y: float,
-    l1d: float, l2d: float, a1: float, a2: float, llp,
-) -> tuple[float, float]:
-    """``formation.control.ll.ll_control`` of one follower; ``llp`` holds the :class:`LLParams` values.
+def ll_control(me, D: float, lead1, lead2, lengths, gains, llp) -> tuple[float, float]:
+    """``formation.control.ll.ll_control`` of one follower; ``llp`` is the :class:`LLParams` pack.
 
-    ``llp = (sing_threshold, damping ** 2, min_length, escape_speed)``.
+    (:data:`formation.engine.layout.LLPack`, with ``damping2 = damping ** 2``). ``me`` is the follower's
+    ``(x, y, e0, e1, en0, en1)`` (position, heading and normal), ``lead1``, ``lead2`` each leader's
+    ``(px, py, vx, vy)``, ``lengths`` the targets ``(l1d, l2d)``, ``gains`` ``(a1, a2)``.
     """
-    s0 = llp[0]
-    lam2_max = llp[1]
-    min_length = llp[2]
-    escape = llp[3]
+    x, y, e0, e1, en0, en1 = me
+    p1x, p1y, v1x, v1y = lead1
+    p2x, p2y, v2x, v2y = lead2
+    l1d, l2d = lengths
+    a1, a2 = gains
+    s0 = llp.sing_threshold
+    lam2_max = llp.damping2
+    min_length = llp.min_length
+    escape = llp.escape_speed
     pfx = x + D * e0
     pfy = y + D * e1
     l1, n1x, n1y = unit_towards(pfx, pfy, p1x, p1y, e0, e1, min_length)
@@ -214,8 +217,12 @@ def ll_control(
 
 
 @_inline
-def _admissible(cx: float, cy: float, pax: float, pay: float, pbx: float, pby: float,
-                nx: float, ny: float, m: float, R: float, tol: float) -> bool:
+def _admissible(c, pa, pb, n, m: float, R: float, tol: float) -> bool:
+    """Candidate ``c`` against ``pa``, ``pb`` and normal ``n`` (points ``(x, y)``; ``accessible_point``)."""
+    cx, cy = c
+    pax, pay = pa
+    pbx, pby = pb
+    nx, ny = n
     return (
         ((cx - pax) * nx + (cy - pay) * ny >= m - tol)
         & (math.hypot(cx - pax, cy - pay) >= R - tol)
@@ -268,7 +275,7 @@ def accessible_point(
     best = 0
     best_d = math.inf
     for k in range(9):
-        if _admissible(cx[k], cy[k], pax, pay, pbx, pby, n0, n1, m, R, tol):
+        if _admissible((cx[k], cy[k]), (pax, pay), (pbx, pby), (n0, n1), m, R, tol):
             dk = math.hypot(cx[k] - tx, cy[k] - ty)
             if dk < best_d:
                 best_d = dk
