@@ -306,9 +306,12 @@ cli.main(sys.argv[1:])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL, signal.SIGTERM], ids=["SIGINT", "SIGKILL", "SIGTERM"])
 def test_interrupted_cli_run_leaves_previous_output(finished_run, sig):
     """The signal is sent once the run says it is simulating (never after a guessed delay: under load the
-    imports alone can take seconds); the 400 s run takes far longer than the signal to arrive."""
+    imports alone can take seconds); the 400 s run on the numpy engine takes far longer than the signal to
+    arrive (the compiled engine, its kernels cached, would end it within a second: its signals are
+    tests/test_engine_edges.py's)."""
     before = snapshot(finished_run)
-    p = cli_proc("run", "paper", "--duration", "400", "--out", str(finished_run), script=SAYS_WHEN_SIMULATING)
+    p = cli_proc("run", "paper", "--duration", "400", "--backend", "numpy", "--out", str(finished_run),
+                 script=SAYS_WHEN_SIMULATING)
     try:
         assert read_line(p.stderr, "the run to say it is simulating") == "simulating\n"
         p.send_signal(sig)
