@@ -39,15 +39,11 @@ def _functions(path: Path) -> list[tuple[str, int]]:
     return out
 
 
-#: Inner helpers still wider than :data:`MAX_PARAMETERS` (each must stay wide while listed: shrink, then delete).
-STILL_WIDE: set[str] = set()
-
-
 def test_no_engine_function_takes_more_than_ten_parameters():
     """Stages take named groups (engine/_frames.py, the layout's packs), not dozens of arrays."""
-    wide = {f"{p.name}:{name}" for p in ENGINE.glob("*.py") for name, n in _functions(p) if n > MAX_PARAMETERS}
-    assert sorted(wide - STILL_WIDE) == [], "engine functions with more than 10 parameters"
-    assert sorted(STILL_WIDE - wide) == [], "narrowed: delete them from STILL_WIDE"
+    wide = sorted(f"{p.name}:{name} ({n})" for p in ENGINE.glob("*.py") for name, n in _functions(p)
+                  if n > MAX_PARAMETERS)
+    assert wide == [], "engine functions with more than 10 parameters:\n" + "\n".join(wide)
 
 
 def test_the_parameter_count_check_sees_a_wide_function(tmp_path):
