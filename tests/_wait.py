@@ -1,7 +1,9 @@
-"""Wait for a condition a test can see (a file written, a process gone, a ready line), never for a guessed delay."""
+"""Wait for a condition a test can see (a file written, a process gone, a ready line), never for a guessed delay;
+start a child whose signals arrive (:func:`default_signals`)."""
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -34,3 +36,13 @@ def read_line(stream: IO[str], what: str, timeout: float = 120.0) -> str:
     if not got:
         raise AssertionError(f"not within {timeout:g} s: {what}")
     return got[0]
+
+
+def default_signals() -> None:
+    """``preexec_fn`` of a child that a test signals: SIGINT at its default, SIGINT and SIGTERM not blocked.
+
+    Whatever the test process has: a shell without job control starts it with
+    SIGINT ignored, and a runner may block signals (the mask is inherited across exec).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})

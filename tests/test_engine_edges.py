@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _wait import default_signals
+
 numba = pytest.importorskip("numba")
 
 import formation as fm  # noqa: E402
@@ -286,7 +288,7 @@ def test_a_signal_stops_a_compiled_run(tmp_path, filled_cache, sig, code, said):
         [sys.executable, "-c", DRIVER, str(long), "--supervisor", "cbf", "--backend", "numba", "--no-figures", "--out",
          str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_signals,
     )
     try:
         assert p.stdout is not None

@@ -22,7 +22,7 @@ import formation as fm
 import formation.io as fio
 import formation.io.atomic as fio_atomic
 import formation.io.events_csv as fio_events_csv
-from _wait import read_line, wait_until
+from _wait import default_signals, read_line, wait_until
 from formation.cli import main
 from formation.kinematics import side_of_line, wrap_angle
 from formation.sim import simulate_batch
@@ -37,13 +37,13 @@ OUTPUT_FILES = ("trajectory.csv", "events.csv", "summary.json", "scenario.toml")
 def cli_proc(
     *args: str, cwd: Path | None = None, env: dict | None = None, script: str | None = None
 ) -> subprocess.Popen:
-    """``python -m formation ARGS`` (or ``python -c SCRIPT ARGS``) with SIGINT at its default (a background shell
-    may ignore it)."""
+    """``python -m formation ARGS`` (or ``python -c SCRIPT ARGS``) whose SIGINT and SIGTERM arrive
+    (:func:`_wait.default_signals`)."""
     return subprocess.Popen(
         [sys.executable, *(["-c", script] if script else ["-m", "formation"]), *args],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
         env={**os.environ, **(env or {})},
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_signals,
     )
 
 
@@ -252,7 +252,7 @@ def test_killed_while_writing_leaves_previous_folder_and_next_run_cleans(tmp_pat
     for sig in (signal.SIGINT, signal.SIGKILL):
         p = subprocess.Popen(
             [sys.executable, "-c", child, str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+            preexec_fn=default_signals,
         )
         try:
             assert read_line(p.stdout, "the child to say it is filling the folder") == "filling\n"
@@ -287,18 +287,28 @@ def finished_run(tmp_path_factory) -> Path:
 
 
 #: ``formation ARGS`` (``formation.cli.main``, as ``python -m formation``) that says ``simulating`` on stderr once
-#: the run is inside ``simulate``: past the imports and the signal handlers, so the signal finds it mid-run.
+#: the numpy engine has made its first steps (``Proposed.step``): past the imports, the signal handlers and any
+#: module still to compile, so the signal finds it in the time loop. (A signal that arrives while Python
+#: compiles a module, as it does for each import under ``PYTHONDONTWRITEBYTECODE``, can be lost inside
+#: ``compile()``: the run would then go on to its end.)
 SAYS_WHEN_SIMULATING = """
+import signal
 import sys
+from formation.supervisor.proposed import Proposed
 import formation.cli as cli
 
-real = cli.simulate
+real = Proposed.step
+steps = []
 
-def simulate(*args, **kwargs):
-    print("simulating", file=sys.stderr, flush=True)
-    return real(*args, **kwargs)
+def step(self, *args, **kwargs):
+    steps.append(1)
+    if len(steps) == 3:
+        handlers = [getattr(h, "__name__", str(h)) for h in map(signal.getsignal, (signal.SIGINT, signal.SIGTERM))]
+        blocked = sorted(s.name for s in signal.pthread_sigmask(signal.SIG_BLOCK, []))
+        print("simulating", *handlers, "blocked:", *blocked, file=sys.stderr, flush=True)
+    return real(self, *args, **kwargs)
 
-cli.simulate = simulate
+Proposed.step = step
 cli.main(sys.argv[1:])
 """
 
@@ -313,15 +323,19 @@ def test_interrupted_cli_run_leaves_previous_output(finished_run, sig):
     p = cli_proc("run", "paper", "--duration", "400", "--backend", "numpy", "--out", str(finished_run),
                  script=SAYS_WHEN_SIMULATING)
     try:
-        assert read_line(p.stderr, "the run to say it is simulating") == "simulating\n"
+        # where the signal lands: the run's own handlers in place, neither signal blocked
+        said = read_line(p.stderr, "the run to say it is simulating")
+        assert said == "simulating _raise_interrupted _raise_interrupted blocked:\n"
+        t0 = time.monotonic()
         p.send_signal(sig)
         _, err = p.communicate(timeout=300)
+        took = time.monotonic() - t0
     finally:
         if p.poll() is None:
             p.kill()
             p.wait()
     if sig == signal.SIGINT:
-        assert (p.returncode, err) == (130, "formation: interrupted\n")
+        assert (p.returncode, err, took < 60) == (130, "formation: interrupted\n", True), took
     elif sig == signal.SIGTERM:
         assert (p.returncode, err) == (143, "formation: terminated\n")
     else:
