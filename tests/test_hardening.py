@@ -288,9 +288,10 @@ def finished_run(tmp_path_factory) -> Path:
 
 #: ``formation ARGS`` (``formation.cli.main``, as ``python -m formation``) that says ``simulating`` on stderr once
 #: the numpy engine has made its first steps (``Proposed.step``): past the imports, the signal handlers and any
-#: module still to compile, so the signal finds it in the time loop. (A signal that arrives while Python
-#: compiles a module, as it does for each import under ``PYTHONDONTWRITEBYTECODE``, can be lost inside
-#: ``compile()``: the run would then go on to its end.)
+#: module still to import, so the signal finds it in the time loop. (Sent as the run began, a signal was seen
+#: lost 1 time in about 10 on a loaded machine: its handler ran inside the import of the engine's modules, while
+#: Python compiled one of them, as it does for every import under ``PYTHONDONTWRITEBYTECODE``; the exception
+#: did not come out of the import and the run went on to its end.)
 SAYS_WHEN_SIMULATING = """
 import signal
 import sys
