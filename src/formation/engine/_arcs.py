@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from formation import contract as ar  # the arcs' law's constants
-from formation.engine._scalar import minimum, sinc
+from formation.engine._scalar import maximum, minimum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
@@ -152,7 +152,7 @@ def evaluate(k, a: float, b: float) -> tuple[float, float, float, float]:
     slack = ar.MARGIN * (f0 + 2.0 * dm * n1 * hb + (n1 * n1 + dm * n2) * h2 + (n1 * n2 + dm * n3) * (h2 * hb))
     lbf = pmin - rem - slack
     lb = math.sqrt(lbf if lbf >= 0.0 else 0.0) - k[ar.DR]  # a NaN bound (overflow) is no bound: 0
-    ts = min(max(m + s, a), b)
+    ts = minimum(maximum(m + s, a), b)
     return m, dm, ts, lb
 
 

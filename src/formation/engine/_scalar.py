@@ -2,7 +2,7 @@
 
 Each function mirrors a vectorised one of the numpy engine with the same
 operations in the same order (numpy's ``np.sum`` over a pair is ``a0 + a1``,
-``x ** 2`` is ``x * x``, ``np.clip`` is ``min(max(x, lo), hi)``), so the two
+``x ** 2`` is ``x * x``, ``np.clip`` is ``minimum(maximum(x, lo), hi)``), so the two
 engines agree to the last bit. The mirrored function is named in each
 docstring. All are ``inline="always"``: the loops of
 :mod:`formation.engine._loop` and :mod:`formation.engine._supervisors` inline them.
@@ -48,22 +48,22 @@ def beyond(d2: float, r: float) -> bool:
 
 @_inline
 def minimum(a: float, b: float) -> float:
-    """``np.minimum`` of two floats (a NaN wins)."""
+    """``np.minimum`` of two floats (a NaN wins; of two equal ones, ``b``: ``np.minimum(-0.0, 0.0)`` is ``0.0``)."""
     if a != a:
         return a
     if b != b:
         return b
-    return a if a <= b else b
+    return a if a < b else b
 
 
 @_inline
 def maximum(a: float, b: float) -> float:
-    """``np.maximum`` of two floats (a NaN wins)."""
+    """``np.maximum`` of two floats (a NaN wins; of two equal ones, ``b``: ``np.maximum(0.0, -0.0)`` is ``-0.0``)."""
     if a != a:
         return a
     if b != b:
         return b
-    return a if a >= b else b
+    return a if a > b else b
 
 
 @_inline
@@ -96,8 +96,8 @@ def arc_step(x: float, y: float, th: float, v: float, w: float, dt: float) -> tu
 
 @_inline
 def clip(x: float, lo: float, hi: float) -> float:
-    """``np.clip`` of one float (``lo <= hi``)."""
-    return min(max(x, lo), hi)
+    """``np.clip`` of one float (``lo <= hi``): ``minimum(maximum(x, lo), hi)``, NaN and signed zeros as numpy's."""
+    return minimum(maximum(x, lo), hi)
 
 
 @_inline
