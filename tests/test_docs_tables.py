@@ -17,7 +17,9 @@ from pathlib import Path
 
 import pytest
 
+from formation.dynamics import dynamics_names
 from formation.engine.batch import SUPPORTED_SUPERVISORS
+from formation.engine.registry import MODELS
 from formation.scenario import scenario_json_schema
 from formation.supervisor import supervisor_names
 
@@ -210,16 +212,24 @@ def _named(text: str) -> set[str]:
     return {n for n in supervisor_names() if re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", text)}
 
 
+def _models(text: str) -> set[str]:
+    """The registered robot model names a text mentions (as words, not inside another name)."""
+    return {n for n in dynamics_names() if re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", text)}
+
+
 def test_the_backend_help_lists_what_the_compiled_engine_runs():
     from formation.cli import _BACKEND_HELP
 
     assert _named(_BACKEND_HELP) == set(SUPPORTED_SUPERVISORS)
+    assert _models(_BACKEND_HELP) == set(MODELS)
 
 
 def test_the_backend_parameter_and_the_readme_list_what_the_compiled_engine_runs():
     text = scenario_json_schema()["$defs"]
     sim = next(v for v in text.values() if "backend" in v.get("properties", {}))
     assert _named(sim["properties"]["backend"]["description"]) == set(SUPPORTED_SUPERVISORS)
+    assert _models(sim["properties"]["backend"]["description"]) == set(MODELS)
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     sentence = readme[readme.index("A compiled engine"):].split("\n\n")[0]
     assert _named(sentence) == set(SUPPORTED_SUPERVISORS)
+    assert _models(sentence) == set(MODELS)

@@ -266,7 +266,8 @@ def test_non_finite_error_is_the_same(paper, at_start):
     [
         ("cbf+backup", "unicycle", "supervisor 'cbf+backup'"),
         ("proposed+backup", "unicycle", "supervisor 'proposed+backup'"),
-        ("proposed", "unicycle-accel", "robot model 'unicycle-accel'"),
+        ("proposed+filter", "unicycle-accel", "supervisor 'proposed+filter' with robot model 'unicycle-accel'"),
+        ("orca+filter", "bicycle", "supervisor 'orca+filter' with robot model 'bicycle'"),
     ],
 )
 def test_unsupported_is_refused_or_falls_back(paper, supervisor, model, names):

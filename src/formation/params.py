@@ -103,9 +103,8 @@ class SimParams(Params):
     save_every: Count = param(1, "", "Keep every Nth step in trajectory.csv.", says=Says("an integer"))
     backend: Backend = param(
         "numpy", "", "Engine: numpy (the reference), numba (compiled kernels, the same results to the last bit; the "
-        "unicycle model under vr-only, baseline, proposed, cbf or orca, each also inside the safety filter, +filter; "
-        "needs the "
-        "fast extra) or auto (numba where it is "
+        "unicycle, unicycle-accel and bicycle models under vr-only, baseline, proposed, cbf or orca, each also inside "
+        "the safety filter, +filter, on the unicycle; needs the fast extra) or auto (numba where it is "
         "installed and runs the scenario, numpy otherwise). Not written to a run's scenario.toml: it changes no "
         "result.", repr=False,
     )

@@ -241,8 +241,9 @@ def simulate_batch(
     backend : {"numpy", "numba", "auto"}
         The engine: this module's numpy loop (the reference), the compiled
         kernels of :mod:`formation.engine` (the same results to the last bit,
-        for the ``unicycle`` model under ``vr-only``, ``proposed``,
-        ``baseline``, ``cbf`` and ``orca``, each also as ``<name>+filter``), or numba where it is installed and
+        for the ``unicycle``, ``unicycle-accel`` and ``bicycle`` models under
+        ``vr-only``, ``proposed``, ``baseline``, ``cbf`` and ``orca``, each
+        also as ``<name>+filter`` on the unicycle), or numba where it is installed and
         runs the plant and supervisor, numpy otherwise.
 
     Raises

@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from formation.contract import FORMATION_TOL, INTERVENTION, NO_LEADER
+from formation.contract import FORMATION_TOL, INTERVENTION, MODEL_BICYCLE, MODEL_UNICYCLE_ACCEL, NO_LEADER
 from formation.engine._arcs import scratch as arc_scratch
 from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
@@ -234,8 +234,12 @@ def _decide(t, g, vel_prev, sc, sup, s, ns, u, work) -> None:
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _nonfinite(b, k, x, u, ns, out) -> bool:
-    """``_check_finite``: the first robot with a non-finite state or input into ``out.bad`` (True if any)."""
+def _nonfinite(b, k, x, vel, u, ns, out) -> bool:
+    """``_check_finite``: the first robot with a non-finite state or input into ``out.bad`` (True if any).
+
+    The state is the pose, and for ``unicycle-accel`` the velocity ``vel`` it holds (finite where the inputs
+    were: :func:`_advance`); ``out.bad_vals`` gets the pose and ``vel`` (the caller shows the model's states).
+    """
     for i in range(x.shape[0]):
         ok_q = math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
         ok_u = math.isfinite(u[i, 0]) and math.isfinite(u[i, 1])
@@ -244,29 +248,57 @@ def _nonfinite(b, k, x, u, ns, out) -> bool:
             out.bad[b, BAD_ROBOT] = i
             out.bad[b, BAD_INPUT] = 0 if not ok_q else 1
             out.bad[b, BAD_MODE] = ns.mode[i]
-            for c in range(3):
-                out.bad_vals[b, c] = x[i, c] if not ok_q else (u[i, c] if c < 2 else math.nan)
+            for c in range(5):
+                if not ok_q:
+                    out.bad_vals[b, c] = x[i, c] if c < 3 else vel[i, c - 3]
+                else:
+                    out.bad_vals[b, c] = u[i, c] if c < 2 else math.nan
             return True
     return False
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _save(b, s, x, u, ns, out) -> None:
-    """Saved sample ``s`` of scenario ``b``."""
+def _save(b, s, x, vel, u, ns, out) -> None:
+    """Saved sample ``s`` of scenario ``b``: the model's states (the pose, then ``unicycle-accel``'s velocity)."""
+    held = out.saved_q.shape[3] == 5
     for i in range(x.shape[0]):
         out.saved_q[s, b, i, 0] = x[i, 0]
         out.saved_q[s, b, i, 1] = x[i, 1]
         out.saved_q[s, b, i, 2] = x[i, 2]
+        if held:
+            out.saved_q[s, b, i, 3] = vel[i, 0]
+            out.saved_q[s, b, i, 4] = vel[i, 1]
         out.saved_u[s, b, i, 0] = u[i, 0]
         out.saved_u[s, b, i, 1] = u[i, 1]
         out.saved_m[s, b, i] = ns.mode[i]
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _advance(b, dt, x, u, vel_prev, th0, tally) -> None:
-    """The arc step of every robot, its path length and control effort."""
+def _clip(u, sc) -> None:
+    """``Dynamics.clip`` of the followers' commands (row 0, the reference, untouched): the speed and turn-rate
+    limits, then for ``bicycle`` the curvature bound ``|omega| <= |v| tan(steer_max) / wheelbase``."""
+    for i in range(1, u.shape[0]):
+        u[i, 0] = clip(u[i, 0], -sc.v_max, sc.v_max)
+        u[i, 1] = clip(u[i, 1], -sc.omega_max, sc.omega_max)
+        if sc.model == MODEL_BICYCLE:
+            bound = abs(u[i, 0]) * sc.curvature
+            u[i, 1] = clip(u[i, 1], -bound, bound)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _advance(b, dt, x, u, vel_prev, th0, tally, sc) -> None:
+    """The step of every robot along the arc of the velocity it holds, its path length and control effort.
+
+    The velocity is the command (``Dynamics.velocity``), for ``unicycle-accel``'s followers the held velocity
+    ``vel_prev`` moved towards it by at most ``accel dt`` and ``alpha dt``; it becomes ``vel_prev``.
+    """
+    ramp = sc.model == MODEL_UNICYCLE_ACCEL
     for i in range(x.shape[0]):
         v, w = u[i, 0], u[i, 1]
+        if ramp and i > 0:
+            dv, dw = sc.accel * dt, sc.alpha * dt
+            v = vel_prev[i, 0] + clip(v - vel_prev[i, 0], -dv, dv)
+            w = vel_prev[i, 1] + clip(w - vel_prev[i, 1], -dw, dw)
         tally.path_length[b, i] += abs(v) * dt
         tally.effort[b, i] += (v * v + w * w) * dt
         th0[i] = x[i, 2]
@@ -338,10 +370,8 @@ def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None
         _decide(t, g, vel_prev, sc, sup, s, ns, u, work)
         if sup.prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
             filter_step(g, u, vel_prev, sc, dt, sup.prediction, fp, fw, flags[0], cut)
-        for i in range(1, N):  # Unicycle.clip (row 0, the reference, untouched)
-            u[i, 0] = clip(u[i, 0], -sc.v_max, sc.v_max)
-            u[i, 1] = clip(u[i, 1], -sc.omega_max, sc.omega_max)
-        if _nonfinite(b, k, x, u, ns, out):
+        _clip(u, sc)
+        if _nonfinite(b, k, x, vel_prev, u, ns, out):
             out.ev_n[b] = n
             settle_pairs(b, t, tl.min_distance_at_steps, tl.t_min_distance_at_steps, pw.lz, xy)
             settle_arcs(b, tl)
@@ -350,15 +380,15 @@ def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None
         if sup.prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
             n = _interventions(b, k, x, ns, flags, tl, ev, n)
         if record and (k % every == 0 or k == steps):
-            _save(b, k_saved, x, u, ns, out)
+            _save(b, k_saved, x, vel_prev, u, ns, out)
             k_saved += 1
         for i in range(N):
             if ns.mode[i] != s.mode[i]:
                 tl.switches[b, i] += 1
         s, ns = ns, s
         if k < steps:
-            _advance(b, dt, x, u, vel_prev, th0, tl)
-            arc_pairs(b, t, dt, x, u, g.e, aw, tl)  # ArcTally: the step's arcs
+            _advance(b, dt, x, u, vel_prev, th0, tl, sc)
+            arc_pairs(b, t, dt, x, vel_prev, g.e, aw, tl)  # ArcTally: the step's arcs, of the velocities held
         else:
             out.ev_n[b] = n
             settle_pairs(b, steps * dt, tl.min_distance_at_steps, tl.t_min_distance_at_steps, pw.lz, xy)

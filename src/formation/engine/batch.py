@@ -140,9 +140,10 @@ def _outputs(plant: Plant, record: bool, room: int) -> Any:
     S = steps // every + 1 + (steps % every != 0) if record else 1
     Bs, Ns = (B, N) if record else (1, 1)
     return layout.OutputPack(
-        np.empty((S, Bs, Ns, 3)), np.empty((S, Bs, Ns, 2)), np.empty((S, Bs, Ns), dtype=np.int8),
+        np.empty((S, Bs, Ns, len(plant.dynamics.states))), np.empty((S, Bs, Ns, 2)),
+        np.empty((S, Bs, Ns), dtype=np.int8),
         np.empty((B, room, k.EV_INTS), dtype=np.int64), np.empty((B, room, k.EV_FLOATS)), np.zeros(B, dtype=np.int64),
-        np.full((B, k.BAD_COLUMNS), -1, dtype=np.int64), np.full((B, 3), np.nan),
+        np.full((B, k.BAD_COLUMNS), -1, dtype=np.int64), np.full((B, 5), np.nan),
     )
 
 
@@ -224,7 +225,7 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
     b = _first_bad(out)
     if b is not None:
         step, i, is_input, mode = (int(out.bad[b, c]) for c in (k.BAD_K, k.BAD_ROBOT, k.BAD_INPUT, k.BAD_MODE))
-        values = out.bad_vals[b, : 2 if is_input else 3]
+        values = out.bad_vals[b, : 2 if is_input else len(plant.dynamics.states)]
         failure = Failure(step * plant.dt, b, i, not is_input, values, mode)
         return Raw(tally, EventLog(), None, None, None, None, failure)
     counts = out.ev_n

@@ -7,7 +7,10 @@ the numpy side declares.
 
 * :data:`PlantPack`: the :class:`~formation.plant.Plant`'s arrays (every
   array field, contiguous ``float64``), its derived ``safety`` and
-  ``ll_clearance``, and its scalars ``dt``, ``steps``, ``save_every``.
+  ``ll_clearance``, its scalars ``dt``, ``steps``, ``save_every``, and its
+  robot model: ``model`` (a code of :mod:`formation.contract`) and the
+  values of :data:`formation.engine.registry.MODEL_VALUES` (``accel``,
+  ``alpha``, ``curvature``; ``inf`` for a model without them).
 * Parameter packs, one per declaration (a :class:`formation.schema.Params`
   subclass): its number fields as ``float`` (an integer must be exact in a
   ``float64``), and the derived values the kernels need in place of a choice
@@ -38,6 +41,7 @@ import numpy as np
 from formation.comparators.cbf import CBFParams
 from formation.comparators.orca import ORCAParams
 from formation.engine._frames import SupervisorPack
+from formation.engine.registry import MODEL_VALUES, model_values
 from formation.metrics import Tally
 from formation.params import LLParams, SwitchParams
 from formation.plant import Plant
@@ -171,14 +175,15 @@ def _plant_arrays() -> tuple[str, ...]:
 
 #: Plant properties the kernels read as arrays (computed once here).
 PLANT_DERIVED = ("safety", "ll_clearance")
-PlantPack = _named("PlantPack", (*_plant_arrays(), *PLANT_DERIVED, "dt", "steps", "save_every"))
+PlantPack = _named("PlantPack", (*_plant_arrays(), *PLANT_DERIVED, "dt", "steps", "save_every", "model",
+                                 *MODEL_VALUES))
 
 
 def pack_plant(plant: Plant) -> Any:
-    """The plant's arrays (contiguous ``float64``), derived arrays and scalars."""
+    """The plant's arrays (contiguous ``float64``), derived arrays and scalars, its robot model's code and values."""
     arrays = [_f64(getattr(plant, f)) for f in (*_plant_arrays(), *PLANT_DERIVED)]
     return PlantPack(*arrays, float(plant.dt), integer(plant.steps, "steps (sim.duration / sim.dt)"),
-                     integer(plant.save_every, "save_every"))
+                     integer(plant.save_every, "save_every"), *model_values(plant))
 
 
 LLStatePack = _named("LLStatePack", tuple(f.name for f in dataclasses.fields(LLState)))

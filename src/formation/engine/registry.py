@@ -19,17 +19,20 @@ This module does not import numba.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from formation.contract import MODEL_BICYCLE, MODEL_UNICYCLE, MODEL_UNICYCLE_ACCEL
 from formation.dynamics import get_dynamics_class
 from formation.plant import Plant
 from formation.supervisor.base import supervisor_class
 
 __all__ = [
-    "CBF_MAX_ROBOTS", "MODELS", "SUPERVISORS", "SUPPORTED_SUPERVISORS", "WRAPPERS", "Compiled", "CompiledWrapper",
-    "Resolved", "model_problem", "resolve",
+    "CBF_MAX_ROBOTS", "MODELS", "MODEL_VALUES", "SUPERVISORS", "SUPPORTED_SUPERVISORS", "WRAPPERS", "Compiled",
+    "CompiledModel", "CompiledWrapper", "Resolved", "compiled_model", "model_of", "model_problem", "model_values",
+    "resolve",
 ]
 
 #: What an entry refuses of a supervisor's parameters on a plant: ``(plant, supervisor, its name)`` ->
@@ -74,14 +77,32 @@ class CompiledWrapper:
     refuses: Callable[[Any], str]
 
 
+@dataclass(frozen=True)
+class CompiledModel:
+    """A robot model the kernels step (``_loop._clip`` and ``_loop._advance``): its code and its pack values."""
+
+    name: str
+    code: int
+    values: Callable[[Any], dict[str, float]]
+
+
 #: The compiled supervisors by name, in the order the docs list them.
 SUPERVISORS: dict[str, Compiled] = {}
 #: The compiled wrappers by suffix.
 WRAPPERS: dict[str, CompiledWrapper] = {}
-#: The robot models the kernels step, by name, and their codes.
-MODELS: dict[str, int] = {"unicycle": 0}
+#: The robot models the kernels step, by name.
+MODELS: dict[str, CompiledModel] = {}
+#: The values of a model in the plant pack, and what they are for a model without them (no bound).
+MODEL_VALUES = {"accel": math.inf, "alpha": math.inf, "curvature": math.inf}
 #: The most robots of a cbf run (priority "none"): larger box QPs (over 99 rows) reach OpenBLAS's threaded solver.
 CBF_MAX_ROBOTS = 11
+
+
+def compiled_model(name: str, code: int, values: Callable[[Any], dict[str, float]] | None = None) -> None:
+    """Register the kernel step of the robot model ``name``: its code in the loop, its :data:`MODEL_VALUES`."""
+    if name in MODELS or any(m.code == code for m in MODELS.values()):
+        raise ValueError(f"compiled robot model {name!r} or code {code} registered twice")
+    MODELS[name] = CompiledModel(name, code, values or (lambda dyn: {}))
 
 
 def compiled(name: str, code: int, *, pack: str = "", refuses: Refusal | None = None) -> Compiled:
@@ -110,6 +131,10 @@ def _cbf_refuses(plant: Plant, sup: Any, name: str) -> str | None:
         return "here (numpy's LAPACK dgesv, 64-bit integers, was not found)"
     return None
 
+
+compiled_model("unicycle", MODEL_UNICYCLE)
+compiled_model("unicycle-accel", MODEL_UNICYCLE_ACCEL, lambda dyn: {"accel": dyn.accel, "alpha": dyn.alpha})
+compiled_model("bicycle", MODEL_BICYCLE, lambda dyn: {"curvature": dyn.curvature_max})
 
 compiled("vr-only", 0)
 compiled("baseline", 2)
@@ -159,6 +184,9 @@ def resolve(plant: Plant, sup: object) -> Resolved | str:
         code_ = wrapper.code(sup)
         if code_ is None:
             return f"supervisor {name!r} {wrapper.refuses(sup)}"
+        model = model_of(plant)
+        if model is not None and model.code != MODEL_UNICYCLE:
+            return f"supervisor {name!r} with robot model {model.name!r} (it runs +{wrapper.suffix} on 'unicycle')"
         code, inner = code_, sup.inner  # type: ignore[attr-defined]
     entry = _entry_of(inner)
     if entry is None:
@@ -171,10 +199,24 @@ def resolve(plant: Plant, sup: object) -> Resolved | str:
     return Resolved(entry, inner, wrapper, code)
 
 
+def model_of(plant: Plant) -> CompiledModel | None:
+    """The entry of the plant's robot model (``None``: the kernels do not step it)."""
+    dyn = plant.dynamics
+    model = MODELS.get(getattr(dyn, "name", type(dyn).__name__))
+    return model if model is not None and type(dyn) is get_dynamics_class(model.name) else None
+
+
+def model_values(plant: Plant) -> tuple[int, ...] | tuple[float, ...]:
+    """The plant pack's model fields: its code, then :data:`MODEL_VALUES` of its model."""
+    model = model_of(plant)
+    assert model is not None, "the kernels do not step this model (model_problem)"
+    given = model.values(plant.dynamics)
+    return (model.code, *(float(given.get(k, v)) for k, v in MODEL_VALUES.items()))
+
+
 def model_problem(plant: Plant) -> str | None:
     """What of the plant's robot model the kernels do not step (``None``: they step it)."""
-    dyn = plant.dynamics
-    name = getattr(dyn, "name", type(dyn).__name__)
-    if name in MODELS and type(dyn) is get_dynamics_class(name):
+    if model_of(plant) is not None:
         return None
-    return f"robot model {name!r} (it runs {', '.join(MODELS)})"
+    dyn = plant.dynamics
+    return f"robot model {getattr(dyn, 'name', type(dyn).__name__)!r} (it runs {', '.join(MODELS)})"
