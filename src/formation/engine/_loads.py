@@ -55,7 +55,7 @@ class CheckedCache(FunctionCache):
     """numba's cache of one function in ``folder``, whose damaged entries are discarded rather than loaded."""
 
     def __init__(self, py_func: Any, folder: Path) -> None:
-        super().__init__(py_func)
+        super().__init__(py_func)  # type: ignore[no-untyped-call]  # numba's own, untyped
         self._folder = folder
 
     def load_overload(self, sig: Any, target_context: Any) -> Any:
@@ -64,7 +64,7 @@ class CheckedCache(FunctionCache):
         An absent entry says :data:`COMPILING` (once per process); a damaged one its warning.
         """
         try:
-            cres = super().load_overload(sig, target_context)
+            cres = super().load_overload(sig, target_context)  # type: ignore[no-untyped-call]  # numba's own, untyped
         except Exception as err:  # whatever a damaged file raises (UnpicklingError, EOFError, ...)
             self._discard(f"{type(err).__name__}: {str(err).strip().splitlines()[0] if str(err).strip() else ''}")
             return None
@@ -78,15 +78,15 @@ class CheckedCache(FunctionCache):
     def save_overload(self, sig: Any, data: Any) -> None:
         """numba's save; over a damaged index, once more after discarding it (else the kernel is just not saved)."""
         try:
-            super().save_overload(sig, data)
+            super().save_overload(sig, data)  # type: ignore[no-untyped-call]  # numba's own, untyped
         except Exception as err:
             self._discard(f"{type(err).__name__} while saving")
             with contextlib.suppress(Exception):
-                super().save_overload(sig, data)
+                super().save_overload(sig, data)  # type: ignore[no-untyped-call]  # numba's own, untyped
 
     def _is_for(self, cres: Any, sig: Any) -> bool:
         """Whether a loaded entry is this function's, compiled for ``sig``."""
-        args, _ = sigutils.normalize_signature(sig)
+        args, _ = sigutils.normalize_signature(sig)  # type: ignore[no-untyped-call]  # numba's own, untyped
         fndesc, py_func = getattr(cres, "fndesc", None), self._py_func
         return (
             getattr(fndesc, "qualname", None) == py_func.__qualname__

@@ -45,7 +45,7 @@ from formation.engine.registry import MODEL_VALUES, model_values
 from formation.metrics import Tally
 from formation.params import LLParams, SwitchParams
 from formation.plant import Plant
-from formation.safety.filter import FilterParams
+from formation.safety.params import FilterParams
 from formation.schema import Params
 from formation.supervisor.switching import LLState
 
