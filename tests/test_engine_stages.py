@@ -217,6 +217,23 @@ def _draw_cubic(rng, n):
                 sl, sl + positive(rng, n, -6, 0))
 
 
+def _draw_pair_motion(rng, n):
+    """A pair's relative position, velocity, acceleration, ``r0 >= |r|`` and the bounds of the arcs' laws."""
+    d = [values(rng, n, lo=-6, hi=2) for _ in range(6)]
+    r0 = np.hypot(d[0], d[1]) * (1.0 + rng.uniform(0.0, 0.1, n))
+    w, curv, jerk, speed = (positive(rng, n, -3, 2) for _ in range(4))
+    dt = np.full(n, [0.01, 0.05, 0.1][rng.integers(3)])
+    return cols(*d, r0, w, speed, curv, jerk, dt, positive(rng, n, 0, 3))
+
+
+def _taylor(dx, dy, dvx, dvy, dax, day, r0, w, speed, curv, jerk, dt, scale):
+    return split(arcs.taylor_bound(dx, dy, dvx, dvy, dax, day, r0, w, curv, jerk, float(dt[0])))
+
+
+def _monotone(dx, dy, dvx, dvy, dax, day, r0, w, speed, curv, jerk, dt, scale):
+    return split(arcs.monotone(dx, dy, dvx, dvy, dax, day, r0, w, speed, curv, jerk, float(dt[0]), scale))
+
+
 def _draw_infinite(rng, n):
     return cols(np.where(rng.uniform(size=n) < 0.1, rng.choice([-np.inf, np.inf], n), values(rng, n, nan=True)))
 
@@ -259,6 +276,13 @@ STAGES: dict[str, Twin | Through] = {
     "_arcs.cubic_min": Twin(lambda *a: split(*arcs._cubic_min(*a)), _draw_cubic),
     "_arcs.norm": Twin(lambda x, y: split(arcs._norm(x, y)), _draw_two(nan=False)),
     "_arcs.pick": Twin(lambda x, b: split(arcs._pick(x, b)), _draw_two(nan=True)),
+    # a pair's bounds of the arcs' pass (engine/_pairs.py)
+    "_pairs.taylor_bound": Twin(
+        _taylor, _draw_pair_motion,
+        lambda r: ((r[0], r[1]), (r[2], r[3]), (r[4], r[5]), r[6], r[7], r[9], r[10], r[11])),
+    "_pairs.monotone": Twin(
+        _monotone, _draw_pair_motion,
+        lambda r: ((r[0], r[1]), (r[2], r[3]), (r[4], r[5]), r[6], r[7], r[8], r[9], r[10], r[11], r[12])),
 }
 
 
@@ -283,8 +307,8 @@ _THROUGH: dict[tuple[str, ...], tuple[str, ...]] = {
                 "_supervisors.baseline_step", "_loop.run_scenario", "_loop.run_batch", "_loop.run_batch_serial",
                 "_memory.keep_alive", "_tuples.at", "_tuples.fresh", "_tuples.copy_at", "_tuples.nest"),
     TALLY: ("_scalar.beyond", "_scalar.keep_nearest", "_pairs.distance", "_pairs.start_pairs",
-            "_pairs.observe_pairs", "_pairs.settle_pairs", "_pairs.start_arcs", "_pairs.taylor_bound",
-            "_pairs.monotone", "_pairs.arc_pairs", "_pairs.settle_arcs"),
+            "_pairs.observe_pairs", "_pairs.settle_pairs", "_pairs.start_arcs", "_pairs.arc_pairs",
+            "_pairs.settle_arcs"),
     FILTERED: ("_scalar.out_of_reach", "_along.pair_clears", "_along.floor_of", "_along.clears", "_along.far_off",
                "_filter.misses", "_filter.smooth_candidate", "_filter.far_apart", "_filter.misses_near",
                "_filter.filter_step"),
