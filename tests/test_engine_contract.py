@@ -140,6 +140,18 @@ def test_the_loop_dispatches_every_registered_code():
     assert {n: registry.SUPERVISORS[n].code for n in by_name} == {n: consts[c] for n, c in by_name.items()}
 
 
+def test_the_loop_steps_every_registered_model():
+    """Each registered model's code is a constant of engine/_loop.py that its clip or its step tests."""
+    text = (ENGINE / "_loop.py").read_text()
+    line = re.search(r"^MODEL_UNICYCLE, MODEL_UNICYCLE_ACCEL, MODEL_BICYCLE = (.+)$", text, re.M)
+    assert line is not None
+    consts = dict(zip(("unicycle", "unicycle-accel", "bicycle"), (int(v) for v in line.group(1).split(",")),
+                      strict=True))
+    assert {n: m.code for n, m in registry.MODELS.items()} == consts
+    for name in ("MODEL_UNICYCLE_ACCEL", "MODEL_BICYCLE"):
+        assert f"sc.model == {name}" in text, name
+
+
 def test_a_subclass_runs_on_numpy():
     """A subclass of a compiled supervisor is not the registered class: the lookup refuses it by name."""
     from formation.supervisor.proposed import Proposed

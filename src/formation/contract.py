@@ -19,8 +19,7 @@ from __future__ import annotations
 
 __all__ = [
     "BASELINE", "CASE1", "CASE2", "CASE3", "CASE4", "COLLISION", "DISCS_TINY", "FORMATION_TOL", "INTERVENTION",
-    "MODEL_BICYCLE", "MODEL_UNICYCLE", "MODEL_UNICYCLE_ACCEL", "NO_LEADER", "PX_LEADER", "REF", "RVO_EPSILON",
-    "SWITCH_TO_LL", "SWITCH_TO_VR", "VR", "VRR_LEADER",
+    "NO_LEADER", "PX_LEADER", "REF", "RVO_EPSILON", "SWITCH_TO_LL", "SWITCH_TO_VR", "VR", "VRR_LEADER",
 ]
 
 # Modes: the first two of every supervisor, then each supervisor's own.
@@ -38,11 +37,6 @@ NO_LEADER = -1
 VRR_LEADER = -2
 #: The virtual point P_x of case 3.
 PX_LEADER = -3
-
-# Robot models (``formation.dynamics``) the kernels step: the plant pack's ``model``.
-#: ``unicycle`` (commands applied at once), ``unicycle-accel`` (the velocity ramps towards the command),
-#: ``bicycle`` (the turn rate within the curvature bound).
-MODEL_UNICYCLE, MODEL_UNICYCLE_ACCEL, MODEL_BICYCLE = 0, 1, 2
 
 # Events (``events.EVENT_KINDS`` in this order).
 #: A collision detected (eq. 9), a switch into an l-l mode, a switch out of one, a safety filter starting to

@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from formation.contract import FORMATION_TOL, INTERVENTION, MODEL_BICYCLE, MODEL_UNICYCLE_ACCEL, NO_LEADER
+from formation.contract import FORMATION_TOL, INTERVENTION, NO_LEADER
 from formation.engine._arcs import scratch as arc_scratch
 from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
@@ -51,6 +51,8 @@ from formation.engine._tuples import at, fresh, nest, unmanaged_all
 
 #: Supervisor codes (the registry's, :mod:`formation.engine.registry`).
 VR_ONLY, PROPOSED, BASELINE_SUP, CBF_SUP, ORCA_SUP = 0, 1, 2, 3, 4
+#: Robot model codes (the registry's ``compiled_model``): the plant pack's ``model``.
+MODEL_UNICYCLE, MODEL_UNICYCLE_ACCEL, MODEL_BICYCLE = 0, 1, 2
 #: Columns of the integer event rows ``ev_i``.
 EV_K, EV_KIND, EV_CASE, EV_MODE, EV_LEADER1, EV_LEADER2, EV_ROBOT, EV_OTHER = range(8)
 EV_INTS = 8

@@ -8,7 +8,7 @@ the numpy side declares.
 * :data:`PlantPack`: the :class:`~formation.plant.Plant`'s arrays (every
   array field, contiguous ``float64``), its derived ``safety`` and
   ``ll_clearance``, its scalars ``dt``, ``steps``, ``save_every``, and its
-  robot model: ``model`` (a code of :mod:`formation.contract`) and the
+  robot model: ``model`` (its code, :mod:`formation.engine.registry`) and the
   values of :data:`formation.engine.registry.MODEL_VALUES` (``accel``,
   ``alpha``, ``curvature``; ``inf`` for a model without them).
 * Parameter packs, one per declaration (a :class:`formation.schema.Params`

@@ -24,7 +24,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from formation.contract import MODEL_BICYCLE, MODEL_UNICYCLE, MODEL_UNICYCLE_ACCEL
 from formation.dynamics import get_dynamics_class
 from formation.plant import Plant
 from formation.supervisor.base import supervisor_class
@@ -132,9 +131,9 @@ def _cbf_refuses(plant: Plant, sup: Any, name: str) -> str | None:
     return None
 
 
-compiled_model("unicycle", MODEL_UNICYCLE)
-compiled_model("unicycle-accel", MODEL_UNICYCLE_ACCEL, lambda dyn: {"accel": dyn.accel, "alpha": dyn.alpha})
-compiled_model("bicycle", MODEL_BICYCLE, lambda dyn: {"curvature": dyn.curvature_max})
+compiled_model("unicycle", 0)
+compiled_model("unicycle-accel", 1, lambda dyn: {"accel": dyn.accel, "alpha": dyn.alpha})
+compiled_model("bicycle", 2, lambda dyn: {"curvature": dyn.curvature_max})
 
 compiled("vr-only", 0)
 compiled("baseline", 2)
@@ -185,7 +184,7 @@ def resolve(plant: Plant, sup: object) -> Resolved | str:
         if code_ is None:
             return f"supervisor {name!r} {wrapper.refuses(sup)}"
         model = model_of(plant)
-        if model is not None and model.code != MODEL_UNICYCLE:
+        if model is not None and model.name != "unicycle":
             return f"supervisor {name!r} with robot model {model.name!r} (it runs +{wrapper.suffix} on 'unicycle')"
         code, inner = code_, sup.inner  # type: ignore[attr-defined]
     entry = _entry_of(inner)
