@@ -96,8 +96,11 @@ def arc_step(x: float, y: float, th: float, v: float, w: float, dt: float) -> tu
 
 @_inline
 def clip(x: float, lo: float, hi: float) -> float:
-    """``np.clip`` of one float (``lo <= hi``): ``minimum(maximum(x, lo), hi)``, NaN and signed zeros as numpy's."""
-    return minimum(maximum(x, lo), hi)
+    """``np.clip`` of one float (``lo <= hi``), as numpy's loop: ``m = x if isnan(x) or x > lo else lo``, then
+    ``m if isnan(m) or m < hi else hi`` (a NaN stays; of equal values, the bound: ``clip(-0.0, 0.0, 1.0)`` is
+    ``0.0``)."""
+    m = x if (x != x or x > lo) else lo
+    return m if (m != m or m < hi) else hi
 
 
 @_inline
