@@ -205,7 +205,7 @@ def model_of(plant: Plant) -> CompiledModel | None:
     return model if model is not None and type(dyn) is get_dynamics_class(model.name) else None
 
 
-def model_values(plant: Plant) -> tuple[int, ...] | tuple[float, ...]:
+def model_values(plant: Plant) -> tuple[int | float, ...]:
     """The plant pack's model fields: its code, then :data:`MODEL_VALUES` of its model."""
     model = model_of(plant)
     assert model is not None, "the kernels do not step this model (model_problem)"
