@@ -19,7 +19,7 @@ import pytest
 
 from formation.dynamics import dynamics_names
 from formation.engine.batch import SUPPORTED_SUPERVISORS
-from formation.engine.registry import MODELS
+from formation.engine.registry import MODELS, WRAPPERS
 from formation.scenario import scenario_json_schema
 from formation.supervisor import supervisor_names
 
@@ -217,11 +217,25 @@ def _models(text: str) -> set[str]:
     return {n for n in dynamics_names() if re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", text)}
 
 
+def _wrapped(text: str) -> dict[str, set[str]]:
+    """Each wrapper suffix a text names (``+filter``) and the robot models named in the same clause after it."""
+    out = {}
+    for m in re.finditer(r"\+(\w+)[^;.)+]*", text):
+        if m.group(1) in WRAPPERS:
+            out[m.group(1)] = _models(m.group(0))
+    return out
+
+
+def _wrappers_of_the_registry() -> dict[str, set[str]]:
+    return {w.suffix: set(w.models) for w in WRAPPERS.values()}
+
+
 def test_the_backend_help_lists_what_the_compiled_engine_runs():
     from formation.cli import _BACKEND_HELP
 
     assert _named(_BACKEND_HELP) == set(SUPPORTED_SUPERVISORS)
     assert _models(_BACKEND_HELP) == set(MODELS)
+    assert _wrapped(_BACKEND_HELP) == _wrappers_of_the_registry(), _BACKEND_HELP
 
 
 def test_the_backend_parameter_and_the_readme_list_what_the_compiled_engine_runs():
@@ -229,7 +243,9 @@ def test_the_backend_parameter_and_the_readme_list_what_the_compiled_engine_runs
     sim = next(v for v in text.values() if "backend" in v.get("properties", {}))
     assert _named(sim["properties"]["backend"]["description"]) == set(SUPPORTED_SUPERVISORS)
     assert _models(sim["properties"]["backend"]["description"]) == set(MODELS)
+    assert _wrapped(sim["properties"]["backend"]["description"]) == _wrappers_of_the_registry()
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     sentence = readme[readme.index("A compiled engine"):].split("\n\n")[0]
     assert _named(sentence) == set(SUPPORTED_SUPERVISORS)
     assert _models(sentence) == set(MODELS)
+    assert _wrapped(sentence) == _wrappers_of_the_registry(), sentence

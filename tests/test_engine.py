@@ -264,8 +264,8 @@ def test_non_finite_error_is_the_same(paper, at_start):
 @pytest.mark.parametrize(
     ("supervisor", "model", "names"),
     [
-        ("cbf+backup", "unicycle", "supervisor 'cbf+backup'"),
-        ("proposed+backup", "unicycle", "supervisor 'proposed+backup'"),
+        ("proposed+backup+filter", "unicycle", "supervisor 'proposed+backup+filter'"),
+        ("proposed+filter+backup", "unicycle", "supervisor 'proposed+filter+backup'"),
         ("proposed+filter", "unicycle-accel", "supervisor 'proposed+filter' with robot model 'unicycle-accel'"),
         ("orca+filter", "bicycle", "supervisor 'orca+filter' with robot model 'bicycle'"),
     ],
@@ -388,8 +388,8 @@ def test_cli_run_backend_writes_the_same_files(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (["--supervisor", "proposed+backup", "--backend", "numba"],
-         "backend 'numba' does not run supervisor 'proposed+backup'"),
+        (["--supervisor", "proposed+filter+backup", "--backend", "numba"],
+         "backend 'numba' does not run supervisor 'proposed+filter+backup'"),
         (["--backend", "jax"], "--backend: expected one of numpy, numba, auto, got 'jax'"),
     ],
 )
@@ -418,8 +418,9 @@ def test_cli_sweep_backend(tmp_path, capsys):
         frames.append(pd.read_parquet(out / "results.parquet"))
     pd.testing.assert_frame_equal(frames[0], frames[1])
     code, _, err = run_main(["sweep", str(spec), "--out", str(tmp_path / "c"), "--no-progress", "--backend", "numba",
-                             "--supervisors", "proposed,proposed+backup"], capsys)
-    assert code == 2 and "under proposed+backup: backend 'numba' does not run supervisor 'proposed+backup'" in err, err
+                             "--supervisors", "proposed,proposed+filter+backup"], capsys)
+    assert code == 2 and ("under proposed+filter+backup: backend 'numba' does not run supervisor "
+                          "'proposed+filter+backup'") in err, err
     assert not (tmp_path / "c").exists()
 
 

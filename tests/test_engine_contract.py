@@ -20,6 +20,7 @@ from formation.engine import layout, registry
 from formation.metrics import Tally
 from formation.params import LLParams, SwitchParams
 from formation.plant import Plant
+from formation.safety.backup import BackupParams
 from formation.safety.filter import FilterParams
 from formation.supervisor.base import supervisor_class, supervisor_names
 from formation.supervisor.switching import LLState
@@ -102,10 +103,13 @@ def test_the_packs_are_the_numpy_values():
     plant = fm.load_scenario("paper").to_plant()
     packed = layout.pack_plant(plant)
     assert np.array_equal(packed.safety, plant.safety) and np.array_equal(packed.ll_clearance, plant.ll_clearance)
-    sup = layout.pack_supervisor(plant, 1, 0, fm.get_supervisor("proposed").modes, {})
+    sup = layout.pack_supervisor(plant, 1, {}, fm.get_supervisor("proposed").modes, {})
     assert sup.ll.damping2 == plant.ll.damping**2
     assert np.array_equal(sup.filter.barrier, FilterParams().barrier(plant.D))
     assert np.array_equal(sup.cbf.safety_distance, CBFParams().safety_distance(plant.D, plant.d))
+    assert np.array_equal(sup.backup.barrier, BackupParams().barrier(plant.D))
+    assert np.array_equal(sup.backup.offsets, np.tile(BackupParams().offsets, (plant.B, 1)))
+    assert (sup.prediction, sup.backed) == (0, 0)
     state = layout.pack_state(LLState.initial(plant))
     assert all(np.array_equal(getattr(state, f), getattr(LLState.initial(plant), f), equal_nan=True)
                for f in state._fields)
@@ -124,7 +128,8 @@ def test_every_compiled_supervisor_is_registered_and_coded_once():
     for name, entry in registry.SUPERVISORS.items():
         assert entry.pack in ("", *layout.SupervisorPack._fields), name
     for w in registry.WRAPPERS.values():
-        assert w.pack in layout.SupervisorPack._fields
+        assert w.pack in layout.SupervisorPack._fields and w.head in layout.SupervisorPack._fields
+        assert set(w.models) <= set(registry.MODELS)
         assert supervisor_class(f"proposed+{w.suffix}") is not None
 
 
@@ -161,7 +166,7 @@ def test_a_subclass_runs_on_numpy():
 
     plant = fm.load_scenario("paper").to_plant()
     assert registry.resolve(plant, Mine()) == (
-        "supervisor 'proposed' (it runs vr-only, baseline, proposed, cbf, orca, each also +filter)")
+        "supervisor 'proposed' (it runs vr-only, baseline, proposed, cbf, orca, each also +filter, +backup)")
 
 
 def test_the_tuple_helpers_in_python():
@@ -178,7 +183,7 @@ def test_the_tuple_helpers_in_python():
     assert state.mode[0, 1] != 7
     copy_at(a, b, 1)
     assert b.mode[1] == 7
-    sup = layout.pack_supervisor(plant, 1, 0, fm.get_supervisor("proposed").modes, {})
+    sup = layout.pack_supervisor(plant, 1, {}, fm.get_supervisor("proposed").modes, {})
     again = nest(*layout.flat(sup))
     assert type(again) is type(sup) and again.switch == sup.switch and again.ll == sup.ll
     assert np.array_equal(again.cbf.safety_distance, sup.cbf.safety_distance)

@@ -190,6 +190,17 @@ def _draw_crossing(rng, n):
                 rng.choice([-1.0, 1.0], n))
 
 
+def _draw_angles(rng, n):
+    """Angles of any size, with exact multiples of pi (and pi's neighbours) among them."""
+    a = values(rng, n, lo=-9, hi=5, nan=True)
+    pick = rng.uniform(size=n)
+    k = rng.integers(-7, 8, n).astype(float)
+    a[pick > 0.8] = (k * np.pi)[pick > 0.8]
+    side = (pick > 0.7) & (pick <= 0.8)
+    a[side] = np.nextafter(k * np.pi, rng.choice([-np.inf, np.inf], n))[side]
+    return cols(a)
+
+
 def _draw_arc_to_point(rng, n):
     q = rng.normal(0, 10, (2, n))
     p = near(rng, q, 1.0)
@@ -264,6 +275,7 @@ STAGES: dict[str, Twin | Through] = {
     "_scalar.unit_towards": Twin(_unit_towards, _draw_unit_towards),
     "_scalar.accessible_point": Twin(_accessible, _draw_accessible),
     "_discs.crossing": Twin(_crossing, _draw_crossing),
+    "_backup.wrap_angle": Twin(lambda a: split(kinematics.wrap_angle(a)), _draw_angles),
     "_filter.arctan2": Twin(lambda y, x: split(np.arctan2(y, x)), _draw_two(nan=True)),
     "_filter.endpoint": Twin(_endpoint, _draw_endpoint),
     "_filter.arc_to_point": Twin(_arc_to_point, _draw_arc_to_point),
@@ -300,6 +312,9 @@ ORCA = ("test_engine_orca.py::test_random_starts", "test_engine_orca.py::test_va
         "test_engine_orca.py::test_actuator_limits")
 ARCS = ("test_arcs.py::test_numba_mirror_on_random_batches", "test_arcs.py::test_numba_mirror_bit_for_bit")
 TALLY = ("test_engine_scale.py::test_lazy_tally_is_tally_observe", *WHOLE_RUN)
+BACKED = ("test_engine_backup.py::test_the_built_in_scenarios",
+          "test_engine_backup.py::test_random_starts_under_limits", "test_engine_backup.py::test_parameters",
+          "test_engine_backup.py::test_lowered_and_infeasible_starts")
 
 _THROUGH: dict[tuple[str, ...], tuple[str, ...]] = {
     WHOLE_RUN: ("_scalar.opening_speed", "_scalar.leader", "_scalar.ll_control", "_scalar.wins",
@@ -318,6 +333,7 @@ _THROUGH: dict[tuple[str, ...], tuple[str, ...]] = {
           "_cbf.box_qp", "_cbf.joint_rows", "_cbf.joint", "_cbf.ordered", "_cbf.scratch", "_cbf.cbf_step",
           "_lapack.numpy_dgesv"),
     ORCA: ("_orca.orca_line", "_orca.lp1", "_orca.lp2", "_orca.lp3", "_orca.solve_follower", "_orca.orca_step"),
+    BACKED: ("_backup.backup_step",),
     ARCS: ("_arcs.scratch", "_arcs.distance", "_arcs.evaluate", "_arcs.constants", "_arcs.arc_min",
            "_arcs.arc_min_batch"),
 }

@@ -9,7 +9,7 @@ from __future__ import annotations
 from formation import cli_help
 from formation.cli_process import BadInputError
 from formation.engine import BACKENDS
-from formation.engine.registry import MODELS, SUPPORTED_SUPERVISORS
+from formation.engine.registry import MODELS, SUPPORTED_SUPERVISORS, WRAPPERS
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError
 
@@ -33,7 +33,8 @@ def supervisor(name: str | None) -> str | None:
 
 #: Help of ``--backend`` (``run``; ``sweep`` says "scenarios'").
 BACKEND_HELP = (f"Engine: numpy, numba (compiled, the same results; the models {', '.join(MODELS)} under "
-                f"{', '.join(SUPPORTED_SUPERVISORS)}, each also +filter on the unicycle) "
+                f"{', '.join(SUPPORTED_SUPERVISORS)}, each also "
+                f"{'; '.join(f'+{w.suffix} on ' + ' and '.join(w.models) for w in WRAPPERS.values())}) "
                 "or auto (default: the scenario's [sim] backend).")
 #: Metavar of ``--backend``: its choices.
 BACKENDS_METAVAR = cli_help.choices(BACKENDS)

@@ -18,6 +18,7 @@ declarations. Like :mod:`formation.schema`, this module imports nothing of
 from __future__ import annotations
 
 __all__ = [
+    "BACKUP_BACKUP", "BACKUP_FALLBACK", "BACKUP_NOMINAL", "BACKUP_SHY", "BACKUP_SLIDE", "BACKUP_SMOOTH",
     "BASELINE", "CASE1", "CASE2", "CASE3", "CASE4", "COLLISION", "DISCS_TINY", "FORMATION_TOL", "INTERVENTION",
     "NO_LEADER", "PX_LEADER", "REF", "RVO_EPSILON", "SWITCH_TO_LL", "SWITCH_TO_VR", "VR", "VRR_LEADER",
 ]
@@ -49,6 +50,12 @@ FORMATION_TOL = 0.5
 DISCS_TINY = 1e-12
 #: RVO2's tolerance for parallel lines.
 RVO_EPSILON = 1e-5
+
+# The backup filter (formation.safety.backup_chain, formation.safety.backup).
+#: Codes of ``BackupState.stage``: nominal, smooth, fallback (as the one-step filter's), the committed backup, slide.
+BACKUP_NOMINAL, BACKUP_SMOOTH, BACKUP_FALLBACK, BACKUP_BACKUP, BACKUP_SLIDE = 0, 1, 2, 3, 4
+#: Backup profiles are designed with rates this much below the limits, so rounding never exceeds them.
+BACKUP_SHY = 1.0 - 1e-9
 
 # The arcs' law (formation.arcs): the closest distance of two robots along one step.
 #: Default absolute tolerance of the certified minimum [m].

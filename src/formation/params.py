@@ -104,7 +104,8 @@ class SimParams(Params):
     backend: Backend = param(
         "numpy", "", "Engine: numpy (the reference), numba (compiled kernels, the same results to the last bit; the "
         "unicycle, unicycle-accel and bicycle models under vr-only, baseline, proposed, cbf or orca, each also inside "
-        "the safety filter, +filter, on the unicycle; needs the fast extra) or auto (numba where it is "
+        "the safety filter, +filter, on the unicycle and the backup filter, +backup, on the unicycle and "
+        "unicycle-accel; needs the fast extra) or auto (numba where it is "
         "installed and runs the scenario, numpy otherwise). Not written to a run's scenario.toml: it changes no "
         "result.", repr=False,
     )

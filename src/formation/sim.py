@@ -220,7 +220,7 @@ def _compiled(plant: Plant, sup: Supervisor, record: bool, backend: str) -> Batc
         raise nonfinite_error(*raw.failure, plant, tuple(sup.modes))
     return BatchResult(
         plant, getattr(sup, "name", type(sup).__name__), tuple(sup.modes), raw.tally, raw.events,
-        start_of(plant, sup), t=raw.t, q=raw.q, u=raw.u, mode=raw.mode,
+        start_of(plant, sup, raw.state0), t=raw.t, q=raw.q, u=raw.u, mode=raw.mode,
     )
 
 
@@ -243,7 +243,8 @@ def simulate_batch(
         kernels of :mod:`formation.engine` (the same results to the last bit,
         for the ``unicycle``, ``unicycle-accel`` and ``bicycle`` models under
         ``vr-only``, ``proposed``, ``baseline``, ``cbf`` and ``orca``, each
-        also as ``<name>+filter`` on the unicycle), or numba where it is installed and
+        also as ``<name>+filter`` on the unicycle and ``<name>+backup`` on the unicycle and
+        unicycle-accel), or numba where it is installed and
         runs the plant and supervisor, numpy otherwise.
 
     Raises

@@ -69,11 +69,12 @@ def misses(ex: float, ey: float, P, R, m: int) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
-def smooth_candidate(pose: tuple[float, float, float], vel0: tuple[float, float], m: int, dt: float, fp,
-                     fw) -> tuple[float, float, bool]:
+def smooth_candidate(pose: tuple[float, float, float], vel0: tuple[float, float], m: int, dt: float,
+                     guard: tuple[float, float, float], fw) -> tuple[float, float, bool]:
     """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` robots above (``P``, ``R``).
 
-    ``pose`` the follower's ``(x, y, theta)``, ``vel0`` its nominal ``(v, omega)``;
+    ``pose`` the follower's ``(x, y, theta)``, ``vel0`` its nominal ``(v, omega)``,
+    ``guard`` ``(L, max_speed_change, max_turn_change)`` (``FilterParams``');
     ``fw`` the :class:`~formation.engine._frames.FilterWork` (its ``P``, ``R``;
     ``A``, ``b``, ``q`` are scratch). Returns the candidate ``(v, omega)`` and
     whether it is accepted before its endpoint check.
@@ -81,7 +82,7 @@ def smooth_candidate(pose: tuple[float, float, float], vel0: tuple[float, float]
     qx, qy, th = pose
     v0, om0 = vel0
     _, P, _, R, A, b, q, _ = fw
-    L = fp.L
+    L, max_speed_change, max_turn_change = guard
     c = math.cos(th)
     s = math.sin(th)
     Lw = L * om0
@@ -106,7 +107,7 @@ def smooth_candidate(pose: tuple[float, float, float], vel0: tuple[float, float]
         return v0, om0, False
     v = c * wx + s * wy  # si_to_uni
     om = (c * wy - s * wx) / L
-    ok = (abs(v - v0) * dt <= fp.max_speed_change) and (abs(om - om0) * dt <= fp.max_turn_change)
+    ok = (abs(v - v0) * dt <= max_speed_change) and (abs(om - om0) * dt <= max_turn_change)
     return v, om, ok
 
 
@@ -421,7 +422,8 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
         far = far_off(cut, abs(clip(v0, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
         ctx = (cut, up_to, s, kappa, fp.slack, contact)
         if not _passes(x, i, (E[i, 0], E[i, 1]), (v0, om0), lim, fw, rho, near, ctx, far):
-            v, om, ok = smooth_candidate((qx, qy, th), (v0, om0), i, dt, fp, fw)
+            v, om, ok = smooth_candidate((qx, qy, th), (v0, om0), i, dt,
+                                         (fp.L, fp.max_speed_change, fp.max_turn_change), fw)
             if ok:
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)

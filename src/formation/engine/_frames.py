@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-__all__ = ["ArcsWork", "CbfWork", "Conflicts", "Events", "FilterWork", "Geo", "OrcaWork", "PairsWork", "SupervisorPack"]
+__all__ = [
+    "ArcsWork", "BackupWork", "CbfWork", "Conflicts", "Events", "FilterWork", "Geo", "OrcaWork", "PairsWork",
+    "SupervisorPack",
+]
 
 
 class Geo(NamedTuple):
@@ -75,6 +78,36 @@ class FilterWork(NamedTuple):
     work: Any
 
 
+class BackupWork(NamedTuple):
+    """The backup filter's state and scratch (:mod:`formation.engine._backup`).
+
+    The committed plans as of this step: positions ``P`` (N, K + 1, 2), commands ``U`` (N, K, 2), speed bounds
+    ``VB``, family index ``BK`` (int64), matched speeds ``VM`` (N,), barriers ``S`` (N, N); the counters ``ints``
+    (5, N) int64 (rows ``_backup.STAGE`` ...), ``best`` (N,); scratch: ``err`` (N,), ``flags`` (2, N) bool, the
+    other robots ``oi`` (N,) int64 with their barriers ``req`` and distances ``rho`` (N,), the candidate plans'
+    positions ``cp`` (C, K + 1, 2), commands ``cu`` (C, K, 2), speed bounds ``cb`` (C,) and clearances ``cl``
+    (C, N), C the size of the family.
+    """
+
+    P: Any
+    U: Any
+    VB: Any
+    BK: Any
+    VM: Any
+    S: Any
+    ints: Any
+    best: Any
+    err: Any
+    flags: Any
+    oi: Any
+    req: Any
+    rho: Any
+    cp: Any
+    cu: Any
+    cb: Any
+    cl: Any
+
+
 class OrcaWork(NamedTuple):
     """orca's scratch: ``of`` (9, N, 2), ``o1`` (2, N), ``oi`` (4, N) int64 (rows: engine/_orca.py)."""
 
@@ -105,13 +138,15 @@ class SupervisorPack(NamedTuple):
     """What the kernels know of a supervisor (:func:`formation.engine.layout.pack_supervisor` fills it).
 
     Its code in the loop's dispatch (:mod:`formation.engine.registry`), the safety filter's prediction code around
-    it (0: none), each mode's l-l flag and case, and the parameter packs (a pack its supervisor does not read
+    it (0: none), whether the backup filter is around it (``backed``, 0 or 1), each mode's l-l flag and case, and
+    the parameter packs (a pack its supervisor does not read
     holds the declaration's defaults). Defined here, not generated, so that :func:`formation.engine._loop.run_batch`
     can rebuild it inside its parallel loop: numba's parallel loop takes flat tuples only.
     """
 
     code: Any
     prediction: Any
+    backed: Any
     mode_ll: Any
     mode_case: Any
     ll: Any
@@ -119,3 +154,4 @@ class SupervisorPack(NamedTuple):
     filter: Any
     cbf: Any
     orca: Any
+    backup: Any

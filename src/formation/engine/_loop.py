@@ -19,10 +19,12 @@ from numba import njit, prange
 
 from formation.contract import FORMATION_TOL, INTERVENTION, NO_LEADER
 from formation.engine._arcs import scratch as arc_scratch
+from formation.engine._backup import backup_step
 from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
 from formation.engine._frames import (
     ArcsWork,
+    BackupWork,
     CbfWork,
     Conflicts,
     Events,
@@ -310,7 +312,20 @@ def _advance(b, dt, x, u, vel_prev, th0, tally, sc) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None:
+def _backup_work(plans, b, N: int, C: int):
+    """Scenario ``b``'s :class:`~formation.engine._frames.BackupWork` (owned arrays): its committed plans and
+    barriers from ``plans``, the counters as ``BackupFilter.init`` sets them, scratch for ``C`` candidates."""
+    K = plans.plan_u.shape[2]
+    return BackupWork(
+        plans.plan_p[b].copy(), plans.plan_u[b].copy(), plans.plan_vb[b].copy(), plans.plan_b[b].copy(),
+        plans.plan_vm[b].copy(), plans.barrier[b].copy(), np.zeros((5, N), dtype=np.int64), np.full(N, np.inf),
+        np.empty(N), np.zeros((2, N), dtype=np.bool_), np.zeros(N, dtype=np.int64), np.empty(N), np.empty(N),
+        np.empty((C, K + 1, 2)), np.empty((C, K, 2)), np.empty(C), np.empty((C, N)),
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def run_scenario(b, plant, head, params, init, plans, tally, out, record, stop) -> None:
     """Simulate scenario ``b`` of the batch (see :func:`run_batch`)."""
     sup = nest(head, params)
     N = plant.q0.shape[1]
@@ -334,6 +349,9 @@ def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None
     arc_o = np.empty((2, N * (N - 1) // 2))  # the arcs' pass (engine/_pairs.py): running minima and distances,
     ct_o = np.empty((CT_ROWS, N))  # positions, headings, speeds and marks,
     aw_o = arc_scratch()  # the arcs' law's scratch
+    bp = at(sup.backup, b)
+    bw_o = _backup_work(plans, b, N, 2 * bp.offsets.shape[0] if sup.backed != 0 else 1)  # engine/_backup.py
+    bw = unmanaged_all(bw_o)
     x = unmanaged(x_o)
     vel_prev = unmanaged(vel_prev_o)
     vel_prev[0, 0] = sc.u_ref[0]
@@ -372,6 +390,8 @@ def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None
         _decide(t, g, vel_prev, sc, sup, s, ns, u, work)
         if sup.prediction != 0:  # SafetyFilter.step: the inner supervisor's commands, filtered
             filter_step(g, u, vel_prev, sc, dt, sup.prediction, fp, fw, flags[0], cut)
+        elif sup.backed != 0:  # BackupFilter.step
+            backup_step(g, u, vel_prev, sc, dt, bp, bw, fw, flags[0])
         _clip(u, sc)
         if _nonfinite(b, k, x, vel_prev, u, ns, out):
             out.ev_n[b] = n
@@ -379,7 +399,7 @@ def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None
             settle_arcs(b, tl)
             break
         n = _events(k, g, sc.safety, guard, s, ns, sup, ev, n)
-        if sup.prediction != 0:  # WrappedState.intervened: the tally, and a row for each intervention that starts
+        if sup.prediction != 0 or sup.backed != 0:  # WrappedState.intervened: the tally, a row per start
             n = _interventions(b, k, x, ns, flags, tl, ev, n)
         if record and (k % every == 0 or k == steps):
             _save(b, k_saved, x, vel_prev, u, ns, out)
@@ -396,11 +416,11 @@ def run_scenario(b, plant, head, params, init, tally, out, record, stop) -> None
             settle_pairs(b, steps * dt, tl.min_distance_at_steps, tl.t_min_distance_at_steps, pw.lz, xy)
             settle_arcs(b, tl)
     keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, flags_o, nearest_o, lz_o, xy_o, near_o, arc_o, ct_o, aw_o)
-    keep_alive(s_o, ns_o, orca_o, cbf_o)
+    keep_alive(s_o, ns_o, orca_o, cbf_o, bw_o)
 
 
 @njit(parallel=True, cache=True, error_model="numpy", nogil=True)
-def run_batch(plant, head, params, init, tally, out, record, stop) -> None:
+def run_batch(plant, head, params, init, plans, tally, out, record, stop) -> None:
     """Simulate every scenario of a batch, ``prange`` over scenarios.
 
     The arguments are the named tuples of :mod:`formation.engine.layout`:
@@ -408,7 +428,8 @@ def run_batch(plant, head, params, init, tally, out, record, stop) -> None:
     ``params`` (the supervisor's :data:`~formation.engine._frames.SupervisorPack`
     made flat, ``layout.flat``: its code, the filter's prediction code, its
     modes, and its parameter packs' values; ``prange`` takes flat tuples only), ``init``
-    (the initial :data:`~formation.engine.layout.LLStatePack`, (B, N) each),
+    (the initial :data:`~formation.engine.layout.LLStatePack`, (B, N) each), ``plans``
+    (:data:`~formation.engine.layout.PlansPack`: the backup filter's committed plans at the start),
     ``tally`` (:data:`~formation.engine.layout.TallyPack`, initialised by the
     caller as ``Tally.new`` does, filled in place) and ``out``
     (:data:`~formation.engine.layout.OutputPack`): the saved samples
@@ -425,14 +446,14 @@ def run_batch(plant, head, params, init, tally, out, record, stop) -> None:
     ``uint64``): one compiled ``run_scenario`` for both.
     """
     for b in prange(plant.q0.shape[0]):
-        run_scenario(np.int64(b), plant, head, params, init, tally, out, record, stop)
+        run_scenario(np.int64(b), plant, head, params, init, plans, tally, out, record, stop)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def run_batch_serial(plant, head, params, init, tally, out, record, stop) -> None:
+def run_batch_serial(plant, head, params, init, plans, tally, out, record, stop) -> None:
     """:func:`run_batch` in this thread: for a batch too small to share out (no thread start-up and join)."""
     for b in range(plant.q0.shape[0]):
-        run_scenario(b, plant, head, params, init, tally, out, record, stop)
+        run_scenario(b, plant, head, params, init, plans, tally, out, record, stop)
 
 
 __all__ = [

@@ -62,7 +62,11 @@ class Failure(NamedTuple):
 
 
 class Raw(NamedTuple):
-    """What :func:`run` gives :func:`formation.sim.simulate_batch`: the results, or the failure (``failure``)."""
+    """What :func:`run` gives :func:`formation.sim.simulate_batch`: the results, or the failure (``failure``).
+
+    ``state0``: the supervisor's initial state where the kernels start from it (the backup filter's plans), for
+    its start certificate (``None`` for the others).
+    """
 
     tally: Tally
     events: EventLog
@@ -71,6 +75,7 @@ class Raw(NamedTuple):
     u: Array | None
     mode: IntArray | None
     failure: Failure | None = None
+    state0: Any = None
 
 
 def unsupported(plant: Plant, sup: object) -> str | None:
@@ -112,7 +117,8 @@ def _packs(plant: Plant, sup: object) -> tuple[Any, Any]:
         params[how.entry.pack] = (how.inner.params, f"supervisor {name!r}")
     if how.wrapper is not None:
         params[how.wrapper.pack] = (sup.params, f"supervisor {name!r}")  # type: ignore[attr-defined]
-    packed = layout.pack_supervisor(plant, how.entry.code, how.wrapper_code, sup.modes, params)  # type: ignore[attr-defined]
+    wrappers = {} if how.wrapper is None else {how.wrapper.head: how.wrapper_code}
+    packed = layout.pack_supervisor(plant, how.entry.code, wrappers, sup.modes, params)  # type: ignore[attr-defined]
     return layout.pack_plant(plant), packed
 
 
@@ -147,20 +153,26 @@ def _outputs(plant: Plant, record: bool, room: int) -> Any:
     )
 
 
-def _kernel_call(plant: Plant, sup: Supervisor, record: bool, room: int) -> tuple[Tally, Any]:
-    """One call of the batch kernel; the tally and the outputs."""
+def _kernel_call(plant: Plant, sup: Supervisor, record: bool, room: int) -> tuple[Tally, Any, Any]:
+    """One call of the batch kernel; the tally, the outputs and the supervisor's initial state if it has plans.
+
+    The backup filter's initial state (its start certificate and committed plans) is the numpy
+    ``BackupFilter.init``'s: the kernels start from its plans.
+    """
     from formation.engine import kernels
     from formation.engine.runtime import call
 
     k = kernels()
     plant_pack, sup_pack = _packs(plant, sup)  # simulate_batch checks unsupported() and unfit() first
+    state0 = sup.init(plant) if sup_pack.backed else None
     tally, out = Tally.new(plant.B, plant.N), _outputs(plant, record, room)
     init = layout.pack_state(LLState.initial(plant))
     serial = _serial(plant.B)
     head, params = layout.flat(sup_pack)
-    call(k.run_batch_serial if serial else k.run_batch, plant_pack, head, params, init, layout.pack_tally(tally), out,
-         bool(record), parallel=not serial, short=plant.B * plant.steps * plant.N * plant.N < SHORT_BELOW)
-    return tally, out
+    call(k.run_batch_serial if serial else k.run_batch, plant_pack, head, params, init,
+         layout.pack_plans(plant, state0), layout.pack_tally(tally), out, bool(record), parallel=not serial,
+         short=plant.B * plant.steps * plant.N * plant.N < SHORT_BELOW)
+    return tally, out, state0
 
 
 def _rows(ev_i: IntArray, ev_f: Array, counts: IntArray, batch: IntArray) -> tuple[IntArray, Array, IntArray, IntArray]:
@@ -221,24 +233,24 @@ def run(plant: Plant, sup: Supervisor, *, record: bool = False) -> Raw:
 
     k = kernels()
     room = event_room(plant)
-    tally, out = _kernel_call(plant, sup, record, room)
+    tally, out, state0 = _kernel_call(plant, sup, record, room)
     b = _first_bad(out)
     if b is not None:
         step, i, is_input, mode = (int(out.bad[b, c]) for c in (k.BAD_K, k.BAD_ROBOT, k.BAD_INPUT, k.BAD_MODE))
         values = out.bad_vals[b, : 2 if is_input else len(plant.dynamics.states)]
         failure = Failure(step * plant.dt, b, i, not is_input, values, mode)
-        return Raw(tally, EventLog(), None, None, None, None, failure)
+        return Raw(tally, EventLog(), None, None, None, None, failure, state0)
     counts = out.ev_n
     over = np.flatnonzero(counts > room)
     keep = np.minimum(counts, room)
     keep[over] = 0
     parts = [_rows(out.ev_i, out.ev_f, keep, np.arange(plant.B))]
     if len(over):  # scenarios with more events than room: run them again with room for all
-        _, again = _kernel_call(plant.take(over), sup, False, int(counts[over].max()))
+        _, again, _ = _kernel_call(plant.take(over), sup, False, int(counts[over].max()))
         parts.append(_rows(again.ev_i, again.ev_f, again.ev_n, over))
     log = _log(plant, parts)
     if not record:
-        return Raw(tally, log, None, None, None, None)
+        return Raw(tally, log, None, None, None, None, None, state0)
     steps, every = plant.steps, plant.save_every
     saved_t = np.array([s * plant.dt for s in range(steps + 1) if s % every == 0 or s == steps], dtype=np.float64)
-    return Raw(tally, log, saved_t, out.saved_q, out.saved_u, out.saved_m)
+    return Raw(tally, log, saved_t, out.saved_q, out.saved_u, out.saved_m, None, state0)

@@ -41,6 +41,7 @@ KERNEL_SOURCES = (
     "engine/_scalar.py",
     "engine/_supervisors.py",
     "engine/_filter.py",
+    "engine/_backup.py",
     "engine/_cbf.py",
     "engine/_lapack.py",
     "engine/_orca.py",

@@ -45,6 +45,8 @@ from formation.engine.registry import MODEL_VALUES, model_values
 from formation.metrics import Tally
 from formation.params import LLParams, SwitchParams
 from formation.plant import Plant
+from formation.safety.backup import BackupParams
+from formation.safety.certificate import StartCertificate
 from formation.safety.params import FilterParams
 from formation.schema import Params
 from formation.supervisor.switching import LLState
@@ -52,18 +54,21 @@ from formation.supervisor.switching import LLState
 __all__ = [
     "FLOAT_INT_MAX",
     "INT64_MAX",
+    "BackupPack",
     "CBFPack",
     "FilterPack",
     "LLPack",
     "LLStatePack",
     "ORCAPack",
     "OutputPack",
+    "PlansPack",
     "PlantPack",
     "SupervisorPack",
     "SwitchPack",
     "TallyPack",
     "UnfitError",
     "integer",
+    "pack_plans",
     "pack_plant",
     "pack_state",
     "pack_supervisor",
@@ -162,7 +167,13 @@ _ORCA = _Spec("ORCAPack", ORCAParams, {
     "max_neighbors": lambda p, plant: -1.0 if p.max_neighbors is None else _real(p.max_neighbors, "max_neighbors"),
     "ordered": _flag("priority", "ordered"), "right_hand": _flag("deadlock", "right-hand"),
 })
-LLPack, SwitchPack, FilterPack, CBFPack, ORCAPack = (s.type for s in (_LL, _SWITCH, _FILTER, _CBF, _ORCA))
+_BACKUP = _Spec("BackupPack", BackupParams, {
+    "barrier": lambda p, plant: _f64(p.barrier(plant.D)),
+    "offsets": lambda p, plant: _f64(np.broadcast_to(np.asarray(p.offsets, dtype=float), (plant.B, len(p.offsets)))),
+})
+LLPack, SwitchPack, FilterPack, CBFPack, ORCAPack, BackupPack = (
+    s.type for s in (_LL, _SWITCH, _FILTER, _CBF, _ORCA, _BACKUP)
+)
 
 
 def _f64(x: Any) -> Any:
@@ -202,27 +213,30 @@ def pack_tally(tally: Tally) -> Any:
     return TallyPack(*(getattr(tally, f) for f in TallyPack._fields))
 
 
-def pack_supervisor(plant: Plant, code: int, prediction: int, modes: Any, params: Mapping[str, tuple[Any, str]]) -> Any:
+def pack_supervisor(plant: Plant, code: int, wrappers: Mapping[str, int], modes: Any,
+                    params: Mapping[str, tuple[Any, str]]) -> Any:
     """The :data:`SupervisorPack` of a run.
 
-    ``params`` maps a pack (``"filter"``, ``"cbf"``, ``"orca"``) to the
-    supervisor's parameters for it and the name an :class:`UnfitError` gives
-    them; the others get their declaration's defaults. Raises
-    :class:`UnfitError` for a value the pack cannot hold exactly.
+    ``wrappers`` maps a head field of the pack (``"prediction"``, ``"backed"``) to the wrapper's code (0 for the
+    others); ``params`` maps a pack (``"filter"``, ``"cbf"``, ``"orca"``, ``"backup"``) to the supervisor's
+    parameters for it and the name an :class:`UnfitError` gives them; the others get their declaration's
+    defaults. Raises :class:`UnfitError` for a value the pack cannot hold exactly.
     """
     def one(spec: _Spec, key: str) -> Any:
         p, label = params.get(key, (spec.decl(), key))
         return spec.pack(p, plant, label)
 
     return SupervisorPack(
-        int(code), int(prediction), np.array([m.ll for m in modes], dtype=np.int64),
-        np.array([m.case for m in modes], dtype=np.int64), _LL.pack(plant.ll, plant, "ll"),
-        _SWITCH.pack(plant.switch, plant, "switching"), one(_FILTER, "filter"), one(_CBF, "cbf"), one(_ORCA, "orca"),
+        int(code), int(wrappers.get("prediction", 0)), int(wrappers.get("backed", 0)),
+        np.array([m.ll for m in modes], dtype=np.int64), np.array([m.case for m in modes], dtype=np.int64),
+        _LL.pack(plant.ll, plant, "ll"), _SWITCH.pack(plant.switch, plant, "switching"), one(_FILTER, "filter"),
+        one(_CBF, "cbf"), one(_ORCA, "orca"), one(_BACKUP, "backup"),
     )
 
 
 #: The parameter packs of a :data:`SupervisorPack`, in its order: its field, the pack's spec.
-_GROUPS = (("ll", _LL), ("switch", _SWITCH), ("filter", _FILTER), ("cbf", _CBF), ("orca", _ORCA))
+_GROUPS = (("ll", _LL), ("switch", _SWITCH), ("filter", _FILTER), ("cbf", _CBF), ("orca", _ORCA),
+           ("backup", _BACKUP))
 #: The head of a :data:`SupervisorPack` (its fields before the packs) and its packs' fields in one flat tuple
 #: (``group__field``): what the kernels' parallel loop takes (numba's ``prange`` takes flat tuples only);
 #: :func:`formation.engine._tuples.nest` builds the :data:`SupervisorPack` again in each scenario.
@@ -240,6 +254,23 @@ def flat(sup: Any) -> tuple[Any, Any]:
     """A :data:`SupervisorPack` as the kernels' parallel loop takes it: its head and its packs' values, flat."""
     head = SupervisorHead(*sup[: len(SupervisorHead._fields)])
     return head, ParamsPack(*(v for g, _ in _GROUPS for v in getattr(sup, g)))
+
+
+#: The backup filter's committed plans at the start (:class:`~formation.safety.certificate.StartCertificate`'s
+#: arrays the kernels read: ``barrier`` (B, N, N), ``plan_p`` (B, N, K + 1, 2), ``plan_u`` (B, N, K, 2),
+#: ``plan_vb``, ``plan_b`` (int64), ``plan_vm`` (B, N)); one-step plans of zeros for a run without the filter.
+PlansPack = _named("PlansPack", tuple(f.name for f in dataclasses.fields(StartCertificate)
+                                      if f.name not in ("infeasible", "lowered")))
+
+
+def pack_plans(plant: Plant, state: Any = None) -> Any:
+    """The :data:`PlansPack` of a backup filter's initial ``state`` (its ``barrier`` and ``plan_*``), or of none."""
+    if state is None:
+        B, N = plant.B, plant.N
+        return PlansPack(np.full((B, N, N), np.inf), np.zeros((B, N, 2, 2)), np.zeros((B, N, 1, 2)),
+                         np.zeros((B, N)), np.zeros((B, N), dtype=np.int64), np.zeros((B, N)))
+    return PlansPack(*(np.ascontiguousarray(getattr(state, f), dtype=np.int64 if f == "plan_b" else np.float64)
+                       for f in PlansPack._fields))
 
 
 #: The kernels' outputs besides the tally: saved samples, event rows and their counts, the first non-finite

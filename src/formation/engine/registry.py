@@ -65,15 +65,19 @@ class Compiled:
 class CompiledWrapper:
     """A wrapper the kernels implement around any compiled supervisor.
 
-    ``code(wrapper)`` is its code in the loop (``SupervisorPack.prediction``
-    for the safety filter), ``None`` for parameters it does not run, which
-    ``refuses`` then words; ``pack`` is the field its parameters fill.
+    ``code(wrapper)`` is its code in the loop, in the ``SupervisorPack`` field
+    ``head`` (``prediction`` for the safety filter, ``backed`` for the backup
+    filter), ``None`` for parameters it does not run, which ``refuses`` then
+    words; ``pack`` is the field its parameters fill; ``models`` the robot
+    models it runs on.
     """
 
     suffix: str
     pack: str
     code: Callable[[Any], int | None]
     refuses: Callable[[Any], str]
+    head: str
+    models: tuple[str, ...] = ("unicycle",)
 
 
 @dataclass(frozen=True)
@@ -145,8 +149,10 @@ compiled("orca", 4, pack="orca", refuses=_orca_refuses)
 PREDICTIONS = {"filtered": 1, "previous": 2}
 WRAPPERS["filter"] = CompiledWrapper(
     "filter", "filter", lambda w: PREDICTIONS.get(w.params.prediction),
-    lambda w: f"with prediction {w.params.prediction!r} (it runs {', '.join(PREDICTIONS)})",
+    lambda w: f"with prediction {w.params.prediction!r} (it runs {', '.join(PREDICTIONS)})", "prediction",
 )
+WRAPPERS["backup"] = CompiledWrapper("backup", "backup", lambda w: 1, lambda w: "", "backed",
+                                     ("unicycle", "unicycle-accel"))
 #: The compiled supervisors' names (each also inside every compiled wrapper).
 SUPPORTED_SUPERVISORS = tuple(SUPERVISORS)
 
@@ -184,8 +190,9 @@ def resolve(plant: Plant, sup: object) -> Resolved | str:
         if code_ is None:
             return f"supervisor {name!r} {wrapper.refuses(sup)}"
         model = model_of(plant)
-        if model is not None and model.name != "unicycle":
-            return f"supervisor {name!r} with robot model {model.name!r} (it runs +{wrapper.suffix} on 'unicycle')"
+        if model is not None and model.name not in wrapper.models:
+            on = ", ".join(repr(m) for m in wrapper.models)
+            return f"supervisor {name!r} with robot model {model.name!r} (it runs +{wrapper.suffix} on {on})"
         code, inner = code_, sup.inner  # type: ignore[attr-defined]
     entry = _entry_of(inner)
     if entry is None:

@@ -42,6 +42,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from formation.contract import BACKUP_SHY
 from formation.dynamics import Dynamics, Unicycle, UnicycleAccel
 from formation.errors import count_text
 from formation.kinematics import Array, BoolArray, IntArray, step, wrap_angle
@@ -71,7 +72,7 @@ __all__ = [
 ]
 
 #: Profiles are designed with rates this much below the limits, so rounding never exceeds them.
-_SHY = 1.0 - 1e-9
+_SHY = BACKUP_SHY
 
 #: Most steps ``K`` of a backup plan (the horizon over ``dt``). Every plan, and the start certificate of
 #: every run, is rolled out over ``K`` steps: about 1 kB of memory per step for three robots while a

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from formation.contract import BACKUP_BACKUP, BACKUP_FALLBACK, BACKUP_NOMINAL, BACKUP_SLIDE, BACKUP_SMOOTH
 from formation.dynamics import Dynamics
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
@@ -44,7 +45,13 @@ __all__ = ["BACKUP", "BACKUP_STAGES", "FALLBACK", "NOMINAL", "SLIDE", "SMOOTH", 
 #: Codes of :attr:`~formation.safety.backup_filter.BackupState.stage` (0-2 as the one-step filter's, 3: the
 #: committed backup, 4: slide).
 BACKUP_STAGES = ("nominal", "smooth", "fallback", "backup", "slide")
-NOMINAL, SMOOTH, FALLBACK, BACKUP, SLIDE = 0, 1, 2, 3, 4
+NOMINAL, SMOOTH, FALLBACK, BACKUP, SLIDE = BACKUP_NOMINAL, BACKUP_SMOOTH, BACKUP_FALLBACK, BACKUP_BACKUP, BACKUP_SLIDE
+
+
+#: The profiles' segments :func:`formation.safety.backup.antiderivative` adds: every one, also where all are of
+#: length 0 (a zero added), so that a follower's plan does not depend on the other scenarios it is evaluated
+#: with (the sign of a zero included) and the compiled engine, one scenario at a time, gives the same bits.
+EVERY_SEGMENT = ((True,) * 4, (True,) * 3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -268,7 +275,7 @@ def _evaluate_rollouts(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Arr
                        Q: Array, vQ: Array, req: Array) -> tuple[BoolArray, tuple[Any, ...]]:
     """:func:`_evaluate` after the first step: roll out the backups and check their clearance."""
     fam = ch.fam.take(idx, choice)
-    r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha)
+    r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha, EVERY_SEGMENT)
     b, c = fam.heading.shape
     Pc = np.empty((b, c, ch.K + 1, 2))
     Pc[:, :, 0] = q[:, None, :2]
