@@ -102,6 +102,12 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep paper-accel --backend auto --executor processes --out out/sweep-paper-accel
 	$(VENV)/bin/formation report out/sweep-paper-accel
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-accel --json docs/data/sweep-paper-accel.json
+	$(VENV)/bin/formation sweep paper-limits-120 --backend auto --executor processes --out out/sweep-paper-limits-120
+	$(VENV)/bin/formation report out/sweep-paper-limits-120
+	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits-120 --json docs/data/sweep-paper-limits-120.json
+	$(VENV)/bin/formation sweep paper-accel-120 --backend auto --executor processes --out out/sweep-paper-accel-120
+	$(VENV)/bin/formation report out/sweep-paper-accel-120
+	$(PY) benchmarks/sweep_table.py out/sweep-paper-accel-120 --json docs/data/sweep-paper-accel-120.json
 	mkdir -p out
 	$(VENV)/bin/formation sweep paper-10k --supervisors proposed+filter --backend auto --executor processes --out out/sweep-paper-10k-filter
 	$(VENV)/bin/formation report out/sweep-paper-10k-filter
