@@ -12,8 +12,10 @@
   engines (tally, states, commands, events) bit for bit, and this file checks
   that they exist.
 
-:func:`test_every_kernel_stage_has_an_entry` fails when a kernel has no entry
-(or an entry names no kernel). Bit-identity is a property of one machine: both
+A key is ``module.function``, or the function's name alone where no other kernel
+module has a public function of that name (a supervisor's step: moving it to a
+module of its own leaves its entry as it is). :func:`test_every_kernel_stage_has_an_entry`
+fails when a kernel has no entry (or an entry names no kernel). Bit-identity is a property of one machine: both
 halves run here, with the same libm and numpy.
 """
 
@@ -318,8 +320,7 @@ BACKED = ("test_engine_backup.py::test_the_built_in_scenarios",
 
 _THROUGH: dict[tuple[str, ...], tuple[str, ...]] = {
     WHOLE_RUN: ("_scalar.opening_speed", "_scalar.leader", "_scalar.ll_control", "_scalar.wins",
-                "_supervisors.conflicts", "_supervisors.keep_state", "_supervisors.proposed_step",
-                "_supervisors.baseline_step", "_loop.run_scenario", "_loop.run_batch", "_loop.run_batch_serial",
+                "conflicts", "keep_state", "proposed_step", "baseline_step", "_loop.run_scenario", "_loop.run_batch", "_loop.run_batch_serial",
                 "_memory.keep_alive", "_tuples.at", "_tuples.fresh", "_tuples.copy_at", "_tuples.nest"),
     TALLY: ("_scalar.beyond", "_scalar.keep_nearest", "_pairs.distance", "_pairs.start_pairs",
             "_pairs.observe_pairs", "_pairs.settle_pairs", "_pairs.start_arcs", "_pairs.arc_pairs",
@@ -371,7 +372,7 @@ TWINS = sorted(k for k, v in STAGES.items() if isinstance(v, Twin))
 def test_a_stage_equals_its_numpy_twin(kernels, stage, seed, n):
     twin = STAGES[stage]
     assert isinstance(twin, Twin)
-    module, name = stage.split(".")
+    module, name = qualified(stage).split(".")
     kernel = getattr(kernels[module], name)
     inputs = twin.draw(np.random.default_rng(seed), n)
     with np.errstate(all="ignore"):
@@ -398,10 +399,21 @@ def public_stages() -> set[str]:
     return found
 
 
+def qualified(key: str) -> str:
+    """``module.function`` of a :data:`STAGES` key (a bare name must name exactly one public kernel function)."""
+    if "." in key:
+        return key
+    where = [s for s in public_stages() if s.split(".")[1] == key]
+    assert len(where) == 1, f"STAGES key {key!r}: {len(where)} kernel functions of that name ({where})"
+    return where[0]
+
+
 def test_every_kernel_stage_has_an_entry():
     stages = public_stages()
-    assert sorted(stages - set(STAGES)) == [], "a kernel without an entry in STAGES"
-    assert sorted(set(STAGES) - stages) == [], "an entry of STAGES that names no kernel"
+    covered = {qualified(k) for k in STAGES}
+    assert sorted(stages - covered) == [], "a kernel without an entry in STAGES"
+    assert sorted(covered - stages) == [], "an entry of STAGES that names no kernel"
+    assert len(covered) == len(STAGES), "two entries of STAGES for one kernel"
 
 
 def test_the_whole_run_comparisons_exist():

@@ -325,7 +325,7 @@ def test_the_kernels_import_only_the_engine_and_the_contract():
                     bad.append(f"{m}: {name}")
     assert bad == [], "kernel modules import beyond the engine and the contract:\n" + "\n".join(bad)
     sources = {f"engine/{m.split('.')[-1]}.py" for m in kernels} | {"contract.py"}
-    assert sources - {"engine/_loads.py"} <= set(KERNEL_SOURCES), "a kernel module not in the cache key"
+    assert sources - {"engine/_loads.py"} == set(KERNEL_SOURCES), "a kernel module not in the cache key"
 
 
 # -- module size -------------------------------------------------------------------------------------------

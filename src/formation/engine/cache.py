@@ -32,33 +32,19 @@ from typing import Any
 
 __all__ = ["KERNEL_SOURCES", "available", "cache_dir", "numba_cache_dir", "source_key", "writable"]
 
+_PACKAGE = Path(__file__).resolve().parents[1]
+#: The engine's private modules that are not kernels: the loader of numba's cache entries (typed Python).
+NOT_KERNELS = ("_loads.py",)
 #: Files the kernels are compiled from, relative to the ``formation`` package:
-#: the kernel modules and :mod:`formation.contract`, the only module of the
-#: package they import (its codes and constants are frozen into them); the
-#: layouts they read arrive as argument types (:mod:`formation.engine.layout`),
+#: every private module of the engine (``engine/_*.py``) but :data:`NOT_KERNELS`, so a
+#: new kernel module is in the key without a list to edit, and :mod:`formation.contract`,
+#: the only module of the package they import (its codes and constants are frozen into
+#: them); the layouts they read arrive as argument types (:mod:`formation.engine.layout`),
 #: which numba's cache keys on.
 KERNEL_SOURCES = (
-    "engine/_scalar.py",
-    "engine/_supervisors.py",
-    "engine/_filter.py",
-    "engine/_backup.py",
-    "engine/_cbf.py",
-    "engine/_lapack.py",
-    "engine/_orca.py",
-    "engine/_qp.py",
-    "engine/_discs.py",
-    "engine/_pairs.py",
-    "engine/_memory.py",
-    "engine/_stop.py",
-    "engine/_loop.py",
-    "engine/_arcs.py",
-    "engine/_along.py",
-    "engine/_frames.py",
-    "engine/_tuples.py",
+    *sorted(f"engine/{p.name}" for p in (_PACKAGE / "engine").glob("_[!_]*.py") if p.name not in NOT_KERNELS),
     "contract.py",
 )
-
-_PACKAGE = Path(__file__).resolve().parents[1]
 
 
 def available() -> bool:
