@@ -320,7 +320,8 @@ BACKED = ("test_engine_backup.py::test_the_built_in_scenarios",
 
 _THROUGH: dict[tuple[str, ...], tuple[str, ...]] = {
     WHOLE_RUN: ("_scalar.opening_speed", "_scalar.leader", "_scalar.ll_control", "_scalar.wins",
-                "conflicts", "keep_state", "proposed_step", "baseline_step", "_loop.run_scenario", "_loop.run_batch", "_loop.run_batch_serial",
+                "conflicts", "keep_state", "proposed_step", "baseline_step", "_loop.run_scenario", "_loop.run_batch",
+                "_loop.run_batch_serial",
                 "_memory.keep_alive", "_tuples.at", "_tuples.fresh", "_tuples.copy_at", "_tuples.nest"),
     TALLY: ("_scalar.beyond", "_scalar.keep_nearest", "_pairs.distance", "_pairs.start_pairs",
             "_pairs.observe_pairs", "_pairs.settle_pairs", "_pairs.start_arcs", "_pairs.arc_pairs",

@@ -13,7 +13,8 @@ Modules: :mod:`~formation.engine.cache` (the hash-named numba cache),
 and a module per supervisor (one scenario's decision), ``_orca`` (the orca
 comparator), ``_cbf`` (the cbf supervisor and its QPs; ``_lapack`` finds
 numpy's LAPACK for it), ``_filter`` (the one-step safety filter around any
-of them, with ``_qp`` and ``_discs``), ``_backup`` (the backup filter), ``_stop`` (the stop flag) and ``_loop`` (the batch), imported
+of them, with ``_qp`` and ``_discs``), ``_backup`` (the backup filter),
+``_stop`` (the stop flag) and ``_loop`` (the batch), imported
 only through :func:`kernels`; ``_arcs`` (the closest distance along a step,
 :mod:`formation.arcs`), through :func:`arc_kernels`;
 :mod:`~formation.engine.runtime` (whether numba can start here, and a kernel
