@@ -20,6 +20,7 @@ from numba import njit, prange
 from formation.contract import FORMATION_TOL, INTERVENTION, NO_LEADER
 from formation.engine._arcs import scratch as arc_scratch
 from formation.engine._backup import backup_step
+from formation.engine._baseline import baseline_step
 from formation.engine._cbf import cbf_step, scratch
 from formation.engine._filter import filter_step
 from formation.engine._frames import (
@@ -48,7 +49,7 @@ from formation.engine._pairs import (
 )
 from formation.engine._scalar import arc_step, clip
 from formation.engine._stop import stopped
-from formation.engine._supervisors import baseline_step, keep_state, proposed_step
+from formation.engine._supervisors import keep_state, proposed_step
 from formation.engine._tuples import at, fresh, nest, unmanaged_all
 
 #: Supervisor codes (the registry's, :mod:`formation.engine.registry`).
