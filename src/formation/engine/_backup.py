@@ -109,7 +109,7 @@ def _integral(T, V, t: float) -> float:
     return out
 
 
-@_inline
+@njit(cache=True, error_model="numpy")
 def _rollout(c: int, pose: tuple[float, float, float], vel: tuple[float, float], fam: tuple[float, float, float],
              lim: tuple[float, float, float, float, float], bw) -> tuple[bool, float]:
     """Backup ``fam = (heading, v_match, v_turn)`` from ``pose`` at ``vel``, after the first step, into slot ``c``.
@@ -441,7 +441,7 @@ def _shift(x, e, sc, bw, dt: float) -> None:
         U[i, K - 1, 1] = 0.0
 
 
-@_inline
+@njit(cache=True, error_model="numpy")
 def backup_step(g, u, vel_prev, sc, dt: float, bp, bw, fw, active) -> None:
     """``BackupFilter.step`` of one scenario: filter the inner supervisor's commands ``u`` (N, 2) in place.
 
@@ -449,6 +449,7 @@ def backup_step(g, u, vel_prev, sc, dt: float, bp, bw, fw, active) -> None:
     (N, 2) the velocities held over the last step (``Geometry.u_prev``), ``sc`` the scenario's plant values;
     ``bw`` (:class:`~formation.engine._frames.BackupWork`) the committed plans and counters, updated; ``fw`` the
     one-step filter's scratch; ``active[i]``: follower ``i``'s command was changed (any stage but nominal).
+    A call, not inlined into the time loop (it would add about 100 s to the engine's cold compile).
     """
     x, e = g.x, g.e
     P, K = bw.P, bw.U.shape[1]
