@@ -401,15 +401,17 @@ def test_cli_run_backend_refused(tmp_path, capsys, args, fragment):
     assert not (tmp_path / "o").exists()
 
 
-def test_cli_sweep_backend(tmp_path, capsys):
-    """``formation sweep --backend numba``: the workers run the kernels; the same rows."""
+def same_sweep_rows(tmp_path: Path, capsys: Any, spec_text: str) -> Path:
+    """``formation sweep`` of ``spec_text`` under ``--backend numpy`` and ``numba``: the rows are identical.
+
+    Returns the spec's path.
+    """
     pd = pytest.importorskip("pandas")
     pytest.importorskip("pyarrow")
     from _main import run_main
 
     spec = tmp_path / "s.toml"
-    spec.write_text('scenario = "paper"\ntrials = 6\nseed = 3\nsupervisors = ["baseline", "proposed"]\n'
-                    "chunk = 4\nduration = 6.0\ndt = 0.02\n")
+    spec.write_text(spec_text)
     frames = []
     for backend in ("numpy", "numba"):
         out = tmp_path / backend
@@ -417,6 +419,15 @@ def test_cli_sweep_backend(tmp_path, capsys):
         assert code == 0, err
         frames.append(pd.read_parquet(out / "results.parquet"))
     pd.testing.assert_frame_equal(frames[0], frames[1])
+    return spec
+
+
+def test_cli_sweep_backend(tmp_path, capsys):
+    """``formation sweep --backend numba``: the workers run the kernels; the same rows."""
+    from _main import run_main
+
+    spec = same_sweep_rows(tmp_path, capsys, 'scenario = "paper"\ntrials = 6\nseed = 3\n'
+                           'supervisors = ["baseline", "proposed"]\nchunk = 4\nduration = 6.0\ndt = 0.02\n')
     code, _, err = run_main(["sweep", str(spec), "--out", str(tmp_path / "c"), "--no-progress", "--backend", "numba",
                              "--supervisors", "proposed,proposed+filter+backup"], capsys)
     assert code == 2 and ("under proposed+filter+backup: backend 'numba' does not run supervisor "

@@ -27,7 +27,7 @@ import formation.safety.backup_filter as backup_filter  # noqa: E402
 from formation.safety import BackupFilter, BackupParams  # noqa: E402
 from formation.sampling import random_starts  # noqa: E402
 from formation.sim import BackendError, simulate_batch  # noqa: E402
-from test_engine import Spy, both  # noqa: E402
+from test_engine import Spy, both, same_sweep_rows  # noqa: E402
 
 
 def stages_spy(seen: set[int] | None = None) -> Spy:
@@ -131,20 +131,8 @@ def test_cli_outputs_are_the_same_bytes(tmp_path, capsys):
 
 def test_a_sweep_gives_the_same_rows(tmp_path, capsys):
     """``formation sweep`` of paper-limits' starts under proposed+backup: identical rows under both engines."""
-    pd = pytest.importorskip("pandas")
-    pytest.importorskip("pyarrow")
-    from _main import run_main
-
-    spec = tmp_path / "s.toml"
-    spec.write_text('scenario = "paper-limits"\ntrials = 6\nseed = 5\nsupervisors = ["proposed+backup"]\n'
-                    "chunk = 4\nduration = 8.0\ndt = 0.02\n")
-    frames = []
-    for backend in ("numpy", "numba"):
-        out = tmp_path / backend
-        code, _, err = run_main(["sweep", str(spec), "--out", str(out), "--no-progress", "--backend", backend], capsys)
-        assert code == 0, err
-        frames.append(pd.read_parquet(out / "results.parquet"))
-    pd.testing.assert_frame_equal(frames[0], frames[1])
+    same_sweep_rows(tmp_path, capsys, 'scenario = "paper-limits"\ntrials = 6\nseed = 5\n'
+                    'supervisors = ["proposed+backup"]\nchunk = 4\nduration = 8.0\ndt = 0.02\n')
 
 
 def test_bicycle_is_refused_in_one_line(paper):
