@@ -155,6 +155,11 @@ def test_the_loop_steps_every_registered_model():
     assert {n: m.code for n, m in registry.MODELS.items()} == consts
     for name in ("MODEL_UNICYCLE_ACCEL", "MODEL_BICYCLE"):
         assert f"sc.model == {name}" in text, name
+    # the backup filter's first step ramps as _loop._advance does (engine/_backup.py cannot import _loop)
+    backup = (ENGINE / "_backup.py").read_text()
+    ramps = re.search(r"^_RAMPS = (\d+)$", backup, re.M)
+    assert ramps is not None and int(ramps.group(1)) == registry.MODELS["unicycle-accel"].code
+    assert "sc.model == _RAMPS" in backup
 
 
 def test_a_subclass_runs_on_numpy():
