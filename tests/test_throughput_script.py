@@ -71,19 +71,21 @@ def test_script_runs_both_backends_and_pyrvo():
     pytest.importorskip("pyrvo")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")]))
     r = subprocess.run(
-        [sys.executable, str(SCRIPT), "--supervisors", "proposed+filter", "proposed+backup", "--robots", "3", "10",
+        [sys.executable, str(SCRIPT), "--supervisors", "proposed+filter", "proposed+backup", "proposed+filter+backup",
+         "--robots", "3", "10",
          "--batches", "1", "--steps", "3", "--workers", "1", "--pyrvo-robots", "10", "--pyrvo-steps", "3"],
         capture_output=True, text=True, timeout=600, env=env,
     )
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert lines[0].split() == ["supervisor", "N", "B", "cores", "steps", "numpy", "numba", "numba/numpy"]
-    rows = [line.split() for line in lines[1:5]]
-    want = [[sup, N, "1", "1", "3"] for sup in ("proposed+filter", "proposed+backup") for N in ("3", "10")]
+    rows = [line.split() for line in lines[1:7]]
+    sups = ("proposed+filter", "proposed+backup", "proposed+filter+backup")
+    want = [[sup, N, "1", "1", "3"] for sup in sups for N in ("3", "10")]
     assert [row[:5] for row in rows] == want
-    for row in rows[:2]:  # numba/numpy of the printed rates (3 digits) and ratio (2 decimals)
+    for row in rows[:4]:  # numba/numpy of the printed rates (3 digits) and ratio (2 decimals)
         assert float(row[7]) == pytest.approx(float(row[6]) / float(row[5]), rel=0.03)
-    assert [row[6:] for row in rows[2:]] == [["-", "-"], ["-", "-"]]  # the backup filter: numpy only
+    assert [row[6:] for row in rows[4:]] == [["-", "-"], ["-", "-"]]  # a wrapper around a wrapper: numpy only
     text = r.stdout
     assert "N = 10, one scenario (seed 0), 3 steps" in text
     for name in ("proposed+filter, numba, B = 1", "less its 1-step run", "pyrvo: Python loop + do_step",
