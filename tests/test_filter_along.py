@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 import formation as fm
 import formation.safety.filter as filter_mod
 from formation.arcs import arc_min_bounds
+from formation.kinematics import step as arc_step
 from formation.safety import FilterParams, SafetyFilter
 from formation.safety.filter import ESCAPE, FALLBACK, NOMINAL, filter_inputs
 from formation.sampling import random_starts
@@ -151,3 +152,49 @@ def test_the_floor_never_allows_contact() -> None:
     got = floors(rho, R, 0.1, np.array([[6.0]]))
     np.testing.assert_allclose(got, [[6.9, 6.9, 6.01, 6.1, 5.9]], atol=1e-12)
     assert (got[rho > 6.0] > 6.0).all()
+
+
+# -- clear_below: a robot above keeps clear of the robots below standing still ----------------------------------
+
+
+def still_margins(q: np.ndarray, rho: np.ndarray, u: np.ndarray, unmet: np.ndarray, plant: fm.Plant,
+                  params: FilterParams) -> np.ndarray:
+    """For every pair of followers j < i: how far j's applied arc stays above the floor from i standing still.
+
+    The smaller of the margin along the step (the law's closest distance less the floor) and at the end (j's
+    endpoint less ``min(rho, R)``), (B, N, N) at ``[b, j, i]``; ``inf`` where j's own step was unmet or j is the
+    reference (whose input is not filtered).
+    """
+    w = u.copy()
+    w[:, 1:, 0] = np.clip(u[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
+    w[:, 1:, 1] = np.clip(u[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
+    s = params.barrier(plant.D)
+    B, N = q.shape[:2]
+    out = np.full((B, N, N), np.inf)
+    for j in range(1, N):
+        end = arc_step(q[:, j], w[:, j], plant.dt)
+        for i in range(j + 1, N):
+            m = np.minimum(rho[:, i, j], s)
+            floor = floor_of(rho[:, i, j], s, params.slack, plant.D)
+            along = arc_min_bounds(q[:, i], np.zeros((B, 2)), q[:, j], w[:, j], plant.dt)[0] - floor
+            at_end = np.hypot(*(end[:, :2] - q[:, i, :2]).T) - m
+            out[:, j, i] = np.where(unmet[:, j], np.inf, np.minimum(along, at_end))
+    return out
+
+
+@pytest.mark.parametrize("limits", [False, True])
+def test_standing_still_is_always_an_answer(limits: bool) -> None:
+    """Five robots at dt = 0.1, with and without actuator limits: every follower's applied arc keeps its floor (and
+    ``min(rho, R)`` at the end) from every follower below standing where it is, so that standing still passes every
+    follower above; without ``clear_below`` the same batch has arcs that corner a robot below."""
+    sc = fm.load_scenario("wedge5").with_options(duration=6.0, dt=0.1)
+    plant = random_starts(sc, 12, np.random.default_rng(8), radius=(8.0, 25.0))
+    if limits:
+        plant = dataclasses.replace(plant, v_max=np.full(plant.B, 6.0), omega_max=np.full(plant.B, 1.5))
+    worst = {}
+    for clear in (True, False):
+        params = FilterParams(clear_below=clear)
+        worst[clear] = min(still_margins(q, rho, u, unmet, plant, params).min()
+                           for q, rho, _, u, _, unmet in watched(plant, SafetyFilter("proposed", params)))
+    assert -1e-9 <= worst[True] < 1.0  # some arcs come close to a robot below, none below its floor
+    assert worst[False] < -0.1  # robots above drove through where robots below stood

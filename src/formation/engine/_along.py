@@ -57,7 +57,7 @@ def clears(x, i: int, e: tuple[float, float], vel: tuple[float, float], fw, rho,
     the filter's :class:`~formation.engine._frames.FilterWork` (its ``P``,
     ``V``, ``R``, ``work``), ``floors`` ``(slack, contact)``.
     """
-    _, P, V, R, _, _, _, work = fw
+    P, V, R, work = fw.P, fw.V, fw.R, fw.work
     slack, contact = floors
     if far:
         P0 = x.shape[0] * (x.shape[0] - 1) // 2
@@ -68,6 +68,58 @@ def clears(x, i: int, e: tuple[float, float], vel: tuple[float, float], fw, rho,
         return True
     for j in range(i):
         if not pair_clears(x, i, j, e, vel, P, V, floor_of(x, rho, R, i, j, slack, contact), dt, work):
+            return False
+    return True
+
+
+@_inline
+def below_required(x, rho, i: int, j: int, sk: tuple[float, float]) -> float:
+    """``min(rho_ij, R_ij)`` of follower ``i`` and a robot ``j`` below it (``filter._with_below``); ``sk`` is
+    ``(s, kappa)``."""
+    s, kappa = sk
+    r = rho[i, j]
+    if r == math.inf:
+        r = distance(x, i, j)
+    return minimum(r, s if kappa == 1.0 else s + (1.0 - kappa) * (r - s))
+
+
+@_inline
+def still_clears(x, i: int, j: int, e: tuple[float, float], vel: tuple[float, float], floor: float, dt: float,
+                 work) -> bool:
+    """:func:`pair_clears` against robot ``j`` standing still at ``x[j]``."""
+    ex, ey = e
+    vi, wi = vel
+    r0 = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
+    r1 = math.hypot(ex - x[j, 0], ey - x[j, 1])
+    speed = abs(vi) + 0.0
+    if 0.5 * ((r0 + r1) - speed * dt) >= floor:
+        return True
+    _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (vi, wi), (x[j, 0], x[j, 1], x[j, 2]), (0.0, 0.0), dt,
+                             ar.TOL, work)
+    return lower >= floor
+
+
+@_inline
+def below_floor(x, rho, i: int, j: int, sk: tuple[float, float], floors: tuple[float, float]) -> float:
+    """``along.floors`` of follower ``i`` and a robot ``j`` below it, at ``min(rho_ij, R_ij)`` (``floors``
+    ``(slack, contact)``)."""
+    slack, contact = floors
+    r = rho[i, j]
+    if r == math.inf:
+        r = distance(x, i, j)
+    m = minimum(r, below_required(x, rho, i, j, sk))
+    return m - minimum(maximum(0.5 * (m - contact), 0.0), slack)
+
+
+@njit(cache=True, error_model="numpy")
+def clears_below(x, i: int, e: tuple[float, float], vel: tuple[float, float], rho, low: tuple[float, float],
+                 floors: tuple[float, float], dt: float, work, far: bool) -> bool:
+    """``clears_along`` of follower ``i`` against every robot below it standing still (``filter._with_below``);
+    with ``far`` (:func:`far_off`) only those nearer than the cut now (``rho`` finite). ``low`` ``(s, kappa)``."""
+    for j in range(i + 1, x.shape[0]):
+        if far and rho[i, j] == math.inf:
+            continue
+        if not still_clears(x, i, j, e, vel, below_floor(x, rho, i, j, low, floors), dt, work):
             return False
     return True
 

@@ -310,7 +310,7 @@ def _others(i: int, x, rho, bw) -> None:
 def _follower(i: int, x, rho, vel_prev, u, sc, bp, bw, fw, ctx) -> int:
     """``backup_inputs`` of follower ``i``: its stage; its command into ``u[i]``, its plan into ``bw`` if accepted.
 
-    ``ctx`` is ``(theta_ref, v_ref, W, dt)``; ``fw`` the one-step filter's scratch (its ``P``, ``R``, ``b``, ``A``,
+    ``ctx`` is ``(theta_ref, v_ref, W, dt)``; ``fw`` the one-step filter's scratch (its ``C``, ``CR``, ``b``, ``A``,
     ``q`` for the smooth candidate and the fallback's discs).
     """
     theta_ref, v_ref, _, dt = ctx
@@ -323,9 +323,9 @@ def _follower(i: int, x, rho, vel_prev, u, sc, bp, bw, fw, ctx) -> int:
     m = x.shape[0] - 1
     for k in range(m):
         j = bw.oi[k]
-        fw.P[k, 0] = bw.P[j, 1, 0]
-        fw.P[k, 1] = bw.P[j, 1, 1]
-        fw.R[k] = bw.req[k]
+        fw.C[k, 0] = bw.P[j, 1, 0]
+        fw.C[k, 1] = bw.P[j, 1, 1]
+        fw.CR[k] = bw.req[k]
     u0 = (u[i, 0], u[i, 1])
     e_nom = _first_step(x, vel_prev, i, u0, sc, dt)[0]
     s = bp.barrier
@@ -344,7 +344,7 @@ def _follower(i: int, x, rho, vel_prev, u, sc, bp, bw, fw, ctx) -> int:
         else:
             for k in range(m):  # the discs' radii (smooth_candidate uses fw.b as scratch)
                 fw.b[k] = bw.req[k] + bp.tol
-            tx, ty = nearest_outside(e_nom[0], e_nom[1], fw.P, fw.b, m, x[i, 0], x[i, 1], fw.q)
+            tx, ty = nearest_outside(e_nom[0], e_nom[1], fw.C, fw.b, m, x[i, 0], x[i, 1], fw.q)
             u1 = arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
         choice = bw.BK[i] if current else -1
         for k in range(m):

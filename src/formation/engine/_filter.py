@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit, objmode
 
 from formation import contract as ar  # the arcs' law's constants
-from formation.engine._along import clears, far_off, floor_of
+from formation.engine._along import below_floor, below_required, clears, clears_below, far_off, floor_of
 from formation.engine._arcs import arc_min
 from formation.engine._discs import nearest_outside
 from formation.engine._pairs import distance
@@ -71,17 +71,17 @@ def misses(ex: float, ey: float, P, R, m: int) -> bool:
 @njit(cache=True, error_model="numpy")
 def smooth_candidate(pose: tuple[float, float, float], vel0: tuple[float, float], m: int, dt: float,
                      guard: tuple[float, float, float], fw) -> tuple[float, float, bool]:
-    """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` robots above (``P``, ``R``).
+    """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` discs ``(C, CR)``.
 
     ``pose`` the follower's ``(x, y, theta)``, ``vel0`` its nominal ``(v, omega)``,
     ``guard`` ``(L, max_speed_change, max_turn_change)`` (``FilterParams``');
-    ``fw`` the :class:`~formation.engine._frames.FilterWork` (its ``P``, ``R``;
-    ``A``, ``b``, ``q`` are scratch). Returns the candidate ``(v, omega)`` and
+    ``fw`` the :class:`~formation.engine._frames.FilterWork` (the ``m`` discs ``C``, ``CR``
+    of :func:`discs`; ``A``, ``b``, ``q`` are scratch). Returns the candidate ``(v, omega)`` and
     whether it is accepted before its endpoint check.
     """
     qx, qy, th = pose
     v0, om0 = vel0
-    _, P, _, R, A, b, q, _ = fw
+    P, R, A, b, q = fw.C, fw.CR, fw.A, fw.b, fw.q
     L, max_speed_change, max_turn_change = guard
     c = math.cos(th)
     s = math.sin(th)
@@ -215,20 +215,21 @@ def _moved(px: float, py: float, x, i: int) -> float:
 
 
 @_inline
-def misses_near(e: tuple[float, float], P, R, i: int, near, x, reach: tuple[float, float],
-                sk: tuple[float, float]) -> bool:
+def misses_near(e: tuple[float, float], P, R, i: int, near, x, rho, reach: tuple[float, float],
+                sk: tuple[float, float, bool]) -> bool:
     """:func:`misses` of follower ``i``'s endpoint ``e``, looking at its near list only where that is exact.
 
     A robot ``j < i`` off the list is farther than ``cut`` now; its endpoint
     ``P[j]`` is within ``up_to`` of it (the largest :func:`_moved` of the
     robots above), and ``e`` within :func:`_moved` of robot ``i``. Where
     ``cut`` less both exceeds ``R_j = s`` (``kappa = 1``, margins ``1e-12``,
-    ``1e-9``), ``|e - P[j]| < R_j`` cannot hold for such a robot. ``e`` is
-    ``(ex, ey)``, ``reach`` ``(cut, up_to)``, ``sk`` ``(s, kappa)``.
+    ``1e-9``), ``|e - P[j]| < R_j`` cannot hold for such a robot, nor for a robot
+    below standing still off the list. ``e`` is ``(ex, ey)``, ``reach`` ``(cut, up_to)``,
+    ``sk`` ``(s, kappa, below)``: ``below`` (``FilterParams.clear_below``) adds the robots below.
     """
     ex, ey = e
     cut, up_to = reach
-    s, kappa = sk
+    s, kappa, below = sk
     if kappa == 1.0 and cut * (1.0 - 1e-12) - _moved(ex, ey, x, i) - up_to > s * (1.0 + 1e-9) + 1e-300:
         P0 = x.shape[0] * (x.shape[0] - 1) // 2
         for k in range(near[P0 + i], near[P0 + i + 1]):
@@ -237,8 +238,25 @@ def misses_near(e: tuple[float, float], P, R, i: int, near, x, reach: tuple[floa
             dy = ey - P[j, 1]
             if not beyond(dx * dx + dy * dy, R[j]) and math.hypot(dx, dy) < R[j]:
                 return True
-        return False
-    return misses(ex, ey, P, R, i)
+        return below and misses_below(e, x, rho, i, (s, kappa), True)
+    return misses(ex, ey, P, R, i) or (below and misses_below(e, x, rho, i, (s, kappa), False))
+
+
+@_inline
+def misses_below(e: tuple[float, float], x, rho, i: int, sk: tuple[float, float], far: bool) -> bool:
+    """``filter._misses`` against the robots below follower ``i`` standing still, at ``min(rho_ij, R_ij)``;
+    with ``far`` only those nearer than the cut now (the others are farther than ``s`` from ``e``:
+    :func:`misses_near`)."""
+    ex, ey = e
+    for j in range(i + 1, x.shape[0]):
+        if far and rho[i, j] == math.inf:
+            continue
+        Rj = below_required(x, rho, i, j, sk)
+        dx = ex - x[j, 0]
+        dy = ey - x[j, 1]
+        if not beyond(dx * dx + dy * dy, Rj) and math.hypot(dx, dy) < Rj:
+            return True
+    return False
 
 
 @_inline
@@ -252,20 +270,23 @@ def _velocity(u, i: int, vmax: float, wmax: float, out) -> None:
 
 @_inline
 def _passes(x, i: int, e: tuple[float, float], vel: tuple[float, float], lim: tuple[float, float, float], fw, rho,
-            near, ctx: tuple[float, float, float, float, float, float], far: bool) -> bool:
+            near, ctx: tuple[float, float, float, float, float, float, bool], far: bool) -> bool:
     """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step.
 
     ``e`` the endpoint ``(ex, ey)``, ``vel`` the input ``(v, omega)``, ``lim``
     ``(vmax, wmax, dt)``, ``fw`` the :class:`~formation.engine._frames.FilterWork`,
-    ``ctx`` ``(cut, up_to, s, kappa, slack, contact)``.
+    ``ctx`` ``(cut, up_to, s, kappa, slack, contact, below)`` (``below``: ``FilterParams.clear_below``,
+    the robots below standing still too).
     """
     v, om = vel
     vmax, wmax, dt = lim
-    cut, up_to, s, kappa, slack, contact = ctx
-    _, P, _, R, _, _, _, _ = fw
-    if misses_near(e, P, R, i, near, x, (cut, up_to), (s, kappa)):
+    cut, up_to, s, kappa, slack, contact, below = ctx
+    if misses_near(e, fw.P, fw.R, i, near, x, rho, (cut, up_to), (s, kappa, below)):
         return False
-    return clears(x, i, e, (clip(v, -vmax, vmax), clip(om, -wmax, wmax)), fw, rho, (slack, contact), dt, near, far)
+    held = (clip(v, -vmax, vmax), clip(om, -wmax, wmax))
+    if not clears(x, i, e, held, fw, rho, (slack, contact), dt, near, far):
+        return False
+    return not below or clears_below(x, i, e, held, rho, (s, kappa), (slack, contact), dt, fw.work, far)
 
 
 @_inline
@@ -278,15 +299,37 @@ def _fastest(V, i: int) -> float:
 
 
 @_inline
-def _candidate(c: int, x, i: int, vel0: tuple[float, float], fastest: float, fw, dt: float) -> tuple[float, float]:
+def discs(x, rho, i: int, fw, sk: tuple[float, float, bool]) -> int:
+    """The discs follower ``i`` keeps out of at the end of the step, into ``fw.C``, ``fw.CR``; returns how many.
+
+    The robots above (``P``, ``R``), then, with ``below`` (``sk`` ``(s, kappa, below)``), the robots below
+    standing still at ``min(rho_ij, R_ij)``: ``filter._with_below``'s order.
+    """
+    s, kappa, below = sk
+    P, R, C, CR = fw.P, fw.R, fw.C, fw.CR
+    for j in range(i):
+        C[j, 0], C[j, 1], CR[j] = P[j, 0], P[j, 1], R[j]
+    if not below:
+        return i
+    m = i
+    for j in range(i + 1, x.shape[0]):
+        C[m, 0], C[m, 1], CR[m] = x[j, 0], x[j, 1], below_required(x, rho, i, j, (s, kappa))
+        m += 1
+    return m
+
+
+@_inline
+def _candidate(c: int, x, i: int, vel0: tuple[float, float], fastest: float, fw, dt: float,
+               m: int) -> tuple[float, float]:
     """Rescue ``c`` of ``RESCUES``: 0 escape, 1-7 short, 8-17 dash (+-1, 2, 4, 8, 16 times ``fastest``).
 
-    ``vel0`` the nominal ``(v, omega)``; ``fw`` the :class:`~formation.engine._frames.FilterWork`.
+    ``vel0`` the nominal ``(v, omega)``; ``fw`` the :class:`~formation.engine._frames.FilterWork` (its
+    ``m`` discs ``C``, radii ``b``: :func:`discs`, ``tol`` added).
     """
     v0, om0 = vel0
-    E, P, _, _, _, b, q, _ = fw
+    E, C, b, q = fw.E, fw.C, fw.b, fw.q
     if c == 0:  # ESCAPE
-        tx, ty = nearest_outside(x[i, 0], x[i, 1], P, b, i, E[i, 0], E[i, 1], q)
+        tx, ty = nearest_outside(x[i, 0], x[i, 1], C, b, m, E[i, 0], E[i, 1], q)
         return arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
     if c < 8:  # SHORT
         frac = 0.5**c if c < 7 else 0.0
@@ -296,20 +339,30 @@ def _candidate(c: int, x, i: int, vel0: tuple[float, float], fastest: float, fw,
 
 
 @_inline
-def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[float, float], dt: float) -> float:
-    """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above, NaN as ``-inf``.
+def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[float, float], dt: float,
+                  low: tuple[float, float, bool]) -> float:
+    """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above (and below, standing
+    still, with ``low`` ``(s, kappa, below)``'s ``below``), NaN as ``-inf``.
 
     ``vel`` the held ``(v, omega)``, ``fw`` the :class:`~formation.engine._frames.FilterWork`,
     ``floors`` ``(slack, contact)``.
     """
     v, om = vel
-    _, _, V, R, _, _, _, work = fw
+    V, R, work = fw.V, fw.R, fw.work
     slack, contact = floors
+    s, kappa, below = low
     worst = math.inf
-    for j in range(i):
-        _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (v, om), (x[j, 0], x[j, 1], x[j, 2]),
-                                 (V[j, 0], V[j, 1]), dt, ar.TOL, work)
-        g = lower - floor_of(x, rho, R, i, j, slack, contact)
+    for j in range(x.shape[0] if below else i):
+        if j == i:
+            continue
+        if j < i:
+            _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (v, om), (x[j, 0], x[j, 1], x[j, 2]),
+                                     (V[j, 0], V[j, 1]), dt, ar.TOL, work)
+            g = lower - floor_of(x, rho, R, i, j, slack, contact)
+        else:
+            _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (v, om), (x[j, 0], x[j, 1], x[j, 2]), (0.0, 0.0),
+                                     dt, ar.TOL, work)
+            g = lower - below_floor(x, rho, i, j, (s, kappa), floors)
         if g != g:
             g = -math.inf
         if g < worst:
@@ -319,47 +372,53 @@ def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[fl
 
 @njit(cache=True, error_model="numpy")
 def _best_effort(x, i: int, velf: tuple[float, float], vel0: tuple[float, float], lim: tuple[float, float, float],
-                 fw, rho, floors: tuple[float, float]) -> tuple[float, float]:
+                 fw, rho, floors: tuple[float, float, float, float, bool], m: int) -> tuple[float, float]:
     """When no candidate passes: of the fallback ``velf = (vf, omf)`` and the rescues keeping every ``R_ij`` at the
     end, the one whose arc comes least below its floors (the fallback if none of them does).
 
     ``vel0`` the nominal ``(v, omega)``, ``lim`` ``(vmax, wmax, dt)``, ``fw`` the
-    :class:`~formation.engine._frames.FilterWork`, ``floors`` ``(slack, contact)``.
+    :class:`~formation.engine._frames.FilterWork` (its ``m`` discs: :func:`discs`), ``floors``
+    ``(slack, contact, s, kappa, below)``.
     """
     vf, omf = velf
     vmax, wmax, dt = lim
-    _, P, V, R, _, _, _, _ = fw
-    fastest = _fastest(V, i)
+    slack, contact, s, kappa, below = floors
+    low = (s, kappa, below)
+    P, R = fw.P, fw.R
+    fastest = _fastest(fw.V, i)
     best_v, best_om = vf, omf
     ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], vf, omf, vmax, wmax, dt)
     best = -math.inf
-    if not misses(ex, ey, P, R, i):
-        best = _worst_margin(x, i, (clip(vf, -vmax, vmax), clip(omf, -wmax, wmax)), fw, rho, floors, dt)
+    if not (misses(ex, ey, P, R, i) or (below and misses_below((ex, ey), x, rho, i, (s, kappa), False))):
+        best = _worst_margin(x, i, (clip(vf, -vmax, vmax), clip(omf, -wmax, wmax)), fw, rho, (slack, contact), dt,
+                             low)
     for c in range(N_RESCUES):
-        v, om = _candidate(c, x, i, vel0, fastest, fw, dt)
+        v, om = _candidate(c, x, i, vel0, fastest, fw, dt, m)
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
-        if misses(ex, ey, P, R, i):  # only those keeping every R_ij at the end
-            continue
-        m = _worst_margin(x, i, (clip(v, -vmax, vmax), clip(om, -wmax, wmax)), fw, rho, floors, dt)
-        if m > best:
-            best, best_v, best_om = m, v, om
+        if misses(ex, ey, P, R, i) or (below and misses_below((ex, ey), x, rho, i, (s, kappa), False)):
+            continue  # only those keeping every R_ij at the end
+        g = _worst_margin(x, i, (clip(v, -vmax, vmax), clip(om, -wmax, wmax)), fw, rho, (slack, contact), dt, low)
+        if g > best:
+            best, best_v, best_om = g, v, om
     return best_v, best_om
 
 
 @njit(cache=True, error_model="numpy")
 def _rescue(x, i: int, vel0: tuple[float, float], lim: tuple[float, float, float], fw, rho, near,
-            ctx: tuple[float, float, float, float, float, float], far: bool) -> tuple[float, float, bool]:
+            ctx: tuple[float, float, float, float, float, float, bool], far: bool,
+            m: int) -> tuple[float, float, bool]:
     """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
 
     ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
-    ``vel0`` the nominal ``(v, omega)``; ``lim``, ``fw``, ``ctx`` as :func:`_passes` takes them.
+    ``vel0`` the nominal ``(v, omega)``; ``lim``, ``fw``, ``ctx`` as :func:`_passes` takes them, ``m`` the
+    number of discs (:func:`discs`).
     """
     v0, om0 = vel0
     vmax, wmax, dt = lim
     V = fw.V
     fastest = _fastest(V, i)
     for c in range(N_RESCUES):
-        v, om = _candidate(c, x, i, vel0, fastest, fw, dt)
+        v, om = _candidate(c, x, i, vel0, fastest, fw, dt, m)
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
         if _passes(x, i, (ex, ey), (v, om), lim, fw, rho, near, ctx, far):
             return v, om, True
@@ -382,7 +441,8 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
     """
     x, rho, near = g.x, g.rho, g.near
     D, vmax, wmax = sc.D, sc.v_max, sc.omega_max
-    E, P, V, R, _, b, q, _ = fw
+    E, P, V, R, b, q = fw.E, fw.P, fw.V, fw.R, fw.b, fw.q
+    below = fp.clear_below
     lim = (vmax, wmax, dt)
     N = x.shape[0]
     s = fp.barrier  # FilterParams.barrier: 2D + margin
@@ -420,27 +480,29 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
         qx, qy, th = x[i, 0], x[i, 1], x[i, 2]
         v0, om0 = u[i, 0], u[i, 1]
         far = far_off(cut, abs(clip(v0, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
-        ctx = (cut, up_to, s, kappa, fp.slack, contact)
+        ctx = (cut, up_to, s, kappa, fp.slack, contact, below)
         if not _passes(x, i, (E[i, 0], E[i, 1]), (v0, om0), lim, fw, rho, near, ctx, far):
-            v, om, ok = smooth_candidate((qx, qy, th), (v0, om0), i, dt,
+            m = discs(x, rho, i, fw, (s, kappa, below))
+            v, om, ok = smooth_candidate((qx, qy, th), (v0, om0), m, dt,
                                          (fp.L, fp.max_speed_change, fp.max_turn_change), fw)
             if ok:
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
                 ok = _passes(x, i, (ex, ey), (v, om), lim, fw, rho, near, ctx, far)
             if not ok:  # the exact fallback, aiming tol outside the discs
-                for j in range(i):
-                    b[j] = R[j] + fp.tol
-                tx, ty = nearest_outside(E[i, 0], E[i, 1], P, b, i, qx, qy, q)
+                for j in range(m):
+                    b[j] = fw.CR[j] + fp.tol
+                tx, ty = nearest_outside(E[i, 0], E[i, 1], fw.C, b, m, qx, qy, q)
                 v, om = arc_to_point(qx, qy, th, tx, ty, dt)
                 ex, ey, _ = endpoint(qx, qy, th, v, om, vmax, wmax, dt)
                 far = far_off(cut, abs(clip(v, -vmax, vmax)) * dt + up_sp, s, ext, kappa)
                 if not _passes(x, i, (ex, ey), (v, om), lim, fw, rho, near, ctx, far):
-                    v1, om1, rescued = _rescue(x, i, (v0, om0), lim, fw, rho, near, ctx, False)
+                    v1, om1, rescued = _rescue(x, i, (v0, om0), lim, fw, rho, near, ctx, False, m)
                     if rescued:
                         v, om = v1, om1
                     else:  # the best effort
-                        v, om = _best_effort(x, i, (v, om), (v0, om0), lim, fw, rho, (fp.slack, contact))
+                        v, om = _best_effort(x, i, (v, om), (v0, om0), lim, fw, rho,
+                                             (fp.slack, contact, s, kappa, below), m)
             u[i, 0] = v
             u[i, 1] = om
             active[i] = True

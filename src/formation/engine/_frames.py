@@ -66,7 +66,8 @@ class ArcsWork(NamedTuple):
 
 class FilterWork(NamedTuple):
     """The safety filter's scratch: endpoints ``E``, predictions ``P`` (N, 3), velocities ``V``, the QP's rows
-    ``A`` (N, 2), floors ``R`` and ``b`` (N,), candidates ``q`` (4, N), the arcs' law's ``work``."""
+    ``A`` (N, 2), required distances ``R`` and ``b`` (N,), candidates ``q`` (4, N), the arcs' law's ``work``, and
+    the discs a follower keeps out of, centres ``C`` (N, 3) and radii ``CR`` (N,) (``_filter.discs``)."""
 
     E: Any
     P: Any
@@ -76,6 +77,8 @@ class FilterWork(NamedTuple):
     b: Any
     q: Any
     work: Any
+    C: Any
+    CR: Any
 
 
 class BackupWork(NamedTuple):

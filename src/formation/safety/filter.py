@@ -37,9 +37,16 @@ largest ``min_j (lower_ij - F_ij)``, the arcs' law on every pair) is applied
 and the step counted in ``unmet_steps``; the certificate at the steps stays
 whole.
 
-A follower's correction never changes a robot above it, and robots below
-it see its filtered endpoint. The certificate and its limits are in
-``docs/safety.md``.
+With ``clear_below`` (the default) every test also takes the followers
+below ``i``, standing where they are: ``i``'s arc must keep their floor
+along the step and ``min(rho_ij, R_ij)`` at its end. Standing still then
+passes every follower above for every follower below (the robots above kept
+clear of where it stands), so no follower is cornered inside a step by the
+robots above it; only the reference, whose input is never filtered, can
+still leave a follower no input. A follower's correction never changes the
+inputs of a robot above it (it may change where a robot above goes:
+around it), and robots below it see its filtered endpoint. The certificate
+and its limits are in ``docs/safety.md``.
 """
 
 from __future__ import annotations
@@ -278,7 +285,9 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
 
     A follower's input is accepted when its endpoint keeps every ``R_ij`` and
     its arc keeps every floor ``F_ij`` along the step
-    (:mod:`formation.safety.along`).
+    (:mod:`formation.safety.along`) from every robot above, and, with
+    ``params.clear_below``, ``min(rho_ij, R_ij)`` and the floor from every
+    filtered follower below standing where it is.
 
     Parameters
     ----------
@@ -318,11 +327,14 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     u = u_nom
     stage = np.zeros((B, N), dtype=np.int8)
     unmet = np.zeros((B, N), dtype=bool)
-    for i, others in _chain(N, only):
+    contact = 2.0 * np.asarray(plant.D, dtype=float)[:, None]
+    for i, others, below in _chain(N, only):
         rho_i = g.rho[:, i][:, others]  # (B, M): the robots follower i yields to
         R = params.required(rho_i, s)
-        F = floors(rho_i, R, params.slack, 2.0 * np.asarray(plant.D, dtype=float)[:, None])
+        F = floors(rho_i, R, params.slack, contact)
         q_o, P_o, V_o = g.q[:, others], P[:, others], V[:, others]
+        if params.clear_below and below.size:  # and the robots below, standing where they are
+            q_o, P_o, V_o, R, F = _with_below(g, i, below, (q_o, P_o, V_o, R, F), params, s, contact)
         ok = ~_misses(E[:, i], P_o, R)
         idx = np.flatnonzero(ok)
         ok[idx] = clears_along(g.q[idx, i], W[idx, i], E[idx, i], q_o[idx], V_o[idx], P_o[idx], F[idx], dt)
@@ -340,15 +352,30 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     return u, stage, unmet
 
 
-def _chain(N: int, only: Sequence[int] | None) -> list[tuple[int, slice | IntArray]]:
-    """Each filtered follower, in priority order, and the robots it yields to (a slice ``:i`` for the full chain)."""
+def _chain(N: int, only: Sequence[int] | None) -> list[tuple[int, slice | IntArray, IntArray]]:
+    """Each filtered follower, in priority order, the robots it yields to (a slice ``:i`` for the full chain), and
+    the filtered followers below it."""
     if only is None:
-        return [(i, slice(0, i)) for i in range(1, N)]
+        return [(i, slice(0, i), np.arange(i + 1, N, dtype=np.int64)) for i in range(1, N)]
     chosen = sorted({int(i) for i in only})
     if any(not 1 <= i < N for i in chosen):
         raise ValueError(f"filter_inputs: only: expected followers 1 to {N - 1}, got {list(only)!r}")
-    return [(i, np.array([j for j in range(N) if j < i or (j != i and j not in chosen)], dtype=np.int64))
-            for i in chosen]
+    return [(i, np.array([j for j in range(N) if j < i or (j != i and j not in chosen)], dtype=np.int64),
+             np.array([j for j in chosen if j > i], dtype=np.int64)) for i in chosen]
+
+
+def _with_below(g: Geometry, i: int, below: IntArray, above: tuple[Array, Array, Array, Array, Array],
+                params: FilterParams, s: Array, contact: Array) -> tuple[Array, Array, Array, Array, Array]:
+    """The robots follower ``i`` keeps clear of: those above (``above``: poses, endpoints, velocities, ``R``,
+    floors), then those ``below`` standing where they are, at ``min(rho, R)`` at the end and their floor along."""
+    q_o, P_o, V_o, R, F = above
+    q_b = g.q[:, below]
+    rho_b = g.rho[:, i][:, below]
+    R_b = np.minimum(rho_b, params.required(rho_b, s))
+    F_b = floors(rho_b, R_b, params.slack, contact)
+    return (np.concatenate([q_o, q_b], axis=1), np.concatenate([P_o, q_b], axis=1),
+            np.concatenate([V_o, np.zeros((*q_b.shape[:2], 2))], axis=1), np.concatenate([R, R_b], axis=1),
+            np.concatenate([F, F_b], axis=1))
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from formation.kinematics import Array
-from formation.schema import NonNegative, NonNegativeOrInf, Params, Positive, Says, number, param, string
+from formation.schema import Flag, NonNegative, NonNegativeOrInf, Params, Positive, Says, number, param, string
 
 __all__ = ["DEFAULT_FILTER", "PREDICTIONS", "FilterParams"]
 
@@ -64,6 +64,13 @@ class FilterParams(Params):
         0.1, "m", "How far inside a step a pair may come below the smaller of its distance now and R_ij: a "
         "candidate is accepted only if its arc stays at or above that floor less slack from every robot above, "
         "at every instant of the step (certified). 0.1 m of the 1 m margin: the bodies stay 0.9 m apart.",
+    )
+    clear_below: Flag = param(
+        True, "", "A follower's input must also keep clear of every robot below it standing where it is (its floor "
+        "along the step, the smaller of the distance now and R_ij at the end): standing still is then an input "
+        "that keeps every floor against every follower above, so a follower is never cornered between the "
+        "robots above inside a step (only the reference, whose input is not filtered, can still corner it). "
+        "false: robots below are not looked at (they yield).",
     )
 
     def barrier(self, D: Array) -> Array:
