@@ -85,7 +85,7 @@ def test_five_robots_and_loose_guards():
     """wedge5 (up to 4 robots above a follower: QP vertices, disc crossings), guards off."""
     sc = fm.load_scenario("wedge5")
     plant = random_starts(sc.with_options(duration=8.0, dt=0.02), 8, np.random.default_rng(5), radius=(8.0, 25.0))
-    for clear in (True, False):
+    for clear in ("cornered", "always", "never"):
         params = FilterParams(max_turn_change=np.inf, max_speed_change=np.inf, margin=3.0, clear_below=clear)
         a, stages = both(plant, SafetyFilter("proposed", params))
         assert a.tally.interventions.sum() > 0 and 1 in stages
@@ -114,7 +114,7 @@ def test_unsupported_inner_is_refused(paper):
     B=st.integers(1, 4),
     prediction=st.sampled_from(("filtered", "previous")),
     kappa=st.sampled_from((1.0, 0.3)),
-    clear_below=st.booleans(),
+    clear_below=st.sampled_from(("cornered", "always", "never")),
     margin=st.sampled_from((0.0, 1.0, 4.0)),
     L=st.sampled_from((0.5, 2.0)),
     turn=st.sampled_from((0.5, 0.05, np.inf)),
@@ -147,10 +147,11 @@ def test_the_engine_tries_the_rescues_numpy_tries():
 
 def test_best_effort_when_no_candidate_keeps_every_floor():
     """A wedge5 start (trial 774 of wedge5-120) where, when robots above ignore robots below
-    (``clear_below = false``), F4 at the barrier from two robots above has no input that keeps every floor at
+    (``clear_below = "never"``), F4 at the barrier from two robots above has no input that keeps every floor at
     11.11 s: both engines take the same best effort, and the steps keep the barrier (the arc still dips: none of
-    the candidates avoids it). With ``clear_below`` (the default) the robots above keep clear of F4: no step is
-    unmet and no pair comes below its floor, in either engine."""
+    the candidates avoids it). With ``"cornered"`` (the default) the chain is filtered again with the robots
+    above keeping clear of F4, and with ``"always"`` they always do: no step is left unmet and no pair comes
+    below its floor, in either engine."""
     from formation.sweep import apply_draws, draw_trials, load_sweep_spec
 
     spec = load_sweep_spec("wedge5-120")
@@ -165,13 +166,15 @@ def test_best_effort_when_no_candidate_keeps_every_floor():
             return u, stage, miss
         return wrapped
 
-    yielding = SafetyFilter("proposed", FilterParams(clear_below=False))
+    yielding = SafetyFilter("proposed", FilterParams(clear_below="never"))
     a, _ = both_engines(plant, yielding, spies=[(filter_mod, "filter_inputs", spy)])
     pairs = np.triu_indices(plant.N, 1)
     assert any(unmet)  # the best effort was taken
     assert a.tally.min_distance_at_steps[0][pairs].min() >= 7.0 - 1e-9  # R_ij kept
     assert a.tally.min_distance[0][pairs].min() < 6.9  # below the floor inside a step
-    unmet.clear()
-    b, _ = both_engines(plant, "proposed+filter", spies=[(filter_mod, "filter_inputs", spy)])
-    assert not any(unmet)
-    assert b.tally.min_distance[0][pairs].min() >= 6.9 - 1e-9  # the floor, in continuous time
+    for clear in ("cornered", "always"):
+        unmet.clear()
+        b, _ = both_engines(plant, SafetyFilter("proposed", FilterParams(clear_below=clear)),
+                            spies=[(filter_mod, "filter_inputs", spy)])
+        assert not any(unmet), clear
+        assert b.tally.min_distance[0][pairs].min() >= 6.9 - 1e-9  # the floor, in continuous time

@@ -184,17 +184,22 @@ def still_margins(q: np.ndarray, rho: np.ndarray, u: np.ndarray, unmet: np.ndarr
 
 @pytest.mark.parametrize("limits", [False, True])
 def test_standing_still_is_always_an_answer(limits: bool) -> None:
-    """Five robots at dt = 0.1, with and without actuator limits: every follower's applied arc keeps its floor (and
-    ``min(rho, R)`` at the end) from every follower below standing where it is, so that standing still passes every
-    follower above; without ``clear_below`` the same batch has arcs that corner a robot below."""
+    """Five robots at dt = 0.1, with and without actuator limits. ``clear_below = "always"``: every follower's
+    applied arc keeps its floor (and ``min(rho, R)`` at the end) from every follower below standing where it is,
+    so that standing still passes every follower above. ``"never"``: the same batch has arcs that corner a robot
+    below. ``"cornered"`` (the default) leaves no more steps without a passing input than ``"never"`` (the few
+    left under limits are the reference's, which no filter moves: ``test_engine_filter.py`` has a follower
+    cornered by followers above and freed)."""
     sc = fm.load_scenario("wedge5").with_options(duration=6.0, dt=0.1)
     plant = random_starts(sc, 12, np.random.default_rng(8), radius=(8.0, 25.0))
     if limits:
         plant = dataclasses.replace(plant, v_max=np.full(plant.B, 6.0), omega_max=np.full(plant.B, 1.5))
-    worst = {}
-    for clear in (True, False):
+    worst, unmet_steps = {}, {}
+    for clear in ("always", "never", "cornered"):
         params = FilterParams(clear_below=clear)
-        worst[clear] = min(still_margins(q, rho, u, unmet, plant, params).min()
-                           for q, rho, _, u, _, unmet in watched(plant, SafetyFilter("proposed", params)))
-    assert -1e-9 <= worst[True] < 1.0  # some arcs come close to a robot below, none below its floor
-    assert worst[False] < -0.1  # robots above drove through where robots below stood
+        steps = watched(plant, SafetyFilter("proposed", params))
+        worst[clear] = min(still_margins(q, rho, u, unmet, plant, params).min() for q, rho, _, u, _, unmet in steps)
+        unmet_steps[clear] = sum(int(unmet.sum()) for *_, unmet in steps)
+    assert -1e-9 <= worst["always"] < 1.0  # some arcs come close to a robot below, none below its floor
+    assert worst["never"] < -0.1  # robots above drove through where robots below stood
+    assert unmet_steps["cornered"] <= unmet_steps["never"], unmet_steps

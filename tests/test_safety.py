@@ -216,12 +216,12 @@ def test_unbounded_acceleration_model_is_certified_too():
 
 def test_under_limits_only_the_reference_corners_a_follower():
     """Actuator limits, ``v_max = 5``, ``omega_max = 2``: when robots above ignore robots below
-    (``clear_below = false``) the fallback is out of reach at some steps (``unmet_steps``); with ``clear_below``
-    standing still answers every follower above, so on these starts no step is unmet and the barrier holds at
-    every step."""
+    (``clear_below = "never"``) the fallback is out of reach at some steps (``unmet_steps``); by default
+    (``"cornered"``) the robots above then keep clear of where such a follower stands, and standing still answers
+    them, so on these starts no step is left unmet and the barrier holds at every step."""
     plant = paper_starts(10, seed=3, duration=10.0)
     plant = dataclasses.replace(plant, v_max=np.full(plant.B, 5.0), omega_max=np.full(plant.B, 2.0))
-    _, probe = run(plant, SafetyFilter("proposed", FilterParams(clear_below=False)), samples=0)
+    _, probe = run(plant, SafetyFilter("proposed", FilterParams(clear_below="never")), samples=0)
     assert probe.last.unmet_steps.sum() > 0
     _, probe = run(plant, fm.get_supervisor("proposed+filter"), samples=0)
     assert probe.last.unmet_steps.sum() == 0 and probe.slack.min() >= -1e-9
@@ -252,8 +252,8 @@ def test_nominal_untouched_when_nothing_comes_close():
 
 @pytest.mark.parametrize("name,prediction", [("paper", "filtered"), ("paper", "previous"), ("wedge5", "filtered")])
 def test_robots_above_never_affected_by_a_robot_below(name, prediction):
-    """With ``clear_below = false`` a follower yields to every robot above and is never looked at by them (with
-    ``clear_below`` they go around where it stands: ``test_filter_along.py``)."""
+    """With ``clear_below = "never"`` a follower yields to every robot above and is never looked at by them
+    (otherwise they may go around where it stands: ``test_filter_along.py``)."""
     plant = paper_starts(12, seed=7, duration=10.0, name=name)
     N = plant.N
     q0 = plant.q0.copy()
@@ -262,7 +262,7 @@ def test_robots_above_never_affected_by_a_robot_below(name, prediction):
     q0[:6, -1, :2] = ref + np.array([[12.0, 0.0], [-10.0, 1.0], [0.0, 9.0], [20.0, -3.0], [-15.0, 0.0], [5.0, -9.0]])
     q0[:6, -1, 2] = np.pi  # facing the reference, close: filtered
     plant = dataclasses.replace(plant, q0=q0)
-    br, probe = run(plant, SafetyFilter("proposed", FilterParams(prediction=prediction, clear_below=False)),
+    br, probe = run(plant, SafetyFilter("proposed", FilterParams(prediction=prediction, clear_below="never")),
                     samples=0)
     assert probe.last.interventions[:, -1].sum() > 0
     assert np.array_equal(br.q[:, :, : N - 1], np.broadcast_to(br.q[:, :1, : N - 1], br.q[:, :, : N - 1].shape))

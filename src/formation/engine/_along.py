@@ -113,11 +113,13 @@ def below_floor(x, rho, i: int, j: int, sk: tuple[float, float], floors: tuple[f
 
 @njit(cache=True, error_model="numpy")
 def clears_below(x, i: int, e: tuple[float, float], vel: tuple[float, float], rho, low: tuple[float, float],
-                 floors: tuple[float, float], dt: float, work, far: bool) -> bool:
-    """``clears_along`` of follower ``i`` against every robot below it standing still (``filter._with_below``);
-    with ``far`` (:func:`far_off`) only those nearer than the cut now (``rho`` finite). ``low`` ``(s, kappa)``."""
+                 floors: tuple[float, float], dt: float, fw, far: bool) -> bool:
+    """``clears_along`` of follower ``i`` against the followers below it that the chain keeps clear of
+    (``fw.PR[j] != 0``), standing still (``filter._with_below``); with ``far`` (:func:`far_off`) only those nearer
+    than the cut now (``rho`` finite). ``low`` ``(s, kappa)``."""
+    PR, work = fw.PR, fw.work
     for j in range(i + 1, x.shape[0]):
-        if far and rho[i, j] == math.inf:
+        if PR[j] == 0.0 or (far and rho[i, j] == math.inf):
             continue
         if not still_clears(x, i, j, e, vel, below_floor(x, rho, i, j, low, floors), dt, work):
             return False

@@ -145,7 +145,7 @@ def _moves(x, u, vel_prev, vmax: float, dt: float, prediction: int) -> tuple[flo
 
 
 @_inline
-def far_apart(x, u, vel_prev, rho, mv: tuple[float, float, int], sk: tuple[float, float], cut: float,
+def far_apart(x, u, vel_prev, rho, mv: tuple[float, float, int, bool], sk: tuple[float, float], cut: float,
               near) -> bool:
     """Whether no follower's nominal endpoint can come within ``R_ij`` of a robot above (the filter keeps ``u``).
 
@@ -157,9 +157,11 @@ def far_apart(x, u, vel_prev, rho, mv: tuple[float, float, int], sk: tuple[float
     :mod:`formation.engine._pairs`) passes the test at the largest moves (margins ``1e-12``, ``1e-9``),
     only the near pairs are tested; otherwise every pair is, one whose squared distance is surely above its
     bound (``1e-6`` margin) without its ``hypot``. (Only a shortcut: any doubt falls to the filter.)
-    ``mv`` is ``(vmax, dt, prediction)``, ``sk`` ``(s, kappa)``.
+    ``mv`` is ``(vmax, dt, prediction, below)``, ``sk`` ``(s, kappa)``; ``below``: the robots below stand still
+    in the tests of the robots above (``clear_below = "always"``), so a robot above is also bounded by its own
+    nominal speed where ``prediction = "previous"`` predicts it by its last input.
     """
-    vmax, dt, prediction = mv
+    vmax, dt, prediction, _ = mv
     s, kappa = sk
     N = x.shape[0]
     if kappa == 1.0:
@@ -182,15 +184,17 @@ def far_apart(x, u, vel_prev, rho, mv: tuple[float, float, int], sk: tuple[float
 
 
 @_inline
-def _pair_passes(x, u, vel_prev, rho, mv: tuple[float, float, int], sk: tuple[float, float], i: int, j: int,
+def _pair_passes(x, u, vel_prev, rho, mv: tuple[float, float, int, bool], sk: tuple[float, float], i: int, j: int,
                  sp_i: float) -> bool:
     """:func:`far_apart`'s test of one pair ``j < i`` (``sp_i``: follower ``i``'s move; ``mv``, ``sk`` as there)."""
-    vmax, dt, prediction = mv
+    vmax, dt, prediction, below = mv
     s, kappa = sk
     if j == 0:
         sp_j = abs(u[0, 0]) * dt
     elif prediction == PREVIOUS:
         sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
+        if below:
+            sp_j = maximum(sp_j, abs(clip(u[j, 0], -vmax, vmax)) * dt)
     else:
         sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
     ax = abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1])
@@ -216,7 +220,7 @@ def _moved(px: float, py: float, x, i: int) -> float:
 
 @_inline
 def misses_near(e: tuple[float, float], P, R, i: int, near, x, rho, reach: tuple[float, float],
-                sk: tuple[float, float, bool]) -> bool:
+                sk: tuple[float, float, bool], PR) -> bool:
     """:func:`misses` of follower ``i``'s endpoint ``e``, looking at its near list only where that is exact.
 
     A robot ``j < i`` off the list is farther than ``cut`` now; its endpoint
@@ -225,7 +229,7 @@ def misses_near(e: tuple[float, float], P, R, i: int, near, x, rho, reach: tuple
     ``cut`` less both exceeds ``R_j = s`` (``kappa = 1``, margins ``1e-12``,
     ``1e-9``), ``|e - P[j]| < R_j`` cannot hold for such a robot, nor for a robot
     below standing still off the list. ``e`` is ``(ex, ey)``, ``reach`` ``(cut, up_to)``,
-    ``sk`` ``(s, kappa, below)``: ``below`` (``FilterParams.clear_below``) adds the robots below.
+    ``sk`` ``(s, kappa, below)``: ``below`` adds the followers below with ``PR[j] != 0``.
     """
     ex, ey = e
     cut, up_to = reach
@@ -238,18 +242,18 @@ def misses_near(e: tuple[float, float], P, R, i: int, near, x, rho, reach: tuple
             dy = ey - P[j, 1]
             if not beyond(dx * dx + dy * dy, R[j]) and math.hypot(dx, dy) < R[j]:
                 return True
-        return below and misses_below(e, x, rho, i, (s, kappa), True)
-    return misses(ex, ey, P, R, i) or (below and misses_below(e, x, rho, i, (s, kappa), False))
+        return below and misses_below(e, x, rho, i, (s, kappa), True, PR)
+    return misses(ex, ey, P, R, i) or (below and misses_below(e, x, rho, i, (s, kappa), False, PR))
 
 
 @_inline
-def misses_below(e: tuple[float, float], x, rho, i: int, sk: tuple[float, float], far: bool) -> bool:
-    """``filter._misses`` against the robots below follower ``i`` standing still, at ``min(rho_ij, R_ij)``;
-    with ``far`` only those nearer than the cut now (the others are farther than ``s`` from ``e``:
-    :func:`misses_near`)."""
+def misses_below(e: tuple[float, float], x, rho, i: int, sk: tuple[float, float], far: bool, PR) -> bool:
+    """``filter._misses`` against the followers below follower ``i`` that the chain keeps clear of
+    (``PR[j] != 0``), standing still, at ``min(rho_ij, R_ij)``; with ``far`` only those nearer than the cut now
+    (the others are farther than ``s`` from ``e``: :func:`misses_near`)."""
     ex, ey = e
     for j in range(i + 1, x.shape[0]):
-        if far and rho[i, j] == math.inf:
+        if PR[j] == 0.0 or (far and rho[i, j] == math.inf):
             continue
         Rj = below_required(x, rho, i, j, sk)
         dx = ex - x[j, 0]
@@ -275,18 +279,18 @@ def _passes(x, i: int, e: tuple[float, float], vel: tuple[float, float], lim: tu
 
     ``e`` the endpoint ``(ex, ey)``, ``vel`` the input ``(v, omega)``, ``lim``
     ``(vmax, wmax, dt)``, ``fw`` the :class:`~formation.engine._frames.FilterWork`,
-    ``ctx`` ``(cut, up_to, s, kappa, slack, contact, below)`` (``below``: ``FilterParams.clear_below``,
-    the robots below standing still too).
+    ``ctx`` ``(cut, up_to, s, kappa, slack, contact, below)`` (``below``: the followers below with
+    ``fw.PR[j] != 0`` standing still too).
     """
     v, om = vel
     vmax, wmax, dt = lim
     cut, up_to, s, kappa, slack, contact, below = ctx
-    if misses_near(e, fw.P, fw.R, i, near, x, rho, (cut, up_to), (s, kappa, below)):
+    if misses_near(e, fw.P, fw.R, i, near, x, rho, (cut, up_to), (s, kappa, below), fw.PR):
         return False
     held = (clip(v, -vmax, vmax), clip(om, -wmax, wmax))
     if not clears(x, i, e, held, fw, rho, (slack, contact), dt, near, far):
         return False
-    return not below or clears_below(x, i, e, held, rho, (s, kappa), (slack, contact), dt, fw.work, far)
+    return not below or clears_below(x, i, e, held, rho, (s, kappa), (slack, contact), dt, fw, far)
 
 
 @_inline
@@ -302,19 +306,20 @@ def _fastest(V, i: int) -> float:
 def discs(x, rho, i: int, fw, sk: tuple[float, float, bool]) -> int:
     """The discs follower ``i`` keeps out of at the end of the step, into ``fw.C``, ``fw.CR``; returns how many.
 
-    The robots above (``P``, ``R``), then, with ``below`` (``sk`` ``(s, kappa, below)``), the robots below
-    standing still at ``min(rho_ij, R_ij)``: ``filter._with_below``'s order.
+    The robots above (``P``, ``R``), then, with ``below`` (``sk`` ``(s, kappa, below)``), the followers below
+    with ``fw.PR[j] != 0`` standing still at ``min(rho_ij, R_ij)``: ``filter._with_below``'s order.
     """
     s, kappa, below = sk
-    P, R, C, CR = fw.P, fw.R, fw.C, fw.CR
+    P, R, C, CR, PR = fw.P, fw.R, fw.C, fw.CR, fw.PR
     for j in range(i):
         C[j, 0], C[j, 1], CR[j] = P[j, 0], P[j, 1], R[j]
     if not below:
         return i
     m = i
     for j in range(i + 1, x.shape[0]):
-        C[m, 0], C[m, 1], CR[m] = x[j, 0], x[j, 1], below_required(x, rho, i, j, (s, kappa))
-        m += 1
+        if PR[j] != 0.0:
+            C[m, 0], C[m, 1], CR[m] = x[j, 0], x[j, 1], below_required(x, rho, i, j, (s, kappa))
+            m += 1
     return m
 
 
@@ -344,8 +349,8 @@ def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[fl
     """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above (and below, standing
     still, with ``low`` ``(s, kappa, below)``'s ``below``), NaN as ``-inf``.
 
-    ``vel`` the held ``(v, omega)``, ``fw`` the :class:`~formation.engine._frames.FilterWork`,
-    ``floors`` ``(slack, contact)``.
+    ``vel`` the held ``(v, omega)``, ``fw`` the :class:`~formation.engine._frames.FilterWork` (the followers
+    below with ``PR[j] != 0``), ``floors`` ``(slack, contact)``.
     """
     v, om = vel
     V, R, work = fw.V, fw.R, fw.work
@@ -353,7 +358,7 @@ def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[fl
     s, kappa, below = low
     worst = math.inf
     for j in range(x.shape[0] if below else i):
-        if j == i:
+        if j == i or (j > i and fw.PR[j] == 0.0):
             continue
         if j < i:
             _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (v, om), (x[j, 0], x[j, 1], x[j, 2]),
@@ -389,13 +394,13 @@ def _best_effort(x, i: int, velf: tuple[float, float], vel0: tuple[float, float]
     best_v, best_om = vf, omf
     ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], vf, omf, vmax, wmax, dt)
     best = -math.inf
-    if not (misses(ex, ey, P, R, i) or (below and misses_below((ex, ey), x, rho, i, (s, kappa), False))):
+    if not (misses(ex, ey, P, R, i) or (below and misses_below((ex, ey), x, rho, i, (s, kappa), False, fw.PR))):
         best = _worst_margin(x, i, (clip(vf, -vmax, vmax), clip(omf, -wmax, wmax)), fw, rho, (slack, contact), dt,
                              low)
     for c in range(N_RESCUES):
         v, om = _candidate(c, x, i, vel0, fastest, fw, dt, m)
         ex, ey, _ = endpoint(x[i, 0], x[i, 1], x[i, 2], v, om, vmax, wmax, dt)
-        if misses(ex, ey, P, R, i) or (below and misses_below((ex, ey), x, rho, i, (s, kappa), False)):
+        if misses(ex, ey, P, R, i) or (below and misses_below((ex, ey), x, rho, i, (s, kappa), False, fw.PR)):
             continue  # only those keeping every R_ij at the end
         g = _worst_margin(x, i, (clip(v, -vmax, vmax), clip(om, -wmax, wmax)), fw, rho, (slack, contact), dt, low)
         if g > best:
@@ -438,26 +443,59 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
     command was changed (any stage but nominal). Inlined into the time
     loop (a compiled call with array arguments costs reference-count
     atomics); the rarely needed stages are calls.
+
+    ``FilterParams.clear_below``: ``"always"`` keeps every follower below in every test (``fw.PR`` all 1);
+    ``"cornered"`` starts with none and, while a pass leaves a follower not yet kept clear of with no passing
+    input (``fw.UM``), adds it and filters the nominal commands (``fw.U0``) again: ``filter_inputs``' passes.
     """
     x, rho, near = g.x, g.rho, g.near
-    D, vmax, wmax = sc.D, sc.v_max, sc.omega_max
-    E, P, V, R, b, q = fw.E, fw.P, fw.V, fw.R, fw.b, fw.q
-    below = fp.clear_below
-    lim = (vmax, wmax, dt)
     N = x.shape[0]
-    s = fp.barrier  # FilterParams.barrier: 2D + margin
-    contact = 2.0 * D
-    kappa = fp.kappa
-    if far_apart(x, u, vel_prev, rho, (vmax, dt, prediction), (s, kappa), cut, near):
+    s, kappa = fp.barrier, fp.kappa  # FilterParams.barrier: 2D + margin
+    if far_apart(x, u, vel_prev, rho, (sc.v_max, dt, prediction, fp.below_always), (s, kappa), cut, near):
         for i in range(N):
             active[i] = False
         return
+    below = fp.below_always
+    for i in range(N):
+        fw.PR[i] = 1.0 if below else 0.0
+        fw.U0[i, 0], fw.U0[i, 1] = u[i, 0], u[i, 1]
+    while True:
+        _pass(g, u, vel_prev, sc, (dt, cut), prediction, fp, fw, active, below)
+        if not fp.below_cornered:
+            return
+        more = False
+        for i in range(1, N):
+            if fw.UM[i] != 0.0 and fw.PR[i] == 0.0:
+                fw.PR[i] = 1.0
+                more = True
+        if not more:
+            return
+        below = True
+        for i in range(N):
+            u[i, 0], u[i, 1] = fw.U0[i, 0], fw.U0[i, 1]
+
+
+@_inline
+def _pass(g, u, vel_prev, sc, step: tuple[float, float], prediction: int, fp, fw, active, below: bool) -> None:
+    """One pass of :func:`filter_step` down the chain (``filter._pass``): the followers below with
+    ``fw.PR[j] != 0`` stand still in every test when ``below``; ``fw.UM[i]`` says which followers had no passing
+    input. ``step`` is ``(dt, cut)``."""
+    dt, cut = step
+    x, rho, near = g.x, g.rho, g.near
+    D, vmax, wmax = sc.D, sc.v_max, sc.omega_max
+    E, P, V, R, b, q = fw.E, fw.P, fw.V, fw.R, fw.b, fw.q
+    lim = (vmax, wmax, dt)
+    N = x.shape[0]
+    s = fp.barrier
+    contact = 2.0 * D
+    kappa = fp.kappa
     for i in range(N):  # the nominal endpoints (the reference's input unclipped)
         if i == 0:
             E[0, 0], E[0, 1], E[0, 2] = arc_step(x[0, 0], x[0, 1], x[0, 2], u[0, 0], u[0, 1], dt)
         else:
             E[i, 0], E[i, 1], E[i, 2] = endpoint(x[i, 0], x[i, 1], x[i, 2], u[i, 0], u[i, 1], vmax, wmax, dt)
         active[i] = False
+        fw.UM[i] = 0.0
     ext = 0.0
     for i in range(N):
         if prediction == PREVIOUS and i > 0:
@@ -503,6 +541,7 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
                     else:  # the best effort
                         v, om = _best_effort(x, i, (v, om), (v0, om0), lim, fw, rho,
                                              (fp.slack, contact, s, kappa, below), m)
+                        fw.UM[i] = 1.0
             u[i, 0] = v
             u[i, 1] = om
             active[i] = True

@@ -67,7 +67,9 @@ class ArcsWork(NamedTuple):
 class FilterWork(NamedTuple):
     """The safety filter's scratch: endpoints ``E``, predictions ``P`` (N, 3), velocities ``V``, the QP's rows
     ``A`` (N, 2), required distances ``R`` and ``b`` (N,), candidates ``q`` (4, N), the arcs' law's ``work``, and
-    the discs a follower keeps out of, centres ``C`` (N, 3) and radii ``CR`` (N,) (``_filter.discs``)."""
+    the discs a follower keeps out of, centres ``C`` (N, 3) and radii ``CR`` (N,) (``_filter.discs``); the
+    followers the robots above keep clear of ``PR`` (N,; 1.0 or 0.0), those left with no passing input ``UM``
+    (N,), and the nominal commands ``U0`` (N, 2) (``_filter.filter_step``'s passes)."""
 
     E: Any
     P: Any
@@ -79,6 +81,9 @@ class FilterWork(NamedTuple):
     work: Any
     C: Any
     CR: Any
+    PR: Any
+    UM: Any
+    U0: Any
 
 
 class BackupWork(NamedTuple):

@@ -334,10 +334,10 @@ def run_scenario(b, plant, head, params, init, plans, tally, out, record, stop) 
     sc = unmanaged_all(at(plant, b))
     x_o = plant.q0[b].copy()
     vel_prev_o = np.zeros((N, 2))
-    f2 = np.empty((9, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA, fV
+    f2 = np.empty((10, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA, fV, fU0
     f3 = np.empty((3, N, 3))  # fE, fP, fC
     fNN = np.empty((2, N, N))  # rho, guard
-    f1 = np.empty((7, N))  # fR, fb, fq (4 rows), fCR
+    f1 = np.empty((9, N))  # fR, fb, fq (4 rows), fCR, fPR, fUM
     s_o, ns_o = fresh(init, b), fresh(init, b)
     flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
     nearest_o = np.zeros(N, dtype=np.int64)
@@ -366,7 +366,8 @@ def run_scenario(b, plant, head, params, init, plans, tally, out, record, stop) 
     cf = Conflicts(unmanaged(flags_o[0]), unmanaged(flags_o[1]), unmanaged(nearest_o))
     flags = (unmanaged(flags_o[2]), unmanaged(flags_o[3]))  # robots the filter changed (now, last step)
     fw = FilterWork(unmanaged(f3[0]), unmanaged(f3[1]), unmanaged(f2[8]), unmanaged(f1[0]), unmanaged(f2[7]),
-                    unmanaged(f1[1]), unmanaged(f1[2:6]), unmanaged(aw_o), unmanaged(f3[2]), unmanaged(f1[6]))
+                    unmanaged(f1[1]), unmanaged(f1[2:6]), unmanaged(aw_o), unmanaged(f3[2]), unmanaged(f1[6]),
+                    unmanaged(f1[7]), unmanaged(f1[8]), unmanaged(f2[9]))
     work = (cf, unmanaged_all(OrcaWork(*orca_o)), unmanaged_all(CbfWork(*cbf_o)), unmanaged_all(at(sup.orca, b)),
             at(sup.cbf, b))
     fp = at(sup.filter, b)

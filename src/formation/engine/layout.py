@@ -156,7 +156,10 @@ def _flag(field: str, choice: str) -> Callable[[Any, Plant], bool]:
 
 _LL = _Spec("LLPack", LLParams, {"damping2": lambda p, plant: _real(p.damping**2, "ll.damping squared")})
 _SWITCH = _Spec("SwitchPack", SwitchParams, {"px_zero": _flag("px_velocity", "zero")})
-_FILTER = _Spec("FilterPack", FilterParams, {"barrier": lambda p, plant: _f64(p.barrier(plant.D))})
+_FILTER = _Spec("FilterPack", FilterParams, {
+    "barrier": lambda p, plant: _f64(p.barrier(plant.D)),
+    "below_cornered": _flag("clear_below", "cornered"), "below_always": _flag("clear_below", "always"),
+})
 _CBF = _Spec("CBFPack", CBFParams, {
     "cubic": _flag("class_k", "cubic"), "ordered": _flag("priority", "ordered"),
     "right_hand": _flag("deadlock", "right-hand"),

@@ -37,15 +37,16 @@ largest ``min_j (lower_ij - F_ij)``, the arcs' law on every pair) is applied
 and the step counted in ``unmet_steps``; the certificate at the steps stays
 whole.
 
-With ``clear_below`` (the default) every test also takes the followers
-below ``i``, standing where they are: ``i``'s arc must keep their floor
-along the step and ``min(rho_ij, R_ij)`` at its end. Standing still then
-passes every follower above for every follower below (the robots above kept
-clear of where it stands), so no follower is cornered inside a step by the
-robots above it; only the reference, whose input is never filtered, can
-still leave a follower no input. A follower's correction never changes the
-inputs of a robot above it (it may change where a robot above goes:
-around it), and robots below it see its filtered endpoint. The certificate
+When a follower has no passing candidate (it is *cornered*), the chain is
+filtered again from the top with ``clear_below = "cornered"`` (the
+default): every follower above it must now also keep clear of it standing
+where it is (its floor along the step, ``min(rho_ij, R_ij)`` at the end), so
+that standing still passes every follower above it; ``"always"`` keeps clear
+of every follower below, ``"never"`` of none. Only the reference, whose
+input is never filtered, can still leave a follower no input. A follower's
+correction never changes the inputs of a robot above it (at a cornered step
+it may change where a robot above goes: around it), and robots below it see
+its filtered endpoint. The certificate
 and its limits are in ``docs/safety.md``.
 """
 
@@ -53,7 +54,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -285,9 +286,11 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
 
     A follower's input is accepted when its endpoint keeps every ``R_ij`` and
     its arc keeps every floor ``F_ij`` along the step
-    (:mod:`formation.safety.along`) from every robot above, and, with
-    ``params.clear_below``, ``min(rho_ij, R_ij)`` and the floor from every
-    filtered follower below standing where it is.
+    (:mod:`formation.safety.along`) from every robot above, and
+    ``min(rho_ij, R_ij)`` and the floor from the filtered followers below that
+    ``params.clear_below`` keeps clear of, standing where they are (with
+    ``"cornered"``, those a previous pass of this step left with no passing
+    input).
 
     Parameters
     ----------
@@ -311,41 +314,84 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
         The chosen input misses some ``R_ij`` at its endpoint or some floor
         along the step.
     """
+    B, N = u_nom.shape[:2]
+    scene = _Scene(g.q, g.u_prev, g.rho, plant.v_max, plant.omega_max, np.asarray(plant.D, dtype=float))
+    chain = _chain(N, only)
+    mode = params.clear_below
+    protect = np.full(N, mode == "always")
+    u, stage, unmet = _pass(scene, u_nom, plant, params, chain, protect)
+    if mode != "cornered":
+        return u, stage, unmet
+    guarded = np.zeros((B, N), dtype=bool)  # the followers the robots above keep clear of, row by row
+    todo = np.flatnonzero(unmet.any(axis=1))
+    while todo.size:  # a cornered follower: the chain again, the robots above keeping clear of where it stands
+        guarded[todo] |= unmet[todo]
+        if u is u_nom:
+            u = u_nom.copy()
+        masks, group = np.unique(guarded[todo], axis=0, return_inverse=True)
+        for k, mask in enumerate(masks):
+            rows = todo[group.ravel() == k]
+            u[rows], stage[rows], unmet[rows] = _pass(scene.take(rows), u_nom[rows], plant, params,
+                                                      chain, mask)
+        todo = todo[(unmet[todo] & ~guarded[todo]).any(axis=1)]
+    return u, stage, unmet
+
+
+class _Scene(NamedTuple):
+    """What the filter reads of the step's geometry and the plant, for some rows of the batch."""
+
+    q: Array
+    u_prev: Array
+    rho: Array
+    v_max: Array
+    omega_max: Array
+    D: Array
+
+    def take(self, rows: IntArray) -> _Scene:
+        """The rows ``rows``."""
+        return _Scene(*(a[rows] for a in self))
+
+
+def _pass(sc: _Scene, u_nom: Array, plant: Plant, params: FilterParams, chain: list[tuple[int, Any, IntArray]],
+          protect: BoolArray) -> tuple[Array, IntArray, BoolArray]:
+    """One pass down the priority chain: every follower's test takes the robots above and the followers below it
+    with ``protect`` (N,) standing where they are. ``plant`` gives the robot model and ``dt`` only."""
     dyn, dt = plant.dynamics, plant.dt
     B, N = u_nom.shape[:2]
-    x = model_state(dyn, g.q, g.u_prev)
-    lim = (plant.v_max, plant.omega_max)
+    x = model_state(dyn, sc.q, sc.u_prev)
+    lim = (sc.v_max, sc.omega_max)
     E = endpoints(dyn, x, u_nom, *lim, dt)  # nominal endpoints (B, N, 3)
     W = velocities(dyn, x, u_nom, *lim, dt)  # and velocities (B, N, 2)
     if params.prediction == "previous":
-        heard = g.u_prev.copy()
+        heard = sc.u_prev.copy()
         heard[:, 0] = u_nom[:, 0]  # the reference's own input
         P, V = endpoints(dyn, x, heard, *lim, dt), velocities(dyn, x, heard, *lim, dt)
     else:
         P, V = E.copy(), W.copy()  # robots above: their filtered arcs, filled in down the chain
-    s = params.barrier(plant.D)
+    s = params.barrier(sc.D)
     u = u_nom
     stage = np.zeros((B, N), dtype=np.int8)
     unmet = np.zeros((B, N), dtype=bool)
-    contact = 2.0 * np.asarray(plant.D, dtype=float)[:, None]
-    for i, others, below in _chain(N, only):
-        rho_i = g.rho[:, i][:, others]  # (B, M): the robots follower i yields to
+    contact = 2.0 * sc.D[:, None]
+    for i, others, lower in chain:
+        rho_i = sc.rho[:, i][:, others]  # (B, M): the robots follower i yields to
         R = params.required(rho_i, s)
         F = floors(rho_i, R, params.slack, contact)
-        q_o, P_o, V_o = g.q[:, others], P[:, others], V[:, others]
-        if params.clear_below and below.size:  # and the robots below, standing where they are
-            q_o, P_o, V_o, R, F = _with_below(g, i, below, (q_o, P_o, V_o, R, F), params, s, contact)
+        q_o, P_o, V_o = sc.q[:, others], P[:, others], V[:, others]
+        below = lower[protect[lower]]
+        if below.size:  # and the followers below, standing where they are
+            q_o, P_o, V_o, R, F = _with_below(sc, i, below, (q_o, P_o, V_o, R, F), params, s, contact)
         ok = ~_misses(E[:, i], P_o, R)
         idx = np.flatnonzero(ok)
-        ok[idx] = clears_along(g.q[idx, i], W[idx, i], E[idx, i], q_o[idx], V_o[idx], P_o[idx], F[idx], dt)
+        ok[idx] = clears_along(sc.q[idx, i], W[idx, i], E[idx, i], q_o[idx], V_o[idx], P_o[idx], F[idx], dt)
         bad = np.flatnonzero(~ok)
         if bad.size == 0:
             continue
         if u is u_nom:
             u = u_nom.copy()
         above = _Above(q_o[bad], P_o[bad], V_o[bad], R[bad], F[bad])
-        u_i, e_i, w_i, st, miss = _correct(dyn, dt, params, g.q[bad, i], x[bad, i], u_nom[bad, i], E[bad, i],
-                                           above, plant.v_max[bad], plant.omega_max[bad])
+        u_i, e_i, w_i, st, miss = _correct(dyn, dt, params, sc.q[bad, i], x[bad, i], u_nom[bad, i], E[bad, i],
+                                           above, sc.v_max[bad], sc.omega_max[bad])
         u[bad, i], stage[bad, i], unmet[bad, i] = u_i, st, miss
         if params.prediction == "filtered":
             P[bad, i], V[bad, i] = e_i, w_i
@@ -364,13 +410,13 @@ def _chain(N: int, only: Sequence[int] | None) -> list[tuple[int, slice | IntArr
              np.array([j for j in chosen if j > i], dtype=np.int64)) for i in chosen]
 
 
-def _with_below(g: Geometry, i: int, below: IntArray, above: tuple[Array, Array, Array, Array, Array],
+def _with_below(sc: _Scene, i: int, below: IntArray, above: tuple[Array, Array, Array, Array, Array],
                 params: FilterParams, s: Array, contact: Array) -> tuple[Array, Array, Array, Array, Array]:
     """The robots follower ``i`` keeps clear of: those above (``above``: poses, endpoints, velocities, ``R``,
     floors), then those ``below`` standing where they are, at ``min(rho, R)`` at the end and their floor along."""
     q_o, P_o, V_o, R, F = above
-    q_b = g.q[:, below]
-    rho_b = g.rho[:, i][:, below]
+    q_b = sc.q[:, below]
+    rho_b = sc.rho[:, i][:, below]
     R_b = np.minimum(rho_b, params.required(rho_b, s))
     F_b = floors(rho_b, R_b, params.slack, contact)
     return (np.concatenate([q_o, q_b], axis=1), np.concatenate([P_o, q_b], axis=1),

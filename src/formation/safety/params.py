@@ -11,12 +11,14 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from formation.kinematics import Array
-from formation.schema import Flag, NonNegative, NonNegativeOrInf, Params, Positive, Says, number, param, string
+from formation.schema import NonNegative, NonNegativeOrInf, Params, Positive, Says, number, param, string
 
-__all__ = ["DEFAULT_FILTER", "PREDICTIONS", "FilterParams"]
+__all__ = ["CLEAR_BELOW", "DEFAULT_FILTER", "PREDICTIONS", "FilterParams"]
 
 #: How the filter predicts where the robots above a follower are after the step.
 PREDICTIONS = ("filtered", "previous")
+#: Which followers below a follower its input keeps clear of (``FilterParams.clear_below``).
+CLEAR_BELOW = ("cornered", "always", "never")
 
 
 class FilterParams(Params):
@@ -65,12 +67,13 @@ class FilterParams(Params):
         "candidate is accepted only if its arc stays at or above that floor less slack from every robot above, "
         "at every instant of the step (certified). 0.1 m of the 1 m margin: the bodies stay 0.9 m apart.",
     )
-    clear_below: Flag = param(
-        True, "", "A follower's input must also keep clear of every robot below it standing where it is (its floor "
-        "along the step, the smaller of the distance now and R_ij at the end): standing still is then an input "
-        "that keeps every floor against every follower above, so a follower is never cornered between the "
-        "robots above inside a step (only the reference, whose input is not filtered, can still corner it). "
-        "false: robots below are not looked at (they yield).",
+    clear_below: Annotated[Literal["cornered", "always", "never"], BeforeValidator(string)] = param(
+        "cornered", "", "Which followers below a follower its input keeps clear of, standing where they are (their "
+        "floor along the step, the smaller of the distance now and R_ij at the end), so that standing still answers "
+        "every follower above them. cornered: a follower for which no candidate passes; the chain is then filtered "
+        "again, the robots above keeping clear of it (at most N - 1 times a step). always: every follower below. "
+        "never: robots below are not looked at (they yield). Only the reference, whose input is never filtered, "
+        "can still leave a follower no input.",
     )
 
     def barrier(self, D: Array) -> Array:
