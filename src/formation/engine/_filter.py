@@ -26,17 +26,16 @@ from formation import contract as ar  # the arcs' law's constants
 from formation.engine._along import below_floor, below_required, clears, clears_below, far_off, floor_of
 from formation.engine._arcs import arc_min
 from formation.engine._discs import nearest_outside
+from formation.engine._far import FILTERED, PREVIOUS, far_apart
 from formation.engine._pairs import distance
 from formation.engine._qp import solve_qp2
 from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
-#: The rescues of ``filter.RESCUES``: the escape, 7 shortened inputs, 10 dashes.
+#: The rescues of ``candidates.RESCUES``: the escape, 7 shortened inputs, 10 dashes.
 N_RESCUES = 18
 
-#: Codes of ``FilterParams.prediction`` (0: no filter).
-FILTERED, PREVIOUS = 1, 2
 
 
 @njit(cache=True, error_model="numpy")
@@ -56,7 +55,7 @@ def endpoint(x: float, y: float, th: float, v: float, w: float, vmax: float, wma
 
 @_inline
 def misses(ex: float, ey: float, P, R, m: int) -> bool:
-    """``filter._misses``: the endpoint is closer than ``R[j]`` to some robot ``j < m`` at ``P[j]``.
+    """``candidates.misses``: the endpoint is closer than ``R[j]`` to some robot ``j < m`` at ``P[j]``.
 
     ``hypot`` only where the squared distance cannot tell (:func:`~formation.engine._scalar.beyond`).
     """
@@ -71,7 +70,7 @@ def misses(ex: float, ey: float, P, R, m: int) -> bool:
 @njit(cache=True, error_model="numpy")
 def smooth_candidate(pose: tuple[float, float, float], vel0: tuple[float, float], m: int, dt: float,
                      guard: tuple[float, float, float], fw) -> tuple[float, float, bool]:
-    """``formation.safety.filter.smooth_candidate`` of one follower against the ``m`` discs ``(C, CR)``.
+    """``formation.safety.candidates.smooth_candidate`` of one follower against the ``m`` discs ``(C, CR)``.
 
     ``pose`` the follower's ``(x, y, theta)``, ``vel0`` its nominal ``(v, omega)``,
     ``guard`` ``(L, max_speed_change, max_turn_change)`` (``FilterParams``');
@@ -127,92 +126,6 @@ def arc_to_point(qx: float, qy: float, th: float, px: float, py: float, dt: floa
 
 
 @_inline
-def _moves(x, u, vel_prev, vmax: float, dt: float, prediction: int) -> tuple[float, float]:
-    """The largest ``|v| dt`` a robot's nominal arc (or prediction) can move it, and ``max |x| + |y|`` (for sizes).
-
-    As :func:`far_apart` takes them: the reference's input unclipped, a
-    follower's clipped, a robot above with ``prediction = "previous"`` its
-    last input. NaN gives NaN (every test that uses it then fails).
-    """
-    sp = abs(u[0, 0]) * dt
-    ext = abs(x[0, 0]) + abs(x[0, 1])
-    for i in range(1, x.shape[0]):
-        sp = maximum(sp, abs(clip(u[i, 0], -vmax, vmax)) * dt)
-        if prediction == PREVIOUS:
-            sp = maximum(sp, abs(clip(vel_prev[i, 0], -vmax, vmax)) * dt)
-        ext = maximum(ext, abs(x[i, 0]) + abs(x[i, 1]))
-    return sp, ext
-
-
-@_inline
-def far_apart(x, u, vel_prev, rho, mv: tuple[float, float, int, bool], sk: tuple[float, float], cut: float,
-              near) -> bool:
-    """Whether no follower's nominal endpoint can come within ``R_ij`` of a robot above (the filter keeps ``u``).
-
-    A robot's exact arc over the step moves it at most ``|v| dt`` (``|sinc| <= 1``), so a pair whose
-    distance now, less both robots' moves, exceeds ``R_ij`` by more than any rounding (``1e-9`` of the
-    coordinates, speeds and ``R_ij``) passes :func:`filter_step`'s test; when every pair passes, nothing
-    is corrected and the predictions are never read. NaN fails every comparison: such a step is filtered.
-    With ``kappa = 1``, where every pair off the near list (surely farther than ``cut``,
-    :mod:`formation.engine._pairs`) passes the test at the largest moves (margins ``1e-12``, ``1e-9``),
-    only the near pairs are tested; otherwise every pair is, one whose squared distance is surely above its
-    bound (``1e-6`` margin) without its ``hypot``. (Only a shortcut: any doubt falls to the filter.)
-    ``mv`` is ``(vmax, dt, prediction, below)``, ``sk`` ``(s, kappa)``; ``below``: the robots below stand still
-    in the tests of the robots above (``clear_below = "always"``), so a robot above is also bounded by its own
-    nominal speed where ``prediction = "previous"`` predicts it by its last input.
-    """
-    vmax, dt, prediction, _ = mv
-    s, kappa = sk
-    N = x.shape[0]
-    if kappa == 1.0:
-        sp, ext = _moves(x, u, vel_prev, vmax, dt, prediction)
-        if cut * (1.0 - 1e-12) - 2.0 * sp > (s + 1e-9 * (1.0 + 2.0 * ext + abs(s) + 2.0 * sp)) * (1.0 + 1e-9):
-            P0 = N * (N - 1) // 2
-            for i in range(1, N):
-                sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
-                for k in range(near[P0 + i], near[P0 + i + 1]):
-                    j = near[k]
-                    if not _pair_passes(x, u, vel_prev, rho, mv, sk, i, j, sp_i):
-                        return False
-            return True
-    for i in range(1, N):
-        sp_i = abs(clip(u[i, 0], -vmax, vmax)) * dt
-        for j in range(i):
-            if not _pair_passes(x, u, vel_prev, rho, mv, sk, i, j, sp_i):
-                return False
-    return True
-
-
-@_inline
-def _pair_passes(x, u, vel_prev, rho, mv: tuple[float, float, int, bool], sk: tuple[float, float], i: int, j: int,
-                 sp_i: float) -> bool:
-    """:func:`far_apart`'s test of one pair ``j < i`` (``sp_i``: follower ``i``'s move; ``mv``, ``sk`` as there)."""
-    vmax, dt, prediction, below = mv
-    s, kappa = sk
-    if j == 0:
-        sp_j = abs(u[0, 0]) * dt
-    elif prediction == PREVIOUS:
-        sp_j = abs(clip(vel_prev[j, 0], -vmax, vmax)) * dt
-        if below:
-            sp_j = maximum(sp_j, abs(clip(u[j, 0], -vmax, vmax)) * dt)
-    else:
-        sp_j = abs(clip(u[j, 0], -vmax, vmax)) * dt
-    ax = abs(x[i, 0]) + abs(x[i, 1]) + abs(x[j, 0]) + abs(x[j, 1])
-    if kappa == 1.0:
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        bound = s + 1e-9 * (1.0 + ax + abs(s) + sp_i + sp_j) + sp_i + sp_j
-        if beyond(dx * dx + dy * dy, bound * (1.0 + 1e-6)):
-            return True
-    r = rho[i, j]
-    if r == math.inf:
-        r = distance(x, i, j)
-    R = s if kappa == 1.0 else s + (1.0 - kappa) * (r - s)
-    size = 1.0 + ax + abs(R) + sp_i + sp_j
-    return r - sp_i - sp_j > R + 1e-9 * size
-
-
-@_inline
 def _moved(px: float, py: float, x, i: int) -> float:
     """An upper bound on ``|p - p_i|`` (its L1 norm, rounded up): how far robot ``i`` ends from where it is."""
     return (abs(px - x[i, 0]) + abs(py - x[i, 1])) * (1.0 + 1e-12)
@@ -248,7 +161,7 @@ def misses_near(e: tuple[float, float], P, R, i: int, near, x, rho, reach: tuple
 
 @_inline
 def misses_below(e: tuple[float, float], x, rho, i: int, sk: tuple[float, float], far: bool, PR) -> bool:
-    """``filter._misses`` against the followers below follower ``i`` that the chain keeps clear of
+    """``candidates.misses`` against the followers below follower ``i`` that the chain keeps clear of
     (``PR[j] != 0``), standing still, at ``min(rho_ij, R_ij)``; with ``far`` only those nearer than the cut now
     (the others are farther than ``s`` from ``e``: :func:`misses_near`)."""
     ex, ey = e
@@ -275,7 +188,7 @@ def _velocity(u, i: int, vmax: float, wmax: float, out) -> None:
 @_inline
 def _passes(x, i: int, e: tuple[float, float], vel: tuple[float, float], lim: tuple[float, float, float], fw, rho,
             near, ctx: tuple[float, float, float, float, float, float, bool], far: bool) -> bool:
-    """``filter._Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step.
+    """``candidates.Above.passes``: the endpoint keeps every ``R_ij``, the arc every floor along the step.
 
     ``e`` the endpoint ``(ex, ey)``, ``vel`` the input ``(v, omega)``, ``lim``
     ``(vmax, wmax, dt)``, ``fw`` the :class:`~formation.engine._frames.FilterWork`,
@@ -346,7 +259,7 @@ def _candidate(c: int, x, i: int, vel0: tuple[float, float], fastest: float, fw,
 @_inline
 def _worst_margin(x, i: int, vel: tuple[float, float], fw, rho, floors: tuple[float, float], dt: float,
                   low: tuple[float, float, bool]) -> float:
-    """``filter._Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above (and below, standing
+    """``candidates.Above.worst_margin``: ``min_j (lower_ij - F_ij)`` over every robot above (and below, standing
     still, with ``low`` ``(s, kappa, below)``'s ``below``), NaN as ``-inf``.
 
     ``vel`` the held ``(v, omega)``, ``fw`` the :class:`~formation.engine._frames.FilterWork` (the followers
@@ -412,7 +325,7 @@ def _best_effort(x, i: int, velf: tuple[float, float], vel0: tuple[float, float]
 def _rescue(x, i: int, vel0: tuple[float, float], lim: tuple[float, float, float], fw, rho, near,
             ctx: tuple[float, float, float, float, float, float, bool], far: bool,
             m: int) -> tuple[float, float, bool]:
-    """``filter._correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
+    """``candidates.correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
 
     ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
     ``vel0`` the nominal ``(v, omega)``; ``lim``, ``fw``, ``ctx`` as :func:`_passes` takes them, ``m`` the

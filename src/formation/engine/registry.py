@@ -145,7 +145,7 @@ compiled("proposed", 1)
 compiled("cbf", 3, pack="cbf", refuses=_cbf_refuses)
 compiled("orca", 4, pack="orca", refuses=_orca_refuses)
 
-#: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._filter` (0: no filter).
+#: Codes of ``FilterParams.prediction`` in :mod:`formation.engine._far` (0: no filter).
 PREDICTIONS = {"filtered": 1, "previous": 2}
 WRAPPERS["filter"] = CompiledWrapper(
     "filter", "filter", lambda w: PREDICTIONS.get(w.params.prediction),
