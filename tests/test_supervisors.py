@@ -62,7 +62,8 @@ def test_accessible_point_is_admissible_and_nearest(a, b, own, target):
     ok = grid[admissible(grid)]
     assert len(ok) > 0  # the window reaches past p, which is admissible, so the grid finds admissible points
     best = np.hypot(*(ok - target).T).min()
-    assert dist <= best + 1e-9
+    # the grid admits points up to 1e-7 inside the constraints, so it may find one that much nearer than p
+    assert dist <= best + 1e-6
 
 
 @settings(max_examples=100, deadline=None)
