@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 import formation as fm
 from formation.events import INTERVENTION
 from formation.safety import FilterParams, SafetyFilter
-from formation.safety.filter import DASH, ESCAPE, SHORT, STAGES
+from formation.safety.filter import DASH, ESCAPE, SHORT, STAGES, TURN
 from formation.sampling import random_starts
 from formation.sim import BackendError, BatchResult, simulate_batch
 from test_engine import assert_same, filter_stages
@@ -62,7 +62,7 @@ def test_rescues_along_the_step(paper, inner):
     """48 starts at dt = 0.1: fallback arcs that pass through a robot above inside the step, and the rescues."""
     plant = random_starts(paper.with_options(duration=8.0, dt=0.1), 48, np.random.default_rng(3))
     _, stages = both(plant, f"{inner}+filter")
-    assert ESCAPE in stages or SHORT in stages
+    assert stages & {TURN, ESCAPE, SHORT, DASH}
 
 
 @pytest.mark.parametrize("inner", INNER)

@@ -25,15 +25,22 @@ def pair_clears(x, i: int, j: int, e: tuple[float, float], vel: tuple[float, flo
                 work) -> bool:
     """Follower ``i`` from ``x[i]`` to ``e = (ex, ey)`` holding ``vel = (vi, wi)`` stays at or above ``floor`` from
     robot ``j`` (from ``x[j]`` to ``P[j]`` holding ``V[j]``) over the whole step."""
+    return _clears(x, i, j, e, vel, (P[j, 0], P[j, 1]), (V[j, 0], V[j, 1]), floor, dt, work)
+
+
+@_inline
+def _clears(x, i: int, j: int, e: tuple[float, float], vel: tuple[float, float], e_j: tuple[float, float],
+            vel_j: tuple[float, float], floor: float, dt: float, work) -> bool:
+    """:func:`pair_clears` with robot ``j``'s endpoint ``e_j`` and velocity ``vel_j`` given."""
     ex, ey = e
     vi, wi = vel
     r0 = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
-    r1 = math.hypot(ex - P[j, 0], ey - P[j, 1])
-    speed = abs(vi) + abs(V[j, 0])
+    r1 = math.hypot(ex - e_j[0], ey - e_j[1])
+    speed = abs(vi) + abs(vel_j[0])
     if 0.5 * ((r0 + r1) - speed * dt) >= floor:  # arcs.ends_bound
         return True
-    _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (vi, wi), (x[j, 0], x[j, 1], x[j, 2]), (V[j, 0], V[j, 1]),
-                             dt, ar.TOL, work)
+    _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (vi, wi), (x[j, 0], x[j, 1], x[j, 2]), vel_j, dt, ar.TOL,
+                             work)
     return lower >= floor
 
 
@@ -87,16 +94,7 @@ def below_required(x, rho, i: int, j: int, sk: tuple[float, float]) -> float:
 def still_clears(x, i: int, j: int, e: tuple[float, float], vel: tuple[float, float], floor: float, dt: float,
                  work) -> bool:
     """:func:`pair_clears` against robot ``j`` standing still at ``x[j]``."""
-    ex, ey = e
-    vi, wi = vel
-    r0 = math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
-    r1 = math.hypot(ex - x[j, 0], ey - x[j, 1])
-    speed = abs(vi) + 0.0
-    if 0.5 * ((r0 + r1) - speed * dt) >= floor:
-        return True
-    _, _, lower, _ = arc_min((x[i, 0], x[i, 1], x[i, 2]), (vi, wi), (x[j, 0], x[j, 1], x[j, 2]), (0.0, 0.0), dt,
-                             ar.TOL, work)
-    return lower >= floor
+    return _clears(x, i, j, e, vel, (x[j, 0], x[j, 1]), (0.0, 0.0), floor, dt, work)
 
 
 @_inline
@@ -104,10 +102,7 @@ def below_floor(x, rho, i: int, j: int, sk: tuple[float, float], floors: tuple[f
     """``along.floors`` of follower ``i`` and a robot ``j`` below it, at ``min(rho_ij, R_ij)`` (``floors``
     ``(slack, contact)``)."""
     slack, contact = floors
-    r = rho[i, j]
-    if r == math.inf:
-        r = distance(x, i, j)
-    m = minimum(r, below_required(x, rho, i, j, sk))
+    m = below_required(x, rho, i, j, sk)  # min(rho, min(rho, R)) is min(rho, R)
     return m - minimum(maximum(0.5 * (m - contact), 0.0), slack)
 
 

@@ -33,8 +33,8 @@ from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
 
 _inline = njit(inline="always", cache=True, error_model="numpy")
 
-#: The rescues of ``candidates.RESCUES``: the escape, 7 shortened inputs, 10 dashes.
-N_RESCUES = 18
+#: The rescues of ``candidates.RESCUES``: the turn on the spot, the escape, 7 shortened inputs, 10 dashes.
+N_RESCUES = 19
 
 
 
@@ -239,21 +239,23 @@ def discs(x, rho, i: int, fw, sk: tuple[float, float, bool]) -> int:
 @_inline
 def _candidate(c: int, x, i: int, vel0: tuple[float, float], fastest: float, fw, dt: float,
                m: int) -> tuple[float, float]:
-    """Rescue ``c`` of ``RESCUES``: 0 escape, 1-7 short, 8-17 dash (+-1, 2, 4, 8, 16 times ``fastest``).
+    """Rescue ``c`` of ``RESCUES``: 0 turn, 1 escape, 2-8 short, 9-18 dash (+-1, 2, 4, 8, 16 times ``fastest``).
 
     ``vel0`` the nominal ``(v, omega)``; ``fw`` the :class:`~formation.engine._frames.FilterWork` (its
     ``m`` discs ``C``, radii ``b``: :func:`discs`, ``tol`` added).
     """
     v0, om0 = vel0
     E, C, b, q = fw.E, fw.C, fw.b, fw.q
-    if c == 0:  # ESCAPE
+    if c == 0:  # TURN: the nominal turn on the spot
+        return 0.0, om0
+    if c == 1:  # ESCAPE
         tx, ty = nearest_outside(x[i, 0], x[i, 1], C, b, m, E[i, 0], E[i, 1], q)
         return arc_to_point(x[i, 0], x[i, 1], x[i, 2], tx, ty, dt)
-    if c < 8:  # SHORT
-        frac = 0.5**c if c < 7 else 0.0
+    if c < 9:  # SHORT
+        frac = 0.5 ** (c - 1) if c < 8 else 0.0
         return v0 * frac, om0 * frac
-    k = 2.0 ** ((c - 8) // 2)
-    return (k if c % 2 == 0 else -k) * fastest, 0.0
+    k = 2.0 ** ((c - 9) // 2)
+    return (k if c % 2 == 1 else -k) * fastest, 0.0
 
 
 @_inline

@@ -22,18 +22,20 @@ from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import endpoint_one, velocity_one
 from formation.safety.qp import solve_qp2
 
-__all__ = ["DASH", "ESCAPE", "FALLBACK", "NOMINAL", "RESCUES", "SHORT", "SMOOTH", "STAGES", "Above", "correct",
-           "misses", "smooth_candidate"]
+__all__ = ["DASH", "ESCAPE", "FALLBACK", "NOMINAL", "RESCUES", "SHORT", "SMOOTH", "STAGES", "TURN", "Above",
+           "correct", "misses", "smooth_candidate"]
 
 #: Codes of :attr:`FilterState.stage`.
-NOMINAL, SMOOTH, FALLBACK, ESCAPE, SHORT, DASH = 0, 1, 2, 3, 4, 5
-STAGES = ("nominal", "smooth", "fallback", "escape", "short", "dash")
+NOMINAL, SMOOTH, FALLBACK, ESCAPE, SHORT, DASH, TURN = 0, 1, 2, 3, 4, 5, 6
+STAGES = ("nominal", "smooth", "fallback", "escape", "short", "dash", "turn")
 #: The rescues tried in order when the fallback's arc comes too close inside the step: the escape (the arc to
 #: the nearest point outside the discs to where the follower is), then the nominal input shortened to half, a
-#: quarter, ..., 1/64 of it, then standing still (stage ``short``), then straight ahead and straight back at 1,
+#: quarter, ..., 1/64 of it (stage ``short``), then the nominal turn on the spot (``v = 0``, stage ``turn``: the
+#: same path as standing still, so it passes where standing still does, and the follower faces a new way next
+#: step), then standing still (stage ``short``), then straight ahead and straight back at 1,
 #: 2, 4, 8 and 16 times the fastest robot above (stage ``dash``: a unicycle moves only along its heading, so
 #: against a robot coming at it sideways only a run at a few times its speed clears).
-RESCUES = ((ESCAPE, 1.0), *((SHORT, 0.5**k) for k in range(1, 7)), (SHORT, 0.0),
+RESCUES = ((TURN, 0.0), (ESCAPE, 1.0), *((SHORT, 0.5**k) for k in range(1, 7)), (SHORT, 0.0),
            *((DASH, sign * 2.0**k) for k in range(5) for sign in (1.0, -1.0)))
 
 
@@ -141,6 +143,10 @@ def _rescue(kind: int, frac: float, q: Array, u_nom: Array, e_nom: Array, above:
         return arc_to_point(q, target, dt)
     if kind == SHORT:  # the nominal input, shortened (0: stand still)
         return u_nom * frac
+    if kind == TURN:  # the nominal turn on the spot
+        u_c = np.zeros_like(u_nom)
+        u_c[:, 1] = u_nom[:, 1]
+        return u_c
     u_c = np.zeros_like(u_nom)  # DASH: straight, frac times the fastest speed in play
     u_c[:, 0] = frac * np.abs(above.V[..., 0]).max(axis=1)
     return u_c

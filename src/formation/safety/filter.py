@@ -24,6 +24,10 @@ tests of:
    endpoint outside every disc ``(p_j+, R_ij)``
    (:func:`formation.safety.discs.nearest_outside`,
    :func:`~formation.safety.discs.arc_to_point`);
+then the rescues (:data:`RESCUES`):
+
+6. **turn**: the nominal turn rate on the spot (``v = 0``: standing
+   still's path, facing a new way);
 3. **escape**: the arc to the point nearest to where the follower is now
    outside every disc;
 4. **short**: the nominal input scaled by 1/2, 1/4, ..., 1/64, then 0
@@ -71,6 +75,7 @@ from formation.safety.candidates import (
     SHORT,
     SMOOTH,
     STAGES,
+    TURN,
     Above,
     correct,
     misses,
@@ -82,7 +87,7 @@ from formation.supervisor.base import MAX_WRAPPERS, MODE_REF, MODE_VR, Mode, Mod
 from formation.supervisor.base import start_certificate as inner_start_certificate
 from formation.supervisor.geometry import Geometry
 
-__all__ = ["DASH", "ESCAPE", "FALLBACK", "NOMINAL", "RESCUES", "SHORT", "SMOOTH", "STAGES", "FilterState",
+__all__ = ["DASH", "ESCAPE", "FALLBACK", "NOMINAL", "RESCUES", "SHORT", "SMOOTH", "STAGES", "TURN", "FilterState",
            "SafetyFilter", "WrappedState", "filter_inputs",
            "smooth_candidate"]
 
@@ -308,7 +313,7 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
         The filtered commands (``u_nom`` itself, not a copy, when no follower
         is corrected).
     stage : int8 (B, N)
-        0 nominal, 1 smooth, 2 fallback, 3 escape, 4 short (:data:`STAGES`).
+        0 nominal, 1 smooth, 2 fallback, 3 escape, 4 short, 5 dash, 6 turn (:data:`STAGES`).
     unmet : bool (B, N)
         The chosen input misses some ``R_ij`` at its endpoint or some floor
         along the step.
