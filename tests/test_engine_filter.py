@@ -178,3 +178,26 @@ def test_best_effort_when_no_candidate_keeps_every_floor():
                             spies=[(filter_mod, "filter_inputs", spy)])
         assert not any(unmet), clear
         assert b.tally.min_distance[0][pairs].min() >= 6.9 - 1e-9  # the floor, in continuous time
+
+
+#: paper-limits starts on which, before the turn on the spot was a rescue, both followers stood still from a few
+#: seconds on to the end (60 s): a follower whose forward arcs all came at the robot above stood still, cornered
+#: at every step, and the robot above stood still for it (measured on the sweep's 1,000 starts).
+FROZE_WITHOUT_TURN = [14, 24, 28, 54, 70, 91]
+
+
+def test_under_limits_a_follower_facing_a_robot_above_turns_on_the_spot():
+    """paper-limits (``v_max = 5``, ``omega_max = 2``): both engines turn such a follower on the spot, bit for bit
+    over the first 8 s, and the compiled engine takes every one of these starts to its formation by 60 s."""
+    from formation.sweep.draws import apply_draws, draw_trials
+    from formation.sweep.load import load_sweep_spec
+    from formation.sweep.rows import simulate_rows
+
+    spec = load_sweep_spec("paper-limits")
+    draws = draw_trials(spec, FROZE_WITHOUT_TURN)
+    plant = apply_draws(spec.base.to_plant(), draws)
+    _, stages = both(apply_draws(spec.base.with_options(duration=8.0).to_plant(), draws), "proposed+filter")
+    assert TURN in stages
+    rows = simulate_rows(plant, spec.base.make_supervisor("proposed+filter"), scenario="paper-limits",
+                         trials=FROZE_WITHOUT_TURN, seeds=[0] * len(draws), backend="numba")
+    assert rows["reached"].all(), rows[["trial", "reached", "formation_error_final_max"]]

@@ -143,6 +143,32 @@ def test_accepted_arcs_keep_their_floor_on_any_start(seed: int, dt: float, inner
             assert (got[:, i, :i][apart] > contact[apart]).all()  # no contact inside the step
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), dt=st.sampled_from([0.01, 0.1, 0.5]))
+def test_the_turn_on_the_spot_passes_where_standing_still_does(seed: int, dt: float) -> None:
+    """The rescue ``turn`` (``v = 0``, any turn rate) has standing still's path: ``Above.passes`` gives it the same
+    answer, against robots above on arcs of up to hundreds of m/s, some of them crossing the follower's floor."""
+    from formation.safety.candidates import Above
+
+    rng = np.random.default_rng(seed)
+    b, m = 64, 3
+    q = np.column_stack([rng.uniform(-5, 5, (b, 2)), rng.uniform(-np.pi, np.pi, b)])
+    dist = 7.0 + rng.uniform(-0.5, 1.0, (b, m))
+    bearing = rng.uniform(-np.pi, np.pi, (b, m))
+    qa = np.stack([q[:, None, 0] + dist * np.cos(bearing), q[:, None, 1] + dist * np.sin(bearing),
+                   rng.uniform(-np.pi, np.pi, (b, m))], axis=-1)
+    V = np.stack([rng.choice([0.0, 1.0, 30.0, 300.0], (b, m)) * rng.uniform(-1, 1, (b, m)),
+                  rng.uniform(-20.0, 20.0, (b, m))], axis=-1)
+    P = arc_step(qa, V, dt)
+    R = np.minimum(dist, 7.0)
+    above = Above(qa, P, V, R, R - 0.5)
+    stand = above.passes(q, np.zeros((b, 2)), q, dt)
+    turn = np.column_stack([np.zeros(b), rng.uniform(-50.0, 50.0, b)])
+    e = np.column_stack([q[:, :2], q[:, 2] + turn[:, 1] * dt])
+    np.testing.assert_array_equal(above.passes(q, turn, e, dt), stand)
+    assert 0 < stand.sum() < b  # both answers occur
+
+
 def test_the_floor_never_allows_contact() -> None:
     """A pair may dip slack below min(rho, R), but at most half its way to contact, and none once in contact."""
     from formation.safety.along import floors
