@@ -366,3 +366,9 @@ def test_no_module_over_500_code_lines():
 def test_oversized_modules_listed_are_still_over():
     """A listed module that got split must leave the list."""
     assert set(OVERSIZED) <= set(oversized(SRC, "formation"))
+
+
+def test_the_geometry_laws_import_only_kinematics():
+    """``collision.py`` and ``obstacles.py`` are laws over arrays: of the package they import ``kinematics`` alone."""
+    for law in ("formation.collision", "formation.obstacles"):
+        assert GRAPH.edges[law] <= {"formation.kinematics"}, (law, GRAPH.edges[law])

@@ -1,0 +1,214 @@
+"""Obstacles: circles (static or moving at a constant velocity), polygons and wall segments.
+
+A pure law over arrays: :meth:`Obstacles.signed_distance` gives, for points
+of any leading shape ``(..., 2)``, the signed distance to every obstacle
+``(..., K)`` in the order the obstacles were given: positive outside,
+negative inside a circle or a polygon, and, for a wall (a segment, no
+inside), the distance to it. A robot's body of radius ``D`` touches an
+obstacle when the signed distance of its control point is below ``D``.
+
+* **circle** ``(cx, cy, r)``, with a velocity ``(vx, vy)`` (0 for a static
+  one): its centre at time ``t`` is ``c + t v``; ``|p - c(t)| - r``.
+* **wall** ``(x0, y0)-(x1, y1)``: the distance to the closed segment.
+* **polygon** (vertices in order, at least 3, convex or not, not
+  self-intersecting; closed implicitly): the distance to its boundary,
+  negative inside (the even-odd rule; a point on the boundary is at 0).
+
+Polygon and wall distances are checked against shapely
+(``tests/test_obstacles.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation.kinematics import Array, ArrayLike, IntArray
+
+__all__ = ["KINDS", "Obstacles", "polygon_signed_distance", "segment_distance"]
+
+#: The obstacle kinds, in the order of :attr:`Obstacles.kind`'s codes.
+KINDS = ("circle", "wall", "polygon")
+_CIRCLE, _WALL, _POLYGON = range(3)
+
+
+def segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> Array:
+    """Distance from points ``p`` (..., 2) to segments ``a``-``b`` (S, 2) each: (..., S).
+
+    A degenerate segment (``a == b``) is its point.
+    """
+    p = np.asarray(p, dtype=float)[..., None, :]
+    a = np.asarray(a, dtype=float)
+    d = np.asarray(b, dtype=float) - a
+    dd = np.einsum("sk,sk->s", d, d)
+    w = p - a
+    t = np.clip(np.einsum("...sk,sk->...s", w, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+    r = w - t[..., None] * d
+    return np.asarray(np.hypot(r[..., 0], r[..., 1]))
+
+
+def polygon_signed_distance(p: ArrayLike, vertices: ArrayLike, starts: ArrayLike) -> Array:
+    """Signed distance from points ``p`` (..., 2) to polygons: (..., P), negative inside.
+
+    ``vertices`` (V, 2) holds the polygons' vertices one after the other,
+    polygon ``k`` being ``vertices[starts[k]:starts[k + 1]]`` (``starts``
+    (P + 1,), increasing, each polygon with at least 3 vertices). Inside is
+    the even-odd rule: a ray from the point crosses the boundary an odd
+    number of times.
+    """
+    p = np.asarray(p, dtype=float)
+    vertices = np.asarray(vertices, dtype=float)
+    starts = np.asarray(starts, dtype=np.int64)
+    a, b = _edges(vertices, starts)
+    P = len(starts) - 1
+    dist = segment_distance(p, a, b)  # (..., E)
+    x, y = p[..., 0, None], p[..., 1, None]
+    crosses = ((a[:, 1] > y) != (b[:, 1] > y)) & (
+        x < a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / np.where(b[:, 1] != a[:, 1], b[:, 1] - a[:, 1], 1.0))
+    out = np.empty((*p.shape[:-1], P))
+    for k in range(P):
+        edges = slice(starts[k], starts[k + 1])
+        near = dist[..., edges].min(axis=-1)
+        out[..., k] = np.where(crosses[..., edges].sum(axis=-1) % 2 == 1, -near, near)
+    return out
+
+
+def _edges(vertices: Array, starts: IntArray) -> tuple[Array, Array]:
+    """Each polygon's edges, edge ``v`` from vertex ``v`` to the next (the last back to the first)."""
+    nxt = np.arange(len(vertices)) + 1
+    nxt[starts[1:] - 1] = starts[:-1]
+    return vertices, vertices[nxt]
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacles:
+    """A set of obstacles, each kind packed into arrays; ``kind``/``index`` give the declared order.
+
+    Build with :meth:`from_shapes`. ``circles`` (C, 3) ``(cx, cy, r)`` at
+    ``t = 0``, ``velocity`` (C, 2), ``walls`` (W, 4) ``(x0, y0, x1, y1)``,
+    ``vertices`` (V, 2) and ``starts`` (P + 1,) the polygons
+    (:func:`polygon_signed_distance`), ``names`` one per obstacle.
+    """
+
+    circles: Array
+    velocity: Array
+    walls: Array
+    vertices: Array
+    starts: IntArray
+    kind: IntArray
+    index: IntArray
+    names: tuple[str, ...] = field(default=())
+
+    @classmethod
+    def from_shapes(cls, shapes: Sequence[dict[str, object]]) -> Obstacles:
+        """From dicts with ``kind`` (:data:`KINDS`) and ``name``: a circle's ``center``, ``radius`` and optional
+        ``velocity``, a wall's ``start`` and ``end``, a polygon's ``vertices``.
+
+        Raises
+        ------
+        ValueError
+            One line naming the obstacle and what was expected.
+        """
+        circles: list[list[float]] = []
+        velocity: list[list[float]] = []
+        walls: list[list[float]] = []
+        vertices: list[list[float]] = []
+        starts = [0]
+        kind, index, names = [], [], []
+        for k, shape in enumerate(shapes):
+            name = str(shape.get("name", f"obstacle {k}"))
+            what = shape.get("kind")
+            if what == "circle":
+                center, radius = _point(shape, "center", name), _number(shape, "radius", name)
+                if not radius > 0.0:
+                    raise ValueError(f"obstacle {name!r}: radius: expected > 0, got {radius!r}")
+                vel = _point(shape, "velocity", name) if "velocity" in shape else [0.0, 0.0]
+                circles.append([*center, radius])
+                velocity.append(vel)
+                kind.append(_CIRCLE)
+                index.append(len(circles) - 1)
+            elif what == "wall":
+                walls.append([*_point(shape, "start", name), *_point(shape, "end", name)])
+                kind.append(_WALL)
+                index.append(len(walls) - 1)
+            elif what == "polygon":
+                vs = _polygon(shape, name)
+                vertices.extend(vs)
+                starts.append(len(vertices))
+                kind.append(_POLYGON)
+                index.append(len(starts) - 2)
+            else:
+                raise ValueError(f"obstacle {name!r}: kind: expected one of {', '.join(KINDS)}, got {what!r}")
+            names.append(name)
+        return cls(np.array(circles, dtype=float).reshape(-1, 3), np.array(velocity, dtype=float).reshape(-1, 2),
+                   np.array(walls, dtype=float).reshape(-1, 4), np.array(vertices, dtype=float).reshape(-1, 2),
+                   np.array(starts, dtype=np.int64), np.array(kind, dtype=np.int64),
+                   np.array(index, dtype=np.int64), tuple(names))
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    def signed_distance(self, p: ArrayLike, t: ArrayLike = 0.0) -> Array:
+        """Signed distance from points ``p`` (..., 2) at time ``t`` (scalar or broadcastable to ``p``'s leading
+        shape) to every obstacle: (..., K), in the declared order."""
+        p = np.asarray(p, dtype=float)
+        out = np.empty((*p.shape[:-1], len(self)))
+        if len(self.circles):
+            t_ = np.asarray(t, dtype=float)[..., None, None]
+            c = self.circles[:, :2] + t_ * self.velocity  # (..., C, 2)
+            r = p[..., None, :] - c
+            out[..., self.kind == _CIRCLE] = np.hypot(r[..., 0], r[..., 1]) - self.circles[:, 2]
+        if len(self.walls):
+            out[..., self.kind == _WALL] = segment_distance(p, self.walls[:, :2], self.walls[:, 2:])
+        if len(self.starts) > 1:
+            out[..., self.kind == _POLYGON] = polygon_signed_distance(p, self.vertices, self.starts)
+        return out
+
+
+def _number(shape: dict[str, object], key: str, name: str) -> float:
+    value = shape.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ValueError(f"obstacle {name!r}: {key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _point(shape: dict[str, object], key: str, name: str) -> list[float]:
+    value = shape.get(key)
+    if (not isinstance(value, (list, tuple)) or len(value) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value)):
+        raise ValueError(f"obstacle {name!r}: {key}: expected [x, y] (two finite numbers), got {value!r}")
+    return [float(value[0]), float(value[1])]
+
+
+def _polygon(shape: dict[str, object], name: str) -> list[list[float]]:
+    value = shape.get("vertices")
+    if not isinstance(value, (list, tuple)) or len(value) < 3:
+        raise ValueError(f"obstacle {name!r}: vertices: expected at least 3 points [x, y], got {value!r}")
+    vs = [_point({"vertex": v}, "vertex", name) for v in value]
+    area = 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(vs, vs[1:] + vs[:1], strict=True))
+    if area == 0.0:
+        raise ValueError(f"obstacle {name!r}: vertices: expected a polygon with an area, got {value!r}")
+    n = len(vs)
+    for i in range(n):
+        for j in range(i + 2, n):
+            if (j + 1) % n != i and _cross(vs[i], vs[(i + 1) % n], vs[j], vs[(j + 1) % n]):
+                raise ValueError(f"obstacle {name!r}: vertices: expected a polygon whose edges do not cross, "
+                                 f"edges {i} and {j} cross")
+    return vs
+
+
+def _cross(a: list[float], b: list[float], c: list[float], d: list[float]) -> bool:
+    """Whether the segments ``a-b`` and ``c-d`` (not adjacent edges) meet, touching included."""
+    def orient(p: list[float], q: list[float], r: list[float]) -> float:
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+    def within(p: list[float], q: list[float], r: list[float]) -> bool:  # r on the line p-q: inside the box
+        return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1])
+
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+    if ((o1 > 0) != (o2 > 0)) and ((o3 > 0) != (o4 > 0)) and 0.0 not in (o1, o2, o3, o4):
+        return True
+    return any(o == 0.0 and within(p, q, r) for o, p, q, r in ((o1, a, b, c), (o2, a, b, d), (o3, c, d, a),
+                                                                (o4, c, d, b)))

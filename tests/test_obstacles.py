@@ -1,0 +1,85 @@
+"""Obstacles' signed distances against shapely, and their tables' one-line errors."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from formation.obstacles import Obstacles, polygon_signed_distance, segment_distance
+
+shapely = pytest.importorskip("shapely")
+
+
+def star(rng: np.random.Generator, n: int, center: tuple[float, float]) -> np.ndarray:
+    """A star-shaped polygon of ``n`` vertices around ``center`` (not convex in general, never self-crossing)."""
+    ang = 2.0 * np.pi * (np.arange(n) + rng.uniform(0.0, 0.4, n)) / n  # increasing, every gap below pi
+    r = rng.uniform(0.5, 5.0, n)
+    return np.column_stack([center[0] + r * np.cos(ang), center[1] + r * np.sin(ang)])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 12))
+def test_polygons_against_shapely(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    polys = [star(rng, n, (0.0, 0.0)), star(rng, 3 + n % 5, (6.0, -2.0))]
+    vertices = np.concatenate(polys)
+    starts = np.array([0, len(polys[0]), len(vertices)])
+    p = rng.uniform(-8.0, 12.0, (50, 2))
+    got = polygon_signed_distance(p, vertices, starts)
+    for k, poly in enumerate(polys):
+        shape = shapely.Polygon(poly)
+        assert shape.is_valid
+        pts = shapely.points(p)
+        want = shapely.distance(pts, shape.exterior) * np.where(shapely.contains(shape, pts), -1.0, 1.0)
+        np.testing.assert_allclose(got[:, k], want, rtol=0, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_walls_against_shapely(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(-5, 5, (6, 2)), rng.uniform(-5, 5, (6, 2))
+    b[0] = a[0]  # a degenerate wall is its point
+    p = rng.uniform(-8, 8, (40, 2))
+    got = segment_distance(p, a, b)
+    pts = shapely.points(p)
+    for k in range(len(a)):
+        line = shapely.LineString([a[k], b[k]]) if k else shapely.Point(a[k])
+        np.testing.assert_allclose(got[:, k], shapely.distance(pts, line), rtol=0, atol=1e-9)
+
+
+def test_declared_order_kinds_and_moving_circles() -> None:
+    obs = Obstacles.from_shapes([
+        {"kind": "wall", "name": "w", "start": [0.0, -1.0], "end": [0.0, 1.0]},
+        {"kind": "circle", "name": "c", "center": [10.0, 0.0], "radius": 2.0, "velocity": [1.0, 0.0]},
+        {"kind": "polygon", "name": "sq", "vertices": [[-1, 5], [1, 5], [1, 7], [-1, 7]]},
+    ])
+    assert obs.names == ("w", "c", "sq") and len(obs) == 3
+    p = np.array([[3.0, 0.0], [0.0, 6.0]])
+    d0 = obs.signed_distance(p)
+    np.testing.assert_allclose(d0, [[3.0, 5.0, np.hypot(2.0, 5.0)], [5.0, np.hypot(10.0, 6.0) - 2.0, -1.0]])
+    d2 = obs.signed_distance(p, t=2.0)  # the circle's centre at (12, 0)
+    np.testing.assert_allclose(d2[:, 1], [7.0, np.hypot(12.0, 6.0) - 2.0])
+    batch = obs.signed_distance(np.broadcast_to(p, (4, 2, 2)), t=np.array([0.0, 1.0, 2.0, 3.0])[:, None])
+    np.testing.assert_allclose(batch[2], d2)
+
+
+@pytest.mark.parametrize(("shape", "message"), [
+    ({"kind": "disc", "name": "x"}, "obstacle 'x': kind: expected one of circle, wall, polygon, got 'disc'"),
+    ({"kind": "circle", "name": "x", "center": [0, 0], "radius": -1.0}, "obstacle 'x': radius: expected > 0"),
+    ({"kind": "circle", "name": "x", "center": [0], "radius": 1.0}, "obstacle 'x': center: expected [x, y]"),
+    ({"kind": "wall", "name": "x", "start": [0, 0], "end": [1, "a"]}, "obstacle 'x': end: expected [x, y]"),
+    ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [1, 1]]}, "obstacle 'x': vertices: expected at least 3"),
+    ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [1, 1], [2, 2]]},
+     "obstacle 'x': vertices: expected a polygon with an area"),
+    ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [4, 2], [4, 0], [0, 3]]},
+     "obstacle 'x': vertices: expected a polygon whose edges do not cross, edges 0 and 2 cross"),
+])
+def test_bad_shapes_get_one_line(shape: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(message)) as err:
+        Obstacles.from_shapes([shape])
+    assert "\n" not in str(err.value)
