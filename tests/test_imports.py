@@ -369,6 +369,6 @@ def test_oversized_modules_listed_are_still_over():
 
 
 def test_the_geometry_laws_import_only_kinematics():
-    """``collision.py`` and ``obstacles.py`` are laws over arrays: of the package they import ``kinematics`` alone."""
+    """``collision.py`` and ``obstacles.py`` are laws over arrays: of the package they import the other laws alone."""
     for law in ("formation.collision", "formation.obstacles"):
-        assert GRAPH.edges[law] <= {"formation.kinematics"}, (law, GRAPH.edges[law])
+        assert GRAPH.edges[law] <= {"formation.kinematics", "formation.arcs"}, (law, GRAPH.edges[law])

@@ -9,7 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formation.obstacles import Obstacles, polygon_signed_distance, segment_distance
+from formation.kinematics import step as arc_step
+from formation.obstacles import (
+    Obstacles,
+    arc_segment_min,
+    polygon_signed_distance,
+    segment_distance,
+    segment_distance_pairs,
+)
 
 shapely = pytest.importorskip("shapely")
 
@@ -83,3 +90,28 @@ def test_bad_shapes_get_one_line(shape: dict[str, object], message: str) -> None
     with pytest.raises(ValueError, match=re.escape(message)) as err:
         Obstacles.from_shapes([shape])
     assert "\n" not in str(err.value)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), speed=st.sampled_from([1.0, 30.0, 3000.0]),
+       turn=st.sampled_from([0.0, 1e-9, 1e-3, 1.0, 50.0, 300.0]), dt=st.sampled_from([0.01, 0.1]))
+def test_arc_to_segment_against_dense_sampling(seed: int, speed: float, turn: float, dt: float) -> None:
+    """Arcs straight, nearly straight, turning and turning many times within the step, at up to 3,000 m/s."""
+    rng = np.random.default_rng(seed)
+    n = 16
+    q = np.column_stack([rng.uniform(-3, 3, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    u = np.column_stack([speed * rng.uniform(-1, 1, n), turn * rng.choice([-1.0, 1.0], n)])
+    reach = speed * dt
+    a = q[:, :2] + rng.uniform(-1, 1, (n, 2)) * reach
+    b = a + rng.uniform(-1, 1, (n, 2)) * rng.choice([0.0, 0.1, 1.0], (n, 1)) * max(reach, 1.0)
+    dmin, tau = arc_segment_min(q, u, dt, a, b)
+    m = 200_001
+    t = np.linspace(0.0, dt, m)
+    p = arc_step(np.repeat(q[:, None], m, axis=1), np.repeat(u[:, None], m, axis=1), t)[..., :2]
+    sampled = segment_distance_pairs(p, a[:, None], b[:, None]).min(axis=1)
+    slack = np.abs(u[:, 0]) * dt / (m - 1)  # the samples' spacing along the arc
+    assert (dmin <= sampled + 1e-9).all(), (dmin - sampled).max()
+    assert (dmin >= sampled - slack - 1e-9).all(), (sampled - slack - dmin).max()
+    at = arc_step(q, u, tau)[:, :2]
+    np.testing.assert_allclose(segment_distance_pairs(at, a, b), dmin, rtol=0, atol=1e-9)
+    assert ((tau >= 0.0) & (tau <= dt)).all()

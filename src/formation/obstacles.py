@@ -25,9 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from formation.arcs import arc_min_bounds
 from formation.kinematics import Array, ArrayLike, IntArray
+from formation.kinematics import step as arc_step
 
-__all__ = ["KINDS", "Obstacles", "polygon_signed_distance", "segment_distance"]
+__all__ = ["KINDS", "Obstacles", "arc_segment_min", "polygon_signed_distance", "segment_distance"]
 
 #: The obstacle kinds, in the order of :attr:`Obstacles.kind`'s codes.
 KINDS = ("circle", "wall", "polygon")
@@ -47,6 +49,112 @@ def segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> Array:
     t = np.clip(np.einsum("...sk,sk->...s", w, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
     r = w - t[..., None] * d
     return np.asarray(np.hypot(r[..., 0], r[..., 1]))
+
+
+#: Bisection steps for a root of a monotone piece: its width shrinks by 2**-BISECT.
+BISECT = 64
+
+
+def arc_segment_min(q: ArrayLike, u: ArrayLike, dt: float, a: ArrayLike, b: ArrayLike) -> tuple[Array, Array]:
+    """The closest distance over a step of a unicycle's control point to a segment, and when.
+
+    ``q`` (n, 3) poses and ``u`` (n, 2) inputs held over ``dt`` (the arc of
+    :func:`formation.kinematics.step`), ``a``, ``b`` (n, 2) the segments'
+    ends. Exact up to the roots' bisection (``dt 2**-BISECT``): along the arc
+    the coordinates of the control point along the segment and across it are
+    monotone between the instants where the heading is parallel or
+    perpendicular to the segment (at most 5 over one turn; a step turning
+    more than a full turn sweeps its whole circle within the first turn);
+    within each such piece the distance is ``|across|`` while the point is
+    beside the segment, and the closest instant is an end of the piece, a
+    root of ``along = 0``, ``along = |b - a|`` or ``across = 0``. Beyond the
+    segment's ends the distance is to the end: the two ends' own closest
+    instants come from the arcs' law (:func:`formation.arcs.arc_min_bounds`,
+    an end as a robot standing still).
+
+    Returns
+    -------
+    dmin : (n,)
+        The smallest distance found (at ``tau``, the point placed as
+        :func:`formation.kinematics.step` places it).
+    tau : (n,)
+        Its time in ``[0, dt]``.
+    """
+    q = np.asarray(q, dtype=float)
+    u = np.asarray(u, dtype=float)
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    n = len(q)
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    along = np.where(length[:, None] > 0.0, d / np.where(length > 0.0, length, 1.0)[:, None], [1.0, 0.0])
+    alpha = np.arctan2(along[:, 1], along[:, 0])
+    w = u[:, 1]
+    turning = w != 0.0
+    span = np.minimum(dt, np.where(turning, 2.0 * np.pi / np.where(turning, np.abs(w), 1.0), dt))
+    j0 = np.floor((q[:, 2] - alpha) / (0.5 * np.pi))
+    j = j0[:, None] + np.arange(-5, 7)  # heading - alpha = j pi / 2 within one turn either way of the start
+    turn = (alpha[:, None] + j * 0.5 * np.pi - q[:, 2, None]) / np.where(turning, w, 1.0)[:, None]
+    turn = np.where(turning[:, None] & (turn > 0.0) & (turn < span[:, None]), turn, np.nan)
+    edges = np.sort(np.column_stack([np.zeros(n), turn, span]), axis=1)  # NaN last
+    cands = [edges]
+    lo, hi = edges[:, :-1], edges[:, 1:]
+    for target in ("start", "end", "across"):
+        cands.append(_roots(q, u, a, along, length, target, lo, hi))
+    tau = np.concatenate(cands, axis=1)
+    ok = np.isfinite(tau)
+    tau_ = np.where(ok, tau, 0.0)
+    p = arc_step(np.repeat(q[:, None], tau.shape[1], axis=1), np.repeat(u[:, None], tau.shape[1], axis=1), tau_)
+    dist = np.where(ok, segment_distance_pairs(p[..., :2], a[:, None], b[:, None]), np.inf)
+    stand = np.zeros((n, 3))
+    for end in (a, b):  # beyond the segment's ends: the closest instants to the ends themselves
+        stand[:, :2] = end
+        d_end, t_end, _ = arc_min_bounds(q, u, stand, np.zeros((n, 2)), np.minimum(span, dt))
+        dist = np.column_stack([dist, d_end])
+        tau_ = np.column_stack([tau_, t_end])
+    best = np.argmin(dist, axis=1)
+    rows = np.arange(n)
+    return dist[rows, best], tau_[rows, best]
+
+
+def segment_distance_pairs(p: Array, a: Array, b: Array) -> Array:
+    """Distance from points ``p`` (..., 2) to the segments ``a``-``b`` broadcast with them (..., 2)."""
+    d = b - a
+    dd = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+    w = p - a
+    t = np.clip((w[..., 0] * d[..., 0] + w[..., 1] * d[..., 1]) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+    rx, ry = w[..., 0] - t * d[..., 0], w[..., 1] - t * d[..., 1]
+    return np.asarray(np.hypot(rx, ry))
+
+
+def _coordinate(q: Array, u: Array, a: Array, along: Array, length: Array, target: str, tau: Array) -> Array:
+    """The coordinate whose root is sought, at times ``tau`` (n, m): along the segment less 0 or its length, or
+    across it."""
+    p = arc_step(np.repeat(q[:, None], tau.shape[1], axis=1), np.repeat(u[:, None], tau.shape[1], axis=1), tau)
+    r = p[..., :2] - a[:, None]
+    if target == "across":
+        return np.asarray(along[:, None, 0] * r[..., 1] - along[:, None, 1] * r[..., 0])
+    s = along[:, None, 0] * r[..., 0] + along[:, None, 1] * r[..., 1]
+    return np.asarray(s - (length[:, None] if target == "end" else 0.0))
+
+
+def _roots(q: Array, u: Array, a: Array, along: Array, length: Array, target: str, lo: Array,
+           hi: Array) -> Array:
+    """The root in each monotone piece ``[lo, hi]`` (n, m) of a coordinate (NaN where it has none there)."""
+    valid = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    lo_ = np.where(valid, lo, 0.0)
+    hi_ = np.where(valid, hi, 0.0)
+    f_lo = _coordinate(q, u, a, along, length, target, lo_)
+    f_hi = _coordinate(q, u, a, along, length, target, hi_)
+    valid &= (f_lo <= 0.0) != (f_hi <= 0.0)
+    rising = f_lo <= 0.0
+    for _ in range(BISECT):
+        mid = 0.5 * (lo_ + hi_)
+        below = _coordinate(q, u, a, along, length, target, mid) <= 0.0
+        go_up = below == rising
+        lo_ = np.where(go_up, mid, lo_)
+        hi_ = np.where(go_up, hi_, mid)
+    return np.where(valid, 0.5 * (lo_ + hi_), np.nan)
 
 
 def polygon_signed_distance(p: ArrayLike, vertices: ArrayLike, starts: ArrayLike) -> Array:
