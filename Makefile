@@ -111,8 +111,9 @@ evaluate: $(VENV)/.installed-test
 	mkdir -p out
 	$(VENV)/bin/formation sweep paper-10k --supervisors proposed+filter --backend auto --executor processes --out out/sweep-paper-10k-filter
 	$(VENV)/bin/formation report out/sweep-paper-10k-filter
-	$(PY) benchmarks/safety_filter.py --trials 10000 --dt 0.05 --supervisors proposed+filter | tee out/safety-filter-10k-dt0.05.md
-	$(PY) benchmarks/safety_filter.py --trials 10000 --dt 0.1 --supervisors proposed+filter | tee out/safety-filter-10k-dt0.1.md
+	$(PY) benchmarks/safety_filter.py --trials 10000 --dt 0.05 --supervisors proposed+filter --clear-below never | tee out/safety-filter-10k-dt0.05.md
+	$(PY) benchmarks/safety_filter.py --trials 10000 --dt 0.1 --supervisors proposed+filter --clear-below never | tee out/safety-filter-10k-dt0.1.md
+	$(PY) benchmarks/safety_filter.py --trials 300 --duration 60 --v-max 5 --omega-max 2 --clear-below never | tee out/safety-filter-limits-300.md
 	$(PY) benchmarks/safety_filter.py --trials 1000 --previous --json docs/data/safety-filter-1k.json
 	$(PY) benchmarks/safety_limits.py --trials 300 | tee out/safety-limits-300.md
 	$(PY) benchmarks/safety_limits.py --trials 1000 --supervisors proposed+backup | tee out/safety-limits-1k.md

@@ -2,7 +2,8 @@
 
     python benchmarks/safety_filter.py [--trials 1000] [--supervisors proposed proposed+filter]
                                        [--dt 0.01] [--chunk 500] [--previous]
-                                       [--v-max 5 --omega-max 2] [--duration 40] [--json PATH]
+                                       [--clear-below never always] [--v-max 5 --omega-max 2]
+                                       [--duration 40] [--json PATH]
 
 The starts are the first ``--trials`` trials of the built-in sweep ``paper-10k``
 (its draw, seed, gains, 40 s at dt = 0.01, or ``--dt``): the same plants and the same row
@@ -11,8 +12,9 @@ metrics as ``formation.sweep.run_sweep`` (``draw_trials``, ``apply_draws``,
 filter's final state (its intervention counts) can be read.
 
 ``--previous`` adds a row for ``proposed+filter`` with ``prediction =
-"previous"``; ``--v-max``, ``--omega-max`` put actuator limits on every
-follower (where the certificate stops).
+"previous"``, ``--clear-below`` one per value of ``clear_below`` given;
+``--v-max``, ``--omega-max`` put actuator limits on every follower (where
+the certificate stops).
 
 Prints, per supervisor: contact rate (centre distance < 2D at some instant,
 in continuous time: the runs' ``min_distance``) with a 95 % Wilson interval,
@@ -42,6 +44,7 @@ from _docdata import add_json_option, save, table, views
 from formation.metrics import wilson
 from formation.plant import Plant
 from formation.safety import FilterParams, SafetyFilter
+from formation.safety.params import CLEAR_BELOW
 from formation.sim import simulate_batch
 from formation.supervisor import Geometry, get_supervisor
 from formation.sweep import apply_draws, batch_rows, draw_trials, load_sweep_spec
@@ -153,6 +156,8 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=None, help="default: the spec's (0.01 s)")
     ap.add_argument("--chunk", type=int, default=500)
     ap.add_argument("--previous", action="store_true", help="add proposed+filter with prediction = 'previous'")
+    ap.add_argument("--clear-below", nargs="*", default=[], choices=CLEAR_BELOW, metavar="VALUE",
+                    help=f"add proposed+filter with clear_below = VALUE ({', '.join(CLEAR_BELOW)})")
     ap.add_argument("--v-max", type=float, default=math.inf)
     ap.add_argument("--omega-max", type=float, default=math.inf)
     ap.add_argument("--duration", type=float, default=None, help="default: the spec's (40 s)")
@@ -161,7 +166,7 @@ def main() -> None:
     spec = load_sweep_spec(SPEC)
     if args.duration is not None or args.dt is not None:
         spec = dataclasses.replace(spec, base=spec.base.with_options(duration=args.duration, dt=args.dt))
-    spec = dataclasses.replace(spec, trials=args.trials, supervisors=tuple(args.supervisors))
+    spec = dataclasses.replace(spec, trials=args.trials, supervisors=tuple(args.supervisors) or ("proposed+filter",))
     base = spec.base.to_plant()
     base = dataclasses.replace(base, v_max=np.full(base.B, args.v_max), omega_max=np.full(base.B, args.omega_max))
     draws = draw_trials(spec)
@@ -169,6 +174,9 @@ def main() -> None:
     if args.previous:
         runs.append(("proposed+filter (previous)",
                      lambda: SafetyFilter("proposed", FilterParams(prediction="previous"))))
+    for value in args.clear_below:
+        runs.append((f"proposed+filter (clear_below = {value})",
+                     lambda value=value: SafetyFilter("proposed", FilterParams(clear_below=value))))
     setup = (f"{args.trials} paper-10k starts (seed {spec.seed}), {spec.base.sim.duration:g} s at dt = "
              f"{spec.base.sim.dt:g}, gains vr={list(spec.base.gains.vr)} ll={list(spec.base.gains.ll)}, "
              f"v_max = {args.v_max:g}, omega_max = {args.omega_max:g}")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,9 @@ def main() -> None:
     ap.add_argument("--figures", metavar="PREFIX", help="copy the report's figures to docs/figures/PREFIX-*.png")
     add_json_option(ap)
     args = ap.parse_args()
+    if not (args.folder / "report.md").is_file():
+        print(f"{args.folder / 'report.md'}: no report; run `formation report {args.folder}` first", file=sys.stderr)
+        sys.exit(2)
     md = (args.folder / "report.md").read_text(encoding="utf-8")
     wall = [line for line in md.splitlines() if line.startswith("Last run:")]
     results: dict[str, Any] = {"tables": tables(md), "run": wall[0] if wall else None, "figures": args.figures}

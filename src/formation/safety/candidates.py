@@ -28,13 +28,13 @@ __all__ = ["DASH", "ESCAPE", "FALLBACK", "NOMINAL", "RESCUES", "SHORT", "SMOOTH"
 #: Codes of :attr:`FilterState.stage`.
 NOMINAL, SMOOTH, FALLBACK, ESCAPE, SHORT, DASH, TURN = 0, 1, 2, 3, 4, 5, 6
 STAGES = ("nominal", "smooth", "fallback", "escape", "short", "dash", "turn")
-#: The rescues tried in order when the fallback's arc comes too close inside the step: the escape (the arc to
-#: the nearest point outside the discs to where the follower is), then the nominal input shortened to half, a
-#: quarter, ..., 1/64 of it (stage ``short``), then the nominal turn on the spot (``v = 0``, stage ``turn``: the
-#: same path as standing still, so it passes where standing still does, and the follower faces a new way next
-#: step), then standing still (stage ``short``), then straight ahead and straight back at 1,
-#: 2, 4, 8 and 16 times the fastest robot above (stage ``dash``: a unicycle moves only along its heading, so
-#: against a robot coming at it sideways only a run at a few times its speed clears).
+#: The rescues tried in order when the fallback's arc comes too close inside the step: the nominal turn on the
+#: spot (``v = 0``, stage ``turn``: standing still's path, so it passes where standing still does, and the
+#: follower faces a new way next step), the escape (the arc to the nearest point outside the discs to where the
+#: follower is), the nominal input shortened to half, a quarter, ..., 1/64 of it, then standing still (stage
+#: ``short``), then straight ahead and straight back at 1, 2, 4, 8 and 16 times the fastest robot above (stage
+#: ``dash``: a unicycle moves only along its heading, so against a robot coming at it sideways only a run at a
+#: few times its speed clears).
 RESCUES = ((TURN, 0.0), (ESCAPE, 1.0), *((SHORT, 0.5**k) for k in range(1, 7)), (SHORT, 0.0),
            *((DASH, sign * 2.0**k) for k in range(5) for sign in (1.0, -1.0)))
 

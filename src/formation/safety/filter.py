@@ -134,7 +134,7 @@ class FilterState(WrappedState):
         Filtered at the last step (its input is not the nominal one).
     stage : int8 array
         Which stage gave the last step's input: 0 nominal, 1 smooth,
-        2 fallback (:data:`STAGES`).
+        2 fallback, 3 escape, 4 short, 5 dash, 6 turn (:data:`STAGES`).
     interventions : int array
         Steps filtered so far (``smooth_steps + fallback_steps + rescue_steps``).
     smooth_steps, fallback_steps : int arrays
