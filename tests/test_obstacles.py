@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from formation.kinematics import step as arc_step
 from formation.obstacles import (
     Obstacles,
+    arc_circle_min,
     arc_segment_min,
     polygon_signed_distance,
     segment_distance,
@@ -114,4 +115,27 @@ def test_arc_to_segment_against_dense_sampling(seed: int, speed: float, turn: fl
     assert (dmin >= sampled - slack - 1e-9).all(), (sampled - slack - dmin).max()
     at = arc_step(q, u, tau)[:, :2]
     np.testing.assert_allclose(segment_distance_pairs(at, a, b), dmin, rtol=0, atol=1e-9)
+    assert ((tau >= 0.0) & (tau <= dt)).all()
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), speed=st.sampled_from([1.0, 30.0, 3000.0]),
+       turn=st.sampled_from([0.0, 1e-9, 1.0, 300.0]), moving=st.booleans())
+def test_arc_to_circle_against_dense_sampling(seed: int, speed: float, turn: float, moving: bool) -> None:
+    """Static and moving circles: the signed clearance over the step, bracketed by ``lower`` and ``dmin``."""
+    rng = np.random.default_rng(seed)
+    n, dt, t0 = 16, 0.05, 3.0
+    q = np.column_stack([rng.uniform(-3, 3, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    u = np.column_stack([speed * rng.uniform(-1, 1, n), turn * rng.choice([-1.0, 1.0], n)])
+    vel = rng.uniform(-20, 20, (n, 2)) if moving else np.zeros((n, 2))
+    circles = np.column_stack([q[:, :2] - t0 * vel + rng.uniform(-1, 1, (n, 2)) * speed * dt, rng.uniform(0.1, 3, n)])
+    dmin, tau, lower = arc_circle_min(q, u, dt, circles, vel, t0)
+    m = 100_001
+    t = np.linspace(0.0, dt, m)
+    p = arc_step(np.repeat(q[:, None], m, axis=1), np.repeat(u[:, None], m, axis=1), t)[..., :2]
+    centre = circles[:, None, :2] + (t0 + t)[None, :, None] * vel[:, None]
+    sampled = (np.hypot(*(p - centre).transpose(2, 0, 1)) - circles[:, None, 2]).min(axis=1)
+    spacing = (np.abs(u[:, 0]) + np.hypot(vel[:, 0], vel[:, 1])) * dt / (m - 1)
+    assert (lower <= sampled + 1e-9).all() and (dmin <= sampled + 1e-9).all()
+    assert (dmin >= sampled - spacing - 1e-9).all() and (dmin - lower <= 1e-6).all()
     assert ((tau >= 0.0) & (tau <= dt)).all()

@@ -29,7 +29,8 @@ from formation.arcs import arc_min_bounds
 from formation.kinematics import Array, ArrayLike, IntArray
 from formation.kinematics import step as arc_step
 
-__all__ = ["KINDS", "Obstacles", "arc_segment_min", "polygon_signed_distance", "segment_distance"]
+__all__ = ["KINDS", "Obstacles", "arc_circle_min", "arc_segment_min", "polygon_signed_distance", "segment_distance",
+           "segment_distance_pairs"]
 
 #: The obstacle kinds, in the order of :attr:`Obstacles.kind`'s codes.
 KINDS = ("circle", "wall", "polygon")
@@ -53,6 +54,32 @@ def segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> Array:
 
 #: Bisection steps for a root of a monotone piece: its width shrinks by 2**-BISECT.
 BISECT = 64
+
+
+def arc_circle_min(q: ArrayLike, u: ArrayLike, dt: float, circles: ArrayLike, velocity: ArrayLike,
+                   t0: ArrayLike = 0.0) -> tuple[Array, Array, Array]:
+    """The closest signed distance over a step of a unicycle's control point to circles, when, and a lower bound.
+
+    ``q`` (..., 3) poses and ``u`` (..., 2) inputs held over ``dt`` from time
+    ``t0``; ``circles`` (..., 3) ``(cx, cy, r)`` at ``t = 0`` moving at
+    ``velocity`` (..., 2). The centre is a robot on a straight line at the
+    circle's speed, so the arcs' law gives the answer
+    (:func:`formation.arcs.arc_min_bounds`: ``lower <= min <= dmin``,
+    ``dmin - lower <= tol``), less the radius.
+
+    Returns
+    -------
+    dmin, tau, lower : arrays (...)
+        As :func:`formation.arcs.arc_min_bounds`, each distance less ``r``.
+    """
+    c = np.asarray(circles, dtype=float)
+    vel = np.asarray(velocity, dtype=float)
+    t0 = np.asarray(t0, dtype=float)[..., None]
+    start = c[..., :2] + t0 * vel
+    pose = np.concatenate([start, np.arctan2(vel[..., 1:], vel[..., :1])], axis=-1)
+    speed = np.hypot(vel[..., 0], vel[..., 1])
+    dmin, tau, lower = arc_min_bounds(q, u, pose, np.stack([speed, np.zeros_like(speed)], axis=-1), dt)
+    return dmin - c[..., 2], tau, lower - c[..., 2]
 
 
 def arc_segment_min(q: ArrayLike, u: ArrayLike, dt: float, a: ArrayLike, b: ArrayLike) -> tuple[Array, Array]:
@@ -109,7 +136,7 @@ def arc_segment_min(q: ArrayLike, u: ArrayLike, dt: float, a: ArrayLike, b: Arra
     stand = np.zeros((n, 3))
     for end in (a, b):  # beyond the segment's ends: the closest instants to the ends themselves
         stand[:, :2] = end
-        d_end, t_end, _ = arc_min_bounds(q, u, stand, np.zeros((n, 2)), np.minimum(span, dt))
+        d_end, t_end, _ = arc_min_bounds(q, u, stand, np.zeros((n, 2)), span)
         dist = np.column_stack([dist, d_end])
         tau_ = np.column_stack([tau_, t_end])
     best = np.argmin(dist, axis=1)
