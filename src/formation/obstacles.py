@@ -43,13 +43,7 @@ def segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> Array:
     A degenerate segment (``a == b``) is its point.
     """
     p = np.asarray(p, dtype=float)[..., None, :]
-    a = np.asarray(a, dtype=float)
-    d = np.asarray(b, dtype=float) - a
-    dd = np.einsum("sk,sk->s", d, d)
-    w = p - a
-    t = np.clip(np.einsum("...sk,sk->...s", w, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
-    r = w - t[..., None] * d
-    return np.asarray(np.hypot(r[..., 0], r[..., 1]))
+    return segment_distance_pairs(p, np.asarray(a, dtype=float), np.asarray(b, dtype=float))
 
 
 #: Bisection steps for a root of a monotone piece: its width shrinks by 2**-BISECT.
