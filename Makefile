@@ -93,6 +93,9 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep wedge5-120 --backend auto --executor processes --out out/sweep-wedge5-120
 	$(VENV)/bin/formation report out/sweep-wedge5-120
 	$(PY) benchmarks/sweep_table.py out/sweep-wedge5-120 --json docs/data/sweep-wedge5-120.json
+	$(VENV)/bin/formation sweep circles --backend auto --executor processes --out out/sweep-circles
+	$(VENV)/bin/formation report out/sweep-circles
+	$(PY) benchmarks/sweep_table.py out/sweep-circles --json docs/data/sweep-circles.json
 	$(VENV)/bin/formation sweep paper-limits --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits --json docs/data/sweep-paper-limits.json

@@ -161,7 +161,7 @@ def test_start_inside_safety_circle_is_a_warning():
 
 
 def test_load_errors(tmp_path):
-    with pytest.raises(fm.ScenarioError, match=r"built-ins: case1, .*figure6, paper, "):
+    with pytest.raises(fm.ScenarioError, match=r"built-ins: case1, .*figure6, obstacles, paper, "):
         fm.load_scenario("nope")
     with pytest.raises(fm.ScenarioError, match="file not found"):
         fm.load_scenario(tmp_path / "missing.toml")

@@ -17,12 +17,14 @@ from formation._version import __version__ as __version__
 from formation.dynamics import Dynamics, dynamics_names, get_dynamics, register_dynamics
 from formation.io.mcap_export import export_mcap
 from formation.live import run_live
+from formation.obstacles import Obstacles
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.report import write_report
 from formation.run import Run
 from formation.scenario import (
     FollowerSpec,
+    ObstacleSpec,
     ReferenceSpec,
     Scenario,
     ScenarioError,
@@ -54,6 +56,8 @@ __all__ = [
     "Gains",
     "LLParams",
     "Mode",
+    "ObstacleSpec",
+    "Obstacles",
     "Plant",
     "ReferenceSpec",
     "Result",

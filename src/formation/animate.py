@@ -32,6 +32,15 @@ from formation.errors import install_line, installed
 from formation.io import as_run
 from formation.io.markers import check_replaceable, write_owned_files
 from formation.plot import robot_colors
+from formation.plot_obstacles import (
+    CONTACT_COLOR,
+    EDGE,
+    FILL,
+    draw_obstacles,
+    move_circles,
+    obstacle_points,
+    obstacles_of,
+)
 
 if TYPE_CHECKING:
     from formation.run import Run
@@ -237,6 +246,9 @@ class _Scene:
         pts = [q[..., :2].reshape(-1, 2)]
         if place is not None and N > 1:
             pts.append(place[:, 1:].reshape(-1, 2))
+        self.obs = obstacles_of(r)
+        if self.obs is not None:
+            pts.append(obstacle_points(self.obs, float(r.t[-1])))
         allp = np.concatenate(pts)
         pad = D + d + 1.5
         xmin, ymin = np.nanmin(allp, axis=0) - pad
@@ -269,6 +281,7 @@ class _Scene:
         ax.set_title(title, fontsize=11)
 
         dyn: list[Any] = []
+        self.moving = [] if self.obs is None else draw_obstacles(ax, self.obs)
         self.paths, self.bodies, self.rings, self.ticks, self.labels, self.places = (
             [], [], [], [], [], []
         )
@@ -299,6 +312,9 @@ class _Scene:
         kind = np.array([e.get("event", "") for e in ev], dtype=object)
         self.is_col = kind == "collision"
         self.is_sw = kind == "switch-to-ll"
+        self.is_touch = kind == "obstacle-contact"
+        self.touch_sc = ax.scatter(np.empty(0), np.empty(0), marker="X", s=50, c=CONTACT_COLOR, edgecolors="k",
+                                   linewidths=0.6, zorder=8)
         self.col_sc = ax.scatter(np.empty(0), np.empty(0), s=60, facecolors="none",
                                  edgecolors="#d62728", linewidths=1.3, zorder=8)
         self.sw_sc = ax.scatter(np.empty(0), np.empty(0), marker="^", s=26, c="0.3",
@@ -326,6 +342,11 @@ class _Scene:
         if self.is_sw.any():
             handles.append(Line2D([], [], ls="none", marker="^", mfc="0.3", mec="k", ms=6,
                                   label="switch to l-l"))
+        if self.obs is not None:
+            handles.append(Patch(facecolor=FILL, edgecolor=EDGE, label="obstacle"))
+        if self.is_touch.any():
+            handles.append(Line2D([], [], ls="none", marker="X", mfc=CONTACT_COLOR, mec="k", ms=7,
+                                  label="obstacle contact"))
         if r.D is not None and r.d is not None:
             handles.append(Line2D([], [], ls=(0, (4, 3)), color="0.3", lw=0.8,
                                   label="safety circle D + d"))
@@ -333,7 +354,7 @@ class _Scene:
                    fontsize=8, frameon=False, borderaxespad=0.0)
 
         dyn = [*self.paths, *self.bodies, *self.rings, *self.ticks, *self.labels, *self.places,
-               self.col_sc, self.sw_sc, self.clock]
+               self.col_sc, self.sw_sc, self.touch_sc, self.clock, *self.moving]
         self.ax_dyn = sorted(dyn, key=lambda a: a.get_zorder())
         for a in [*dyn, self.status]:
             a.set_animated(True)
@@ -366,6 +387,9 @@ class _Scene:
         seen = self.ev_t <= tk + 1e-9
         self.col_sc.set_offsets(self.ev_xy[seen & self.is_col])
         self.sw_sc.set_offsets(self.ev_xy[seen & self.is_sw])
+        self.touch_sc.set_offsets(self.ev_xy[seen & self.is_touch])
+        if self.obs is not None:
+            move_circles(self.moving, self.obs, tk)
         self.clock.set_text(f"t = {tk:.2f} s")
         self.status.set_text("\n".join(status_lines(r, k)))
 

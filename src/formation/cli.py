@@ -11,11 +11,12 @@ see tracebacks.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import click
 import typer
@@ -134,11 +135,21 @@ def run(
     worst = min(v for v in s["min_distance"].values() if v is not None)
     typer.echo(
         f"{sc.name} [{res.supervisor}]: contact={str(s['contact']).lower()} "
-        f"min distance {worst:.3f} m, switches {s['switches']}, "
+        f"min distance {worst:.3f} m, {obstacle_text(s)}switches {s['switches']}, "
         f"reached={str(s['reached']).lower()} -> {shown(target)}"
     )
     if live:
         cli_live.keep_open()
+
+
+def obstacle_text(s: dict[str, Any]) -> str:
+    """``"obstacle contact=true closest -4.131 m (F4-building), "`` of a summary with obstacles, else ``""``."""
+    if "obstacle_contact" not in s:
+        return ""
+    near = s["obstacle_clearance"]
+    robot = min(near, key=lambda n: near[n] if near[n] is not None else math.inf)
+    return (f"obstacle contact={str(s['obstacle_contact']).lower()} closest {s['obstacle_clearance_overall']:.3f} m "
+            f"({robot}-{s['obstacle_clearance_obstacle'][robot]}), ")
 
 
 app.command()(check)

@@ -64,5 +64,9 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
     typer.echo(f"{pad}{ref.name} (reference): pose={list(ref.pose)} velocity={list(ref.velocity)}")
     for k, f in enumerate(sc.followers, start=1):
         typer.echo(f"{pad}{f.name} (priority {k}): pose={list(f.pose)} offset (r, l)={list(f.offset)}")
+    for o, name in zip(sc.obstacles, sc.obstacle_names, strict=True):
+        shape = ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in o.shape().items()
+                          if k not in ("kind", "name"))
+        typer.echo(f"{pad}{name} (obstacle, {o.kind}): {shape}")
     for w in sc.warnings():
         typer.echo(f"{pad}warning: {w}")

@@ -41,8 +41,8 @@ PX_LEADER = -3
 
 # Events (``events.EVENT_KINDS`` in this order).
 #: A collision detected (eq. 9), a switch into an l-l mode, a switch out of one, a safety filter starting to
-#: change a robot's commands.
-COLLISION, SWITCH_TO_LL, SWITCH_TO_VR, INTERVENTION = 0, 1, 2, 3
+#: change a robot's commands, a body starting to touch an obstacle.
+COLLISION, SWITCH_TO_LL, SWITCH_TO_VR, INTERVENTION, OBSTACLE_CONTACT = 0, 1, 2, 3, 4
 
 #: A follower is "in formation" when it is within this distance of its place [m].
 FORMATION_TOL = 0.5

@@ -8,7 +8,7 @@ scenario's rows as dictionaries.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -16,14 +16,16 @@ import numpy as np
 from formation.collision import crossings
 from formation.contract import (
     INTERVENTION,  # an ``intervention`` row: a safety filter starts changing a robot's commands
+    OBSTACLE_CONTACT,  # an ``obstacle-contact`` row: a body starts to touch an obstacle
 )
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.supervisor.base import Mode, ModeState, leader_label
 
 __all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "INTERVENTION", "EventLog", "detect_events"]
 
-#: What an event is: a collision detected (eq. 9), a switch into an l-l mode, a switch out of one.
-EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr", "intervention")
+#: What an event is: a collision detected (eq. 9), a switch into an l-l mode, a switch out of one, a safety
+#: filter starting to change a robot's commands, a body starting to touch an obstacle (``other`` names it).
+EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr", "intervention", "obstacle-contact")
 #: Columns of ``events.csv`` (the dictionaries of :meth:`EventLog.rows` also have ``mode``).
 EVENT_COLUMNS = ("t", "robot", "event", "case", "leader1", "leader2", "l13d", "l23d", "x", "y", "other")
 
@@ -67,8 +69,18 @@ class EventLog:
         """Number of events of scenario ``b``."""
         return int(np.sum(np.asarray(self.batch, dtype=np.int64) == b))
 
-    def rows(self, b: int, names: tuple[str, ...], modes: tuple[Mode, ...]) -> list[dict[str, Any]]:
-        """Events of scenario ``b`` as dictionaries with :data:`EVENT_COLUMNS` and ``mode``."""
+    def merge(self, rows: dict[str, Array | IntArray]) -> None:
+        """Add rows of any times, keeping the log in time order (a stable sort: rows of one time keep theirs)."""
+        self.extend(rows)
+        order = np.argsort(np.asarray(self.t), kind="stable").tolist()
+        for f in fields(self):
+            column = getattr(self, f.name)
+            column[:] = [column[k] for k in order]
+
+    def rows(self, b: int, names: tuple[str, ...], modes: tuple[Mode, ...],
+             obstacles: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+        """Events of scenario ``b`` as dictionaries with :data:`EVENT_COLUMNS` and ``mode``; ``other`` of an
+        ``obstacle-contact`` names the obstacle (``obstacles``: their names)."""
         out = []
         for k in range(len(self.t)):
             if self.batch[k] != b:
@@ -87,7 +99,8 @@ class EventLog:
                     "l23d": self.l2d[k] if ll else None,
                     "x": self.x[k],
                     "y": self.y[k],
-                    "other": names[self.other[k]] if self.other[k] >= 0 else "",
+                    "other": (obstacles if self.kind[k] == OBSTACLE_CONTACT else names)[self.other[k]]
+                    if self.other[k] >= 0 else "",
                     "mode": modes[self.mode[k]].name,
                 }
             )

@@ -15,7 +15,7 @@ smallest distance at the steps only is kept beside it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -58,6 +58,10 @@ class Tally:
     intervention_episodes : (B, N) runs of such steps (interventions that started)
     path_length : (B, N) distance travelled
     effort : (B, N) integral of v^2 + omega^2
+    min_clearance : (B, N, K) smallest signed distance of each robot's control point to each obstacle over
+        continuous time (:class:`formation.obstacle_tally.ObstacleTally`); K = 0 without obstacles
+    t_min_clearance : (B, N, K) when it happened (the first time)
+    min_clearance_at_steps, t_min_clearance_at_steps : (B, N, K) the same at the steps only
     """
 
     min_distance: Array
@@ -72,10 +76,14 @@ class Tally:
     intervention_episodes: IntArray
     path_length: Array
     effort: Array
+    min_clearance: Array = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    t_min_clearance: Array = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    min_clearance_at_steps: Array = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    t_min_clearance_at_steps: Array = field(default_factory=lambda: np.zeros((0, 0, 0)))
 
     @staticmethod
-    def new(B: int, N: int) -> Tally:
-        """An empty tally."""
+    def new(B: int, N: int, K: int = 0) -> Tally:
+        """An empty tally (``K`` obstacles)."""
         return Tally(
             min_distance=np.full((B, N, N), np.inf),
             t_min_distance=np.zeros((B, N, N)),
@@ -89,6 +97,10 @@ class Tally:
             intervention_episodes=np.zeros((B, N), dtype=np.int64),
             path_length=np.zeros((B, N)),
             effort=np.zeros((B, N)),
+            min_clearance=np.full((B, N, K), np.inf),
+            t_min_clearance=np.zeros((B, N, K)),
+            min_clearance_at_steps=np.full((B, N, K), np.inf),
+            t_min_clearance_at_steps=np.zeros((B, N, K)),
         )
 
     def observe(
@@ -163,6 +175,12 @@ class Metrics:
     start : (B,) str, the certificate at ``t = 0`` of each start
         (:data:`formation.safety.START_STATUSES`); ``infeasible`` starts are
         those no input within the limits can keep out of contact
+    obstacles : tuple of str
+        The obstacles' names (empty without obstacles: then the obstacle metrics are left out).
+    clearance_min : (B,) smallest signed distance of any robot to any obstacle over continuous time (inf without)
+    clearance_best : (B,) int, where it is: ``robot * K + obstacle``
+    clearance_min_at_steps : (B,) the same at the steps only
+    obstacle_contact : (B,) bool, ``clearance_min < D``: a body touched an obstacle
     """
 
     names: tuple[str, ...]
@@ -179,14 +197,24 @@ class Metrics:
     comm_range: Array
     start: np.ndarray
     along_arcs: bool = True
+    obstacles: tuple[str, ...] = ()
+    clearance_min: Array = field(default_factory=lambda: np.zeros(0))
+    clearance_best: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    clearance_min_at_steps: Array = field(default_factory=lambda: np.zeros(0))
+    obstacle_contact: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @staticmethod
     def of(
         tally: Tally, names: tuple[str, ...], *, D: Array, dt: float, events: IntArray, comm_range: Array,
-        start: np.ndarray, along_arcs: bool = True,
+        start: np.ndarray, along_arcs: bool = True, obstacles: tuple[str, ...] = (),
     ) -> Metrics:
-        """Metrics of a batch from its tally; ``D``, ``comm_range``, ``events`` and ``start`` (B,) per scenario."""
+        """Metrics of a batch from its tally; ``D``, ``comm_range``, ``events`` and ``start`` (B,) per scenario,
+        ``obstacles`` the obstacles' names."""
         B, N = tally.final_error.shape
+        flat = tally.min_clearance.reshape(B, -1)  # (B, N K): robot-major
+        c_best = np.argmin(flat, axis=1) if flat.shape[1] else np.zeros(B, dtype=np.int64)
+        c_min = flat[np.arange(B), c_best] if flat.shape[1] else np.full(B, np.inf)
+        c_steps = tally.min_clearance_at_steps.reshape(B, -1).min(axis=1, initial=np.inf)
         iu, ju = np.triu_indices(N, 1)
         pair_d = tally.min_distance[:, iu, ju]  # (B, P)
         best = np.argmin(pair_d, axis=1) if N > 1 else np.zeros(B, dtype=np.int64)
@@ -203,7 +231,8 @@ class Metrics:
             contact=np.asarray(pair_min < 2.0 * np.asarray(D)), reached=reached, time_to_formation=ttf,
             latest_time_to_formation=latest, events=np.asarray(events, dtype=np.int64),
             comm_range=np.asarray(comm_range, dtype=float), start=np.asarray(start, dtype=object),
-            along_arcs=bool(along_arcs),
+            along_arcs=bool(along_arcs), obstacles=tuple(obstacles), clearance_min=c_min, clearance_best=c_best,
+            clearance_min_at_steps=c_steps, obstacle_contact=np.asarray(c_min < np.asarray(D)),
         )
 
     def pair_name(self, k: int) -> str:
@@ -231,6 +260,22 @@ class Metrics:
             "events": self.events,
             "start_certificate": self.start,
             "infeasible_start": np.asarray(self.start == "infeasible", dtype=bool),
+        }
+
+    def obstacle_columns(self) -> dict[str, Any]:
+        """The obstacle columns of a sweep's rows (:data:`formation.sweep.rows.OBSTACLE_COLUMNS`; none without
+        obstacles): ``obstacle_contact``, ``min_obstacle_clearance`` (over the robots, continuous time), its robot
+        and obstacle (``"F1-rock"``) and the same at the steps."""
+        if not self.obstacles:
+            return {}
+        K = len(self.obstacles)
+        where = np.array([f"{self.names[i]}-{self.obstacles[k]}" for i in range(len(self.names)) for k in range(K)],
+                         dtype=object)
+        return {
+            "obstacle_contact": self.obstacle_contact,
+            "min_obstacle_clearance": self.clearance_min,
+            "min_obstacle_clearance_at": where[self.clearance_best],
+            "min_obstacle_clearance_at_steps": self.clearance_min_at_steps,
         }
 
     def summary(self, b: int, *, scenario: str, supervisor: str, duration: float, dt: float) -> dict[str, Any]:
@@ -276,6 +321,26 @@ class Metrics:
             "intervention_episodes": int(t.intervention_episodes[b].sum()),
             "start_certificate": str(self.start[b]),
             "infeasible_start": bool(self.start[b] == "infeasible"),
+            **self._clearance_summary(b),
+        }
+
+    def _clearance_summary(self, b: int) -> dict[str, Any]:
+        """The obstacle keys of ``summary.json`` for scenario ``b`` (none without obstacles)."""
+        if not self.obstacles:
+            return {}
+        t, names = self.tally, self.names
+        d, when, at_steps = t.min_clearance[b], t.t_min_clearance[b], t.min_clearance_at_steps[b]  # (N, K)
+        k = np.argmin(d, axis=1)
+        rows = np.arange(len(names))
+        return {
+            "obstacles": list(self.obstacles),
+            "obstacle_contact": bool(self.obstacle_contact[b]),
+            "obstacle_clearance_overall": _num(self.clearance_min[b]),
+            "obstacle_clearance": {n: _num(d[i, k[i]]) for i, n in enumerate(names)},
+            "obstacle_clearance_obstacle": {n: self.obstacles[k[i]] for i, n in enumerate(names)},
+            "obstacle_clearance_time": {n: _num(when[i, k[i]]) for i, n in enumerate(names)},
+            "obstacle_clearance_at_steps": {n: _num(v) for n, v in zip(names, at_steps[rows].min(axis=1),
+                                                                         strict=True)},
         }
 
 

@@ -29,8 +29,8 @@ from formation.arcs import arc_min_bounds
 from formation.kinematics import Array, ArrayLike, IntArray
 from formation.kinematics import step as arc_step
 
-__all__ = ["KINDS", "Obstacles", "arc_circle_min", "arc_segment_min", "polygon_signed_distance", "segment_distance",
-           "segment_distance_pairs"]
+__all__ = ["KINDS", "Obstacles", "arc_circle_min", "arc_segment_min", "polygon_signed_distance", "same_obstacles",
+           "segment_distance", "segment_distance_pairs"]
 
 #: The obstacle kinds, in the order of :attr:`Obstacles.kind`'s codes.
 KINDS = ("circle", "wall", "polygon")
@@ -279,6 +279,23 @@ class Obstacles:
     def __len__(self) -> int:
         return len(self.kind)
 
+    def segments(self) -> tuple[Array, IntArray]:
+        """Every segment, walls then polygon edges: ``(S, 4)`` ``(x0, y0, x1, y1)`` and the obstacle of each (S,)."""
+        a, b = _edges(self.vertices, self.starts)
+        edge_of = np.repeat(np.arange(len(self.starts) - 1), np.diff(self.starts))  # polygon of each edge
+        seg = np.concatenate([self.walls, np.concatenate([a, b], axis=1)])
+        owner = np.concatenate([self._declared(_WALL, np.arange(len(self.walls))), self._declared(_POLYGON, edge_of)])
+        return seg, owner
+
+    def circle_owner(self) -> IntArray:
+        """The declared index of every circle (C,)."""
+        return self._declared(_CIRCLE, np.arange(len(self.circles)))
+
+    def _declared(self, code: int, which: IntArray) -> IntArray:
+        """The declared indices of the obstacles of kind ``code`` numbered ``which`` within their kind."""
+        of_kind = np.nonzero(self.kind == code)[0]  # in declared order, so of_kind[index] = k
+        return np.asarray(of_kind[np.asarray(which, dtype=np.int64)], dtype=np.int64)
+
     def signed_distance(self, p: ArrayLike, t: ArrayLike = 0.0) -> Array:
         """Signed distance from points ``p`` (..., 2) at time ``t`` (scalar or broadcastable to ``p``'s leading
         shape) to every obstacle: (..., K), in the declared order."""
@@ -294,6 +311,15 @@ class Obstacles:
         if len(self.starts) > 1:
             out[..., self.kind == _POLYGON] = polygon_signed_distance(p, self.vertices, self.starts)
         return out
+
+
+def same_obstacles(a: Obstacles | None, b: Obstacles | None) -> bool:
+    """Whether two sets (or ``None``: none) hold the same obstacles: the same kinds, names and numbers."""
+    if a is None or b is None:
+        return a is b or len(a or b or ()) == 0
+    return a is b or (a.names == b.names and all(
+        np.array_equal(getattr(a, f), getattr(b, f))
+        for f in ("circles", "velocity", "walls", "vertices", "starts", "kind", "index")))
 
 
 def _number(shape: dict[str, object], key: str, name: str) -> float:

@@ -17,6 +17,7 @@ import numpy as np
 
 from formation.dynamics import Dynamics, Unicycle
 from formation.kinematics import Array, IntArray, heading, step
+from formation.obstacles import Obstacles, same_obstacles
 from formation.params import LLParams, SwitchParams
 
 __all__ = ["Plant"]
@@ -49,6 +50,9 @@ class Plant:
         The robot model (:mod:`formation.dynamics`), shared by all robots;
         ``q0`` holds the poses, the model's :meth:`~formation.dynamics.Dynamics.initial`
         the full initial states.
+    obstacles : Obstacles or None
+        The obstacles (:class:`formation.obstacles.Obstacles`), shared by every
+        scenario of the batch; ``None``: none.
 
     Raises
     ------
@@ -75,6 +79,7 @@ class Plant:
     ll: LLParams
     switch: SwitchParams
     dynamics: Dynamics = field(default_factory=Unicycle)
+    obstacles: Obstacles | None = None
 
     def __post_init__(self) -> None:
         for key, low in (("steps", 0), ("save_every", 1)):
@@ -98,6 +103,11 @@ class Plant:
     def N(self) -> int:
         """Robots per scenario (reference included)."""
         return int(self.q0.shape[1])
+
+    @property
+    def K(self) -> int:
+        """Number of obstacles (0 without)."""
+        return 0 if self.obstacles is None else len(self.obstacles)
 
     @property
     def safety(self) -> Array:
@@ -139,6 +149,8 @@ class Plant:
                 raise ValueError("plants to stack must share l-l and switching parameters")
             if p.dynamics != first.dynamics:
                 raise ValueError("plants to stack must share the robot model")
+            if not same_obstacles(p.obstacles, first.obstacles):
+                raise ValueError("plants to stack must share the obstacles")
 
         def cat(get: Callable[[Plant], Array]) -> Array:
             return np.concatenate([get(p) for p in plants], axis=0)
@@ -162,6 +174,7 @@ class Plant:
             ll=first.ll,
             switch=first.switch,
             dynamics=first.dynamics,
+            obstacles=first.obstacles,
         )
 
     def _map_arrays(self, f: Callable[[Array], Array]) -> Plant:
@@ -185,6 +198,7 @@ class Plant:
             ll=self.ll,
             switch=self.switch,
             dynamics=self.dynamics,
+            obstacles=self.obstacles,
         )
 
     def repeat(self, n: int) -> Plant:

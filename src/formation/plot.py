@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from formation.kinematics import norm
+from formation.plot_obstacles import CONTACT_COLOR, EDGE, FILL, draw_obstacles, obstacle_points, obstacles_of
 from formation.plot_style import (
     MAX_LABELS,
     MAX_PAIRS_DRAWN,
@@ -114,7 +115,7 @@ def trajectories(
     """
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle, Patch
 
     r = _check_run(run)
     fig, ax = _new_axes(r) if ax is None else (_figure_of(ax), ax)
@@ -158,6 +159,10 @@ def trajectories(
         ax.add_collection(LineCollection(ticks, colors="k", linewidths=1.0, zorder=5))
 
     handles: list[Any] = []
+    obs = obstacles_of(r)
+    if obs is not None:
+        draw_obstacles(ax, obs, t_end=float(r.t[-1]))
+        handles.append(Patch(facecolor=FILL, edgecolor=EDGE, label="obstacle"))
     # Desired places at the end.
     place = r.desired_places()
     if place is not None and N > 1:
@@ -181,6 +186,12 @@ def trajectories(
     def sizes(evs: list[dict[str, Any]], big: float, small: float) -> list[float]:
         return [big if n_switch.get(e["robot"], 0) <= MAX_LABELS else small for e in evs]
 
+    touch = [e for e in r.events if e.get("event") == "obstacle-contact"]
+    if touch:
+        ax.scatter([e["x"] for e in touch], [e["y"] for e in touch], marker="X", s=60, c=CONTACT_COLOR,
+                   edgecolors="k", linewidths=0.6, zorder=8)
+        handles.append(Line2D([], [], ls="none", marker="X", mfc=CONTACT_COLOR, mec="k", ms=8,
+                              label="obstacle contact"))
     if col:
         ax.scatter([e["x"] for e in col], [e["y"] for e in col], s=sizes(col, 70, 12),
                    facecolors="none", edgecolors="#d62728", linewidths=1.2, zorder=8)
@@ -224,6 +235,8 @@ def trajectories(
     pts = xy.reshape(-1, 2)
     if place is not None and N > 1:
         pts = np.concatenate([pts, place[-1, 1:]])
+    if obs is not None:
+        pts = np.concatenate([pts, obstacle_points(obs, float(r.t[-1]))])
     lo, hi = np.nanmin(pts, axis=0) - reach, np.nanmax(pts, axis=0) + reach
     hi[1] += 3.0 if idx else 0.0
     ax.update_datalim([lo, hi])

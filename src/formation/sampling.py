@@ -38,7 +38,8 @@ def random_starts(
 
     Each follower's start position is uniform (by area) in the annulus
     ``radius`` around the reference's start, its heading uniform in
-    ``[-pi, pi)``. Draws in which two robots start closer than ``min_gap``
+    ``[-pi, pi)``. Draws in which a follower's body touches one of the
+    scenario's obstacles, or in which two robots start closer than ``min_gap``
     (default ``2D``: no initial overlap) are drawn again.
 
     Parameters
@@ -98,7 +99,10 @@ def random_starts(
         p = q0[todo, :, :2]
         dist = pairwise_distances(p)
         dist[:, np.arange(N), np.arange(N)] = np.inf
-        todo = todo[dist.min(axis=(1, 2)) < gap]
+        bad = dist.min(axis=(1, 2)) < gap
+        if plant.obstacles is not None:  # a follower's body touching an obstacle: drawn again
+            bad |= plant.obstacles.signed_distance(p[:, 1:]).min(axis=(1, 2), initial=np.inf) < base.robot.D
+        todo = todo[bad]
     if todo.size:
         raise _no_starts(gap, max_draws, r_in, r_out)
     return replace(plant.repeat(n), q0=q0)
@@ -118,7 +122,8 @@ def trial_starts(
     The same distribution as :func:`random_starts` (position uniform by area
     in the annulus ``radius`` around the reference's start, heading uniform
     in ``heading`` (default ``[-pi, pi)``) relative to the reference's, the
-    whole draw repeated while two robots start closer than ``min_gap``), but
+    whole draw repeated while two robots start closer than ``min_gap`` or a
+    follower's body touches one of the scenario's obstacles at ``t = 0``), but
     for a single trial: every number comes from
     ``rng``, so a trial's poses depend only on its generator, never on which
     other trials are drawn with it (see :mod:`formation.sweep`).
@@ -158,6 +163,7 @@ def trial_starts(
     ref = np.asarray(base.reference.pose[:2], dtype=float)
     theta0 = float(base.reference.pose[2])
     h_lo, h_hi = (float(h) for h in heading)
+    obs = base.obstacle_set()  # None without obstacles: then the draws are what they were without the test
     for _ in range(max_draws):
         rr = np.sqrt(rng.uniform(r_in**2, r_out**2, size=n))
         phi = rng.uniform(-np.pi, np.pi, size=n)
@@ -165,7 +171,7 @@ def trial_starts(
         pts = np.vstack([ref, ref + rr[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])])
         dist = pairwise_distances(pts[None])[0]
         dist[np.arange(n + 1), np.arange(n + 1)] = np.inf
-        if dist.min() >= gap:
+        if dist.min() >= gap and (obs is None or obs.signed_distance(pts[1:]).min() >= base.robot.D):
             return np.column_stack([pts[1:], theta])
     raise _no_starts(gap, max_draws, r_in, r_out)
 

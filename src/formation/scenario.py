@@ -27,10 +27,12 @@ import numpy as np
 from formation import scenarios as builtin
 from formation.dynamics import Dynamics, Unicycle, dynamics_names
 from formation.errors import count_text
+from formation.obstacles import Obstacles
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.scenario_files import name_of_file, read_dynamics, read_supervisor, scenario_text
 from formation.scenario_files import parse_toml as parse_toml
+from formation.scenario_obstacles import validate_obstacles
 from formation.schema import (
     MAX_MAGNITUDE,
     MIN_LENGTH,
@@ -41,6 +43,7 @@ from formation.schema import (
 from formation.schema import one_line as one_line
 from formation.schema import validate as _validate
 from formation.specs import FollowerSpec as FollowerSpec
+from formation.specs import ObstacleSpec as ObstacleSpec
 from formation.specs import ReferenceSpec as ReferenceSpec
 from formation.specs import ScenarioFile
 from formation.specs import scenario_json_schema as scenario_json_schema
@@ -53,6 +56,7 @@ __all__ = [
     "MAX_STEPS",
     "MIN_LENGTH",
     "FollowerSpec",
+    "ObstacleSpec",
     "ReferenceSpec",
     "Scenario",
     "ScenarioError",
@@ -107,6 +111,7 @@ class Scenario:
     source: str = "<scenario>"
     dynamics: Dynamics = field(default_factory=Unicycle)
     supervisor_params: tuple[tuple[str, Any], ...] = ()
+    obstacles: tuple[ObstacleSpec, ...] = ()
 
     def make_supervisor(self, name: str | None = None) -> Supervisor:
         """The supervisor ``name`` (default: the scenario's) with this scenario's parameter tables.
@@ -131,6 +136,18 @@ class Scenario:
     def names(self) -> tuple[str, ...]:
         """Robot names, reference first."""
         return (self.reference.name, *(f.name for f in self.followers))
+
+    @property
+    def obstacle_names(self) -> tuple[str, ...]:
+        """The obstacles' names: as given, else ``O1``, ``O2``, ... by their place in the file."""
+        return tuple(o.name or f"O{k + 1}" for k, o in enumerate(self.obstacles))
+
+    def obstacle_set(self) -> Obstacles | None:
+        """The obstacles as arrays (:class:`formation.obstacles.Obstacles`), ``None`` without any."""
+        if not self.obstacles:
+            return None
+        return Obstacles.from_shapes([{**o.shape(), "name": n} for o, n in zip(self.obstacles, self.obstacle_names,
+                                                                               strict=True)])
 
     def with_options(
         self,
@@ -180,6 +197,7 @@ class Scenario:
             ll=self.ll,
             switch=self.switching,
             dynamics=self.dynamics,
+            obstacles=self.obstacle_set(),
         )
 
     def warnings(self) -> list[str]:
@@ -301,6 +319,7 @@ class Scenario:
             f"{MAX_SAMPLES:,} (formation.scenario.MAX_SAMPLES); raise sim.save_every or sim.dt, "
             f"or lower sim.duration",
         )
+        validate_obstacles(self, keys)
         problem = supervisor_problem(self.supervisor, dict(self.supervisor_params), self.to_plant())
         if problem is not None:
             need(False, problem[0], f"supervisor {self.supervisor!r}: {problem[1]}")
@@ -310,7 +329,7 @@ class Scenario:
         return {
             "name": self.name, "supervisor": self.supervisor, "robot": self.robot, "sim": self.sim,
             "gains": self.gains, "ll": self.ll, "switching": self.switching, "reference": self.reference,
-            "follower": self.followers,
+            "follower": self.followers, "obstacle": self.obstacles,
         }
 
 
@@ -350,6 +369,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         source=source,
         dynamics=dynamics,
         supervisor_params=sup_params,
+        obstacles=doc.obstacle,
     )
 
 

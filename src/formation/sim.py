@@ -29,6 +29,7 @@ from formation.errors import SimulationError, expect, expect_supervisor, install
 from formation.events import EventLog, detect_events
 from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
+from formation.obstacle_tally import ObstacleTally
 from formation.plant import Plant
 from formation.run import Run
 from formation.safety.certificate import start_status
@@ -86,6 +87,7 @@ class BatchResult:
         return Metrics.of(
             self.tally, p.names, D=p.D, dt=p.dt, events=self.events.counts(p.B), comm_range=p.comm_range,
             start=self.start, along_arcs=moves_on_arcs(p.dynamics),
+            obstacles=() if p.obstacles is None else p.obstacles.names,
         )
 
 
@@ -265,8 +267,9 @@ def simulate_batch(
             return compiled
     dyn, modes = plant.dynamics, tuple(sup.modes)
     B, N, dt = plant.B, plant.N, plant.dt
-    tally = Tally.new(B, N)
+    tally = Tally.new(B, N, plant.K)
     arcs = ArcTally(tally, dt) if moves_on_arcs(dyn) else None
+    near = ObstacleTally(tally, plant.obstacles, dt, plant.D) if plant.obstacles is not None and plant.K else None
     x = dyn.initial(plant.q0, plant.u_ref)
     vel = plant.initial_velocity()
     state = sup.init(plant)
@@ -288,6 +291,8 @@ def simulate_batch(
         pose = x[..., :3]
         g = Geometry.of(pose, vel, plant)  # one Geometry for the supervisor and the metrics
         rho = tally.observe(t, pose, plant.offset, rho=g.rho, place=g.vrr)
+        if near is not None:
+            near.observe(k, t, pose, state.mode)
         u, new_state = sup.step(t, g, state, plant)
         u = dyn.clip(u, plant.v_max, plant.omega_max)
         _check_finite(t, x, u, new_state, plant, modes)
@@ -311,11 +316,17 @@ def simulate_batch(
             x_next = dyn.step(x, u, dt)
             if arcs is not None:  # the pairs' closest distance along this step's arcs
                 arcs.add(t, pose, vel, x_next[..., :3])
+                if near is not None:  # and each robot's to each obstacle
+                    near.add(k, t, pose, vel, x_next[..., :3], state.mode)
             x = x_next
         else:
             tally.switches += switched
     if arcs is not None:
         arcs.finish()
+    if near is not None:
+        near.finish()
+        if rows := near.events():
+            log.merge(rows)
     name = getattr(sup, "name", type(sup).__name__)
     if not record:
         return BatchResult(plant, name, modes, tally, log, start)
@@ -360,7 +371,8 @@ def simulate(
     summ = br.metrics.summary(0, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=plant.dt)
     return Run(
         names=names, t=br.t, q=br.q[:, 0], u=br.u[:, 0], mode=br.mode[:, 0], modes=br.modes,
-        events=br.events.rows(0, names, br.modes), summary=summ, supervisor=br.supervisor, scenario=sc,
+        events=br.events.rows(0, names, br.modes, sc.obstacle_names), summary=summ, supervisor=br.supervisor,
+        scenario=sc,
         D=sc.robot.D, d=sc.robot.d, offset=plant.offset[0], states=plant.dynamics.states,
         inputs=plant.dynamics.inputs,
     )

@@ -49,9 +49,11 @@ from formation.schema import (
 __all__ = [
     "DynamicsTable",
     "FollowerSpec",
+    "ObstacleSpec",
     "ReferenceSpec",
     "ScenarioFile",
     "dynamics_model",
+    "obstacle_problem",
     "scenario_json_schema",
     "scenario_parameter_tables",
 ]
@@ -231,6 +233,108 @@ _FOLLOWER_SAYS = Says(
 )
 
 
+#: ``(x, y)`` [m].
+Point: TypeAlias = Annotated[tuple[Coordinate, Coordinate], vector(2, "a point [x, y]")]
+#: The obstacle kinds (:data:`formation.obstacles.KINDS`).
+OBSTACLE_KINDS = ("circle", "wall", "polygon")
+#: The keys each obstacle kind takes besides ``kind`` and ``name`` (required, then optional).
+OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "circle": (("center", "radius"), ("velocity",)), "wall": (("start", "end"), ()), "polygon": (("vertices",), ()),
+}
+
+
+_OBSTACLE_FIELDS = ("center", "radius", "velocity", "start", "end", "vertices")
+
+
+def _obstacle_kind(name: str) -> str:
+    if name not in OBSTACLE_KINDS:
+        raise invalid(f"expected one of {', '.join(OBSTACLE_KINDS)}, got {name!r}")
+    return name
+
+
+def _obstacle_name(name: str) -> str:
+    return name if name == "" else _robot_name(name)
+
+
+def _vertices(value: Any, info: ValidationInfo) -> Any:
+    if value is None:
+        return value
+    if not isinstance(value, list if in_toml(info) else tuple | list) or len(value) < 3:
+        raise invalid(f"expected at least 3 points [[x, y], ...], got {kind(value)}")
+    return value
+
+
+def _at_least_3(js: dict[str, Any]) -> None:
+    for node in js.get("anyOf", ()):
+        if node.get("type") == "array":
+            node["minItems"] = 3
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """An obstacle: a circle (static or moving at a constant velocity), a wall segment or a polygon.
+
+    A circle takes ``center`` and ``radius`` (and ``velocity``), a wall
+    ``start`` and ``end``, a polygon ``vertices``; a key of another kind is an
+    error (:func:`obstacle_problem`).
+    """
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    kind: Annotated[
+        str, AfterValidator(_obstacle_kind), BeforeValidator(string),
+        param(..., "", "circle, wall (a segment) or polygon (convex or not, its edges not crossing).",
+              schema=lambda js: js.update(enum=list(OBSTACLE_KINDS))),
+    ]
+    name: Annotated[
+        str, AfterValidator(_obstacle_name), BeforeValidator(string),
+        param(..., "", "Its name in outputs and events (default O1, O2, ... in file order): unique, a robot "
+              "name's rules."),
+    ] = ""
+    center: Annotated[Point | None, param(..., "m", "A circle's centre [x, y] at t = 0.")] = None
+    radius: Annotated[Positive | None, param(..., "m", "A circle's radius.")] = None
+    velocity: Annotated[
+        Point | None,
+        param(..., "m/s", "A circle's constant velocity [vx, vy] (default [0, 0]): a non-cooperative robot, "
+              "which keeps its course whatever the robots do."),
+    ] = None
+    start: Annotated[Point | None, param(..., "m", "A wall's first end [x, y].")] = None
+    end: Annotated[Point | None, param(..., "m", "A wall's other end [x, y].")] = None
+    vertices: Annotated[
+        tuple[Point, ...] | None, BeforeValidator(_vertices),
+        param(..., "m", "A polygon's vertices [[x, y], ...] in order (at least 3; it closes by itself).",
+              schema=_at_least_3),
+    ] = None
+
+    def shape(self) -> dict[str, Any]:
+        """The dict :meth:`formation.obstacles.Obstacles.from_shapes` takes (its name set by the scenario)."""
+        return {k: getattr(self, k) for k in ("kind", "name", *sum(OBSTACLE_KEYS[self.kind], ()))
+                if getattr(self, k) is not None}
+
+
+def obstacle_problem(spec: ObstacleSpec) -> tuple[str, str] | None:
+    """The first key of ``spec`` that its kind lacks or does not take: ``(key, message)``, or ``None``."""
+    required, optional = OBSTACLE_KEYS[spec.kind]
+    for key in required:
+        if getattr(spec, key) is None:
+            return key, f"a {spec.kind} needs {' and '.join(required)}: missing required key"
+    for key in _OBSTACLE_FIELDS:
+        if key not in required + optional and getattr(spec, key) is not None:
+            return key, (f"a {spec.kind} takes {', '.join(required + optional)}, not {key} "
+                         f"({', '.join(k for k in OBSTACLE_KINDS if key in sum(OBSTACLE_KEYS[k], ()))} only)")
+    return None
+
+
+
+def _obstacles(value: Any, info: ValidationInfo) -> Any:
+    if in_toml(info):
+        if not isinstance(value, list):
+            raise invalid(f"expected an array of tables [[obstacle]], got {kind(value)}")
+    elif not isinstance(value, tuple | list):
+        raise invalid(f"expected a tuple of ObstacleSpec, got {kind(value)}")
+    return value
+
+
 def dynamics_model(name: Any) -> str:
     """``name`` if it is a registered robot model (:func:`formation.dynamics.dynamics_names`)."""
     string(name)
@@ -297,6 +401,9 @@ class ScenarioFile(BaseModel):
     follower: Annotated[
         tuple[Annotated[FollowerSpec, table(FollowerSpec)], ...], Field(min_length=1), BeforeValidator(_followers)
     ] = param(..., "", "The followers, in priority order (first = highest).", says=_FOLLOWER_SAYS)
+    obstacle: Annotated[
+        tuple[Annotated[ObstacleSpec, table(ObstacleSpec, ("kind",))], ...], BeforeValidator(_obstacles)
+    ] = param((), "", "The obstacles (none by default): circles, walls, polygons.")
 
 
 def scenario_json_schema() -> dict[str, Any]:
@@ -314,7 +421,7 @@ def scenario_json_schema() -> dict[str, Any]:
         ScenarioFile,
         "formation scenario",
         "A scenario file of formation (docs/scenarios.md): tables [robot], [sim], [gains], [ll], [switching], "
-        "[reference] and [[follower]]; units metres, seconds, radians.",
+        "[reference], [[follower]] and [[obstacle]]; units metres, seconds, radians.",
     )
 
 
@@ -322,10 +429,10 @@ def scenario_parameter_tables() -> str:
     """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
     return parameter_tables(
         ScenarioFile,
-        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "reference", "follower"),
+        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "reference", "follower", "obstacle"),
         {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
          "switching": "`[switching]`", "dynamics": "`[dynamics]`", "reference": "`[reference]`",
-         "follower": "`[[follower]]`"},
+         "follower": "`[[follower]]`", "obstacle": "`[[obstacle]]`"},
     ) + "\n" + supervisor_parameter_tables()
 
 

@@ -84,6 +84,8 @@ def unsupported(plant: Plant, sup: object) -> str | None:
     out = [how] if isinstance(how, str) else []
     if (why := model_problem(plant)) is not None:
         out.append(why)
+    if plant.K:
+        out.append("obstacles (the numpy engine runs them)")
     return "; ".join(out) or None
 
 

@@ -138,7 +138,7 @@ class Episodes:
         shielded = np.zeros((len(rows), len(self._learners)), dtype=bool)
         if self.setup.shield is not None:
             only = None if len(self._learners) == p.N - 1 else self.setup.learners  # None: the whole chain
-            u, stage, _ = filter_inputs(g, u, p, self.setup.shield, only=only)
+            u, stage, _ = filter_inputs(g, u, p, self.setup.shield, only=only, t=self.k[rows] * p.dt)
             u = dyn.clip(u, p.v_max, p.omega_max)
             shielded = stage[:, self._learners] != NOMINAL
         x = self.x[rows]

@@ -75,4 +75,7 @@ def scenario_to_toml(sc: Scenario) -> str:
     for f in sc.followers:
         lines += ["", "[[follower]]"]
         lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(f).items()]
+    for o in sc.obstacles:  # the keys given (a circle's velocity only when given), the name only when given
+        lines += ["", "[[obstacle]]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(o).items() if v is not None and v != ""]
     return "\n".join(lines) + "\n"

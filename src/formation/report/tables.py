@@ -163,6 +163,12 @@ def report_table(df, meta: dict[str, Any] | None = None):
             "mean_control_effort": float(g["control_effort"].mean()),
             "compute_seconds": float(sum(secs)) if secs else math.nan,
         }
+        if "obstacle_contact" in g:  # a scenario with obstacles: its contacts beside the robots'
+            ko = int(g["obstacle_contact"].astype(bool).sum())
+            olow, ohigh = wilson(ko, n) if n else (math.nan, math.nan)
+            row |= {"obstacle_contacts": ko, "obstacle_contact_rate": ko / n if n else math.nan,
+                    "obstacle_contact_low": olow, "obstacle_contact_high": ohigh,
+                    "min_obstacle_clearance_min": float(g["min_obstacle_clearance"].min()) if n else math.nan}
         rows.append(row)
     return pd.DataFrame(rows).set_index("supervisor")
 
@@ -171,9 +177,16 @@ def report_lines(table) -> list[str]:
     """One aligned line per supervisor of a :func:`report_table`: contact rate and interval, reach, p5 distance."""
     from formation.sweep.rows import aligned
 
+    def obstacle(r: Any) -> list[tuple[str, str]]:
+        if "obstacle_contact_rate" not in r:
+            return []
+        rate, low, high = r["obstacle_contact_rate"], r["obstacle_contact_low"], r["obstacle_contact_high"]
+        return [("obstacle contact", f"{rate:.3f} [{low:.3f}, {high:.3f}]")]
+
     rows = [
         (str(sup), [("contact", f"{r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]"),
-                    ("reached", f"{r['reach_rate']:.3f}"), ("min distance p5", f"{r['min_distance_p5']:.2f} m")],
+                    *obstacle(r), ("reached", f"{r['reach_rate']:.3f}"),
+                    ("min distance p5", f"{r['min_distance_p5']:.2f} m")],
          f"({int(r['runs'])} runs)")
         for sup, r in table.iterrows()
     ]

@@ -78,6 +78,13 @@ def _infeasible(r: Any) -> str:
     return str(k) if k == 0 else f"{k} ({int(r['contacts']) - int(r['contacts_feasible'])} in contact)"
 
 
+def _header(table) -> tuple[str, ...]:
+    """The columns of the report's table: with obstacles, their contacts and closest clearance after the robots'."""
+    if "obstacle_contacts" not in table:
+        return _HEADER
+    return (*_HEADER[:3], "obstacle contact [95% CI]", "min obstacle clearance [m]", *_HEADER[3:])
+
+
 def _cells(table) -> list[list[str]]:
     rows = []
     for sup, r in table.iterrows():
@@ -91,6 +98,9 @@ def _cells(table) -> list[list[str]]:
             _fmt(r["mean_path_length"], ".1f"),
             _fmt(r["mean_control_effort"], ".1f"), _fmt(r["compute_seconds"], ".1f"),
         ])
+        if "obstacle_contacts" in table:
+            rows[-1][3:3] = [_rate(r["obstacle_contact_rate"], r["obstacle_contact_low"], r["obstacle_contact_high"]),
+                             _fmt(r["min_obstacle_clearance_min"], ".2f")]
     return rows
 
 
@@ -130,6 +140,9 @@ def _describe(meta: dict[str, Any], df) -> list[str]:
         "Contact: two robots' control points closer than 2D. Reached: every follower within 0.5 m of its "
         "place at the end. Interval: 95% Wilson score."
     )
+    if "obstacle_contact" in df:
+        lines.append("Obstacle contact: a robot's control point closer than D to an obstacle (inside one: a negative "
+                     "clearance). Both over continuous time, along every step's arc.")
     return lines
 
 
@@ -140,7 +153,7 @@ def _md_table(header: tuple[str, ...], cells: list[list[str]]) -> list[str]:
 def _markdown(table, meta, df, figures: dict[str, str], parts=None) -> str:
     out = ["# Sweep report", ""]
     out += _describe(meta, df)
-    out += ["", *_md_table(_HEADER, _cells(table))]
+    out += ["", *_md_table(_header(table), _cells(table))]
     if parts is not None:
         out += ["", f"## {_breakdown_title(df, meta)}", "", *_md_table(_BREAKDOWN_HEADER, _breakdown_cells(parts))]
     out += ["", "## Min distance", "", f"![CDF of min distance]({figures['cdf']})", "",
@@ -171,7 +184,7 @@ def _html(table, meta, df, images: dict[str, bytes], parts=None) -> str:
         "<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
         "table{border-collapse:collapse;font-size:.9em}th,td{border:1px solid #ccc;padding:.3em .6em;"
         "text-align:right}th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%}</style>"
-        f"</head><body><h1>Sweep report</h1>{desc}{_html_table(_HEADER, _cells(table))}{extra}"
+        f"</head><body><h1>Sweep report</h1>{desc}{_html_table(_header(table), _cells(table))}{extra}"
         f"<h2>Min distance</h2>{img('cdf', 'CDF of min distance')}"
         f"<h2>Start positions by outcome</h2>{img('starts', 'start positions')}</body></html>\n"
     )

@@ -183,8 +183,12 @@ class BackupFilter:
     def refuses(plant: Plant, params: BackupParams | None = None) -> tuple[str, str] | None:
         """``(key, message)`` of a plant it cannot run (:func:`~formation.safety.backup.plant_problem`), else None.
 
-        The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated).
+        The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated); also
+        a plant with obstacles, which its plans do not keep clear of yet.
         """
+        if plant.K:
+            return ("obstacle", "the backup filter (+backup) does not keep clear of obstacles yet; use +filter "
+                    "(circles) or a plain supervisor to measure them")
         return plant_problem(plant, DEFAULT_BACKUP if params is None else params)
 
     def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray:

@@ -63,7 +63,8 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from formation.dynamics import UNICYCLE_INPUTS
-from formation.kinematics import Array, BoolArray, IntArray
+from formation.kinematics import Array, ArrayLike, BoolArray, IntArray
+from formation.obstacles import KINDS
 from formation.plant import Plant
 from formation.safety.along import clears_along, floors
 from formation.safety.candidates import (
@@ -81,6 +82,7 @@ from formation.safety.candidates import (
     misses,
     smooth_candidate,
 )
+from formation.safety.circles import Circles, circles_at
 from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import check_model, endpoints, model_state, velocities
 from formation.supervisor.base import MAX_WRAPPERS, MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
@@ -245,6 +247,19 @@ class SafetyFilter:
     def __repr__(self) -> str:
         return f"SafetyFilter({self.inner!r}, {self.params!r})"
 
+    @staticmethod
+    def refuses(plant: Plant, params: FilterParams | None = None) -> tuple[str, str] | None:
+        """``(key, message)`` for a plant with a wall or a polygon (it keeps clear of circles only), else None.
+
+        The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated).
+        """
+        obs = plant.obstacles
+        if obs is None or not (kind := np.flatnonzero(obs.kind != 0)).size:
+            return None
+        k = int(kind[0])
+        return (f"obstacle[{k}].kind", f"the safety filter (+filter) keeps clear of circles only, not yet of walls or "
+                f"polygons ({obs.names[k]!r} is a {KINDS[int(obs.kind[k])]}); use a plain supervisor to measure them")
+
     def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray | None:
         """The inner supervisor's words (:func:`formation.supervisor.base.start_certificate`): none of its own."""
         return inner_start_certificate(self.inner, plant, state.inner if isinstance(state, WrappedState) else None)
@@ -267,7 +282,7 @@ class SafetyFilter:
     def step(self, t: float, g: Geometry, state: FilterState, plant: Plant) -> tuple[Array, FilterState]:
         """The inner supervisor's commands, filtered; the new state."""
         u_nom, inner = self.inner.step(t, g, state.inner, plant)
-        u, stage, unmet = filter_inputs(g, u_nom, plant, self.params)
+        u, stage, unmet = filter_inputs(g, u_nom, plant, self.params, t=t)
         active = stage != NOMINAL
         new = FilterState(
             mode=inner.mode,
@@ -285,7 +300,7 @@ class SafetyFilter:
 
 
 def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams = DEFAULT_FILTER,
-                  *, only: Sequence[int] | None = None) -> tuple[Array, IntArray, BoolArray]:
+                  *, only: Sequence[int] | None = None, t: ArrayLike = 0.0) -> tuple[Array, IntArray, BoolArray]:
     """Filter the commands ``u_nom`` (B, N, 2) of one step down the priority chain.
 
     A follower's input is accepted when its endpoint keeps every ``R_ij`` and
@@ -296,8 +311,15 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     ``"cornered"``, those a previous pass of this step left with no passing
     input).
 
+    Every follower also keeps clear of every circular obstacle
+    (:mod:`formation.safety.circles`: a robot above on a straight line that
+    never yields) with ``s = D + r + margin``; walls and polygons are refused
+    (:meth:`SafetyFilter.refuses`).
+
     Parameters
     ----------
+    t : float or array (B,)
+        The step's time (per scenario): where the moving circles are.
     only : sequence of int, optional
         The followers whose commands are filtered (default: every follower).
         The others' commands are kept as given, so their endpoints are final:
@@ -319,7 +341,8 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
         along the step.
     """
     B, N = u_nom.shape[:2]
-    scene = _Scene(g.q, g.u_prev, g.rho, plant.v_max, plant.omega_max, np.asarray(plant.D, dtype=float))
+    scene = _Scene(g.q, g.u_prev, g.rho, plant.v_max, plant.omega_max, np.asarray(plant.D, dtype=float),
+                   circles_at(plant.obstacles, t, plant.dt, B))
     chain = _chain(N, only)
     mode = params.clear_below
     protect = np.full(N, mode == "always")
@@ -350,10 +373,12 @@ class _Scene(NamedTuple):
     v_max: Array
     omega_max: Array
     D: Array
+    circles: Circles | None = None
 
     def take(self, rows: IntArray) -> _Scene:
         """The rows ``rows``."""
-        return _Scene(*(a[rows] for a in self))
+        return _Scene(self.q[rows], self.u_prev[rows], self.rho[rows], self.v_max[rows], self.omega_max[rows],
+                      self.D[rows], None if self.circles is None else self.circles.take(rows))
 
 
 def _pass(sc: _Scene, u_nom: Array, plant: Plant, params: FilterParams, chain: list[tuple[int, Any, IntArray]],
@@ -385,6 +410,11 @@ def _pass(sc: _Scene, u_nom: Array, plant: Plant, params: FilterParams, chain: l
         below = lower[protect[lower]]
         if below.size:  # and the followers below, standing where they are
             q_o, P_o, V_o, R, F = _with_below(sc, i, below, (q_o, P_o, V_o, R, F), params, s, contact)
+        if sc.circles is not None:  # and the circles, robots above that never yield
+            c = sc.circles
+            _, R_c, F_c = c.constraints(sc.q[:, i, :2], sc.D, params)
+            q_o, P_o, V_o, R, F = (np.concatenate(pair, axis=1) for pair in ((q_o, c.q), (P_o, c.P), (V_o, c.V),
+                                                                              (R, R_c), (F, F_c)))
         ok = ~misses(E[:, i], P_o, R)
         idx = np.flatnonzero(ok)
         ok[idx] = clears_along(sc.q[idx, i], W[idx, i], E[idx, i], q_o[idx], V_o[idx], P_o[idx], F[idx], dt)

@@ -122,9 +122,12 @@ def _allowed(node: Mapping[str, Any], defs: Mapping[str, Any]) -> str:
         )
     if node.get("type") == "array":
         items = node.get("prefixItems") or [node.get("items", {})]
-        texts = [_range(n) for n in items]
+        texts = [f"[{_allowed(n, defs)}]" if n.get("type") == "array" else _range(n) for n in items]
         if len(set(texts)) == 1:
-            return f"{len(items)} numbers, each {texts[0]}" if "prefixItems" in node else f"list, each {texts[0]}"
+            if "prefixItems" in node:
+                return f"{len(items)} numbers, each {texts[0]}"
+            at_least = f"at least {node['minItems']} " if "minItems" in node else ""
+            return f"list of {at_least}items, each {texts[0]}" if at_least else f"list, each {texts[0]}"
         return f"{len(items)} numbers: " + "; ".join(texts)
     return _range(node)
 

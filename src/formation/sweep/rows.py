@@ -22,7 +22,8 @@ from formation.sweep.draws import draw_columns
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["RESULT_COLUMNS", "aligned", "batch_rows", "completed", "failed_rows", "simulate_rows", "summarize"]
+__all__ = ["OBSTACLE_COLUMNS", "RESULT_COLUMNS", "aligned", "batch_rows", "completed", "failed_rows", "simulate_rows",
+           "summarize"]
 
 #: The columns every results table has, in order; the start poses
 #: ``x1, y1, theta1, x2, ...`` (followers in priority order) follow them.
@@ -49,6 +50,11 @@ RESULT_COLUMNS = (
     "steps",
     "error",
 )
+
+#: The columns a results table has after :data:`RESULT_COLUMNS` when its scenario has obstacles
+#: (:meth:`formation.metrics.Metrics.obstacle_columns`).
+OBSTACLE_COLUMNS = ("obstacle_contact", "min_obstacle_clearance", "min_obstacle_clearance_at",
+                    "min_obstacle_clearance_at_steps")
 
 
 def batch_rows(
@@ -100,6 +106,7 @@ def batch_rows(
         **br.metrics.columns(),
         "steps": np.full(B, plant.steps, dtype=np.int64),
         "error": np.full(B, "", dtype=object),
+        **br.metrics.obstacle_columns(),
     }
     cols.update(draw_columns(plant))
     return pd.DataFrame(cols)
@@ -107,8 +114,9 @@ def batch_rows(
 
 #: What a failed trial's row holds in place of each metric (every other metric column is NaN).
 _NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0,
-                              "interventions": 0, "intervention_episodes": 0, "infeasible_start": False}
-_TEXT = ("min_distance_pair", "start_certificate")
+                              "interventions": 0, "intervention_episodes": 0, "infeasible_start": False,
+                              "obstacle_contact": False, "min_obstacle_clearance_at": ""}
+_TEXT = ("min_distance_pair", "start_certificate", "min_obstacle_clearance_at")
 
 
 def failed_rows(
@@ -146,7 +154,7 @@ def failed_rows(
     }
     cols = {
         c: given.get(c, np.full(B, _NO_METRIC.get(c, np.nan), dtype=object if c in _TEXT else None))
-        for c in RESULT_COLUMNS
+        for c in RESULT_COLUMNS + (OBSTACLE_COLUMNS if plant.K else ())
     }
     cols["infeasible_start"] = np.asarray(cols["start_certificate"] == "infeasible", dtype=bool)
     cols.update(draw_columns(plant))
@@ -220,7 +228,8 @@ def completed(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def summarize(df: pd.DataFrame) -> list[str]:
-    """One line per supervisor: contact rate, reach rate, median time to formation, mean switches.
+    """One line per supervisor: contact rate (and obstacle contact rate), reach rate, median time to formation, mean
+    switches.
 
     Rates are over the completed runs; failed runs (non-finite, see
     :func:`simulate_rows`) are counted apart. Supervisors come in
@@ -236,6 +245,8 @@ def summarize(df: pd.DataFrame) -> list[str]:
         ttf = ok.loc[ok["reached"], "time_to_formation"]
         n = len(ok)
         cells = [("contact", f"{ok['contact'].mean():.3f}" if n else "-"),
+                 *([("obstacle contact", f"{ok['obstacle_contact'].astype(bool).mean():.3f}" if n else "-")]
+                   if "obstacle_contact" in ok else []),
                  ("reached", f"{ok['reached'].mean():.3f}" if n else "-"),
                  ("median time to formation", f"{ttf.median():.2f} s" if len(ttf) else "-"),
                  ("mean switches", f"{ok['switches'].mean():.2f}" if n else "-")]
