@@ -76,3 +76,68 @@ def test_walls_and_polygons_are_refused_by_the_filter_and_obstacles_by_the_backu
         sc.with_options(supervisor="proposed+filter")
     with pytest.raises(ScenarioError, match=r"obstacle: supervisor 'vr-only\+backup': the backup filter"):
         fm.load_scenario("circles").with_options(supervisor="vr-only+backup")
+
+
+def test_cbf_rows_against_circles_are_the_certificate_of_each_follower() -> None:
+    """One row per follower and circle, on that follower's velocity only: ``n . (w_i - v_c) >= -gamma h / (2 r)``."""
+    from formation.comparators.qp import circle_constraints
+
+    rng = np.random.default_rng(7)
+    B, N, C = 3, 4, 5
+    p = rng.uniform(-20.0, 20.0, (B, N, 2))
+    centre = rng.uniform(-20.0, 20.0, (B, C, 2))
+    vel = rng.uniform(-2.0, 2.0, (C, 2))
+    s = rng.uniform(1.0, 5.0, (B, C))
+    A, b = circle_constraints(p, centre, vel, s, gamma=0.7)
+    assert A.shape == (B, (N - 1) * C, 2 * (N - 1)) and b.shape == (B, (N - 1) * C)
+    w = rng.uniform(-3.0, 3.0, (B, N - 1, 2))
+    for k in range(B):
+        for i in range(1, N):
+            for c in range(C):
+                e = p[k, i] - centre[k, c]
+                r = np.hypot(*e)
+                h = r * r - s[k, c] ** 2
+                lhs = 2.0 * e @ (w[k, i - 1] - vel[c]) + 0.7 * h  # >= 0 is the certificate
+                row = (i - 1) * C + c
+                got = A[k, row] @ w[k].ravel() - b[k, row]
+                assert got == pytest.approx(lhs / (2.0 * r), abs=1e-9)
+                assert not A[k, row].reshape(N - 1, 2)[np.arange(N - 1) != i - 1].any()
+
+
+def test_cbf_keeps_clear_of_a_circle_on_a_followers_lane_and_refuses_ordered() -> None:
+    """A rock on F1's lane, met at an angle: plain VR tracking drives through it, cbf around it."""
+    doc = {"name": "lane", "sim": {"duration": 40.0, "dt": 0.01},
+           "reference": {"pose": [0.0, 0.0, 0.0], "velocity": [1.0, 0.0]},
+           "follower": [{"name": "F1", "pose": [-10.0, -25.0, 0.5], "offset": [10.0, 10.0]}],
+           "obstacle": [{"kind": "circle", "name": "rock", "center": [12.0, -11.0], "radius": 1.5}]}
+    sc = parse_scenario(doc, "lane.toml")
+    assert fm.simulate(sc, "vr-only").summary["obstacle_contact"]
+    s = fm.simulate(sc, "cbf").summary
+    assert not s["obstacle_contact"] and s["obstacle_clearance"]["F1"] > sc.robot.D
+    with pytest.raises(ScenarioError, match=r"supervisor\.cbf\.priority: supervisor 'cbf': priority 'ordered' does "
+                                            r"not keep clear of circular obstacles yet"):
+        parse_scenario({**doc, "supervisor": {"name": "cbf", "cbf": {"priority": "ordered"}}}, "lane.toml")
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_orca_takes_the_whole_of_a_conflict_with_a_circle(seed: int) -> None:
+    """One follower, one circle (static or moving), the preferred velocity straight at it: the new velocity keeps
+    the combined disc out of the way for the time horizon (ORCA's half-plane with responsibility 1)."""
+    from formation.comparators.orca import orca_velocities
+
+    rng = np.random.default_rng(seed)
+    tau, radius, r = 5.0, 3.0, float(rng.uniform(0.5, 3.0))
+    p = np.zeros((1, 2, 2))
+    p[0, 0] = [-100.0, 0.0]  # the reference, far away
+    c = rng.uniform(-30.0, 30.0, 2)
+    assume(np.hypot(*c) > radius + r + 0.5)
+    vc = rng.uniform(-2.0, 2.0, 2) * rng.integers(0, 2)
+    pref = np.zeros((1, 2, 2))
+    pref[0, 1] = c / np.hypot(*c) * rng.uniform(1.0, 10.0)
+    vel = pref.copy()
+    w = orca_velocities(p, vel, pref, np.array([radius]), np.array([[1.0, 20.0]]), tau=tau, dt=0.01,
+                        circles=(c[None, None], vc[None, None], np.array([[r]])))[0, 0]
+    s = np.linspace(0.0, tau, 2001)
+    gap = np.hypot(*(c[:, None] + np.outer(vc - w, s)))  # the centre relative to the follower over the horizon
+    assert gap.min() >= radius + r - 1e-6

@@ -81,7 +81,16 @@ def test_declared_order_kinds_and_moving_circles() -> None:
     ({"kind": "circle", "name": "x", "center": [0, 0], "radius": -1.0}, "obstacle 'x': radius: expected > 0"),
     ({"kind": "circle", "name": "x", "center": [0], "radius": 1.0}, "obstacle 'x': center: expected [x, y]"),
     ({"kind": "wall", "name": "x", "start": [0, 0], "end": [1, "a"]}, "obstacle 'x': end: expected [x, y]"),
-    ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [1, 1]]}, "obstacle 'x': vertices: expected at least 3"),
+    ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [1, 1]]}, "obstacle 'x': vertices: expected 3 to 1,000"),
+    ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [1, 0]] * 600}, "got a list of 1,200 items"),
+    ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [1, 0], [1, 1], [0, 0]]},
+     "expected each vertex once, got vertex 0 repeating vertex 3 at [0.0, 0.0]"),
+    ({"kind": "polygon", "name": "x", "vertices": [[float(k), float(k % 2)] for k in range(500)] + [[250.0, 5.0]]},
+     "edges do not cross"),
+    ({"kind": "wall", "name": "x", "start": [1, 2], "end": [1, 2]}, "end: expected a wall of some length"),
+    ({"kind": "wall", "name": "x", "start": [1, 2], "end": [3, 2], "radius": 1.0}, "a wall takes start, end, not "),
+    ({"kind": "circle", "name": "x", "center": [0, 1e300], "radius": 1.0}, "magnitude at most 1e+09"),
+    ("rock", "obstacle 0: expected a dict of its keys"),
     ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [1, 1], [2, 2]]},
      "obstacle 'x': vertices: expected a polygon with an area"),
     ({"kind": "polygon", "name": "x", "vertices": [[0, 0], [4, 2], [4, 0], [0, 3]]},
@@ -90,7 +99,22 @@ def test_declared_order_kinds_and_moving_circles() -> None:
 def test_bad_shapes_get_one_line(shape: dict[str, object], message: str) -> None:
     with pytest.raises(ValueError, match=re.escape(message)) as err:
         Obstacles.from_shapes([shape])
-    assert "\n" not in str(err.value)
+    assert "\n" not in str(err.value) and len(str(err.value)) < 300
+
+
+def test_names_default_to_their_place_and_are_unique() -> None:
+    wall = {"kind": "wall", "start": [0, 0], "end": [1, 0]}
+    assert Obstacles.from_shapes([wall, {**wall, "name": "w"}, wall]).names == ("O1", "w", "O3")
+    with pytest.raises(ValueError, match="obstacle 'w': name: expected a name of its own"):
+        Obstacles.from_shapes([{**wall, "name": "w"}, {**wall, "name": "w"}])
+
+
+def test_a_polygon_of_the_most_vertices_is_accepted() -> None:
+    ang = np.linspace(0.0, 2.0 * np.pi, 1000, endpoint=False)
+    ring = np.column_stack([np.cos(ang), np.sin(ang)]) * 50.0
+    obs = Obstacles.from_shapes([{"kind": "polygon", "vertices": ring.tolist()}])
+    assert len(obs.vertices) == 1000
+    assert obs.signed_distance(np.zeros(2))[0] < -49.9
 
 
 @settings(max_examples=40, deadline=None)

@@ -49,12 +49,27 @@ CIRCLE = {"kind": "circle", "center": [8.0, -10.0], "radius": 1.0}  # on F1's la
     ({"kind": "circle", "center": [10.0, 40.0], "radius": 1.0, "velocity": [0.0, -4.0]}, "reference",
      "the reference's path meets obstacle 'O1' at t = 10 s"),
     ({"kind": "wall", "start": [12.0, -3.0], "end": [12.0, 3.0]}, "reference", "meets obstacle 'O1' at t = 12 s"),
+    ({"kind": "wall", "start": [12.0, 30.0], "end": [12.0, 30.0]}, "obstacle[0].end", "a wall of some length"),
+    ({"kind": "polygon", "vertices": [[0, 30], [4, 30], [4, 34], [0, 30]]}, "obstacle[0].vertices",
+     "do not repeat the first vertex at the end"),
+    ({"kind": "polygon", "vertices": [[k, 30 + k % 2] for k in range(1001)]}, "obstacle[0].vertices",
+     "expected 3 to 1,000 points [x, y] (formation.obstacles.MAX_VERTICES), got a list of 1,001 items"),
+    ({"kind": "circle", "center": [-10.0, -7.0], "radius": 0.0001}, "follower[0].pose",
+     "its control point 2.9999 m from it, a body needs D = 3 m"),
 ])
 def test_bad_obstacle_tables_get_one_line(table: dict[str, Any], key: str, words: str) -> None:
     with pytest.raises(ScenarioError) as err:
         parse_scenario(doc(table), "obs.toml")
     text = str(err.value)
     assert text.startswith(f"obs.toml: {key}: ") and words in text and "\n" not in text
+
+
+def test_a_default_name_taken_by_a_robot_says_it_is_the_default() -> None:
+    sc = doc({**CIRCLE, "center": [8.0, 30.0]})
+    sc["follower"][0]["name"] = "O1"
+    with pytest.raises(ScenarioError, match=r"obstacle\[0\]\.name: default name \(its place in the file; give it a "
+                                            r"name\) 'O1' is already used by a robot"):
+        parse_scenario(sc, "o.toml")
 
 
 def test_two_obstacles_of_one_name_are_refused() -> None:

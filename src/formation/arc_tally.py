@@ -46,12 +46,27 @@ from formation.arcs import (
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.metrics import Tally
 
-__all__ = ["ArcTally", "lexmin"]
+__all__ = ["ArcTally", "fold_least", "lexmin"]
 
 
 def lexmin(d: Array, t: Array, d2: Array, t2: Array) -> BoolArray:
     """Where ``(d2, t2)`` comes before ``(d, t)``: a smaller distance, or an equal one earlier."""
     return np.asarray((d2 < d) | ((d2 == d) & (t2 < t)))
+
+
+def fold_least(dip: Array, t_dip: Array, at: tuple[IntArray, IntArray, IntArray], d: Array, when: Array) -> None:
+    """Fold distances ``d`` found at times ``when`` into the cells ``at`` of ``dip`` and ``t_dip`` (3-D), in place:
+    each cell keeps its least ``(distance, time)`` (:func:`lexmin`), whatever the order of the values."""
+    b, i, j = at
+    n1, n2 = dip.shape[1:]
+    key = (b * n1 + i) * n2 + j
+    order = np.lexsort((when, d, key))  # by cell, then distance, then time
+    key, b, i, j, d, when = key[order], b[order], i[order], j[order], d[order], when[order]
+    first = np.r_[True, key[1:] != key[:-1]]  # each cell's least (distance, time)
+    b, i, j, d, when = b[first], i[first], j[first], d[first], when[first]
+    upd = lexmin(dip[b, i, j], t_dip[b, i, j], d, when)
+    dip[b[upd], i[upd], j[upd]] = d[upd]
+    t_dip[b[upd], i[upd], j[upd]] = when[upd]
 
 
 class ArcTally:
@@ -158,15 +173,7 @@ class ArcTally:
         b, i, j, d, when = b[dip], i[dip], j[dip], dmin[dip], (t + tau)[dip]
         if not b.size:
             return
-        N = self.dip.shape[1]
-        order = np.lexsort((when, d, (b * N + i) * N + j))  # by pair, then distance, then time
-        b, i, j, d, when = b[order], i[order], j[order], d[order], when[order]
-        key = (b * N + i) * N + j
-        first = np.r_[True, key[1:] != key[:-1]]  # each pair's least (distance, time)
-        b, i, j, d, when = b[first], i[first], j[first], d[first], when[first]
-        upd = lexmin(self.dip[b, i, j], self.t_dip[b, i, j], d, when)
-        self.dip[b[upd], i[upd], j[upd]] = d[upd]
-        self.t_dip[b[upd], i[upd], j[upd]] = when[upd]
+        fold_least(self.dip, self.t_dip, (b, i, j), d, when)
 
     def finish(self) -> None:
         """Run the queue and write the tally's ``min_distance``, ``t_min_distance``: steps and dips together."""

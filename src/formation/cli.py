@@ -11,12 +11,11 @@ see tracebacks.
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import click
 import typer
@@ -38,6 +37,7 @@ from formation.cli_process import (
     StdoutError,
     closed_stdout,
     matplotlib_config_dir,
+    obstacle_text,
     quiet,
     say,
     shown,
@@ -140,16 +140,6 @@ def run(
     )
     if live:
         cli_live.keep_open()
-
-
-def obstacle_text(s: dict[str, Any]) -> str:
-    """``"obstacle contact=true closest -4.131 m (F4-building), "`` of a summary with obstacles, else ``""``."""
-    if "obstacle_contact" not in s:
-        return ""
-    near = s["obstacle_clearance"]
-    robot = min(near, key=lambda n: near[n] if near[n] is not None else math.inf)
-    return (f"obstacle contact={str(s['obstacle_contact']).lower()} closest {s['obstacle_clearance_overall']:.3f} m "
-            f"({robot}-{s['obstacle_clearance_obstacle'][robot]}), ")
 
 
 app.command()(check)

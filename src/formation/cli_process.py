@@ -7,6 +7,7 @@ command ends in one line and a documented exit code (docs/errors.md).
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import signal
 import sys
@@ -22,7 +23,8 @@ import typer
 from formation.scenario import one_line
 
 __all__ = ["EXIT_CLOSED_STDOUT", "EXIT_WORKER_DIED", "BadInputError", "Interrupted", "StdoutClosedError", "StdoutError",
-           "closed_stdout", "matplotlib_config_dir", "quiet", "say", "signals", "standard_streams", "warnings_if_ok"]
+           "closed_stdout", "matplotlib_config_dir", "obstacle_text", "quiet", "say", "signals", "standard_streams",
+           "warnings_if_ok"]
 
 
 class BadInputError(Exception):
@@ -278,3 +280,13 @@ def matplotlib_config_dir() -> None:
         return
     atexit.register(shutil.rmtree, tmp, ignore_errors=True)
     os.environ["MPLCONFIGDIR"] = tmp
+
+
+def obstacle_text(s: dict[str, Any]) -> str:
+    """``"obstacle contact=true closest -4.131 m (F4-building), "`` of a summary with obstacles, else ``""``."""
+    if "obstacle_contact" not in s:
+        return ""
+    near = s["obstacle_clearance"]
+    robot = min(near, key=lambda n: near[n] if near[n] is not None else math.inf)
+    return (f"obstacle contact={str(s['obstacle_contact']).lower()} closest {s['obstacle_clearance_overall']:.3f} m "
+            f"({robot}-{s['obstacle_clearance_obstacle'][robot]}), ")

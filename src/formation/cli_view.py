@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from formation.cli_process import BadInputError, shown, warnings_if_ok
+from formation.cli_process import BadInputError, obstacle_text, shown, warnings_if_ok
 from formation.io import OutputError, check_output, write_run
 from formation.sim import BackendError, SimulationError, simulate
 
@@ -90,6 +90,6 @@ def replay(
     s = run.summary
     typer.echo(
         f"trial {trial} [{sc.supervisor}]: contact={str(s['contact']).lower()} "
-        f"min distance {s['min_distance_overall']:.3f} m, switches {s['switches']}, "
+        f"min distance {s['min_distance_overall']:.3f} m, {obstacle_text(s)}switches {s['switches']}, "
         f"reached={str(s['reached']).lower()} -> {shown(written)}"
     )

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation.arc_tally import lexmin
+from formation.arc_tally import fold_least, lexmin
 from formation.arcs import DIP, ends_bound, skip_margin
 from formation.contract import OBSTACLE_CONTACT
 from formation.kinematics import Array, IntArray
@@ -199,15 +199,7 @@ class ObstacleTally:
             at = arc_step(q[touch], u[touch], tau[touch])
             self._touch.append((b[touch], i[touch], k[touch], 2 * step[touch] + 1, mode[touch], when[touch],
                                 at[:, 0], at[:, 1]))
-        N, K = self.dip.shape[1:]
-        key = (b * N + i) * K + k
-        order = np.lexsort((when, d, key))  # by robot and obstacle, then distance, then time
-        key, b, i, k, d, when = key[order], b[order], i[order], k[order], d[order], when[order]
-        first = np.r_[True, key[1:] != key[:-1]]
-        b, i, k, d, when = b[first], i[first], k[first], d[first], when[first]
-        upd = lexmin(self.dip[b, i, k], self.t_dip[b, i, k], d, when)
-        self.dip[b[upd], i[upd], k[upd]] = d[upd]
-        self.t_dip[b[upd], i[upd], k[upd]] = when[upd]
+        fold_least(self.dip, self.t_dip, (b, i, k), d, when)
 
     def finish(self) -> None:
         """Run the queue and write the tally's ``min_clearance``, ``t_min_clearance``: steps and dips together."""

@@ -20,7 +20,7 @@ Polygon and wall distances are checked against shapely
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +35,11 @@ __all__ = ["KINDS", "Obstacles", "arc_circle_min", "arc_segment_min", "polygon_s
 #: The obstacle kinds, in the order of :attr:`Obstacles.kind`'s codes.
 KINDS = ("circle", "wall", "polygon")
 _CIRCLE, _WALL, _POLYGON = range(3)
+_KEYS = {"circle": ("center", "radius", "velocity"), "wall": ("start", "end"), "polygon": ("vertices",)}
+#: Largest coordinate, radius or speed of an obstacle (as every number of a scenario: formation.schema.MAX_MAGNITUDE).
+MAX_MAGNITUDE = 1e9
+#: Most vertices of one polygon (checking that its edges do not cross compares every pair).
+MAX_VERTICES = 1000
 
 
 def segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> Array:
@@ -247,29 +252,41 @@ class Obstacles:
         starts = [0]
         kind, index, names = [], [], []
         for k, shape in enumerate(shapes):
-            name = str(shape.get("name", f"obstacle {k}"))
+            if not isinstance(shape, Mapping):
+                raise ValueError(f"obstacle {k}: expected a dict of its keys (kind, name, ...), got "
+                                 f"{type(shape).__name__}")
+            name = str(shape.get("name") or f"O{k + 1}")
+            if name in names:
+                raise ValueError(f"obstacle {name!r}: name: expected a name of its own, got one used before")
             what = shape.get("kind")
+            if what not in KINDS:
+                raise ValueError(f"obstacle {name!r}: kind: expected one of {', '.join(KINDS)}, got {what!r}")
+            extra = sorted(set(shape) - {"kind", "name", *_KEYS[str(what)]})
+            if extra:
+                raise ValueError(f"obstacle {name!r}: {extra[0]}: a {what} takes {', '.join(_KEYS[str(what)])}, "
+                                 f"not {extra[0]}")
             if what == "circle":
                 center, radius = _point(shape, "center", name), _number(shape, "radius", name)
                 if not radius > 0.0:
                     raise ValueError(f"obstacle {name!r}: radius: expected > 0, got {radius!r}")
-                vel = _point(shape, "velocity", name) if "velocity" in shape else [0.0, 0.0]
+                vel = _point(shape, "velocity", name) if shape.get("velocity") is not None else [0.0, 0.0]
                 circles.append([*center, radius])
                 velocity.append(vel)
                 kind.append(_CIRCLE)
                 index.append(len(circles) - 1)
             elif what == "wall":
-                walls.append([*_point(shape, "start", name), *_point(shape, "end", name)])
+                a, b = _point(shape, "start", name), _point(shape, "end", name)
+                if a == b:
+                    raise ValueError(f"obstacle {name!r}: end: expected a wall of some length, got end = start = {a}")
+                walls.append([*a, *b])
                 kind.append(_WALL)
                 index.append(len(walls) - 1)
-            elif what == "polygon":
+            else:
                 vs = _polygon(shape, name)
                 vertices.extend(vs)
                 starts.append(len(vertices))
                 kind.append(_POLYGON)
                 index.append(len(starts) - 2)
-            else:
-                raise ValueError(f"obstacle {name!r}: kind: expected one of {', '.join(KINDS)}, got {what!r}")
             names.append(name)
         return cls(np.array(circles, dtype=float).reshape(-1, 3), np.array(velocity, dtype=float).reshape(-1, 2),
                    np.array(walls, dtype=float).reshape(-1, 4), np.array(vertices, dtype=float).reshape(-1, 2),
@@ -322,48 +339,71 @@ def same_obstacles(a: Obstacles | None, b: Obstacles | None) -> bool:
         for f in ("circles", "velocity", "walls", "vertices", "starts", "kind", "index")))
 
 
-def _number(shape: dict[str, object], key: str, name: str) -> float:
+def _number(shape: Mapping[str, object], key: str, name: str) -> float:
     value = shape.get(key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise ValueError(f"obstacle {name!r}: {key}: expected a finite number, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not abs(value) <= MAX_MAGNITUDE:
+        raise ValueError(f"obstacle {name!r}: {key}: expected a finite number of magnitude at most "
+                         f"{MAX_MAGNITUDE:g}, got {_short(value)}")
     return float(value)
 
 
-def _point(shape: dict[str, object], key: str, name: str) -> list[float]:
+def _point(shape: Mapping[str, object], key: str, name: str) -> list[float]:
     value = shape.get(key)
     if (not isinstance(value, (list, tuple)) or len(value) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value)):
-        raise ValueError(f"obstacle {name!r}: {key}: expected [x, y] (two finite numbers), got {value!r}")
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= MAX_MAGNITUDE
+                       for v in value)):
+        raise ValueError(f"obstacle {name!r}: {key}: expected [x, y] (two finite numbers of magnitude at most "
+                         f"{MAX_MAGNITUDE:g}), got {_short(value)}")
     return [float(value[0]), float(value[1])]
 
 
-def _polygon(shape: dict[str, object], name: str) -> list[list[float]]:
+def _short(value: object) -> str:
+    """``repr(value)``, or for a long list its length only (messages stay one short line)."""
+    if isinstance(value, (list, tuple)) and len(value) > 8:
+        return f"a list of {len(value):,} items"
+    return repr(value)
+
+
+def _polygon(shape: Mapping[str, object], name: str) -> list[list[float]]:
     value = shape.get("vertices")
-    if not isinstance(value, (list, tuple)) or len(value) < 3:
-        raise ValueError(f"obstacle {name!r}: vertices: expected at least 3 points [x, y], got {value!r}")
+    if not isinstance(value, (list, tuple)) or not 3 <= len(value) <= MAX_VERTICES:
+        raise ValueError(f"obstacle {name!r}: vertices: expected 3 to {MAX_VERTICES:,} points [x, y] "
+                         f"(formation.obstacles.MAX_VERTICES), got {_short(value)}")
     vs = [_point({"vertex": v}, "vertex", name) for v in value]
+    n = len(vs)
+    for k in range(n):
+        if vs[k] == vs[k - 1]:
+            raise ValueError(f"obstacle {name!r}: vertices: expected each vertex once, got vertex {k} repeating "
+                             f"vertex {(k - 1) % n} at {vs[k]} (the outline closes by itself: do not repeat the "
+                             "first vertex at the end)")
     area = 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(vs, vs[1:] + vs[:1], strict=True))
     if area == 0.0:
-        raise ValueError(f"obstacle {name!r}: vertices: expected a polygon with an area, got {value!r}")
-    n = len(vs)
-    for i in range(n):
-        for j in range(i + 2, n):
-            if (j + 1) % n != i and _cross(vs[i], vs[(i + 1) % n], vs[j], vs[(j + 1) % n]):
-                raise ValueError(f"obstacle {name!r}: vertices: expected a polygon whose edges do not cross, "
-                                 f"edges {i} and {j} cross")
+        raise ValueError(f"obstacle {name!r}: vertices: expected a polygon with an area, got {_short(value)}")
+    crossing = _crossing(np.array(vs))
+    if crossing is not None:
+        raise ValueError(f"obstacle {name!r}: vertices: expected a polygon whose edges do not cross, "
+                         f"edges {crossing[0]} and {crossing[1]} cross")
     return vs
 
 
-def _cross(a: list[float], b: list[float], c: list[float], d: list[float]) -> bool:
-    """Whether the segments ``a-b`` and ``c-d`` (not adjacent edges) meet, touching included."""
-    def orient(p: list[float], q: list[float], r: list[float]) -> float:
-        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+def _crossing(v: Array) -> tuple[int, int] | None:
+    """The first pair of edges ``i < j``, not adjacent, that meet (touching included); ``None`` if none."""
+    n = len(v)
+    a, b = v, np.roll(v, -1, axis=0)  # edge i from vertex i to the next
+    i, j = np.triu_indices(n, 2)
+    keep = (j + 1) % n != i  # the last edge and the first are adjacent
+    i, j = i[keep], j[keep]
 
-    def within(p: list[float], q: list[float], r: list[float]) -> bool:  # r on the line p-q: inside the box
-        return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1])
+    def orient(p: Array, q: Array, r: Array) -> Array:
+        return np.asarray((q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0]))
 
-    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
-    if ((o1 > 0) != (o2 > 0)) and ((o3 > 0) != (o4 > 0)) and 0.0 not in (o1, o2, o3, o4):
-        return True
-    return any(o == 0.0 and within(p, q, r) for o, p, q, r in ((o1, a, b, c), (o2, a, b, d), (o3, c, d, a),
-                                                                (o4, c, d, b)))
+    def within(p: Array, q: Array, r: Array) -> Array:  # r on the line p-q: inside the box
+        return np.asarray((np.minimum(p, q) <= r).all(axis=1) & (r <= np.maximum(p, q)).all(axis=1))
+
+    A, B, C, E = a[i], b[i], a[j], b[j]
+    o1, o2, o3, o4 = orient(A, B, C), orient(A, B, E), orient(C, E, A), orient(C, E, B)
+    proper = ((o1 > 0) != (o2 > 0)) & ((o3 > 0) != (o4 > 0)) & (o1 != 0) & (o2 != 0) & (o3 != 0) & (o4 != 0)
+    touch = ((o1 == 0) & within(A, B, C)) | ((o2 == 0) & within(A, B, E)) | ((o3 == 0) & within(C, E, A)) \
+        | ((o4 == 0) & within(C, E, B))
+    hit = np.flatnonzero(proper | touch)
+    return None if not hit.size else (int(i[hit[0]]), int(j[hit[0]]))

@@ -44,7 +44,8 @@ def validate_obstacles(sc: Scenario, pose_keys: Sequence[str]) -> None:
             raise ScenarioError(src, f"{where}.{problem[0]}", problem[1])
         if name in seen or name in robots:
             other = f"obstacle[{seen[name]}]" if name in seen else "a robot"
-            raise ScenarioError(src, f"{where}.name", f"name {name!r} is already used by {other}")
+            whose = "name" if spec.name else "default name (its place in the file; give it a name)"
+            raise ScenarioError(src, f"{where}.name", f"{whose} {name!r} is already used by {other}")
         seen[name] = k
         try:
             Obstacles.from_shapes([{**spec.shape(), "name": name}])
@@ -58,12 +59,12 @@ def validate_obstacles(sc: Scenario, pose_keys: Sequence[str]) -> None:
     start = obstacles.signed_distance(poses[:, :2], 0.0)  # (N, K)
     for i, k in zip(*np.nonzero(start < D), strict=True):
         raise ScenarioError(src, pose_keys[i], f"{sc.names[i]} starts touching obstacle {names[k]!r} (its control "
-                            f"point {start[i, k]:.3g} m from it, a body needs D = {D:g} m)")
+                            f"point {start[i, k]:.6g} m from it, a body needs D = {D:g} m)")
     clear, when = reference_clearance(obstacles, poses[0], sc.reference.velocity, sc.sim.duration)
     k = int(np.argmin(clear))
     if clear[k] < D:
         raise ScenarioError(src, "reference", f"the reference's path meets obstacle {names[k]!r} at t = "
-                            f"{when[k]:.4g} s (its control point {clear[k]:.3g} m from it, a body needs D = {D:g} m); "
+                            f"{when[k]:.4g} s (its control point {clear[k]:.6g} m from it, a body needs D = {D:g} m); "
                             "the reference drives its constant velocity and avoids nothing: move the obstacle or "
                             "the reference, or shorten sim.duration")
 

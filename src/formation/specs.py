@@ -13,6 +13,7 @@ and the tables of ``docs/scenarios.md``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Any, TypeAlias
 
@@ -219,13 +220,21 @@ class FollowerSpec:
     ]
 
 
-def _followers(value: Any, info: ValidationInfo) -> Any:
-    if in_toml(info):
-        if not isinstance(value, list):
-            raise invalid(f"expected an array of tables [[follower]], got {kind(value)}")
-    elif not isinstance(value, tuple | list):
-        raise invalid(f"expected a tuple of FollowerSpec, got {kind(value)}")
-    return value
+def _array_of_tables(key: str, cls: str) -> Callable[[Any, ValidationInfo], Any]:
+    """The shape check of ``[[key]]`` tables: a list in TOML, a tuple (or list) of ``cls`` in Python."""
+
+    def check(value: Any, info: ValidationInfo) -> Any:
+        if in_toml(info):
+            if not isinstance(value, list):
+                raise invalid(f"expected an array of tables [[{key}]], got {kind(value)}")
+        elif not isinstance(value, tuple | list):
+            raise invalid(f"expected a tuple of {cls}, got {kind(value)}")
+        return value
+
+    return check
+
+
+_followers = _array_of_tables("follower", "FollowerSpec")
 
 
 _FOLLOWER_SAYS = Says(
@@ -326,13 +335,7 @@ def obstacle_problem(spec: ObstacleSpec) -> tuple[str, str] | None:
 
 
 
-def _obstacles(value: Any, info: ValidationInfo) -> Any:
-    if in_toml(info):
-        if not isinstance(value, list):
-            raise invalid(f"expected an array of tables [[obstacle]], got {kind(value)}")
-    elif not isinstance(value, tuple | list):
-        raise invalid(f"expected a tuple of ObstacleSpec, got {kind(value)}")
-    return value
+_obstacles = _array_of_tables("obstacle", "ObstacleSpec")
 
 
 def dynamics_model(name: Any) -> str:

@@ -54,7 +54,14 @@ import numpy as np
 from pydantic import BeforeValidator, ValidationInfo, field_validator, model_validator
 
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
-from formation.comparators.qp import QPInfo, barrier_constraints, solve_box_qp, solve_box_qp_qpsolvers
+from formation.comparators.qp import (
+    QPInfo,
+    barrier_constraints,
+    circles_at,
+    joint_constraints,
+    solve_box_qp,
+    solve_box_qp_qpsolvers,
+)
 from formation.comparators.variants import (
     VARIANT_FIELDS,
     DeadlockRule,
@@ -160,6 +167,11 @@ class CBFParams(Params):
         """``s = 2(D + d) + margin`` for the points ahead [m]."""
         return 2.0 * (np.asarray(D, dtype=float) + np.asarray(d, dtype=float)) + self.margin
 
+    def circle_distance(self, D: Array, d: Array, r: Array) -> Array:
+        """``s = r + D + d + margin / 2`` from a point ahead to a circle's centre [m], (B, C): a robot's half of
+        a pair's ``s``, the circle's radius for the other half."""
+        return np.asarray(r, dtype=float)[None] + (np.asarray(D, dtype=float) + d + 0.5 * self.margin)[:, None]
+
 
 def _qpsolvers() -> tuple[str, ...] | None:
     """``qpsolvers.available_solvers`` (the QP solvers installed), or ``None`` without the qpsolvers package."""
@@ -188,22 +200,34 @@ class CBF:
         """All followers under VR tracking (the mode never changes)."""
         return ModeState.initial(plant)
 
-    def qp(self, q: Array, u_nom: Array, plant: Plant) -> tuple[Array, Array, Array, Array]:
+    @staticmethod
+    def refuses(plant: Plant, params: CBFParams | None = None) -> tuple[str, str] | None:
+        """``(key, message)`` for circles under ``priority = "ordered"`` (its QPs take robots only), else None."""
+        if params is not None and params.priority == "ordered" and plant.obstacles is not None \
+                and len(plant.obstacles.circles):
+            return ("supervisor.cbf.priority", "priority 'ordered' does not keep clear of circular obstacles yet; "
+                    "use priority 'none' (the joint QP takes them)")
+        return None
+
+    def qp(self, q: Array, u_nom: Array, plant: Plant, t: float = 0.0) -> tuple[Array, Array, Array, Array]:
         """The QP of every scenario: nominal ``w0`` (B, V), ``A`` (B, M, V), ``b`` (B, M), ``bound`` (B,).
 
         ``V = 2(N - 1)`` stacked follower velocities of the points ahead; the
-        nominal is clipped to the box.
+        nominal is clipped to the box. With circular obstacles (where they are
+        at ``t``) each follower also gets one row per circle
+        (:func:`~formation.comparators.qp.circle_constraints`); walls and
+        polygons are not avoided.
         """
         prm = self.params
         B, N = plant.B, plant.N
         w = uni_to_si(q, u_nom, prm.L)  # row 0: the reference's exact velocity
         bound = np.where(np.isfinite(plant.v_max), plant.v_max, prm.big_speed)
         w0 = np.clip(w[:, 1:], -bound[:, None, None], bound[:, None, None]).reshape(B, 2 * (N - 1))
-        s = prm.safety_distance(plant.D, plant.d)
-        A, b, _ = barrier_constraints(point_ahead(q, prm.L), w[:, 0], s, prm.gamma, prm.class_k)
+        A, b = joint_constraints(point_ahead(q, prm.L), w[:, 0], prm.safety_distance(plant.D, plant.d), prm.gamma,
+                                 prm.class_k, circles_at(plant, prm, t))
         return w0, A, b, bound
 
-    def filter(self, q: Array, u_nom: Array, plant: Plant) -> tuple[Array, QPInfo | None]:
+    def filter(self, q: Array, u_nom: Array, plant: Plant, t: float = 0.0) -> tuple[Array, QPInfo | None]:
         """Filtered inputs (B, N, 2) for nominal inputs ``u_nom`` (row 0: the reference's).
 
         Also returns the batched solver's :class:`QPInfo` (``None`` for qpsolvers
@@ -213,9 +237,9 @@ class CBF:
         prm = self.params
         if prm.priority != "none" or prm.deadlock != "none":  # formation.comparators.variants
             u = u_nom.copy()
-            u[:, 1:] = si_to_uni(q[:, 1:], cbf_velocities(q, u_nom, plant, prm), prm.L)
+            u[:, 1:] = si_to_uni(q[:, 1:], cbf_velocities(q, u_nom, plant, prm, t), prm.L)
             return u, None
-        w0, A, b, bound = self.qp(q, u_nom, plant)
+        w0, A, b, bound = self.qp(q, u_nom, plant, t)
         if prm.solver == "batched":
             ws, info = solve_box_qp(w0, A, b, bound, max_iter=prm.max_iter, tol=prm.tol)
         else:
@@ -229,5 +253,6 @@ class CBF:
         u_nom = g.u_vr.copy()
         u_nom[:, 1:, 0] = np.clip(u_nom[:, 1:, 0], -plant.v_max[:, None], plant.v_max[:, None])
         u_nom[:, 1:, 1] = np.clip(u_nom[:, 1:, 1], -plant.omega_max[:, None], plant.omega_max[:, None])
-        u, _ = self.filter(g.q, u_nom, plant)
+        u, _ = self.filter(g.q, u_nom, plant, t)
         return u, state
+

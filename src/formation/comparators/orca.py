@@ -337,6 +337,7 @@ def orca_velocities(
     ref_responsibility: float = ...,
     priority: bool = ...,
     return_infeasible: Literal[False] = ...,
+    circles: tuple[Array, Array, Array] | None = ...,
 ) -> Array: ...
 
 
@@ -355,6 +356,7 @@ def orca_velocities(
     ref_responsibility: float = ...,
     priority: bool = ...,
     return_infeasible: Literal[True],
+    circles: tuple[Array, Array, Array] | None = ...,
 ) -> tuple[Array, BoolArray]: ...
 
 
@@ -372,6 +374,7 @@ def orca_velocities(
     ref_responsibility: float = 0.5,
     priority: bool = False,
     return_infeasible: bool = False,
+    circles: tuple[Array, Array, Array] | None = None,
 ) -> Array | tuple[Array, BoolArray]:
     """New velocities of the followers, RVO2's ``computeNewVelocity`` batched.
 
@@ -388,6 +391,10 @@ def orca_velocities(
     priority : bool
         A follower has no line for the followers after it and takes the whole
         of each conflict with those before it (responsibility 1).
+    circles : (positions (B, C, 2), velocities (B, C, 2), radii (B, C)), optional
+        Circular obstacles as agents that compute nothing: each follower takes
+        the whole of each conflict with one (responsibility 1), with the
+        combined radius ``radius + r``.
 
     Returns
     -------
@@ -396,9 +403,14 @@ def orca_velocities(
     ``linearProgram3`` chose the least-penetrating velocity.
     """
     B, N = pos.shape[:2]
-    F, K = N - 1, N - 1
+    size = np.broadcast_to(np.asarray(radius, dtype=float)[:, None], (B, N))  # every agent's radius
+    if circles is not None:  # agents N.. : the circles
+        pos, vel = np.concatenate([pos, circles[0]], axis=1), np.concatenate([vel, circles[1]], axis=1)
+        size = np.concatenate([size, circles[2]], axis=1)
+    A = pos.shape[1]
+    F, K = N - 1, A - 1
     # neighbours of follower i (1..N-1): every other agent, nearest first
-    others = np.array([[j for j in range(N) if j != i] for i in range(1, N)], dtype=np.int64)  # (F, K)
+    others = np.array([[j for j in range(A) if j != i] for i in range(1, N)], dtype=np.int64)  # (F, K)
     own = np.arange(1, N)
     p_o = pos[:, others]  # (B, F, K, 2)
     rel_pos = p_o - pos[:, own, None]
@@ -406,7 +418,7 @@ def orca_velocities(
     distSq = _dot(rel_pos, rel_pos)
     valid = distSq < neighbor_dist * neighbor_dist
     if priority:
-        valid &= others < own[:, None]  # the lower-priority followers are absent
+        valid &= (others < own[:, None]) | (others >= N)  # the lower-priority followers are absent
     key = np.where(valid, distSq, np.inf)
     order = np.argsort(key, axis=-1, kind="stable")
     take = lambda x: np.take_along_axis(x, order[..., None] if x.ndim == 4 else order, axis=2)  # noqa: E731
@@ -415,7 +427,12 @@ def orca_velocities(
     if max_neighbors is not None and max_neighbors < K:
         valid &= np.arange(K) < max_neighbors
     resp = np.where(is_ref, ref_responsibility, 1.0 if priority else 0.5)
-    R = 2.0 * radius[:, None, None]
+    if circles is None:
+        R = 2.0 * radius[:, None, None]
+    else:
+        circle = np.take_along_axis(np.broadcast_to(others >= N, (B, F, K)), order, axis=2)
+        resp = np.where(circle, 1.0, resp)
+        R = radius[:, None, None] + np.take_along_axis(size[:, others], order, axis=2)
     point, direction = orca_lines(rel_pos, rel_vel, vel[:, own, None], R, tau, dt, resp)
     # flatten problems: (B * F, K, ...)
     Pn = B * F
@@ -446,8 +463,17 @@ class ORCA:
         """All followers under VR tracking (the mode never changes)."""
         return ModeState.initial(plant)
 
-    def velocities(self, q: Array, u_nom: Array, u_prev: Array, plant: Plant) -> Array:
-        """ORCA's new velocities of the points ahead of the followers, (B, N - 1, 2)."""
+    @staticmethod
+    def refuses(plant: Plant, params: ORCAParams | None = None) -> tuple[str, str] | None:
+        """``(key, message)`` for circles under ``solver = "pyrvo"`` (RVO2 is given robots only), else None."""
+        if params is not None and params.solver == "pyrvo" and plant.obstacles is not None \
+                and len(plant.obstacles.circles):
+            return ("supervisor.orca.solver", "solver 'pyrvo' does not take circular obstacles; use solver 'numpy'")
+        return None
+
+    def velocities(self, q: Array, u_nom: Array, u_prev: Array, plant: Plant, t: float = 0.0) -> Array:
+        """ORCA's new velocities of the points ahead of the followers, (B, N - 1, 2); circular obstacles (where
+        they are at ``t``) are agents that compute nothing, with radius ``r``."""
         prm = self.params
         L = prm.L
         pos = point_ahead(q, L)
@@ -459,6 +485,12 @@ class ORCA:
         max_speed = np.where(np.isfinite(vmax), vmax, np.maximum(prm.max_speed, speed))
         max_speed[:, 0] = np.maximum(speed[:, 0], 1e-9)  # the reference keeps its velocity
         radius = prm.agent_radius(plant.D, plant.d)
+        obs = plant.obstacles
+        circles = None
+        if obs is not None and len(obs.circles):
+            C = len(obs.circles)
+            circles = (np.broadcast_to(obs.circles[:, :2] + t * obs.velocity, (plant.B, C, 2)),
+                       np.broadcast_to(obs.velocity, (plant.B, C, 2)), np.broadcast_to(obs.circles[:, 2], (plant.B, C)))
 
         def solve(idx: IntArray, pref_f: Array) -> Array:
             pr = np.concatenate([pref[idx, :1], pref_f], axis=1)
@@ -467,6 +499,7 @@ class ORCA:
                 return orca_velocities(
                     pos[idx], vel[idx], pr, radius[idx], max_speed[idx], tau=tau, dt=plant.dt, neighbor_dist=nd,
                     max_neighbors=mn, ref_responsibility=prm.ref_responsibility, priority=prm.priority == "ordered",
+                    circles=None if circles is None else (circles[0][idx], circles[1][idx], circles[2][idx]),
                 )
             return orca_velocities_pyrvo(
                 pos[idx], vel[idx], pr, radius[idx], max_speed[idx], tau=tau, dt=plant.dt, neighbor_dist=nd,
@@ -485,6 +518,6 @@ class ORCA:
         vmax, wmax = plant.v_max[:, None], plant.omega_max[:, None]
         u[:, 1:, 0] = np.clip(u[:, 1:, 0], -vmax, vmax)
         u[:, 1:, 1] = np.clip(u[:, 1:, 1], -wmax, wmax)
-        w = self.velocities(g.q, u, g.u_prev, plant)
+        w = self.velocities(g.q, u, g.u_prev, plant, t)
         u[:, 1:] = si_to_uni(g.q[:, 1:], w, self.params.L)
         return u, state

@@ -7,12 +7,17 @@ QP; :mod:`formation.comparators.variants` solves the same QPs per follower.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from formation.kinematics import Array, BoolArray, IntArray
 
-__all__ = ["QPInfo", "barrier_constraints", "solve_box_qp", "solve_box_qp_qpsolvers"]
+if TYPE_CHECKING:
+    from formation.plant import Plant
+
+__all__ = ["QPInfo", "barrier_constraints", "circle_constraints", "circles_at", "joint_constraints", "solve_box_qp",
+           "solve_box_qp_qpsolvers"]
 
 
 def _pairs(N: int) -> tuple[IntArray, IntArray]:
@@ -63,6 +68,63 @@ def barrier_constraints(
     b = b - np.sum(full[:, :, 0] * w_ref[:, None, :], axis=-1)
     A = full[:, :, 1:].reshape(B, M, 2 * (N - 1))
     return A, b, h
+
+
+def circle_constraints(p: Array, circles: Array, velocity: Array, s: Array, gamma: float,
+                       class_k: str = "linear") -> tuple[Array, Array]:
+    """Certificates of every follower against every circle, as rows ``A w >= b`` of the same QP.
+
+    Parameters
+    ----------
+    p : (B, N, 2)
+        Points ahead (row 0 the reference: no rows of its own).
+    circles : (B, C, 2)
+        The circles' centres now; ``velocity`` (C, 2) their constant velocities (they do not cooperate).
+    s : (B, C)
+        Safety distance of each follower's point ahead to each centre.
+
+    Returns
+    -------
+    A : (B, (N-1) C, 2(N-1))
+        Row ``(i, c)``: ``2 (p_i - c) . (w_i - v_c) >= -alpha(h)``, ``h = |p_i - c|^2 - s^2``, divided by
+        ``2 |p_i - c|``, on follower ``i``'s velocity only.
+    b : (B, (N-1) C)
+    """
+    B, N = p.shape[:2]
+    C = circles.shape[1]
+    e = p[:, 1:, None, :] - circles[:, None]  # (B, F, C, 2)
+    r = np.hypot(e[..., 0], e[..., 1])
+    h = r * r - (s * s)[:, None]
+    tiny = 1e-12
+    n = np.where((r > tiny)[..., None], e / np.maximum(r, tiny)[..., None], np.array([1.0, 0.0]))
+    alpha = gamma * h if class_k == "linear" else gamma * h**3
+    b = -alpha / (2.0 * np.maximum(r, tiny)) + np.sum(n * velocity, axis=-1)  # the circle's part: known
+    F = N - 1
+    A = np.zeros((B, F, C, F, 2))
+    f = np.arange(F)
+    A[:, f, :, f] = n.transpose(1, 0, 2, 3)  # (F, B, C, 2): row (i, c) acts on follower i
+    return A.reshape(B, F * C, 2 * F), b.reshape(B, F * C)
+
+
+def circles_at(plant: Plant, prm: Any, t: float) -> tuple[Array, Array, Array] | None:
+    """The plant's circles for :func:`circle_constraints` at time ``t``: centres (B, C, 2), velocities (C, 2) and
+    safety distances ``prm.circle_distance(D, d, r)`` (B, C); ``None`` without circles."""
+    obs = plant.obstacles
+    if obs is None or not len(obs.circles):
+        return None
+    centre = np.broadcast_to(obs.circles[:, :2] + t * obs.velocity, (plant.B, len(obs.circles), 2))
+    return centre, obs.velocity, prm.circle_distance(plant.D, plant.d, obs.circles[:, 2])
+
+
+def joint_constraints(p: Array, w_ref: Array, s: Array, gamma: float, class_k: str,
+                      circles: tuple[Array, Array, Array] | None = None) -> tuple[Array, Array]:
+    """The joint QP's rows ``A w >= b``: every pair (:func:`barrier_constraints`), then every follower against
+    every circle (:func:`circle_constraints`; ``circles`` from :func:`circles_at`)."""
+    A, b, _ = barrier_constraints(p, w_ref, s, gamma, class_k)
+    if circles is None:
+        return A, b
+    A_c, b_c = circle_constraints(p, circles[0], circles[1], circles[2], gamma, class_k)
+    return np.concatenate([A, A_c], axis=1), np.concatenate([b, b_c], axis=1)
 
 
 @dataclass(frozen=True, eq=False)

@@ -68,7 +68,7 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from formation.comparators.projection import point_ahead, uni_to_si
-from formation.comparators.qp import barrier_constraints, solve_box_qp
+from formation.comparators.qp import circles_at, joint_constraints, solve_box_qp
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.schema import Says, number, param, string
@@ -243,7 +243,7 @@ def cbf_ordered(p: Array, w_ref: Array, w0: Array, s: Array, bound: Array, prm: 
     return known[:, 1:]
 
 
-def cbf_velocities(q: Array, u_nom: Array, plant: Plant, prm: CBFParams) -> Array:
+def cbf_velocities(q: Array, u_nom: Array, plant: Plant, prm: CBFParams, t: float = 0.0) -> Array:
     """Certified velocities (B, F, 2) of the followers' points ahead under ``priority`` and ``deadlock``.
 
     The batched solver only (:class:`~formation.comparators.cbf.CBFParams`
@@ -261,7 +261,7 @@ def cbf_velocities(q: Array, u_nom: Array, plant: Plant, prm: CBFParams) -> Arra
     s = prm.safety_distance(plant.D, plant.d)
     if prm.priority == "ordered":
         return cbf_ordered(p, w_ref, w0, s, bound, prm)
-    A, b, _ = barrier_constraints(p, w_ref, s, prm.gamma, prm.class_k)
+    A, b = joint_constraints(p, w_ref, s, prm.gamma, prm.class_k, circles_at(plant, prm, t))
 
     def joint(idx: IntArray, nominal: Array) -> Array:
         ws, _ = solve_box_qp(nominal.reshape(idx.size, 2 * (N - 1)), A[idx], b[idx], bound[idx],
