@@ -170,3 +170,15 @@ def test_drawn_starts_never_touch_an_obstacle() -> None:
     many = random_starts(base, 200, np.random.default_rng(4), radius=(10.0, 50.0)).q0[:, 1:]
     for starts in (one, many):
         assert obs.signed_distance(starts[..., :2]).min() >= base.robot.D
+
+
+def test_the_animation_moves_a_moving_circle_and_its_name() -> None:
+    from formation.animate import _Scene
+
+    walker = {"kind": "circle", "name": "walker", "center": [5.0, 40.0], "radius": 1.0, "velocity": [0.0, -1.0]}
+    run = fm.simulate(parse_scenario(doc(walker, CIRCLE, duration=10.0), "o.toml"), "vr-only")
+    scene = _Scene(run, dpi=40, width=6.0)
+    k = len(run.t) - 1
+    scene.frame(k)
+    patch, label = scene.moving
+    assert patch.center == pytest.approx((5.0, 40.0 - run.t[k])) and label.xyann == pytest.approx(patch.center)

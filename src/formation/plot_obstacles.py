@@ -29,7 +29,7 @@ def obstacles_of(run: Any) -> Obstacles | None:
 
 
 def draw_obstacles(ax: Any, obs: Obstacles, t_end: float | None = None) -> list[Any]:
-    """Draw ``obs`` into ``ax``; returns the moving circles' patches (at ``t = 0``).
+    """Draw ``obs`` into ``ax``; returns the moving circles' patches and name labels, in pairs (at ``t = 0``).
 
     ``t_end``: also draw each moving circle's track to its place at
     ``t_end`` (dashed at the start, solid at the end: the trajectory
@@ -44,7 +44,7 @@ def draw_obstacles(ax: Any, obs: Obstacles, t_end: float | None = None) -> list[
     if len(obs.walls):  # collections, not lines: ax.lines holds the robots' paths only
         ax.add_collection(LineCollection(list(obs.walls.reshape(-1, 2, 2)), colors=EDGE, linewidths=3.0,
                                          capstyle="round", zorder=1.5))
-    moving = []
+    moving: list[Any] = []
     for (cx, cy, rad), (vx, vy) in zip(obs.circles, obs.velocity, strict=True):
         still = vx == 0.0 and vy == 0.0
         patch = Circle((cx, cy), rad, facecolor=FILL, edgecolor=EDGE, lw=1.0, zorder=1.5,
@@ -58,17 +58,19 @@ def draw_obstacles(ax: Any, obs: Obstacles, t_end: float | None = None) -> list[
             ax.add_collection(LineCollection([[(cx, cy), (ex, ey)]], colors=EDGE, linewidths=0.8,
                                              linestyles=[(0, (1, 2))], zorder=1.5))
             ax.add_patch(Circle((ex, ey), rad, facecolor=FILL, edgecolor=EDGE, lw=1.0, zorder=1.5))
-    names = [(n, _anchor(obs, k)) for k, n in enumerate(obs.names)]
-    for name, (x, y) in names:
-        ax.annotate(name, (x, y), ha="center", va="center", fontsize=7, color="0.15", zorder=1.6)
-    return moving
-
-
-def move_circles(patches: list[Any], obs: Obstacles, t: float) -> None:
-    """Put the moving circles' patches (from :func:`draw_obstacles`) where they are at ``t``."""
+    labels = [ax.annotate(n, _anchor(obs, k), ha="center", va="center", fontsize=7, color="0.15", zorder=1.6)
+              for k, n in enumerate(obs.names)]
     still = (obs.velocity == 0.0).all(axis=1)
-    for patch, (cx, cy, _), (vx, vy) in zip(patches, obs.circles[~still], obs.velocity[~still], strict=True):
-        patch.center = (cx + t * vx, cy + t * vy)
+    moving_labels = [labels[k] for k in obs.circle_owner()[~still]]
+    return [a for pair in zip(moving, moving_labels, strict=True) for a in pair]
+
+
+def move_circles(artists: list[Any], obs: Obstacles, t: float) -> None:
+    """Put the moving circles' patches and labels (from :func:`draw_obstacles`) where they are at ``t``."""
+    still = (obs.velocity == 0.0).all(axis=1)
+    for patch, label, (cx, cy, _), (vx, vy) in zip(artists[::2], artists[1::2], obs.circles[~still],
+                                                   obs.velocity[~still], strict=True):
+        patch.center = label.xy = label.xyann = (cx + t * vx, cy + t * vy)
 
 
 def obstacle_points(obs: Obstacles, t_end: float) -> Array:
