@@ -122,7 +122,7 @@ class ObstacleTally:
         and the unit gradient (B, N, P, 2) (zero where it is not defined)."""
         p = q[..., None, :2]
         c = self.obstacles.circles
-        centre = c[:, :2] + t * self.obstacles.velocity
+        centre = self.obstacles.centres(t)
         near = np.concatenate([np.broadcast_to(centre, (*q.shape[:-1], self.C, 2)),
                                _closest(p, self.seg[:, :2], self.seg[:, 2:])], axis=-2)
         r = p - near

@@ -29,13 +29,16 @@ from formation.arcs import arc_min_bounds
 from formation.kinematics import Array, ArrayLike, IntArray
 from formation.kinematics import step as arc_step
 
-__all__ = ["KINDS", "Obstacles", "arc_circle_min", "arc_segment_min", "polygon_signed_distance", "same_obstacles",
-           "segment_distance", "segment_distance_pairs"]
+__all__ = ["KEYS", "KINDS", "Obstacles", "ShapeError", "arc_circle_min", "arc_segment_min", "polygon_signed_distance",
+           "same_obstacles", "segment_distance", "segment_distance_pairs"]
 
 #: The obstacle kinds, in the order of :attr:`Obstacles.kind`'s codes.
 KINDS = ("circle", "wall", "polygon")
 _CIRCLE, _WALL, _POLYGON = range(3)
-_KEYS = {"circle": ("center", "radius", "velocity"), "wall": ("start", "end"), "polygon": ("vertices",)}
+#: The keys each kind takes besides ``kind`` and ``name``: required, then optional.
+KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "circle": (("center", "radius"), ("velocity",)), "wall": (("start", "end"), ()), "polygon": (("vertices",), ()),
+}
 #: Largest coordinate, radius or speed of an obstacle (as every number of a scenario: formation.schema.MAX_MAGNITUDE).
 MAX_MAGNITUDE = 1e9
 #: Most vertices of one polygon (checking that its edges do not cross compares every pair).
@@ -250,44 +253,27 @@ class Obstacles:
         walls: list[list[float]] = []
         vertices: list[list[float]] = []
         starts = [0]
-        kind, index, names = [], [], []
+        kind: list[int] = []
+        index: list[int] = []
+        names: list[str] = []
         for k, shape in enumerate(shapes):
-            if not isinstance(shape, Mapping):
-                raise ValueError(f"obstacle {k}: expected a dict of its keys (kind, name, ...), got "
-                                 f"{type(shape).__name__}")
-            name = str(shape.get("name") or f"O{k + 1}")
-            if name in names:
-                raise ValueError(f"obstacle {name!r}: name: expected a name of its own, got one used before")
-            what = shape.get("kind")
-            if what not in KINDS:
-                raise ValueError(f"obstacle {name!r}: kind: expected one of {', '.join(KINDS)}, got {what!r}")
-            extra = sorted(set(shape) - {"kind", "name", *_KEYS[str(what)]})
-            if extra:
-                raise ValueError(f"obstacle {name!r}: {extra[0]}: a {what} takes {', '.join(_KEYS[str(what)])}, "
-                                 f"not {extra[0]}")
+            try:
+                name, what, values = _read_shape(shape, k, names)
+            except ValueError as err:  # the message as it is, and which shape
+                raise ShapeError(str(err), k) from None
+            names.append(name)
             if what == "circle":
-                center, radius = _point(shape, "center", name), _number(shape, "radius", name)
-                if not radius > 0.0:
-                    raise ValueError(f"obstacle {name!r}: radius: expected > 0, got {radius!r}")
-                vel = _point(shape, "velocity", name) if shape.get("velocity") is not None else [0.0, 0.0]
-                circles.append([*center, radius])
-                velocity.append(vel)
-                kind.append(_CIRCLE)
+                circles.append(values[0][:3])
+                velocity.append(values[0][3:])
                 index.append(len(circles) - 1)
             elif what == "wall":
-                a, b = _point(shape, "start", name), _point(shape, "end", name)
-                if a == b:
-                    raise ValueError(f"obstacle {name!r}: end: expected a wall of some length, got end = start = {a}")
-                walls.append([*a, *b])
-                kind.append(_WALL)
+                walls.append(values[0])
                 index.append(len(walls) - 1)
             else:
-                vs = _polygon(shape, name)
-                vertices.extend(vs)
+                vertices.extend(values)
                 starts.append(len(vertices))
-                kind.append(_POLYGON)
                 index.append(len(starts) - 2)
-            names.append(name)
+            kind.append(KINDS.index(what))
         return cls(np.array(circles, dtype=float).reshape(-1, 3), np.array(velocity, dtype=float).reshape(-1, 2),
                    np.array(walls, dtype=float).reshape(-1, 4), np.array(vertices, dtype=float).reshape(-1, 2),
                    np.array(starts, dtype=np.int64), np.array(kind, dtype=np.int64),
@@ -313,14 +299,17 @@ class Obstacles:
         of_kind = np.nonzero(self.kind == code)[0]  # in declared order, so of_kind[index] = k
         return np.asarray(of_kind[np.asarray(which, dtype=np.int64)], dtype=np.int64)
 
+    def centres(self, t: ArrayLike = 0.0) -> Array:
+        """The circles' centres at time ``t`` (a time or an array of them, shape ``(...)``): (..., C, 2)."""
+        return np.asarray(self.circles[:, :2] + np.asarray(t, dtype=float)[..., None, None] * self.velocity)
+
     def signed_distance(self, p: ArrayLike, t: ArrayLike = 0.0) -> Array:
         """Signed distance from points ``p`` (..., 2) at time ``t`` (scalar or broadcastable to ``p``'s leading
         shape) to every obstacle: (..., K), in the declared order."""
         p = np.asarray(p, dtype=float)
         out = np.empty((*p.shape[:-1], len(self)))
         if len(self.circles):
-            t_ = np.asarray(t, dtype=float)[..., None, None]
-            c = self.circles[:, :2] + t_ * self.velocity  # (..., C, 2)
+            c = self.centres(t)  # (..., C, 2)
             r = p[..., None, :] - c
             out[..., self.kind == _CIRCLE] = np.hypot(r[..., 0], r[..., 1]) - self.circles[:, 2]
         if len(self.walls):
@@ -328,6 +317,43 @@ class Obstacles:
         if len(self.starts) > 1:
             out[..., self.kind == _POLYGON] = polygon_signed_distance(p, self.vertices, self.starts)
         return out
+
+
+def _read_shape(shape: object, k: int, names: list[str]) -> tuple[str, str, list[list[float]]]:
+    """Shape ``k`` checked: its name, kind and numbers (a circle's ``[cx, cy, r, vx, vy]``, a wall's
+    ``[x0, y0, x1, y1]``, a polygon's vertices); a ValueError of one line otherwise."""
+    if not isinstance(shape, Mapping):
+        raise ValueError(f"obstacle {k}: expected a dict of its keys (kind, name, ...), got {type(shape).__name__}")
+    name = str(shape.get("name") or f"O{k + 1}")
+    if name in names:
+        raise ValueError(f"obstacle {name!r}: name: expected a name of its own, got one used before")
+    what = shape.get("kind")
+    if what not in KINDS:
+        raise ValueError(f"obstacle {name!r}: kind: expected one of {', '.join(KINDS)}, got {what!r}")
+    takes = sum(KEYS[str(what)], ())
+    extra = sorted(set(shape) - {"kind", "name", *takes})
+    if extra:
+        raise ValueError(f"obstacle {name!r}: {extra[0]}: a {what} takes {', '.join(takes)}, not {extra[0]}")
+    if what == "circle":
+        center, radius = _point(shape, "center", name), _number(shape, "radius", name)
+        if not radius > 0.0:
+            raise ValueError(f"obstacle {name!r}: radius: expected > 0, got {radius!r}")
+        vel = _point(shape, "velocity", name) if shape.get("velocity") is not None else [0.0, 0.0]
+        return name, what, [[*center, radius, *vel]]
+    if what == "wall":
+        a, b = _point(shape, "start", name), _point(shape, "end", name)
+        if a == b:
+            raise ValueError(f"obstacle {name!r}: end: expected a wall of some length, got end = start = {a}")
+        return name, what, [[*a, *b]]
+    return name, str(what), _polygon(shape, name)
+
+
+class ShapeError(ValueError):
+    """A shape :meth:`Obstacles.from_shapes` refuses: the one-line message, and ``index``, the shape's place."""
+
+    def __init__(self, message: str, index: int) -> None:
+        super().__init__(message)
+        self.index = index
 
 
 def same_obstacles(a: Obstacles | None, b: Obstacles | None) -> bool:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from formation.kinematics import step as arc_step
-from formation.obstacles import Obstacles, arc_circle_min, arc_segment_min
+from formation.obstacles import Obstacles, ShapeError, arc_circle_min, arc_segment_min
 from formation.schema import ScenarioError
 from formation.specs import obstacle_problem
 
@@ -47,12 +47,11 @@ def validate_obstacles(sc: Scenario, pose_keys: Sequence[str]) -> None:
             whose = "name" if spec.name else "default name (its place in the file; give it a name)"
             raise ScenarioError(src, f"{where}.name", f"{whose} {name!r} is already used by {other}")
         seen[name] = k
-        try:
-            Obstacles.from_shapes([{**spec.shape(), "name": name}])
-        except ValueError as err:  # "obstacle 'O1': vertices: expected ..."
-            key, _, message = str(err).split(": ", 1)[1].partition(": ")
-            raise ScenarioError(src, f"{where}.{key}", message) from None
-    obstacles = sc.obstacle_set()
+    try:
+        obstacles = sc.obstacle_set()
+    except ShapeError as err:  # "obstacle 'O1': vertices: expected ..."
+        key, _, message = str(err).split(": ", 1)[1].partition(": ")
+        raise ScenarioError(src, f"obstacle[{err.index}].{key}", message) from None
     assert obstacles is not None
     D = sc.robot.D
     poses = np.array([sc.reference.pose, *(f.pose for f in sc.followers)], dtype=float)
@@ -93,9 +92,9 @@ def reference_clearance(obstacles: Obstacles, pose: Sequence[float], velocity: S
     if len(seg):
         d, tau = arc_segment_min(np.tile(q, (len(seg), 1)), np.tile(u, (len(seg), 1)), duration, seg[:, :2],
                                  seg[:, 2:])
-        for s in range(len(seg)):
-            if d[s] < out[owner[s]]:
-                out[owner[s]], when[owner[s]] = d[s], tau[s]
+        order = np.lexsort((tau, d, owner))  # each obstacle's closest edge first
+        first = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
+        out[owner[first]], when[owner[first]] = d[first], tau[first]
     ends = np.stack([q, arc_step(q, u, duration)])
     sd = obstacles.signed_distance(ends[:, :2], np.array([0.0, duration]))  # (2, K)
     for e, t in ((0, 0.0), (1, duration)):

@@ -29,6 +29,7 @@ from pydantic import (
 )
 
 from formation.dynamics import dynamics_names, get_dynamics_class
+from formation.obstacles import KEYS, KINDS
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.schema import (
     Coordinate,
@@ -244,15 +245,11 @@ _FOLLOWER_SAYS = Says(
 
 #: ``(x, y)`` [m].
 Point: TypeAlias = Annotated[tuple[Coordinate, Coordinate], vector(2, "a point [x, y]")]
-#: The obstacle kinds (:data:`formation.obstacles.KINDS`).
-OBSTACLE_KINDS = ("circle", "wall", "polygon")
-#: The keys each obstacle kind takes besides ``kind`` and ``name`` (required, then optional).
-OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "circle": (("center", "radius"), ("velocity",)), "wall": (("start", "end"), ()), "polygon": (("vertices",), ()),
-}
+#: The obstacle kinds and the keys each takes (:data:`formation.obstacles.KINDS`, :data:`~formation.obstacles.KEYS`).
+OBSTACLE_KINDS, OBSTACLE_KEYS = KINDS, KEYS
 
 
-_OBSTACLE_FIELDS = ("center", "radius", "velocity", "start", "end", "vertices")
+_OBSTACLE_FIELDS = tuple(k for kind in KINDS for k in sum(KEYS[kind], ()))
 
 
 def _obstacle_kind(name: str) -> str:

@@ -489,7 +489,7 @@ class ORCA:
         circles = None
         if obs is not None and len(obs.circles):
             C = len(obs.circles)
-            circles = (np.broadcast_to(obs.circles[:, :2] + t * obs.velocity, (plant.B, C, 2)),
+            circles = (np.broadcast_to(obs.centres(t), (plant.B, C, 2)),
                        np.broadcast_to(obs.velocity, (plant.B, C, 2)), np.broadcast_to(obs.circles[:, 2], (plant.B, C)))
 
         def solve(idx: IntArray, pref_f: Array) -> Array:

@@ -112,7 +112,7 @@ def circles_at(plant: Plant, prm: Any, t: float) -> tuple[Array, Array, Array] |
     obs = plant.obstacles
     if obs is None or not len(obs.circles):
         return None
-    centre = np.broadcast_to(obs.circles[:, :2] + t * obs.velocity, (plant.B, len(obs.circles), 2))
+    centre = np.broadcast_to(obs.centres(t), (plant.B, len(obs.circles), 2))
     return centre, obs.velocity, prm.circle_distance(plant.D, plant.d, obs.circles[:, 2])
 
 

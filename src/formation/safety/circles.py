@@ -53,13 +53,11 @@ def circles_at(obs: Obstacles | None, t: ArrayLike, dt: float, B: int) -> Circle
     if obs is None or not len(obs.circles):
         return None
     C = len(obs.circles)
-    t_ = np.broadcast_to(np.asarray(t, dtype=float), (B,))[:, None, None]
-    vel = obs.velocity[None]
-    heading = np.arctan2(vel[..., 1], vel[..., 0])  # (1, C): 0 for a static circle
-    centre = obs.circles[None, :, :2] + t_ * vel  # (B, C, 2)
-    after = obs.circles[None, :, :2] + (t_ + dt) * vel
-    head = np.broadcast_to(heading[..., None], (B, C, 1))
-    speed = np.hypot(vel[..., 0], vel[..., 1])
+    t_ = np.broadcast_to(np.asarray(t, dtype=float), (B,))
+    vel = obs.velocity
+    centre, after = obs.centres(t_), obs.centres(t_ + dt)  # (B, C, 2)
+    head = np.broadcast_to(np.arctan2(vel[:, 1], vel[:, 0])[:, None], (B, C, 1))  # 0 for a static circle
+    speed = np.hypot(vel[:, 0], vel[:, 1])
     V = np.broadcast_to(np.stack([speed, np.zeros_like(speed)], axis=-1), (B, C, 2)).copy()
-    r = np.broadcast_to(obs.circles[None, :, 2], (B, C)).copy()
+    r = np.broadcast_to(obs.circles[:, 2], (B, C)).copy()
     return Circles(np.concatenate([centre, head], axis=-1), np.concatenate([after, head], axis=-1), V, r)
