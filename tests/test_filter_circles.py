@@ -59,21 +59,25 @@ def test_no_follower_touches_a_circle_and_each_keeps_its_floor(seed: int, moving
     assert not s["obstacle_contact"] or s["obstacle_clearance"]["R"] < D
 
 
-def test_on_the_circles_scenario_the_filter_goes_around_the_rocks_proposed_drives_through() -> None:
-    """The built-in ``circles`` (docs/safety.md, "Obstacles"): the figures quoted there."""
+def test_on_the_circles_scenario_vr_only_drives_through_a_rock_proposed_goes_round() -> None:
+    """The built-in ``circles`` (docs/safety.md, "Obstacles"): the figures quoted there. ``proposed`` goes round
+    the rocks by its obstacle case and is in formation by 120 s; the filter around it never changes a command."""
     sc = fm.load_scenario("circles")
-    plain = fm.simulate(sc, "proposed").summary
+    plain = fm.simulate(sc, "vr-only").summary
+    around = fm.simulate(sc, "proposed").summary
     filtered = fm.simulate(sc, "proposed+filter").summary
     assert plain["obstacle_contact"] and round(plain["obstacle_clearance_overall"], 3) == -2.0
-    assert not filtered["obstacle_contact"] and round(filtered["obstacle_clearance_overall"], 3) == 3.9
-    assert not filtered["contact"] and not filtered["reached"]
+    for s in (around, filtered):
+        assert not s["obstacle_contact"] and not s["contact"] and s["reached"]
+        assert abs(s["obstacle_clearance_overall"] - 4.928) < 5e-3, s["obstacle_clearance_overall"]
+        assert abs(s["min_distance_overall"] - 7.383) < 5e-3 and 83.0 < max(s["time_to_formation"].values()) < 84.0
+    assert filtered["interventions"] == 0
+    held = fm.simulate(sc, "vr-only+filter").summary  # the filter alone: safe, held behind rock2
+    assert not held["obstacle_contact"] and not held["contact"] and not held["reached"]
+    assert abs(held["obstacle_clearance_overall"] - 3.9) < 5e-3 and held["formation_error_final"]["F1"] > 100.0
 
 
-def test_walls_and_polygons_are_refused_by_the_filter_and_obstacles_by_the_backup_filter() -> None:
-    sc = fm.load_scenario("obstacles")
-    with pytest.raises(ScenarioError, match=r"obstacle\[2\]\.kind: supervisor 'proposed\+filter': the safety filter "
-                                            r"\(\+filter\) keeps clear of circles only"):
-        sc.with_options(supervisor="proposed+filter")
+def test_the_backup_filter_refuses_obstacles() -> None:
     with pytest.raises(ScenarioError, match=r"obstacle: supervisor 'vr-only\+backup': the backup filter"):
         fm.load_scenario("circles").with_options(supervisor="vr-only+backup")
 

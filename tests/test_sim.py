@@ -75,7 +75,8 @@ def test_supervisor_conformance(paper_runs, name):
     assert res.modes == cls.modes and res.modes[:2] == (MODE_REF, MODE_VR)
     assert len({m.name for m in res.modes}) == len(res.modes)
     assert res.mode.min() >= 0 and res.mode.max() < len(res.modes)
-    assert all(m.ll == (m.case > 0 or m.name == "LL-baseline") for m in res.modes)
+    # l-l modes: the paper's cases, the baseline's, and proposed's obstacle case (marked "ob" in figures)
+    assert all(m.ll == (m.case > 0 or m.name == "LL-baseline" or m.short == "ob") for m in res.modes)
     # Its state is its own frozen type, with ``mode`` and nothing but batched arrays.
     sup = fm.get_supervisor(name)
     plant = res.scenario.to_plant().repeat(3)

@@ -20,7 +20,8 @@ from __future__ import annotations
 __all__ = [
     "BACKUP_BACKUP", "BACKUP_FALLBACK", "BACKUP_NOMINAL", "BACKUP_SHY", "BACKUP_SLIDE", "BACKUP_SMOOTH",
     "BASELINE", "CASE1", "CASE2", "CASE3", "CASE4", "COLLISION", "DISCS_TINY", "FORMATION_TOL", "INTERVENTION",
-    "NO_LEADER", "PX_LEADER", "REF", "RVO_EPSILON", "SWITCH_TO_LL", "SWITCH_TO_VR", "VR", "VRR_LEADER",
+    "NO_LEADER", "OBSTACLE_CASE", "OBSTACLE_LEADER", "PX_LEADER", "REF", "RVO_EPSILON", "SWITCH_TO_LL",
+    "SWITCH_TO_VR", "VR", "VRR_LEADER",
 ]
 
 # Modes: the first two of every supervisor, then each supervisor's own.
@@ -28,6 +29,8 @@ __all__ = [
 REF, VR = 0, 1
 #: Mode codes of the paper's four cases (``Proposed.modes[CASE1]`` is ``LL-case1``).
 CASE1, CASE2, CASE3, CASE4 = 2, 3, 4, 5
+#: Mode code of ``proposed``'s obstacle case (``Proposed.modes[OBSTACLE_CASE]`` is ``LL-obstacle``).
+OBSTACLE_CASE = 6
 #: Mode code of the baseline's l-l control (``Baseline.modes[BASELINE]`` is ``LL-baseline``).
 BASELINE = 2
 
@@ -38,6 +41,8 @@ NO_LEADER = -1
 VRR_LEADER = -2
 #: The virtual point P_x of case 3.
 PX_LEADER = -3
+#: The closest point of the follower's nearest obstacle (``proposed``'s obstacle case).
+OBSTACLE_LEADER = -4
 
 # Events (``events.EVENT_KINDS`` in this order).
 #: A collision detected (eq. 9), a switch into an l-l mode, a switch out of one, a safety filter starting to

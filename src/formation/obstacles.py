@@ -29,8 +29,8 @@ from formation.arcs import arc_min_bounds
 from formation.kinematics import Array, ArrayLike, IntArray
 from formation.kinematics import step as arc_step
 
-__all__ = ["KEYS", "KINDS", "Obstacles", "ShapeError", "arc_circle_min", "arc_segment_min", "polygon_signed_distance",
-           "same_obstacles", "segment_distance", "segment_distance_pairs"]
+__all__ = ["KEYS", "KINDS", "Nearest", "Obstacles", "ShapeError", "arc_circle_min", "arc_segment_min",
+           "polygon_signed_distance", "same_obstacles", "segment_distance", "segment_distance_pairs"]
 
 #: The obstacle kinds, in the order of :attr:`Obstacles.kind`'s codes.
 KINDS = ("circle", "wall", "polygon")
@@ -219,6 +219,34 @@ def _edges(vertices: Array, starts: IntArray) -> tuple[Array, Array]:
     return vertices, vertices[nxt]
 
 
+def _direction(x: Array) -> Array:
+    """Unit vectors along ``x`` (..., 2); ``(1, 0)`` where ``x`` is zero."""
+    n = np.hypot(x[..., 0], x[..., 1])[..., None]
+    return np.where(n > 0.0, x / np.where(n > 0.0, n, 1.0), np.array([1.0, 0.0]))
+
+
+@dataclass(frozen=True, eq=False)
+class Nearest:
+    """Each point's nearest obstacle (:meth:`Obstacles.nearest`), arrays of the points' leading shape.
+
+    Attributes
+    ----------
+    which : int array (...)
+        Its declared index.
+    clearance : float array (...)
+        The signed distance to it (negative inside).
+    point, normal, velocity : float arrays (..., 2)
+        Its closest boundary point, the unit normal there towards the free side, and the point's velocity
+        (a moving circle's; zero for the rest).
+    """
+
+    which: IntArray
+    clearance: Array
+    point: Array
+    normal: Array
+    velocity: Array
+
+
 @dataclass(frozen=True, eq=False)
 class Obstacles:
     """A set of obstacles, each kind packed into arrays; ``kind``/``index`` give the declared order.
@@ -317,6 +345,47 @@ class Obstacles:
         if len(self.starts) > 1:
             out[..., self.kind == _POLYGON] = polygon_signed_distance(p, self.vertices, self.starts)
         return out
+
+    def nearest(self, p: ArrayLike, t: ArrayLike = 0.0) -> Nearest:
+        """The nearest obstacle of each point ``p`` (..., 2) at time ``t``: its closest boundary point and more.
+
+        The closest point of a circle is on its rim towards ``p``; of a wall or a polygon the foot of ``p`` on
+        its nearest segment (an edge, for a polygon). ``normal`` points from the obstacle to the free side:
+        from the closest point to ``p``, reversed inside a polygon or a circle.
+        """
+        p = np.asarray(p, dtype=float)
+        sd = self.signed_distance(p, t)  # (..., K)
+        which = np.argmin(sd, axis=-1)
+        clearance = np.take_along_axis(sd, which[..., None], axis=-1)[..., 0]
+        point = np.zeros_like(p)
+        outward = np.zeros_like(p)
+        velocity = np.zeros_like(p)
+        if len(self.circles):
+            c = np.broadcast_to(self.centres(t), (*p.shape[:-1], len(self.circles), 2))
+            own = self.circle_owner()
+            at = np.maximum(np.searchsorted(own, which), 0).clip(max=len(own) - 1)  # circle of ``which``, if one
+            is_c = own[at] == which
+            centre = np.take_along_axis(c, at[..., None, None], axis=-2)[..., 0, :]
+            away = _direction(p - centre)
+            rim = self.circles[at, 2]
+            point = np.where(is_c[..., None], centre + rim[..., None] * away, point)
+            outward = np.where(is_c[..., None], away, outward)
+            velocity = np.where(is_c[..., None], self.velocity[at], velocity)
+        seg, owner = self.segments()
+        if len(seg):
+            a, b = seg[:, :2], seg[:, 2:]
+            d = b - a
+            dd = np.sum(d * d, axis=-1)
+            s = np.clip(np.sum((p[..., None, :] - a) * d, axis=-1) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+            foot = a + s[..., None] * d  # (..., S, 2)
+            gap = np.hypot(*np.moveaxis(p[..., None, :] - foot, -1, 0))
+            best = np.argmin(np.where(owner == which[..., None], gap, np.inf), axis=-1)
+            is_s = np.isin(which, owner)
+            near = np.take_along_axis(foot, best[..., None, None], axis=-2)[..., 0, :]
+            sign = np.where(clearance < 0.0, -1.0, 1.0)[..., None]
+            point = np.where(is_s[..., None], near, point)
+            outward = np.where(is_s[..., None], sign * _direction(p - near), outward)
+        return Nearest(which=which, clearance=clearance, point=point, normal=outward, velocity=velocity)
 
 
 def _read_shape(shape: object, k: int, names: list[str]) -> tuple[str, str, list[list[float]]]:

@@ -88,13 +88,14 @@ def is_ll(run: Run) -> np.ndarray:
 
 
 def case_label(mode: Mode | None = None, case: int | None = None) -> str:
-    """Short label of an l-l mode or of a case number: ``c1`` ... ``c4``; ``ll`` for a mode without a case (baseline).
+    """Short label of an l-l mode or of a case number: ``c1`` ... ``c4``; for a mode without a case its
+    :attr:`~formation.supervisor.Mode.short` (``ob``), or ``ll`` (baseline).
 
     ``case`` (an event's) wins over the mode's :attr:`~formation.supervisor.Mode.case`.
     """
     if not case and mode is not None:
         case = mode.case
-    return f"c{int(case)}" if case else "ll"
+    return f"c{int(case)}" if case else (mode.short if mode is not None and mode.short else "ll")
 
 
 def _ll_spans(run: Run, robot: int) -> list[tuple[float, float, Mode]]:

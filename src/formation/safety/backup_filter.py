@@ -187,8 +187,8 @@ class BackupFilter:
         a plant with obstacles, which its plans do not keep clear of yet.
         """
         if plant.K:
-            return ("obstacle", "the backup filter (+backup) does not keep clear of obstacles yet; use +filter "
-                    "(circles) or a plain supervisor to measure them")
+            return ("obstacle", "the backup filter (+backup) does not keep clear of obstacles yet; use +filter, "
+                    "which does, or a plain supervisor to measure them")
         return plant_problem(plant, DEFAULT_BACKUP if params is None else params)
 
     def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray:

@@ -21,6 +21,7 @@ from formation.safety.discs import arc_to_point, nearest_outside
 from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import endpoint_one, velocity_one
 from formation.safety.qp import solve_qp2
+from formation.safety.walls import Walls
 
 __all__ = ["DASH", "ESCAPE", "FALLBACK", "NOMINAL", "RESCUES", "SHORT", "SMOOTH", "STAGES", "TURN", "Above",
            "correct", "misses", "smooth_candidate"]
@@ -45,7 +46,8 @@ class Above:
 
     ``q`` (b, m, 3) poses now, ``P`` (b, m, 3) endpoints, ``V`` (b, m, 2)
     velocities over the step, ``R`` (b, m) required distances at the end,
-    ``F`` (b, m) floors along the step.
+    ``F`` (b, m) floors along the step; ``walls`` the walls and polygon edges
+    they keep clear of (:mod:`formation.safety.walls`), if any.
     """
 
     q: Array
@@ -53,28 +55,38 @@ class Above:
     V: Array
     R: Array
     F: Array
+    walls: Walls | None = None
 
     def take(self, idx: IntArray) -> Above:
         """The rows ``idx``."""
-        return Above(self.q[idx], self.P[idx], self.V[idx], self.R[idx], self.F[idx])
+        return Above(self.q[idx], self.P[idx], self.V[idx], self.R[idx], self.F[idx],
+                     None if self.walls is None else self.walls.take(idx))
 
-    def worst_margin(self, q: Array, w: Array, dt: float) -> Array:
-        """``min_j (lower_ij - F_ij)`` (b,) of followers at ``q`` holding ``w``: the law's bound on every pair.
+    def misses(self, e: Array) -> BoolArray:
+        """Endpoints ``e`` (b, 3) closer than ``R`` to some robot above or some wall."""
+        out = misses(e, self.P, self.R)
+        return out if self.walls is None else out | self.walls.misses(e)
+
+    def worst_margin(self, q: Array, w: Array, e: Array, dt: float) -> Array:
+        """``min_j (lower_ij - F_ij)`` (b,) of followers at ``q`` holding ``w`` to ``e``: the law's bound on every
+        pair (and every wall).
 
         NaN counts as ``-inf``.
         """
         m = self.F.shape[1]
         _, _, lower = arc_min_bounds(np.repeat(q[:, None], m, axis=1), np.repeat(w[:, None], m, axis=1), self.q,
                                      self.V, dt)
-        g = lower - self.F
-        return np.asarray(np.where(np.isnan(g), -np.inf, g).min(axis=1))
+        g = np.where(np.isnan(lower - self.F), -np.inf, lower - self.F).min(axis=1)
+        return np.asarray(g if self.walls is None else np.minimum(g, self.walls.worst_margin(q, w, e, dt)))
 
     def passes(self, q: Array, w: Array, e: Array, dt: float) -> BoolArray:
         """Followers at ``q`` (b, 3) holding ``w`` (b, 2) to ``e`` (b, 3): ``R_ij`` at the end, floors along."""
-        ok = ~misses(e, self.P, self.R)
+        ok = ~self.misses(e)
         idx = np.flatnonzero(ok)
         if idx.size:
             ok[idx] = clears_along(q[idx], w[idx], e[idx], self.q[idx], self.V[idx], self.P[idx], self.F[idx], dt)
+        if self.walls is not None and (idx := np.flatnonzero(ok)).size:
+            ok[idx] = self.walls.take(idx).clears(q[idx], w[idx], e[idx], dt)
         return ok
 
 
@@ -127,7 +139,7 @@ def correct(dyn: Dynamics, dt: float, params: FilterParams, q: Array, x: Array, 
         near = above.take(rest)  # its floors (still unmet; the fallback always keeps them without limits)
         best = np.full(rest.size, -np.inf)
         for kind, u_c, e_c, w_c in tried:
-            margin = np.where(misses(e_c, near.P, near.R), -np.inf, near.worst_margin(q[rest], w_c, dt))
+            margin = np.where(near.misses(e_c), -np.inf, near.worst_margin(q[rest], w_c, e_c, dt))
             better = margin > best
             k = rest[better]
             u[k], e[k], w[k], stage[k] = u_c[better], e_c[better], w_c[better], kind

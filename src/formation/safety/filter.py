@@ -64,7 +64,6 @@ import numpy as np
 
 from formation.dynamics import UNICYCLE_INPUTS
 from formation.kinematics import Array, ArrayLike, BoolArray, IntArray
-from formation.obstacles import KINDS
 from formation.plant import Plant
 from formation.safety.along import clears_along, floors
 from formation.safety.candidates import (
@@ -85,6 +84,7 @@ from formation.safety.candidates import (
 from formation.safety.circles import Circles, circles_at
 from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import check_model, endpoints, model_state, velocities
+from formation.safety.walls import walls_at, walls_of
 from formation.supervisor.base import MAX_WRAPPERS, MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
 from formation.supervisor.base import start_certificate as inner_start_certificate
 from formation.supervisor.geometry import Geometry
@@ -247,19 +247,6 @@ class SafetyFilter:
     def __repr__(self) -> str:
         return f"SafetyFilter({self.inner!r}, {self.params!r})"
 
-    @staticmethod
-    def refuses(plant: Plant, params: FilterParams | None = None) -> tuple[str, str] | None:
-        """``(key, message)`` for a plant with a wall or a polygon (it keeps clear of circles only), else None.
-
-        The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated).
-        """
-        obs = plant.obstacles
-        if obs is None or not (kind := np.flatnonzero(obs.kind != 0)).size:
-            return None
-        k = int(kind[0])
-        return (f"obstacle[{k}].kind", f"the safety filter (+filter) keeps clear of circles only, not yet of walls or "
-                f"polygons ({obs.names[k]!r} is a {KINDS[int(obs.kind[k])]}); use a plain supervisor to measure them")
-
     def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray | None:
         """The inner supervisor's words (:func:`formation.supervisor.base.start_certificate`): none of its own."""
         return inner_start_certificate(self.inner, plant, state.inner if isinstance(state, WrappedState) else None)
@@ -313,8 +300,9 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
 
     Every follower also keeps clear of every circular obstacle
     (:mod:`formation.safety.circles`: a robot above on a straight line that
-    never yields) with ``s = D + r + margin``; walls and polygons are refused
-    (:meth:`SafetyFilter.refuses`).
+    never yields) with ``s = D + r + margin``, and of every wall and polygon
+    edge (:mod:`formation.safety.walls`: a segment standing still) with
+    ``s = D + margin``.
 
     Parameters
     ----------
@@ -342,7 +330,7 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     """
     B, N = u_nom.shape[:2]
     scene = _Scene(g.q, g.u_prev, g.rho, plant.v_max, plant.omega_max, np.asarray(plant.D, dtype=float),
-                   circles_at(plant.obstacles, t, plant.dt, B))
+                   circles_at(plant.obstacles, t, plant.dt, B), walls_of(plant.obstacles))
     chain = _chain(N, only)
     mode = params.clear_below
     protect = np.full(N, mode == "always")
@@ -374,11 +362,12 @@ class _Scene(NamedTuple):
     omega_max: Array
     D: Array
     circles: Circles | None = None
+    walls: Array | None = None  # every wall and polygon edge (S, 4), shared by the rows
 
     def take(self, rows: IntArray) -> _Scene:
         """The rows ``rows``."""
         return _Scene(self.q[rows], self.u_prev[rows], self.rho[rows], self.v_max[rows], self.omega_max[rows],
-                      self.D[rows], None if self.circles is None else self.circles.take(rows))
+                      self.D[rows], None if self.circles is None else self.circles.take(rows), self.walls)
 
 
 def _pass(sc: _Scene, u_nom: Array, plant: Plant, params: FilterParams, chain: list[tuple[int, Any, IntArray]],
@@ -415,15 +404,18 @@ def _pass(sc: _Scene, u_nom: Array, plant: Plant, params: FilterParams, chain: l
             _, R_c, F_c = c.constraints(sc.q[:, i, :2], sc.D, params)
             q_o, P_o, V_o, R, F = (np.concatenate(pair, axis=1) for pair in ((q_o, c.q), (P_o, c.P), (V_o, c.V),
                                                                               (R, R_c), (F, F_c)))
+        walls = None if sc.walls is None else walls_at(sc.walls, sc.q[:, i, :2], sc.D, params)
         ok = ~misses(E[:, i], P_o, R)
         idx = np.flatnonzero(ok)
         ok[idx] = clears_along(sc.q[idx, i], W[idx, i], E[idx, i], q_o[idx], V_o[idx], P_o[idx], F[idx], dt)
+        if walls is not None and (idx := np.flatnonzero(ok)).size:  # and the walls and polygons
+            ok[idx] = walls.take(idx).passes(sc.q[idx, i], W[idx, i], E[idx, i], dt)
         bad = np.flatnonzero(~ok)
         if bad.size == 0:
             continue
         if u is u_nom:
             u = u_nom.copy()
-        above = Above(q_o[bad], P_o[bad], V_o[bad], R[bad], F[bad])
+        above = Above(q_o[bad], P_o[bad], V_o[bad], R[bad], F[bad], None if walls is None else walls.take(bad))
         u_i, e_i, w_i, st, miss = correct(dyn, dt, params, sc.q[bad, i], x[bad, i], u_nom[bad, i], E[bad, i],
                                            above, sc.v_max[bad], sc.omega_max[bad])
         u[bad, i], stage[bad, i], unmet[bad, i] = u_i, st, miss

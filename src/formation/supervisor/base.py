@@ -28,7 +28,7 @@ from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 
-from formation.contract import NO_LEADER, PX_LEADER, REF, VR, VRR_LEADER
+from formation.contract import NO_LEADER, OBSTACLE_LEADER, PX_LEADER, REF, VR, VRR_LEADER
 from formation.dynamics import UNICYCLE_INPUTS
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
@@ -39,6 +39,7 @@ __all__ = [
     "MODE_REF",
     "MODE_VR",
     "NO_LEADER",
+    "OBSTACLE_LEADER",
     "PX_LEADER",
     "REF",
     "VR",
@@ -88,6 +89,9 @@ class Mode:
     ll : bool
         An l-l mode: entering it is a ``switch-to-ll`` event, leaving it for
         a non-l-l mode a ``switch-to-vr`` event.
+    short : str
+        Figures' mark of an l-l mode without a case number (``ob``: the
+        obstacle case); ``""``: ``ll``.
     """
 
     name: str
@@ -96,13 +100,15 @@ class Mode:
     controller: str
     case: int = 0
     ll: bool = False
+    short: str = ""
 
 
 #: The first two modes of every supervisor: codes 0 and 1.
 MODE_REF = Mode("REF", "reference", "#c7c7c7", "the reference's given input")
 MODE_VR = Mode("VR", "VR tracking", "#9ecae1", "VR tracking")
 # Their codes REF, VR = 0, 1; leader codes of an l-l law: a robot index (>= 0) or one of NO_LEADER,
-# VRR_LEADER (the follower's own VRR, its desired place), PX_LEADER (the virtual point P_x of case 3):
+# VRR_LEADER (the follower's own VRR, its desired place), PX_LEADER (the virtual point P_x of case 3 and of
+# proposed's obstacle case), OBSTACLE_LEADER (the closest point of the follower's nearest obstacle):
 # formation.contract.
 
 
@@ -114,6 +120,8 @@ def leader_label(code: int, robot: str, names: tuple[str, ...]) -> str:
         return f"VRR-{robot}"
     if code == PX_LEADER:
         return f"Px-{robot}"
+    if code == OBSTACLE_LEADER:
+        return f"Obstacle-{robot}"
     return ""
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from formation.control.ll import ll_control
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
-from formation.supervisor.base import NO_LEADER, PX_LEADER, VRR_LEADER, ModeState
+from formation.supervisor.base import NO_LEADER, OBSTACLE_LEADER, PX_LEADER, VRR_LEADER, ModeState
 from formation.supervisor.geometry import Geometry, gather
 
 __all__ = ["LLState", "commands", "feasible_lengths", "leader_points"]
@@ -120,9 +120,13 @@ def commands(
 
 
 def leader_points(
-    g: Geometry, state: LLState, px: Array, px_vel: Array
+    g: Geometry, state: LLState, px: Array, px_vel: Array, obstacle: tuple[Array, Array] | None = None
 ) -> tuple[Array, Array, Array, Array]:
-    """Positions and velocities of each robot's two leaders from the leader codes."""
+    """Positions and velocities of each robot's two leaders from the leader codes.
+
+    ``obstacle``: the position and velocity (B, N, 2) of each robot's ``OBSTACLE_LEADER`` (its nearest
+    obstacle's closest point), where some robot has that leader.
+    """
 
     def resolve(code: IntArray) -> tuple[Array, Array]:
         p = gather(g.p, code)
@@ -131,6 +135,9 @@ def leader_points(
         is_px = (code == PX_LEADER)[..., None]
         p = np.where(is_vrr, g.vrr, np.where(is_px, px, p))
         v = np.where(is_vrr, g.vrr_vel, np.where(is_px, px_vel, v))
+        if obstacle is not None:
+            is_ob = (code == OBSTACLE_LEADER)[..., None]
+            p, v = np.where(is_ob, obstacle[0], p), np.where(is_ob, obstacle[1], v)
         return p, v
 
     p1, v1 = resolve(state.leader1)
