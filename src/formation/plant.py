@@ -19,6 +19,7 @@ from formation.dynamics import Dynamics, Unicycle
 from formation.kinematics import Array, IntArray, heading, step
 from formation.obstacles import Obstacles, same_obstacles
 from formation.params import LLParams, SwitchParams
+from formation.reference_path import input_at, pieces, same_schedule
 
 __all__ = ["Plant"]
 
@@ -36,7 +37,8 @@ class Plant:
     offset : array (B, N, 2)
         ``(r, l)`` of each follower's VR; row 0 (the reference) is unused.
     u_ref : array (B, 2)
-        The reference robot's constant input ``(v, omega)``.
+        The reference robot's input ``(v, omega)`` from the start (for the whole
+        run without ``schedule``).
     D, d, delta, v_max, omega_max, comm_range : array (B,)
         Robot geometry and limits (:class:`formation.params.RobotParams`).
     k_vr, k_ll : array (B, 2)
@@ -53,6 +55,9 @@ class Plant:
     obstacles : Obstacles or None
         The obstacles (:class:`formation.obstacles.Obstacles`), shared by every
         scenario of the batch; ``None``: none.
+    schedule : array (M, 3) or None
+        Changes of the reference's input ``[t, v, omega]`` (times increasing),
+        shared by the batch (:mod:`formation.reference_path`); ``None``: none.
 
     Raises
     ------
@@ -80,6 +85,7 @@ class Plant:
     switch: SwitchParams
     dynamics: Dynamics = field(default_factory=Unicycle)
     obstacles: Obstacles | None = None
+    schedule: Array | None = None
 
     def __post_init__(self) -> None:
         for key, low in (("steps", 0), ("save_every", 1)):
@@ -125,12 +131,24 @@ class Plant:
         vel[:, 0] = self.u_ref
         return vel
 
-    def reference_pose(self, t: float | Array) -> Array:
-        """Closed-form pose of the reference robot at time ``t``, shape (B, 3).
+    def reference_input(self, k: int | IntArray) -> Array:
+        """The reference's input over step ``k`` (an int, or one per scenario (B,)): (B, 2)."""
+        return input_at(self.u_ref, self.schedule, self.dt, k)
 
-        Uses the exact arc solution of eq. 1 for the constant input ``u_ref``.
+    def reference_pose(self, t: float | Array) -> Array:
+        """Closed-form pose of the reference robot at time ``t`` (a time), shape (B, 3).
+
+        Uses the exact arc solution of eq. 1 for the constant input ``u_ref``,
+        piece by piece with a schedule (:func:`formation.reference_path.pieces`).
         """
-        return step(self.q0[:, 0], self.u_ref, np.asarray(t, dtype=float))
+        if self.schedule is None:
+            return step(self.q0[:, 0], self.u_ref, np.asarray(t, dtype=float))
+        out = np.empty((self.B, 3))
+        for b in range(self.B):
+            t0, _, q, u = next(p for p in reversed(pieces(self.q0[b, 0], self.u_ref[b], self.schedule, self.dt,
+                                                             self.steps)) if p[0] <= float(t))
+            out[b] = step(q, u, float(t) - t0)
+        return out
 
     def reference_velocity(self, q_ref: Array) -> Array:
         """Velocity of the reference's control point, shape (B, 2)."""
@@ -151,6 +169,8 @@ class Plant:
                 raise ValueError("plants to stack must share the robot model")
             if not same_obstacles(p.obstacles, first.obstacles):
                 raise ValueError("plants to stack must share the obstacles")
+            if not same_schedule(p.schedule, first.schedule):
+                raise ValueError("plants to stack must share the reference's schedule")
 
         def cat(get: Callable[[Plant], Array]) -> Array:
             return np.concatenate([get(p) for p in plants], axis=0)
@@ -175,6 +195,7 @@ class Plant:
             switch=first.switch,
             dynamics=first.dynamics,
             obstacles=first.obstacles,
+            schedule=first.schedule,
         )
 
     def _map_arrays(self, f: Callable[[Array], Array]) -> Plant:
@@ -199,6 +220,7 @@ class Plant:
             switch=self.switch,
             dynamics=self.dynamics,
             obstacles=self.obstacles,
+            schedule=self.schedule,
         )
 
     def repeat(self, n: int) -> Plant:

@@ -198,6 +198,7 @@ class Scenario:
             switch=self.switching,
             dynamics=self.dynamics,
             obstacles=self.obstacle_set(),
+            schedule=np.array(self.reference.schedule, dtype=float).reshape(-1, 3) if self.reference.schedule else None,
         )
 
     def warnings(self) -> list[str]:

@@ -289,7 +289,7 @@ def simulate_batch(
     for k in range(steps + 1):
         t = k * dt
         pose = x[..., :3]
-        g = Geometry.of(pose, vel, plant)  # one Geometry for the supervisor and the metrics
+        g = Geometry.of(pose, vel, plant, plant.reference_input(k))  # one Geometry for the supervisor and the metrics
         rho = tally.observe(t, pose, plant.offset, rho=g.rho, place=g.vrr)
         if near is not None:
             near.observe(k, t, pose, state.mode)

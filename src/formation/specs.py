@@ -184,6 +184,24 @@ Offset: TypeAlias = Annotated[tuple[Coordinate, Clearance], vector(2, "clearance
 _REFERENCE_REQUIRED = ("pose", "velocity")
 
 
+#: One change of the reference's input: from time ``t`` [s] on, ``(v, omega)``.
+Change: TypeAlias = Annotated[tuple[Positive, ForwardSpeed, Coordinate], vector(3, "a change [t, v, omega]")]
+
+
+def _changes(value: Any, info: ValidationInfo) -> Any:
+    if not isinstance(value, list if in_toml(info) else tuple | list):
+        raise invalid(f"expected a list of changes [[t, v, omega], ...], got {kind(value)}")
+    return value
+
+
+def _increasing(value: tuple[tuple[float, float, float], ...]) -> tuple[tuple[float, float, float], ...]:
+    for k in range(1, len(value)):
+        if not value[k][0] > value[k - 1][0]:
+            raise invalid(f"expected increasing times, got t = {value[k][0]} after t = {value[k - 1][0]} "
+                          f"(change {k} after change {k - 1})")
+    return value
+
+
 def _reference_schema(js: dict[str, Any]) -> None:
     js["required"] = list(_REFERENCE_REQUIRED)
     for k in _REFERENCE_REQUIRED:
@@ -192,7 +210,7 @@ def _reference_schema(js: dict[str, Any]) -> None:
 
 @dataclass(frozen=True)
 class ReferenceSpec:
-    """The reference robot: its name, initial pose and constant input."""
+    """The reference robot: its name, initial pose and input (constant, or changed on a schedule)."""
 
     __pydantic_config__ = ConfigDict(extra="forbid", json_schema_extra=_reference_schema)
 
@@ -204,8 +222,15 @@ class ReferenceSpec:
     ] = "R"
     pose: Annotated[Pose, param(..., "m, m, rad", "Initial pose [x, y, theta].")] = (0.0, 0.0, 0.0)
     velocity: Annotated[
-        Velocity, param(..., "m/s, rad/s", "Constant input [v, omega]; v > 0 (the paper's assumption iii).")
+        Velocity, param(..., "m/s, rad/s", "Input [v, omega] from t = 0 (for the whole run without a schedule); "
+                        "v > 0 (the paper's assumption iii).")
     ] = (1.0, 0.0)
+    schedule: Annotated[
+        tuple[Change, ...], BeforeValidator(_changes), AfterValidator(_increasing),
+        param(..., "s, m/s, rad/s", "Changes of its input [[t, v, omega], ...], times > 0 and increasing: from "
+              "the first step at or after t it drives (v, omega), v > 0 (default: none). A path of straight and "
+              "circular pieces, e.g. round a block."),
+    ] = ()
 
 
 @dataclass(frozen=True)

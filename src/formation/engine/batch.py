@@ -86,6 +86,8 @@ def unsupported(plant: Plant, sup: object) -> str | None:
         out.append(why)
     if plant.K:
         out.append("obstacles (the numpy engine runs them)")
+    if plant.schedule is not None:
+        out.append("a reference schedule (the numpy engine runs it)")
     return "; ".join(out) or None
 
 

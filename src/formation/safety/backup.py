@@ -447,13 +447,16 @@ def check_plant(plant: Plant) -> None:
     if np.any(plant.u_ref[:, 1] != 0.0):
         raise ValueError("backup filter: the reference must move straight (omega_ref = 0); "
                          "its backups end matched with a straight-moving reference")
+    if plant.schedule is not None:
+        raise ValueError("backup filter: the reference must keep one input (no schedule); "
+                         "its backups end matched with a reference moving straight at one speed")
 
 
 def plant_problem(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> tuple[str, str] | None:
     """Why the backup filter cannot run on ``plant``, as ``(key, message)`` of a scenario file; ``None`` if it can.
 
     What :func:`check_plant` refuses (key ``dynamics.model``,
-    ``reference.velocity``), and plans longer than :data:`MAX_PLAN_STEPS`
+    ``reference.velocity``, ``reference.schedule``), and plans longer than :data:`MAX_PLAN_STEPS`
     steps (key ``supervisor.backup.horizon``, explicit or the default).
     :meth:`formation.scenario.Scenario.validate` refuses such a scenario
     under a supervisor ``<name>+backup`` with this message.
@@ -465,6 +468,9 @@ def plant_problem(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> tuple[
     if np.any(plant.u_ref[:, 1] != 0.0):
         return "reference.velocity", ("the backup filter needs a straight reference (omega_ref = 0): its backups "
                                       "end matched with a straight-moving reference")
+    if plant.schedule is not None:
+        return "reference.schedule", ("the backup filter needs a reference that keeps one input (no schedule): its "
+                                      "backups end matched with a reference moving straight at one speed")
     ratio = params.horizon_of(plant) / plant.dt
     if not ratio <= MAX_PLAN_STEPS + 1e-9:
         return "supervisor.backup.horizon", _too_long(params, plant, ratio)
