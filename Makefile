@@ -96,6 +96,9 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep circles --backend auto --executor processes --out out/sweep-circles
 	$(VENV)/bin/formation report out/sweep-circles
 	$(PY) benchmarks/sweep_table.py out/sweep-circles --json docs/data/sweep-circles.json
+	$(VENV)/bin/formation sweep city-block --backend auto --executor processes --out out/sweep-city-block
+	$(VENV)/bin/formation report out/sweep-city-block
+	$(PY) benchmarks/sweep_table.py out/sweep-city-block --json docs/data/sweep-city-block.json
 	$(VENV)/bin/formation sweep paper-limits --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits --json docs/data/sweep-paper-limits.json
