@@ -93,3 +93,30 @@ def test_standing_still_always_passes_a_wall_it_is_outside_the_barrier_of() -> N
     turning[:, 1] = 2.0
     assert w.passes(q[keep], turning, q[keep], 0.1).all()  # a turn on the spot: the control point stays
     assert SEGMENT_TOL < 1e-6
+
+
+def test_a_follower_starting_inside_the_barrier_of_a_wall_comes_no_closer() -> None:
+    """3.5 m from a fence (barrier D + margin = 4 m), its place across it: the filter never lets it come closer
+    than its floor ``F(min(rho(0), s))`` = 3.4 m; plain vr-only drives through the fence."""
+    doc = {"name": "inside", "robot": {"D": 3.0, "d": 1.0}, "sim": {"duration": 10.0, "dt": 0.01},
+           "reference": {"pose": [0.0, 0.0, 0.0], "velocity": [1.0, 0.0]},
+           "follower": [{"name": "F1", "pose": [-10.0, 8.5, -1.5707963], "offset": [0.0, 10.0]}],
+           "obstacle": [{"kind": "wall", "name": "fence", "start": [-60.0, 5.0], "end": [60.0, 5.0]}]}
+    sc = parse_scenario(doc, "inside.toml")
+    assert fm.simulate(sc, "vr-only").summary["obstacle_contact"]
+    s = fm.simulate(sc, "vr-only+filter").summary
+    assert not s["obstacle_contact"] and s["obstacle_clearance"]["F1"] >= 3.4 - 1e-9, s["obstacle_clearance"]
+
+
+def test_the_built_in_obstacles_under_the_filter() -> None:
+    """The figures docs/safety.md quotes: vr-only+filter keeps every follower off the fence, the building and the
+    walker but holds F3 and F4 behind them; proposed+filter goes round with 4 intervention steps."""
+    sc = fm.load_scenario("obstacles")
+    held = fm.simulate(sc, "vr-only+filter").summary
+    assert not held["obstacle_contact"] and not held["contact"]
+    assert abs(held["obstacle_clearance_overall"] - 3.904) < 5e-3 and abs(held["obstacle_clearance"]["F3"] - 4.0) < 1e-3
+    err = held["formation_error_final"]
+    assert round(err["F3"]) == 74 and round(err["F4"]) == 21
+    around = fm.simulate(sc, "proposed+filter").summary
+    assert not around["obstacle_contact"] and not around["contact"] and around["interventions"] == 4
+    assert abs(around["obstacle_clearance_overall"] - 4.593) < 5e-3

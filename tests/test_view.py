@@ -237,3 +237,22 @@ def test_a_sweep_too_large_for_a_page_is_refused(sweep_dir, tmp_path, monkeypatc
     monkeypatch.setattr(view_data, "MAX_SWEEP_ROWS", 5)
     code, _, err = run_main(["view", str(sweep_dir), "--out", str(tmp_path / "v.html")], capsys)
     assert code == 2 and "12 rows; a view holds at most 5" in err and not (tmp_path / "v.html").exists()
+
+
+def test_the_obstacles_are_on_the_page_as_in_the_scenario(runs, tmp_path):
+    """Each obstacle of the saved scenario.toml, in file order, with its numbers; none without obstacles."""
+    folder = write_run(fm.simulate(fm.load_scenario("obstacles").with_options(duration=0.5), "vr-only"),
+                       tmp_path / "obstacles", figures=False)
+    sc = fm.load_scenario(folder / "scenario.toml")
+    got = embedded(fm.write_view(folder))["obstacles"]
+    assert [o["name"] for o in got] == [o.name for o in sc.obstacles]
+    assert [o["kind"] for o in got] == [o.kind for o in sc.obstacles]
+    for o, spec in zip(got, sc.obstacles, strict=True):
+        if spec.kind == "circle":
+            assert [o["x"], o["y"], o["r"]] == [*spec.center, spec.radius]
+            assert [o["vx"], o["vy"]] == list(spec.velocity or (0.0, 0.0))
+        elif spec.kind == "wall":
+            assert [o["x0"], o["y0"], o["x1"], o["y1"]] == [*spec.start, *spec.end]
+        else:
+            assert list(zip(o["xs"], o["ys"], strict=True)) == [tuple(v) for v in spec.vertices]
+    assert embedded(fm.write_view(runs["proposed"], tmp_path / "paper.html"))["obstacles"] == []

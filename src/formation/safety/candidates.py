@@ -139,7 +139,10 @@ def correct(dyn: Dynamics, dt: float, params: FilterParams, q: Array, x: Array, 
         near = above.take(rest)  # its floors (still unmet; the fallback always keeps them without limits)
         best = np.full(rest.size, -np.inf)
         for kind, u_c, e_c, w_c in tried:
-            margin = np.where(near.misses(e_c), -np.inf, near.worst_margin(q[rest], w_c, e_c, dt))
+            margin = np.full(rest.size, -np.inf)
+            keep = np.flatnonzero(~near.misses(e_c))  # the law only for those keeping every R_ij at the end
+            if keep.size:
+                margin[keep] = near.take(keep).worst_margin(q[rest[keep]], w_c[keep], e_c[keep], dt)
             better = margin > best
             k = rest[better]
             u[k], e[k], w[k], stage[k] = u_c[better], e_c[better], w_c[better], kind

@@ -3,10 +3,12 @@
 A wall is a segment; a polygon is its edges. Against each segment a follower's
 control point has the barrier ``s = D + margin`` (its body of radius ``D``
 touches the segment at ``D``), the required distance
-``R = s + (1 - kappa)(rho - s)`` after the step (``rho`` the distance now)
-and the floor :func:`formation.safety.along.floors` with contact at ``D``:
-the robots' rules with the contact distance ``2D`` replaced by ``D`` and the
-robot above standing still for good.
+``R = min(rho, s + (1 - kappa)(rho - s))`` after the step (``rho`` the
+distance now: inside the barrier a follower must not come closer, as against
+a follower below standing still) and the floor
+:func:`formation.safety.along.floors` with contact at ``D``: the robots'
+rules with the contact distance ``2D`` replaced by ``D`` and the robot above
+standing still for good.
 
 A candidate passes when its endpoint is ``R`` or more from every segment and
 its arc keeps every floor all along the step: the ends' bound
@@ -16,9 +18,9 @@ the arc's closest approach (:func:`formation.obstacles.arc_segment_min`,
 exact up to its bisection), less :data:`SEGMENT_TOL`. An arc that keeps a
 positive floor from every edge of a polygon it starts outside never enters it.
 
-Standing still passes every segment whose distance is at least its barrier
-(``R <= rho`` and the floor ``<= rho``), so the filter's rescue ``short``
-(``v = 0``) always has an answer against walls and polygons.
+Standing still passes every segment (``R <= rho`` and the floor ``<= rho``),
+so the filter's rescue ``short`` (``v = 0``) always has an answer against
+walls and polygons, inside the barrier too.
 """
 
 from __future__ import annotations
@@ -86,8 +88,9 @@ class Walls(NamedTuple):
         return ok
 
     def worst_margin(self, q: Array, w: Array, e: Array, dt: float) -> Array:
-        """``min_s (lower_s - F_s)`` (b,) with the arcs' law on every segment."""
-        return np.asarray((self.lower(q, w, e, dt) - self.F).min(axis=1))
+        """``min_s (lower_s - F_s)`` (b,): the arcs' law where the ends' bound is below the floor, the bound
+        elsewhere (a lower bound of the margin either way)."""
+        return np.asarray((self.lower(q, w, e, dt, self.F) - self.F).min(axis=1))
 
 
 def walls_of(obs: Obstacles | None) -> Array | None:
@@ -102,5 +105,5 @@ def walls_at(seg: Array, p_i: Array, D: Array, params: FilterParams) -> Walls:
     """Follower control points ``p_i`` (b, 2) against the segments ``seg``: ``R`` and floors (b, S)."""
     rho = segment_distance(p_i, seg[:, :2], seg[:, 2:])
     s = D + params.margin
-    R = params.required(rho, s)
+    R = np.minimum(rho, params.required(rho, s))
     return Walls(seg, R, floors(rho, R, params.slack, D[:, None]))

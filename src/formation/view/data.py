@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from formation.plot_obstacles import obstacles_of
 from formation.plot_style import robot_colors
 from formation.report.tables import follower_columns
 from formation.run import Run
@@ -127,7 +128,8 @@ def run_data(run: Run, title: str = "") -> dict[str, Any]:
     dict
         ``t``, ``sample`` (the index of each kept sample in ``trajectory.csv``'s time grid), per robot
         ``x, y, theta``, ``inputs`` (each input's values per robot), ``mode`` (codes into ``modes``),
-        ``desired`` (each robot's desired place, or None), ``events``, ``distance`` and ``summary``.
+        ``desired`` (each robot's desired place, or None), ``obstacles`` (:func:`obstacle_data`), ``events``,
+        ``distance`` and ``summary``.
     """
     S, N = run.mode.shape
     idx = sample_indices(S, N * (run.q.shape[-1] + run.u.shape[-1]))
@@ -156,12 +158,35 @@ def run_data(run: Run, title: str = "") -> dict[str, Any]:
         "modes": [{"name": m.name, "label": m.label, "color": _css_color(m.color)} for m in run.modes],
         "desired": None if desired is None else {"x": desired[idx, :, 0].T.tolist(),
                                                  "y": desired[idx, :, 1].T.tolist()},
+        "obstacles": obstacle_data(run),
         "events": _events(run),
         "distance": _distance_data(run, idx),
         "summary": {k: _plain(s.get(k)) for k in ("duration", "dt", "contact", "min_distance_overall", "switches",
                                                   "reached", "interventions", "start_certificate")
                     if not isinstance(s.get(k), dict | list)},
     }
+
+
+def obstacle_data(run: Run) -> list[dict[str, Any]]:
+    """The run's obstacles for the page, in file order: a circle's ``x, y, r`` at ``t = 0`` and velocity
+    ``vx, vy``, a wall's ends ``x0, y0, x1, y1``, a polygon's ``xs, ys``; each with ``kind`` and ``name``."""
+    obs = obstacles_of(run)
+    if obs is None:
+        return []
+    out: list[dict[str, Any]] = []
+    for k, (code, j) in enumerate(zip(obs.kind.tolist(), obs.index.tolist(), strict=True)):
+        item: dict[str, Any] = {"name": obs.names[k]}
+        if code == 0:
+            (x, y, r), (vx, vy) = obs.circles[j].tolist(), obs.velocity[j].tolist()
+            item.update(kind="circle", x=x, y=y, r=r, vx=vx, vy=vy)
+        elif code == 1:
+            x0, y0, x1, y1 = obs.walls[j].tolist()
+            item.update(kind="wall", x0=x0, y0=y0, x1=x1, y1=y1)
+        else:
+            v = obs.vertices[obs.starts[j]:obs.starts[j + 1]]
+            item.update(kind="polygon", xs=v[:, 0].tolist(), ys=v[:, 1].tolist())
+        out.append(item)
+    return out
 
 
 #: Columns of a sweep's table, in order (those the rows have).

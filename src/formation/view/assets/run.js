@@ -12,6 +12,7 @@
   const modeByName = {};
   data.modes.forEach(function (m, i) { modeByName[m.name] = i; });
   const TAIL = Math.min(K, 600);  // samples of the path drawn bold behind each robot
+  const OBST = data.obstacles || [];  // circles (moving ones at their place at the cursor), walls, polygons
   let staticLayer = null, staticKey = "";
 
   const cam = new C.Camera(canvas, function () { draw(); });
@@ -25,6 +26,14 @@
         if (x < x0) x0 = x; if (x > x1) x1 = x; if (y < y0) y0 = y; if (y > y1) y1 = y;
       }
     }
+    OBST.forEach(function (o) {  // the static obstacles in view too
+      const xs = o.kind === "circle" ? (o.vx || o.vy ? [] : [o.x - o.r, o.x + o.r])
+        : o.kind === "wall" ? [o.x0, o.x1] : o.xs;
+      const ys = o.kind === "circle" ? (o.vx || o.vy ? [] : [o.y - o.r, o.y + o.r])
+        : o.kind === "wall" ? [o.y0, o.y1] : o.ys;
+      xs.forEach(function (x) { if (x < x0) x0 = x; if (x > x1) x1 = x; });
+      ys.forEach(function (y) { if (y < y0) y0 = y; if (y > y1) y1 = y; });
+    });
     const m = (D || 0) + (dd || 0) + 1;
     return [x0 - m, x1 + m, y0 - m, y1 + m];
   }
@@ -85,6 +94,33 @@
     return out;
   }
 
+  function drawObstacles(ctx, t) {  // grey shapes with their names; a moving circle where it is at t
+    ctx.font = "11px system-ui, sans-serif"; ctx.textAlign = "center";
+    OBST.forEach(function (o) {
+      ctx.strokeStyle = "#404040"; ctx.fillStyle = "rgba(184, 184, 184, 0.85)"; ctx.lineWidth = 1.5;
+      ctx.beginPath();
+      let at;
+      if (o.kind === "circle") {
+        at = cam.toPx(o.x + o.vx * t, o.y + o.vy * t);
+        ctx.arc(at[0], at[1], Math.max(o.r * cam.scale, 1.5), 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+      } else if (o.kind === "wall") {
+        const a = cam.toPx(o.x0, o.y0), b = cam.toPx(o.x1, o.y1);
+        ctx.lineWidth = 3; ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]); ctx.stroke();
+        at = [(a[0] + b[0]) / 2, (a[1] + b[1]) / 2];
+      } else {
+        let sx = 0, sy = 0;
+        o.xs.forEach(function (x, j) {
+          const p = cam.toPx(x, o.ys[j]); sx += p[0]; sy += p[1];
+          if (j === 0) ctx.moveTo(p[0], p[1]); else ctx.lineTo(p[0], p[1]);
+        });
+        ctx.closePath(); ctx.fill(); ctx.stroke();
+        at = [sx / o.xs.length, sy / o.xs.length];
+      }
+      ctx.fillStyle = "#222"; ctx.fillText(o.name, at[0], at[1] + 4);
+    });
+    ctx.textAlign = "start";
+  }
+
   function draw() {
     const ctx = cam.resize();
     const key = cam.version + ":" + canvas.width + "x" + canvas.height;
@@ -93,6 +129,7 @@
     ctx.setTransform(1, 0, 0, 1, 0, 0);
     ctx.drawImage(staticLayer, 0, 0);
     ctx.setTransform(cam.dpr, 0, 0, cam.dpr, 0, 0);
+    drawObstacles(ctx, t);
     data.events.forEach(function (e) { marker(ctx, e, e.t <= t); });
     ctx.lineWidth = 2;
     for (let i = 0; i < N; i++) {  // the recent path
