@@ -329,7 +329,8 @@ def _rescue(x, i: int, vel0: tuple[float, float], lim: tuple[float, float, float
             m: int) -> tuple[float, float, bool]:
     """``candidates.correct``'s rescues (``RESCUES``) in order: the first input that passes, and whether one did.
 
-    ``fastest`` is numpy's ``maximum(|v_nom|, max_j |V_j|)``: a maximum is exact in any order.
+    ``fastest`` (:func:`_fastest`) is numpy's ``max_j |V_j|`` over the robots above, as ``candidates._rescue``
+    takes it for the dash: a maximum is exact in any order.
     ``vel0`` the nominal ``(v, omega)``; ``lim``, ``fw``, ``ctx`` as :func:`_passes` takes them, ``m`` the
     number of discs (:func:`discs`).
     """
