@@ -342,3 +342,31 @@ def test_a_damaged_run_is_one_line(folder, tmp_path, capsys):
     code, _, err = run_main(["export", str(bad)], capsys)
     assert code == 2 and "cannot read the saved run" in err and err.count("\n") == 1
     assert not (bad / "run.mcap").exists()
+
+
+def test_the_obstacles_are_markers_in_the_world_frame(tmp_path):
+    """The built-in obstacles: a cylinder per circle where it is (the walker moves), a thin box per wall and per
+    polygon edge, from end to end, in namespace obstacles of the world frame; none without obstacles."""
+    sc = fm.load_scenario("obstacles").with_options(duration=2.0)
+    folder = write_run(fm.simulate(sc, "vr-only"), tmp_path / "run", figures=False)
+    bag = fm.export_mcap(folder, tmp_path / "o.mcap")
+    arrays = on(read(bag), "/markers")
+    obs = sc.obstacle_set()
+    assert obs is not None
+    seg, _ = obs.segments()
+    for _, _, stamp, _, _, msg in (arrays[0], arrays[-1]):
+        mine = [m for m in msg.markers if m.ns == "obstacles"]
+        assert all(m.header.frame_id == "map" and not m.frame_locked for m in mine)
+        cyl = sorted((m for m in mine if m.type == 3), key=lambda m: m.id)
+        centres = obs.centres(stamp / 1e9)
+        assert len(cyl) == len(obs.circles)
+        for m, c, r in zip(cyl, centres, obs.circles[:, 2], strict=True):
+            assert math.isclose(m.pose.position.x, c[0]) and math.isclose(m.pose.position.y, c[1])
+            assert math.isclose(m.scale.x, 2 * r)
+        boxes = [m for m in mine if m.type == 1]
+        assert len(boxes) == len(seg) and len({m.id for m in mine}) == len(mine)
+        for m in boxes:  # each box spans one segment: its centre is a segment's midpoint, its length the segment's
+            mid = (seg[:, :2] + seg[:, 2:]) / 2
+            k = int(np.argmin(np.hypot(mid[:, 0] - m.pose.position.x, mid[:, 1] - m.pose.position.y)))
+            assert math.isclose(m.scale.x, float(np.hypot(*(seg[k, 2:] - seg[k, :2]))), rel_tol=1e-12)
+    assert arrays[0][5].markers != arrays[-1][5].markers  # the walker moved

@@ -10,7 +10,9 @@ has the table):
   from that sample on;
 * ``/tf`` (``tf2_msgs/msg/TFMessage``): ``map -> <robot>/base_link`` of every robot;
 * ``/markers`` (``visualization_msgs/msg/MarkerArray``): each robot's body,
-  heading, safety circle and name;
+  heading, safety circle and name, and the obstacles in the world frame
+  (namespace ``obstacles``: a circle a cylinder where it is at that sample,
+  a wall and each polygon edge a thin box);
 * ``/<robot>/mode`` (``std_msgs/msg/String``): the mode's name, at the start
   and at each change; ``/events`` (``std_msgs/msg/String``): each row of
   ``events.csv`` as a JSON object, at its own time;
@@ -67,7 +69,9 @@ _MAX_SECONDS = 2**31 - 1
 _PER_ROBOT = ("odom", "cmd_vel", "mode")
 _FRAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 #: Marker types and actions of ``visualization_msgs/msg/Marker``.
-_ARROW, _CYLINDER, _TEXT = 0, 3, 9
+_ARROW, _CUBE, _CYLINDER, _TEXT = 0, 1, 3, 9
+#: Height of the obstacles' markers and thickness of a wall's or an edge's box [m].
+_OBSTACLE_HEIGHT, _WALL_THICKNESS = 1.0, 0.2
 
 
 def require_mcap() -> None:
@@ -151,6 +155,33 @@ class _Samples:
         self.mode_names = run.mode_names()
         self.colors = [m.color for m in run.modes]
         self.marker_due = self._marker_times()
+        sc = getattr(run, "scenario", None)  # the obstacles of its scenario, if it has any
+        self.obstacles = None if sc is None else sc.obstacle_set()
+
+    def obstacle_markers(self, s: int, frame: str) -> list[cdr.Marker]:
+        """The obstacles at sample ``s`` in ``frame``: circles (moving ones where they are), walls and polygon edges.
+
+        Namespace ``obstacles``; a circle's id is its place in the file times 1,000, a wall's the same, a
+        polygon edge's that plus its index.
+        """
+        obs = self.obstacles
+        if obs is None:
+            return []
+        grey, out = _rgba("#8c8c8c", 0.9), []
+        centres = obs.centres(float(self.run.t[s]))
+        for c, k in enumerate(obs.circle_owner().tolist()):
+            x, y = centres[c].tolist()
+            r = float(obs.circles[c, 2])
+            out.append(cdr.Marker(frame, "obstacles", 1000 * k, _CYLINDER, (x, y, _OBSTACLE_HEIGHT / 2, 0.0),
+                                  (2 * r, 2 * r, _OBSTACLE_HEIGHT), grey))
+        seg, owner = obs.segments()
+        first = {k: j for j, k in reversed(list(enumerate(owner.tolist())))}
+        for j, ((x0, y0, x1, y1), k) in enumerate(zip(seg.tolist(), owner.tolist(), strict=True)):
+            length = math.hypot(x1 - x0, y1 - y0)
+            out.append(cdr.Marker(frame, "obstacles", 1000 * k + j - first[k], _CUBE,
+                                  ((x0 + x1) / 2, (y0 + y1) / 2, _OBSTACLE_HEIGHT / 2, math.atan2(y1 - y0, x1 - x0)),
+                                  (length, _WALL_THICKNESS, _OBSTACLE_HEIGHT), grey))
+        return out
 
     def markers(self, s: int) -> list[cdr.Marker]:
         """Per robot, locked to its ``base_link``: body (radius D, the mode's colour), heading, safety circle, name.
@@ -265,7 +296,7 @@ def _sample(bag: _Bag, samples: _Samples, s: int, ns: int, topics: tuple[str, ..
         for i, mode in samples.mode_changes(s):
             bag.put(f"/{samples.names[i]}/mode", cdr.string(mode), ns)
     if "markers" in topics and samples.marker_due[s]:
-        bag.put("/markers", cdr.marker_array(ns, samples.markers(s)), ns)
+        bag.put("/markers", cdr.marker_array(ns, samples.markers(s) + samples.obstacle_markers(s, frame)), ns)
 
 
 def _write(samples: _Samples, events: list[tuple[int, str]], topics: tuple[str, ...], frame: str,
