@@ -96,3 +96,19 @@ def test_a_schedule_is_written_back_and_refused_where_it_is_not_run(tmp_path: Pa
     with pytest.raises(ScenarioError, match=r"reference\.schedule: supervisor 'proposed\+backup': the backup filter "
                                             r"needs a reference that keeps one input"):
         sc.with_options(supervisor="proposed+backup")
+
+
+def test_a_batch_of_references_on_one_schedule_each_from_its_own_pose() -> None:
+    """Plant.stack of two starts: each row's closed-form pose is its own scenario's, batched equals one by one."""
+    one = parse_scenario(doc([[10.0, 2.0, 0.1], [20.0, 2.0, 0.0]]), "s.toml")
+    other = parse_scenario({**doc([[10.0, 2.0, 0.1], [20.0, 2.0, 0.0]]),
+                            "reference": {"pose": [5.0, -3.0, 0.7], "velocity": [1.5, 0.0],
+                                          "schedule": [[10.0, 2.0, 0.1], [20.0, 2.0, 0.0]]}}, "s.toml")
+    from formation.plant import Plant
+
+    both = Plant.stack([one.to_plant(), other.to_plant()])
+    for t in (0.0, 5.0, 10.0, 15.5, 20.0, 33.3):
+        got = both.reference_pose(t)
+        np.testing.assert_array_equal(got[0], one.to_plant().reference_pose(t)[0])
+        np.testing.assert_array_equal(got[1], other.to_plant().reference_pose(t)[0])
+    np.testing.assert_array_equal(both.reference_input(np.array([999, 1000])), [[2.0, 0.0], [2.0, 0.1]])

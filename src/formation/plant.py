@@ -143,12 +143,9 @@ class Plant:
         """
         if self.schedule is None:
             return step(self.q0[:, 0], self.u_ref, np.asarray(t, dtype=float))
-        out = np.empty((self.B, 3))
-        for b in range(self.B):
-            t0, _, q, u = next(p for p in reversed(pieces(self.q0[b, 0], self.u_ref[b], self.schedule, self.dt,
-                                                             self.steps)) if p[0] <= float(t))
-            out[b] = step(q, u, float(t) - t0)
-        return out
+        path = pieces(self.q0[:, 0], self.u_ref, self.schedule, self.dt, self.steps)
+        t0, _, q, u = next((p for p in reversed(path) if p[0] <= float(t)), path[0])
+        return step(q, u, float(t) - t0)
 
     def reference_velocity(self, q_ref: Array) -> Array:
         """Velocity of the reference's control point, shape (B, 2)."""

@@ -39,9 +39,10 @@ def input_at(u0: Array, schedule: Array | None, dt: float, k: ArrayLike) -> Arra
 
 def pieces(pose: ArrayLike, u0: ArrayLike, schedule: Array | None, dt: float, steps: int
            ) -> list[tuple[float, float, Array, Array]]:
-    """The reference's path over ``steps`` steps as pieces ``(t0, span, pose at t0 (3,), input (2,))``.
+    """The reference's path over ``steps`` steps as pieces ``(t0, span, pose at t0, input)``.
 
-    One piece without a schedule; a change after the run's end adds none.
+    ``pose`` (..., 3) and ``u0`` (..., 2), one per scenario or one alone: each piece's pose and input have
+    that leading shape. One piece without a schedule; a change after the run's end adds none.
     """
     q = np.asarray(pose, dtype=float)
     u = np.asarray(u0, dtype=float)
@@ -51,7 +52,7 @@ def pieces(pose: ArrayLike, u0: ArrayLike, schedule: Array | None, dt: float, st
         for k, row in zip(change_steps(schedule[:, 0], dt), schedule, strict=True):
             if k < steps:
                 ks.append(int(k))
-                us.append(np.asarray(row[1:], dtype=float))
+                us.append(np.broadcast_to(np.asarray(row[1:], dtype=float), u.shape))
     ks.append(steps)
     out = []
     for j in range(len(us)):
