@@ -58,18 +58,18 @@ class Walls(NamedTuple):
         """Endpoints ``e`` (b, 3) closer than ``R`` to some segment (b,)."""
         return np.asarray((segment_distance(e[:, :2], self.seg[:, :2], self.seg[:, 2:]) < self.R).any(axis=1))
 
-    def lower(self, q: Array, w: Array, e: Array, dt: float, floor: Array | None = None) -> Array:
+    def lower(self, q: Array, w: Array, e: Array, dt: float) -> Array:
         """A lower bound (b, S) of each arc's distance to each segment over the step: from ``q`` (b, 3) holding
         ``w`` (b, 2) to ``e`` (b, 3).
 
-        The ends' bound where it is at or above ``floor`` (b, S; default: everywhere below ``inf``, so the
-        arcs' law runs for every pair), the law less :data:`SEGMENT_TOL` elsewhere.
+        The ends' bound where it is at or above the floor ``F``, the arcs' law less :data:`SEGMENT_TOL`
+        elsewhere.
         """
         a, b = self.seg[:, :2], self.seg[:, 2:]
         d0 = segment_distance(q[:, :2], a, b)
         d1 = segment_distance(e[:, :2], a, b)
         low = ends_bound(d0, d1, np.abs(w[:, 0])[:, None], dt)
-        rows, k = np.nonzero(low < (np.full(low.shape, np.inf) if floor is None else floor))
+        rows, k = np.nonzero(low < self.F)
         if rows.size:
             d, _ = arc_segment_min(q[rows], w[rows], dt, a[k], b[k])
             low[rows, k] = d - SEGMENT_TOL
@@ -77,7 +77,7 @@ class Walls(NamedTuple):
 
     def clears(self, q: Array, w: Array, e: Array, dt: float) -> BoolArray:
         """Arcs (b,) that keep every segment's floor all along the step."""
-        return np.asarray((self.lower(q, w, e, dt, self.F) >= self.F).all(axis=1))
+        return np.asarray((self.lower(q, w, e, dt) >= self.F).all(axis=1))
 
     def passes(self, q: Array, w: Array, e: Array, dt: float) -> BoolArray:
         """Arcs (b,) ending ``R`` or more from every segment and keeping every floor along the step."""
@@ -90,7 +90,7 @@ class Walls(NamedTuple):
     def worst_margin(self, q: Array, w: Array, e: Array, dt: float) -> Array:
         """``min_s (lower_s - F_s)`` (b,): the arcs' law where the ends' bound is below the floor, the bound
         elsewhere (a lower bound of the margin either way)."""
-        return np.asarray((self.lower(q, w, e, dt, self.F) - self.F).min(axis=1))
+        return np.asarray((self.lower(q, w, e, dt) - self.F).min(axis=1))
 
 
 def walls_of(obs: Obstacles | None) -> Array | None:
