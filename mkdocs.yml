@@ -64,6 +64,7 @@ nav:
   - The methods:
       - Control: control.md
       - Supervisors: supervisors.md
+      - Formations: formations.md
       - Safety filters: safety.md
       - Reproduction of the paper: reproduction.md
       - Evaluation: evaluation.md

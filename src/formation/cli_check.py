@@ -68,5 +68,13 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
         shape = ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in o.shape().items()
                           if k not in ("kind", "name"))
         typer.echo(f"{pad}{name} (obstacle, {o.kind}): {shape}")
+    for f in sc.formations:
+        typer.echo(f"{pad}{f.name} (formation): offsets (r, l)={[list(o) for o in f.offsets]}")
+    plant = sc.to_plant()
+    if plant.plan is not None:
+        names = sc.formation_names
+        done = [f"{names[f]} at t = {k * sp.dt:g} s" for k, f in plant.plan.changes(0)]
+        typer.echo(f"{pad}formation changes ({sc.change.assign} assignment): from {names[0]}, "
+                   f"{', then '.join(done) if done else 'none within the run'}")
     for w in sc.warnings():
         typer.echo(f"{pad}warning: {w}")

@@ -21,11 +21,15 @@ from formation.contract import (
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.supervisor.base import Mode, ModeState, leader_label
 
-__all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "INTERVENTION", "EventLog", "detect_events"]
+__all__ = ["EVENT_COLUMNS", "EVENT_KINDS", "FORMATION_CHANGE", "INTERVENTION", "EventLog", "change_rows",
+           "detect_events"]
 
 #: What an event is: a collision detected (eq. 9), a switch into an l-l mode, a switch out of one, a safety
-#: filter starting to change a robot's commands, a body starting to touch an obstacle (``other`` names it).
-EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr", "intervention", "obstacle-contact")
+#: filter starting to change a robot's commands, a body starting to touch an obstacle (``other`` names it),
+#: the formation changing (a row of the reference; ``other`` names the new formation).
+EVENT_KINDS = ("collision", "switch-to-ll", "switch-to-vr", "intervention", "obstacle-contact", "formation-change")
+#: The code of a ``formation-change`` row (the numpy engine's alone: the compiled one refuses formation changes).
+FORMATION_CHANGE = 5
 #: Columns of ``events.csv`` (the dictionaries of :meth:`EventLog.rows` also have ``mode``).
 EVENT_COLUMNS = ("t", "robot", "event", "case", "leader1", "leader2", "l13d", "l23d", "x", "y", "other")
 
@@ -78,9 +82,11 @@ class EventLog:
             column[:] = [column[k] for k in order]
 
     def rows(self, b: int, names: tuple[str, ...], modes: tuple[Mode, ...],
-             obstacles: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+             obstacles: tuple[str, ...] = (), formations: tuple[str, ...] = ()) -> list[dict[str, Any]]:
         """Events of scenario ``b`` as dictionaries with :data:`EVENT_COLUMNS` and ``mode``; ``other`` of an
-        ``obstacle-contact`` names the obstacle (``obstacles``: their names)."""
+        ``obstacle-contact`` names the obstacle (``obstacles``: their names), of a ``formation-change`` the
+        formation (``formations``: their names)."""
+        others = {OBSTACLE_CONTACT: obstacles, FORMATION_CHANGE: formations}
         out = []
         for k in range(len(self.t)):
             if self.batch[k] != b:
@@ -99,7 +105,7 @@ class EventLog:
                     "l23d": self.l2d[k] if ll else None,
                     "x": self.x[k],
                     "y": self.y[k],
-                    "other": (obstacles if self.kind[k] == OBSTACLE_CONTACT else names)[self.other[k]]
+                    "other": others.get(self.kind[k], names)[self.other[k]]
                     if self.other[k] >= 0 else "",
                     "mode": modes[self.mode[k]].name,
                 }
@@ -176,3 +182,16 @@ def detect_events(
         }
         rows = {k: np.concatenate([v, more[k]]) for k, v in rows.items()}
     return rows, guard, switched
+
+
+def change_rows(t: float, q: Array, which: IntArray, changed: BoolArray, mode: IntArray) -> dict[str, Array | IntArray]:
+    """The ``formation-change`` rows of one step: a row of the reference of every scenario whose formation
+    changes (``changed`` (B,)) to formation ``which`` (B,), at its pose ``q`` (B, N, 3)."""
+    b = np.flatnonzero(changed)
+    n = len(b)
+    return {
+        "t": np.full(n, t), "batch": b, "robot": np.zeros(n, dtype=np.int64), "kind": np.full(n, FORMATION_CHANGE),
+        "case": np.zeros(n, dtype=np.int64), "mode": mode[b, 0], "leader1": np.full(n, -1),
+        "leader2": np.full(n, -1), "l1d": np.full(n, np.nan), "l2d": np.full(n, np.nan),
+        "x": q[b, 0, 0], "y": q[b, 0, 1], "other": which[b],
+    }

@@ -181,6 +181,10 @@ class Metrics:
     clearance_best : (B,) int, where it is: ``robot * K + obstacle``
     clearance_min_at_steps : (B,) the same at the steps only
     obstacle_contact : (B,) bool, ``clearance_min < D``: a body touched an obstacle
+    formations : tuple of str
+        The formations' names (empty without formation changes: then their metrics are left out).
+    formation_changes : (B,) int, how many times the formation changed
+    final_formation : (B,) str, the formation at the end
     """
 
     names: tuple[str, ...]
@@ -202,6 +206,9 @@ class Metrics:
     clearance_best: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     clearance_min_at_steps: Array = field(default_factory=lambda: np.zeros(0))
     obstacle_contact: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    formations: tuple[str, ...] = ()
+    formation_changes: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    final_formation: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=object))
 
     @staticmethod
     def of(
@@ -322,7 +329,21 @@ class Metrics:
             "start_certificate": str(self.start[b]),
             "infeasible_start": bool(self.start[b] == "infeasible"),
             **self._clearance_summary(b),
+            **self._formation_summary(b),
         }
+
+    def _formation_summary(self, b: int) -> dict[str, Any]:
+        """The formation keys of ``summary.json`` for scenario ``b`` (none without formation changes)."""
+        if not self.formations:
+            return {}
+        return {"formation_changes": int(self.formation_changes[b]), "final_formation": str(self.final_formation[b])}
+
+    def formation_columns(self) -> dict[str, Any]:
+        """The formation columns of a sweep's rows (:data:`formation.sweep.rows.FORMATION_COLUMNS`; none
+        without formation changes)."""
+        if not self.formations:
+            return {}
+        return {"formation_changes": self.formation_changes, "final_formation": self.final_formation}
 
     def _clearance_summary(self, b: int) -> dict[str, Any]:
         """The obstacle keys of ``summary.json`` for scenario ``b`` (none without obstacles)."""

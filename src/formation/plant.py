@@ -8,6 +8,7 @@ simulator advances all ``B x N`` robots with array operations.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 from collections.abc import Callable, Sequence
@@ -16,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation.dynamics import Dynamics, Unicycle
+from formation.formation_change import Formations, Plan, plan_changes, same_formations
 from formation.kinematics import Array, IntArray, heading, step
 from formation.obstacles import Obstacles, same_obstacles
 from formation.params import LLParams, SwitchParams
@@ -58,6 +60,10 @@ class Plant:
     schedule : array (M, 3) or None
         Changes of the reference's input ``[t, v, omega]`` (times increasing),
         shared by the batch (:mod:`formation.reference_path`); ``None``: none.
+    formations : Formations or None
+        Named formations and the rule that changes between them, shared by the batch
+        (:mod:`formation.formation_change`; :attr:`plan` the changes of each scenario); ``None``: none,
+        ``offset`` for the whole run.
 
     Raises
     ------
@@ -86,6 +92,7 @@ class Plant:
     dynamics: Dynamics = field(default_factory=Unicycle)
     obstacles: Obstacles | None = None
     schedule: Array | None = None
+    formations: Formations | None = None
 
     def __post_init__(self) -> None:
         for key, low in (("steps", 0), ("save_every", 1)):
@@ -135,6 +142,30 @@ class Plant:
         """The reference's input over step ``k`` (an int, or one per scenario (B,)): (B, 2)."""
         return input_at(self.u_ref, self.schedule, self.dt, k)
 
+    @functools.cached_property
+    def plan(self) -> Plan | None:
+        """The formation changes of every scenario (:func:`formation.formation_change.plan_changes`), computed
+        once; ``None`` without :attr:`formations`."""
+        if self.formations is None:
+            return None
+        return plan_changes(self.formations, self.q0, self.offset, self.u_ref, self.D + self.d,
+                            obstacles=self.obstacles, schedule=self.schedule, dt=self.dt, steps=self.steps)
+
+    def offset_at(self, k: int | IntArray) -> Array:
+        """Every robot's ``(r, l)`` over step ``k`` (an int, or one per scenario (B,)), (B, N, 2): ``offset``,
+        or the plan's after its changes."""
+        plan = self.plan
+        return self.offset if plan is None else plan.offset_at(k)
+
+    def sampled_offsets(self, t: Array) -> Array:
+        """Every robot's ``(r, l)`` in the first scenario: (N, 2) without formation changes, else at each saved
+        time ``t`` (S,): (S, N, 2)."""
+        plan = self.plan
+        if plan is None:
+            return np.asarray(self.offset[0])
+        k = np.rint(np.asarray(t, dtype=float) / self.dt).astype(np.int64)
+        return np.asarray(plan.offset[0, np.sum(plan.steps[0][None, :] <= k[:, None], axis=1)])
+
     def reference_pose(self, t: float | Array) -> Array:
         """Closed-form pose of the reference robot at time ``t`` (a time), shape (B, 3).
 
@@ -168,6 +199,8 @@ class Plant:
                 raise ValueError("plants to stack must share the obstacles")
             if not same_schedule(p.schedule, first.schedule):
                 raise ValueError("plants to stack must share the reference's schedule")
+            if not same_formations(p.formations, first.formations):
+                raise ValueError("plants to stack must share the formations and their change rule")
 
         def cat(get: Callable[[Plant], Array]) -> Array:
             return np.concatenate([get(p) for p in plants], axis=0)
@@ -193,6 +226,7 @@ class Plant:
             dynamics=first.dynamics,
             obstacles=first.obstacles,
             schedule=first.schedule,
+            formations=first.formations,
         )
 
     def _map_arrays(self, f: Callable[[Array], Array]) -> Plant:
@@ -218,6 +252,7 @@ class Plant:
             dynamics=self.dynamics,
             obstacles=self.obstacles,
             schedule=self.schedule,
+            formations=self.formations,
         )
 
     def repeat(self, n: int) -> Plant:

@@ -192,6 +192,15 @@ def trajectories(
                    edgecolors="k", linewidths=0.6, zorder=8)
         handles.append(Line2D([], [], ls="none", marker="X", mfc=CONTACT_COLOR, mec="k", ms=8,
                               label="obstacle contact"))
+    change = [e for e in r.events if e.get("event") == "formation-change"]
+    if change:
+        ax.scatter([e["x"] for e in change], [e["y"] for e in change], marker="D", s=55, c="#ffd92f",
+                   edgecolors="k", linewidths=0.9, zorder=9)
+        for e in change:
+            ax.annotate(f"to {e['other']}", (e["x"], e["y"]), xytext=(0, -14), textcoords="offset points",
+                        ha="center", fontsize=8, fontweight="bold", color="0.15", zorder=10)
+        handles.append(Line2D([], [], ls="none", marker="D", mfc="#ffd92f", mec="k", ms=7,
+                              label="formation change"))
     if col:
         ax.scatter([e["x"] for e in col], [e["y"] for e in col], s=sizes(col, 70, 12),
                    facecolors="none", edgecolors="#d62728", linewidths=1.2, zorder=8)

@@ -73,8 +73,9 @@ class Run:
         The scenario simulated (None for a saved run whose scenario could not be read).
     D, d : float or None
         Body radius and clearance (from the scenario, or as saved).
-    offset : (N, 2) array or None
-        ``(r, l)`` of each robot (zeros for the reference), None if unknown.
+    offset : (N, 2) or (S, N, 2) array, or None
+        ``(r, l)`` of each robot (zeros for the reference), at each saved time when the formation changes
+        (:mod:`formation.formation_change`); None if unknown.
     states, inputs : tuple of str
         State and input names of the robot model.
     """

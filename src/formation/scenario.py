@@ -32,6 +32,7 @@ from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchPara
 from formation.plant import Plant
 from formation.scenario_files import name_of_file, read_dynamics, read_supervisor, scenario_text
 from formation.scenario_files import parse_toml as parse_toml
+from formation.scenario_formations import formations_of, validate_formations
 from formation.scenario_obstacles import validate_obstacles
 from formation.schema import (
     MAX_MAGNITUDE,
@@ -42,7 +43,9 @@ from formation.schema import (
 )
 from formation.schema import one_line as one_line
 from formation.schema import validate as _validate
+from formation.specs import ChangeSpec as ChangeSpec
 from formation.specs import FollowerSpec as FollowerSpec
+from formation.specs import FormationSpec as FormationSpec
 from formation.specs import ObstacleSpec as ObstacleSpec
 from formation.specs import ReferenceSpec as ReferenceSpec
 from formation.specs import ScenarioFile
@@ -55,7 +58,9 @@ __all__ = [
     "MAX_SAMPLES",
     "MAX_STEPS",
     "MIN_LENGTH",
+    "ChangeSpec",
     "FollowerSpec",
+    "FormationSpec",
     "ObstacleSpec",
     "ReferenceSpec",
     "Scenario",
@@ -112,6 +117,8 @@ class Scenario:
     dynamics: Dynamics = field(default_factory=Unicycle)
     supervisor_params: tuple[tuple[str, Any], ...] = ()
     obstacles: tuple[ObstacleSpec, ...] = ()
+    formations: tuple[FormationSpec, ...] = ()
+    change: ChangeSpec = field(default_factory=ChangeSpec)
 
     def make_supervisor(self, name: str | None = None) -> Supervisor:
         """The supervisor ``name`` (default: the scenario's) with this scenario's parameter tables.
@@ -141,6 +148,11 @@ class Scenario:
     def obstacle_names(self) -> tuple[str, ...]:
         """The obstacles' names: as given, else ``O1``, ``O2``, ... by their place in the file."""
         return tuple(o.name or f"O{k + 1}" for k, o in enumerate(self.obstacles))
+
+    @property
+    def formation_names(self) -> tuple[str, ...]:
+        """The formations' names: ``[change] initial`` (the followers' own offsets), then the declared ones."""
+        return (self.change.initial, *(f.name for f in self.formations))
 
     def obstacle_set(self) -> Obstacles | None:
         """The obstacles as arrays (:class:`formation.obstacles.Obstacles`), ``None`` without any."""
@@ -199,6 +211,7 @@ class Scenario:
             dynamics=self.dynamics,
             obstacles=self.obstacle_set(),
             schedule=np.array(self.reference.schedule, dtype=float).reshape(-1, 3) if self.reference.schedule else None,
+            formations=formations_of(self),
         )
 
     def warnings(self) -> list[str]:
@@ -321,6 +334,7 @@ class Scenario:
             f"or lower sim.duration",
         )
         validate_obstacles(self, keys)
+        validate_formations(self)
         problem = supervisor_problem(self.supervisor, dict(self.supervisor_params), self.to_plant())
         if problem is not None:
             need(False, problem[0], f"supervisor {self.supervisor!r}: {problem[1]}")
@@ -330,7 +344,8 @@ class Scenario:
         return {
             "name": self.name, "supervisor": self.supervisor, "robot": self.robot, "sim": self.sim,
             "gains": self.gains, "ll": self.ll, "switching": self.switching, "reference": self.reference,
-            "follower": self.followers, "obstacle": self.obstacles,
+            "follower": self.followers, "obstacle": self.obstacles, "formation": self.formations,
+            "change": self.change,
         }
 
 
@@ -371,6 +386,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         dynamics=dynamics,
         supervisor_params=sup_params,
         obstacles=doc.obstacle,
+        formations=doc.formation,
+        change=doc.change,
     )
 
 

@@ -19,14 +19,14 @@ from __future__ import annotations
 
 import functools
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from formation.arc_tally import ArcTally
 from formation.dynamics import moves_on_arcs
 from formation.errors import SimulationError, expect, expect_supervisor, install_line
-from formation.events import EventLog, detect_events
+from formation.events import EventLog, change_rows, detect_events
 from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
 from formation.obstacle_tally import ObstacleTally
@@ -83,6 +83,15 @@ class BatchResult:
     @functools.cached_property
     def metrics(self) -> Metrics:
         """Every metric of every scenario of the batch (:class:`formation.metrics.Metrics`), computed once."""
+        p = self.plant
+        metrics = self._metrics()
+        if p.plan is None or p.formations is None:
+            return metrics
+        names = np.asarray(p.formations.names, dtype=object)
+        return replace(metrics, formations=p.formations.names, formation_changes=p.plan.count(),
+                       final_formation=names[p.plan.which[:, -1]])
+
+    def _metrics(self) -> Metrics:
         p = self.plant
         return Metrics.of(
             self.tally, p.names, D=p.D, dt=p.dt, events=self.events.counts(p.B), comm_range=p.comm_range,
@@ -277,6 +286,7 @@ def simulate_batch(
     log = EventLog()
     guard = np.full((B, N, N), np.inf)
     thr = plant.safety[:, None]
+    plan = plant.plan
     every, steps = plant.save_every, plant.steps
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:
@@ -289,8 +299,11 @@ def simulate_batch(
     for k in range(steps + 1):
         t = k * dt
         pose = x[..., :3]
-        g = Geometry.of(pose, vel, plant, plant.reference_input(k))  # one Geometry for the supervisor and the metrics
-        rho = tally.observe(t, pose, plant.offset, rho=g.rho, place=g.vrr)
+        offset = plant.offset_at(k)
+        g = Geometry.of(pose, vel, plant, plant.reference_input(k), offset)  # for the supervisor and the metrics
+        rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr)
+        if plan is not None and (now := plan.steps == k).any():
+            log.extend(change_rows(t, pose, plan.which[np.arange(B), plan.index_at(k)], now.any(axis=1), state.mode))
         if near is not None:
             near.observe(k, t, pose, state.mode)
         u, new_state = sup.step(t, g, state, plant)
@@ -371,8 +384,8 @@ def simulate(
     summ = br.metrics.summary(0, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=plant.dt)
     return Run(
         names=names, t=br.t, q=br.q[:, 0], u=br.u[:, 0], mode=br.mode[:, 0], modes=br.modes,
-        events=br.events.rows(0, names, br.modes, sc.obstacle_names), summary=summ, supervisor=br.supervisor,
-        scenario=sc,
-        D=sc.robot.D, d=sc.robot.d, offset=plant.offset[0], states=plant.dynamics.states,
+        events=br.events.rows(0, names, br.modes, sc.obstacle_names, sc.formation_names), summary=summ,
+        supervisor=br.supervisor, scenario=sc,
+        D=sc.robot.D, d=sc.robot.d, offset=plant.sampled_offsets(br.t), states=plant.dynamics.states,
         inputs=plant.dynamics.inputs,
     )

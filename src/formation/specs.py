@@ -49,8 +49,10 @@ from formation.schema import (
 )
 
 __all__ = [
+    "ChangeSpec",
     "DynamicsTable",
     "FollowerSpec",
+    "FormationSpec",
     "ObstacleSpec",
     "ReferenceSpec",
     "ScenarioFile",
@@ -246,6 +248,89 @@ class FollowerSpec:
     ]
 
 
+def _places(value: Any, info: ValidationInfo) -> Any:
+    if not isinstance(value, list if in_toml(info) else tuple | list) or not value:
+        raise invalid(f"expected one place [r, l] per follower [[r, l], ...], got {kind(value)}")
+    return value
+
+
+def _timed(value: Any, info: ValidationInfo) -> Any:
+    if not isinstance(value, list if in_toml(info) else tuple | list):
+        raise invalid(f"expected a list of changes [[t, NAME], ...], got {kind(value)}")
+    for k, x in enumerate(value):
+        if not (isinstance(x, tuple | list) and len(x) == 2 and isinstance(x[1], str)):
+            raise invalid(f"expected a change [t, NAME] (a time and a formation's name), got {kind(x)} "
+                          f"(change {k})")
+    return value
+
+
+def _later(value: tuple[tuple[float, str], ...]) -> tuple[tuple[float, str], ...]:
+    for k in range(1, len(value)):
+        if not value[k][0] > value[k - 1][0]:
+            raise invalid(f"expected increasing times, got t = {value[k][0]} after t = {value[k - 1][0]} "
+                          f"(change {k} after change {k - 1})")
+    return value
+
+
+def _assignment(name: str) -> str:
+    from formation.formation_change import ASSIGNMENTS
+
+    if name not in ASSIGNMENTS:
+        raise invalid(f"expected one of {', '.join(ASSIGNMENTS)}, got {name!r}")
+    return name
+
+
+#: A formation's name: a robot name's rules.
+FormationName: TypeAlias = Annotated[
+    str, Field(min_length=1), AfterValidator(_robot_name), BeforeValidator(string),
+    Says(short="expected a non-empty name"),
+]
+
+
+@dataclass(frozen=True)
+class FormationSpec:
+    """A named formation: one place ``(r, l)`` per follower, in the followers' order."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    name: Annotated[FormationName, param(..., "", "Its name in [change], events and outputs: unique, a robot "
+                                         "name's rules.")]
+    offsets: Annotated[
+        tuple[Offset, ...], BeforeValidator(_places),
+        param(..., "m", "Its places [[r, l], ...], one per follower (l > 0): which follower takes which is "
+              "[change] assign's choice."),
+    ]
+
+
+@dataclass(frozen=True)
+class ChangeSpec:
+    """When the formation changes: at times, and while the free space beside the reference's path is narrow."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    initial: Annotated[
+        FormationName, param(..., "", "The name of the formation the followers' own offsets make.")
+    ] = "initial"
+    at: Annotated[
+        tuple[tuple[Positive, FormationName], ...], BeforeValidator(_timed), AfterValidator(_later),
+        param(..., "s, name", "Changes of the base formation [[t, NAME], ...], times > 0 and increasing: from "
+              "the first step at or after t (default: none)."),
+    ] = ()
+    narrow: Annotated[
+        str, BeforeValidator(string),
+        param(..., "", "The formation taken while the base one does not fit beside the reference's path "
+              "(a column, say; default \"\": none); docs/formations.md."),
+    ] = ""
+    ahead: Annotated[
+        Positive, param(..., "m", "How far ahead of the reference the free space is looked at.")
+    ] = 20.0
+    assign: Annotated[
+        str, AfterValidator(_assignment), BeforeValidator(string),
+        param(..., "", "Who takes which place at a change: distance (least total distance, in the reference's "
+              "frame) or order (follower k the place k).", schema=lambda js: js.update(enum=["distance", "order"])),
+    ] = "distance"
+
+
 def _array_of_tables(key: str, cls: str) -> Callable[[Any, ValidationInfo], Any]:
     """The shape check of ``[[key]]`` tables: a list in TOML, a tuple (or list) of ``cls`` in Python."""
 
@@ -358,6 +443,7 @@ def obstacle_problem(spec: ObstacleSpec) -> tuple[str, str] | None:
 
 
 _obstacles = _array_of_tables("obstacle", "ObstacleSpec")
+_formations = _array_of_tables("formation", "FormationSpec")
 
 
 def dynamics_model(name: Any) -> str:
@@ -429,6 +515,13 @@ class ScenarioFile(BaseModel):
     obstacle: Annotated[
         tuple[Annotated[ObstacleSpec, table(ObstacleSpec, ("kind",))], ...], BeforeValidator(_obstacles)
     ] = param((), "", "The obstacles (none by default): circles, walls, polygons.")
+    formation: Annotated[
+        tuple[Annotated[FormationSpec, table(FormationSpec, ("name", "offsets"))], ...],
+        BeforeValidator(_formations),
+    ] = param((), "", "Named formations (none by default), taken as [change] says.")
+    change: Annotated[ChangeSpec, table(ChangeSpec)] = Field(
+        default_factory=ChangeSpec, description="When the formation changes (never by default)."
+    )
 
 
 def scenario_json_schema() -> dict[str, Any]:
@@ -446,7 +539,7 @@ def scenario_json_schema() -> dict[str, Any]:
         ScenarioFile,
         "formation scenario",
         "A scenario file of formation (docs/scenarios.md): tables [robot], [sim], [gains], [ll], [switching], "
-        "[reference], [[follower]] and [[obstacle]]; units metres, seconds, radians.",
+        "[reference], [[follower]], [[obstacle]], [[formation]] and [change]; units metres, seconds, radians.",
     )
 
 
@@ -454,10 +547,12 @@ def scenario_parameter_tables() -> str:
     """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
     return parameter_tables(
         ScenarioFile,
-        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "reference", "follower", "obstacle"),
+        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "reference", "follower", "obstacle",
+         "formation", "change"),
         {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
          "switching": "`[switching]`", "dynamics": "`[dynamics]`", "reference": "`[reference]`",
-         "follower": "`[[follower]]`", "obstacle": "`[[obstacle]]`"},
+         "follower": "`[[follower]]`", "obstacle": "`[[obstacle]]`", "formation": "`[[formation]]`",
+         "change": "`[change]`"},
     ) + "\n" + supervisor_parameter_tables()
 
 

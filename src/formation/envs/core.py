@@ -97,7 +97,8 @@ class Episodes:
         self.vel = self.plant.initial_velocity()
         self.k: IntArray = np.zeros(B, dtype=np.int64)
         self.state: ModeState = setup.supervisor.init(self.plant)
-        self.g = Geometry.of(self.x[..., :3], self.vel, self.plant, self.plant.reference_input(self.k))
+        self.g = Geometry.of(self.x[..., :3], self.vel, self.plant, self.plant.reference_input(self.k),
+                             self.plant.offset_at(self.k))
         self._u_sup, self._next = self._decide()
         self._learners = np.array(setup.learners, dtype=np.int64)
 
@@ -178,7 +179,8 @@ class Episodes:
     # -- internals ----------------------------------------------------------------------------
     def _refresh(self) -> None:
         """The geometry of the current step and the supervisor's decision for it."""
-        self.g = Geometry.of(self.x[..., :3], self.vel, self.plant, self.plant.reference_input(self.k))
+        self.g = Geometry.of(self.x[..., :3], self.vel, self.plant, self.plant.reference_input(self.k),
+                             self.plant.offset_at(self.k))
         self._u_sup, self._next = self._decide()
 
     def _decide(self) -> tuple[Array, ModeState]:

@@ -350,7 +350,7 @@ def read_run(folder: str | os.PathLike[str]) -> Run:
     sc = _scenario(folder, names)
     if sc is not None:
         D, d = sc.robot.D, sc.robot.d
-        offset = np.array([[0.0, 0.0], *(f.offset for f in sc.followers)], dtype=float)
+        offset = sc.to_plant().sampled_offsets(t)  # (S, N, 2) when the formation changes
     return Run(
         names=names,
         t=t,

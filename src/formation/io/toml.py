@@ -78,4 +78,10 @@ def scenario_to_toml(sc: Scenario) -> str:
     for o in sc.obstacles:  # the keys given (a circle's velocity only when given), the name only when given
         lines += ["", "[[obstacle]]"]
         lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(o).items() if v is not None and v != ""]
+    for shape in sc.formations:
+        lines += ["", "[[formation]]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(shape).items()]
+    if sc.change != type(sc.change)():  # written only when given: a file without it reads as before
+        lines += ["", "[change]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in asdict(sc.change).items()]
     return "\n".join(lines) + "\n"

@@ -58,13 +58,16 @@ class Geometry:
     en: Array
 
     @staticmethod
-    def of(q: Array, u_prev: Array, plant: Plant, u_ref: Array | None = None) -> Geometry:
+    def of(q: Array, u_prev: Array, plant: Plant, u_ref: Array | None = None, offset: Array | None = None
+           ) -> Geometry:
         """The geometry of poses ``q`` (B, N, 3) with the previous step's velocities ``u_prev`` (B, N, 2).
 
         ``u_ref`` (B, 2): the reference's input over this step (default ``plant.u_ref``; with a schedule,
-        :meth:`~formation.plant.Plant.reference_input`).
+        :meth:`~formation.plant.Plant.reference_input`); ``offset`` (B, N, 2) every robot's ``(r, l)`` now
+        (default ``plant.offset``; with formation changes, :meth:`~formation.plant.Plant.offset_at`).
         """
         u_ref = plant.u_ref if u_ref is None else u_ref
+        offset = plant.offset if offset is None else offset
         q = q[..., :3]
         q_ref = q[:, 0]
         cos, sin = np.cos(q[..., 2]), np.sin(q[..., 2])
@@ -73,12 +76,12 @@ class Geometry:
         e_ref, en_ref = e[:, 0:1], en[:, 0:1]
         vel = u_prev[..., 0:1] * e
         vel[:, 0] = u_ref[:, 0:1] * e[:, 0]  # plant.reference_velocity(q_ref)
-        vrr = vrr_point(q_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
-        vrr_vel = vrr_velocity(q_ref[:, None, :], u_ref[:, None, :], plant.offset, e=e_ref, en=en_ref)
+        vrr = vrr_point(q_ref[:, None, :], offset, e=e_ref, en=en_ref)
+        vrr_vel = vrr_velocity(q_ref[:, None, :], u_ref[:, None, :], offset, e=e_ref, en=en_ref)
         u_vr = np.empty((*q.shape[:2], 2))
         u_vr[:, 0] = u_ref
         u_vr[:, 1:] = vr_tracking(
-            q[:, 1:], plant.offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :],
+            q[:, 1:], offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :],
             e=e[:, 1:], en=en[:, 1:],
         )
         return Geometry(

@@ -22,7 +22,8 @@ from formation.sweep.draws import draw_columns
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["OBSTACLE_COLUMNS", "RESULT_COLUMNS", "aligned", "batch_rows", "completed", "failed_rows", "simulate_rows",
+__all__ = ["FORMATION_COLUMNS", "OBSTACLE_COLUMNS", "RESULT_COLUMNS", "aligned",
+           "batch_rows", "completed", "failed_rows", "simulate_rows",
            "summarize"]
 
 #: The columns every results table has, in order; the start poses
@@ -55,6 +56,8 @@ RESULT_COLUMNS = (
 #: (:meth:`formation.metrics.Metrics.obstacle_columns`).
 OBSTACLE_COLUMNS = ("obstacle_contact", "min_obstacle_clearance", "min_obstacle_clearance_at",
                     "min_obstacle_clearance_at_steps")
+#: The columns after those when its scenario changes formation (:meth:`formation.metrics.Metrics.formation_columns`).
+FORMATION_COLUMNS = ("formation_changes", "final_formation")
 
 
 def batch_rows(
@@ -107,6 +110,7 @@ def batch_rows(
         "steps": np.full(B, plant.steps, dtype=np.int64),
         "error": np.full(B, "", dtype=object),
         **br.metrics.obstacle_columns(),
+        **br.metrics.formation_columns(),
     }
     cols.update(draw_columns(plant))
     return pd.DataFrame(cols)
@@ -115,8 +119,9 @@ def batch_rows(
 #: What a failed trial's row holds in place of each metric (every other metric column is NaN).
 _NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0,
                               "interventions": 0, "intervention_episodes": 0, "infeasible_start": False,
-                              "obstacle_contact": False, "min_obstacle_clearance_at": ""}
-_TEXT = ("min_distance_pair", "start_certificate", "min_obstacle_clearance_at")
+                              "obstacle_contact": False, "min_obstacle_clearance_at": "",
+                              "final_formation": ""}
+_TEXT = ("min_distance_pair", "start_certificate", "min_obstacle_clearance_at", "final_formation")
 
 
 def failed_rows(
@@ -155,6 +160,7 @@ def failed_rows(
     cols = {
         c: given.get(c, np.full(B, _NO_METRIC.get(c, np.nan), dtype=object if c in _TEXT else None))
         for c in RESULT_COLUMNS + (OBSTACLE_COLUMNS if plant.K else ())
+        + (FORMATION_COLUMNS if plant.formations is not None else ())
     }
     cols["infeasible_start"] = np.asarray(cols["start_certificate"] == "infeasible", dtype=bool)
     cols.update(draw_columns(plant))
