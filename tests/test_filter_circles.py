@@ -119,7 +119,7 @@ def test_cbf_keeps_clear_of_a_circle_on_a_followers_lane_and_refuses_ordered() -
     s = fm.simulate(sc, "cbf").summary
     assert not s["obstacle_contact"] and s["obstacle_clearance"]["F1"] > sc.robot.D
     with pytest.raises(ScenarioError, match=r"supervisor\.cbf\.priority: supervisor 'cbf': priority 'ordered' does "
-                                            r"not keep clear of circular obstacles yet"):
+                                            r"not keep clear of obstacles yet"):
         parse_scenario({**doc, "supervisor": {"name": "cbf", "cbf": {"priority": "ordered"}}}, "lane.toml")
 
 

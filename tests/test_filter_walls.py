@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -120,3 +121,45 @@ def test_the_built_in_obstacles_under_the_filter() -> None:
     around = fm.simulate(sc, "proposed+filter").summary
     assert not around["obstacle_contact"] and not around["contact"] and around["interventions"] == 4
     assert abs(around["obstacle_clearance_overall"] - 4.593) < 5e-3
+
+
+def test_cbf_rows_against_segments_are_the_certificate_of_the_closest_point() -> None:
+    """One row per follower and segment, on that follower's velocity only: the circle's row for a still point at
+    the segment's point closest to the follower's point ahead (h = dist^2 - s^2)."""
+    from formation.comparators.qp import segment_constraints
+    from formation.obstacles import segment_distance
+
+    rng = np.random.default_rng(11)
+    B, N, S = 3, 4, 5
+    p = rng.uniform(-20.0, 20.0, (B, N, 2))
+    seg = rng.uniform(-20.0, 20.0, (S, 4))
+    s = rng.uniform(1.0, 5.0, B)
+    A, b = segment_constraints(p, seg, s, gamma=0.7)
+    assert A.shape == (B, (N - 1) * S, 2 * (N - 1)) and b.shape == (B, (N - 1) * S)
+    w = rng.uniform(-3.0, 3.0, (B, N - 1, 2))
+    eps = 1e-6
+
+    def dist(x: np.ndarray, j: int) -> float:
+        return float(segment_distance(x, seg[j : j + 1, :2], seg[j : j + 1, 2:])[0])
+
+    for k in range(B):
+        for i in range(1, N):
+            for j in range(S):
+                r = dist(p[k, i], j)
+                h = r * r - s[k] ** 2
+                # d h / dt along w_i by central differences of the exact distance
+                ahead, behind = dist(p[k, i] + eps * w[k, i - 1], j), dist(p[k, i] - eps * w[k, i - 1], j)
+                dh = (ahead**2 - behind**2) / (2.0 * eps)
+                row = (i - 1) * S + j
+                got = A[k, row] @ w[k].ravel() - b[k, row]
+                assert got == pytest.approx((dh + 0.7 * h) / (2.0 * r), abs=1e-5)
+                assert not A[k, row].reshape(N - 1, 2)[np.arange(N - 1) != i - 1].any()
+
+
+def test_cbf_keeps_clear_of_walls_and_polygons() -> None:
+    """The built-in city-block: cbf drove through the block before it took walls and polygons; now it keeps
+    every body off it (continuous time) with no robot contact."""
+    sc = fm.load_scenario("city-block").with_options(dt=0.05)
+    s = fm.simulate(sc, "cbf").summary
+    assert not s["obstacle_contact"] and not s["contact"]
+    assert s["obstacle_clearance_overall"] > sc.robot.D

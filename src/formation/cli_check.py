@@ -68,8 +68,8 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
         shape = ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in o.shape().items()
                           if k not in ("kind", "name"))
         typer.echo(f"{pad}{name} (obstacle, {o.kind}): {shape}")
-    for f in sc.formations:
-        typer.echo(f"{pad}{f.name} (formation): offsets (r, l)={[list(o) for o in f.offsets]}")
+    for form in sc.formations:
+        typer.echo(f"{pad}{form.name} (formation): offsets (r, l)={[list(o) for o in form.offsets]}")
     plant = sc.to_plant()
     if plant.plan is not None:
         names = sc.formation_names

@@ -59,6 +59,7 @@ from formation.comparators.qp import (
     barrier_constraints,
     circles_at,
     joint_constraints,
+    segments_of,
     solve_box_qp,
     solve_box_qp_qpsolvers,
 )
@@ -202,10 +203,10 @@ class CBF:
 
     @staticmethod
     def refuses(plant: Plant, params: CBFParams | None = None) -> tuple[str, str] | None:
-        """``(key, message)`` for circles under ``priority = "ordered"`` (its QPs take robots only), else None."""
+        """``(key, message)`` for obstacles under ``priority = "ordered"`` (its QPs take robots only), else None."""
         if params is not None and params.priority == "ordered" and plant.obstacles is not None \
-                and len(plant.obstacles.circles):
-            return ("supervisor.cbf.priority", "priority 'ordered' does not keep clear of circular obstacles yet; "
+                and len(plant.obstacles):
+            return ("supervisor.cbf.priority", "priority 'ordered' does not keep clear of obstacles yet; "
                     "use priority 'none' (the joint QP takes them)")
         return None
 
@@ -213,10 +214,10 @@ class CBF:
         """The QP of every scenario: nominal ``w0`` (B, V), ``A`` (B, M, V), ``b`` (B, M), ``bound`` (B,).
 
         ``V = 2(N - 1)`` stacked follower velocities of the points ahead; the
-        nominal is clipped to the box. With circular obstacles (where they are
-        at ``t``) each follower also gets one row per circle
-        (:func:`~formation.comparators.qp.circle_constraints`); walls and
-        polygons are not avoided.
+        nominal is clipped to the box. With obstacles each follower also gets
+        one row per circle (where it is at ``t``,
+        :func:`~formation.comparators.qp.circle_constraints`) and one per wall
+        and polygon edge (:func:`~formation.comparators.qp.segment_constraints`).
         """
         prm = self.params
         B, N = plant.B, plant.N
@@ -224,7 +225,7 @@ class CBF:
         bound = np.where(np.isfinite(plant.v_max), plant.v_max, prm.big_speed)
         w0 = np.clip(w[:, 1:], -bound[:, None, None], bound[:, None, None]).reshape(B, 2 * (N - 1))
         A, b = joint_constraints(point_ahead(q, prm.L), w[:, 0], prm.safety_distance(plant.D, plant.d), prm.gamma,
-                                 prm.class_k, circles_at(plant, prm, t))
+                                 prm.class_k, circles_at(plant, prm, t), segments_of(plant, prm))
         return w0, A, b, bound
 
     def filter(self, q: Array, u_nom: Array, plant: Plant, t: float = 0.0) -> tuple[Array, QPInfo | None]:

@@ -16,7 +16,8 @@ from formation.kinematics import Array, BoolArray, IntArray
 if TYPE_CHECKING:
     from formation.plant import Plant
 
-__all__ = ["QPInfo", "barrier_constraints", "circle_constraints", "circles_at", "joint_constraints", "solve_box_qp",
+__all__ = ["QPInfo", "barrier_constraints", "circle_constraints", "circles_at", "joint_constraints",
+           "segment_constraints", "segments_of", "solve_box_qp",
            "solve_box_qp_qpsolvers"]
 
 
@@ -70,6 +71,22 @@ def barrier_constraints(
     return A, b, h
 
 
+def _point_rows(e: Array, velocity: Array, s: Array, gamma: float, class_k: str) -> tuple[Array, Array]:
+    """Rows ``A w >= b`` of followers against points that do not cooperate: ``e`` (B, F, C, 2) each follower's
+    point ahead less each point, ``velocity`` (..., C, 2) the points' velocities, ``s`` (B, C) the distances."""
+    B, F, C = e.shape[:3]
+    r = np.hypot(e[..., 0], e[..., 1])
+    h = r * r - (s * s)[:, None]
+    tiny = 1e-12
+    n = np.where((r > tiny)[..., None], e / np.maximum(r, tiny)[..., None], np.array([1.0, 0.0]))
+    alpha = gamma * h if class_k == "linear" else gamma * h**3
+    b = -alpha / (2.0 * np.maximum(r, tiny)) + np.sum(n * velocity, axis=-1)  # the point's part: known
+    A = np.zeros((B, F, C, F, 2))
+    f = np.arange(F)
+    A[:, f, :, f] = n.transpose(1, 0, 2, 3)  # (F, B, C, 2): row (i, c) acts on follower i
+    return A.reshape(B, F * C, 2 * F), b.reshape(B, F * C)
+
+
 def circle_constraints(p: Array, circles: Array, velocity: Array, s: Array, gamma: float,
                        class_k: str = "linear") -> tuple[Array, Array]:
     """Certificates of every follower against every circle, as rows ``A w >= b`` of the same QP.
@@ -90,20 +107,27 @@ def circle_constraints(p: Array, circles: Array, velocity: Array, s: Array, gamm
         ``2 |p_i - c|``, on follower ``i``'s velocity only.
     b : (B, (N-1) C)
     """
-    B, N = p.shape[:2]
-    C = circles.shape[1]
-    e = p[:, 1:, None, :] - circles[:, None]  # (B, F, C, 2)
-    r = np.hypot(e[..., 0], e[..., 1])
-    h = r * r - (s * s)[:, None]
-    tiny = 1e-12
-    n = np.where((r > tiny)[..., None], e / np.maximum(r, tiny)[..., None], np.array([1.0, 0.0]))
-    alpha = gamma * h if class_k == "linear" else gamma * h**3
-    b = -alpha / (2.0 * np.maximum(r, tiny)) + np.sum(n * velocity, axis=-1)  # the circle's part: known
-    F = N - 1
-    A = np.zeros((B, F, C, F, 2))
-    f = np.arange(F)
-    A[:, f, :, f] = n.transpose(1, 0, 2, 3)  # (F, B, C, 2): row (i, c) acts on follower i
-    return A.reshape(B, F * C, 2 * F), b.reshape(B, F * C)
+    return _point_rows(p[:, 1:, None, :] - circles[:, None], velocity, s, gamma, class_k)
+
+
+def segment_constraints(p: Array, segments: Array, s: Array, gamma: float,
+                        class_k: str = "linear") -> tuple[Array, Array]:
+    """Certificates of every follower against every segment (walls, polygon edges), as rows ``A w >= b``.
+
+    ``segments`` (S, 4) ``(x0, y0, x1, y1)``, standing still; ``s`` (B,) the distance each point ahead keeps.
+    Row ``(i, k)`` is :func:`circle_constraints`' row for a still point at the segment's point closest to
+    ``p_i``: ``h = dist(p_i, segment)^2 - s^2``, whose gradient in ``p_i`` is ``2 (p_i - c)`` (the squared
+    distance to a convex set), so the row keeps ``h >= 0`` as the circle's row does. Returns
+    ``A`` (B, (N-1) S, 2(N-1)) and ``b`` (B, (N-1) S).
+    """
+    a, d = segments[:, :2], segments[:, 2:] - segments[:, :2]
+    dd = np.sum(d * d, axis=-1)
+    w = p[:, 1:, None, :] - a  # (B, F, S, 2)
+    tau = np.clip(np.sum(w * d, axis=-1) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+    e = w - tau[..., None] * d
+    S = len(segments)
+    return _point_rows(e, np.zeros((S, 2)), np.broadcast_to(np.asarray(s, dtype=float)[:, None], (len(p), S)),
+                       gamma, class_k)
 
 
 def circles_at(plant: Plant, prm: Any, t: float) -> tuple[Array, Array, Array] | None:
@@ -116,15 +140,37 @@ def circles_at(plant: Plant, prm: Any, t: float) -> tuple[Array, Array, Array] |
     return centre, obs.velocity, prm.circle_distance(plant.D, plant.d, obs.circles[:, 2])
 
 
+def segments_of(plant: Plant, prm: Any) -> tuple[Array, Array] | None:
+    """The plant's walls and polygon edges for :func:`segment_constraints`: (S, 4) and the distance
+    ``prm.circle_distance(D, d, 0)`` (B,); ``None`` without any."""
+    obs = plant.obstacles
+    if obs is None:
+        return None
+    seg, _ = obs.segments()
+    if not len(seg):
+        return None
+    return seg, prm.circle_distance(plant.D, plant.d, np.zeros(1))[:, 0]
+
+
 def joint_constraints(p: Array, w_ref: Array, s: Array, gamma: float, class_k: str,
-                      circles: tuple[Array, Array, Array] | None = None) -> tuple[Array, Array]:
+                      circles: tuple[Array, Array, Array] | None = None,
+                      segments: tuple[Array, Array] | None = None) -> tuple[Array, Array]:
     """The joint QP's rows ``A w >= b``: every pair (:func:`barrier_constraints`), then every follower against
-    every circle (:func:`circle_constraints`; ``circles`` from :func:`circles_at`)."""
+    every circle (:func:`circle_constraints`; ``circles`` from :func:`circles_at`) and every segment
+    (:func:`segment_constraints`; ``segments`` from :func:`segments_of`)."""
     A, b, _ = barrier_constraints(p, w_ref, s, gamma, class_k)
-    if circles is None:
+    parts_A, parts_b = [A], [b]
+    if circles is not None:
+        A_c, b_c = circle_constraints(p, circles[0], circles[1], circles[2], gamma, class_k)
+        parts_A.append(A_c)
+        parts_b.append(b_c)
+    if segments is not None:
+        A_s, b_s = segment_constraints(p, segments[0], segments[1], gamma, class_k)
+        parts_A.append(A_s)
+        parts_b.append(b_s)
+    if len(parts_A) == 1:
         return A, b
-    A_c, b_c = circle_constraints(p, circles[0], circles[1], circles[2], gamma, class_k)
-    return np.concatenate([A, A_c], axis=1), np.concatenate([b, b_c], axis=1)
+    return np.concatenate(parts_A, axis=1), np.concatenate(parts_b, axis=1)
 
 
 @dataclass(frozen=True, eq=False)

@@ -68,7 +68,7 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from formation.comparators.projection import point_ahead, uni_to_si
-from formation.comparators.qp import circles_at, joint_constraints, solve_box_qp
+from formation.comparators.qp import circles_at, joint_constraints, segments_of, solve_box_qp
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
 from formation.schema import Says, number, param, string
@@ -261,7 +261,7 @@ def cbf_velocities(q: Array, u_nom: Array, plant: Plant, prm: CBFParams, t: floa
     s = prm.safety_distance(plant.D, plant.d)
     if prm.priority == "ordered":
         return cbf_ordered(p, w_ref, w0, s, bound, prm)
-    A, b = joint_constraints(p, w_ref, s, prm.gamma, prm.class_k, circles_at(plant, prm, t))
+    A, b = joint_constraints(p, w_ref, s, prm.gamma, prm.class_k, circles_at(plant, prm, t), segments_of(plant, prm))
 
     def joint(idx: IntArray, nominal: Array) -> Array:
         ws, _ = solve_box_qp(nominal.reshape(idx.size, 2 * (N - 1)), A[idx], b[idx], bound[idx],
