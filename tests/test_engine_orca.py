@@ -39,9 +39,9 @@ def both(plant: fm.Plant, sup: object) -> tuple[BatchResult, collections.Counter
     seen: collections.Counter = collections.Counter()
 
     def wrap_lp3(lp3):
-        def spy(pt, dr, valid, begin, radius, result):
+        def spy(pt, dr, valid, begin, radius, result, n_fixed=0):
             seen["lp3"] += int((begin >= 0).sum())
-            return lp3(pt, dr, valid, begin, radius, result)
+            return lp3(pt, dr, valid, begin, radius, result, n_fixed)
 
         return spy
 

@@ -15,7 +15,8 @@ DOC = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split()
 CALLS = {"need": 2, "fail": 1, "ScenarioError": 2, "BadInputError": 0, "OutputError": 0, "SimulationError": 0,
          "_fail": 1, "invalid": 0, "MissingPackageError": 0}
 # file -> more calls whose message is user-facing there (sweep specs raise ValueError, read as KEY: MESSAGE)
-FILES = {"scenario.py": (), "scenario_obstacles.py": (), "scenario_formations.py": (), "specs.py": (), "obstacles.py": ("ValueError",),
+FILES = {"scenario.py": (), "scenario_obstacles.py": (), "scenario_formations.py": (), "specs.py": (),
+         "obstacles.py": ("ValueError",),
          "scenario_files.py": (), "cli.py": (), "cli_runs.py": (), "cli_help.py": (),
          "cli_check.py": (), "cli_export.py": (), "cli_view.py": (), "cli_sweep.py": (), "cli_options.py": (),
          "sim.py": (),

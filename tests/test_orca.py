@@ -156,3 +156,79 @@ def test_core_install_does_not_import_the_optional_solvers():
         "assert 'qpsolvers' not in sys.modules and 'pyrvo' not in sys.modules, sorted(sys.modules)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _obstacle(rng: np.random.Generator, kind: str) -> list[dict[str, object]]:
+    """A wall, a convex pentagon or a non-convex L at random, either way round."""
+    if kind == "wall":
+        return [{"kind": "wall", "name": "w", "start": list(rng.uniform(-12, 12, 2)),
+                 "end": list(rng.uniform(-12, 12, 2))}]
+    c = rng.uniform(-8, 8, 2)
+    if kind == "convex":
+        ang = np.sort(rng.uniform(0, 2 * np.pi, 5))
+        v = c + rng.uniform(2, 6) * np.column_stack([np.cos(ang), np.sin(ang)])
+    else:
+        th = rng.uniform(0, 2 * np.pi)
+        rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        v = c + rng.uniform(3, 8) * np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], float) @ rot.T
+    return [{"kind": "polygon", "name": "p", "vertices": (v if rng.random() < 0.5 else v[::-1]).tolist()}]
+
+
+def _rvo2_chain(obs):
+    """The vertices RVO2 keeps after its k-d tree (which splits edges crossing another edge's line), as a Chain:
+    a vertex it added is convex (RVO2 marks split points so)."""
+    import pyrvo
+
+    from formation.comparators.orca_obstacles import Chain
+    from formation.comparators.rvo2 import _loops
+
+    sim = pyrvo.RVOSimulator()
+    given = set()
+    for loop in _loops(obs):
+        sim.add_obstacle([(float(x), float(y)) for x, y in loop])
+        given |= {(float(np.float32(x)), float(np.float32(y))) for x, y in loop}
+    sim.process_obstacles()
+    n = sim.get_num_obstacle_vertices()
+    p = np.array([[sim.get_obstacle_vertex(i).x, sim.get_obstacle_vertex(i).y] for i in range(n)])
+    nxt = np.array([sim.get_next_obstacle_vertex(i) for i in range(n)])
+    prv = np.array([sim.get_prev_obstacle_vertex(i) for i in range(n)])
+    d = (p[nxt] - p) / np.hypot(*(p[nxt] - p).T)[:, None]
+    left = (p[prv] - p[nxt])[:, 0] * (p - p[prv])[:, 1] - (p[prv] - p[nxt])[:, 1] * (p - p[prv])[:, 0]
+    convex = (left >= 0) | (nxt[nxt] == np.arange(n)) | np.array([tuple(map(float, x)) not in given for x in p])
+    return Chain(p, p[nxt], d, d[nxt], d[prv], convex, convex[nxt])
+
+
+@pytest.mark.parametrize("kind", ["wall", "convex", "nonconvex"])
+def test_numpy_obstacle_lines_match_pyrvo(kind):
+    """RVO2's obstacle lines (collisions with a vertex or an edge, legs, foreign legs, cut-offs, already covered)
+    ported: 40 random obstacles x 20 scenarios of 4 agents. With RVO2's own vertices every new velocity agrees; with
+    ours (no k-d tree, so no split edges) walls and convex polygons agree too."""
+    pytest.importorskip("pyrvo")
+    from formation.comparators.orca_obstacles import obstacle_chain
+    from formation.obstacles import Obstacles
+
+    errors, own = [], []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        obs = Obstacles.from_shapes(_obstacle(rng, kind))
+        args = random_agents(rng, 20, 4)
+        want = orca_velocities_pyrvo(*args, tau=2.0, dt=0.01, obstacles=obs, tau_obst=2.0)
+        got = orca_velocities(*args, tau=2.0, dt=0.01, chain=_rvo2_chain(obs), tau_obst=2.0)
+        errors.append(np.abs(got - want).max(axis=-1).ravel())
+        mine = orca_velocities(*args, tau=2.0, dt=0.01, chain=obstacle_chain(obs), tau_obst=2.0)
+        own.append(np.abs(mine - want).max(axis=-1).ravel())
+    err, err_own = np.concatenate(errors), np.concatenate(own)
+    # RVO2 computes in single precision: 99 % agree to VELOCITY_TOL; the rest are least-penetration programs
+    # (linearProgram3, its hard obstacle lines kept), whose comparisons of penetration depths float32 may tip
+    # (seen: 1e-2 m/s)
+    assert err.max() < 2e-2 and np.mean(err < VELOCITY_TOL) >= 0.99, (err.max(), np.mean(err < VELOCITY_TOL))
+    if kind != "nonconvex":
+        assert err_own.max() < 2e-2 and np.mean(err_own < VELOCITY_TOL) >= 0.99
+
+
+def test_orca_keeps_clear_of_walls_and_polygons():
+    """The built-in city-block: orca drove through the block before it took RVO2's obstacle lines."""
+    sc = fm.load_scenario("city-block").with_options(dt=0.05)
+    s = fm.simulate(sc, "orca").summary
+    assert not s["obstacle_contact"] and not s["contact"]
+    assert s["obstacle_clearance_overall"] > sc.robot.D

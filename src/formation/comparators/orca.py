@@ -53,6 +53,7 @@ from typing import Annotated, ClassVar, Literal, overload
 import numpy as np
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
+from formation.comparators.orca_obstacles import Chain, obstacle_chain, obstacle_lines
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.comparators.rvo2 import orca_velocities_pyrvo
 from formation.comparators.variants import (
@@ -110,7 +111,8 @@ class ORCAParams(Params):
 
     L: Positive = param(0.5, "m", "Projection distance of the point ahead (as cbf).")
     radius: Positive | None = param(None, "m", "Agent radius; omitted: D + d + L (the module docstring).")
-    time_horizon: Positive = param(2.0, "s", "ORCA's tau: velocities are safe for at least this long.")
+    time_horizon: Positive = param(2.0, "s", "ORCA's tau: velocities are safe for at least this long (from "
+                                   "the robots, and from walls and polygons: RVO2's timeHorizonObst).")
     neighbor_dist: PositiveOrInf = param(
         math.inf, "m", "Only robots whose points ahead are closer than this are neighbours (inf: all).",
         says=Says("a distance"),
@@ -293,8 +295,9 @@ def _lp2(
     return result, fail
 
 
-def _lp3(pt: Array, dr: Array, valid: BoolArray, begin: IntArray, radius: Array, result: Array) -> Array:
-    """``linearProgram3`` (no obstacle lines): least-penetrating velocity."""
+def _lp3(pt: Array, dr: Array, valid: BoolArray, begin: IntArray, radius: Array, result: Array, n_fixed: int = 0
+         ) -> Array:
+    """``linearProgram3``: least-penetrating velocity; the first ``n_fixed`` lines (obstacles') stay hard."""
     P, K = valid.shape
     distance = np.zeros(P)
     for i in range(K):
@@ -302,19 +305,23 @@ def _lp3(pt: Array, dr: Array, valid: BoolArray, begin: IntArray, radius: Array,
         if not act.any():
             continue
         pi, di = pt[:, i], dr[:, i]
-        if i > 0:
-            pj, dj = pt[:, :i], dr[:, :i]
+        if i > n_fixed:
+            pj, dj = pt[:, n_fixed:i], dr[:, n_fixed:i]
             detm = _det(di[:, None], dj)
             par = np.abs(detm) <= RVO_EPSILON
             same = par & (_dot(di[:, None], dj) > 0.0)
             coef = _det(dj, pi[:, None] - pj) / np.where(par, 1.0, detm)
             p_proj = np.where(par[..., None], 0.5 * (pi[:, None] + pj), pi[:, None] + coef[..., None] * di[:, None])
             d_proj = _normalize(dj - di[:, None])
-            v_proj = valid[:, :i] & ~same
+            v_proj = valid[:, n_fixed:i] & ~same
         else:
             p_proj = np.zeros((P, 0, 2))
             d_proj = np.zeros((P, 0, 2))
             v_proj = np.zeros((P, 0), dtype=bool)
+        if n_fixed:  # the obstacle lines as they are, first
+            p_proj = np.concatenate([pt[:, :n_fixed], p_proj], axis=1)
+            d_proj = np.concatenate([dr[:, :n_fixed], d_proj], axis=1)
+            v_proj = np.concatenate([valid[:, :n_fixed], v_proj], axis=1)
         opt = np.stack([-di[:, 1], di[:, 0]], axis=-1)
         new, fail = _lp2(p_proj, d_proj, v_proj, radius, opt, True)
         result = np.where((act & (fail < 0))[:, None], new, result)
@@ -338,6 +345,8 @@ def orca_velocities(
     priority: bool = ...,
     return_infeasible: Literal[False] = ...,
     circles: tuple[Array, Array, Array] | None = ...,
+    chain: Chain | None = ...,
+    tau_obst: float = ...,
 ) -> Array: ...
 
 
@@ -357,6 +366,8 @@ def orca_velocities(
     priority: bool = ...,
     return_infeasible: Literal[True],
     circles: tuple[Array, Array, Array] | None = ...,
+    chain: Chain | None = ...,
+    tau_obst: float = ...,
 ) -> tuple[Array, BoolArray]: ...
 
 
@@ -375,6 +386,8 @@ def orca_velocities(
     priority: bool = False,
     return_infeasible: bool = False,
     circles: tuple[Array, Array, Array] | None = None,
+    chain: Chain | None = None,
+    tau_obst: float = 2.0,
 ) -> Array | tuple[Array, BoolArray]:
     """New velocities of the followers, RVO2's ``computeNewVelocity`` batched.
 
@@ -395,6 +408,10 @@ def orca_velocities(
         Circular obstacles as agents that compute nothing: each follower takes
         the whole of each conflict with one (responsibility 1), with the
         combined radius ``radius + r``.
+    chain : Chain, optional
+        Walls and polygons as RVO2's obstacle vertices
+        (:func:`formation.comparators.orca_obstacles.obstacle_chain`): their
+        hard lines of time horizon ``tau_obst`` come first.
 
     Returns
     -------
@@ -441,9 +458,16 @@ def orca_velocities(
     vd = valid.reshape(Pn, K)
     rad = max_speed[:, 1:].reshape(Pn)
     opt = pref[:, 1:].reshape(Pn, 2)
+    n_fixed = 0
+    if chain is not None and len(chain):
+        o_pt, o_dr, o_ok = obstacle_lines(chain, pos[:, own].reshape(Pn, 2), vel[:, own].reshape(Pn, 2),
+                                          np.repeat(np.asarray(radius, dtype=float), F), rad, tau_obst)
+        pt, dr, vd = np.concatenate([o_pt, pt], axis=1), np.concatenate([o_dr, dr], axis=1), np.concatenate(
+            [o_ok, vd], axis=1)
+        n_fixed = len(chain)
     result, fail = _lp2(pt, dr, vd, rad, opt, False)
     if (fail >= 0).any():
-        result = _lp3(pt, dr, vd, fail, rad, result)
+        result = _lp3(pt, dr, vd, fail, rad, result, n_fixed)
     if return_infeasible:
         return result.reshape(B, F, 2), (fail >= 0).reshape(B, F)
     return result.reshape(B, F, 2)
@@ -473,7 +497,8 @@ class ORCA:
 
     def velocities(self, q: Array, u_nom: Array, u_prev: Array, plant: Plant, t: float = 0.0) -> Array:
         """ORCA's new velocities of the points ahead of the followers, (B, N - 1, 2); circular obstacles (where
-        they are at ``t``) are agents that compute nothing, with radius ``r``."""
+        they are at ``t``) are agents that compute nothing, with radius ``r``; walls and polygons give RVO2's
+        obstacle lines (:mod:`formation.comparators.orca_obstacles`)."""
         prm = self.params
         L = prm.L
         pos = point_ahead(q, L)
@@ -486,6 +511,7 @@ class ORCA:
         max_speed[:, 0] = np.maximum(speed[:, 0], 1e-9)  # the reference keeps its velocity
         radius = prm.agent_radius(plant.D, plant.d)
         obs = plant.obstacles
+        chain = obstacle_chain(obs)
         circles = None
         if obs is not None and len(obs.circles):
             C = len(obs.circles)
@@ -500,10 +526,11 @@ class ORCA:
                     pos[idx], vel[idx], pr, radius[idx], max_speed[idx], tau=tau, dt=plant.dt, neighbor_dist=nd,
                     max_neighbors=mn, ref_responsibility=prm.ref_responsibility, priority=prm.priority == "ordered",
                     circles=None if circles is None else (circles[0][idx], circles[1][idx], circles[2][idx]),
+                    chain=chain, tau_obst=tau,
                 )
             return orca_velocities_pyrvo(
                 pos[idx], vel[idx], pr, radius[idx], max_speed[idx], tau=tau, dt=plant.dt, neighbor_dist=nd,
-                max_neighbors=mn,
+                max_neighbors=mn, obstacles=obs, tau_obst=tau,
             )
 
         w = solve(np.arange(plant.B), pref[:, 1:])

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from formation.kinematics import Array
+from formation.obstacles import Obstacles
 
 __all__ = ["orca_velocities_pyrvo"]
 
@@ -27,11 +28,16 @@ def orca_velocities_pyrvo(
     dt: float,
     neighbor_dist: float = math.inf,
     max_neighbors: int | None = None,
+    obstacles: Obstacles | None = None,
+    tau_obst: float = 1.0,
 ) -> Array:
     """The same with RVO2 (pyrvo): one simulator per scenario, one ``do_step``.
 
     The simulator is built afresh from the arguments, so nothing is carried
     between calls. Agent 0 is the reference with ``max_neighbors = 0``.
+    ``obstacles``: their walls (two vertices each) and polygons
+    (counter-clockwise) are RVO2 obstacles, of time horizon ``tau_obst``
+    (circles are refused before this runs).
     """
     import pyrvo  # lazy: an optional dependency (``formation-control[reference]``)
 
@@ -42,11 +48,14 @@ def orca_velocities_pyrvo(
     for b in range(B):
         sim = pyrvo.RVOSimulator()
         sim.set_time_step(float(dt))
+        for loop in _loops(obstacles):
+            sim.add_obstacle([(float(x), float(y)) for x, y in loop])
+        sim.process_obstacles()
         r = float(radius[b])
         for i in range(N):
             sim.add_agent(
                 (float(pos[b, i, 0]), float(pos[b, i, 1])),
-                nd, 0 if i == 0 else mn, float(tau), 1.0, r, float(max_speed[b, i]),
+                nd, 0 if i == 0 else mn, float(tau), float(tau_obst), r, float(max_speed[b, i]),
                 (float(vel[b, i, 0]), float(vel[b, i, 1])),
             )
             sim.set_agent_pref_velocity(i, (float(pref[b, i, 0]), float(pref[b, i, 1])))
@@ -54,4 +63,16 @@ def orca_velocities_pyrvo(
         for i in range(1, N):
             v = sim.get_agent_velocity(i)
             out[b, i - 1] = (v.x, v.y)
+    return out
+
+
+def _loops(obstacles: Obstacles | None) -> list[Array]:
+    """RVO2's obstacles: each wall's two ends, each polygon's vertices counter-clockwise."""
+    if obstacles is None:
+        return []
+    out = [w.reshape(2, 2) for w in obstacles.walls]
+    for k in range(len(obstacles.starts) - 1):
+        v = obstacles.vertices[obstacles.starts[k]:obstacles.starts[k + 1]]
+        area = 0.5 * float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - v[:, 1] * np.roll(v[:, 0], -1)))
+        out.append(v if area > 0.0 else v[::-1])
     return out
