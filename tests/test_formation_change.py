@@ -237,3 +237,18 @@ def test_bad_tables_get_one_line(patch: dict[str, object], key: str, message: st
         fm.parse_scenario(doc, "corridor.toml")
     text = str(err.value)
     assert "\n" not in text and key in text and message in text, text
+
+
+def test_the_report_counts_formation_changes() -> None:
+    """A sweep's report gets a column of mean formation changes when its rows have them (and only then)."""
+    from formation.report.tables import report_table
+    from formation.report.write import _cells, _header
+    from formation.sweep.rows import batch_rows
+
+    sc = corridor(dt=0.1)
+    br = simulate_batch(sc.to_plant(), "vr-only")
+    rows = batch_rows(br, scenario="corridor", trials=[0], seeds=[0])
+    table = report_table(rows)
+    assert _header(table)[-1] == "mean formation changes" and _cells(table)[0][-1] == "2.00"
+    plain = report_table(rows.drop(columns=["formation_changes", "final_formation"]))
+    assert "mean formation changes" not in _header(plain)

@@ -169,6 +169,8 @@ def report_table(df, meta: dict[str, Any] | None = None):
             row |= {"obstacle_contacts": ko, "obstacle_contact_rate": ko / n if n else math.nan,
                     "obstacle_contact_low": olow, "obstacle_contact_high": ohigh,
                     "min_obstacle_clearance_min": float(g["min_obstacle_clearance"].min()) if n else math.nan}
+        if "formation_changes" in g:  # a scenario that changes formation: how often
+            row["mean_formation_changes"] = float(g["formation_changes"].mean()) if n else math.nan
         rows.append(row)
     return pd.DataFrame(rows).set_index("supervisor")
 

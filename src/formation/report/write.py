@@ -79,10 +79,14 @@ def _infeasible(r: Any) -> str:
 
 
 def _header(table) -> tuple[str, ...]:
-    """The columns of the report's table: with obstacles, their contacts and closest clearance after the robots'."""
-    if "obstacle_contacts" not in table:
-        return _HEADER
-    return (*_HEADER[:3], "obstacle contact [95% CI]", "min obstacle clearance [m]", *_HEADER[3:])
+    """The columns of the report's table: with obstacles, their contacts and closest clearance after the robots';
+    with formation changes, how many a run had."""
+    out: tuple[str, ...] = _HEADER
+    if "obstacle_contacts" in table:
+        out = (*out[:3], "obstacle contact [95% CI]", "min obstacle clearance [m]", *out[3:])
+    if "mean_formation_changes" in table:
+        out = (*out, "mean formation changes")
+    return out
 
 
 def _cells(table) -> list[list[str]]:
@@ -101,6 +105,8 @@ def _cells(table) -> list[list[str]]:
         if "obstacle_contacts" in table:
             rows[-1][3:3] = [_rate(r["obstacle_contact_rate"], r["obstacle_contact_low"], r["obstacle_contact_high"]),
                              _fmt(r["min_obstacle_clearance_min"], ".2f")]
+        if "mean_formation_changes" in table:
+            rows[-1].append(_fmt(r["mean_formation_changes"], ".2f"))
     return rows
 
 
