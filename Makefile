@@ -100,6 +100,9 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep city-block --backend auto --executor processes --out out/sweep-city-block
 	$(VENV)/bin/formation report out/sweep-city-block
 	$(PY) benchmarks/sweep_table.py out/sweep-city-block --json docs/data/sweep-city-block.json
+	$(VENV)/bin/formation sweep corridor --backend auto --executor processes --out out/sweep-corridor
+	$(VENV)/bin/formation report out/sweep-corridor
+	$(PY) benchmarks/sweep_table.py out/sweep-corridor --json docs/data/sweep-corridor.json
 	$(VENV)/bin/formation sweep paper-limits --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits --json docs/data/sweep-paper-limits.json

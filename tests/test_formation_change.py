@@ -226,6 +226,13 @@ BAD = [
     ({"change": {"initial": "wedge", "assign": "nearest"}}, "change.assign", "expected one of distance, order"),
     ({"change": {"initial": "wedge", "ahead": -1.0}}, "change.ahead", "expected"),
     ({"formation": [{"name": "column", "offsets": [[0.0, -1.0]] * 4}]}, "formation[0].offsets", "l > 0"),
+    ({"change": {"initial": "wedge", "at": [[5.0, 3]]}}, "change.at",
+     "expected a formation's name (a string) after the time, got a number (3) (change 0)"),
+    ({"change": {"initial": "wedge", "narrow": "column", "at": [[5.001, "column"], [5.002, "wedge"]]}},
+     "change.at", "changes 0 and 1 (t = 5.001 and 5.002 s) fall on one step (dt = 0.01 s)"),
+    ({"formation": [{"name": "F1", "offsets": [[0.0, 10.0]] * 4}], "change": {"initial": "wedge"}},
+     "formation[0].name", "name 'F1' is already a robot's name"),
+    ({"change": {"initial": "north"}}, "change.initial", "name 'north' is already an obstacle's name"),
 ]
 
 
@@ -252,3 +259,43 @@ def test_the_report_counts_formation_changes() -> None:
     assert _header(table)[-1] == "mean formation changes" and _cells(table)[0][-1] == "2.00"
     plain = report_table(rows.drop(columns=["formation_changes", "final_formation"]))
     assert "mean formation changes" not in _header(plain)
+
+
+def test_a_start_already_narrow_changes_at_step_0() -> None:
+    """The reference starts 20 m before the gap: the column is taken from the first step, an event at t = 0, and
+    the followers track the column from there (their own offsets are the wedge before the start)."""
+    sc = corridor()
+    sc = replace(sc, reference=replace(sc.reference, pose=(130.0, 0.0, 0.0)),
+                 followers=tuple(replace(f, pose=(120.0 - 10.0 * k, 0.0, 0.0)) for k, f in enumerate(sc.followers)))
+    plant = sc.with_options(duration=30.0, dt=0.05).to_plant()
+    assert plant.plan is not None
+    (k, f), *_ = plant.plan.changes(0)
+    assert (k, sc.formation_names[f]) == (0, "column")
+    assert sorted(map(tuple, plant.offset_at(0)[0, 1:])) == sorted(map(tuple, sc.formations[0].offsets))
+    run = fm.simulate(sc.with_options(duration=30.0, dt=0.05), "vr-only")
+    rows = [e for e in run.events if e["event"] == "formation-change"]
+    assert rows[0]["t"] == 0.0 and rows[0]["other"] == "column" and run.summary["formation_changes"] == len(rows)
+
+
+def test_formations_refuse_places_for_other_followers() -> None:
+    plant = corridor().to_plant()
+    assert plant.formations is not None
+    two = replace(plant.formations, places=plant.formations.places[:, :2])
+    with pytest.raises(ValueError, match="expected 4 places"):
+        two.places_of(plant.offset[0, 1:])
+
+
+def test_a_long_path_is_planned_in_chunks_as_at_once() -> None:
+    """The free space of more poses than a chunk: the same plan as the chunk-free rule would make."""
+    from formation import formation_change as fc
+
+    sc = corridor(dt=0.01)
+    plant = sc.to_plant()
+    assert plant.formations is not None and plant.plan is not None and plant.steps + 1 > fc._CHUNK
+    old = fc._CHUNK
+    try:
+        fc._CHUNK = 10**9
+        again = replace(plant, q0=plant.q0.copy())
+        assert again.plan is not None and again.plan.changes(0) == plant.plan.changes(0)
+    finally:
+        fc._CHUNK = old

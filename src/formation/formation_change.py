@@ -12,8 +12,8 @@ per follower; the followers' own offsets are the formation named
 
 The base formation fits at step ``k`` when, at every step whose reference
 position lies within ``ahead`` metres ahead of the reference's and the
-formation's length behind it (the largest ``l`` of the base and the narrow
-formations plus ``D + d``), the free space to each side of the path is at
+formation's length behind it (the largest ``l`` of that step's base
+formation and of the narrow one, plus ``D + d``), the free space to each side of the path is at
 least the formation's extent to that side plus ``D + d``
 (:func:`formation_extent`). Both the reference's path and the obstacles are
 known before the run, so the whole plan is computed once, at the start
@@ -45,6 +45,8 @@ __all__ = ["ASSIGNMENTS", "Formations", "Plan", "assign_places", "formation_exte
 
 #: How followers are given the new places at a change.
 ASSIGNMENTS = ("distance", "order")
+#: Poses of the reference's path whose free space is computed at once (bounds the memory of the rays).
+_CHUNK = 4096
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,12 +83,22 @@ class Formations:
     def __post_init__(self) -> None:
         if self.assign not in ASSIGNMENTS:
             raise ValueError(f"Formations: assign: expected one of {', '.join(ASSIGNMENTS)}, got {self.assign!r}")
-        if self.places.shape[0] != len(self.names) - 1:
+        if self.places.ndim != 3 or self.places.shape[0] != len(self.names) - 1 or self.places.shape[2] != 2:
             raise ValueError("Formations: places: expected one (M, 2) table per formation after the first")
 
     def places_of(self, offset: Array) -> Array:
-        """Every formation's places for a scenario whose followers' offsets are ``offset`` (M, 2): (F, M, 2)."""
-        return np.concatenate([np.asarray(offset, dtype=float)[None], self.places.reshape(-1, *offset.shape)])
+        """Every formation's places for a scenario whose followers' offsets are ``offset`` (M, 2): (F, M, 2).
+
+        Raises
+        ------
+        ValueError
+            If the formations have another number of places than there are followers.
+        """
+        offset = np.asarray(offset, dtype=float)
+        if self.places.shape[1:] != offset.shape:
+            raise ValueError(f"Formations: places: expected {offset.shape[0]} places (one per follower) in each "
+                             f"formation, got {self.places.shape[1]}")
+        return np.concatenate([offset[None], self.places])
 
 
 def same_formations(a: Formations | None, b: Formations | None) -> bool:
@@ -232,9 +244,13 @@ def _formation_steps(f: Formations, places: Array, path: Array, obstacles: Obsta
     if f.narrow < 0 or obstacles is None or not len(obstacles):
         return base
     left, right, behind = formation_extent(places)
-    free_l, free_r = free_space(obstacles, path, np.arange(len(path), dtype=float) * dt)
+    times = np.arange(len(path), dtype=float) * dt
+    free_l, free_r = np.empty(len(path)), np.empty(len(path))
+    for a in range(0, len(path), _CHUNK):  # rays to every segment: (chunk, S) arrays at a time
+        free_l[a : a + _CHUNK], free_r[a : a + _CHUNK] = free_space(obstacles, path[a : a + _CHUNK],
+                                                                  times[a : a + _CHUNK])
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path[:, :2], axis=0).T))])  # along the path
-    back = float(np.max(behind[np.unique(np.r_[base, f.narrow])])) + margin
+    back = np.maximum(behind[base], behind[f.narrow]) + margin  # the base's and the narrow one's length behind
     lo = np.searchsorted(s, s - back, side="left")
     hi = np.searchsorted(s, s + f.ahead, side="right") - 1
     room_l, room_r = _window_min(free_l, lo, hi), _window_min(free_r, lo, hi)
@@ -268,13 +284,14 @@ def plan_changes(f: Formations, q0: Array, offset: Array, u_ref: Array, margin: 
         places = f.places_of(offset[b, 1:])
         path = _path(q0[b, 0], u_ref[b], schedule, dt, steps)
         which = _formation_steps(f, places, path, obstacles, float(margin[b]), dt)
-        ks = (np.flatnonzero(which[1:] != which[:-1]) + 1).tolist()
+        before = np.concatenate([[0], which[:-1]])  # the followers' own formation before the start
+        ks = np.flatnonzero(which != before).tolist()  # a change at step 0 when the start is already narrow
         now = places[0]
         out = [now]
         for k in ks:
             now = assign_places(now, places[which[k]], f.assign)
             out.append(now)
-        rows.append((ks, [int(which[0]), *(int(which[k]) for k in ks)], out))
+        rows.append((ks, [0, *(int(which[k]) for k in ks)], out))
     C = max((len(r[0]) for r in rows), default=0)
     pad = np.iinfo(np.int64).max
     steps_ = np.full((B, C), pad, dtype=np.int64)

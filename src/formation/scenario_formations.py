@@ -2,9 +2,9 @@
 
 :func:`validate_formations` raises a one-line
 :class:`~formation.schema.ScenarioError` naming the file, the key and what
-was expected: a formation name used twice (``[change] initial`` included), a
-formation without one place per follower, a change to a formation not
-declared. :func:`formations_of` turns the tables into the arrays of
+was expected: a formation name used twice (``[change] initial`` included) or
+a robot's or an obstacle's, a formation without one place per follower, a
+change to a formation not declared, two changes on one step. :func:`formations_of` turns the tables into the arrays of
 :class:`formation.formation_change.Formations`.
 """
 
@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from formation.formation_change import Formations
+from formation.reference_path import change_steps
 from formation.schema import ScenarioError
 
 if TYPE_CHECKING:
@@ -26,6 +27,14 @@ __all__ = ["formations_of", "validate_formations"]
 def validate_formations(sc: Scenario) -> None:
     """Raise :class:`ScenarioError` on the first problem of ``sc``'s formations (module docstring)."""
     src, ch = sc.source, sc.change
+    if not sc.formations and ch == type(ch)():
+        return  # no formation, no rule: nothing to tie
+    taken = {n: "a robot's name" for n in sc.names} | {n: "an obstacle's name" for n in sc.obstacle_names}
+    for key, name in (("change.initial", ch.initial), *((f"formation[{k}].name", f.name)
+                                                         for k, f in enumerate(sc.formations))):
+        if name in taken:  # events.csv's column other names robots, obstacles and formations
+            raise ScenarioError(src, key, f"name {name!r} is already {taken[name]} (events name both in one "
+                                "column); expected another name")
     seen = {ch.initial: "change.initial"}
     M = len(sc.followers)
     for k, f in enumerate(sc.formations):
@@ -41,6 +50,12 @@ def validate_formations(sc: Scenario) -> None:
             raise ScenarioError(src, "change.at", f"change {k}: no formation named {name!r}; expected one of {names}")
     if ch.narrow and ch.narrow not in seen:
         raise ScenarioError(src, "change.narrow", f"no formation named {ch.narrow!r}; expected one of {names}")
+    steps = change_steps([t for t, _ in ch.at], sc.sim.dt)
+    for k in range(1, len(steps)):
+        if steps[k] == steps[k - 1]:
+            raise ScenarioError(src, "change.at", f"changes {k - 1} and {k} (t = {ch.at[k - 1][0]:g} and "
+                                f"{ch.at[k][0]:g} s) fall on one step (dt = {sc.sim.dt:g} s): the first would "
+                                "never be taken; expected times at least a step apart")
 
 
 def formations_of(sc: Scenario) -> Formations | None:

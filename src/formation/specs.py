@@ -258,9 +258,11 @@ def _timed(value: Any, info: ValidationInfo) -> Any:
     if not isinstance(value, list if in_toml(info) else tuple | list):
         raise invalid(f"expected a list of changes [[t, NAME], ...], got {kind(value)}")
     for k, x in enumerate(value):
-        if not (isinstance(x, tuple | list) and len(x) == 2 and isinstance(x[1], str)):
+        if not (isinstance(x, tuple | list) and len(x) == 2):
             raise invalid(f"expected a change [t, NAME] (a time and a formation's name), got {kind(x)} "
                           f"(change {k})")
+        if not isinstance(x[1], str):
+            raise invalid(f"expected a formation's name (a string) after the time, got {kind(x[1])} (change {k})")
     return value
 
 
