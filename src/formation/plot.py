@@ -163,6 +163,12 @@ def trajectories(
     if obs is not None:
         draw_obstacles(ax, obs, t_end=float(r.t[-1]))
         handles.append(Patch(facecolor=FILL, edgecolor=EDGE, label="obstacle"))
+    waypoints = r.scenario.reference.waypoints if r.scenario is not None else ()
+    if waypoints:
+        wp = np.asarray(waypoints, dtype=float)
+        ax.scatter(wp[:, 0], wp[:, 1], marker="P", s=45, c="white", edgecolors="k", linewidths=0.9, zorder=6)
+        handles.append(Line2D([], [], ls="none", marker="P", mfc="white", mec="k", ms=7,
+                              label="waypoint (reference)"))
     # Desired places at the end.
     place = r.desired_places()
     if place is not None and N > 1:

@@ -10,12 +10,14 @@ schedule as an ``(M, 3)`` array shared by its batch.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
 from formation.kinematics import Array, IntArray, step
 
-__all__ = ["change_steps", "input_at", "pieces", "same_schedule"]
+__all__ = ["WaypointError", "change_steps", "input_at", "pieces", "same_schedule", "waypoint_inputs", "waypoint_pieces"]
 
 
 def change_steps(times: ArrayLike, dt: float) -> IntArray:
@@ -68,3 +70,108 @@ def same_schedule(a: Array | None, b: Array | None) -> bool:
     if a is None or b is None:
         return a is None and b is None
     return a.shape == b.shape and bool(np.array_equal(a, b))
+
+
+class WaypointError(ValueError):
+    """Waypoints the reference cannot drive through with its turn radius; ``index`` names the waypoint."""
+
+    def __init__(self, message: str, index: int) -> None:
+        super().__init__(message)
+        self.index = index
+
+
+def _bearing(d: Array) -> float:
+    return float(np.arctan2(d[1], d[0]))
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def _start_turn(p: Array, theta: float, target: Array, R: float) -> float:
+    """The signed angle of the turn of radius ``R`` from ``(p, theta)`` after which ``target`` is straight ahead."""
+    e = np.array([np.cos(theta), np.sin(theta)])
+    d = target - p
+    side = float(e[0] * d[1] - e[1] * d[0])
+    if abs(side) <= 1e-12 * max(1.0, float(np.hypot(*d))) and float(e @ d) > 0.0:
+        return 0.0
+    sigma = 1.0 if side > 0.0 else -1.0  # turn towards it
+    c = p + sigma * R * np.array([-e[1], e[0]])
+    w = target - c
+    dist = float(np.hypot(*w))
+    if dist <= R:
+        raise WaypointError(f"it is {dist:.4g} m from the centre of the reference's first turn, within the turn "
+                            f"radius {R:g} m: no turn of that radius heads the reference at it", 0)
+    # the tangent from the target to the circle, on the side the turn runs
+    alpha = _bearing(w) - sigma * np.arccos(R / dist)  # the tangent point's angle round c
+    start = theta - sigma * np.pi / 2.0  # the start's angle round c
+    turn = (sigma * (alpha - start)) % (2.0 * np.pi)
+    return sigma * turn
+
+
+def waypoint_pieces(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float) -> list[tuple[float, float]]:
+    """The reference's path through ``waypoints`` as pieces ``(length, turn)``: a straight leg (``turn = 0``) or
+    an arc of radius ``R`` turning ``turn`` rad (signed, left positive).
+
+    From ``pose`` it turns towards the first waypoint, then drives the polyline with each corner rounded by the
+    arc of radius ``R`` tangent to both legs, and on straight after the last waypoint (not a piece).
+
+    Raises
+    ------
+    WaypointError
+        A waypoint within the first turn's circle, or a leg too short for the arcs at its ends.
+    """
+    q = np.asarray(pose, dtype=float)
+    w = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    p, theta = q[:2].copy(), float(q[2])
+    out: list[tuple[float, float]] = []
+    turn = _start_turn(p, theta, w[0], R)
+    if turn:
+        sigma = float(np.sign(turn))
+        c = p + sigma * R * np.array([-np.sin(theta), np.cos(theta)])
+        theta += turn
+        p = c + sigma * R * np.array([np.sin(theta), -np.cos(theta)])
+        out.append((abs(turn) * R, turn))
+    before = 0.0  # what the last arc took of the leg ending at waypoint k
+    for k in range(len(w)):
+        leg = float((w[k] - p) @ np.array([np.cos(theta), np.sin(theta)]))  # ahead along the leg (< 0: passed)
+        delta = _wrap(_bearing(w[k + 1] - w[k]) - theta) if k + 1 < len(w) else 0.0
+        if k + 1 < len(w) and abs(delta) >= np.pi - 1e-9:
+            raise WaypointError(f"the path turns back at it ({np.degrees(delta):.4g} degrees): no arc of radius "
+                                f"{R:g} m rounds a turn back", k)
+        take = R * float(np.tan(abs(delta) / 2.0))
+        if leg < take - 1e-9:
+            raise WaypointError(f"the arc of radius {R:g} m round it starts {take:.4g} m before it, but its leg is "
+                                f"{leg + before:.4g} m long ({before:.4g} m of it taken by the arc before): lower "
+                                "[reference] turn_radius or move the waypoints apart", k)
+        out.append((max(leg - take, 0.0), 0.0))
+        if delta:
+            out.append((abs(delta) * R, delta))
+            theta += delta
+            p = w[k] + take * np.array([np.cos(theta), np.sin(theta)])
+            before = take
+        else:
+            p, before = w[k].copy(), 0.0
+    return out
+
+
+def waypoint_inputs(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float, dt: float) -> tuple[Array, Array]:
+    """The reference's input from the start and its schedule ``[t, v, omega]`` through ``waypoints``
+    (:func:`waypoint_pieces`): each piece lasts a whole number of steps (the fewest at speed ``v``, at least one)
+    at the speed that covers it exactly in them (``v`` or a little less, so its turns never exceed ``v / R``),
+    so the path is the pieces' to rounding. Returns ``u0`` (2,) and ``(M, 3)``."""
+    rows: list[list[float]] = []
+    k = 0
+    for length, turn in waypoint_pieces(pose, v, waypoints, R):
+        if length <= 0.0:
+            continue
+        n = max(1, math.ceil(length / (v * dt) - 1e-9))  # never faster than v, never turning faster than v / R
+        rows.append([k * dt, length / (n * dt), turn / (n * dt)])
+        k += n
+    rows.append([k * dt, v, 0.0])  # straight on after the last waypoint
+    merged = [rows[0]]
+    for r in rows[1:]:
+        if r[1:] != merged[-1][1:]:
+            merged.append(r)
+    u0 = np.array(merged[0][1:], dtype=float)
+    return u0, np.array(merged[1:], dtype=float).reshape(-1, 3)

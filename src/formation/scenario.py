@@ -30,6 +30,7 @@ from formation.errors import count_text
 from formation.obstacles import Obstacles
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
+from formation.reference_path import WaypointError, waypoint_inputs
 from formation.scenario_files import name_of_file, read_dynamics, read_supervisor, scenario_text
 from formation.scenario_files import parse_toml as parse_toml
 from formation.scenario_formations import formations_of, validate_formations
@@ -181,9 +182,19 @@ class Scenario:
             raise ScenarioError(self.source, err.key, err.message) from None
         return replace(self, sim=sim, supervisor=supervisor or self.supervisor)
 
+    def reference_inputs(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """The reference's input from the start (2,) and its schedule ``[t, v, omega]`` (M, 3) or ``None``: as
+        given, or made from its waypoints (:func:`formation.reference_path.waypoint_inputs`) at this ``dt``."""
+        ref = self.reference
+        if ref.waypoints:
+            return waypoint_inputs(ref.pose, ref.velocity[0], ref.waypoints, ref.turn_radius, self.sim.dt)
+        schedule = np.array(ref.schedule, dtype=float).reshape(-1, 3) if ref.schedule else None
+        return np.array(ref.velocity, dtype=float), schedule
+
     def to_plant(self) -> Plant:
         """This scenario as a batch of one (:class:`formation.plant.Plant`)."""
         rp = self.robot
+        u0, schedule = self.reference_inputs()
         q0 = np.array([self.reference.pose, *(f.pose for f in self.followers)], dtype=float)
         offset = np.array([(0.0, 0.0), *(f.offset for f in self.followers)], dtype=float)
 
@@ -194,7 +205,7 @@ class Scenario:
             names=self.names,
             q0=q0[None],
             offset=offset[None],
-            u_ref=np.array([self.reference.velocity], dtype=float),
+            u_ref=u0[None],
             D=one(rp.D),
             d=one(rp.d),
             delta=one(rp.delta),
@@ -210,7 +221,7 @@ class Scenario:
             switch=self.switching,
             dynamics=self.dynamics,
             obstacles=self.obstacle_set(),
-            schedule=np.array(self.reference.schedule, dtype=float).reshape(-1, 3) if self.reference.schedule else None,
+            schedule=schedule,
             formations=formations_of(self),
         )
 
@@ -333,11 +344,33 @@ class Scenario:
             f"{MAX_SAMPLES:,} (formation.scenario.MAX_SAMPLES); raise sim.save_every or sim.dt, "
             f"or lower sim.duration",
         )
+        self._validate_waypoints()
         validate_obstacles(self, keys)
         validate_formations(self)
         problem = supervisor_problem(self.supervisor, dict(self.supervisor_params), self.to_plant())
         if problem is not None:
             need(False, problem[0], f"supervisor {self.supervisor!r}: {problem[1]}")
+
+    def _validate_waypoints(self) -> None:
+        """Waypoints: not with a schedule, omega = 0, a path the turn radius can drive (within omega_max)."""
+        ref, src = self.reference, self.source
+        if not ref.waypoints:
+            return
+        if ref.schedule:
+            raise ScenarioError(src, "reference.waypoints", "expected waypoints or a schedule, not both (the "
+                                "waypoints make the schedule)")
+        if ref.velocity[1] != 0.0:
+            raise ScenarioError(src, "reference.velocity", f"with waypoints the turns come from turn_radius: "
+                                f"expected omega = 0, got {ref.velocity[1]:g}")
+        rate = ref.velocity[0] / ref.turn_radius
+        if rate > self.robot.omega_max:
+            raise ScenarioError(src, "reference.turn_radius", f"turning at v / turn_radius = {rate:.4g} rad/s "
+                                f"exceeds omega_max = {self.robot.omega_max:g}; expected turn_radius >= "
+                                f"{ref.velocity[0] / self.robot.omega_max:.4g} m")
+        try:
+            waypoint_inputs(ref.pose, ref.velocity[0], ref.waypoints, ref.turn_radius, self.sim.dt)
+        except WaypointError as err:
+            raise ScenarioError(src, f"reference.waypoints[{err.index}]", str(err)) from None
 
     def _document(self) -> dict[str, Any]:
         """This scenario as the tables of a file (Python objects), to check against the declarations."""

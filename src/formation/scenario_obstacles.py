@@ -60,12 +60,13 @@ def validate_obstacles(sc: Scenario, pose_keys: Sequence[str]) -> None:
     for i, k in zip(*np.nonzero(start < D), strict=True):
         raise ScenarioError(src, pose_keys[i], f"{sc.names[i]} starts touching obstacle {names[k]!r} (its control "
                             f"point {start[i, k]:.6g} m from it, a body needs D = {D:g} m)")
-    schedule = np.array(sc.reference.schedule, dtype=float).reshape(-1, 3) if sc.reference.schedule else None
-    path = None if schedule is None else pieces(poses[0], sc.reference.velocity, schedule, sc.sim.dt, sc.sim.steps)
-    clear, when = reference_clearance(obstacles, poses[0], sc.reference.velocity, sc.sim.duration, path)
+    u0, schedule = sc.reference_inputs()
+    path = None if schedule is None else pieces(poses[0], u0, schedule, sc.sim.dt, sc.sim.steps)
+    clear, when = reference_clearance(obstacles, poses[0], u0.tolist(), sc.sim.duration, path)
     k = int(np.argmin(clear))
     if clear[k] < D:
-        drives = "its constant velocity" if path is None else "its schedule"
+        drives = "its constant velocity" if path is None else ("its waypoints" if sc.reference.waypoints
+                                                                  else "its schedule")
         raise ScenarioError(src, "reference", f"the reference's path meets obstacle {names[k]!r} at t = "
                             f"{when[k]:.4g} s (its control point {clear[k]:.6g} m from it, a body needs D = {D:g} m); "
                             f"the reference drives {drives} and avoids nothing: move the obstacle or "

@@ -186,6 +186,10 @@ Offset: TypeAlias = Annotated[tuple[Coordinate, Clearance], vector(2, "clearance
 _REFERENCE_REQUIRED = ("pose", "velocity")
 
 
+#: ``(x, y)`` [m].
+Point: TypeAlias = Annotated[tuple[Coordinate, Coordinate], vector(2, "a point [x, y]")]
+
+
 #: One change of the reference's input: from time ``t`` [s] on, ``(v, omega)``.
 Change: TypeAlias = Annotated[tuple[Positive, ForwardSpeed, Coordinate], vector(3, "a change [t, v, omega]")]
 
@@ -193,6 +197,12 @@ Change: TypeAlias = Annotated[tuple[Positive, ForwardSpeed, Coordinate], vector(
 def _changes(value: Any, info: ValidationInfo) -> Any:
     if not isinstance(value, list if in_toml(info) else tuple | list):
         raise invalid(f"expected a list of changes [[t, v, omega], ...], got {kind(value)}")
+    return value
+
+
+def _points(value: Any, info: ValidationInfo) -> Any:
+    if not isinstance(value, list if in_toml(info) else tuple | list):
+        raise invalid(f"expected a list of points [[x, y], ...], got {kind(value)}")
     return value
 
 
@@ -233,6 +243,16 @@ class ReferenceSpec:
               "the first step at or after t it drives (v, omega), v > 0 (default: none). A path of straight and "
               "circular pieces, e.g. round a block."),
     ] = ()
+    waypoints: Annotated[
+        tuple[Point, ...], BeforeValidator(_points),
+        param(..., "m", "Points [[x, y], ...] it drives through at speed v (velocity's; omega = 0): it turns "
+              "towards the first, then follows the polyline, each corner rounded by an arc of radius turn_radius, "
+              "and drives on straight after the last (default: none; not with a schedule)."),
+    ] = ()
+    turn_radius: Annotated[
+        Positive, param(..., "m", "The radius of the reference's turns through its waypoints (at least "
+                        "v / omega_max under actuator limits).")
+    ] = 10.0
 
 
 @dataclass(frozen=True)
@@ -355,8 +375,6 @@ _FOLLOWER_SAYS = Says(
 )
 
 
-#: ``(x, y)`` [m].
-Point: TypeAlias = Annotated[tuple[Coordinate, Coordinate], vector(2, "a point [x, y]")]
 #: The obstacle kinds and the keys each takes (:data:`formation.obstacles.KINDS`, :data:`~formation.obstacles.KEYS`).
 OBSTACLE_KINDS, OBSTACLE_KEYS = KINDS, KEYS
 
