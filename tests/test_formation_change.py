@@ -222,12 +222,12 @@ BAD = [
     ({"change": {"initial": "wedge", "at": [[5.0, "line"]]}}, "change.at", "change 0: no formation named 'line'"),
     ({"change": {"initial": "wedge", "at": [[5.0, "column"], [4.0, "wedge"]]}}, "change.at",
      "expected increasing times"),
-    ({"change": {"initial": "wedge", "at": [5.0]}}, "change.at", "expected a change [t, NAME]"),
+    ({"change": {"initial": "wedge", "at": [5.0]}}, "change.at", "expected a change [t, NAME] or [K, NAME]"),
     ({"change": {"initial": "wedge", "assign": "nearest"}}, "change.assign", "expected one of distance, order"),
     ({"change": {"initial": "wedge", "ahead": -1.0}}, "change.ahead", "expected"),
     ({"formation": [{"name": "column", "offsets": [[0.0, -1.0]] * 4}]}, "formation[0].offsets", "l > 0"),
     ({"change": {"initial": "wedge", "at": [[5.0, 3]]}}, "change.at",
-     "expected a formation's name (a string) after the time, got a number (3) (change 0)"),
+     "expected a formation's name (a string) second, got a number (3) (change 0)"),
     ({"change": {"initial": "wedge", "narrow": "column", "at": [[5.001, "column"], [5.002, "wedge"]]}},
      "change.at", "changes 0 and 1 (t = 5.001 and 5.002 s) fall on one step (dt = 0.01 s)"),
     ({"formation": [{"name": "F1", "offsets": [[0.0, 10.0]] * 4}], "change": {"initial": "wedge"}},
@@ -299,3 +299,21 @@ def test_a_long_path_is_planned_in_chunks_as_at_once() -> None:
         assert again.plan is not None and again.plan.changes(0) == plant.plan.changes(0)
     finally:
         fc._CHUNK = old
+
+
+def test_changes_at_waypoints() -> None:
+    """A column from the first corner's arc (its middle) to the second waypoint: the plan's steps are the
+    waypoints' passes; a waypoint the reference has not, or two changes on one step, get one line."""
+    from formation.reference_path import waypoint_passes
+
+    sc = corridor(dt=0.05)
+    ref = replace(sc.reference, waypoints=((60.0, 0.0), (60.0, 80.0), (140.0, 80.0)), turn_radius=15.0)
+    ch = replace(sc.change, narrow="", at_waypoint=((0, "column"), (2, "wedge")))
+    sc = replace(sc, reference=ref, change=ch, obstacles=())
+    passes = waypoint_passes(ref.pose, ref.velocity[0], ref.waypoints, ref.turn_radius, sc.sim.dt)
+    plan = sc.to_plant().plan
+    assert plan is not None and plan.changes(0) == [(int(passes[0]), 1), (int(passes[2]), 0)]
+    with pytest.raises(fm.ScenarioError, match=r"change\.at_waypoint: change 0: no waypoint 3: the reference has 3"):
+        replace(sc, change=replace(ch, at_waypoint=((3, "column"),)))
+    with pytest.raises(fm.ScenarioError, match=r"change\.at_waypoint: two changes fall on step"):
+        replace(sc, change=replace(ch, at=((float(passes[0]) * sc.sim.dt, "wedge"),)))

@@ -17,7 +17,8 @@ from numpy.typing import ArrayLike
 
 from formation.kinematics import Array, IntArray, step
 
-__all__ = ["WaypointError", "change_steps", "input_at", "pieces", "same_schedule", "waypoint_inputs", "waypoint_pieces"]
+__all__ = ["WaypointError", "change_steps", "input_at", "pieces", "same_schedule", "waypoint_inputs", "waypoint_passes",
+           "waypoint_pieces"]
 
 
 def change_steps(times: ArrayLike, dt: float) -> IntArray:
@@ -155,20 +156,44 @@ def waypoint_pieces(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float) -
     return out
 
 
+def _steps(parts: list[tuple[float, float]], v: float, dt: float) -> list[tuple[int, int, float, float]]:
+    """Each piece's first step and number of steps (the fewest at speed ``v``; 0 for an empty piece)."""
+    out, k = [], 0
+    for length, turn in parts:
+        n = max(1, math.ceil(length / (v * dt) - 1e-9)) if length > 0.0 else 0
+        out.append((k, n, length, turn))
+        k += n
+    return out
+
+
+def waypoint_passes(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float, dt: float) -> IntArray:
+    """The step at which the reference passes each waypoint (:func:`waypoint_inputs`' path): the middle of the
+    arc round it (its closest approach), or the step it reaches it where the path does not turn there."""
+    parts = waypoint_pieces(pose, v, waypoints, R)
+    timed = _steps(parts, v, dt)
+    i = 1 if parts[0][1] else 0  # past the turn towards the first waypoint (a leg never turns)
+    out = []
+    for _ in range(len(np.asarray(waypoints, dtype=float).reshape(-1, 2))):
+        k0, n, _, _ = timed[i]  # the leg into the waypoint
+        i += 1
+        if i < len(timed) and timed[i][3]:  # the arc round it
+            a0, an, _, _ = timed[i]
+            out.append(a0 + an // 2)
+            i += 1
+        else:
+            out.append(k0 + n)
+    return np.array(out, dtype=np.int64)
+
+
 def waypoint_inputs(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float, dt: float) -> tuple[Array, Array]:
     """The reference's input from the start and its schedule ``[t, v, omega]`` through ``waypoints``
     (:func:`waypoint_pieces`): each piece lasts a whole number of steps (the fewest at speed ``v``, at least one)
     at the speed that covers it exactly in them (``v`` or a little less, so its turns never exceed ``v / R``),
     so the path is the pieces' to rounding. Returns ``u0`` (2,) and ``(M, 3)``."""
-    rows: list[list[float]] = []
-    k = 0
-    for length, turn in waypoint_pieces(pose, v, waypoints, R):
-        if length <= 0.0:
-            continue
-        n = max(1, math.ceil(length / (v * dt) - 1e-9))  # never faster than v, never turning faster than v / R
-        rows.append([k * dt, length / (n * dt), turn / (n * dt)])
-        k += n
-    rows.append([k * dt, v, 0.0])  # straight on after the last waypoint
+    timed = _steps(waypoint_pieces(pose, v, waypoints, R), v, dt)
+    rows = [[k * dt, length / (n * dt), turn / (n * dt)] for k, n, length, turn in timed if n]
+    # never faster than v, never turning faster than v / R; straight on after the last waypoint
+    rows.append([(timed[-1][0] + timed[-1][1]) * dt, v, 0.0])
     merged = [rows[0]]
     for r in rows[1:]:
         if r[1:] != merged[-1][1:]:

@@ -33,6 +33,7 @@ from formation.obstacles import KEYS, KINDS
 from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.schema import (
     Coordinate,
+    Integer,
     MinLength,
     Positive,
     Says,
@@ -279,10 +280,10 @@ def _timed(value: Any, info: ValidationInfo) -> Any:
         raise invalid(f"expected a list of changes [[t, NAME], ...], got {kind(value)}")
     for k, x in enumerate(value):
         if not (isinstance(x, tuple | list) and len(x) == 2):
-            raise invalid(f"expected a change [t, NAME] (a time and a formation's name), got {kind(x)} "
-                          f"(change {k})")
+            raise invalid(f"expected a change [t, NAME] or [K, NAME] (a time or a waypoint, and a formation's "
+                          f"name), got {kind(x)} (change {k})")
         if not isinstance(x[1], str):
-            raise invalid(f"expected a formation's name (a string) after the time, got {kind(x[1])} (change {k})")
+            raise invalid(f"expected a formation's name (a string) second, got {kind(x[1])} (change {k})")
     return value
 
 
@@ -301,6 +302,9 @@ def _assignment(name: str) -> str:
         raise invalid(f"expected one of {', '.join(ASSIGNMENTS)}, got {name!r}")
     return name
 
+
+#: A waypoint's place in ``[reference] waypoints``, from 0.
+WaypointIndex: TypeAlias = Annotated[Integer, Field(ge=0)]
 
 #: A formation's name: a robot name's rules.
 FormationName: TypeAlias = Annotated[
@@ -337,6 +341,12 @@ class ChangeSpec:
         tuple[tuple[Positive, FormationName], ...], BeforeValidator(_timed), AfterValidator(_later),
         param(..., "s, name", "Changes of the base formation [[t, NAME], ...], times > 0 and increasing: from "
               "the first step at or after t (default: none)."),
+    ] = ()
+    at_waypoint: Annotated[
+        tuple[tuple[WaypointIndex, FormationName], ...], BeforeValidator(_timed),
+        param(..., "index, name", "Changes of the base formation [[K, NAME], ...] as the reference passes its "
+              "waypoint K (from 0: the middle of the arc round it, or the waypoint where the path does not "
+              "turn); with at, in time order (default: none)."),
     ] = ()
     narrow: Annotated[
         str, BeforeValidator(string),
