@@ -232,3 +232,14 @@ def test_orca_keeps_clear_of_walls_and_polygons():
     s = fm.simulate(sc, "orca").summary
     assert not s["obstacle_contact"] and not s["contact"]
     assert s["obstacle_clearance_overall"] > sc.robot.D
+
+
+def test_orca_sees_a_wall_from_its_own_line():
+    """A follower driving along a wall's line towards its end: RVO2 sees neither of the wall's edges from the
+    right there; this port sees both and keeps clear (a polygon always has an edge seen)."""
+    doc = {"name": "endon", "sim": {"duration": 40.0, "dt": 0.01},
+           "reference": {"pose": [0.0, 20.0, 0.0], "velocity": [2.0, 0.0]},
+           "follower": [{"name": "F1", "pose": [0.0, 0.0, 0.0], "offset": [20.0, 0.5]}],
+           "obstacle": [{"kind": "wall", "start": [30.0, 0.0], "end": [60.0, 0.0]}]}
+    s = fm.simulate(fm.parse_scenario(doc, "endon.toml"), "orca").summary
+    assert not s["obstacle_contact"] and s["obstacle_clearance"]["F1"] > 4.0

@@ -95,6 +95,8 @@ BAD = [
     ({**doc([[50.0, 0.0]], turn_radius=1.0), "robot": {"omega_max": 1.0}}, "reference.turn_radius",
      "expected turn_radius >= 2 m"),
     (doc(5.0), "reference.waypoints", "expected a list of points"),
+    (doc([[0.0, 0.0], [50.0, 0.0]]), "reference.waypoints[0]", "it is where the reference starts"),
+    (doc([[50.0, 0.0], [50.0, 0.0], [90.0, 0.0]]), "reference.waypoints[1]", "it repeats waypoint 0"),
     (doc([[1.0]]), "reference.waypoints[0]", "a point [x, y]"),
 ]
 
@@ -116,3 +118,23 @@ def test_waypoints_round_trip_and_backup_refuses() -> None:
     assert again.reference == sc.reference
     with pytest.raises(ScenarioError, match="backup filter needs a reference"):
         sc.with_options(supervisor="proposed+backup")
+
+
+def test_far_from_the_origin_as_near_it() -> None:
+    """At 1e7 m: a waypoint dead ahead needs no turn (not a whole circle), a corner that exactly fits its legs fits."""
+    x0 = 1e7
+    for heading in np.linspace(-np.pi, np.pi, 61):
+        ahead = (x0 + 50.0 * math.cos(heading), x0 + 50.0 * math.sin(heading))
+        parts = waypoint_pieces((x0, x0, heading), 2.0, [ahead], 10.0)
+        assert parts[0][1] == 0.0 and parts[0][0] == pytest.approx(50.0, abs=1e-6)
+    for heading in np.linspace(-np.pi, np.pi, 50):
+        e, n = np.array([math.cos(heading), math.sin(heading)]), np.array([-math.sin(heading), math.cos(heading)])
+        p = np.array([x0, x0])
+        w = [p + 40.0 * e, p + 40.0 * e + 20.0 * n, p + 20.0 * n]  # legs of exactly 2R between two quarter turns
+        waypoint_pieces((x0, x0, heading), 2.0, w, 10.0)
+
+
+def test_a_straight_path_has_no_schedule() -> None:
+    sc = parse_scenario(doc([[50.0, 0.0], [100.0, 0.0]]), "wp.toml")
+    u0, schedule = sc.reference_inputs()
+    assert schedule is None and tuple(u0) == (2.0, 0.0) and sc.to_plant().schedule is None

@@ -62,6 +62,8 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
     typer.echo(f"{pad}gains: vr={list(sc.gains.vr)} ll={list(sc.gains.ll)}")
     ref = sc.reference
     typer.echo(f"{pad}{ref.name} (reference): pose={list(ref.pose)} velocity={list(ref.velocity)}")
+    if ref.waypoints:
+        typer.echo(f"{pad}  waypoints={[list(w) for w in ref.waypoints]} turn_radius={ref.turn_radius:g}")
     for k, f in enumerate(sc.followers, start=1):
         typer.echo(f"{pad}{f.name} (priority {k}): pose={list(f.pose)} offset (r, l)={list(f.offset)}")
     for o, name in zip(sc.obstacles, sc.obstacle_names, strict=True):

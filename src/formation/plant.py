@@ -22,6 +22,7 @@ from formation.kinematics import Array, IntArray, heading, step
 from formation.obstacles import Obstacles, same_obstacles
 from formation.params import LLParams, SwitchParams
 from formation.reference_path import input_at, pieces, same_schedule
+from formation.uncertainty import Uncertainty
 
 __all__ = ["Plant"]
 
@@ -64,6 +65,11 @@ class Plant:
         Named formations and the rule that changes between them, shared by the batch
         (:mod:`formation.formation_change`; :attr:`plan` the changes of each scenario); ``None``: none,
         ``offset`` for the whole run.
+    uncertainty : Uncertainty or None
+        Measurement noise and input disturbances (:mod:`formation.uncertainty`), shared by the batch;
+        ``None``: none.
+    seeds : int array (B,) or None
+        The seed of each scenario's noise (``[noise] seed``, or the trial's seed in a sweep).
 
     Raises
     ------
@@ -93,6 +99,8 @@ class Plant:
     obstacles: Obstacles | None = None
     schedule: Array | None = None
     formations: Formations | None = None
+    uncertainty: Uncertainty | None = None
+    seeds: Array | None = None
 
     def __post_init__(self) -> None:
         for key, low in (("steps", 0), ("save_every", 1)):
@@ -201,6 +209,8 @@ class Plant:
                 raise ValueError("plants to stack must share the reference's schedule")
             if not same_formations(p.formations, first.formations):
                 raise ValueError("plants to stack must share the formations and their change rule")
+            if p.uncertainty != first.uncertainty or (p.seeds is None) != (first.seeds is None):
+                raise ValueError("plants to stack must share the noise and disturbances")
 
         def cat(get: Callable[[Plant], Array]) -> Array:
             return np.concatenate([get(p) for p in plants], axis=0)
@@ -227,6 +237,8 @@ class Plant:
             obstacles=first.obstacles,
             schedule=first.schedule,
             formations=first.formations,
+            uncertainty=first.uncertainty,
+            seeds=None if first.seeds is None else cat(lambda p: p.seeds if p.seeds is not None else np.zeros(0)),
         )
 
     def _map_arrays(self, f: Callable[[Array], Array]) -> Plant:
@@ -253,6 +265,8 @@ class Plant:
             obstacles=self.obstacles,
             schedule=self.schedule,
             formations=self.formations,
+            uncertainty=self.uncertainty,
+            seeds=None if self.seeds is None else f(self.seeds),
         )
 
     def repeat(self, n: int) -> Plant:

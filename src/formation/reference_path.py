@@ -73,6 +73,10 @@ def same_schedule(a: Array | None, b: Array | None) -> bool:
     return a.shape == b.shape and bool(np.array_equal(a, b))
 
 
+#: Headings closer than this [rad] are the same (rounding at large coordinates).
+_STRAIGHT = 1e-9
+
+
 class WaypointError(ValueError):
     """Waypoints the reference cannot drive through with its turn radius; ``index`` names the waypoint."""
 
@@ -94,7 +98,7 @@ def _start_turn(p: Array, theta: float, target: Array, R: float) -> float:
     e = np.array([np.cos(theta), np.sin(theta)])
     d = target - p
     side = float(e[0] * d[1] - e[1] * d[0])
-    if abs(side) <= 1e-12 * max(1.0, float(np.hypot(*d))) and float(e @ d) > 0.0:
+    if abs(math.atan2(side, float(e @ d))) <= _STRAIGHT:  # already heading at it (to rounding)
         return 0.0
     sigma = 1.0 if side > 0.0 else -1.0  # turn towards it
     c = p + sigma * R * np.array([-e[1], e[0]])
@@ -107,7 +111,7 @@ def _start_turn(p: Array, theta: float, target: Array, R: float) -> float:
     alpha = _bearing(w) - sigma * np.arccos(R / dist)  # the tangent point's angle round c
     start = theta - sigma * np.pi / 2.0  # the start's angle round c
     turn = (sigma * (alpha - start)) % (2.0 * np.pi)
-    return sigma * turn
+    return 0.0 if turn > 2.0 * np.pi - _STRAIGHT else sigma * turn  # a whole circle is rounding: none
 
 
 def waypoint_pieces(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float) -> list[tuple[float, float]]:
@@ -125,6 +129,12 @@ def waypoint_pieces(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float) -
     q = np.asarray(pose, dtype=float)
     w = np.asarray(waypoints, dtype=float).reshape(-1, 2)
     p, theta = q[:2].copy(), float(q[2])
+    scale = 1e-12 * max(1.0, float(np.abs(w).max()), float(np.abs(p).max()))  # rounding of the coordinates
+    if float(np.hypot(*(w[0] - p))) <= scale:
+        raise WaypointError("it is where the reference starts: expected a first waypoint away from it", 0)
+    for k in range(1, len(w)):
+        if float(np.hypot(*(w[k] - w[k - 1]))) <= scale:
+            raise WaypointError(f"it repeats waypoint {k - 1}: expected each waypoint away from the one before", k)
     out: list[tuple[float, float]] = []
     turn = _start_turn(p, theta, w[0], R)
     if turn:
@@ -141,7 +151,7 @@ def waypoint_pieces(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float) -
             raise WaypointError(f"the path turns back at it ({np.degrees(delta):.4g} degrees): no arc of radius "
                                 f"{R:g} m rounds a turn back", k)
         take = R * float(np.tan(abs(delta) / 2.0))
-        if leg < take - 1e-9:
+        if leg < take - 1e-9 * max(1.0, float(np.abs(w[k]).max())):  # to rounding at these coordinates
             raise WaypointError(f"the arc of radius {R:g} m round it starts {take:.4g} m before it, but its leg is "
                                 f"{leg + before:.4g} m long ({before:.4g} m of it taken by the arc before): lower "
                                 "[reference] turn_radius or move the waypoints apart", k)
@@ -188,8 +198,9 @@ def waypoint_passes(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float, d
 def waypoint_inputs(pose: ArrayLike, v: float, waypoints: ArrayLike, R: float, dt: float) -> tuple[Array, Array]:
     """The reference's input from the start and its schedule ``[t, v, omega]`` through ``waypoints``
     (:func:`waypoint_pieces`): each piece lasts a whole number of steps (the fewest at speed ``v``, at least one)
-    at the speed that covers it exactly in them (``v`` or a little less, so its turns never exceed ``v / R``),
-    so the path is the pieces' to rounding. Returns ``u0`` (2,) and ``(M, 3)``."""
+    at the speed that covers it exactly in them (``v`` or less, so its turns never exceed ``v / R``; a piece
+    shorter than a step at ``v`` takes one step, slower), so the path is the pieces' to rounding. Returns ``u0``
+    (2,) and ``(M, 3)``."""
     timed = _steps(waypoint_pieces(pose, v, waypoints, R), v, dt)
     rows = [[k * dt, length / (n * dt), turn / (n * dt)] for k, n, length, turn in timed if n]
     # never faster than v, never turning faster than v / R; straight on after the last waypoint

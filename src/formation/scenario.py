@@ -53,6 +53,7 @@ from formation.specs import ScenarioFile
 from formation.specs import scenario_json_schema as scenario_json_schema
 from formation.specs import scenario_parameter_tables as scenario_parameter_tables
 from formation.supervisor.base import Supervisor, build_supervisor, params_types, supervisor_problem
+from formation.uncertainty import DisturbanceParams, NoiseParams, Uncertainty
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -120,6 +121,8 @@ class Scenario:
     obstacles: tuple[ObstacleSpec, ...] = ()
     formations: tuple[FormationSpec, ...] = ()
     change: ChangeSpec = field(default_factory=ChangeSpec)
+    noise: NoiseParams = field(default_factory=NoiseParams)
+    disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
 
     def make_supervisor(self, name: str | None = None) -> Supervisor:
         """The supervisor ``name`` (default: the scenario's) with this scenario's parameter tables.
@@ -187,7 +190,8 @@ class Scenario:
         given, or made from its waypoints (:func:`formation.reference_path.waypoint_inputs`) at this ``dt``."""
         ref = self.reference
         if ref.waypoints:
-            return waypoint_inputs(ref.pose, ref.velocity[0], ref.waypoints, ref.turn_radius, self.sim.dt)
+            u0, rows = waypoint_inputs(ref.pose, ref.velocity[0], ref.waypoints, ref.turn_radius, self.sim.dt)
+            return u0, rows if len(rows) else None  # a straight path: no schedule
         schedule = np.array(ref.schedule, dtype=float).reshape(-1, 3) if ref.schedule else None
         return np.array(ref.velocity, dtype=float), schedule
 
@@ -223,6 +227,8 @@ class Scenario:
             obstacles=self.obstacle_set(),
             schedule=schedule,
             formations=formations_of(self),
+            uncertainty=Uncertainty.of(self.noise, self.disturbance),
+            seeds=np.array([self.noise.seed], dtype=np.int64),
         )
 
     def warnings(self) -> list[str]:
@@ -378,7 +384,7 @@ class Scenario:
             "name": self.name, "supervisor": self.supervisor, "robot": self.robot, "sim": self.sim,
             "gains": self.gains, "ll": self.ll, "switching": self.switching, "reference": self.reference,
             "follower": self.followers, "obstacle": self.obstacles, "formation": self.formations,
-            "change": self.change,
+            "change": self.change, "noise": self.noise, "disturbance": self.disturbance,
         }
 
 
@@ -421,6 +427,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         obstacles=doc.obstacle,
         formations=doc.formation,
         change=doc.change,
+        noise=doc.noise,
+        disturbance=doc.disturbance,
     )
 
 

@@ -37,6 +37,7 @@ from formation.scenario import Scenario
 from formation.supervisor import get_supervisor
 from formation.supervisor.base import Mode, ModeState, Supervisor, start_certificate
 from formation.supervisor.geometry import Geometry
+from formation.uncertainty import Streams
 
 __all__ = [
     "BackendError",
@@ -287,6 +288,7 @@ def simulate_batch(
     guard = np.full((B, N, N), np.inf)
     thr = plant.safety[:, None]
     plan = plant.plan
+    streams = None if plant.uncertainty is None else Streams(plant.uncertainty, _seeds(plant))
     every, steps = plant.save_every, plant.steps
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:
@@ -300,8 +302,12 @@ def simulate_batch(
         t = k * dt
         pose = x[..., :3]
         offset = plant.offset_at(k)
-        g = Geometry.of(pose, vel, plant, plant.reference_input(k), offset)  # for the supervisor and the metrics
-        rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr)
+        if streams is None:  # one Geometry for the supervisor and the metrics
+            g = Geometry.of(pose, vel, plant, plant.reference_input(k), offset)
+            rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr)
+        else:  # the supervisor sees the poses with noise; the metrics, the true ones
+            g = Geometry.of(streams.measure(pose), vel, plant, plant.reference_input(k), offset)
+            rho = tally.observe(t, pose, offset)
         if plan is not None and (now := plan.steps == k).any():
             log.extend(change_rows(t, pose, plan.which[np.arange(B), plan.index_at(k)], now.any(axis=1), state.mode))
         if near is not None:
@@ -324,9 +330,10 @@ def simulate_batch(
             saved_t[s], saved_q[s], saved_u[s], saved_m[s] = t, x, u, state.mode
             s += 1
         if k < steps:
-            vel = dyn.velocity(x, u, dt)
+            applied = u if streams is None else streams.disturb(u)
+            vel = dyn.velocity(x, applied, dt)
             tally.add_motion(vel, dt, switched)
-            x_next = dyn.step(x, u, dt)
+            x_next = dyn.step(x, applied, dt)
             if arcs is not None:  # the pairs' closest distance along this step's arcs
                 arcs.add(t, pose, vel, x_next[..., :3])
                 if near is not None:  # and each robot's to each obstacle
@@ -347,6 +354,11 @@ def simulate_batch(
         plant, name, modes, tally, log, start,
         t=saved_t, q=saved_q, u=saved_u, mode=saved_m,
     )
+
+
+def _seeds(plant: Plant) -> Array:
+    """The seed of each scenario's noise (0 where the plant gives none)."""
+    return np.zeros(plant.B, dtype=np.int64) if plant.seeds is None else np.asarray(plant.seeds, dtype=np.int64)
 
 
 def simulate(

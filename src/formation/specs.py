@@ -48,6 +48,7 @@ from formation.schema import (
     table,
     vector,
 )
+from formation.uncertainty import DisturbanceParams, NoiseParams
 
 __all__ = [
     "ChangeSpec",
@@ -246,9 +247,10 @@ class ReferenceSpec:
     ] = ()
     waypoints: Annotated[
         tuple[Point, ...], BeforeValidator(_points),
-        param(..., "m", "Points [[x, y], ...] it drives through at speed v (velocity's; omega = 0): it turns "
-              "towards the first, then follows the polyline, each corner rounded by an arc of radius turn_radius, "
-              "and drives on straight after the last (default: none; not with a schedule)."),
+        param(..., "m", "Points [[x, y], ...] it drives by at speed v (velocity's; omega = 0): it turns "
+              "towards the first, then follows the polyline, each corner rounded by an arc of radius turn_radius "
+              "(passing R (1 / cos(delta / 2) - 1) from it, delta the turn), and drives on straight through the "
+              "last (default: none; not with a schedule)."),
     ] = ()
     turn_radius: Annotated[
         Positive, param(..., "m", "The radius of the reference's turns through its waypoints (at least "
@@ -536,6 +538,12 @@ class ScenarioFile(BaseModel):
     dynamics: Annotated[DynamicsTable, table(DynamicsTable)] = Field(
         default_factory=DynamicsTable, description="The robot model of every robot and its parameters."
     )
+    noise: Annotated[NoiseParams, table(NoiseParams)] = Field(
+        default_factory=NoiseParams, description="Measurement noise on the poses robots see (none by default)."
+    )
+    disturbance: Annotated[DisturbanceParams, table(DisturbanceParams)] = Field(
+        default_factory=DisturbanceParams, description="Disturbances on the followers' inputs (none by default)."
+    )
     reference: Annotated[ReferenceSpec, table(ReferenceSpec, _REFERENCE_REQUIRED)] = param(
         ..., "", "The reference robot.", says=Says(missing="missing required table [reference]")
     )
@@ -577,10 +585,11 @@ def scenario_parameter_tables() -> str:
     """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
     return parameter_tables(
         ScenarioFile,
-        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "reference", "follower", "obstacle",
-         "formation", "change"),
+        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "noise", "disturbance", "reference",
+         "follower", "obstacle", "formation", "change"),
         {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
-         "switching": "`[switching]`", "dynamics": "`[dynamics]`", "reference": "`[reference]`",
+         "switching": "`[switching]`", "dynamics": "`[dynamics]`", "noise": "`[noise]`",
+         "disturbance": "`[disturbance]`", "reference": "`[reference]`",
          "follower": "`[[follower]]`", "obstacle": "`[[obstacle]]`", "formation": "`[[formation]]`",
          "change": "`[change]`"},
     ) + "\n" + supervisor_parameter_tables()

@@ -15,8 +15,10 @@ foreign legs). Obstacle lines come before the agents' lines and
 polygons into the vertex table; :func:`obstacle_lines` builds the lines of
 every problem (agent) at once, looping over the edges by rank only. Checked
 against RVO2 (pyrvo) in ``tests/test_orca.py``: RVO2's k-d tree splits edges
-that cross another edge's line; with one obstacle there are no splits and the
-velocities agree to single precision.
+that cross another edge's line; walls and convex polygons are not split, and
+with them (or with RVO2's own split vertices) the velocities agree to single
+precision. One departure from RVO2: an agent exactly on a wall's line (where
+RVO2 sees neither of its two edges from the right) sees both.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ class Chain:
 
     ``p1``, ``p2`` (E, 2) the points; ``d1``, ``d2`` (E, 2) the unit directions of ``v1`` and ``v2`` (towards
     their next vertices); ``dp1`` (E, 2) that of ``v1``'s previous vertex; ``c1``, ``c2`` (E,) whether ``v1``,
-    ``v2`` are convex.
+    ``v2`` are convex; ``wall`` (E,) whether the edge is a wall's (two vertices).
     """
 
     p1: Array
@@ -61,6 +63,7 @@ class Chain:
     dp1: Array
     c1: BoolArray
     c2: BoolArray
+    wall: BoolArray | None = None
 
     def __len__(self) -> int:
         return len(self.p1)
@@ -98,14 +101,18 @@ def obstacle_chain(obstacles: Obstacles | None) -> Chain | None:
     dp1 = np.concatenate([np.roll(p[2], 1, axis=0) for p in parts])
     c1 = np.concatenate([p[3] for p in parts])
     c2 = np.concatenate([np.roll(p[3], -1) for p in parts])
-    return Chain(p1, p2, d1, d2, dp1, c1, c2)
+    wall = np.concatenate([np.full(len(p[0]), len(p[0]) == 2) for p in parts])
+    return Chain(p1, p2, d1, d2, dp1, c1, c2, wall)
 
 
 def _neighbours(chain: Chain, pos: Array, range_sq: Array) -> tuple[IntArray, BoolArray]:
     """Each problem's edges nearest first (P, E) and which count: seen from the right, closer than the range."""
     a, b = chain.p1[None], chain.p2[None]
     p = pos[:, None]
-    right = _det(a - p, b - a) < 0.0  # leftOf(v1, v2, position) < 0
+    side = _det(a - p, b - a)  # leftOf(v1, v2, position)
+    right = side < 0.0
+    if chain.wall is not None:  # on a wall's line: both its edges (RVO2 would see neither)
+        right |= (side == 0.0) & chain.wall[None]
     e = b - a
     s = np.clip(_dot(p - a, e) / np.maximum(_dot(e, e), 1e-300), 0.0, 1.0)
     gap = p - (a + s[..., None] * e)

@@ -90,6 +90,8 @@ def unsupported(plant: Plant, sup: object) -> str | None:
         out.append("a reference schedule (the numpy engine runs it)")
     if plant.formations is not None:
         out.append("formation changes (the numpy engine runs them)")
+    if plant.uncertainty is not None:
+        out.append("noise and disturbances (the numpy engine runs them)")
     return "; ".join(out) or None
 
 

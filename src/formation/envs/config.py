@@ -215,6 +215,9 @@ def setup(config: EnvConfig, *, every_follower: bool = False) -> Setup:
     sc = config.scenario if isinstance(config.scenario, Scenario) else load_scenario(config.scenario)
     sc = sc.with_options(dt=config.dt, duration=config.duration)
     plant = sc.to_plant()
+    if plant.uncertainty is not None:
+        raise ValueError("formation.envs: scenario: the environments do not run [noise] or [disturbance] yet "
+                         "(formation.simulate does); expected a scenario without them")
     sup = _supervisor(config.supervisor, sc, plant)
     followers = tuple(f.name for f in sc.followers)
     if every_follower:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -94,6 +94,9 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
         draws = [draw_trial(task.base, draws, np.random.default_rng(s)) for s in task.seeds]
     if draws is not None:
         plant = apply_draws(plant, draws)
+    if plant.uncertainty is not None:  # each trial's noise from its own seed
+        plant = replace(plant.repeat(len(task.seeds)) if plant.B == 1 and len(task.seeds) > 1 else plant,
+                        seeds=np.asarray(task.seeds, dtype=np.int64))
     sup = task.base.make_supervisor(task.supervisor)  # with the base scenario's [supervisor.*] tables
     df = simulate_rows(
         plant, sup, scenario=task.base.name, trials=task.trials, seeds=task.seeds, backend=task.base.sim.backend

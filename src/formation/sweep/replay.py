@@ -31,6 +31,7 @@ from formation.sim import simulate
 from formation.sweep.draws import TrialDraw, draw_trial
 from formation.sweep.manifest import scenarios_record
 from formation.sweep.spec import Draw, SweepSpec, trial_seeds
+from formation.uncertainty import Uncertainty
 
 __all__ = ["default_replay_out", "replay_scenario", "replay_trial", "trial_scenario"]
 
@@ -221,6 +222,8 @@ def replay_scenario(sweep: str | os.PathLike[str], trial: int, supervisor: str |
             raise ValueError(f"trial: expected 0 ... {spec.trials - 1} (the sweep's trials), got {trial}")
         seed = int(trial_seeds(spec.seed, [trial])[0])
         sc = trial_scenario(spec.base, draw_trial(spec.base, spec.draw, np.random.default_rng(seed)))
+        if Uncertainty.of(sc.noise, sc.disturbance) is not None:  # the trial's noise: its own seed
+            sc = replace(sc, noise=sc.noise.replace(seed=seed))
     else:
         scenarios = _scenarios(record, path)
         if not 0 <= trial < len(scenarios):

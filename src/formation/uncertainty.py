@@ -1,0 +1,119 @@
+"""Real robots are not exact: measurement noise on what the robots see, disturbances on what they do.
+
+Two tables of a scenario file, both off by default:
+
+* ``[noise]``: every robot's pose as the supervisors and the safety filters see it is its true pose plus
+  Gaussian noise, ``position`` [m] on each of x and y and ``heading`` [rad] on theta, drawn afresh at every
+  step; the simulator keeps the true state, and every metric uses it.
+* ``[disturbance]``: every follower's applied input is ``gain * u + w`` for its command ``u = (v, omega)``,
+  ``gain`` a constant mismatch (a wheel radius 5 % small: ``gain = [0.95, 0.95]``) and ``w`` Gaussian with
+  standard deviations ``additive`` drawn at every step. The reference drives its input exactly (its path
+  is known in advance: obstacles' checks, formation changes).
+
+Randomness comes only from one :class:`numpy.random.Generator` per scenario,
+``default_rng(SeedSequence([seed, STREAM]))``: ``[noise] seed`` for one run, each trial's own seed in a sweep
+(so the noise does not depend on chunking or the executor, and a replayed trial has the same). At every step
+a scenario draws its pose noise (N, 3), then its input noise (N - 1, 2), in that order, each only when its
+standard deviations are not all zero.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Annotated, ClassVar, TypeAlias
+
+import numpy as np
+
+from formation.kinematics import Array
+from formation.schema import Integer, NonNegative, Params, param, vector
+
+__all__ = ["STREAM", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty"]
+
+#: The stream of a scenario's seed that its noise is drawn from (other uses of the seed draw other streams).
+STREAM = 0x6E6F697365  # "noise"
+
+#: ``(v, omega)`` standard deviations [m/s, rad/s].
+InputSigma: TypeAlias = Annotated[tuple[NonNegative, NonNegative], vector(2, "standard deviations [v, omega]")]
+#: ``(v, omega)`` gains.
+InputGain: TypeAlias = Annotated[tuple[NonNegative, NonNegative], vector(2, "gains [v, omega]")]
+
+
+class NoiseParams(Params):
+    """Measurement noise on the poses the supervisors and filters see (module docstring)."""
+
+    table: ClassVar[str] = "noise"
+
+    position: NonNegative = param(0.0, "m", "Standard deviation of the noise on each of x and y of every pose seen.")
+    heading: NonNegative = param(0.0, "rad", "Standard deviation of the noise on the heading of every pose seen.")
+    seed: Integer = param(0, "", "The seed of one run's noise and disturbances (a sweep gives each trial its own: "
+                          "the trial's seed).")
+
+    @property
+    def on(self) -> bool:
+        """Whether any pose is noisy."""
+        return self.position > 0.0 or self.heading > 0.0
+
+
+class DisturbanceParams(Params):
+    """Disturbances on the followers' applied inputs (module docstring)."""
+
+    table: ClassVar[str] = "disturbance"
+
+    additive: InputSigma = param(
+        (0.0, 0.0), "m/s, rad/s", "Standard deviations [v, omega] of the Gaussian noise added to every follower's "
+        "input at every step."
+    )
+    gain: InputGain = param(
+        (1.0, 1.0), "", "Constant gains [v, omega] on every follower's input (actuator mismatch: 0.95 is 5 % short)."
+    )
+
+    @property
+    def on(self) -> bool:
+        """Whether any input is disturbed."""
+        return any(s > 0.0 for s in self.additive) or self.gain != (1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """A scenario's noise and disturbances (shared by a batch); build with :meth:`of` (``None`` when both are off)."""
+
+    noise: NoiseParams
+    disturbance: DisturbanceParams
+
+    @staticmethod
+    def of(noise: NoiseParams, disturbance: DisturbanceParams) -> Uncertainty | None:
+        """The two tables, or ``None`` when neither does anything (every output is then as without them); the
+        seed is each scenario's own (:attr:`formation.plant.Plant.seeds`), left out here."""
+        return Uncertainty(noise.replace(seed=0), disturbance) if noise.on or disturbance.on else None
+
+
+class Streams:
+    """One generator per scenario of a batch, drawing its noise step by step (module docstring)."""
+
+    def __init__(self, uncertainty: Uncertainty, seeds: Sequence[int] | Array) -> None:
+        self.u = uncertainty
+        self.rngs = [np.random.default_rng(np.random.SeedSequence([int(s) & (2**63 - 1), STREAM])) for s in seeds]
+        n = uncertainty.noise
+        self.pose_sigma = np.array([n.position, n.position, n.heading])
+        self.input_sigma = np.asarray(uncertainty.disturbance.additive, dtype=float)
+        self.gain = np.asarray(uncertainty.disturbance.gain, dtype=float)
+
+    def measure(self, pose: Array) -> Array:
+        """The poses seen: ``pose`` (B, N, 3) plus this step's noise (the same array when there is none)."""
+        if not self.u.noise.on:
+            return pose
+        N = pose.shape[1]
+        noise = np.stack([g.standard_normal((N, 3)) for g in self.rngs])
+        return pose + noise * self.pose_sigma
+
+    def disturb(self, u: Array) -> Array:
+        """The inputs applied: every follower's ``gain * u + w`` (row 0, the reference's, as it is)."""
+        if not self.u.disturbance.on:
+            return u
+        out = np.array(u, dtype=float, copy=True)
+        out[:, 1:] *= self.gain
+        if self.input_sigma.any():
+            F = u.shape[1] - 1
+            out[:, 1:] += np.stack([g.standard_normal((F, 2)) for g in self.rngs]) * self.input_sigma
+        return out
