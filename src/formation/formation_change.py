@@ -34,7 +34,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from formation.kinematics import Array, IntArray, normal, step
 from formation.obstacles import Obstacles
@@ -266,6 +265,8 @@ def assign_places(now: Array, new: Array, how: str) -> Array:
     """
     if how == "order":
         return np.array(new, dtype=float, copy=True)
+    from scipy.optimize import linear_sum_assignment  # lazy: the core imports without scipy
+
     cost = np.hypot(*np.moveaxis(now[:, None, :] - new[None, :, :], -1, 0))
     rows, cols = linear_sum_assignment(cost)
     return np.asarray(new[cols[np.argsort(rows)]], dtype=float)
