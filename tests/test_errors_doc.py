@@ -16,6 +16,7 @@ CALLS = {"need": 2, "fail": 1, "ScenarioError": 2, "BadInputError": 0, "OutputEr
          "_fail": 1, "invalid": 0, "MissingPackageError": 0}
 # file -> more calls whose message is user-facing there (sweep specs raise ValueError, read as KEY: MESSAGE)
 FILES = {"scenario.py": (), "scenario_obstacles.py": (), "scenario_formations.py": (), "specs.py": (),
+         "spec_types.py": (), "specs_world.py": (),
          "obstacles.py": ("ValueError",),
          "scenario_files.py": (), "cli.py": (), "cli_runs.py": (), "cli_help.py": (),
          "cli_check.py": (), "cli_export.py": (), "cli_view.py": (), "cli_sweep.py": (), "cli_options.py": (),
