@@ -40,7 +40,8 @@ from formation.schema import (
     string,
 )
 
-__all__ = ["MAX_MAGNITUDE", "MIN_LENGTH", "Gains", "LLParams", "RobotParams", "SimParams", "SwitchParams"]
+__all__ = ["MAX_MAGNITUDE", "MIN_LENGTH", "ControlParams", "Gains", "LLParams", "RobotParams", "SimParams",
+           "SwitchParams"]
 
 #: A gain: each number of ``gains.vr`` and ``gains.ll``.
 Gain: TypeAlias = Annotated[Positive, Says(below="expected gains > 0, got {vector}", at_vector=True)]
@@ -50,6 +51,8 @@ VRGains: TypeAlias = Annotated[tuple[Gain, Gain], pair_or_scalar("gains [kx, ky]
 LLGains: TypeAlias = Annotated[tuple[Gain, Gain], pair_or_scalar("gains [a1, a2]", Gain)]
 #: Velocity of the virtual leader P_x of case 3.
 PxVelocity: TypeAlias = Annotated[Literal["leader", "zero"], BeforeValidator(string)]
+#: The VR tracking law.
+VRLaw: TypeAlias = Annotated[Literal["linear", "sliding"], BeforeValidator(string)]
 #: The engine of a run (:func:`formation.sim.simulate_batch`).
 Backend: TypeAlias = Annotated[Literal["numpy", "numba", "auto"], BeforeValidator(string)]
 
@@ -128,6 +131,23 @@ class Gains(Params):
     ll: LLGains = param(
         (1.0, 1.0), "1/s", "(a1, a2) of l-l control: ldot_k = a_k (l_k^d - l_k). One number sets both."
     )
+
+
+class ControlParams(Params):
+    """The VR tracking law (docs/control.md, "Sliding-mode VR tracking")."""
+
+    table: ClassVar[str] = "control"
+
+    vr: VRLaw = param(
+        "linear", "", "linear (input-output linearisation: the error decays as exp(-K t)) or sliding (the same "
+        "plus eta sat(e / layer): a disturbance of the VR point's velocity below eta leaves an error within the "
+        "layer)."
+    )
+    eta: Positive = param(
+        1.0, "m/s", "sliding: the switching gain; choose it above the bound on the disturbance of the VR point's "
+        "velocity (docs/control.md)."
+    )
+    layer: Positive = param(0.2, "m", "sliding: the boundary layer's half-width (against chattering).")
 
 
 class LLParams(Params):

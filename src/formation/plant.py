@@ -20,7 +20,7 @@ from formation.dynamics import Dynamics, Unicycle
 from formation.formation_change import Formations, Plan, plan_changes, same_formations
 from formation.kinematics import Array, IntArray, heading, step
 from formation.obstacles import Obstacles, same_obstacles
-from formation.params import LLParams, SwitchParams
+from formation.params import ControlParams, LLParams, SwitchParams
 from formation.reference_path import input_at, pieces, same_schedule
 from formation.uncertainty import Uncertainty
 
@@ -70,6 +70,9 @@ class Plant:
         ``None``: none.
     seeds : int array (B,) or None
         The seed of each scenario's noise (``[noise] seed``, or the trial's seed in a sweep).
+    control : ControlParams or None
+        The sliding-mode VR law's parameters (``[control] vr = "sliding"``), shared by the batch; ``None``:
+        the linearising law.
 
     Raises
     ------
@@ -101,6 +104,7 @@ class Plant:
     formations: Formations | None = None
     uncertainty: Uncertainty | None = None
     seeds: Array | None = None
+    control: ControlParams | None = None
 
     def __post_init__(self) -> None:
         for key, low in (("steps", 0), ("save_every", 1)):
@@ -211,6 +215,8 @@ class Plant:
                 raise ValueError("plants to stack must share the formations and their change rule")
             if p.uncertainty != first.uncertainty or (p.seeds is None) != (first.seeds is None):
                 raise ValueError("plants to stack must share the noise and disturbances")
+            if p.control != first.control:
+                raise ValueError("plants to stack must share the VR tracking law")
 
         def cat(get: Callable[[Plant], Array]) -> Array:
             return np.concatenate([get(p) for p in plants], axis=0)
@@ -238,6 +244,7 @@ class Plant:
             schedule=first.schedule,
             formations=first.formations,
             uncertainty=first.uncertainty,
+            control=first.control,
             seeds=None if first.seeds is None else cat(lambda p: p.seeds if p.seeds is not None else np.zeros(0)),
         )
 
@@ -266,6 +273,7 @@ class Plant:
             schedule=self.schedule,
             formations=self.formations,
             uncertainty=self.uncertainty,
+            control=self.control,
             seeds=None if self.seeds is None else f(self.seeds),
         )
 

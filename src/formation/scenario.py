@@ -28,7 +28,7 @@ from formation import scenarios as builtin
 from formation.dynamics import Dynamics, Unicycle, dynamics_names
 from formation.errors import count_text
 from formation.obstacles import Obstacles
-from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
+from formation.params import ControlParams, Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.plant import Plant
 from formation.reference_path import WaypointError, waypoint_inputs
 from formation.scenario_files import name_of_file, read_dynamics, read_supervisor, scenario_text
@@ -123,6 +123,7 @@ class Scenario:
     change: ChangeSpec = field(default_factory=ChangeSpec)
     noise: NoiseParams = field(default_factory=NoiseParams)
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
+    control: ControlParams = field(default_factory=ControlParams)
 
     def make_supervisor(self, name: str | None = None) -> Supervisor:
         """The supervisor ``name`` (default: the scenario's) with this scenario's parameter tables.
@@ -229,6 +230,7 @@ class Scenario:
             formations=formations_of(self),
             uncertainty=Uncertainty.of(self.noise, self.disturbance),
             seeds=np.array([self.noise.seed], dtype=np.int64),
+            control=self.control if self.control.vr == "sliding" else None,
         )
 
     def warnings(self) -> list[str]:
@@ -384,7 +386,7 @@ class Scenario:
             "name": self.name, "supervisor": self.supervisor, "robot": self.robot, "sim": self.sim,
             "gains": self.gains, "ll": self.ll, "switching": self.switching, "reference": self.reference,
             "follower": self.followers, "obstacle": self.obstacles, "formation": self.formations,
-            "change": self.change, "noise": self.noise, "disturbance": self.disturbance,
+            "change": self.change, "noise": self.noise, "disturbance": self.disturbance, "control": self.control,
         }
 
 
@@ -429,6 +431,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         change=doc.change,
         noise=doc.noise,
         disturbance=doc.disturbance,
+        control=doc.control,
     )
 
 

@@ -33,7 +33,7 @@ from pydantic import (
 )
 
 from formation.dynamics import dynamics_names, get_dynamics_class
-from formation.params import Gains, LLParams, RobotParams, SimParams, SwitchParams
+from formation.params import ControlParams, Gains, LLParams, RobotParams, SimParams, SwitchParams
 from formation.schema import (
     Coordinate,
     Positive,
@@ -318,6 +318,9 @@ class ScenarioFile(BaseModel):
     dynamics: Annotated[DynamicsTable, table(DynamicsTable)] = Field(
         default_factory=DynamicsTable, description="The robot model of every robot and its parameters."
     )
+    control: Annotated[ControlParams, table(ControlParams)] = Field(
+        default_factory=ControlParams, description="The VR tracking law (linearising by default)."
+    )
     noise: Annotated[NoiseParams, table(NoiseParams)] = Field(
         default_factory=NoiseParams, description="Measurement noise on the poses robots see (none by default)."
     )
@@ -365,10 +368,10 @@ def scenario_parameter_tables() -> str:
     """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
     return parameter_tables(
         ScenarioFile,
-        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "noise", "disturbance", "reference",
+        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "control", "noise", "disturbance", "reference",
          "follower", "obstacle", "formation", "change"),
         {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
-         "switching": "`[switching]`", "dynamics": "`[dynamics]`", "noise": "`[noise]`",
+         "switching": "`[switching]`", "dynamics": "`[dynamics]`", "control": "`[control]`", "noise": "`[noise]`",
          "disturbance": "`[disturbance]`", "reference": "`[reference]`",
          "follower": "`[[follower]]`", "obstacle": "`[[obstacle]]`", "formation": "`[[formation]]`",
          "change": "`[change]`"},

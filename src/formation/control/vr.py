@@ -9,6 +9,16 @@ so that the VR error ``e = p_r - p_v`` obeys ``edot = -K e`` and decays as
 ``exp(-K t)``. Once tracking is exact, the heading obeys
 ``thetadot = (v_r / l) sin(theta_r - theta)``: stable only for ``l > 0`` with
 ``v_r > 0`` (docs/control.md).
+
+:func:`vr_sliding` adds a sliding-mode term (a variable-structure law, as
+the paper's conclusion plans)::
+
+    u = B_v^-1 (pdot_r + K e + eta sat(e / phi)),   sat = clip to [-1, 1] per component,
+
+so that under a disturbance ``d`` of the VR point's velocity with
+``|d_i| <= Delta < eta``, ``e_i edot_i <= -k_i e_i^2 - (eta - Delta) |e_i|``
+outside the layer ``|e_i| <= phi``: the error reaches it in finite time and
+stays within ``Delta / (k_i + eta / phi) < phi`` (docs/control.md).
 """
 
 from __future__ import annotations
@@ -18,7 +28,7 @@ from numpy.typing import ArrayLike
 
 from formation.kinematics import Array, vr_inverse, vr_point
 
-__all__ = ["vr_tracking"]
+__all__ = ["vr_sliding", "vr_tracking"]
 
 
 def vr_tracking(
@@ -54,4 +64,27 @@ def vr_tracking(
     q = np.asarray(q, dtype=float)
     err = np.asarray(p_ref, dtype=float) - vr_point(q, offset, e=e, en=en)
     w = np.asarray(pdot_ref, dtype=float) + np.asarray(gain, dtype=float) * err
+    return vr_inverse(q, offset, w, e=e, en=en)
+
+
+def vr_sliding(
+    q: ArrayLike,
+    offset: ArrayLike,
+    p_ref: ArrayLike,
+    pdot_ref: ArrayLike,
+    gain: ArrayLike,
+    eta: float,
+    layer: float,
+    *,
+    e: Array | None = None,
+    en: Array | None = None,
+) -> Array:
+    """:func:`vr_tracking` with the sliding-mode term ``eta sat(err / layer)`` (the module docstring).
+
+    ``eta`` [m/s] the switching gain, ``layer`` [m] the boundary layer's half-width; the rest as
+    :func:`vr_tracking`.
+    """
+    q = np.asarray(q, dtype=float)
+    err = np.asarray(p_ref, dtype=float) - vr_point(q, offset, e=e, en=en)
+    w = np.asarray(pdot_ref, dtype=float) + np.asarray(gain, dtype=float) * err + eta * np.clip(err / layer, -1, 1)
     return vr_inverse(q, offset, w, e=e, en=en)

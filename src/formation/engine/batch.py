@@ -92,6 +92,8 @@ def unsupported(plant: Plant, sup: object) -> str | None:
         out.append("formation changes (the numpy engine runs them)")
     if plant.uncertainty is not None:
         out.append("noise and disturbances (the numpy engine runs them)")
+    if plant.control is not None:
+        out.append("the sliding-mode VR law (the numpy engine runs it)")
     return "; ".join(out) or None
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation.collision import pairwise_distances
-from formation.control.vr import vr_tracking
+from formation.control.vr import vr_sliding, vr_tracking
 from formation.kinematics import Array, BoolArray, IntArray, norm, vrr_point, vrr_velocity
 from formation.plant import Plant
 
@@ -80,10 +80,17 @@ class Geometry:
         vrr_vel = vrr_velocity(q_ref[:, None, :], u_ref[:, None, :], offset, e=e_ref, en=en_ref)
         u_vr = np.empty((*q.shape[:2], 2))
         u_vr[:, 0] = u_ref
-        u_vr[:, 1:] = vr_tracking(
-            q[:, 1:], offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :],
-            e=e[:, 1:], en=en[:, 1:],
-        )
+        law = plant.control
+        if law is None:
+            u_vr[:, 1:] = vr_tracking(
+                q[:, 1:], offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :],
+                e=e[:, 1:], en=en[:, 1:],
+            )
+        else:  # the sliding-mode law (docs/control.md)
+            u_vr[:, 1:] = vr_sliding(
+                q[:, 1:], offset[:, 1:], q_ref[:, None, :2], vel[:, 0:1], plant.k_vr[:, None, :], law.eta,
+                law.layer, e=e[:, 1:], en=en[:, 1:],
+            )
         return Geometry(
             q=q,
             p=q[..., :2],
