@@ -131,3 +131,42 @@ def test_the_file_round_trips(paper: fm.Scenario) -> None:
     again = fm.parse_scenario(parse_toml(scenario_to_toml(sc), "x.toml"), "x.toml")
     assert again.noise == sc.noise and again.disturbance == sc.disturbance
     assert "[noise]" not in scenario_to_toml(paper)  # written only when given
+
+
+def test_seeds_out_of_range_and_the_run_seed(paper: fm.Scenario, tmp_path: Path) -> None:
+    """A seed beyond 64 bits or negative gets one line; `formation run --seed` seeds the noise."""
+    from typer.testing import CliRunner
+
+    from formation.cli import app
+    from formation.io.toml import scenario_to_toml
+    from formation.schema import ScenarioError
+
+    for bad in (2**64, -1):
+        with pytest.raises(ScenarioError, match=r"noise\.seed"):
+            NoiseParams(position=0.1, seed=bad)
+    path = tmp_path / "n.toml"
+    path.write_text(scenario_to_toml(noisy(paper, 1)), encoding="utf-8")
+    runner = CliRunner()
+    outs = []
+    for seed in (5, 6, 5):
+        out = tmp_path / f"o{len(outs)}"
+        r = runner.invoke(app, ["run", str(path), "--seed", str(seed), "--out", str(out), "--no-figures"])
+        assert r.exit_code == 0, r.output
+        outs.append((out / "trajectory.csv").read_bytes())
+    assert outs[0] == outs[2] and outs[0] != outs[1]
+
+
+def test_the_applied_input_keeps_the_limits(paper: fm.Scenario) -> None:
+    limited = dataclasses.replace(paper, robot=paper.robot.replace(v_max=5.0, omega_max=2.0))
+    run = fm.simulate(noisy(limited, gain=(1.3, 1.3), additive=(0.5, 0.2)))
+    dv = np.diff(run.pose[:, 1:, :2], axis=0)
+    speed = np.hypot(dv[..., 0], dv[..., 1]) / np.diff(run.t)[:, None]
+    assert speed.max() <= 5.0 * (1 + 1e-9)
+
+
+def test_the_sliding_law_gain_against_dt(paper: fm.Scenario) -> None:
+    from formation.params import ControlParams
+    from formation.schema import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"control: expected \(k \+ eta / layer\) x dt < 2"):
+        dataclasses.replace(paper, control=ControlParams(vr="sliding", eta=5.0, layer=0.02))

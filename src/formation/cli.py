@@ -11,6 +11,7 @@ see tracebacks.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
@@ -48,7 +49,7 @@ from formation.cli_runs import drawing as _drawing
 from formation.cli_runs import load_run as _load_run
 from formation.errors import MissingPackageError
 from formation.io import OutputError, check_output, check_replaceable, write_run
-from formation.scenario import ScenarioError, builtin_scenarios, load_scenario, one_line
+from formation.scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario, one_line
 from formation.sim import BackendError, SimulationError, simulate
 from formation.sweep.executors import WorkerDiedError
 
@@ -108,7 +109,8 @@ def run(
     ] = None,
     dt: Annotated[float | None, typer.Option(metavar="SECONDS", help="Integration step [s].")] = None,
     duration: Annotated[float | None, typer.Option(metavar="SECONDS", help="Simulated time [s].")] = None,
-    seed: Annotated[int | None, typer.Option(metavar="N", help="Seed, recorded in summary.json.")] = None,
+    seed: Annotated[int | None, typer.Option(
+        metavar="N", help="Seed of the noise and disturbances ([noise] seed), recorded in summary.json.")] = None,
     figures: Annotated[bool, typer.Option(help="Draw trajectories.png and distances.png.")] = True,
     backend: Annotated[str | None, typer.Option(metavar=_BACKENDS, help=_BACKEND_HELP)] = None,
     live: Annotated[bool, typer.Option("--live", help="Show the run in a window while it simulates.")] = False,
@@ -121,6 +123,8 @@ def run(
     sup = _supervisor(supervisor)
     sc = sc.with_options(dt=_positive("--dt", dt), duration=_positive("--duration", duration), supervisor=sup,
                          backend=_backend(backend))
+    if seed is not None:
+        sc = _with_seed(sc, seed)
     run_it = cli_live.live_simulator(sc) if live else simulate  # --live: its refusals before anything runs
     target = out if out is not None else Path("out") / sc.name
     check_output(target)
@@ -307,3 +311,11 @@ def _internal(err: BaseException, debug: bool) -> None:
 
 if __name__ == "__main__":  # pragma: no cover
     main()
+
+
+def _with_seed(sc: Scenario, seed: int) -> Scenario:
+    """``sc`` with ``[noise] seed = seed`` (one line, exit 2, for a seed out of range)."""
+    try:
+        return dataclasses.replace(sc, noise=sc.noise.replace(seed=seed))
+    except ScenarioError as err:
+        raise BadInputError(f"--seed: {err.message}") from None

@@ -70,6 +70,10 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
         shape = ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in o.shape().items()
                           if k not in ("kind", "name"))
         typer.echo(f"{pad}{name} (obstacle, {o.kind}): {shape}")
+    for table in ("control", "noise", "disturbance"):
+        values = getattr(sc, table)
+        if values != type(values)():
+            typer.echo(f"{pad}[{table}]: " + " ".join(f"{k}={v}" for k, v in values.as_dict().items()))
     for form in sc.formations:
         typer.echo(f"{pad}{form.name} (formation): offsets (r, l)={[list(o) for o in form.offsets]}")
     plant = sc.to_plant()

@@ -314,6 +314,12 @@ class Scenario:
                 f"expected gain x dt < 2 (with a larger step each correction overshoots and the loop diverges), "
                 f"got {max(g):g} x {sp.dt:g} = {max(g) * sp.dt:g}; lower gains.{k} or sim.dt",
             )
+        law = self.control
+        if law.vr == "sliding":
+            g = max(self.gains.vr) + law.eta / law.layer  # the gain inside the boundary layer
+            need(g * sp.dt < 2, "control", f"expected (k + eta / layer) x dt < 2 (inside the layer the sliding law's "
+                 f"gain is k + eta / layer), got {g:g} x {sp.dt:g} = {g * sp.dt:g}; raise control.layer, lower "
+                 "control.eta or sim.dt")
         seen: dict[str, str] = {self.reference.name: "reference.name"}
         for i, f in enumerate(self.followers):
             key = f"follower[{i}].name"

@@ -330,7 +330,7 @@ def simulate_batch(
             saved_t[s], saved_q[s], saved_u[s], saved_m[s] = t, x, u, state.mode
             s += 1
         if k < steps:
-            applied = u if streams is None else streams.disturb(u)
+            applied = u if streams is None else dyn.clip(streams.disturb(u), plant.v_max, plant.omega_max)
             vel = dyn.velocity(x, applied, dt)
             tally.add_motion(vel, dt, switched)
             x_next = dyn.step(x, applied, dt)

@@ -13,7 +13,7 @@ from typing import Annotated, Any, TypeAlias
 from pydantic import AfterValidator, BeforeValidator, ConfigDict, Field, ValidationInfo
 
 from formation.obstacles import KEYS, KINDS
-from formation.schema import Integer, Positive, Says, in_toml, invalid, kind, param, string
+from formation.schema import Positive, Says, in_toml, integer, invalid, kind, param, string
 from formation.spec_types import Offset, Point, robot_name
 
 __all__ = ["OBSTACLE_KEYS", "OBSTACLE_KINDS", "ChangeSpec", "FormationSpec", "ObstacleSpec", "obstacle_problem"]
@@ -54,7 +54,7 @@ def _assignment(name: str) -> str:
 
 
 #: A waypoint's place in ``[reference] waypoints``, from 0.
-WaypointIndex: TypeAlias = Annotated[Integer, Field(ge=0)]
+WaypointIndex: TypeAlias = Annotated[int, Field(ge=0), BeforeValidator(integer)]
 
 #: A formation's name: a robot name's rules.
 FormationName: TypeAlias = Annotated[

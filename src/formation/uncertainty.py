@@ -24,15 +24,18 @@ from dataclasses import dataclass
 from typing import Annotated, ClassVar, TypeAlias
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from formation.kinematics import Array
-from formation.schema import Integer, NonNegative, Params, param, vector
+from formation.schema import NonNegative, Params, integer, param, vector
 
 __all__ = ["STREAM", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty"]
 
 #: The stream of a scenario's seed that its noise is drawn from (other uses of the seed draw other streams).
 STREAM = 0x6E6F697365  # "noise"
 
+#: A seed: a non-negative 64-bit integer.
+Seed: TypeAlias = Annotated[int, Field(ge=0, le=2**63 - 1), BeforeValidator(integer)]
 #: ``(v, omega)`` standard deviations [m/s, rad/s].
 InputSigma: TypeAlias = Annotated[tuple[NonNegative, NonNegative], vector(2, "standard deviations [v, omega]")]
 #: ``(v, omega)`` gains.
@@ -46,8 +49,8 @@ class NoiseParams(Params):
 
     position: NonNegative = param(0.0, "m", "Standard deviation of the noise on each of x and y of every pose seen.")
     heading: NonNegative = param(0.0, "rad", "Standard deviation of the noise on the heading of every pose seen.")
-    seed: Integer = param(0, "", "The seed of one run's noise and disturbances (a sweep gives each trial its own: "
-                          "the trial's seed).")
+    seed: Seed = param(0, "", "The seed of one run's noise and disturbances, 0 to 2^63 - 1 (a sweep gives each "
+                       "trial its own: the trial's seed; formation run --seed sets it).")
 
     @property
     def on(self) -> bool:
@@ -93,7 +96,7 @@ class Streams:
 
     def __init__(self, uncertainty: Uncertainty, seeds: Sequence[int] | Array) -> None:
         self.u = uncertainty
-        self.rngs = [np.random.default_rng(np.random.SeedSequence([int(s) & (2**63 - 1), STREAM])) for s in seeds]
+        self.rngs = [np.random.default_rng(np.random.SeedSequence([int(s), STREAM])) for s in seeds]
         n = uncertainty.noise
         self.pose_sigma = np.array([n.position, n.position, n.heading])
         self.input_sigma = np.asarray(uncertainty.disturbance.additive, dtype=float)

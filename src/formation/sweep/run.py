@@ -325,7 +325,7 @@ def run_scenarios(
             for k, sc in enumerate(scenarios):
                 path = chunk_path(out, sup, k)
                 if path.name not in folder.finished:
-                    yield ChunkTask(sc.with_options(supervisor=sup), sup, [k], [0], None, str(path),
+                    yield ChunkTask(sc.with_options(supervisor=sup), sup, [k], [sc.noise.seed], None, str(path),
                                     record["fingerprint"])
 
     plan = _Plan(out, record, len(scenarios) * len(supervisors), paths, tasks,
