@@ -68,23 +68,11 @@ def vr_tracking(
 
 
 def vr_sliding(
-    q: ArrayLike,
-    offset: ArrayLike,
-    p_ref: ArrayLike,
-    pdot_ref: ArrayLike,
-    gain: ArrayLike,
-    eta: float,
-    layer: float,
-    *,
-    e: Array | None = None,
-    en: Array | None = None,
+    q: ArrayLike, offset: ArrayLike, p_ref: ArrayLike, pdot_ref: ArrayLike, gain: ArrayLike, eta: float, layer: float,
+    *, e: Array | None = None, en: Array | None = None,
 ) -> Array:
-    """:func:`vr_tracking` with the sliding-mode term ``eta sat(err / layer)`` (the module docstring).
-
-    ``eta`` [m/s] the switching gain, ``layer`` [m] the boundary layer's half-width; the rest as
-    :func:`vr_tracking`.
-    """
-    q = np.asarray(q, dtype=float)
-    err = np.asarray(p_ref, dtype=float) - vr_point(q, offset, e=e, en=en)
-    w = np.asarray(pdot_ref, dtype=float) + np.asarray(gain, dtype=float) * err + eta * np.clip(err / layer, -1, 1)
-    return vr_inverse(q, offset, w, e=e, en=en)
+    """:func:`vr_tracking` with the sliding-mode term ``eta sat(err / layer)`` added to ``pdot_ref`` (the module
+    docstring); ``eta`` [m/s] the switching gain, ``layer`` [m] the boundary layer's half-width."""
+    err = np.asarray(p_ref, dtype=float) - vr_point(np.asarray(q, dtype=float), offset, e=e, en=en)
+    push = np.asarray(pdot_ref, dtype=float) + eta * np.clip(err / layer, -1.0, 1.0)
+    return vr_tracking(q, offset, p_ref, push, gain, e=e, en=en)
