@@ -116,8 +116,11 @@ def test_waypoints_round_trip_and_backup_refuses() -> None:
     sc = parse_scenario(doc([[60.0, 0.0], [60.0, 60.0]], turn_radius=8.0), "wp.toml")
     again = parse_scenario(parse_toml(scenario_to_toml(sc), "x.toml"), "x.toml")
     assert again.reference == sc.reference
-    with pytest.raises(ScenarioError, match="backup filter needs a reference"):
+    with pytest.raises(ScenarioError, match=r"reference\.waypoints: supervisor 'proposed\+backup': the backup filter "
+                                            r"needs a reference that keeps one input: the waypoints turn"):
         sc.with_options(supervisor="proposed+backup")
+    straight = parse_scenario(doc([[60.0, 0.0], [120.0, 0.0]]), "wp.toml")
+    assert straight.with_options(supervisor="proposed+backup").supervisor == "proposed+backup"
 
 
 def test_far_from_the_origin_as_near_it() -> None:
