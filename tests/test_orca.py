@@ -179,12 +179,11 @@ def _rvo2_chain(obs):
     a vertex it added is convex (RVO2 marks split points so)."""
     import pyrvo
 
-    from formation.comparators.orca_obstacles import Chain
-    from formation.comparators.rvo2 import _loops
+    from formation.comparators.orca_obstacles import Chain, obstacle_loops
 
     sim = pyrvo.RVOSimulator()
     given = set()
-    for loop in _loops(obs):
+    for loop in obstacle_loops(obs):
         sim.add_obstacle([(float(x), float(y)) for x, y in loop])
         given |= {(float(np.float32(x)), float(np.float32(y))) for x, y in loop}
     sim.process_obstacles()

@@ -53,7 +53,7 @@ from typing import Annotated, ClassVar, Literal, overload
 import numpy as np
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
-from formation.comparators.orca_obstacles import Chain, obstacle_chain, obstacle_lines
+from formation.comparators.orca_obstacles import Chain, _det, _dot, obstacle_chain, obstacle_lines
 from formation.comparators.projection import point_ahead, si_to_uni, uni_to_si
 from formation.comparators.rvo2 import orca_velocities_pyrvo
 from formation.comparators.variants import (
@@ -161,14 +161,6 @@ DEFAULT_ORCA = ORCAParams()
 
 
 # -- 2-D helpers (arrays of shape (..., 2)) --------------------------------------
-
-
-def _det(a: Array, b: Array) -> Array:
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-
-def _dot(a: Array, b: Array) -> Array:
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
 
 
 def _safe(x: Array) -> Array:

@@ -31,10 +31,10 @@ from formation.contract import RVO_EPSILON
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.obstacles import Obstacles
 
-__all__ = ["Chain", "obstacle_chain", "obstacle_lines"]
+__all__ = ["Chain", "obstacle_chain", "obstacle_lines", "obstacle_loops"]
 
 
-def _det(a: Array, b: Array) -> Array:
+def _det(a: Array, b: Array) -> Array:  # the 2-D cross product (orca.py's lines use it too)
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
@@ -81,16 +81,21 @@ def _loop(v: Array) -> tuple[Array, Array, Array, BoolArray]:
     return v, nxt, d, convex
 
 
+def obstacle_loops(obstacles: Obstacles | None) -> list[Array]:
+    """RVO2's obstacles of ``obstacles``: each wall's two ends, each polygon's vertices counter-clockwise."""
+    if obstacles is None:
+        return []
+    loops = [w.reshape(2, 2) for w in obstacles.walls]
+    for k in range(len(obstacles.starts) - 1):
+        v = obstacles.vertices[obstacles.starts[k]:obstacles.starts[k + 1]]
+        area = 0.5 * np.sum(_det(v, np.roll(v, -1, axis=0)))
+        loops.append(v if area > 0.0 else v[::-1])
+    return loops
+
+
 def obstacle_chain(obstacles: Obstacles | None) -> Chain | None:
-    """The walls and polygons of ``obstacles`` as RVO2 vertices (polygons made counter-clockwise); ``None``
-    without any."""
-    loops: list[Array] = []
-    if obstacles is not None:
-        loops += [w.reshape(2, 2) for w in obstacles.walls]
-        for k in range(len(obstacles.starts) - 1):
-            v = obstacles.vertices[obstacles.starts[k]:obstacles.starts[k + 1]]
-            area = 0.5 * np.sum(_det(v, np.roll(v, -1, axis=0)))
-            loops.append(v if area > 0.0 else v[::-1])
+    """The walls and polygons of ``obstacles`` as RVO2 vertices (:func:`obstacle_loops`); ``None`` without any."""
+    loops = obstacle_loops(obstacles)
     if not loops:
         return None
     parts = [_loop(np.asarray(v, dtype=float)) for v in loops]

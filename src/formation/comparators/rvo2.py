@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from formation.comparators.orca_obstacles import obstacle_loops
 from formation.kinematics import Array
 from formation.obstacles import Obstacles
 
@@ -48,7 +49,7 @@ def orca_velocities_pyrvo(
     for b in range(B):
         sim = pyrvo.RVOSimulator()
         sim.set_time_step(float(dt))
-        for loop in _loops(obstacles):
+        for loop in obstacle_loops(obstacles):
             sim.add_obstacle([(float(x), float(y)) for x, y in loop])
         sim.process_obstacles()
         r = float(radius[b])
@@ -65,14 +66,3 @@ def orca_velocities_pyrvo(
             out[b, i - 1] = (v.x, v.y)
     return out
 
-
-def _loops(obstacles: Obstacles | None) -> list[Array]:
-    """RVO2's obstacles: each wall's two ends, each polygon's vertices counter-clockwise."""
-    if obstacles is None:
-        return []
-    out = [w.reshape(2, 2) for w in obstacles.walls]
-    for k in range(len(obstacles.starts) - 1):
-        v = obstacles.vertices[obstacles.starts[k]:obstacles.starts[k + 1]]
-        area = 0.5 * float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - v[:, 1] * np.roll(v[:, 0], -1)))
-        out.append(v if area > 0.0 else v[::-1])
-    return out
