@@ -29,7 +29,7 @@ from test_engine import assert_same, lattice
 from test_engine import both as both_engines
 
 #: The tuned setting of the built-in sweep paper-10k-tuned-comparators.
-TUNED = CBFParams(margin=0.5)
+TUNED = CBFParams(margin=0.5, big_speed=100.0, priority="ordered")
 
 
 def both(plant: fm.Plant, sup: object) -> tuple[BatchResult, set[int]]:
@@ -56,13 +56,16 @@ def starts(paper):
 @pytest.mark.parametrize("params", [CBFParams(), TUNED], ids=["default", "tuned"])
 def test_random_starts(starts, params):
     _, rows = both(starts, CBF(params))
-    assert 3 in rows  # the three pairs' certificates
+    if params.priority == "ordered":
+        assert {1, 2} <= rows  # a QP per follower: F1's (the reference) and F2's (the reference and F1)
+    else:
+        assert 3 in rows  # the three pairs' certificates
 
 
 def test_actuator_limits(starts):
     """Finite v_max / omega_max: the box binds (QPs with the 8 box rows), the clips bind."""
     plant = dataclasses.replace(starts, v_max=np.full(starts.B, 2.0), omega_max=np.linspace(0.3, 1.0, starts.B))
-    a, rows = both(plant, CBF(TUNED))
+    a, rows = both(plant, CBF(CBFParams(margin=0.5)))  # the joint QP
     assert rows == {3, 11}
     assert a.u is not None and np.any(np.abs(a.u[:, :, 1:, 1]) == 0.3)
 

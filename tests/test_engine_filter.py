@@ -201,3 +201,40 @@ def test_under_limits_a_follower_facing_a_robot_above_turns_on_the_spot():
     rows = simulate_rows(plant, spec.base.make_supervisor("proposed+filter"), scenario="paper-limits",
                          trials=FROZE_WITHOUT_TURN, seeds=[0] * len(draws), backend="numba")
     assert rows["reached"].all(), rows[["trial", "reached", "formation_error_final_max"]]
+
+
+def test_a_follower_the_reference_corners_is_promoted():
+    """Trial 98 of the ten-robot sweep (seed 10): at 4.07 s F6 sits at the barrier from the reference, F2 and F5,
+    and even with F2 and F5 keeping clear of it standing, the reference leaves it no input (before promotion:
+    5.72 m F5-F6 inside that step, a contact). Promoted, F6 answers the reference first and the others its arc:
+    both engines bit for bit over the first 6 s, no step unmet and every pair at or above its floor (6.9 m)
+    at every instant."""
+    import formation.safety.filter as filter_mod
+    from formation.sweep import apply_draws, draw_trials, load_sweep_spec
+
+    spec = load_sweep_spec("ten")
+    plant = apply_draws(spec.base.with_options(duration=6.0).to_plant(), draw_trials(spec, [98]))
+    promoted: list[int] = []
+
+    def spy(real):
+        def wrapped(sc, out, *args, **kwargs):
+            stuck = out[2] & args[-1][1]
+            promoted.extend(int(i) for i in np.flatnonzero(stuck.any(axis=0)))
+            return real(sc, out, *args, **kwargs)
+        return wrapped
+
+    unmet: list[bool] = []
+
+    def spy_unmet(real):
+        def wrapped(*args, **kwargs):
+            u, stage, miss = real(*args, **kwargs)
+            unmet.append(bool(miss.any()))
+            return u, stage, miss
+        return wrapped
+
+    a, _ = both_engines(plant, "proposed+filter", spies=[(filter_mod, "_promote", spy),
+                                                          (filter_mod, "filter_inputs", spy_unmet)])
+    assert promoted and set(promoted) == {6}  # F6 (at 14 steps)
+    assert not any(unmet)
+    pairs = np.triu_indices(plant.N, 1)
+    assert a.tally.min_distance[0][pairs].min() >= 6.9 - 1e-9  # the floor, in continuous time

@@ -229,3 +229,31 @@ def test_standing_still_is_always_an_answer(limits: bool) -> None:
     assert -1e-9 <= worst["always"] < 1.0  # some arcs come close to a robot below, none below its floor
     assert worst["never"] < -0.1  # robots above drove through where robots below stood
     assert unmet_steps["cornered"] <= unmet_steps["never"], unmet_steps
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(2, 9), st.data())
+def test_every_chain_handles_each_pair_once(N, data):
+    """``filter._chain`` with followers filtered first (promoted) and/or only some filtered: every filtered
+    follower comes once, after the robots it yields to; each pair with a filtered robot is handled by exactly one of
+    its robots (the one filtered later); the reference is never filtered and yields to no one."""
+    from formation.safety.filter import _chain
+
+    followers = list(range(1, N))
+    only = data.draw(st.none() | st.lists(st.sampled_from(followers), min_size=1, unique=True))
+    chosen = followers if only is None else sorted(only)
+    first = data.draw(st.lists(st.sampled_from(chosen), unique=True, max_size=len(chosen)))
+    chain = _chain(N, only, first)
+    order = [i for i, _, _ in chain]
+    assert sorted(order) == chosen and order[:len(first)] == first
+    handled: dict[tuple[int, int], int] = {}
+    for k, (i, others, lower) in enumerate(chain):
+        yields = list(range(N))[others] if isinstance(others, slice) else [int(j) for j in others]
+        assert i not in yields and 0 in yields
+        assert [int(j) for j in lower] == order[k + 1:]
+        assert set(order[:k]) <= set(yields) and not set(order[k:]) & set(yields)
+        for j in yields:
+            pair = (min(i, j), max(i, j))
+            handled[pair] = handled.get(pair, 0) + 1
+    expected = {(min(i, j), max(i, j)) for i in chosen for j in range(N) if j != i}
+    assert set(handled) == expected and set(handled.values()) == {1}

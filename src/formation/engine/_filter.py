@@ -27,6 +27,7 @@ from formation.engine._along import below_floor, below_required, clears, clears_
 from formation.engine._arcs import arc_min
 from formation.engine._discs import nearest_outside
 from formation.engine._far import FILTERED, PREVIOUS, far_apart
+from formation.engine._frames import FilterWork, Geo
 from formation.engine._pairs import distance
 from formation.engine._qp import solve_qp2
 from formation.engine._scalar import arc_step, beyond, clip, maximum, sinc
@@ -358,7 +359,8 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
     ``active[i]`` says whether follower ``i``'s
     command was changed (any stage but nominal). Inlined into the time
     loop (a compiled call with array arguments costs reference-count
-    atomics); the rarely needed stages are calls.
+    atomics); the passes down the chain (:func:`_pass`, one compiled copy for this and :func:`_promote`) and the
+    rarely needed stages are calls.
 
     ``FilterParams.clear_below``: ``"always"`` keeps every follower below in every test (``fw.PR`` all 1);
     ``"cornered"`` starts with none and, while a pass leaves a follower not yet kept clear of with no passing
@@ -378,20 +380,75 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
     while True:
         _pass(g, u, vel_prev, sc, (dt, cut), prediction, fp, fw, active, below)
         if not fp.below_cornered:
-            return
+            break
         more = False
         for i in range(1, N):
             if fw.UM[i] != 0.0 and fw.PR[i] == 0.0:
                 fw.PR[i] = 1.0
                 more = True
         if not more:
-            return
+            break
         below = True
         for i in range(N):
             u[i, 0], u[i, 1] = fw.U0[i, 0], fw.U0[i, 1]
+    if below:
+        for i in range(1, N):
+            if fw.UM[i] != 0.0 and fw.PR[i] != 0.0:
+                _promote(g, u, vel_prev, sc, dt, prediction, fp, fw, active)
+                return
 
 
-@_inline
+@njit(cache=True, error_model="numpy")
+def _promote(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active) -> None:
+    """``filter._promote``: the followers still cornered while every robot above keeps clear of them standing
+    (``fw.UM`` and ``fw.PR``) are filtered first, right below the reference, then the others in priority order.
+
+    One pass on the robots renumbered in that order (``fw.O``: new place -> robot; poses, distances, commands,
+    ``PR`` copied into ``fw.XP``, ``RP``, ``UP``, ``PRP``), every pair checked in full (no near list), then the
+    commands put back if no follower is left without a passing input.
+    """
+    x, N = g.x, g.x.shape[0]
+    O = fw.O
+    O[0] = 0
+    k = 1
+    for i in range(1, N):
+        if fw.UM[i] != 0.0 and fw.PR[i] != 0.0:
+            O[k] = i
+            k += 1
+    for i in range(1, N):
+        if not (fw.UM[i] != 0.0 and fw.PR[i] != 0.0):
+            O[k] = i
+            k += 1
+    XP, RP = fw.XP, fw.RP
+    for a in range(N):
+        o = O[a]
+        XP[a, 0], XP[a, 1], XP[a, 2] = x[o, 0], x[o, 1], x[o, 2]
+        fw.UP[a, 0], fw.UP[a, 1] = fw.U0[o, 0], fw.U0[o, 1]
+        fw.VP[a, 0], fw.VP[a, 1] = vel_prev[o, 0], vel_prev[o, 1]
+        fw.PRP[a] = fw.PR[o]
+    for a in range(N):
+        RP[a, a] = 0.0
+        for c in range(a):
+            RP[a, c] = distance(XP, a, c)
+            RP[c, a] = RP[a, c]
+    gp = Geo(XP, g.e, g.en, g.vel, RP, g.vrr, g.vrr_vel, g.u_vr, g.near)
+    fwp = FilterWork(fw.E, fw.P, fw.V, fw.R, fw.A, fw.b, fw.q, fw.work, fw.C, fw.CR, fw.PRP, fw.UMP, fw.UP, O, XP, RP,
+                     fw.UP, fw.U0P, fw.VP, fw.PRP, fw.UMP, fw.AP)
+    up = fw.U0P
+    for a in range(N):
+        up[a, 0], up[a, 1] = fw.UP[a, 0], fw.UP[a, 1]
+    _pass(gp, up, fw.VP, sc, (dt, 0.0), prediction, fp, fwp, fw.AP, True)
+    for a in range(N):
+        if fw.UMP[a] != 0.0:
+            return  # kept only if every follower has a passing input
+    for a in range(N):
+        o = O[a]
+        u[o, 0], u[o, 1] = up[a, 0], up[a, 1]
+        active[o] = fw.AP[a]
+        fw.UM[o] = fw.UMP[a]
+
+
+@njit(cache=True, error_model="numpy")
 def _pass(g, u, vel_prev, sc, step: tuple[float, float], prediction: int, fp, fw, active, below: bool) -> None:
     """One pass of :func:`filter_step` down the chain (``filter._pass``): the followers below with
     ``fw.PR[j] != 0`` stand still in every test when ``below``; ``fw.UM[i]`` says which followers had no passing

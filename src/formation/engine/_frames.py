@@ -69,7 +69,10 @@ class FilterWork(NamedTuple):
     ``A`` (N, 2), required distances ``R`` and ``b`` (N,), candidates ``q`` (4, N), the arcs' law's ``work``, and
     the discs a follower keeps out of, centres ``C`` (N, 3) and radii ``CR`` (N,) (``_filter.discs``); the
     followers the robots above keep clear of ``PR`` (N,; 1.0 or 0.0), those left with no passing input ``UM``
-    (N,), and the nominal commands ``U0`` (N, 2) (``_filter.filter_step``'s passes)."""
+    (N,), and the nominal commands ``U0`` (N, 2) (``_filter.filter_step``'s passes); for ``_filter._promote``,
+    the new order ``O`` (N,; int) and, in it, the poses ``XP`` (N, 3), distances ``RP`` (N, N), nominal
+    commands ``UP`` and the commands filtered ``U0P``, last step's velocities ``VP`` (N, 2), ``PRP``, ``UMP``
+    (N,) and the robots changed ``AP`` (N,; bool)."""
 
     E: Any
     P: Any
@@ -84,6 +87,15 @@ class FilterWork(NamedTuple):
     PR: Any
     UM: Any
     U0: Any
+    O: Any
+    XP: Any
+    RP: Any
+    UP: Any
+    U0P: Any
+    VP: Any
+    PRP: Any
+    UMP: Any
+    AP: Any
 
 
 class BackupWork(NamedTuple):

@@ -334,12 +334,13 @@ def run_scenario(b, plant, head, params, init, plans, tally, out, record, stop) 
     sc = unmanaged_all(at(plant, b))
     x_o = plant.q0[b].copy()
     vel_prev_o = np.zeros((N, 2))
-    f2 = np.empty((10, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA, fV, fU0
-    f3 = np.empty((3, N, 3))  # fE, fP, fC
-    fNN = np.empty((2, N, N))  # rho, guard
-    f1 = np.empty((9, N))  # fR, fb, fq (4 rows), fCR, fPR, fUM
+    f2 = np.empty((13, N, 2))  # e, en, vel, vrr, vrr_vel, u_vr, u, fA, fV, fU0, fUP, fU0P, fVP
+    f3 = np.empty((4, N, 3))  # fE, fP, fC, fXP
+    fNN = np.empty((3, N, N))  # rho, guard, fRP
+    f1 = np.empty((11, N))  # fR, fb, fq (4 rows), fCR, fPR, fUM, fPRP, fUMP
+    order_o = np.empty(N, dtype=np.int64)  # the filter's new order (engine/_filter._promote)
     s_o, ns_o = fresh(init, b), fresh(init, b)
-    flags_o = np.zeros((4, N), dtype=np.bool_)  # with_ref, any_f, active, flagged
+    flags_o = np.zeros((5, N), dtype=np.bool_)  # with_ref, any_f, active, flagged, the filter's AP
     nearest_o = np.zeros(N, dtype=np.int64)
     no = N if sup.code == ORCA_SUP else 0  # orca's scratch (engine/_orca.py)
     orca_o = (np.empty((9, no, 2)), np.empty((2, no)), np.zeros((4, no), dtype=np.int64))
@@ -367,7 +368,9 @@ def run_scenario(b, plant, head, params, init, plans, tally, out, record, stop) 
     flags = (unmanaged(flags_o[2]), unmanaged(flags_o[3]))  # robots the filter changed (now, last step)
     fw = FilterWork(unmanaged(f3[0]), unmanaged(f3[1]), unmanaged(f2[8]), unmanaged(f1[0]), unmanaged(f2[7]),
                     unmanaged(f1[1]), unmanaged(f1[2:6]), unmanaged(aw_o), unmanaged(f3[2]), unmanaged(f1[6]),
-                    unmanaged(f1[7]), unmanaged(f1[8]), unmanaged(f2[9]))
+                    unmanaged(f1[7]), unmanaged(f1[8]), unmanaged(f2[9]), unmanaged(order_o), unmanaged(f3[3]),
+                    unmanaged(fNN[2]), unmanaged(f2[10]), unmanaged(f2[11]), unmanaged(f2[12]), unmanaged(f1[9]),
+                    unmanaged(f1[10]), unmanaged(flags_o[4]))
     work = (cf, unmanaged_all(OrcaWork(*orca_o)), unmanaged_all(CbfWork(*cbf_o)), unmanaged_all(at(sup.orca, b)),
             at(sup.cbf, b))
     fp = at(sup.filter, b)
@@ -417,7 +420,8 @@ def run_scenario(b, plant, head, params, init, plans, tally, out, record, stop) 
             out.ev_n[b] = n
             settle_pairs(b, steps * dt, tl.min_distance_at_steps, tl.t_min_distance_at_steps, pw.lz, xy)
             settle_arcs(b, tl)
-    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, flags_o, nearest_o, lz_o, xy_o, near_o, arc_o, ct_o, aw_o)
+    keep_alive(x_o, vel_prev_o, f2, f3, fNN, f1, flags_o, nearest_o, lz_o, xy_o, near_o, arc_o, ct_o, aw_o,
+               order_o)
     keep_alive(s_o, ns_o, orca_o, cbf_o, bw_o)
 
 

@@ -46,11 +46,15 @@ filtered again from the top with ``clear_below = "cornered"`` (the
 default): every follower above it must now also keep clear of it standing
 where it is (its floor along the step, ``min(rho_ij, R_ij)`` at the end), so
 that standing still passes every follower above it; ``"always"`` keeps clear
-of every follower below, ``"never"`` of none. Only the reference, whose
-input is never filtered, can still leave a follower no input. A follower's
-correction never changes the inputs of a robot above it (at a cornered step
-it may change where a robot above goes: around it), and robots below it see
-its filtered endpoint. The certificate
+of every follower below, ``"never"`` of none. Only the reference (or a moving
+circle), whose input is never filtered, can then still leave a follower no
+input: such a follower is *promoted* (with ``"cornered"`` and ``"always"``):
+a last pass filters it first, right below the reference, and every other
+follower yields to its arc as to a robot above (:func:`_promote`), kept only
+when every follower then has a passing input. A
+follower's correction never changes the inputs of a robot above it in the
+step's order (at a cornered step it may change where a robot above goes:
+around it), and robots after it see its filtered endpoint. The certificate
 and its limits are in ``docs/safety.md``.
 """
 
@@ -335,10 +339,10 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
     mode = params.clear_below
     protect = np.full(N, mode == "always")
     u, stage, unmet = _pass(scene, u_nom, plant, params, chain, protect)
-    if mode != "cornered":
+    if mode == "never":
         return u, stage, unmet
-    guarded = np.zeros((B, N), dtype=bool)  # the followers the robots above keep clear of, row by row
-    todo = np.flatnonzero(unmet.any(axis=1))
+    guarded = np.broadcast_to(protect, (B, N)).copy()  # the followers the robots above keep clear of, row by row
+    todo = np.flatnonzero(unmet.any(axis=1)) if mode == "cornered" else np.zeros(0, dtype=np.int64)
     while todo.size:  # a cornered follower: the chain again, the robots above keeping clear of where it stands
         guarded[todo] |= unmet[todo]
         if u is u_nom:
@@ -349,6 +353,31 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
             u[rows], stage[rows], unmet[rows] = _pass(scene.take(rows), u_nom[rows], plant, params,
                                                       chain, mask)
         todo = todo[(unmet[todo] & ~guarded[todo]).any(axis=1)]
+    return _promote(scene, (u, stage, unmet), u_nom, plant, params, (only, guarded))
+
+
+def _promote(sc: _Scene, out: tuple[Array, IntArray, BoolArray], u_nom: Array, plant: Plant, params: FilterParams,
+             kept: tuple[Sequence[int] | None, BoolArray]) -> tuple[Array, IntArray, BoolArray]:
+    """The last pass of a step: a follower still cornered while every robot above keeps clear of it standing
+    (so by the reference, or a moving circle, which never yield) is filtered first, right below the reference,
+    and the others keep clear of its arc as of a robot above; ``kept`` is ``(only, guarded)``. A row keeps that
+    pass only if it leaves no follower without a passing input (else the last pass's inputs stay)."""
+    u, stage, unmet = out
+    only, guarded = kept
+    stuck = unmet & guarded
+    todo = np.flatnonzero(stuck.any(axis=1))
+    if todo.size == 0:
+        return u, stage, unmet
+    if u is u_nom:
+        u = u_nom.copy()
+    N = u_nom.shape[1]
+    keys, group = np.unique(np.concatenate([guarded[todo], stuck[todo]], axis=1), axis=0, return_inverse=True)
+    for k, key in enumerate(keys):
+        rows = todo[group.ravel() == k]
+        first = [int(i) for i in np.flatnonzero(key[N:])]
+        u_p, stage_p, unmet_p = _pass(sc.take(rows), u_nom[rows], plant, params, _chain(N, only, first), key[:N])
+        met = ~unmet_p.any(axis=1)
+        u[rows[met]], stage[rows[met]], unmet[rows[met]] = u_p[met], stage_p[met], unmet_p[met]
     return u, stage, unmet
 
 
@@ -424,16 +453,24 @@ def _pass(sc: _Scene, u_nom: Array, plant: Plant, params: FilterParams, chain: l
     return u, stage, unmet
 
 
-def _chain(N: int, only: Sequence[int] | None) -> list[tuple[int, slice | IntArray, IntArray]]:
-    """Each filtered follower, in priority order, the robots it yields to (a slice ``:i`` for the full chain), and
-    the filtered followers below it."""
-    if only is None:
+def _chain(N: int, only: Sequence[int] | None,
+           first: Sequence[int] = ()) -> list[tuple[int, slice | IntArray, IntArray]]:
+    """Each filtered follower, in the order filtered, the robots it yields to (a slice ``:i`` for the full chain),
+    and the filtered followers after it. ``first``: followers filtered first (in that order, right below the
+    reference), the others after them in priority order; the robots a follower yields to are then the robots not
+    filtered, then those filtered before it, in that order."""
+    if only is None and not first:
         return [(i, slice(0, i), np.arange(i + 1, N, dtype=np.int64)) for i in range(1, N)]
-    chosen = sorted({int(i) for i in only})
+    chosen = list(range(1, N)) if only is None else sorted({int(i) for i in only})
     if any(not 1 <= i < N for i in chosen):
-        raise ValueError(f"filter_inputs: only: expected followers 1 to {N - 1}, got {list(only)!r}")
-    return [(i, np.array([j for j in range(N) if j < i or (j != i and j not in chosen)], dtype=np.int64),
-             np.array([j for j in chosen if j > i], dtype=np.int64)) for i in chosen]
+        raise ValueError(f"filter_inputs: only: expected followers 1 to {N - 1}, got {list(only or ())!r}")
+    order = [*first, *(i for i in chosen if i not in first)]
+    if not first:
+        return [(i, np.array([j for j in range(N) if j < i or (j != i and j not in chosen)], dtype=np.int64),
+                 np.array([j for j in chosen if j > i], dtype=np.int64)) for i in chosen]
+    fixed = [j for j in range(N) if j not in chosen]
+    return [(i, np.array([*fixed, *order[:k]], dtype=np.int64), np.array(order[k + 1:], dtype=np.int64))
+            for k, i in enumerate(order)]
 
 
 def _with_below(sc: _Scene, i: int, below: IntArray, above: tuple[Array, Array, Array, Array, Array],

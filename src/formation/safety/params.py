@@ -72,8 +72,9 @@ class FilterParams(Params):
         "floor along the step, the smaller of the distance now and R_ij at the end), so that standing still answers "
         "every follower above them. cornered: a follower for which no candidate passes; the chain is then filtered "
         "again, the robots above keeping clear of it (at most N - 1 times a step). always: every follower below. "
-        "never: robots below are not looked at (they yield). Only the reference, whose input is never filtered, "
-        "can still leave a follower no input.",
+        "never: robots below are not looked at (they yield). A follower still left with no input (by the reference "
+        "or a moving circle, which never yield) is then filtered first, right below the reference, and the others "
+        "yield to it, if then every follower has an input (cornered and always).",
     )
 
     def barrier(self, D: Array) -> Array:
