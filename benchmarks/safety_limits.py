@@ -1,6 +1,6 @@
 """Safety under actuator and acceleration limits: proposed, the one-step filter and the backup filter.
 
-    python benchmarks/safety_limits.py [--trials 300] [--duration 60] [--between 10]
+    python benchmarks/safety_limits.py [--trials 300] [--duration 60] [--backend auto]
                                        [--models limits accel] [--accel 2 --alpha 4]
 
 The starts are the first ``--trials`` trials of the built-in sweep ``paper-10k``
@@ -9,15 +9,18 @@ follower limited to ``v <= 5`` m/s, ``|omega| <= 2`` rad/s, once with the
 kinematic ``unicycle`` (``limits``) and once with ``unicycle-accel``
 (``accel``: 2 m/s^2 and 4 rad/s^2 by default) on top.
 
-Prints one row per model x supervisor: contacts (runs whose centre distance
-falls below 2D at a step, or at ``--between`` instants sampled inside each
-step's arcs), the closest distance (steps and between), barrier violations
-(runs with some ``rho_ij < b_ij`` at a step or between: ``b_ij = s_ij(0)``, the
-backup filter's certified barrier, for ``+backup``; ``min(rho_ij(0), s)`` for
-the others, the one-step filter's claim), reach, starts the backup filter's
-certificate finds infeasible at t = 0 (``certify_start``; the same starts for
-every supervisor, and contacts counted on the certified ones apart),
-intervention steps per run and wall time (on shared cores: indicative).
+Prints one row per model x supervisor, every distance from the run's own
+metrics (``Tally.min_distance``: over continuous time, along every step's arcs;
+``min_distance_at_steps`` at the steps): contacts (runs whose centre distance
+falls below 2D, in continuous time; at the steps alone in brackets), the
+closest distance (continuous; at the steps), barrier violations (runs with some
+``rho_ij < b_ij`` at a step; in continuous time in brackets: ``b_ij = s_ij(0)``,
+the backup filter's certified barrier, for ``+backup``; ``min(rho_ij(0), s)``
+for the others, the one-step filter's claim at the steps, its floor along them
+being ``slack`` lower), reach, starts the backup filter's certificate finds
+infeasible at t = 0 (``certify_start``; the same starts for every supervisor,
+and contacts counted on the certified ones apart), intervention steps per run
+and wall time (on shared cores: indicative).
 """
 
 from __future__ import annotations
@@ -25,67 +28,38 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
-from typing import Any
 
 import numpy as np
 
+from formation.collision import pairwise_distances
 from formation.dynamics import UnicycleAccel
-from formation.kinematics import step
 from formation.metrics import wilson
-from formation.plant import Plant
 from formation.safety import certify_start
 from formation.sim import simulate_batch
-from formation.supervisor import Geometry, get_supervisor
+from formation.supervisor import get_supervisor
 from formation.sweep import apply_draws, draw_trials, load_sweep_spec
 
 SPEC = "paper-10k"  # a built-in sweep spec
 
 
-class Probe:
-    """Wraps a supervisor; measures distances at steps and inside them against a barrier per pair (B, N, N)."""
+def _below(d: np.ndarray, bar: np.ndarray) -> np.ndarray:
+    """Runs (B,) with some pair ``i < j`` of ``d`` (B, N, N) below ``bar`` (B, N, N) by more than 1e-9 m."""
+    iu, ju = np.triu_indices(d.shape[1], 1)
+    return np.asarray(((d - bar)[:, iu, ju] < -1e-9).any(axis=1))
 
-    def __init__(self, inner: Any, between: int, barrier: np.ndarray | None, s: float) -> None:
-        self.inner, self.between, self.barrier, self.s = inner, between, barrier, s
-        self.name, self.modes, self.inputs = inner.name, inner.modes, inner.inputs
-        self.last: Any = None
 
-    def init(self, plant: Plant) -> Any:
-        B = plant.B
-        self.closest = np.full(B, np.inf)
-        self.closest_between = np.full(B, np.inf)
-        self.slack = np.full(B, np.inf)
-        self.slack_between = np.full(B, np.inf)
-        self.bar: np.ndarray | None = self.barrier
-        return self.inner.init(plant)
-
-    def step(self, t: float, g: Geometry, state: Any, plant: Plant) -> tuple[np.ndarray, Any]:
-        iu, ju = np.triu_indices(plant.N, 1)
-        if self.bar is None:
-            self.bar = np.minimum(g.rho, self.s)
-        rho = g.rho[:, iu, ju]
-        bar = self.bar[:, iu, ju]
-        np.minimum(self.closest, rho.min(axis=1), out=self.closest)
-        np.minimum(self.slack, (rho - bar).min(axis=1), out=self.slack)
-        u, new = self.inner.step(t, g, state, plant)
-        self.last = new
-        if self.between > 0 and t < plant.steps * plant.dt - 0.5 * plant.dt:
-            dyn = plant.dynamics
-            x = g.q if len(dyn.states) == 3 else np.concatenate([g.q, g.u_prev], axis=-1)
-            vel = dyn.velocity(x, dyn.clip(u, plant.v_max, plant.omega_max), plant.dt)
-            tau = plant.dt * np.arange(1, self.between + 1) / (self.between + 1)
-            p = step(g.q[None], vel[None], tau[:, None, None])[..., :2]  # (K, B, N, 2)
-            d = p[:, :, iu] - p[:, :, ju]
-            dist = np.hypot(d[..., 0], d[..., 1])
-            np.minimum(self.closest_between, dist.min(axis=(0, 2)), out=self.closest_between)
-            np.minimum(self.slack_between, (dist - bar[None]).min(axis=(0, 2)), out=self.slack_between)
-        return u, new
+def _closest(d: np.ndarray) -> np.ndarray:
+    """The smallest distance of each run (B,) over its pairs."""
+    iu, ju = np.triu_indices(d.shape[1], 1)
+    return np.asarray(d[:, iu, ju].min(axis=1))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=300)
     ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--between", type=int, default=10, help="samples inside each step's arcs (0: off)")
+    ap.add_argument("--backend", default="auto", choices=["numpy", "numba", "auto"],
+                    help="engine (auto: numba where it runs the model and supervisor; the same rows)")
     ap.add_argument("--models", nargs="*", default=["limits", "accel"])
     ap.add_argument("--supervisors", nargs="*", default=["proposed", "proposed+filter", "proposed+backup"])
     ap.add_argument("--v-max", type=float, default=5.0)
@@ -103,9 +77,9 @@ def main() -> None:
     s = 2 * D + 1.0
     print(f"{args.trials} paper-10k starts (seed {spec.seed}), {args.duration:g} s at dt = {spec.base.sim.dt:g}, "
           f"v_max = {args.v_max:g}, omega_max = {args.omega_max:g}; accel model: {args.accel:g} m/s^2, "
-          f"{args.alpha:g} rad/s^2; {args.between} samples between steps; s = {s:g} m, contact < {2 * D:g} m")
-    print("| model | supervisor | contact runs [95% CI] (between steps) | contacts on certified starts | "
-          "closest [m] (between) | barrier violations (between) | reach | infeasible starts | "
+          f"{args.alpha:g} rad/s^2; distances in continuous time; s = {s:g} m, contact < {2 * D:g} m")
+    print("| model | supervisor | contact runs [95% CI] (at the steps) | contacts on certified starts | "
+          "closest [m] (at the steps) | barrier violations at the steps (continuous) | reach | infeasible starts | "
           "intervention steps/run | wall [s] |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for model in args.models:
@@ -114,26 +88,25 @@ def main() -> None:
         cert = certify_start(plant)
         bad = cert.infeasible
         for name in args.supervisors:
-            sup = get_supervisor(name)
-            barrier = np.where(np.isfinite(cert.barrier), cert.barrier, 0.0) if name.endswith("+backup") else None
-            probe = Probe(sup, args.between, barrier, s)
+            if name.endswith("+backup"):
+                bar = np.where(np.isfinite(cert.barrier), cert.barrier, 0.0)
+            else:
+                bar = np.minimum(pairwise_distances(plant.q0[..., :2]), s)
             t0 = time.perf_counter()
-            br = simulate_batch(plant, probe)
+            br = simulate_batch(plant, get_supervisor(name), backend=args.backend)
             wall = time.perf_counter() - t0
-            m = br.metrics
-            touched = (probe.closest < 2 * D) | (probe.closest_between < 2 * D)
+            tl = br.tally
+            touched = _closest(tl.min_distance) < 2 * D
             k = int(touched.sum())
             lo, hi = wilson(k, len(touched))
-            kb = int((probe.closest_between < 2 * D).sum())
-            viol = int((probe.slack < -1e-9).sum())
-            viol_b = int((probe.slack_between < -1e-9).sum())
-            st = probe.last
-            inter = "-"
-            if hasattr(st, "interventions"):
-                inter = f"{st.interventions.sum(axis=1).mean():.1f}"
-            print(f"| {model} | {name} | {k} [{lo:.3f}, {hi:.3f}] ({kb}) | {int((touched & ~bad).sum())} | "
-                  f"{probe.closest.min():.2f} ({probe.closest_between.min():.2f}) | {viol} ({viol_b}) | "
-                  f"{m.reached.mean():.3f} | {int(bad.sum())} | {inter} | {wall:.0f} |", flush=True)
+            k_steps = int((_closest(tl.min_distance_at_steps) < 2 * D).sum())
+            viol = int(_below(tl.min_distance_at_steps, bar).sum())
+            viol_c = int(_below(tl.min_distance, bar).sum())
+            inter = f"{tl.interventions.sum(axis=1).mean():.1f}" if "+" in name else "-"
+            print(f"| {model} | {name} | {k} [{lo:.3f}, {hi:.3f}] ({k_steps}) | {int((touched & ~bad).sum())} | "
+                  f"{_closest(tl.min_distance).min():.2f} ({_closest(tl.min_distance_at_steps).min():.2f}) | "
+                  f"{viol} ({viol_c}) | {br.metrics.reached.mean():.3f} | {int(bad.sum())} | {inter} | "
+                  f"{wall:.0f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -150,7 +150,7 @@ def test_schema_shape():
     sch = scenario_json_schema()
     assert sch["$schema"] == "https://json-schema.org/draft/2020-12/schema"
     assert list(sch["properties"]) == ["name", "supervisor", "robot", "sim", "gains", "ll", "switching", "dynamics",
-                                       "control", "noise", "disturbance", "reference", "follower", "obstacle",
+                                       "control", "noise", "disturbance", "comm", "reference", "follower", "obstacle",
                                        "formation", "change"]
     dyn = sch["$defs"]["DynamicsTable"]
     assert dyn["properties"]["model"]["enum"] == list(fm.dynamics_names()) and dyn["additionalProperties"] is False

@@ -114,7 +114,7 @@ def test_a_sweep_does_not_depend_on_chunking_and_replays(paper: fm.Scenario, tmp
 
 def test_the_compiled_engine_and_the_environments_refuse_in_one_line(paper: fm.Scenario) -> None:
     pytest.importorskip("numba")
-    with pytest.raises(ValueError, match=r"noise and disturbances \(the numpy engine runs them\)"):
+    with pytest.raises(ValueError, match=r"noise, disturbances and \[comm\] \(the numpy engine runs them\)"):
         simulate_batch(noisy(paper).to_plant(), "proposed", backend="numba")
     pytest.importorskip("gymnasium")
     from formation.envs import FollowerEnv

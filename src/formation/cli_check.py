@@ -70,7 +70,7 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
         shape = ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in o.shape().items()
                           if k not in ("kind", "name"))
         typer.echo(f"{pad}{name} (obstacle, {o.kind}): {shape}")
-    for table in ("control", "noise", "disturbance"):
+    for table in ("control", "noise", "disturbance", "comm"):
         values = getattr(sc, table)
         if values != type(values)():
             typer.echo(f"{pad}[{table}]: " + " ".join(f"{k}={v}" for k, v in values.as_dict().items()))

@@ -185,6 +185,7 @@ class Metrics:
         The formations' names (empty without formation changes: then their metrics are left out).
     formation_changes : (B,) int, how many times the formation changed
     final_formation : (B,) str, the formation at the end
+    messages_dropped : (B, N) int, each robot's broadcasts lost (empty without a ``[comm]`` table: then left out)
     """
 
     names: tuple[str, ...]
@@ -209,6 +210,7 @@ class Metrics:
     formations: tuple[str, ...] = ()
     formation_changes: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     final_formation: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=object))
+    messages_dropped: IntArray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int64))
 
     @staticmethod
     def of(
@@ -330,7 +332,23 @@ class Metrics:
             "infeasible_start": bool(self.start[b] == "infeasible"),
             **self._clearance_summary(b),
             **self._formation_summary(b),
+            **self._comm_summary(b),
         }
+
+    def _comm_summary(self, b: int) -> dict[str, Any]:
+        """The ``[comm]`` keys of ``summary.json`` for scenario ``b`` (none without the table)."""
+        if not self.messages_dropped.size:
+            return {}
+        lost = self.messages_dropped[b]
+        return {"messages_dropped": int(lost.sum()),
+                "messages_dropped_per_robot": {n: int(lost[i]) for i, n in enumerate(self.names)}}
+
+    def comm_columns(self) -> dict[str, Any]:
+        """The ``[comm]`` column of a sweep's rows (:data:`formation.sweep.rows.COMM_COLUMNS`; none without the
+        table): ``messages_dropped``, every robot's broadcasts lost."""
+        if not self.messages_dropped.size:
+            return {}
+        return {"messages_dropped": self.messages_dropped.sum(axis=1).astype(np.int64)}
 
     def _formation_summary(self, b: int) -> dict[str, Any]:
         """The formation keys of ``summary.json`` for scenario ``b`` (none without formation changes)."""

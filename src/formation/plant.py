@@ -214,7 +214,7 @@ class Plant:
             if not same_formations(p.formations, first.formations):
                 raise ValueError("plants to stack must share the formations and their change rule")
             if p.uncertainty != first.uncertainty or (p.seeds is None) != (first.seeds is None):
-                raise ValueError("plants to stack must share the noise and disturbances")
+                raise ValueError("plants to stack must share the noise, disturbances and [comm]")
             if p.control != first.control:
                 raise ValueError("plants to stack must share the VR tracking law")
 

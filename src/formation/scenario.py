@@ -53,7 +53,7 @@ from formation.specs import ScenarioFile
 from formation.specs import scenario_json_schema as scenario_json_schema
 from formation.specs import scenario_parameter_tables as scenario_parameter_tables
 from formation.supervisor.base import Supervisor, build_supervisor, params_types, supervisor_problem
-from formation.uncertainty import DisturbanceParams, NoiseParams, Uncertainty
+from formation.uncertainty import CommParams, DisturbanceParams, NoiseParams, Uncertainty
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -123,6 +123,7 @@ class Scenario:
     change: ChangeSpec = field(default_factory=ChangeSpec)
     noise: NoiseParams = field(default_factory=NoiseParams)
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
+    comm: CommParams = field(default_factory=CommParams)
     control: ControlParams = field(default_factory=ControlParams)
 
     def make_supervisor(self, name: str | None = None) -> Supervisor:
@@ -228,7 +229,7 @@ class Scenario:
             obstacles=self.obstacle_set(),
             schedule=schedule,
             formations=formations_of(self),
-            uncertainty=Uncertainty.of(self.noise, self.disturbance),
+            uncertainty=Uncertainty.of(self.noise, self.disturbance, self.comm),
             seeds=np.array([self.noise.seed], dtype=np.int64),
             control=self.control if self.control.vr == "sliding" else None,
         )
@@ -396,7 +397,8 @@ class Scenario:
             "name": self.name, "supervisor": self.supervisor, "robot": self.robot, "sim": self.sim,
             "gains": self.gains, "ll": self.ll, "switching": self.switching, "reference": self.reference,
             "follower": self.followers, "obstacle": self.obstacles, "formation": self.formations,
-            "change": self.change, "noise": self.noise, "disturbance": self.disturbance, "control": self.control,
+            "change": self.change, "noise": self.noise, "disturbance": self.disturbance, "comm": self.comm,
+            "control": self.control,
         }
 
 
@@ -441,6 +443,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         change=doc.change,
         noise=doc.noise,
         disturbance=doc.disturbance,
+        comm=doc.comm,
         control=doc.control,
     )
 

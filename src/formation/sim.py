@@ -68,6 +68,8 @@ class BatchResult:
     t, q, u, mode : arrays or None
         Saved samples, shapes (S,), (S, B, N, X) states, (S, B, N, U)
         commands, (S, B, N), when the run was recorded.
+    dropped : (B, N) int array or None
+        Each robot's broadcasts lost (``[comm] drop``), when the scenario has a ``[comm]`` table.
     """
 
     plant: Plant
@@ -80,12 +82,15 @@ class BatchResult:
     q: Array | None = None
     u: Array | None = None
     mode: IntArray | None = None
+    dropped: IntArray | None = None
 
     @functools.cached_property
     def metrics(self) -> Metrics:
         """Every metric of every scenario of the batch (:class:`formation.metrics.Metrics`), computed once."""
         p = self.plant
         metrics = self._metrics()
+        if self.dropped is not None:
+            metrics = replace(metrics, messages_dropped=self.dropped)
         if p.plan is None or p.formations is None:
             return metrics
         names = np.asarray(p.formations.names, dtype=object)
@@ -289,6 +294,7 @@ def simulate_batch(
     thr = plant.safety[:, None]
     plan = plant.plan
     streams = None if plant.uncertainty is None else Streams(plant.uncertainty, _seeds(plant))
+    lag = 0 if plant.uncertainty is None else round(plant.uncertainty.comm.delay / dt)
     every, steps = plant.save_every, plant.steps
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:
@@ -305,8 +311,9 @@ def simulate_batch(
         if streams is None:  # one Geometry for the supervisor and the metrics
             g = Geometry.of(pose, vel, plant, plant.reference_input(k), offset)
             rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr)
-        else:  # the supervisor sees the poses with noise; the metrics, the true ones
-            g = Geometry.of(streams.measure(pose), vel, plant, plant.reference_input(k), offset)
+        else:  # the supervisor acts on the poses heard (noisy, late, some lost); the metrics, on the true ones
+            seen, heard = streams.hear(k, streams.measure(pose), vel, lag)
+            g = Geometry.of(seen, heard, plant, plant.reference_input(k), offset)
             rho = tally.observe(t, pose, offset)
         if plan is not None and (now := plan.steps == k).any():
             log.extend(change_rows(t, pose, plan.which[np.arange(B), plan.index_at(k)], now.any(axis=1), state.mode))
@@ -348,11 +355,12 @@ def simulate_batch(
         if rows := near.events():
             log.merge(rows)
     name = getattr(sup, "name", type(sup).__name__)
+    dropped = streams.dropped if streams is not None and streams.u.comm.on else None
     if not record:
-        return BatchResult(plant, name, modes, tally, log, start)
+        return BatchResult(plant, name, modes, tally, log, start, dropped=dropped)
     return BatchResult(
         plant, name, modes, tally, log, start,
-        t=saved_t, q=saved_q, u=saved_u, mode=saved_m,
+        t=saved_t, q=saved_q, u=saved_u, mode=saved_m, dropped=dropped,
     )
 
 

@@ -62,7 +62,7 @@ from formation.spec_types import (
 from formation.specs_world import OBSTACLE_KEYS as OBSTACLE_KEYS
 from formation.specs_world import OBSTACLE_KINDS as OBSTACLE_KINDS
 from formation.specs_world import ChangeSpec, FormationSpec, ObstacleSpec, obstacle_problem
-from formation.uncertainty import DisturbanceParams, NoiseParams
+from formation.uncertainty import CommParams, DisturbanceParams, NoiseParams
 
 __all__ = [
     "ChangeSpec",
@@ -327,6 +327,9 @@ class ScenarioFile(BaseModel):
     disturbance: Annotated[DisturbanceParams, table(DisturbanceParams)] = Field(
         default_factory=DisturbanceParams, description="Disturbances on the followers' inputs (none by default)."
     )
+    comm: Annotated[CommParams, table(CommParams)] = Field(
+        default_factory=CommParams, description="Delayed and lost broadcasts of the poses (none by default)."
+    )
     reference: Annotated[ReferenceSpec, table(ReferenceSpec, _REFERENCE_REQUIRED)] = param(
         ..., "", "The reference robot.", says=Says(missing="missing required table [reference]")
     )
@@ -368,11 +371,11 @@ def scenario_parameter_tables() -> str:
     """The parameter reference of ``docs/scenarios.md`` (Markdown), from the declarations."""
     return parameter_tables(
         ScenarioFile,
-        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "control", "noise", "disturbance", "reference",
-         "follower", "obstacle", "formation", "change"),
+        ("", "robot", "sim", "gains", "ll", "switching", "dynamics", "control", "noise", "disturbance", "comm",
+         "reference", "follower", "obstacle", "formation", "change"),
         {"": "Top-level keys", "robot": "`[robot]`", "sim": "`[sim]`", "gains": "`[gains]`", "ll": "`[ll]`",
          "switching": "`[switching]`", "dynamics": "`[dynamics]`", "control": "`[control]`", "noise": "`[noise]`",
-         "disturbance": "`[disturbance]`", "reference": "`[reference]`",
+         "disturbance": "`[disturbance]`", "comm": "`[comm]`", "reference": "`[reference]`",
          "follower": "`[[follower]]`", "obstacle": "`[[obstacle]]`", "formation": "`[[formation]]`",
          "change": "`[change]`"},
     ) + "\n" + supervisor_parameter_tables()

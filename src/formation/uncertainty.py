@@ -10,26 +10,35 @@ Two tables of a scenario file, both off by default:
   standard deviations ``additive`` drawn at every step. The reference drives its input exactly (its path
   is known in advance: obstacles' checks, formation changes).
 
+* ``[comm]``: every robot broadcasts its pose (as measured, with the noise above) and its velocity at every
+  step, and the supervisors and filters act on what they hear: ``delay`` s old (rounded to whole steps; until
+  the first broadcast is that old, the first: the starting poses, known to all), and with probability ``drop`` a
+  robot's broadcast of a step is lost, each robot each step independently: its last pose heard stands. One
+  shared channel: every robot hears the same (its own pose included: the delay is the loop's, from the
+  measurement to the command). The reference's input is known to all (its path is planned in advance).
+  ``summary.json`` and the sweep rows count the broadcasts lost (``messages_dropped``).
+
 Randomness comes only from one :class:`numpy.random.Generator` per scenario,
 ``default_rng(SeedSequence([seed, STREAM]))``: ``[noise] seed`` for one run, each trial's own seed in a sweep
 (so the noise does not depend on chunking or the executor, and a replayed trial has the same). At every step
-a scenario draws its pose noise (N, 3), then its input noise (N - 1, 2), in that order, each only when its
-standard deviations are not all zero.
+a scenario draws its pose noise (N, 3), then its losses (N, uniform, from step 1 on), then its input noise
+(N - 1, 2), in that order, each only when its standard deviations (or ``drop``) are not all zero.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated, ClassVar, TypeAlias
 
 import numpy as np
 from pydantic import BeforeValidator, Field
 
 from formation.kinematics import Array
-from formation.schema import NonNegative, Params, integer, param, vector
+from formation.schema import NonNegative, Params, integer, number, param, vector
 
-__all__ = ["STREAM", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty"]
+__all__ = ["STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty"]
 
 #: The stream of a scenario's seed that its noise is drawn from (other uses of the seed draw other streams).
 STREAM = 0x6E6F697365  # "noise"
@@ -38,6 +47,8 @@ STREAM = 0x6E6F697365  # "noise"
 Seed: TypeAlias = Annotated[int, Field(ge=0, le=2**63 - 1), BeforeValidator(integer)]
 #: ``(v, omega)`` standard deviations [m/s, rad/s].
 InputSigma: TypeAlias = Annotated[tuple[NonNegative, NonNegative], vector(2, "standard deviations [v, omega]")]
+#: A probability in [0, 1).
+Probability: TypeAlias = Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False), BeforeValidator(number)]
 #: ``(v, omega)`` gains.
 InputGain: TypeAlias = Annotated[tuple[NonNegative, NonNegative], vector(2, "gains [v, omega]")]
 
@@ -77,18 +88,42 @@ class DisturbanceParams(Params):
         return any(s > 0.0 for s in self.additive) or self.gain != (1.0, 1.0)
 
 
+class CommParams(Params):
+    """What the robots hear of each other: delayed and lost broadcasts (module docstring)."""
+
+    table: ClassVar[str] = "comm"
+
+    delay: NonNegative = param(
+        0.0, "s", "Age of every pose and velocity the supervisors and filters act on (rounded to whole steps; "
+        "until the first broadcast is that old, the first: the starting poses)."
+    )
+    drop: Probability = param(
+        0.0, "", "Probability in [0, 1) that a robot's broadcast of a step is lost (each robot, each step, "
+        "independently; its last pose heard stands)."
+    )
+
+    @property
+    def on(self) -> bool:
+        """Whether anything heard differs from what was sent."""
+        return self.delay > 0.0 or self.drop > 0.0
+
+
 @dataclass(frozen=True)
 class Uncertainty:
-    """A scenario's noise and disturbances (shared by a batch); build with :meth:`of` (``None`` when both are off)."""
+    """A scenario's noise, disturbances and communication (shared by a batch); build with :meth:`of` (``None``
+    when all are off)."""
 
     noise: NoiseParams
     disturbance: DisturbanceParams
+    comm: CommParams = field(default_factory=CommParams)
 
     @staticmethod
-    def of(noise: NoiseParams, disturbance: DisturbanceParams) -> Uncertainty | None:
-        """The two tables, or ``None`` when neither does anything (every output is then as without them); the
+    def of(noise: NoiseParams, disturbance: DisturbanceParams, comm: CommParams | None = None) -> Uncertainty | None:
+        """The tables, or ``None`` when none does anything (every output is then as without them); the
         seed is each scenario's own (:attr:`formation.plant.Plant.seeds`), left out here."""
-        return Uncertainty(noise.replace(seed=0), disturbance) if noise.on or disturbance.on else None
+        comm = CommParams() if comm is None else comm
+        on = noise.on or disturbance.on or comm.on
+        return Uncertainty(noise.replace(seed=0), disturbance, comm) if on else None
 
 
 class Streams:
@@ -109,6 +144,28 @@ class Streams:
         N = pose.shape[1]
         noise = np.stack([g.standard_normal((N, 3)) for g in self.rngs])
         return pose + noise * self.pose_sigma
+
+    def hear(self, k: int, pose: Array, vel: Array, lag: int) -> tuple[Array, Array]:
+        """What the supervisors act on at step ``k``: the broadcasts ``(pose, vel)`` (B, N, 3), (B, N, 2) of this
+        step (measured) sent on, the one of ``lag`` steps ago received (until then the first, step 0's), each
+        robot's lost with probability ``drop`` from step 1 on (its last one heard kept); :attr:`dropped` (B, N)
+        counts the losses."""
+        c = self.u.comm
+        if k == 0:
+            self.sent: deque[tuple[Array, Array]] = deque(maxlen=lag + 1)
+            self.dropped = np.zeros(pose.shape[:2], dtype=np.int64)
+            self.heard: tuple[Array, Array] = (pose, vel)
+        if not c.on:
+            return pose, vel
+        self.sent.append((pose, vel))
+        got_pose, got_vel = self.sent[0]
+        if c.drop > 0.0 and k > 0:
+            lost = np.stack([g.random(pose.shape[1]) for g in self.rngs]) < c.drop
+            self.dropped += lost
+            got_pose = np.where(lost[..., None], self.heard[0], got_pose)
+            got_vel = np.where(lost[..., None], self.heard[1], got_vel)
+        self.heard = (got_pose, got_vel)
+        return got_pose, got_vel
 
     def disturb(self, u: Array) -> Array:
         """The inputs applied: every follower's ``gain * u + w`` (row 0, the reference's, as it is)."""

@@ -91,7 +91,7 @@ def unsupported(plant: Plant, sup: object) -> str | None:
     if plant.formations is not None:
         out.append("formation changes (the numpy engine runs them)")
     if plant.uncertainty is not None:
-        out.append("noise and disturbances (the numpy engine runs them)")
+        out.append("noise, disturbances and [comm] (the numpy engine runs them)")
     if plant.control is not None:
         out.append("the sliding-mode VR law (the numpy engine runs it)")
     return "; ".join(out) or None

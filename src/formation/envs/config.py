@@ -216,7 +216,7 @@ def setup(config: EnvConfig, *, every_follower: bool = False) -> Setup:
     sc = sc.with_options(dt=config.dt, duration=config.duration)
     plant = sc.to_plant()
     if plant.uncertainty is not None:
-        raise ValueError("formation.envs: scenario: the environments do not run [noise] or [disturbance] yet "
+        raise ValueError("formation.envs: scenario: the environments do not run [noise], [disturbance] or [comm] yet "
                          "(formation.simulate does); expected a scenario without them")
     sup = _supervisor(config.supervisor, sc, plant)
     followers = tuple(f.name for f in sc.followers)

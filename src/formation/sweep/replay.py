@@ -222,7 +222,7 @@ def replay_scenario(sweep: str | os.PathLike[str], trial: int, supervisor: str |
             raise ValueError(f"trial: expected 0 ... {spec.trials - 1} (the sweep's trials), got {trial}")
         seed = int(trial_seeds(spec.seed, [trial])[0])
         sc = trial_scenario(spec.base, draw_trial(spec.base, spec.draw, np.random.default_rng(seed)))
-        if Uncertainty.of(sc.noise, sc.disturbance) is not None:  # the trial's noise: its own seed
+        if Uncertainty.of(sc.noise, sc.disturbance, sc.comm) is not None:  # the trial's noise: its own seed
             sc = replace(sc, noise=sc.noise.replace(seed=seed))
     else:
         scenarios = _scenarios(record, path)

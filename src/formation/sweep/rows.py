@@ -22,7 +22,7 @@ from formation.sweep.draws import draw_columns
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["FORMATION_COLUMNS", "OBSTACLE_COLUMNS", "RESULT_COLUMNS", "aligned",
+__all__ = ["COMM_COLUMNS", "FORMATION_COLUMNS", "OBSTACLE_COLUMNS", "RESULT_COLUMNS", "aligned",
            "batch_rows", "completed", "failed_rows", "simulate_rows",
            "summarize"]
 
@@ -58,6 +58,8 @@ OBSTACLE_COLUMNS = ("obstacle_contact", "min_obstacle_clearance", "min_obstacle_
                     "min_obstacle_clearance_at_steps")
 #: The columns after those when its scenario changes formation (:meth:`formation.metrics.Metrics.formation_columns`).
 FORMATION_COLUMNS = ("formation_changes", "final_formation")
+#: The column after those when its scenario has a ``[comm]`` table (:meth:`formation.metrics.Metrics.comm_columns`).
+COMM_COLUMNS = ("messages_dropped",)
 
 
 def batch_rows(
@@ -111,6 +113,7 @@ def batch_rows(
         "error": np.full(B, "", dtype=object),
         **br.metrics.obstacle_columns(),
         **br.metrics.formation_columns(),
+        **br.metrics.comm_columns(),
     }
     cols.update(draw_columns(plant))
     return pd.DataFrame(cols)
@@ -120,7 +123,7 @@ def batch_rows(
 _NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0,
                               "interventions": 0, "intervention_episodes": 0, "infeasible_start": False,
                               "obstacle_contact": False, "min_obstacle_clearance_at": "",
-                              "final_formation": ""}
+                              "final_formation": "", "messages_dropped": 0}
 _TEXT = ("min_distance_pair", "start_certificate", "min_obstacle_clearance_at", "final_formation")
 
 
@@ -161,6 +164,7 @@ def failed_rows(
         c: given.get(c, np.full(B, _NO_METRIC.get(c, np.nan), dtype=object if c in _TEXT else None))
         for c in RESULT_COLUMNS + (OBSTACLE_COLUMNS if plant.K else ())
         + (FORMATION_COLUMNS if plant.formations is not None else ())
+        + (COMM_COLUMNS if plant.uncertainty is not None and plant.uncertainty.comm.on else ())
     }
     cols["infeasible_start"] = np.asarray(cols["start_certificate"] == "infeasible", dtype=bool)
     cols.update(draw_columns(plant))

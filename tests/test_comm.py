@@ -1,0 +1,115 @@
+"""Delayed and lost broadcasts (``[comm]``): the supervisors act on the poses of ``delay`` s ago, a lost
+broadcast leaves the last one heard, the losses are counted and have the parameter's rate, off changes nothing,
+the same seed gives the same run, and the numba engine refuses it in one line."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+import formation as fm
+from formation.sim import BackendError, simulate_batch
+from formation.supervisor import get_supervisor
+from formation.supervisor.base import ModeState
+from formation.supervisor.geometry import Geometry
+from formation.sweep.rows import batch_rows
+from formation.uncertainty import CommParams, NoiseParams
+
+
+@pytest.fixture(scope="module")
+def paper() -> fm.Scenario:
+    return fm.load_scenario("paper").with_options(dt=0.05, duration=20.0)
+
+
+def with_comm(sc: fm.Scenario, seed: int = 3, **comm: Any) -> fm.Scenario:
+    return dataclasses.replace(sc, comm=CommParams(**comm), noise=NoiseParams(seed=seed))
+
+
+class Recorder:
+    """vr-only, keeping every pose and velocity it was shown."""
+
+    def __init__(self) -> None:
+        self.inner = get_supervisor("vr-only")
+        self.modes = self.inner.modes
+        self.seen: list[np.ndarray] = []
+        self.vel: list[np.ndarray] = []
+
+    def init(self, plant: fm.Plant) -> ModeState:
+        return self.inner.init(plant)
+
+    def step(self, t: float, g: Geometry, state: ModeState, plant: fm.Plant) -> tuple[np.ndarray, ModeState]:
+        self.seen.append(g.q.copy())
+        self.vel.append(g.u_prev.copy())
+        return self.inner.step(t, g, state, plant)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+def test_off_changes_nothing(paper: fm.Scenario) -> None:
+    assert dataclasses.replace(paper, comm=CommParams()).to_plant().uncertainty is None
+    a, b = fm.simulate(paper), fm.simulate(dataclasses.replace(paper, comm=CommParams()))
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.summary == b.summary and "messages_dropped" not in a.summary
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.5, 0.52])
+def test_the_poses_acted_on_are_delay_old(paper: fm.Scenario, delay: float) -> None:
+    """``delay`` rounded to whole steps (0.52 s at dt = 0.05: 10 steps); until then the starting poses."""
+    rec = Recorder()
+    run = fm.simulate(with_comm(paper, delay=delay), rec)
+    lag = round(delay / 0.05)
+    seen = np.stack(rec.seen)[:, 0]
+    true = run.pose  # saved at every step
+    np.testing.assert_array_equal(seen[lag:], true[:len(true) - lag])
+    np.testing.assert_array_equal(seen[:lag], np.broadcast_to(true[0], seen[:lag].shape))
+    assert run.summary["messages_dropped"] == 0
+
+
+def test_a_lost_broadcast_leaves_the_last_heard_and_is_counted(paper: fm.Scenario) -> None:
+    """With ``drop`` each robot's pose acted on is, at every step, either its true pose of that step or the one
+    acted on the step before; the steps where it is held (and the true pose moved) are losses, counted per robot,
+    at the parameter's rate (within 5 standard errors)."""
+    p = 0.3
+    rec = Recorder()
+    run = fm.simulate(with_comm(paper, drop=p, seed=7), rec)
+    seen = np.stack(rec.seen)[:, 0]
+    true = run.pose
+    fresh = (seen == true).all(axis=-1)
+    held = (seen[1:] == seen[:-1]).all(axis=-1)
+    assert (fresh[1:] | held).all() and fresh[0].all()
+    moved = ~(true[1:] == true[:-1]).all(axis=-1)
+    lost = held & ~fresh[1:] & moved
+    counts = run.summary["messages_dropped_per_robot"]
+    steps = len(seen) - 1
+    for i, name in enumerate(run.summary["robots"]):
+        assert counts[name] >= lost[:, i].sum()
+        assert abs(counts[name] - p * steps) < 5 * np.sqrt(p * (1 - p) * steps)
+    assert run.summary["messages_dropped"] == sum(counts.values())
+
+
+def test_the_same_seed_gives_the_same_run(paper: fm.Scenario) -> None:
+    a, b = fm.simulate(with_comm(paper, drop=0.2, delay=0.1)), fm.simulate(with_comm(paper, drop=0.2, delay=0.1))
+    c = fm.simulate(with_comm(paper, 4, drop=0.2, delay=0.1))
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.summary == b.summary
+    assert not np.array_equal(a.q, c.q)
+
+
+def test_a_batch_is_its_scenarios_one_by_one_and_rows_count_the_losses(paper: fm.Scenario) -> None:
+    scs = [with_comm(paper, seed, drop=0.1, delay=0.1) for seed in (1, 2, 3)]
+    plants = [sc.to_plant() for sc in scs]
+    batch = simulate_batch(fm.Plant.stack(plants), "proposed", record=True)
+    rows = batch_rows(batch, scenario="paper", trials=[0, 1, 2], seeds=[1, 2, 3])
+    for b, sc in enumerate(scs):
+        one = fm.simulate(sc, "proposed")
+        np.testing.assert_array_equal(batch.q[:, b], one.q)
+        assert rows["messages_dropped"][b] == one.summary["messages_dropped"] > 0
+
+
+def test_the_compiled_engine_refuses_it(paper: fm.Scenario) -> None:
+    with pytest.raises(BackendError, match=r"\[comm\] \(the numpy engine runs them\)"):
+        fm.simulate(with_comm(paper, delay=0.1), "proposed", backend="numba")
