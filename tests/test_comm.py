@@ -113,3 +113,30 @@ def test_a_batch_is_its_scenarios_one_by_one_and_rows_count_the_losses(paper: fm
 def test_the_compiled_engine_refuses_it(paper: fm.Scenario) -> None:
     with pytest.raises(BackendError, match=r"\[comm\] \(the numpy engine runs them\)"):
         fm.simulate(with_comm(paper, delay=0.1), "proposed", backend="numba")
+
+
+def test_a_run_folder_repeats_and_a_sweep_trial_replays(paper: fm.Scenario, tmp_path) -> None:
+    """``scenario.toml`` keeps ``[comm]``: the run read back is the same run, and a sweep's trial replays as its
+    row (the recorded base scenario gives the sweep's fingerprint)."""
+    from formation.io import write_run
+    from formation.scenario import load_scenario
+    from formation.sweep import SweepSpec, replay_trial, run_sweep
+
+    sc = with_comm(paper.with_options(duration=5.0), 9, delay=0.1, drop=0.2)
+    run = fm.simulate(sc, "proposed")
+    write_run(run, tmp_path / "run")
+    again = fm.simulate(load_scenario(tmp_path / "run" / "scenario.toml"), "proposed")
+    np.testing.assert_array_equal(run.q, again.q)
+    assert again.summary["messages_dropped"] == run.summary["messages_dropped"] > 0
+    spec = SweepSpec(base=sc, trials=4, seed=5, supervisors=("proposed",), chunk=2)
+    rows = run_sweep(spec, tmp_path / "sweep")
+    one = replay_trial(tmp_path / "sweep", 1, "proposed")
+    assert one.summary["messages_dropped"] == rows.set_index("trial").loc[1, "messages_dropped"]
+
+
+def test_check_warns_of_a_delay_that_does_nothing_or_never_ends(paper: fm.Scenario) -> None:
+    short = dataclasses.replace(paper, comm=CommParams(delay=0.02))  # dt = 0.05
+    assert any("under half a step" in w for w in short.warnings())
+    long = dataclasses.replace(paper, comm=CommParams(delay=20.0))
+    assert any("not shorter than the run" in w for w in long.warnings())
+    assert not [w for w in dataclasses.replace(paper, comm=CommParams(delay=0.1)).warnings() if "[comm]" in w]

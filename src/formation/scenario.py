@@ -53,7 +53,7 @@ from formation.specs import ScenarioFile
 from formation.specs import scenario_json_schema as scenario_json_schema
 from formation.specs import scenario_parameter_tables as scenario_parameter_tables
 from formation.supervisor.base import Supervisor, build_supervisor, params_types, supervisor_problem
-from formation.uncertainty import CommParams, DisturbanceParams, NoiseParams, Uncertainty
+from formation.uncertainty import CommParams, DisturbanceParams, NoiseParams, Uncertainty, comm_lag
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -254,6 +254,12 @@ class Scenario:
                         f"{names[i]} and {names[j]} start {rho:.3g} m apart, inside the "
                         f"safety distance 2(D+d) = {thr:.3g} m"
                     )
+        c, dt, T = self.comm, self.sim.dt, self.sim.duration
+        if 0.0 < c.delay and comm_lag(c.delay, dt) == 0:
+            out.append(f"[comm] delay = {c.delay:g} s is under half a step (dt = {dt:g} s): no delay")
+        if c.delay >= T:
+            out.append(f"[comm] delay = {c.delay:g} s is not shorter than the run ({T:g} s): only the starting "
+                       "poses are ever heard")
         return out
 
     def _infeasible_pairs(self) -> list[str]:

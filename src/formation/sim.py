@@ -37,7 +37,7 @@ from formation.scenario import Scenario
 from formation.supervisor import get_supervisor
 from formation.supervisor.base import Mode, ModeState, Supervisor, start_certificate
 from formation.supervisor.geometry import Geometry
-from formation.uncertainty import Streams
+from formation.uncertainty import Streams, comm_lag
 
 __all__ = [
     "BackendError",
@@ -294,7 +294,7 @@ def simulate_batch(
     thr = plant.safety[:, None]
     plan = plant.plan
     streams = None if plant.uncertainty is None else Streams(plant.uncertainty, _seeds(plant))
-    lag = 0 if plant.uncertainty is None else round(plant.uncertainty.comm.delay / dt)
+    lag = 0 if plant.uncertainty is None else comm_lag(plant.uncertainty.comm.delay, dt)
     every, steps = plant.save_every, plant.steps
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:

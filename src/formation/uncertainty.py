@@ -11,7 +11,7 @@ Two tables of a scenario file, both off by default:
   is known in advance: obstacles' checks, formation changes).
 
 * ``[comm]``: every robot broadcasts its pose (as measured, with the noise above) and its velocity at every
-  step, and the supervisors and filters act on what they hear: ``delay`` s old (rounded to whole steps; until
+  step, and the supervisors and filters act on what they hear: ``delay`` s old (the nearest whole steps; until
   the first broadcast is that old, the first: the starting poses, known to all), and with probability ``drop`` a
   robot's broadcast of a step is lost, each robot each step independently: its last pose heard stands. One
   shared channel: every robot hears the same (its own pose included: the delay is the loop's, from the
@@ -21,12 +21,13 @@ Two tables of a scenario file, both off by default:
 Randomness comes only from one :class:`numpy.random.Generator` per scenario,
 ``default_rng(SeedSequence([seed, STREAM]))``: ``[noise] seed`` for one run, each trial's own seed in a sweep
 (so the noise does not depend on chunking or the executor, and a replayed trial has the same). At every step
-a scenario draws its pose noise (N, 3), then its losses (N, uniform, from step 1 on), then its input noise
+a scenario draws its pose noise (N, 3), then its losses (N, uniform, after the delay), then its input noise
 (N - 1, 2), in that order, each only when its standard deviations (or ``drop``) are not all zero.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -38,7 +39,7 @@ from pydantic import BeforeValidator, Field
 from formation.kinematics import Array
 from formation.schema import NonNegative, Params, integer, number, param, vector
 
-__all__ = ["STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty"]
+__all__ = ["STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty", "comm_lag"]
 
 #: The stream of a scenario's seed that its noise is drawn from (other uses of the seed draw other streams).
 STREAM = 0x6E6F697365  # "noise"
@@ -126,6 +127,11 @@ class Uncertainty:
         return Uncertainty(noise.replace(seed=0), disturbance, comm) if on else None
 
 
+def comm_lag(delay: float, dt: float) -> int:
+    """``[comm] delay`` in whole steps: the nearest (a half rounds up)."""
+    return math.floor(delay / dt + 0.5)
+
+
 class Streams:
     """One generator per scenario of a batch, drawing its noise step by step (module docstring)."""
 
@@ -148,8 +154,8 @@ class Streams:
     def hear(self, k: int, pose: Array, vel: Array, lag: int) -> tuple[Array, Array]:
         """What the supervisors act on at step ``k``: the broadcasts ``(pose, vel)`` (B, N, 3), (B, N, 2) of this
         step (measured) sent on, the one of ``lag`` steps ago received (until then the first, step 0's), each
-        robot's lost with probability ``drop`` from step 1 on (its last one heard kept); :attr:`dropped` (B, N)
-        counts the losses."""
+        robot's lost with probability ``drop`` from step ``lag + 1`` on (its last one heard kept);
+        :attr:`dropped` (B, N) counts the losses."""
         c = self.u.comm
         if k == 0:
             self.sent: deque[tuple[Array, Array]] = deque(maxlen=lag + 1)
@@ -159,7 +165,7 @@ class Streams:
             return pose, vel
         self.sent.append((pose, vel))
         got_pose, got_vel = self.sent[0]
-        if c.drop > 0.0 and k > 0:
+        if c.drop > 0.0 and k > lag:  # until then the first broadcast, known to all, is what arrives
             lost = np.stack([g.random(pose.shape[1]) for g in self.rngs]) < c.drop
             self.dropped += lost
             got_pose = np.where(lost[..., None], self.heard[0], got_pose)

@@ -67,7 +67,7 @@ def scenario_to_toml(sc: Scenario) -> str:
             quiet, fields = getattr(p, "quiet_defaults", ()), getattr(type(p), "model_fields", {})
             lines += [f"{k} = {_toml_value(v)}" for k, v in _params_dict(p).items()
                       if v is not None and not (k in quiet and v == fields[k].default)]
-    for table in ("control", "noise", "disturbance"):  # written only when given: a file without them reads as before
+    for table in ("control", "noise", "disturbance", "comm"):  # written only when given: a file without reads as before
         values = getattr(sc, table)
         if values != type(values)():
             lines += ["", f"[{table}]"]

@@ -463,7 +463,7 @@ def _chain(N: int, only: Sequence[int] | None,
         return [(i, slice(0, i), np.arange(i + 1, N, dtype=np.int64)) for i in range(1, N)]
     chosen = list(range(1, N)) if only is None else sorted({int(i) for i in only})
     if any(not 1 <= i < N for i in chosen):
-        raise ValueError(f"filter_inputs: only: expected followers 1 to {N - 1}, got {list(only or ())!r}")
+        raise ValueError(f"filter_inputs: only: expected followers 1 to {N - 1}, got {list(chosen)!r}")
     order = [*first, *(i for i in chosen if i not in first)]
     if not first:
         return [(i, np.array([j for j in range(N) if j < i or (j != i and j not in chosen)], dtype=np.int64),
