@@ -145,6 +145,17 @@ def test_the_engine_tries_the_rescues_numpy_tries():
     assert len(RESCUES) == N_RESCUES
 
 
+def unmet_spy(unmet: list[bool]):
+    """A wrapper of ``filter_inputs`` appending, at every call, whether some follower was left unmet."""
+    def spy(real):
+        def wrapped(*args, **kwargs):
+            u, stage, miss = real(*args, **kwargs)
+            unmet.append(bool(miss.any()))
+            return u, stage, miss
+        return wrapped
+    return spy
+
+
 def test_best_effort_when_no_candidate_keeps_every_floor():
     """A wedge5 start (trial 774 of wedge5-120) where, when robots above ignore robots below
     (``clear_below = "never"``), F4 at the barrier from two robots above has no input that keeps every floor at
@@ -159,13 +170,7 @@ def test_best_effort_when_no_candidate_keeps_every_floor():
     unmet: list[bool] = []
     import formation.safety.filter as filter_mod
 
-    def spy(real):
-        def wrapped(*args, **kwargs):
-            u, stage, miss = real(*args, **kwargs)
-            unmet.append(bool(miss.any()))
-            return u, stage, miss
-        return wrapped
-
+    spy = unmet_spy(unmet)
     yielding = SafetyFilter("proposed", FilterParams(clear_below="never"))
     a, _ = both_engines(plant, yielding, spies=[(filter_mod, "filter_inputs", spy)])
     pairs = np.triu_indices(plant.N, 1)
@@ -224,16 +229,8 @@ def test_a_follower_the_reference_corners_is_promoted():
         return wrapped
 
     unmet: list[bool] = []
-
-    def spy_unmet(real):
-        def wrapped(*args, **kwargs):
-            u, stage, miss = real(*args, **kwargs)
-            unmet.append(bool(miss.any()))
-            return u, stage, miss
-        return wrapped
-
     a, _ = both_engines(plant, "proposed+filter", spies=[(filter_mod, "_promote", spy),
-                                                          (filter_mod, "filter_inputs", spy_unmet)])
+                                                          (filter_mod, "filter_inputs", unmet_spy(unmet))])
     assert promoted and set(promoted) == {6}  # F6 (at 14 steps)
     assert not any(unmet)
     pairs = np.triu_indices(plant.N, 1)
