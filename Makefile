@@ -69,6 +69,7 @@ docs-data: $(VENV)/.installed-test
 	$(PY) benchmarks/random_starts.py --trials 100 --seed 2 --supervisors orca:time_horizon=1 orca orca:time_horizon=5 orca:time_horizon=1,ref_responsibility=1 orca:ref_responsibility=1 orca:L=1 orca:L=1,radius=4.5 --json docs/data/orca-settings.json
 	$(PY) benchmarks/examples_table.py --json docs/data/examples.json
 	$(PY) benchmarks/passage_table.py --json docs/data/passage.json
+	$(PY) benchmarks/uncertainty_table.py --trials 200 --json docs/data/uncertainty.json
 	$(PY) benchmarks/envs_random_policy.py --episodes 500 --json docs/data/envs.json
 	$(PY) benchmarks/view_screenshot.py --json docs/data/view.json
 	$(PY) benchmarks/docs_tables.py
