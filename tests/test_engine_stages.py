@@ -329,7 +329,7 @@ _THROUGH: dict[tuple[str, ...], tuple[str, ...]] = {
     FILTERED: ("_scalar.out_of_reach", "_along.pair_clears", "_along.floor_of", "_along.clears", "_along.far_off",
                "_along.below_required", "_along.still_clears", "_along.below_floor", "_along.clears_below",
                "_filter.misses", "_filter.misses_below", "_filter.discs", "_filter.smooth_candidate",
-               "_far.far_apart", "_filter.misses_near", "_filter.filter_step", "_filter._promote"),
+               "_far.far_apart", "_filter.misses_near", "_filter.filter_step"),
     ("test_engine_scale.py::test_nearest_outside_is_numpy", *FILTERED): ("_discs.nearest_outside",),
     ("test_engine_scale.py::test_qp_is_numpy_solve_qp2", *FILTERED): ("_qp.solve_qp2",),
     CBF: ("_cbf.sumprod", "_cbf.argmax_np", "_cbf.argmin_np", "_cbf.cubes", "_cbf.nnqp", "_cbf.active_set",
