@@ -464,10 +464,10 @@ def _chain(N: int, only: Sequence[int] | None,
     chosen = list(range(1, N)) if only is None else sorted({int(i) for i in only})
     if any(not 1 <= i < N for i in chosen):
         raise ValueError(f"filter_inputs: only: expected followers 1 to {N - 1}, got {list(chosen)!r}")
-    order = [*first, *(i for i in chosen if i not in first)]
     if not first:
         return [(i, np.array([j for j in range(N) if j < i or (j != i and j not in chosen)], dtype=np.int64),
                  np.array([j for j in chosen if j > i], dtype=np.int64)) for i in chosen]
+    order = [*first, *(i for i in chosen if i not in first)]
     fixed = [j for j in range(N) if j not in chosen]
     return [(i, np.array([*fixed, *order[:k]], dtype=np.int64), np.array(order[k + 1:], dtype=np.int64))
             for k, i in enumerate(order)]
