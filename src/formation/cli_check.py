@@ -74,6 +74,7 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
         values = getattr(sc, table)
         if values != type(values)():
             typer.echo(f"{pad}[{table}]: " + " ".join(f"{k}={v}" for k, v in values.as_dict().items()))
+    _region_line(sc, pad)
     for form in sc.formations:
         typer.echo(f"{pad}{form.name} (formation): offsets (r, l)={[list(o) for o in form.offsets]}")
     plant = sc.to_plant()
@@ -84,3 +85,16 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
                    f"{', then '.join(done) if done else 'none within the run'}")
     for w in sc.warnings():
         typer.echo(f"{pad}warning: {w}")
+
+
+def _region_line(sc: Scenario, pad: str) -> None:
+    """``[supervisor.filter] region = "auto"``: the region it takes and the bounds it comes from."""
+    from formation.safety.robust import plant_bound
+
+    params = dict(sc.supervisor_params).get("filter")
+    if params is None or params.region != "auto":
+        return
+    b = plant_bound(sc.to_plant())
+    said = (f"{b.region:.4g} m (pose error {b.position:.3g} m, {b.heading:.3g} rad; along a step {b.arc:.3g} m)"
+            if not b.why else f"no bound ({b.why})")
+    typer.echo(f'{pad}[supervisor.filter] region = "auto": {said}')

@@ -260,7 +260,17 @@ class Scenario:
         if c.delay >= T:
             out.append(f"[comm] delay = {c.delay:g} s is not shorter than the run ({T:g} s): only the starting "
                        "poses are ever heard")
-        return out
+        return out + self._region_warnings()
+
+    def _region_warnings(self) -> list[str]:
+        from formation.safety.params import FilterParams
+        from formation.safety.robust import region_warning
+
+        if "filter" not in self.supervisor.split("+")[1:]:
+            return []
+        params = dict(self.supervisor_params).get("filter", FilterParams())
+        said = region_warning(params, self.to_plant())
+        return [said] if said else []
 
     def _infeasible_pairs(self) -> list[str]:
         from formation.safety.backup import plant_problem

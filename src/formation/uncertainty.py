@@ -1,15 +1,15 @@
 """Real robots are not exact: measurement noise on what the robots see, disturbances on what they do.
 
-Two tables of a scenario file, both off by default:
+Three tables of a scenario file, all off by default:
 
 * ``[noise]``: every robot's pose as the supervisors and the safety filters see it is its true pose plus
   Gaussian noise, ``position`` [m] on each of x and y and ``heading`` [rad] on theta, drawn afresh at every
-  step; the simulator keeps the true state, and every metric uses it.
+  step (``clip > 0``: each draw clipped at ``clip`` standard deviations, a bounded noise); the simulator
+  keeps the true state, and every metric uses it.
 * ``[disturbance]``: every follower's applied input is ``gain * u + w`` for its command ``u = (v, omega)``,
   ``gain`` a constant mismatch (a wheel radius 5 % small: ``gain = [0.95, 0.95]``) and ``w`` Gaussian with
-  standard deviations ``additive`` drawn at every step. The reference drives its input exactly (its path
-  is known in advance: obstacles' checks, formation changes).
-
+  standard deviations ``additive`` drawn at every step (clipped as above with its own ``clip``). The
+  reference drives its input exactly (its path is known in advance: obstacles' checks, formation changes).
 * ``[comm]``: every robot broadcasts its pose (as measured, with the noise above) and its velocity at every
   step, and the supervisors and filters act on what they hear: ``delay`` s old (the nearest whole steps; until
   the first broadcast is that old, the first: the starting poses, known to all), and with probability ``drop`` a
@@ -61,6 +61,10 @@ class NoiseParams(Params):
 
     position: NonNegative = param(0.0, "m", "Standard deviation of the noise on each of x and y of every pose seen.")
     heading: NonNegative = param(0.0, "rad", "Standard deviation of the noise on the heading of every pose seen.")
+    clip: NonNegative = param(
+        0.0, "", "Clip every draw at this many standard deviations (0: none, Gaussian): bounded noise, which the "
+        "safety filter's region can cover (docs/safety.md, \"Under noise and delay\")."
+    )
     seed: Seed = param(0, "", "The seed of one run's noise and disturbances, 0 to 2^63 - 1 (a sweep gives each "
                        "trial its own: the trial's seed; formation run --seed sets it).")
 
@@ -81,6 +85,10 @@ class DisturbanceParams(Params):
     )
     gain: InputGain = param(
         (1.0, 1.0), "", "Constant gains [v, omega] on every follower's input (actuator mismatch: 0.95 is 5 % short)."
+    )
+    clip: NonNegative = param(
+        0.0, "", "Clip every draw of additive at this many standard deviations (0: none, Gaussian): a bounded "
+        "disturbance."
     )
 
     @property
@@ -132,6 +140,11 @@ def comm_lag(delay: float, dt: float) -> int:
     return math.floor(delay / dt + 0.5)
 
 
+def _clipped(z: Array, clip: float) -> Array:
+    """Standard normal draws ``z`` clipped to ``[-clip, clip]`` (as drawn for ``clip = 0``)."""
+    return np.clip(z, -clip, clip) if clip > 0.0 else z
+
+
 class Streams:
     """One generator per scenario of a batch, drawing its noise step by step (module docstring)."""
 
@@ -148,7 +161,7 @@ class Streams:
         if not self.u.noise.on:
             return pose
         N = pose.shape[1]
-        noise = np.stack([g.standard_normal((N, 3)) for g in self.rngs])
+        noise = _clipped(np.stack([g.standard_normal((N, 3)) for g in self.rngs]), self.u.noise.clip)
         return pose + noise * self.pose_sigma
 
     def hear(self, k: int, pose: Array, vel: Array, lag: int) -> tuple[Array, Array]:
@@ -181,5 +194,6 @@ class Streams:
         out[:, 1:] *= self.gain
         if self.input_sigma.any():
             F = u.shape[1] - 1
-            out[:, 1:] += np.stack([g.standard_normal((F, 2)) for g in self.rngs]) * self.input_sigma
+            w = _clipped(np.stack([g.standard_normal((F, 2)) for g in self.rngs]), self.u.disturbance.clip)
+            out[:, 1:] += w * self.input_sigma
         return out

@@ -48,6 +48,7 @@ from formation.plant import Plant
 from formation.safety.backup import BackupParams
 from formation.safety.certificate import StartCertificate
 from formation.safety.params import FilterParams
+from formation.safety.robust import resolve_region
 from formation.schema import Params
 from formation.supervisor.switching import LLState
 
@@ -157,7 +158,7 @@ def _flag(field: str, choice: str) -> Callable[[Any, Plant], bool]:
 _LL = _Spec("LLPack", LLParams, {"damping2": lambda p, plant: _real(p.damping**2, "ll.damping squared")})
 _SWITCH = _Spec("SwitchPack", SwitchParams, {"px_zero": _flag("px_velocity", "zero")})
 _FILTER = _Spec("FilterPack", FilterParams, {
-    "barrier": lambda p, plant: _f64(p.barrier(plant.D)),
+    "barrier": lambda p, plant: _f64(resolve_region(p, plant).barrier(plant.D)),
     "below_cornered": _flag("clear_below", "cornered"), "below_always": _flag("clear_below", "always"),
 })
 _CBF = _Spec("CBFPack", CBFParams, {

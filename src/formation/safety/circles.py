@@ -4,7 +4,7 @@ yield.
 A circle of radius ``r`` centred at ``c + t v`` is, for the filter's tests,
 a robot at its centre driving at ``|v|`` along ``v`` (standing still when
 static): its pose now and at the end of the step and its velocity over it
-are exact. Its barrier is ``s = D + r + margin`` between the follower's
+are exact. Its barrier is ``s = D + r + margin + region`` between the follower's
 control point and the centre (the body of radius ``D`` touches it at
 ``D + r``), its required distance ``R = s + (1 - kappa)(rho - s)`` and its
 floor :func:`formation.safety.along.floors` with contact at ``D + r``: the
@@ -43,7 +43,7 @@ class Circles(NamedTuple):
         d = p_i[:, None, :] - self.q[..., :2]
         rho = np.hypot(d[..., 0], d[..., 1])
         touch = D[:, None] + self.r
-        s = touch + params.margin
+        s = touch + params.obstacle_margin
         R = np.broadcast_to(s, rho.shape).copy() if params.kappa == 1.0 else s + (1.0 - params.kappa) * (rho - s)
         return rho, R, floors(rho, R, params.slack, touch)
 

@@ -4,7 +4,7 @@ At every step the wrapped (*inner*) supervisor computes its commands
 ``u_nom``; the filter then goes down the priority chain, follower 1 first.
 Follower ``i`` is checked against every robot ``j < i`` (the reference
 included) at the end of the step, with the required distance
-``R_ij = s + (1 - kappa)(rho_ij - s)``, ``s = 2D + margin``, and all along the
+``R_ij = s + (1 - kappa)(rho_ij - s)``, ``s = 2D + margin + 2 region``, and all along the
 step, with the floor ``F_ij = min(rho_ij, R_ij) - slack``
 (:mod:`formation.safety.along`: both robots on their arcs, certified in
 continuous time). Robots above are
@@ -88,6 +88,7 @@ from formation.safety.candidates import (
 from formation.safety.circles import Circles, circles_at
 from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import check_model, endpoints, model_state, velocities
+from formation.safety.robust import plant_bound, resolve_region
 from formation.safety.walls import walls_at, walls_of
 from formation.supervisor.base import MAX_WRAPPERS, MODE_REF, MODE_VR, Mode, ModeState, Supervisor, get_supervisor
 from formation.supervisor.base import start_certificate as inner_start_certificate
@@ -251,6 +252,17 @@ class SafetyFilter:
     def __repr__(self) -> str:
         return f"SafetyFilter({self.inner!r}, {self.params!r})"
 
+    @staticmethod
+    def refuses(plant: Plant, params: FilterParams | None = None) -> tuple[str, str] | None:
+        """``region = "auto"`` where the plant's tables give no bound (:func:`formation.safety.robust.plant_bound`)."""
+        if params is None or not isinstance(params.region, str):
+            return None
+        try:
+            why = plant_bound(plant).why
+        except ValueError as err:
+            return "supervisor.filter.region", str(err)
+        return None if not why else ("supervisor.filter.region", f'region = "auto": {why}')
+
     def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray | None:
         """The inner supervisor's words (:func:`formation.supervisor.base.start_certificate`): none of its own."""
         return inner_start_certificate(self.inner, plant, state.inner if isinstance(state, WrappedState) else None)
@@ -273,7 +285,7 @@ class SafetyFilter:
     def step(self, t: float, g: Geometry, state: FilterState, plant: Plant) -> tuple[Array, FilterState]:
         """The inner supervisor's commands, filtered; the new state."""
         u_nom, inner = self.inner.step(t, g, state.inner, plant)
-        u, stage, unmet = filter_inputs(g, u_nom, plant, self.params, t=t)
+        u, stage, unmet = filter_inputs(g, u_nom, plant, resolve_region(self.params, plant), t=t)
         active = stage != NOMINAL
         new = FilterState(
             mode=inner.mode,
@@ -304,9 +316,9 @@ def filter_inputs(g: Geometry, u_nom: Array, plant: Plant, params: FilterParams 
 
     Every follower also keeps clear of every circular obstacle
     (:mod:`formation.safety.circles`: a robot above on a straight line that
-    never yields) with ``s = D + r + margin``, and of every wall and polygon
+    never yields) with ``s = D + r + margin + region``, and of every wall and polygon
     edge (:mod:`formation.safety.walls`: a segment standing still) with
-    ``s = D + margin``.
+    ``s = D + margin + region``.
 
     Parameters
     ----------

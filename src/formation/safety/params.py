@@ -11,7 +11,17 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from formation.kinematics import Array
-from formation.schema import NonNegative, NonNegativeOrInf, Params, Positive, Says, number, param, string
+from formation.schema import (
+    NonNegative,
+    NonNegativeOrAuto,
+    NonNegativeOrInf,
+    Params,
+    Positive,
+    Says,
+    number,
+    param,
+    string,
+)
 
 __all__ = ["CLEAR_BELOW", "DEFAULT_FILTER", "PREDICTIONS", "FilterParams"]
 
@@ -31,9 +41,15 @@ class FilterParams(Params):
     table: ClassVar[str] = "supervisor.filter"
 
     margin: NonNegative = param(
-        1.0, "m", "Added to the contact distance 2D: the barrier is s = 2D + margin between control points (7 m for "
-        "the paper's D = 3): 1 m of free space between the bodies, below eq. 9's 2(D + d) = 8 m, so that "
-        "proposed's switching acts first.", says=Says("a margin"),
+        1.0, "m", "Added to the contact distance 2D: the barrier is s = 2D + margin + 2 region between control "
+        "points (7 m for the paper's D = 3 and no region): 1 m of free space between the bodies, below eq. 9's "
+        "2(D + d) = 8 m, so that proposed's switching acts first.", says=Says("a margin"),
+    )
+    region: NonNegativeOrAuto = param(
+        0.0, "m", "Radius of the uncertainty region around every robot (Ogren and Leonard 2003): every barrier is "
+        "widened by it, 2 region between robots and region to an obstacle. With noise and delays within stated "
+        "bounds a region of 2 eps + e_p keeps every pair out of contact (docs/safety.md, \"Under noise and "
+        "delay\"); \"auto\": that value, from the scenario's [noise], [disturbance], [comm] and limits.",
     )
     kappa: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False), BeforeValidator(number)] = param(
         1.0, "", "Discrete barrier rate in (0, 1]: the distance required after the step is R_ij = s + (1 - kappa)"
@@ -78,8 +94,20 @@ class FilterParams(Params):
     )
 
     def barrier(self, D: Array) -> Array:
-        """``s = 2D + margin`` [m] for body radii ``D`` (B,)."""
-        return 2.0 * np.asarray(D, dtype=float) + self.margin
+        """``s = 2D + margin + 2 region`` [m] between robots of body radii ``D`` (B,)."""
+        return 2.0 * np.asarray(D, dtype=float) + (self.margin + 2.0 * self._region())
+
+    @property
+    def obstacle_margin(self) -> float:
+        """``margin + region`` [m]: added to the contact distance of a robot and an obstacle (only the robot's
+        pose is uncertain)."""
+        return self.margin + self._region()
+
+    def _region(self) -> float:
+        if isinstance(self.region, str):
+            raise ValueError('[supervisor.filter] region = "auto" is worked out by a scenario '
+                             "(Scenario.make_supervisor); a filter built alone takes a number")
+        return self.region
 
     def required(self, rho: Array, s: Array) -> Array:
         """``R = s + (1 - kappa)(rho - s)``: the distance a pair must keep after the step.

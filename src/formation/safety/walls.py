@@ -1,7 +1,7 @@
 """Walls and polygons for the safety filter: static segments every follower keeps its floor from along every step.
 
 A wall is a segment; a polygon is its edges. Against each segment a follower's
-control point has the barrier ``s = D + margin`` (its body of radius ``D``
+control point has the barrier ``s = D + margin + region`` (its body of radius ``D``
 touches the segment at ``D``), the required distance
 ``R = min(rho, s + (1 - kappa)(rho - s))`` after the step (``rho`` the
 distance now: inside the barrier a follower must not come closer, as against
@@ -104,6 +104,6 @@ def walls_of(obs: Obstacles | None) -> Array | None:
 def walls_at(seg: Array, p_i: Array, D: Array, params: FilterParams) -> Walls:
     """Follower control points ``p_i`` (b, 2) against the segments ``seg``: ``R`` and floors (b, S)."""
     rho = segment_distance(p_i, seg[:, :2], seg[:, 2:])
-    s = D + params.margin
+    s = D + params.obstacle_margin
     R = np.minimum(rho, params.required(rho, s))
     return Walls(seg, R, floors(rho, R, params.slack, D[:, None]))

@@ -93,6 +93,8 @@ def _range(node: Mapping[str, Any]) -> str:
     """The allowed values of a number, integer or string node, in words."""
     if "enum" in node:
         return ", ".join(f"`{json.dumps(v)}`" for v in node["enum"])
+    if "const" in node:
+        return f"`{json.dumps(node['const'])}`"
     if "x-text" in node:  # a pattern, in words
         return str(node["x-text"])
     parts = []

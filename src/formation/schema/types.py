@@ -15,7 +15,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from numbers import Integral, Real
-from typing import Annotated, Any, TypeAlias
+from typing import Annotated, Any, Literal, TypeAlias
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, Field, ValidationError, ValidationInfo
 
@@ -34,6 +34,7 @@ __all__ = [
     "Integer",
     "MinLength",
     "NonNegative",
+    "NonNegativeOrAuto",
     "NonNegativeOrInf",
     "Number",
     "Positive",
@@ -164,6 +165,24 @@ NonNegativeOrInf: TypeAlias = Annotated[
     Field(ge=0, allow_inf_nan=True, json_schema_extra={"x-allow-inf": True}),
     AfterValidator(_bounded_if_finite),
     _NUMBER,
+]
+
+
+def _number_or_auto(value: Any) -> float | str:
+    if isinstance(value, str):
+        if value == "auto":
+            return value
+        raise invalid(f'expected a number >= 0 or "auto", got {kind(value)}')
+    x = number(value)
+    if not 0.0 <= x <= MAX_MAGNITUDE:
+        raise invalid(f'expected a number >= 0 or "auto", got {x:g}' if x < 0.0 else _too_big(x))
+    return x
+
+
+#: A finite number in ``[0, MAX_MAGNITUDE]``, or ``"auto"`` (a value the scenario works out).
+NonNegativeOrAuto: TypeAlias = Annotated[
+    Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False)] | Literal["auto"],
+    BeforeValidator(_number_or_auto),
 ]
 #: A finite number > 0 of any size (``sim.duration``, ``sim.dt``: bounded through ``MAX_STEPS``).
 PositiveTime: TypeAlias = Annotated[float, Field(gt=0, allow_inf_nan=False), _NUMBER]
