@@ -63,6 +63,29 @@ def test_the_bounds_hold_on_random_realisations(dt: float, v_max: float, w_max: 
         assert math.hypot(*(pred[:2] - path[:2])) <= b.arc + 1e-9
 
 
+@settings(max_examples=100, deadline=None)
+@given(dt=st.floats(0.005, 0.1), v_max=st.floats(0.5, 10.0), w_max=st.floats(0.2, 4.0),
+       v_ref=st.floats(-12.0, 12.0), w_ref=st.floats(-3.0, 3.0), sp=st.floats(0.0, 0.3), sh=st.floats(0.0, 0.1),
+       cn=st.floats(0.5, 4.0), lag=st.integers(0, 6), g=st.floats(0.1, 1.0), seed=st.integers(0, 2**32 - 1))
+def test_the_bounds_hold_for_the_reference(dt: float, v_max: float, w_max: float, v_ref: float, w_ref: float,
+                                           sp: float, sh: float, cn: float, lag: int, g: float, seed: int) -> None:
+    """The reference drives its own input exactly, unclipped (faster than the followers' limits too, and
+    whatever their gains): its pose seen ``lag`` steps late with clipped noise, and its arc predicted from it,
+    stay within the bounds."""
+    rng = np.random.default_rng(seed)
+    b = error_bound(dt, v_max, w_max, NoiseParams(position=sp, heading=sh, clip=cn),
+                    DisturbanceParams(gain=(g, g)), CommParams(delay=lag * dt), reference=(abs(v_ref), abs(w_ref)))
+    u = np.array([v_ref, w_ref])
+    q = [np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-np.pi, np.pi)])]
+    for _ in range(lag):
+        q.append(step(q[-1], u, dt))
+    seen = q[0] + np.clip(rng.standard_normal(3), -cn, cn) * np.array([sp, sp, sh])
+    assert math.hypot(*(seen[:2] - q[lag][:2])) <= b.position + 1e-9
+    assert abs(float(wrap_angle(seen[2] - q[lag][2]))) <= b.heading + 1e-9
+    for s in np.linspace(0.0, 1.0, 21):
+        assert math.hypot(*(step(seen, u, s * dt)[:2] - step(q[lag], u, s * dt)[:2])) <= b.arc + 1e-9
+
+
 def test_the_region_is_the_stated_formula_and_zero_without_uncertainty() -> None:
     off = error_bound(0.01, 5.0, 2.0, NoiseParams(), DisturbanceParams(), CommParams())
     assert (off.position, off.heading, off.arc, off.region, off.why) == (0.0, 0.0, 0.0, 0.0, "")
@@ -154,7 +177,7 @@ def test_a_filter_alone_takes_a_number_or_its_plant_bound(limits: fm.Scenario) -
     plain = simulate_batch(limits.to_plant(), "proposed+filter")
     auto = simulate_batch(limits.to_plant(), sup)
     np.testing.assert_array_equal(plain.tally.min_distance, auto.tally.min_distance)
-    with pytest.raises(ValueError, match="worked out by a scenario"):
+    with pytest.raises(ValueError, match="worked out from a plant"):
         FilterParams(region="auto").barrier(np.array([3.0]))
 
 
@@ -164,6 +187,15 @@ def test_a_low_region_is_warned_of(limits: fm.Scenario) -> None:
     assert not any("region" in w for w in _robust(limits, "auto", **noisy).warnings())
     assert any("covers no stated bound" in w
                for w in _robust(limits, 0.1, noise=NoiseParams(position=0.05)).warnings())
+    off = dataclasses.replace(_robust(limits, 1.0, **noisy), supervisor_params=(
+        ("filter", FilterParams(region=1.0, kappa=0.5, prediction="previous")),))
+    said = [w for w in off.warnings() if "not covered by its guarantee" in w]
+    assert len(said) == 1 and 'prediction = "previous"' in said[0] and "kappa = 0.5" in said[0]
+    walls = fm.load_scenario("obstacles")
+    assert walls.to_plant().obstacles.segments()[0].size
+    walled = dataclasses.replace(walls, supervisor="proposed+filter", noise=NoiseParams(position=0.05, clip=3.0),
+                                 supervisor_params=(("filter", FilterParams(region="auto")),))
+    assert any("walls and polygons" in w for w in walled.warnings())
 
 
 class Last:

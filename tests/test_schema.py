@@ -96,6 +96,9 @@ def _errors(node: dict, value: Any, root: dict, path: str = "") -> list[str]:
         elif key == "enum":
             if value not in want:
                 out.append(f"{path}: not one of {want}")
+        elif key == "const":
+            if value != want or type(value) is not type(want):
+                out.append(f"{path}: not {want!r}")
         elif key == "anyOf":
             if all(_errors(sub, value, root, path) for sub in want):
                 out.append(f"{path}: matches none of anyOf")

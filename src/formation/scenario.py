@@ -264,13 +264,11 @@ class Scenario:
 
     def _region_warnings(self) -> list[str]:
         from formation.safety.params import FilterParams
-        from formation.safety.robust import region_warning
+        from formation.safety.robust import region_warnings
 
         if "filter" not in self.supervisor.split("+")[1:]:
             return []
-        params = dict(self.supervisor_params).get("filter", FilterParams())
-        said = region_warning(params, self.to_plant())
-        return [said] if said else []
+        return region_warnings(dict(self.supervisor_params).get("filter", FilterParams()), self.to_plant())
 
     def _infeasible_pairs(self) -> list[str]:
         from formation.safety.backup import plant_problem

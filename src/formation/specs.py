@@ -117,12 +117,14 @@ def _supervisor_enum(js: dict[str, Any]) -> None:
     from formation.supervisor.base import MAX_WRAPPERS, supervisor_names, wrapper_suffixes
 
     names = list(supervisor_names())
-    js["anyOf"] = [{"enum": names}]
+    js.pop("type", None)  # a name (a string) or a table: each branch says which
+    js["anyOf"] = [{"type": "string", "enum": names}]
     if wrapper_suffixes():
         plain = "|".join(re.escape(n) for n in names)
         wrap = "|".join(re.escape(w) for w in wrapper_suffixes())
         text = " or ".join(f"`<name>+{w}`" for w in wrapper_suffixes())
-        js["anyOf"].append({"pattern": f"^({plain})(\\+({wrap})){{1,{MAX_WRAPPERS}}}$", "x-text": text})
+        js["anyOf"].append({"type": "string", "pattern": f"^({plain})(\\+({wrap})){{1,{MAX_WRAPPERS}}}$",
+                            "x-text": text})
     tables = _supervisor_tables_model()
     sub = TypeAdapter(tables).json_schema(mode="validation")
     defs = sub.get("$defs", {})

@@ -18,6 +18,7 @@ from formation.kinematics import Array
 from formation.plant import Plant
 from formation.safety.params import DEFAULT_FILTER, FilterParams
 from formation.safety.predict import check_model
+from formation.safety.robust import resolve_region
 from formation.scenario import Scenario, load_scenario
 from formation.supervisor.base import Supervisor, is_supervisor_name, supervisor_problem, unknown_supervisor
 from formation.sweep.spec import Draw
@@ -231,6 +232,7 @@ def setup(config: EnvConfig, *, every_follower: bool = False) -> Setup:
     if shield is not None:
         try:
             check_model(plant.dynamics)
+            shield = resolve_region(shield, plant)  # region = "auto": the plant's bound
         except ValueError as err:
             raise ValueError(f"formation.envs: shield: {err}") from None
     return Setup(

@@ -47,9 +47,10 @@ class FilterParams(Params):
     )
     region: NonNegativeOrAuto = param(
         0.0, "m", "Radius of the uncertainty region around every robot (Ogren and Leonard 2003): every barrier is "
-        "widened by it, 2 region between robots and region to an obstacle. With noise and delays within stated "
-        "bounds a region of 2 eps + e_p keeps every pair out of contact (docs/safety.md, \"Under noise and "
-        "delay\"); \"auto\": that value, from the scenario's [noise], [disturbance], [comm] and limits.",
+        "widened by it, 2 region between robots and region to an obstacle. Under bounded noise, disturbances and "
+        "delays a region of 2 eps + e_p keeps the bodies margin - slack apart until a step has no passing input "
+        "(the unicycle, prediction filtered, kappa 1, robots and circles, not walls: docs/safety.md, \"Under noise "
+        "and delay\"); \"auto\": that value, from the scenario's [noise], [disturbance], [comm] and limits.",
     )
     kappa: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False), BeforeValidator(number)] = param(
         1.0, "", "Discrete barrier rate in (0, 1]: the distance required after the step is R_ij = s + (1 - kappa)"
@@ -105,8 +106,8 @@ class FilterParams(Params):
 
     def _region(self) -> float:
         if isinstance(self.region, str):
-            raise ValueError('[supervisor.filter] region = "auto" is worked out by a scenario '
-                             "(Scenario.make_supervisor); a filter built alone takes a number")
+            raise ValueError('[supervisor.filter] region = "auto" is worked out from a plant '
+                             "(formation.safety.robust.resolve_region) before its barriers are")
         return self.region
 
     def required(self, rho: Array, s: Array) -> Array:

@@ -4,12 +4,14 @@ The filter acts on the poses it is given (:mod:`formation.uncertainty`: measured
 ``delay`` late) and predicts every robot's arc over the step from them. When every robot's true position
 stays within ``eps`` of the arc predicted for it at every instant of every step, and the pose acted on
 within ``e_p`` of the true one at the step, a filter whose barriers are widened by a region ``u >= 2 eps +
-e_p`` around every robot (``[supervisor.filter] region``) keeps every pair of bodies at least
-``margin - slack`` apart at every instant, at every step where a candidate passes (``unmet_steps`` counts
-the others): docs/safety.md, "Under noise and delay", has the argument.
+e_p`` around every robot (``[supervisor.filter] region``) keeps every pair of bodies, and every body and
+circle, at least ``margin - slack`` apart at every instant up to the first step where no candidate passes
+(``unmet_steps``), for the ``unicycle`` with ``prediction = "filtered"``, ``kappa = 1`` and a start at the
+widened barrier or more: docs/safety.md, "Under noise and delay", has the argument and where it stops.
 
 :func:`error_bound` works out ``e_p``, ``e_theta`` and ``eps`` from the stated bounds, per robot and step
-(``tau = lag dt`` the delay in whole steps, ``c`` the truncations ``[noise] clip``, ``[disturbance] clip``):
+(``tau = lag dt`` the delay in whole steps, ``c`` the clips ``[noise] clip``, ``[disturbance] clip``), for a
+follower:
 
 * the pose acted on: ``e_p = sqrt(2) c_n sigma_p + v_bar tau``, ``e_theta = c_n sigma_theta + omega_bar tau``,
   where ``v_bar = min(v_max, g_v v_max + c_d sigma_v)`` and ``omega_bar = min(omega_max, g_omega omega_max + c_d
@@ -17,9 +19,11 @@ the others): docs/safety.md, "Under noise and delay", has the argument.
 * along the step (the command from another pose, applied with its error): ``eps = e_p + v_max dt e_theta + dv dt +
   v_max dw dt^2 / 2``, ``dv = |1 - g_v| v_max + c_d sigma_v``, ``dw = |1 - g_omega| omega_max + c_d sigma_omega``
   (``|e^{ia} - e^{ib}| <= |a - b|`` under the integral of the arc; clipping to the limits only shrinks an
-  error).
+  error);
 
-A bound is infinite, with the reason, where the stated tables give none: untruncated Gaussian noise or
+and for the reference, whose input is exact and never clipped, the same with its own largest ``|v|`` and
+``|omega|`` in place of ``v_bar``, ``omega_bar`` and ``v_max``, and ``dv = dw = 0``. The bounds are the larger of
+the two. A bound is infinite, with the reason, where the stated tables give none: unclipped Gaussian noise or
 disturbances, lost messages (a pose may go unheard for any number of steps), and a term that multiplies a
 speed without an actuator limit.
 """
@@ -38,7 +42,7 @@ from formation.uncertainty import CommParams, DisturbanceParams, NoiseParams, Un
 if TYPE_CHECKING:
     from formation.plant import Plant
 
-__all__ = ["ErrorBound", "error_bound", "plant_bound", "region_warning", "resolve_region"]
+__all__ = ["ErrorBound", "error_bound", "plant_bound", "region_warnings", "resolve_region"]
 
 
 @dataclass(frozen=True)
@@ -84,10 +88,21 @@ def _unbounded(noise: NoiseParams, disturbance: DisturbanceParams, comm: CommPar
     return ""
 
 
+def _robot(noise: NoiseParams, dt: float, tau: float, speed: tuple[float, float], command: float,
+           error: tuple[float, float]) -> tuple[float, float, float]:
+    """``(e_p, e_theta, eps)`` of a robot whose speeds applied are within ``speed`` = ``(v, omega)``, whose
+    commanded speed is within ``command`` and whose applied input is within ``error`` = ``(dv, dw)`` of it."""
+    e_p = math.sqrt(2.0) * noise.clip * noise.position + _times(speed[0], tau)
+    e_th = noise.clip * noise.heading + _times(speed[1], tau)
+    eps = e_p + _times(_times(command, dt), e_th) + error[0] * dt + _times(_times(command, error[1]), dt * dt / 2.0)
+    return e_p, e_th, eps
+
+
 def error_bound(dt: float, v_max: float, omega_max: float, noise: NoiseParams, disturbance: DisturbanceParams,
-                comm: CommParams) -> ErrorBound:
-    """The bounds ``e_p``, ``e_theta``, ``eps`` of one robot over a step of ``dt`` under the limits ``v_max``,
-    ``omega_max`` (``inf``: none) and the stated tables (module docstring).
+                comm: CommParams, reference: tuple[float, float] = (0.0, 0.0)) -> ErrorBound:
+    """The bounds ``e_p``, ``e_theta``, ``eps`` of every robot over a step of ``dt`` under the limits ``v_max``,
+    ``omega_max`` (``inf``: none) and the stated tables (module docstring): the larger of a follower's and the
+    reference's, whose input is exact and never clipped, its largest ``(|v|, |omega|)`` being ``reference``.
 
     Examples
     --------
@@ -105,11 +120,11 @@ def error_bound(dt: float, v_max: float, omega_max: float, noise: NoiseParams, d
     tau = comm_lag(comm.delay, dt) * dt
     v_bar = min(v_max, _times(g_v, v_max) + w_v)  # the simulator clips the applied inputs to the limits
     w_bar = min(omega_max, _times(g_w, omega_max) + w_w)
-    e_p = math.sqrt(2.0) * noise.clip * noise.position + _times(v_bar, tau)
-    e_th = noise.clip * noise.heading + _times(w_bar, tau)
     dv = _times(abs(1.0 - g_v), v_max) + w_v
     dw = _times(abs(1.0 - g_w), omega_max) + w_w
-    eps = e_p + _times(_times(v_max, dt), e_th) + dv * dt + _times(_times(v_max, dw), dt * dt / 2.0)
+    follower = _robot(noise, dt, tau, (v_bar, w_bar), v_max, (dv, dw))
+    ref = _robot(noise, dt, tau, reference, reference[0], (0.0, 0.0))
+    e_p, e_th, eps = (max(a, b) for a, b in zip(follower, ref, strict=True))
     if math.isinf(eps):
         return ErrorBound(e_p, e_th, eps, "a speed or turn rate without an actuator limit ([robot] v_max, "
                           "omega_max) multiplies a delay, a heading error or a gain error")
@@ -129,7 +144,10 @@ def plant_bound(plant: Plant) -> ErrorBound:
     if v.size > 1 or w.size > 1:
         raise ValueError('[supervisor.filter] region = "auto" takes one v_max and one omega_max for the batch; '
                          "give the region as a number")
-    return error_bound(plant.dt, float(v[0]), float(w[0]), u.noise, u.disturbance, u.comm)
+    inputs = plant.u_ref if plant.schedule is None else np.concatenate([plant.u_ref, plant.schedule[:, 1:]])
+    ref = np.abs(inputs).max(axis=0)
+    return error_bound(plant.dt, float(v[0]), float(w[0]), u.noise, u.disturbance, u.comm,
+                       reference=(float(ref[0]), float(ref[1])))
 
 
 def resolve_region(params: FilterParams, plant: Plant) -> FilterParams:
@@ -148,19 +166,30 @@ def resolve_region(params: FilterParams, plant: Plant) -> FilterParams:
     return params.replace(region=bound.region)
 
 
-def region_warning(params: FilterParams, plant: Plant) -> str | None:
-    """What to tell of a filter whose region does not cover the plant's stated uncertainty; ``None`` if it does
-    (or nothing is uncertain, or ``region = "auto"``, which covers it or is refused)."""
-    if plant.uncertainty is None or isinstance(params.region, str):
-        return None
-    try:
-        bound = plant_bound(plant)
-    except ValueError:
-        return None
-    if bound.why:
-        return f"the safety filter's region covers no stated bound ({bound.why}): no guarantee under them"
-    if params.region < bound.region:
-        return (f"the safety filter's region {params.region:g} m is below the {bound.region:.3g} m the stated "
-                '[noise], [disturbance] and [comm] need (region = "auto" takes it; docs/safety.md, "Under noise '
-                'and delay")')
-    return None
+def region_warnings(params: FilterParams, plant: Plant) -> list[str]:
+    """What to tell of a filter's region: below the plant's stated uncertainty, or outside the claim's
+    conditions (docs/safety.md, "Under noise and delay"); nothing for a region of 0 without uncertainty."""
+    out = []
+    if plant.uncertainty is not None and not isinstance(params.region, str):
+        try:
+            bound = plant_bound(plant)
+        except ValueError:
+            bound = None
+        if bound is not None and bound.why:
+            out.append(f"the safety filter's region covers no stated bound ({bound.why}): no guarantee under them")
+        elif bound is not None and params.region < bound.region:
+            out.append(f"the safety filter's region {params.region:g} m is below the {bound.region:.3g} m the stated "
+                       '[noise], [disturbance] and [comm] need (region = "auto" takes it; docs/safety.md, "Under '
+                       'noise and delay")')
+    if params.region == 0.0 or (isinstance(params.region, str) and plant.uncertainty is None):
+        return out
+    outside = [what for what, off in (
+        (f"the {plant.dynamics.name} model (the unicycle only)", plant.dynamics.name != "unicycle"),
+        ('prediction = "previous"', params.prediction != "filtered"), (f"kappa = {params.kappa:g} (1 only)",
+                                                                        params.kappa != 1.0),
+        ("walls and polygons", plant.obstacles is not None and len(plant.obstacles.segments()[0]) > 0),
+    ) if off]
+    if outside:
+        out.append(f"the safety filter's region is not covered by its guarantee with {', '.join(outside)} "
+                   '(docs/safety.md, "Under noise and delay")')
+    return out

@@ -169,13 +169,14 @@ NonNegativeOrInf: TypeAlias = Annotated[
 
 
 def _number_or_auto(value: Any) -> float | str:
-    if isinstance(value, str):
-        if value == "auto":
-            return value
-        raise invalid(f'expected a number >= 0 or "auto", got {kind(value)}')
+    expected = f'expected a number from 0 to {MAX_MAGNITUDE:g} or "auto"'
+    if value == "auto" and isinstance(value, str):
+        return value
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise invalid(f"{expected}, got {kind(value)}")
     x = number(value)
     if not 0.0 <= x <= MAX_MAGNITUDE:
-        raise invalid(f'expected a number >= 0 or "auto", got {x:g}' if x < 0.0 else _too_big(x))
+        raise invalid(f"{expected}, got {x:g}")
     return x
 
 
