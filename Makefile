@@ -70,6 +70,8 @@ docs-data: $(VENV)/.installed-test
 	$(PY) benchmarks/examples_table.py --json docs/data/examples.json
 	$(PY) benchmarks/passage_table.py --json docs/data/passage.json
 	$(PY) benchmarks/uncertainty_table.py --trials 200 --json docs/data/uncertainty.json
+	$(PY) benchmarks/robust_filter.py --spec paper-10k --trials 1000 --workers 2 --json docs/data/robust-filter-10k.json
+	$(PY) benchmarks/robust_filter.py --trials 1000 --workers 2 --json docs/data/robust-filter.json
 	$(PY) benchmarks/envs_random_policy.py --episodes 500 --json docs/data/envs.json
 	$(PY) benchmarks/view_screenshot.py --json docs/data/view.json
 	$(PY) benchmarks/docs_tables.py

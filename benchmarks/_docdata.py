@@ -19,7 +19,7 @@ import math
 import os
 import shlex
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +68,12 @@ def number(x: float | None) -> float | None:
 def fmt(x: float | None, spec: str) -> str:
     """``x`` formatted, ``-`` for ``None``."""
     return "-" if x is None else format(x, spec)
+
+
+def runs_cell(row: Mapping[str, Any], n: int) -> str:
+    """A row's contact runs of ``n`` with their 95% interval: ``3 of 1000 [0.001, 0.009]``."""
+    lo, hi = row["ci"]
+    return f"{row['contacts']} of {n} [{lo:.3f}, {hi:.3f}]"
 
 
 def table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:

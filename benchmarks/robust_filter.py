@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -29,7 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from _docdata import add_json_option, save, table, views
+from _docdata import add_json_option, runs_cell, save, table, views
 from formation.metrics import wilson
 from formation.plant import Plant
 from formation.safety.params import FilterParams
@@ -44,9 +45,9 @@ from formation.uncertainty import CommParams, DisturbanceParams, NoiseParams
 CLIP = 3.0  # every noise draw clipped at 3 standard deviations: a bounded noise
 
 
-def _noise(sigma: float, clip: float = CLIP, heading: float = 0.2) -> dict[str, Any]:
-    """Noise of ``sigma`` [m] on x and y and ``heading * sigma`` [rad] on theta, clipped at ``clip``."""
-    return {"noise": {"position": sigma, "heading": heading * sigma, "clip": clip}}
+def _noise(sigma: float, clip: float = CLIP, heading: bool = True) -> dict[str, Any]:
+    """Noise of ``sigma`` [m] on x and y and ``sigma / 5`` [rad] on theta (or none), clipped at ``clip``."""
+    return {"noise": {"position": sigma, "heading": sigma / 5.0 if heading else 0.0, "clip": clip}}
 
 
 def _delay(tau: float) -> dict[str, Any]:
@@ -72,9 +73,9 @@ ROWS: dict[str, tuple[Row, ...]] = {
         (_noise(0.05, 0.0), _noise(0.05)),
     ),
     "paper-10k": (
-        *((_noise(s, heading=0.0), r) for s in (0.02, 0.05, 0.1) for r in (0.0, "auto")),
-        *((_noise(s, heading=0.0), _noise(0.05, heading=0.0)) for s in (0.1, 0.2)),
-        (_noise(0.05, 0.0, heading=0.0), _noise(0.05, heading=0.0)),
+        *((_noise(s, heading=False), r) for s in (0.02, 0.05, 0.1) for r in (0.0, "auto")),
+        *((_noise(s, heading=False), _noise(0.05, heading=False)) for s in (0.1, 0.2)),
+        (_noise(0.05, 0.0, heading=False), _noise(0.05, heading=False)),
     ),
 }
 _TABLES = {"noise": NoiseParams, "disturbance": DisturbanceParams, "comm": CommParams}
@@ -155,8 +156,10 @@ def measure(name: str, trials: int, workers: int) -> dict[str, Any]:
                          "unmet": int(df["unmet_steps"].sum()), "reach": float(df["reached"].mean()),
                          "interventions": float(df["interventions"].mean())})
             print(label, says, f"{value:.3f} m", f"{k} contacts", f"{time.perf_counter() - t0:.0f} s", flush=True)
-    return {"spec": name, "trials": trials, "duration": spec.base.sim.duration, "dt": dt, "v_max": rob.v_max,
-            "omega_max": rob.omega_max, "clip": CLIP, "wall": time.perf_counter() - t0, "rows": rows}
+    return {"spec": name, "trials": trials, "duration": spec.base.sim.duration, "dt": dt,
+            "v_max": None if math.isinf(rob.v_max) else rob.v_max,  # JSON has no infinity: None, no limit
+            "omega_max": None if math.isinf(rob.omega_max) else rob.omega_max, "clip": CLIP,
+            "wall": time.perf_counter() - t0, "rows": rows}
 
 
 def render(results: dict[str, Any], view: str | None) -> str:
@@ -165,9 +168,8 @@ def render(results: dict[str, Any], view: str | None) -> str:
     n = results["trials"]
     out = []
     for r in results["rows"]:
-        lo, hi = r["ci"]
-        region = f"{r['region']:.3g} ({r['says']})" if r["says"] not in ("0",) else "0"
-        out.append([r["setting"], region, f"{r['contacts']} of {n} [{lo:.3f}, {hi:.3f}]",
+        region = f"{r['region']:.3g} ({r['says']})" if r["says"] != "0" else "0"
+        out.append([r["setting"], region, runs_cell(r, n),
                     f"{r['p1']:.2f} / {r['min']:.2f}", f"{r['unmet']}", f"{r['reach']:.3f}",
                     f"{r['interventions']:.1f}"])
     return table(["setting", "region [m]", "contact runs [95% CI]", "min distance p1 / min [m]", "unmet steps",

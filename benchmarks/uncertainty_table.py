@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from _docdata import add_json_option, save, table, views
+from _docdata import add_json_option, runs_cell, save, table, views
 from formation.metrics import wilson
 from formation.sweep import apply_draws, draw_trials, load_sweep_spec
 from formation.sweep.rows import simulate_rows
@@ -86,9 +86,8 @@ def render(results: dict[str, Any], view: str | None) -> str:
     n = results["trials"]
     out = []
     for r in results["rows"]:
-        lo, hi = r["ci"]
         inter = f"{r['interventions']:.1f}" if "+" in r["supervisor"] else "-"
-        out.append([r["setting"], f"`{r['supervisor']}`", f"{r['contacts']} of {n} [{lo:.3f}, {hi:.3f}]",
+        out.append([r["setting"], f"`{r['supervisor']}`", runs_cell(r, n),
                     f"{r['p1']:.2f} / {r['min']:.2f}", f"{r['reach']:.3f}", inter])
     return table(["setting", "supervisor", "contact runs [95% CI]", "min distance p1 / min [m]", "reach",
                   "intervention steps / run"], out)
