@@ -295,3 +295,26 @@ def test_the_measuring_script_writes_what_its_table_shows(tmp_path):
     assert [(r["policy"], r["shield"]) for r in rows] == [("random", False), ("random", True),
                                                          ("scripted", False), ("scripted", True)]
     assert all(r["episodes"] == 3 and 0 <= r["learner_contacts"] <= r["any_contacts"] <= 3 for r in rows)
+
+
+def test_a_partial_reset_re_plans_the_formation_changes_of_its_rows_only() -> None:
+    """corridor's changes with drawn starts: after resetting rows 3 and 7 the batch's plan is the one computed
+    afresh for every row (each row's changes equal, its offsets equal at every step), and the rows kept keep
+    their plan's arrays."""
+    from dataclasses import replace
+
+    from formation.sweep.spec import Draw
+
+    env = FollowerVectorEnv(scenario="corridor", num_envs=6, starts=Draw())
+    env.reset(seed=0)
+    ep = env.episodes
+    before = ep.plant.plan
+    ep.reset(np.array([1, 4]), [np.random.default_rng(1), np.random.default_rng(2)])
+    assert "plan" in ep.plant.__dict__  # spliced by the reset, not computed again for every row
+    plan, fresh = ep.plant.plan, replace(ep.plant).plan
+    assert plan is not None and fresh is not None
+    assert [plan.changes(b) for b in range(6)] == [fresh.changes(b) for b in range(6)]
+    for k in range(0, ep.plant.steps + 1, 97):
+        np.testing.assert_array_equal(plan.offset_at(k), fresh.offset_at(k))
+    kept = [0, 2, 3, 5]
+    np.testing.assert_array_equal(plan.offset_at(0)[kept], before.offset_at(0)[kept])

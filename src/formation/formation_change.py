@@ -136,6 +136,26 @@ class Plan:
         """Every robot's ``(r, l)`` at step ``k`` (an int, or one per scenario (B,)): (B, N, 2)."""
         return np.asarray(self.offset[np.arange(self.offset.shape[0]), self.index_at(k)])
 
+    def with_rows(self, rows: IntArray, sub: Plan) -> Plan:
+        """This plan with its scenarios ``rows`` replaced by ``sub``'s (one row of ``sub`` each, in order): a
+        scenario's plan depends on its own values only (:func:`plan_changes`), so the others need no new one."""
+        C = max(self.steps.shape[1], sub.steps.shape[1])
+        a, b = self._padded(C), sub._padded(C)
+        steps, which, offset = a.steps.copy(), a.which.copy(), a.offset.copy()
+        steps[rows], which[rows], offset[rows] = b.steps, b.which, b.offset
+        return Plan(steps, which, offset)
+
+    def _padded(self, C: int) -> Plan:
+        """The same plan with room for ``C`` changes (a step past the run, the last formation kept)."""
+        c = self.steps.shape[1]
+        if c == C:
+            return self
+        extra = C - c
+        pad = np.full((self.steps.shape[0], extra), np.iinfo(np.int64).max, dtype=np.int64)
+        return Plan(np.concatenate([self.steps, pad], axis=1),
+                    np.concatenate([self.which, np.repeat(self.which[:, -1:], extra, axis=1)], axis=1),
+                    np.concatenate([self.offset, np.repeat(self.offset[:, -1:], extra, axis=1)], axis=1))
+
     def changes(self, b: int) -> list[tuple[int, int]]:
         """The changes of scenario ``b``: ``(step, formation)`` in order."""
         return [(int(k), int(f)) for k, f in zip(self.steps[b], self.which[b, 1:], strict=True)

@@ -111,7 +111,12 @@ class Episodes:
             for b, rng in zip(rows, rngs, strict=True):
                 d = draw_trial(s.scenario, s.draw, rng)
                 q0[b, 1:], offset[b, 1:], k_vr[b], k_ll[b] = d.starts, d.offsets, d.k_vr, d.k_ll
-            p = self.plant = replace(p, q0=q0, offset=offset, k_vr=k_vr, k_ll=k_ll)
+            old, p = p, replace(p, q0=q0, offset=offset, k_vr=k_vr, k_ll=k_ll)
+            if len(rows) < self.B and p.formations is not None:  # re-plan the changes of the rows drawn only
+                was, drawn = old.plan, p.take(rows).plan
+                if was is not None and drawn is not None:
+                    p.__dict__["plan"] = was.with_rows(rows, drawn)  # Plant.plan's cache
+            self.plant = p
         if len(rows) == self.B:
             self.x = p.dynamics.initial(p.q0, p.u_ref)
             self.vel = p.initial_velocity()
