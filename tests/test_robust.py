@@ -100,8 +100,9 @@ def test_the_region_is_the_stated_formula_and_zero_without_uncertainty() -> None
     (NoiseParams(position=0.1), DisturbanceParams(), CommParams(), (5.0, 2.0), "[noise] is Gaussian"),
     (NoiseParams(), DisturbanceParams(additive=(0.1, 0.0)), CommParams(), (5.0, 2.0), "[disturbance] additive"),
     (NoiseParams(), DisturbanceParams(), CommParams(drop=0.1), (5.0, 2.0), "[comm] drop > 0"),
-    (NoiseParams(), DisturbanceParams(), CommParams(delay=0.05), (math.inf, 2.0), "without an actuator limit"),
-    (NoiseParams(heading=0.01, clip=2.0), DisturbanceParams(), CommParams(), (math.inf, 2.0), "without an actuator"),
+    (NoiseParams(), DisturbanceParams(), CommParams(delay=0.05), (math.inf, 2.0),
+     "a delay needs actuator limits: set [robot] v_max"),
+    (NoiseParams(heading=0.01, clip=2.0), DisturbanceParams(), CommParams(), (math.inf, 2.0), "heading noise needs"),
 ])
 def test_no_bound_where_the_tables_give_none(noise: NoiseParams, dist: DisturbanceParams, comm: CommParams,
                                              limits: tuple[float, float], says: str) -> None:
@@ -191,6 +192,10 @@ def test_a_low_region_is_warned_of(limits: fm.Scenario) -> None:
         ("filter", FilterParams(region=1.0, kappa=0.5, prediction="previous")),))
     said = [w for w in off.warnings() if "not covered by its guarantee" in w]
     assert len(said) == 1 and 'prediction = "previous"' in said[0] and "kappa = 0.5" in said[0]
+    inside = dataclasses.replace(_robust(limits, 2.0, **noisy), followers=(
+        dataclasses.replace(limits.followers[0], pose=(100.0, -10.5, 0.0)), limits.followers[1]))
+    assert any("F1 start 10.5 m apart, inside the widened barrier" in w for w in inside.warnings())
+    assert not any("widened barrier" in w for w in _robust(limits, 2.0, **noisy).warnings())
     walls = fm.load_scenario("obstacles")
     assert walls.to_plant().obstacles.segments()[0].size
     walled = dataclasses.replace(walls, supervisor="proposed+filter", noise=NoiseParams(position=0.05, clip=3.0),

@@ -92,9 +92,10 @@ def _region_line(sc: Scenario, pad: str) -> None:
     from formation.safety.robust import plant_bound
 
     params = dict(sc.supervisor_params).get("filter")
-    if params is None or params.region != "auto":
+    if params is None or params.region != "auto" or "filter" not in sc.supervisor.split("+")[1:]:
         return
     b = plant_bound(sc.to_plant())
-    said = (f"{b.region:.4g} m (pose error {b.position:.3g} m, {b.heading:.3g} rad; along a step {b.arc:.3g} m)"
+    said = (f"{b.region:.4g} m = 2 eps + e_p (pose error e_p = {b.position:.3g} m, e_theta = {b.heading:.3g} rad; "
+            f"along a step eps = {b.arc:.3g} m)"
             if not b.why else f"no bound ({b.why})")
     typer.echo(f'{pad}[supervisor.filter] region = "auto": {said}')

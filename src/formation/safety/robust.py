@@ -126,9 +126,19 @@ def error_bound(dt: float, v_max: float, omega_max: float, noise: NoiseParams, d
     ref = _robot(noise, dt, tau, reference, reference[0], (0.0, 0.0))
     e_p, e_th, eps = (max(a, b) for a, b in zip(follower, ref, strict=True))
     if math.isinf(eps):
-        return ErrorBound(e_p, e_th, eps, "a speed or turn rate without an actuator limit ([robot] v_max, "
-                          "omega_max) multiplies a delay, a heading error or a gain error")
+        return ErrorBound(e_p, e_th, eps, _needs(noise, disturbance, tau, v_max, omega_max))
     return ErrorBound(e_p, e_th, eps)
+
+
+def _needs(noise: NoiseParams, disturbance: DisturbanceParams, tau: float, v_max: float, omega_max: float) -> str:
+    """Which limit an infinite bound lacks, and for what."""
+    g_v, g_w = disturbance.gain
+    what = [w for w, on in (("a delay", tau > 0.0), ("heading noise", noise.heading > 0.0),
+                            ("a gain other than 1", (g_v, g_w) != (1.0, 1.0)),
+                            ("noise on the inputs", any(x > 0.0 for x in disturbance.additive))) if on]
+    missing = [k for k, x in (("v_max", v_max), ("omega_max", omega_max)) if math.isinf(x)]
+    return (f"{' and '.join(what) or 'the stated tables'} need{'s' if len(what) == 1 else ''} actuator limits: "
+            f"set [robot] {' and '.join(missing)}")
 
 
 def plant_bound(plant: Plant) -> ErrorBound:
@@ -183,6 +193,7 @@ def region_warnings(params: FilterParams, plant: Plant) -> list[str]:
                        'noise and delay")')
     if params.region == 0.0 or (isinstance(params.region, str) and plant.uncertainty is None):
         return out
+    out += _start_warnings(params, plant)
     outside = [what for what, off in (
         (f"the {plant.dynamics.name} model (the unicycle only)", plant.dynamics.name != "unicycle"),
         ('prediction = "previous"', params.prediction != "filtered"), (f"kappa = {params.kappa:g} (1 only)",
@@ -193,3 +204,22 @@ def region_warnings(params: FilterParams, plant: Plant) -> list[str]:
         out.append(f"the safety filter's region is not covered by its guarantee with {', '.join(outside)} "
                    '(docs/safety.md, "Under noise and delay")')
     return out
+
+
+def _start_warnings(params: FilterParams, plant: Plant) -> list[str]:
+    """A pair (or a follower and a circle) that starts inside its widened barrier: outside the claim's start."""
+    try:
+        p = resolve_region(params, plant)
+    except ValueError:
+        return []
+    q = plant.q0[0, :, :2]
+    rho = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    s = float(p.barrier(plant.D)[0])
+    N = len(q)
+    close = [(i, j) for i in range(N) for j in range(i + 1, N) if rho[i, j] < s]
+    if not close:
+        return []
+    i, j = close[0]
+    return [f"{plant.names[i]} and {plant.names[j]} start {rho[i, j]:.3g} m apart, inside the widened barrier "
+            f"2D + margin + 2 region = {s:.3g} m: the region's guarantee covers starts at it or more "
+            '(docs/safety.md, "Under noise and delay")']
