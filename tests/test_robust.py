@@ -257,3 +257,10 @@ def test_the_built_in_paper_robust_runs_as_the_readme_says() -> None:
     s = run.summary
     assert not s["contact"] and s["reached"]
     assert round(min(s["min_distance"].values()), 2) == 9.69
+
+
+def test_check_warns_of_a_compiled_backend_that_will_refuse_the_tables() -> None:
+    sc = fm.load_scenario("paper-robust")
+    said = dataclasses.replace(sc, sim=sc.sim.replace(backend="numba")).warnings()
+    assert any(w.startswith('[sim] backend = "numba" does not run noise') for w in said)
+    assert not any("backend" in w for w in sc.warnings())

@@ -53,8 +53,10 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
     if title:
         typer.echo(f"{title}: {sc.name!r} ({shown(sc.source)})")
     pad = "    " if title else "  "
+    limits = "".join(f" {k}={v:g}" for k, v in (("v_max", rp.v_max), ("omega_max", rp.omega_max),
+                                                 ("comm_range", rp.comm_range)) if math.isfinite(v))
     typer.echo(
-        f"{pad}robot: D={rp.D:g} d={rp.d:g} delta={rp.delta:g}  collision at rho <= {rp.safety:g} m, "
+        f"{pad}robot: D={rp.D:g} d={rp.d:g} delta={rp.delta:g}{limits}  collision at rho <= {rp.safety:g} m, "
         f"contact at < {2 * rp.D:g} m"
     )
     typer.echo(f"{pad}sim: duration={sp.duration:g} s dt={sp.dt:g} s ({sp.steps} steps), save_every={sp.save_every}, "

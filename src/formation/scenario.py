@@ -260,7 +260,16 @@ class Scenario:
         if c.delay >= T:
             out.append(f"[comm] delay = {c.delay:g} s is not shorter than the run ({T:g} s): only the starting "
                        "poses are ever heard")
-        return out + self._region_warnings()
+        return out + self._region_warnings() + self._backend_warnings()
+
+    def _backend_warnings(self) -> list[str]:
+        if self.sim.backend != "numba":
+            return []
+        from formation.engine.batch import unsupported
+
+        why = unsupported(self.to_plant(), self.make_supervisor())
+        return [] if why is None else [f'[sim] backend = "numba" does not run {why}: formation run refuses it '
+                                       '(backend = "auto" runs it on numpy)']
 
     def _region_warnings(self) -> list[str]:
         from formation.safety.params import FilterParams
