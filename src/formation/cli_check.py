@@ -92,9 +92,10 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
 def _region_line(sc: Scenario, pad: str) -> None:
     """``[supervisor.filter] region = "auto"``: the region it takes and the bounds it comes from."""
     from formation.safety.robust import plant_bound
+    from formation.supervisor.base import name_parts
 
     params = dict(sc.supervisor_params).get("filter")
-    if params is None or params.region != "auto" or "filter" not in sc.supervisor.split("+")[1:]:
+    if params is None or params.region != "auto" or "filter" not in name_parts(sc.supervisor)[1:]:
         return
     b = plant_bound(sc.to_plant())
     said = (f"{b.region:.4g} m = 2 eps + e_p (pose error e_p = {b.position:.3g} m, e_theta = {b.heading:.3g} rad; "

@@ -274,8 +274,9 @@ class Scenario:
     def _region_warnings(self) -> list[str]:
         from formation.safety.params import FilterParams
         from formation.safety.robust import region_warnings
+        from formation.supervisor.base import name_parts
 
-        if "filter" not in self.supervisor.split("+")[1:]:
+        if "filter" not in name_parts(self.supervisor)[1:]:
             return []
         return region_warnings(dict(self.supervisor_params).get("filter", FilterParams()), self.to_plant())
 

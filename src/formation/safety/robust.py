@@ -207,19 +207,20 @@ def region_warnings(params: FilterParams, plant: Plant) -> list[str]:
 
 
 def _start_warnings(params: FilterParams, plant: Plant) -> list[str]:
-    """A pair (or a follower and a circle) that starts inside its widened barrier: outside the claim's start."""
+    """The first pair of robots that starts inside its widened barrier: outside the claim's start."""
     try:
         p = resolve_region(params, plant)
     except ValueError:
         return []
     q = plant.q0[0, :, :2]
-    rho = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    iu, ju = np.triu_indices(len(q), 1)
+    rho = np.hypot(*(q[iu] - q[ju]).T)
     s = float(p.barrier(plant.D)[0])
-    N = len(q)
-    close = [(i, j) for i in range(N) for j in range(i + 1, N) if rho[i, j] < s]
-    if not close:
+    close = np.flatnonzero(rho < s)
+    if not close.size:
         return []
-    i, j = close[0]
-    return [f"{plant.names[i]} and {plant.names[j]} start {rho[i, j]:.3g} m apart, inside the widened barrier "
+    k = int(close[0])
+    i, j = int(iu[k]), int(ju[k])
+    return [f"{plant.names[i]} and {plant.names[j]} start {rho[k]:.3g} m apart, inside the widened barrier "
             f"2D + margin + 2 region = {s:.3g} m: the region's guarantee covers starts at it or more "
             '(docs/safety.md, "Under noise and delay")']
