@@ -45,6 +45,15 @@ def _spec_lines(spec: SweepSpec) -> None:
     gains = ", ".join(f"{k} in {list(v)}" for k, v in (("vr", d.vr), ("ll", d.ll)) if v is not None)
     typer.echo(f"  draw: starts at {d.radius[0]:g}-{d.radius[1]:g} m, heading in [{d.heading[0]:.3g}, "
                f"{d.heading[1]:.3g}] rad, {offsets}, {gains or 'the base gains'}")
+    if d.levels:
+        typer.echo(f"  levels: {len(d.levels)}, each on the same {spec.trials // len(d.levels):,} starts "
+                   f"(trial k: level k mod {len(d.levels)})")
+        said = set(spec.base.warnings())  # the base's own are said under it
+        for k, ((_, sc), level) in enumerate(zip(spec.bases(), d.levels, strict=True)):
+            typer.echo(f"    [{k}] {level.label}")
+            for w in sc.warnings():
+                if w not in said:
+                    typer.echo(f"        warning: {w}")
 
 
 def _scenario_lines(sc: Scenario, title: str) -> None:

@@ -1,4 +1,5 @@
-"""The figures of a sweep report: the CDF of min distance and the map of start positions by outcome."""
+"""The figures of a sweep report: the CDF of min distance, the map of start positions by outcome and, for a sweep with
+levels, the rates against the level."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 from formation.report.tables import OUTCOMES, _order, follower_columns, outcome
 from formation.sweep import completed
 
-__all__ = ["figure_min_distance_cdf", "figure_start_map"]
+__all__ = ["figure_levels", "figure_min_distance_cdf", "figure_start_map"]
 
 
 def _thresholds(meta: dict[str, Any]) -> tuple[float | None, float | None]:
@@ -111,6 +112,47 @@ def figure_start_map(df, meta: dict[str, Any] | None = None):
         handles.append(Line2D([], [], ls="", marker=(3, 0, -90), color="k", label="reference start"))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
     fig.suptitle("start positions relative to the reference, by outcome", fontsize=10)
+    return fig, axes
+
+
+def figure_levels(parts, meta: dict[str, Any] | None = None):
+    """Contact rate, reach rate and final formation error against the level, one line per supervisor.
+
+    ``parts`` is :func:`formation.report.tables.breakdown_table` of a sweep with levels (its groups are the
+    levels, in their order); the bars are 95% intervals (Wilson for the contact rate, 1.96 standard errors for
+    the mean formation error).
+
+    Returns
+    -------
+    (matplotlib.figure.Figure, numpy.ndarray of Axes)
+    """
+    from matplotlib.figure import Figure
+
+    levels = list(dict.fromkeys(parts["group"]))
+    x = {g: k for k, g in enumerate(levels)}
+    fig = Figure(figsize=(max(7.0, 1.1 * len(levels) + 4.0), 7.6), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    sups = list(dict.fromkeys(parts["supervisor"]))
+    for i, sup in enumerate(sups):
+        g = parts[parts["supervisor"] == sup]
+        dodge = (i - (len(sups) - 1) / 2) * min(0.1, 0.5 / len(sups))  # side by side, not on top of each other
+        xs = np.array([x[v] for v in g["group"]], dtype=float) + dodge
+        rate, low, high = (g[c].to_numpy(float) for c in ("contact_rate", "contact_low", "contact_high"))
+        line = axes[0].errorbar(xs, rate, yerr=[rate - low, high - rate], marker="o", capsize=3, label=sup)
+        axes[1].plot(xs, g["reach_rate"].to_numpy(float), marker="o", color=line[0].get_color())
+        axes[2].errorbar(xs, g["formation_error_mean"].to_numpy(float),
+                         yerr=g["formation_error_half"].to_numpy(float), marker="o", capsize=3,
+                         color=line[0].get_color())
+    for ax, label in zip(axes, ("contact rate [95% CI]", "reached (rate)", "final formation error,\nmean [95% CI] [m]"),
+                         strict=True):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(bottom=0.0)
+    axes[1].set_ylim(-0.02, 1.02)
+    axes[2].set_ylim(bottom=0.0)
+    axes[2].set_xticks(range(len(levels)), [str(v) for v in levels], rotation=20, ha="right", fontsize=8)
+    axes[0].legend(fontsize=8, loc="upper left")
+    axes[0].set_title("against the level (each on the same starts)")
     return fig, axes
 
 

@@ -214,14 +214,18 @@ def breakdown_table(df, meta: dict[str, Any] | None = None):
     """Contact and reach rates per group of runs and supervisor.
 
     The groups are the scenarios of a sweep of scenario files (``sweep.json``
-    ``kind`` ``scenarios``), else the formations (offset sets) when a random
-    sweep drew more than one; ``None`` when there is nothing to break down.
+    ``kind`` ``scenarios``), the levels of a sweep with levels (``level_name``),
+    else the formations (offset sets) when a random sweep drew more than one;
+    ``None`` when there is nothing to break down.
 
     Returns
     -------
     pandas.DataFrame or None
         Columns ``group, supervisor, runs, contact_rate, contact_low,
-        contact_high, min_distance_min, reach_rate, mean_switches``.
+        contact_high, min_distance_min, reach_rate, mean_switches``,
+        ``formation_error_mean`` and ``formation_error_half`` (the mean of
+        ``formation_error_final_max`` and its 95% interval's half-width,
+        1.96 standard errors).
     """
     import pandas as pd
 
@@ -231,6 +235,8 @@ def breakdown_table(df, meta: dict[str, Any] | None = None):
         names = dict(zip(df["trial"], groups, strict=True))
         if len(set(names.values())) < len(names):  # two scenarios of the same name: number them
             groups = np.array([f"{g} (#{t})" for g, t in zip(groups, df["trial"], strict=True)], dtype=object)
+    elif "level_name" in df:
+        groups = df["level_name"].astype(str).to_numpy()
     else:
         groups = _offset_labels(df)
         if groups is None or len(set(groups)) < 2:
@@ -245,10 +251,14 @@ def breakdown_table(df, meta: dict[str, Any] | None = None):
                 continue
             k, n = int(g["contact"].sum()), len(g)
             low, high = wilson(k, n) if n else (math.nan, math.nan)
+            err = (g["formation_error_final_max"].to_numpy(float) if "formation_error_final_max" in g
+                   else np.full(n, np.nan))
+            half = 1.96 * float(np.std(err, ddof=1)) / math.sqrt(n) if n > 1 else math.nan
             rows.append({
                 "group": group, "supervisor": sup, "runs": n, "contact_rate": k / n, "contact_low": low,
                 "contact_high": high, "min_distance_min": float(g["min_distance"].min()),
                 "reach_rate": float(g["reached"].mean()), "mean_switches": float(g["switches"].mean()),
+                "formation_error_mean": float(err.mean()), "formation_error_half": half,
             })
     return pd.DataFrame(rows)
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from formation.io import OutputError, atomic_folder, check_replaceable, claim_output, read_marker, write_owned_files
-from formation.report.figures import _png, figure_min_distance_cdf, figure_start_map
+from formation.report.figures import _png, figure_levels, figure_min_distance_cdf, figure_start_map
 from formation.report.tables import (
     PERCENTILES,
     ReportError,
@@ -32,12 +32,12 @@ from formation.report.tables import (
 
 __all__ = ["REPORT_FILES", "write_report"]
 
-#: The files :func:`write_report` writes.
-REPORT_FILES = ("report.md", "report.html", "report-min-distance.png", "report-starts.png")
+#: The files :func:`write_report` writes (``report-levels.png`` only for a sweep with levels).
+REPORT_FILES = ("report.md", "report.html", "report-min-distance.png", "report-starts.png", "report-levels.png")
 
 
 _BREAKDOWN_HEADER = ("group", "supervisor", "runs", "contact (rate [95% CI])", "smallest min distance [m]",
-                     "reached (rate)", "mean switches")
+                     "reached (rate)", "mean switches", "final formation error, mean [95% CI] [m]")
 
 
 def _breakdown_cells(table) -> list[list[str]]:
@@ -48,13 +48,17 @@ def _breakdown_cells(table) -> list[list[str]]:
         contact = ("yes" if r["contact_rate"] else "no") if one else (
             f"{r['contact_rate']:.3f} [{r['contact_low']:.3f}, {r['contact_high']:.3f}]")
         reached = ("yes" if r["reach_rate"] else "no") if one else f"{r['reach_rate']:.3f}"
+        half = r["formation_error_half"]
+        error = _fmt(r["formation_error_mean"], ".2f") + ("" if math.isnan(half) else f" [+-{half:.2f}]")
         out.append([str(r["group"]), str(r["supervisor"]), str(int(r["runs"])), contact,
-                    f"{r['min_distance_min']:.2f}", reached, f"{r['mean_switches']:.2f}"])
+                    f"{r['min_distance_min']:.2f}", reached, f"{r['mean_switches']:.2f}", error])
     return out
 
 
 def _breakdown_title(df, meta: dict[str, Any]) -> str:
-    return "Per scenario" if _kind(df, meta) == "scenarios" else "Per formation"
+    if _kind(df, meta) == "scenarios":
+        return "Per scenario"
+    return "Per level" if "level_name" in df else "Per formation"
 
 
 def _rate(p: float, low: float, high: float) -> str:
@@ -132,6 +136,12 @@ def _describe(meta: dict[str, Any], df) -> list[str]:
         if dr.get("ll"):
             drawn.append(f"l-l gains in {dr['ll']}")
         lines.append("Drawn per trial: " + "; ".join(drawn) + ".")
+        if dr.get("levels"):
+            n = len(dr["levels"])
+            names = sorted(set(df["level_name"].astype(str))) if "level_name" in df else []
+            lines.append(f"{n} levels, each on the same {int(meta.get('trials', 0)) // n} starts (trial k: level "
+                         f"k mod {n}, the start of draw k div {n}): " + ", ".join(f"`{v}`" for v in
+                         dict.fromkeys(df["level_name"].astype(str))) + "." if names else f"{n} levels.")
     elif meta.get("kind") == "scenarios":
         names = meta.get("scenarios", [])
         lines.append(f"{len(names)} scenarios: " + ", ".join(f"`{n}`" for n in names) + ".")
@@ -162,6 +172,8 @@ def _markdown(table, meta, df, figures: dict[str, str], parts=None) -> str:
     out += ["", *_md_table(_header(table), _cells(table))]
     if parts is not None:
         out += ["", f"## {_breakdown_title(df, meta)}", "", *_md_table(_BREAKDOWN_HEADER, _breakdown_cells(parts))]
+        if "levels" in figures:
+            out += ["", f"![rates against the level]({figures['levels']})"]
     out += ["", "## Min distance", "", f"![CDF of min distance]({figures['cdf']})", "",
             "## Start positions by outcome", "", f"![start positions]({figures['starts']})", ""]
     return "\n".join(out)
@@ -185,6 +197,8 @@ def _html(table, meta, df, images: dict[str, bytes], parts=None) -> str:
     extra = ""
     if parts is not None:
         extra = f"<h2>{esc(_breakdown_title(df, meta))}</h2>" + _html_table(_BREAKDOWN_HEADER, _breakdown_cells(parts))
+        if "levels" in images:
+            extra += img("levels", "rates against the level")
     return (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Sweep report</title>"
         "<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
@@ -210,7 +224,8 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
     Returns
     -------
     list of Path
-        ``report.md``, ``report.html``, ``report-min-distance.png``, ``report-starts.png``.
+        ``report.md``, ``report.html``, ``report-min-distance.png``, ``report-starts.png`` (and
+        ``report-levels.png`` for a sweep with levels: contact, reach and formation error against the level).
 
     Raises
     ------
@@ -237,6 +252,9 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
         }
         names = {"cdf": "report-min-distance.png", "starts": "report-starts.png"}
         parts = breakdown_table(df, meta)
+        if parts is not None and "level_name" in df and _kind(df, meta) == "random":
+            images["levels"] = _png(figure_levels(parts, meta)[0])
+            names["levels"] = "report-levels.png"
         md = _markdown(table, meta, df, names, parts)
         page = _html(table, meta, df, images, parts)
     except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as err:
@@ -250,6 +268,7 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
         "report.html": page.encode(),
         names["cdf"]: images["cdf"],
         names["starts"]: images["starts"],
+        **({names["levels"]: images["levels"]} if "levels" in images else {}),
     }
     writers = {name: _writer(data) for name, data in files.items()}
 

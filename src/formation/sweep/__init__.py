@@ -24,7 +24,11 @@ column of the same name) and the trial's generator is
 order, the follower starts (:func:`formation.sampling.trial_starts`), the
 offset set and the gains. A trial's draw therefore depends only on
 ``(spec.seed, trial)``, never on the chunk size or the executor, and
-``draw_trial(base, spec.draw, default_rng(row.seed))`` repeats it.
+``draw_trial(base, spec.draw, default_rng(row.seed))`` repeats it. A spec
+with ``L`` levels (:class:`Level`: settings of ``[noise]``, ``[disturbance]``,
+``[comm]``, ``[control]``) runs level ``k % L`` on draw ``k // L`` as trial
+``k``: every level on the same starts, each trial with its own noise seed
+(:func:`draw_trials` repeats it).
 
 Trials run in chunks of ``spec.chunk`` (one :func:`formation.sim.simulate_batch`
 call per chunk x supervisor). Each finished chunk is written at once, atomically,
@@ -34,7 +38,8 @@ skips chunks whose file exists; ``OUT/sweep.json`` records the spec (so that a
 resume with a different spec is refused) and how long each chunk took.
 :mod:`formation.report` turns the folder into a report.
 
-The modules: :mod:`~formation.sweep.spec` (:class:`Draw`, :class:`SweepSpec`),
+The modules: :mod:`~formation.sweep.spec` (:class:`Draw`, :class:`SweepSpec`), :mod:`~formation.sweep.levels`
+(:class:`Level`),
 :mod:`~formation.sweep.draws` (seeds and per-trial draws),
 :mod:`~formation.sweep.rows` (result rows), :mod:`~formation.sweep.chunks`
 (the unit of work), :mod:`~formation.sweep.executors` (:class:`InProcess`,
@@ -60,6 +65,7 @@ from formation.sweep.executors import (
     check_scheduler,
     get_executor,
 )
+from formation.sweep.levels import LEVEL_TABLES, Level
 from formation.sweep.load import MAX_SPEC_BYTES, builtin_sweeps, is_sweep_spec, load_sweep_spec, scenario_paths
 from formation.sweep.replay import replay_scenario, replay_trial, trial_scenario
 from formation.sweep.rows import RESULT_COLUMNS, batch_rows, completed, simulate_rows, summarize
@@ -68,6 +74,7 @@ from formation.sweep.spec import MAX_TRIALS, Draw, SweepSpec
 
 __all__ = [
     "EXECUTORS",
+    "LEVEL_TABLES",
     "MAX_SPEC_BYTES",
     "MAX_TRIALS",
     "RESULT_COLUMNS",
@@ -77,6 +84,7 @@ __all__ = [
     "Draw",
     "Executor",
     "InProcess",
+    "Level",
     "Processes",
     "SchedulerUnreachableError",
     "SweepSpec",

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, NamedTuple
 from formation.io import write_file_atomic
 from formation.scenario import Scenario
 from formation.sweep.draws import TrialDraw, apply_draws, draw_trial
-from formation.sweep.rows import simulate_rows
+from formation.sweep.rows import COMM_COLUMNS, simulate_rows
 from formation.sweep.spec import Draw
 
 if TYPE_CHECKING:
@@ -88,21 +88,43 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     t0 = time.perf_counter()
     import numpy as np
 
-    plant = task.base.to_plant()
     draws = task.draws
     if isinstance(draws, Draw):
         draws = [draw_trial(task.base, draws, np.random.default_rng(s)) for s in task.seeds]
+    if draws is None or all(d.setting is None for d in draws):
+        df = _rows(task.base, task.supervisor, task.trials, task.seeds, draws)
+    else:  # each level's trials as one batch of its own scenario; the rows back in trial order
+        import pandas as pd
+
+        parts = []
+        for lv in sorted({d.level for d in draws}):
+            at = [i for i, d in enumerate(draws) if d.level == lv]
+            setting = draws[at[0]].setting
+            assert setting is not None
+            part = _rows(setting.apply(task.base), task.supervisor, [task.trials[i] for i in at],
+                         [task.seeds[i] for i in at], [draws[i] for i in at])
+            parts.append(part.assign(level=np.int64(lv), level_name=setting.label))
+        df = pd.concat(parts, ignore_index=True).sort_values("trial", kind="stable").reset_index(drop=True)
+        for col in COMM_COLUMNS:  # a level without [comm] lost nothing
+            if col in df:
+                df[col] = df[col].fillna(0).astype(np.int64)
+    write_parquet(df, Path(task.path), task.fingerprint)
+    return ChunkResult(task.path, len(task.trials), time.perf_counter() - t0)
+
+
+def _rows(base: Scenario, supervisor: str, trials: list[int], seeds: list[int],
+          draws: list[TrialDraw] | None) -> pd.DataFrame:
+    """The rows of ``trials`` of ``base`` (its draws put in) under ``supervisor``, each with its own noise seed."""
+    import numpy as np
+
+    plant = base.to_plant()
     if draws is not None:
         plant = apply_draws(plant, draws)
     if plant.uncertainty is not None:  # each trial's noise from its own seed
-        plant = replace(plant.repeat(len(task.seeds)) if plant.B == 1 and len(task.seeds) > 1 else plant,
-                        seeds=np.asarray(task.seeds, dtype=np.int64))
-    sup = task.base.make_supervisor(task.supervisor)  # with the base scenario's [supervisor.*] tables
-    df = simulate_rows(
-        plant, sup, scenario=task.base.name, trials=task.trials, seeds=task.seeds, backend=task.base.sim.backend
-    )
-    write_parquet(df, Path(task.path), task.fingerprint)
-    return ChunkResult(task.path, len(task.trials), time.perf_counter() - t0)
+        plant = replace(plant.repeat(len(seeds)) if plant.B == 1 and len(seeds) > 1 else plant,
+                        seeds=np.asarray(seeds, dtype=np.int64))
+    sup = base.make_supervisor(supervisor)  # with the base scenario's [supervisor.*] tables
+    return simulate_rows(plant, sup, scenario=base.name, trials=trials, seeds=seeds, backend=base.sim.backend)
 
 
 def chunk_path(out: str | os.PathLike[str], supervisor: str, index: int) -> Path:

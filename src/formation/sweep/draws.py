@@ -4,7 +4,9 @@
 child; the child's state gives the trial's integer seed (:func:`trial_seeds`)
 and the trial's generator is ``numpy.random.default_rng(seed)``, from which
 :func:`draw_trial` draws. A trial's draw therefore depends only on
-``(spec.seed, trial)``, never on the chunk size or the executor.
+``(spec.seed, trial)``, never on the chunk size or the executor. With
+``L`` levels (``draw.levels``) trial ``k`` takes draw ``k // L`` (drawn from
+that trial's generator) at level ``k % L``, and its own seed for its noise.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 from formation.plant import Plant
 from formation.sampling import trial_starts
 from formation.scenario import Scenario
+from formation.sweep.levels import Level
 from formation.sweep.spec import Draw, SweepSpec, trial_seeds
 
 __all__ = ["TrialDraw", "apply_draws", "draw_columns", "draw_starts", "draw_trial", "draw_trials", "trial_seeds"]
@@ -33,12 +36,18 @@ class TrialDraw:
         Follower ``(r, l)``.
     k_vr, k_ll : array (2,)
         Gains.
+    level : int
+        The index of its level in ``draw.levels`` (``-1``: the spec has none).
+    setting : Level or None
+        That level.
     """
 
     starts: np.ndarray
     offsets: np.ndarray
     k_vr: np.ndarray
     k_ll: np.ndarray
+    level: int = -1
+    setting: Level | None = None
 
 
 def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDraw:
@@ -79,10 +88,16 @@ def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[Tr
     """The draws of the given trials (all by default), each from its own generator.
 
     Trial ``k`` uses only ``numpy.random.default_rng(trial_seeds(...)[k])``,
-    so any subset gives the same draw for the same trial.
+    so any subset gives the same draw for the same trial; with levels, trial
+    ``k`` is draw ``k // L`` at level ``k % L`` (:meth:`Draw.level_of`).
     """
     idx = range(spec.trials) if trials is None else list(trials)
-    return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))) for s in trial_seeds(spec.seed, idx)]
+    if not spec.draw.levels:
+        return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))) for s in trial_seeds(spec.seed, idx)]
+    where = [spec.draw.level_of(k) for k in idx]
+    seeds = trial_seeds(spec.seed, [d for d, _ in where])
+    return [replace(draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))), level=lv,
+                    setting=spec.draw.levels[lv]) for s, (_, lv) in zip(seeds, where, strict=True)]
 
 
 def draw_starts(spec: SweepSpec, trials: Iterable[int] | None = None) -> np.ndarray:

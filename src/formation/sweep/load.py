@@ -22,9 +22,10 @@ from typing import Any
 
 from formation import scenarios as builtin
 from formation.params import Gains
-from formation.scenario import ScenarioError, load_scenario, parse_toml
+from formation.scenario import Scenario, ScenarioError, load_scenario, parse_toml
 from formation.scenario_files import read_supervisor
 from formation.schema.reader import Reader
+from formation.sweep.levels import LEVEL_TABLES, Level
 from formation.sweep.spec import Draw, SweepSpec
 
 __all__ = ["MAX_SPEC_BYTES", "builtin_sweeps", "is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
@@ -36,7 +37,7 @@ MAX_SPEC_BYTES = 1_000_000
 _SNIFF_BYTES = 65_536
 
 _SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "supervisor", "draw")
-_DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll")
+_DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll", "levels")
 #: Tables only scenario files have: a document with one of them is a scenario file, whatever else it sets.
 _SCENARIO_TABLES = ("robot", "sim", "reference", "follower")
 
@@ -136,10 +137,32 @@ def _read_supervisor_tables(rd: Reader, data: Any) -> tuple[tuple[str, Any], ...
     return read_supervisor({"supervisor": data}, rd.source)[1]
 
 
-def _read_draw(rd: Reader, data: Any) -> Draw:
+def _read_levels(rd: Reader, data: Any, base: Scenario) -> tuple[Level, ...]:
+    """``[[draw.levels]]``: each a ``name`` and tables put over the base's (errors ``draw.levels[K].TABLE.KEY``)."""
+    if not isinstance(data, list) or not data:
+        raise rd.fail("draw.levels", "expected a non-empty list of level tables ([[draw.levels]] with [noise], "
+                      "[disturbance], [comm] or [control] keys)")
+    out = []
+    for k, item in enumerate(data):
+        key = f"draw.levels[{k}]"
+        tbl = rd.table(item, key, ("name", *LEVEL_TABLES))
+        tables = {}
+        for name, cls in LEVEL_TABLES.items():
+            if name in tbl:
+                given = rd.table(tbl[name], f"{key}.{name}", tuple(cls.model_fields))
+                merged = {**getattr(base, name).as_dict(), **given}
+                tables[name] = rd.params({k2: list(v) if isinstance(v, tuple) else v for k2, v in merged.items()},
+                                         f"{key}.{name}", cls)
+        out.append(Level(name=rd.string(tbl["name"], f"{key}.name") if "name" in tbl else "", **tables))
+    return tuple(out)
+
+
+def _read_draw(rd: Reader, data: Any, base: Scenario) -> Draw:
     """The ``[draw]`` table; its errors are named ``draw.KEY``."""
     tbl = rd.table(data, "draw", _DRAW_KEYS)
     kw: dict[str, Any] = {}
+    if "levels" in tbl:
+        kw["levels"] = _read_levels(rd, tbl["levels"], base)
     for key, what in (("radius", "an annulus [min, max]"), ("heading", "a range [min, max]"),
                       ("vr", "a gain range [min, max]"), ("ll", "a gain range [min, max]")):
         if key in tbl:
@@ -218,7 +241,7 @@ def load_sweep_spec(path: str | os.PathLike[str]) -> SweepSpec:
     if "chunk" in top:
         kw["chunk"] = rd.integer(top["chunk"], "chunk")
     if "draw" in top:
-        kw["draw"] = _read_draw(rd, top["draw"])
+        kw["draw"] = _read_draw(rd, top["draw"], base)
     if "supervisors" in top:
         sups = top["supervisors"]
         if not isinstance(sups, list):

@@ -106,6 +106,7 @@ def _draw_record(draw: Draw) -> dict[str, Any]:
         "offsets": [[list(o) for o in group] for group in draw.offsets],
         "vr": None if draw.vr is None else list(draw.vr),
         "ll": None if draw.ll is None else list(draw.ll),
+        **({"levels": [level.record() for level in draw.levels]} if draw.levels else {}),
     }
 
 

@@ -28,7 +28,8 @@ from formation.errors import expect
 from formation.run import Run
 from formation.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
 from formation.sim import simulate
-from formation.sweep.draws import TrialDraw, draw_trial
+from formation.sweep.draws import TrialDraw, draw_trials
+from formation.sweep.levels import level_from_record
 from formation.sweep.manifest import scenarios_record
 from formation.sweep.spec import Draw, SweepSpec, trial_seeds
 from formation.uncertainty import Uncertainty
@@ -48,7 +49,7 @@ def default_replay_out(sweep: str | os.PathLike[str], supervisor: str, trial: in
 
 
 def trial_scenario(base: Scenario, draw: TrialDraw) -> Scenario:
-    """``base`` with one trial's draw put in: follower starts and offsets, and the gains.
+    """``base`` with one trial's draw put in: follower starts and offsets, the gains, and its level's tables.
 
     What :func:`formation.sweep.draws.apply_draws` does to a batch, for one scenario.
     """
@@ -57,7 +58,8 @@ def trial_scenario(base: Scenario, draw: TrialDraw) -> Scenario:
         for f, pose, off in zip(base.followers, draw.starts, draw.offsets, strict=True)
     )
     gains = base.gains.replace(vr=tuple(float(v) for v in draw.k_vr), ll=tuple(float(v) for v in draw.k_ll))
-    return replace(base, followers=followers, gains=gains)
+    sc = replace(base, followers=followers, gains=gains)
+    return sc if draw.setting is None else draw.setting.apply(sc)
 
 
 def _read_record(folder: Path) -> dict[str, Any]:
@@ -126,7 +128,8 @@ def _spec(record: dict[str, Any], path: Path) -> SweepSpec:
         bases = _engines(base)
     try:
         d = record["draw"]
-        draw = Draw(radius=d["radius"], heading=d["heading"], offsets=d["offsets"], vr=d["vr"], ll=d["ll"])
+        draw = Draw(radius=d["radius"], heading=d["heading"], offsets=d["offsets"], vr=d["vr"], ll=d["ll"],
+                    levels=tuple(level_from_record(x) for x in d.get("levels", [])))
         specs = [SweepSpec(b, trials=record["trials"], seed=record["seed"], supervisors=tuple(record["supervisors"]),
                            draw=draw, chunk=record["chunk"]) for b in bases]
     except (KeyError, TypeError, ValueError) as err:
@@ -221,7 +224,7 @@ def replay_scenario(sweep: str | os.PathLike[str], trial: int, supervisor: str |
         if not 0 <= trial < spec.trials:
             raise ValueError(f"trial: expected 0 ... {spec.trials - 1} (the sweep's trials), got {trial}")
         seed = int(trial_seeds(spec.seed, [trial])[0])
-        sc = trial_scenario(spec.base, draw_trial(spec.base, spec.draw, np.random.default_rng(seed)))
+        sc = trial_scenario(spec.base, draw_trials(spec, [trial])[0])
         if Uncertainty.of(sc.noise, sc.disturbance, sc.comm) is not None:  # the trial's noise: its own seed
             sc = replace(sc, noise=sc.noise.replace(seed=seed))
     else:

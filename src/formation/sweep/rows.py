@@ -238,8 +238,8 @@ def completed(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def summarize(df: pd.DataFrame) -> list[str]:
-    """One line per supervisor: contact rate (and obstacle contact rate), reach rate, median time to formation, mean
-    switches.
+    """One line per supervisor (and level, for a sweep with levels: ``proposed [noise position=0.05]``): contact
+    rate (and obstacle contact rate), reach rate, median time to formation, mean switches.
 
     Rates are over the completed runs; failed runs (non-finite, see
     :func:`simulate_rows`) are counted apart. Supervisors come in
@@ -248,22 +248,31 @@ def summarize(df: pd.DataFrame) -> list[str]:
     from formation.supervisor import supervisor_order
 
     rows = []
+    levels = list(dict.fromkeys(df["level_name"].astype(str))) if "level_name" in df else [None]
     for sup in supervisor_order(df["supervisor"]):
-        g = df[df["supervisor"] == sup]
-        ok = completed(g)
-        failed = len(g) - len(ok)
-        ttf = ok.loc[ok["reached"], "time_to_formation"]
-        n = len(ok)
-        cells = [("contact", f"{ok['contact'].mean():.3f}" if n else "-"),
-                 *([("obstacle contact", f"{ok['obstacle_contact'].astype(bool).mean():.3f}" if n else "-")]
-                   if "obstacle_contact" in ok else []),
-                 ("reached", f"{ok['reached'].mean():.3f}" if n else "-"),
-                 ("median time to formation", f"{ttf.median():.2f} s" if len(ttf) else "-"),
-                 ("mean switches", f"{ok['switches'].mean():.2f}" if n else "-")]
-        bad = int(ok["infeasible_start"].sum()) if "infeasible_start" in ok else 0
-        more = (f", {failed} failed" if failed else "") + (f", {bad} infeasible starts" if bad else "")
-        rows.append((str(sup), cells, f"({len(g)} trials{more})"))
+        for level in levels:
+            g = df[df["supervisor"] == sup]
+            if level is not None:
+                g = g[g["level_name"].astype(str) == level]
+            rows.append(_summary_row(str(sup) if level is None else f"{sup} [{level}]", g))
     return aligned(rows)
+
+
+def _summary_row(name: str, g: pd.DataFrame) -> tuple[str, list[tuple[str, str]], str]:
+    """One line of :func:`summarize`: the rates of the runs ``g``."""
+    ok = completed(g)
+    failed = len(g) - len(ok)
+    ttf = ok.loc[ok["reached"], "time_to_formation"]
+    n = len(ok)
+    cells = [("contact", f"{ok['contact'].mean():.3f}" if n else "-"),
+             *([("obstacle contact", f"{ok['obstacle_contact'].astype(bool).mean():.3f}" if n else "-")]
+               if "obstacle_contact" in ok else []),
+             ("reached", f"{ok['reached'].mean():.3f}" if n else "-"),
+             ("median time to formation", f"{ttf.median():.2f} s" if len(ttf) else "-"),
+             ("mean switches", f"{ok['switches'].mean():.2f}" if n else "-")]
+    bad = int(ok["infeasible_start"].sum()) if "infeasible_start" in ok else 0
+    more = (f", {failed} failed" if failed else "") + (f", {bad} infeasible starts" if bad else "")
+    return name, cells, f"({len(g)} trials{more})"
 
 
 def aligned(rows: list[tuple[str, list[tuple[str, str]], str]]) -> list[str]:

@@ -25,7 +25,7 @@ from formation.scenario import Scenario
 from formation.schema import kind
 from formation.sim import BackendError, resolve_backend
 from formation.sweep.chunks import ChunkTask, chunk_path
-from formation.sweep.draws import trial_seeds
+from formation.sweep.draws import draw_trials, trial_seeds
 from formation.sweep.executors import Executor, bad_executor, get_executor
 from formation.sweep.manifest import SweepFolder, open_sweep, scenarios_record, spec_record, write_results
 from formation.sweep.spec import SweepSpec, check_supervisors
@@ -256,7 +256,12 @@ def run_sweep(
     """
     expect(spec, SweepSpec, "run_sweep: spec", "a formation.SweepSpec (formation.load_sweep_spec(...))")
     opts = _options(executor, workers, scheduler, resume, progress)
-    compiled = check_backend([spec.base], spec.supervisors)
+    compiled = []
+    for key, base in spec.bases():
+        try:
+            compiled += check_backend([base], spec.supervisors)
+        except BackendError as err:
+            raise BackendError(f"{key}: {err}" if key else str(err)) from None
     fresh = _claim(out)
     out = Path(out)
     record = spec_record(spec)
@@ -269,7 +274,8 @@ def run_sweep(
                 if path.name in folder.finished:
                     continue
                 idx = spec.chunk_trials(c)
-                yield ChunkTask(spec.base, sup, list(idx), trial_seeds(spec.seed, idx).tolist(), spec.draw, str(path),
+                draws = draw_trials(spec, idx) if spec.draw.levels else spec.draw  # levels: drawn from other seeds
+                yield ChunkTask(spec.base, sup, list(idx), trial_seeds(spec.seed, idx).tolist(), draws, str(path),
                                 record["fingerprint"])
 
     def rows(path: Path) -> int:

@@ -13,7 +13,7 @@ import hashlib
 import math
 import numbers
 from collections.abc import Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -21,6 +21,7 @@ import numpy as np
 from formation.scenario import MAX_MAGNITUDE, Scenario, ScenarioError
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError, supervisor_problem
+from formation.sweep.levels import Level
 
 __all__ = ["DEFAULT_SUPERVISORS", "MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors", "trial_seeds"]
 
@@ -54,6 +55,11 @@ class Draw:
         Ranges of the gains: each component of ``gains.vr`` (``kx, ky``),
         respectively ``gains.ll`` (``a1, a2``), is drawn uniformly in
         ``[min, max]``, independently. ``None`` (default): the base's gains.
+    levels : tuple of Level
+        Settings of noise, disturbance, communication and control
+        (:class:`~formation.sweep.levels.Level`); with ``L`` of them trial ``k``
+        runs level ``k % L`` from the start of draw ``k // L``, so every level
+        runs on the same starts. Empty (default): the base scenario's tables.
 
     Raises
     ------
@@ -68,6 +74,7 @@ class Draw:
     offsets: tuple[tuple[tuple[float, float], ...], ...] = ()
     vr: tuple[float, float] | None = None
     ll: tuple[float, float] | None = None
+    levels: tuple[Level, ...] = field(default=(), repr=False)  # in the fingerprint only when given
 
     def __post_init__(self) -> None:
         def pair(key: str, x: Any) -> tuple[float, float]:
@@ -103,6 +110,20 @@ class Draw:
             if not sets[-1]:
                 raise ValueError(f"offsets[{k}]: expected a list of [r, l] pairs, got an empty list")
         object.__setattr__(self, "offsets", tuple(sets))
+        levels = tuple(self.levels)
+        for k, level in enumerate(levels):
+            if not isinstance(level, Level):
+                raise ValueError(f"levels[{k}]: expected a formation.sweep.Level, got {type(level).__name__}")
+            same = [j for j in range(k) if levels[j].label == level.label]
+            if same:
+                raise ValueError(f"levels[{k}]: the same label as draw.levels[{same[0]}] ({level.label!r}); give each "
+                                 "level its own settings or name")
+        object.__setattr__(self, "levels", levels)
+
+    def level_of(self, trial: int) -> tuple[int, int]:
+        """``(draw, level)`` of trial ``trial``: the draw whose start it runs and its level (``-1``: none)."""
+        n = len(self.levels)
+        return (trial // n, trial % n) if n else (trial, -1)
 
 
 @dataclass(frozen=True)
@@ -157,11 +178,33 @@ class SweepSpec:
             object.__setattr__(self, key, int(x))
         if self.trials > MAX_TRIALS:
             raise ValueError(f"trials: expected at most {MAX_TRIALS:,} trials, got {self.trials:,}")
+        if self.draw.levels and self.trials % len(self.draw.levels):
+            raise ValueError(f"trials: expected a multiple of the {len(self.draw.levels)} levels of draw.levels "
+                             f"(each level runs the same starts), got {self.trials}")
         check_supervisors(self.supervisors)
-        _check_runnable(self.base, self.supervisors)
+        for key, base in self.bases():
+            _check_runnable(base, self.supervisors, key)
         _check_drawn_offsets(self.base, self.draw)
         _check_drawn_gains(self.base, self.draw)
         _check_drawn_starts(self)
+
+    def bases(self) -> list[tuple[str, Scenario]]:
+        """The base scenario at each level (``draw.levels[K]``), or the base alone (key ``""``).
+
+        Raises
+        ------
+        ValueError
+            ``draw.levels[K].TABLE.KEY: MESSAGE`` for a level the scenario's rules refuse.
+        """
+        if not self.draw.levels:
+            return [("", self.base)]
+        out = []
+        for k, level in enumerate(self.draw.levels):
+            try:
+                out.append((f"draw.levels[{k}]", level.apply(self.base)))
+            except ScenarioError as err:
+                raise ValueError(f"draw.levels[{k}].{err.key}: {err.message}") from None
+        return out
 
     @property
     def chunks(self) -> int:
@@ -179,7 +222,8 @@ class SweepSpec:
         file was given by (``source``), so ``sub/s.toml`` and ``$PWD/sub/s.toml``
         are the same sweep.
         """
-        text = repr((replace(self.base, source=""), self.trials, self.seed, self.draw, self.chunk))
+        text = repr((replace(self.base, source=""), self.trials, self.seed, self.draw, self.chunk)
+                    + ((self.draw.levels,) if self.draw.levels else ()))
         return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -204,17 +248,19 @@ def check_supervisors(names: tuple[str, ...]) -> None:
         raise ValueError(f"supervisors: names repeat in {list(names)}")
 
 
-def _check_runnable(base: Scenario, names: tuple[str, ...]) -> None:
-    """Each supervisor must run the base scenario (:func:`~formation.supervisor.base.supervisor_problem`).
+def _check_runnable(base: Scenario, names: tuple[str, ...], level: str = "") -> None:
+    """Each supervisor must run the base scenario (:func:`~formation.supervisor.base.supervisor_problem`), at
+    each level (``level``: its key, ``draw.levels[K]``).
 
     Draws change starts, offsets and gains only, never what a supervisor
     refuses (the robot model, the reference's motion, the limits, ``dt``).
     """
     plant, params = base.to_plant(), dict(base.supervisor_params)
+    at = f" at {level}" if level else ""
     for s in names:
         problem = supervisor_problem(s, params, plant)
         if problem is not None:
-            raise ValueError(f"supervisors: {s!r} cannot run scenario {base.name!r} ({problem[0]}: {problem[1]})")
+            raise ValueError(f"supervisors: {s!r} cannot run scenario {base.name!r}{at} ({problem[0]}: {problem[1]})")
 
 
 def trial_seeds(seed: int, trials: int | Iterable[int]) -> np.ndarray:
