@@ -121,6 +121,12 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep paper-accel-120 --backend auto --executor processes --out out/sweep-paper-accel-120
 	$(VENV)/bin/formation report out/sweep-paper-accel-120
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-accel-120 --json docs/data/sweep-paper-accel-120.json
+	$(VENV)/bin/formation sweep paper-uncertainty --backend auto --executor processes --out out/sweep-paper-uncertainty
+	$(VENV)/bin/formation report out/sweep-paper-uncertainty
+	$(PY) benchmarks/sweep_table.py out/sweep-paper-uncertainty --figures uncertainty --json docs/data/sweep-paper-uncertainty.json
+	$(VENV)/bin/formation sweep paper-limits-uncertainty --backend auto --executor processes --out out/sweep-paper-limits-uncertainty
+	$(VENV)/bin/formation report out/sweep-paper-limits-uncertainty
+	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits-uncertainty --figures backup-uncertainty --json docs/data/sweep-paper-limits-uncertainty.json
 	mkdir -p out
 	$(VENV)/bin/formation sweep paper-10k --supervisors proposed+filter --backend auto --executor processes --out out/sweep-paper-10k-filter
 	$(VENV)/bin/formation report out/sweep-paper-10k-filter

@@ -7,10 +7,10 @@
 Reads the tables of ``DIR/report.md`` (what ``formation report DIR`` wrote:
 the one-row-per-supervisor table and, if the sweep has one, the breakdown by
 formation or scenario) and the report's wall-time line. ``--figures PREFIX``
-copies the report's two figures to ``docs/figures/PREFIX-min-distance.png``
-and ``PREFIX-starts.png``. docs/evaluation.md shows the tables as printed
-(views ``None``: the results, ``breakdown``, ``figures``); nothing is
-simulated here.
+copies the report's figures to ``docs/figures/PREFIX-min-distance.png``,
+``PREFIX-starts.png`` and, for a sweep with levels, ``PREFIX-levels.png``.
+docs/evaluation.md shows the tables as printed (views ``None``: the results,
+``breakdown``, ``figures``, ``levels``); nothing is simulated here.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from typing import Any
 
 from _docdata import ROOT, add_json_option, save, table, views
 
-FIGURES = {"min-distance": "report-min-distance.png", "starts": "report-starts.png"}
-_check_view = views(None, "breakdown", "figures")
+FIGURES = {"min-distance": "report-min-distance.png", "starts": "report-starts.png", "levels": "report-levels.png"}
+_check_view = views(None, "breakdown", "figures", "levels")
 
 
 def tables(md: str) -> list[dict[str, Any]]:
@@ -41,8 +41,10 @@ def tables(md: str) -> list[dict[str, Any]]:
 
 
 def render(results: dict[str, Any], view: str | None) -> str:
-    """The report's table (``None``), its breakdown, or the figures."""
+    """The report's table (``None``), its breakdown, the figures, or the figure against the levels."""
     _check_view(view)
+    if view == "levels":
+        return f"![contact, reach and formation error against the level](figures/{results['figures']}-levels.png)"
     if view == "figures":
         p = results["figures"]
         return (f"![CDF of min distance](figures/{p}-min-distance.png)\n\n"
@@ -68,6 +70,8 @@ def main() -> None:
     files = []
     if args.figures and args.json is not None:
         for name, src in FIGURES.items():
+            if not (args.folder / src).is_file():  # report-levels.png: a sweep with levels only
+                continue
             files.append(ROOT / "docs" / "figures" / f"{args.figures}-{name}.png")
             shutil.copyfile(args.folder / src, files[-1])
     if args.json is not None:

@@ -64,9 +64,10 @@ def test_ten_robot_places_are_apart() -> None:
 @pytest.mark.parametrize("path", SPECS, ids=[p.stem for p in SPECS])
 def test_spec_runs_two_trials_under_each_supervisor(path: Path, tmp_path: Path) -> None:
     sp = load_sweep_spec(path)
-    small = dataclasses.replace(sp, trials=2, chunk=2, base=sp.base.with_options(duration=1.0))
+    n = 2 * max(1, len(sp.draw.levels))  # two starts at each level
+    small = dataclasses.replace(sp, trials=n, chunk=n, base=sp.base.with_options(duration=1.0))
     df = run_sweep(small, tmp_path)
-    assert len(df) == 2 * len(sp.supervisors) and set(df["supervisor"]) == set(sp.supervisors)
+    assert len(df) == n * len(sp.supervisors) and set(df["supervisor"]) == set(sp.supervisors)
     assert (df["error"] == "").all() and df["min_distance"].notna().all()
     assert {"interventions", "infeasible_start", "start_certificate"} <= set(df.columns)
 

@@ -165,6 +165,9 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
                 todo = todo[~ok]
         todo = np.concatenate([todo, wait])
         stage[todo, i] = BACKUP
+        if plant.uncertainty is not None and todo.size:  # the plan rolled out again from the state seen
+            _reanchor(ch, todo, i, x[todo, i], g.q[todo, i], U[todo, i, 0], S[todo[:, None], i, others[None, :]],
+                      (P, U, VB, BK, VM), others)
         u[todo, i] = U[todo, i, 0]
     unmet = _misses(dyn, x, u, P, S, plant)
     P_all[:, :, K + 1] = P[:, :, K] + (vel_ref * dt)[:, None, :]  # every plan ends matched
@@ -291,6 +294,40 @@ def _evaluate_rollouts(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Arr
     Uc[:, 1:] = r.u[rows, best]
     index = best if choice is None else choice
     return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best])
+
+
+def _reanchor(ch: _Chain, idx: IntArray, i: int, x: Array, q: Array, u1: Array, req: Array,
+              plans: tuple[Array, Array, Array, IntArray, Array], others: IntArray) -> None:
+    """Follower ``i``'s committed plan in scenarios ``idx``, rolled out again from the state seen (in place).
+
+    Without uncertainty a committed plan starts where the robot is; with noise, disturbances or delays the
+    robot is where its last plan's commands took its true state, which the plan does not know: played
+    open loop, a matched plan's heading error makes the robot drift from it for ever (it stays in
+    contact once there). Its first command, then the backup of the family with the largest smallest
+    margin to the barriers ``req`` rolled out from where that step ends as seen (the same backup every
+    step would restart its turn, and its speed while turning, at each step's heading error): kept
+    whatever its clearance, so that the plan the others check against is where the robot is seen to go.
+    """
+    P, U, VB, BK, VM = plans
+    Q = P[idx[:, None], others[None, :]]
+    vQ = VB[idx[:, None], others[None, :]]
+    p1, vel1, _ = _first_step(ch, idx, x, u1)
+    fam = ch.fam.take(idx, None)
+    r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha, EVERY_SEGMENT)
+    b = len(idx)
+    Pc = np.empty((b, r.p.shape[1], ch.K + 1, 2))
+    Pc[:, :, 0] = q[:, None, :2]
+    Pc[:, :, 1:] = r.p
+    vb = np.maximum(r.vb, np.abs(vel1[:, 0])[:, None])
+    margin = np.where(r.valid, (clearance(Pc, vb, Q, vQ, ch.dt) - req[:, None, :]).min(axis=-1), -np.inf)
+    best = np.argmax(margin, axis=1)
+    rows = np.arange(b)
+    ok = np.isfinite(margin[rows, best])
+    at, best, rows = idx[ok], best[ok], rows[ok]
+    P[at, i] = Pc[rows, best]
+    U[at, i, 0] = vel1[ok]
+    U[at, i, 1:] = r.u[rows, best]
+    VB[at, i], BK[at, i], VM[at, i] = vb[rows, best], best, fam.v_match[rows, best]
 
 
 def _misses(dyn: Dynamics, x: Array, u: Array, P: Array, S: Array, plant: Plant) -> BoolArray:
