@@ -163,3 +163,14 @@ def test_arc_to_circle_against_dense_sampling(seed: int, speed: float, turn: flo
     assert (lower <= sampled + 1e-9).all() and (dmin <= sampled + 1e-9).all()
     assert (dmin >= sampled - spacing - 1e-9).all() and (dmin - lower <= 1e-6).all()
     assert ((tau >= 0.0) & (tau <= dt)).all()
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("w", [5e-324, -1e-310, 1e-300])
+def test_a_subnormal_turn_rate_is_the_straight_step_without_a_warning(w: float) -> None:
+    """``2 pi / |omega|`` overflows for a subnormal ``omega``: the step is still the straight one, silently."""
+    q = np.array([[0.0, 1.0, 0.3], [2.0, -1.0, -2.0]])
+    a, b = np.array([[-1.0, 0.0]] * 2), np.array([[1.0, 0.0]] * 2)
+    straight = arc_segment_min(q, np.array([[1.0, 0.0], [3.0, 0.0]]), 0.5, a, b)
+    tiny = arc_segment_min(q, np.array([[1.0, w], [3.0, w]]), 0.5, a, b)
+    assert np.allclose(tiny[0], straight[0], atol=1e-12) and np.allclose(tiny[1], straight[1], atol=1e-12)

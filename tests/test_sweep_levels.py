@@ -168,3 +168,18 @@ def test_bad_levels_are_one_line(tmp_path, text, message):
     with pytest.raises(fm.ScenarioError) as err:
         load_sweep_spec(path)
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_readme_tour_runs_whole_levels() -> None:
+    """README's quick look at ``paper-uncertainty``: its trials are whole levels, as many starts as it says."""
+    import re
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    m = re.search(r"formation sweep paper-uncertainty --trials (\d+) .*\n.*: (\d+) starts at each of (\d+) levels", readme)
+    assert m is not None
+    trials, starts, levels = (int(g) for g in m.groups())
+    spec = load_sweep_spec("paper-uncertainty")
+    assert len(spec.draw.levels) == levels and trials == starts * levels
+    laws = {lv.control.vr if lv.control is not None else "linear" for lv in spec.draw.levels}
+    assert laws == {"linear", "sliding"}
+    assert all(lv.noise is None or lv.noise.clip > 0 for lv in spec.draw.levels)  # bounded noise

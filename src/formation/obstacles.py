@@ -120,10 +120,11 @@ def arc_segment_min(q: ArrayLike, u: ArrayLike, dt: float, a: ArrayLike, b: Arra
     alpha = np.arctan2(along[:, 1], along[:, 0])
     w = u[:, 1]
     turning = w != 0.0
-    span = np.minimum(dt, np.where(turning, 2.0 * np.pi / np.where(turning, np.abs(w), 1.0), dt))
     j0 = np.floor((q[:, 2] - alpha) / (0.5 * np.pi))
     j = j0[:, None] + np.arange(-5, 7)  # heading - alpha = j pi / 2 within one turn either way of the start
-    turn = (alpha[:, None] + j * 0.5 * np.pi - q[:, 2, None]) / np.where(turning, w, 1.0)[:, None]
+    with np.errstate(over="ignore"):  # a subnormal turn rate: a turn of inf s, outside every step (the same values)
+        span = np.minimum(dt, np.where(turning, 2.0 * np.pi / np.where(turning, np.abs(w), 1.0), dt))
+        turn = (alpha[:, None] + j * 0.5 * np.pi - q[:, 2, None]) / np.where(turning, w, 1.0)[:, None]
     turn = np.where(turning[:, None] & (turn > 0.0) & (turn < span[:, None]), turn, np.nan)
     edges = np.sort(np.column_stack([np.zeros(n), turn, span]), axis=1)  # NaN last
     cands = [edges]
