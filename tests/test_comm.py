@@ -140,3 +140,21 @@ def test_check_warns_of_a_delay_that_does_nothing_or_never_ends(paper: fm.Scenar
     long = dataclasses.replace(paper, comm=CommParams(delay=20.0))
     assert any("not shorter than the run" in w for w in long.warnings())
     assert not [w for w in dataclasses.replace(paper, comm=CommParams(delay=0.1)).warnings() if "[comm]" in w]
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_sweep_rows_count_the_runs_that_leave_the_comm_range(paper: fm.Scenario, tmp_path, backend: str) -> None:
+    """``[robot] comm_range`` set: each row says whether every follower stayed within it of the reference at every
+    step, and how far the farthest went (the summary's ``max_distance_to_reference``); unset: no such columns."""
+    from formation.sweep import SweepSpec, run_sweep
+
+    sc = dataclasses.replace(paper, robot=paper.robot.replace(comm_range=40.0)).with_options(backend=backend)
+    df = run_sweep(SweepSpec(sc, trials=8, seed=1, supervisors=("proposed",), chunk=4), tmp_path / "r")
+    assert (df["comm_range_kept"] == (df["max_distance_to_reference"] <= 40.0)).all()
+    assert 0 < df["comm_range_kept"].sum() < len(df)  # some runs leave it, some do not
+    for k in (0, 5):
+        s = fm.simulate(fm.sweep.replay_scenario(tmp_path / "r", k, "proposed")).summary
+        assert s["comm_range_kept"] == df.loc[k, "comm_range_kept"]
+        assert max(s["max_distance_to_reference"].values()) == pytest.approx(df.loc[k, "max_distance_to_reference"])
+    plain = run_sweep(SweepSpec(paper, trials=2, seed=1, supervisors=("proposed",)), tmp_path / "p")
+    assert "comm_range_kept" not in plain.columns

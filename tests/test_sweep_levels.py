@@ -175,7 +175,8 @@ def test_the_readme_tour_runs_whole_levels() -> None:
     import re
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    m = re.search(r"formation sweep paper-uncertainty --trials (\d+) .*\n.*: (\d+) starts at each of (\d+) levels", readme)
+    m = re.search(r"formation sweep paper-uncertainty --trials (\d+) .*\n.*: (\d+) starts at each of (\d+) levels",
+                  readme)
     assert m is not None
     trials, starts, levels = (int(g) for g in m.groups())
     spec = load_sweep_spec("paper-uncertainty")

@@ -350,6 +350,15 @@ class Metrics:
             return {}
         return {"messages_dropped": self.messages_dropped.sum(axis=1).astype(np.int64)}
 
+    def range_columns(self) -> dict[str, Any]:
+        """The communication-range columns of a sweep's rows (:data:`formation.sweep.rows.RANGE_COLUMNS`; none
+        unless some scenario sets ``[robot] comm_range``): ``comm_range_kept``, every follower within it of the
+        reference at every step, and ``max_distance_to_reference``, the farthest follower's largest distance."""
+        if not np.isfinite(self.comm_range).any():
+            return {}
+        far = self.tally.max_ref_distance[:, 1:].max(axis=1)
+        return {"comm_range_kept": far <= self.comm_range, "max_distance_to_reference": far}
+
     def _formation_summary(self, b: int) -> dict[str, Any]:
         """The formation keys of ``summary.json`` for scenario ``b`` (none without formation changes)."""
         if not self.formations:

@@ -78,7 +78,8 @@ class RobotParams(Params):
         "(inf: no limit).", says=Says("a limit"),
     )
     comm_range: PositiveOrInf = param(
-        math.inf, "m", "Largest allowed follower-reference distance; only reported (summary.json).",
+        math.inf, "m", "Largest allowed follower-reference distance; only reported (summary.json, and a sweep's "
+        "rows: comm_range_kept, max_distance_to_reference).",
         says=Says("a limit"),
     )
 

@@ -22,7 +22,7 @@ from formation.sweep.draws import draw_columns
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["COMM_COLUMNS", "FORMATION_COLUMNS", "OBSTACLE_COLUMNS", "RESULT_COLUMNS", "aligned",
+__all__ = ["COMM_COLUMNS", "FORMATION_COLUMNS", "OBSTACLE_COLUMNS", "RANGE_COLUMNS", "RESULT_COLUMNS", "aligned",
            "batch_rows", "completed", "failed_rows", "simulate_rows",
            "summarize"]
 
@@ -60,6 +60,9 @@ OBSTACLE_COLUMNS = ("obstacle_contact", "min_obstacle_clearance", "min_obstacle_
 FORMATION_COLUMNS = ("formation_changes", "final_formation")
 #: The column after those when its scenario has a ``[comm]`` table (:meth:`formation.metrics.Metrics.comm_columns`).
 COMM_COLUMNS = ("messages_dropped",)
+#: The columns after those when its scenario sets ``[robot] comm_range``
+#: (:meth:`formation.metrics.Metrics.range_columns`).
+RANGE_COLUMNS = ("comm_range_kept", "max_distance_to_reference")
 
 
 def batch_rows(
@@ -114,6 +117,7 @@ def batch_rows(
         **br.metrics.obstacle_columns(),
         **br.metrics.formation_columns(),
         **br.metrics.comm_columns(),
+        **br.metrics.range_columns(),
     }
     cols.update(draw_columns(plant))
     return pd.DataFrame(cols)
@@ -123,7 +127,7 @@ def batch_rows(
 _NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0,
                               "interventions": 0, "intervention_episodes": 0, "infeasible_start": False,
                               "obstacle_contact": False, "min_obstacle_clearance_at": "",
-                              "final_formation": "", "messages_dropped": 0}
+                              "final_formation": "", "messages_dropped": 0, "comm_range_kept": False}
 _TEXT = ("min_distance_pair", "start_certificate", "min_obstacle_clearance_at", "final_formation")
 
 
@@ -165,6 +169,7 @@ def failed_rows(
         for c in RESULT_COLUMNS + (OBSTACLE_COLUMNS if plant.K else ())
         + (FORMATION_COLUMNS if plant.formations is not None else ())
         + (COMM_COLUMNS if plant.uncertainty is not None and plant.uncertainty.comm.on else ())
+        + (RANGE_COLUMNS if np.isfinite(plant.comm_range).any() else ())
     }
     cols["infeasible_start"] = np.asarray(cols["start_certificate"] == "infeasible", dtype=bool)
     cols.update(draw_columns(plant))
