@@ -156,7 +156,10 @@ def test_a_spec_file_puts_a_level_over_the_base_tables(tmp_path):
     ('[[draw.levels]]\nnoise = { position = -1 }\n', "draw.levels[0].noise.position: expected a value >= 0"),
     ('[[draw.levels]]\nrobot = { D = 1 }\n', "draw.levels[0].robot: unknown key"),
     ('[draw]\nlevels = 3\n', "draw.levels: expected a non-empty list of level tables"),
-    ('[[draw.levels]]\n[[draw.levels]]\n', "draw.levels[1]: the same label as draw.levels[0]"),
+    ('[[draw.levels]]\n[[draw.levels]]\n', "draw.levels[1]: the same label as levels[0]"),
+    ('dt = 0.05\n[draw]\nvr = [0.5, 38.0]\n[[draw.levels]]\nname = "a"\n[[draw.levels]]\n'
+     'control = { vr = "sliding", eta = 1.0, layer = 0.5 }\n',
+     "draw.vr: expected (k + eta / layer) x dt < 2"),
     ('[[draw.levels]]\nname = "a"\n[[draw.levels]]\nname = "b"\n[[draw.levels]]\nname = "c"\n',
      "trials: expected a multiple of the 3 levels"),
     ('supervisors = ["proposed+filter"]\n[supervisor.filter]\nregion = "auto"\n[[draw.levels]]\n'
@@ -184,3 +187,28 @@ def test_the_readme_tour_runs_whole_levels() -> None:
     laws = {lv.control.vr if lv.control is not None else "linear" for lv in spec.draw.levels}
     assert laws == {"linear", "sliding"}
     assert all(lv.noise is None or lv.noise.clip > 0 for lv in spec.draw.levels)  # bounded noise
+
+
+def test_columns_of_some_levels_are_whole_across_chunks(base, tmp_path) -> None:
+    """A level with [comm] and one without, one trial a chunk: ``messages_dropped`` stays an integer column (0 where
+    nothing was sent late or lost), as with the levels in one chunk."""
+    levels = (Level(name="exact"), Level(comm=CommParams(drop=0.3)))
+    spec = SweepSpec(base.with_options(duration=1.0), trials=4, seed=3, supervisors=("proposed",), chunk=1,
+                     draw=Draw(levels=levels))
+    one = run_sweep(spec, tmp_path / "one")
+    whole = run_sweep(dataclasses.replace(spec, chunk=4), tmp_path / "whole")
+    assert one["messages_dropped"].dtype == np.int64
+    pd.testing.assert_frame_equal(one, whole)
+    assert (one.loc[one["level"] == 0, "messages_dropped"] == 0).all()
+    assert (one.loc[one["level"] == 1, "messages_dropped"] > 0).all()
+
+
+def test_an_environment_refuses_levels_in_one_line() -> None:
+    pytest.importorskip("gymnasium")
+    from formation.envs import FollowerEnv
+
+    with pytest.raises(ValueError, match=r"starts: expected a formation\.Draw without levels") as err:
+        FollowerEnv(scenario="paper", starts=Draw(levels=LEVELS))
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match=r"levels: expected a tuple of formation\.sweep\.Level"):
+        Draw(levels=LEVELS[0])  # type: ignore[arg-type]

@@ -257,6 +257,9 @@ def _supervisor(name: Any, sc: Scenario, plant: Plant) -> Supervisor:
 
 def _draw(starts: Any) -> Draw | None:
     if isinstance(starts, Draw):
+        if starts.levels:
+            raise _fail("starts", "a formation.Draw without levels (levels are a sweep's: an environment takes its "
+                        "noise and control from the scenario)", starts.levels)
         return starts
     if starts == "scenario":
         return None

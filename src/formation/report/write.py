@@ -242,7 +242,7 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
     target = Path(out) if out is not None else folder
     if out is not None:
         claim_output(target, "report", also=("sweep",), create=False)  # refused at once, before the work
-    check_replaceable(target, REPORT_FILES)
+    check_replaceable(target, REPORT_FILES[:4])
     df, meta = load_results(folder)
     try:
         table = report_table(df, meta)
@@ -270,6 +270,8 @@ def write_report(folder: str | os.PathLike, out: str | os.PathLike | None = None
         names["starts"]: images["starts"],
         **({names["levels"]: images["levels"]} if "levels" in images else {}),
     }
+    if "levels" in names:  # a sweep with levels: its figure, refused in a folder where the tool did not write it
+        check_replaceable(target, (names["levels"],))
     writers = {name: _writer(data) for name, data in files.items()}
 
     def fill(tmp: Path) -> None:

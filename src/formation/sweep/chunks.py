@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, NamedTuple
 from formation.io import write_file_atomic
 from formation.scenario import Scenario
 from formation.sweep.draws import TrialDraw, apply_draws, draw_trial
-from formation.sweep.rows import COMM_COLUMNS, simulate_rows
+from formation.sweep.rows import fill_optional, simulate_rows
 from formation.sweep.spec import Draw
 
 if TYPE_CHECKING:
@@ -104,10 +104,8 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
             part = _rows(setting.apply(task.base), task.supervisor, [task.trials[i] for i in at],
                          [task.seeds[i] for i in at], [draws[i] for i in at])
             parts.append(part.assign(level=np.int64(lv), level_name=setting.label))
-        df = pd.concat(parts, ignore_index=True).sort_values("trial", kind="stable").reset_index(drop=True)
-        for col in COMM_COLUMNS:  # a level without [comm] lost nothing
-            if col in df:
-                df[col] = df[col].fillna(0).astype(np.int64)
+        df = fill_optional(pd.concat(parts, ignore_index=True).sort_values("trial", kind="stable")
+                           .reset_index(drop=True))
     write_parquet(df, Path(task.path), task.fingerprint)
     return ChunkResult(task.path, len(task.trials), time.perf_counter() - t0)
 

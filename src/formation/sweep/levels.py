@@ -96,4 +96,4 @@ def level_from_record(data: dict[str, Any]) -> Level:
 def _text(v: Any) -> str:
     if isinstance(v, tuple):
         return "[" + ", ".join(_text(x) for x in v) + "]"
-    return f"{v:g}" if isinstance(v, float) else str(v)
+    return format(v, ".15g") if isinstance(v, float) else str(v)

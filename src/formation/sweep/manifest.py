@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 from formation.io import scenario_to_toml, write_file_atomic
 from formation.scenario import Scenario
 from formation.sweep.chunks import read_fingerprint, write_parquet
+from formation.sweep.rows import fill_optional
 from formation.sweep.spec import Draw, SweepSpec
 
 if TYPE_CHECKING:
@@ -326,7 +327,7 @@ def write_results(
     """
     import pandas as pd
 
-    df = pd.concat([pd.read_parquet(p, engine="pyarrow") for p in paths], ignore_index=True)
+    df = fill_optional(pd.concat([pd.read_parquet(p, engine="pyarrow") for p in paths], ignore_index=True))
     df = df.drop_duplicates(subset=["supervisor", "trial"], keep="last")
     df = df.sort_values(["supervisor", "trial"], kind="stable").reset_index(drop=True)
     write_parquet(df, out / "results.parquet", record["fingerprint"])

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = ["COMM_COLUMNS", "FORMATION_COLUMNS", "OBSTACLE_COLUMNS", "RANGE_COLUMNS", "RESULT_COLUMNS", "aligned",
-           "batch_rows", "completed", "failed_rows", "simulate_rows",
+           "batch_rows", "completed", "failed_rows", "fill_optional", "simulate_rows",
            "summarize"]
 
 #: The columns every results table has, in order; the start poses
@@ -233,6 +233,16 @@ def simulate_rows(
                                  [seeds[k] for k in idx], [m for _, m in failed]))
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
     return df.sort_values("trial", kind="stable").reset_index(drop=True)
+
+
+def fill_optional(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows joined from batches whose scenarios differ (levels, scenario files): the columns only some batches have,
+    filled where a batch had no such thing (``messages_dropped`` 0, ``comm_range_kept`` true: no broadcast, no
+    range), with their own dtypes."""
+    for col, empty, dtype in (("messages_dropped", 0, np.int64), ("comm_range_kept", True, bool)):
+        if col in df and df[col].isna().any():
+            df[col] = df[col].astype(object).where(df[col].notna(), empty).astype(dtype)
+    return df
 
 
 def completed(df: pd.DataFrame) -> pd.DataFrame:

@@ -110,13 +110,15 @@ class Draw:
             if not sets[-1]:
                 raise ValueError(f"offsets[{k}]: expected a list of [r, l] pairs, got an empty list")
         object.__setattr__(self, "offsets", tuple(sets))
+        if isinstance(self.levels, Level) or not isinstance(self.levels, tuple | list):
+            raise ValueError(f"levels: expected a tuple of formation.sweep.Level, got {type(self.levels).__name__}")
         levels = tuple(self.levels)
         for k, level in enumerate(levels):
             if not isinstance(level, Level):
                 raise ValueError(f"levels[{k}]: expected a formation.sweep.Level, got {type(level).__name__}")
             same = [j for j in range(k) if levels[j].label == level.label]
             if same:
-                raise ValueError(f"levels[{k}]: the same label as draw.levels[{same[0]}] ({level.label!r}); give each "
+                raise ValueError(f"levels[{k}]: the same label as levels[{same[0]}] ({level.label!r}); give each "
                                  "level its own settings or name")
         object.__setattr__(self, "levels", levels)
 
@@ -182,10 +184,13 @@ class SweepSpec:
             raise ValueError(f"trials: expected a multiple of the {len(self.draw.levels)} levels of draw.levels "
                              f"(each level runs the same starts), got {self.trials}")
         check_supervisors(self.supervisors)
-        for key, base in self.bases():
+        for key, base in self.bases():  # every level takes every draw: each is checked as a scenario of its own
             _check_runnable(base, self.supervisors, key)
-        _check_drawn_offsets(self.base, self.draw)
-        _check_drawn_gains(self.base, self.draw)
+            try:
+                _check_drawn_offsets(base, self.draw)
+                _check_drawn_gains(base, self.draw)
+            except ValueError as err:
+                raise ValueError(f"{err} (at {key})" if key else str(err)) from None
         _check_drawn_starts(self)
 
     def bases(self) -> list[tuple[str, Scenario]]:
