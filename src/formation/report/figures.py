@@ -130,7 +130,7 @@ def figure_levels(parts, meta: dict[str, Any] | None = None):
 
     levels = list(dict.fromkeys(parts["group"]))
     x = {g: k for k, g in enumerate(levels)}
-    fig = Figure(figsize=(max(7.0, 1.1 * len(levels) + 4.0), 7.6), layout="constrained")
+    fig = Figure(figsize=(min(16.0, max(7.0, 0.55 * len(levels) + 4.0)), 7.6), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     sups = list(dict.fromkeys(parts["supervisor"]))
     for i, sup in enumerate(sups):
@@ -150,7 +150,8 @@ def figure_levels(parts, meta: dict[str, Any] | None = None):
     axes[0].set_ylim(bottom=0.0)
     axes[1].set_ylim(-0.02, 1.02)
     axes[2].set_ylim(bottom=0.0)
-    axes[2].set_xticks(range(len(levels)), [str(v) for v in levels], rotation=20, ha="right", fontsize=8)
+    axes[2].set_xticks(range(len(levels)), [str(v) for v in levels], rotation=20 if len(levels) <= 8 else 40,
+                       ha="right", fontsize=8 if len(levels) <= 12 else 7)
     axes[0].legend(fontsize=8, loc="upper left")
     axes[0].set_title("against the level (each on the same starts)")
     return fig, axes
