@@ -402,9 +402,10 @@ def test_example_sweep_specs_load_and_run(path, tmp_path):
     assert is_sweep_spec(path)
     sp = load_sweep_spec(path)
     assert sp.trials >= 200  # ten.toml: 200 (ten robots); the others 1,000 or more
-    small = dataclasses.replace(sp, trials=3, chunk=3, base=sp.base.with_options(duration=1.0))
+    n = 3 * max(1, len(sp.draw.levels))  # three starts, at each level
+    small = dataclasses.replace(sp, trials=n, chunk=n, base=sp.base.with_options(duration=1.0))
     df = run_sweep(small, tmp_path)
-    assert len(df) == 3 * len(sp.supervisors) and df["min_distance"].notna().all()
+    assert len(df) == n * len(sp.supervisors) and df["min_distance"].notna().all()
     if sp.draw.offsets:
         sets = {tuple(np.ravel(o)) for o in sp.draw.offsets}
         n = len(sp.base.followers)

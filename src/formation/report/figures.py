@@ -143,7 +143,7 @@ def figure_levels(parts, meta: dict[str, Any] | None = None):
         axes[2].errorbar(xs, g["formation_error_mean"].to_numpy(float),
                          yerr=g["formation_error_half"].to_numpy(float), marker="o", capsize=3,
                          color=line[0].get_color())
-    for ax, label in zip(axes, ("contact rate [95% CI]", "reached (rate)", "final formation error,\nmean [95% CI] [m]"),
+    for ax, label in zip(axes, ("contact rate [95% CI]", "reached (rate)", "final formation error [m],\nmean [95% CI]"),
                          strict=True):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)

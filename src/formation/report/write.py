@@ -37,7 +37,7 @@ REPORT_FILES = ("report.md", "report.html", "report-min-distance.png", "report-s
 
 
 _BREAKDOWN_HEADER = ("group", "supervisor", "runs", "contact (rate [95% CI])", "smallest min distance [m]",
-                     "reached (rate)", "mean switches", "final formation error, mean [95% CI] [m]")
+                     "reached (rate)", "mean switches", "final formation error [m], mean [95% CI]")
 
 
 def _breakdown_cells(table) -> list[list[str]]:
