@@ -277,6 +277,25 @@ def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: 
 def _evaluate_rollouts(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Array, choice: IntArray | None,
                        Q: Array, vQ: Array, req: Array) -> tuple[BoolArray, tuple[Any, ...]]:
     """:func:`_evaluate` after the first step: roll out the backups and check their clearance."""
+    fam, r, Pc, vb, lb, margin = _scored(ch, idx, q, p1, vel1, choice, Q, vQ, req)
+    b = len(idx)
+    best = np.argmax(margin, axis=1)
+    rows = np.arange(b)
+    ok = margin[rows, best] >= 0.0
+    Uc = np.empty((b, ch.K, 2))
+    Uc[:, 0] = vel1
+    Uc[:, 1:] = r.u[rows, best]
+    index = best if choice is None else choice
+    return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best])
+
+
+def _scored(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Array, choice: IntArray | None, Q: Array,
+            vQ: Array, req: Array) -> tuple[Any, ...]:
+    """The backups (``choice``, or the family) rolled out after the first step, scored against the other plans.
+
+    Returns the family, the rollout, the plans' positions (b, c, K + 1, 2), speed bounds (b, c), clearances to
+    each other robot (b, c, m) and smallest margins to ``req`` (b, c; ``-inf`` for a backup not valid).
+    """
     fam = ch.fam.take(idx, choice)
     r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha, EVERY_SEGMENT)
     b, c = fam.heading.shape
@@ -286,14 +305,7 @@ def _evaluate_rollouts(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Arr
     vb = np.maximum(r.vb, np.abs(vel1[:, 0])[:, None])
     lb = clearance(Pc, vb, Q, vQ, ch.dt)
     margin = np.where(r.valid, (lb - req[:, None, :]).min(axis=-1), -np.inf)
-    best = np.argmax(margin, axis=1)
-    rows = np.arange(b)
-    ok = margin[rows, best] >= 0.0
-    Uc = np.empty((b, ch.K, 2))
-    Uc[:, 0] = vel1
-    Uc[:, 1:] = r.u[rows, best]
-    index = best if choice is None else choice
-    return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best])
+    return fam, r, Pc, vb, lb, margin
 
 
 def _reanchor(ch: _Chain, idx: IntArray, i: int, x: Array, q: Array, u1: Array, req: Array,
@@ -312,16 +324,9 @@ def _reanchor(ch: _Chain, idx: IntArray, i: int, x: Array, q: Array, u1: Array, 
     Q = P[idx[:, None], others[None, :]]
     vQ = VB[idx[:, None], others[None, :]]
     p1, vel1, _ = _first_step(ch, idx, x, u1)
-    fam = ch.fam.take(idx, None)
-    r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha, EVERY_SEGMENT)
-    b = len(idx)
-    Pc = np.empty((b, r.p.shape[1], ch.K + 1, 2))
-    Pc[:, :, 0] = q[:, None, :2]
-    Pc[:, :, 1:] = r.p
-    vb = np.maximum(r.vb, np.abs(vel1[:, 0])[:, None])
-    margin = np.where(r.valid, (clearance(Pc, vb, Q, vQ, ch.dt) - req[:, None, :]).min(axis=-1), -np.inf)
+    fam, r, Pc, vb, _, margin = _scored(ch, idx, q, p1, vel1, None, Q, vQ, req)
     best = np.argmax(margin, axis=1)
-    rows = np.arange(b)
+    rows = np.arange(len(idx))
     ok = np.isfinite(margin[rows, best])
     at, best, rows = idx[ok], best[ok], rows[ok]
     P[at, i] = Pc[rows, best]
