@@ -20,7 +20,7 @@ from formation.scenario import Scenario
 from formation.schema import Params
 from formation.uncertainty import CommParams, DisturbanceParams, NoiseParams
 
-__all__ = ["LEVEL_TABLES", "Level", "level_from_record"]
+__all__ = ["LEVEL_TABLES", "Level", "level_from_record", "plain_values"]
 
 #: The scenario tables a level may set, and their declarations.
 LEVEL_TABLES: dict[str, type[Params]] = {
@@ -83,8 +83,13 @@ class Level:
         """What ``sweep.json`` keeps of it (:func:`level_from_record` rebuilds it)."""
         out: dict[str, Any] = {"name": self.name}
         for key, table in self.tables().items():
-            out[key] = {k: list(v) if isinstance(v, tuple) else v for k, v in table.as_dict().items()}
+            out[key] = plain_values(table.as_dict())
         return out
+
+
+def plain_values(values: dict[str, Any]) -> dict[str, Any]:
+    """A table's values as TOML and JSON give them: tuples as lists."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
 
 
 def level_from_record(data: dict[str, Any]) -> Level:

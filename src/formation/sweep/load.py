@@ -25,7 +25,7 @@ from formation.params import Gains
 from formation.scenario import Scenario, ScenarioError, load_scenario, parse_toml
 from formation.scenario_files import read_supervisor
 from formation.schema.reader import Reader
-from formation.sweep.levels import LEVEL_TABLES, Level
+from formation.sweep.levels import LEVEL_TABLES, Level, plain_values
 from formation.sweep.spec import Draw, SweepSpec
 
 __all__ = ["MAX_SPEC_BYTES", "builtin_sweeps", "is_sweep_spec", "load_sweep_spec", "read_toml", "scenario_paths"]
@@ -151,8 +151,7 @@ def _read_levels(rd: Reader, data: Any, base: Scenario) -> tuple[Level, ...]:
             if name in tbl:
                 given = rd.table(tbl[name], f"{key}.{name}", tuple(cls.model_fields))
                 merged = {**getattr(base, name).as_dict(), **given}
-                tables[name] = rd.params({k2: list(v) if isinstance(v, tuple) else v for k2, v in merged.items()},
-                                         f"{key}.{name}", cls)
+                tables[name] = rd.params(plain_values(merged), f"{key}.{name}", cls)
         out.append(Level(name=rd.string(tbl["name"], f"{key}.name") if "name" in tbl else "", **tables))
     return tuple(out)
 
