@@ -186,6 +186,8 @@ class Metrics:
     formation_changes : (B,) int, how many times the formation changed
     final_formation : (B,) str, the formation at the end
     messages_dropped : (B, N) int, each robot's broadcasts lost (empty without a ``[comm]`` table: then left out)
+    messages_out_of_range : (B, N) int, with ``[comm] ranged``: the followers' broadcasts each robot did not hear,
+        out of its range (empty otherwise: then left out)
     """
 
     names: tuple[str, ...]
@@ -211,6 +213,7 @@ class Metrics:
     formation_changes: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     final_formation: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=object))
     messages_dropped: IntArray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int64))
+    messages_out_of_range: IntArray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int64))
 
     @staticmethod
     def of(
@@ -340,15 +343,24 @@ class Metrics:
         if not self.messages_dropped.size:
             return {}
         lost = self.messages_dropped[b]
-        return {"messages_dropped": int(lost.sum()),
-                "messages_dropped_per_robot": {n: int(lost[i]) for i, n in enumerate(self.names)}}
+        out = {"messages_dropped": int(lost.sum()),
+               "messages_dropped_per_robot": {n: int(lost[i]) for i, n in enumerate(self.names)}}
+        if self.messages_out_of_range.size:
+            far = self.messages_out_of_range[b]
+            out |= {"messages_out_of_range": int(far.sum()),
+                    "messages_out_of_range_per_robot": {n: int(far[i]) for i, n in enumerate(self.names)}}
+        return out
 
     def comm_columns(self) -> dict[str, Any]:
         """The ``[comm]`` column of a sweep's rows (:data:`formation.sweep.rows.COMM_COLUMNS`; none without the
-        table): ``messages_dropped``, every robot's broadcasts lost."""
+        table): ``messages_dropped``, every robot's broadcasts lost; with ``[comm] ranged`` also
+        ``messages_out_of_range``, the broadcasts its listeners did not hear, out of range."""
         if not self.messages_dropped.size:
             return {}
-        return {"messages_dropped": self.messages_dropped.sum(axis=1).astype(np.int64)}
+        out = {"messages_dropped": self.messages_dropped.sum(axis=1).astype(np.int64)}
+        if self.messages_out_of_range.size:
+            out["messages_out_of_range"] = self.messages_out_of_range.sum(axis=1).astype(np.int64)
+        return out
 
     def range_columns(self) -> dict[str, Any]:
         """The communication-range columns of a sweep's rows (:data:`formation.sweep.rows.RANGE_COLUMNS`; none

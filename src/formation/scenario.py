@@ -339,6 +339,8 @@ class Scenario:
                 f"expected gain x dt < 2 (with a larger step each correction overshoots and the loop diverges), "
                 f"got {max(g):g} x {sp.dt:g} = {max(g) * sp.dt:g}; lower gains.{k} or sim.dt",
             )
+        need(not self.comm.ranged or math.isfinite(rp.comm_range), "comm.ranged",
+             "expected a finite [robot] comm_range to hear within (ranged = true with no range hears everyone)")
         law = self.control
         if law.vr == "sliding":
             g = max(self.gains.vr) + law.eta / law.layer  # the gain inside the boundary layer

@@ -27,6 +27,7 @@ from formation.arc_tally import ArcTally
 from formation.dynamics import moves_on_arcs
 from formation.errors import SimulationError, expect, expect_supervisor, install_line
 from formation.events import EventLog, change_rows, detect_events
+from formation.hearing import Hearing, hold_steps, listeners, own_rows, own_state
 from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
 from formation.obstacle_tally import ObstacleTally
@@ -35,7 +36,7 @@ from formation.run import Run
 from formation.safety.certificate import start_status
 from formation.scenario import Scenario
 from formation.supervisor import get_supervisor
-from formation.supervisor.base import Mode, ModeState, Supervisor, start_certificate
+from formation.supervisor.base import Mode, ModeState, Supervisor, start_certificate, take_state
 from formation.supervisor.geometry import Geometry
 from formation.uncertainty import Streams, comm_lag
 
@@ -70,6 +71,8 @@ class BatchResult:
         commands, (S, B, N), when the run was recorded.
     dropped : (B, N) int array or None
         Each robot's broadcasts lost (``[comm] drop``), when the scenario has a ``[comm]`` table.
+    unheard : (B, N) int array or None
+        With ``[comm] ranged``: the followers' broadcasts each robot did not hear, out of its range.
     """
 
     plant: Plant
@@ -83,6 +86,7 @@ class BatchResult:
     u: Array | None = None
     mode: IntArray | None = None
     dropped: IntArray | None = None
+    unheard: IntArray | None = None
 
     @functools.cached_property
     def metrics(self) -> Metrics:
@@ -91,6 +95,8 @@ class BatchResult:
         metrics = self._metrics()
         if self.dropped is not None:
             metrics = replace(metrics, messages_dropped=self.dropped)
+        if self.unheard is not None:
+            metrics = replace(metrics, messages_out_of_range=self.unheard)
         if p.plan is None or p.formations is None:
             return metrics
         names = np.asarray(p.formations.names, dtype=object)
@@ -295,6 +301,7 @@ def simulate_batch(
     plan = plant.plan
     streams = None if plant.uncertainty is None else Streams(plant.uncertainty, _seeds(plant))
     lag = 0 if plant.uncertainty is None else comm_lag(plant.uncertainty.comm.delay, dt)
+    ears = _ears(plant, state, lag)
     every, steps = plant.save_every, plant.steps
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:
@@ -311,15 +318,23 @@ def simulate_batch(
         if streams is None:  # one Geometry for the supervisor and the metrics
             g = Geometry.of(pose, vel, plant, plant.reference_input(k), offset)
             rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr)
-        else:  # the supervisor acts on the poses heard (noisy, late, some lost); the metrics, on the true ones
-            seen, heard = streams.hear(k, streams.measure(pose), vel, lag)
+        elif ears is None:  # the supervisor acts on the poses heard (noisy, late, some lost); the metrics, on the
+            seen, heard = streams.hear(k, streams.measure(pose), vel, lag)  # true ones
             g = Geometry.of(seen, heard, plant, plant.reference_input(k), offset)
+            rho = tally.observe(t, pose, offset)
+        else:  # every follower on its own view (formation.hearing)
+            got, lost = streams.receive(k, streams.measure(pose), vel, lag)
+            seen, heard = ears.hearing.views(k, pose, got, lost, offset)
+            g = ears.geometry(k, seen, heard)
             rho = tally.observe(t, pose, offset)
         if plan is not None and (now := plan.steps == k).any():
             log.extend(change_rows(t, pose, plan.which[np.arange(B), plan.index_at(k)], now.any(axis=1), state.mode))
         if near is not None:
             near.observe(k, t, pose, state.mode)
-        u, new_state = sup.step(t, g, state, plant)
+        if ears is None:
+            u, new_state = sup.step(t, g, state, plant)
+        else:
+            u, new_state = ears.step(sup, t, g)
         u = dyn.clip(u, plant.v_max, plant.omega_max)
         _check_finite(t, x, u, new_state, plant, modes)
         flags = new_state.intervened()
@@ -356,12 +371,46 @@ def simulate_batch(
             log.merge(rows)
     name = getattr(sup, "name", type(sup).__name__)
     dropped = streams.dropped if streams is not None and streams.u.comm.on else None
+    unheard = None if ears is None else ears.hearing.unheard
     if not record:
-        return BatchResult(plant, name, modes, tally, log, start, dropped=dropped)
+        return BatchResult(plant, name, modes, tally, log, start, dropped=dropped, unheard=unheard)
     return BatchResult(
         plant, name, modes, tally, log, start,
-        t=saved_t, q=saved_q, u=saved_u, mode=saved_m, dropped=dropped,
+        t=saved_t, q=saved_q, u=saved_u, mode=saved_m, dropped=dropped, unheard=unheard,
     )
+
+
+@dataclass
+class _Ears:
+    """Ranged hearing (:mod:`formation.hearing`): the followers' views, their copies of the plant and of the
+    supervisor's state (B * (N - 1) scenarios)."""
+
+    hearing: Hearing
+    plant: Plant
+    state: ModeState
+    B: int
+    L: int
+
+    def geometry(self, k: int, seen: Array, heard: Array) -> Geometry:
+        """The followers' geometries of their own views (B, N, N, ...) of step ``k``."""
+        p, B, L, N = self.plant, self.B, self.L, self.L + 1
+        return Geometry.of(seen[:, 1:].reshape(B * L, N, 3), heard[:, 1:].reshape(B * L, N, 2), p,
+                           p.reference_input(k), p.offset_at(k))
+
+    def step(self, sup: Supervisor, t: float, g: Geometry) -> tuple[Array, ModeState]:
+        """Every follower's supervisor on its own view: the robots' own commands and the group's state."""
+        u, self.state = sup.step(t, g, self.state, self.plant)
+        return own_rows(u, self.B, self.L), own_state(self.state, self.B, self.L)
+
+
+def _ears(plant: Plant, state: ModeState, lag: int) -> _Ears | None:
+    """The followers' own views when ``[comm] ranged`` (``None`` otherwise, or without two followers' ears)."""
+    u = plant.uncertainty
+    if u is None or not u.comm.ranged:
+        return None
+    B, L = plant.B, plant.N - 1
+    hearing = Hearing(plant.comm_range, lag, hold_steps(u.comm.hold, plant.dt))
+    return _Ears(hearing, plant.repeat(L), take_state(state, listeners(B, plant.N)), B, L)
 
 
 def _seeds(plant: Plant) -> Array:

@@ -36,8 +36,8 @@ from typing import Annotated, ClassVar, TypeAlias
 import numpy as np
 from pydantic import BeforeValidator, Field
 
-from formation.kinematics import Array
-from formation.schema import NonNegative, Params, integer, number, param, vector
+from formation.kinematics import Array, IntArray
+from formation.schema import Flag, NonNegative, NonNegativeOrInf, Params, integer, number, param, vector
 
 __all__ = ["STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty", "comm_lag"]
 
@@ -111,10 +111,21 @@ class CommParams(Params):
         "independently; its last pose heard stands)."
     )
 
+    ranged: Flag = param(
+        False, "", "Followers hear each other only within [robot] comm_range of each other (the reference is heard "
+        "by all); every follower then acts on its own view of the group (docs/scenarios.md, \"Hearing within "
+        "a range\")."
+    )
+    hold: NonNegativeOrInf = param(
+        1.0, "s", "With ranged: how long a follower keeps the last broadcast it heard of another (rounded to whole "
+        "steps); after that it assumes the other at its place in the formation until it hears it again (inf: "
+        "the last broadcast forever)."
+    )
+
     @property
     def on(self) -> bool:
         """Whether anything heard differs from what was sent."""
-        return self.delay > 0.0 or self.drop > 0.0
+        return self.delay > 0.0 or self.drop > 0.0 or self.ranged
 
 
 @dataclass(frozen=True)
@@ -155,6 +166,9 @@ class Streams:
         self.pose_sigma = np.array([n.position, n.position, n.heading])
         self.input_sigma = np.asarray(uncertainty.disturbance.additive, dtype=float)
         self.gain = np.asarray(uncertainty.disturbance.gain, dtype=float)
+        self.sent: deque[tuple[Array, Array]] = deque()
+        self.dropped: IntArray = np.zeros((0, 0), dtype=np.int64)
+        self.heard: tuple[Array, Array] = (np.zeros(0), np.zeros(0))
 
     def measure(self, pose: Array) -> Array:
         """The poses seen: ``pose`` (B, N, 3) plus this step's noise (the same array when there is none)."""
@@ -169,22 +183,32 @@ class Streams:
         step (measured) sent on, the one of ``lag`` steps ago received (until then the first, step 0's), each
         robot's lost with probability ``drop`` from step ``lag + 1`` on (its last one heard kept);
         :attr:`dropped` (B, N) counts the losses."""
-        c = self.u.comm
-        if k == 0:
-            self.sent: deque[tuple[Array, Array]] = deque(maxlen=lag + 1)
-            self.dropped = np.zeros(pose.shape[:2], dtype=np.int64)
-            self.heard: tuple[Array, Array] = (pose, vel)
-        if not c.on:
+        if not self.u.comm.on:
+            self.receive(k, pose, vel, lag)
             return pose, vel
-        self.sent.append((pose, vel))
-        got_pose, got_vel = self.sent[0]
-        if c.drop > 0.0 and k > lag:  # until then the first broadcast, known to all, is what arrives
-            lost = np.stack([g.random(pose.shape[1]) for g in self.rngs]) < c.drop
-            self.dropped += lost
+        (got_pose, got_vel), lost = self.receive(k, pose, vel, lag)
+        if lost is not None:
             got_pose = np.where(lost[..., None], self.heard[0], got_pose)
             got_vel = np.where(lost[..., None], self.heard[1], got_vel)
         self.heard = (got_pose, got_vel)
         return got_pose, got_vel
+
+    def receive(self, k: int, pose: Array, vel: Array, lag: int) -> tuple[tuple[Array, Array], np.ndarray | None]:
+        """The broadcast arriving at step ``k`` (the one of ``lag`` steps ago; until then step 0's) and the robots
+        (B, N) whose broadcast of it is lost (``None``: no losses drawn), as :meth:`hear` uses them."""
+        c = self.u.comm
+        if k == 0:
+            self.sent = deque(maxlen=lag + 1)
+            self.dropped = np.zeros(pose.shape[:2], dtype=np.int64)
+            self.heard = (pose, vel)
+        if not c.on:
+            return (pose, vel), None
+        self.sent.append((pose, vel))
+        if not (c.drop > 0.0 and k > lag):  # until then the first broadcast, known to all, is what arrives
+            return self.sent[0], None
+        lost = np.stack([g.random(pose.shape[1]) for g in self.rngs]) < c.drop
+        self.dropped += lost
+        return self.sent[0], lost
 
     def disturb(self, u: Array) -> Array:
         """The inputs applied: every follower's ``gain * u + w`` (row 0, the reference's, as it is)."""

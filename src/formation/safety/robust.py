@@ -85,6 +85,8 @@ def _unbounded(noise: NoiseParams, disturbance: DisturbanceParams, comm: CommPar
                 "clip standard deviations)")
     if comm.drop > 0.0:
         return "[comm] drop > 0: a robot's pose can go unheard for any number of steps"
+    if comm.ranged:
+        return "[comm] ranged: a follower out of range goes unheard for any number of steps"
     return ""
 
 

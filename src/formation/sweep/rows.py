@@ -60,6 +60,8 @@ OBSTACLE_COLUMNS = ("obstacle_contact", "min_obstacle_clearance", "min_obstacle_
 FORMATION_COLUMNS = ("formation_changes", "final_formation")
 #: The column after those when its scenario has a ``[comm]`` table (:meth:`formation.metrics.Metrics.comm_columns`).
 COMM_COLUMNS = ("messages_dropped",)
+#: The column after that with ``[comm] ranged`` (:meth:`formation.metrics.Metrics.comm_columns`).
+RANGED_COLUMNS = ("messages_out_of_range",)
 #: The columns after those when its scenario sets ``[robot] comm_range``
 #: (:meth:`formation.metrics.Metrics.range_columns`).
 RANGE_COLUMNS = ("comm_range_kept", "max_distance_to_reference")
@@ -127,7 +129,8 @@ def batch_rows(
 _NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_pair": "", "switches": 0, "events": 0,
                               "interventions": 0, "intervention_episodes": 0, "infeasible_start": False,
                               "obstacle_contact": False, "min_obstacle_clearance_at": "",
-                              "final_formation": "", "messages_dropped": 0, "comm_range_kept": False}
+                              "final_formation": "", "messages_dropped": 0, "messages_out_of_range": 0,
+                              "comm_range_kept": False}
 _TEXT = ("min_distance_pair", "start_certificate", "min_obstacle_clearance_at", "final_formation")
 
 
@@ -169,6 +172,7 @@ def failed_rows(
         for c in RESULT_COLUMNS + (OBSTACLE_COLUMNS if plant.K else ())
         + (FORMATION_COLUMNS if plant.formations is not None else ())
         + (COMM_COLUMNS if plant.uncertainty is not None and plant.uncertainty.comm.on else ())
+        + (RANGED_COLUMNS if plant.uncertainty is not None and plant.uncertainty.comm.ranged else ())
         + (RANGE_COLUMNS if np.isfinite(plant.comm_range).any() else ())
     }
     cols["infeasible_start"] = np.asarray(cols["start_certificate"] == "infeasible", dtype=bool)
@@ -237,9 +241,10 @@ def simulate_rows(
 
 def fill_optional(df: pd.DataFrame) -> pd.DataFrame:
     """Rows joined from batches whose scenarios differ (levels, scenario files): the columns only some batches have,
-    filled where a batch had no such thing (``messages_dropped`` 0, ``comm_range_kept`` true: no broadcast, no
-    range), with their own dtypes."""
-    for col, empty, dtype in (("messages_dropped", 0, np.int64), ("comm_range_kept", True, bool)):
+    filled where a batch had no such thing (``messages_dropped``, ``messages_out_of_range`` 0, ``comm_range_kept``
+    true: no broadcast, no range), with their own dtypes."""
+    for col, empty, dtype in (("messages_dropped", 0, np.int64), ("messages_out_of_range", 0, np.int64),
+                              ("comm_range_kept", True, bool)):
         if col in df and df[col].isna().any():
             df[col] = df[col].astype(object).where(df[col].notna(), empty).astype(dtype)
     return df

@@ -1,0 +1,133 @@
+"""Hearing within a range: every follower acts on its own view of the group (``[comm] ranged = true``).
+
+With ``[comm] ranged`` a follower hears another follower's broadcast of a step only when the two are within
+``[robot] comm_range`` of each other when it is sent (their true positions); the reference's broadcasts reach every
+follower (the group's leader, whose path is planned in advance). Each follower keeps the last broadcast it heard of
+every other (a pose and a velocity, ``[comm] delay`` old when it arrives, lost with ``[comm] drop`` as without a
+range); a follower not heard for longer than ``[comm] hold`` is assumed at its place in the formation (its VRR
+as the listener sees the reference, with the reference's heading and velocity) until it is heard again.
+
+Every follower then runs the whole supervisor on its own view, keeping its own copy of the supervisor's state,
+and applies its own command: what it predicts of the others is its own computation. A batch of ``B`` scenarios
+runs the supervisor on ``B * (N - 1)`` views (row ``b * (N - 1) + i - 1``: follower ``i``'s view of scenario
+``b``), so ranged hearing costs ``N - 1`` times the supervisor's time. When every follower hears every other,
+every view is the same and so is every command: the run is the one without the range, to the last bit.
+
+The simulator's figures, events and modes are every robot's own row of its own copy (:func:`own_state`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import fields
+from typing import Any, TypeVar
+
+import numpy as np
+
+from formation.collision import pairwise_distances
+from formation.kinematics import Array, IntArray, vrr_point
+from formation.supervisor.base import ModeState
+
+__all__ = ["Hearing", "hold_steps", "own_rows", "own_state"]
+
+St = TypeVar("St", bound=ModeState)
+
+
+def hold_steps(hold: float, dt: float) -> float:
+    """``[comm] hold`` in whole steps (the nearest, a half up; ``inf`` stays ``inf``)."""
+    return hold if math.isinf(hold) else float(math.floor(hold / dt + 0.5))
+
+
+def own_rows(x: Array, B: int, L: int) -> Array:
+    """Every robot's own row of the ``L = N - 1`` followers' copies ``x`` (B * L, N, ...): ``(B, N, ...)``,
+    follower ``i``'s from its own copy, the reference's from the first follower's."""
+    y = x.reshape(B, L, *x.shape[1:])
+    out = np.empty((B, *x.shape[1:]), dtype=x.dtype)
+    out[:, 0] = y[:, 0, 0]
+    out[:, 1:] = y[:, np.arange(L), np.arange(1, L + 1)]
+    return out
+
+
+def own_state(state: St, B: int, L: int) -> St:
+    """The state of the group from the followers' copies (B * L scenarios): every per-robot field (an array with
+    the robot axis second) its robots' own rows (:func:`own_rows`), a per-scenario field (B * L,) the first
+    follower's; a field that is itself a state (a filter's ``inner``) the same way."""
+    out: dict[str, Any] = {}
+    for f in fields(state):
+        x = getattr(state, f.name)
+        if isinstance(x, ModeState):
+            out[f.name] = own_state(x, B, L)
+        elif x.ndim == 1:
+            out[f.name] = x.reshape(B, L)[:, 0]
+        else:
+            out[f.name] = own_rows(x, B, L)
+    return type(state)(**out)
+
+
+class Hearing:
+    """Each follower's view of every robot (module docstring), one step at a time.
+
+    Parameters
+    ----------
+    comm_range : (B,) each scenario's ``[robot] comm_range`` [m]
+    lag : the delay in whole steps
+    hold : ``[comm] hold`` in whole steps (:func:`hold_steps`)
+    """
+
+    def __init__(self, comm_range: Array, lag: int, hold: float) -> None:
+        self.R = np.asarray(comm_range, dtype=float)[:, None, None]
+        self.lag, self.hold = lag, hold
+        self.masks: deque[np.ndarray] = deque(maxlen=lag + 1)
+
+    def _in_range(self, true_pose: Array) -> np.ndarray:
+        """Who hears whom of this step's broadcasts (B, N, N): ``[b, i, j]`` listener ``i``, sender ``j``."""
+        ok = pairwise_distances(true_pose[..., :2]) <= self.R
+        ok[:, :, 0] = True  # the reference reaches everyone
+        ok[:, 0, :] = True  # and hears everyone (it acts on no one's pose)
+        idx = np.arange(ok.shape[1])
+        ok[:, idx, idx] = True
+        return ok
+
+    def views(self, k: int, true_pose: Array, got: tuple[Array, Array], lost: np.ndarray | None, offset: Array
+              ) -> tuple[Array, Array]:
+        """Every robot's view at step ``k``: poses (B, N, N, 3) and velocities (B, N, N, 2), ``[b, i, j]`` robot
+        ``j`` as robot ``i`` knows it.
+
+        ``got`` is the broadcast arriving now (:meth:`formation.uncertainty.Streams.receive`), ``lost`` (B, N) the
+        senders whose broadcast is lost (``None``: none), ``offset`` (B, N, 2) every follower's place.
+        :attr:`unheard` (B, N) counts, for each listener, the followers' broadcasts out of its range.
+        """
+        pose, vel = got
+        B, N = pose.shape[:2]
+        if k == 0:
+            self.q = np.broadcast_to(pose[:, None], (B, N, N, 3)).copy()
+            self.v = np.broadcast_to(vel[:, None], (B, N, N, 2)).copy()
+            self.age = np.zeros((B, N, N), dtype=np.int64)
+            self.unheard = np.zeros((B, N), dtype=np.int64)
+        self.masks.append(self._in_range(true_pose))
+        if k > self.lag:  # until then the first broadcast, known to all, is what arrives
+            ok = self.masks[0]
+            self.unheard += (~ok).sum(axis=2)
+        else:
+            ok = np.ones((B, N, N), dtype=bool)
+        heard = ok if lost is None else ok & ~lost[:, None, :]
+        self.q = np.where(heard[..., None], pose[:, None], self.q)
+        self.v = np.where(heard[..., None], vel[:, None], self.v)
+        self.age = np.where(heard, 0, self.age + 1)
+        stale = self.age > self.hold
+        idx = np.arange(N)
+        stale[:, idx, idx] = False  # one's own pose is never assumed (its loss keeps the last one)
+        if not stale.any():
+            return self.q, self.v
+        ref, ref_v = self.q[:, :, 0:1], self.v[:, :, 0:1]  # (B, N, 1, ...): the reference as each one knows it
+        place = np.empty_like(self.q)
+        place[..., :2] = vrr_point(ref, offset[:, None])
+        place[..., 2] = ref[..., 2]
+        return (np.where(stale[..., None], place, self.q),
+                np.where(stale[..., None], np.broadcast_to(ref_v, self.v.shape), self.v))
+
+
+def listeners(B: int, N: int) -> IntArray:
+    """The scenario of every follower's copy: ``b`` repeated ``N - 1`` times."""
+    return np.repeat(np.arange(B), N - 1)

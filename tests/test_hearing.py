@@ -1,0 +1,174 @@
+"""Hearing within a range (``[comm] ranged``): a follower hears another only within ``[robot] comm_range`` of it,
+keeps the last broadcast it heard for ``hold`` s, then assumes the other at its place; every follower acts on its
+own view, and with every pair in range the run is the one without the range, to the last bit."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+import formation as fm
+from formation.hearing import hold_steps, own_rows, own_state
+from formation.io.toml import scenario_to_toml
+from formation.kinematics import vrr_point
+from formation.scenario import ScenarioError
+from formation.supervisor import get_supervisor
+from formation.supervisor.base import ModeState
+from formation.supervisor.geometry import Geometry
+from formation.supervisor.switching import LLState
+from formation.uncertainty import CommParams, NoiseParams
+
+R = 10.0  # under vr-only the paper's followers start 20 m apart, close to 1.9 m, and part again
+
+
+@pytest.fixture(scope="module")
+def paper() -> fm.Scenario:
+    return fm.load_scenario("paper").with_options(duration=20.0, dt=0.05)
+
+
+def ranged(sc: fm.Scenario, comm_range: float = R, seed: int = 3, **comm: Any) -> fm.Scenario:
+    return dataclasses.replace(sc, robot=sc.robot.replace(comm_range=comm_range),
+                               comm=CommParams(ranged=True, **comm), noise=NoiseParams(seed=seed))
+
+
+class Recorder:
+    """vr-only, keeping every view it was shown (each follower's copy is a scenario of the batch)."""
+
+    def __init__(self) -> None:
+        self.inner = get_supervisor("vr-only")
+        self.modes = self.inner.modes
+        self.seen: list[np.ndarray] = []
+
+    def init(self, plant: fm.Plant) -> ModeState:
+        return self.inner.init(plant)
+
+    def step(self, t: float, g: Geometry, state: ModeState, plant: fm.Plant) -> tuple[np.ndarray, ModeState]:
+        self.seen.append(g.q.copy())
+        return self.inner.step(t, g, state, plant)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+def expected_view(q: np.ndarray, offset: np.ndarray, i: int, j: int, lag: int, hold: float) -> np.ndarray:
+    """Follower ``i``'s view of robot ``j`` at every step, from the true poses ``q`` (S, N, 3) alone: the pose
+    sent ``lag`` steps earlier when the two were within ``R`` then (the reference and oneself always), until
+    then the start; the last one heard for ``hold`` steps, then ``j``'s place as ``i`` sees the reference."""
+    S = len(q)
+    out = np.empty((S, 3))
+    last, heard_at = q[0], 0
+    for k in range(S):
+        s = max(k - lag, 0)
+        if k <= lag or j in (0, i) or np.hypot(*(q[s, i, :2] - q[s, j, :2])) <= R:
+            last, heard_at = q[s], k
+        out[k] = last[j]
+        if k - heard_at > hold:
+            ref = q[max(k - lag, 0), 0]  # the reference is always heard
+            out[k, :2] = vrr_point(ref, offset[j])
+            out[k, 2] = ref[2]
+    return out
+
+
+@pytest.mark.parametrize(("delay", "hold"), [(0.0, 0.5), (0.25, 1.0), (0.1, float("inf"))])
+def test_an_out_of_range_neighbour_is_not_heard(paper: fm.Scenario, delay: float, hold: float) -> None:
+    """Every follower's view of every robot at every step is what the true poses say it heard: the other
+    follower's pose only from the steps the two were within range, held ``hold`` s, then its place."""
+    sc = ranged(paper, delay=delay, hold=hold)
+    rec = Recorder()
+    run = fm.simulate(sc, rec)
+    q, dt = run.q, sc.sim.dt
+    lag, h = round(delay / dt), hold_steps(hold, dt)
+    seen = np.stack(rec.seen)  # (S, N - 1, N, 3): copy i - 1 is follower i's
+    offset = sc.to_plant().offset[0]
+    gap = np.hypot(*(q[:, 1, :2] - q[:, 2, :2]).T)
+    assert (gap > R).any() and (gap <= R).any()  # the pair leaves the range and comes into it
+    for i in (1, 2):
+        for j in range(3):
+            np.testing.assert_array_equal(seen[:, i - 1, j], expected_view(q, offset, i, j, lag, h), err_msg=f"{i} {j}")
+    out = seen[:, 1, 1] != q[np.maximum(np.arange(len(q)) - lag, 0), 1]
+    assert out.any(axis=1).sum() > 10  # F2 did not see F1 where it was for a good many steps
+
+
+def test_the_broadcasts_out_of_range_are_counted(paper: fm.Scenario) -> None:
+    """``messages_out_of_range``: for each listener, the other follower's broadcasts sent beyond the range (the
+    first ``lag`` steps' arrivals are the start, known to all)."""
+    sc = ranged(paper, delay=0.1)
+    run = fm.simulate(sc, "vr-only")
+    lag = 2
+    gap = np.hypot(*(run.q[:, 1, :2] - run.q[:, 2, :2]).T)
+    far = int((gap[: len(gap) - lag] > R)[1:].sum())  # sent at steps 1 .. S - 1 - lag, received after lag
+    per = run.summary["messages_out_of_range_per_robot"]
+    assert per == {"R": 0, "F1": far, "F2": far} and run.summary["messages_out_of_range"] == 2 * far > 0
+
+
+@pytest.mark.parametrize("supervisor", ["proposed", "proposed+filter", "proposed+backup", "cbf"])
+def test_every_pair_in_range_is_the_run_without_range(paper: fm.Scenario, supervisor: str) -> None:
+    """A range no pair leaves: every copy sees the same, so every command and output is the shared channel's,
+    bit for bit (with delay and losses)."""
+    sc = paper.with_options(duration=8.0)
+    sc = dataclasses.replace(sc, robot=sc.robot.replace(comm_range=1e6))
+    shared = dataclasses.replace(sc, comm=CommParams(delay=0.1, drop=0.2), noise=NoiseParams(seed=5))
+    a = fm.simulate(shared, supervisor)
+    b = fm.simulate(ranged(sc, 1e6, seed=5, delay=0.1, drop=0.2), supervisor)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.mode, b.mode)
+    s = dict(b.summary)
+    assert s.pop("messages_out_of_range") == 0
+    s.pop("messages_out_of_range_per_robot")
+    assert s == a.summary
+
+
+def test_followers_act_on_their_own_views(paper: fm.Scenario) -> None:
+    """Under the proposed scheme the range changes what the followers do: out of range F2 does not yield to F1
+    until it hears it (the run differs from the one with every pair heard)."""
+    sc = paper.with_options(duration=15.0)
+    near = fm.simulate(ranged(sc, 4.0, hold=float("inf")), "proposed")
+    everyone = fm.simulate(ranged(sc, 1e6, hold=float("inf")), "proposed")
+    assert not np.array_equal(near.q[:, 2], everyone.q[:, 2])
+    np.testing.assert_array_equal(near.q[:, 0], everyone.q[:, 0])  # the reference drives its input
+
+
+def test_own_rows_take_each_robot_from_its_own_copy() -> None:
+    """``own_rows``: follower ``i``'s row from copy ``i - 1``, the reference's from the first; a state's
+    per-scenario fields from the first copy."""
+    B, N = 2, 4
+    L = N - 1
+    x = np.arange(B * L * N * 2, dtype=float).reshape(B * L, N, 2)
+    y = own_rows(x, B, L)
+    for b in range(B):
+        assert (y[b, 0] == x[b * L, 0]).all()
+        for i in range(1, N):
+            assert (y[b, i] == x[b * L + i - 1, i]).all()
+    mode = np.arange(B * L * N).reshape(B * L, N)
+    st = LLState(mode=mode, leader1=mode, leader2=mode, other=mode, side=mode * 1.0, t_switch=mode * 1.0,
+                 l1d=mode * 1.0, l2d=mode * 1.0)
+    got = own_state(st, B, L)
+    assert got.mode.shape == (B, N) and (got.mode == own_rows(mode, B, L)).all()
+
+
+def test_ranged_needs_a_range(paper: fm.Scenario, tmp_path) -> None:
+    """``ranged = true`` with no finite ``[robot] comm_range`` is one line naming the key."""
+    with pytest.raises(ScenarioError, match=r"comm\.ranged: expected a finite \[robot\] comm_range"):
+        dataclasses.replace(paper, comm=CommParams(ranged=True)).validate()
+    sc = ranged(paper, hold=2.5)
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_to_toml(sc))
+    back = fm.load_scenario(path)
+    assert back.comm == sc.comm and back.robot.comm_range == R
+
+
+def test_sweep_rows_carry_the_count_and_a_trial_replays(paper: fm.Scenario, tmp_path) -> None:
+    """A sweep row of a ranged scenario has ``messages_out_of_range``, and the trial replayed has its count; the
+    rows do not depend on chunking."""
+    from formation.sweep import SweepSpec, replay_trial, run_sweep
+
+    sc = ranged(paper.with_options(duration=10.0), 8.0, delay=0.1, drop=0.1)
+    rows = {c: run_sweep(SweepSpec(base=sc, trials=4, seed=5, supervisors=("proposed",), chunk=c), tmp_path / f"c{c}")
+            for c in (1, 4)}
+    assert rows[1].equals(rows[4])
+    one = replay_trial(tmp_path / "c4", 2, "proposed")
+    far = rows[4].set_index("trial").loc[2, "messages_out_of_range"]
+    assert one.summary["messages_out_of_range"] == far > 0
