@@ -145,16 +145,22 @@ def test_check_warns_of_a_delay_that_does_nothing_or_never_ends(paper: fm.Scenar
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
 def test_sweep_rows_count_the_runs_that_leave_the_comm_range(paper: fm.Scenario, tmp_path, backend: str) -> None:
     """``[robot] comm_range`` set: each row says whether every follower stayed within it of the reference at every
-    step, and how far the farthest went (the summary's ``max_distance_to_reference``); unset: no such columns."""
+    step, how far the farthest went (the summary's ``max_distance_to_reference``) and for how many steps (counted
+    from the trajectory); unset: no such columns."""
     from formation.sweep import SweepSpec, run_sweep
 
     sc = dataclasses.replace(paper, robot=paper.robot.replace(comm_range=40.0)).with_options(backend=backend)
     df = run_sweep(SweepSpec(sc, trials=8, seed=1, supervisors=("proposed",), chunk=4), tmp_path / "r")
     assert (df["comm_range_kept"] == (df["max_distance_to_reference"] <= 40.0)).all()
     assert 0 < df["comm_range_kept"].sum() < len(df)  # some runs leave it, some do not
+    assert ((df["steps_out_of_range"] > 0) == ~df["comm_range_kept"]).all()
     for k in (0, 5):
-        s = fm.simulate(fm.sweep.replay_scenario(tmp_path / "r", k, "proposed")).summary
+        run = fm.simulate(fm.sweep.replay_scenario(tmp_path / "r", k, "proposed"))
+        s = run.summary
         assert s["comm_range_kept"] == df.loc[k, "comm_range_kept"]
         assert max(s["max_distance_to_reference"].values()) == pytest.approx(df.loc[k, "max_distance_to_reference"])
+        far = np.hypot(*(run.q[:, 1:, :2] - run.q[:, :1, :2]).transpose(2, 0, 1)) > 40.0  # (S, N - 1), every step
+        assert s["steps_out_of_range_per_robot"] == {n: int(far[:, i].sum()) for i, n in enumerate(("F1", "F2"))}
+        assert s["steps_out_of_range"] == df.loc[k, "steps_out_of_range"] == far.sum()
     plain = run_sweep(SweepSpec(paper, trials=2, seed=1, supervisors=("proposed",)), tmp_path / "p")
     assert "comm_range_kept" not in plain.columns

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import formation as fm
 from formation.hearing import hold_steps, own_rows, own_state
@@ -172,3 +174,68 @@ def test_sweep_rows_carry_the_count_and_a_trial_replays(paper: fm.Scenario, tmp_
     one = replay_trial(tmp_path / "c4", 2, "proposed")
     far = rows[4].set_index("trial").loc[2, "messages_out_of_range"]
     assert one.summary["messages_out_of_range"] == far > 0
+
+
+def test_range_keeper_keeps_the_paper_run_within_range(paper: fm.Scenario) -> None:
+    """``+range`` on the paper's start with ``comm_range = 33`` m (F2 starts 31.6 m out): ``proposed`` takes F2
+    34.8 m from the reference, ``proposed+range`` keeps it within ``33 - margin`` and still reaches formation
+    without contact, the safety filter outside it too."""
+    sc = dataclasses.replace(paper.with_options(duration=40.0, dt=0.01), robot=paper.robot.replace(comm_range=33.0))
+    free, kept, both = (fm.simulate(sc, s).summary for s in ("proposed", "proposed+range", "proposed+range+filter"))
+    assert free["steps_out_of_range"] > 0 and not free["comm_range_kept"]
+    assert free["max_distance_to_reference"]["F2"] > 34.0
+    for s in (kept, both):
+        assert s["steps_out_of_range"] == 0 and s["comm_range_kept"] and s["reached"] and not s["contact"]
+        assert max(s["max_distance_to_reference"].values()) < 33.0 - 1.0 + 0.05  # margin 1 m, within a step's motion
+
+
+@given(st.integers(0, 2**32 - 1))
+@settings(max_examples=50, deadline=None)
+def test_range_speeds_meet_the_barrier_condition_and_change_nothing_else(seed: int) -> None:
+    """The speed law: every speed meets ``a v <= c`` or is the best within the given speed's magnitude (never
+    faster than given); a change moves towards the bound, and a speed that meets it is kept."""
+    from formation.safety.keep_range import range_speeds
+
+    rng = np.random.default_rng(seed)
+    B, F = 4, 3
+    q = np.concatenate([rng.uniform(-50, 50, (B, F, 2)), rng.uniform(-np.pi, np.pi, (B, F, 1))], axis=-1)
+    v = rng.uniform(-10, 10, (B, F))
+    p_ref, vel_ref = rng.uniform(-50, 50, (B, 2)), rng.uniform(-3, 3, (B, 2))
+    radius, rate = rng.uniform(5, 60, B), float(rng.uniform(0.1, 3))
+    out, changed = range_speeds(q, v, p_ref, vel_ref, radius, rate)
+    rel = q[..., :2] - p_ref[:, None]
+    r = np.hypot(rel[..., 0], rel[..., 1])
+    n = rel / r[..., None]
+    a = (n * np.stack([np.cos(q[..., 2]), np.sin(q[..., 2])], axis=-1)).sum(-1)
+    c = (n * vel_ref[:, None]).sum(-1) + rate * (radius[:, None] - r)
+    fast = np.abs(v)
+    assert np.all(np.abs(out) <= fast)
+    met = a * out <= c + 1e-9 * (1 + abs(c))
+    assert np.all(met | (out == -np.sign(a) * fast))  # not met: the best within |v|
+    np.testing.assert_array_equal(out[~changed], v[~changed])
+    assert np.all(a[changed] * out[changed] < a[changed] * v[changed])  # a change moves towards the bound
+
+
+def test_range_keeper_refuses_no_range_and_numba_in_one_line(paper: fm.Scenario) -> None:
+    """``+range`` with ``comm_range = inf`` is one line naming ``robot.comm_range``; the compiled engine refuses
+    it in one line."""
+    from formation.sim import BackendError
+
+    msg = r"robot\.comm_range: supervisor .proposed\+range.: expected a finite comm_range to keep"
+    with pytest.raises(ScenarioError, match=msg):
+        paper.with_options(supervisor="proposed+range").validate()
+    sc = dataclasses.replace(paper, robot=paper.robot.replace(comm_range=40.0))
+    with pytest.raises(BackendError, match=r"proposed\+range"):
+        fm.simulate(sc, "proposed+range", backend="numba")
+
+
+def test_the_readme_figures_of_paper_range() -> None:
+    """The README's line for ``formation run paper-range``: F2 within 31.78 m (34.79 m under ``proposed``), no
+    contact in continuous time, the closest pair 7.97 m apart, in place at the end."""
+    sc = fm.load_scenario("paper-range")
+    kept, free = fm.simulate(sc).summary, fm.simulate(sc, "proposed").summary
+    assert kept["supervisor"] == "proposed+range" and sc.comm.ranged
+    assert round(kept["max_distance_to_reference"]["F2"], 2) == 31.78
+    assert round(free["max_distance_to_reference"]["F2"], 2) == 34.79 and free["steps_out_of_range"] > 0
+    assert kept["steps_out_of_range"] == 0 and not kept["contact"] and kept["min_distance_continuous"]
+    assert round(kept["min_distance_overall"], 2) == 7.97 and kept["reached"]

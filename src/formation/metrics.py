@@ -51,6 +51,8 @@ class Tally:
     min_distance_at_steps : (B, N, N) smallest control-point distance of each pair at the steps
     t_min_distance_at_steps : (B, N, N) when it happened (the first step)
     max_ref_distance : (B, N) largest distance of each robot to the reference
+    out_of_range_steps : (B, N) steps at which each robot was farther than ``[robot] comm_range`` from the
+        reference (at the steps)
     last_out : (B, N) last time the formation error was >= FORMATION_TOL
     final_error : (B, N) formation error at the last step
     switches : (B, N) number of control switches
@@ -69,6 +71,7 @@ class Tally:
     min_distance_at_steps: Array
     t_min_distance_at_steps: Array
     max_ref_distance: Array
+    out_of_range_steps: IntArray
     last_out: Array
     final_error: Array
     switches: IntArray
@@ -90,6 +93,7 @@ class Tally:
             min_distance_at_steps=np.full((B, N, N), np.inf),
             t_min_distance_at_steps=np.zeros((B, N, N)),
             max_ref_distance=np.zeros((B, N)),
+            out_of_range_steps=np.zeros((B, N), dtype=np.int64),
             last_out=np.full((B, N), -np.inf),
             final_error=np.zeros((B, N)),
             switches=np.zeros((B, N), dtype=np.int64),
@@ -104,9 +108,12 @@ class Tally:
         )
 
     def observe(
-        self, t: float, q: Array, offset: Array, *, rho: Array | None = None, place: Array | None = None
+        self, t: float, q: Array, offset: Array, *, rho: Array | None = None, place: Array | None = None,
+        comm_range: Array | None = None,
     ) -> Array:
         """Fold in the poses ``q`` (B, N, 3) at time ``t``; returns the distances.
+
+        ``comm_range`` (B,): each scenario's ``[robot] comm_range`` (``None``: none).
 
         ``rho`` (B, N, N) and ``place`` (B, N, 2), if given, are the distances
         and the VRRs of ``q`` already computed (:class:`formation.supervisor.base.Geometry`).
@@ -121,6 +128,8 @@ class Tally:
             np.minimum(d, rho, out=d)
             np.copyto(when, t, where=closer)
         np.maximum(self.max_ref_distance, rho[:, :, 0], out=self.max_ref_distance)
+        if comm_range is not None:
+            self.out_of_range_steps += rho[:, :, 0] > comm_range[:, None]
         err = formation_error(q, offset, place)
         np.copyto(self.last_out, t, where=err >= FORMATION_TOL)
         self.final_error = err
@@ -325,6 +334,7 @@ class Metrics:
             "max_distance_to_reference": {n: _num(max_ref[i + 1]) for i, n in enumerate(fol)},
             "comm_range": None if math.isinf(comm_range) else comm_range,
             "comm_range_kept": bool(np.all(max_ref[1:] <= comm_range)),
+            **self._range_summary(b),
             "path_length": {n: _num(t.path_length[b, i + 1]) for i, n in enumerate(fol)},
             "control_effort": {n: _num(t.effort[b, i + 1]) for i, n in enumerate(fol)},
             "events": int(self.events[b]),
@@ -337,6 +347,14 @@ class Metrics:
             **self._formation_summary(b),
             **self._comm_summary(b),
         }
+
+    def _range_summary(self, b: int) -> dict[str, Any]:
+        """With a finite ``comm_range``: the steps each follower spent farther than it from the reference."""
+        if math.isinf(float(self.comm_range[b])):
+            return {}
+        out = self.tally.out_of_range_steps[b]
+        return {"steps_out_of_range": int(out[1:].sum()),
+                "steps_out_of_range_per_robot": {n: int(out[i + 1]) for i, n in enumerate(self.names[1:])}}
 
     def _comm_summary(self, b: int) -> dict[str, Any]:
         """The ``[comm]`` keys of ``summary.json`` for scenario ``b`` (none without the table)."""
@@ -365,11 +383,13 @@ class Metrics:
     def range_columns(self) -> dict[str, Any]:
         """The communication-range columns of a sweep's rows (:data:`formation.sweep.rows.RANGE_COLUMNS`; none
         unless some scenario sets ``[robot] comm_range``): ``comm_range_kept``, every follower within it of the
-        reference at every step, and ``max_distance_to_reference``, the farthest follower's largest distance."""
+        reference at every step, ``max_distance_to_reference``, the farthest follower's largest distance, and
+        ``steps_out_of_range``, the followers' steps beyond it (summed over the followers)."""
         if not np.isfinite(self.comm_range).any():
             return {}
         far = self.tally.max_ref_distance[:, 1:].max(axis=1)
-        return {"comm_range_kept": far <= self.comm_range, "max_distance_to_reference": far}
+        return {"comm_range_kept": far <= self.comm_range, "max_distance_to_reference": far,
+                "steps_out_of_range": self.tally.out_of_range_steps[:, 1:].sum(axis=1).astype(np.int64)}
 
     def _formation_summary(self, b: int) -> dict[str, Any]:
         """The formation keys of ``summary.json`` for scenario ``b`` (none without formation changes)."""

@@ -317,16 +317,16 @@ def simulate_batch(
         offset = plant.offset_at(k)
         if streams is None:  # one Geometry for the supervisor and the metrics
             g = Geometry.of(pose, vel, plant, plant.reference_input(k), offset)
-            rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr)
+            rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr, comm_range=plant.comm_range)
         elif ears is None:  # the supervisor acts on the poses heard (noisy, late, some lost); the metrics, on the
             seen, heard = streams.hear(k, streams.measure(pose), vel, lag)  # true ones
             g = Geometry.of(seen, heard, plant, plant.reference_input(k), offset)
-            rho = tally.observe(t, pose, offset)
+            rho = tally.observe(t, pose, offset, comm_range=plant.comm_range)
         else:  # every follower on its own view (formation.hearing)
             got, lost = streams.receive(k, streams.measure(pose), vel, lag)
             seen, heard = ears.hearing.views(k, pose, got, lost, offset)
             g = ears.geometry(k, seen, heard)
-            rho = tally.observe(t, pose, offset)
+            rho = tally.observe(t, pose, offset, comm_range=plant.comm_range)
         if plan is not None and (now := plan.steps == k).any():
             log.extend(change_rows(t, pose, plan.which[np.arange(B), plan.index_at(k)], now.any(axis=1), state.mode))
         if near is not None:

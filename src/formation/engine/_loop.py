@@ -212,6 +212,8 @@ def _observe(b, t, g, sc, tally) -> None:
     x, rho, vrr = g.x, g.rho, g.vrr
     for i in range(x.shape[0]):
         tally.max_ref_distance[b, i] = max(tally.max_ref_distance[b, i], rho[i, 0])
+        if rho[i, 0] > sc.comm_range:
+            tally.out_of_range_steps[b, i] += 1
         err = 0.0 if i == 0 else math.hypot(x[i, 0] - vrr[i, 0], x[i, 1] - vrr[i, 1])
         if err >= FORMATION_TOL:
             tally.last_out[b, i] = t

@@ -126,7 +126,9 @@ def report_table(df, meta: dict[str, Any] | None = None):
         written before the column existed), ``contacts_feasible`` (contacts
         on the other starts), ``mean_path_length`` [m],
         ``mean_control_effort`` (integral of v^2 + omega^2, summed over
-        followers), ``compute_seconds`` (NaN when not recorded).
+        followers), ``compute_seconds`` (NaN when not recorded); with ``[robot] comm_range``,
+        ``range_kept_rate`` (runs whose every follower stayed within it of the reference at every step) and
+        ``mean_steps_out_of_range`` (the followers' steps beyond it, per run).
     """
     import pandas as pd
 
@@ -171,6 +173,10 @@ def report_table(df, meta: dict[str, Any] | None = None):
                     "min_obstacle_clearance_min": float(g["min_obstacle_clearance"].min()) if n else math.nan}
         if "formation_changes" in g:  # a scenario that changes formation: how often
             row["mean_formation_changes"] = float(g["formation_changes"].mean()) if n else math.nan
+        if "comm_range_kept" in g:  # a scenario with [robot] comm_range: the runs that kept it, the steps beyond
+            row["range_kept_rate"] = float(g["comm_range_kept"].astype(bool).mean()) if n else math.nan
+            out = g["steps_out_of_range"] if "steps_out_of_range" in g else None
+            row["mean_steps_out_of_range"] = float(out.mean()) if n and out is not None else math.nan
         rows.append(row)
     return pd.DataFrame(rows).set_index("supervisor")
 

@@ -84,12 +84,15 @@ def _infeasible(r: Any) -> str:
 
 def _header(table) -> tuple[str, ...]:
     """The columns of the report's table: with obstacles, their contacts and closest clearance after the robots';
-    with formation changes, how many a run had."""
+    with formation changes, how many a run had; with a communication range, the runs that kept it and the steps
+    beyond it."""
     out: tuple[str, ...] = _HEADER
     if "obstacle_contacts" in table:
         out = (*out[:3], "obstacle contact [95% CI]", "min obstacle clearance [m]", *out[3:])
     if "mean_formation_changes" in table:
         out = (*out, "mean formation changes")
+    if "range_kept_rate" in table:
+        out = (*out, "range kept", "mean steps out of range")
     return out
 
 
@@ -111,6 +114,8 @@ def _cells(table) -> list[list[str]]:
                              _fmt(r["min_obstacle_clearance_min"], ".2f")]
         if "mean_formation_changes" in table:
             rows[-1].append(_fmt(r["mean_formation_changes"], ".2f"))
+        if "range_kept_rate" in table:
+            rows[-1] += [_fmt(r["range_kept_rate"], ".3f"), _fmt(r["mean_steps_out_of_range"], ".1f")]
     return rows
 
 

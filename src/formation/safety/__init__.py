@@ -15,6 +15,10 @@ filter certified under actuator and acceleration limits: committed backup
 manoeuvres within the limits, mutual between all robots, and the certificate
 at the start (:func:`certify_start`: ``infeasible`` starts detected and
 counted apart).
+
+:class:`RangeKeeper` (wrapper ``range``: ``"<supervisor>+range"``) keeps every follower within
+``[robot] comm_range`` of the reference on purpose, by its speed (``proposed+range+filter``: the safety filter
+outside it).
 """
 
 from formation.safety.backup import DEFAULT_BACKUP, BackupParams
@@ -22,12 +26,14 @@ from formation.safety.backup_filter import BACKUP_STAGES, BackupFilter, BackupSt
 from formation.safety.certificate import START_STATUSES, StartCertificate, certify_start, start_status
 from formation.safety.discs import arc_to_point, circle_crossings, nearest_outside
 from formation.safety.filter import FALLBACK, NOMINAL, SMOOTH, STAGES, FilterState, SafetyFilter, filter_inputs
+from formation.safety.keep_range import RangeKeeper, RangeParams, RangeState
 from formation.safety.params import DEFAULT_FILTER, PREDICTIONS, FilterParams
 from formation.safety.qp import solve_qp2
 from formation.supervisor.base import register_wrapper, wrapped_names
 
 register_wrapper("filter", SafetyFilter)
 register_wrapper("backup", BackupFilter)
+register_wrapper("range", RangeKeeper)
 
 __all__ = [
     "BACKUP_STAGES",
@@ -44,6 +50,9 @@ __all__ = [
     "BackupState",
     "FilterParams",
     "FilterState",
+    "RangeKeeper",
+    "RangeParams",
+    "RangeState",
     "SafetyFilter",
     "StartCertificate",
     "arc_to_point",

@@ -64,7 +64,7 @@ COMM_COLUMNS = ("messages_dropped",)
 RANGED_COLUMNS = ("messages_out_of_range",)
 #: The columns after those when its scenario sets ``[robot] comm_range``
 #: (:meth:`formation.metrics.Metrics.range_columns`).
-RANGE_COLUMNS = ("comm_range_kept", "max_distance_to_reference")
+RANGE_COLUMNS = ("comm_range_kept", "max_distance_to_reference", "steps_out_of_range")
 
 
 def batch_rows(
@@ -130,7 +130,7 @@ _NO_METRIC: dict[str, Any] = {"contact": False, "reached": False, "min_distance_
                               "interventions": 0, "intervention_episodes": 0, "infeasible_start": False,
                               "obstacle_contact": False, "min_obstacle_clearance_at": "",
                               "final_formation": "", "messages_dropped": 0, "messages_out_of_range": 0,
-                              "comm_range_kept": False}
+                              "steps_out_of_range": 0, "comm_range_kept": False}
 _TEXT = ("min_distance_pair", "start_certificate", "min_obstacle_clearance_at", "final_formation")
 
 
@@ -241,10 +241,10 @@ def simulate_rows(
 
 def fill_optional(df: pd.DataFrame) -> pd.DataFrame:
     """Rows joined from batches whose scenarios differ (levels, scenario files): the columns only some batches have,
-    filled where a batch had no such thing (``messages_dropped``, ``messages_out_of_range`` 0, ``comm_range_kept``
-    true: no broadcast, no range), with their own dtypes."""
+    filled where a batch had no such thing (``messages_dropped``, ``messages_out_of_range``, ``steps_out_of_range``
+    0, ``comm_range_kept`` true: no broadcast, no range), with their own dtypes."""
     for col, empty, dtype in (("messages_dropped", 0, np.int64), ("messages_out_of_range", 0, np.int64),
-                              ("comm_range_kept", True, bool)):
+                              ("steps_out_of_range", 0, np.int64), ("comm_range_kept", True, bool)):
         if col in df and df[col].isna().any():
             df[col] = df[col].astype(object).where(df[col].notna(), empty).astype(dtype)
     return df
