@@ -52,12 +52,14 @@ class Recorder:
         self.inner = get_supervisor("vr-only")
         self.modes = self.inner.modes
         self.seen: list[np.ndarray] = []
+        self.vel: list[np.ndarray] = []
 
     def init(self, plant: fm.Plant) -> ModeState:
         return self.inner.init(plant)
 
     def step(self, t: float, g: Geometry, state: ModeState, plant: fm.Plant) -> tuple[np.ndarray, ModeState]:
         self.seen.append(g.q.copy())
+        self.vel.append(g.u_prev.copy())
         return self.inner.step(t, g, state, plant)
 
     def __getattr__(self, name: str) -> Any:
@@ -76,6 +78,27 @@ def test_the_noise_seen_has_the_parameters_statistics(paper: fm.Scenario) -> Non
     for col, sigma in ((0, 0.3), (1, 0.3), (2, 0.05)):
         assert abs(err[:, col].mean()) < 4 * sigma / np.sqrt(n)
         assert err[:, col].std() == pytest.approx(sigma, rel=0.05)
+
+
+def test_the_velocities_heard_have_the_parameters_statistics(paper: fm.Scenario) -> None:
+    """``[noise] velocity``: every robot's velocity as heard is the one it moved with over the last step (for the
+    unicycle without disturbances or limits: its command) plus noise of those standard deviations (mean within 4
+    standard errors of 0, standard deviation within 5 %), drawn on a stream of its own: the poses seen are the
+    ones without it."""
+    sc = dataclasses.replace(paper, noise=NoiseParams(position=0.3, heading=0.05, velocity=(0.2, 0.04), seed=11))
+    rec, plain = Recorder(), Recorder()
+    run = fm.simulate(sc, rec)
+    plain_run = fm.simulate(noisy(paper, 11), plain)
+    np.testing.assert_array_equal(np.stack(rec.seen), np.stack(plain.seen))
+    np.testing.assert_array_equal(np.stack(plain.vel)[1:, 0], plain_run.u[:-1])  # without it: exactly what moved
+    err = (np.stack(rec.vel)[1:, 0] - run.u[:-1]).reshape(-1, 2)  # from step 1: step 0 hears the starting ones
+    n = len(err)
+    for col, sigma in ((0, 0.2), (1, 0.04)):
+        assert abs(err[:, col].mean()) < 4 * sigma / np.sqrt(n)
+        assert err[:, col].std() == pytest.approx(sigma, rel=0.05)
+    from formation.safety.robust import plant_bound
+
+    assert "[noise] velocity" in plant_bound(sc.to_plant()).why  # the filter's region "auto" has no bound for it
 
 
 def test_the_disturbance_has_its_parameters_statistics() -> None:

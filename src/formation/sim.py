@@ -319,11 +319,11 @@ def simulate_batch(
             g = Geometry.of(pose, vel, plant, plant.reference_input(k), offset)
             rho = tally.observe(t, pose, offset, rho=g.rho, place=g.vrr, comm_range=plant.comm_range)
         elif ears is None:  # the supervisor acts on the poses heard (noisy, late, some lost); the metrics, on the
-            seen, heard = streams.hear(k, streams.measure(pose), vel, lag)  # true ones
+            seen, heard = streams.hear(k, streams.measure(pose), streams.measure_velocity(vel), lag)  # true ones
             g = Geometry.of(seen, heard, plant, plant.reference_input(k), offset)
             rho = tally.observe(t, pose, offset, comm_range=plant.comm_range)
         else:  # every follower on its own view (formation.hearing)
-            got, lost = streams.receive(k, streams.measure(pose), vel, lag)
+            got, lost = streams.receive(k, streams.measure(pose), streams.measure_velocity(vel), lag)
             seen, heard = ears.hearing.views(k, pose, got, lost, offset)
             g = ears.geometry(k, seen, heard)
             rho = tally.observe(t, pose, offset, comm_range=plant.comm_range)

@@ -5,7 +5,8 @@ Three tables of a scenario file, all off by default:
 * ``[noise]``: every robot's pose as the supervisors and the safety filters see it is its true pose plus
   Gaussian noise, ``position`` [m] on each of x and y and ``heading`` [rad] on theta, drawn afresh at every
   step (``clip > 0``: each draw clipped at ``clip`` standard deviations, a bounded noise); the simulator
-  keeps the true state, and every metric uses it.
+  keeps the true state, and every metric uses it. ``velocity`` [m/s, rad/s] adds noise to every robot's velocity
+  ``(v, omega)`` as the others hear it (from a stream of its own).
 * ``[disturbance]``: every follower's applied input is ``gain * u + w`` for its command ``u = (v, omega)``,
   ``gain`` a constant mismatch (a wheel radius 5 % small: ``gain = [0.95, 0.95]``) and ``w`` Gaussian with
   standard deviations ``additive`` drawn at every step (clipped as above with its own ``clip``). The
@@ -39,10 +40,13 @@ from pydantic import BeforeValidator, Field
 from formation.kinematics import Array, IntArray
 from formation.schema import Flag, NonNegative, NonNegativeOrInf, Params, integer, number, param, vector
 
-__all__ = ["STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty", "comm_lag"]
+__all__ = ["STREAM", "VELOCITY_STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty",
+           "comm_lag"]
 
 #: The stream of a scenario's seed that its noise is drawn from (other uses of the seed draw other streams).
 STREAM = 0x6E6F697365  # "noise"
+#: The stream of the noise on the velocities heard (its own, so that adding it changes no other draw).
+VELOCITY_STREAM = 0x76656C  # "vel"
 
 #: A seed: a non-negative 64-bit integer.
 Seed: TypeAlias = Annotated[int, Field(ge=0, le=2**63 - 1), BeforeValidator(integer)]
@@ -61,6 +65,10 @@ class NoiseParams(Params):
 
     position: NonNegative = param(0.0, "m", "Standard deviation of the noise on each of x and y of every pose seen.")
     heading: NonNegative = param(0.0, "rad", "Standard deviation of the noise on the heading of every pose seen.")
+    velocity: InputSigma = param(
+        (0.0, 0.0), "m/s, rad/s", "Standard deviations [v, omega] of the noise on every robot's velocity as the "
+        "others hear it (drawn afresh at every step on a stream of its own, clipped as the poses' noise)."
+    )
     clip: NonNegative = param(
         0.0, "", "Clip every draw at this many standard deviations (0: none, Gaussian): bounded noise, which the "
         "safety filter's region can cover (docs/safety.md, \"Under noise and delay\")."
@@ -70,8 +78,8 @@ class NoiseParams(Params):
 
     @property
     def on(self) -> bool:
-        """Whether any pose is noisy."""
-        return self.position > 0.0 or self.heading > 0.0
+        """Whether any pose or velocity is noisy."""
+        return self.position > 0.0 or self.heading > 0.0 or any(v > 0.0 for v in self.velocity)
 
 
 class DisturbanceParams(Params):
@@ -162,6 +170,9 @@ class Streams:
     def __init__(self, uncertainty: Uncertainty, seeds: Sequence[int] | Array) -> None:
         self.u = uncertainty
         self.rngs = [np.random.default_rng(np.random.SeedSequence([int(s), STREAM])) for s in seeds]
+        self.vel_sigma = np.asarray(uncertainty.noise.velocity, dtype=float)
+        self.vel_rngs = ([np.random.default_rng(np.random.SeedSequence([int(s), VELOCITY_STREAM])) for s in seeds]
+                         if self.vel_sigma.any() else [])
         n = uncertainty.noise
         self.pose_sigma = np.array([n.position, n.position, n.heading])
         self.input_sigma = np.asarray(uncertainty.disturbance.additive, dtype=float)
@@ -172,11 +183,20 @@ class Streams:
 
     def measure(self, pose: Array) -> Array:
         """The poses seen: ``pose`` (B, N, 3) plus this step's noise (the same array when there is none)."""
-        if not self.u.noise.on:
+        if not self.pose_sigma.any():
             return pose
         N = pose.shape[1]
         noise = _clipped(np.stack([g.standard_normal((N, 3)) for g in self.rngs]), self.u.noise.clip)
         return pose + noise * self.pose_sigma
+
+    def measure_velocity(self, vel: Array) -> Array:
+        """The velocities heard: ``vel`` (B, N, 2) plus this step's noise from their own stream (the same array
+        when there is none)."""
+        if not self.vel_rngs:
+            return vel
+        N = vel.shape[1]
+        noise = _clipped(np.stack([g.standard_normal((N, 2)) for g in self.vel_rngs]), self.u.noise.clip)
+        return vel + noise * self.vel_sigma
 
     def hear(self, k: int, pose: Array, vel: Array, lag: int) -> tuple[Array, Array]:
         """What the supervisors act on at step ``k``: the broadcasts ``(pose, vel)`` (B, N, 3), (B, N, 2) of this

@@ -78,6 +78,8 @@ def _times(a: float, b: float) -> float:
 
 
 def _unbounded(noise: NoiseParams, disturbance: DisturbanceParams, comm: CommParams) -> str:
+    if any(v > 0.0 for v in noise.velocity):
+        return "[noise] velocity: the region's bound is on the poses only (docs/safety.md)"
     if noise.on and noise.clip == 0.0:
         return "[noise] is Gaussian with no bound: set [noise] clip (every draw clipped at clip standard deviations)"
     if any(s > 0.0 for s in disturbance.additive) and disturbance.clip == 0.0:
