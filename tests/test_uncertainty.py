@@ -112,6 +112,31 @@ def test_the_disturbance_has_its_parameters_statistics() -> None:
     np.testing.assert_allclose(w.reshape(-1, 2).std(axis=0), [0.2, 0.1], rtol=0.05)
 
 
+def test_the_wheel_slip_has_its_parameters_statistics_and_its_own_stream() -> None:
+    """``slip``: the applied input over the command is ``gain + slip z`` (mean ``gain`` within 4 standard errors,
+    standard deviation within 5 % of ``slip``, clipped at ``clip`` standard deviations), and adding it leaves the
+    additive draws as they were."""
+    cmd = np.tile(np.array([[2.0, 0.3]]), (1, 4, 1))
+    slip = Streams(Uncertainty(NoiseParams(), DisturbanceParams(slip=(0.05, 0.1), gain=(0.9, 1.1), clip=2.5)), [5])
+    ratio = np.concatenate([slip.disturb(cmd) for _ in range(3000)])[:, 1:] / cmd[:, 1:]
+    z = (ratio - np.array([0.9, 1.1])).reshape(-1, 2)
+    assert np.all(np.abs(z) <= 2.5 * np.array([0.05, 0.1]) + 1e-12)
+    assert np.all(np.abs(z.mean(axis=0)) < 4 * np.array([0.05, 0.1]) / np.sqrt(9000))
+    np.testing.assert_allclose(z.std(axis=0), [0.05, 0.1], rtol=0.05)
+    both = Streams(Uncertainty(NoiseParams(), DisturbanceParams(slip=(0.05, 0.1), additive=(0.2, 0.1))), [5])
+    add = Streams(Uncertainty(NoiseParams(), DisturbanceParams(additive=(0.2, 0.1))), [5])
+    for _ in range(5):
+        a, b = both.disturb(cmd), add.disturb(cmd)
+        assert not np.array_equal(a, b)
+    assert both.rngs[0].bit_generator.state == add.rngs[0].bit_generator.state  # the additive stream untouched
+    from formation.safety.robust import error_bound
+    from formation.uncertainty import CommParams
+
+    bound = error_bound(0.01, 5.0, 2.0, NoiseParams(), DisturbanceParams(slip=(0.02, 0.0), clip=3.0), CommParams())
+    assert bound.arc == pytest.approx(3 * 0.02 * 5.0 * 0.01)  # dv dt: the gain drawn within 1 -+ 3 slip
+    assert "slip" in error_bound(0.01, 5.0, 2.0, NoiseParams(), DisturbanceParams(slip=(0.02, 0.0)), CommParams()).why
+
+
 def test_a_batch_is_its_scenarios_one_by_one(paper: fm.Scenario) -> None:
     one, two = noisy(paper, 3).to_plant(), noisy(paper, 4).to_plant()
     both = simulate_batch(fm.Plant.stack([one, two]), "proposed", record=True)

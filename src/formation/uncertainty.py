@@ -7,9 +7,11 @@ Three tables of a scenario file, all off by default:
   step (``clip > 0``: each draw clipped at ``clip`` standard deviations, a bounded noise); the simulator
   keeps the true state, and every metric uses it. ``velocity`` [m/s, rad/s] adds noise to every robot's velocity
   ``(v, omega)`` as the others hear it (from a stream of its own).
-* ``[disturbance]``: every follower's applied input is ``gain * u + w`` for its command ``u = (v, omega)``,
-  ``gain`` a constant mismatch (a wheel radius 5 % small: ``gain = [0.95, 0.95]``) and ``w`` Gaussian with
-  standard deviations ``additive`` drawn at every step (clipped as above with its own ``clip``). The
+* ``[disturbance]``: every follower's applied input is ``(gain + slip z) * u + w`` for its command
+  ``u = (v, omega)``, ``gain`` a constant mismatch (a wheel radius 5 % small: ``gain = [0.95, 0.95]``; an axle 5 %
+  long: ``gain = [1, 1 / 1.05]``), ``z`` standard normal drawn at every step on a stream of its own (wheel slip,
+  standard deviations ``slip``) and ``w`` Gaussian with standard deviations ``additive`` drawn at every step (both
+  clipped as above with the table's own ``clip``). The
   reference drives its input exactly (its path is known in advance: obstacles' checks, formation changes).
 * ``[comm]``: every robot broadcasts its pose (as measured, with the noise above) and its velocity at every
   step, and the supervisors and filters act on what they hear: ``delay`` s old (the nearest whole steps; until
@@ -40,13 +42,15 @@ from pydantic import BeforeValidator, Field
 from formation.kinematics import Array, IntArray
 from formation.schema import Flag, NonNegative, NonNegativeOrInf, Params, integer, number, param, vector
 
-__all__ = ["STREAM", "VELOCITY_STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams", "Uncertainty",
-           "comm_lag"]
+__all__ = ["SLIP_STREAM", "STREAM", "VELOCITY_STREAM", "CommParams", "DisturbanceParams", "NoiseParams", "Streams",
+           "Uncertainty", "comm_lag"]
 
 #: The stream of a scenario's seed that its noise is drawn from (other uses of the seed draw other streams).
 STREAM = 0x6E6F697365  # "noise"
 #: The stream of the noise on the velocities heard (its own, so that adding it changes no other draw).
 VELOCITY_STREAM = 0x76656C  # "vel"
+#: The stream of the wheel slip (its own, as the velocities').
+SLIP_STREAM = 0x736C6970  # "slip"
 
 #: A seed: a non-negative 64-bit integer.
 Seed: TypeAlias = Annotated[int, Field(ge=0, le=2**63 - 1), BeforeValidator(integer)]
@@ -94,15 +98,20 @@ class DisturbanceParams(Params):
     gain: InputGain = param(
         (1.0, 1.0), "", "Constant gains [v, omega] on every follower's input (actuator mismatch: 0.95 is 5 % short)."
     )
+    slip: InputSigma = param(
+        (0.0, 0.0), "", "Standard deviations [v, omega] of a gain drawn afresh at every step around gain (wheel "
+        "slip: every follower's input is (gain + slip z) u + w, z standard normal on a stream of its own, clipped "
+        "with clip)."
+    )
     clip: NonNegative = param(
-        0.0, "", "Clip every draw of additive at this many standard deviations (0: none, Gaussian): a bounded "
-        "disturbance."
+        0.0, "", "Clip every draw of additive and slip at this many standard deviations (0: none, Gaussian): a "
+        "bounded disturbance."
     )
 
     @property
     def on(self) -> bool:
         """Whether any input is disturbed."""
-        return any(s > 0.0 for s in self.additive) or self.gain != (1.0, 1.0)
+        return any(s > 0.0 for s in (*self.additive, *self.slip)) or self.gain != (1.0, 1.0)
 
 
 class CommParams(Params):
@@ -173,6 +182,9 @@ class Streams:
         self.vel_sigma = np.asarray(uncertainty.noise.velocity, dtype=float)
         self.vel_rngs = ([np.random.default_rng(np.random.SeedSequence([int(s), VELOCITY_STREAM])) for s in seeds]
                          if self.vel_sigma.any() else [])
+        self.slip = np.asarray(uncertainty.disturbance.slip, dtype=float)
+        self.slip_rngs = ([np.random.default_rng(np.random.SeedSequence([int(s), SLIP_STREAM])) for s in seeds]
+                          if self.slip.any() else [])
         n = uncertainty.noise
         self.pose_sigma = np.array([n.position, n.position, n.heading])
         self.input_sigma = np.asarray(uncertainty.disturbance.additive, dtype=float)
@@ -231,11 +243,16 @@ class Streams:
         return self.sent[0], lost
 
     def disturb(self, u: Array) -> Array:
-        """The inputs applied: every follower's ``gain * u + w`` (row 0, the reference's, as it is)."""
+        """The inputs applied: every follower's ``(gain + slip z) * u + w`` (row 0, the reference's, as it is)."""
         if not self.u.disturbance.on:
             return u
         out = np.array(u, dtype=float, copy=True)
-        out[:, 1:] *= self.gain
+        if self.slip_rngs:  # (gain + slip z) u
+            F = u.shape[1] - 1
+            z = _clipped(np.stack([g.standard_normal((F, 2)) for g in self.slip_rngs]), self.u.disturbance.clip)
+            out[:, 1:] *= self.gain + z * self.slip
+        else:
+            out[:, 1:] *= self.gain
         if self.input_sigma.any():
             F = u.shape[1] - 1
             w = _clipped(np.stack([g.standard_normal((F, 2)) for g in self.rngs]), self.u.disturbance.clip)

@@ -82,8 +82,9 @@ def _unbounded(noise: NoiseParams, disturbance: DisturbanceParams, comm: CommPar
         return "[noise] velocity: the region's bound is on the poses only (docs/safety.md)"
     if noise.on and noise.clip == 0.0:
         return "[noise] is Gaussian with no bound: set [noise] clip (every draw clipped at clip standard deviations)"
-    if any(s > 0.0 for s in disturbance.additive) and disturbance.clip == 0.0:
-        return ("[disturbance] additive is Gaussian with no bound: set [disturbance] clip (every draw clipped at "
+    if any(s > 0.0 for s in (*disturbance.additive, *disturbance.slip)) and disturbance.clip == 0.0:
+        which = "additive" if any(s > 0.0 for s in disturbance.additive) else "slip"
+        return (f"[disturbance] {which} is Gaussian with no bound: set [disturbance] clip (every draw clipped at "
                 "clip standard deviations)")
     if comm.drop > 0.0:
         return "[comm] drop > 0: a robot's pose can go unheard for any number of steps"
@@ -121,11 +122,12 @@ def error_bound(dt: float, v_max: float, omega_max: float, noise: NoiseParams, d
     g_v, g_w = disturbance.gain
     c_d = disturbance.clip
     w_v, w_w = (c_d * s for s in disturbance.additive)
+    s_v, s_w = (c_d * s for s in disturbance.slip)  # the gain drawn is within gain -+ these
     tau = comm_lag(comm.delay, dt) * dt
-    v_bar = min(v_max, _times(g_v, v_max) + w_v)  # the simulator clips the applied inputs to the limits
-    w_bar = min(omega_max, _times(g_w, omega_max) + w_w)
-    dv = _times(abs(1.0 - g_v), v_max) + w_v
-    dw = _times(abs(1.0 - g_w), omega_max) + w_w
+    v_bar = min(v_max, _times(g_v + s_v, v_max) + w_v)  # the simulator clips the applied inputs to the limits
+    w_bar = min(omega_max, _times(g_w + s_w, omega_max) + w_w)
+    dv = _times(abs(1.0 - g_v) + s_v, v_max) + w_v
+    dw = _times(abs(1.0 - g_w) + s_w, omega_max) + w_w
     follower = _robot(noise, dt, tau, (v_bar, w_bar), v_max, (dv, dw))
     ref = _robot(noise, dt, tau, reference, reference[0], (0.0, 0.0))
     e_p, e_th, eps = (max(a, b) for a, b in zip(follower, ref, strict=True))
@@ -139,6 +141,7 @@ def _needs(noise: NoiseParams, disturbance: DisturbanceParams, tau: float, v_max
     g_v, g_w = disturbance.gain
     what = [w for w, on in (("a delay", tau > 0.0), ("heading noise", noise.heading > 0.0),
                             ("a gain other than 1", (g_v, g_w) != (1.0, 1.0)),
+                            ("wheel slip", any(x > 0.0 for x in disturbance.slip)),
                             ("noise on the inputs", any(x > 0.0 for x in disturbance.additive))) if on]
     missing = [k for k, x in (("v_max", v_max), ("omega_max", omega_max)) if math.isinf(x)]
     return (f"{' and '.join(what) or 'the stated tables'} need{'s' if len(what) == 1 else ''} actuator limits: "
