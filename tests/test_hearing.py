@@ -239,3 +239,35 @@ def test_the_readme_figures_of_paper_range() -> None:
     assert round(free["max_distance_to_reference"]["F2"], 2) == 34.79 and free["steps_out_of_range"] > 0
     assert kept["steps_out_of_range"] == 0 and not kept["contact"] and kept["min_distance_continuous"]
     assert round(kept["min_distance_overall"], 2) == 7.97 and kept["reached"]
+
+
+def test_predict_rolls_the_own_pose_through_the_own_commands(paper: fm.Scenario) -> None:
+    """``[comm] predict`` with a delay: each follower's own pose as it acts on it is its true pose now (its pose of
+    ``delay`` ago rolled through its own commands, exact for the unicycle without disturbances), the reference's
+    is its true pose too (its velocity heard held: its input is constant), another follower's is the heard one
+    rolled with its velocity held."""
+    from formation.kinematics import step
+
+    sc = dataclasses.replace(paper, comm=CommParams(delay=0.25, predict=True), noise=NoiseParams(seed=1))
+    rec = Recorder()
+    run = fm.simulate(sc, rec)
+    seen, q, lag, dt = np.stack(rec.seen), run.q, 5, sc.sim.dt
+    for i in (1, 2):
+        np.testing.assert_allclose(seen[:, i - 1, i], q[:, i], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(seen[:, i - 1, 0], q[:, 0], rtol=0, atol=1e-9)
+    k = np.arange(lag + 1, len(q))
+    other = q[k - lag, 2]  # F1's view of F2: F2's pose of lag steps ago with its velocity then held
+    held = np.stack([run.u[k - lag - 1, 2, 0], run.u[k - lag - 1, 2, 1]], axis=-1)
+    np.testing.assert_allclose(seen[k, 0, 2], step(other, held, lag * dt), rtol=0, atol=1e-9)
+    assert np.abs(seen[k, 0, 2] - q[k, 2]).max() > 0.01  # a guess, not the truth
+
+
+def test_predict_without_a_delay_is_the_plain_run_and_warns(paper: fm.Scenario) -> None:
+    """Nothing to roll forward: the run is the one without ``[comm]``, bit for bit, and ``formation check`` says
+    so."""
+    sc = paper.with_options(duration=6.0)
+    a = fm.simulate(sc, "proposed+filter")
+    on = dataclasses.replace(sc, comm=CommParams(predict=True), noise=NoiseParams(seed=1))
+    b = fm.simulate(on, "proposed+filter")
+    np.testing.assert_array_equal(a.q, b.q)
+    assert any("predict with no delay" in w for w in on.warnings())

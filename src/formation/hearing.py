@@ -13,6 +13,11 @@ runs the supervisor on ``B * (N - 1)`` views (row ``b * (N - 1) + i - 1``: follo
 ``b``), so ranged hearing costs ``N - 1`` times the supervisor's time. When every follower hears every other,
 every view is the same and so is every command: the run is the one without the range, to the last bit.
 
+With ``[comm] predict`` (with or without a range) every view is rolled forward over the delay before the
+supervisor acts on it, a Smith predictor: a follower rolls its own pose through its own commands of the last
+``delay`` steps (which it knows) and every other robot's with the velocity it heard of it held (:func:`predicted`);
+a broadcast held longer than the delay (lost, or out of range) is rolled over the delay only.
+
 The simulator's figures, events and modes are every robot's own row of its own copy (:func:`own_state`).
 """
 
@@ -20,16 +25,17 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import fields
 from typing import Any, TypeVar
 
 import numpy as np
 
 from formation.collision import pairwise_distances
-from formation.kinematics import Array, IntArray, vrr_point
+from formation.kinematics import Array, IntArray, step, vrr_point
 from formation.supervisor.base import ModeState
 
-__all__ = ["Hearing", "hold_steps", "own_rows", "own_state"]
+__all__ = ["Hearing", "hold_steps", "listeners", "own_rows", "own_state", "predicted"]
 
 St = TypeVar("St", bound=ModeState)
 
@@ -126,6 +132,21 @@ class Hearing:
         place[..., 2] = ref[..., 2]
         return (np.where(stale[..., None], place, self.q),
                 np.where(stale[..., None], np.broadcast_to(ref_v, self.v.shape), self.v))
+
+
+def predicted(q: Array, v: Array, own: Sequence[Array], dt: float) -> Array:
+    """Every view rolled forward over the commands ``own`` (a list of (B, N, 2), oldest first, one a step of ``dt``):
+    ``[b, i, j]`` with ``j``'s velocity heard ``v[b, i, j]`` held over as many steps (the unicycle's arc, exact for
+    a held input), ``[b, i, i]`` through ``i``'s own commands step by step (``[comm] predict``)."""
+    if not own:
+        return q
+    out = step(q, v, len(own) * dt)
+    idx = np.arange(q.shape[1])
+    mine = q[:, idx, idx]
+    for u in own:
+        mine = step(mine, u, dt)
+    out[:, idx, idx] = mine
+    return out
 
 
 def listeners(B: int, N: int) -> IntArray:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import warnings
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -27,7 +28,7 @@ from formation.arc_tally import ArcTally
 from formation.dynamics import moves_on_arcs
 from formation.errors import SimulationError, expect, expect_supervisor, install_line
 from formation.events import EventLog, change_rows, detect_events
-from formation.hearing import Hearing, hold_steps, listeners, own_rows, own_state
+from formation.hearing import Hearing, hold_steps, listeners, own_rows, own_state, predicted
 from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
 from formation.obstacle_tally import ObstacleTally
@@ -325,6 +326,8 @@ def simulate_batch(
         else:  # every follower on its own view (formation.hearing)
             got, lost = streams.receive(k, streams.measure(pose), streams.measure_velocity(vel), lag)
             seen, heard = ears.hearing.views(k, pose, got, lost, offset)
+            if ears.own is not None:  # [comm] predict
+                seen = predicted(seen, heard, ears.own, dt)
             g = ears.geometry(k, seen, heard)
             rho = tally.observe(t, pose, offset, comm_range=plant.comm_range)
         if plan is not None and (now := plan.steps == k).any():
@@ -336,6 +339,8 @@ def simulate_batch(
         else:
             u, new_state = ears.step(sup, t, g)
         u = dyn.clip(u, plant.v_max, plant.omega_max)
+        if ears is not None and ears.own is not None:
+            ears.own.append(u)
         _check_finite(t, x, u, new_state, plant, modes)
         flags = new_state.intervened()
         started = None
@@ -371,7 +376,7 @@ def simulate_batch(
             log.merge(rows)
     name = getattr(sup, "name", type(sup).__name__)
     dropped = streams.dropped if streams is not None and streams.u.comm.on else None
-    unheard = None if ears is None else ears.hearing.unheard
+    unheard = None if ears is None or not ears.ranged else ears.hearing.unheard
     if not record:
         return BatchResult(plant, name, modes, tally, log, start, dropped=dropped, unheard=unheard)
     return BatchResult(
@@ -390,6 +395,8 @@ class _Ears:
     state: ModeState
     B: int
     L: int
+    ranged: bool
+    own: deque[Array] | None  # [comm] predict: the commands of the last delay steps
 
     def geometry(self, k: int, seen: Array, heard: Array) -> Geometry:
         """The followers' geometries of their own views (B, N, N, ...) of step ``k``."""
@@ -404,13 +411,15 @@ class _Ears:
 
 
 def _ears(plant: Plant, state: ModeState, lag: int) -> _Ears | None:
-    """The followers' own views when ``[comm] ranged`` (``None`` otherwise, or without two followers' ears)."""
+    """The followers' own views when ``[comm] ranged`` or ``predict`` (``None`` otherwise)."""
     u = plant.uncertainty
-    if u is None or not u.comm.ranged:
+    if u is None or not u.comm.own_views:
         return None
-    B, L = plant.B, plant.N - 1
-    hearing = Hearing(plant.comm_range, lag, hold_steps(u.comm.hold, plant.dt))
-    return _Ears(hearing, plant.repeat(L), take_state(state, listeners(B, plant.N)), B, L)
+    B, L, c = plant.B, plant.N - 1, u.comm
+    reach = plant.comm_range if c.ranged else np.full(B, np.inf)
+    hearing = Hearing(reach, lag, hold_steps(c.hold, plant.dt))
+    own: deque[Array] | None = deque(maxlen=lag) if c.predict and lag > 0 else None
+    return _Ears(hearing, plant.repeat(L), take_state(state, listeners(B, plant.N)), B, L, c.ranged, own)
 
 
 def _seeds(plant: Plant) -> Array:

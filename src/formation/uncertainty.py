@@ -139,10 +139,21 @@ class CommParams(Params):
         "the last broadcast forever)."
     )
 
+    predict: Flag = param(
+        False, "", "Roll every pose heard forward over the delay before acting on it: one's own through one's own "
+        "commands, another's with its velocity heard held (a Smith predictor; every follower then acts on its own "
+        "view: docs/scenarios.md, \"Hearing within a range\")."
+    )
+
     @property
     def on(self) -> bool:
         """Whether anything heard differs from what was sent."""
-        return self.delay > 0.0 or self.drop > 0.0 or self.ranged
+        return self.delay > 0.0 or self.drop > 0.0 or self.ranged or self.predict
+
+    @property
+    def own_views(self) -> bool:
+        """Whether every follower acts on its own view (:mod:`formation.hearing`): ``ranged`` or ``predict``."""
+        return self.ranged or self.predict
 
 
 @dataclass(frozen=True)
