@@ -109,12 +109,13 @@ def test_the_broadcasts_out_of_range_are_counted(paper: fm.Scenario) -> None:
 @pytest.mark.parametrize("supervisor", ["proposed", "proposed+filter", "proposed+backup", "cbf"])
 def test_every_pair_in_range_is_the_run_without_range(paper: fm.Scenario, supervisor: str) -> None:
     """A range no pair leaves: every copy sees the same, so every command and output is the shared channel's,
-    bit for bit (with delay and losses)."""
+    bit for bit (with delay and losses: ``hold`` counts from the last step in range, so even ``hold = 0`` keeps a
+    lost pose as the shared channel does)."""
     sc = paper.with_options(duration=8.0)
     sc = dataclasses.replace(sc, robot=sc.robot.replace(comm_range=1e6))
     shared = dataclasses.replace(sc, comm=CommParams(delay=0.1, drop=0.2), noise=NoiseParams(seed=5))
     a = fm.simulate(shared, supervisor)
-    b = fm.simulate(ranged(sc, 1e6, seed=5, delay=0.1, drop=0.2), supervisor)
+    b = fm.simulate(ranged(sc, 1e6, seed=5, delay=0.1, drop=0.2, hold=0.0), supervisor)  # losses never age
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.mode, b.mode)
     s = dict(b.summary)
@@ -149,6 +150,57 @@ def test_own_rows_take_each_robot_from_its_own_copy() -> None:
                  l1d=mode * 1.0, l2d=mode * 1.0)
     got = own_state(st, B, L)
     assert got.mode.shape == (B, N) and (got.mode == own_rows(mode, B, L)).all()
+
+
+class StateRecorder:
+    """A supervisor, keeping every copy's state it returned."""
+
+    def __init__(self, name: str) -> None:
+        self.inner = get_supervisor(name)
+        self.modes = self.inner.modes
+        self.states: list[Any] = []
+
+    def init(self, plant: fm.Plant) -> ModeState:
+        return self.inner.init(plant)
+
+    def step(self, t: float, g: Geometry, state: Any, plant: fm.Plant) -> tuple[np.ndarray, Any]:
+        u, new = self.inner.step(t, g, state, plant)
+        self.states.append(new)
+        return u, new
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+def test_the_group_state_is_every_robots_own_row_of_its_own_copy(paper: fm.Scenario) -> None:
+    """Out of range the copies differ; the run's modes and its filter's intervention count are every follower's
+    own row of its own copy (the reference's of the first), step by step."""
+    sc = ranged(paper.with_options(duration=15.0), 4.0, hold=float("inf"))
+    rec = StateRecorder("proposed+filter")
+    run = fm.simulate(sc, rec)
+    modes = np.stack([s.mode for s in rec.states])  # (S, N - 1, N): copy i - 1 is follower i's
+    assert (modes[:, 0] != modes[:, 1]).any()  # the two followers' copies disagree somewhere
+    np.testing.assert_array_equal(run.mode[:, 1], modes[:, 0, 1])
+    np.testing.assert_array_equal(run.mode[:, 2], modes[:, 1, 2])
+    active = np.stack([s.active for s in rec.states])
+    assert run.summary["interventions"] == int(active[:, 0, 1].sum() + active[:, 1, 2].sum())
+
+
+def test_own_state_takes_per_scenario_fields_from_the_first_copy_and_refuses_others() -> None:
+    """A (B * L,) field comes from the first follower's copy; a field with a second axis that is not the robots'
+    is refused in one line."""
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True, eq=False)
+    class Odd(ModeState):
+        flag: np.ndarray
+
+    B, L, N = 2, 2, 3
+    st = Odd(mode=np.zeros((B * L, N), dtype=np.int64), flag=np.array([1, 2, 3, 4]))
+    assert own_state(st, B, L).flag.tolist() == [1, 3]
+    bad = Odd(mode=np.zeros((B * L, N), dtype=np.int64), flag=np.zeros((B * L, 2)))
+    with pytest.raises(ValueError, match=r"Odd\.flag: .* per robot \(B, N, \.\.\.\) or per scenario \(B,\)"):
+        own_state(bad, B, L)
 
 
 def test_ranged_needs_a_range(paper: fm.Scenario, tmp_path) -> None:
@@ -212,7 +264,8 @@ def test_range_speeds_meet_the_barrier_condition_and_change_nothing_else(seed: i
     assert np.all(np.abs(out) <= fast)
     met = a * out <= c + 1e-9 * (1 + abs(c))
     assert np.all(met | (out == -np.sign(a) * fast))  # not met: the best within |v|
-    np.testing.assert_array_equal(out[~changed], v[~changed])
+    kept = a * v <= c
+    np.testing.assert_array_equal(out[kept], v[kept])  # a speed that meets the condition is kept
     assert np.all(a[changed] * out[changed] < a[changed] * v[changed])  # a change moves towards the bound
 
 
@@ -227,6 +280,11 @@ def test_range_keeper_refuses_no_range_and_numba_in_one_line(paper: fm.Scenario)
     sc = dataclasses.replace(paper, robot=paper.robot.replace(comm_range=40.0))
     with pytest.raises(BackendError, match=r"proposed\+range"):
         fm.simulate(sc, "proposed+range", backend="numba")
+    from formation.safety import RangeParams
+
+    wide = sc.with_options(supervisor="proposed+range")
+    with pytest.raises(ScenarioError, match=r"supervisor\.range\.margin: .*expected a margin below comm_range"):
+        dataclasses.replace(wide, supervisor_params=(("range", RangeParams(margin=40.0)),)).validate()
 
 
 def test_the_readme_figures_of_paper_range() -> None:
@@ -260,6 +318,21 @@ def test_predict_rolls_the_own_pose_through_the_own_commands(paper: fm.Scenario)
     held = np.stack([run.u[k - lag - 1, 2, 0], run.u[k - lag - 1, 2, 1]], axis=-1)
     np.testing.assert_allclose(seen[k, 0, 2], step(other, held, lag * dt), rtol=0, atol=1e-9)
     assert np.abs(seen[k, 0, 2] - q[k, 2]).max() > 0.01  # a guess, not the truth
+
+
+def test_hold_without_ranged_warns_and_live_refuses_own_views(paper: fm.Scenario) -> None:
+    """``hold`` does nothing without ``ranged`` (a warning); ``run_live`` draws one view of the group, so it refuses
+    ``ranged`` and ``predict`` in one line."""
+    from matplotlib.figure import Figure
+
+    from formation.live import run_live
+
+    held = dataclasses.replace(paper, comm=CommParams(hold=3.0))
+    assert any("[comm] hold without ranged" in w for w in held.warnings())
+    for comm in (CommParams(ranged=True), CommParams(delay=0.1, predict=True)):
+        sc = dataclasses.replace(paper.with_options(duration=1.0), robot=paper.robot.replace(comm_range=R), comm=comm)
+        with pytest.raises(ValueError, match=r"run_live: .*every follower acts on its own view"):
+            run_live(sc, figure=Figure())
 
 
 def test_predict_without_a_delay_is_the_plain_run_and_warns(paper: fm.Scenario) -> None:

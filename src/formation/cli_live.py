@@ -32,6 +32,9 @@ def live_simulator(sc: Scenario) -> Callable[[Scenario], Run]:
 
     if sc.sim.backend == "numba":
         raise BadInputError("--live draws from the numpy engine's loop; use --backend numpy or auto (the same run)")
+    if sc.comm.own_views:
+        raise BadInputError("--live: [comm] ranged or predict: every follower acts on its own view, and the window "
+                            "draws one; run without --live (formation view plays the run)")
     try:
         check_display()
     except NoDisplayError as err:

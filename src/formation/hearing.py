@@ -4,8 +4,9 @@ With ``[comm] ranged`` a follower hears another follower's broadcast of a step o
 ``[robot] comm_range`` of each other when it is sent (their true positions); the reference's broadcasts reach every
 follower (the group's leader, whose path is planned in advance). Each follower keeps the last broadcast it heard of
 every other (a pose and a velocity, ``[comm] delay`` old when it arrives, lost with ``[comm] drop`` as without a
-range); a follower not heard for longer than ``[comm] hold`` is assumed at its place in the formation (its VRR
-as the listener sees the reference, with the reference's heading and velocity) until it is heard again.
+range); a follower out of range for longer than ``[comm] hold`` (counted from the last step the two were in range:
+losses within range keep the last pose, as without a range) is assumed at its place in the formation (its VRR
+as the listener sees the reference, with the reference's heading and velocity) until it is in range again.
 
 Every follower then runs the whole supervisor on its own view, keeping its own copy of the supervisor's state,
 and applies its own command: what it predicts of the others is its own computation. A batch of ``B`` scenarios
@@ -66,6 +67,10 @@ def own_state(state: St, B: int, L: int) -> St:
             out[f.name] = own_state(x, B, L)
         elif x.ndim == 1:
             out[f.name] = x.reshape(B, L)[:, 0]
+        elif x.shape[1] != L + 1:
+            raise ValueError(f"[comm] ranged: {type(state).__name__}.{f.name}: expected a field per robot (B, N, ...) "
+                             f"or per scenario (B,), got shape (B, {', '.join(map(str, x.shape[1:]))}) with N = "
+                             f"{L + 1}")
         else:
             out[f.name] = own_rows(x, B, L)
     return type(state)(**out)
@@ -120,7 +125,7 @@ class Hearing:
         heard = ok if lost is None else ok & ~lost[:, None, :]
         self.q = np.where(heard[..., None], pose[:, None], self.q)
         self.v = np.where(heard[..., None], vel[:, None], self.v)
-        self.age = np.where(heard, 0, self.age + 1)
+        self.age = np.where(ok, 0, self.age + 1)  # steps since the two were last in range (losses do not age)
         stale = self.age > self.hold
         idx = np.arange(N)
         stale[:, idx, idx] = False  # one's own pose is never assumed (its loss keeps the last one)

@@ -231,6 +231,9 @@ def run_live(
         raise ValueError(f"run_live: every: expected a whole number of saved samples >= 1, got {every!r}")
     if speed is not None and not (isinstance(speed, int | float) and math.isfinite(speed) and speed > 0):
         raise ValueError(f"run_live: speed: expected a positive number of simulated seconds a second, got {speed!r}")
+    if scenario.comm.own_views:
+        raise ValueError("run_live: [comm] ranged or predict: every follower acts on its own view, and the window "
+                         "draws one; run without --live (formation view plays the run)")
     name = supervisor if isinstance(supervisor, str) else None
     sc = scenario.with_options(dt=dt, duration=duration, supervisor=name, backend="numpy")
     sup = supervisor if supervisor is not None and not isinstance(supervisor, str) else sc.make_supervisor()

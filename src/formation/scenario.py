@@ -257,6 +257,8 @@ class Scenario:
         c, dt, T = self.comm, self.sim.dt, self.sim.duration
         if 0.0 < c.delay and comm_lag(c.delay, dt) == 0:
             out.append(f"[comm] delay = {c.delay:g} s is under half a step (dt = {dt:g} s): no delay")
+        if c.hold != CommParams().hold and not c.ranged:
+            out.append(f"[comm] hold without ranged does nothing (hold = {c.hold:g} s)")
         if c.predict and comm_lag(c.delay, dt) == 0:
             out.append("[comm] predict with no delay (under half a step) rolls nothing forward")
         if c.delay >= T:

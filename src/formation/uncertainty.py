@@ -70,8 +70,9 @@ class NoiseParams(Params):
     position: NonNegative = param(0.0, "m", "Standard deviation of the noise on each of x and y of every pose seen.")
     heading: NonNegative = param(0.0, "rad", "Standard deviation of the noise on the heading of every pose seen.")
     velocity: InputSigma = param(
-        (0.0, 0.0), "m/s, rad/s", "Standard deviations [v, omega] of the noise on every robot's velocity as the "
-        "others hear it (drawn afresh at every step on a stream of its own, clipped as the poses' noise)."
+        (0.0, 0.0), "m/s, rad/s", "Standard deviations [v, omega] of the noise on every robot's velocity as it is "
+        "broadcast and heard, its own included (drawn afresh at every step on a stream of its own, clipped as the "
+        "poses' noise)."
     )
     clip: NonNegative = param(
         0.0, "", "Clip every draw at this many standard deviations (0: none, Gaussian): bounded noise, which the "
@@ -134,9 +135,9 @@ class CommParams(Params):
         "a range\")."
     )
     hold: NonNegativeOrInf = param(
-        1.0, "s", "With ranged: how long a follower keeps the last broadcast it heard of another (rounded to whole "
-        "steps); after that it assumes the other at its place in the formation until it hears it again (inf: "
-        "the last broadcast forever)."
+        1.0, "s", "With ranged: how long after another follower left its range a follower keeps the last broadcast "
+        "it heard of it (rounded to whole steps); after that it assumes the other at its place in the formation "
+        "until it is in range again (inf: the last broadcast forever)."
     )
 
     predict: Flag = param(

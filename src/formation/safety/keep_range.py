@@ -120,10 +120,14 @@ class RangeKeeper:
 
     @staticmethod
     def refuses(plant: Plant, params: RangeParams | None = None) -> tuple[str, str] | None:
-        """A range to keep: ``[robot] comm_range`` finite."""
-        if np.isfinite(plant.comm_range).all():
-            return None
-        return "robot.comm_range", "expected a finite comm_range to keep (it is inf: no range)"
+        """A range to keep: ``[robot] comm_range`` finite, and above ``margin``."""
+        if not np.isfinite(plant.comm_range).all():
+            return "robot.comm_range", "expected a finite comm_range to keep (it is inf: no range)"
+        margin, reach = (params or RangeParams()).margin, float(np.min(plant.comm_range))
+        if margin >= reach:
+            return ("supervisor.range.margin", f"expected a margin below comm_range ({reach:g} m), got {margin:g} m "
+                    "(the kept radius comm_range - margin must be positive)")
+        return None
 
     def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray | None:
         """The inner supervisor's words: none of its own."""

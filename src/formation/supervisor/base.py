@@ -129,8 +129,9 @@ def leader_label(code: int, robot: str, names: tuple[str, ...]) -> str:
 class ModeState:
     """The state of a supervisor that only has modes: ``mode`` (B, N), codes into its ``modes``.
 
-    Subclasses add their own fields (all arrays with the batch axis first)
-    and override :meth:`details` when their switches have leaders.
+    Subclasses add their own fields (all arrays with the batch axis first: per robot ``(B, N, ...)``, per
+    scenario ``(B,)``, or a state of their own, as a filter's ``inner``) and override :meth:`details` when their
+    switches have leaders.
     """
 
     mode: IntArray
