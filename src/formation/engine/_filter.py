@@ -11,7 +11,8 @@ code's operations in its order, and ``argmin`` is "the first of the
 smallest", so the chosen inputs are the numpy filter's to the last bit.
 
 ``fp`` is the scenario's :class:`~formation.safety.FilterParams` pack
-(:data:`formation.engine.layout.FilterPack`, its ``barrier`` ``2D + margin``);
+(:data:`formation.engine.layout.FilterPack`, its ``barrier`` ``2D + margin + 2 region``, the region resolved
+on the numpy side);
 ``prediction`` is :data:`FILTERED` or :data:`PREVIOUS`.
 """
 
@@ -368,7 +369,7 @@ def filter_step(g, u, vel_prev, sc, dt: float, prediction: int, fp, fw, active, 
     """
     x, rho, near = g.x, g.rho, g.near
     N = x.shape[0]
-    s, kappa = fp.barrier, fp.kappa  # FilterParams.barrier: 2D + margin
+    s, kappa = fp.barrier, fp.kappa  # FilterParams.barrier: 2D + margin + 2 region
     if far_apart(x, u, vel_prev, rho, (sc.v_max, dt, prediction, fp.below_always), (s, kappa), cut, near):
         for i in range(N):
             active[i] = False
