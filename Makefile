@@ -127,10 +127,10 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep paper-limits-uncertainty --backend auto --executor processes --out out/sweep-paper-limits-uncertainty
 	$(VENV)/bin/formation report out/sweep-paper-limits-uncertainty
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits-uncertainty --figures backup-uncertainty --json docs/data/sweep-paper-limits-uncertainty.json
-	$(VENV)/bin/formation sweep paper-limits-predict --executor processes --out out/sweep-paper-limits-predict
+	$(VENV)/bin/formation sweep paper-limits-predict --backend auto --executor processes --out out/sweep-paper-limits-predict
 	$(VENV)/bin/formation report out/sweep-paper-limits-predict
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits-predict --json docs/data/sweep-paper-limits-predict.json
-	$(VENV)/bin/formation sweep paper-range --executor processes --out out/sweep-paper-range
+	$(VENV)/bin/formation sweep paper-range --backend auto --executor processes --out out/sweep-paper-range
 	$(VENV)/bin/formation report out/sweep-paper-range
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-range --json docs/data/sweep-paper-range.json
 	mkdir -p out

@@ -344,3 +344,18 @@ def test_predict_without_a_delay_is_the_plain_run_and_warns(paper: fm.Scenario) 
     b = fm.simulate(on, "proposed+filter")
     np.testing.assert_array_equal(a.q, b.q)
     assert any("predict with no delay" in w for w in on.warnings())
+
+
+def test_check_warns_of_range_outside_the_filter_and_places_beyond_the_kept_radius(paper: fm.Scenario) -> None:
+    """``+range`` outside a safety filter, and a kept radius that leaves a follower's place outside it, are
+    warnings of ``formation check`` (the run goes on)."""
+    from formation.safety import RangeParams
+
+    sc = dataclasses.replace(paper, robot=paper.robot.replace(comm_range=33.0))
+    assert not [w for w in sc.with_options(supervisor="proposed+range+filter").warnings() if "+range" in w]
+    outside = sc.with_options(supervisor="proposed+filter+range").warnings()
+    assert any("+range is outside the safety filter" in w for w in outside)
+    tight = dataclasses.replace(sc.with_options(supervisor="proposed+range"),
+                                supervisor_params=(("range", RangeParams(margin=20.0)),))
+    assert any("the place of F1 is beyond +range's kept radius comm_range - margin = 13 m" in w
+               for w in tight.warnings())

@@ -52,6 +52,7 @@ def _errors(node: dict, value: Any, root: dict, path: str = "") -> list[str]:
                 "object": isinstance(value, dict),
                 "array": isinstance(value, list),
                 "string": isinstance(value, str),
+                "boolean": isinstance(value, bool),
                 "number": isinstance(value, int | float) and not isinstance(value, bool),
                 "integer": (isinstance(value, int) and not isinstance(value, bool))
                 or (isinstance(value, float) and value.is_integer()),

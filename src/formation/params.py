@@ -78,8 +78,9 @@ class RobotParams(Params):
         "(inf: no limit).", says=Says("a limit"),
     )
     comm_range: PositiveOrInf = param(
-        math.inf, "m", "Largest allowed follower-reference distance; only reported (summary.json, and a sweep's "
-        "rows: comm_range_kept, max_distance_to_reference).",
+        math.inf, "m", "The radio's range: the largest allowed follower-reference distance, reported (summary.json "
+        "and a sweep's rows: comm_range_kept, max_distance_to_reference, steps_out_of_range) and kept on purpose by "
+        "+range; with [comm] ranged also the distance within which followers hear each other.",
         says=Says("a limit"),
     )
 

@@ -276,13 +276,16 @@ class Scenario:
                                        '(backend = "auto" runs it on numpy)']
 
     def _region_warnings(self) -> list[str]:
+        from formation.safety.keep_range import RangeParams, range_warnings
         from formation.safety.params import FilterParams
         from formation.safety.robust import region_warnings
         from formation.supervisor.base import name_parts
 
-        if "filter" not in name_parts(self.supervisor)[1:]:
-            return []
-        return region_warnings(dict(self.supervisor_params).get("filter", FilterParams()), self.to_plant())
+        parts, params = name_parts(self.supervisor), dict(self.supervisor_params)
+        out = range_warnings(parts, params.get("range", RangeParams()), self.to_plant())
+        if "filter" not in parts[1:]:
+            return out
+        return out + region_warnings(params.get("filter", FilterParams()), self.to_plant())
 
     def _infeasible_pairs(self) -> list[str]:
         from formation.safety.backup import plant_problem

@@ -35,7 +35,7 @@ from formation.supervisor.geometry import Geometry
 
 from .filter import WrappedState, wrap
 
-__all__ = ["RangeKeeper", "RangeParams", "RangeState", "range_speeds"]
+__all__ = ["RangeKeeper", "RangeParams", "RangeState", "range_speeds", "range_warnings"]
 
 
 class RangeParams(Params):
@@ -74,6 +74,24 @@ def range_speeds(q: Array, v: Array, p_ref: Array, vel_ref: Array, radius: Array
     fast = np.abs(v)
     out = np.where(over, np.clip(bound, -fast, fast), v)
     return out, out != v
+
+
+def range_warnings(parts: tuple[str, ...], params: RangeParams, plant: Plant) -> list[str]:
+    """What to tell of ``+range`` in the supervisor made of ``parts``: a safety filter inside it (its speed changes
+    come after the filter's), and followers whose place lies beyond the kept radius (held inside it for good)."""
+    out: list[str] = []
+    if "range" not in parts or not np.isfinite(plant.comm_range).all():
+        return out
+    after = [w for w in parts[parts.index("range") + 1:] if w in ("filter", "backup")]
+    if any(w in ("filter", "backup") for w in parts[1:parts.index("range")]) and not after:
+        out.append("+range is outside the safety filter: its speed changes come after the filter's; put it inside "
+                   "(proposed+range+filter)")
+    radius = float(np.min(plant.comm_range)) - params.margin
+    far = [plant.names[i] for i in range(1, plant.N) if float(np.hypot(*plant.offset[0, i])) >= radius]
+    if far:
+        out.append(f"the place of {', '.join(far)} is beyond +range's kept radius comm_range - margin = {radius:g} m "
+                   "from the reference: +range only slows a follower there, never brings it in")
+    return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -108,7 +108,7 @@ def _range(node: Mapping[str, Any]) -> str:
         parts.append(f"-{_g(node['maximum'])} to {_g(node['maximum'])}")
     else:
         parts += lo + hi
-    what = {"integer": "integer", "string": "string"}.get(node.get("type", ""), "")
+    what = {"integer": "integer", "string": "string", "boolean": "true or false"}.get(node.get("type", ""), "")
     if what == "string" and node.get("minLength") == 1:
         what = "non-empty string"
     return " ".join(x for x in (what, ", ".join(parts)) if x) or "any"
