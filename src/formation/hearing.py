@@ -27,16 +27,18 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from typing import Any, TypeVar
 
 import numpy as np
 
 from formation.collision import pairwise_distances
-from formation.kinematics import Array, IntArray, step, vrr_point
-from formation.supervisor.base import ModeState
+from formation.kinematics import Array, step, vrr_point
+from formation.plant import Plant
+from formation.supervisor.base import ModeState, Supervisor, take_state
+from formation.supervisor.geometry import Geometry
 
-__all__ = ["Hearing", "hold_steps", "listeners", "own_rows", "own_state", "predicted"]
+__all__ = ["Hearing", "OwnViews", "hold_steps", "own_rows", "own_state", "own_views", "predicted"]
 
 St = TypeVar("St", bound=ModeState)
 
@@ -154,6 +156,41 @@ def predicted(q: Array, v: Array, own: Sequence[Array], dt: float) -> Array:
     return out
 
 
-def listeners(B: int, N: int) -> IntArray:
-    """The scenario of every follower's copy: ``b`` repeated ``N - 1`` times."""
-    return np.repeat(np.arange(B), N - 1)
+@dataclass
+class OwnViews:
+    """Every follower on its own view (``[comm] ranged`` or ``predict``): the views, the followers' copies of the
+    plant and of the supervisor's state (B * (N - 1) scenarios), and with ``predict`` the commands of the last
+    delay steps; build with :func:`own_views`."""
+
+    hearing: Hearing
+    plant: Plant
+    state: ModeState
+    B: int
+    L: int
+    ranged: bool
+    own: deque[Array] | None
+
+    def geometry(self, k: int, seen: Array, heard: Array) -> Geometry:
+        """The followers' geometries of their own views (B, N, N, ...) of step ``k``."""
+        p, B, L, N = self.plant, self.B, self.L, self.L + 1
+        return Geometry.of(seen[:, 1:].reshape(B * L, N, 3), heard[:, 1:].reshape(B * L, N, 2), p,
+                           p.reference_input(k), p.offset_at(k))
+
+    def step(self, sup: Supervisor, t: float, g: Geometry) -> tuple[Array, ModeState]:
+        """Every follower's supervisor on its own view: the robots' own commands and the group's state."""
+        u, self.state = sup.step(t, g, self.state, self.plant)
+        return own_rows(u, self.B, self.L), own_state(self.state, self.B, self.L)
+
+
+def own_views(plant: Plant, state: ModeState, lag: int) -> OwnViews | None:
+    """The followers' own views of a plant whose ``[comm]`` asks for them (``None`` otherwise); ``state`` the
+    supervisor's initial state, ``lag`` the delay in whole steps."""
+    u = plant.uncertainty
+    if u is None or not u.comm.own_views:
+        return None
+    B, L, c = plant.B, plant.N - 1, u.comm
+    reach = plant.comm_range if c.ranged else np.full(B, np.inf)
+    hearing = Hearing(reach, lag, hold_steps(c.hold, plant.dt))
+    own: deque[Array] | None = deque(maxlen=lag) if c.predict and lag > 0 else None
+    copies = take_state(state, np.repeat(np.arange(B), L))  # copy b * L + i - 1: follower i's of scenario b
+    return OwnViews(hearing, plant.repeat(L), copies, B, L, c.ranged, own)

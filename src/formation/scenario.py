@@ -276,13 +276,13 @@ class Scenario:
                                        '(backend = "auto" runs it on numpy)']
 
     def _region_warnings(self) -> list[str]:
-        from formation.safety.keep_range import RangeParams, range_warnings
+        from formation.safety.keep_range import DEFAULT_RANGE, range_warnings
         from formation.safety.params import FilterParams
         from formation.safety.robust import region_warnings
         from formation.supervisor.base import name_parts
 
         parts, params = name_parts(self.supervisor), dict(self.supervisor_params)
-        out = range_warnings(parts, params.get("range", RangeParams()), self.to_plant())
+        out = range_warnings(parts, params.get("range", DEFAULT_RANGE), self.to_plant())
         if "filter" not in parts[1:]:
             return out
         return out + region_warnings(params.get("filter", FilterParams()), self.to_plant())

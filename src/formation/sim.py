@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import functools
 import warnings
-from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -28,7 +27,7 @@ from formation.arc_tally import ArcTally
 from formation.dynamics import moves_on_arcs
 from formation.errors import SimulationError, expect, expect_supervisor, install_line
 from formation.events import EventLog, change_rows, detect_events
-from formation.hearing import Hearing, hold_steps, listeners, own_rows, own_state, predicted
+from formation.hearing import own_views, predicted
 from formation.kinematics import Array, IntArray
 from formation.metrics import Metrics, Tally
 from formation.obstacle_tally import ObstacleTally
@@ -37,7 +36,7 @@ from formation.run import Run
 from formation.safety.certificate import start_status
 from formation.scenario import Scenario
 from formation.supervisor import get_supervisor
-from formation.supervisor.base import Mode, ModeState, Supervisor, start_certificate, take_state
+from formation.supervisor.base import Mode, ModeState, Supervisor, start_certificate
 from formation.supervisor.geometry import Geometry
 from formation.uncertainty import Streams, comm_lag
 
@@ -302,7 +301,7 @@ def simulate_batch(
     plan = plant.plan
     streams = None if plant.uncertainty is None else Streams(plant.uncertainty, _seeds(plant))
     lag = 0 if plant.uncertainty is None else comm_lag(plant.uncertainty.comm.delay, dt)
-    ears = _ears(plant, state, lag)
+    ears = own_views(plant, state, lag)
     every, steps = plant.save_every, plant.steps
     S = steps // every + 1 + (steps % every != 0)  # every save_every-th step and the last
     if record:
@@ -383,43 +382,6 @@ def simulate_batch(
         plant, name, modes, tally, log, start,
         t=saved_t, q=saved_q, u=saved_u, mode=saved_m, dropped=dropped, unheard=unheard,
     )
-
-
-@dataclass
-class _Ears:
-    """Ranged hearing (:mod:`formation.hearing`): the followers' views, their copies of the plant and of the
-    supervisor's state (B * (N - 1) scenarios)."""
-
-    hearing: Hearing
-    plant: Plant
-    state: ModeState
-    B: int
-    L: int
-    ranged: bool
-    own: deque[Array] | None  # [comm] predict: the commands of the last delay steps
-
-    def geometry(self, k: int, seen: Array, heard: Array) -> Geometry:
-        """The followers' geometries of their own views (B, N, N, ...) of step ``k``."""
-        p, B, L, N = self.plant, self.B, self.L, self.L + 1
-        return Geometry.of(seen[:, 1:].reshape(B * L, N, 3), heard[:, 1:].reshape(B * L, N, 2), p,
-                           p.reference_input(k), p.offset_at(k))
-
-    def step(self, sup: Supervisor, t: float, g: Geometry) -> tuple[Array, ModeState]:
-        """Every follower's supervisor on its own view: the robots' own commands and the group's state."""
-        u, self.state = sup.step(t, g, self.state, self.plant)
-        return own_rows(u, self.B, self.L), own_state(self.state, self.B, self.L)
-
-
-def _ears(plant: Plant, state: ModeState, lag: int) -> _Ears | None:
-    """The followers' own views when ``[comm] ranged`` or ``predict`` (``None`` otherwise)."""
-    u = plant.uncertainty
-    if u is None or not u.comm.own_views:
-        return None
-    B, L, c = plant.B, plant.N - 1, u.comm
-    reach = plant.comm_range if c.ranged else np.full(B, np.inf)
-    hearing = Hearing(reach, lag, hold_steps(c.hold, plant.dt))
-    own: deque[Array] | None = deque(maxlen=lag) if c.predict and lag > 0 else None
-    return _Ears(hearing, plant.repeat(L), take_state(state, listeners(B, plant.N)), B, L, c.ranged, own)
 
 
 def _seeds(plant: Plant) -> Array:

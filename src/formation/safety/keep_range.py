@@ -35,7 +35,7 @@ from formation.supervisor.geometry import Geometry
 
 from .filter import WrappedState, wrap
 
-__all__ = ["RangeKeeper", "RangeParams", "RangeState", "range_speeds", "range_warnings"]
+__all__ = ["DEFAULT_RANGE", "RangeKeeper", "RangeParams", "RangeState", "range_speeds", "range_warnings"]
 
 
 class RangeParams(Params):
@@ -49,6 +49,10 @@ class RangeParams(Params):
     rate: Positive = param(
         1.0, "1/s", "How fast a follower may close on the kept radius: dr/dt <= rate (comm_range - margin - r)."
     )
+
+
+#: ``+range``'s parameters by default.
+DEFAULT_RANGE = RangeParams()
 
 
 def range_speeds(q: Array, v: Array, p_ref: Array, vel_ref: Array, radius: Array, rate: float) -> tuple[Array, Array]:
@@ -130,7 +134,7 @@ class RangeKeeper:
     inner: Supervisor
     params: RangeParams
 
-    def __init__(self, inner: Supervisor | str, params: RangeParams = RangeParams()) -> None:  # noqa: B008
+    def __init__(self, inner: Supervisor | str, params: RangeParams = DEFAULT_RANGE) -> None:
         wrap(self, inner, params, RangeParams, "range keeper", "range")
 
     def __repr__(self) -> str:
@@ -141,7 +145,7 @@ class RangeKeeper:
         """A range to keep: ``[robot] comm_range`` finite, and above ``margin``."""
         if not np.isfinite(plant.comm_range).all():
             return "robot.comm_range", "expected a finite comm_range to keep (it is inf: no range)"
-        margin, reach = (params or RangeParams()).margin, float(np.min(plant.comm_range))
+        margin, reach = (params or DEFAULT_RANGE).margin, float(np.min(plant.comm_range))
         if margin >= reach:
             return ("supervisor.range.margin", f"expected a margin below comm_range ({reach:g} m), got {margin:g} m "
                     "(the kept radius comm_range - margin must be positive)")
