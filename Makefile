@@ -112,6 +112,9 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep ten --backend auto --executor processes --out out/sweep-ten
 	$(VENV)/bin/formation report out/sweep-ten
 	$(PY) benchmarks/sweep_table.py out/sweep-ten --json docs/data/sweep-ten.json
+	$(VENV)/bin/formation sweep platoon --backend auto --executor processes --out out/sweep-platoon
+	$(VENV)/bin/formation report out/sweep-platoon
+	$(PY) benchmarks/sweep_table.py out/sweep-platoon --json docs/data/sweep-platoon.json
 	$(VENV)/bin/formation sweep paper-accel --backend auto --executor processes --out out/sweep-paper-accel
 	$(VENV)/bin/formation report out/sweep-paper-accel
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-accel --json docs/data/sweep-paper-accel.json

@@ -16,6 +16,7 @@ import pytest
 
 import formation as fm
 from formation.sim import simulate_batch
+from formation.supervisor.base import supervisor_problem
 
 EXAMPLES = Path(fm.__file__).parent / "scenarios"
 FILES = ("case1", "case2", "case3", "case4", "figure6", "target-near-line", "wedge5")
@@ -44,10 +45,13 @@ def runs(scenarios: dict[str, fm.Scenario]) -> dict[tuple[str, str], Run]:
         groups[(p.names, p.dt, p.steps, p.save_every, p.ll, p.switch)].append(stem)
     out: dict[tuple[str, str], Run] = {}
     for stems in groups.values():
-        plant = fm.Plant.stack([scenarios[s].to_plant() for s in stems])
         for sup in fm.supervisor_names():
+            stems_run = [s for s in stems if supervisor_problem(sup, {}, scenarios[s].to_plant()) is None]
+            if not stems_run:
+                continue
+            plant = fm.Plant.stack([scenarios[s].to_plant() for s in stems_run])
             br = simulate_batch(plant, sup)
-            for b, stem in enumerate(stems):
+            for b, stem in enumerate(stems_run):
                 sc = scenarios[stem]
                 summ = br.metrics.summary(
                     b, scenario=sc.name, supervisor=br.supervisor, duration=sc.sim.duration, dt=sc.sim.dt
@@ -154,7 +158,12 @@ def test_proposed_no_contact_and_formation_reached(runs, stem: str) -> None:
 @pytest.mark.parametrize("sup", fm.supervisor_names())
 @pytest.mark.parametrize("stem", FILES)
 def test_min_dwell_guards_leaving_ll_and_case_changes_only(runs, stem: str, sup: str) -> None:
-    """``min_dwell`` (0.25 s) keeps a robot in l-l, and in a case, at least that long; entering l-l is never delayed."""
+    """``min_dwell`` (0.25 s) keeps a robot in l-l, and in a case, at least that long; entering l-l is never delayed.
+
+    A supervisor that refuses a file (``groups`` with members level with their leader) is not run on it."""
+    if (stem, sup) not in runs:
+        assert supervisor_problem(sup, {}, fm.load_scenario(path(stem)).to_plant()) is not None
+        pytest.skip(f"{sup} refuses {stem}")
     last: dict[str, dict] = {}
     for e in runs[stem, sup]["events"]:
         if e["event"] not in ("switch-to-ll", "switch-to-vr"):

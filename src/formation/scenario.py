@@ -283,6 +283,10 @@ class Scenario:
 
         parts, params = name_parts(self.supervisor), dict(self.supervisor_params)
         out = range_warnings(parts, params.get("range", DEFAULT_RANGE), self.to_plant())
+        if parts[0] == "groups":
+            from formation.supervisor.groups import DEFAULT_GROUPS, group_warnings
+
+            out += group_warnings(params.get("groups", DEFAULT_GROUPS), self.to_plant())
         if "filter" not in parts[1:]:
             return out
         return out + region_warnings(params.get("filter", FilterParams()), self.to_plant())

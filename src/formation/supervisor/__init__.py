@@ -2,7 +2,8 @@
 
 ``vr-only``: VR tracking only (the paper's starting problem);
 ``baseline``: Jongusuk and Mita 2001 (Sec. 2.4-2.5);
-``proposed``: the paper's four-case scheme (Sec. 3).
+``proposed``: the paper's four-case scheme (Sec. 3);
+``groups``: the platoon in the paper's three-robot groups, the scheme inside and between them (Sec. 6).
 Today's methods for comparison (``cbf``, ``orca``) are in
 :mod:`formation.comparators`, registered the same way.
 """
@@ -12,6 +13,7 @@ Today's methods for comparison (``cbf``, ``orca``) are in
 from formation.supervisor import vr_only  # noqa: F401  (registration)
 from formation.supervisor import baseline  # noqa: F401
 from formation.supervisor import proposed  # noqa: F401
+from formation.supervisor import groups  # noqa: F401
 # isort: on
 from collections.abc import Iterable
 

@@ -187,7 +187,7 @@ class SweepSpec:
         for key, base in self.bases():  # every level takes every draw: each is checked as a scenario of its own
             _check_runnable(base, self.supervisors, key)
             try:
-                _check_drawn_offsets(base, self.draw)
+                _check_drawn_offsets(base, self.draw, self.supervisors)
                 _check_drawn_gains(base, self.draw)
             except ValueError as err:
                 raise ValueError(f"{err} (at {key})" if key else str(err)) from None
@@ -300,8 +300,9 @@ def _check_drawn_starts(spec: SweepSpec) -> None:
         raise ValueError(f"draw.radius: {err}") from None
 
 
-def _check_drawn_offsets(base: Scenario, draw: Draw) -> None:
-    """Each offset set must fit the base's followers and pass its rules (``draw.offsets[K]``)."""
+def _check_drawn_offsets(base: Scenario, draw: Draw, supervisors: tuple[str, ...] = ()) -> None:
+    """Each offset set must fit the base's followers and pass its rules (``draw.offsets[K]``), and every one of
+    ``supervisors`` must run it (``groups``: each member behind its leader)."""
     n = len(base.followers)
     for k, group in enumerate(draw.offsets):
         if len(group) != n:
@@ -311,9 +312,14 @@ def _check_drawn_offsets(base: Scenario, draw: Draw) -> None:
             )
         followers = tuple(replace(f, offset=o) for f, o in zip(base.followers, group, strict=True))
         try:
-            replace(base, followers=followers)
+            drawn = replace(base, followers=followers)
         except ScenarioError as err:
             raise ValueError(f"draw.offsets[{k}]: {err.message}") from None
+        plant, params = drawn.to_plant(), dict(drawn.supervisor_params)
+        for name in supervisors:
+            problem = supervisor_problem(name, params, plant)
+            if problem is not None:
+                raise ValueError(f"draw.offsets[{k}]: supervisor {name!r}: {problem[1]}")
 
 
 def _check_drawn_gains(base: Scenario, draw: Draw) -> None:
