@@ -203,3 +203,23 @@ def test_a_sweep_refuses_drawn_offsets_groups_cannot_run() -> None:
         SweepSpec(base=sc, trials=2, seed=1, supervisors=("proposed", "groups"),
                   draw=Draw(offsets=([list(f.offset) for f in sc.followers], level)))
     SweepSpec(base=sc, trials=2, seed=1, supervisors=("proposed",), draw=Draw(offsets=(level,)))
+
+
+def test_the_trajectory_figure_draws_every_units_boundary_and_its_members(platoon: fm.Scenario) -> None:
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Circle
+
+    from formation.plot import trajectories
+
+    for sup, units, members in (("groups", 4, 6), ("proposed", 0, 0)):
+        run = fm.simulate(platoon.with_options(duration=2.0), sup)
+        fig, ax = trajectories(run)
+        radius = platoon.robot.D + np.hypot(7.0, 7.0)
+        rings = [p for p in ax.patches if isinstance(p, Circle) and np.isclose(p.radius, radius)]
+        assert len(rings) == units
+        centres = sorted(tuple(np.round(p.center, 9)) for p in rings)
+        assert centres == sorted(tuple(np.round(run.pose[-1, i, :2], 9)) for i in (0, 1, 4, 7)[:units])
+        links = [c for c in ax.collections if isinstance(c, LineCollection) and len(c.get_segments()) == members]
+        assert bool(links) == bool(members)
+        plt.close(fig)

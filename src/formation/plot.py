@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from formation.kinematics import norm
+from formation.plot_groups import draw_groups, groups_of
 from formation.plot_obstacles import CONTACT_COLOR, EDGE, FILL, draw_obstacles, obstacle_points, obstacles_of
 from formation.plot_style import (
     MAX_LABELS,
@@ -163,6 +164,9 @@ def trajectories(
     if obs is not None:
         draw_obstacles(ax, obs, t_end=float(r.t[-1]))
         handles.append(Patch(facecolor=FILL, edgecolor=EDGE, label="obstacle"))
+    grouped = groups_of(r)
+    if grouped is not None:
+        handles.append(draw_groups(ax, r, *grouped))
     waypoints = r.scenario.reference.waypoints if r.scenario is not None else ()
     if waypoints:
         wp = np.asarray(waypoints, dtype=float)
@@ -252,6 +256,9 @@ def trajectories(
         pts = np.concatenate([pts, place[-1, 1:]])
     if obs is not None:
         pts = np.concatenate([pts, obstacle_points(obs, float(r.t[-1]))])
+    if grouped is not None:
+        lead = xy[-1, [g[0] for g in grouped[0]]]
+        pts = np.concatenate([pts, lead - grouped[1], lead + grouped[1]])
     lo, hi = np.nanmin(pts, axis=0) - reach, np.nanmax(pts, axis=0) + reach
     hi[1] += 3.0 if idx else 0.0
     ax.update_datalim([lo, hi])
