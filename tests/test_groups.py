@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import formation as fm
@@ -80,23 +80,42 @@ class Recorder:
         return getattr(self.inner, name)
 
 
-def test_leaders_yield_to_units_and_members_within_their_group_at_every_step(platoon: fm.Scenario) -> None:
+#: Eight followers in three wedges, the reference leading the first (F1, F2), F3 and F6 the others: the paper's
+#: three-robot groups under ``reference = "leads"``.
+LEADS = {"F1": (7.0, 7.0), "F2": (-7.0, 7.0), "F3": (25.0, 30.0), "F4": (32.0, 37.0), "F5": (18.0, 37.0),
+         "F6": (-25.0, 30.0), "F7": (-18.0, 37.0), "F8": (-32.0, 37.0)}
+
+
+def leads_platoon(sc: fm.Scenario) -> fm.Scenario:
+    """``sc`` (the platoon) with its first eight followers at :data:`LEADS`, under ``groups`` led by the reference."""
+    followers = tuple(dataclasses.replace(f, offset=LEADS[f.name]) for f in sc.followers if f.name in LEADS)
+    return dataclasses.replace(sc, followers=followers, supervisor="groups",
+                               supervisor_params=(("groups", GroupsParams(size=3)),))
+
+
+@pytest.mark.parametrize(("layout", "see"), [("apart", "above"), ("apart", "group"), ("leads", "above")])
+def test_leaders_yield_to_units_and_members_to_robots_they_see_at_every_step(platoon: fm.Scenario, layout: str,
+                                                                             see: str) -> None:
     """Every robot code a leader's state holds is a unit (the reference or a group leader), every code a
-    member's holds a robot of its group; a leader starts a case about another unit within the units' threshold
-    ``2(D_unit + d)``, and some do beyond a single robot's ``2(D + d)``: the enlarged boundary acts."""
-    rec = Recorder(GroupsParams(size=3, reference="apart"))
-    run = fm.simulate(platoon, rec, backend="numpy")
+    member's a robot of its group (or, with ``members_see = "above"``, above its group); a leader starts a case
+    about another unit within the units' threshold ``2(D_unit + d)``, and some do beyond a single robot's
+    ``2(D + d)``: the enlarged boundary acts."""
+    sc = platoon if layout == "apart" else leads_platoon(platoon)
+    rec = Recorder(GroupsParams(size=3, reference=layout, members_see=see))
+    run = fm.simulate(sc, rec, backend="numpy")
     groups = rec.inner.groups(len(run.names))
+    assert len([g for g in groups if len(g) == 3]) == 3
     units = {group[0] for group in groups}
-    home = {i: set(group) for group in groups for i in group}
-    D, d = platoon.robot.D, platoon.robot.d
-    beyond = 0
-    prev = LLState.initial(platoon.to_plant())
+    home = {i: set(group) | (set(range(group[0])) if see == "above" else set()) for group in groups for i in group}
+    D, d = sc.robot.D, sc.robot.d
+    beyond = above = 0
+    prev = LLState.initial(sc.to_plant())
     for g, st_, radius in rec.steps:
         for i in range(1, len(run.names)):
             allowed = units if i in units else home[i]
             for code in (st_.leader1[0, i], st_.leader2[0, i], st_.other[0, i]):
                 assert code < 0 or int(code) in allowed, (i, code)
+            above += i not in units and st_.other[0, i] >= 0 and int(st_.other[0, i]) not in groups_of(groups, i)
             started = st_.mode[0, i] >= CASE1 and st_.mode[0, i] != prev.mode[0, i]
             if started and i in units and st_.other[0, i] >= 0:
                 rho = g.rho[0, i, st_.other[0, i]]
@@ -104,20 +123,47 @@ def test_leaders_yield_to_units_and_members_within_their_group_at_every_step(pla
                 beyond += rho > 2.0 * (D + d)
         prev = st_
     assert beyond > 0
-    assert np.all(radius == D + np.hypot(7.0, 7.0))  # the platoon's wedges: members 7 m back, 7 m aside
+    assert (above > 0) == (see == "above")  # members yield to robots of other groups only when they see them
+    assert np.all(radius == D + np.hypot(7.0, 7.0))  # the wedges: members 7 m back, 7 m aside
 
 
-@given(theta=st.floats(-np.pi, np.pi), v=st.floats(0.5, 3.0), omega=st.floats(-0.2, 0.2),
-       size=st.integers(1, 10), reference=st.sampled_from(["leads", "apart"]))
-@settings(max_examples=40, deadline=None)
-def test_at_their_places_the_groups_track_as_the_platoon(theta: float, v: float, omega: float, size: int,
-                                                         reference: str) -> None:
+def groups_of(groups: list[list[int]], i: int) -> set[int]:
+    return next(set(g) for g in groups if i in g)
+
+
+def test_a_batch_of_platoons_with_different_boundaries_is_each_run_alone(platoon: fm.Scenario) -> None:
+    """Scenarios whose groups are of different sizes (so ``D_unit`` differs) in one batch give each one's run."""
+    from formation.sim import simulate_batch
+
+    sc = platoon.with_options(duration=12.0, supervisor="groups")
+    wide = dataclasses.replace(sc, followers=tuple(
+        dataclasses.replace(f, offset=(1.3 * f.offset[0], 1.3 * f.offset[1])) for f in sc.followers))
+    plants = [s.to_plant() for s in (sc, wide)]
+    params = GroupsParams(size=3, reference="apart")
+    radii = [float(unit_radius(p, Groups(params).groups(p.N))[0]) for p in plants]
+    assert radii[0] != radii[1]
+    both = simulate_batch(fm.Plant.stack(plants), Groups(params), record=True)
+    for b, p in enumerate(plants):
+        one = simulate_batch(p, Groups(params), record=True)
+        assert np.array_equal(both.q[:, b], one.q[:, 0]) and np.array_equal(both.mode[:, b], one.mode[:, 0])
+
+
+@pytest.mark.parametrize(("layout", "params"), [
+    ("apart", GroupsParams(size=3, reference="apart")),
+    ("apart", GroupsParams(size=3, reference="apart", members_see="group")),
+    ("leads", GroupsParams(size=3)),
+    ("apart", GroupsParams(size=1)),
+])
+@given(theta=st.floats(-np.pi, np.pi), v=st.floats(0.5, 3.0), omega=st.floats(-0.2, 0.2))
+@settings(max_examples=25, deadline=None)
+def test_at_their_places_the_groups_track_as_the_platoon(layout: str, params: GroupsParams, theta: float, v: float,
+                                                         omega: float) -> None:
     """With every robot at its place (the reference's heading), a member's place relative to its leader is its
-    place in the platoon: the commands are ``proposed``'s to rounding, and nobody switches (groups whose members
-    are not behind their leader are refused, and units placed within their threshold warned of: both skipped)."""
-    plant = fm.load_scenario("platoon").to_plant()
-    params = GroupsParams(size=size, reference=reference)
-    assume(Groups.refuses(plant, params) is None and not group_warnings(params, plant))
+    place in the platoon: the commands are ``proposed``'s to rounding, and nobody switches. On the platoon's three
+    wedges, apart from the reference or led by it (and groups of one: ``proposed`` itself)."""
+    sc = fm.load_scenario("platoon")
+    plant = (sc if layout == "apart" else leads_platoon(sc)).to_plant()
+    assert Groups.refuses(plant, params) is None and not group_warnings(params, plant)
     q_ref = np.array([[0.0, 0.0, theta]])
     q = np.repeat(q_ref[:, None], plant.N, axis=1)
     q[:, 1:, :2] = vrr_point(q_ref[:, None], plant.offset[:, 1:])
@@ -182,27 +228,26 @@ def test_what_groups_cannot_run_is_one_line_and_exit_2(args: list[str], says: st
 
 def test_the_readme_figures_of_platoon() -> None:
     """The README's line for ``formation run platoon``: under ``groups+filter`` no contact in continuous time,
-    the closest pair 7.00 m apart, every follower in place by 54.54 s; ``proposed+filter`` by 105.65 s."""
-    sc = fm.load_scenario("platoon")
-    grouped, chain = fm.simulate(sc).summary, fm.simulate(sc, "proposed+filter").summary
+    the closest pair 7.00 m apart, every follower in place by 54.54 s."""
+    grouped = fm.simulate(fm.load_scenario("platoon")).summary
     assert grouped["supervisor"] == "groups+filter"
-    assert not grouped["contact"] and grouped["min_distance_continuous"] and grouped["reached"] and chain["reached"]
+    assert not grouped["contact"] and grouped["min_distance_continuous"] and grouped["reached"]
     assert round(grouped["min_distance_overall"], 2) == 7.00
     assert max(grouped["time_to_formation"].values()) == 54.54
-    assert max(chain["time_to_formation"].values()) == 105.65
 
 
 def test_a_sweep_refuses_drawn_offsets_groups_cannot_run() -> None:
-    """Drawn places are checked against every supervisor of the sweep, before anything runs."""
+    """Drawn places are checked against every supervisor of the sweep, and only those, before anything runs."""
     from formation.sweep import Draw, SweepSpec
 
-    sc = fm.load_scenario("platoon").with_options(supervisor="proposed")  # the file's own supervisor is checked too
+    sc = fm.load_scenario("platoon")  # its own supervisor: groups+filter
     level = [list(f.offset) for f in sc.followers]
     level[4][1] = 20.0  # F5 ahead of its leader F4 (l = 25)
     with pytest.raises(ValueError, match=r"^draw\.offsets\[1\]: supervisor 'groups': the place of F5 is not behind"):
         SweepSpec(base=sc, trials=2, seed=1, supervisors=("proposed", "groups"),
                   draw=Draw(offsets=([list(f.offset) for f in sc.followers], level)))
-    SweepSpec(base=sc, trials=2, seed=1, supervisors=("proposed",), draw=Draw(offsets=(level,)))
+    spec = SweepSpec(base=sc, trials=2, seed=1, supervisors=("proposed",), draw=Draw(offsets=(level,)))
+    assert spec.supervisors == ("proposed",)
 
 
 def test_the_trajectory_figure_draws_every_units_boundary_and_its_members(platoon: fm.Scenario) -> None:

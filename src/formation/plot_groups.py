@@ -51,4 +51,4 @@ def draw_groups(ax: Any, run: Any, groups: list[list[int]], radius: float) -> An
     if links:
         ax.add_collection(LineCollection(links, colors=GROUP_COLOR, linewidths=0.8, zorder=2.5))
     return Line2D([], [], ls=(0, (6, 3)), color=GROUP_COLOR, lw=1.0,
-                  label=f"unit boundary D_unit = {radius:.3g} m (end)")
+                  label=f"unit boundary D_unit = {radius:.3g} m, members linked to their leader (end)")

@@ -1,9 +1,9 @@
 """``groups``: the paper's three-robot groups (Section 6), the four-case scheme inside and between them.
 
-"The platoon of robot can be divided into multiple three-robot groups. Then each of the three-robot groups can
+"[T]he platoon of robot can be divided into multiple three-robot groups. Then each of the three-robot groups can
 be treated as an individual unit, with control points being its the reference robot. The safety boundary can
 be extended from the reference robot so that it covers all three robots in the group; and the same or another
-control framework can be applied to avoid collision between groups."
+control framework can be applied to avoid collision between groups in a obstacle-free environment."
 
 The followers, in priority order, are cut into groups of ``size`` robots (``[supervisor.groups]``); the first
 robot of a group is its leader, the group's own reference. With ``reference = "leads"`` (the paper's own
@@ -16,13 +16,16 @@ Each step runs the paper's scheme (:class:`~formation.supervisor.proposed.Propos
   ``D_unit = D + max |place of a member - place of its leader|`` (the largest over the scenario's groups: the
   safety boundary of every unit covers its robots when they are at their places). The leaders VR-track their
   own places relative to the reference and yield to higher-priority units with the cases' thresholds
-  ``2(D_unit + d)`` and l-l lengths of ``D_unit``;
+  ``2(D_unit + d)`` and the l-l safety length ``2(D_unit + d) + D_unit + delta``;
 * **inside each group**: on the leader and its members, the leader as the reference. A member's place
   relative to its leader is its place relative to the platoon's reference less its leader's
   (``offset_member - offset_leader``, the same place once the leader is at its own), and the leader's
   velocity is its command of this step within the actuator limits (the reference's input for the first group
-  under ``"leads"``). Members yield to their leader and to higher-priority members of their group only:
-  between groups the units' boundaries keep them apart while they are at their places.
+  under ``"leads"``). Members yield to their leader and to the higher-priority members of their group; with
+  ``members_see = "above"`` (the default) also to every robot above them in the priority order, the platoon's
+  reference and the robots of the groups before theirs, as robots of higher priority (cases 2 and 3), as one
+  chain would; with ``"group"`` to their group only, and between groups the units' boundaries alone act (they
+  cover a member only while it is at its place).
 
 With one group that holds the whole platoon (``size >= N`` and ``"leads"``), or groups of one robot
 (``size = 1``, every follower its own unit of radius ``D``), this is ``proposed`` bit for bit. The state is
@@ -42,7 +45,7 @@ from formation.kinematics import Array, IntArray, norm
 from formation.plant import Plant
 from formation.schema import Count, Params, param
 from formation.schema.types import MIN_LENGTH, string
-from formation.supervisor.base import NO_LEADER, REF, Mode, register
+from formation.supervisor.base import NO_LEADER, REF, VR, Mode, register
 from formation.supervisor.geometry import Geometry
 from formation.supervisor.proposed import Proposed
 from formation.supervisor.switching import LLState
@@ -63,6 +66,12 @@ class GroupsParams(Params):
     reference: Annotated[Literal["leads", "apart"], BeforeValidator(string)] = param(
         "leads", "",
         "leads: the platoon's reference leads the first group (the paper's R, F1, F2); apart: it leads none.",
+    )
+    members_see: Annotated[Literal["above", "group"], BeforeValidator(string)] = param(
+        "above", "",
+        "above: members also yield to every robot above them in priority (the reference, the groups before "
+        "theirs), as in one chain; group: to their leader and group only (the units' boundaries alone between "
+        "groups).",
     )
 
 
@@ -103,44 +112,48 @@ def unit_radius(plant: Plant, groups: list[list[int]]) -> Array:
 @dataclass(frozen=True)
 class _Block:
     """Robots that run copies of the scheme together: ``index`` (G, n) into the platoon, each copy's reference
-    first (its commands and state are another block's, or the platoon's reference); ``pos`` (N,) every robot's
-    column in ``index``; ``D`` (B,) the radius of its bodies (``None``: the plant's ``D``)."""
+    first; the copy's own robots from column ``first`` (the columns before it, the reference and the robots only
+    seen, are another block's); ``pos`` (N,) every robot's column in ``index``; ``D`` (B,) the radius of its
+    bodies (``None``: the plant's ``D``)."""
 
     index: IntArray
+    first: int
     pos: IntArray
     D: Array | None = None
 
 
-def _block(rows: list[list[int]], n_robots: int, D: Array | None = None) -> _Block:
-    """The block of copies ``rows`` (robot indices, reference first)."""
+def _block(rows: list[list[int]], first: int, n_robots: int, D: Array | None = None) -> _Block:
+    """The block of copies ``rows`` (robot indices, reference first, own robots from column ``first``)."""
     index = np.array(rows, dtype=np.int64)
     pos = np.zeros(n_robots, dtype=np.int64)
     for row in index:
         pos[row] = np.arange(len(row))
-    return _Block(index, pos, D)
+    return _Block(index, first, pos, D)
 
 
-#: A reference's row of the state, as :meth:`LLState.initial` has it.
-_REFERENCE_ROW = (("mode", REF), ("leader1", NO_LEADER), ("leader2", NO_LEADER), ("other", -1), ("side", 0.0),
-                  ("t_switch", -np.inf), ("l1d", np.nan), ("l2d", np.nan))
+#: A row of the state as :meth:`LLState.initial` has it (``mode``: ``REF`` in row 0, ``VR`` in the others).
+_FRESH_ROW = (("mode", VR), ("leader1", NO_LEADER), ("leader2", NO_LEADER), ("other", -1), ("side", 0.0),
+              ("t_switch", -np.inf), ("l1d", np.nan), ("l2d", np.nan))
 
 
 def _split(state: LLState, block: _Block) -> LLState:
-    """The state of ``block``'s copies (B * G, n): robot codes made local, row 0 a reference's."""
+    """The state of ``block``'s copies (B * G, n): robot codes made local; row 0 a reference's, the rows only
+    seen fresh (their decisions are not kept)."""
     B = state.mode.shape[0]
     G, n = block.index.shape
     out = {}
     for f in fields(state):
         x = getattr(state, f.name)[:, block.index].reshape(B * G, n)
         out[f.name] = np.where(x >= 0, block.pos[np.maximum(x, 0)], x) if f.name in _CODES else x
-    for name, value in _REFERENCE_ROW:
-        out[name][:, 0] = value
+    for name, value in _FRESH_ROW:
+        out[name][:, :block.first] = value
+    out["mode"][:, 0] = REF
     return LLState(**out)
 
 
 def _merge(state: dict[str, Array], sub: LLState, block: _Block) -> None:
-    """Write the rows after the first of ``sub`` into the platoon's fields ``state``, robot codes back to the
-    platoon's."""
+    """Write the own rows of ``sub`` (from column ``block.first``) into the platoon's fields ``state``, robot
+    codes back to the platoon's."""
     B = state["mode"].shape[0]
     G, n = block.index.shape
     index = np.broadcast_to(block.index[None], (B, G, n))
@@ -148,15 +161,17 @@ def _merge(state: dict[str, Array], sub: LLState, block: _Block) -> None:
         x = getattr(sub, f.name).reshape(B, G, n)
         if f.name in _CODES:
             x = np.where(x >= 0, np.take_along_axis(index, np.maximum(x, 0), axis=2), x)
-        state[f.name][:, block.index[:, 1:]] = x[:, :, 1:]
+        state[f.name][:, block.index[:, block.first:]] = x[:, :, block.first:]
 
 
 def _places(plant: Plant, block: _Block) -> Array:
     """The places (B * G, n, 2) of ``block``'s copies relative to each copy's reference: ``offset -
-    offset_reference`` (under the platoon's reference: ``offset``)."""
+    offset_reference`` (under the platoon's reference: ``offset``); a robot only seen gets ``(0, 1)``, a place VR
+    tracking can compute (its commands are another block's)."""
     G, n = block.index.shape
     lead = block.index[:, 0]
     rel = plant.offset[:, block.index] - np.where(lead[:, None, None] == 0, 0.0, plant.offset[:, lead][:, :, None])
+    rel[:, :, 1:block.first] = (0.0, 1.0)
     return np.asarray(rel.reshape(plant.B * G, n, 2))
 
 
@@ -168,6 +183,8 @@ class Groups:
     modes: ClassVar[tuple[Mode, ...]] = Proposed.modes
 
     def __init__(self, params: GroupsParams = DEFAULT_GROUPS) -> None:
+        if not isinstance(params, GroupsParams):
+            raise TypeError(f"Groups: params must be GroupsParams, got {type(params).__name__}")
         self.params = params
         self._scheme = Proposed()
 
@@ -176,20 +193,37 @@ class Groups:
         return group_members(n_robots, self.params.size, self.params.reference)
 
     def init(self, plant: Plant) -> LLState:
-        """All followers start under VR tracking."""
+        """All followers start under VR tracking.
+
+        Raises
+        ------
+        ValueError
+            One line, for a plant :meth:`refuses` (scenario files are refused with it before they run).
+        """
+        problem = self.refuses(plant, self.params)
+        if problem is not None:
+            raise ValueError(f"supervisor 'groups': {problem[0]}: {problem[1]}")
         return LLState.initial(plant)
 
     def blocks(self, plant: Plant) -> list[_Block]:
         """The copies of the scheme a step runs, in order: the units (the reference and the group leaders, bodies
-        of radius :func:`unit_radius`), then the groups with members, each led by its leader, batched by size."""
+        of radius :func:`unit_radius`), then the groups with members, each led by its leader and batched by size;
+        with ``members_see = "above"`` a group sees every robot above its members (one copy per group)."""
         N = plant.N
         groups = self.groups(N)
         out = []
         if len(groups) > 1:
-            out.append(_block([[group[0] for group in groups]], N, unit_radius(plant, groups)))
-        led = [group for group in groups if len(group) > 1]
-        for n in sorted({len(group) for group in led}, reverse=True):
-            out.append(_block([group for group in led if len(group) == n], N))
+            out.append(_block([[group[0] for group in groups]], 1, N, unit_radius(plant, groups)))
+        if len(groups[0]) > 1:  # led by the platoon's reference
+            out.append(_block([groups[0]], 1, N))
+        led = [group for group in groups[1:] if len(group) > 1]
+        if self.params.members_see == "group":
+            for n in sorted({len(group) for group in led}, reverse=True):
+                out.append(_block([group for group in led if len(group) == n], 1, N))
+            return out
+        for group in led:  # "above": one copy per group, the robots above its members seen
+            above = list(range(group[0]))
+            out.append(_block([[group[0], *above, *group[1:]]], 1 + len(above), N))
         return out
 
     def step(self, t: float, g: Geometry, state: LLState, plant: Plant) -> tuple[Array, LLState]:
@@ -197,22 +231,24 @@ class Groups:
         actuator limits) as its reference's input."""
         u = g.u_vr.copy()
         new = {f.name: getattr(state, f.name).copy() for f in fields(state)}
-        B = plant.B
         for block in self.blocks(plant):
-            G, n = block.index.shape
-            u_ref = plant.dynamics.clip(u, plant.v_max, plant.omega_max)[:, block.index[:, 0]].reshape(B * G, 2)
-            sub = replace(plant.repeat(G), names=tuple(plant.names[i] for i in block.index[0]),
-                          q0=plant.q0[:, block.index].reshape(B * G, n, -1), offset=_places(plant, block),
-                          D=plant.D.repeat(G) if block.D is None else np.repeat(block.D, G))
-
-            def take(x: Array) -> Array:
-                return x[:, block.index].reshape(B * G, n, *x.shape[2:])  # noqa: B023 - used at once
-
-            g_sub = Geometry.of(take(g.q), take(g.u_prev), sub, u_ref=u_ref, offset=sub.offset)
-            u_sub, st = self._scheme.step(t, g_sub, _split(state, block), sub)
-            u[:, block.index[:, 1:]] = u_sub.reshape(B, G, n, 2)[:, :, 1:]
+            u_sub, st = self._run(t, g, state, plant, block, plant.dynamics.clip(u, plant.v_max, plant.omega_max))
+            B, (G, n) = plant.B, block.index.shape
+            u[:, block.index[:, block.first:]] = u_sub.reshape(B, G, n, 2)[:, :, block.first:]
             _merge(new, st, block)
         return u, LLState(**new)
+
+    def _run(self, t: float, g: Geometry, state: LLState, plant: Plant, block: _Block, heard: Array
+             ) -> tuple[Array, LLState]:
+        """The scheme on ``block``'s copies (B * G, n), each copy's reference driving its robot's command in
+        ``heard`` (B, N, 2): their commands and state."""
+        B, (G, n) = plant.B, block.index.shape
+        sub = replace(plant.repeat(G), names=tuple(plant.names[i] for i in block.index[0]),
+                      q0=plant.q0[:, block.index].reshape(B * G, n, -1), offset=_places(plant, block),
+                      D=plant.D.repeat(G) if block.D is None else np.repeat(block.D, G))
+        q, u_prev = (x[:, block.index].reshape(B * G, n, *x.shape[2:]) for x in (g.q, g.u_prev))
+        g_sub = Geometry.of(q, u_prev, sub, u_ref=heard[:, block.index[:, 0]].reshape(B * G, 2), offset=sub.offset)
+        return self._scheme.step(t, g_sub, _split(state, block), sub)
 
     @staticmethod
     def refuses(plant: Plant, params: GroupsParams | None = None) -> tuple[str, str] | None:
@@ -230,7 +266,8 @@ class Groups:
                     m, lead = plant.names[member], plant.names[group[0]]
                     return ("supervisor.groups.size",
                             f"the place of {m} is not behind its group leader {lead}'s (l - l_leader = {l_rel:g} m); "
-                            "expected every member behind its leader: reorder the followers or change size")
+                            f"expected every member behind its leader: reorder the followers or set another "
+                            f"[supervisor.groups] size (now {p.size})")
         return None
 
 

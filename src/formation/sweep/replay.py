@@ -48,8 +48,9 @@ def default_replay_out(sweep: str | os.PathLike[str], supervisor: str, trial: in
     return Path(f"{os.path.abspath(sweep)}-{supervisor}-trial{int(trial)}")
 
 
-def trial_scenario(base: Scenario, draw: TrialDraw) -> Scenario:
-    """``base`` with one trial's draw put in: follower starts and offsets, the gains, and its level's tables.
+def trial_scenario(base: Scenario, draw: TrialDraw, supervisor: str | None = None) -> Scenario:
+    """``base`` with one trial's draw put in: follower starts and offsets, the gains, and its level's tables;
+    under ``supervisor`` (default: the base's), whose rules the draw must pass.
 
     What :func:`formation.sweep.draws.apply_draws` does to a batch, for one scenario.
     """
@@ -58,7 +59,7 @@ def trial_scenario(base: Scenario, draw: TrialDraw) -> Scenario:
         for f, pose, off in zip(base.followers, draw.starts, draw.offsets, strict=True)
     )
     gains = base.gains.replace(vr=tuple(float(v) for v in draw.k_vr), ll=tuple(float(v) for v in draw.k_ll))
-    sc = replace(base, followers=followers, gains=gains)
+    sc = replace(base, followers=followers, gains=gains, supervisor=supervisor or base.supervisor)
     return sc if draw.setting is None else draw.setting.apply(sc)
 
 
@@ -224,7 +225,7 @@ def replay_scenario(sweep: str | os.PathLike[str], trial: int, supervisor: str |
         if not 0 <= trial < spec.trials:
             raise ValueError(f"trial: expected 0 ... {spec.trials - 1} (the sweep's trials), got {trial}")
         seed = int(trial_seeds(spec.seed, [trial])[0])
-        sc = trial_scenario(spec.base, draw_trials(spec, [trial])[0])
+        sc = trial_scenario(spec.base, draw_trials(spec, [trial])[0], sup)
         if Uncertainty.of(sc.noise, sc.disturbance, sc.comm) is not None:  # the trial's noise: its own seed
             sc = replace(sc, noise=sc.noise.replace(seed=seed))
     else:

@@ -311,15 +311,11 @@ def _check_drawn_offsets(base: Scenario, draw: Draw, supervisors: tuple[str, ...
                 f"got {len(group)}"
             )
         followers = tuple(replace(f, offset=o) for f, o in zip(base.followers, group, strict=True))
-        try:
-            drawn = replace(base, followers=followers)
-        except ScenarioError as err:
-            raise ValueError(f"draw.offsets[{k}]: {err.message}") from None
-        plant, params = drawn.to_plant(), dict(drawn.supervisor_params)
-        for name in supervisors:
-            problem = supervisor_problem(name, params, plant)
-            if problem is not None:
-                raise ValueError(f"draw.offsets[{k}]: supervisor {name!r}: {problem[1]}")
+        for name in supervisors or (base.supervisor,):  # the scenario's rules, and what each supervisor refuses
+            try:
+                replace(base, supervisor=name, followers=followers)
+            except ScenarioError as err:
+                raise ValueError(f"draw.offsets[{k}]: {err.message}") from None
 
 
 def _check_drawn_gains(base: Scenario, draw: Draw) -> None:
