@@ -268,3 +268,29 @@ def test_the_trajectory_figure_draws_every_units_boundary_and_its_members(platoo
         links = [c for c in ax.collections if isinstance(c, LineCollection) and len(c.get_segments()) == members]
         assert bool(links) == bool(members)
         plt.close(fig)
+
+
+def test_the_docs_figures_of_the_platoon_sweep_are_its_table() -> None:
+    """The prose of docs/supervisors.md and docs/evaluation.md quotes the sweep's table (docs/data): contact,
+    reach, median time to formation and interventions, as percentages and rounded seconds."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    t = json.loads((root / "docs/data/sweep-platoon.json").read_text())["results"]["tables"][0]
+    row = {r[0]: dict(zip(t["header"], r, strict=True)) for r in t["rows"]}
+
+    def pct(sup: str, col: str) -> str:
+        return f"{100 * float(row[sup][col].split()[0]):.1f}%"
+
+    sup_doc = (root / "docs/supervisors.md").read_text()
+    eva = (root / "docs/evaluation.md").read_text()
+    for doc in (sup_doc, eva):
+        assert pct("groups", "contact [95% CI]") in doc and pct("proposed", "contact [95% CI]") in doc
+        assert pct("groups+filter", "reached") in doc and pct("proposed", "reached") in doc
+        assert pct("proposed+filter", "reached") in doc
+        assert f"median {round(float(row['groups']['median time to formation [s]']))} s" in doc
+    assert f"median {round(float(row['proposed']['median time to formation [s]']))} s" in eva
+    assert f"{round(float(row['proposed+filter']['mean interventions'])):,} steps" in eva
+    assert f"(`groups+filter`: {round(float(row['groups+filter']['mean interventions']))})" in eva
+    assert row["groups+filter"]["contact [95% CI]"].startswith("0.000") and row["groups"]["reached"] == "1.000"
