@@ -5,6 +5,7 @@ the four-case scheme between them, and every group runs it inside, its leader as
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -274,7 +275,6 @@ def test_the_docs_figures_of_the_platoon_sweep_are_its_table() -> None:
     """The prose of docs/supervisors.md and docs/evaluation.md quotes the sweep's table (docs/data): contact,
     reach, median time to formation and interventions, as percentages and rounded seconds."""
     import json
-    from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     t = json.loads((root / "docs/data/sweep-platoon.json").read_text())["results"]["tables"][0]
@@ -294,3 +294,14 @@ def test_the_docs_figures_of_the_platoon_sweep_are_its_table() -> None:
     assert f"{round(float(row['proposed+filter']['mean interventions'])):,} steps" in eva
     assert f"(`groups+filter`: {round(float(row['groups+filter']['mean interventions']))})" in eva
     assert row["groups+filter"]["contact [95% CI]"].startswith("0.000") and row["groups"]["reached"] == "1.000"
+
+
+def test_check_shows_the_groups_and_their_boundary(capsys) -> None:
+    line = ("groups (size=3, reference=apart, members_see=above): R | F1 F2 F3 | F4 F5 F6 | F7 F8 F9; units of "
+            "radius D_unit = 12.9 m collide at rho <= 27.8 m")
+    scenario_file = Path(fm.__file__).parent / "scenarios" / "platoon.toml"
+    for target in ("platoon", str(scenario_file)):  # the sweep spec (the name's), the scenario file
+        code, out, _ = run_main(["check", target], capsys)
+        assert code == 0 and line in out
+    code, out, _ = run_main(["check", "paper"], capsys)
+    assert code == 0 and "groups (" not in out

@@ -29,7 +29,7 @@ def check(
         spec = load_sweep_spec(path)
         typer.echo(f"{shown(path)}: ok — sweep spec, {spec.trials:,} trials x {len(spec.supervisors)} supervisors")
         _spec_lines(spec)
-        _scenario_lines(spec.base, "  base scenario")
+        _scenario_lines(spec.base, "  base scenario", spec.supervisors)
     else:
         sc = load_scenario(path)
         typer.echo(f"{shown(sc.source)}: ok — scenario {sc.name!r}, supervisor {sc.supervisor}")
@@ -56,8 +56,9 @@ def _spec_lines(spec: SweepSpec) -> None:
                     typer.echo(f"        warning: {w}")
 
 
-def _scenario_lines(sc: Scenario, title: str) -> None:
-    """The lines of a scenario: robot, time grid, gains, robots and warnings (under ``title`` if given)."""
+def _scenario_lines(sc: Scenario, title: str, supervisors: tuple[str, ...] = ()) -> None:
+    """The lines of a scenario: robot, time grid, gains, robots and warnings (under ``title`` if given); the
+    groups if its supervisor (or one of a sweep's ``supervisors``) is ``groups``."""
     rp, sp = sc.robot, sc.sim
     if title:
         typer.echo(f"{title}: {sc.name!r} ({shown(sc.source)})")
@@ -86,6 +87,7 @@ def _scenario_lines(sc: Scenario, title: str) -> None:
         if values != type(values)():
             typer.echo(f"{pad}[{table}]: " + " ".join(f"{k}={v}" for k, v in values.as_dict().items()))
     _region_line(sc, pad)
+    _groups_line(sc, pad, supervisors or (sc.supervisor,))
     for form in sc.formations:
         typer.echo(f"{pad}{form.name} (formation): offsets (r, l)={[list(o) for o in form.offsets]}")
     plant = sc.to_plant()
@@ -111,3 +113,18 @@ def _region_line(sc: Scenario, pad: str) -> None:
             f"along a step eps = {b.arc:.3g} m)"
             if not b.why else f"no bound ({b.why})")
     typer.echo(f'{pad}[supervisor.filter] region = "auto": {said}')
+
+
+def _groups_line(sc: Scenario, pad: str, supervisors: tuple[str, ...]) -> None:
+    """``groups``: its groups (leader first), the units' radius ``D_unit`` and their collision threshold."""
+    from formation.supervisor.groups import DEFAULT_GROUPS, group_members, unit_radius
+
+    if not any(s.split("+")[0] == "groups" for s in supervisors):
+        return
+    p = dict(sc.supervisor_params).get("groups", DEFAULT_GROUPS)
+    plant = sc.to_plant()
+    groups = group_members(plant.N, p.size, p.reference)
+    radius = float(unit_radius(plant.take(0), groups)[0])
+    shown_groups = " | ".join(" ".join(plant.names[i] for i in g) for g in groups)
+    typer.echo(f"{pad}groups (size={p.size}, reference={p.reference}, members_see={p.members_see}): {shown_groups}; "
+               f"units of radius D_unit = {radius:.4g} m collide at rho <= {2 * (radius + sc.robot.d):.4g} m")
