@@ -305,3 +305,15 @@ def test_check_shows_the_groups_and_their_boundary(capsys) -> None:
         assert code == 0 and line in out
     code, out, _ = run_main(["check", "paper"], capsys)
     assert code == 0 and "groups (" not in out
+
+
+def test_check_of_a_name_both_a_scenario_and_a_sweep_says_so(capsys) -> None:
+    """``formation check platoon`` checks the sweep spec; it says which, and how to check the scenario."""
+    code, out, _ = run_main(["check", "platoon"], capsys)
+    note = out.splitlines()[-1]
+    assert code == 0 and note.startswith("  note: 'platoon' is also a built-in scenario (formation run platoon)")
+    path = note.split("formation check ")[1].removesuffix(" checks the scenario")
+    code, out, _ = run_main(["check", path], capsys)
+    assert code == 0 and out.startswith(f"{path}: ok — scenario 'platoon'")
+    code, out, _ = run_main(["check", "paper-10k"], capsys)  # a sweep spec only
+    assert code == 0 and "note:" not in out

@@ -23,13 +23,18 @@ def check(
 
     Python: ``load_scenario(S)`` (raises ScenarioError) and ``Scenario.warnings()``, or ``load_sweep_spec(S)``.
     """
-    from formation.sweep import is_sweep_spec, load_sweep_spec
+    from formation.scenario import builtin_scenarios
+    from formation.scenarios import builtin_files
+    from formation.sweep import builtin_sweeps, is_sweep_spec, load_sweep_spec
 
     if is_sweep_spec(path):
         spec = load_sweep_spec(path)
         typer.echo(f"{shown(path)}: ok — sweep spec, {spec.trials:,} trials x {len(spec.supervisors)} supervisors")
         _spec_lines(spec)
         _scenario_lines(spec.base, "  base scenario", spec.supervisors)
+        if path in builtin_scenarios() and path in builtin_sweeps():
+            typer.echo(f"  note: {path!r} is also a built-in scenario (formation run {path}); this checked the sweep "
+                       f"spec; formation check {builtin_files()[path]} checks the scenario")
     else:
         sc = load_scenario(path)
         typer.echo(f"{shown(sc.source)}: ok — scenario {sc.name!r}, supervisor {sc.supervisor}")
