@@ -317,3 +317,10 @@ def test_check_of_a_name_both_a_scenario_and_a_sweep_says_so(capsys) -> None:
     assert code == 0 and out.startswith(f"{path}: ok — scenario 'platoon'")
     code, out, _ = run_main(["check", "paper-10k"], capsys)  # a sweep spec only
     assert code == 0 and "note:" not in out
+
+
+def test_the_ten_robots_of_a_platoon_have_ten_colours() -> None:
+    from formation.plot_style import robot_colors
+
+    assert len(set(robot_colors(10))) == 10 and len(set(robot_colors(11))) == 11
+    assert robot_colors(3) == ["#222222", "#1f77b4", "#d62728"]  # the paper's figures keep theirs

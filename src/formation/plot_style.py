@@ -36,8 +36,10 @@ __all__ = [
 ]
 
 
-#: Colour of each robot by position (reference first), cycled for large teams.
-ROBOT_COLORS = ("#222222", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
+#: Colour of each robot by position (reference first), cycled for large teams: eleven distinct ones, so that a
+#: team of up to eleven (the ten-robot scenarios) repeats none.
+ROBOT_COLORS = ("#222222", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#ff7f0e",
+                "#17becf", "#bcbd22", "#7f7f7f")
 
 #: Above this many switches of one robot, switch points are marked but not labelled.
 MAX_LABELS = 12
