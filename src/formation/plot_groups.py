@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from formation.supervisor.groups import DEFAULT_GROUPS, group_members
+from formation.supervisor.groups import DEFAULT_GROUPS, group_members, unit_radius
 
 __all__ = ["GROUP_COLOR", "draw_groups", "groups_of"]
 
@@ -28,10 +28,7 @@ def groups_of(run: Any) -> tuple[list[list[int]], float] | None:
         return None
     params = dict(sc.supervisor_params).get("groups", DEFAULT_GROUPS)
     groups = group_members(len(run.names), params.size, params.reference)
-    place = offset.copy()
-    place[0] = 0.0
-    reach = max((float(np.hypot(*(place[m] - place[g[0]]))) for g in groups for m in g[1:]), default=0.0)
-    return groups, float(D) + reach
+    return groups, float(unit_radius(sc.to_plant().take(0), groups)[0])
 
 
 def draw_groups(ax: Any, run: Any, groups: list[list[int]], radius: float) -> Any:
