@@ -4,7 +4,9 @@
 
 Five robots through a 20 m gap (built-in ``corridor``: wedge -> column ->
 wedge). Each supervisor runs it as shipped (no actuator limits) and the
-safety filters also with ``v_max = 5``, ``omega_max = 2``: contacts robot-robot
+safety filters also with ``v_max = 5``, ``omega_max = 2`` (the scenario
+``examples/scenarios/corridor.toml``, whose own supervisor is
+``proposed+backup``): contacts robot-robot
 and robot-obstacle (continuous time), the closest pair and the closest
 approach to an obstacle [m], formation changes, the time through the
 passage (from the first body reaching the gap to the last leaving it) and
@@ -15,7 +17,7 @@ numbers for docs/formations.md.
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,9 +26,10 @@ import formation as fm
 from _docdata import add_json_option, save, table, views
 
 SUPERVISORS = ("vr-only", "proposed", "proposed+filter", "baseline", "cbf", "orca")
-#: Runs with actuator limits (v_max, omega_max).
-LIMITED = ("proposed+filter",)
+#: Runs with actuator limits (v_max, omega_max): the example file's.
+LIMITED = ("proposed+filter", "proposed+backup")
 LIMITS = (5.0, 2.0)
+EXAMPLE = Path(__file__).parents[1] / "examples" / "scenarios" / "corridor.toml"
 _check_view = views(None)
 
 
@@ -81,7 +84,8 @@ def main() -> None:
     args = ap.parse_args()
     sc = fm.load_scenario("corridor")
     v_max, omega_max = LIMITS
-    limited = replace(sc, robot=sc.robot.replace(v_max=v_max, omega_max=omega_max))
+    limited = fm.load_scenario(EXAMPLE)
+    assert (limited.robot.v_max, limited.robot.omega_max) == LIMITS, "the example's limits"
     rows = []
     for sup in SUPERVISORS:
         rows.append({"supervisor": sup, "limits": "none", "numbers": measure(fm.simulate(sc, sup))})

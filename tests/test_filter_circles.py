@@ -77,9 +77,11 @@ def test_on_the_circles_scenario_vr_only_drives_through_a_rock_proposed_goes_rou
     assert abs(held["obstacle_clearance_overall"] - 3.9) < 5e-3 and held["formation_error_final"]["F1"] > 100.0
 
 
-def test_the_backup_filter_refuses_obstacles() -> None:
-    with pytest.raises(ScenarioError, match=r"obstacle: supervisor 'vr-only\+backup': the backup filter"):
+def test_the_backup_filter_refuses_moving_circles_only() -> None:
+    with pytest.raises(ScenarioError, match=r"circles: obstacle\[4\]\.velocity: supervisor 'vr-only\+backup': the "
+                                            r"backup filter keeps clear of static obstacles only, and 'walker1' moves"):
         fm.load_scenario("circles").with_options(supervisor="vr-only+backup")
+    fm.load_scenario("corridor").with_options(supervisor="vr-only+backup")  # polygons: taken
 
 
 def test_cbf_rows_against_circles_are_the_certificate_of_each_follower() -> None:

@@ -142,7 +142,7 @@ def test_chunks_give_the_whole_batchs_values_to_the_last_bit():
         out = []
         for chunk in (None, 1, 2):
             plans = tuple(np.zeros(shape) for shape in [(5, 3, K + 1, 2), (5, 3, K, 2), (5, 3), (5, 3), (5, 3)])
-            out.append([_chain(plant, DEFAULT_BACKUP, K, plans, chunk).tobytes(), *(a.tobytes() for a in plans)])
+            out.append([_chain(plant, DEFAULT_BACKUP, K, plans, chunk)[0].tobytes(), *(a.tobytes() for a in plans)])
         cert = certify_start(plant)
         whole = [cert.barrier, cert.plan_p, cert.plan_u, cert.plan_vb, cert.plan_b.astype(float), cert.plan_vm]
         assert out[0] == out[1] == out[2] == [a.tobytes() for a in whole]

@@ -264,7 +264,7 @@ def flat(sup: Any) -> tuple[Any, Any]:
 #: arrays the kernels read: ``barrier`` (B, N, N), ``plan_p`` (B, N, K + 1, 2), ``plan_u`` (B, N, K, 2),
 #: ``plan_vb``, ``plan_b`` (int64), ``plan_vm`` (B, N)); one-step plans of zeros for a run without the filter.
 PlansPack = _named("PlansPack", tuple(f.name for f in dataclasses.fields(StartCertificate)
-                                      if f.name not in ("infeasible", "lowered")))
+                                      if f.name not in ("infeasible", "lowered", "obstacle_barrier")))
 
 
 def pack_plans(plant: Plant, state: Any = None) -> Any:

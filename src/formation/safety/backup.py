@@ -61,12 +61,14 @@ __all__ = [
     "family",
     "is_valid",
     "model_rates",
+    "moving_obstacle",
     "plant_problem",
     "profiles",
     "reference_plan",
     "rollout",
     "segments",
     "speed_profile",
+    "tail_distance",
     "turn_limit",
     "turn_profile",
 ]
@@ -95,7 +97,7 @@ class BackupParams(Params):
 
     margin: NonNegative = param(
         1.0, "m", "The barrier is s = 2D + margin between control points (7 m for the paper's robots, as the "
-        "one-step filter's).", says=Says("a margin"),
+        "one-step filter's), and D + margin from a control point to an obstacle (4 m).", says=Says("a margin"),
     )
     horizon: Positive | None = param(
         None, "s", "Length of every committed plan. Omitted: pi / omega_max + 3 omega_max / alpha + 0.15 s, enough "
@@ -143,6 +145,10 @@ class BackupParams(Params):
     def barrier(self, D: Array) -> Array:
         """``s = 2D + margin`` [m] for body radii ``D`` (B,)."""
         return 2.0 * np.asarray(D, dtype=float) + self.margin
+
+    def obstacle_barrier(self, D: Array) -> Array:
+        """``D + margin`` [m]: the clearance the plans keep from every obstacle (4 m for the paper's robots)."""
+        return np.asarray(D, dtype=float) + self.margin
 
     def horizon_of(self, plant: Plant) -> float:
         """The plans' length [s] for ``plant``: :attr:`horizon`, or the default of its text (the largest of the batch).
@@ -301,26 +307,33 @@ def antiderivative(T: Array, V: Array, t: Array, used: Sequence[bool] | None = N
 
 @dataclass(frozen=True, eq=False)
 class Family:
-    """The backups of each scenario: target heading, matched end speed, speed while turning (b, c)."""
+    """The backups of each scenario: target heading, matched end speed, speed while turning (b, c).
+
+    ``stop`` (b, c) marks the *stop* backups (``None``: none), which brake to rest and stay there: their
+    ``heading`` is not used (the turn rate only ramps to 0) and ``v_match = v_turn = 0``.
+    """
 
     heading: Array
     v_match: Array
     v_turn: Array
+    stop: BoolArray | None = None
 
     def take(self, index: IntArray, choice: IntArray | None = None) -> Family:
         """Scenarios ``index``, and of them the backups ``choice`` ((b,) or (b, c'); all if None)."""
         h, vm, vt = self.heading[index], self.v_match[index], self.v_turn[index]
+        st = None if self.stop is None else self.stop[index]
         if choice is None:
-            return Family(h, vm, vt)
+            return Family(h, vm, vt, st)
         ch = choice if choice.ndim == 2 else choice[:, None]
         r = np.arange(len(index))[:, None]
-        return Family(h[r, ch], vm[r, ch], vt[r, ch])
+        return Family(h[r, ch], vm[r, ch], vt[r, ch], None if st is None else st[r, ch])
 
 
-def family(theta_ref: Array, v_ref: Array, v_max: Array, params: BackupParams) -> Family:
+def family(theta_ref: Array, v_ref: Array, v_max: Array, params: BackupParams, stop: bool = False) -> Family:
     """The ``2 len(offsets)`` backups of each scenario (module docstring); (B,) inputs, (B, c) outputs.
 
-    Order: heading ``theta_r`` with each offset, then ``theta_r + pi`` with each offset.
+    Order: heading ``theta_r`` with each offset, then ``theta_r + pi`` with each offset; with ``stop``
+    (a plant with obstacles, ``docs/safety.md``), one stop backup last.
     """
     k = np.asarray(params.offsets, dtype=float)
     heads, matches, turns = [], [], []
@@ -329,7 +342,15 @@ def family(theta_ref: Array, v_ref: Array, v_max: Array, params: BackupParams) -
         heads.append(np.broadcast_to(h[:, None], (h.size, k.size)))
         matches.append(np.broadcast_to(vm[:, None], (h.size, k.size)))
         turns.append(np.clip(vm[:, None] + k[None, :] * v_ref[:, None], -v_max[:, None], v_max[:, None]))
-    return Family(np.concatenate(heads, 1), np.concatenate(matches, 1), np.concatenate(turns, 1))
+    if not stop:
+        return Family(np.concatenate(heads, 1), np.concatenate(matches, 1), np.concatenate(turns, 1))
+    zero = np.zeros((theta_ref.size, 1))
+    heads.append(theta_ref[:, None])
+    matches.append(zero)
+    turns.append(zero)
+    flags = np.zeros((theta_ref.size, 2 * k.size + 1), dtype=bool)
+    flags[:, -1] = True
+    return Family(np.concatenate(heads, 1), np.concatenate(matches, 1), np.concatenate(turns, 1), flags)
 
 
 @dataclass(frozen=True, eq=False)
@@ -362,6 +383,9 @@ def profiles(q: Array, vel: Array, fam: Family, W: Array, accel: float, alpha: f
     w0 = np.clip(vel[:, 1], -W, W)[:, None] * np.ones((1, c))
     v0 = vel[:, 0][:, None] * np.ones((1, c))
     delta = wrap_angle(fam.heading - q[:, 2, None])
+    if fam.stop is not None and fam.stop.any():  # a stop backup turns by the area of its rate's ramp to 0
+        ramp = np.zeros_like(w0) if math.isinf(alpha) else w0 * np.abs(w0) / (2.0 * (alpha * _SHY))
+        delta = np.where(fam.stop, ramp, delta)
     Tw, Vw = turn_profile(w0, delta, W[:, None], alpha)
     Tv, Vv = speed_profile(v0, fam.v_turn, fam.v_match, Tw[..., -1], accel)
     return Tw, Vw, Tv, Vv
@@ -420,14 +444,18 @@ def reference_plan(q_ref: Array, u_ref: Array, n: int, dt: float) -> Array:
 _CLEARANCE_BLOCK = 1 << 18
 
 
-def clearance(P: Array, vP: Array, Q: Array, vQ: Array, dt: float) -> Array:
+def clearance(P: Array, vP: Array, Q: Array, vQ: Array, dt: float, tails: tuple[Array, Array] | None = None) -> Array:
     """Lower bound on the distance at every instant between plans ``P`` (b, c, n+1, 2) and ``Q`` (b, m, n+1, 2).
 
     ``vP`` (b, c), ``vQ`` (b, m) bound the speeds along them. On each step
     both points move at most ``(vP + vQ) dt`` apart from where they were, so
     the distance is at least ``(d_n + d_n+1 - (vP + vQ) dt) / 2`` on step
     ``n``; after the last step both plans are matched and the distance
-    stays ``d_n``. Returns (b, c, m).
+    stays ``d_n``. ``tails``: the velocities ``(wP (b, c, 2), wQ (b, m, 2))``
+    the plans keep after their last step, when they may differ (a stop
+    backup rests, a matched one moves with the reference): then the
+    distance after it is the closest approach of two points in uniform
+    motion (:func:`tail_distance`). Returns (b, c, m).
     """
     b, c, m = P.shape[0], P.shape[1], Q.shape[1]
     near = np.empty((b, c, m))
@@ -438,12 +466,36 @@ def clearance(P: Array, vP: Array, Q: Array, vQ: Array, dt: float) -> Array:
         hi = min(lo + block, m)
         dist = np.hypot(Px - Q[:, None, lo:hi, :, 0], Py - Q[:, None, lo:hi, :, 1])
         near[:, :, lo:hi] = (dist[..., :-1] + dist[..., 1:]).min(axis=-1)
-    return np.asarray(0.5 * (near - (vP[:, :, None] + vQ[:, None, :]) * dt))
+    out = np.asarray(0.5 * (near - (vP[:, :, None] + vQ[:, None, :]) * dt))
+    if tails is not None:
+        rel = P[:, :, None, -1] - Q[:, None, :, -1]
+        out = np.minimum(out, tail_distance(rel, tails[0][:, :, None] - tails[1][:, None, :]))
+    return out
+
+
+def tail_distance(rel: Array, w: Array) -> Array:
+    """``min over t >= 0 of |rel + t w|``: the closest approach from offset ``rel`` (..., 2) at velocity ``w``."""
+    ww = np.sum(w * w, axis=-1)
+    t = np.where(ww > 0.0, np.maximum(-np.sum(rel * w, axis=-1), 0.0) / np.where(ww > 0.0, ww, 1.0), 0.0)
+    return np.asarray(np.hypot(rel[..., 0] + t * w[..., 0], rel[..., 1] + t * w[..., 1]))
+
+
+def moving_obstacle(plant: Plant) -> int | None:
+    """The declared index of the first obstacle of ``plant`` that moves (a circle with a velocity), or ``None``."""
+    obs = plant.obstacles
+    if obs is None or not len(obs.velocity):
+        return None
+    moving = np.flatnonzero((obs.velocity != 0.0).any(axis=1))
+    return int(obs.circle_owner()[moving[0]]) if moving.size else None
 
 
 def check_plant(plant: Plant) -> None:
-    """Raise ``ValueError`` for what the backups do not cover: a turning reference, another robot model."""
+    """Raise ``ValueError`` for what the backups do not cover: a turning reference, another robot model, a
+    moving obstacle."""
     model_rates(plant.dynamics)
+    if moving_obstacle(plant) is not None:
+        raise ValueError("backup filter: every obstacle must stand still (a moving circle is not covered: its "
+                         "plans would have to keep clear of it for ever)")
     if np.any(plant.u_ref[:, 1] != 0.0):
         raise ValueError("backup filter: the reference must move straight (omega_ref = 0); "
                          "its backups end matched with a straight-moving reference")
@@ -471,6 +523,12 @@ def plant_problem(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> tuple[
     if plant.schedule is not None:
         return "reference.schedule", ("the backup filter needs a reference that keeps one input (no schedule): its "
                                       "backups end matched with a reference moving straight at one speed")
+    k = moving_obstacle(plant)
+    if k is not None:
+        assert plant.obstacles is not None
+        return f"obstacle[{k}].velocity", (f"the backup filter keeps clear of static obstacles only, and "
+                                           f"{plant.obstacles.names[k]!r} moves (its plans would have to keep "
+                                           "clear of it for ever); use +filter, or a static circle")
     ratio = params.horizon_of(plant) / plant.dt
     if not ratio <= MAX_PLAN_STEPS + 1e-9:
         return "supervisor.backup.horizon", _too_long(params, plant, ratio)

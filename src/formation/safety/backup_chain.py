@@ -20,6 +20,7 @@ import numpy as np
 from formation.contract import BACKUP_BACKUP, BACKUP_FALLBACK, BACKUP_NOMINAL, BACKUP_SLIDE, BACKUP_SMOOTH
 from formation.dynamics import Dynamics
 from formation.kinematics import Array, BoolArray, IntArray
+from formation.obstacles import Obstacles
 from formation.plant import Plant
 from formation.safety.backup import (
     DEFAULT_BACKUP,
@@ -31,6 +32,7 @@ from formation.safety.backup import (
     rollout,
     turn_limit,
 )
+from formation.safety.backup_obstacles import plan_obstacle_clearance
 from formation.safety.discs import arc_to_point, nearest_outside
 from formation.safety.filter import smooth_candidate
 from formation.safety.params import FilterParams
@@ -68,6 +70,8 @@ class _Chain:
     omega_max: Array
     fam: Family
     params: BackupParams
+    obstacles: Obstacles | None = None
+    vel_ref: Array | None = None
 
 
 def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
@@ -112,12 +116,16 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
     U = U_all[:, :, :K]
     U[...] = state.plan_u
     VB, BK, VM, S = state.plan_vb.copy(), state.plan_b.copy(), state.plan_vm.copy(), state.barrier.copy()
+    OB = state.obstacle_barrier.copy()
     vel_ref = plant.u_ref[:, 0, None] * g.e[:, 0]  # straight: p_ref(k + n) = p_ref(k) + n dt v_ref e(theta_r)
     P[:, 0] = g.p[:, 0, None, :] + (dt * np.arange(K + 1))[None, :, None] * vel_ref[:, None, :]
+    obstacles = plant.obstacles if plant.K else None
     ch = _Chain(dyn=dyn, dt=dt, K=K, accel=accel, alpha=alpha, W=turn_limit(plant.omega_max, dt),
                 v_max=plant.v_max, omega_max=plant.omega_max,
-                fam=family(g.q[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params), params=params)
+                fam=family(g.q[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params, stop=obstacles is not None),
+                params=params, obstacles=obstacles, vel_ref=vel_ref)
     s = params.barrier(plant.D)
+    so = params.obstacle_barrier(plant.D)
     x = model_state(dyn, g.q, g.u_prev)
     u = u_nom.copy()
     stage = np.zeros((B, N), dtype=np.int8)
@@ -139,6 +147,8 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
                 break
             Q, vQ = P[todo[:, None], others[None, :]], VB[todo[:, None], others[None, :]]
             req = S[todo[:, None], i, others[None, :]]
+            wQ = _tails(ch, todo, VM[todo[:, None], others[None, :]])
+            oreq = OB[todo, i]
             q = g.q[todo, i]
             if st == NOMINAL:
                 u1 = u_nom[todo, i]
@@ -153,13 +163,16 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
                 target = nearest_outside(e_nom[todo, :2], Q[:, :, 1], req + params.tol, toward=q[:, :2])
                 u1 = arc_to_point(q, target, dt)
             choice = BK[todo, i] if current else None
-            ok, res = _evaluate(ch, todo, x[todo, i], q, u1, choice, Q, vQ, req + params.tol)
+            ok, res = _evaluate(ch, todo, x[todo, i], q, u1, choice, Q, vQ, req + params.tol,
+                                (wQ, oreq + params.tol))
             if ok.any():
                 idx = todo[ok]
                 P[idx, i], U[idx, i], VB[idx, i], BK[idx, i], VM[idx, i] = (r[ok] for r in res[:5])
                 raised = np.maximum(req[ok], np.minimum(s[idx, None], res[5][ok] - params.tol))
                 S[idx[:, None], i, others[None, :]] = raised
                 S[idx[:, None], others[None, :], i] = raised
+                if obstacles is not None:
+                    OB[idx, i] = np.maximum(oreq[ok], np.minimum(so[idx, None], res[7][ok] - params.tol))
                 u[idx, i] = u1[ok] if st == NOMINAL else res[6][ok]
                 stage[idx, i] = st
                 todo = todo[~ok]
@@ -167,16 +180,19 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
         stage[todo, i] = BACKUP
         if plant.uncertainty is not None and todo.size:  # the plan rolled out again from the state seen
             _reanchor(ch, todo, i, x[todo, i], g.q[todo, i], U[todo, i, 0], S[todo[:, None], i, others[None, :]],
-                      (P, U, VB, BK, VM), others)
+                      (P, U, VB, BK, VM), others, OB[todo, i])
         u[todo, i] = U[todo, i, 0]
     unmet = _misses(dyn, x, u, P, S, plant)
-    P_all[:, :, K + 1] = P[:, :, K] + (vel_ref * dt)[:, None, :]  # every plan ends matched
+    if obstacles is None:
+        P_all[:, :, K + 1] = P[:, :, K] + (vel_ref * dt)[:, None, :]  # every plan ends matched
+    else:  # matched, or at rest
+        P_all[:, :, K + 1] = P[:, :, K] + _tails(ch, np.arange(B), VM) * dt
     P_next = P_all[:, :, 1:]
     U_all[:, :, K, 0] = VM
     U_all[:, :, K, 1] = 0.0
     U_next = U_all[:, :, 1:]
     plans: dict[str, Any] = {"barrier": S, "plan_p": P_next, "plan_u": U_next, "plan_vb": VB, "plan_b": BK,
-                             "plan_vm": VM}
+                             "plan_vm": VM, "obstacle_barrier": OB}
     return u, stage, unmet, plans
 
 
@@ -230,23 +246,26 @@ def _first_step(ch: _Chain, idx: IntArray, x: Array, u1: Array) -> tuple[Array, 
 
 
 def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: IntArray | None, Q: Array,
-              vQ: Array, req: Array) -> tuple[BoolArray, tuple[Any, ...]]:
+              vQ: Array, req: Array, world: tuple[Array, Array]) -> tuple[BoolArray, tuple[Any, ...]]:
     """Plans "one step of ``u1``, then a backup" for followers in scenarios ``idx``, checked against ``Q``.
 
     ``choice`` (b,): only that backup of the family (``None``: all of them).
     ``Q`` (b, m, K + 1, 2), ``vQ`` (b, m): the other robots' plans and speed
-    bounds; ``req`` (b, m) the clearance each pair needs. A plan is accepted
-    if its backup is valid and its clearance from every other plan is at
-    least ``req``; of the accepted backups the one with the largest smallest
-    margin is taken.
+    bounds; ``req`` (b, m) the clearance each pair needs. ``world``: the
+    other plans' tail velocities (b, m, 2) and the clearance needed from each
+    obstacle (b, K), used with obstacles only. A plan is accepted
+    if its backup is valid and its clearance from every other plan (and
+    obstacle) is at least what it needs; of the accepted backups the one
+    with the largest smallest margin is taken.
 
     Returns
     -------
     ok : bool (b,)
-    (p, u, vb, b, vm, lb, uc) :
+    (p, u, vb, b, vm, lb, uc, ob) :
         Of the chosen plan: positions (b, K + 1, 2), commands (b, K, 2), speed
         bound, family index, matched speed, clearance to each other robot
-        (b, m), and the first command within the limits (b, 2).
+        (b, m), the first command within the limits (b, 2), and its clearance
+        to each obstacle (b, K; empty without).
     """
     p1, vel1, uc = _first_step(ch, idx, x, u1)
     b = len(idx)
@@ -258,26 +277,29 @@ def _evaluate(ch: _Chain, idx: IntArray, x: Array, q: Array, u1: Array, choice: 
                        - (np.abs(vel1[:, 0])[:, None] + vQ) * ch.dt)
     live = np.flatnonzero((first >= req).all(axis=1))
     if live.size == b:
-        ok_all, res_all = _evaluate_rollouts(ch, idx, q, p1, vel1, choice, Q, vQ, req)
-        return ok_all, (*res_all, uc)
+        ok_all, res_all = _evaluate_rollouts(ch, idx, q, p1, vel1, choice, Q, vQ, req, world)
+        return ok_all, (*res_all[:6], uc, res_all[6])
     ok = np.zeros(b, dtype=bool)
     K = ch.K
     out: tuple[Any, ...] = (np.zeros((b, K + 1, 2)), np.zeros((b, K, 2)), np.zeros(b), np.zeros(b, dtype=np.int64),
-                            np.zeros(b), np.zeros(Q.shape[:2]), uc)
+                            np.zeros(b), np.zeros(Q.shape[:2]), uc, np.zeros(world[1].shape))
     if live.size == 0:
         return ok, out
     sub = None if choice is None else choice[live]
-    ok_l, res = _evaluate_rollouts(ch, idx[live], q[live], p1[live], vel1[live], sub, Q[live], vQ[live], req[live])
+    ok_l, res = _evaluate_rollouts(ch, idx[live], q[live], p1[live], vel1[live], sub, Q[live], vQ[live], req[live],
+                                   (world[0][live], world[1][live]))
     ok[live] = ok_l
     for k in range(6):
         out[k][live] = res[k]
+    out[7][live] = res[6]
     return ok, out
 
 
 def _evaluate_rollouts(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Array, choice: IntArray | None,
-                       Q: Array, vQ: Array, req: Array) -> tuple[BoolArray, tuple[Any, ...]]:
+                       Q: Array, vQ: Array, req: Array,
+                       world: tuple[Array, Array]) -> tuple[BoolArray, tuple[Any, ...]]:
     """:func:`_evaluate` after the first step: roll out the backups and check their clearance."""
-    fam, r, Pc, vb, lb, margin = _scored(ch, idx, q, p1, vel1, choice, Q, vQ, req)
+    fam, r, Pc, vb, lb, margin, oc = _scored(ch, idx, q, p1, vel1, choice, Q, vQ, req, world)
     b = len(idx)
     best = np.argmax(margin, axis=1)
     rows = np.arange(b)
@@ -286,15 +308,16 @@ def _evaluate_rollouts(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Arr
     Uc[:, 0] = vel1
     Uc[:, 1:] = r.u[rows, best]
     index = best if choice is None else choice
-    return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best])
+    return ok, (Pc[rows, best], Uc, vb[rows, best], index, fam.v_match[rows, best], lb[rows, best], oc[rows, best])
 
 
 def _scored(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Array, choice: IntArray | None, Q: Array,
-            vQ: Array, req: Array) -> tuple[Any, ...]:
+            vQ: Array, req: Array, world: tuple[Array, Array]) -> tuple[Any, ...]:
     """The backups (``choice``, or the family) rolled out after the first step, scored against the other plans.
 
     Returns the family, the rollout, the plans' positions (b, c, K + 1, 2), speed bounds (b, c), clearances to
-    each other robot (b, c, m) and smallest margins to ``req`` (b, c; ``-inf`` for a backup not valid).
+    each other robot (b, c, m), smallest margins to ``req`` (b, c; ``-inf`` for a backup not valid) and to
+    the obstacles (``world``: :func:`_evaluate`), and the clearances to each obstacle (b, c, K; empty without).
     """
     fam = ch.fam.take(idx, choice)
     r = rollout(p1, vel1, fam, ch.K - 1, ch.dt, ch.W[idx], ch.v_max[idx], ch.accel, ch.alpha, EVERY_SEGMENT)
@@ -303,13 +326,30 @@ def _scored(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Array, choice:
     Pc[:, :, 0] = q[:, None, :2]
     Pc[:, :, 1:] = r.p
     vb = np.maximum(r.vb, np.abs(vel1[:, 0])[:, None])
-    lb = clearance(Pc, vb, Q, vQ, ch.dt)
-    margin = np.where(r.valid, (lb - req[:, None, :]).min(axis=-1), -np.inf)
-    return fam, r, Pc, vb, lb, margin
+    if ch.obstacles is None:
+        lb = clearance(Pc, vb, Q, vQ, ch.dt)
+        margin = np.where(r.valid, (lb - req[:, None, :]).min(axis=-1), -np.inf)
+        return fam, r, Pc, vb, lb, margin, np.zeros((b, c, 0))
+    wP = _tails(ch, idx, fam.v_match)
+    lb = clearance(Pc, vb, Q, vQ, ch.dt, (wP, world[0]))
+    oc = plan_obstacle_clearance(Pc, vb, wP, ch.obstacles, ch.dt)
+    worst = np.minimum((lb - req[:, None, :]).min(axis=-1), (oc - world[1][:, None, :]).min(axis=-1))
+    return fam, r, Pc, vb, lb, np.where(r.valid, worst, -np.inf), oc
+
+
+def _tails(ch: _Chain, idx: IntArray, v_match: Array) -> Array:
+    """The velocity plans with matched speeds ``v_match`` (b, ...) keep after their last step (b, ..., 2).
+
+    A matched plan (``v_match != 0``) moves with the reference, ``v_ref e(theta_r)``, whichever of the
+    two headings it holds; a stop backup (``v_match = 0``) rests (so does everything when ``v_ref = 0``).
+    """
+    assert ch.vel_ref is not None
+    vel = ch.vel_ref[idx].reshape((len(idx),) + (1,) * (v_match.ndim - 1) + (2,))
+    return np.asarray(np.where((v_match != 0.0)[..., None], vel, 0.0))
 
 
 def _reanchor(ch: _Chain, idx: IntArray, i: int, x: Array, q: Array, u1: Array, req: Array,
-              plans: tuple[Array, Array, Array, IntArray, Array], others: IntArray) -> None:
+              plans: tuple[Array, Array, Array, IntArray, Array], others: IntArray, oreq: Array) -> None:
     """Follower ``i``'s committed plan in scenarios ``idx``, rolled out again from the state seen (in place).
 
     Without uncertainty a committed plan starts where the robot is; with noise, disturbances or delays the
@@ -324,7 +364,8 @@ def _reanchor(ch: _Chain, idx: IntArray, i: int, x: Array, q: Array, u1: Array, 
     Q = P[idx[:, None], others[None, :]]
     vQ = VB[idx[:, None], others[None, :]]
     p1, vel1, _ = _first_step(ch, idx, x, u1)
-    fam, r, Pc, vb, _, margin = _scored(ch, idx, q, p1, vel1, None, Q, vQ, req)
+    world = (_tails(ch, idx, VM[idx[:, None], others[None, :]]), oreq)
+    fam, r, Pc, vb, _, margin, _ = _scored(ch, idx, q, p1, vel1, None, Q, vQ, req, world)
     best = np.argmax(margin, axis=1)
     rows = np.arange(len(idx))
     ok = np.isfinite(margin[rows, best])

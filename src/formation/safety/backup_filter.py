@@ -114,6 +114,10 @@ class BackupState(WrappedState):
         The committed plans as of the next step: positions (B, N, K + 1, 2)
         from the next step on, commands (B, N, K, 2), speed bounds,
         family index and matched speed (B, N).
+    obstacle_barrier : (B, N, K)
+        The clearance each robot's plan keeps from each obstacle (``D +
+        margin``, lower for a start closer than that; raised back as accepted
+        plans allow); (B, N, 0) without obstacles.
     """
 
     stage: IntArray
@@ -139,6 +143,7 @@ class BackupState(WrappedState):
     plan_vb: Array
     plan_b: IntArray
     plan_vm: Array
+    obstacle_barrier: Array
 
 
 class BackupFilter:
@@ -183,12 +188,8 @@ class BackupFilter:
     def refuses(plant: Plant, params: BackupParams | None = None) -> tuple[str, str] | None:
         """``(key, message)`` of a plant it cannot run (:func:`~formation.safety.backup.plant_problem`), else None.
 
-        The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated); also
-        a plant with obstacles, which its plans do not keep clear of yet.
+        The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated).
         """
-        if plant.K:
-            return ("obstacle", "the backup filter (+backup) does not keep clear of obstacles yet; use +filter, "
-                    "which does, or a plain supervisor to measure them")
         return plant_problem(plant, DEFAULT_BACKUP if params is None else params)
 
     def start_certificate(self, plant: Plant, state: Any = None) -> np.ndarray:
@@ -220,6 +221,7 @@ class BackupFilter:
             escapes=zeros(), infeasible=cert.infeasible,
             lowered=cert.lowered, barrier0=cert.barrier, barrier=cert.barrier.copy(), plan_p=cert.plan_p,
             plan_u=cert.plan_u, plan_vb=cert.plan_vb, plan_b=cert.plan_b, plan_vm=cert.plan_vm,
+            obstacle_barrier=cert.obstacle_barrier,
         )
 
     def step(self, t: float, g: Geometry, state: BackupState, plant: Plant) -> tuple[Array, BackupState]:

@@ -39,6 +39,7 @@ from formation.safety.backup import (
     segments,
     turn_limit,
 )
+from formation.safety.backup_obstacles import plan_obstacle_clearance
 from formation.safety.start_bound import surely_certified
 
 __all__ = ["START_STATUSES", "StartCertificate", "certify_start", "start_status", "status_words"]
@@ -76,6 +77,10 @@ class StartCertificate:
         The committed backups: positions (B, N, K + 1, 2), commands
         (B, N, K, 2), speed bounds (B, N), family index (B, N), matched
         speeds (B, N); row 0 is the reference's motion.
+    obstacle_barrier : (B, N, K)
+        The clearance each follower's backup keeps from each obstacle,
+        ``min(D + margin, clearance - tol)`` (row 0 ``inf``); below ``D``
+        makes the start infeasible. (B, N, 0) without obstacles.
     """
 
     barrier: Array
@@ -86,6 +91,7 @@ class StartCertificate:
     plan_vb: Array
     plan_b: IntArray
     plan_vm: Array
+    obstacle_barrier: Array
 
 
 #: Scenarios rolled out at once: about this many values in each (b, c, K + 1) array, so that they stay in
@@ -119,16 +125,21 @@ def certify_start(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> StartC
     B, N, K = plant.B, plant.N, params.steps(plant)
     plans = (np.zeros((B, N, K + 1, 2)), np.zeros((B, N, K, 2)), np.zeros((B, N)), np.zeros((B, N), dtype=np.int64),
              np.zeros((B, N)))
-    barrier = _chain(plant, params, K, plans)
-    infeasible, lowered = _flags(barrier, plant.D, params.barrier(plant.D))
+    barrier, obstacle = _chain(plant, params, K, plans)
+    infeasible, lowered = _flags(barrier, plant.D, params.barrier(plant.D), obstacle, params.obstacle_barrier(plant.D))
     plan_p, plan_u, plan_vb, plan_b, plan_vm = plans
     return StartCertificate(barrier=barrier, infeasible=infeasible, lowered=lowered, plan_p=plan_p,
-                            plan_u=plan_u, plan_vb=plan_vb, plan_b=plan_b, plan_vm=plan_vm)
+                            plan_u=plan_u, plan_vb=plan_vb, plan_b=plan_b, plan_vm=plan_vm, obstacle_barrier=obstacle)
 
 
 def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, ...] | None,
-           chunk: int | None = None) -> Array:
-    """The barriers (B, N, N) of :func:`certify_start` with ``K``-step plans, ``chunk`` scenarios at a time.
+           chunk: int | None = None) -> tuple[Array, Array]:
+    """The barriers (B, N, N) and obstacle barriers (B, N, K) of :func:`certify_start` with ``K``-step plans,
+    ``chunk`` scenarios at a time.
+
+    With obstacles the family has its stop backup too, and a backup is scored by its smallest margin to
+    the pairs' barrier ``s`` and to the obstacle barrier ``D + margin``
+    (:func:`~formation.safety.backup_obstacles.plan_obstacle_clearance`).
 
     ``plans`` (``plan_p``, ``plan_u``, ``plan_vb``, ``plan_b``, ``plan_vm``,
     zeros) receive the committed backups, or ``None`` where only the
@@ -140,9 +151,12 @@ def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, 
     accel, alpha = model_rates(plant.dynamics)
     B, N = plant.B, plant.N
     s = params.barrier(plant.D)
+    so = params.obstacle_barrier(plant.D)
+    obstacles = plant.obstacles if plant.K else None
     W = turn_limit(plant.omega_max, dt)
     vel, q0, u_ref, v_max = plant.initial_velocity(), plant.q0, plant.u_ref, plant.v_max
-    fam = family(q0[:, 0, 2], u_ref[:, 0], v_max, params)
+    fam = family(q0[:, 0, 2], u_ref[:, 0], v_max, params, stop=obstacles is not None)
+    vel_ref = u_ref[:, 0, None] * np.stack([np.cos(q0[:, 0, 2]), np.sin(q0[:, 0, 2])], axis=-1)
     used: list[tuple[tuple[bool, ...], tuple[bool, ...]] | None] = [None]
     for i in range(1, N):
         Tw, _, Tv, _ = profiles(q0[:, i], vel[:, i], fam, W, accel, alpha)
@@ -150,11 +164,14 @@ def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, 
     if chunk is None:
         chunk = max(1, _CHUNK_VALUES // (fam.heading.shape[1] * (K + 1)))
     barrier = np.full((B, N, N), np.inf)
+    obstacle = np.full((B, N, plant.K if obstacles is not None else 0), np.inf)
     for lo in range(0, B, chunk):
         sl = slice(lo, min(lo + chunk, B))
         b = sl.stop - sl.start
         rows = np.arange(b)
-        f = Family(fam.heading[sl], fam.v_match[sl], fam.v_turn[sl])
+        f = Family(fam.heading[sl], fam.v_match[sl], fam.v_turn[sl], None if fam.stop is None else fam.stop[sl])
+        tails = np.zeros((b, N, 2))
+        tails[:, 0] = vel_ref[sl]
         if plans is None:
             plan_p, plan_vb = np.zeros((b, N, K + 1, 2)), np.zeros((b, N))
         else:
@@ -167,29 +184,45 @@ def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, 
         for i in range(1, N):
             r = rollout(q0[sl, i], vel[sl, i], f, K, dt, W[sl], v_max[sl], accel, alpha, used[i])
             vb = np.maximum(r.vb, np.abs(vel[sl, i, 0])[:, None])
-            lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt)  # (b, c, i)
-            score = np.where(r.valid, (lb - s_).min(axis=-1), -np.inf)
+            if obstacles is None:
+                lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt)  # (b, c, i)
+                worst = (lb - s_).min(axis=-1)
+            else:
+                w = np.where((f.v_match != 0.0)[..., None], vel_ref[sl, None, :], 0.0)  # matched or at rest
+                lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt, (w, tails[:, :i]))
+                oc = plan_obstacle_clearance(r.p, vb, w, obstacles, dt)  # (b, c, K)
+                worst = np.minimum((lb - s_).min(axis=-1), (oc - so[sl, None, None]).min(axis=-1))
+            score = np.where(r.valid, worst, -np.inf)
             best = np.argmax(score, axis=1)
             if not np.isfinite(score[rows, best]).all():  # no valid backup at all: the least bad one
-                best = np.where(np.isfinite(score[rows, best]), best, np.argmax((lb - s_).min(axis=-1), axis=1))
+                best = np.where(np.isfinite(score[rows, best]), best, np.argmax(worst, axis=1))
             plan_p[:, i], plan_vb[:, i] = r.p[rows, best], vb[rows, best]
             if plans is not None:
                 plan_u[:, i], plan_b[:, i], plan_vm[:, i] = r.u[rows, best], best, f.v_match[rows, best]
-            got = np.where(r.valid[rows, best][:, None], lb[rows, best], -np.inf)  # (b, i)
+            valid = r.valid[rows, best][:, None]
+            got = np.where(valid, lb[rows, best], -np.inf)  # (b, i)
             bar = np.clip(np.minimum(s_[:, 0], got - params.tol), 0.0, None)
             barrier[sl, i, :i] = bar
             barrier[sl, :i, i] = bar
-    return barrier
+            if obstacles is not None:
+                tails[:, i] = w[rows, best]
+                obstacle[sl, i] = np.clip(np.minimum(so[sl, None], np.where(valid, oc[rows, best], -np.inf)
+                                                     - params.tol), 0.0, None)
+    return barrier, obstacle
 
 
-def _flags(barrier: Array, D: Array, s: Array) -> tuple[BoolArray, BoolArray]:
-    """``infeasible`` and ``lowered`` (B,) of the barriers (B, N, N): some pair's below ``2D``, below ``s``."""
+def _flags(barrier: Array, D: Array, s: Array, obstacle: Array, so: Array) -> tuple[BoolArray, BoolArray]:
+    """``infeasible`` and ``lowered`` (B,) of the barriers (B, N, N): some pair's below ``2D``, below ``s``; or
+    some obstacle barrier (B, N, K) below ``D``, below ``so = D + margin``."""
     N = barrier.shape[1]
     off = ~np.eye(N, dtype=bool)
     low = np.where(off[None], barrier, np.inf)
-    infeasible = np.asarray((low < 2.0 * D[:, None, None]).any(axis=(1, 2)), dtype=bool)
-    lowered = np.asarray((low < s[:, None, None]).any(axis=(1, 2)), dtype=bool)
-    return infeasible, lowered
+    infeasible = (low < 2.0 * D[:, None, None]).any(axis=(1, 2))
+    lowered = (low < s[:, None, None]).any(axis=(1, 2))
+    if obstacle.size:
+        infeasible |= (obstacle < D[:, None, None]).any(axis=(1, 2))
+        lowered |= (obstacle < so[:, None, None]).any(axis=(1, 2))
+    return np.asarray(infeasible, dtype=bool), np.asarray(lowered, dtype=bool)
 
 
 def status_words(infeasible: BoolArray, lowered: BoolArray) -> np.ndarray:
@@ -219,9 +252,12 @@ def start_status(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> np.ndar
         return np.full(plant.B, "none", dtype=object)
     K = params.steps(plant)
     word = np.full(plant.B, "certified", dtype=object)
-    rest = np.flatnonzero(~surely_certified(plant, params, K))
+    # The bound knows no obstacles: with them every start is rolled out.
+    rest = np.flatnonzero(~surely_certified(plant, params, K)) if not plant.K else np.arange(plant.B)
     if rest.size:
         sub = plant.take(rest)
-        word[rest] = status_words(*_flags(_chain(sub, params, K, None), sub.D, params.barrier(sub.D)))
+        barrier, obstacle = _chain(sub, params, K, None)
+        word[rest] = status_words(*_flags(barrier, sub.D, params.barrier(sub.D), obstacle,
+                                          params.obstacle_barrier(sub.D)))
     return word
 
