@@ -69,6 +69,7 @@ docs-data: $(VENV)/.installed-test
 	$(PY) benchmarks/random_starts.py --trials 100 --seed 2 --supervisors orca:time_horizon=1 orca orca:time_horizon=5 orca:time_horizon=1,ref_responsibility=1 orca:ref_responsibility=1 orca:L=1 orca:L=1,radius=4.5 --json docs/data/orca-settings.json
 	$(PY) benchmarks/examples_table.py --json docs/data/examples.json
 	$(PY) benchmarks/passage_table.py --json docs/data/passage.json
+	$(PY) benchmarks/backup_world.py --json docs/data/backup-world.json
 	$(PY) benchmarks/uncertainty_table.py --trials 200 --json docs/data/uncertainty.json
 	$(PY) benchmarks/robust_filter.py --spec paper-10k --trials 1000 --workers 2 --json docs/data/robust-filter-10k.json
 	$(PY) benchmarks/robust_filter.py --trials 1000 --workers 2 --json docs/data/robust-filter.json
@@ -106,6 +107,9 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep corridor --backend auto --executor processes --out out/sweep-corridor
 	$(VENV)/bin/formation report out/sweep-corridor
 	$(PY) benchmarks/sweep_table.py out/sweep-corridor --json docs/data/sweep-corridor.json
+	$(VENV)/bin/formation sweep examples/sweeps/corridor-limits.toml --backend auto --executor processes --out out/sweep-corridor-limits
+	$(VENV)/bin/formation report out/sweep-corridor-limits
+	$(PY) benchmarks/sweep_table.py out/sweep-corridor-limits --json docs/data/sweep-corridor-limits.json
 	$(VENV)/bin/formation sweep paper-limits --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits --json docs/data/sweep-paper-limits.json

@@ -285,3 +285,17 @@ def test_the_example_corridor_under_limits_and_the_backup_filter(example_run: fm
     readme = (root / "README.md").read_text(encoding="utf-8")
     assert (f"closest pair {row['min_distance_overall']:.2f} m, closest to a building "
             f"{row['obstacle_clearance_overall']:.2f} m") in readme
+
+
+def test_the_example_sweep_runs_two_trials_under_each_supervisor(tmp_path: Path) -> None:
+    """examples/sweeps/corridor-limits.toml: the example scenario under limits, the built-in corridor's draw."""
+    from formation.sweep import load_sweep_spec, run_sweep
+
+    sp = load_sweep_spec(EXAMPLE.parents[1] / "sweeps" / "corridor-limits.toml")
+    built_in = load_sweep_spec("corridor")
+    assert sp.base.name == "corridor" and (sp.base.robot.v_max, sp.base.robot.omega_max) == (5.0, 2.0)
+    assert (sp.seed, sp.draw, sp.trials) == (built_in.seed, built_in.draw, built_in.trials)
+    small = replace(sp, trials=2, chunk=2, base=sp.base.with_options(duration=1.0))
+    df = run_sweep(small, tmp_path)
+    assert len(df) == 2 * len(sp.supervisors) and (df["error"] == "").all()
+    assert not df["obstacle_contact"].any() and not df["contact"].any()

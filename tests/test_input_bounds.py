@@ -156,14 +156,12 @@ def test_deeply_nested_wrappers_are_one_line_from_the_command_line_and_a_file(tm
     ("extra", "key", "fragment"),
     [
         ('\n[dynamics]\nmodel = "bicycle"\n', "dynamics.model", "does not cover robot model 'bicycle'"),
-        ("", "reference.velocity", "needs a straight reference (omega_ref = 0)"),
     ],
-    ids=["bicycle", "turning-reference"],
+    ids=["bicycle"],
 )
 @pytest.mark.parametrize("sup", ["proposed+backup", "cbf+backup"])
 def test_what_the_backup_filter_does_not_cover_is_refused_at_once(tmp_path, capsys, extra, key, fragment, sup):
-    text = PAPER + extra if extra else PAPER.replace("velocity = [2.5, 0.0]", "velocity = [2.5, 0.1]")
-    assert text != PAPER
+    text = PAPER + extra
     path = tmp_path / "s.toml"
     path.write_text(text)
     assert run(["check", str(path)], capsys)[0] == 0  # other supervisors run it

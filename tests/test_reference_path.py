@@ -93,9 +93,9 @@ def test_a_schedule_is_written_back_and_refused_where_it_is_not_run(tmp_path: Pa
     with pytest.raises(BackendError, match=r"backend 'numba' does not run a reference schedule \(the numpy engine "
                                            r"runs it\)"):
         fm.simulate(sc, "proposed", backend="numba")
-    with pytest.raises(ScenarioError, match=r"reference\.schedule: supervisor 'proposed\+backup': the backup filter "
-                                            r"needs a reference that keeps one input"):
-        sc.with_options(supervisor="proposed+backup")
+    assert sc.with_options(supervisor="proposed+backup").supervisor == "proposed+backup"  # numpy: stop backups
+    with pytest.raises(BackendError, match=r"backend 'numba' does not run a reference schedule"):
+        fm.simulate(sc, "proposed+backup", backend="numba")
 
 
 def test_a_batch_of_references_on_one_schedule_each_from_its_own_pose() -> None:

@@ -322,8 +322,8 @@ def test_backup_table_in_a_scenario_file(tmp_path):
 
 def test_refuses_what_it_does_not_cover():
     plant = limited(paper_starts(2, seed=1, duration=1.0))
-    with pytest.raises(ValueError, match="straight"):
-        BackupFilter(VROnly()).init(dataclasses.replace(plant, u_ref=plant.u_ref + np.array([0.0, 0.1])))
+    turning = BackupFilter(VROnly()).init(dataclasses.replace(plant, u_ref=plant.u_ref + np.array([0.0, 0.1])))
+    assert turning.plan_b.max() == 0  # a turning reference is covered: the stop backup, the family's only one
     with pytest.raises(ValueError, match="bicycle"):
         BackupFilter(VROnly()).init(dataclasses.replace(plant, dynamics=Bicycle()))
 

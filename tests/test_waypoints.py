@@ -109,16 +109,14 @@ def test_bad_waypoints_get_one_line(document: dict[str, Any], key: str, message:
     assert "\n" not in text and f"wp.toml: {key}" in text and message in text, text
 
 
-def test_waypoints_round_trip_and_backup_refuses() -> None:
+def test_waypoints_round_trip_and_backup_runs_them() -> None:
     from formation.io.toml import scenario_to_toml
     from formation.scenario import parse_toml
 
     sc = parse_scenario(doc([[60.0, 0.0], [60.0, 60.0]], turn_radius=8.0), "wp.toml")
     again = parse_scenario(parse_toml(scenario_to_toml(sc), "x.toml"), "x.toml")
     assert again.reference == sc.reference
-    with pytest.raises(ScenarioError, match=r"reference\.waypoints: supervisor 'proposed\+backup': the backup filter "
-                                            r"needs a reference that keeps one input: the waypoints turn"):
-        sc.with_options(supervisor="proposed+backup")
+    assert sc.with_options(supervisor="proposed+backup").supervisor == "proposed+backup"  # the turn: stop backups
     straight = parse_scenario(doc([[60.0, 0.0], [120.0, 0.0]]), "wp.toml")
     assert straight.with_options(supervisor="proposed+backup").supervisor == "proposed+backup"
 

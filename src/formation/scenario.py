@@ -292,7 +292,7 @@ class Scenario:
         return out + region_warnings(params.get("filter", FilterParams()), self.to_plant())
 
     def _infeasible_pairs(self) -> list[str]:
-        from formation.safety.backup import plant_problem
+        from formation.safety.backup_scope import plant_problem
         from formation.safety.certificate import certify_start
 
         plant = self.to_plant()
@@ -400,10 +400,6 @@ class Scenario:
         validate_obstacles(self, keys)
         validate_formations(self)
         problem = supervisor_problem(self.supervisor, dict(self.supervisor_params), self.to_plant())
-        if problem is not None and self.reference.waypoints and problem[0] in ("reference.velocity",
-                                                                             "reference.schedule"):
-            problem = ("reference.waypoints", problem[1].split(" (")[0] + ": the waypoints turn the reference "
-                       "(a straight path through them runs)")  # the schedule and first input are theirs
         if problem is not None:
             need(False, problem[0], f"supervisor {self.supervisor!r}: {problem[1]}")
 

@@ -88,6 +88,9 @@ def unsupported(plant: Plant, sup: object) -> str | None:
         out.append("obstacles (the numpy engine runs them)")
     if plant.schedule is not None:
         out.append("a reference schedule (the numpy engine runs it)")
+    elif not isinstance(how, str) and how.wrapper is not None and how.wrapper.suffix == "backup" \
+            and bool(np.any(plant.u_ref[:, 1] != 0.0)):
+        out.append("a turning reference under +backup (the numpy engine runs it)")
     if plant.formations is not None:
         out.append("formation changes (the numpy engine runs them)")
     if plant.uncertainty is not None:

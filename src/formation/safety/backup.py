@@ -25,9 +25,8 @@ The pieces of the backup filter (:mod:`formation.safety.backup_filter`,
   and ``V`` a bound on the two speeds, ``rho(t) >= (d_n + d_n+1 - V dt) / 2``
   on step ``n`` (each point moves at most ``|v| dt`` along its arc). After
   the horizon both plans are matched and the distance is constant.
-* :func:`check_plant`: what the backups cover (a straight reference, the
-  unicycle models); :func:`plant_problem`: that, and plans of at most
-  :data:`MAX_PLAN_STEPS` steps, as the one line a scenario is refused with.
+* what the backups cover, and the one line a scenario is refused with, is in
+  :mod:`formation.safety.backup_scope`.
 
 The certificate at ``t = 0`` that uses them is in
 :mod:`formation.safety.certificate`.
@@ -44,7 +43,6 @@ import numpy as np
 
 from formation.contract import BACKUP_SHY
 from formation.dynamics import Dynamics, Unicycle, UnicycleAccel
-from formation.errors import count_text
 from formation.kinematics import Array, BoolArray, IntArray, step, wrap_angle
 from formation.plant import Plant
 from formation.schema import Count, Flag, Floats, NonNegative, Params, Positive, PositiveOrInf, Says, param
@@ -56,13 +54,10 @@ __all__ = [
     "Family",
     "Rollout",
     "antiderivative",
-    "check_plant",
     "clearance",
     "family",
     "is_valid",
     "model_rates",
-    "moving_obstacle",
-    "plant_problem",
     "profiles",
     "reference_plan",
     "rollout",
@@ -168,11 +163,13 @@ class BackupParams(Params):
         Raises
         ------
         ValueError
-            For more than :data:`MAX_PLAN_STEPS` steps (:func:`plant_problem`'s message).
+            For more than :data:`MAX_PLAN_STEPS` steps (:func:`~formation.safety.backup_scope.plant_problem`'s message).
         """
         ratio = self.horizon_of(plant) / plant.dt  # inf when it overflows
         if not ratio <= MAX_PLAN_STEPS + 1e-9:
-            raise ValueError(f"backup filter: {_too_long(self, plant, ratio)}")
+            from formation.safety.backup_scope import too_long
+
+            raise ValueError(f"backup filter: {too_long(self, plant, ratio)}")
         return max(2, math.ceil(ratio - 1e-9))
 
 
@@ -329,26 +326,30 @@ class Family:
         return Family(h[r, ch], vm[r, ch], vt[r, ch], None if st is None else st[r, ch])
 
 
-def family(theta_ref: Array, v_ref: Array, v_max: Array, params: BackupParams, stop: bool = False) -> Family:
+def family(theta_ref: Array, v_ref: Array, v_max: Array, params: BackupParams, stop: bool = False,
+           matched: bool = True) -> Family:
     """The ``2 len(offsets)`` backups of each scenario (module docstring); (B,) inputs, (B, c) outputs.
 
     Order: heading ``theta_r`` with each offset, then ``theta_r + pi`` with each offset; with ``stop``
-    (a plant with obstacles, ``docs/safety.md``), one stop backup last.
+    (a plant with obstacles, ``docs/safety.md``), one stop backup last. ``matched=False`` (a turning
+    reference, :mod:`formation.safety.backup_reference`): the stop backup alone.
     """
     k = np.asarray(params.offsets, dtype=float)
-    heads, matches, turns = [], [], []
-    for h, sign in ((theta_ref, 1.0), (theta_ref + math.pi, -1.0)):
+    heads: list[Array] = []
+    matches: list[Array] = []
+    turns: list[Array] = []
+    for h, sign in ((theta_ref, 1.0), (theta_ref + math.pi, -1.0)) if matched else ():
         vm = sign * v_ref
         heads.append(np.broadcast_to(h[:, None], (h.size, k.size)))
         matches.append(np.broadcast_to(vm[:, None], (h.size, k.size)))
         turns.append(np.clip(vm[:, None] + k[None, :] * v_ref[:, None], -v_max[:, None], v_max[:, None]))
-    if not stop:
+    if not stop and matched:
         return Family(np.concatenate(heads, 1), np.concatenate(matches, 1), np.concatenate(turns, 1))
     zero = np.zeros((theta_ref.size, 1))
     heads.append(theta_ref[:, None])
     matches.append(zero)
     turns.append(zero)
-    flags = np.zeros((theta_ref.size, 2 * k.size + 1), dtype=bool)
+    flags = np.zeros((theta_ref.size, sum(h.shape[1] for h in heads)), dtype=bool)
     flags[:, -1] = True
     return Family(np.concatenate(heads, 1), np.concatenate(matches, 1), np.concatenate(turns, 1), flags)
 
@@ -478,72 +479,3 @@ def tail_distance(rel: Array, w: Array) -> Array:
     ww = np.sum(w * w, axis=-1)
     t = np.where(ww > 0.0, np.maximum(-np.sum(rel * w, axis=-1), 0.0) / np.where(ww > 0.0, ww, 1.0), 0.0)
     return np.asarray(np.hypot(rel[..., 0] + t * w[..., 0], rel[..., 1] + t * w[..., 1]))
-
-
-def moving_obstacle(plant: Plant) -> int | None:
-    """The declared index of the first obstacle of ``plant`` that moves (a circle with a velocity), or ``None``."""
-    obs = plant.obstacles
-    if obs is None or not len(obs.velocity):
-        return None
-    moving = np.flatnonzero((obs.velocity != 0.0).any(axis=1))
-    return int(obs.circle_owner()[moving[0]]) if moving.size else None
-
-
-def check_plant(plant: Plant) -> None:
-    """Raise ``ValueError`` for what the backups do not cover: a turning reference, another robot model, a
-    moving obstacle."""
-    model_rates(plant.dynamics)
-    if moving_obstacle(plant) is not None:
-        raise ValueError("backup filter: every obstacle must stand still (a moving circle is not covered: its "
-                         "plans would have to keep clear of it for ever)")
-    if np.any(plant.u_ref[:, 1] != 0.0):
-        raise ValueError("backup filter: the reference must move straight (omega_ref = 0); "
-                         "its backups end matched with a straight-moving reference")
-    if plant.schedule is not None:
-        raise ValueError("backup filter: the reference must keep one input (no schedule); "
-                         "its backups end matched with a reference moving straight at one speed")
-
-
-def plant_problem(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> tuple[str, str] | None:
-    """Why the backup filter cannot run on ``plant``, as ``(key, message)`` of a scenario file; ``None`` if it can.
-
-    What :func:`check_plant` refuses (key ``dynamics.model``,
-    ``reference.velocity``, ``reference.schedule``), and plans longer than :data:`MAX_PLAN_STEPS`
-    steps (key ``supervisor.backup.horizon``, explicit or the default).
-    :meth:`formation.scenario.Scenario.validate` refuses such a scenario
-    under a supervisor ``<name>+backup`` with this message.
-    """
-    dyn = plant.dynamics
-    if not isinstance(dyn, Unicycle | UnicycleAccel):
-        return "dynamics.model", (f"the backup filter does not cover robot model {dyn.name!r} (its backups are "
-                                  "built for 'unicycle' and 'unicycle-accel'); use another model or supervisor")
-    if np.any(plant.u_ref[:, 1] != 0.0):
-        return "reference.velocity", ("the backup filter needs a straight reference (omega_ref = 0): its backups "
-                                      "end matched with a straight-moving reference")
-    if plant.schedule is not None:
-        return "reference.schedule", ("the backup filter needs a reference that keeps one input (no schedule): its "
-                                      "backups end matched with a reference moving straight at one speed")
-    k = moving_obstacle(plant)
-    if k is not None:
-        assert plant.obstacles is not None
-        return f"obstacle[{k}].velocity", (f"the backup filter keeps clear of static obstacles only, and "
-                                           f"{plant.obstacles.names[k]!r} moves (its plans would have to keep "
-                                           "clear of it for ever); use +filter, or a static circle")
-    ratio = params.horizon_of(plant) / plant.dt
-    if not ratio <= MAX_PLAN_STEPS + 1e-9:
-        return "supervisor.backup.horizon", _too_long(params, plant, ratio)
-    return None
-
-
-def _too_long(params: BackupParams, plant: Plant, ratio: float) -> str:
-    """The message for backup plans of ``ratio`` steps, more than :data:`MAX_PLAN_STEPS`."""
-    T = params.horizon_of(plant)
-    value = f"{T:.3g} s" if math.isfinite(T) else "not finite"
-    if params.horizon is not None:
-        what, fix = f"horizon {value}", "set a shorter [supervisor.backup] horizon or raise sim.dt"
-    else:
-        what = f"horizon pi / omega_max + 3 omega_max / alpha + 0.15 s = {value}"
-        fix = "raise robot.omega_max (or dynamics.alpha) or sim.dt, or set a shorter [supervisor.backup] horizon"
-    steps = count_text(math.ceil(ratio - 1e-9) if ratio < 1e18 else ratio)
-    return (f"backup plans too long: {steps} steps ({what}, over sim.dt = {plant.dt:.3g} s) exceed the limit of "
-            f"{MAX_PLAN_STEPS:,} (formation.safety.backup.MAX_PLAN_STEPS); {fix}")

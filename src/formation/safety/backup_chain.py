@@ -33,6 +33,7 @@ from formation.safety.backup import (
     turn_limit,
 )
 from formation.safety.backup_obstacles import plan_obstacle_clearance
+from formation.safety.backup_reference import future_path, reference_poses, turning
 from formation.safety.discs import arc_to_point, nearest_outside
 from formation.safety.filter import smooth_candidate
 from formation.safety.params import FilterParams
@@ -72,10 +73,14 @@ class _Chain:
     params: BackupParams
     obstacles: Obstacles | None = None
     vel_ref: Array | None = None
+    #: With a turning reference: the distance from points (b, ..., 2) of scenarios ``idx`` to its path after
+    #: the plans' last step, for ever (``(points, idx) -> (b, ...)``); ``None`` for a straight one.
+    beyond: Any = None
 
 
 def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
-                  params: BackupParams = DEFAULT_BACKUP) -> tuple[Array, IntArray, BoolArray, dict[str, Any]]:
+                  params: BackupParams = DEFAULT_BACKUP,
+                  k: int = 0) -> tuple[Array, IntArray, BoolArray, dict[str, Any]]:
     """One step of the backup filter: commands, stages, misses and the committed plans for the next step.
 
     Parameters
@@ -86,6 +91,8 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
     state : BackupState
         Its committed plans (aligned with this step) and barriers.
     params : BackupParams
+    k : int
+        The step (its index from the start): where a turning reference is along its schedule.
 
     Returns
     -------
@@ -118,12 +125,20 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
     VB, BK, VM, S = state.plan_vb.copy(), state.plan_b.copy(), state.plan_vm.copy(), state.barrier.copy()
     OB = state.obstacle_barrier.copy()
     vel_ref = plant.u_ref[:, 0, None] * g.e[:, 0]  # straight: p_ref(k + n) = p_ref(k) + n dt v_ref e(theta_r)
-    P[:, 0] = g.p[:, 0, None, :] + (dt * np.arange(K + 1))[None, :, None] * vel_ref[:, None, :]
+    turns = turning(plant.u_ref, plant.schedule)
+    beyond = None
+    if not turns:
+        P[:, 0] = g.p[:, 0, None, :] + (dt * np.arange(K + 1))[None, :, None] * vel_ref[:, None, :]
+    else:  # along its schedule, then its path for ever after the plans' last step
+        ref = reference_poses(g.q[:, 0], plant.u_ref, plant.schedule, dt, k, K)
+        P[:, 0] = ref[..., :2]
+        beyond = _beyond(plant, ref[:, -1], k + K)
     obstacles = plant.obstacles if plant.K else None
     ch = _Chain(dyn=dyn, dt=dt, K=K, accel=accel, alpha=alpha, W=turn_limit(plant.omega_max, dt),
                 v_max=plant.v_max, omega_max=plant.omega_max,
-                fam=family(g.q[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params, stop=obstacles is not None),
-                params=params, obstacles=obstacles, vel_ref=vel_ref)
+                fam=family(g.q[:, 0, 2], plant.u_ref[:, 0], plant.v_max, params,
+                           stop=obstacles is not None or turns, matched=not turns),
+                params=params, obstacles=obstacles, vel_ref=vel_ref, beyond=beyond)
     s = params.barrier(plant.D)
     so = params.obstacle_barrier(plant.D)
     x = model_state(dyn, g.q, g.u_prev)
@@ -326,15 +341,29 @@ def _scored(ch: _Chain, idx: IntArray, q: Array, p1: Array, vel1: Array, choice:
     Pc[:, :, 0] = q[:, None, :2]
     Pc[:, :, 1:] = r.p
     vb = np.maximum(r.vb, np.abs(vel1[:, 0])[:, None])
-    if ch.obstacles is None:
+    if ch.obstacles is None and ch.beyond is None:
         lb = clearance(Pc, vb, Q, vQ, ch.dt)
         margin = np.where(r.valid, (lb - req[:, None, :]).min(axis=-1), -np.inf)
         return fam, r, Pc, vb, lb, margin, np.zeros((b, c, 0))
     wP = _tails(ch, idx, fam.v_match)
-    lb = clearance(Pc, vb, Q, vQ, ch.dt, (wP, world[0]))
+    if ch.beyond is None:
+        lb = clearance(Pc, vb, Q, vQ, ch.dt, (wP, world[0]))
+    else:  # every plan ends at rest; the reference (column 0) goes on along its path
+        lb = clearance(Pc, vb, Q, vQ, ch.dt)
+        lb[:, :, 0] = np.minimum(lb[:, :, 0], ch.beyond(Pc[:, :, -1], idx))
+    if ch.obstacles is None:
+        margin = np.where(r.valid, (lb - req[:, None, :]).min(axis=-1), -np.inf)
+        return fam, r, Pc, vb, lb, margin, np.zeros((b, c, 0))
     oc = plan_obstacle_clearance(Pc, vb, wP, ch.obstacles, ch.dt)
     worst = np.minimum((lb - req[:, None, :]).min(axis=-1), (oc - world[1][:, None, :]).min(axis=-1))
     return fam, r, Pc, vb, lb, np.where(r.valid, worst, -np.inf), oc
+
+
+def _beyond(plant: Plant, ref_end: Array, k_end: int) -> Any:
+    """The distance to a turning reference's path from step ``k_end`` on (pose ``ref_end`` (B, 3) there):
+    :attr:`_Chain.beyond`."""
+
+    return future_path(ref_end, plant.u_ref, plant.schedule, plant.dt, k_end).distance
 
 
 def _tails(ch: _Chain, idx: IntArray, v_match: Array) -> Array:

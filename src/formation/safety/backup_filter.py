@@ -44,7 +44,7 @@ import numpy as np
 from formation.dynamics import UNICYCLE_INPUTS
 from formation.kinematics import Array, BoolArray, IntArray
 from formation.plant import Plant
-from formation.safety.backup import DEFAULT_BACKUP, BackupParams, check_plant, plant_problem
+from formation.safety.backup import DEFAULT_BACKUP, BackupParams
 from formation.safety.backup_chain import (
     BACKUP,
     BACKUP_STAGES,
@@ -54,6 +54,7 @@ from formation.safety.backup_chain import (
     SMOOTH,
     backup_inputs,
 )
+from formation.safety.backup_scope import check_plant, plant_problem
 from formation.safety.certificate import certify_start, start_status, status_words
 from formation.safety.filter import WrappedState, wrap
 from formation.supervisor.base import MODE_REF, MODE_VR, Mode, Supervisor
@@ -186,7 +187,7 @@ class BackupFilter:
 
     @staticmethod
     def refuses(plant: Plant, params: BackupParams | None = None) -> tuple[str, str] | None:
-        """``(key, message)`` of a plant it cannot run (:func:`~formation.safety.backup.plant_problem`), else None.
+        """``(key, message)`` of a plant it cannot run, else None (:func:`.backup_scope.plant_problem`).
 
         The hook of :func:`formation.supervisor.base.supervisor_problem` (scenarios refused when validated).
         """
@@ -240,7 +241,7 @@ class BackupFilter:
         escaping[:, 0] = False
         if escaping.any():
             u_nom = np.where(escaping[..., None], g.u_vr, u_nom)
-        u, stage, unmet, plans = backup_inputs(g, u_nom, plant, state, p)
+        u, stage, unmet, plans = backup_inputs(g, u_nom, plant, state, p, k=round(t / plant.dt))
         active = stage != NOMINAL
         stalled = np.where(active, state.stalled + 1, np.where(better | start, 0, state.stalled))
         return u, BackupState(

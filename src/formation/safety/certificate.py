@@ -28,11 +28,9 @@ from formation.safety.backup import (
     DEFAULT_BACKUP,
     BackupParams,
     Family,
-    check_plant,
     clearance,
     family,
     model_rates,
-    plant_problem,
     profiles,
     reference_plan,
     rollout,
@@ -40,6 +38,8 @@ from formation.safety.backup import (
     turn_limit,
 )
 from formation.safety.backup_obstacles import plan_obstacle_clearance
+from formation.safety.backup_reference import future_distance, reference_poses, turning
+from formation.safety.backup_scope import check_plant, plant_problem
 from formation.safety.start_bound import surely_certified
 
 __all__ = ["START_STATUSES", "StartCertificate", "certify_start", "start_status", "status_words"]
@@ -155,7 +155,8 @@ def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, 
     obstacles = plant.obstacles if plant.K else None
     W = turn_limit(plant.omega_max, dt)
     vel, q0, u_ref, v_max = plant.initial_velocity(), plant.q0, plant.u_ref, plant.v_max
-    fam = family(q0[:, 0, 2], u_ref[:, 0], v_max, params, stop=obstacles is not None)
+    turns = turning(u_ref, plant.schedule)
+    fam = family(q0[:, 0, 2], u_ref[:, 0], v_max, params, stop=obstacles is not None or turns, matched=not turns)
     vel_ref = u_ref[:, 0, None] * np.stack([np.cos(q0[:, 0, 2]), np.sin(q0[:, 0, 2])], axis=-1)
     used: list[tuple[tuple[bool, ...], tuple[bool, ...]] | None] = [None]
     for i in range(1, N):
@@ -178,20 +179,32 @@ def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, 
             plan_p, plan_u, plan_vb, plan_b, plan_vm = (a[sl] for a in plans)
             plan_u[:, 0] = u_ref[sl, None, :]
             plan_vm[:, 0] = u_ref[sl, 0]
-        plan_p[:, 0] = reference_plan(q0[sl, 0], u_ref[sl], K, dt)
-        plan_vb[:, 0] = np.abs(u_ref[sl, 0])
+        beyond = None
+        if not turns:
+            plan_p[:, 0] = reference_plan(q0[sl, 0], u_ref[sl], K, dt)
+            plan_vb[:, 0] = np.abs(u_ref[sl, 0])
+        else:  # along its schedule; every follower's plan ends at rest, checked against its path for ever after
+            ref = reference_poses(q0[sl, 0], u_ref[sl], plant.schedule, dt, 0, K)
+            plan_p[:, 0] = ref[..., :2]
+            plan_vb[:, 0] = reference_speed(u_ref[sl], plant.schedule)
+            beyond = (ref[:, -1], u_ref[sl])
         s_ = s[sl, None, None]
         for i in range(1, N):
             r = rollout(q0[sl, i], vel[sl, i], f, K, dt, W[sl], v_max[sl], accel, alpha, used[i])
             vb = np.maximum(r.vb, np.abs(vel[sl, i, 0])[:, None])
-            if obstacles is None:
+            w = np.where((f.v_match != 0.0)[..., None], vel_ref[sl, None, :], 0.0)  # matched or at rest
+            if obstacles is None and beyond is None:
                 lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt)  # (b, c, i)
-                worst = (lb - s_).min(axis=-1)
-            else:
-                w = np.where((f.v_match != 0.0)[..., None], vel_ref[sl, None, :], 0.0)  # matched or at rest
+            elif beyond is None:
                 lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt, (w, tails[:, :i]))
+            else:  # at rest for ever after, against the reference's path for ever after
+                lb = clearance(r.p, vb, plan_p[:, :i], plan_vb[:, :i], dt)
+                lb[:, :, 0] = np.minimum(lb[:, :, 0], future_distance(r.p[:, :, -1], beyond[0], beyond[1],
+                                                                      plant.schedule, dt, K))
+            worst = (lb - s_).min(axis=-1)
+            if obstacles is not None:
                 oc = plan_obstacle_clearance(r.p, vb, w, obstacles, dt)  # (b, c, K)
-                worst = np.minimum((lb - s_).min(axis=-1), (oc - so[sl, None, None]).min(axis=-1))
+                worst = np.minimum(worst, (oc - so[sl, None, None]).min(axis=-1))
             score = np.where(r.valid, worst, -np.inf)
             best = np.argmax(score, axis=1)
             if not np.isfinite(score[rows, best]).all():  # no valid backup at all: the least bad one
@@ -209,6 +222,14 @@ def _chain(plant: Plant, params: BackupParams, K: int, plans: tuple[np.ndarray, 
                 obstacle[sl, i] = np.clip(np.minimum(so[sl, None], np.where(valid, oc[rows, best], -np.inf)
                                                      - params.tol), 0.0, None)
     return barrier, obstacle
+
+
+def reference_speed(u_ref: Array, schedule: Array | None) -> Array:
+    """The reference's largest speed ``|v|`` (B,) over its input and every change of its schedule."""
+    v = np.abs(np.asarray(u_ref)[:, 0])
+    if schedule is not None and len(schedule):
+        v = np.maximum(v, float(np.max(np.abs(schedule[:, 1]))))
+    return np.asarray(v)
 
 
 def _flags(barrier: Array, D: Array, s: Array, obstacle: Array, so: Array) -> tuple[BoolArray, BoolArray]:
@@ -237,7 +258,7 @@ def start_status(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> np.ndar
     ``none`` for every scenario of a plant the backups do not cover, or
     whose plans would be longer than
     :data:`~formation.safety.backup.MAX_PLAN_STEPS` steps
-    (:func:`~formation.safety.backup.plant_problem`: the certificate is not
+    (:func:`~formation.safety.backup_scope.plant_problem`: the certificate is not
     computed; a backup filter refuses such a plant). With unbounded inputs the
     certificate holds for every start without contact; it matters under
     actuator and acceleration limits (``v_max``, ``omega_max``,
@@ -252,8 +273,9 @@ def start_status(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> np.ndar
         return np.full(plant.B, "none", dtype=object)
     K = params.steps(plant)
     word = np.full(plant.B, "certified", dtype=object)
-    # The bound knows no obstacles: with them every start is rolled out.
-    rest = np.flatnonzero(~surely_certified(plant, params, K)) if not plant.K else np.arange(plant.B)
+    # The bound knows no obstacles and no turning reference: with them every start is rolled out.
+    plain = not plant.K and not turning(plant.u_ref, plant.schedule)
+    rest = np.flatnonzero(~surely_certified(plant, params, K)) if plain else np.arange(plant.B)
     if rest.size:
         sub = plant.take(rest)
         barrier, obstacle = _chain(sub, params, K, None)

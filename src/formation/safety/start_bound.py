@@ -50,7 +50,6 @@ from formation.safety.backup import (
     BackupParams,
     Family,
     antiderivative,
-    check_plant,
     family,
     is_valid,
     model_rates,
@@ -58,12 +57,14 @@ from formation.safety.backup import (
     turn_limit,
     turn_profile,
 )
+from formation.safety.backup_scope import check_plant
 
 __all__ = ["surely_certified"]
 
 
 def surely_certified(plant: Plant, params: BackupParams = DEFAULT_BACKUP, K: int | None = None) -> BoolArray:
-    """Starts that :func:`~formation.safety.certificate.certify_start` certifies at ``s``, for sure (B,).
+    """Starts that :func:`~formation.safety.certificate.certify_start` certifies at ``s``, for sure (B,): a
+    straight reference without a schedule and no obstacles (the module docstring's lines).
 
     ``True``: every pair keeps ``s`` whichever backups the chain commits
     (the module docstring's bound). ``False`` claims nothing (roll out).
@@ -73,7 +74,7 @@ def surely_certified(plant: Plant, params: BackupParams = DEFAULT_BACKUP, K: int
     Raises
     ------
     ValueError
-        For what the backups do not cover (:func:`~formation.safety.backup.check_plant`).
+        For what the backups do not cover (:func:`~formation.safety.backup_scope.check_plant`).
     """
     check_plant(plant)
     K = params.steps(plant) if K is None else K
