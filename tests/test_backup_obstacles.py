@@ -201,13 +201,15 @@ class _Recorder:
         return u, new
 
 
-def test_the_invariant_at_every_step() -> None:
-    """On fields it certifies, after every step of the run every committed plan clears every obstacle by its
-    barrier (the plan's bound, which holds at every instant for ever), the barriers never fall below the start's,
-    and the robots are where their plans said."""
+@pytest.mark.parametrize("model", ["unicycle", "unicycle-accel"])
+def test_the_invariant_at_every_step(model: str) -> None:
+    """On fields it certifies, after every step of the run every committed plan's positions and tail (the exact
+    ray) clear every obstacle by its barrier, its computed bound is within ``vb dt / 2`` of it (a plan shifted by
+    a step has its first tail step bounded by the steps' rule), the barriers never fall below the start's, and
+    the robots are where their plans said."""
     checked = 0
-    for seed in range(30):
-        sc = _scenario(seed)
+    for seed in range(40):
+        sc = _scenario(seed, model)
         if sc is None:
             continue
         sc = sc.with_options(duration=10.0)
@@ -222,9 +224,13 @@ def test_the_invariant_at_every_step() -> None:
         assert obs is not None and len(rec.states) == plant.steps + 2 and len(run.pose) == plant.steps + 1
         vel_ref = np.array([sc.reference.velocity[0], 0.0])  # the reference drives along x
         for k, st_ in enumerate(rec.states):
-            tails = np.where((st_.plan_vm != 0.0)[..., None], vel_ref, 0.0)
-            bound = plan_obstacle_clearance(st_.plan_p[:, 1:], st_.plan_vb[:, 1:], tails[:, 1:], obs, plant.dt)
-            assert (bound >= st_.obstacle_barrier[:, 1:] - 1e-9).all(), k
+            tails = np.where((st_.plan_vm != 0.0)[..., None], vel_ref, 0.0)[:, 1:]
+            need = st_.obstacle_barrier[:, 1:] - 1e-9
+            P, vb = st_.plan_p[:, 1:], st_.plan_vb[:, 1:]
+            assert (obs.signed_distance(P).min(axis=-2) >= need).all(), k
+            assert (ray_clearance(P[..., -1, :], tails, obs) >= need).all(), k
+            bound = plan_obstacle_clearance(P, vb, tails, obs, plant.dt)
+            assert (bound >= need - 0.5 * vb[..., None] * plant.dt).all(), k
             assert (st_.obstacle_barrier >= first.obstacle_barrier).all()
             if 0 < k <= plant.steps:  # the plan's first position is where the step took the robot
                 assert np.allclose(rec.states[k].plan_p[0, 1:, 0], run.pose[k, 1:, :2], atol=1e-6), k
@@ -234,9 +240,35 @@ def test_the_invariant_at_every_step() -> None:
     assert checked == 3
 
 
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_the_pair_clearance_with_tails_of_their_own_bounds_every_instant(seed: int) -> None:
+    """Two sets of plans of the family (stop backup included), one resting and one matched tail among them: along
+    20 points of every step and 200 s of tails, no two are closer than :func:`clearance` with their tails."""
+    from formation.safety.backup import clearance
+
+    rng = np.random.default_rng(seed)
+    qa, _, ra, ta, dt, _ = _plans(rng, Unicycle(), b=3)
+    qb, _, rb, tb, _, _ = _plans(rng, Unicycle(), b=3)
+    bound = clearance(ra.p, ra.vb, rb.p, rb.vb, dt, (ta, tb))  # (b, c, m)
+
+    def dense(q: np.ndarray, r: Any, tail: np.ndarray) -> np.ndarray:
+        poses = np.empty((*r.p.shape[:3], 3))
+        poses[:, :, 0] = q[:, None, :]
+        for n in range(r.u.shape[2]):
+            poses[:, :, n + 1] = step(poses[:, :, n], r.u[:, :, n], dt)
+        arcs = step(poses[:, :, :-1, None, :], r.u[:, :, :, None, :], np.linspace(0.0, dt, 21))[..., :2]
+        after = r.p[:, :, -1, None, :] + np.linspace(0.0, 200.0, 4001)[:, None] * tail[:, :, None, :]
+        return np.concatenate([arcs.reshape(*arcs.shape[:2], -1, 2), after], axis=2)
+
+    A, Bp = dense(qa, ra, ta), dense(qb, rb, tb)
+    gap = np.hypot(*np.moveaxis(A[:, :, None] - Bp[:, None], -1, 0)).min(axis=-1)
+    assert (gap >= bound - 1e-9).all()
+
+
 def test_without_the_obstacles_in_its_plans_vr_only_runs_into_them() -> None:
     """The fields of the tests above, plain vr-only under the same limits: some follower's body touches an
-    obstacle in most fields (the tests above have something to hold)."""
+    obstacle in at least half of them (the tests above have something to hold)."""
     hits = runs = 0
     for seed in range(10):
         sc = _scenario(seed)
@@ -299,3 +331,18 @@ def test_the_example_sweep_runs_two_trials_under_each_supervisor(tmp_path: Path)
     df = run_sweep(small, tmp_path)
     assert len(df) == 2 * len(sp.supervisors) and (df["error"] == "").all()
     assert not df["obstacle_contact"].any() and not df["contact"].any()
+
+
+def test_what_docs_formations_says_of_the_sweep_under_limits() -> None:
+    """docs/formations.md "Under limits, from the same 200 starts" against its table (sweep-corridor-limits.json)."""
+    root = Path(__file__).parents[1]
+    table = json.loads((root / "docs/data/sweep-corridor-limits.json").read_text(encoding="utf-8"))["results"]
+    rows = {r[0]: dict(zip(table["tables"][0]["header"], r, strict=True)) for r in table["tables"][0]["rows"]}
+    f, b = rows["proposed+filter"], rows["proposed+backup"]
+    for r in (f, b):
+        assert r["runs"] == "200" and r["infeasible starts"] == "0"
+        assert r["contact [95% CI]"].startswith("0.000") and r["obstacle contact [95% CI]"].startswith("0.000")
+        assert r["min obstacle clearance [m]"] == "4.00"  # D + margin
+    text = (root / "docs/formations.md").read_text(encoding="utf-8")
+    assert "Neither filter has a contact of either kind on any of the 200 starts, and no start is infeasible" in text
+    assert f"(reach {f['reached']} and {b['reached']})" in text

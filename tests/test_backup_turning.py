@@ -178,3 +178,21 @@ def test_city_block_under_limits_and_the_backup_filter() -> None:
     assert s["start_certificate"] == "certified"
     assert not s["contact"] and not s["obstacle_contact"]
     assert s["min_distance_overall"] >= 2 * sc.robot.D + DEFAULT_BACKUP.margin - 1e-6
+
+
+def test_what_docs_safety_says_of_city_block_under_limits() -> None:
+    """docs/safety.md "A turning reference under the backup filter" against its table (backup-world.json)."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    data = json.loads((root / "docs/data/backup-world.json").read_text(encoding="utf-8"))["results"]
+    rows = {r["supervisor"]: r["numbers"] for r in data["rows"]}
+    b = rows["proposed+backup"]
+    assert data["dt"] == 0.01 and data["limits"] == {"v_max": 5.0, "omega_max": 2.0}
+    assert not b["contact"] and not b["obstacle_contact"] and b["start_certificate"] == "certified"
+    assert b["min_distance_overall"] >= 2 * 3.0 + DEFAULT_BACKUP.margin - 1e-6
+    assert b["obstacle_clearance_overall"] >= 3.0 + DEFAULT_BACKUP.margin - 1e-6
+    text = (root / "docs/safety.md").read_text(encoding="utf-8")
+    said = "The backup filter's run has no contact of either kind, but it does\nnot bring every follower into place"
+    assert (said in text) == (not b["reached"])

@@ -6,7 +6,10 @@ gives the barrier each pair keeps (``docs/safety.md``, "At the start").
 :func:`start_status` reduces it to one word per scenario, the
 ``start_certificate`` of ``summary.json`` and of a sweep's rows
 (:data:`START_STATUSES`), for every run whatever its supervisor: a start that
-no input within the limits can keep clear is reported, never re-drawn.
+the backups' family cannot keep clear is reported, never re-drawn
+(``infeasible`` says that this family fails, not that every input would: with
+obstacles or a turning reference the stop backup, which cannot turn aside, is
+often the only plan a follower ahead of the reference has).
 
 The backups are rolled out a few scenarios at a time (the same values as
 all at once, to the last bit). :func:`start_status` first sets apart the
@@ -259,10 +262,12 @@ def start_status(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> np.ndar
     whose plans would be longer than
     :data:`~formation.safety.backup.MAX_PLAN_STEPS` steps
     (:func:`~formation.safety.backup_scope.plant_problem`: the certificate is not
-    computed; a backup filter refuses such a plant). With unbounded inputs the
-    certificate holds for every start without contact; it matters under
-    actuator and acceleration limits (``v_max``, ``omega_max``,
-    ``unicycle-accel``).
+    computed; a backup filter refuses such a plant). With unbounded inputs, no obstacle
+    and a straight reference the certificate holds for every start without
+    contact; it matters under actuator and acceleration limits (``v_max``,
+    ``omega_max``, ``unicycle-accel``), among obstacles and behind a turning
+    reference, where a start may be ``infeasible`` for the family of backups
+    alone (a follower ahead of the reference, in its lane).
 
     The words are :func:`certify_start`'s; the starts that
     :func:`~formation.safety.start_bound.surely_certified` settles are ``certified`` without rolling out
