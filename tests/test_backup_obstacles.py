@@ -346,3 +346,6 @@ def test_what_docs_formations_says_of_the_sweep_under_limits() -> None:
     text = (root / "docs/formations.md").read_text(encoding="utf-8")
     assert "Neither filter has a contact of either kind on any of the 200 starts, and no start is infeasible" in text
     assert f"(reach {f['reached']} and {b['reached']})" in text
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    assert f"on 200 corridor starts under those limits (reach {100 * float(b['reached']):.1f} %" in " ".join(
+        readme.split())
