@@ -43,6 +43,7 @@ import numpy as np
 
 from formation.contract import BACKUP_SHY
 from formation.dynamics import Dynamics, Unicycle, UnicycleAccel
+from formation.errors import count_text
 from formation.kinematics import Array, BoolArray, IntArray, step, wrap_angle
 from formation.plant import Plant
 from formation.schema import Count, Flag, Floats, NonNegative, Params, Positive, PositiveOrInf, Says, param
@@ -64,6 +65,7 @@ __all__ = [
     "segments",
     "speed_profile",
     "tail_distance",
+    "too_long",
     "turn_limit",
     "turn_profile",
 ]
@@ -167,8 +169,6 @@ class BackupParams(Params):
         """
         ratio = self.horizon_of(plant) / plant.dt  # inf when it overflows
         if not ratio <= MAX_PLAN_STEPS + 1e-9:
-            from formation.safety.backup_scope import too_long
-
             raise ValueError(f"backup filter: {too_long(self, plant, ratio)}")
         return max(2, math.ceil(ratio - 1e-9))
 
@@ -479,3 +479,17 @@ def tail_distance(rel: Array, w: Array) -> Array:
     ww = np.sum(w * w, axis=-1)
     t = np.where(ww > 0.0, np.maximum(-np.sum(rel * w, axis=-1), 0.0) / np.where(ww > 0.0, ww, 1.0), 0.0)
     return np.asarray(np.hypot(rel[..., 0] + t * w[..., 0], rel[..., 1] + t * w[..., 1]))
+
+
+def too_long(params: BackupParams, plant: Plant, ratio: float) -> str:
+    """The message for backup plans of ``ratio`` steps, more than :data:`MAX_PLAN_STEPS`."""
+    T = params.horizon_of(plant)
+    value = f"{T:.3g} s" if math.isfinite(T) else "not finite"
+    if params.horizon is not None:
+        what, fix = f"horizon {value}", "set a shorter [supervisor.backup] horizon or raise sim.dt"
+    else:
+        what = f"horizon pi / omega_max + 3 omega_max / alpha + 0.15 s = {value}"
+        fix = "raise robot.omega_max (or dynamics.alpha) or sim.dt, or set a shorter [supervisor.backup] horizon"
+    steps = count_text(math.ceil(ratio - 1e-9) if ratio < 1e18 else ratio)
+    return (f"backup plans too long: {steps} steps ({what}, over sim.dt = {plant.dt:.3g} s) exceed the limit of "
+            f"{MAX_PLAN_STEPS:,} (formation.safety.backup.MAX_PLAN_STEPS); {fix}")

@@ -8,16 +8,13 @@ turning reference or a schedule is covered, by the stop backups (:mod:`formation
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from formation.dynamics import Unicycle, UnicycleAccel
-from formation.errors import count_text
 from formation.plant import Plant
-from formation.safety.backup import DEFAULT_BACKUP, MAX_PLAN_STEPS, BackupParams, model_rates
+from formation.safety.backup import DEFAULT_BACKUP, MAX_PLAN_STEPS, BackupParams, model_rates, too_long
 
-__all__ = ["check_plant", "moving_obstacle", "plant_problem", "too_long"]
+__all__ = ["check_plant", "moving_obstacle", "plant_problem"]
 
 
 def moving_obstacle(plant: Plant) -> int | None:
@@ -60,17 +57,3 @@ def plant_problem(plant: Plant, params: BackupParams = DEFAULT_BACKUP) -> tuple[
     if not ratio <= MAX_PLAN_STEPS + 1e-9:
         return "supervisor.backup.horizon", too_long(params, plant, ratio)
     return None
-
-
-def too_long(params: BackupParams, plant: Plant, ratio: float) -> str:
-    """The message for backup plans of ``ratio`` steps, more than :data:`MAX_PLAN_STEPS`."""
-    T = params.horizon_of(plant)
-    value = f"{T:.3g} s" if math.isfinite(T) else "not finite"
-    if params.horizon is not None:
-        what, fix = f"horizon {value}", "set a shorter [supervisor.backup] horizon or raise sim.dt"
-    else:
-        what = f"horizon pi / omega_max + 3 omega_max / alpha + 0.15 s = {value}"
-        fix = "raise robot.omega_max (or dynamics.alpha) or sim.dt, or set a shorter [supervisor.backup] horizon"
-    steps = count_text(math.ceil(ratio - 1e-9) if ratio < 1e18 else ratio)
-    return (f"backup plans too long: {steps} steps ({what}, over sim.dt = {plant.dt:.3g} s) exceed the limit of "
-            f"{MAX_PLAN_STEPS:,} (formation.safety.backup.MAX_PLAN_STEPS); {fix}")
