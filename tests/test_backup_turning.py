@@ -196,3 +196,40 @@ def test_what_docs_safety_says_of_city_block_under_limits() -> None:
     text = (root / "docs/safety.md").read_text(encoding="utf-8")
     said = "The backup filter's run has no contact of either kind, but it does\nnot bring every follower into place"
     assert (said in text) == (not b["reached"])
+
+
+def test_committed_plans_are_their_commands_behind_a_turning_reference() -> None:
+    """No obstacle, a reference turning for ever: after every step each follower's committed plan is the arcs of
+    its own commands from where it is (a plan kept at rest stays where it rests), so the others check against
+    where it will be."""
+
+    class Recorder:
+        def __init__(self, inner: Any) -> None:
+            self.inner, self.states = inner, []
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.inner, name)
+
+        def init(self, plant: Any) -> Any:
+            self.states = [self.inner.init(plant)]
+            return self.states[-1]
+
+        def step(self, t: float, g: Any, state: Any, plant: Any) -> Any:
+            u, new = self.inner.step(t, g, state, plant)
+            self.states.append(new)
+            return u, new
+
+    doc = {"name": "circle", "robot": {"D": D, "d": 0.5, "v_max": 3.0, "omega_max": 1.5},
+           "sim": {"duration": 15.0, "dt": 0.05}, "reference": {"pose": [0.0, 0.0, 0.0], "velocity": [1.0, 0.05]},
+           "follower": [{"name": f"F{k}", "pose": [-10.0 * k, -8.0 * k, 0.0], "offset": [5.0 * k, 5.0]}
+                        for k in (1, 2)]}
+    rec = Recorder(fm.get_supervisor("vr-only+backup"))
+    run = fm.simulate(parse_scenario(doc, "c.toml"), rec)
+    dt = 0.05
+    for k, st_ in enumerate(rec.states[1:-1], start=1):
+        P, U = st_.plan_p[0, 1:], st_.plan_u[0, 1:]  # (F, K + 1, 2), (F, K, 2)
+        np.testing.assert_allclose(P[:, 0], run.pose[k, 1:, :2], atol=1e-6)
+        pose = run.pose[k, 1:].copy()
+        for n in range(U.shape[1]):
+            pose = step(pose, U[:, n], dt)
+            np.testing.assert_allclose(pose[:, :2], P[:, n + 1], atol=1e-6, err_msg=f"step {k}, plan step {n}")

@@ -198,9 +198,9 @@ def backup_inputs(g: Geometry, u_nom: Array, plant: Plant, state: BackupState,
                       (P, U, VB, BK, VM), others, OB[todo, i])
         u[todo, i] = U[todo, i, 0]
     unmet = _misses(dyn, x, u, P, S, plant)
-    if obstacles is None:
+    if obstacles is None and not turns:
         P_all[:, :, K + 1] = P[:, :, K] + (vel_ref * dt)[:, None, :]  # every plan ends matched
-    else:  # matched, or at rest
+    else:  # matched, or at rest (row 0, the reference, is set again at the next step)
         P_all[:, :, K + 1] = P[:, :, K] + _tails(ch, np.arange(B), VM) * dt
     P_next = P_all[:, :, 1:]
     U_all[:, :, K, 0] = VM
