@@ -110,6 +110,9 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep examples/sweeps/corridor-limits.toml --backend auto --executor processes --out out/sweep-corridor-limits
 	$(VENV)/bin/formation report out/sweep-corridor-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-corridor-limits --json docs/data/sweep-corridor-limits.json
+	$(VENV)/bin/formation sweep field --backend auto --executor processes --out out/sweep-field
+	$(VENV)/bin/formation report out/sweep-field
+	$(PY) benchmarks/sweep_table.py out/sweep-field --json docs/data/sweep-field.json
 	$(VENV)/bin/formation sweep paper-limits --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits --json docs/data/sweep-paper-limits.json

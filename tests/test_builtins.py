@@ -104,5 +104,5 @@ def test_an_unknown_name_lists_the_specs_and_scenarios(tmp_path, monkeypatch, ca
     code, _, err = run(["sweep", "paper-10K"], capsys)
     assert code == 2 and err.count("\n") == 1, err
     assert err.startswith("formation: paper-10K: no such file, built-in sweep spec or built-in scenario")
-    assert "sweep specs: circles, city-block, corridor, paper-10k, " in err and "scenarios: case1, " in err
+    assert "sweep specs: circles, city-block, corridor, field, paper-10k, " in err and "scenarios: case1, " in err
     assert not list(tmp_path.iterdir())

@@ -48,8 +48,16 @@ def _spec_lines(spec: SweepSpec) -> None:
     typer.echo(f"  seed={spec.seed} chunk={spec.chunk} trials ({math.ceil(spec.trials / spec.chunk):,} chunks)")
     offsets = f"one of {len(d.offsets)} offset sets" if d.offsets else "the base scenario's offsets"
     gains = ", ".join(f"{k} in {list(v)}" for k, v in (("vr", d.vr), ("ll", d.ll)) if v is not None)
-    typer.echo(f"  draw: starts at {d.radius[0]:g}-{d.radius[1]:g} m, heading in [{d.heading[0]:.3g}, "
+    where = "the reference's start" if d.around == "reference" else "their places"
+    typer.echo(f"  draw: starts at {d.radius[0]:g}-{d.radius[1]:g} m from {where}, heading in [{d.heading[0]:.3g}, "
                f"{d.heading[1]:.3g}] rad, {offsets}, {gains or 'the base gains'}")
+    if (f := d.obstacles) is not None:
+        fields = math.ceil((spec.trials // max(len(d.levels), 1)) / f.share)
+        x0, y0, x1, y1 = f.area
+        typer.echo(f"  obstacles: {fields:,} fields (one per {f.share:,} draws) of {f.circles} circles (radius "
+                   f"{f.radius[0]:g}-{f.radius[1]:g} m) and {f.polygons} polygons ({f.sides} vertices "
+                   f"{f.size[0]:g}-{f.size[1]:g} m from the centre), centres in x {x0:g}..{x1:g}, y {y0:g}..{y1:g}; "
+                   f"{f.clearance:g} m beyond D from the starts and the reference's path, {f.spacing:g} m apart")
     if d.levels:
         typer.echo(f"  levels: {len(d.levels)}, each on the same {spec.trials // len(d.levels):,} starts "
                    f"(trial k: level k mod {len(d.levels)})")

@@ -15,10 +15,14 @@ from typing import Any
 import numpy as np
 
 from formation.collision import pairwise_distances
+from formation.kinematics import vrr_point
 from formation.plant import Plant
 from formation.scenario import MAX_MAGNITUDE, Scenario
 
-__all__ = ["MAX_STARTS", "random_starts", "trial_starts"]
+__all__ = ["MAX_STARTS", "STARTS_AROUND", "random_starts", "trial_starts"]
+
+#: What a trial's follower starts are drawn around (:func:`trial_starts`'s ``around``).
+STARTS_AROUND = ("reference", "places")
 
 #: Most scenarios :func:`random_starts` draws at once (as many as a sweep's trials, ``formation.sweep.MAX_TRIALS``):
 #: about 0.5 kB per scenario of three robots while drawing; change it from Python if you have the memory.
@@ -116,6 +120,7 @@ def trial_starts(
     heading: tuple[float, float] = (-np.pi, np.pi),
     min_gap: float | None = None,
     max_draws: int = 10_000,
+    around: str = "reference",
 ) -> np.ndarray:
     """One trial's follower start poses, drawn from that trial's own generator.
 
@@ -144,6 +149,10 @@ def trial_starts(
         (default ``2D``).
     max_draws : int
         Give up after this many draws.
+    around : {"reference", "places"}
+        The centre of each follower's annulus: the reference's start (default), or the follower's own place
+        in the formation at ``t = 0`` (its offset from the reference's start pose, :func:`formation.kinematics.
+        vrr_point`).
 
     Returns
     -------
@@ -162,13 +171,17 @@ def trial_starts(
     gap = 2.0 * base.robot.D if min_gap is None else float(min_gap)
     ref = np.asarray(base.reference.pose[:2], dtype=float)
     theta0 = float(base.reference.pose[2])
+    if around not in STARTS_AROUND:
+        raise ValueError(f"trial_starts: around: expected one of {', '.join(STARTS_AROUND)}, got {around!r}")
+    centre = ref if around == "reference" else vrr_point(np.asarray(base.reference.pose, dtype=float)[None],
+                                                        np.array([f.offset for f in base.followers], dtype=float))
     h_lo, h_hi = (float(h) for h in heading)
     obs = base.obstacle_set()  # None without obstacles: then the draws are what they were without the test
     for _ in range(max_draws):
         rr = np.sqrt(rng.uniform(r_in**2, r_out**2, size=n))
         phi = rng.uniform(-np.pi, np.pi, size=n)
         theta = theta0 + rng.uniform(h_lo, h_hi, size=n)
-        pts = np.vstack([ref, ref + rr[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])])
+        pts = np.vstack([ref, centre + rr[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])])
         dist = pairwise_distances(pts[None])[0]
         dist[np.arange(n + 1), np.arange(n + 1)] = np.inf
         if dist.min() >= gap and (obs is None or obs.signed_distance(pts[1:]).min() >= base.robot.D):

@@ -28,7 +28,9 @@ offset set and the gains. A trial's draw therefore depends only on
 with ``L`` levels (:class:`Level`: settings of ``[noise]``, ``[disturbance]``,
 ``[comm]``, ``[control]``) runs level ``k % L`` on draw ``k // L`` as trial
 ``k``: every level on the same starts, each trial with its own noise seed
-(:func:`draw_trials` repeats it).
+(:func:`draw_trials` repeats it). A spec's ``[draw.obstacles]`` (:class:`FieldDraw`)
+draws an obstacle field for every ``share`` draws, from a stream of its own
+(:mod:`~formation.sweep.field`); each trial's starts are drawn among its obstacles.
 
 Trials run in chunks of ``spec.chunk`` (one :func:`formation.sim.simulate_batch`
 call per chunk x supervisor). Each finished chunk is written at once, atomically,
@@ -39,7 +41,7 @@ resume with a different spec is refused) and how long each chunk took.
 :mod:`formation.report` turns the folder into a report.
 
 The modules: :mod:`~formation.sweep.spec` (:class:`Draw`, :class:`SweepSpec`), :mod:`~formation.sweep.levels`
-(:class:`Level`),
+(:class:`Level`), :mod:`~formation.sweep.field` (:class:`FieldDraw`),
 :mod:`~formation.sweep.draws` (seeds and per-trial draws),
 :mod:`~formation.sweep.rows` (result rows), :mod:`~formation.sweep.chunks`
 (the unit of work), :mod:`~formation.sweep.executors` (:class:`InProcess`,
@@ -65,6 +67,7 @@ from formation.sweep.executors import (
     check_scheduler,
     get_executor,
 )
+from formation.sweep.field import FieldDraw, draw_field, field_rng
 from formation.sweep.levels import LEVEL_TABLES, Level
 from formation.sweep.load import MAX_SPEC_BYTES, builtin_sweeps, is_sweep_spec, load_sweep_spec, scenario_paths
 from formation.sweep.replay import replay_scenario, replay_trial, trial_scenario
@@ -83,6 +86,7 @@ __all__ = [
     "Dask",
     "Draw",
     "Executor",
+    "FieldDraw",
     "InProcess",
     "Level",
     "Processes",
@@ -96,9 +100,11 @@ __all__ = [
     "check_scheduler",
     "chunk_path",
     "completed",
+    "draw_field",
     "draw_starts",
     "draw_trial",
     "draw_trials",
+    "field_rng",
     "get_executor",
     "is_sweep_spec",
     "load_sweep_spec",

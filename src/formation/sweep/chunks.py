@@ -91,19 +91,22 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     draws = task.draws
     if isinstance(draws, Draw):
         draws = [draw_trial(task.base, draws, np.random.default_rng(s)) for s in task.seeds]
-    if draws is None or all(d.setting is None for d in draws):
+    if draws is None or all(d.setting is None and d.field < 0 for d in draws):
         df = _rows(task.base, task.supervisor, task.trials, task.seeds, draws)
-    else:  # each level's trials as one batch of its own scenario; the rows back in trial order
+    else:  # each level's and each field's trials as one batch of its own scenario; the rows back in trial order
         import pandas as pd
 
         parts = []
-        for lv in sorted({d.level for d in draws}):
-            at = [i for i, d in enumerate(draws) if d.level == lv]
-            setting = draws[at[0]].setting
-            assert setting is not None
-            part = _rows(setting.apply(task.base), task.supervisor, [task.trials[i] for i in at],
+        for lv, fld in sorted({(d.level, d.field) for d in draws}):
+            at = [i for i, d in enumerate(draws) if (d.level, d.field) == (lv, fld)]
+            first = draws[at[0]]
+            part = _rows(first.world(task.base), task.supervisor, [task.trials[i] for i in at],
                          [task.seeds[i] for i in at], [draws[i] for i in at])
-            parts.append(part.assign(level=np.int64(lv), level_name=setting.label))
+            if first.setting is not None:
+                part = part.assign(level=np.int64(lv), level_name=first.setting.label)
+            if fld >= 0:
+                part = part.assign(field=np.int64(fld))
+            parts.append(part)
         df = fill_optional(pd.concat(parts, ignore_index=True).sort_values("trial", kind="stable")
                            .reset_index(drop=True))
     write_parquet(df, Path(task.path), task.fingerprint)

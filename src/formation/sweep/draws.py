@@ -7,6 +7,8 @@ and the trial's generator is ``numpy.random.default_rng(seed)``, from which
 ``(spec.seed, trial)``, never on the chunk size or the executor. With
 ``L`` levels (``draw.levels``) trial ``k`` takes draw ``k // L`` (drawn from
 that trial's generator) at level ``k % L``, and its own seed for its noise.
+With a drawn obstacle field (``draw.obstacles``), draw ``d`` is drawn among the
+obstacles of field ``d // share`` (:mod:`formation.sweep.field`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from formation.plant import Plant
 from formation.sampling import trial_starts
 from formation.scenario import Scenario
+from formation.specs_world import ObstacleSpec
 from formation.sweep.levels import Level
 from formation.sweep.spec import Draw, SweepSpec, trial_seeds
 
@@ -40,6 +43,10 @@ class TrialDraw:
         The index of its level in ``draw.levels`` (``-1``: the spec has none).
     setting : Level or None
         That level.
+    field : int
+        The index of its obstacle field (``-1``: the spec draws none).
+    obstacles : tuple of ObstacleSpec
+        That field's obstacles (they come after the base scenario's own).
     """
 
     starts: np.ndarray
@@ -48,6 +55,16 @@ class TrialDraw:
     k_ll: np.ndarray
     level: int = -1
     setting: Level | None = None
+    field: int = -1
+    obstacles: tuple[ObstacleSpec, ...] = ()
+
+    def world(self, base: Scenario) -> Scenario:
+        """``base`` as this trial runs it, before its draw is put in: its field's obstacles added, its level's
+        tables set."""
+        from formation.sweep.field import field_world
+
+        sc = field_world(base, self.obstacles)
+        return sc if self.setting is None else self.setting.apply(sc)
 
 
 def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDraw:
@@ -71,7 +88,7 @@ def draw_trial(base: Scenario, draw: Draw, rng: np.random.Generator) -> TrialDra
     -------
     TrialDraw
     """
-    starts = trial_starts(base, rng, radius=draw.radius, heading=draw.heading)
+    starts = trial_starts(base, rng, radius=draw.radius, heading=draw.heading, around=draw.around)
     offsets = np.array([f.offset for f in base.followers], dtype=float)
     if draw.offsets:
         offsets = np.array(draw.offsets[int(rng.integers(len(draw.offsets)))], dtype=float)
@@ -89,15 +106,28 @@ def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[Tr
 
     Trial ``k`` uses only ``numpy.random.default_rng(trial_seeds(...)[k])``,
     so any subset gives the same draw for the same trial; with levels, trial
-    ``k`` is draw ``k // L`` at level ``k % L`` (:meth:`Draw.level_of`).
+    ``k`` is draw ``k // L`` at level ``k % L`` (:meth:`Draw.level_of`); with a
+    drawn field, draw ``d`` is drawn among the obstacles of field ``d // share``
+    (:meth:`SweepSpec.world`).
     """
     idx = range(spec.trials) if trials is None else list(trials)
-    if not spec.draw.levels:
+    field = spec.draw.obstacles
+    if not spec.draw.levels and field is None:
         return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))) for s in trial_seeds(spec.seed, idx)]
     where = [spec.draw.level_of(k) for k in idx]
     seeds = trial_seeds(spec.seed, [d for d, _ in where])
-    return [replace(draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))), level=lv,
-                    setting=spec.draw.levels[lv]) for s, (_, lv) in zip(seeds, where, strict=True)]
+    worlds: dict[int, Scenario] = {}
+    own = len(spec.base.obstacles)
+    out = []
+    for s, (d, lv) in zip(seeds, where, strict=True):
+        at = -1 if field is None else field.field_of(d)
+        if at not in worlds:
+            worlds[at] = spec.world(at) if at >= 0 else spec.base
+        base = worlds[at]
+        out.append(replace(draw_trial(base, spec.draw, np.random.default_rng(int(s))), level=lv,
+                           setting=spec.draw.levels[lv] if lv >= 0 else None, field=at,
+                           obstacles=base.obstacles[own:]))
+    return out
 
 
 def draw_starts(spec: SweepSpec, trials: Iterable[int] | None = None) -> np.ndarray:

@@ -25,6 +25,7 @@ from formation.params import Gains
 from formation.scenario import Scenario, ScenarioError, load_scenario, parse_toml
 from formation.scenario_files import read_supervisor
 from formation.schema.reader import Reader
+from formation.sweep.field import FieldDraw
 from formation.sweep.levels import LEVEL_TABLES, Level, plain_values
 from formation.sweep.spec import Draw, SweepSpec
 
@@ -37,7 +38,12 @@ MAX_SPEC_BYTES = 1_000_000
 _SNIFF_BYTES = 65_536
 
 _SPEC_KEYS = ("scenario", "trials", "seed", "supervisors", "chunk", "duration", "dt", "gains", "supervisor", "draw")
-_DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll", "levels")
+_DRAW_KEYS = ("radius", "heading", "offsets", "vr", "ll", "levels", "obstacles", "around")
+#: The keys of ``[draw.obstacles]`` (:class:`~formation.sweep.field.FieldDraw`): ranges, then counts, then distances.
+_FIELD_KEYS = {"area": (4, "a box [x0, y0, x1, y1]"), "radius": (2, "a range [min, max]"),
+               "size": (2, "a range [min, max]")}
+_FIELD_COUNTS = ("circles", "polygons", "sides", "share")
+_FIELD_DISTANCES = ("clearance", "spacing")
 #: Tables only scenario files have: a document with one of them is a scenario file, whatever else it sets.
 _SCENARIO_TABLES = ("robot", "sim", "reference", "follower")
 
@@ -156,12 +162,38 @@ def _read_levels(rd: Reader, data: Any, base: Scenario) -> tuple[Level, ...]:
     return tuple(out)
 
 
+def _read_field(rd: Reader, data: Any) -> FieldDraw:
+    """``[draw.obstacles]``: an obstacle field (errors ``draw.obstacles.KEY``)."""
+    tbl = rd.table(data, "draw.obstacles", (*_FIELD_KEYS, *_FIELD_COUNTS, *_FIELD_DISTANCES))
+    if "area" not in tbl:
+        raise rd.fail("draw.obstacles.area", "missing required key (the box [x0, y0, x1, y1] of the centres)")
+    kw: dict[str, Any] = {}
+    for key, (n, what) in _FIELD_KEYS.items():
+        if key in tbl:
+            kw[key] = rd.vector(tbl[key], f"draw.obstacles.{key}", n, what)
+    for key in _FIELD_COUNTS:
+        if key in tbl:
+            kw[key] = rd.integer(tbl[key], f"draw.obstacles.{key}")
+    for key in _FIELD_DISTANCES:
+        if key in tbl:
+            kw[key] = rd.number(tbl[key], f"draw.obstacles.{key}")
+    try:
+        return FieldDraw(**kw)
+    except ValueError as err:
+        key, _, msg = str(err).partition(": ")
+        raise rd.fail(f"draw.obstacles.{key}", msg) from None
+
+
 def _read_draw(rd: Reader, data: Any, base: Scenario) -> Draw:
     """The ``[draw]`` table; its errors are named ``draw.KEY``."""
     tbl = rd.table(data, "draw", _DRAW_KEYS)
     kw: dict[str, Any] = {}
     if "levels" in tbl:
         kw["levels"] = _read_levels(rd, tbl["levels"], base)
+    if "obstacles" in tbl:
+        kw["obstacles"] = _read_field(rd, tbl["obstacles"])
+    if "around" in tbl:
+        kw["around"] = rd.string(tbl["around"], "draw.around")
     for key, what in (("radius", "an annulus [min, max]"), ("heading", "a range [min, max]"),
                       ("vr", "a gain range [min, max]"), ("ll", "a gain range [min, max]")):
         if key in tbl:

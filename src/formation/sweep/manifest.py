@@ -108,6 +108,8 @@ def _draw_record(draw: Draw) -> dict[str, Any]:
         "vr": None if draw.vr is None else list(draw.vr),
         "ll": None if draw.ll is None else list(draw.ll),
         **({"levels": [level.record() for level in draw.levels]} if draw.levels else {}),
+        **({"obstacles": draw.obstacles.record()} if draw.obstacles is not None else {}),
+        **({"around": draw.around} if draw.around != "reference" else {}),
     }
 
 

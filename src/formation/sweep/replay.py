@@ -29,6 +29,7 @@ from formation.run import Run
 from formation.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
 from formation.sim import simulate
 from formation.sweep.draws import TrialDraw, draw_trials
+from formation.sweep.field import FieldDraw
 from formation.sweep.levels import level_from_record
 from formation.sweep.manifest import scenarios_record
 from formation.sweep.spec import Draw, SweepSpec, trial_seeds
@@ -49,8 +50,8 @@ def default_replay_out(sweep: str | os.PathLike[str], supervisor: str, trial: in
 
 
 def trial_scenario(base: Scenario, draw: TrialDraw, supervisor: str | None = None) -> Scenario:
-    """``base`` with one trial's draw put in: follower starts and offsets, the gains, and its level's tables;
-    under ``supervisor`` (default: the base's), whose rules the draw must pass.
+    """``base`` with one trial's draw put in: follower starts and offsets, the gains, its field's obstacles and
+    its level's tables; under ``supervisor`` (default: the base's), whose rules the draw must pass.
 
     What :func:`formation.sweep.draws.apply_draws` does to a batch, for one scenario.
     """
@@ -59,7 +60,8 @@ def trial_scenario(base: Scenario, draw: TrialDraw, supervisor: str | None = Non
         for f, pose, off in zip(base.followers, draw.starts, draw.offsets, strict=True)
     )
     gains = base.gains.replace(vr=tuple(float(v) for v in draw.k_vr), ll=tuple(float(v) for v in draw.k_ll))
-    sc = replace(base, followers=followers, gains=gains, supervisor=supervisor or base.supervisor)
+    sc = replace(base, followers=followers, gains=gains, supervisor=supervisor or base.supervisor,
+                 obstacles=base.obstacles + draw.obstacles)
     return sc if draw.setting is None else draw.setting.apply(sc)
 
 
@@ -130,7 +132,9 @@ def _spec(record: dict[str, Any], path: Path) -> SweepSpec:
     try:
         d = record["draw"]
         draw = Draw(radius=d["radius"], heading=d["heading"], offsets=d["offsets"], vr=d["vr"], ll=d["ll"],
-                    levels=tuple(level_from_record(x) for x in d.get("levels", [])))
+                    levels=tuple(level_from_record(x) for x in d.get("levels", [])),
+                    obstacles=FieldDraw(**d["obstacles"]) if d.get("obstacles") is not None else None,
+                    around=d.get("around", "reference"))
         specs = [SweepSpec(b, trials=record["trials"], seed=record["seed"], supervisors=tuple(record["supervisors"]),
                            draw=draw, chunk=record["chunk"]) for b in bases]
     except (KeyError, TypeError, ValueError) as err:

@@ -25,10 +25,10 @@ from formation.scenario import Scenario
 from formation.schema import kind
 from formation.sim import BackendError, resolve_backend
 from formation.sweep.chunks import ChunkTask, chunk_path
-from formation.sweep.draws import draw_trials, trial_seeds
+from formation.sweep.draws import TrialDraw, draw_trials, trial_seeds
 from formation.sweep.executors import Executor, bad_executor, get_executor
 from formation.sweep.manifest import SweepFolder, open_sweep, scenarios_record, spec_record, write_results
-from formation.sweep.spec import SweepSpec, check_supervisors
+from formation.sweep.spec import Draw, SweepSpec, check_supervisors
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -267,6 +267,8 @@ def run_sweep(
     record = spec_record(spec)
     paths = [chunk_path(out, sup, c) for sup in spec.supervisors for c in range(spec.chunks)]
 
+    drawn: dict[int, list[TrialDraw]] = {}  # levels and fields: drawn here, once for every supervisor
+
     def tasks(folder: SweepFolder) -> Iterator[ChunkTask]:
         for sup in spec.supervisors:
             for c in range(spec.chunks):
@@ -274,7 +276,9 @@ def run_sweep(
                 if path.name in folder.finished:
                     continue
                 idx = spec.chunk_trials(c)
-                draws = draw_trials(spec, idx) if spec.draw.levels else spec.draw  # levels: drawn from other seeds
+                draws: Draw | list[TrialDraw] = spec.draw
+                if spec.draw.levels or spec.draw.obstacles is not None:  # drawn from other seeds
+                    draws = drawn[c] if c in drawn else drawn.setdefault(c, draw_trials(spec, idx))
                 yield ChunkTask(spec.base, sup, list(idx), trial_seeds(spec.seed, idx).tolist(), draws, str(path),
                                 record["fingerprint"])
 

@@ -18,9 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from formation.sampling import STARTS_AROUND
 from formation.scenario import MAX_MAGNITUDE, Scenario, ScenarioError
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError, supervisor_problem
+from formation.sweep.field import FieldDraw, draw_field, field_rng, field_world
 from formation.sweep.levels import Level
 
 __all__ = ["DEFAULT_SUPERVISORS", "MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors", "trial_seeds"]
@@ -60,6 +62,15 @@ class Draw:
         (:class:`~formation.sweep.levels.Level`); with ``L`` of them trial ``k``
         runs level ``k % L`` from the start of draw ``k // L``, so every level
         runs on the same starts. Empty (default): the base scenario's tables.
+    around : {"reference", "places"}
+        What ``radius`` is measured from: the reference's start (default; every follower in one
+        annulus), or each follower's own place in the formation at ``t = 0`` (a team starting near its
+        formation; :func:`formation.sampling.trial_starts`). ``"places"`` takes the base scenario's
+        offsets, so it cannot be used with ``offsets``.
+    obstacles : FieldDraw, optional
+        An obstacle field drawn for every ``share`` draws (``[draw.obstacles]``,
+        :mod:`formation.sweep.field`); the starts are drawn among its obstacles. ``None``
+        (default): the base scenario's obstacles only.
 
     Raises
     ------
@@ -75,6 +86,8 @@ class Draw:
     vr: tuple[float, float] | None = None
     ll: tuple[float, float] | None = None
     levels: tuple[Level, ...] = field(default=(), repr=False)  # in the fingerprint only when given
+    obstacles: FieldDraw | None = field(default=None, repr=False)  # likewise
+    around: str = field(default="reference", repr=False)  # likewise, when not the default
 
     def __post_init__(self) -> None:
         def pair(key: str, x: Any) -> tuple[float, float]:
@@ -121,6 +134,14 @@ class Draw:
                 raise ValueError(f"levels[{k}]: the same label as levels[{same[0]}] ({level.label!r}); give each "
                                  "level its own settings or name")
         object.__setattr__(self, "levels", levels)
+        if self.around not in STARTS_AROUND:
+            raise ValueError(f"around: expected one of {', '.join(STARTS_AROUND)}, got {self.around!r}")
+        if self.around == "places" and self.offsets:
+            raise ValueError("around: places draws each start around its place from the base scenario's offsets; "
+                             "it cannot be used with offsets (drawn offset sets)")
+        if self.obstacles is not None and not isinstance(self.obstacles, FieldDraw):
+            raise ValueError(f"obstacles: expected a formation.sweep.FieldDraw or None, got "
+                             f"{type(self.obstacles).__name__}")
 
     def level_of(self, trial: int) -> tuple[int, int]:
         """``(draw, level)`` of trial ``trial``: the draw whose start it runs and its level (``-1``: none)."""
@@ -193,20 +214,40 @@ class SweepSpec:
                 raise ValueError(f"{err} (at {key})" if key else str(err)) from None
         _check_drawn_starts(self)
 
+    def world(self, index: int) -> Scenario:
+        """The base scenario with field ``index``'s obstacles (``draw.obstacles``; the base itself without).
+
+        Raises
+        ------
+        ValueError
+            ``draw.obstacles: MESSAGE`` when the field cannot be drawn.
+        """
+        if self.draw.obstacles is None:
+            return self.base
+        try:
+            return field_world(self.base, draw_field(self.base, self.draw.obstacles, field_rng(self.seed, index),
+                                                     index))
+        except ScenarioError as err:  # a drawn name the base already uses
+            raise ValueError(f"draw.obstacles: field {index}: {err.key}: {err.message}") from None
+        except ValueError as err:
+            raise ValueError(f"draw.{err}") from None
+
     def bases(self) -> list[tuple[str, Scenario]]:
-        """The base scenario at each level (``draw.levels[K]``), or the base alone (key ``""``).
+        """The base scenario at each level (``draw.levels[K]``), or the base alone (key ``""``); with a drawn
+        field, with field 0's obstacles (what a supervisor or an engine refuses of obstacles is seen).
 
         Raises
         ------
         ValueError
             ``draw.levels[K].TABLE.KEY: MESSAGE`` for a level the scenario's rules refuse.
         """
+        base = self.world(0)
         if not self.draw.levels:
-            return [("", self.base)]
+            return [("", base)]
         out = []
         for k, level in enumerate(self.draw.levels):
             try:
-                out.append((f"draw.levels[{k}]", level.apply(self.base)))
+                out.append((f"draw.levels[{k}]", level.apply(base)))
             except ScenarioError as err:
                 raise ValueError(f"draw.levels[{k}].{err.key}: {err.message}") from None
         return out
@@ -228,7 +269,9 @@ class SweepSpec:
         are the same sweep.
         """
         text = repr((replace(self.base, source=""), self.trials, self.seed, self.draw, self.chunk)
-                    + ((self.draw.levels,) if self.draw.levels else ()))
+                    + ((self.draw.levels,) if self.draw.levels else ())
+                    + ((self.draw.obstacles,) if self.draw.obstacles is not None else ())
+                    + ((self.draw.around,) if self.draw.around != "reference" else ()))
         return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -294,8 +337,9 @@ def _check_drawn_starts(spec: SweepSpec) -> None:
     from formation.sampling import trial_starts
 
     rng = np.random.default_rng(int(trial_seeds(spec.seed, range(1))[0]))
+    world = spec.world(0)  # draw.obstacles: MESSAGE when the field cannot be drawn
     try:
-        trial_starts(spec.base, rng, radius=spec.draw.radius, heading=spec.draw.heading)
+        trial_starts(world, rng, radius=spec.draw.radius, heading=spec.draw.heading, around=spec.draw.around)
     except ValueError as err:
         raise ValueError(f"draw.radius: {err}") from None
 

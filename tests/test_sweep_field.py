@@ -1,0 +1,252 @@
+"""Obstacle fields drawn for a sweep (``[draw.obstacles]``): where they may lie, which trials share one, and
+that a trial of a field sweep runs as its own scenario would."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import formation as fm
+from _main import run_main
+from formation.scenario_obstacles import reference_clearance
+from formation.sweep import (
+    Draw,
+    FieldDraw,
+    Level,
+    SweepSpec,
+    draw_field,
+    draw_trials,
+    field_rng,
+    load_sweep_spec,
+    replay_trial,
+    run_sweep,
+    trial_scenario,
+)
+from formation.sweep.field import MAX_TRIES
+from formation.uncertainty import NoiseParams
+
+FIELD = FieldDraw(area=(115.0, -40.0, 175.0, 40.0), circles=6, polygons=2, radius=(1.0, 2.5), size=(2.0, 4.0),
+                  sides=5, clearance=1.0, spacing=4.0, share=2)
+
+
+@pytest.fixture(scope="module")
+def base() -> fm.Scenario:
+    return fm.load_scenario("paper").with_options(dt=0.05, duration=8.0)
+
+
+@pytest.fixture(scope="module")
+def spec(base) -> SweepSpec:
+    return SweepSpec(base, trials=6, seed=7, supervisors=("vr-only", "proposed+filter"), chunk=4,
+                     draw=Draw(radius=(10.0, 30.0), obstacles=FIELD))
+
+
+def _same(a: list, b: list) -> bool:
+    """Two lists of trial draws are equal: every array and every other field."""
+    return len(a) == len(b) and all(
+        all(np.array_equal(getattr(x, f.name), getattr(y, f.name)) if isinstance(getattr(x, f.name), np.ndarray)
+            else getattr(x, f.name) == getattr(y, f.name) for f in dataclasses.fields(x))
+        for x, y in zip(a, b, strict=True))
+
+
+def _shape(o: fm.scenario.ObstacleSpec) -> shapely.Geometry:
+    if o.kind == "circle":
+        return shapely.Point(o.center).buffer(o.radius, quad_segs=256)
+    return shapely.Polygon(o.vertices)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), index=st.integers(0, 10**6))
+def test_a_field_keeps_its_distances(base, seed, index):
+    """Every drawn obstacle is in the box, a valid shape, D + clearance from every start and from the reference's
+    path over the run (exact), and ``spacing`` from every other (shapely's distance between the shapes)."""
+    obs = draw_field(base, FIELD, field_rng(seed, index), index)
+    assert [o.kind for o in obs] == ["polygon"] * FIELD.polygons + ["circle"] * FIELD.circles
+    assert len({o.name for o in obs}) == len(obs)
+    shapes = [_shape(o) for o in obs]
+    x0, y0, x1, y1 = FIELD.area
+    for o, s in zip(obs, shapes, strict=True):
+        assert s.is_valid and s.area > 0
+        if o.kind == "polygon":
+            assert len(o.vertices) == FIELD.sides
+            d = np.hypot(*(np.asarray(o.vertices) - np.asarray(s.centroid.coords[0])).T)
+            assert d.max() <= 2 * FIELD.size[1]
+        else:
+            assert x0 <= o.center[0] <= x1 and y0 <= o.center[1] <= y1
+            assert FIELD.radius[0] <= o.radius <= FIELD.radius[1]
+    clear = base.robot.D + FIELD.clearance
+    for p in [base.reference.pose, *(f.pose for f in base.followers)]:
+        assert min(s.distance(shapely.Point(p[:2])) for s in shapes) >= clear - 1e-3  # the circles' polygons
+    world = fm.scenario.replace(base, obstacles=obs)
+    d, _ = reference_clearance(world.obstacle_set(), base.reference.pose, list(base.reference.velocity),
+                               base.sim.duration)
+    assert d.min() >= clear - 1e-9
+    for i in range(len(shapes)):
+        for j in range(i):
+            assert shapes[i].distance(shapes[j]) >= FIELD.spacing - 1e-3
+
+
+def test_trials_share_a_field_as_told_and_start_clear_of_it(spec, base):
+    """Draws ``d`` and ``d'`` share a field when ``d // share == d' // share``, and only then; every start keeps D
+    from every obstacle of its field; any subset of trials draws what the whole draws."""
+    draws = draw_trials(spec)
+    assert [d.field for d in draws] == [k // FIELD.share for k in range(spec.trials)]
+    for a in draws:
+        for b in draws:
+            assert (a.obstacles == b.obstacles) == (a.field == b.field)
+    for d in draws:
+        world = d.world(base)
+        sd = world.obstacle_set().signed_distance(d.starts[:, :2])
+        assert sd.min() >= base.robot.D
+    assert _same(draw_trials(spec, [5, 2]), [draws[5], draws[2]])
+    other = dataclasses.replace(spec, chunk=1)
+    assert _same(draw_trials(other), draws)
+
+
+def test_a_field_is_its_own_stream(spec):
+    """A field depends on (seed, index) alone: the trials' starts do not move it, and another seed draws another."""
+    one = draw_field(spec.base, FIELD, field_rng(7, 1), 1)
+    assert draw_trials(spec, [2])[0].obstacles == one
+    assert draw_field(spec.base, FIELD, field_rng(8, 1), 1) != one
+    assert draw_field(spec.base, FIELD, field_rng(7, 2), 2) != one
+
+
+@pytest.fixture(scope="module")
+def out(spec, tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("field")
+    run_sweep(spec, folder)
+    return folder
+
+
+def test_rows_are_the_trials_own_runs(spec, out):
+    """Every row of a field sweep is the run of its trial's scenario (its field's obstacles put in): the same
+    metrics as simulating that scenario alone; the rows say which field they ran."""
+    df = pd.read_parquet(out / "results.parquet")
+    assert list(df["field"].drop_duplicates()) == [0, 1, 2]
+    assert df["min_obstacle_clearance"].notna().all()
+    draws = draw_trials(spec)
+    for sup in spec.supervisors:
+        for k in (1, 4):
+            row = df[(df.supervisor == sup) & (df.trial == k)].iloc[0]
+            run = fm.simulate(trial_scenario(spec.base, draws[k], sup))
+            m = run.summary
+            assert row["min_distance"] == pytest.approx(m["min_distance_overall"], abs=1e-9)
+            assert row["contact"] == m["contact"] and row["reached"] == m["reached"]
+            assert row["obstacle_contact"] == m["obstacle_contact"]
+            assert row["min_obstacle_clearance"] == pytest.approx(m["obstacle_clearance_overall"], abs=1e-9)
+
+
+def test_replay_rebuilds_the_field(spec, out):
+    """``formation replay`` rebuilds a trial's field from sweep.json: the same obstacles, the same row."""
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["draw"]["obstacles"] == FIELD.record()
+    run = replay_trial(out, 3, "proposed+filter")
+    assert run.scenario.obstacles == draw_trials(spec, [3])[0].obstacles
+    row = pd.read_parquet(out / "results.parquet").query("supervisor == 'proposed+filter' and trial == 3").iloc[0]
+    assert row["min_obstacle_clearance"] == pytest.approx(run.summary["obstacle_clearance_overall"], abs=1e-9)
+
+
+def test_fields_and_levels_together(base):
+    """With levels, the field follows the draw (``k // L``): every level of a draw runs in the same field."""
+    levels = (Level(name="exact"), Level(noise=NoiseParams(position=0.05, clip=3.0)))
+    sp = SweepSpec(base, trials=8, seed=7, supervisors=("proposed",), chunk=8,
+                   draw=Draw(radius=(10.0, 30.0), obstacles=FIELD, levels=levels))
+    draws = draw_trials(sp)
+    assert [d.field for d in draws] == [(k // 2) // FIELD.share for k in range(8)]
+    assert draws[0].obstacles == draws[1].obstacles and draws[0].starts.tolist() == draws[1].starts.tolist()
+
+
+def test_a_spec_without_a_field_keeps_its_fingerprint(base):
+    """Adding the field option changed nothing of a spec that draws none: its fingerprint is the text it was."""
+    sp = SweepSpec(base, trials=4, seed=1, chunk=2)
+    assert "obstacles" not in repr(sp.draw)
+    with_field = dataclasses.replace(sp, draw=Draw(obstacles=FIELD))
+    assert with_field.fingerprint() != sp.fingerprint()
+
+
+def _spec_file(tmp_path: Path, table: str) -> Path:
+    p = tmp_path / "s.toml"
+    p.write_text(f'scenario = "paper"\ntrials = 2\nseed = 1\nduration = 4.0\n\n[draw.obstacles]\n{table}\n')
+    return p
+
+
+@pytest.mark.parametrize(("table", "key", "says"), [
+    ("circles = 3", "draw.obstacles.area", "missing required key"),
+    ("area = [0, 0, 1]\ncircles = 1", "draw.obstacles.area", "expected"),
+    ("area = [200, -10, 100, 10]\ncircles = 1", "draw.obstacles.area", "x0 < x1"),
+    ("area = [120, -10, 160, 10]", "draw.obstacles.circles", "circles + polygons from 1"),
+    ("area = [120, -10, 160, 10]\ncircles = -1", "draw.obstacles.circles", "an integer from 0"),
+    ("area = [120, -10, 160, 10]\ncircles = 1\nradius = [2, 1]", "draw.obstacles.radius", "min <= max"),
+    ("area = [120, -10, 160, 10]\npolygons = 1\nsides = 2", "draw.obstacles.sides", "an integer from 3"),
+    ("area = [120, -10, 160, 10]\ncircles = 1\nspacing = -1.0", "draw.obstacles.spacing", "a distance from 0"),
+    ("area = [120, -10, 160, 10]\ncircles = 1\nshare = 0", "draw.obstacles.share", "an integer from 1"),
+    ("area = [120, -10, 160, 10]\ncircle = 1", "draw.obstacles.circle", "circles"),
+    ("area = [100, -1, 112, 1]\ncircles = 1", "draw.obstacles", f"no place in {MAX_TRIES:,} tries"),
+])
+def test_bad_field_tables_get_one_line(tmp_path, capsys, table, key, says):
+    """Every bad ``[draw.obstacles]`` is refused with the file, the key and what was expected (docs/errors.md);
+    the CLI says it in one line with exit code 2."""
+    path = _spec_file(tmp_path, table)
+    with pytest.raises(fm.ScenarioError) as err:
+        load_sweep_spec(path)
+    assert err.value.key == key and says in err.value.message
+    code, out, errs = run_main(["sweep", str(path), "--out", str(tmp_path / "o"), "--no-progress"], capsys)
+    assert code == 2 and not out and len(errs.strip().splitlines()) == 1 and f"{path}: {key}: " in errs
+    assert not (tmp_path / "o").exists()
+
+
+def test_starts_around_their_places(base):
+    """``around = "places"``: every follower starts within the annulus around its own place at t = 0 (the paper's
+    VRR of the reference's start pose), the robots 2D apart; a spec that leaves it out keeps its fingerprint."""
+    from formation.kinematics import vrr_point
+
+    sp = SweepSpec(base, trials=20, seed=4, chunk=5, draw=Draw(radius=(1.0, 6.0), around="places"))
+    places = vrr_point(np.asarray(base.reference.pose)[None], np.array([f.offset for f in base.followers]))
+    for d in draw_trials(sp):
+        gap = np.hypot(*(d.starts[:, :2] - places).T)
+        assert np.all((gap >= 1.0) & (gap <= 6.0))
+        pts = np.vstack([base.reference.pose[:2], d.starts[:, :2]])
+        dist = np.hypot(*(pts[:, None] - pts[None]).transpose(2, 0, 1)) + np.eye(len(pts)) * 1e9
+        assert dist.min() >= 2 * base.robot.D
+    plain = SweepSpec(base, trials=2, seed=4, draw=Draw(radius=(10.0, 30.0)))
+    assert "around" not in repr(plain.draw)
+    assert dataclasses.replace(plain, draw=Draw(radius=(10.0, 30.0), around="places")).fingerprint() \
+        != plain.fingerprint()
+
+
+@pytest.mark.parametrize(("draw", "says"), [
+    ('around = "place"', "expected one of reference, places"),
+    ('around = "places"\noffsets = [[[10.0, 10.0], [-10.0, 1.0]]]', "cannot be used with offsets"),
+])
+def test_bad_around_gets_one_line(tmp_path, draw, says):
+    p = tmp_path / "s.toml"
+    p.write_text(f'scenario = "paper"\ntrials = 2\nseed = 1\n\n[draw]\n{draw}\n')
+    with pytest.raises(fm.ScenarioError) as err:
+        load_sweep_spec(p)
+    assert err.value.key == "draw.around" and says in err.value.message
+
+
+def test_the_field_scenario_is_trial_0_of_the_field_sweep():
+    """The built-in scenario ``field`` is what benchmarks/field_scenario.py writes: trial 0 of the sweep ``field``
+    (its starts and field 0's obstacles); the file is the same text, and it reads back as that trial."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    loader = importlib.util.spec_from_file_location("field_scenario", root / "benchmarks" / "field_scenario.py")
+    assert loader is not None and loader.loader is not None
+    mod = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(mod)
+    assert mod.PATH.read_text(encoding="utf-8") == mod.text(), "run python benchmarks/field_scenario.py"
+    spec = load_sweep_spec("field")
+    sc = fm.load_scenario("field")
+    trial = trial_scenario(spec.base, draw_trials(spec, [0])[0], "proposed+filter")
+    assert sc.obstacles == trial.obstacles and len(sc.obstacles) == 23
+    assert [f.pose for f in sc.followers] == [f.pose for f in trial.followers]
+    assert sc.supervisor == "proposed+filter" and sc.sim.duration == 120.0
