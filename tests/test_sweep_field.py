@@ -30,10 +30,10 @@ from formation.sweep import (
     run_sweep,
     trial_scenario,
 )
-from formation.sweep.field import MAX_TRIES
+from formation.sweep.field import MAX_TRIES, start_region
 from formation.uncertainty import NoiseParams
 
-FIELD = FieldDraw(area=(115.0, -40.0, 175.0, 40.0), circles=6, polygons=2, radius=(1.0, 2.5), size=(2.0, 4.0),
+FIELD = FieldDraw(area=(75.0, -40.0, 175.0, 40.0), circles=6, polygons=2, radius=(1.0, 2.5), size=(2.0, 4.0),
                   sides=5, clearance=1.0, spacing=4.0, share=2)
 
 
@@ -65,9 +65,11 @@ def _shape(o: fm.scenario.ObstacleSpec) -> shapely.Geometry:
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), index=st.integers(0, 10**6))
 def test_a_field_keeps_its_distances(base, seed, index):
-    """Every drawn obstacle is in the box, a valid shape, D + clearance from every start and from the reference's
-    path over the run (exact), and ``spacing`` from every other (shapely's distance between the shapes)."""
-    obs = draw_field(base, FIELD, field_rng(seed, index), index)
+    """Every drawn obstacle is in the box, a valid shape, D + clearance from the starts' region (here the places'
+    discs), the reference's start and its path over the run (exact), and ``spacing`` from every other (shapely's
+    distance between the shapes)."""
+    centres, reach = start_region(base, 6.0, "places")
+    obs = draw_field(base, FIELD, field_rng(seed, index), index, region=(centres, reach))
     assert [o.kind for o in obs] == ["polygon"] * FIELD.polygons + ["circle"] * FIELD.circles
     assert len({o.name for o in obs}) == len(obs)
     shapes = [_shape(o) for o in obs]
@@ -82,11 +84,13 @@ def test_a_field_keeps_its_distances(base, seed, index):
             assert x0 <= o.center[0] <= x1 and y0 <= o.center[1] <= y1
             assert FIELD.radius[0] <= o.radius <= FIELD.radius[1]
     clear = base.robot.D + FIELD.clearance
-    for p in [base.reference.pose, *(f.pose for f in base.followers)]:
-        assert min(s.distance(shapely.Point(p[:2])) for s in shapes) >= clear - 1e-3  # the circles' polygons
-    world = fm.scenario.replace(base, obstacles=obs)
-    d, _ = reference_clearance(world.obstacle_set(), base.reference.pose, list(base.reference.velocity),
-                               base.sim.duration)
+    discs = [shapely.Point(base.reference.pose[:2]), *(shapely.Point(c).buffer(reach, quad_segs=256) for c in centres)]
+    for disc in discs:
+        assert min(s.distance(disc) for s in shapes) >= clear - 1e-3  # the circles as polygons
+    from formation.obstacles import Obstacles
+
+    d, _ = reference_clearance(Obstacles.from_shapes([o.shape() for o in obs]), base.reference.pose,
+                               list(base.reference.velocity), base.sim.duration)
     assert d.min() >= clear - 1e-9
     for i in range(len(shapes)):
         for j in range(i):
@@ -95,7 +99,8 @@ def test_a_field_keeps_its_distances(base, seed, index):
 
 def test_trials_share_a_field_as_told_and_start_clear_of_it(spec, base):
     """Draws ``d`` and ``d'`` share a field when ``d // share == d' // share``, and only then; every start keeps D
-    from every obstacle of its field; any subset of trials draws what the whole draws."""
+    from every obstacle of its field, and is the start of the same spec without the field; any subset of trials
+    draws what the whole draws."""
     draws = draw_trials(spec)
     assert [d.field for d in draws] == [k // FIELD.share for k in range(spec.trials)]
     for a in draws:
@@ -108,14 +113,17 @@ def test_trials_share_a_field_as_told_and_start_clear_of_it(spec, base):
     assert _same(draw_trials(spec, [5, 2]), [draws[5], draws[2]])
     other = dataclasses.replace(spec, chunk=1)
     assert _same(draw_trials(other), draws)
+    plain = draw_trials(dataclasses.replace(spec, draw=Draw(radius=spec.draw.radius)))
+    assert all(np.array_equal(a.starts, b.starts) for a, b in zip(draws, plain, strict=True))
 
 
 def test_a_field_is_its_own_stream(spec):
     """A field depends on (seed, index) alone: the trials' starts do not move it, and another seed draws another."""
-    one = draw_field(spec.base, FIELD, field_rng(7, 1), 1)
-    assert draw_trials(spec, [2])[0].obstacles == one
-    assert draw_field(spec.base, FIELD, field_rng(8, 1), 1) != one
-    assert draw_field(spec.base, FIELD, field_rng(7, 2), 2) != one
+    region = start_region(spec.base, spec.draw.radius[1])
+    one = draw_field(spec.base, FIELD, field_rng(7, 1), 1, region=region)
+    assert draw_trials(spec, [2])[0].obstacles == one == spec.field(1)
+    assert draw_field(spec.base, FIELD, field_rng(8, 1), 1, region=region) != one
+    assert draw_field(spec.base, FIELD, field_rng(7, 2), 2, region=region) != one
 
 
 @pytest.fixture(scope="module")
@@ -250,3 +258,56 @@ def test_the_field_scenario_is_trial_0_of_the_field_sweep():
     assert sc.obstacles == trial.obstacles and len(sc.obstacles) == 23
     assert [f.pose for f in sc.followers] == [f.pose for f in trial.followers]
     assert sc.supervisor == "proposed+filter" and sc.sim.duration == 120.0
+
+
+def test_the_readme_figures_of_field():
+    """The README's line for ``formation run field``: under ``proposed+filter`` no contact of either kind in
+    continuous time, the closest pair 6.91 m apart, 4.00 m from the nearest obstacle, in place by 103.42 s."""
+    s = fm.simulate(fm.load_scenario("field")).summary
+    assert s["supervisor"] == "proposed+filter" and s["min_distance_continuous"]
+    assert not s["contact"] and not s["obstacle_contact"] and s["reached"]
+    figures = (f"closest pair {s['min_distance_overall']:.2f} m, closest to an obstacle "
+               f"{s['obstacle_clearance_overall']:.2f} m, in place by {max(s['time_to_formation'].values()):.2f} s")
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    line = next(x for x in readme.splitlines() if x.strip().startswith("formation run field "))
+    assert figures in line, line
+
+
+def test_drawn_names_skip_the_base_scenarios_own(base):
+    """A base scenario whose obstacle is named ``circle1`` gets ``circle2``, ... from the field, never a clash."""
+    own = fm.scenario.ObstacleSpec(kind="circle", name="circle1", center=(60.0, 80.0), radius=1.0)
+    sc = fm.scenario.replace(base, obstacles=(own,))
+    names = [o.name for o in draw_field(sc, FIELD, field_rng(1, 0))]
+    assert "circle1" not in names and names[FIELD.polygons] == "circle2" and len(set(names)) == len(names)
+
+
+def test_a_field_that_cannot_be_drawn_stops_the_sweep_before_it_writes(base, tmp_path, capsys):
+    """Reading the spec draws field 0; ``formation check`` and ``formation sweep`` draw every field first, so a
+    later field that finds no place stops them in one line, the folder never made."""
+    crowded = FieldDraw(area=(60.0, -40.0, 130.0, 40.0), circles=35, radius=(2.0, 4.0), spacing=1.0)  # field 1 fails
+    sp = SweepSpec(base, trials=40, seed=1, chunk=1, draw=Draw(radius=(10.0, 30.0), obstacles=crowded))
+    with pytest.raises(ValueError, match=r"^draw\.obstacles: field \d+: circle \d+ found no place"):
+        sp.check_fields()
+    with pytest.raises(ValueError, match="no place"):
+        run_sweep(sp, tmp_path / "o")
+    assert not (tmp_path / "o").exists()
+    path = tmp_path / "late.toml"
+    path.write_text('scenario = "paper"\ntrials = 40\nseed = 1\nchunk = 1\nduration = 8.0\ndt = 0.05\n\n[draw]\n'
+                    'radius = [10.0, 30.0]\n\n[draw.obstacles]\narea = [60.0, -40.0, 130.0, 40.0]\ncircles = 35\n'
+                    'radius = [2.0, 4.0]\nspacing = 1.0\n')
+    for args in (["check", str(path)], ["sweep", str(path), "--out", str(tmp_path / "p"), "--no-progress"],
+                 ["sweep", str(path), "--seed", "1", "--out", str(tmp_path / "p"), "--no-progress"]):
+        code, _, errs = run_main(args, capsys)
+        assert code == 2 and len(errs.strip().splitlines()) == 1, errs
+        assert f"{path}: draw.obstacles: field " in errs and "--draw" not in errs
+    assert not (tmp_path / "p").exists()
+
+
+def test_the_report_says_what_was_drawn(out):
+    """``formation report`` of a field sweep names the field (its counts, how many) and where the starts were."""
+    from formation.report import write_report
+
+    write_report(out)
+    text = (out / "report.md").read_text(encoding="utf-8")
+    assert "annulus [10.0, 30.0] m around the reference" in text
+    assert "An obstacle field for every 2 draws (3 fields): 6 circles" in text and "2 polygons (5 vertices" in text

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from formation.cli_process import shown
-from formation.scenario import Scenario, load_scenario
+from formation.scenario import Scenario, ScenarioError, load_scenario
 from formation.sweep.spec import SweepSpec
 
 __all__ = ["check"]
@@ -29,6 +29,10 @@ def check(
 
     if is_sweep_spec(path):
         spec = load_sweep_spec(path)
+        try:
+            spec.check_fields()
+        except ValueError as err:
+            raise ScenarioError(str(path), *str(err).split(": ", 1)) from None
         typer.echo(f"{shown(path)}: ok — sweep spec, {spec.trials:,} trials x {len(spec.supervisors)} supervisors")
         _spec_lines(spec)
         _scenario_lines(spec.base, "  base scenario", spec.supervisors)
@@ -57,7 +61,8 @@ def _spec_lines(spec: SweepSpec) -> None:
         typer.echo(f"  obstacles: {fields:,} fields (one per {f.share:,} draws) of {f.circles} circles (radius "
                    f"{f.radius[0]:g}-{f.radius[1]:g} m) and {f.polygons} polygons ({f.sides} vertices "
                    f"{f.size[0]:g}-{f.size[1]:g} m from the centre), centres in x {x0:g}..{x1:g}, y {y0:g}..{y1:g}; "
-                   f"{f.clearance:g} m beyond D from the starts and the reference's path, {f.spacing:g} m apart")
+                   f"{f.clearance:g} m beyond D from the starts' region and the reference's path, {f.spacing:g} m "
+                   "apart; every field drawn")
     if d.levels:
         typer.echo(f"  levels: {len(d.levels)}, each on the same {spec.trials // len(d.levels):,} starts "
                    f"(trial k: level k mod {len(d.levels)})")

@@ -122,8 +122,14 @@ def sweep(
                 seed=sp.seed if seed is None else seed,
                 base=sp.base.with_options(backend=backend_option(backend)),
             )
+        except ValueError as err:  # an option's own message (--trials, --seed, --supervisors), or the spec's
+            key = str(err).partition(":")[0]
+            raise BadInputError(f"--{err}" if key in ("trials", "seed", "supervisors") else f"{paths[0]}: {err}") \
+                from None
+        try:
+            sp.check_fields()
         except ValueError as err:
-            raise BadInputError(f"--{err}") from None
+            raise BadInputError(f"{paths[0]}: {err}") from None
         total = sp.trials * len(sp.supervisors)
     else:
         files = scenario_paths(paths)

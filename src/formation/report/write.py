@@ -133,7 +133,8 @@ def _describe(meta: dict[str, Any], df) -> list[str]:
             headings = "any heading"
         else:
             headings = f"headings in [{heading[0]:.3g}, {heading[1]:.3g}] rad relative to the reference's"
-        drawn = [f"follower starts in the annulus {dr.get('radius')} m around the reference, {headings}"]
+        around = "their places" if dr.get("around") == "places" else "the reference"
+        drawn = [f"follower starts in the annulus {dr.get('radius')} m around {around}, {headings}"]
         if dr.get("offsets"):
             drawn.append(f"offsets from {len(dr['offsets'])} sets")
         if dr.get("vr"):
@@ -141,6 +142,12 @@ def _describe(meta: dict[str, Any], df) -> list[str]:
         if dr.get("ll"):
             drawn.append(f"l-l gains in {dr['ll']}")
         lines.append("Drawn per trial: " + "; ".join(drawn) + ".")
+        if (fd := dr.get("obstacles")):
+            fields = df["field"].nunique() if "field" in df else "?"
+            lines.append(f"An obstacle field for every {fd['share']} draws ({fields} fields): {fd['circles']} circles "
+                         f"(radius {fd['radius']} m) and {fd['polygons']} polygons ({fd['sides']} vertices "
+                         f"{fd['size']} m from the centre) with centres in {fd['area']}, {fd['clearance']} m beyond D "
+                         f"from the start region and the reference's path, {fd['spacing']} m apart.")
         if dr.get("levels"):
             n = len(dr["levels"])
             names = sorted(set(df["level_name"].astype(str))) if "level_name" in df else []

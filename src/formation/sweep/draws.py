@@ -7,8 +7,9 @@ and the trial's generator is ``numpy.random.default_rng(seed)``, from which
 ``(spec.seed, trial)``, never on the chunk size or the executor. With
 ``L`` levels (``draw.levels``) trial ``k`` takes draw ``k // L`` (drawn from
 that trial's generator) at level ``k % L``, and its own seed for its noise.
-With a drawn obstacle field (``draw.obstacles``), draw ``d`` is drawn among the
-obstacles of field ``d // share`` (:mod:`formation.sweep.field`).
+With a drawn obstacle field (``draw.obstacles``), draw ``d`` runs among the
+obstacles of field ``d // share`` (:mod:`formation.sweep.field`), which keep
+clear of the region its starts are drawn in.
 """
 
 from __future__ import annotations
@@ -59,11 +60,11 @@ class TrialDraw:
     obstacles: tuple[ObstacleSpec, ...] = ()
 
     def world(self, base: Scenario) -> Scenario:
-        """``base`` as this trial runs it, before its draw is put in: its field's obstacles added, its level's
-        tables set."""
+        """``base`` as this trial's batch runs it: its field's obstacles added (the followers at this trial's
+        starts, which keep clear of them), its level's tables set."""
         from formation.sweep.field import field_world
 
-        sc = field_world(base, self.obstacles)
+        sc = field_world(base, self.obstacles, self.starts)
         return sc if self.setting is None else self.setting.apply(sc)
 
 
@@ -107,8 +108,8 @@ def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[Tr
     Trial ``k`` uses only ``numpy.random.default_rng(trial_seeds(...)[k])``,
     so any subset gives the same draw for the same trial; with levels, trial
     ``k`` is draw ``k // L`` at level ``k % L`` (:meth:`Draw.level_of`); with a
-    drawn field, draw ``d`` is drawn among the obstacles of field ``d // share``
-    (:meth:`SweepSpec.world`).
+    drawn field, draw ``d`` runs among the obstacles of field ``d // share``
+    (:meth:`SweepSpec.field`), its starts drawn as without it.
     """
     idx = range(spec.trials) if trials is None else list(trials)
     field = spec.draw.obstacles
@@ -116,17 +117,14 @@ def draw_trials(spec: SweepSpec, trials: Iterable[int] | None = None) -> list[Tr
         return [draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))) for s in trial_seeds(spec.seed, idx)]
     where = [spec.draw.level_of(k) for k in idx]
     seeds = trial_seeds(spec.seed, [d for d, _ in where])
-    worlds: dict[int, Scenario] = {}
-    own = len(spec.base.obstacles)
+    fields: dict[int, tuple[ObstacleSpec, ...]] = {}
     out = []
     for s, (d, lv) in zip(seeds, where, strict=True):
         at = -1 if field is None else field.field_of(d)
-        if at not in worlds:
-            worlds[at] = spec.world(at) if at >= 0 else spec.base
-        base = worlds[at]
-        out.append(replace(draw_trial(base, spec.draw, np.random.default_rng(int(s))), level=lv,
-                           setting=spec.draw.levels[lv] if lv >= 0 else None, field=at,
-                           obstacles=base.obstacles[own:]))
+        if at not in fields:
+            fields[at] = spec.field(at) if at >= 0 else ()
+        out.append(replace(draw_trial(spec.base, spec.draw, np.random.default_rng(int(s))), level=lv,
+                           setting=spec.draw.levels[lv] if lv >= 0 else None, field=at, obstacles=fields[at]))
     return out
 
 

@@ -19,15 +19,20 @@ star-shaped from its centre (its edges never cross), convex or not. An
 obstacle is placed when its enclosing circle (the circle's own, a polygon's
 about its centre with its farthest vertex's distance) keeps
 
-* ``D + clearance`` from every robot's start in the base scenario and from the
-  reference's path over the whole run (exactly, as
-  :func:`formation.scenario_obstacles.reference_clearance` gives it);
+* ``D + clearance`` from the region the starts are drawn from (the
+  ``region`` discs: the annulus's outer disc round the reference's start, or
+  one round each follower's place, :func:`start_region`), from the
+  reference's start and from the reference's path over the whole run
+  (exactly, as :func:`formation.scenario_obstacles.reference_clearance` gives
+  it);
 * ``spacing`` from the enclosing circles of the obstacles placed before and
-  from the base scenario's own obstacles.
+  from the base scenario's own obstacles (at ``t = 0``).
 
 The enclosing circle is a bound: the obstacle itself keeps at least as much.
-The obstacles are named ``polygon1``, ... then ``circle1``, ... and come after
-the base scenario's own.
+No start is drawn near an obstacle, so a trial's starts are those of the same
+spec without the field. The obstacles are named ``polygon1``, ... then
+``circle1``, ... (a name the base scenario already uses is skipped) and come
+after the base scenario's own.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ from formation.specs_world import ObstacleSpec
 if TYPE_CHECKING:
     from formation.scenario import Scenario
 
-__all__ = ["FIELD_KEY", "MAX_TRIES", "FieldDraw", "draw_field", "field_rng", "field_world"]
+__all__ = ["FIELD_KEY", "MAX_TRIES", "MIN_SIZE", "FieldDraw", "draw_field", "field_rng", "field_world", "start_region"]
 
 #: The first word of a field's spawn key: trials' keys have one word, so no field shares a trial's stream.
 FIELD_KEY = 0x6669656C64
@@ -56,6 +61,8 @@ MAX_TRIES = 1000
 MAX_OBSTACLES = 1000
 #: Most vertices of a drawn polygon.
 MAX_SIDES = 64
+#: Smallest radius or vertex distance [m]: a polygon smaller than this may round to no area.
+MIN_SIZE = 1e-3
 
 
 def _pair(key: str, x: Any, positive: bool) -> tuple[float, float]:
@@ -65,8 +72,8 @@ def _pair(key: str, x: Any, positive: bool) -> tuple[float, float]:
         raise ValueError(f"{key}: expected a range [min, max], got {x!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi and abs(lo) <= 1e9 and abs(hi) <= 1e9):
         raise ValueError(f"{key}: expected finite min <= max of magnitude at most 1e9, got {x!r}")
-    if positive and not lo > 0.0:
-        raise ValueError(f"{key}: expected sizes > 0, got {x!r}")
+    if positive and not lo >= MIN_SIZE:
+        raise ValueError(f"{key}: expected sizes of at least {MIN_SIZE:g} m, got {x!r}")
     return lo, hi
 
 
@@ -155,9 +162,24 @@ def field_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(FIELD_KEY, index)))
 
 
-def draw_field(base: Scenario, spec: FieldDraw, rng: np.random.Generator, index: int = 0
-               ) -> tuple[ObstacleSpec, ...]:
-    """The obstacles of one field, drawn from ``rng`` clear of ``base``'s starts and reference path.
+def start_region(base: Scenario, radius: float, around: str = "reference") -> tuple[np.ndarray, float]:
+    """The discs the starts are drawn in: centres (M, 2) and their radius ``radius`` (the annulus's outer one).
+
+    ``around = "reference"``: the disc round the reference's start; ``"places"``: one round each follower's
+    place at ``t = 0`` (:func:`formation.sampling.trial_starts`).
+    """
+    from formation.kinematics import vrr_point
+
+    ref = np.asarray(base.reference.pose, dtype=float)
+    if around == "places":
+        return np.asarray(vrr_point(ref[None], np.array([f.offset for f in base.followers], dtype=float))), radius
+    return ref[None, :2], radius
+
+
+def draw_field(base: Scenario, spec: FieldDraw, rng: np.random.Generator, index: int = 0, *,
+               region: tuple[np.ndarray, float] | None = None) -> tuple[ObstacleSpec, ...]:
+    """The obstacles of one field, drawn from ``rng`` clear of ``region`` (:func:`start_region`; default: the
+    reference's start alone) and of the reference's start and path.
 
     Raises
     ------
@@ -165,7 +187,9 @@ def draw_field(base: Scenario, spec: FieldDraw, rng: np.random.Generator, index:
         ``obstacles: MESSAGE`` when an obstacle finds no place in :data:`MAX_TRIES` tries (field ``index``).
     """
     clear = base.robot.D + spec.clearance
-    starts = np.array([base.reference.pose, *(f.pose for f in base.followers)], dtype=float)[:, :2]
+    centres, reach = region if region is not None else (np.empty((0, 2)), 0.0)
+    keep = np.vstack([np.asarray(base.reference.pose, dtype=float)[None, :2], centres])  # (M + 1, 2)
+    keep_r = np.r_[0.0, np.full(len(centres), float(reach))]
     own = base.obstacle_set()
     u0, schedule = base.reference_inputs()
     path = None
@@ -173,28 +197,33 @@ def draw_field(base: Scenario, spec: FieldDraw, rng: np.random.Generator, index:
         from formation.reference_path import pieces
 
         path = pieces(np.asarray(base.reference.pose, dtype=float), u0, schedule, base.sim.dt, base.sim.steps)
+    used = set(base.names) | set(base.obstacle_names)
     placed: list[tuple[float, float, float]] = []
     out: list[ObstacleSpec] = []
     x0, y0, x1, y1 = spec.area
     for kind, count in (("polygon", spec.polygons), ("circle", spec.circles)):
+        number = 0
         for j in range(count):
+            number += 1
+            while f"{kind}{number}" in used:
+                number += 1
+            name = f"{kind}{number}"
             for _ in range(MAX_TRIES):
                 c = rng.uniform((x0, y0), (x1, y1))
                 if kind == "circle":
                     r = float(rng.uniform(*spec.radius))
-                    shape = ObstacleSpec(kind="circle", name=f"circle{j + 1}", center=(float(c[0]), float(c[1])),
-                                         radius=r)
+                    shape = ObstacleSpec(kind="circle", name=name, center=(float(c[0]), float(c[1])), radius=r)
                 else:
-                    shape, r = _polygon(rng, c, spec, f"polygon{j + 1}")
-                if _fits(c, r, placed, starts, own, clear, spec.spacing, base, u0, path):
+                    shape, r = _polygon(rng, c, spec, name)
+                if _fits(c, r, placed, (keep, keep_r), own, clear, spec.spacing, base, u0, path):
                     placed.append((float(c[0]), float(c[1]), r))
                     out.append(shape)
                     break
             else:
                 raise ValueError(f"obstacles: field {index}: {kind} {j + 1} found no place in {MAX_TRIES:,} tries "
-                                 f"(its enclosing circle {clear:g} m from every start and from the reference's path, "
-                                 f"{spec.spacing:g} m from the others); enlarge area, or lower circles, polygons, "
-                                 "radius, size, clearance or spacing")
+                                 f"(its enclosing circle {clear:g} m from the starts' region and from the "
+                                 f"reference's path, {spec.spacing:g} m from the others); enlarge area, or lower "
+                                 "circles, polygons, radius, size, clearance or spacing")
     return tuple(out)
 
 
@@ -209,11 +238,12 @@ def _polygon(rng: np.random.Generator, c: np.ndarray, spec: FieldDraw, name: str
     return ObstacleSpec(kind="polygon", name=name, vertices=vertices), float(dist.max())
 
 
-def _fits(c: np.ndarray, r: float, placed: list[tuple[float, float, float]], starts: np.ndarray,
+def _fits(c: np.ndarray, r: float, placed: list[tuple[float, float, float]], keep: tuple[np.ndarray, np.ndarray],
           own: Obstacles | None, clear: float, spacing: float, base: Scenario, u0: np.ndarray,
           path: Any) -> bool:
-    """Whether the enclosing circle ``(c, r)`` keeps its distances (the module's docstring)."""
-    if np.any(np.hypot(*(starts - c).T) - r < clear):
+    """Whether the enclosing circle ``(c, r)`` keeps its distances (the module's docstring); ``keep`` the discs
+    (centres, radii) of the starts."""
+    if np.any(np.hypot(*(keep[0] - c).T) - keep[1] - r < clear):
         return False
     if placed:
         other = np.asarray(placed)
@@ -227,6 +257,11 @@ def _fits(c: np.ndarray, r: float, placed: list[tuple[float, float, float]], sta
     return bool(d[0] >= clear)
 
 
-def field_world(base: Scenario, obstacles: tuple[ObstacleSpec, ...]) -> Scenario:
-    """``base`` with a field's obstacles after its own (validated as a scenario)."""
-    return replace(base, obstacles=base.obstacles + obstacles) if obstacles else base
+def field_world(base: Scenario, obstacles: tuple[ObstacleSpec, ...], starts: np.ndarray | None = None) -> Scenario:
+    """``base`` with a field's obstacles after its own, its followers at ``starts`` (N - 1, 3) if given
+    (validated as a scenario: no body may touch an obstacle at the start)."""
+    if not obstacles:
+        return base
+    followers = base.followers if starts is None else tuple(
+        replace(f, pose=(float(p[0]), float(p[1]), float(p[2]))) for f, p in zip(base.followers, starts, strict=True))
+    return replace(base, followers=followers, obstacles=base.obstacles + obstacles)

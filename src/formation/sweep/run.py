@@ -262,6 +262,7 @@ def run_sweep(
             compiled += check_backend([base], spec.supervisors)
         except BackendError as err:
             raise BackendError(f"{key}: {err}" if key else str(err)) from None
+    spec.check_fields()  # every field drawn (draw.obstacles: field F: ...) before anything is written
     fresh = _claim(out)
     out = Path(out)
     record = spec_record(spec)

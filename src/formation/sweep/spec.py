@@ -20,9 +20,10 @@ import numpy as np
 
 from formation.sampling import STARTS_AROUND
 from formation.scenario import MAX_MAGNITUDE, Scenario, ScenarioError
+from formation.specs_world import ObstacleSpec
 from formation.supervisor import supervisor_class
 from formation.supervisor.base import UnknownSupervisorError, supervisor_problem
-from formation.sweep.field import FieldDraw, draw_field, field_rng, field_world
+from formation.sweep.field import FieldDraw, draw_field, field_rng, field_world, start_region
 from formation.sweep.levels import Level
 
 __all__ = ["DEFAULT_SUPERVISORS", "MAX_TRIALS", "Draw", "SweepSpec", "check_supervisors", "trial_seeds"]
@@ -205,6 +206,7 @@ class SweepSpec:
             raise ValueError(f"trials: expected a multiple of the {len(self.draw.levels)} levels of draw.levels "
                              f"(each level runs the same starts), got {self.trials}")
         check_supervisors(self.supervisors)
+        _check_drawn_starts(self)
         for key, base in self.bases():  # every level takes every draw: each is checked as a scenario of its own
             _check_runnable(base, self.supervisors, key)
             try:
@@ -212,10 +214,9 @@ class SweepSpec:
                 _check_drawn_gains(base, self.draw)
             except ValueError as err:
                 raise ValueError(f"{err} (at {key})" if key else str(err)) from None
-        _check_drawn_starts(self)
 
-    def world(self, index: int) -> Scenario:
-        """The base scenario with field ``index``'s obstacles (``draw.obstacles``; the base itself without).
+    def field(self, index: int) -> tuple[ObstacleSpec, ...]:
+        """The obstacles of field ``index`` (``draw.obstacles``; none without), clear of the starts' region.
 
         Raises
         ------
@@ -223,14 +224,42 @@ class SweepSpec:
             ``draw.obstacles: MESSAGE`` when the field cannot be drawn.
         """
         if self.draw.obstacles is None:
-            return self.base
+            return ()
+        region = start_region(self.base, self.draw.radius[1], self.draw.around)
         try:
-            return field_world(self.base, draw_field(self.base, self.draw.obstacles, field_rng(self.seed, index),
-                                                     index))
-        except ScenarioError as err:  # a drawn name the base already uses
-            raise ValueError(f"draw.obstacles: field {index}: {err.key}: {err.message}") from None
+            return draw_field(self.base, self.draw.obstacles, field_rng(self.seed, index), index, region=region)
         except ValueError as err:
             raise ValueError(f"draw.{err}") from None
+
+    def world(self, index: int) -> Scenario:
+        """The base scenario with field ``index``'s obstacles, its followers at the starts of the field's first
+        draw (the base itself without a field).
+
+        Raises
+        ------
+        ValueError
+            ``draw.obstacles: MESSAGE`` when the field cannot be drawn or the scenario refuses it.
+        """
+        if self.draw.obstacles is None:
+            return self.base
+        from formation.sweep.draws import draw_trial  # draws imports this module
+
+        first = index * self.draw.obstacles.share
+        starts = draw_trial(self.base, self.draw, np.random.default_rng(int(trial_seeds(self.seed, [first])[0])))
+        try:
+            return field_world(self.base, self.field(index), starts.starts)
+        except ScenarioError as err:
+            raise ValueError(f"draw.obstacles: field {index}: {err.key}: {err.message}") from None
+
+    def check_fields(self) -> None:
+        """Draw every field of the sweep (``draw.obstacles``; a few hundredths of a second each): the first that
+        cannot be drawn raises ``ValueError`` (``draw.obstacles: field F: ...``). :func:`run_sweep` calls it
+        before it writes anything; reading the spec draws field 0 only."""
+        if self.draw.obstacles is None:
+            return
+        draws = -(-self.trials // max(len(self.draw.levels), 1))
+        for f in range(-(-draws // self.draw.obstacles.share)):
+            self.field(f)
 
     def bases(self) -> list[tuple[str, Scenario]]:
         """The base scenario at each level (``draw.levels[K]``), or the base alone (key ``""``); with a drawn
@@ -337,9 +366,8 @@ def _check_drawn_starts(spec: SweepSpec) -> None:
     from formation.sampling import trial_starts
 
     rng = np.random.default_rng(int(trial_seeds(spec.seed, range(1))[0]))
-    world = spec.world(0)  # draw.obstacles: MESSAGE when the field cannot be drawn
     try:
-        trial_starts(world, rng, radius=spec.draw.radius, heading=spec.draw.heading, around=spec.draw.around)
+        trial_starts(spec.base, rng, radius=spec.draw.radius, heading=spec.draw.heading, around=spec.draw.around)
     except ValueError as err:
         raise ValueError(f"draw.radius: {err}") from None
 

@@ -190,9 +190,10 @@ def obstacle_data(run: Run) -> list[dict[str, Any]]:
 
 
 #: Columns of a sweep's table, in order (those the rows have).
-SWEEP_COLUMNS = ("trial", "seed", "supervisor", "scenario", "contact", "reached", "min_distance", "min_distance_pair",
-                 "time_to_formation", "switches", "interventions", "events", "formation_error_final_max",
-                 "path_length", "control_effort", "start_certificate", "error")
+SWEEP_COLUMNS = ("trial", "seed", "field", "supervisor", "scenario", "contact", "reached", "min_distance",
+                 "min_distance_pair", "obstacle_contact", "min_obstacle_clearance", "time_to_formation", "switches",
+                 "interventions", "events", "formation_error_final_max", "path_length", "control_effort",
+                 "start_certificate", "error")
 
 
 def sweep_data(df: Any, meta: dict[str, Any], folder: str | os.PathLike[str]) -> dict[str, Any]:
