@@ -113,6 +113,7 @@ evaluate: $(VENV)/.installed-test
 	$(VENV)/bin/formation sweep field --backend auto --executor processes --out out/sweep-field
 	$(VENV)/bin/formation report out/sweep-field
 	$(PY) benchmarks/sweep_table.py out/sweep-field --json docs/data/sweep-field.json
+	$(PY) benchmarks/field_outcomes.py out/sweep-field --json docs/data/field-outcomes.json
 	$(VENV)/bin/formation sweep paper-limits --backend auto --executor processes --out out/sweep-paper-limits
 	$(VENV)/bin/formation report out/sweep-paper-limits
 	$(PY) benchmarks/sweep_table.py out/sweep-paper-limits --json docs/data/sweep-paper-limits.json

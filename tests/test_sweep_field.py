@@ -311,3 +311,35 @@ def test_the_report_says_what_was_drawn(out):
     text = (out / "report.md").read_text(encoding="utf-8")
     assert "annulus [10.0, 30.0] m around the reference" in text
     assert "An obstacle field for every 2 draws (3 fields): 6 circles" in text and "2 polygons (5 vertices" in text
+
+
+def test_what_docs_evaluation_says_of_the_field_sweep():
+    """docs/evaluation.md "An obstacle field" against its two tables (sweep-field.json, field-outcomes.json)."""
+    root = Path(__file__).resolve().parents[1]
+    table = json.loads((root / "docs/data/sweep-field.json").read_text(encoding="utf-8"))["results"]["tables"][0]
+    rows = {r[0]: dict(zip(table["header"], r, strict=True)) for r in table["rows"]}
+    outcomes = json.loads((root / "docs/data/field-outcomes.json").read_text(encoding="utf-8"))["results"]["rows"]
+    out = {r["supervisor"]: r for r in outcomes}
+    text = " ".join((root / "docs/evaluation.md").read_text(encoding="utf-8").split())
+    section = text[text.index("## An obstacle field"):text.index("## Noise, delays and lost messages")]
+    v, p, f, o = (rows[s] for s in ("vr-only", "proposed", "proposed+filter", "orca"))
+    assert v["obstacle contact [95% CI]"].startswith("1.000") and f"200 of 200; {v['min obstacle clearance [m]']} m" \
+        in section
+    assert f"(median {out['vr-only']['median_time_to_formation']:.1f} s)" in section
+    median = p["min distance p1 / p5 / p50 / p95 [m]"].split(" / ")[2]
+    assert p["contact [95% CI]"].startswith("1.000") and f"median closest pair {median} m" in section
+    assert f"{out['proposed']['within']['0.5']} within 0.5 m (reach {p['reached']})" in section
+    assert out["proposed"]["within"]["5"] == 200 and out["proposed"]["lost"] == 0
+    assert f["contact [95% CI]"].startswith("0.000") and f["obstacle contact [95% CI]"].startswith("0.000")
+    assert f["infeasible starts"] == "0"
+    closest = f["min distance p1 / p5 / p50 / p95 [m]"].split(" / ")[0]
+    assert f"closest pair {closest} m, closest to an obstacle {f['min obstacle clearance [m]']} m" in section
+    assert (f"reaches in {out['proposed+filter']['within']['0.5']} runs ({f['reached']}) and ends "
+            f"{out['proposed+filter']['within']['5']} within 5 m; {out['proposed+filter']['lost']} runs") in section
+    assert 80 in out["proposed+filter"]["lost_trials"] and "--trial 80 --supervisor proposed+filter" in section
+    n_orca = round(200 * float(o["obstacle contact [95% CI]"].split()[0]))
+    assert f"touches obstacles in {n_orca} runs ({o['obstacle contact [95% CI]'].split()[0]}; " \
+           f"{-float(o['min obstacle clearance [m]']):.2f} m inside" in section
+    assert f"{out['orca']['lost']} runs leave a follower" in section
+    assert (f"reach {100 * float(f['reached']):.1f}%, {out['proposed+filter']['lost']} runs with a follower held"
+            in text)
