@@ -246,8 +246,8 @@ def _fits(c: np.ndarray, r: float, placed: list[tuple[float, float, float]], kee
     if np.any(np.hypot(*(keep[0] - c).T) - keep[1] - r < clear):
         return False
     if placed:
-        other = np.asarray(placed)
-        if np.any(np.hypot(other[:, 0] - c[0], other[:, 1] - c[1]) - other[:, 2] - r < spacing):
+        other = np.asarray(placed)  # (P, 3): centre x, y and the enclosing radius last
+        if np.any(np.hypot(*(other[:, :-1] - c).T) - other[:, -1] - r < spacing):
             return False
     if own is not None and np.any(own.signed_distance(c, 0.0) - r < spacing):
         return False

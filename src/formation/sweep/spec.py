@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from formation.sampling import STARTS_AROUND
+from formation.sampling import STARTS_AROUND, trial_starts
 from formation.scenario import MAX_MAGNITUDE, Scenario, ScenarioError
 from formation.specs_world import ObstacleSpec
 from formation.supervisor import supervisor_class
@@ -242,12 +242,12 @@ class SweepSpec:
         """
         if self.draw.obstacles is None:
             return self.base
-        from formation.sweep.draws import draw_trial  # draws imports this module
-
-        first = index * self.draw.obstacles.share
-        starts = draw_trial(self.base, self.draw, np.random.default_rng(int(trial_seeds(self.seed, [first])[0])))
+        first = index * self.draw.obstacles.share  # its starts as formation.sweep.draw_trial draws them first
+        rng = np.random.default_rng(int(trial_seeds(self.seed, [first])[0]))
+        starts = trial_starts(self.base, rng, radius=self.draw.radius, heading=self.draw.heading,
+                              around=self.draw.around)
         try:
-            return field_world(self.base, self.field(index), starts.starts)
+            return field_world(self.base, self.field(index), starts)
         except ScenarioError as err:
             raise ValueError(f"draw.obstacles: field {index}: {err.key}: {err.message}") from None
 
@@ -363,8 +363,6 @@ def _check_drawn_starts(spec: SweepSpec) -> None:
     :func:`formation.sampling.trial_starts` gives up after ``max_draws``; its
     message is said of ``draw.radius``, before anything runs or is written.
     """
-    from formation.sampling import trial_starts
-
     rng = np.random.default_rng(int(trial_seeds(spec.seed, range(1))[0]))
     try:
         trial_starts(spec.base, rng, radius=spec.draw.radius, heading=spec.draw.heading, around=spec.draw.around)
