@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import formation as fm
+from _recorder import Recorder
 from formation.dynamics import Unicycle, UnicycleAccel
 from formation.kinematics import step
 from formation.obstacles import Obstacles
@@ -182,25 +183,6 @@ def test_the_certificate_holds_on_random_fields(seed: int, model: str) -> None:
     assert s["min_distance_overall"] >= min(low, 2 * D + DEFAULT_BACKUP.margin) - 1e-6
 
 
-class _Recorder:
-    """A supervisor that runs another and keeps every state it returns (the simulator's own stepping)."""
-
-    def __init__(self, inner: Any) -> None:
-        self.inner, self.states = inner, []
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.inner, name)
-
-    def init(self, plant: Any) -> Any:  # the simulator may build a start state more than once: keep the last
-        self.states = [self.inner.init(plant)]
-        return self.states[-1]
-
-    def step(self, t: float, g: Any, state: Any, plant: Any) -> Any:
-        u, new = self.inner.step(t, g, state, plant)
-        self.states.append(new)
-        return u, new
-
-
 @pytest.mark.parametrize("model", ["unicycle", "unicycle-accel"])
 def test_the_invariant_at_every_step(model: str) -> None:
     """On fields it certifies, after every step of the run every committed plan's positions and tail (the exact
@@ -213,7 +195,7 @@ def test_the_invariant_at_every_step(model: str) -> None:
         if sc is None:
             continue
         sc = sc.with_options(duration=10.0)
-        rec = _Recorder(fm.get_supervisor("vr-only+backup"))
+        rec = Recorder(fm.get_supervisor("vr-only+backup"))
         run = fm.simulate(sc, rec)
         first = rec.states[0]
         if first.infeasible[0]:

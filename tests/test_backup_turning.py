@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import formation as fm
+from _recorder import Recorder
 from formation.kinematics import step
 from formation.safety.backup import DEFAULT_BACKUP
 from formation.safety.backup_reference import future_distance, future_path, reference_poses
@@ -202,23 +203,6 @@ def test_committed_plans_are_their_commands_behind_a_turning_reference() -> None
     """No obstacle, a reference turning for ever: after every step each follower's committed plan is the arcs of
     its own commands from where it is (a plan kept at rest stays where it rests), so the others check against
     where it will be."""
-
-    class Recorder:
-        def __init__(self, inner: Any) -> None:
-            self.inner, self.states = inner, []
-
-        def __getattr__(self, name: str) -> Any:
-            return getattr(self.inner, name)
-
-        def init(self, plant: Any) -> Any:
-            self.states = [self.inner.init(plant)]
-            return self.states[-1]
-
-        def step(self, t: float, g: Any, state: Any, plant: Any) -> Any:
-            u, new = self.inner.step(t, g, state, plant)
-            self.states.append(new)
-            return u, new
-
     doc = {"name": "circle", "robot": {"D": D, "d": 0.5, "v_max": 3.0, "omega_max": 1.5},
            "sim": {"duration": 15.0, "dt": 0.05}, "reference": {"pose": [0.0, 0.0, 0.0], "velocity": [1.0, 0.05]},
            "follower": [{"name": f"F{k}", "pose": [-10.0 * k, -8.0 * k, 0.0], "offset": [5.0 * k, 5.0]}
